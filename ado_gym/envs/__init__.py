@@ -1,0 +1,1 @@
+"""envs: see DESIGN.md section 2 (built by a later issue)."""

@@ -1,0 +1,1 @@
+"""eval: see DESIGN.md section 2 (built by a later issue)."""

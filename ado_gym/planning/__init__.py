@@ -1,0 +1,1 @@
+"""planning: see DESIGN.md section 2 (built by a later issue)."""

@@ -1,0 +1,1 @@
+"""policies: see DESIGN.md section 2 (built by a later issue)."""

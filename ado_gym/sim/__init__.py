@@ -1,0 +1,1 @@
+"""PyBullet world: the only subpackage that imports pybullet."""

@@ -1,0 +1,1 @@
+"""Courses in pure numpy: height fields, terrain classes, reference paths, top-down pictures."""

@@ -1,0 +1,154 @@
+"""Drivability and reference paths on a course grid (A* over a slope-aware cost)."""
+
+from __future__ import annotations
+
+import heapq
+
+import numpy as np
+
+from ado_gym.terrain.noise import gaussian_blur
+
+#: Steepest terrain (rad) the reference path may cross, measured on the height
+#: field averaged over the vehicle footprint. The crawler climbs about 30 deg
+#: in the simulator; the margin leaves room for approach angles and boulders.
+MAX_PATH_SLOPE = np.deg2rad(24.0)
+#: Terrain within this distance (m) of the grid edge is not used by paths.
+EDGE_MARGIN = 0.35
+#: Footprint smoothing for drivability (m): about half the wheelbase.
+FOOTPRINT_SIGMA = 0.12
+
+
+def footprint_slope(heights: np.ndarray, resolution: float) -> np.ndarray:
+    """(ny, nx) slope angle (rad) of the height field averaged over the vehicle footprint."""
+    smooth = gaussian_blur(heights, FOOTPRINT_SIGMA / resolution)
+    gy, gx = np.gradient(smooth, resolution)
+    return np.arctan(np.hypot(gx, gy))
+
+
+def drivable_mask(heights: np.ndarray, resolution: float) -> np.ndarray:
+    """(ny, nx) bool: footprint slope below ``MAX_PATH_SLOPE`` and away from the edges."""
+    mask = footprint_slope(heights, resolution) <= MAX_PATH_SLOPE
+    edge = int(np.ceil(EDGE_MARGIN / resolution))
+    mask[:edge, :] = mask[-edge:, :] = False
+    mask[:, :edge] = mask[:, -edge:] = False
+    return mask
+
+
+def astar(
+    cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int]
+) -> list[tuple[int, int]] | None:
+    """Shortest 8-connected path on a grid of per-cell traversal costs.
+
+    Args:
+        cost: (ny, nx) cost per unit length, ``inf`` where blocked; >= 1 elsewhere
+            (so the Euclidean heuristic is admissible).
+        start, goal: (iy, ix) cells.
+
+    Returns:
+        The cells from start to goal, or None when the goal is unreachable.
+    """
+    ny, nx = cost.shape
+    if not (np.isfinite(cost[start]) and np.isfinite(cost[goal])):
+        return None
+    moves = [(dy, dx, float(np.hypot(dy, dx))) for dy in (-1, 0, 1) for dx in (-1, 0, 1)
+             if dy or dx]
+    gy, gx = goal
+    best = np.full(cost.shape, np.inf)
+    parent = np.full(cost.shape + (2,), -1, dtype=np.int64)
+    best[start] = 0.0
+    frontier = [(float(np.hypot(start[0] - gy, start[1] - gx)), 0.0, start)]
+    while frontier:
+        _, g, cell = heapq.heappop(frontier)
+        if cell == goal:
+            path = [cell]
+            while path[-1] != start:
+                path.append(tuple(int(v) for v in parent[path[-1]]))
+            return path[::-1]
+        if g > best[cell]:
+            continue
+        cy, cx = cell
+        for dy, dx, step in moves:
+            y, x = cy + dy, cx + dx
+            if not (0 <= y < ny and 0 <= x < nx):
+                continue
+            c = cost[y, x]
+            if not np.isfinite(c):
+                continue
+            ng = g + step * 0.5 * (c + cost[cy, cx])
+            if ng < best[y, x]:
+                best[y, x] = ng
+                parent[y, x] = cy, cx
+                heapq.heappush(frontier, (ng + float(np.hypot(y - gy, x - gx)), ng, (y, x)))
+    return None
+
+
+def resample_polyline(points: np.ndarray, spacing: float) -> np.ndarray:
+    """Resample an (N, 2) polyline at equal arc-length ``spacing`` (m), keeping both ends."""
+    points = np.asarray(points, dtype=np.float64)
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    n = max(2, int(np.ceil(s[-1] / spacing)) + 1)
+    t = np.linspace(0.0, s[-1], n)
+    return np.stack([np.interp(t, s, points[:, 0]), np.interp(t, s, points[:, 1])], axis=1)
+
+
+def smooth_polyline(points: np.ndarray, window: int = 5) -> np.ndarray:
+    """Moving-average smoothing of an (N, 2) polyline with fixed end points."""
+    if len(points) <= 2 or window < 2:
+        return points.copy()
+    pad = window // 2
+    padded = np.concatenate([np.repeat(points[:1], pad, 0), points,
+                             np.repeat(points[-1:], pad, 0)])
+    kernel = np.ones(window) / window
+    out = np.stack([np.convolve(padded[:, i], kernel, mode="valid") for i in range(2)], axis=1)
+    out[0], out[-1] = points[0], points[-1]
+    return out
+
+
+def plan_reference_path(
+    heights: np.ndarray, resolution: float, origin: tuple[float, float],
+    start_xy: tuple[float, float], goal_xy: tuple[float, float],
+    extra_cost: np.ndarray | None = None, stride: int = 2, spacing: float = 0.4,
+) -> np.ndarray | None:
+    """A drivable, smoothed reference path from start to goal, or None.
+
+    A* runs on the grid subsampled by ``stride`` (speed); cost per metre is
+    ``1 + 2 slope / MAX_PATH_SLOPE + extra_cost`` on drivable cells.
+
+    Returns:
+        (N, 2) waypoints in world coordinates, about ``spacing`` m apart.
+    """
+    slope = footprint_slope(heights, resolution)
+    mask = drivable_mask(heights, resolution)
+    cost = 1.0 + 2.0 * slope / MAX_PATH_SLOPE
+    if extra_cost is not None:
+        cost = cost + extra_cost
+    cost = np.where(mask, cost, np.inf)[::stride, ::stride]
+    res = resolution * stride
+
+    def to_cell(xy: tuple[float, float]) -> tuple[int, int]:
+        iy = int(round((xy[1] - origin[1]) / res))
+        ix = int(round((xy[0] - origin[0]) / res))
+        return min(max(iy, 0), cost.shape[0] - 1), min(max(ix, 0), cost.shape[1] - 1)
+
+    cells = astar(cost, to_cell(start_xy), to_cell(goal_xy))
+    if cells is None:
+        return None
+    pts = np.array([(origin[0] + ix * res, origin[1] + iy * res) for iy, ix in cells])
+    pts[0], pts[-1] = start_xy, goal_xy
+    pts = resample_polyline(pts, 0.1)
+    pts = smooth_polyline(pts, window=7)
+    return resample_polyline(pts, spacing)
+
+
+def path_max_slope(
+    heights: np.ndarray, resolution: float, origin: tuple[float, float], waypoints: np.ndarray,
+) -> float:
+    """Steepest footprint slope (rad) met along a polyline, sampled every 5 cm."""
+    slope = footprint_slope(heights, resolution)
+    pts = resample_polyline(waypoints, 0.05)
+    ix = np.clip(np.rint((pts[:, 0] - origin[0]) / resolution).astype(int), 0,
+                 heights.shape[1] - 1)
+    iy = np.clip(np.rint((pts[:, 1] - origin[1]) / resolution).astype(int), 0,
+                 heights.shape[0] - 1)
+    return float(slope[iy, ix].max())

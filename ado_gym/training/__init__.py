@@ -1,0 +1,1 @@
+"""training: see DESIGN.md section 2 (built by a later issue)."""
