@@ -15,15 +15,25 @@ from ado_gym.sim.world import World
 from ado_gym.terrain.courses import make_course
 
 
-def _rate(fn, seconds: float) -> float:
-    """Calls of ``fn`` per second over about ``seconds`` of wall clock (after a warm-up)."""
-    for _ in range(3):
-        fn()
-    n, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        fn()
-        n += 1
-    return n / (time.perf_counter() - start)
+def _rate(fn, seconds: float, reset=None, calls_per_episode: int = 10**9) -> float:
+    """Calls of ``fn`` per second over about ``seconds`` of timed wall clock.
+
+    ``reset`` (untimed) runs before each block of ``calls_per_episode`` calls, so
+    the vehicle stays on the course instead of driving off it (a vehicle in free
+    fall has no contacts and would flatter the figures).
+    """
+    n, timed = 0, 0.0
+    while timed < seconds:
+        if reset is not None:
+            reset()
+        start = time.perf_counter()
+        for _ in range(calls_per_episode):
+            fn()
+            n += 1
+            if time.perf_counter() - start + timed >= seconds:
+                break
+        timed += time.perf_counter() - start
+    return n / timed
 
 
 def main() -> None:
@@ -35,19 +45,20 @@ def main() -> None:
     cfg = world.sim_config
     rng = np.random.default_rng(0)
 
-    bare = _rate(world.client.stepSimulation, args.seconds)
-    world.reset()
-    world.apply(0.6, 0.0)
-    full = _rate(world.step_physics, args.seconds)
+    def reset() -> None:
+        world.reset()
+        world.apply(0.6, 0.0)
 
-    world.reset()
+    episode_steps = int(5.0 * cfg.physics_hz)  # 5 s of driving stays on the testbed
+    bare = _rate(world.client.stepSimulation, args.seconds, reset, episode_steps)
+    full = _rate(world.step_physics, args.seconds, reset, episode_steps)
 
     def cycle() -> None:
-        world.apply(float(rng.uniform(0.3, 1.0)), float(rng.uniform(-0.5, 0.5)))
+        world.apply(float(rng.uniform(0.3, 1.0)), float(rng.uniform(-0.3, 0.3)))
         world.simulate(cfg.control_period)
 
-    cycles = _rate(cycle, args.seconds)
-    frames = _rate(world.capture, args.seconds)
+    cycles = _rate(cycle, args.seconds, reset, int(5.0 * cfg.control_hz))
+    frames = _rate(world.capture, args.seconds, reset, 200)
     world.close()
 
     substeps = cfg.physics_hz / cfg.control_hz
