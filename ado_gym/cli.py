@@ -46,6 +46,51 @@ def _cmd_terrain_physics(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_collect(args: argparse.Namespace) -> int:
+    from ado_gym.training.collect import collect, plan_episodes
+
+    episodes = plan_episodes(args.train_courses, args.heldout_courses, args.seconds, args.seed,
+                             args.named_repeats)
+    summary = collect(args.out, episodes, workers=args.workers, command=args.command_line)
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _cmd_train_models(args: argparse.Namespace) -> int:
+    from ado_gym.dynamics.evaluate import format_accuracy
+    from ado_gym.dynamics.weights import WEIGHTS_DIR
+    from ado_gym.training.train_models import train_models
+
+    meta = train_models(args.data, out_dir=args.out or WEIGHTS_DIR, seed=args.seed,
+                        iters=args.iters, ae_iters=args.ae_iters, command=args.command_line)
+    print(format_accuracy(meta["heldout_error"]))
+    print(f"weights written to {args.out or WEIGHTS_DIR} in {meta['train_seconds']} s")
+    return 0
+
+
+def _cmd_eval_models(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ado_gym.config import DynamicsConfig, ResidualConfig
+    from ado_gym.dynamics.evaluate import accuracy_table, format_accuracy
+    from ado_gym.dynamics.library import load_library
+    from ado_gym.training.train_models import split_courses
+    from ado_gym.training.windows import course_maps, make_windows
+
+    rcfg = ResidualConfig()
+    with np.load(args.data, allow_pickle=False) as npz:
+        data = {k: npz[k] for k in npz.files}
+    _, held = split_courses(data)
+    windows = make_windows(data, rcfg.window, DynamicsConfig().dt, stride=5, courses=held)
+    table = accuracy_table(load_library(args.weights), windows, course_maps(data), rcfg.lam)
+    print(format_accuracy(table))
+    if args.json:
+        from ado_gym.io import atomic_write_text
+
+        atomic_write_text(args.json, json.dumps(table, indent=2) + "\n")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from ado_gym import __version__
 
@@ -73,13 +118,43 @@ def build_parser() -> argparse.ArgumentParser:
                        help="drive-test every terrain class and print how it behaves")
     p.add_argument("--seconds", type=float, default=3.0, help="duration of each test drive, s")
     p.set_defaults(func=_cmd_terrain_physics)
+
+    p = sub.add_parser("collect", help="drive exploratorily and record a dynamics dataset")
+    p.add_argument("--out", default="data/dynamics.npz", help="output .npz (resumable)")
+    p.add_argument("--train-courses", type=int, default=48, help="procedural training courses")
+    p.add_argument("--heldout-courses", type=int, default=8, help="procedural held-out courses")
+    p.add_argument("--named-repeats", type=int, default=3,
+                   help="episodes on each of flat, rocky (train) and testbed (held out)")
+    p.add_argument("--seconds", type=float, default=45.0, help="length of each episode, s")
+    p.add_argument("--seed", type=int, default=0, help="seed of the exploration commands")
+    p.add_argument("--workers", type=int, default=2, help="parallel simulator processes")
+    p.set_defaults(func=_cmd_collect)
+
+    p = sub.add_parser("train-models", help="train M2 and M3 from a collected dataset")
+    p.add_argument("--data", default="data/dynamics.npz", help="dataset from `ado-gym collect`")
+    p.add_argument("--out", default=None, help="weights folder (default: the package's)")
+    p.add_argument("--seed", type=int, default=0, help="torch seed")
+    p.add_argument("--iters", type=int, default=2500, help="optimiser steps per model")
+    p.add_argument("--ae-iters", type=int, default=800, help="autoencoder pretraining steps")
+    p.set_defaults(func=_cmd_train_models)
+
+    p = sub.add_parser("eval-models",
+                       help="held-out accuracy of M1, M2, M3 per terrain class")
+    p.add_argument("--data", default="data/dynamics.npz", help="dataset from `ado-gym collect`")
+    p.add_argument("--weights", default=None, help="weights folder (default: the package's)")
+    p.add_argument("--json", default=None, help="also write the table as JSON here")
+    p.set_defaults(func=_cmd_eval_models)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the process exit code (2 for bad input)."""
+    import shlex
+
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
+    args.command_line = "ado-gym " + " ".join(shlex.quote(a) for a in argv)
     try:
         return int(args.func(args) or 0)
     except (ValueError, FileNotFoundError) as exc:

@@ -162,3 +162,45 @@ class CameraConfig:
         if self.far <= self.near:
             raise ValueError(f"CameraConfig: far ({self.far}) must exceed near ({self.near})")
         object.__setattr__(self, "mount_xyz", tuple(float(v) for v in self.mount_xyz))
+
+
+@dataclasses.dataclass(frozen=True)
+class DynamicsConfig:
+    """Shared constants of the kinodynamic model library.
+
+    Attributes:
+        dt: model step, s (the paper: 30 steps = 4.5 s, so 0.15 s).
+        v_max: forward speed at throttle 1 on firm flat ground, m/s (the
+            crawler's measured top speed on concrete, ``ado-gym terrain-physics``).
+        wheelbase: m. track: m. max_steer: bicycle steering angle at steer 1, rad.
+        ride_height: chassis origin above the contact plane, m.
+    """
+
+    dt: float = 0.15
+    v_max: float = 1.74
+    wheelbase: float = 0.32
+    track: float = 0.25
+    max_steer: float = 0.5
+    ride_height: float = 0.092
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "dt", "v_max", "wheelbase", "track", "max_steer", "ride_height")
+
+
+@dataclasses.dataclass(frozen=True)
+class ResidualConfig:
+    """Counterfactual residual error of the paper (DESIGN.md section 8).
+
+    Attributes:
+        window: N, model steps per evaluation window.
+        lam: discount lambda in (0, 1].
+    """
+
+    window: int = 10
+    lam: float = 0.9
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.window, int) and self.window >= 1):
+            raise ValueError(f"ResidualConfig.window must be an int >= 1, got {self.window!r}")
+        if not 0.0 < self.lam <= 1.0:
+            raise ValueError(f"ResidualConfig.lam must be in (0, 1], got {self.lam!r}")

@@ -1,0 +1,229 @@
+"""The model protocol and the geometry every model shares.
+
+State vector (12): ``x y z roll pitch yaw vx vy vz wx wy wz``: world position
+(m) and ZYX Euler angles (rad), body-frame linear (m/s) and angular (rad/s)
+velocities. Controls (2): ``throttle, steer`` in [-1, 1].
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import torch
+import torch.nn.functional as F
+
+from ado_gym.config import DynamicsConfig
+from ado_gym.dynamics.terrain_map import TerrainMap, wrap_angle
+
+STATE_DIM = 12
+CONTROL_DIM = 2
+
+
+@runtime_checkable
+class KinodynamicModel(Protocol):
+    """What MPPI and counterfactual replay call."""
+
+    name: str
+    description: str
+    config: DynamicsConfig
+
+    def rollout(self, x0: torch.Tensor, controls: torch.Tensor,
+                terrain: TerrainMap) -> torch.Tensor:
+        """x0 (K, 12), controls (K, H, 2) -> states (K, H + 1, 12); states[:, 0] == x0."""
+        ...
+
+
+def check_rollout_inputs(x0: torch.Tensor, controls: torch.Tensor) -> None:
+    """Shape checks shared by every model's ``rollout``.
+
+    Raises:
+        ValueError: wrong shapes, naming what was expected.
+    """
+    if x0.ndim != 2 or x0.shape[1] != STATE_DIM:
+        raise ValueError(f"x0 must be (K, {STATE_DIM}), got {tuple(x0.shape)}")
+    if controls.ndim != 3 or controls.shape[2] != CONTROL_DIM or controls.shape[0] != x0.shape[0]:
+        raise ValueError(f"controls must be (K={x0.shape[0]}, H, {CONTROL_DIM}), "
+                         f"got {tuple(controls.shape)}")
+
+
+def commanded_motion(controls: torch.Tensor, cfg: DynamicsConfig
+                     ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Kinematic bicycle: commanded speed (m/s) and yaw rate (rad/s), each (..., H)."""
+    v = controls[..., 0] * cfg.v_max
+    yaw_rate = v * torch.tan(controls[..., 1] * cfg.max_steer) / cfg.wheelbase
+    return v, yaw_rate
+
+
+def wheel_offsets(cfg: DynamicsConfig) -> torch.Tensor:
+    """(4, 2) body-frame (forward, left) wheel contact points: fl, fr, rl, rr (m)."""
+    a, b = cfg.wheelbase / 2, cfg.track / 2
+    return torch.tensor([[a, b], [a, -b], [-a, b], [-a, -b]], dtype=torch.float32)
+
+
+def pose_basis(x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
+    """(N, 5) rows ``[x, y, cos yaw, sin yaw, 1]`` for poses given as (...) tensors.
+
+    Any body-frame point of a pose, in any grid's normalised coordinates, is a
+    linear function of this row (``grid_projection``), so reading terrain at
+    many points of many poses costs one matrix product.
+    """
+    rows = torch.stack([x.reshape(-1), y.reshape(-1), torch.cos(yaw).reshape(-1),
+                        torch.sin(yaw).reshape(-1), torch.ones_like(x).reshape(-1)], dim=0)
+    return rows.T  # a transposed view: matmul takes it without a copy
+
+
+def grid_projection(points: torch.Tensor, origin: tuple[float, float], resolution: float,
+                    shape: tuple[int, int]) -> torch.Tensor:
+    """(5, 2P) map from ``pose_basis`` rows to grid_sample coordinates of body points.
+
+    Args:
+        points: (P, 2) body-frame (forward, left) offsets, m.
+        origin, resolution, shape: the grid (world (x, y) of cell [0, 0], m; m; (ny, nx)).
+
+    Returns:
+        M such that ``pose_basis(...) @ M`` is (N, 2P) = [gx_0, gy_0, gx_1, gy_1, ...],
+        ``align_corners=True`` normalised coordinates in [-1, 1] over the grid.
+    """
+    ny, nx = shape
+    sx, sy = 2.0 / (resolution * (nx - 1)), 2.0 / (resolution * (ny - 1))
+    f, left = points[:, 0].double(), points[:, 1].double()
+    zero, one = torch.zeros_like(f), torch.ones_like(f)
+    # world x = x + cos * f - sin * l;  world y = y + sin * f + cos * l
+    gx = torch.stack([one * sx, zero, f * sx, -left * sx, one * (-origin[0] * sx - 1.0)])
+    gy = torch.stack([zero, one * sy, left * sy, f * sy, one * (-origin[1] * sy - 1.0)])
+    return torch.stack([gx, gy], dim=2).reshape(5, -1).float()
+
+
+def sample_grid(field: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:
+    """Bilinear read of ``field`` (C, ny, nx) at (N, 2P) normalised coords -> (N, P, C)."""
+    n, p2 = coords.shape
+    out = F.grid_sample(field[None], coords.reshape(1, -1, 1, 2), mode="bilinear",
+                        padding_mode="border", align_corners=True)  # (1, C, N * P, 1)
+    return out[0, :, :, 0].T.reshape(n, p2 // 2, field.shape[0])
+
+
+class PlaneFit:
+    """z, roll, pitch of a chassis resting on the terrain under its four wheels.
+
+    Fits ``h = a + b * forward + c * left`` through the heights at the four wheel
+    contact points (least squares; closed form because the points are
+    symmetric), then ``pitch = -atan(b)``, ``roll = atan(c cos(pitch))`` (the ZYX
+    Euler angles of a body lying on that plane) and ``z = a + ride_height * n_z``
+    with ``n_z`` the plane normal's vertical component. Exact on a plane.
+
+    Built once per (terrain, rollout): it precomputes the projection of the
+    wheel points, so each call is two small matrix products and one
+    ``grid_sample``.
+    """
+
+    def __init__(self, terrain: TerrainMap, cfg: DynamicsConfig) -> None:
+        self.terrain = terrain
+        self.cfg = cfg
+        self.projection = grid_projection(wheel_offsets(cfg), terrain.origin,
+                                          terrain.resolution, terrain.shape)
+        hb, ht = cfg.wheelbase / 2, cfg.track / 2
+        sign_f = torch.tensor([1.0, 1.0, -1.0, -1.0])
+        sign_l = torch.tensor([1.0, -1.0, 1.0, -1.0])
+        # (4, 3): heights -> (a, b, c)
+        self.fit = torch.stack([torch.full((4,), 0.25), sign_f / (4 * hb), sign_l / (4 * ht)], 1)
+
+    def from_basis(self, basis: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """z, roll, pitch, each (N,), for ``pose_basis`` rows (N, 5)."""
+        h = sample_grid(self.terrain.heights[None], basis @ self.projection)[..., 0]  # (N, 4)
+        abc = h @ self.fit
+        a, b, c = abc[:, 0], abc[:, 1], abc[:, 2]
+        cos_pitch = torch.rsqrt(1 + b * b)          # cos(atan(b))
+        pitch = -torch.atan(b)
+        roll = torch.atan(c * cos_pitch)
+        z = a + self.cfg.ride_height * torch.rsqrt(1 + b * b + c * c)
+        return z, roll, pitch
+
+
+def plane_fit_attitude(x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor,
+                       terrain: TerrainMap, cfg: DynamicsConfig
+                       ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``PlaneFit`` for poses of any shape (...): z (m), roll, pitch (rad), each (...)."""
+    z, roll, pitch = PlaneFit(terrain, cfg).from_basis(pose_basis(x, y, yaw))
+    return z.view(x.shape), roll.view(x.shape), pitch.view(x.shape)
+
+
+def world_to_body_displacement(x0: torch.Tensor, x1: torch.Tensor
+                               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Planar displacement (forward, left in m; yaw in rad) from state x0 to x1 (..., 12),
+    in the frame of the midpoint heading (the convention of ``planar_step``)."""
+    dyaw = wrap_angle(x1[..., 5] - x0[..., 5])
+    mid = x0[..., 5] + 0.5 * dyaw
+    dx, dy = x1[..., 0] - x0[..., 0], x1[..., 1] - x0[..., 1]
+    c, s = torch.cos(mid), torch.sin(mid)
+    return c * dx + s * dy, -s * dx + c * dy, dyaw
+
+
+#: The per-step state a sequential model carries: the parts of the 12-vector it predicts.
+#: vz, wx, wy are not modelled by the library and stay zero.
+Parts = tuple  # (x, y, z, roll, pitch, yaw, vx, vy, wz), each (K,)
+
+#: Number of features ``step_features`` returns.
+N_STEP_FEATURES = 8
+
+
+def parts_of(x0: torch.Tensor) -> Parts:
+    """Split (K, 12) states into the modelled parts."""
+    return tuple(x0[:, i] for i in (0, 1, 2, 3, 4, 5, 6, 7, 11))
+
+
+def step_features(p: Parts, u: torch.Tensor, yaw_rate: torch.Tensor, cfg: DynamicsConfig
+                  ) -> torch.Tensor:
+    """Inputs of the learned models for one step, roughly unit scale.
+
+    Args:
+        p: state parts at the start of the step. u: (K, 2) the step's control.
+        yaw_rate: (K,) the bicycle's commanded yaw rate for ``u`` (rad/s).
+
+    Returns:
+        (K, 8): vx, vy (/ v_max), wz (/ 2 rad/s), roll, pitch (rad), throttle,
+        steer and the commanded yaw rate (/ 2 rad/s).
+    """
+    # (8, K) then a transposed view: Linear layers take it without a copy.
+    return torch.stack([p[6] / cfg.v_max, p[7] / cfg.v_max, p[8] * 0.5, p[3], p[4],
+                        u[:, 0], u[:, 1], yaw_rate * 0.5], dim=0).T
+
+
+def planar_step(p: Parts, v: torch.Tensor, yaw_rate: torch.Tensor, residual: torch.Tensor,
+                cfg: DynamicsConfig) -> tuple[torch.Tensor, ...]:
+    """Bicycle prior + a learned residual for one step.
+
+    Args:
+        p: state parts at the start of the step.
+        v, yaw_rate: (K,) commanded speed (m/s) and yaw rate (rad/s) of the step.
+        residual: (K, >= 3); its first three columns correct the step's mean
+            (vx, vy, wz), in units of (v_max, v_max, 2 rad/s).
+
+    Returns:
+        x, y, yaw (unwrapped) after the step and the step's mean vx, vy, wz, each (K,).
+    """
+    dt = cfg.dt
+    vx = v + residual[:, 0] * cfg.v_max
+    vy = residual[:, 1] * cfg.v_max
+    wz = yaw_rate + residual[:, 2] * 2.0
+    mid = p[5] + (0.5 * dt) * wz
+    c, s = torch.cos(mid), torch.sin(mid)
+    x = p[0] + dt * (c * vx - s * vy)
+    y = p[1] + dt * (s * vx + c * vy)
+    return x, y, p[5] + dt * wz, vx, vy, wz
+
+
+def stack_parts(history: list[Parts]) -> torch.Tensor:
+    """(K, H + 1, 12) states from H + 1 steps of parts, with one copy.
+
+    The result is a permuted view of a (H + 1, 12, K) buffer: writing the
+    parts contiguously and permuting once is several times cheaper than
+    stacking along the last axis.
+    """
+    zeros = torch.zeros_like(history[0][0])
+    flat = []
+    for x, y, z, roll, pitch, yaw, vx, vy, wz in history:
+        flat += [x, y, z, roll, pitch, yaw, vx, vy, zeros, zeros, zeros, wz]
+    k = zeros.shape[0]
+    out = torch.stack(flat, 0).view(len(history), 12, k)
+    out[:, 5] = wrap_angle(out[:, 5])  # models integrate yaw unwrapped; wrap once here
+    return out.permute(2, 0, 1)

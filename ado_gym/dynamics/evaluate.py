@@ -1,0 +1,56 @@
+"""Accuracy of the model library per terrain class: the paper's residual error on windows."""
+
+from __future__ import annotations
+
+import torch
+
+from ado_gym.orchestration.residual import discounted_residual_error
+from ado_gym.terrain.classes import CLASS_NAMES
+
+#: A window counts for a class when at least this share of it lies on that class.
+PURITY = 0.75
+
+
+@torch.no_grad()
+def window_errors(model, windows, maps, lam: float) -> torch.Tensor:
+    """(M,) discounted residual error of ``model`` on every window."""
+    out = torch.empty(len(windows))
+    for c in torch.unique(windows.course).tolist():
+        sel = torch.nonzero(windows.course == c)[:, 0]
+        for chunk in sel.split(4096):
+            pred = model.rollout(windows.states[chunk, 0], windows.controls[chunk], maps[c])
+            out[chunk] = discounted_residual_error(pred, windows.states[chunk], lam)
+    return out
+
+
+def accuracy_table(models, windows, maps, lam: float) -> dict:
+    """Mean error per model and class (windows of >= PURITY one class) and over all windows.
+
+    Returns:
+        ``{"classes": {class: {"windows": n, model: e, ...}}, "all": {...}}``.
+    """
+    errors = {m.name: window_errors(m, windows, maps, lam) for m in models}
+    table: dict = {"classes": {}, "all": {"windows": len(windows)}}
+    for name, e in errors.items():
+        table["all"][name] = round(float(e.mean()), 4)
+    pure = windows.purity >= PURITY
+    for k, cls in enumerate(CLASS_NAMES):
+        sel = pure & (windows.majority_class == k)
+        row = {"windows": int(sel.sum())}
+        for name, e in errors.items():
+            row[name] = round(float(e[sel].mean()), 4) if sel.any() else None
+        table["classes"][cls] = row
+    return table
+
+
+def format_accuracy(table: dict) -> str:
+    """Markdown table: classes as rows, models as columns, plus M1 / M3."""
+    models = [k for k in table["all"] if k != "windows"]
+    head = "| terrain | windows | " + " | ".join(f"{m} e" for m in models) + " | M1 / M3 |"
+    lines = [head, "|---|---:|" + "---:|" * (len(models) + 1)]
+    rows = list(table["classes"].items()) + [("all held-out windows", table["all"])]
+    for cls, row in rows:
+        vals = " | ".join("" if row.get(m) is None else f"{row[m]:.3f}" for m in models)
+        ratio = (f"{row['M1'] / row['M3']:.2f}" if row.get("M1") and row.get("M3") else "")
+        lines.append(f"| {cls} | {row['windows']} | {vals} | {ratio} |")
+    return "\n".join(lines)

@@ -1,0 +1,193 @@
+"""M3, the map-conditioned network: a terrain autoencoder's embedding + a dynamics net.
+
+Terrain encoding (TAL-style): a convolutional encoder turns the semantic
+elevation map (height relative to its 0.3 m surroundings, plus the class
+channels) into an embedding grid at half the map resolution. It is trained
+first as an autoencoder: the embedding at a cell must reconstruct the local
+patch around it (``PatchDecoder``), so each embedding vector summarises its
+neighbourhood.
+
+Speed: the encoder is fully convolutional, so instead of encoding a rotated
+patch per sample and per step (about 0.3 s per 2000 x 30 rollout on 2 cores),
+the whole map is encoded once per map update and every query bilinearly
+samples the embedding grid at ``SAMPLE_POINTS`` around the predicted pose.
+M3 still reads terrain at every step of every sample: those points move and
+turn with the vehicle.
+
+Dynamics: per step, (state features, the sampled embeddings) -> an MLP ->
+corrections to the bicycle's planar displacement and to the plane-fit z,
+roll, pitch at the new pose. Sequential over the horizon.
+"""
+
+from __future__ import annotations
+
+import os
+import weakref
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from ado_gym.config import DynamicsConfig
+from ado_gym.dynamics.base import (
+    N_STEP_FEATURES, PlaneFit, check_rollout_inputs, commanded_motion, grid_projection,
+    parts_of, planar_step, pose_basis, sample_grid, stack_parts, step_features,
+)
+from ado_gym.dynamics.terrain_map import TerrainMap
+from ado_gym.dynamics.weights import WEIGHTS_DIR, header_int, load_into, read_weights
+from ado_gym.terrain.classes import N_CLASSES
+
+M3_WEIGHTS = os.path.join(WEIGHTS_DIR, "m3_terrain.npz")
+#: Body-frame (forward, left) points where the embedding is read, m: centre,
+#: the four wheels, and the ground the vehicle reaches within one step at top speed.
+SAMPLE_POINTS = ((0.0, 0.0), (0.16, 0.125), (0.16, -0.125), (-0.16, 0.125), (-0.16, -0.125),
+                 (0.35, 0.0))
+#: Heights are fed relative to a Gaussian local mean of this sigma (m), in units of HEIGHT_SCALE.
+LOCAL_MEAN_SIGMA = 0.3
+HEIGHT_SCALE = 0.05
+#: Side of the patch the autoencoder reconstructs, in map cells.
+AE_PATCH = 12
+#: Output scales of the z (m), roll and pitch (rad) corrections.
+ATTITUDE_SCALE = (0.02, 0.05, 0.05)
+
+
+def map_layers(terrain: TerrainMap) -> torch.Tensor:
+    """(1 + N_CLASSES, ny, nx) encoder input: relative height and class channels."""
+    if terrain.semantics is None or terrain.semantics.shape[0] != N_CLASSES:
+        raise ValueError(f"M3 needs a TerrainMap with a {N_CLASSES}-class semantic layer, e.g. "
+                         "TerrainMap.from_course(course, semantic=True)")
+    sigma = LOCAL_MEAN_SIGMA / terrain.resolution
+    radius = int(3 * sigma)
+    t = torch.arange(-radius, radius + 1, dtype=torch.float32)
+    kernel = torch.exp(-0.5 * (t / sigma) ** 2)
+    kernel = kernel / kernel.sum()
+    h = terrain.heights[None, None]
+    padded = F.pad(h, (radius, radius, radius, radius), mode="replicate")
+    mean = F.conv2d(F.conv2d(padded, kernel.view(1, 1, 1, -1)), kernel.view(1, 1, -1, 1))
+    relative = (h - mean)[0] / HEIGHT_SCALE
+    return torch.cat([relative, terrain.semantics], dim=0)
+
+
+class TerrainEncoder(nn.Module):
+    """(B, 1 + N_CLASSES, ny, nx) -> (B, embed, ceil(ny / 2), ceil(nx / 2)); cell i <- input 2i."""
+
+    def __init__(self, embed: int = 8, width: int = 16) -> None:
+        super().__init__()
+        self.embed = embed
+        self.net = nn.Sequential(
+            nn.Conv2d(1 + N_CLASSES, width, 5, stride=2, padding=2), nn.ReLU(),
+            nn.Conv2d(width, width, 3, padding=1), nn.ReLU(),
+            nn.Conv2d(width, embed, 3, padding=1),
+        )
+
+    def forward(self, layers: torch.Tensor) -> torch.Tensor:
+        return self.net(layers)
+
+
+class PatchDecoder(nn.Module):
+    """Autoencoder head: (B, embed) -> (B, 1 + N_CLASSES, AE_PATCH, AE_PATCH)."""
+
+    def __init__(self, embed: int = 8, hidden: int = 128) -> None:
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(embed, hidden), nn.ReLU(),
+                                 nn.Linear(hidden, (1 + N_CLASSES) * AE_PATCH * AE_PATCH))
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        return self.net(z).view(-1, 1 + N_CLASSES, AE_PATCH, AE_PATCH)
+
+
+class DynamicsHead(nn.Module):
+    """(K, 8 + P * embed) -> (K, 6): planar residual (3) and z/roll/pitch corrections (3)."""
+
+    def __init__(self, embed: int = 8, hidden: int = 96) -> None:
+        super().__init__()
+        self.hidden = hidden
+        self.net = nn.Sequential(
+            nn.Linear(N_STEP_FEATURES + len(SAMPLE_POINTS) * embed, hidden), nn.ReLU(),
+            nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 6))
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return self.net(features)
+
+
+class TerrainNet(nn.Module):
+    """M3."""
+
+    name = "M3"
+    description = ("map-conditioned network: conv terrain encoder (once per map update), then "
+                   "per step a bilinear read of the embedding at 6 body points and a 56-96-96-6 "
+                   "MLP; sequential over the horizon")
+
+    def __init__(self, config: DynamicsConfig | None = None, embed: int = 8,
+                 hidden: int = 96) -> None:
+        super().__init__()
+        self.config = config or DynamicsConfig()
+        self.encoder = TerrainEncoder(embed)
+        self.head = DynamicsHead(embed, hidden)
+        self.embed = embed
+        self.register_buffer("points", torch.tensor(SAMPLE_POINTS, dtype=torch.float32))
+        self.register_buffer("attitude_scale", torch.tensor(ATTITUDE_SCALE))
+        self._cache: tuple[weakref.ref, int, torch.Tensor] | None = None
+
+    @classmethod
+    def load(cls, path: str = M3_WEIGHTS) -> TerrainNet:
+        """The model with weights from ``path`` (default: the shipped ones)."""
+        tensors, header = read_weights(path)
+        model = cls(embed=header_int(header, "embed", path),
+                    hidden=header_int(header, "hidden", path))
+        load_into(model, tensors, path)
+        model.header = header
+        return model.eval()
+
+    def embedding(self, terrain: TerrainMap) -> torch.Tensor:
+        """(embed, ceil(ny / 2), ceil(nx / 2)) embedding grid of a map, cached per map version."""
+        cache = self._cache
+        if cache is not None and cache[0]() is terrain and cache[1] == terrain.version \
+                and not torch.is_grad_enabled():
+            return cache[2]
+        emb = self.encoder(map_layers(terrain)[None])[0]
+        if not torch.is_grad_enabled():
+            self._cache = (weakref.ref(terrain), terrain.version, emb)
+        return emb
+
+    def terrain_reader(self, terrain: TerrainMap, emb: torch.Tensor):
+        """A function pose_basis rows (N, 5) -> (N, P * embed) embeddings at SAMPLE_POINTS."""
+        ny, nx = emb.shape[1:]
+        projection = grid_projection(self.points, terrain.origin, 2 * terrain.resolution,
+                                     (ny, nx))
+
+        def read(basis: torch.Tensor) -> torch.Tensor:
+            return sample_grid(emb, basis @ projection).reshape(basis.shape[0], -1)
+
+        return read
+
+    def rollout(self, x0: torch.Tensor, controls: torch.Tensor,
+                terrain: TerrainMap) -> torch.Tensor:
+        """x0 (K, 12), controls (K, H, 2) -> states (K, H + 1, 12)."""
+        return self.rollout_with_embedding(x0, controls, terrain, self.embedding(terrain))
+
+    def rollout_with_embedding(self, x0: torch.Tensor, controls: torch.Tensor,
+                               terrain: TerrainMap, emb: torch.Tensor) -> torch.Tensor:
+        """``rollout`` with a precomputed ``embedding(terrain)`` (training reuses it)."""
+        check_rollout_inputs(x0, controls)
+        cfg = self.config
+        read = self.terrain_reader(terrain, emb)
+        plane = PlaneFit(terrain, cfg)
+        v_cmd, r_cmd = commanded_motion(controls, cfg)
+        parts = parts_of(x0)
+        history = [parts]
+        seen = read(pose_basis(parts[0], parts[1], parts[5]))  # terrain at the current pose
+        horizon = controls.shape[1]
+        for k in range(horizon):
+            v, r = v_cmd[:, k], r_cmd[:, k]
+            features = torch.cat([step_features(parts, controls[:, k], r, cfg), seen], dim=-1)
+            out = self.head(features)
+            x, y, yaw, vx, vy, wz = planar_step(parts, v, r, out, cfg)
+            basis = pose_basis(x, y, yaw)  # the new pose, shared by both terrain reads
+            z, roll, pitch = plane.from_basis(basis)
+            att = out[:, 3:] * self.attitude_scale
+            parts = (x, y, z + att[:, 0], roll + att[:, 1], pitch + att[:, 2], yaw, vx, vy, wz)
+            history.append(parts)
+            if k + 1 < horizon:
+                seen = read(basis)
+        return stack_parts(history)

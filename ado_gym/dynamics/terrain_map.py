@@ -1,0 +1,148 @@
+"""``TerrainMap``: the robot's semantic elevation map as torch tensors.
+
+Same grid convention as ``terrain.Course``: ``heights[iy, ix]`` is the height (m)
+at world ``(origin_x + ix * resolution, origin_y + iy * resolution)``.
+``semantics`` holds per-cell class probabilities (C, ny, nx): one-hot of the
+true labels for the privileged map, or what perception projected.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+
+from ado_gym.terrain.classes import N_CLASSES
+from ado_gym.terrain.course import Course
+
+
+def bilinear(field: torch.Tensor, origin: tuple[float, float], resolution: float,
+             xy: torch.Tensor) -> torch.Tensor:
+    """Bilinear lookup of a gridded field at world points, clamped at the border.
+
+    Uses ``grid_sample`` (one fused kernel): on 2 cores it reads 240k points in
+    about 0.4 ms, three to five times faster than gathering the four corners.
+
+    Args:
+        field: (C, ny, nx) values on the grid.
+        origin: world (x, y) of cell [0, 0], m.
+        resolution: cell size, m.
+        xy: (..., 2) world points, m.
+
+    Returns:
+        (..., C) interpolated values.
+    """
+    c, ny, nx = field.shape
+    scale = xy.new_tensor([2.0 / (resolution * (nx - 1)), 2.0 / (resolution * (ny - 1))])
+    offset = xy.new_tensor([origin[0], origin[1]])
+    grid = (xy.reshape(1, -1, 1, 2) - offset) * scale - 1.0
+    out = F.grid_sample(field[None], grid, mode="bilinear", padding_mode="border",
+                        align_corners=True)                       # (1, C, N, 1)
+    return out[0, :, :, 0].T.reshape(*xy.shape[:-1], c)
+
+
+class TerrainMap:
+    """Elevation (+ semantic) grid with batched lookups.
+
+    Args:
+        heights: (ny, nx) heights, m.
+        origin: world (x, y) of cell [0, 0], m.
+        resolution: cell size, m.
+        semantics: optional (C, ny, nx) class probabilities per cell.
+    """
+
+    def __init__(self, heights: torch.Tensor, origin: tuple[float, float], resolution: float,
+                 semantics: torch.Tensor | None = None) -> None:
+        heights = torch.as_tensor(heights, dtype=torch.float32)
+        if heights.ndim != 2 or min(heights.shape) < 2:
+            raise ValueError(f"heights must be (ny >= 2, nx >= 2), got {tuple(heights.shape)}")
+        if semantics is not None:
+            semantics = torch.as_tensor(semantics, dtype=torch.float32)
+            if semantics.ndim != 3 or semantics.shape[1:] != heights.shape:
+                raise ValueError(f"semantics must be (C, {heights.shape[0]}, "
+                                 f"{heights.shape[1]}), got {tuple(semantics.shape)}")
+        self.heights = heights.contiguous()
+        self.semantics = None if semantics is None else semantics.contiguous()
+        self.origin = (float(origin[0]), float(origin[1]))
+        self.resolution = float(resolution)
+        # Bumped whenever the map changes, so models can cache work done per map.
+        self.version = 0
+
+    @classmethod
+    def from_course(cls, course: Course, noise_std: float = 0.0,
+                    generator: torch.Generator | None = None,
+                    semantic: bool = True) -> TerrainMap:
+        """The map of a course, optionally with Gaussian height noise (m) like a depth sensor.
+
+        ``semantic`` adds the one-hot true labels (the privileged semantic layer).
+        """
+        heights = torch.from_numpy(course.heights.astype("float32"))
+        if noise_std > 0:
+            heights = heights + noise_std * torch.randn(heights.shape, generator=generator)
+        semantics = None
+        if semantic:
+            labels = torch.from_numpy(course.labels.astype("int64"))
+            semantics = F.one_hot(labels, N_CLASSES).permute(2, 0, 1).float()
+        return cls(heights, course.origin, course.resolution, semantics)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return tuple(self.heights.shape)  # type: ignore[return-value]
+
+    def height(self, xy: torch.Tensor) -> torch.Tensor:
+        """Heights (m) at world points (..., 2) -> (...)."""
+        return bilinear(self.heights[None], self.origin, self.resolution, xy)[..., 0]
+
+    def semantic(self, xy: torch.Tensor) -> torch.Tensor:
+        """Class probabilities at world points (..., 2) -> (..., C)."""
+        if self.semantics is None:
+            raise ValueError("this TerrainMap has no semantic layer")
+        return bilinear(self.semantics, self.origin, self.resolution, xy)
+
+    def patches(self, xy: torch.Tensor, yaw: torch.Tensor, size: int,
+                resolution: float | None = None) -> torch.Tensor:
+        """Local patches rotated into the vehicle's heading.
+
+        Args:
+            xy: (B, 2) patch centres, m. yaw: (B,) headings, rad.
+            size: patch side in cells. resolution: patch cell size, m (default: the map's).
+
+        Returns:
+            (B, 1 + C, size, size): height relative to the patch centre (m), then the
+            semantic channels. Patch row i runs along the vehicle's +x (forward),
+            column j along its +y (left); the centre is at ((size - 1) / 2, ...).
+        """
+        res = self.resolution if resolution is None else float(resolution)
+        b = xy.shape[0]
+        offs = (torch.arange(size, dtype=torch.float32) - (size - 1) / 2) * res
+        fwd, left = torch.meshgrid(offs, offs, indexing="ij")  # (S, S)
+        c, s = torch.cos(yaw)[:, None, None], torch.sin(yaw)[:, None, None]
+        wx = xy[:, 0, None, None] + c * fwd - s * left
+        wy = xy[:, 1, None, None] + s * fwd + c * left
+        ny, nx = self.shape
+        # grid_sample wants (x, y) in [-1, 1] over the pixel centres (align_corners=True).
+        gx = (wx - self.origin[0]) / (self.resolution * (nx - 1)) * 2 - 1
+        gy = (wy - self.origin[1]) / (self.resolution * (ny - 1)) * 2 - 1
+        grid = torch.stack([gx, gy], dim=-1)
+        layers = self.heights[None]
+        if self.semantics is not None:
+            layers = torch.cat([layers, self.semantics], dim=0)
+        out = F.grid_sample(layers[None].expand(b, -1, -1, -1), grid, mode="bilinear",
+                            padding_mode="border", align_corners=True)
+        centre = self.height(xy)
+        out[:, 0] -= centre[:, None, None]
+        return out
+
+    def contains(self, xy: torch.Tensor, margin: float = 0.0) -> torch.Tensor:
+        """Whether world points (..., 2) are inside the map shrunk by ``margin`` m."""
+        ny, nx = self.shape
+        x0, y0 = self.origin
+        x1, y1 = x0 + (nx - 1) * self.resolution, y0 + (ny - 1) * self.resolution
+        return ((xy[..., 0] >= x0 + margin) & (xy[..., 0] <= x1 - margin)
+                & (xy[..., 1] >= y0 + margin) & (xy[..., 1] <= y1 - margin))
+
+
+def wrap_angle(a: torch.Tensor) -> torch.Tensor:
+    """Angles wrapped to [-pi, pi)."""
+    return torch.remainder(a + math.pi, 2 * math.pi) - math.pi

@@ -1,0 +1,192 @@
+"""``ado-gym collect``: drive the simulator exploratorily and record a dynamics dataset.
+
+One episode per (course, seed): the crawler drives with ``Explorer`` commands
+at the control rate; every cycle records the state before the command, the
+command, and the terrain classes under the chassis and the wheels. Each
+episode is written as its own shard (atomically) in ``OUT.parts/``, so an
+interrupted collection resumes where it stopped; the shards are then merged
+into one compressed ``.npz`` that also holds every course's height and label
+grids (what M3 needs).
+
+Courses are split by course, never by time: training courses are procedural
+seeds plus ``flat`` and ``rocky``; held-out courses are other procedural seeds
+plus the ``testbed`` (which the models therefore never see in training).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
+import numpy as np
+
+from ado_gym.io import atomic_write_bytes
+
+#: Procedural seeds of held-out courses start here (training seeds are small).
+HELDOUT_SEED_BASE = 10_000
+
+
+@dataclasses.dataclass(frozen=True)
+class Episode:
+    """One collection run: a course, a split, a seed for the commands, a duration (s)."""
+
+    course: str
+    course_seed: int | None
+    split: str
+    seed: int
+    seconds: float
+
+    @property
+    def key(self) -> str:
+        return f"{self.course}-{self.course_seed}-{self.seed}"
+
+
+def plan_episodes(train_procedural: int = 32, heldout_procedural: int = 6,
+                  seconds: float = 40.0, seed: int = 0, named_repeats: int = 3
+                  ) -> list[Episode]:
+    """The default collection plan (about 0.5 h of driving with the defaults)."""
+    eps = [Episode("procedural", i, "train", seed * 1000 + i, seconds)
+           for i in range(train_procedural)]
+    for name in ("flat", "rocky"):
+        eps += [Episode(name, None, "train", seed * 1000 + 500 + r, seconds)
+                for r in range(named_repeats)]
+    eps += [Episode("procedural", HELDOUT_SEED_BASE + i, "heldout", seed * 1000 + 700 + i,
+                    seconds) for i in range(heldout_procedural)]
+    eps += [Episode("testbed", None, "heldout", seed * 1000 + 900 + r, seconds)
+            for r in range(named_repeats)]
+    return eps
+
+
+def run_episode(ep: Episode) -> dict[str, np.ndarray]:
+    """Drive one episode; returns its arrays (at the control rate)."""
+    from ado_gym.sim.world import World
+    from ado_gym.terrain.courses import make_course
+    from ado_gym.training.explore import Explorer
+
+    course = make_course(ep.course, seed=ep.course_seed)
+    rng = np.random.default_rng(ep.seed)
+    with World(course) as world:
+        # Start somewhere along the route, heading along it, so episodes cover the course.
+        wp = course.waypoints
+        i = int(rng.integers(0, max(1, len(wp) - 3)))
+        heading = np.arctan2(*(wp[i + 1] - wp[i])[::-1]) + rng.normal(0, 0.3)
+        world.reset(pose=(wp[i, 0], wp[i, 1], float(heading)))
+        explorer = Explorer(course, rng, world.sim_config.control_period)
+        period = world.sim_config.control_period
+        rows: dict[str, list] = {k: [] for k in ("t", "states", "controls", "classes",
+                                                 "wheel_classes")}
+        slow = 0.0
+        for _ in range(int(round(ep.seconds / period))):
+            state = world.state()
+            throttle, steer = explorer(state)
+            rows["t"].append(world.time)
+            rows["states"].append(state)
+            rows["controls"].append((throttle, steer))
+            rows["classes"].append(course.label_at(state[:2]))
+            rows["wheel_classes"].append(world.wheel_classes())
+            world.apply(throttle, steer)
+            world.simulate(period)
+            slow = slow + period if abs(state[6]) < 0.03 else 0.0
+            if world.out_of_map(margin=0.15) or world.rolled_over() or slow > 8.0:
+                break
+    return {
+        "t": np.asarray(rows["t"], np.float32),
+        "states": np.asarray(rows["states"], np.float32),
+        "controls": np.asarray(rows["controls"], np.float32),
+        "classes": np.asarray(rows["classes"], np.uint8),
+        "wheel_classes": np.clip(np.asarray(rows["wheel_classes"]), 0, 255).astype(np.uint8),
+    }
+
+
+def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()
+
+
+def _shard_path(parts: str, ep: Episode) -> str:
+    return os.path.join(parts, f"{ep.key}.npz")
+
+
+def _collect_one(args: tuple[Episode, str]) -> str:
+    ep, parts = args
+    path = _shard_path(parts, ep)
+    atomic_write_bytes(path, _npz_bytes(run_episode(ep)))
+    return path
+
+
+def collect(out: str, episodes: list[Episode], workers: int = 2, command: str = "",
+            progress: bool = True) -> dict:
+    """Run (or resume) the episodes and merge them into ``out``.
+
+    Returns:
+        A summary: episodes, samples, seconds of driving, per-split and per-class counts.
+    """
+    from tqdm import tqdm
+
+    parts = out + ".parts"
+    os.makedirs(parts, exist_ok=True)
+    todo = [ep for ep in episodes if not os.path.exists(_shard_path(parts, ep))]
+    bar = tqdm(total=len(episodes), initial=len(episodes) - len(todo), desc="collect",
+               unit="episode", disable=not progress)
+    if workers > 1 and len(todo) > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for fut in as_completed([pool.submit(_collect_one, (ep, parts)) for ep in todo]):
+                fut.result()
+                bar.update()
+    else:
+        for ep in todo:
+            _collect_one((ep, parts))
+            bar.update()
+    bar.close()
+    summary = merge(out, episodes, parts, command)
+    return summary
+
+
+def merge(out: str, episodes: list[Episode], parts: str, command: str) -> dict:
+    """Concatenate the shards of ``episodes`` and the course grids into ``out`` (atomic)."""
+    from ado_gym.terrain.courses import make_course
+
+    course_keys: list[tuple[str, int | None]] = []
+    for ep in episodes:
+        if (ep.course, ep.course_seed) not in course_keys:
+            course_keys.append((ep.course, ep.course_seed))
+    courses = [make_course(name, seed=seed) for name, seed in course_keys]
+    arrays: dict[str, list] = {k: [] for k in ("t", "states", "controls", "classes",
+                                               "wheel_classes", "episode")}
+    ep_course, ep_seed = [], []
+    for e, ep in enumerate(episodes):
+        with np.load(_shard_path(parts, ep), allow_pickle=False) as shard:
+            for k in ("t", "states", "controls", "classes", "wheel_classes"):
+                arrays[k].append(shard[k])
+            arrays["episode"].append(np.full(len(shard["t"]), e, np.int32))
+        ep_course.append(course_keys.index((ep.course, ep.course_seed)))
+        ep_seed.append(ep.seed)
+    split = {(ep.course, ep.course_seed): ep.split for ep in episodes}
+    data = {k: np.concatenate(v) for k, v in arrays.items()}
+    n = sum(len(x) for x in arrays["t"])
+    summary = {
+        "command": command,
+        "episodes": len(episodes),
+        "samples": int(n),
+        "driving_s": round(float(n) * 0.02, 1),
+        "courses": {"train": sum(1 for k in course_keys if split[k] == "train"),
+                    "heldout": sum(1 for k in course_keys if split[k] == "heldout")},
+        "class_counts": np.bincount(data["classes"], minlength=5).tolist(),
+    }
+    data.update(
+        episode_course=np.asarray(ep_course, np.int32),
+        episode_seed=np.asarray(ep_seed, np.int64),
+        course_names=np.asarray([f"{c}:{s}" if s is not None else c for c, s in course_keys]),
+        course_split=np.asarray([split[k] for k in course_keys]),
+        course_heights=np.stack([c.heights for c in courses]).astype(np.float32),
+        course_labels=np.stack([c.labels for c in courses]).astype(np.uint8),
+        course_origin=np.asarray([c.origin for c in courses], np.float32),
+        course_resolution=np.asarray([c.resolution for c in courses], np.float32),
+        summary=np.asarray(json.dumps(summary)),
+    )
+    atomic_write_bytes(out, _npz_bytes(data))
+    return summary

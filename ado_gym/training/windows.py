@@ -1,0 +1,123 @@
+"""Open-loop windows at the model step from a dataset recorded at the control rate.
+
+A window is N + 1 states ``dt`` apart (linearly interpolated between the 50 Hz
+samples; yaw unwrapped first) and N controls, each the exact time average of
+the piecewise-constant recorded commands over its model step. Both training
+and evaluation use these windows, and so does counterfactual replay later.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import torch
+
+
+@dataclasses.dataclass
+class Windows:
+    """A batch of windows.
+
+    Attributes:
+        states: (M, N + 1, 12) float32. controls: (M, N, 2) float32.
+        course: (M,) index into the dataset's courses. episode: (M,).
+        majority_class: (M,) most frequent class under the chassis in the window.
+        purity: (M,) share of the window's samples in that class.
+    """
+
+    states: torch.Tensor
+    controls: torch.Tensor
+    course: torch.Tensor
+    episode: torch.Tensor
+    majority_class: torch.Tensor
+    purity: torch.Tensor
+
+    def __len__(self) -> int:
+        return self.states.shape[0]
+
+    def subset(self, mask: torch.Tensor) -> Windows:
+        return Windows(*(getattr(self, f.name)[mask] for f in dataclasses.fields(self)))
+
+
+def _episode_windows(t, states, controls, classes, window: int, dt: float, stride: int):
+    period = float(np.median(np.diff(t))) if len(t) > 1 else 0.02
+    span = window * dt
+    starts = np.arange(0, len(t), stride)
+    starts = starts[t[starts] + span <= t[-1] + 1e-9]
+    if len(starts) == 0:
+        return None
+    q = t[starts, None] + dt * np.arange(window + 1)  # (M, N + 1) query times
+    s = states.astype(np.float64).copy()
+    s[:, 5] = np.unwrap(s[:, 5])
+    interp = np.stack([np.interp(q, t, s[:, c]) for c in range(12)], axis=-1)
+    interp[..., 5] = (interp[..., 5] + np.pi) % (2 * np.pi) - np.pi
+    # cumulative integral of the piecewise-constant commands, exact under linear interp
+    cum = np.concatenate([np.zeros((1, 2)), np.cumsum(controls * period, axis=0)])
+    tc = np.concatenate([t, [t[-1] + period]])
+    c_at = np.stack([np.interp(q, tc, cum[:, i]) for i in range(2)], axis=-1)
+    u = (c_at[:, 1:] - c_at[:, :-1]) / dt
+    # class statistics over the samples inside each window
+    n_in = int(round(span / period))
+    idx = np.minimum(starts[:, None] + np.arange(n_in), len(t) - 1)
+    cls = classes[idx]
+    counts = np.stack([(cls == k).sum(1) for k in range(5)], axis=1)
+    return interp, u, counts.argmax(1), counts.max(1) / n_in, starts
+
+
+def make_windows(data, window: int = 10, dt: float = 0.15, stride: int = 2,
+                 courses: list[int] | None = None) -> Windows:
+    """Windows from a loaded dataset (``np.load`` of ``ado-gym collect`` output).
+
+    Args:
+        window: N model steps. dt: model step, s. stride: control cycles between
+            window starts. courses: restrict to these course indices.
+    """
+    out = {k: [] for k in ("states", "controls", "course", "episode", "majority_class",
+                           "purity")}
+    episode = data["episode"]
+    ep_course = data["episode_course"]
+    for e in range(len(ep_course)):
+        if courses is not None and int(ep_course[e]) not in courses:
+            continue
+        sel = episode == e
+        res = _episode_windows(data["t"][sel].astype(np.float64), data["states"][sel],
+                               data["controls"][sel].astype(np.float64), data["classes"][sel],
+                               window, dt, stride)
+        if res is None:
+            continue
+        states, controls, majority, purity, _ = res
+        out["states"].append(states)
+        out["controls"].append(controls)
+        out["course"].append(np.full(len(states), ep_course[e]))
+        out["episode"].append(np.full(len(states), e))
+        out["majority_class"].append(majority)
+        out["purity"].append(purity)
+    if not out["states"]:
+        raise ValueError(f"no episode is long enough for windows of {window} x {dt} s")
+    cat = {k: np.concatenate(v) for k, v in out.items()}
+    return Windows(
+        states=torch.from_numpy(cat["states"]).float(),
+        controls=torch.from_numpy(cat["controls"]).float().clamp(-1, 1),
+        course=torch.from_numpy(cat["course"]).long(),
+        episode=torch.from_numpy(cat["episode"]).long(),
+        majority_class=torch.from_numpy(cat["majority_class"]).long(),
+        purity=torch.from_numpy(cat["purity"]).float(),
+    )
+
+
+def course_maps(data, semantic: bool = True):
+    """One ``TerrainMap`` per course of a loaded dataset."""
+    import torch.nn.functional as F
+
+    from ado_gym.dynamics.terrain_map import TerrainMap
+
+    maps = []
+    for c in range(len(data["course_names"])):
+        sem = None
+        if semantic:
+            labels = torch.from_numpy(data["course_labels"][c].astype(np.int64))
+            sem = F.one_hot(labels, 5).permute(2, 0, 1).float()
+        maps.append(TerrainMap(torch.from_numpy(data["course_heights"][c]),
+                               tuple(data["course_origin"][c].tolist()),
+                               float(data["course_resolution"][c]), sem))
+    return maps

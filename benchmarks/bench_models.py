@@ -1,0 +1,59 @@
+"""Rollout cost of each model of the library: median ms and ns per sample-step, ratio to M1.
+
+Run: ``python benchmarks/bench_models.py [--repeats 30]``. Sizes: the paper's MPPI
+(K=2000, H=30) and the ``fast`` preset. Goal on a 2-core CPU: M1 <= 3 ms,
+M2 <= 15 ms, M3 <= 30 ms at 2000 x 30, with cost order M1 < M2 < M3.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import torch
+
+from ado_gym.dynamics.library import load_library
+from ado_gym.dynamics.terrain_map import TerrainMap
+from ado_gym.terrain.courses import make_course
+
+#: (label, K, H). The fast preset matches planning.mppi's ``fast`` (see MPPIConfig.fast).
+SIZES = (("paper", 2000, 30), ("fast", 400, 20))
+
+
+def median_ms(model, x0, u, terrain, repeats: int) -> float:
+    with torch.inference_mode():
+        for _ in range(3):
+            model.rollout(x0, u, terrain)
+        times = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            model.rollout(x0, u, terrain)
+            times.append(time.perf_counter() - start)
+    return 1000 * statistics.median(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=30)
+    args = parser.parse_args()
+    terrain = TerrainMap.from_course(make_course("testbed"))
+    library = load_library()
+    gen = torch.Generator().manual_seed(0)
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
+    print("| preset | K x H | model | median ms | ns per sample-step | vs M1 |")
+    print("|---|---|---|---:|---:|---:|")
+    for label, k, h in SIZES:
+        x0 = torch.zeros(k, 12)
+        x0[:, 0], x0[:, 1], x0[:, 6] = -3.0, -3.0, 1.0
+        u = torch.rand(k, h, 2, generator=gen) * 2 - 1
+        base = None
+        for model in library:
+            ms = median_ms(model, x0, u, terrain, args.repeats)
+            base = base or ms
+            print(f"| {label} | {k} x {h} | {model.name} | {ms:.2f} | {1e6 * ms / (k * h):.0f} | "
+                  f"{ms / base:.1f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,126 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from ado_gym.config import DynamicsConfig
+from ado_gym.dynamics.base import KinodynamicModel, plane_fit_attitude
+from ado_gym.dynamics.library import load_library
+from ado_gym.dynamics.m1_bicycle import BicycleSE3
+from ado_gym.dynamics.m2_residual import BicycleResidual
+from ado_gym.dynamics.m3_terrain_net import TerrainNet
+from ado_gym.dynamics.terrain_map import TerrainMap
+from ado_gym.orchestration.residual import rotation_matrices
+from ado_gym.terrain.courses import make_course
+
+CFG = DynamicsConfig()
+
+
+def plane(p, q, n=161, res=0.05):
+    xs = torch.arange(n, dtype=torch.float32) * res - 4.0
+    yy, xx = torch.meshgrid(xs, xs, indexing="ij")
+    return TerrainMap(p * xx + q * yy, (-4.0, -4.0), res)
+
+
+@pytest.mark.parametrize("p,q", [(0.3, 0.0), (0.0, -0.25), (0.2, 0.35)])
+def test_plane_fit_is_exact_on_an_inclined_plane(p, q):
+    tm = plane(p, q)
+    yaw = torch.linspace(-math.pi, math.pi, 13)
+    x, y = torch.full_like(yaw, 0.4), torch.full_like(yaw, -0.7)
+    z, roll, pitch = plane_fit_attitude(x, y, yaw, tm, CFG)
+    # the body z axis from (roll, pitch, yaw) is the plane normal
+    rpy = torch.stack([roll, pitch, yaw], -1)
+    body_z = rotation_matrices(rpy)[..., :, 2]
+    normal = torch.tensor([-p, -q, 1.0]) / math.sqrt(1 + p * p + q * q)
+    torch.testing.assert_close(body_z, normal.expand_as(body_z), atol=1e-5, rtol=0)
+    # the chassis origin sits ride_height along the normal above the ground point
+    ground = p * 0.4 + q * -0.7
+    torch.testing.assert_close(z, torch.full_like(z, ground + CFG.ride_height * float(normal[2])),
+                               atol=1e-5, rtol=0)
+
+
+def _reference_m1(x0, controls, terrain):
+    """Step-by-step bicycle, the textbook way, for comparison with the cumsum form."""
+    states = [x0.clone()]
+    s = x0.clone()
+    for k in range(controls.shape[1]):
+        v = controls[:, k, 0] * CFG.v_max
+        r = v * torch.tan(controls[:, k, 1] * CFG.max_steer) / CFG.wheelbase
+        mid = s[:, 5] + 0.5 * r * CFG.dt
+        s = s.clone()
+        s[:, 0] = s[:, 0] + v * torch.cos(mid) * CFG.dt
+        s[:, 1] = s[:, 1] + v * torch.sin(mid) * CFG.dt
+        s[:, 5] = s[:, 5] + r * CFG.dt
+        s[:, 2], s[:, 3], s[:, 4] = plane_fit_attitude(s[:, 0], s[:, 1], s[:, 5], terrain, CFG)
+        s[:, 6], s[:, 11] = v, r
+        s[:, 7:11] = 0
+        states.append(s)
+    out = torch.stack(states, 1)
+    out[..., 5] = torch.remainder(out[..., 5] + math.pi, 2 * math.pi) - math.pi
+    return out
+
+
+def test_m1_horizon_parallel_equals_step_by_step():
+    tm = TerrainMap.from_course(make_course("testbed"))
+    g = torch.Generator().manual_seed(0)
+    x0 = torch.zeros(64, 12)
+    x0[:, :2] = torch.rand(64, 2, generator=g) * 4 - 2
+    x0[:, 5] = torch.rand(64, generator=g) * 6 - 3
+    u = torch.rand(64, 20, 2, generator=g) * 2 - 1
+    ours = BicycleSE3().rollout(x0, u, tm)
+    ref = _reference_m1(x0, u, tm)
+    torch.testing.assert_close(ours[:, 1:], ref[:, 1:], atol=2e-4, rtol=0)
+
+
+@pytest.fixture(scope="module")
+def library():
+    return load_library()
+
+
+def test_every_model_keeps_the_protocol(library):
+    tm = TerrainMap.from_course(make_course("testbed"))
+    x0 = torch.zeros(5, 12)
+    x0[:, 0], x0[:, 6] = -3.0, 0.5
+    u = torch.zeros(5, 7, 2)
+    u[..., 0] = 0.5
+    for model in library:
+        assert isinstance(model, KinodynamicModel)
+        assert model.name in ("M1", "M2", "M3") and model.description
+        with torch.inference_mode():
+            out = model.rollout(x0, u, tm)
+        assert out.shape == (5, 8, 12) and out.dtype == torch.float32
+        torch.testing.assert_close(out[:, 0], x0)
+        assert torch.isfinite(out).all()
+        assert (out[:, -1, 0] > x0[:, 0] + 0.2).all(), model.name  # half throttle moves it
+    with pytest.raises(ValueError, match="controls must be"):
+        library[0].rollout(x0, torch.zeros(4, 7, 2), tm)
+    with pytest.raises(ValueError, match="x0 must be"):
+        library[1].rollout(torch.zeros(5, 11), u, tm)
+
+
+def test_m3_needs_a_semantic_layer(library):
+    tm = TerrainMap(torch.zeros(20, 20), (0.0, 0.0), 0.1)
+    with pytest.raises(ValueError, match="semantic layer"):
+        library[2].rollout(torch.zeros(1, 12), torch.zeros(1, 3, 2), tm)
+
+
+def test_m3_embedding_is_cached_per_map_version(library):
+    m3 = library[2]
+    tm = TerrainMap.from_course(make_course("flat"))
+    with torch.inference_mode():
+        a = m3.embedding(tm)
+        assert m3.embedding(tm) is a
+        tm.version += 1
+        assert m3.embedding(tm) is not a
+
+
+def test_learned_models_are_deterministic(library):
+    tm = TerrainMap.from_course(make_course("rocky"))
+    g = torch.Generator().manual_seed(3)
+    x0 = torch.zeros(32, 12)
+    x0[:, 6] = 1.0
+    u = torch.rand(32, 10, 2, generator=g) * 2 - 1
+    for model in library[1:]:
+        with torch.inference_mode():
+            torch.testing.assert_close(model.rollout(x0, u, tm), model.rollout(x0, u, tm))

@@ -1,0 +1,48 @@
+"""``collect`` + ``train-models`` end to end on a tiny budget."""
+
+import json
+
+import numpy as np
+import torch
+
+from ado_gym.cli import main
+from ado_gym.dynamics.library import load_library
+from ado_gym.dynamics.terrain_map import TerrainMap
+from ado_gym.terrain.courses import make_course
+from ado_gym.training.collect import Episode, collect, run_episode
+
+
+def test_episode_recording_is_deterministic():
+    ep = Episode("flat", None, "train", 3, 1.0)
+    a, b = run_episode(ep), run_episode(ep)
+    assert a["states"].shape == (50, 12) and a["controls"].shape == (50, 2)
+    np.testing.assert_array_equal(a["states"], b["states"])
+    assert np.abs(a["controls"]).max() <= 1.0
+
+
+def test_collect_resumes_and_train_models_writes_loadable_weights(tmp_path, capsys):
+    out = str(tmp_path / "d.npz")
+    episodes = [Episode("procedural", 1, "train", 1, 3.0), Episode("flat", None, "train", 2, 3.0),
+                Episode("procedural", 10_001, "heldout", 3, 3.0)]
+    summary = collect(out, episodes, workers=1, progress=False)
+    assert summary["episodes"] == 3 and summary["courses"] == {"train": 2, "heldout": 1}
+    shard = tmp_path / "d.npz.parts" / f"{episodes[0].key}.npz"
+    stamp = shard.stat().st_mtime_ns
+    collect(out, episodes, workers=1, progress=False)  # resume: nothing is re-driven
+    assert shard.stat().st_mtime_ns == stamp
+    with np.load(out, allow_pickle=False) as data:
+        assert data["course_heights"].shape == (3, 161, 161)
+        assert list(data["course_split"]) == ["train", "train", "heldout"]
+
+    weights = tmp_path / "w"
+    assert main(["train-models", "--data", out, "--out", str(weights), "--iters", "4",
+                 "--ae-iters", "2"]) == 0
+    assert "M1 / M3" in capsys.readouterr().out
+    meta = json.loads((weights / "metadata.json").read_text())
+    assert meta["command"].startswith("ado-gym train-models") and meta["seed"] == 0
+    assert set(meta["heldout_error"]["all"]) >= {"M1", "M2", "M3"}
+    library = load_library(str(weights))
+    x0 = torch.zeros(2, 12)
+    out_states = library[2].rollout(x0, torch.zeros(2, 3, 2),
+                                    TerrainMap.from_course(make_course("flat")))
+    assert out_states.shape == (2, 4, 12)
