@@ -62,7 +62,8 @@ def _cmd_train_models(args: argparse.Namespace) -> int:
     from ado_gym.training.train_models import train_models
 
     meta = train_models(args.data, out_dir=args.out or WEIGHTS_DIR, seed=args.seed,
-                        iters=args.iters, ae_iters=args.ae_iters, command=args.command_line)
+                        iters=args.iters, ae_iters=args.ae_iters, m3_iters=args.m3_iters,
+                        command=args.command_line)
     print(format_accuracy(meta["heldout_error"]))
     print(f"weights written to {args.out or WEIGHTS_DIR} in {meta['train_seconds']} s")
     return 0
@@ -88,6 +89,53 @@ def _cmd_eval_models(args: argparse.Namespace) -> int:
         from ado_gym.io import atomic_write_text
 
         atomic_write_text(args.json, json.dumps(table, indent=2) + "\n")
+    return 0
+
+
+def _cmd_drive(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ado_gym.eval.drive import drive_episode, switch_points
+    from ado_gym.eval.pictures import drive_picture
+    from ado_gym.terrain.render import save_rgb
+
+    spec = args.selector or args.model
+    record, course = drive_episode(args.course, spec, seed=args.seed, planner=args.preset,
+                                   perception=args.perception, course_seed=None)
+    m = record.metrics
+    share = np.bincount(record.actions, minlength=3) / max(1, len(record.actions))
+    print(f"{args.course} with {record.selector} ({args.preset} planner, seed {args.seed}): "
+          f"{m['outcome']}, traversal {m['traversal_s']:.1f} s, error e {m['error_mean']:.3f} "
+          f"(var {m['error_var']:.4f}), inference {m['inference_ms']:.1f} ms/cycle, "
+          f"model share M1/M2/M3 {share.round(2).tolist()}, {len(record.switches)} switches")
+    if args.verbose:
+        for sw in switch_points(record, course):
+            print(f"  switch to {sw['model']} at {sw['progress_m']:.1f} m (class {sw['terrain']})")
+    if args.out:
+        save_rgb(args.out, drive_picture(course, [record]))
+        print(f"wrote {args.out}")
+    return 0
+
+
+def _cmd_drive_table(args: argparse.Namespace) -> int:
+    from ado_gym.eval.drive import drive_table, format_drive_table
+
+    rows = drive_table(args.courses, args.selectors, args.seeds, args.preset, args.perception,
+                       workers=args.workers)
+    print(format_drive_table(rows))
+    if args.json:
+        from ado_gym.io import atomic_write_text
+
+        atomic_write_text(args.json, json.dumps(rows, indent=2) + "\n")
+    return 0
+
+
+def _cmd_profile(args: argparse.Namespace) -> int:
+    from ado_gym.planning.profile import write_profile
+
+    result = write_profile(args.out, preset=args.preset, repeats=args.repeats)
+    print(json.dumps(result["median_ms"]))
+    print(f"wrote {args.out}; use it with latency='profile:{args.out}'")
     return 0
 
 
@@ -134,7 +182,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", default="data/dynamics.npz", help="dataset from `ado-gym collect`")
     p.add_argument("--out", default=None, help="weights folder (default: the package's)")
     p.add_argument("--seed", type=int, default=0, help="torch seed")
-    p.add_argument("--iters", type=int, default=2500, help="optimiser steps per model")
+    p.add_argument("--iters", type=int, default=2500, help="optimiser steps for M2")
+    p.add_argument("--m3-iters", type=int, default=4000, help="optimiser steps for M3")
     p.add_argument("--ae-iters", type=int, default=800, help="autoencoder pretraining steps")
     p.set_defaults(func=_cmd_train_models)
 
@@ -144,6 +193,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--weights", default=None, help="weights folder (default: the package's)")
     p.add_argument("--json", default=None, help="also write the table as JSON here")
     p.set_defaults(func=_cmd_eval_models)
+
+    p = sub.add_parser("drive", help="drive a course start to goal with a model or selector")
+    p.add_argument("--course", default="testbed", help="course name (see `ado-gym courses`)")
+    p.add_argument("--model", default="M1", help="fixed model M1, M2 or M3")
+    p.add_argument("--selector", default=None,
+                   help="selector spec instead of --model, e.g. ado-proactive:gamma=0.3")
+    p.add_argument("--preset", default="paper", help="planner preset: paper or fast")
+    p.add_argument("--perception", default="camera", help="camera or privileged")
+    p.add_argument("--seed", type=int, default=0, help="episode seed")
+    p.add_argument("--out", default="drive.png", help="top-down picture of the drive ('' = none)")
+    p.add_argument("-v", "--verbose", action="store_true", help="list the switch points")
+    p.set_defaults(func=_cmd_drive)
+
+    p = sub.add_parser("drive-table", help="closed-loop results of selectors over seeds")
+    p.add_argument("--courses", nargs="+", default=["flat", "testbed", "rocky"])
+    p.add_argument("--selectors", nargs="+", default=["M1", "M2", "M3"])
+    p.add_argument("--seeds", type=int, default=5, help="episode seeds per course and selector")
+    p.add_argument("--preset", default="paper", help="planner preset: paper or fast")
+    p.add_argument("--perception", default="camera", help="camera or privileged")
+    p.add_argument("--workers", type=int, default=2, help="parallel processes")
+    p.add_argument("--json", default=None, help="also write the rows as JSON here")
+    p.set_defaults(func=_cmd_drive_table)
+
+    p = sub.add_parser("profile", help="measure each model's planning time on this machine")
+    p.add_argument("--out", default="latency_profile.json", help="JSON for latency=profile:PATH")
+    p.add_argument("--preset", default="paper", help="planner preset: paper or fast")
+    p.add_argument("--repeats", type=int, default=20)
+    p.set_defaults(func=_cmd_profile)
     return parser
 
 

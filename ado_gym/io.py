@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import tempfile
 
-
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 

@@ -15,10 +15,11 @@ import torch
 
 from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.terrain_map import TerrainMap
+from ado_gym.planning.mppi import PRESETS
 from ado_gym.terrain.courses import make_course
 
-#: (label, K, H). The fast preset matches planning.mppi's ``fast`` (see MPPIConfig.fast).
-SIZES = (("paper", 2000, 30), ("fast", 400, 20))
+#: (label, K, H) of the planner presets.
+SIZES = tuple((name, make().samples, make().horizon) for name, make in PRESETS.items())
 
 
 def median_ms(model, x0, u, terrain, repeats: int) -> float:

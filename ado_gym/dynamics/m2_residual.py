@@ -16,8 +16,15 @@ from torch import nn
 
 from ado_gym.config import DynamicsConfig
 from ado_gym.dynamics.base import (
-    N_STEP_FEATURES, PlaneFit, check_rollout_inputs, commanded_motion, parts_of, planar_step,
-    pose_basis, stack_parts, step_features,
+    N_STEP_FEATURES,
+    PlaneFit,
+    check_rollout_inputs,
+    commanded_motion,
+    parts_of,
+    planar_step,
+    pose_basis,
+    stack_parts,
+    step_features,
 )
 from ado_gym.dynamics.terrain_map import TerrainMap
 from ado_gym.dynamics.weights import WEIGHTS_DIR, header_int, load_into, read_weights

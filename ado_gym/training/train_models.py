@@ -24,7 +24,13 @@ from torch import nn
 
 from ado_gym.config import DynamicsConfig, ResidualConfig
 from ado_gym.dynamics.m2_residual import M2_WEIGHTS, BicycleResidual
-from ado_gym.dynamics.m3_terrain_net import AE_PATCH, M3_WEIGHTS, PatchDecoder, TerrainNet, map_layers
+from ado_gym.dynamics.m3_terrain_net import (
+    AE_PATCH,
+    M3_WEIGHTS,
+    PatchDecoder,
+    TerrainNet,
+    map_layers,
+)
 from ado_gym.dynamics.terrain_map import wrap_angle
 from ado_gym.dynamics.weights import WEIGHTS_DIR, save_weights
 from ado_gym.io import atomic_write_text
@@ -79,9 +85,11 @@ class _CourseSampler:
 
 def _fit(name: str, params, step_loss, sampler: _CourseSampler, iters: int, lr: float,
          progress: bool) -> list[float]:
+    """Adam with cosine decay; ``params`` is a list of tensors or of param groups."""
     from tqdm import tqdm
 
     opt = torch.optim.Adam(params, lr=lr)
+    flat = [p for g in opt.param_groups for p in g["params"]]
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda i: 0.5 * (1 + math.cos(math.pi * min(i, iters) / iters)) * 0.95 + 0.05)
     losses = []
@@ -90,7 +98,7 @@ def _fit(name: str, params, step_loss, sampler: _CourseSampler, iters: int, lr: 
         opt.zero_grad()
         total = sum(step_loss(course, x, u) for course, x, u in sampler())
         total.backward()
-        nn.utils.clip_grad_norm_(params, 5.0)
+        nn.utils.clip_grad_norm_(flat, 5.0)
         opt.step()
         sched.step()
         losses.append(float(total.detach()))
@@ -157,18 +165,20 @@ def train_m3(windows: Windows, maps, seed: int, iters: int, ae_iters: int, lam: 
     train_courses = sorted(set(windows.course.tolist()))
     ae_losses = pretrain_autoencoder(model, [maps[c] for c in train_courses], seed, ae_iters,
                                      progress)
-    for p in model.encoder.parameters():
-        p.requires_grad_(False)
-    with torch.no_grad():
-        embeddings = {c: model.encoder(map_layers(maps[c])[None])[0] for c in train_courses}
+    layers = {c: map_layers(maps[c])[None] for c in train_courses}
     gen = torch.Generator().manual_seed(seed)
     sampler = _CourseSampler(windows, gen, courses_per_batch=4, per_course=64)
 
     def loss(course, x, u):
-        pred = model.rollout_with_embedding(x[:, 0], u, maps[course], embeddings[course])
+        # The pretrained encoder is fine-tuned with the head (at a tenth of its step size), so
+        # the embedding keeps what matters for motion (bumpiness, softness), not only shape.
+        emb = model.encoder(layers[course])[0]
+        pred = model.rollout_with_embedding(x[:, 0], u, maps[course], emb)
         return rollout_loss(pred, x, lam)
 
-    losses = _fit("M3", list(model.head.parameters()), loss, sampler, iters, 2e-3, progress)
+    groups = [{"params": list(model.head.parameters())},
+              {"params": list(model.encoder.parameters()), "lr": 2e-4}]
+    losses = _fit("M3", groups, loss, sampler, iters, 2e-3, progress)
     return model.eval(), ae_losses, losses
 
 
@@ -180,8 +190,8 @@ def split_courses(data) -> tuple[list[int], list[int]]:
 
 
 def train_models(data_path: str, out_dir: str = WEIGHTS_DIR, seed: int = 0,
-                 iters: int = 1500, ae_iters: int = 600, command: str = "",
-                 progress: bool = True) -> dict:
+                 iters: int = 2500, ae_iters: int = 800, m3_iters: int | None = None,
+                 command: str = "", progress: bool = True) -> dict:
     """Train M2 and M3 from ``data_path`` and write their weights and metadata to ``out_dir``.
 
     Returns:
@@ -202,13 +212,14 @@ def train_models(data_path: str, out_dir: str = WEIGHTS_DIR, seed: int = 0,
     train_w = make_windows(data, rcfg.window, cfg.dt, stride=2, courses=train_c)
     held_w = make_windows(data, rcfg.window, cfg.dt, stride=5, courses=held_c)
     m2, m2_losses = train_m2(train_w, maps, seed, iters, rcfg.lam, progress)
-    m3, ae_losses, m3_losses = train_m3(train_w, maps, seed, iters, ae_iters, rcfg.lam, progress)
+    m3_iters = iters if m3_iters is None else m3_iters
+    m3, ae_losses, m3_losses = train_m3(train_w, maps, seed, m3_iters, ae_iters, rcfg.lam,
+                                        progress)
     table = accuracy_table([BicycleSE3(cfg), m2, m3], held_w, maps, rcfg.lam)
     meta = {
         "command": command,
         "seed": seed,
-        "iters": iters,
-        "ae_iters": ae_iters,
+        "iters": {"M2": iters, "M3": m3_iters, "M3_autoencoder": ae_iters},
         "dataset": json.loads(str(data["summary"])),
         "train_courses": [str(data["course_names"][c]) for c in train_c],
         "heldout_courses": [str(data["course_names"][c]) for c in held_c],

@@ -13,6 +13,8 @@ import dataclasses
 import numpy as np
 import torch
 
+from ado_gym.orchestration.windowing import interpolate_windows
+
 
 @dataclasses.dataclass
 class Windows:
@@ -46,16 +48,8 @@ def _episode_windows(t, states, controls, classes, window: int, dt: float, strid
     starts = starts[t[starts] + span <= t[-1] + 1e-9]
     if len(starts) == 0:
         return None
-    q = t[starts, None] + dt * np.arange(window + 1)  # (M, N + 1) query times
-    s = states.astype(np.float64).copy()
-    s[:, 5] = np.unwrap(s[:, 5])
-    interp = np.stack([np.interp(q, t, s[:, c]) for c in range(12)], axis=-1)
-    interp[..., 5] = (interp[..., 5] + np.pi) % (2 * np.pi) - np.pi
-    # cumulative integral of the piecewise-constant commands, exact under linear interp
-    cum = np.concatenate([np.zeros((1, 2)), np.cumsum(controls * period, axis=0)])
-    tc = np.concatenate([t, [t[-1] + period]])
-    c_at = np.stack([np.interp(q, tc, cum[:, i]) for i in range(2)], axis=-1)
-    u = (c_at[:, 1:] - c_at[:, :-1]) / dt
+    # the collector applies each command at the time of the state it was computed from
+    interp, u = interpolate_windows(t, states, t, controls, t[starts], window, dt)
     # class statistics over the samples inside each window
     n_in = int(round(span / period))
     idx = np.minimum(starts[:, None] + np.arange(n_in), len(t) - 1)

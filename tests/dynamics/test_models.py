@@ -8,8 +8,6 @@ from ado_gym.config import DynamicsConfig
 from ado_gym.dynamics.base import KinodynamicModel, plane_fit_attitude
 from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.m1_bicycle import BicycleSE3
-from ado_gym.dynamics.m2_residual import BicycleResidual
-from ado_gym.dynamics.m3_terrain_net import TerrainNet
 from ado_gym.dynamics.terrain_map import TerrainMap
 from ado_gym.orchestration.residual import rotation_matrices
 from ado_gym.terrain.courses import make_course
@@ -124,3 +122,34 @@ def test_learned_models_are_deterministic(library):
     for model in library[1:]:
         with torch.inference_mode():
             torch.testing.assert_close(model.rollout(x0, u, tm), model.rollout(x0, u, tm))
+
+
+def test_learned_models_beat_m1_on_held_out_rough_terrain(library):
+    """Sand and rock windows from courses the models never saw (tests/fixtures)."""
+    import os
+
+    from ado_gym.orchestration.residual import discounted_residual_error
+
+    path = os.path.join(os.path.dirname(__file__), "..", "fixtures", "rough_windows.npz")
+    with np.load(path, allow_pickle=False) as f:
+        data = {k: f[k] for k in f.files}
+    maps = []
+    for c in range(len(data["course_names"])):
+        labels = torch.from_numpy(data["course_labels"][c].astype(np.int64))
+        sem = torch.nn.functional.one_hot(labels, 5).permute(2, 0, 1).float()
+        maps.append(TerrainMap(torch.from_numpy(data["course_heights"][c]),
+                               tuple(data["course_origin"][c].tolist()),
+                               float(data["course_resolution"][c]), sem))
+    states, controls = torch.from_numpy(data["states"]), torch.from_numpy(data["controls"])
+    course = torch.from_numpy(data["course"])
+    errors = {}
+    with torch.inference_mode():
+        for model in library:
+            e = torch.empty(len(states))
+            for c in range(len(maps)):
+                sel = course == c
+                pred = model.rollout(states[sel, 0], controls[sel], maps[c])
+                e[sel] = discounted_residual_error(pred, states[sel], 0.9)
+            errors[model.name] = float(e.mean())
+    assert errors["M2"] < 0.7 * errors["M1"], errors
+    assert errors["M3"] < 0.7 * errors["M1"], errors

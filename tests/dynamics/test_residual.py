@@ -4,7 +4,10 @@ import pytest
 import torch
 
 from ado_gym.orchestration.residual import (
-    discount_weights, discounted_residual_error, pose_errors, rotation_matrices,
+    discount_weights,
+    discounted_residual_error,
+    pose_errors,
+    rotation_matrices,
 )
 
 
@@ -19,9 +22,10 @@ def test_weights_follow_the_paper():
 def test_rotation_matrices_are_zyx():
     rpy = torch.tensor([0.1, -0.2, 0.3])
     r = rotation_matrices(rpy)
-    rx = torch.tensor([[1, 0, 0], [0, math.cos(0.1), -math.sin(0.1)], [0, math.sin(0.1), math.cos(0.1)]])
-    ry = torch.tensor([[math.cos(-0.2), 0, math.sin(-0.2)], [0, 1, 0], [-math.sin(-0.2), 0, math.cos(-0.2)]])
-    rz = torch.tensor([[math.cos(0.3), -math.sin(0.3), 0], [math.sin(0.3), math.cos(0.3), 0], [0, 0, 1]])
+    c, s_ = math.cos, math.sin
+    rx = torch.tensor([[1, 0, 0], [0, c(0.1), -s_(0.1)], [0, s_(0.1), c(0.1)]])
+    ry = torch.tensor([[c(-0.2), 0, s_(-0.2)], [0, 1, 0], [-s_(-0.2), 0, c(-0.2)]])
+    rz = torch.tensor([[c(0.3), -s_(0.3), 0], [s_(0.3), c(0.3), 0], [0, 0, 1]])
     torch.testing.assert_close(r, rz @ ry @ rx)
 
 

@@ -62,7 +62,7 @@ def test_noise_is_seeded():
     a = TerrainMap.from_course(course, 0.01, torch.Generator().manual_seed(1))
     b = TerrainMap.from_course(course, 0.01, torch.Generator().manual_seed(1))
     torch.testing.assert_close(a.heights, b.heights)
-    assert (a.heights - torch.from_numpy(course.heights)).std() == pytest.approx(0.01, rel=0.1)
+    assert (a.heights - torch.tensor(course.heights)).std() == pytest.approx(0.01, rel=0.1)
 
 
 def test_bad_shapes_raise():

@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-import torch
 
 from ado_gym.training.windows import make_windows
 

@@ -1,0 +1,141 @@
+"""The model competence map: EMAs of each model's counterfactual error, globally and per cluster.
+
+From the paper, for model i with new residual error e_i, learning rate eta, and
+terrain responsibilities P(k | xi) recorded at the start of the window:
+
+- ``E_i <- (1 - eta) E_i + eta e_i``, ``V_i <- (1 - eta) V_i + eta (e_i - E_i)^2``
+- ``E_ik <- (1 - eta P_k) E_ik + eta P_k e_i``,
+  ``V_ik <- (1 - eta P_k) V_ik + eta P_k (e_i - E_ik)^2``
+- ``C_i``: average inference cost.
+
+As in the paper's equations, V uses the freshly updated E. Documented choices
+the paper leaves open:
+
+- Before a model has any error estimate, E_i = V_i = 0 (nothing is known, so
+  cost decides and the cheapest model goes first; counterfactual replay fills
+  in every model within a few cycles).
+- The first estimate of an entry is taken as is (E = e, V = 0) instead of being
+  blended with the arbitrary initial value.
+- A cluster never observed for a model (cumulative weight ``W_ik`` below
+  ``min_weight``) has no estimate of its own: ``estimates()`` returns that
+  model's global E_i, V_i there, so the proactive score falls back to the
+  reactive one on unknown terrain.
+- C_i is the inference latency as a fraction of the control period
+  (dimensionless, so the paper's gamma grid 0..1 trades it against errors of
+  about 0.1-1), averaged with the same eta.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+
+import numpy as np
+
+from ado_gym.io import atomic_write_bytes
+
+
+class CompetenceMap:
+    """E, V (n_models), C (n_models), E_k, V_k (n_models, K).
+
+    Args:
+        model_names: names of the library's models, in action order.
+        n_clusters: K, number of terrain clusters.
+        eta: learning rate in (0, 1].
+        min_weight: cumulative responsibility below which a cluster entry is unknown.
+    """
+
+    def __init__(self, model_names, n_clusters: int, eta: float = 0.05,
+                 min_weight: float = 0.5) -> None:
+        if not 0 < eta <= 1:
+            raise ValueError(f"eta must be in (0, 1], got {eta!r}")
+        if n_clusters < 1:
+            raise ValueError(f"n_clusters must be >= 1, got {n_clusters!r}")
+        self.model_names = tuple(model_names)
+        self.n = len(self.model_names)
+        self.k = int(n_clusters)
+        self.eta = float(eta)
+        self.min_weight = float(min_weight)
+        self.E = np.zeros(self.n)
+        self.V = np.zeros(self.n)
+        self.C = np.zeros(self.n)
+        self.count = np.zeros(self.n, dtype=np.int64)
+        self.E_k = np.zeros((self.n, self.k))
+        self.V_k = np.zeros((self.n, self.k))
+        self.W_k = np.zeros((self.n, self.k))  # cumulative responsibility seen per entry
+
+    def update_error(self, i: int, e: float, p: np.ndarray) -> None:
+        """Fold model ``i``'s residual error ``e`` in, with responsibilities ``p`` (K,)."""
+        p = np.asarray(p, dtype=np.float64)
+        if p.shape != (self.k,):
+            raise ValueError(f"responsibilities must have shape ({self.k},), got {p.shape}")
+        eta = self.eta
+        if self.count[i] == 0:
+            self.E[i], self.V[i] = e, 0.0
+        else:
+            self.E[i] = (1 - eta) * self.E[i] + eta * e
+            self.V[i] = (1 - eta) * self.V[i] + eta * (e - self.E[i]) ** 2
+        self.count[i] += 1
+        first = (self.W_k[i] == 0) & (p > 0)
+        a = eta * p
+        e_k = np.where(first, e, (1 - a) * self.E_k[i] + a * e)
+        v_k = np.where(first, 0.0, (1 - a) * self.V_k[i] + a * (e - e_k) ** 2)
+        self.E_k[i], self.V_k[i] = e_k, v_k
+        self.W_k[i] += p
+
+    def update_cost(self, i: int, cost: float) -> None:
+        """Fold in model ``i``'s inference cost (fraction of the control period)."""
+        self.C[i] = cost if self.C[i] == 0 else (1 - self.eta) * self.C[i] + self.eta * cost
+
+    def estimates(self) -> tuple[np.ndarray, np.ndarray]:
+        """(E_k, V_k) with unknown entries replaced by the model's global E_i, V_i."""
+        known = self.W_k >= self.min_weight
+        return (np.where(known, self.E_k, self.E[:, None]),
+                np.where(known, self.V_k, self.V[:, None]))
+
+    # -- persistence ----------------------------------------------------------------------
+
+    def save(self, path: str) -> None:
+        """Write the map as ``.npz`` (no pickle), atomically."""
+        header = {"model_names": list(self.model_names), "n_clusters": self.k, "eta": self.eta,
+                  "min_weight": self.min_weight}
+        buf = io.BytesIO()
+        np.savez_compressed(buf, E=self.E, V=self.V, C=self.C, count=self.count, E_k=self.E_k,
+                            V_k=self.V_k, W_k=self.W_k, header=np.array(json.dumps(header)))
+        atomic_write_bytes(path, buf.getvalue())
+
+    @classmethod
+    def load(cls, path: str, model_names=None, n_clusters: int | None = None) -> CompetenceMap:
+        """Read a saved map; checks it was made for this library and K when given.
+
+        Raises:
+            ValueError: missing or unreadable file, or made for another library or K.
+        """
+        if not os.path.exists(path):
+            raise ValueError(f"competence map {path} does not exist; an env run with "
+                             "save_competence=PATH (or CompetenceMap.save) writes one")
+        try:
+            with np.load(path, allow_pickle=False) as d:
+                header = json.loads(str(d["header"]))
+                arrays = {k: d[k] for k in ("E", "V", "C", "count", "E_k", "V_k", "W_k")}
+        except Exception as exc:  # noqa: BLE001 - any decoding failure means a bad file
+            raise ValueError(f"competence map {path} is unreadable ({exc})") from exc
+        names = tuple(header["model_names"])
+        if model_names is not None and tuple(model_names) != names:
+            raise ValueError(f"competence map {path} was made for models {list(names)}, "
+                             f"not {list(model_names)}")
+        if n_clusters is not None and int(header["n_clusters"]) != n_clusters:
+            raise ValueError(f"competence map {path} has K={header['n_clusters']} clusters, "
+                             f"this run uses K={n_clusters}")
+        out = cls(names, int(header["n_clusters"]), float(header["eta"]),
+                  float(header["min_weight"]))
+        for k, v in arrays.items():
+            setattr(out, k, v.astype(np.int64 if k == "count" else np.float64))
+        return out
+
+    def copy(self) -> CompetenceMap:
+        out = CompetenceMap(self.model_names, self.k, self.eta, self.min_weight)
+        for k in ("E", "V", "C", "count", "E_k", "V_k", "W_k"):
+            setattr(out, k, getattr(self, k).copy())
+        return out

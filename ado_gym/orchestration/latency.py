@@ -1,0 +1,68 @@
+"""Compute cost that acts on the robot: a latency per planning call (DESIGN.md section 10).
+
+Profiles give each model a fixed planning latency, so runs stay deterministic:
+
+- ``jetson``: the paper's measured inference times on a Jetson Orin NX,
+  M1 2.70 ms, M2 12.5 ms, M3 17.4 ms (Table I);
+- ``profile:PATH``: a JSON written by ``ado-gym profile`` (median planning time
+  per model measured on this machine);
+- ``measured``: the wall-clock time the planning call actually took (not
+  deterministic; for real-time studies).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+JETSON_MS = {"M1": 2.70, "M2": 12.5, "M3": 17.4}
+
+
+class LatencyModel:
+    """Planning latency per model.
+
+    Args:
+        spec: ``"jetson"``, ``"measured"``, ``"zero"`` or ``"profile:PATH"``.
+        model_names: the library's model names, in action order.
+    """
+
+    def __init__(self, spec: str, model_names) -> None:
+        self.spec = spec
+        self.model_names = tuple(model_names)
+        if spec == "jetson":
+            table = JETSON_MS
+        elif spec in ("measured", "zero"):
+            table = None
+        elif spec.startswith("profile:"):
+            path = spec.split(":", 1)[1]
+            if not os.path.exists(path):
+                raise ValueError(f"latency profile {path} does not exist; write one with "
+                                 "`ado-gym profile --out PATH`")
+            with open(path) as fh:
+                table = json.load(fh)["median_ms"]
+        else:
+            raise ValueError(f"unknown latency model {spec!r}; valid: jetson, measured, zero, "
+                             "profile:PATH")
+        if table is not None:
+            missing = [m for m in self.model_names if m not in table]
+            if missing:
+                raise ValueError(f"latency profile {spec!r} has no entry for {missing}")
+            self.nominal_s = tuple(table[m] / 1000.0 for m in self.model_names)
+        else:
+            self.nominal_s = None
+
+    @property
+    def deterministic(self) -> bool:
+        return self.spec != "measured"
+
+    def of(self, model_index: int, measured_s: float) -> float:
+        """Latency (s) of a planning call with model ``model_index`` that took ``measured_s``."""
+        if self.spec == "zero":
+            return 0.0
+        if self.nominal_s is None:
+            return float(measured_s)
+        return self.nominal_s[model_index]
+
+    def nominal(self, model_index: int) -> float:
+        """Expected latency (s) of model ``model_index`` (the profile's; 0 when measured)."""
+        return 0.0 if self.nominal_s is None else self.nominal_s[model_index]

@@ -1,0 +1,90 @@
+"""MPPI cost: follow the reference path, stay upright, make progress, stay on the map.
+
+Running cost per step (averaged over the horizon) and a terminal cost on the
+last predicted state, as in the paper's cost formulation. All terms are
+batched over (K, H + 1, 12) predicted states.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+
+from ado_gym.config import _check_positive
+from ado_gym.dynamics.terrain_map import TerrainMap
+from ado_gym.planning.path import PathField
+
+
+@dataclasses.dataclass(frozen=True)
+class CostWeights:
+    """Named weights of the MPPI cost.
+
+    Attributes:
+        path: per metre of distance to the reference path (running).
+        heading: per unit of ``1 - cos(yaw - path tangent)`` (running).
+        attitude: per rad^2 of roll and pitch beyond ``attitude_soft`` (running).
+        attitude_soft: roll/pitch (rad) below which attitude costs nothing.
+        rollover: added per step where |roll| or |pitch| exceeds ``rollover_limit``.
+        rollover_limit: rad.
+        progress: per metre of arc-length progress along the path (terminal, a reward).
+        goal: per metre of terminal distance to the goal.
+        off_map: added per step spent within ``map_margin`` m of the map edge or beyond.
+        map_margin: m.
+        reverse: per unit of negative throttle (running): the crawler should drive forward.
+    """
+
+    path: float = 3.0
+    heading: float = 1.0
+    attitude: float = 30.0
+    attitude_soft: float = 0.3
+    rollover: float = 50.0
+    rollover_limit: float = 0.75
+    progress: float = 2.0
+    goal: float = 1.0
+    off_map: float = 100.0
+    map_margin: float = 0.3
+    reverse: float = 0.5
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            if getattr(self, f.name) < 0:
+                raise ValueError(f"CostWeights.{f.name} must be >= 0, got {getattr(self, f.name)}")
+        _check_positive(self, "rollover_limit")
+
+
+class PathCost:
+    """Evaluates the cost of sampled trajectories for one course.
+
+    Args:
+        field: the course's ``PathField``.
+        terrain: the map (for the off-map test).
+        weights: cost weights.
+    """
+
+    def __init__(self, field: PathField, terrain: TerrainMap,
+                 weights: CostWeights | None = None) -> None:
+        self.field = field
+        self.terrain = terrain
+        self.weights = weights or CostWeights()
+        self.goal = torch.tensor(field.path.goal, dtype=torch.float32)
+        self.length = field.path.length
+
+    def __call__(self, states: torch.Tensor, controls: torch.Tensor) -> torch.Tensor:
+        """states (K, H + 1, 12), controls (K, H, 2) -> (K,) total cost."""
+        w = self.weights
+        xy = states[:, 1:, :2]
+        f = self.field.sample(xy)                                   # (K, H, 4)
+        heading_err = 1.0 - (f[..., 2] * torch.cos(states[:, 1:, 5])
+                             + f[..., 3] * torch.sin(states[:, 1:, 5]))
+        tilt = states[:, 1:, 3:5].abs()
+        excess = (tilt - w.attitude_soft).clamp(min=0.0)
+        running = (w.path * f[..., 0] + w.heading * heading_err
+                   + w.attitude * (excess**2).sum(-1)
+                   + w.rollover * (tilt.max(-1).values > w.rollover_limit).float()
+                   + w.off_map * (~self.terrain.contains(xy, w.map_margin)).float()
+                   + w.reverse * (-controls[..., 0]).clamp(min=0.0))
+        start = self.field.sample(states[:, 0, :2])[..., 1]
+        progress = (f[:, -1, 1] - start).clamp(max=self.length)
+        goal_dist = torch.linalg.vector_norm(xy[:, -1] - self.goal, dim=-1)
+        return running.mean(1) - w.progress * progress + w.goal * goal_dist

@@ -1,0 +1,175 @@
+"""Batched MPPI in torch over any ``KinodynamicModel``.
+
+Each call: shift the nominal control sequence by one control period (a
+fractional number of model steps, by linear interpolation), sample K
+perturbed sequences (Gaussian, optionally AR(1)-smoothed along the horizon,
+clamped to the bounds; sample 0 is the nominal itself), roll them all out with
+the model in one call, weight them by ``softmax(-(cost - min) / lambda)`` and
+take the weighted mean as the new nominal. The first control is executed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import torch
+
+from ado_gym.dynamics.terrain_map import TerrainMap
+
+
+@dataclasses.dataclass(frozen=True)
+class MPPIConfig:
+    """MPPI parameters.
+
+    Attributes:
+        samples: K. horizon: H model steps.
+        model_dt: model step, s (must match the models' ``DynamicsConfig.dt``).
+        control_hz: planning/actuation rate, Hz (sets the warm-start shift).
+        sigma: std of the (throttle, steer) noise.
+        temperature: lambda, in units of cost.
+        smoothing: AR(1) coefficient of the noise along the horizon, in [0, 1).
+        u_min, u_max: control bounds (throttle, steer).
+        seed: of the planner's torch generator.
+    """
+
+    samples: int = 2000
+    horizon: int = 30
+    model_dt: float = 0.15
+    control_hz: float = 50.0
+    sigma: tuple[float, float] = (0.3, 0.5)
+    temperature: float = 0.3
+    smoothing: float = 0.6
+    u_min: tuple[float, float] = (-1.0, -1.0)
+    u_max: tuple[float, float] = (1.0, 1.0)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.samples, int) and self.samples >= 1):
+            raise ValueError(f"MPPIConfig.samples (K) must be an int >= 1, got {self.samples!r}")
+        if not (isinstance(self.horizon, int) and self.horizon >= 1):
+            raise ValueError(f"MPPIConfig.horizon (H) must be an int >= 1, got {self.horizon!r}")
+        object.__setattr__(self, "sigma", tuple(float(s) for s in self.sigma))
+        object.__setattr__(self, "u_min", tuple(float(s) for s in self.u_min))
+        object.__setattr__(self, "u_max", tuple(float(s) for s in self.u_max))
+        if len(self.sigma) != 2 or any(not s >= 0 for s in self.sigma):
+            raise ValueError(f"MPPIConfig.sigma must be two numbers >= 0, got {self.sigma!r}")
+        if not self.temperature > 0:
+            raise ValueError(f"MPPIConfig.temperature must be > 0, got {self.temperature!r}")
+        if not 0.0 <= self.smoothing < 1.0:
+            raise ValueError(f"MPPIConfig.smoothing must be in [0, 1), got {self.smoothing!r}")
+        if not (self.model_dt > 0 and self.control_hz > 0):
+            raise ValueError("MPPIConfig.model_dt and control_hz must be > 0")
+        if len(self.u_min) != 2 or len(self.u_max) != 2 or any(
+                lo >= hi for lo, hi in zip(self.u_min, self.u_max, strict=True)):
+            raise ValueError(f"MPPIConfig bounds need u_min < u_max, got {self.u_min}, "
+                             f"{self.u_max}")
+
+    @classmethod
+    def paper(cls, **overrides) -> MPPIConfig:
+        """The paper's planner: K = 2000, H = 30 (4.5 s), 50 Hz."""
+        return cls(**overrides)
+
+    @classmethod
+    def fast(cls, **overrides) -> MPPIConfig:
+        """Small enough to train selectors on 2 CPU cores: K = 256, H = 20 (3 s), 50 Hz."""
+        return cls(**{"samples": 256, "horizon": 20, **overrides})
+
+
+PRESETS = {"paper": MPPIConfig.paper, "fast": MPPIConfig.fast}
+
+
+@dataclasses.dataclass
+class PlanResult:
+    """What one MPPI iteration returns.
+
+    Attributes:
+        u0: (2,) first control to execute.
+        nominal: (H, 2) new nominal control sequence.
+        trajectory: (H + 1, 12) weighted-mean predicted trajectory.
+        best_cost: lowest sampled cost. time_s: wall clock spent, s.
+    """
+
+    u0: torch.Tensor
+    nominal: torch.Tensor
+    trajectory: torch.Tensor
+    best_cost: float
+    time_s: float
+
+
+class MPPI:
+    """The planner; keeps the nominal sequence between calls (warm start).
+
+    Args:
+        config: MPPIConfig.
+    """
+
+    def __init__(self, config: MPPIConfig | None = None) -> None:
+        self.config = config or MPPIConfig()
+        c = self.config
+        self.sigma = torch.tensor(c.sigma)
+        self.u_min = torch.tensor(c.u_min)
+        self.u_max = torch.tensor(c.u_max)
+        #: Extra cap on throttle (the latency-scaled speed limit), set by the env per model.
+        self.throttle_max = 1.0
+        self.reset()
+
+    def reset(self, seed: int | None = None) -> None:
+        """Zero the nominal sequence and reseed the noise generator."""
+        c = self.config
+        self.generator = torch.Generator().manual_seed(c.seed if seed is None else int(seed))
+        self.nominal = torch.zeros(c.horizon, 2)
+
+    def shift(self) -> None:
+        """Advance the nominal by one control period (fractional steps, linear interpolation)."""
+        c = self.config
+        shift = 1.0 / (c.control_hz * c.model_dt)
+        t = torch.arange(c.horizon, dtype=torch.float32) + shift
+        lo = t.floor().long().clamp(max=c.horizon - 1)
+        hi = (lo + 1).clamp(max=c.horizon - 1)
+        frac = (t - t.floor())[:, None]
+        self.nominal = (1 - frac) * self.nominal[lo] + frac * self.nominal[hi]
+
+    def sample_noise(self) -> torch.Tensor:
+        """(K, H, 2) perturbations; sample 0 is zero (the nominal is always evaluated)."""
+        c = self.config
+        white = torch.randn(c.samples, c.horizon, 2, generator=self.generator)
+        if c.smoothing > 0:
+            a = c.smoothing
+            scale = math.sqrt(1 - a * a)
+            out = torch.empty_like(white)
+            out[:, 0] = white[:, 0]
+            for k in range(1, c.horizon):
+                out[:, k] = a * out[:, k - 1] + scale * white[:, k]
+            white = out
+        noise = white * self.sigma
+        noise[0] = 0.0
+        return noise
+
+    @torch.inference_mode()
+    def plan(self, state: torch.Tensor, model, terrain: TerrainMap, cost) -> PlanResult:
+        """One MPPI iteration from ``state`` (12,) with ``model`` and ``cost``.
+
+        Args:
+            cost: callable (states (K, H + 1, 12), controls (K, H, 2)) -> (K,).
+        """
+        start = time.perf_counter()
+        c = self.config
+        self.shift()
+        u_max = self.u_max
+        if self.throttle_max < float(u_max[0]):
+            u_max = torch.tensor([self.throttle_max, float(u_max[1])])
+        controls = torch.maximum(torch.minimum(self.nominal + self.sample_noise(), u_max),
+                                 self.u_min)
+        x0 = torch.as_tensor(state, dtype=torch.float32).reshape(1, 12).expand(c.samples, 12)
+        states = model.rollout(x0.contiguous(), controls, terrain)
+        costs = cost(states, controls)
+        costs = torch.where(torch.isfinite(costs), costs, torch.full_like(costs, 1e9))
+        best = costs.min()
+        weights = torch.softmax(-(costs - best) / c.temperature, dim=0)
+        self.nominal = (weights[:, None, None] * controls).sum(0)
+        trajectory = (weights @ states.reshape(c.samples, -1)).view(c.horizon + 1, 12)
+        return PlanResult(u0=self.nominal[0].clone(), nominal=self.nominal.clone(),
+                          trajectory=trajectory, best_cost=float(best),
+                          time_s=time.perf_counter() - start)

@@ -1,0 +1,48 @@
+"""``ado-gym profile``: measure each model's MPPI planning time on this machine.
+
+Writes ``{"median_ms": {"M1": ..., ...}, "preset": ..., ...}``, the format
+``LatencyModel("profile:PATH")`` reads, so a run can charge the robot the
+latencies this CPU really has instead of the paper's Jetson figures.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import statistics
+
+import torch
+
+
+def profile_models(preset: str = "paper", repeats: int = 20, course: str = "testbed") -> dict:
+    """Median planning time (ms) per model of the shipped library."""
+    from ado_gym.dynamics.library import load_library
+    from ado_gym.dynamics.terrain_map import TerrainMap
+    from ado_gym.planning.costs import PathCost
+    from ado_gym.planning.mppi import MPPI, PRESETS
+    from ado_gym.planning.path import PathField, ReferencePath
+    from ado_gym.terrain.courses import make_course
+
+    if preset not in PRESETS:
+        raise ValueError(f"unknown planner preset {preset!r}; valid: {', '.join(PRESETS)}")
+    c = make_course(course)
+    terrain = TerrainMap.from_course(c)
+    cost = PathCost(PathField(ReferencePath(c.waypoints), c.extent), terrain)
+    state = torch.zeros(12)
+    state[0], state[1], state[5] = c.start
+    out = {}
+    for model in load_library():
+        mppi = MPPI(PRESETS[preset]())
+        times = [mppi.plan(state, model, terrain, cost).time_s for _ in range(repeats + 3)][3:]
+        out[model.name] = round(1000 * statistics.median(times), 3)
+    return {"median_ms": out, "preset": preset, "repeats": repeats,
+            "torch_threads": torch.get_num_threads(), "machine": platform.processor()
+            or platform.machine()}
+
+
+def write_profile(path: str, **kwargs) -> dict:
+    from ado_gym.io import atomic_write_text
+
+    result = profile_models(**kwargs)
+    atomic_write_text(path, json.dumps(result, indent=2) + "\n")
+    return result

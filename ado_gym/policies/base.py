@@ -1,0 +1,70 @@
+"""The selector interface and the registry that builds selectors from names.
+
+A selector picks the model index for the next env step from the observation
+(and ``info``), and may learn from the transition afterwards. Names take
+keyword parameters: ``ado-proactive:alpha=0.6,gamma=0.2``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol, runtime_checkable
+
+
+@runtime_checkable
+class Selector(Protocol):
+    name: str
+
+    def reset(self, seed: int | None = None) -> None: ...
+
+    def select(self, obs: dict, info: dict) -> int: ...
+
+    def update(self, obs: dict, action: int, reward: float, next_obs: dict,
+               info: dict) -> None: ...
+
+
+_REGISTRY: dict[str, tuple[Callable[..., Selector], dict]] = {}
+
+
+def register(name: str, factory: Callable[..., Selector], **defaults) -> None:
+    """Make ``name`` buildable; ``defaults`` lists the accepted keyword parameters."""
+    _REGISTRY[name] = (factory, defaults)
+
+
+def selector_names() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+def _parse_value(text: str):
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return text
+
+
+def make_selector(spec: str) -> Selector:
+    """Build a selector from ``name`` or ``name:key=value,key=value``.
+
+    Raises:
+        ValueError: unknown name or parameter (the message lists the valid ones), or a
+            malformed parameter.
+    """
+    import ado_gym.policies.library  # noqa: F401 - registers the built-in selectors
+
+    name, _, params = spec.partition(":")
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown selector {name!r}; valid selectors: "
+                         f"{', '.join(selector_names())}")
+    factory, defaults = _REGISTRY[name]
+    kwargs = {}
+    for item in filter(None, params.split(",")):
+        key, eq, value = item.partition("=")
+        if not eq:
+            raise ValueError(f"selector parameter {item!r} must be key=value")
+        if key not in defaults:
+            valid = ", ".join(defaults) or "(none)"
+            raise ValueError(f"selector {name!r} has no parameter {key!r}; valid: {valid}")
+        kwargs[key] = _parse_value(value)
+    return factory(**{**defaults, **kwargs})

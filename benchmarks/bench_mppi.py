@@ -1,0 +1,90 @@
+"""One MPPI iteration per model and preset, and against pytorch_mppi's ``MPPI``.
+
+Run: ``pip install pytorch-mppi`` (benchmark only, not a dependency), then
+``python benchmarks/bench_mppi.py [--repeats 20]``. Prints median ms per
+planning call for our MPPI (horizon-parallel M1, sequential M2/M3) and for
+pytorch_mppi driving the same model one step at a time with the same K, H and
+cost, and the ratio. The control period at 50 Hz is 20 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import torch
+
+from ado_gym.dynamics.library import load_library
+from ado_gym.dynamics.terrain_map import TerrainMap
+from ado_gym.planning.costs import PathCost
+from ado_gym.planning.mppi import MPPI, PRESETS
+from ado_gym.planning.path import PathField, ReferencePath
+from ado_gym.terrain.courses import make_course
+
+
+def median_ms(fn, repeats: int) -> float:
+    for _ in range(3):
+        fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return 1000 * statistics.median(times)
+
+
+def pytorch_mppi_planner(model, terrain, cost, cfg):
+    """pytorch_mppi.MPPI over the same model, stepping it one model step per call."""
+    from pytorch_mppi import MPPI as TorchMPPI
+
+    def dynamics(state, action):
+        return model.rollout(state, action[:, None, :], terrain)[:, 1]
+
+    def running_cost(state, action):
+        return torch.zeros(state.shape[0])
+
+    def terminal(states, actions):
+        # states (1, K, H, 12): score the whole trajectory with our cost
+        s = states[0]
+        return cost(torch.cat([s[:, :1], s], dim=1), actions[0])
+
+    return TorchMPPI(dynamics, running_cost, 12, torch.diag(torch.tensor(cfg.sigma) ** 2),
+                     num_samples=cfg.samples, horizon=cfg.horizon, lambda_=cfg.temperature,
+                     u_min=torch.tensor(cfg.u_min), u_max=torch.tensor(cfg.u_max),
+                     terminal_state_cost=terminal)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--skip-reference", action="store_true",
+                        help="do not run pytorch_mppi (if it is not installed)")
+    args = parser.parse_args()
+    course = make_course("testbed")
+    terrain = TerrainMap.from_course(course)
+    path = ReferencePath(course.waypoints)
+    cost = PathCost(PathField(path, course.extent), terrain)
+    state = torch.zeros(12)
+    state[0], state[1], state[6] = course.start[0], course.start[1], 0.5
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; control period 20 ms")
+    print("| preset | K x H | model | ours: median ms | pytorch_mppi: median ms | speed-up |")
+    print("|---|---|---|---:|---:|---:|")
+    for preset, make in PRESETS.items():
+        cfg = make()
+        for model in load_library():
+            ours = MPPI(cfg)
+            ms = median_ms(lambda: ours.plan(state, model, terrain, cost), args.repeats)
+            ref = ""
+            ratio = ""
+            if not args.skip_reference:
+                theirs = pytorch_mppi_planner(model, terrain, cost, cfg)
+                with torch.inference_mode():
+                    rms = median_ms(lambda: theirs.command(state), max(5, args.repeats // 4))
+                ref, ratio = f"{rms:.1f}", f"{rms / ms:.1f}x"
+            print(f"| {preset} | {cfg.samples} x {cfg.horizon} | {model.name} | {ms:.1f} | "
+                  f"{ref} | {ratio} |")
+
+
+if __name__ == "__main__":
+    main()

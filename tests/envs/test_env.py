@@ -1,0 +1,155 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import ado_gym
+from ado_gym import ENV_IDS
+
+
+def make(env_id, **kw):
+    return gym.make(env_id, **kw)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_gymnasium_env_checker(env_id):
+    from gymnasium.utils.env_checker import check_env
+
+    env = make(env_id)
+    try:
+        with _no_warnings():
+            check_env(env.unwrapped, skip_render_check=False)
+    finally:
+        env.close()
+
+
+class _no_warnings:
+    """Fail on any warning raised inside the block."""
+
+    def __enter__(self):
+        import warnings
+
+        self._ctx = warnings.catch_warnings(record=True)
+        self.records = self._ctx.__enter__()
+        warnings.simplefilter("always")
+        return self
+
+    def __exit__(self, *exc):
+        self._ctx.__exit__(*exc)
+        relevant = [w for w in self.records if "ado_gym" in str(w.filename)
+                    or "gymnasium" in str(w.filename) or "stable_baselines3" in str(w.filename)]
+        assert not relevant, [str(w.message) for w in relevant]
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_sb3_env_checker(env_id):
+    from stable_baselines3.common.env_checker import check_env
+
+    env = make(env_id)
+    try:
+        with _no_warnings():
+            check_env(env.unwrapped, warn=True)
+    finally:
+        env.close()
+
+
+def _rollout(env_id, seed, steps=20):
+    env = make(env_id)
+    out = []
+    try:
+        obs, info = env.reset(seed=seed)
+        out.append((obs, 0.0, info))
+        rng = np.random.default_rng(0)
+        for _ in range(steps):
+            obs, reward, term, trunc, info = env.step(int(rng.integers(3)))
+            out.append((obs, reward, info))
+            if term or trunc:
+                break
+    finally:
+        env.close()
+    return out
+
+
+def _assert_same(a, b):
+    assert len(a) == len(b)
+    for (oa, ra, ia), (ob, rb, ib) in zip(a, b, strict=True):
+        for k in oa:
+            np.testing.assert_array_equal(oa[k], ob[k])
+        assert ra == rb
+        np.testing.assert_array_equal(ia["errors"], ib["errors"])
+        assert ia["reward_terms"] == ib["reward_terms"]
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_same_seed_same_episode(env_id):
+    _assert_same(_rollout(env_id, 7), _rollout(env_id, 7))
+
+
+def test_procedural_variant_differs_across_seeds():
+    a = make("ADOOffroadProcedural-v0")
+    try:
+        a.reset(seed=1)
+        first = a.unwrapped._loop.loop.course.heights.copy()
+        a.reset(seed=2)
+        assert np.abs(a.unwrapped._loop.loop.course.heights - first).mean() > 0.01
+    finally:
+        a.close()
+
+
+@pytest.mark.parametrize("bad", [3, -1, 1.5, "M1", float("nan"), np.array([0, 1]), True])
+def test_invalid_actions_raise(bad):
+    env = make("ADOOffroadFast-v0")
+    try:
+        env.reset(seed=0)
+        with pytest.raises(ValueError, match="action"):
+            env.step(bad)
+    finally:
+        env.close()
+
+
+def test_bad_config_names_the_key():
+    with pytest.raises(ValueError, match="unknown EnvConfig key.*'planer'"):
+        gym.make("ADOOffroadFast-v0", planer="fast")
+    with pytest.raises(ValueError, match="course: unknown course 'moon'"):
+        gym.make("ADOOffroadFast-v0", course="moon")
+    with pytest.raises(ValueError, match="reward.*'speed'"):
+        gym.make("ADOOffroadFast-v0", reward={"speed": 1.0})
+
+
+def test_close_twice_is_safe():
+    env = make("ADOOffroadFast-v0")
+    env.reset(seed=0)
+    env.close()
+    env.close()
+
+
+def test_info_and_render():
+    env = make("ADOOffroadFast-v0", render_mode="rgb_array")
+    try:
+        env.reset(seed=0)
+        for _ in range(3):
+            obs, reward, term, trunc, info = env.step(2)
+        assert set(info["reward_terms"]) == {"progress", "time", "error", "compute", "failure",
+                                             "goal"}
+        assert reward == pytest.approx(sum(info["reward_terms"].values()))
+        assert info["errors"].shape == (3,) and info["active_model"] == 2
+        assert info["latency_ms"] == pytest.approx(17.4)
+        frame = env.render()
+        assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+    finally:
+        env.close()
+
+
+def test_async_vector_env_steps():
+    envs = gym.vector.AsyncVectorEnv([lambda: gym.make("ado_gym:ADOOffroadFast-v0")] * 2)
+    try:
+        envs.reset(seed=3)
+        obs, rew, term, trunc, info = envs.step(np.array([0, 1]))
+        assert obs["competence"].shape == (2, 3, 3) and rew.shape == (2,)
+    finally:
+        envs.close()
+
+
+def test_registration_is_idempotent():
+    ado_gym.register_envs()
+    ado_gym.register_envs()
+    assert all(i in gym.registry for i in ENV_IDS)

@@ -1,0 +1,92 @@
+import pytest
+import torch
+
+from ado_gym.dynamics.terrain_map import TerrainMap
+from ado_gym.planning.mppi import MPPI, MPPIConfig
+
+
+class Integrator:
+    """Toy linear system: x[k+1] = x[k] + dt * u[k] in state[0]; the rest stays zero."""
+
+    name = "toy"
+    description = "integrator"
+
+    def __init__(self, dt):
+        self.dt = dt
+
+    def rollout(self, x0, controls, terrain):
+        k, h, _ = controls.shape
+        out = torch.zeros(k, h + 1, 12)
+        out[:, 0] = x0
+        out[:, 1:, 0] = x0[:, :1] + torch.cumsum(controls[..., 0] * self.dt, dim=1)
+        return out
+
+
+def quadratic_cost(goal, effort):
+    def cost(states, controls):
+        return (states[:, -1, 0] - goal) ** 2 + effort * (controls[..., 0] ** 2).sum(1)
+    return cost
+
+
+TERRAIN = TerrainMap(torch.zeros(4, 4), (0.0, 0.0), 1.0)
+
+
+def test_converges_to_the_known_optimum_of_a_linear_quadratic_problem():
+    cfg = MPPIConfig(samples=2000, horizon=10, model_dt=0.1, sigma=(0.3, 0.1), temperature=0.01,
+                     smoothing=0.0)
+    mppi = MPPI(cfg)
+    goal, effort, h, dt = 0.5, 0.01, 10, 0.1
+    # minimise (h dt u - goal)^2 + effort h u^2 over a constant u
+    u_star = goal * h * dt / ((h * dt) ** 2 + effort * h)
+    x0 = torch.zeros(12)
+    for _ in range(60):
+        result = mppi.plan(x0, Integrator(dt), TERRAIN, quadratic_cost(goal, effort))
+    assert result.nominal[:, 0].mean().item() == pytest.approx(u_star, abs=0.03)
+    assert result.trajectory[-1, 0].item() == pytest.approx(h * dt * u_star, abs=0.05)
+    assert result.u0.shape == (2,) and result.time_s > 0
+
+
+def test_same_seed_same_controls():
+    cfg = MPPIConfig(samples=64, horizon=5, model_dt=0.1)
+    a, b = MPPI(cfg), MPPI(cfg)
+    for _ in range(3):
+        ra = a.plan(torch.zeros(12), Integrator(0.1), TERRAIN, quadratic_cost(1.0, 0.0))
+        rb = b.plan(torch.zeros(12), Integrator(0.1), TERRAIN, quadratic_cost(1.0, 0.0))
+        torch.testing.assert_close(ra.nominal, rb.nominal)
+    a.reset(seed=5)
+    b.reset(seed=6)
+    ra = a.plan(torch.zeros(12), Integrator(0.1), TERRAIN, quadratic_cost(1.0, 0.0))
+    rb = b.plan(torch.zeros(12), Integrator(0.1), TERRAIN, quadratic_cost(1.0, 0.0))
+    assert not torch.equal(ra.nominal, rb.nominal)
+
+
+def test_controls_respect_the_bounds():
+    cfg = MPPIConfig(samples=128, horizon=6, model_dt=0.1, u_min=(-0.2, -1.0), u_max=(0.3, 1.0))
+    mppi = MPPI(cfg)
+    for _ in range(20):
+        result = mppi.plan(torch.zeros(12), Integrator(0.1), TERRAIN, quadratic_cost(5.0, 0.0))
+    assert result.nominal[:, 0].max() <= 0.3 + 1e-6
+    assert result.nominal[:, 0].mean() > 0.25  # pushes to the bound toward a far goal
+
+
+def test_warm_start_shift_is_fractional():
+    cfg = MPPIConfig(samples=8, horizon=4, model_dt=0.15, control_hz=50.0)
+    mppi = MPPI(cfg)
+    mppi.nominal = torch.tensor([[0.0, 0.0], [1.5, 0.0], [3.0, 0.0], [4.5, 0.0]])
+    mppi.shift()  # 0.02 s = 2/15 of a model step
+    torch.testing.assert_close(mppi.nominal[:3, 0], torch.tensor([0.2, 1.7, 3.2]))
+    assert mppi.nominal[3, 0] == pytest.approx(4.5)  # the end is held
+
+
+@pytest.mark.parametrize("bad", [dict(samples=0), dict(horizon=0), dict(sigma=(-0.1, 0.2)),
+                                 dict(temperature=0.0), dict(smoothing=1.0),
+                                 dict(u_min=(1.0, -1.0), u_max=(0.5, 1.0)), dict(samples=2.5)])
+def test_invalid_configs_raise(bad):
+    with pytest.raises(ValueError, match="MPPIConfig"):
+        MPPIConfig(**bad)
+
+
+def test_presets():
+    assert (MPPIConfig.paper().samples, MPPIConfig.paper().horizon) == (2000, 30)
+    fast = MPPIConfig.fast()
+    assert fast.samples < 2000 and fast.horizon * fast.model_dt >= 3.0
