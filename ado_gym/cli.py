@@ -109,8 +109,12 @@ def _cmd_drive(args: argparse.Namespace) -> int:
           f"(var {m['error_var']:.4f}), inference {m['inference_ms']:.1f} ms/cycle, "
           f"model share M1/M2/M3 {share.round(2).tolist()}, {len(record.switches)} switches")
     if args.verbose:
+        from ado_gym.terrain.classes import CLASS_NAMES
+
         for sw in switch_points(record, course):
-            print(f"  switch to {sw['model']} at {sw['progress_m']:.1f} m (class {sw['terrain']})")
+            print(f"  switch to {sw['model']} at {sw['progress_m']:.1f} m on "
+                  f"{CLASS_NAMES[sw['terrain']]}, {sw['to_change_m']:+.2f} m before the nearest "
+                  "easy-to-hard terrain change")
     if args.out:
         save_rgb(args.out, drive_picture(course, [record]))
         print(f"wrote {args.out}")
@@ -128,6 +132,12 @@ def _cmd_drive_table(args: argparse.Namespace) -> int:
 
         atomic_write_text(args.json, json.dumps(rows, indent=2) + "\n")
     return 0
+
+
+def _cmd_train_perception(args: argparse.Namespace) -> int:
+    from ado_gym.perception.train import run_train
+
+    return run_train(args)
 
 
 def _cmd_profile(args: argparse.Namespace) -> int:
@@ -215,6 +225,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=2, help="parallel processes")
     p.add_argument("--json", default=None, help="also write the rows as JSON here")
     p.set_defaults(func=_cmd_drive_table)
+
+    p = sub.add_parser("train-perception",
+                       help="fit the camera terrain classifier (PCA + GMM) on simulated images")
+    p.add_argument("--out", default=None,
+                   help="parameter file (default: the package's params/terrain_gmm.npz)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the capture plan and the mixture")
+    p.add_argument("--k", type=int, default=5, help="number of terrain clusters K")
+    p.add_argument("--frames-per-drive", type=int, default=12,
+                   help="frames captured per drive (28 drives)")
+    p.add_argument("--max-chroma-spread", type=float, default=3.0,
+                   help="fit only on patches with less colour spread (Lab units)")
+    p.set_defaults(func=_cmd_train_perception)
 
     p = sub.add_parser("profile", help="measure each model's planning time on this machine")
     p.add_argument("--out", default="latency_profile.json", help="JSON for latency=profile:PATH")

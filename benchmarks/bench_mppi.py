@@ -74,13 +74,13 @@ def main() -> None:
         cfg = make()
         for model in load_library():
             ours = MPPI(cfg)
-            ms = median_ms(lambda: ours.plan(state, model, terrain, cost), args.repeats)
+            ms = median_ms(lambda o=ours, m=model: o.plan(state, m, terrain, cost), args.repeats)
             ref = ""
             ratio = ""
             if not args.skip_reference:
                 theirs = pytorch_mppi_planner(model, terrain, cost, cfg)
                 with torch.inference_mode():
-                    rms = median_ms(lambda: theirs.command(state), max(5, args.repeats // 4))
+                    rms = median_ms(lambda t=theirs: t.command(state), max(5, args.repeats // 4))
                 ref, ratio = f"{rms:.1f}", f"{rms / ms:.1f}x"
             print(f"| {preset} | {cfg.samples} x {cfg.horizon} | {model.name} | {ms:.1f} | "
                   f"{ref} | {ratio} |")

@@ -17,6 +17,8 @@ from ado_gym.envs.config import EnvConfig
 
 #: Observation bound for errors, variances and costs; larger values are clipped.
 OBS_CLIP = 10.0
+#: Value of ``info["errors"][i]`` before model i has been scored in the episode.
+UNSCORED = -1.0
 #: Layout of the ``vehicle`` observation.
 VEHICLE_FIELDS = ("speed_mps", "roll", "pitch", "yaw_rate", "cross_track_m", "heading_error",
                   "progress_frac", "throttle_max")
@@ -24,12 +26,23 @@ _VEHICLE_LOW = np.array([-3.0, -np.pi, -np.pi, -10.0, -8.0, -np.pi, 0.0, 0.0], n
 _VEHICLE_HIGH = np.array([3.0, np.pi, np.pi, 10.0, 8.0, np.pi, 1.0, 1.0], np.float32)
 
 
+def unpack_competence(obs: dict) -> tuple[np.ndarray, ...]:
+    """E, V, C (n,) and E_k, V_k (n, K) from an observation (batch dims not supported)."""
+    comp = np.asarray(obs["competence"], dtype=np.float64)
+    n = comp.shape[-1] // 3
+    cmap = np.asarray(obs["competence_map"], dtype=np.float64)
+    k = cmap.shape[-1] // (2 * n)
+    return (comp[:n], comp[n:2 * n], comp[2 * n:], cmap[:n * k].reshape(n, k),
+            cmap[n * k:].reshape(n, k))
+
+
 class ADOOffroadEnv(gym.Env):
     """See the module docstring and ``EnvConfig`` for the options.
 
-    Observation (Dict, float32):
-        competence (n, 3): E, V, C per model (C = latency / control period);
-        competence_map (n, K, 2): E_k, V_k per model and cluster (unknown -> global);
+    Observation (Dict, float32; the competence entries are flat 1-D vectors so SB3's
+    ``MultiInputPolicy`` takes them as they are: ``unpack_competence`` restores the shapes):
+        competence (3 n): E (n), then V (n), then C (n) (C = latency / control period);
+        competence_map (2 n K): E_k (n x K, row-major), then V_k (n x K) (unknown -> global);
         terrain_now (K): P(k | xi) at the robot; terrain_ahead (K): along the plan;
         vehicle (8): ``VEHICLE_FIELDS``; active_model (n): one-hot of the last action.
     """
@@ -53,8 +66,8 @@ class ADOOffroadEnv(gym.Env):
         self._loop = None  # built at the first reset (needs the course)
         self.action_space = spaces.Discrete(self.n)
         obs = {
-            "competence": spaces.Box(0.0, OBS_CLIP, (self.n, 3), np.float32),
-            "competence_map": spaces.Box(0.0, OBS_CLIP, (self.n, self.k, 2), np.float32),
+            "competence": spaces.Box(0.0, OBS_CLIP, (3 * self.n,), np.float32),
+            "competence_map": spaces.Box(0.0, OBS_CLIP, (2 * self.n * self.k,), np.float32),
             "terrain_now": spaces.Box(0.0, 1.0, (self.k,), np.float32),
             "terrain_ahead": spaces.Box(0.0, 1.0, (self.k,), np.float32),
             "vehicle": spaces.Box(_VEHICLE_LOW, _VEHICLE_HIGH, dtype=np.float32),
@@ -121,7 +134,8 @@ class ADOOffroadEnv(gym.Env):
         self._active = 0
         self._throttle_max = 1.0
         self._loop.loop.planner.throttle_max = 1.0
-        self._latest_errors = np.full(self.n, np.nan)
+        # -1 marks "not scored yet this episode" (NaN would break equality checks on info)
+        self._latest_errors = np.full(self.n, UNSCORED)
         self._path_xy = [self._loop.loop.world.state()[:2].copy()]
         self._path_models: list[int] = []
         self._plan_xy = None
@@ -156,7 +170,7 @@ class ADOOffroadEnv(gym.Env):
         progress = loop.loop.progress()[0]
         dt = world.time - t0
         error = self._latest_errors[action]
-        error = 0.0 if np.isnan(error) else float(error)
+        error = 0.0 if error == UNSCORED else float(error)
         compute = float(np.mean([i.latency_s for i in infos])) / loop.loop.sim.control_period
         w = cfg.reward
         terms = {
@@ -172,7 +186,7 @@ class ADOOffroadEnv(gym.Env):
         ep = self._episode
         ep["steps"] += 1
         ep["return"] += reward
-        if not np.isnan(self._latest_errors[action]):
+        if self._latest_errors[action] != UNSCORED:
             ep["errors"].append(float(self._latest_errors[action]))
         ep["inference_ms"] += [1000 * (i.latency_s + i.overhead_s) for i in infos]
         terminated = outcome in ("success", "rollover", "off_map")
@@ -237,8 +251,8 @@ class ADOOffroadEnv(gym.Env):
         active = np.zeros(self.n, np.float32)
         active[self._active] = 1.0
         obs = {
-            "competence": np.clip(np.stack([comp.E, comp.V, comp.C], 1), 0, OBS_CLIP),
-            "competence_map": np.clip(np.stack([e_k, v_k], -1), 0, OBS_CLIP),
+            "competence": np.clip(np.concatenate([comp.E, comp.V, comp.C]), 0, OBS_CLIP),
+            "competence_map": np.clip(np.concatenate([e_k.ravel(), v_k.ravel()]), 0, OBS_CLIP),
             "terrain_now": np.clip(loop.perception.now(s[:2]), 0, 1),
             "terrain_ahead": np.clip(loop.p_future, 0, 1),
             "vehicle": np.clip(vehicle, _VEHICLE_LOW, _VEHICLE_HIGH),
@@ -271,8 +285,8 @@ class ADOOffroadEnv(gym.Env):
                 loop.competence.save(self.config.save_competence)
             info["episode_metrics"] = {
                 "traversal_s": world.time,
-                "error_mean": float(np.mean(ep["errors"])) if ep["errors"] else float("nan"),
-                "error_var": float(np.var(ep["errors"])) if ep["errors"] else float("nan"),
+                "error_mean": float(np.mean(ep["errors"])) if ep["errors"] else UNSCORED,
+                "error_var": float(np.var(ep["errors"])) if ep["errors"] else UNSCORED,
                 "inference_ms": float(np.mean(ep["inference_ms"])),
                 "success": outcome == "success",
                 "outcome": outcome,

@@ -95,7 +95,10 @@ class EnvConfig:
         if self.speed_limit_gain < 0:
             raise ValueError(f"speed_limit_gain: must be >= 0, got {self.speed_limit_gain!r}")
         if isinstance(self.reward, dict):
-            object.__setattr__(self, "reward", from_dict(RewardConfig, self.reward))
+            try:
+                object.__setattr__(self, "reward", from_dict(RewardConfig, self.reward))
+            except ValueError as exc:
+                raise ValueError(f"reward: {exc}") from exc
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> EnvConfig:

@@ -45,13 +45,37 @@ def drive_episode(course: str, selector_spec: str, seed: int = 0, planner: str =
         env.close()
 
 
+#: Classes where the cheap model's error is large (see the README's accuracy table).
+HARD_CLASSES = ("sand", "stone_dust", "rock")
+
+
+def terrain_changes(course, spacing: float = 0.05) -> list[float]:
+    """Arc lengths (m) along the reference path where easy terrain turns into hard terrain."""
+    from ado_gym.planning.path import ReferencePath
+    from ado_gym.terrain.classes import terrain_class
+
+    path = ReferencePath(course.waypoints)
+    s = np.arange(0.0, path.length, spacing)
+    pts = np.array([path.point_at(v) for v in s])
+    hard = np.isin(course.label_at(pts), [terrain_class(c).id for c in HARD_CLASSES])
+    # ignore flickers shorter than 0.3 m so class-border noise is not a "change"
+    k = max(1, int(0.3 / spacing))
+    smooth = np.convolve(hard.astype(float), np.ones(k) / k, mode="same") > 0.5
+    return [float(s[i]) for i in np.nonzero(~smooth[:-1] & smooth[1:])[0] + 1]
+
+
 def switch_points(record, course) -> list[dict]:
-    """Where the selector switched: position, new model, class under the robot, progress."""
+    """Where the selector switched: new model, progress along the path, class under the
+    robot, and the distance (m) ahead to the next easy-to-hard terrain change (negative:
+    the change was already passed, i.e. the switch came late)."""
+    changes = terrain_changes(course)
     out = []
     for step in record.switches:
+        s = float(record.progress_m[step - 1])
+        nearest = min(changes, key=lambda c: abs(c - s)) if changes else float("nan")
         out.append({"step": step, "model": MODEL_NAMES[int(record.actions[step])],
-                    "progress_m": float(record.progress_m[step - 1]),
-                    "terrain": int(record.terrain[step - 1])})
+                    "progress_m": s, "terrain": int(record.terrain[step - 1]),
+                    "to_change_m": nearest - s})
     return out
 
 

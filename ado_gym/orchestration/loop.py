@@ -36,7 +36,9 @@ class CycleInfo:
         errors: {model index: e_i} scored this cycle (may be empty).
         p_now: (K,) responsibilities at the robot. p_future: (K,) along the plan.
         latency_s: planning latency acting on the robot.
-        overhead_s: wall time of perception + counterfactual replay this cycle.
+        overhead_s: ADO's perception + counterfactual replay cost this cycle, charged by
+            the latency model (deterministic unless latency is ``measured``).
+        overhead_wall_s: the wall time they actually took.
     """
 
     cycle: Cycle
@@ -46,6 +48,7 @@ class CycleInfo:
     p_future: np.ndarray
     latency_s: float
     overhead_s: float
+    overhead_wall_s: float
 
 
 class OrchestratedLoop:
@@ -101,10 +104,12 @@ class OrchestratedLoop:
         """Run one control cycle with model index ``model``."""
         world = self.loop.world
         overhead = 0.0
+        frames = 0
         if self.use_camera and self.cycles % self.camera_every == 0:
             start = time.perf_counter()
             self.perception.update(world.capture())
             overhead += time.perf_counter() - start
+            frames = 1
         state = world.state()
         p_now = self.perception.now(state[:2])
         cycle = self.loop.cycle(model, latency=self.latency.of)
@@ -114,13 +119,14 @@ class OrchestratedLoop:
         period = self.loop.sim.control_period
         self.competence.update_cost(model, latency / period if self.latency.nominal_s is None
                                     else self.latency.nominal(model) / period)
-        errors, p_start = self.replay.evaluate(self.history,
-                                               self.replay.due(model, self.cycles),
-                                               self.loop.terrain)
+        due = self.replay.due(model, self.cycles)
+        errors, p_start = self.replay.evaluate(self.history, due, self.loop.terrain)
         overhead += self.replay.last_time_s
         for i, e in errors.items():
             self.competence.update_error(i, e, p_start)
         self.p_future = self.perception.ahead(cycle.plan.trajectory[:, :2].numpy())
         self.cycles += 1
         return CycleInfo(cycle=cycle, model=model, errors=errors, p_now=p_now,
-                         p_future=self.p_future, latency_s=latency, overhead_s=overhead)
+                         p_future=self.p_future, latency_s=latency,
+                         overhead_s=self.latency.overhead(frames, list(errors), overhead),
+                         overhead_wall_s=overhead)

@@ -15,9 +15,10 @@ Why these six: on the project's own images (``train.py`` data) their
 between-class / within-class variance ratios are 7, 37, 44, 1.7, 2.3 and 2.8,
 while the spread of a* and b* inside a patch and the gradient's coefficient
 of variation scored below 0.05 (they vary with class borders and distance,
-not with the class) and, fed to the 3-dim PCA, cost about 20 points of
-cluster purity. The chroma spread is still computed, by ``chroma_spread``:
-it flags patches that straddle a colour border.
+not with the class). Fed to the 3-dim PCA they hurt: held-out cluster purity
+fell from 0.96 to 0.89 with the a*/b* spread and to 0.78 with the gradient's
+coefficient of variation. The chroma spread is still computed, by
+``chroma_spread``: it flags patches that straddle a colour border.
 
 Pixel coordinates follow ``ado_gym.sim.camera``: pixel ``(row v, column u)``
 covers ``[u, u + 1) x [v, v + 1)``, so its centre is at ``(u + 0.5, v + 0.5)``
@@ -44,6 +45,8 @@ FAR_FRACTION = 0.99
 # perfectly flat synthetic images (tests) and keep those finite.
 _EPS_VAR = 1e-2
 _EPS_GRAD = 1e-2
+#: OpenCV's 8-bit L (0..255) to CIE L* (0..100).
+L_SCALE = 100.0 / 255.0
 
 
 def ground_mask(depth: np.ndarray, far: float) -> np.ndarray:
@@ -67,7 +70,12 @@ def patch_grid(shape: tuple[int, int], patch_px: int) -> tuple[int, int]:
 
 def _lab_and_mask(rgb: np.ndarray, valid: np.ndarray | None, patch_px: int
                   ) -> tuple[np.ndarray, np.ndarray, int, int]:
-    """Checked inputs cropped to whole patches: (h, w, 3) Lab in CIE units, (h, w) mask."""
+    """Checked inputs cropped to whole patches.
+
+    Returns ``(lab, mask, ny, nx)``: (h, w, 3) float32 8-bit Lab, *integer valued*
+    (L* scaled to 0..255, a* and b* centred on 0; ``L_SCALE`` converts L* to CIE
+    units), and the (h, w) float32 0/1 ground mask.
+    """
     rgb = np.asarray(rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise ValueError(f"rgb must be (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
@@ -81,9 +89,8 @@ def _lab_and_mask(rgb: np.ndarray, valid: np.ndarray | None, patch_px: int
         mask = np.ones((h, w), dtype=np.float32)
     else:
         mask = valid[:h, :w].astype(bool).astype(np.float32)
-    # 8-bit Lab is the fast OpenCV path; rescale to CIE units (L 0..100, a/b around 0).
+    # 8-bit Lab is the fast OpenCV path (integer arithmetic inside OpenCV).
     lab = cv2.cvtColor(np.ascontiguousarray(rgb[:h, :w]), cv2.COLOR_RGB2Lab).astype(np.float32)
-    lab[..., 0] *= 100.0 / 255.0
     lab[..., 1:] -= 128.0
     return lab, mask, ny, nx
 
@@ -117,16 +124,24 @@ def patch_features(rgb: np.ndarray, valid: np.ndarray | None = None, patch_px: i
             patches in row-major order of the grid.
     """
     lab, mask, ny, nx = _lab_and_mask(rgb, valid, patch_px)
+    # Bit-for-bit reproducibility: the filters run on the integer-valued 8-bit L*, so
+    # the Laplacian, the Sobel derivatives and gx^2 + gy^2 are exact integers whatever
+    # code path (SIMD, IPP, threads) OpenCV picks; CIE scaling is applied to the
+    # patch statistics at the end.
     light = np.ascontiguousarray(lab[..., 0])
     lap = cv2.Laplacian(light, cv2.CV_32F, ksize=1, borderType=cv2.BORDER_REPLICATE)
     gx = cv2.Sobel(light, cv2.CV_32F, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)
     gy = cv2.Sobel(light, cv2.CV_32F, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)
-    grad = cv2.magnitude(gx, gy)
+    # Not cv2.magnitude: its fast square root is approximate, and on this build the
+    # result changed between calls on identical input (1 ulp, a few pixels per
+    # frame), which broke "same seed, same parameters". numpy's sqrt is exact.
+    grad = np.sqrt(gx * gx + gy * gy)
     # Texture pixels: valid and with all 8 neighbours valid (3 x 3 filter support).
     tmask = cv2.erode(mask, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
 
-    # One (h, w, C) stack and one reshape-sum gives every block sum at once.
-    stack = np.empty(mask.shape + (9,), dtype=np.float32)
+    # One (h, w, C) stack and one reshape-sum gives every block sum at once; float64
+    # keeps the integer sums (up to 64 * 2040^2 for the Laplacian) exact.
+    stack = np.empty(mask.shape + (9,), dtype=np.float64)
     stack[..., 0] = mask
     stack[..., 1:4] = lab * mask[..., None]
     stack[..., 4] = light * stack[..., 1]
@@ -143,10 +158,12 @@ def patch_features(rgb: np.ndarray, valid: np.ndarray | None = None, patch_px: i
     lap_mean = sums[:, 6] / nt
 
     features = np.empty((len(n), N_FEATURES), dtype=np.float32)
-    features[:, 0:3] = mean
-    features[:, 3] = np.sqrt(np.maximum(sums[:, 4] / n - mean[:, 0] ** 2, 0.0))
-    features[:, 4] = np.log(np.maximum(sums[:, 7] / nt - lap_mean**2, 0.0) + _EPS_VAR)
-    features[:, 5] = np.log(sums[:, 8] / nt + _EPS_GRAD)
+    features[:, 0] = mean[:, 0] * L_SCALE
+    features[:, 1:3] = mean[:, 1:3]
+    features[:, 3] = np.sqrt(np.maximum(sums[:, 4] / n - mean[:, 0] ** 2, 0.0)) * L_SCALE
+    lap_var = np.maximum(sums[:, 7] / nt - lap_mean**2, 0.0) * L_SCALE**2
+    features[:, 4] = np.log(lap_var + _EPS_VAR)
+    features[:, 5] = np.log(sums[:, 8] / nt * L_SCALE + _EPS_GRAD)
 
     iy, ix = np.divmod(np.flatnonzero(keep), nx)
     pixels = np.stack([(ix + 0.5) * patch_px, (iy + 0.5) * patch_px], axis=1)
@@ -170,7 +187,7 @@ def chroma_spread(rgb: np.ndarray, valid: np.ndarray | None, pixels: np.ndarray,
     """
     lab, mask, ny, nx = _lab_and_mask(rgb, valid, patch_px)
     ab = lab[..., 1:] * mask[..., None]
-    stack = np.concatenate([mask[..., None], ab, ab * lab[..., 1:]], axis=2)
+    stack = np.concatenate([mask[..., None], ab, ab * lab[..., 1:]], axis=2).astype(np.float64)
     sums = _block_sums(stack, ny, nx, patch_px)
     pixels = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
     idx = (np.floor(pixels[:, 1] / patch_px) * nx + np.floor(pixels[:, 0] / patch_px))

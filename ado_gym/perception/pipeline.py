@@ -125,7 +125,8 @@ class Perception:
         if names != self.classifier.feature_names:
             raise ValueError(f"classifier expects features {self.classifier.feature_names}, "
                              f"the encoder gives {names}; {HOW_TO_REBUILD} for this encoder")
-        fitted_px = self.classifier.header.get("encoder", {}).get("patch_px")
+        fitted = self.classifier.header.get("encoder")
+        fitted_px = fitted.get("patch_px") if isinstance(fitted, dict) else None
         if fitted_px is not None and fitted_px != self.encoder.patch_px:
             raise ValueError(f"classifier was fitted on {fitted_px}-pixel patches, the encoder "
                              f"uses {self.encoder.patch_px}; {HOW_TO_REBUILD} for this encoder")

@@ -252,11 +252,12 @@ def collect_images(drives: list[Drive] | None = None, seed: int = 0, frames_per_
             period = world.sim_config.control_period
             explorer = Explorer(course, rng, period)
             steps = max(1, int(round(capture_interval_s / period)))
-            for _ in range(drive.frames):
+            for shot in range(drive.frames):
                 for _ in range(steps):
                     world.apply(*explorer(world.state()))
                     world.simulate(period)
                 if world.rolled_over() or world.out_of_map(margin=0.3):
+                    bar.update(drive.frames - shot)  # the frames this drive will not take
                     break
                 frame = world.capture()
                 start = time.perf_counter()
@@ -404,10 +405,12 @@ def train_perception(out_path: str | os.PathLike = DEFAULT_PARAMS_PATH, seed: in
         encoder: patch encoder (default OpenCV).
         max_chroma_spread: fit only on training patches whose colour spread
             (``features.chroma_spread``, Lab units) is below this: patches on a
-            class border are mixtures, and fitting them makes the mixture spend a
-            component on "border" instead of on a terrain (measured on the
-            default data: held-out purity 0.74 without the filter, 0.96 with
-            it). Label-free; ``inf`` disables it. Evaluation uses every patch.
+            class border are mixtures, and fitting them can make the mixture
+            spend a component on "border" instead of on a terrain. Measured on
+            the default data: without the filter held-out purity was 0.92 for
+            mixture seed 0 but 0.78 for three of four other seeds (rock and
+            stone dust merged); with it 0.96 for every seed tried. Label-free;
+            ``inf`` disables it. Evaluation uses every patch.
         command: command line recorded in the metadata (default: the equivalent
             ``ado-gym train-perception`` call).
         progress: show progress bars.
@@ -473,3 +476,20 @@ def train_perception(out_path: str | os.PathLike = DEFAULT_PARAMS_PATH, seed: in
     }
     atomic_write_text(metadata_path, json.dumps(meta, indent=2) + "\n")
     return meta
+
+
+def run_train(args) -> int:
+    """Run ``train_perception`` from ``ado-gym train-perception`` options; print the table.
+
+    Uses ``args.command_line`` (if the CLI sets it) as the recorded command.
+    """
+    out = args.out or DEFAULT_PARAMS_PATH
+    meta = train_perception(out, seed=args.seed, k=args.k,
+                            frames_per_drive=args.frames_per_drive,
+                            max_chroma_spread=args.max_chroma_spread,
+                            command=getattr(args, "command_line", None))
+    print(format_table(meta["cluster_vs_class"]))
+    timing = meta["timing"]
+    print(f"features + classify: {timing['features_plus_classify_ms_per_frame']:.2f} ms/frame; "
+          f"{out} ({meta['params_bytes']} bytes) written in {meta['train_seconds']} s")
+    return 0

@@ -31,13 +31,54 @@ def profile_models(preset: str = "paper", repeats: int = 20, course: str = "test
     state = torch.zeros(12)
     state[0], state[1], state[5] = c.start
     out = {}
-    for model in load_library():
+    library = load_library()
+    for model in library:
         mppi = MPPI(PRESETS[preset]())
         times = [mppi.plan(state, model, terrain, cost).time_s for _ in range(repeats + 3)][3:]
         out[model.name] = round(1000 * statistics.median(times), 3)
-    return {"median_ms": out, "preset": preset, "repeats": repeats,
+    return {"median_ms": out, "overhead_ms": _overheads(c, library, repeats),
+            "preset": preset, "repeats": repeats,
             "torch_threads": torch.get_num_threads(), "machine": platform.processor()
             or platform.machine()}
+
+
+def _overheads(course, library, repeats: int) -> dict:
+    """Median ms of one perception frame and of one replay window per model."""
+    import numpy as np
+
+    from ado_gym.dynamics.terrain_map import TerrainMap
+    from ado_gym.orchestration.counterfactual import CounterfactualReplay
+    from ado_gym.orchestration.history import History
+    from ado_gym.perception.pipeline import Perception
+    from ado_gym.sim.world import World
+    from ado_gym.training.explore import Explorer
+
+    terrain = TerrainMap.from_course(course)
+    replay = CounterfactualReplay(library)
+    history = History(200, 5)
+    perception = Perception()
+    perception.reset(course.extent)
+    frames = []
+    with World(course) as world:
+        explorer = Explorer(course, np.random.default_rng(0), 0.02)
+        for i in range(150):
+            s = world.state()
+            u = explorer(s)
+            history.record(world.time, s, world.time, np.asarray(u), np.full(5, 0.2))
+            world.apply(*u)
+            world.simulate(0.02)
+            if i % 10 == 0:
+                frame = world.capture()
+                perception.update(frame)
+                frames.append(perception.last_update_s)
+    replays = {}
+    for j, model in enumerate(library):
+        times = []
+        for _ in range(repeats):
+            replay.evaluate(history, [j], terrain)
+            times.append(replay.last_time_s)
+        replays[model.name] = round(1000 * statistics.median(times), 3)
+    return {"perception_frame": round(1000 * statistics.median(frames), 3), "replay": replays}
 
 
 def write_profile(path: str, **kwargs) -> dict:

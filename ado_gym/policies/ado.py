@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ado_gym.envs.ado_offroad import unpack_competence
 from ado_gym.orchestration.score import proactive_scores, reactive_scores, select
 
 #: Default weights (accuracy, uncertainty, cost); ``ado-gym sweep`` finds tuned ones.
@@ -31,17 +32,15 @@ class ADOSelector:
         pass
 
     def scores(self, obs: dict) -> np.ndarray:
-        comp = np.asarray(obs["competence"], dtype=np.float64)
-        C = comp[:, 2]
+        E, V, C, E_k, V_k = unpack_competence(obs)
         if self.proactive:
-            cmap = np.asarray(obs["competence_map"], dtype=np.float64)
-            return proactive_scores(cmap[..., 0], cmap[..., 1], C,
+            return proactive_scores(E_k, V_k, C,
                                     np.asarray(obs["terrain_ahead"], dtype=np.float64),
                                     self.alpha, self.beta, self.gamma)
-        return reactive_scores(comp[:, 0], comp[:, 1], C, self.alpha, self.beta, self.gamma)
+        return reactive_scores(E, V, C, self.alpha, self.beta, self.gamma)
 
     def select(self, obs: dict, info: dict) -> int:
-        return int(select(self.scores(obs), np.asarray(obs["competence"])[:, 2]))
+        return int(select(self.scores(obs), unpack_competence(obs)[2]))
 
     def update(self, obs, action, reward, next_obs, info) -> None:
         pass

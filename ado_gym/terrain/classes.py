@@ -96,7 +96,7 @@ STONE_DUST = TerrainClass(
 )
 ROCK = TerrainClass(
     id=4, name="rock", lateral_friction=0.8, rolling_resistance=0.03, drag=0.0,
-    sinkage_m=0.0, roughness_m=0.025,
+    sinkage_m=0.0, roughness_m=0.012,
     texture=TextureRecipe(base_rgb=(105, 92, 82), blotch=30, blotch_scale_px=3, grain=14,
                           speckle=0.2, speckle_rgb=(35, 30, 28)),
 )

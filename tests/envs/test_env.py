@@ -95,13 +95,14 @@ def test_procedural_variant_differs_across_seeds():
         a.close()
 
 
-@pytest.mark.parametrize("bad", [3, -1, 1.5, "M1", float("nan"), np.array([0, 1]), True])
-def test_invalid_actions_raise(bad):
+def test_invalid_actions_raise():
     env = make("ADOOffroadFast-v0")
     try:
         env.reset(seed=0)
-        with pytest.raises(ValueError, match="action"):
-            env.step(bad)
+        for bad in [3, -1, 1.5, "M1", float("nan"), np.array([0, 1]), True]:
+            with pytest.raises(ValueError, match="action"):
+                env.unwrapped.step(bad)
+        env.unwrapped.step(np.int64(2))  # numpy integers are fine
     finally:
         env.close()
 
@@ -140,11 +141,13 @@ def test_info_and_render():
 
 
 def test_async_vector_env_steps():
-    envs = gym.vector.AsyncVectorEnv([lambda: gym.make("ado_gym:ADOOffroadFast-v0")] * 2)
+    # spawn, not fork: a forked child inherits torch's OpenMP pool and can hang in it
+    envs = gym.vector.AsyncVectorEnv([lambda: gym.make("ado_gym:ADOOffroadFast-v0")] * 2,
+                                     context="spawn")
     try:
         envs.reset(seed=3)
         obs, rew, term, trunc, info = envs.step(np.array([0, 1]))
-        assert obs["competence"].shape == (2, 3, 3) and rew.shape == (2,)
+        assert obs["competence"].shape == (2, 9) and rew.shape == (2,)
     finally:
         envs.close()
 

@@ -36,7 +36,7 @@ def test_collect_resumes_and_train_models_writes_loadable_weights(tmp_path, caps
 
     weights = tmp_path / "w"
     assert main(["train-models", "--data", out, "--out", str(weights), "--iters", "4",
-                 "--ae-iters", "2"]) == 0
+                 "--m3-iters", "4", "--ae-iters", "2"]) == 0
     assert "M1 / M3" in capsys.readouterr().out
     meta = json.loads((weights / "metadata.json").read_text())
     assert meta["command"].startswith("ado-gym train-models") and meta["seed"] == 0
