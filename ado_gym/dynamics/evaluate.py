@@ -9,6 +9,8 @@ from ado_gym.terrain.classes import CLASS_NAMES
 
 #: A window counts for a class when at least this share of it lies on that class.
 PURITY = 0.75
+#: "Flat" windows: |roll| and |pitch| stay below this (rad) throughout.
+FLAT_TILT = 0.08
 
 
 @torch.no_grad()
@@ -40,6 +42,12 @@ def accuracy_table(models, windows, maps, lam: float) -> dict:
         for name, e in errors.items():
             row[name] = round(float(e[sel].mean()), 4) if sel.any() else None
         table["classes"][cls] = row
+    flat = pure & (windows.majority_class == 0) & (
+        windows.states[:, :, 3:5].abs().amax(dim=(1, 2)) < FLAT_TILT)
+    row = {"windows": int(flat.sum())}
+    for name, e in errors.items():
+        row[name] = round(float(e[flat].mean()), 4) if flat.any() else None
+    table["classes"][f"concrete, flat (tilt < {FLAT_TILT} rad)"] = row
     return table
 
 

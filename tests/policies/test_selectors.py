@@ -1,0 +1,53 @@
+import numpy as np
+import pytest
+
+from ado_gym.orchestration.competence import CompetenceMap
+from ado_gym.orchestration.score import proactive_scores, reactive_scores, select
+from ado_gym.policies.base import make_selector, selector_names
+
+
+def obs_from(cm: CompetenceMap, p_ahead):
+    e_k, v_k = cm.estimates()
+    return {"competence": np.concatenate([cm.E, cm.V, cm.C]).astype(np.float32),
+            "competence_map": np.concatenate([e_k.ravel(), v_k.ravel()]).astype(np.float32),
+            "terrain_ahead": np.asarray(p_ahead, np.float32)}
+
+
+def test_ado_selectors_reproduce_the_orchestrator_argmin():
+    rng = np.random.default_rng(0)
+    cm = CompetenceMap(("M1", "M2", "M3"), 5, eta=0.3)
+    for _ in range(50):
+        i = int(rng.integers(3))
+        cm.update_error(i, float(rng.uniform(0.05, 0.8)), rng.dirichlet(np.ones(5)))
+    cm.C[:] = [0.135, 0.625, 0.87]
+    for _ in range(20):
+        p = rng.dirichlet(np.ones(5))
+        a, b, g = rng.uniform(0, 1), rng.uniform(0, 3), rng.uniform(0, 1)
+        obs = obs_from(cm, p)
+        reactive = make_selector(f"ado-reactive:alpha={a},beta={b},gamma={g}")
+        proactive = make_selector(f"ado-proactive:alpha={a},beta={b},gamma={g}")
+        e_k, v_k = cm.estimates()
+        # float32 observations: compare with the orchestrator on the same rounded inputs
+        E, V, C = (x.astype(np.float32).astype(np.float64) for x in (cm.E, cm.V, cm.C))
+        assert reactive.select(obs, {}) == select(reactive_scores(E, V, C, a, b, g), C)
+        Ek = e_k.astype(np.float32).astype(np.float64)
+        Vk = v_k.astype(np.float32).astype(np.float64)
+        pf = p.astype(np.float32).astype(np.float64)
+        assert proactive.select(obs, {}) == select(proactive_scores(Ek, Vk, C, pf, a, b, g), C)
+
+
+def test_fixed_selectors():
+    for i, name in enumerate(("fixed-m1", "fixed-m2", "fixed-m3")):
+        assert make_selector(name).select({}, {}) == i
+
+
+def test_bad_names_and_parameters_list_the_valid_ones():
+    with pytest.raises(ValueError, match="valid selectors: ado-proactive, ado-reactive"):
+        make_selector("genius")
+    with pytest.raises(ValueError, match="no parameter 'delta'; valid: alpha, beta, gamma"):
+        make_selector("ado-proactive:delta=1")
+    with pytest.raises(ValueError, match="key=value"):
+        make_selector("ado-reactive:alpha")
+    with pytest.raises(ValueError, match="alpha must be a number >= 0"):
+        make_selector("ado-reactive:alpha=-1")
+    assert "fixed-m2" in selector_names()
