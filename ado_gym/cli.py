@@ -95,7 +95,7 @@ def _cmd_eval_models(args: argparse.Namespace) -> int:
 def _cmd_drive(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ado_gym.eval.drive import drive_episode, switch_points
+    from ado_gym.eval.drive import drive_episode, escalations, switch_points
     from ado_gym.eval.pictures import drive_picture
     from ado_gym.terrain.render import save_rgb
 
@@ -115,6 +115,9 @@ def _cmd_drive(args: argparse.Namespace) -> int:
             print(f"  switch to {sw['model']} at {sw['progress_m']:.1f} m on "
                   f"{CLASS_NAMES[sw['terrain']]}, {sw['to_change_m']:+.2f} m before the nearest "
                   "easy-to-hard terrain change")
+        for esc in escalations(record, course):
+            lead = "no escalation" if esc["lead_m"] is None else f"{esc['lead_m']:+.2f} m"
+            print(f"  terrain change at {esc['change_m']:.1f} m: first move up from M1 {lead}")
     if args.out:
         save_rgb(args.out, drive_picture(course, [record]))
         print(f"wrote {args.out}")

@@ -243,7 +243,7 @@ class ADOOffroadEnv(gym.Env):
         e_k, v_k = comp.estimates()
         world = loop.loop.world
         s = world.state()
-        progress, cross, tangent = loop.loop.path.project(s[:2])
+        progress, cross, tangent = loop.loop.track()
         heading_err = float(np.arctan2(np.sin(s[5] - tangent), np.cos(s[5] - tangent)))
         vehicle = np.array([s[6], s[3], s[4], s[11], cross, heading_err,
                             float(progress) / loop.loop.path.length,

@@ -79,6 +79,21 @@ def switch_points(record, course) -> list[dict]:
     return out
 
 
+def escalations(record, course, window_m: float = 3.0) -> list[dict]:
+    """For each easy-to-hard terrain change on the path: where the selector first moved
+    up from M1 within ``window_m`` of it (``lead_m`` > 0: that far before the change)."""
+    out = []
+    acts, prog = record.actions, record.progress_m
+    for c in terrain_changes(course):
+        lead = None
+        for i in range(1, len(acts)):
+            if abs(prog[i - 1] - c) <= window_m and acts[i] > 0 and acts[i - 1] == 0:
+                lead = float(c - prog[i - 1])
+                break
+        out.append({"change_m": c, "lead_m": lead})
+    return out
+
+
 def _job(job):
     import torch
 

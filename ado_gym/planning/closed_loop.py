@@ -82,6 +82,8 @@ class ClosedLoop:
             self.world.reset()
         self.planner.reset(seed)
         self._command = np.zeros(2)
+        self._s = 0.0
+        self._s = self.progress()[0]
         return self.world.state()
 
     def cycle(self, model_index: int, latency=0.0) -> Cycle:
@@ -95,6 +97,7 @@ class ClosedLoop:
             raise ValueError(f"model index must be in [0, {len(self.library) - 1}], "
                              f"got {model_index!r}")
         state = self.world.state()
+        self.cost.s0 = self.progress()[0]
         plan = self.planner.plan(torch.from_numpy(state).float(), self.library[model_index],
                                  self.terrain, self.cost)
         period = self.sim.control_period
@@ -118,7 +121,16 @@ class ClosedLoop:
         xy = self.world.state()[:2]
         return bool(np.hypot(*(xy - np.asarray(self.course.goal))) <= self.course.goal_radius)
 
+    def track(self) -> tuple[float, float, float]:
+        """(arc-length progress m, cross-track error m, path tangent rad) now.
+
+        Tracked: the projection searches only near the previous progress (1 m back, 3 m
+        ahead), so a path that folds back on itself cannot make progress jump.
+        """
+        s, d, t = self.path.project(self.world.state()[:2], self._s - 1.0, self._s + 3.0)
+        self._s = float(s)
+        return float(s), float(d), float(t)
+
     def progress(self) -> tuple[float, float]:
         """(arc-length progress along the path in m, cross-track error in m) now."""
-        s, d, _ = self.path.project(self.world.state()[:2])
-        return float(s), float(d)
+        return self.track()[:2]

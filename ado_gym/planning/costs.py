@@ -28,13 +28,22 @@ class CostWeights:
         rollover: added per step where |roll| or |pitch| exceeds ``rollover_limit``.
         rollover_limit: rad.
         progress: per metre of arc-length progress along the path (terminal, a reward).
-        goal: per metre of terminal distance to the goal.
+        goal: per metre of terminal distance to the goal, once the goal is within the
+            corridor ahead.
+        goal_reach: reward for a trajectory that enters the goal circle; its costs after
+            that point do not count (the episode ends there), so the planner does not
+            shy away from goals near the map edge.
+        goal_radius: m.
+        corridor: added per step whose nearest path point lies outside the stretch
+            [s0 - 1 m, s0 + corridor_ahead] ahead of the robot's progress s0: a point
+            nearer to a later part of a folded path is a shortcut, not progress.
+        corridor_ahead: m; about the distance a horizon can cover.
         off_map: added per step spent within ``map_margin`` m of the map edge or beyond.
         map_margin: m.
         reverse: per unit of negative throttle (running): the crawler should drive forward.
     """
 
-    path: float = 3.0
+    path: float = 10.0
     heading: float = 1.0
     attitude: float = 30.0
     attitude_soft: float = 0.3
@@ -42,6 +51,10 @@ class CostWeights:
     rollover_limit: float = 0.75
     progress: float = 2.0
     goal: float = 1.0
+    goal_reach: float = 20.0
+    goal_radius: float = 0.4
+    corridor: float = 20.0
+    corridor_ahead: float = 6.0
     off_map: float = 100.0
     map_margin: float = 0.3
     reverse: float = 0.5
@@ -69,6 +82,8 @@ class PathCost:
         self.weights = weights or CostWeights()
         self.goal = torch.tensor(field.path.goal, dtype=torch.float32)
         self.length = field.path.length
+        #: the robot's current arc-length progress, m; set by the closed loop each cycle
+        self.s0 = 0.0
 
     def __call__(self, states: torch.Tensor, controls: torch.Tensor) -> torch.Tensor:
         """states (K, H + 1, 12), controls (K, H, 2) -> (K,) total cost."""
@@ -84,7 +99,17 @@ class PathCost:
                    + w.rollover * (tilt.max(-1).values > w.rollover_limit).float()
                    + w.off_map * (~self.terrain.contains(xy, w.map_margin)).float()
                    + w.reverse * (-controls[..., 0]).clamp(min=0.0))
-        start = self.field.sample(states[:, 0, :2])[..., 1]
-        progress = (f[:, -1, 1] - start).clamp(max=self.length)
-        goal_dist = torch.linalg.vector_norm(xy[:, -1] - self.goal, dim=-1)
-        return running.mean(1) - w.progress * progress + w.goal * goal_dist
+        s = f[..., 1]
+        inside = (s >= self.s0 - 1.0) & (s <= self.s0 + w.corridor_ahead)
+        running = running + w.corridor * (~inside).float()
+        # progress counts only along the corridor: the last in-corridor point of each sample
+        s_in = torch.where(inside, s, torch.full_like(s, -1e9)).amax(1)
+        progress = (s_in - self.s0).clamp(min=0.0, max=w.corridor_ahead)
+        total = -w.progress * progress
+        if self.length - self.s0 <= w.corridor_ahead:
+            to_goal = torch.linalg.vector_norm(xy - self.goal, dim=-1)      # (K, H)
+            reached = torch.cumsum((to_goal <= w.goal_radius).float(), dim=1) > 0
+            running = running * (~reached).float()                           # episode over
+            total = (total + w.goal * to_goal[:, -1] * (~reached[:, -1]).float()
+                     - w.goal_reach * reached[:, -1].float())
+        return running.mean(1) + total

@@ -40,8 +40,14 @@ class ReferencePath:
     def goal(self) -> np.ndarray:
         return self.points[-1]
 
-    def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def project(self, xy: np.ndarray, s_min: float | None = None, s_max: float | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Nearest point on the path for world points (..., 2).
+
+        Args:
+            s_min, s_max: restrict the search to the part of the path between these arc
+                lengths (m). Tracking progress needs this: on a path that folds back on
+                itself (the testbed's U) the globally nearest point can be far ahead.
 
         Returns:
             progress: arc length of the nearest point (m), (...).
@@ -54,6 +60,13 @@ class ReferencePath:
         t = np.clip((rel * self.seg).sum(-1) / self.seg_len**2, 0.0, 1.0)   # (M, S)
         foot = self.points[None, :-1] + t[..., None] * self.seg
         d = np.linalg.norm(flat[:, None] - foot, axis=-1)
+        if s_min is not None or s_max is not None:
+            lo = -np.inf if s_min is None else s_min
+            hi = np.inf if s_max is None else s_max
+            outside = (self.s[1:] < lo) | (self.s[:-1] > hi)                # segment off range
+            if outside.all():
+                outside[np.argmin(np.abs(self.s[:-1] - np.clip(lo, 0, self.length)))] = False
+            d = np.where(outside[None, :], np.inf, d)
         j = np.argmin(d, axis=1)
         rows = np.arange(len(flat))
         seg = self.seg[j]

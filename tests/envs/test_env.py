@@ -156,3 +156,13 @@ def test_registration_is_idempotent():
     ado_gym.register_envs()
     ado_gym.register_envs()
     assert all(i in gym.registry for i in ENV_IDS)
+
+
+def test_image_observations():
+    env = make("ADOOffroadFast-v0", image_obs=True)
+    try:
+        obs, _ = env.reset(seed=0)
+        assert obs["image"].shape == (72, 96, 3) and obs["image"].dtype == np.uint8
+        assert env.observation_space.contains(obs)
+    finally:
+        env.close()

@@ -1,0 +1,47 @@
+import numpy as np
+import pytest
+
+from ado_gym.dynamics.library import load_library
+from ado_gym.planning.closed_loop import ClosedLoop
+from ado_gym.planning.mppi import MPPIConfig
+from ado_gym.planning.path import ReferencePath
+from ado_gym.sim.world import World
+from ado_gym.terrain.courses import make_course
+
+
+def test_m1_drives_the_flat_course_to_the_goal():
+    course = make_course("flat")
+    with World(course) as world:
+        loop = ClosedLoop(world, load_library(), MPPIConfig.fast())
+        loop.reset(0)
+        while world.time < 40.0 and not loop.reached_goal():
+            loop.cycle(0)
+            assert not world.rolled_over() and not world.out_of_map()
+        assert loop.reached_goal(), f"stopped at {loop.progress()} after {world.time:.1f} s"
+        assert world.time < 30.0
+
+
+def test_latency_delays_the_command_and_stretches_long_cycles():
+    course = make_course("flat")
+    with World(course) as world:
+        loop = ClosedLoop(world, load_library(), MPPIConfig.fast())
+        loop.reset(0)
+        c = loop.cycle(0, latency=0.005)
+        assert c.duration_s == pytest.approx(0.02) and world.time == pytest.approx(0.02)
+        c = loop.cycle(0, latency=0.035)  # longer than the 20 ms period
+        assert c.duration_s == pytest.approx(0.035)
+        assert world.time == pytest.approx(0.055)
+        with pytest.raises(ValueError, match="model index"):
+            loop.cycle(3)
+
+
+def test_reference_path_projection():
+    path = ReferencePath(np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]]))
+    s, d, t = path.project(np.array([[1.0, 0.5], [2.5, 1.0], [3.0, 3.0]]))
+    np.testing.assert_allclose(s, [1.0, 3.0, 4.0])
+    np.testing.assert_allclose(d, [0.5, -0.5, -np.hypot(1, 1)])  # left of the path is positive
+    np.testing.assert_allclose(t, [0.0, np.pi / 2, np.pi / 2])
+    assert path.length == pytest.approx(4.0)
+    np.testing.assert_allclose(path.point_at(3.0), [2.0, 1.0])
+    with pytest.raises(ValueError):
+        ReferencePath(np.zeros((1, 2)))
