@@ -91,15 +91,11 @@ def _flatten_pads(
     heights: np.ndarray, xx: np.ndarray, yy: np.ndarray, points: list[tuple[float, float]],
     radius: float = 0.45,
 ) -> np.ndarray:
-    """Blend the terrain toward its local mean around start and goal (no spawning on bumps).
-
-    The blend weight falls off as a Gaussian over about ``2 * radius``: a hard-edged
-    pad leaves a ledge where it meets sloping ground, which a 6 cm wheel cannot climb.
-    """
+    """Blend the terrain toward its local mean around start and goal (no spawning on bumps)."""
     heights = heights.copy()
     for px, py in points:
         d = np.hypot(xx - px, yy - py)
-        w = np.exp(-0.5 * (d / radius) ** 2)
+        w = np.clip(1.5 - d / radius, 0.0, 1.0)
         level = heights[d < radius].mean()
         heights = (1 - w) * heights + w * level
     return heights

@@ -16,9 +16,6 @@ MAX_PATH_SLOPE = np.deg2rad(24.0)
 EDGE_MARGIN = 0.35
 #: Footprint smoothing for drivability (m): about half the wheelbase.
 FOOTPRINT_SIGMA = 0.12
-#: A cell standing this much (m) above its footprint-smoothed surroundings is a boulder
-#: the chassis (6.7 cm ground clearance) would ride up on: paths go around it.
-MAX_BUMP = 0.04
 
 
 def footprint_slope(heights: np.ndarray, resolution: float) -> np.ndarray:
@@ -29,13 +26,8 @@ def footprint_slope(heights: np.ndarray, resolution: float) -> np.ndarray:
 
 
 def drivable_mask(heights: np.ndarray, resolution: float) -> np.ndarray:
-    """(ny, nx) bool: footprint slope below ``MAX_PATH_SLOPE``, no boulder higher than
-    ``MAX_BUMP`` within about a half-track (0.15 m), away from the edges."""
+    """(ny, nx) bool: footprint slope below ``MAX_PATH_SLOPE`` and away from the edges."""
     mask = footprint_slope(heights, resolution) <= MAX_PATH_SLOPE
-    bump = heights - gaussian_blur(heights, FOOTPRINT_SIGMA / resolution) > MAX_BUMP
-    grow = int(np.ceil(0.15 / resolution))
-    near_bump = gaussian_blur(bump.astype(float), grow / 2) > 0.02
-    mask &= ~near_bump
     edge = int(np.ceil(EDGE_MARGIN / resolution))
     mask[:edge, :] = mask[-edge:, :] = False
     mask[:, :edge] = mask[:, -edge:] = False
