@@ -105,7 +105,8 @@ def _cmd_drive(args: argparse.Namespace) -> int:
     m = record.metrics
     share = np.bincount(record.actions, minlength=3) / max(1, len(record.actions))
     print(f"{args.course} with {record.selector} ({args.preset} planner, seed {args.seed}): "
-          f"{m['outcome']}, traversal {m['traversal_s']:.1f} s, error e {m['error_mean']:.3f} "
+          f"{m['outcome']}, traversal {m['traversal_s']:.1f} s, mean cross-track "
+          f"{m['cross_track_m']:.3f} m, error e {m['error_mean']:.3f} "
           f"(var {m['error_var']:.4f}), inference {m['inference_ms']:.1f} ms/cycle, "
           f"model share M1/M2/M3 {share.round(2).tolist()}, {len(record.switches)} switches")
     if args.verbose:

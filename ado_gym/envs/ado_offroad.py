@@ -139,7 +139,8 @@ class ADOOffroadEnv(gym.Env):
         self._path_xy = [self._loop.loop.world.state()[:2].copy()]
         self._path_models: list[int] = []
         self._plan_xy = None
-        self._episode = {"errors": [], "inference_ms": [], "steps": 0, "return": 0.0}
+        self._episode = {"errors": [], "inference_ms": [], "cross_track": [], "steps": 0,
+                         "return": 0.0}
         self._last_progress = self._loop.loop.progress()[0]
         self._best_progress, self._best_progress_t = self._last_progress, 0.0
         return self._observation(), self._info({}, done=False)
@@ -167,7 +168,8 @@ class ADOOffroadEnv(gym.Env):
             if outcome is not None:
                 break
         self._plan_xy = infos[-1].cycle.plan.trajectory[:, :2].numpy()
-        progress = loop.loop.progress()[0]
+        progress, cross = loop.loop.progress()
+        self._episode["cross_track"].append(abs(cross))
         dt = world.time - t0
         error = self._latest_errors[action]
         error = 0.0 if error == UNSCORED else float(error)
@@ -287,7 +289,9 @@ class ADOOffroadEnv(gym.Env):
                 "traversal_s": world.time,
                 "error_mean": float(np.mean(ep["errors"])) if ep["errors"] else UNSCORED,
                 "error_var": float(np.var(ep["errors"])) if ep["errors"] else UNSCORED,
-                "inference_ms": float(np.mean(ep["inference_ms"])),
+                "inference_ms": float(np.mean(ep["inference_ms"])) if ep["inference_ms"] else 0.0,
+                "cross_track_m": (float(np.mean(ep["cross_track"])) if ep["cross_track"]
+                                  else 0.0),
                 "success": outcome == "success",
                 "outcome": outcome,
                 "return": ep["return"],

@@ -130,7 +130,8 @@ def format_drive_table(rows: list[dict]) -> str:
         if (r["course"], r["selector"]) not in keys:
             keys.append((r["course"], r["selector"]))
     lines = ["| course | selector | success | traversal s (successes) | rollovers | "
-             "error e | inference ms/cycle |", "|---|---|---:|---:|---:|---:|---:|"]
+             "cross-track m | error e | error variance | inference ms/cycle | model share |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---|"]
     for course, sel in keys:
         rs = [r for r in rows if r["course"] == course and r["selector"] == sel]
         ok = [r["traversal_s"] for r in rs if r["success"]]
@@ -138,7 +139,11 @@ def format_drive_table(rows: list[dict]) -> str:
             f"| {course} | {sel} | {sum(r['success'] for r in rs)}/{len(rs)} | "
             f"{np.mean(ok):.1f} |" if ok else
             f"| {course} | {sel} | 0/{len(rs)} | - |")
+        share = np.sum([r["model_share"] for r in rs], axis=0)
+        share = " / ".join(f"{v:.0%}" for v in share / max(share.sum(), 1))
         lines[-1] += (f" {sum(r['outcome'] == 'rollover' for r in rs)} | "
-                      f"{np.nanmean([r['error_mean'] for r in rs]):.3f} | "
-                      f"{np.mean([r['inference_ms'] for r in rs]):.1f} |")
+                      f"{np.mean([r.get('cross_track_m', np.nan) for r in rs]):.3f} | "
+                      f"{np.mean([r['error_mean'] for r in rs]):.3f} | "
+                      f"{np.mean([r['error_var'] for r in rs]):.4f} | "
+                      f"{np.mean([r['inference_ms'] for r in rs]):.1f} | {share} |")
     return "\n".join(lines)
