@@ -147,17 +147,6 @@ def plane_fit_attitude(x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor,
     return z.view(x.shape), roll.view(x.shape), pitch.view(x.shape)
 
 
-def world_to_body_displacement(x0: torch.Tensor, x1: torch.Tensor
-                               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Planar displacement (forward, left in m; yaw in rad) from state x0 to x1 (..., 12),
-    in the frame of the midpoint heading (the convention of ``planar_step``)."""
-    dyaw = wrap_angle(x1[..., 5] - x0[..., 5])
-    mid = x0[..., 5] + 0.5 * dyaw
-    dx, dy = x1[..., 0] - x0[..., 0], x1[..., 1] - x0[..., 1]
-    c, s = torch.cos(mid), torch.sin(mid)
-    return c * dx + s * dy, -s * dx + c * dy, dyaw
-
-
 #: The per-step state a sequential model carries: the parts of the 12-vector it predicts.
 #: vz, wx, wy are not modelled by the library and stay zero.
 Parts = tuple  # (x, y, z, roll, pitch, yaw, vx, vy, wz), each (K,)

@@ -70,21 +70,30 @@ class TerrainMap:
         self.version = 0
 
     @classmethod
+    def from_grids(cls, heights, labels, origin: tuple[float, float], resolution: float,
+                   noise_std: float = 0.0, generator: torch.Generator | None = None
+                   ) -> TerrainMap:
+        """From numpy grids: heights (ny, nx) m and labels (ny, nx) class ids (or None).
+
+        The labels become the one-hot semantic layer; ``noise_std`` (m) adds Gaussian
+        height noise like a depth sensor's, drawn from ``generator``.
+        """
+        h = torch.tensor(heights, dtype=torch.float32)
+        if noise_std > 0:
+            h = h + noise_std * torch.randn(h.shape, generator=generator)
+        semantics = None
+        if labels is not None:
+            lab = torch.tensor(labels, dtype=torch.int64)
+            semantics = F.one_hot(lab, N_CLASSES).permute(2, 0, 1).float()
+        return cls(h, origin, resolution, semantics)
+
+    @classmethod
     def from_course(cls, course: Course, noise_std: float = 0.0,
                     generator: torch.Generator | None = None,
                     semantic: bool = True) -> TerrainMap:
-        """The map of a course, optionally with Gaussian height noise (m) like a depth sensor.
-
-        ``semantic`` adds the one-hot true labels (the privileged semantic layer).
-        """
-        heights = torch.from_numpy(course.heights.astype("float32"))
-        if noise_std > 0:
-            heights = heights + noise_std * torch.randn(heights.shape, generator=generator)
-        semantics = None
-        if semantic:
-            labels = torch.from_numpy(course.labels.astype("int64"))
-            semantics = F.one_hot(labels, N_CLASSES).permute(2, 0, 1).float()
-        return cls(heights, course.origin, course.resolution, semantics)
+        """The map of a course (see ``from_grids``); ``semantic`` adds the true labels."""
+        return cls.from_grids(course.heights, course.labels if semantic else None,
+                              course.origin, course.resolution, noise_std, generator)
 
     @property
     def shape(self) -> tuple[int, int]:

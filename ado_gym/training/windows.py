@@ -101,17 +101,10 @@ def make_windows(data, window: int = 10, dt: float = 0.15, stride: int = 2,
 
 def course_maps(data, semantic: bool = True):
     """One ``TerrainMap`` per course of a loaded dataset."""
-    import torch.nn.functional as F
-
     from ado_gym.dynamics.terrain_map import TerrainMap
 
-    maps = []
-    for c in range(len(data["course_names"])):
-        sem = None
-        if semantic:
-            labels = torch.from_numpy(data["course_labels"][c].astype(np.int64))
-            sem = F.one_hot(labels, 5).permute(2, 0, 1).float()
-        maps.append(TerrainMap(torch.from_numpy(data["course_heights"][c]),
-                               tuple(data["course_origin"][c].tolist()),
-                               float(data["course_resolution"][c]), sem))
-    return maps
+    return [TerrainMap.from_grids(data["course_heights"][c],
+                                  data["course_labels"][c] if semantic else None,
+                                  tuple(data["course_origin"][c].tolist()),
+                                  float(data["course_resolution"][c]))
+            for c in range(len(data["course_names"]))]

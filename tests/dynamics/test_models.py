@@ -133,13 +133,9 @@ def test_learned_models_beat_m1_on_held_out_rough_terrain(library):
     path = os.path.join(os.path.dirname(__file__), "..", "fixtures", "rough_windows.npz")
     with np.load(path, allow_pickle=False) as f:
         data = {k: f[k] for k in f.files}
-    maps = []
-    for c in range(len(data["course_names"])):
-        labels = torch.from_numpy(data["course_labels"][c].astype(np.int64))
-        sem = torch.nn.functional.one_hot(labels, 5).permute(2, 0, 1).float()
-        maps.append(TerrainMap(torch.from_numpy(data["course_heights"][c]),
-                               tuple(data["course_origin"][c].tolist()),
-                               float(data["course_resolution"][c]), sem))
+    from ado_gym.training.windows import course_maps
+
+    maps = course_maps(data)
     states, controls = torch.from_numpy(data["states"]), torch.from_numpy(data["controls"])
     course = torch.from_numpy(data["course"])
     errors = {}
