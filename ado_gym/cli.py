@@ -129,7 +129,7 @@ def _cmd_drive_table(args: argparse.Namespace) -> int:
     from ado_gym.eval.drive import drive_table, format_drive_table
 
     rows = drive_table(args.courses, args.selectors, args.seeds, args.preset, args.perception,
-                       workers=args.workers)
+                       workers=args.workers, first_seed=args.first_seed)
     print(format_drive_table(rows))
     if args.json:
         from ado_gym.io import atomic_write_text
@@ -224,6 +224,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--courses", nargs="+", default=["flat", "testbed", "rocky"])
     p.add_argument("--selectors", nargs="+", default=["M1", "M2", "M3"])
     p.add_argument("--seeds", type=int, default=5, help="episode seeds per course and selector")
+    p.add_argument("--first-seed", type=int, default=0, help="first episode seed")
     p.add_argument("--preset", default="paper", help="planner preset: paper or fast")
     p.add_argument("--perception", default="camera", help="camera or privileged")
     p.add_argument("--workers", type=int, default=2, help="parallel processes")

@@ -107,8 +107,8 @@ def _job(job):
 
 
 def drive_table(courses, selectors, seeds: int, planner: str, perception: str,
-                workers: int = 2) -> list[dict]:
-    """Every (course, selector, seed) episode's metrics."""
+                workers: int = 2, first_seed: int = 0) -> list[dict]:
+    """Every (course, selector, seed) episode's metrics, seeds first_seed .. + seeds - 1."""
     from tqdm import tqdm
 
     from ado_gym.policies.base import make_selector
@@ -116,7 +116,7 @@ def drive_table(courses, selectors, seeds: int, planner: str, perception: str,
     for s in selectors:
         make_selector(selector_for(s))  # fail early on bad names
     jobs = [(c, s, k, planner, perception) for c in courses for s in selectors
-            for k in range(seeds)]
+            for k in range(first_seed, first_seed + seeds)]
     if workers <= 1:
         return [_job(j) for j in tqdm(jobs, desc="drive")]
     with ProcessPoolExecutor(max_workers=workers) as pool:
