@@ -142,7 +142,7 @@ def format_drive_table(rows: list[dict]) -> str:
         share = np.sum([r["model_share"] for r in rs], axis=0)
         share = " / ".join(f"{v:.0%}" for v in share / max(share.sum(), 1))
         lines[-1] += (f" {sum(r['outcome'] == 'rollover' for r in rs)} | "
-                      f"{np.mean([r.get('cross_track_m', np.nan) for r in rs]):.3f} | "
+                      f"{np.nanmean([r.get('cross_track_m', np.nan) for r in rs]):.3f} | "
                       f"{np.mean([r['error_mean'] for r in rs]):.3f} | "
                       f"{np.mean([r['error_var'] for r in rs]):.4f} | "
                       f"{np.mean([r['inference_ms'] for r in rs]):.1f} | {share} |")
