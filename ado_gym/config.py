@@ -31,6 +31,18 @@ def from_dict(cls: type[T], values: Mapping[str, Any] | None) -> T:
     return cls(**values)
 
 
+def check_non_negative(owner: object, prefix: str = "") -> None:
+    """Every field of the dataclass ``owner`` must be a number >= 0 (weights, costs).
+
+    Raises:
+        ValueError: naming the field as ``prefix + name``.
+    """
+    for f in dataclasses.fields(owner):
+        v = getattr(owner, f.name)
+        if not (isinstance(v, (int, float)) and v >= 0):
+            raise ValueError(f"{prefix}{f.name} must be a number >= 0, got {v!r}")
+
+
 def _check_positive(owner: object, *names: str) -> None:
     for name in names:
         value = getattr(owner, name)

@@ -222,11 +222,12 @@ class ADOOffroadEnv(gym.Env):
     def _outcome(self) -> str | None:
         loop = self._loop.loop
         world = loop.world
-        if loop.reached_goal():
+        state = world.state()
+        if loop.reached_goal(state):
             return "success"
-        if world.rolled_over():
+        if world.rolled_over(state=state):
             return "rollover"
-        if world.out_of_map(margin=0.05):
+        if world.out_of_map(margin=0.05, state=state):
             return "off_map"
         progress = loop.progress()[0]
         if progress > self._best_progress + 0.2:

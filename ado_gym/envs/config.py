@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from ado_gym.config import from_dict
+from ado_gym.config import check_non_negative, from_dict
 
 
 @dataclasses.dataclass(frozen=True)
@@ -29,10 +29,7 @@ class RewardConfig:
     goal: float = 10.0
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if not (isinstance(v, (int, float)) and v >= 0):
-                raise ValueError(f"reward.{f.name} must be a number >= 0, got {v!r}")
+        check_non_negative(self, "reward.")
 
 
 @dataclasses.dataclass(frozen=True)

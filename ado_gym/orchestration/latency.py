@@ -75,10 +75,6 @@ class LatencyModel:
         self.perception_frame_s = over["perception_frame"] / 1000.0
         self.replay_s = tuple(over["replay"][m] / 1000.0 for m in self.model_names)
 
-    @property
-    def deterministic(self) -> bool:
-        return self.spec != "measured"
-
     def of(self, model_index: int, measured_s: float) -> float:
         """Latency (s) of a planning call with model ``model_index`` that took ``measured_s``."""
         if self.spec == "zero":

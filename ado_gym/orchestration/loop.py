@@ -116,9 +116,7 @@ class OrchestratedLoop:
         latency = cycle.latency_s
         t_start = world.time - cycle.duration_s
         self.history.record(t_start, cycle.state, t_start + latency, cycle.control, p_now)
-        period = self.loop.sim.control_period
-        self.competence.update_cost(model, latency / period if self.latency.nominal_s is None
-                                    else self.latency.nominal(model) / period)
+        self.competence.update_cost(model, latency / self.loop.sim.control_period)
         due = self.replay.due(model, self.cycles)
         errors, p_start = self.replay.evaluate(self.history, due, self.loop.terrain)
         overhead += self.replay.last_time_s

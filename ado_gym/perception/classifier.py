@@ -23,6 +23,7 @@ import dataclasses
 import io
 import json
 import os
+import types
 import zipfile
 
 import numpy as np
@@ -199,7 +200,7 @@ class TerrainGMM:
         except (TypeError, ValueError) as exc:
             raise PerceptionParamsError(f"perception parameter file {path}: non-numeric arrays "
                                         f"({exc}); {HOW_TO_REBUILD}") from exc
-        probe = _Unchecked(feature_names=tuple(names.tolist()), **arrays)
+        probe = types.SimpleNamespace(feature_names=tuple(names.tolist()), **arrays)
         problems = _shape_problems(probe)
         if not problems and header.get("k") != probe.weights.shape[0]:
             problems = [f"header k={header.get('k')!r} but {probe.weights.shape[0]} weights"]
@@ -209,23 +210,9 @@ class TerrainGMM:
         return cls(feature_names=tuple(names.tolist()), header=header, **arrays)
 
 
-@dataclasses.dataclass
-class _Unchecked:
-    """The arrays of a ``TerrainGMM`` before validation."""
-
-    feature_mean: np.ndarray
-    feature_std: np.ndarray
-    pca_mean: np.ndarray
-    pca_components: np.ndarray
-    weights: np.ndarray
-    means: np.ndarray
-    precisions_cholesky: np.ndarray
-    covariances: np.ndarray
-    feature_names: tuple[str, ...]
-
-
-def _shape_problems(m: TerrainGMM | _Unchecked) -> list[str]:
-    """Human-readable list of what is wrong with a parameter set (empty if nothing)."""
+def _shape_problems(m) -> list[str]:
+    """What is wrong with a parameter set (a ``TerrainGMM`` or the same fields on any
+    object, checked before construction); empty if nothing."""
     problems = []
     if np.ndim(m.pca_components) != 2:
         return [f"pca_components must be 2-D (D, F), got shape {np.shape(m.pca_components)}"]

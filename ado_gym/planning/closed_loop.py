@@ -81,7 +81,6 @@ class ClosedLoop:
         else:
             self.world.reset()
         self.planner.reset(seed)
-        self._command = np.zeros(2)
         self._s = 0.0
         self._s = self.progress()[0]
         return self.world.state()
@@ -111,14 +110,14 @@ class ClosedLoop:
         rest = period - latency
         if rest > 0:
             self.world.simulate(rest)
-        self._command = command
         return Cycle(state=state, control=command, plan=plan, duration_s=max(period, latency),
                      latency_s=latency)
 
     # -- episode status -------------------------------------------------------------------
 
-    def reached_goal(self) -> bool:
-        xy = self.world.state()[:2]
+    def reached_goal(self, state: np.ndarray | None = None) -> bool:
+        """Whether the chassis is within the goal radius (``state``: a fresh reading)."""
+        xy = (self.world.state() if state is None else state)[:2]
         return bool(np.hypot(*(xy - np.asarray(self.course.goal))) <= self.course.goal_radius)
 
     def track(self) -> tuple[float, float, float]:

@@ -11,7 +11,7 @@ import dataclasses
 
 import torch
 
-from ado_gym.config import _check_positive
+from ado_gym.config import _check_positive, check_non_negative
 from ado_gym.dynamics.terrain_map import TerrainMap
 from ado_gym.planning.path import PathField
 
@@ -60,9 +60,7 @@ class CostWeights:
     reverse: float = 0.5
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            if getattr(self, f.name) < 0:
-                raise ValueError(f"CostWeights.{f.name} must be >= 0, got {getattr(self, f.name)}")
+        check_non_negative(self, "CostWeights.")
         _check_positive(self, "rollover_limit")
 
 

@@ -231,11 +231,15 @@ class World:
         self._check_open()
         return self.camera.capture(self.time)
 
-    def out_of_map(self, margin: float = 0.1) -> bool:
-        """Whether the chassis centre has left the course grid (shrunk by ``margin`` m)."""
-        return not bool(self.course.contains(self.state()[:2], margin))
+    def out_of_map(self, margin: float = 0.1, state: np.ndarray | None = None) -> bool:
+        """Whether the chassis centre has left the course grid (shrunk by ``margin`` m).
 
-    def rolled_over(self, limit: float = 1.2) -> bool:
-        """Whether roll or pitch exceeds ``limit`` rad."""
-        s = self.state()
+        ``state``: a reading taken this instant, to spare another query.
+        """
+        s = self.state() if state is None else state
+        return not bool(self.course.contains(s[:2], margin))
+
+    def rolled_over(self, limit: float = 1.2, state: np.ndarray | None = None) -> bool:
+        """Whether roll or pitch exceeds ``limit`` rad (``state`` as in ``out_of_map``)."""
+        s = self.state() if state is None else state
         return bool(abs(s[3]) > limit or abs(s[4]) > limit)
