@@ -138,6 +138,72 @@ def _cmd_drive_table(args: argparse.Namespace) -> int:
     return 0
 
 
+def _json_object(text: str, what: str) -> dict:
+    """Parse a JSON-object command-line value, with an error that shows the form."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{what} must be a JSON object, e.g. '{{\"max_seconds\": 30}}' "
+                         f"({exc})") from exc
+    if not isinstance(value, dict):
+        raise ValueError(f"{what} must be a JSON object, got {text!r}")
+    return value
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from ado_gym.eval.compare import DEFAULT_SELECTORS, compare
+    from ado_gym.eval.metrics import format_table
+
+    rows = compare(args.env, args.selectors or DEFAULT_SELECTORS, args.episodes, args.out,
+                   workers=args.workers,
+                   env_kwargs=_json_object(args.env_kwargs, "--env-kwargs"),
+                   first_seed=args.first_seed)
+    print(f"Table I analogue on {args.env}, {args.episodes} episode(s) per selector "
+          "(mean ± 95 % CI)\n")
+    print(format_table(rows))
+    print(f"\nwrote {args.out}/compare.md, compare.csv, compare.json, bars.png, scatter.png, "
+          "trajectories.png")
+    return 0
+
+
+def _cmd_adapt(args: argparse.Namespace) -> int:
+    from ado_gym.eval.adapt import adapt, format_adapt
+
+    rows = adapt(args.env, args.out, episodes=args.episodes, selectors=args.selectors,
+                 prior_selectors=args.prior_selectors, workers=args.workers,
+                 env_kwargs=_json_object(args.env_kwargs, "--env-kwargs"))
+    print(format_adapt(rows))
+    print(f"\nwrote {args.out}/adapt.md and adapt.json")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from ado_gym.eval.report import build_report
+
+    build_report(args.out)
+    print(f"wrote {args.out}/report.md")
+    return 0
+
+
+def _cmd_train_selector(args: argparse.Namespace) -> int:
+    from ado_gym.training.train_selector import TrainConfig, train_selector
+
+    cfg = TrainConfig(algo=args.algo, env_id=args.env, timesteps=args.timesteps,
+                      n_envs=args.n_envs, seed=args.seed,
+                      env_kwargs=_json_object(args.env_kwargs, "--env-kwargs"),
+                      hyperparams=_json_object(args.hyperparams, "--hyperparams"),
+                      eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
+                      checkpoint_freq=args.checkpoint_freq, progress_bar=not args.no_progress)
+    out = args.out or f"runs/{args.algo}_{args.env}_s{args.seed}"
+    meta = train_selector(cfg, out, command=args.command_line)
+    print(f"{meta['algo']} on {meta['env_id']}: {meta['timesteps']} steps in "
+          f"{meta['train_seconds']} s ({meta['steps_per_second']} steps/s, {cfg.n_envs} envs)")
+    for e in meta["evaluations"][-3:]:
+        print(f"  eval at {e['timesteps']}: return {e['mean_return']:.2f} +- {e['std_return']:.2f}")
+    print(f"wrote {out}/model.zip (use it as --selectors {meta['algo']}:{out}/model.zip)")
+    return 0
+
+
 def _cmd_train_perception(args: argparse.Namespace) -> int:
     from ado_gym.perception.train import run_train
 
@@ -242,6 +308,51 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-chroma-spread", type=float, default=3.0,
                    help="fit only on patches with less colour spread (Lab units)")
     p.set_defaults(func=_cmd_train_perception)
+
+    p = sub.add_parser("compare", help="the Table I analogue: every selector on one env")
+    p.add_argument("--env", default="ADOOffroad-v0", help="env id (default: the testbed)")
+    p.add_argument("--selectors", nargs="+", default=None,
+                   help="selector specs (default: fixed-m1 fixed-m2 fixed-m3 ado-reactive "
+                        "ado-proactive)")
+    p.add_argument("--episodes", type=int, default=2, help="seeds per selector")
+    p.add_argument("--first-seed", type=int, default=0)
+    p.add_argument("--out", default="runs/compare", help="output folder (reruns resume)")
+    p.add_argument("--workers", type=int, default=2, help="parallel processes")
+    p.add_argument("--env-kwargs", default="{}", help="JSON of extra gym.make kwargs")
+    p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("adapt", help="the Table II analogue: the hard stretch, with and "
+                       "without a competence prior")
+    p.add_argument("--env", default="ADOOffroad-v0", help="env id (default: the testbed)")
+    p.add_argument("--selectors", nargs="+", default=["ado-reactive", "ado-proactive"],
+                   help="selectors run without prior")
+    p.add_argument("--prior-selectors", nargs="+", default=["ado-proactive"],
+                   help="selectors run from the previous run's competence map")
+    p.add_argument("--episodes", type=int, default=3, help="seeds per condition")
+    p.add_argument("--out", default="runs/adapt", help="output folder (reruns resume)")
+    p.add_argument("--workers", type=int, default=2, help="parallel processes")
+    p.add_argument("--env-kwargs", default="{}", help="JSON of extra gym.make kwargs")
+    p.set_defaults(func=_cmd_adapt)
+
+    p = sub.add_parser("report", help="gather compare / adapt / sweep outputs into report.md")
+    p.add_argument("out", help="folder holding the outputs (searched recursively)")
+    p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser("train-selector", help="train a PPO or DQN selector (stable-baselines3)")
+    p.add_argument("--algo", default="ppo", help="ppo or dqn")
+    p.add_argument("--env", default="ADOOffroadFast-v0", help="env id to train on")
+    p.add_argument("--timesteps", type=int, default=20_000, help="env steps (decisions)")
+    p.add_argument("--n-envs", type=int, default=2, help="parallel training envs (processes)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="run directory (default runs/ALGO_ENV_sSEED)")
+    p.add_argument("--env-kwargs", default="{}", help="JSON of extra gym.make kwargs")
+    p.add_argument("--hyperparams", default="{}", help="JSON overriding the SB3 defaults")
+    p.add_argument("--eval-freq", type=int, default=2000, help="env steps between evaluations")
+    p.add_argument("--eval-episodes", type=int, default=2, help="episodes per evaluation")
+    p.add_argument("--checkpoint-freq", type=int, default=5000,
+                   help="env steps between checkpoints")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_train_selector)
 
     p = sub.add_parser("profile", help="measure each model's planning time on this machine")
     p.add_argument("--out", default="latency_profile.json", help="JSON for latency=profile:PATH")

@@ -281,6 +281,13 @@ class ADOOffroadEnv(gym.Env):
             "outcome": outcome,
             "reward_terms": terms,
             "time_s": world.time,
+            # per control cycle of this step, for logs: (d, 12) states at cycle start, (d, 2)
+            # executed [throttle, steer]
+            "cycle_states": (np.stack([i.cycle.state for i in infos]).astype(np.float32)
+                             if infos else np.zeros((0, 12), np.float32)),
+            "cycle_controls": (np.stack([i.cycle.control for i in infos]).astype(np.float32)
+                               if infos else np.zeros((0, 2), np.float32)),
+            "progress_m": float(loop.loop.progress()[0]),
         }
         if done:
             ep = self._episode

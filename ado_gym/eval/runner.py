@@ -20,6 +20,7 @@ class EpisodeRecord:
         xy: (T, 2) driven positions at the control rate. models: (T - 1,) model per segment.
         actions: (steps,) model chosen per decision. errors: (steps, n) latest e_i per model.
         terrain: (steps,) class under the robot. progress_m: (steps,) arc length reached.
+        log: the per-step arrays of ``eval.logs`` when recorded, else None.
     """
 
     selector: str
@@ -32,23 +33,38 @@ class EpisodeRecord:
     terrain: np.ndarray
     progress_m: np.ndarray
     switches: list = dataclasses.field(default_factory=list)
+    log: dict | None = None
 
 
-def run_episode(env, selector, seed: int = 0, max_steps: int | None = None) -> EpisodeRecord:
-    """One episode of ``selector`` on ``env`` (a plain or wrapped ``ADOOffroadEnv``)."""
-    obs, info = env.reset(seed=seed)
+def run_episode(env, selector, seed: int = 0, max_steps: int | None = None,
+                options: dict | None = None, record_log: bool = False) -> EpisodeRecord:
+    """One episode of ``selector`` on ``env`` (a plain or wrapped ``ADOOffroadEnv``).
+
+    Args:
+        options: ``env.reset`` options (e.g. ``competence_prior``).
+        record_log: also keep the per-step arrays of ``eval.logs`` in ``record.log``.
+    """
+    obs, info = env.reset(seed=seed, options=options)
     selector.reset(seed)
     base = env.unwrapped
+    recorder = None
+    if record_log:
+        from ado_gym.eval.logs import LogRecorder
+
+        recorder = LogRecorder([1000 * base.latency.nominal(i) for i in range(base.n)],
+                               base.model_names)
     actions, errors, terrain, progress = [], [], [], []
     steps = 0
     while True:
         action = int(selector.select(obs, info))
         next_obs, reward, terminated, truncated, info = env.step(action)
         selector.update(obs, action, reward, next_obs, info)
+        if recorder is not None:
+            recorder.add(obs, action, reward, info)
         actions.append(action)
         errors.append(info["errors"])
         terrain.append(info["terrain_class"])
-        progress.append(base._loop.loop.progress()[0])
+        progress.append(info["progress_m"])
         obs = next_obs
         steps += 1
         if terminated or truncated or (max_steps is not None and steps >= max_steps):
@@ -60,4 +76,5 @@ def run_episode(env, selector, seed: int = 0, max_steps: int | None = None) -> E
     return EpisodeRecord(selector=selector.name, seed=seed, metrics=metrics,
                          xy=np.asarray(base._path_xy), models=np.asarray(base._path_models),
                          actions=acts, errors=np.asarray(errors), terrain=np.asarray(terrain),
-                         progress_m=np.asarray(progress), switches=switches)
+                         progress_m=np.asarray(progress), switches=switches,
+                         log=recorder.arrays() if recorder is not None else None)

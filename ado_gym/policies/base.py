@@ -23,15 +23,27 @@ class Selector(Protocol):
                info: dict) -> None: ...
 
 
-_REGISTRY: dict[str, tuple[Callable[..., Selector], dict]] = {}
+_REGISTRY: dict[str, tuple[Callable[..., Selector], dict, str | None]] = {}
 
 
-def register(name: str, factory: Callable[..., Selector], **defaults) -> None:
-    """Make ``name`` buildable; ``defaults`` lists the accepted keyword parameters."""
-    _REGISTRY[name] = (factory, defaults)
+def register(name: str, factory: Callable[..., Selector], positional: str | None = None,
+             **defaults) -> None:
+    """Make ``name`` buildable; ``defaults`` lists the accepted keyword parameters.
+
+    ``positional`` names the parameter that a bare value takes: with
+    ``positional="path"``, ``ppo:runs/ppo/model.zip`` means ``ppo:path=runs/ppo/model.zip``.
+    """
+    _REGISTRY[name] = (factory, defaults, positional)
+
+
+def _load_builtins() -> None:
+    import ado_gym.policies.library  # noqa: F401 - registers the built-in selectors
+    import ado_gym.policies.sb3  # noqa: F401 - registers ppo and dqn
 
 
 def selector_names() -> list[str]:
+    """Every registered selector name, sorted."""
+    _load_builtins()
     return sorted(_REGISTRY)
 
 
@@ -51,14 +63,15 @@ def make_selector(spec: str) -> Selector:
         ValueError: unknown name or parameter (the message lists the valid ones), or a
             malformed parameter.
     """
-    import ado_gym.policies.library  # noqa: F401 - registers the built-in selectors
-
+    _load_builtins()
     name, _, params = spec.partition(":")
     if name not in _REGISTRY:
         raise ValueError(f"unknown selector {name!r}; valid selectors: "
                          f"{', '.join(selector_names())}")
-    factory, defaults = _REGISTRY[name]
+    factory, defaults, positional = _REGISTRY[name]
     kwargs = {}
+    if positional and params and "=" not in params:
+        return factory(**{**defaults, positional: params})
     for item in filter(None, params.split(",")):
         key, eq, value = item.partition("=")
         if not eq:

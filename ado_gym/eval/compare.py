@@ -1,0 +1,124 @@
+"""``ado-gym compare``: the paper's Table I for every selector, on one env.
+
+Writes into OUT: ``logs/`` (one log per episode, reused by reruns),
+``compare.md`` / ``compare.csv`` / ``compare.json`` (the table), ``bars.png``,
+``scatter.png`` and ``trajectories.png`` (first seed of each selector).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+
+import numpy as np
+
+from ado_gym.eval.batch import plan_jobs, read_logs, run_jobs
+from ado_gym.eval.metrics import COLUMNS, format_table, summarize
+from ado_gym.io import atomic_write_text
+
+#: The quick start's set: the paper's baselines and both ADO variants.
+DEFAULT_SELECTORS = ("fixed-m1", "fixed-m2", "fixed-m3", "ado-reactive", "ado-proactive")
+
+
+def check_selectors(selectors) -> None:
+    """Build each selector once so a bad name fails before any episode runs."""
+    from ado_gym.policies.base import make_selector
+
+    for s in selectors:
+        make_selector(s)
+
+
+def compare(env_id: str, selectors, episodes: int, out: str, workers: int = 2,
+            env_kwargs: dict | None = None, first_seed: int = 0,
+            progress: bool = True) -> list[dict]:
+    """Run (or reuse) ``episodes`` seeds of each selector and write the table and figures.
+
+    Returns the summary rows (``eval.metrics.summarize`` plus ``model_share``).
+    """
+    import ado_gym
+
+    if env_id not in ado_gym.ENV_IDS:
+        raise ValueError(f"unknown env {env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}")
+    if episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+    selectors = list(dict.fromkeys(selectors))
+    check_selectors(selectors)
+    seeds = range(first_seed, first_seed + episodes)
+    jobs = plan_jobs(env_id, selectors, seeds, out, env_kwargs)
+    run_jobs(jobs, workers=workers, progress=progress)
+    logs = {j.path: lg for j, lg in zip(jobs, _read_in_order(jobs), strict=True)}
+    rows = []
+    for s in selectors:
+        mine = [logs[j.path] for j in jobs if j.selector == s and logs[j.path] is not None]
+        row = summarize(s, [meta for _, meta in mine])
+        actions = np.concatenate([a["action"] for a, _ in mine]) if mine else np.zeros(0, int)
+        n = len(mine[0][0]["model_latency_ms"]) if mine else 3
+        row["model_share"] = (np.bincount(actions, minlength=n) / max(len(actions), 1)).tolist()
+        rows.append(row)
+    write_outputs(rows, [lg for lg in logs.values() if lg is not None], out, env_id)
+    return rows
+
+
+def _read_in_order(jobs):
+    """Each job's (arrays, meta), or None where the log is unreadable (reported)."""
+    out = []
+    for j in jobs:
+        got = read_logs([j.path])
+        out.append(got[0] if got else None)
+    return out
+
+
+def rows_to_csv(rows: list[dict]) -> str:
+    keys = ["selector", "episodes"] + [x for k, _, _ in COLUMNS for x in (k, f"{k}_ci")]
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(keys + ["model_share"])
+    for r in rows:
+        w.writerow([r[k] for k in keys] + [" ".join(f"{v:.4f}" for v in r["model_share"])])
+    return buf.getvalue()
+
+
+def write_outputs(rows: list[dict], logs: list, out: str, env_id: str) -> None:
+    """The table as markdown, CSV and JSON, and the three figures."""
+    from ado_gym.eval import plots
+
+    os.makedirs(out, exist_ok=True)
+    table = format_table(rows)
+    atomic_write_text(os.path.join(out, "compare.md"),
+                      f"Table I analogue on {env_id} (mean ± 95 % CI over episodes)\n\n"
+                      f"{table}\n")
+    atomic_write_text(os.path.join(out, "compare.csv"), rows_to_csv(rows))
+    atomic_write_text(os.path.join(out, "compare.json"),
+                      json.dumps({"env_id": env_id, "rows": rows}, indent=2, default=float)
+                      + "\n")
+    plots.bar_chart(rows, os.path.join(out, "bars.png"))
+    per_episode: dict[str, list] = {}
+    for _, meta in logs:
+        m = meta["metrics"]
+        if m["error_mean"] >= 0:
+            per_episode.setdefault(meta["selector"], []).append((m["error_mean"],
+                                                                 m["inference_ms"]))
+    plots.scatter(rows, per_episode, os.path.join(out, "scatter.png"))
+    _trajectories(rows, logs, os.path.join(out, "trajectories.png"))
+
+
+def _trajectories(rows, logs, path: str) -> None:
+    """First seed of each selector on the course (named courses only)."""
+    from ado_gym.terrain.courses import make_course
+
+    first: dict[str, tuple] = {}
+    for arrays, meta in sorted(logs, key=lambda lg: lg[1]["seed"]):
+        first.setdefault(meta["selector"], (arrays, meta))
+    picked = [first[r["selector"]] for r in rows if r["selector"] in first]
+    if not picked or picked[0][1]["course"] == "procedural":
+        return  # a procedural course is drawn from the env's rng; not rebuilt here
+    course = make_course(picked[0][1]["course"])
+    paths = []
+    for arrays, meta in picked:
+        xy = arrays["states"][:, :2]
+        paths.append((meta["selector"], xy, arrays["cycle_model"][:-1]))
+    from ado_gym.eval import plots
+
+    plots.trajectories(course, paths, path)

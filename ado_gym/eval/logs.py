@@ -1,0 +1,109 @@
+"""Per-episode logs: what a selector saw and did, step by step, as compressed ``.npz``.
+
+One file per (selector, seed). Arrays per decision step t (T rows) hold the
+observation *before* the decision and what happened during the step:
+
+- ``competence`` (T, 3n), ``competence_map`` (T, 2nK), ``terrain_now`` (T, K),
+  ``terrain_ahead`` (T, K), ``vehicle`` (T, 8): the observation (see ``ADOOffroadEnv``);
+- ``action`` (T,) model used; ``errors`` (T, n) every model's latest counterfactual
+  error e_i after the step (-1 = not scored yet); ``reward`` (T,);
+- ``latency_ms`` (T,) planning latency of the active model per cycle; ``overhead_ms``
+  (T,) perception + replay overhead per cycle; ``terrain_class`` (T,) class under the
+  robot; ``progress_m`` (T,) arc length reached; ``time_s`` (T,) simulated time.
+
+Per control cycle c (C rows): ``states`` (C, 12) at cycle start, ``controls`` (C, 2)
+executed, ``cycle_model`` (C,) model used. Constants: ``model_latency_ms`` (n,) each
+model's nominal latency per cycle, ``model_names`` (n,). ``meta`` is a JSON string:
+env id, env kwargs, selector, seed, episode metrics.
+
+Files are written atomically and read without pickle; a file that cannot be read
+raises ``LogError`` naming it.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+
+import numpy as np
+
+from ado_gym.io import atomic_write_bytes
+
+#: Arrays every log has (``read_log`` checks them).
+STEP_KEYS = ("competence", "competence_map", "terrain_now", "terrain_ahead", "vehicle", "action",
+             "errors", "reward", "latency_ms", "overhead_ms", "terrain_class", "progress_m",
+             "time_s")
+CYCLE_KEYS = ("states", "controls", "cycle_model")
+CONST_KEYS = ("model_latency_ms", "model_names")
+
+
+class LogError(ValueError):
+    """A log file is missing, corrupt or incomplete."""
+
+
+class LogRecorder:
+    """Collects one episode's arrays step by step (used by ``runner.run_episode``)."""
+
+    def __init__(self, model_latency_ms, model_names) -> None:
+        self.rows: dict[str, list] = {k: [] for k in STEP_KEYS + CYCLE_KEYS}
+        self.model_latency_ms = np.asarray(model_latency_ms, np.float64)
+        self.model_names = np.asarray(model_names, dtype=str)
+
+    def add(self, obs: dict, action: int, reward: float, info: dict) -> None:
+        """One decision: ``obs`` before it, ``info`` after it."""
+        r = self.rows
+        for key in ("competence", "competence_map", "terrain_now", "terrain_ahead", "vehicle"):
+            r[key].append(np.asarray(obs[key], np.float32))
+        r["action"].append(int(action))
+        r["errors"].append(np.asarray(info["errors"], np.float64))
+        r["reward"].append(float(reward))
+        r["latency_ms"].append(float(info["latency_ms"]))
+        r["overhead_ms"].append(float(info["overhead_ms"]))
+        r["terrain_class"].append(int(info["terrain_class"]))
+        r["progress_m"].append(float(info["progress_m"]))
+        r["time_s"].append(float(info["time_s"]))
+        states = np.asarray(info["cycle_states"], np.float32)
+        r["states"].extend(states)
+        r["controls"].extend(np.asarray(info["cycle_controls"], np.float32))
+        r["cycle_model"].extend([int(action)] * len(states))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        out = {}
+        for key, rows in self.rows.items():
+            if key in ("states", "controls"):
+                width = 12 if key == "states" else 2
+                out[key] = (np.stack(rows) if rows else np.zeros((0, width), np.float32))
+            else:
+                out[key] = np.asarray(rows)
+        out["model_latency_ms"] = self.model_latency_ms
+        out["model_names"] = self.model_names
+        return out
+
+
+def write_log(path: str, arrays: dict, meta: dict) -> None:
+    """Write ``arrays`` and ``meta`` (JSON-able) to ``path`` atomically."""
+    buf = io.BytesIO()
+    np.savez_compressed(buf, meta=np.asarray(json.dumps(meta)), **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def read_log(path: str) -> tuple[dict[str, np.ndarray], dict]:
+    """(arrays, meta) of a log; raises ``LogError`` naming the file if it is unusable."""
+    if not os.path.exists(path):
+        raise LogError(f"log {path} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+        meta = json.loads(str(arrays.pop("meta")))
+    except Exception as exc:  # zip, npy and JSON errors all mean "corrupt"
+        raise LogError(f"log {path} is corrupt ({type(exc).__name__}: {exc}); delete it and "
+                       "rerun the command to record it again") from exc
+    missing = [k for k in STEP_KEYS + CYCLE_KEYS + CONST_KEYS if k not in arrays]
+    if missing or "metrics" not in meta:
+        raise LogError(f"log {path} is incomplete (missing {missing or ['meta.metrics']}); "
+                       "delete it and rerun the command")
+    lengths = {k: len(arrays[k]) for k in STEP_KEYS}
+    if len(set(lengths.values())) != 1:
+        raise LogError(f"log {path} has step arrays of different lengths {lengths}")
+    return arrays, meta

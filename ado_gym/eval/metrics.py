@@ -1,0 +1,85 @@
+"""Per-episode metrics to per-selector summaries: means with 95 % confidence intervals.
+
+The metrics are the paper's Table I columns (DESIGN.md section 13): traversal
+time, error e (mean active-model counterfactual error), its variance,
+inference time per cycle (planning latency + ADO's overheads), success rate,
+and the episode return.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: (key in a summary row, key in the env's episode_metrics, column title)
+COLUMNS = (
+    ("traversal_s", "traversal_s", "traversal s"),
+    ("error", "error_mean", "error e"),
+    ("error_var", "error_var", "variance"),
+    ("inference_ms", "inference_ms", "inference ms/cycle"),
+    ("success", "success", "success"),
+    ("return", "return", "return"),
+)
+
+
+def mean_ci(values, confidence: float = 0.95) -> tuple[float, float]:
+    """(mean, half-width of the Student-t confidence interval); half-width NaN for n < 2."""
+    x = np.asarray(values, dtype=np.float64)
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return math.nan, math.nan
+    if len(x) < 2:
+        return float(x.mean()), math.nan
+    from scipy.stats import t
+
+    half = t.ppf(0.5 + confidence / 2, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x))
+    return float(x.mean()), float(half)
+
+
+def episode_values(metrics: dict) -> dict[str, float]:
+    """One episode's metrics in summary keys; unscored errors (-1) become NaN."""
+    out = {}
+    for key, src, _ in COLUMNS:
+        v = float(metrics[src])
+        if key in ("error", "error_var") and v < 0:
+            v = math.nan
+        out[key] = v
+    return out
+
+
+def summarize(selector: str, metas: list[dict]) -> dict:
+    """A summary row: for each column ``key`` the mean and ``key_ci`` (95 % half-width),
+    plus ``episodes``, the model share and the outcomes."""
+    rows = [episode_values(m["metrics"]) for m in metas]
+    out: dict = {"selector": selector, "episodes": len(metas)}
+    for key, _, _ in COLUMNS:
+        out[key], out[f"{key}_ci"] = mean_ci([r[key] for r in rows])
+    outcomes: dict[str, int] = {}
+    for m in metas:
+        o = str(m["metrics"]["outcome"])
+        outcomes[o] = outcomes.get(o, 0) + 1
+    out["outcomes"] = outcomes
+    return out
+
+
+def format_cell(mean: float, ci: float, digits: int) -> str:
+    if not math.isfinite(mean):
+        return "-"
+    if not math.isfinite(ci):
+        return f"{mean:.{digits}f}"
+    return f"{mean:.{digits}f} ± {ci:.{digits}f}"
+
+
+def format_table(rows: list[dict]) -> str:
+    """Markdown table of summary rows (mean ± 95 % CI over episodes)."""
+    digits = {"traversal_s": 1, "error": 3, "error_var": 4, "inference_ms": 1, "success": 2,
+              "return": 1}
+    head = "| selector | episodes | " + " | ".join(t for _, _, t in COLUMNS) + " | model share |"
+    lines = [head, "|---|---:|" + "---:|" * len(COLUMNS) + "---|"]
+    for r in rows:
+        cells = [format_cell(r[k], r[f"{k}_ci"], digits[k]) for k, _, _ in COLUMNS]
+        share = " / ".join(f"{v:.0%}" for v in r.get("model_share", []))
+        lines.append(f"| {r['selector']} | {r['episodes']} | " + " | ".join(cells)
+                     + f" | {share} |")
+    return "\n".join(lines)

@@ -1,0 +1,61 @@
+"""``ado-gym report OUT``: one markdown page from what compare, adapt and sweep wrote.
+
+It looks under OUT (recursively) for ``compare.md``, ``adapt.md`` and
+``sweep.json`` and links every figure next to them, so the page can be read on
+GitHub or in any markdown viewer beside the files. Nothing is recomputed.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+
+from ado_gym.io import atomic_write_text
+
+SECTIONS = (
+    ("compare.md", "Table I analogue: every selector", ("bars.png", "scatter.png",
+                                                        "trajectories.png")),
+    ("adapt.md", "Table II analogue: adaptation on the hard stretch", ()),
+    ("sweep.json", "Table III / Fig. 4a analogue: offline parameter sweep", ("pareto.png",)),
+)
+
+
+def _sweep_section(path: str) -> str:
+    from ado_gym.eval.sweep import describe_sweep
+
+    with open(path) as fh:
+        data = json.load(fh)
+    return describe_sweep(data)
+
+
+def build_report(out: str) -> str:
+    """The report's markdown (also written to ``OUT/report.md``)."""
+    if not os.path.isdir(out):
+        raise ValueError(f"{out} is not a folder; run `ado-gym compare --out {out}` first")
+    parts = [f"# ado-gym report: {os.path.basename(os.path.abspath(out))}", ""]
+    found = 0
+    for name, title, figures in SECTIONS:
+        for path in sorted(glob.glob(os.path.join(out, "**", name), recursive=True)):
+            if "logs" in os.path.relpath(path, out).split(os.sep):
+                continue
+            found += 1
+            folder = os.path.dirname(path)
+            rel = os.path.relpath(folder, out)
+            parts += [f"## {title}" + ("" if rel == "." else f" (`{rel}`)"), ""]
+            if name.endswith(".md"):
+                with open(path) as fh:
+                    parts.append(fh.read().strip())
+            else:
+                parts.append(_sweep_section(path))
+            parts.append("")
+            for fig in figures:
+                if os.path.exists(os.path.join(folder, fig)):
+                    link = fig if rel == "." else f"{rel}/{fig}"
+                    parts += [f"![{fig}]({link})", ""]
+    if not found:
+        raise ValueError(f"nothing to report in {out}: run `ado-gym compare --out {out}` "
+                         "(and adapt / sweep with outputs under it) first")
+    text = "\n".join(parts).rstrip() + "\n"
+    atomic_write_text(os.path.join(out, "report.md"), text)
+    return text

@@ -1,0 +1,244 @@
+"""``ado-gym train-selector``: PPO or DQN selectors with stable-baselines3.
+
+One run directory holds everything a run produces::
+
+    OUT/
+      model.zip           the final policy (load it as ``ppo:OUT/model.zip``)
+      config.json         command, algorithm, env, seed, hyperparameters, timing
+      best/best_model.zip the best policy by the evaluation callback
+      checkpoints/        periodic snapshots
+      monitor/            Monitor CSVs of the training envs (episode return, length)
+      eval/evaluations.npz the evaluation callback's results
+      tb/                 TensorBoard logs
+      learning_curve.png  episode return against env steps (``plot_learning_curve``)
+
+Each training env lives in its own process (``SubprocVecEnv``, spawn start method:
+torch and pybullet must not be forked) and uses one torch thread, so two envs fill
+two cores without oversubscribing them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import glob
+import json
+import os
+import time
+import warnings
+
+import numpy as np
+
+ALGOS = ("ppo", "dqn")
+
+#: Hyperparameters per algorithm, chosen for short CPU runs on the fast variant
+#: (episodes of 100-300 decisions); every key is a keyword of the SB3 class.
+DEFAULT_HYPERPARAMS = {
+    "ppo": {"n_steps": 256, "batch_size": 64, "n_epochs": 10, "learning_rate": 3e-4,
+            "gamma": 0.99, "gae_lambda": 0.95, "ent_coef": 0.01, "clip_range": 0.2},
+    "dqn": {"buffer_size": 50_000, "learning_starts": 500, "batch_size": 64,
+            "learning_rate": 5e-4, "gamma": 0.99, "train_freq": 4, "target_update_interval": 500,
+            "exploration_fraction": 0.3, "exploration_final_eps": 0.05},
+}
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    """What ``train_selector`` runs.
+
+    Attributes:
+        algo: ``ppo`` or ``dqn``. env_id: a registered id (``ado-gym`` registers them).
+        timesteps: env steps (decisions) to train for, summed over envs.
+        n_envs: parallel training envs (processes when > 1). seed: seeds envs and networks.
+        env_kwargs: extra ``gym.make`` kwargs (JSON-friendly). hyperparams: overrides of
+            ``DEFAULT_HYPERPARAMS[algo]``. eval_freq: env steps between evaluations (0: off).
+        eval_episodes: episodes per evaluation. checkpoint_freq: env steps between
+            checkpoints (0: off). progress_bar: show SB3's progress bar.
+    """
+
+    algo: str = "ppo"
+    env_id: str = "ADOOffroadFast-v0"
+    timesteps: int = 20_000
+    n_envs: int = 2
+    seed: int = 0
+    env_kwargs: dict = dataclasses.field(default_factory=dict)
+    hyperparams: dict = dataclasses.field(default_factory=dict)
+    eval_freq: int = 2_000
+    eval_episodes: int = 2
+    checkpoint_freq: int = 5_000
+    progress_bar: bool = True
+
+    def __post_init__(self) -> None:
+        import ado_gym
+
+        if self.algo not in ALGOS:
+            raise ValueError(f"algo: unknown algorithm {self.algo!r}; valid: {', '.join(ALGOS)}")
+        if self.env_id not in ado_gym.ENV_IDS:
+            raise ValueError(f"env: unknown env id {self.env_id!r}; valid: "
+                             f"{', '.join(ado_gym.ENV_IDS)}")
+        for key in ("timesteps", "n_envs"):
+            value = getattr(self, key)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"{key}: must be an int >= 1, got {value!r}")
+        for key in ("eval_freq", "eval_episodes", "checkpoint_freq"):
+            if getattr(self, key) < 0:
+                raise ValueError(f"{key}: must be >= 0, got {getattr(self, key)!r}")
+        unknown = sorted(set(self.hyperparams) - set(DEFAULT_HYPERPARAMS[self.algo]))
+        if unknown:
+            raise ValueError(f"hyperparams: unknown key(s) {unknown} for {self.algo}; valid: "
+                             f"{', '.join(DEFAULT_HYPERPARAMS[self.algo])}")
+
+
+def make_env(env_id: str, env_kwargs: dict, monitor_path: str | None = None):
+    """One env for training or evaluation: one torch thread, wrapped in ``Monitor``.
+
+    Module-level so ``SubprocVecEnv`` can pickle it under the spawn start method.
+    """
+    import gymnasium as gym
+    import torch
+    from stable_baselines3.common.monitor import Monitor
+
+    import ado_gym  # noqa: F401 - registers the env ids in a fresh process
+
+    torch.set_num_threads(1)
+    return Monitor(gym.make(env_id, **env_kwargs), filename=monitor_path)
+
+
+def _vec_env(cfg: TrainConfig, n: int, seed: int, monitor_dir: str | None):
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    fns = [functools.partial(make_env, cfg.env_id, cfg.env_kwargs,
+                             os.path.join(monitor_dir, str(i)) if monitor_dir else None)
+           for i in range(n)]
+    vec = SubprocVecEnv(fns, start_method="spawn") if n > 1 else DummyVecEnv(fns)
+    vec.seed(seed)
+    return vec
+
+
+def _write_json(path: str, data: dict) -> None:
+    tmp = f"{path}.tmp"
+    with open(tmp, "w") as fh:
+        json.dump(data, fh, indent=2)
+    os.replace(tmp, path)
+
+
+def save_model(model, path: str) -> None:
+    """Save an SB3 model to ``path`` (``.zip``) atomically (SB3 writes in place)."""
+    tmp = path[:-len(".zip")] + ".tmp.zip" if path.endswith(".zip") else f"{path}.tmp.zip"
+    model.save(tmp)
+    os.replace(tmp, path if path.endswith(".zip") else f"{path}.zip")
+
+
+def train_selector(cfg: TrainConfig, out: str, command: str | None = None) -> dict:
+    """Train, evaluate and save a selector; returns the run's ``config.json`` content."""
+    import torch
+    from stable_baselines3 import DQN, PPO
+    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+
+    os.makedirs(out, exist_ok=True)
+    torch.set_num_threads(1)
+    torch.manual_seed(cfg.seed)
+    monitor_dir = os.path.join(out, "monitor")
+    os.makedirs(monitor_dir, exist_ok=True)
+    env = _vec_env(cfg, cfg.n_envs, cfg.seed, monitor_dir)
+    callbacks = []
+    eval_env = None
+    if cfg.eval_freq:
+        eval_env = _vec_env(cfg, 1, cfg.seed + 10_000, None)
+        callbacks.append(EvalCallback(
+            eval_env, n_eval_episodes=cfg.eval_episodes,
+            eval_freq=max(cfg.eval_freq // cfg.n_envs, 1), deterministic=True,
+            best_model_save_path=os.path.join(out, "best"),
+            log_path=os.path.join(out, "eval"), verbose=0))
+    if cfg.checkpoint_freq:
+        callbacks.append(CheckpointCallback(max(cfg.checkpoint_freq // cfg.n_envs, 1),
+                                            os.path.join(out, "checkpoints"),
+                                            name_prefix=cfg.algo))
+    hyper = {**DEFAULT_HYPERPARAMS[cfg.algo], **cfg.hyperparams}
+    cls = PPO if cfg.algo == "ppo" else DQN
+    model = cls("MultiInputPolicy", env, seed=cfg.seed, device="cpu", verbose=0,
+                tensorboard_log=os.path.join(out, "tb"), **hyper)
+    t0 = time.perf_counter()
+    # the eval env runs in this process while training envs are subprocesses: same envs
+    warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
+    try:
+        model.learn(cfg.timesteps, callback=callbacks, progress_bar=cfg.progress_bar,
+                    tb_log_name=cfg.algo)
+    finally:
+        env.close()
+        if eval_env is not None:
+            eval_env.close()
+    seconds = time.perf_counter() - t0
+    save_model(model, os.path.join(out, "model.zip"))
+    meta = {
+        "command": command,
+        "algo": cfg.algo,
+        "env_id": cfg.env_id,
+        "env_kwargs": cfg.env_kwargs,
+        "timesteps": int(model.num_timesteps),
+        "n_envs": cfg.n_envs,
+        "seed": cfg.seed,
+        "hyperparams": hyper,
+        "train_seconds": round(seconds, 1),
+        "steps_per_second": round(model.num_timesteps / seconds, 2),
+        "torch": torch.__version__,
+        "evaluations": _evaluations(out),
+    }
+    _write_json(os.path.join(out, "config.json"), meta)
+    if monitor_episodes(out):
+        plot_learning_curve(out, os.path.join(out, "learning_curve.png"))
+    return meta
+
+
+def _evaluations(out: str) -> list[dict]:
+    path = os.path.join(out, "eval", "evaluations.npz")
+    if not os.path.exists(path):
+        return []
+    data = np.load(path)
+    return [{"timesteps": int(t), "mean_return": float(np.mean(r)), "std_return": float(np.std(r))}
+            for t, r in zip(data["timesteps"], data["results"], strict=True)]
+
+
+def monitor_episodes(run_dir: str) -> list[tuple[float, float, int]]:
+    """(wall time s, return, length) of every training episode in ``run_dir/monitor``."""
+    rows = []
+    for path in sorted(glob.glob(os.path.join(run_dir, "monitor", "*.monitor.csv"))):
+        with open(path) as fh:
+            lines = [ln for ln in fh.read().splitlines()[2:] if ln]  # JSON line + header
+        for ln in lines:
+            r, length, t = ln.split(",")[:3]
+            rows.append((float(t), float(r), int(length)))
+    rows.sort()
+    return rows
+
+
+def plot_learning_curve(run_dir: str, out_png: str) -> None:
+    """Episode return against cumulative env steps, with a running mean and evaluations."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = monitor_episodes(run_dir)
+    steps = np.cumsum([r[2] for r in rows])
+    returns = np.array([r[1] for r in rows])
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(steps, returns, ".", alpha=0.35, label="training episodes")
+    w = min(10, len(returns))
+    if w > 1:
+        run = np.convolve(returns, np.ones(w) / w, mode="valid")
+        ax.plot(steps[w - 1:], run, "-", label=f"running mean ({w})")
+    evals = _evaluations(run_dir)
+    if evals:
+        ax.errorbar([e["timesteps"] for e in evals], [e["mean_return"] for e in evals],
+                    [e["std_return"] for e in evals], fmt="s-", capsize=3,
+                    label="evaluation (deterministic)")
+    ax.set_xlabel("env steps (decisions)")
+    ax.set_ylabel("episode return")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    tmp = out_png[:-4] + ".tmp.png"
+    fig.savefig(tmp, dpi=120)
+    plt.close(fig)
+    os.replace(tmp, out_png)

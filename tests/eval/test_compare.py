@@ -1,0 +1,68 @@
+"""``compare`` end to end on short episodes, resuming and corrupt logs."""
+
+import json
+import os
+
+import pytest
+
+from ado_gym.eval import batch
+from ado_gym.eval.compare import compare
+
+ENV = "ADOOffroadFast-v0"
+SHORT = {"max_seconds": 2.0}
+
+
+@pytest.fixture(scope="module")
+def first_run(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("cmp"))
+    rows = compare(ENV, ["fixed-m1", "ado-proactive"], 1, out, workers=1, env_kwargs=SHORT,
+                   progress=False)
+    return out, rows
+
+
+def test_compare_writes_the_table_and_figures(first_run):
+    out, rows = first_run
+    assert [r["selector"] for r in rows] == ["fixed-m1", "ado-proactive"]
+    for name in ("compare.md", "compare.csv", "compare.json", "bars.png", "scatter.png",
+                 "trajectories.png"):
+        assert os.path.getsize(os.path.join(out, name)) > 0, name
+    data = json.load(open(os.path.join(out, "compare.json")))
+    assert data["rows"][0]["model_share"] == [1.0, 0.0, 0.0]
+    assert data["rows"][0]["traversal_s"] == pytest.approx(2.0, abs=0.05)
+    assert data["rows"][0]["inference_ms"] > 2.7  # M1's latency plus overheads
+    assert "| fixed-m1 | 1 |" in open(os.path.join(out, "compare.md")).read()
+
+
+def test_rerun_reuses_finished_episodes_and_redoes_corrupt_ones(first_run, monkeypatch, capsys):
+    out, rows = first_run
+    ran = []
+    real = batch.run_job
+    monkeypatch.setattr(batch, "run_job", lambda job: ran.append(job.selector) or real(job))
+    again = compare(ENV, ["fixed-m1", "ado-proactive"], 1, out, workers=1, env_kwargs=SHORT,
+                    progress=False)
+    assert ran == []  # everything was there
+    assert again[0]["error"] == rows[0]["error"]
+    # tear one log: it is reported by name and recorded again, the other is reused
+    path = batch.log_path(out, "ado-proactive", 0)
+    with open(path, "r+b") as fh:
+        fh.truncate(50)
+    again = compare(ENV, ["fixed-m1", "ado-proactive"], 1, out, workers=1, env_kwargs=SHORT,
+                    progress=False)
+    assert ran == ["ado-proactive"]
+    assert "seed_000.npz is corrupt" in capsys.readouterr().err
+    assert again[1]["error"] == pytest.approx(rows[1]["error"])  # same seed, same episode
+
+
+def test_corrupt_logs_are_skipped_by_readers(tmp_path, capsys):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a zip")
+    assert batch.read_logs([str(bad)]) == []
+    assert "bad.npz" in capsys.readouterr().err
+
+
+def test_bad_selector_fails_before_any_episode(tmp_path):
+    with pytest.raises(ValueError, match="valid selectors"):
+        compare(ENV, ["fixed-m1", "nope"], 1, str(tmp_path), workers=1, env_kwargs=SHORT)
+    assert not os.path.exists(tmp_path / "logs")
+    with pytest.raises(ValueError, match="unknown env"):
+        compare("Nope-v0", ["fixed-m1"], 1, str(tmp_path))
