@@ -1,0 +1,84 @@
+"""SB3 selector training end to end on tiny budgets, saving and loading."""
+
+import json
+import os
+
+import gymnasium as gym
+import pytest
+
+import ado_gym  # noqa: F401
+from ado_gym.eval.runner import run_episode
+from ado_gym.policies.base import make_selector
+from ado_gym.training.train_selector import TrainConfig, train_selector
+
+SHORT = {"max_seconds": 2.0}
+
+
+@pytest.fixture(scope="module")
+def ppo_run(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("ppo"))
+    cfg = TrainConfig(algo="ppo", timesteps=96, n_envs=1, seed=0, env_kwargs=SHORT,
+                      hyperparams={"n_steps": 48, "batch_size": 16, "n_epochs": 2},
+                      eval_freq=48, eval_episodes=1, checkpoint_freq=48, progress_bar=False)
+    meta = train_selector(cfg, out, command="test")
+    return out, meta
+
+
+def test_ppo_trains_saves_and_loads_as_a_selector(ppo_run):
+    out, meta = ppo_run
+    assert meta["timesteps"] >= 96 and meta["steps_per_second"] > 0
+    for name in ("model.zip", "config.json", "learning_curve.png", "best/best_model.zip",
+                 "eval/evaluations.npz"):
+        assert os.path.exists(os.path.join(out, name)), name
+    assert os.listdir(os.path.join(out, "checkpoints"))
+    assert os.listdir(os.path.join(out, "tb"))
+    assert json.load(open(os.path.join(out, "config.json")))["evaluations"]
+    env = gym.make("ADOOffroadFast-v0", **SHORT)
+    try:
+        sel = make_selector(f"ppo:{out}/model.zip")
+        sel.check_space(env.observation_space)
+        rec = run_episode(env, sel, seed=0)
+        assert len(rec.actions) > 0 and set(rec.actions) <= {0, 1, 2}
+        # deterministic policy: same episode again
+        assert (run_episode(env, sel, seed=0).actions == rec.actions).all()
+    finally:
+        env.close()
+
+
+def test_dqn_trains_a_few_steps(tmp_path):
+    cfg = TrainConfig(algo="dqn", timesteps=64, n_envs=1, env_kwargs=SHORT,
+                      hyperparams={"learning_starts": 16, "buffer_size": 1000},
+                      eval_freq=0, checkpoint_freq=0, progress_bar=False)
+    train_selector(cfg, str(tmp_path))
+    sel = make_selector(f"dqn:path={tmp_path}/model.zip")
+    assert sel.name.startswith("dqn")
+
+
+def test_bad_configs_and_files_are_reported(tmp_path):
+    with pytest.raises(ValueError, match="valid: ppo, dqn"):
+        TrainConfig(algo="a2c")
+    with pytest.raises(ValueError, match="unknown env id"):
+        TrainConfig(env_id="CartPole-v1")
+    with pytest.raises(ValueError, match="n_stepz"):
+        TrainConfig(hyperparams={"n_stepz": 3})
+    with pytest.raises(ValueError, match="timesteps"):
+        TrainConfig(timesteps=0)
+    bad = tmp_path / "model.zip"
+    bad.write_bytes(b"garbage")
+    with pytest.raises(ValueError, match="model.zip"):
+        make_selector(f"ppo:{bad}")
+    with pytest.raises(ValueError, match="does not exist"):
+        make_selector(f"ppo:{tmp_path}/missing.zip")
+    with pytest.raises(ValueError, match="no dqn selector ships"):
+        make_selector("dqn")
+
+
+def test_a_policy_for_other_observations_is_refused(ppo_run):
+    out, _ = ppo_run
+    sel = make_selector(f"ppo:{out}/model.zip")
+    env = gym.make("ADOOffroadFast-v0", image_obs=True, **SHORT)
+    try:
+        with pytest.raises(ValueError, match="trained on observations"):
+            sel.check_space(env.observation_space)
+    finally:
+        env.close()
