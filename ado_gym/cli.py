@@ -177,6 +177,38 @@ def _cmd_adapt(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import glob
+    import os
+
+    from ado_gym.eval.batch import read_logs
+    from ado_gym.eval.report import describe_sweep
+    from ado_gym.eval.sweep import MODES, sweep, write_sweep
+
+    paths = []
+    for item in args.logs:
+        if os.path.isdir(item):
+            paths += sorted(glob.glob(os.path.join(item, "**", "*.npz"), recursive=True))
+        elif os.path.exists(item):
+            paths.append(item)
+        else:
+            raise ValueError(f"{item} is neither a log file nor a folder of logs")
+    logs = [arrays for arrays, _ in read_logs(paths)]
+    if not logs:
+        raise ValueError(f"no readable logs in {' '.join(args.logs)}; record some with "
+                         "`ado-gym compare`")
+    modes = MODES if args.mode == "both" else (args.mode,)
+    results = [sweep(logs, m) for m in modes]
+    written = write_sweep(results, args.out, max_inference_ms=args.max_inference_ms)
+    import json
+
+    with open(written["json"]) as fh:
+        print(describe_sweep(json.load(fh)))
+    print(f"\nwrote {written['json']}, {written['csv']}, {written['png']} "
+          f"({len(logs)} logs); use it as ado-proactive:from={written['json']}")
+    return 0
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from ado_gym.eval.report import build_report
 
@@ -201,6 +233,20 @@ def _cmd_train_selector(args: argparse.Namespace) -> int:
     for e in meta["evaluations"][-3:]:
         print(f"  eval at {e['timesteps']}: return {e['mean_return']:.2f} +- {e['std_return']:.2f}")
     print(f"wrote {out}/model.zip (use it as --selectors {meta['algo']}:{out}/model.zip)")
+    return 0
+
+
+def _cmd_learning_curve(args: argparse.Namespace) -> int:
+    import os
+
+    from ado_gym.training.train_selector import monitor_episodes, plot_learning_curve
+
+    if not monitor_episodes(args.run):
+        raise ValueError(f"{args.run} has no monitor/*.monitor.csv; pass a run directory of "
+                         "`ado-gym train-selector`")
+    out = args.out or os.path.join(args.run, "learning_curve.png")
+    plot_learning_curve(args.run, out)
+    print(f"wrote {out}")
     return 0
 
 
@@ -334,6 +380,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--env-kwargs", default="{}", help="JSON of extra gym.make kwargs")
     p.set_defaults(func=_cmd_adapt)
 
+    p = sub.add_parser("sweep", help="offline (alpha, beta, gamma) sweep of recorded logs: "
+                       "Pareto front and operating point")
+    p.add_argument("logs", nargs="+", help="log files or folders (searched recursively)")
+    p.add_argument("--out", default="runs/sweep", help="output folder")
+    p.add_argument("--mode", default="both", choices=["both", "reactive", "proactive"])
+    p.add_argument("--max-inference-ms", type=float, default=None,
+                   help="pick the lowest error within this budget instead of the knee")
+    p.set_defaults(func=_cmd_sweep)
+
     p = sub.add_parser("report", help="gather compare / adapt / sweep outputs into report.md")
     p.add_argument("out", help="folder holding the outputs (searched recursively)")
     p.set_defaults(func=_cmd_report)
@@ -353,6 +408,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="env steps between checkpoints")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_train_selector)
+
+    p = sub.add_parser("learning-curve", help="plot a train-selector run's episode returns")
+    p.add_argument("run", help="run directory of `ado-gym train-selector`")
+    p.add_argument("--out", default=None, help="PNG (default RUN/learning_curve.png)")
+    p.set_defaults(func=_cmd_learning_curve)
 
     p = sub.add_parser("profile", help="measure each model's planning time on this machine")
     p.add_argument("--out", default="latency_profile.json", help="JSON for latency=profile:PATH")

@@ -21,12 +21,35 @@ SECTIONS = (
 )
 
 
-def _sweep_section(path: str) -> str:
-    from ado_gym.eval.sweep import describe_sweep
+def describe_sweep(doc: dict) -> str:
+    """Markdown summary of a ``sweep.json``: endpoints, oracle, knee per mode, operating point."""
+    lines = ["| policy | error e | inference ms/cycle | alpha | beta | gamma | front points |",
+             "|---|---:|---:|---:|---:|---:|---:|"]
+    modes = doc["modes"]
+    first = next(iter(modes.values()))
+    for name, ep in first["endpoints"].items():
+        lines.append(f"| {name} alone | {ep['error']:.3f} | {ep['inference_ms']:.1f} | | | | |")
+    o = first["oracle"]
+    lines.append(f"| oracle (hindsight) | {o['error']:.3f} | {o['inference_ms']:.1f} | | | | |")
+    for mode, m in modes.items():
+        k = m["knee"]
+        lines.append(f"| {mode} knee | {k['error']:.3f} | {k['inference_ms']:.1f} | "
+                     f"{k['alpha']:g} | {k['beta']:g} | {k['gamma']:g} | {len(m['front'])} |")
+    op = doc["operating_point"]
+    lines += ["", f"{first['configs']:,} configurations per mode over {first['steps']} steps "
+              f"of {first['logs']} logs. Operating point ({doc.get('operating_rule', '')}): "
+              f"{op['mode']}, alpha {op['alpha']:g}, beta {op['beta']:g}, gamma "
+              f"{op['gamma']:g} -> error {op['error']:.3f}, {op['inference_ms']:.1f} ms/cycle."]
+    return "\n".join(lines)
 
+
+def _sweep_section(path: str) -> str:
     with open(path) as fh:
         data = json.load(fh)
-    return describe_sweep(data)
+    try:
+        return describe_sweep(data)
+    except (KeyError, TypeError, StopIteration) as exc:
+        raise ValueError(f"{path} is not a sweep.json of `ado-gym sweep` ({exc})") from exc
 
 
 def build_report(out: str) -> str:

@@ -28,6 +28,19 @@ class ADOSelector:
         self.alpha, self.beta, self.gamma = float(alpha), float(beta), float(gamma)
         self.name = ("ado-proactive" if proactive else "ado-reactive")
 
+    @classmethod
+    def from_spec(cls, proactive: bool, alpha: float, beta: float, gamma: float,
+                  **kw) -> ADOSelector:
+        """Registry factory: ``from=sweep.json`` takes the weights from ``ado-gym sweep``'s
+        operating point (or, when that point is of the other mode, from this mode's knee)."""
+        path = kw.pop("from", None)
+        if path:
+            alpha, beta, gamma = weights_from_sweep(str(path), proactive)
+        selector = cls(proactive, alpha, beta, gamma)
+        if path:
+            selector.name += f":from={path}"
+        return selector
+
     def reset(self, seed: int | None = None) -> None:
         pass
 
@@ -44,3 +57,21 @@ class ADOSelector:
 
     def update(self, obs, action, reward, next_obs, info) -> None:
         pass
+
+
+def weights_from_sweep(path: str, proactive: bool) -> tuple[float, float, float]:
+    """(alpha, beta, gamma) for this mode from a ``sweep.json`` written by ``ado-gym sweep``."""
+    import json
+    import os
+
+    from ado_gym.eval.sweep import load_operating_point
+
+    op = load_operating_point(path)  # validates the file, errors name it
+    mode = "proactive" if proactive else "reactive"
+    if op["mode"] == mode:
+        return op["alpha"], op["beta"], op["gamma"]
+    with open(os.path.join(path, "sweep.json") if os.path.isdir(path) else path) as fh:
+        knee = json.load(fh).get("modes", {}).get(mode, {}).get("knee")
+    if not knee:
+        raise ValueError(f"{path} has no {mode} sweep; rerun `ado-gym sweep` with both modes")
+    return float(knee["alpha"]), float(knee["beta"]), float(knee["gamma"])

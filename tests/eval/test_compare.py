@@ -66,3 +66,42 @@ def test_bad_selector_fails_before_any_episode(tmp_path):
     assert not os.path.exists(tmp_path / "logs")
     with pytest.raises(ValueError, match="unknown env"):
         compare("Nope-v0", ["fixed-m1"], 1, str(tmp_path))
+
+
+def test_sweep_report_and_from_sweep_selector(first_run, capsys):
+    from ado_gym.cli import main
+    from ado_gym.eval.report import build_report
+    from ado_gym.policies.base import make_selector
+
+    out, _ = first_run
+    sweep_dir = os.path.join(out, "sweep")
+    assert main(["sweep", os.path.join(out, "logs"), "--out", sweep_dir]) == 0
+    assert "oracle (hindsight)" in capsys.readouterr().out
+    doc = json.load(open(os.path.join(sweep_dir, "sweep.json")))
+    op = doc["operating_point"]
+    sel = make_selector(f"ado-{op['mode']}:from={sweep_dir}/sweep.json")
+    assert (sel.alpha, sel.beta, sel.gamma) == (op["alpha"], op["beta"], op["gamma"])
+    text = build_report(out)
+    assert "Table I analogue" in text and "offline parameter sweep" in text
+    assert "![pareto.png](sweep/pareto.png)" in text
+    assert os.path.exists(os.path.join(out, "report.md"))
+    assert main(["sweep", os.path.join(out, "nothing-here.npz")]) == 2
+    assert main(["report", os.path.join(out, "logs", "fixed-m1")]) == 2
+
+
+def test_adapt_runs_the_three_conditions(tmp_path):
+    import numpy as np
+
+    from ado_gym.eval.adapt import adapt
+    from ado_gym.eval.logs import read_log
+
+    out = str(tmp_path)
+    rows = adapt(ENV, out, episodes=1, workers=1, env_kwargs=SHORT, progress=False)
+    assert [(r["selector"], r["prior"]) for r in rows] == [
+        ("ado-reactive", False), ("ado-proactive", False), ("ado-proactive", True)]
+    assert os.path.exists(os.path.join(out, "prior_competence.npz"))
+    assert "hard stretch" in open(os.path.join(out, "adapt.md")).read()
+    fresh, _ = read_log(batch.log_path(os.path.join(out, "no_prior"), "ado-proactive", 0))
+    primed, _ = read_log(batch.log_path(os.path.join(out, "prior"), "ado-proactive", 0))
+    # the primed run starts from the previous run's map, not from the initial one
+    assert not np.array_equal(fresh["competence_map"][0], primed["competence_map"][0])
