@@ -15,7 +15,10 @@ the paper leaves open:
   cost decides and the cheapest model goes first; counterfactual replay fills
   in every model within a few cycles).
 - The first estimate of an entry is taken as is (E = e, V = 0) instead of being
-  blended with the arbitrary initial value.
+  blended with the arbitrary initial value. A cluster entry gets it only from a
+  window with P_k >= ``FIRST_RESPONSIBILITY`` (0.5), and is not updated before:
+  otherwise the near-uniform P(k | xi) of the first windows (ground not yet seen)
+  would copy their start-up errors into every cluster.
 - A cluster never observed for a model (cumulative weight ``W_ik`` below
   ``min_weight``) has no estimate of its own: ``estimates()`` returns that
   model's global E_i, V_i there, so the proactive score falls back to the
@@ -34,6 +37,9 @@ import os
 import numpy as np
 
 from ado_gym.io import atomic_write_bytes
+
+#: Responsibility a window needs to give a cluster its first estimate.
+FIRST_RESPONSIBILITY = 0.5
 
 
 class CompetenceMap:
@@ -77,12 +83,18 @@ class CompetenceMap:
             self.E[i] = (1 - eta) * self.E[i] + eta * e
             self.V[i] = (1 - eta) * self.V[i] + eta * (e - self.E[i]) ** 2
         self.count[i] += 1
-        first = (self.W_k[i] == 0) & (p > 0)
+        # A cluster's first value comes only from a window that is mostly that cluster:
+        # P(k | xi) is uniform before the semantic map has seen the ground, and soft
+        # responsibilities never reach 0, so "p > 0" imprinted the start-up transient of
+        # the first window on every cluster (measured: M2's E_k off by 0.09 on average).
+        seen = self.W_k[i] > 0
+        first = ~seen & (p >= FIRST_RESPONSIBILITY)
         a = eta * p
-        e_k = np.where(first, e, (1 - a) * self.E_k[i] + a * e)
-        v_k = np.where(first, 0.0, (1 - a) * self.V_k[i] + a * (e - e_k) ** 2)
+        e_k = np.where(first, e, np.where(seen, (1 - a) * self.E_k[i] + a * e, self.E_k[i]))
+        v_k = np.where(first, 0.0, np.where(seen, (1 - a) * self.V_k[i] + a * (e - e_k) ** 2,
+                                            self.V_k[i]))
         self.E_k[i], self.V_k[i] = e_k, v_k
-        self.W_k[i] += p
+        self.W_k[i] += np.where(seen | first, p, 0.0)
 
     def update_cost(self, i: int, cost: float) -> None:
         """Fold in model ``i``'s inference cost (fraction of the control period)."""

@@ -9,7 +9,8 @@ model; ``ado-gym drive`` calls it with a selector's model. One cycle:
 3. the executed (state, command, P(k | xi)) goes into the history;
 4. counterfactual replay scores the active model (and the inactive ones due)
    on the latest window -> competence map;
-5. P(k | xi_future) is sampled along the plan's predicted trajectory.
+5. P(k | xi_future) is sampled along the plan's predicted trajectory over the
+   span of one error window (N model steps): the stretch the next scores are about.
 """
 
 from __future__ import annotations
@@ -77,6 +78,7 @@ class OrchestratedLoop:
         self.k = int(perception.k)
         self.replay = CounterfactualReplay(loop.library, residual, loop.planner.config.model_dt,
                                            inactive_every)
+        self.lookahead = (residual or ResidualConfig()).window
         period = loop.sim.control_period
         span = self.replay.span_s
         self.history = History(int(np.ceil(span / period)) + 8, self.k)
@@ -122,7 +124,10 @@ class OrchestratedLoop:
         overhead += self.replay.last_time_s
         for i, e in errors.items():
             self.competence.update_error(i, e, p_start)
-        self.p_future = self.perception.ahead(cycle.plan.trajectory[:, :2].numpy())
+        # the next N model steps of the plan, not all H: E_k is learned on N-step windows,
+        # and the far end of the plan is where the model in use matters least
+        self.p_future = self.perception.ahead(
+            cycle.plan.trajectory[: self.lookahead + 1, :2].numpy())
         self.cycles += 1
         return CycleInfo(cycle=cycle, model=model, errors=errors, p_now=p_now,
                          p_future=self.p_future, latency_s=latency,

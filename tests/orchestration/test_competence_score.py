@@ -12,16 +12,31 @@ def test_ema_updates_follow_the_paper():
     p = np.array([0.75, 0.25])
     cm.update_error(0, 0.4, p)          # first estimate taken as is
     assert cm.E[0] == pytest.approx(0.4) and cm.V[0] == 0.0
-    np.testing.assert_allclose(cm.E_k[0], [0.4, 0.4])
+    # cluster 0 (P = .75) takes its first value; cluster 1 (P = .25 < .5) stays unseen
+    np.testing.assert_allclose(cm.E_k[0], [0.4, 0.0])
+    np.testing.assert_allclose(cm.W_k[0], [0.75, 0.0])
     cm.update_error(0, 0.2, p)
     E = 0.9 * 0.4 + 0.1 * 0.2
     V = 0.9 * 0.0 + 0.1 * (0.2 - E) ** 2
     assert cm.E[0] == pytest.approx(E) and cm.V[0] == pytest.approx(V)
-    for k, pk in enumerate(p):
-        e_k = (1 - 0.1 * pk) * 0.4 + 0.1 * pk * 0.2
-        v_k = (1 - 0.1 * pk) * 0.0 + 0.1 * pk * (0.2 - e_k) ** 2
-        assert cm.E_k[0, k] == pytest.approx(e_k) and cm.V_k[0, k] == pytest.approx(v_k)
-    assert cm.count[0] == 2 and cm.count[1] == 0
+    e_k = (1 - 0.1 * 0.75) * 0.4 + 0.1 * 0.75 * 0.2
+    v_k = 0.1 * 0.75 * (0.2 - e_k) ** 2
+    assert cm.E_k[0, 0] == pytest.approx(e_k) and cm.V_k[0, 0] == pytest.approx(v_k)
+    assert cm.E_k[0, 1] == 0.0 and cm.W_k[0, 1] == 0.0
+    # once seen, a cluster follows the paper's weighted EMA for any P_k
+    cm.update_error(0, 0.6, np.array([0.4, 0.6]))
+    e_k1 = 0.6  # first value of cluster 1 (P = .6)
+    e_k0 = (1 - 0.1 * 0.4) * e_k + 0.1 * 0.4 * 0.6
+    np.testing.assert_allclose(cm.E_k[0], [e_k0, e_k1])
+    assert cm.count[0] == 3 and cm.count[1] == 0
+
+
+def test_uniform_responsibilities_do_not_imprint_every_cluster():
+    cm = CompetenceMap(NAMES, 5, eta=0.05)
+    cm.update_error(1, 0.33, np.full(5, 0.2))   # ground not seen yet: a start-up transient
+    assert (cm.W_k[1] == 0).all()
+    E_k, _ = cm.estimates()
+    np.testing.assert_allclose(E_k[1], cm.E[1])  # unknown everywhere: the global value
 
 
 def test_unknown_clusters_fall_back_to_the_global_estimate():

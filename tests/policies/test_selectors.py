@@ -51,3 +51,14 @@ def test_bad_names_and_parameters_list_the_valid_ones():
     with pytest.raises(ValueError, match="alpha must be a number >= 0"):
         make_selector("ado-reactive:alpha=-1")
     assert "fixed-m2" in selector_names()
+
+
+def test_registry_has_every_selector_of_the_benchmark():
+    assert set(selector_names()) >= {
+        "fixed-m1", "fixed-m2", "fixed-m3", "ado-reactive", "ado-proactive", "egreedy", "ucb1",
+        "thompson", "linucb", "hedge", "ppo", "dqn", "random", "oracle"}
+
+
+def test_shipped_ppo_selector_loads():
+    sel = make_selector("ppo")
+    assert sel.name == "ppo" and sel.model.observation_space["competence"].shape == (9,)
