@@ -265,6 +265,14 @@ def _cmd_profile(args: argparse.Namespace) -> int:
     return 0
 
 
+def _episode_args(p: argparse.ArgumentParser, episodes: int, out: str) -> None:
+    """Options shared by the commands that run episodes through ``eval.batch``."""
+    p.add_argument("--episodes", type=int, default=episodes, help="seeds per selector")
+    p.add_argument("--out", default=out, help="output folder (reruns resume)")
+    p.add_argument("--workers", type=int, default=2, help="parallel processes")
+    p.add_argument("--env-kwargs", default="{}", help="JSON of extra gym.make kwargs")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from ado_gym import __version__
 
@@ -360,11 +368,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--selectors", nargs="+", default=None,
                    help="selector specs (default: fixed-m1 fixed-m2 fixed-m3 ado-reactive "
                         "ado-proactive)")
-    p.add_argument("--episodes", type=int, default=2, help="seeds per selector")
+    _episode_args(p, episodes=2, out="runs/compare")
     p.add_argument("--first-seed", type=int, default=0)
-    p.add_argument("--out", default="runs/compare", help="output folder (reruns resume)")
-    p.add_argument("--workers", type=int, default=2, help="parallel processes")
-    p.add_argument("--env-kwargs", default="{}", help="JSON of extra gym.make kwargs")
     p.set_defaults(func=_cmd_compare)
 
     p = sub.add_parser("adapt", help="the Table II analogue: the hard stretch, with and "
@@ -374,10 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="selectors run without prior")
     p.add_argument("--prior-selectors", nargs="+", default=["ado-proactive"],
                    help="selectors run from the previous run's competence map")
-    p.add_argument("--episodes", type=int, default=3, help="seeds per condition")
-    p.add_argument("--out", default="runs/adapt", help="output folder (reruns resume)")
-    p.add_argument("--workers", type=int, default=2, help="parallel processes")
-    p.add_argument("--env-kwargs", default="{}", help="JSON of extra gym.make kwargs")
+    _episode_args(p, episodes=3, out="runs/adapt")
     p.set_defaults(func=_cmd_adapt)
 
     p = sub.add_parser("sweep", help="offline (alpha, beta, gamma) sweep of recorded logs: "
