@@ -162,7 +162,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
           "(mean ± 95 % CI)\n")
     print(format_table(rows))
     print(f"\nwrote {args.out}/compare.md, compare.csv, compare.json, bars.png, scatter.png, "
-          "trajectories.png")
+          "trajectories.jpg")
     return 0
 
 

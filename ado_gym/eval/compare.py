@@ -2,7 +2,8 @@
 
 Writes into OUT: ``logs/`` (one log per episode, reused by reruns),
 ``compare.md`` / ``compare.csv`` / ``compare.json`` (the table), ``bars.png``,
-``scatter.png`` and ``trajectories.png`` (first seed of each selector).
+``scatter.png`` and ``trajectories.jpg`` (first seed of each selector; JPEG because
+textured terrain makes a PNG of many tiles several MB).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import csv
 import io
 import json
 import os
+import re
 
 import numpy as np
 
@@ -101,7 +103,7 @@ def write_outputs(rows: list[dict], logs: list, out: str, env_id: str) -> None:
             per_episode.setdefault(meta["selector"], []).append((m["error_mean"],
                                                                  m["inference_ms"]))
     plots.scatter(rows, per_episode, os.path.join(out, "scatter.png"))
-    _trajectories(rows, logs, os.path.join(out, "trajectories.png"))
+    _trajectories(rows, logs, os.path.join(out, "trajectories.jpg"))
 
 
 def _trajectories(rows, logs, path: str) -> None:
@@ -118,7 +120,10 @@ def _trajectories(rows, logs, path: str) -> None:
     paths = []
     for arrays, meta in picked:
         xy = arrays["states"][:, :2]
-        paths.append((meta["selector"], xy, arrays["cycle_model"][:-1]))
+        # "ado-proactive:from=runs/x/sweep.json" -> "ado-proactive:from=sweep.json"
+        label = re.sub(r"(from|path)=([^,]+)", lambda m: f"{m[1]}={os.path.basename(m[2])}",
+                       meta["selector"])
+        paths.append((label, xy, arrays["cycle_model"][:-1]))
     from ado_gym.eval import plots
 
     plots.trajectories(course, paths, path)

@@ -71,17 +71,16 @@ def trajectories(course, labelled_paths: list[tuple[str, np.ndarray, np.ndarray]
 
     from ado_gym.terrain.render import TopDownView, save_rgb
 
-    view = TopDownView(course, px_per_m=40)
+    view = TopDownView(course, px_per_m=30)  # 240 px tiles: a grid of 15 stays < 0.5 MB
     tiles = []
     for label, xy, models in labelled_paths:
         img = view.course_image()
         if len(models):
             colours = np.array([MODEL_RGB[int(m) % len(MODEL_RGB)] for m in models])
             view.draw_segments(img, xy[: len(models) + 1], colours, thickness=3)
-        cv2.putText(img, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 3,
-                    cv2.LINE_AA)
-        cv2.putText(img, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1,
-                    cv2.LINE_AA)
+        for colour, width in (((0, 0, 0), 3), ((255, 255, 255), 1)):  # outlined text
+            cv2.putText(img, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, width,
+                        cv2.LINE_AA)
         tiles.append(img)
     if not tiles:
         return

@@ -15,7 +15,7 @@ from ado_gym.io import atomic_write_text
 
 SECTIONS = (
     ("compare.md", "Table I analogue: every selector", ("bars.png", "scatter.png",
-                                                        "trajectories.png")),
+                                                        "trajectories.jpg")),
     ("adapt.md", "Table II analogue: adaptation on the hard stretch", ()),
     ("sweep.json", "Table III / Fig. 4a analogue: offline parameter sweep", ("pareto.png",)),
 )

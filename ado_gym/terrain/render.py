@@ -121,7 +121,9 @@ def encode_image(rgb: np.ndarray, ext: str = ".png") -> bytes:
     """Encode an (H, W, 3) uint8 RGB image as PNG/JPEG bytes."""
     import cv2
 
-    ok, data = cv2.imencode(ext, np.ascontiguousarray(rgb[..., ::-1]))
+    # JPEG at quality 85: textured terrain at OpenCV's default 95 is about twice the size
+    params = [cv2.IMWRITE_JPEG_QUALITY, 85] if ext.lower() in (".jpg", ".jpeg") else []
+    ok, data = cv2.imencode(ext, np.ascontiguousarray(rgb[..., ::-1]), params)
     if not ok:
         raise ValueError(f"cannot encode an image as {ext!r}; use .png or .jpg")
     return data.tobytes()

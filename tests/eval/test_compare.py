@@ -24,7 +24,7 @@ def test_compare_writes_the_table_and_figures(first_run):
     out, rows = first_run
     assert [r["selector"] for r in rows] == ["fixed-m1", "ado-proactive"]
     for name in ("compare.md", "compare.csv", "compare.json", "bars.png", "scatter.png",
-                 "trajectories.png"):
+                 "trajectories.jpg"):
         assert os.path.getsize(os.path.join(out, name)) > 0, name
     data = json.load(open(os.path.join(out, "compare.json")))
     assert data["rows"][0]["model_share"] == [1.0, 0.0, 0.0]
