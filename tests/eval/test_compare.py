@@ -105,3 +105,12 @@ def test_adapt_runs_the_three_conditions(tmp_path):
     primed, _ = read_log(batch.log_path(os.path.join(out, "prior"), "ado-proactive", 0))
     # the primed run starts from the previous run's map, not from the initial one
     assert not np.array_equal(fresh["competence_map"][0], primed["competence_map"][0])
+
+
+@pytest.mark.slow
+def test_two_worker_processes_give_the_same_episodes(first_run, tmp_path):
+    """The spawn pool path: same logs as the in-process run (seed 0 of both selectors)."""
+    out, rows = first_run
+    par = compare(ENV, ["fixed-m1", "ado-proactive"], 1, str(tmp_path), workers=2,
+                  env_kwargs=SHORT, progress=False)
+    assert [r["error"] for r in par] == [r["error"] for r in rows]
