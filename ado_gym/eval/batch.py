@@ -108,10 +108,13 @@ def run_jobs(jobs: list[Job], workers: int = 2, progress: bool = True) -> list[d
     for job in jobs:
         if os.path.exists(job.path):
             try:
-                metas[job.path] = read_log(job.path)[1]
-                continue
+                meta = read_log(job.path)[1]
             except LogError as exc:
                 print(f"warning: {exc}; recording it again", file=sys.stderr)
+            else:
+                _check_same_run(job, meta)
+                metas[job.path] = meta
+                continue
         todo.append(job)
     if todo:
         bar = tqdm(total=len(todo), desc="episodes", disable=not progress)
@@ -136,6 +139,19 @@ def run_jobs(jobs: list[Job], workers: int = 2, progress: bool = True) -> list[d
                     raise
         bar.close()
     return [metas[j.path] for j in jobs]
+
+
+def _check_same_run(job: Job, meta: dict) -> None:
+    """A finished log is reused only for the same env, kwargs, options, selector and seed."""
+    want = {"env_id": job.env_id, "env_kwargs": json.loads(job.env_kwargs_json),
+            "options": json.loads(job.options_json), "selector": job.selector,
+            "seed": job.seed}
+    have = {k: meta.get(k) for k in want}
+    have["options"] = have["options"] or {}
+    if have != want:
+        diff = {k: (have[k], want[k]) for k in want if have[k] != want[k]}
+        raise ValueError(f"{job.path} was recorded for another run ({diff}, as (logged, "
+                         "asked)); use another --out folder or delete the old logs")
 
 
 def read_logs(paths, warn=True) -> list[tuple[dict, dict]]:

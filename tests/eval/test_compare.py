@@ -114,3 +114,10 @@ def test_two_worker_processes_give_the_same_episodes(first_run, tmp_path):
     par = compare(ENV, ["fixed-m1", "ado-proactive"], 1, str(tmp_path), workers=2,
                   env_kwargs=SHORT, progress=False)
     assert [r["error"] for r in par] == [r["error"] for r in rows]
+
+
+def test_logs_of_another_env_setting_are_not_reused(first_run):
+    out, _ = first_run
+    with pytest.raises(ValueError, match="recorded for another run"):
+        compare(ENV, ["fixed-m1"], 1, out, workers=1, env_kwargs={"max_seconds": 3.0},
+                progress=False)
