@@ -55,7 +55,10 @@ def stretch_metrics(arrays: dict, meta: dict, stretch: tuple[float, float]) -> d
     on = (prog >= s0) & (prog <= s1)
     err = arrays["errors"][np.arange(len(prog)), arrays["action"]]
     scored = on & (err >= 0)
-    times = arrays["time_s"][on]
+    # time_s is the end of each step: the stretch starts at the end of the step before
+    first = int(np.argmax(on)) if on.any() else 0
+    t0 = arrays["time_s"][first - 1] if first > 0 else 0.0
+    times = np.concatenate([[t0], arrays["time_s"][on]]) if on.any() else np.zeros(0)
     acts = arrays["action"][on]
     return {
         "error": float(err[scored].mean()) if scored.any() else np.nan,
@@ -73,9 +76,19 @@ def adapt(env_id: str, out: str, episodes: int = 3, selectors=("ado-reactive", "
           prior_selectors=("ado-proactive",), workers: int = 2, prior_seed: int = 1000,
           env_kwargs: dict | None = None, progress: bool = True) -> list[dict]:
     """Run the conditions and write ``adapt.md`` / ``adapt.json``; returns the rows."""
+    import ado_gym
     from ado_gym.eval.compare import check_selectors
     from ado_gym.terrain.courses import make_course
 
+    if env_id not in ado_gym.ENV_IDS:
+        raise ValueError(f"unknown env {env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}")
+    if episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+    course = {**ado_gym.ENV_SPECS[env_id][0], **(env_kwargs or {})}.get("course")
+    if course == "procedural":
+        raise ValueError("adapt needs a named course (each procedural episode drives its own "
+                         "course, so there is no common hard stretch); use ADOOffroad-v0 or "
+                         "--env-kwargs '{\"course\": \"rocky\"}'")
     check_selectors(list(selectors) + list(prior_selectors))
     env_kwargs = dict(env_kwargs or {})
     prior_path = os.path.abspath(os.path.join(out, "prior_competence.npz"))
@@ -107,6 +120,8 @@ def adapt(env_id: str, out: str, episodes: int = 3, selectors=("ado-reactive", "
             row[key], row[f"{key}_ci"] = mean_ci([p[key] for p in per])
         row["success"] = float(np.mean([p["success"] for p in per])) if per else np.nan
         rows.append(row)
+    if stretch is None:
+        raise ValueError(f"no readable logs under {out}; delete the folder and rerun adapt")
     atomic_write_text(os.path.join(out, "adapt.md"),
                       f"Table II analogue on {env_id}, hard stretch {stretch[0]:.1f}-"
                       f"{stretch[1]:.1f} m of the path (mean ± 95 % CI)\n\n"

@@ -52,8 +52,30 @@ def plan_jobs(env_id: str, selectors, seeds, out_dir: str, env_kwargs: dict | No
     selector on the first seeds rather than a few selectors on all seeds."""
     kw = json.dumps(env_kwargs or {}, sort_keys=True)
     opt = json.dumps(options or {}, sort_keys=True)
+    folders: dict[str, str] = {}
+    for s in selectors:
+        other = folders.setdefault(selector_slug(s), s)
+        if other != s:
+            raise ValueError(f"selectors {other!r} and {s!r} would share the log folder "
+                             f"{selector_slug(s)!r}; give one of them a different spelling")
     return [Job(env_id, kw, s, int(seed), log_path(out_dir, s, seed), opt)
             for seed in seeds for s in selectors]
+
+
+def selector_identity(selector) -> str:
+    """What a selector really runs: its weights or the hash of its file, not just its spec.
+
+    A log is reused only if this is unchanged, so rerunning ``sweep`` or retraining into
+    the same path invalidates the episodes recorded with the old weights.
+    """
+    import hashlib
+
+    path = getattr(selector, "path", None)
+    if path:
+        with open(path, "rb") as fh:
+            return f"{selector.name} sha256:{hashlib.sha256(fh.read()).hexdigest()[:16]}"
+    weights = [getattr(selector, k) for k in ("alpha", "beta", "gamma") if hasattr(selector, k)]
+    return f"{selector.name} {weights}" if weights else selector.name
 
 
 _ENVS: dict = {}
@@ -90,7 +112,8 @@ def run_job(job: Job) -> dict:
     record = run_episode(env, selector, seed=job.seed, options=options, record_log=True)
     base = env.unwrapped
     meta = {"env_id": job.env_id, "env_kwargs": json.loads(job.env_kwargs_json),
-            "selector": job.selector, "seed": job.seed, "options": options or {},
+            "selector": job.selector, "selector_identity": selector_identity(selector),
+            "seed": job.seed, "options": options or {},
             "course": base._loop.loop.course.name, "metrics": record.metrics}
     write_log(job.path, record.log, meta)
     return meta
@@ -103,8 +126,11 @@ def run_jobs(jobs: list[Job], workers: int = 2, progress: bool = True) -> list[d
     """
     from tqdm import tqdm
 
+    from ado_gym.policies.base import make_selector
+
     metas: dict[str, dict] = {}
     todo = []
+    identity: dict[str, str] = {}
     for job in jobs:
         if os.path.exists(job.path):
             try:
@@ -113,8 +139,14 @@ def run_jobs(jobs: list[Job], workers: int = 2, progress: bool = True) -> list[d
                 print(f"warning: {exc}; recording it again", file=sys.stderr)
             else:
                 _check_same_run(job, meta)
-                metas[job.path] = meta
-                continue
+                if job.selector not in identity:
+                    identity[job.selector] = selector_identity(make_selector(job.selector))
+                if meta.get("selector_identity", identity[job.selector]) == identity[
+                        job.selector]:
+                    metas[job.path] = meta
+                    continue
+                print(f"note: {job.path} was recorded with {meta['selector_identity']}, "
+                      f"now {identity[job.selector]}; recording it again", file=sys.stderr)
         todo.append(job)
     if todo:
         bar = tqdm(total=len(todo), desc="episodes", disable=not progress)

@@ -12,7 +12,6 @@ import csv
 import io
 import json
 import os
-import re
 
 import numpy as np
 
@@ -45,6 +44,8 @@ def compare(env_id: str, selectors, episodes: int, out: str, workers: int = 2,
         raise ValueError(f"unknown env {env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}")
     if episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {episodes}")
+    if first_seed < 0:
+        raise ValueError(f"--first-seed must be >= 0, got {first_seed}")
     selectors = list(dict.fromkeys(selectors))
     check_selectors(selectors)
     seeds = range(first_seed, first_seed + episodes)
@@ -116,14 +117,11 @@ def _trajectories(rows, logs, path: str) -> None:
     picked = [first[r["selector"]] for r in rows if r["selector"] in first]
     if not picked or picked[0][1]["course"] == "procedural":
         return  # a procedural course is drawn from the env's rng; not rebuilt here
+    from ado_gym.eval import plots
+
     course = make_course(picked[0][1]["course"])
     paths = []
     for arrays, meta in picked:
         xy = arrays["states"][:, :2]
-        # "ado-proactive:from=runs/x/sweep.json" -> "ado-proactive:from=sweep.json"
-        label = re.sub(r"(from|path)=([^,]+)", lambda m: f"{m[1]}={os.path.basename(m[2])}",
-                       meta["selector"])
-        paths.append((label, xy, arrays["cycle_model"][:-1]))
-    from ado_gym.eval import plots
-
+        paths.append((plots.short_label(meta["selector"]), xy, arrays["cycle_model"][:-1]))
     plots.trajectories(course, paths, path)

@@ -13,7 +13,9 @@ observation *before* the decision and what happened during the step:
 
 Per control cycle c (C rows): ``states`` (C, 12) at cycle start, ``controls`` (C, 2)
 executed, ``cycle_model`` (C,) model used. Constants: ``model_latency_ms`` (n,) each
-model's nominal latency per cycle, ``model_names`` (n,). ``meta`` is a JSON string:
+model's nominal latency per cycle, ``model_names`` (n,), ``replay_ms`` (n,) the charged
+cost of replaying each model on one window and ``inactive_every`` (the replay schedule;
+with them the sweep charges each choice its own overhead). ``meta`` is a JSON string:
 env id, env kwargs, selector, seed, episode metrics.
 
 Files are written atomically and read without pickle; a file that cannot be read
@@ -45,10 +47,14 @@ class LogError(ValueError):
 class LogRecorder:
     """Collects one episode's arrays step by step (used by ``runner.run_episode``)."""
 
-    def __init__(self, model_latency_ms, model_names) -> None:
+    def __init__(self, model_latency_ms, model_names, replay_ms=None,
+                 inactive_every: int = 5) -> None:
         self.rows: dict[str, list] = {k: [] for k in STEP_KEYS + CYCLE_KEYS}
         self.model_latency_ms = np.asarray(model_latency_ms, np.float64)
         self.model_names = np.asarray(model_names, dtype=str)
+        self.replay_ms = (np.zeros(len(self.model_names)) if replay_ms is None
+                          else np.asarray(replay_ms, np.float64))
+        self.inactive_every = int(inactive_every)
 
     def add(self, obs: dict, action: int, reward: float, info: dict) -> None:
         """One decision: ``obs`` before it, ``info`` after it."""
@@ -78,7 +84,26 @@ class LogRecorder:
                 out[key] = np.asarray(rows)
         out["model_latency_ms"] = self.model_latency_ms
         out["model_names"] = self.model_names
+        out["replay_ms"] = self.replay_ms
+        out["inactive_every"] = np.asarray(self.inactive_every)
         return out
+
+
+def with_replay_costs(arrays: dict, meta: dict) -> dict:
+    """``arrays`` with ``replay_ms`` and ``inactive_every``, rebuilt from the env settings in
+    ``meta`` for logs recorded before they were stored (same profile, same schedule)."""
+    if "replay_ms" in arrays:
+        return arrays
+    import ado_gym
+    from ado_gym.envs.config import EnvConfig
+    from ado_gym.orchestration.latency import LatencyModel
+
+    base = ado_gym.ENV_SPECS.get(meta.get("env_id"), ({}, 0))[0]
+    cfg = EnvConfig.from_kwargs(**{**base, **meta.get("env_kwargs", {})})
+    names = [str(n) for n in arrays["model_names"]]
+    replay = LatencyModel(cfg.latency, names).replay_s
+    return {**arrays, "replay_ms": 1000 * np.asarray(replay),
+            "inactive_every": np.asarray(cfg.inactive_every)}
 
 
 def write_log(path: str, arrays: dict, meta: dict) -> None:

@@ -4,10 +4,16 @@ and trajectories coloured by the active model (the paper's Fig. 3)."""
 from __future__ import annotations
 
 import os
+import re
 
 import numpy as np
 
 from ado_gym.eval.pictures import MODEL_RGB
+
+
+def short_label(spec: str) -> str:
+    """``ado-proactive:from=runs/x/sweep.json`` -> ``ado-proactive:from=sweep.json``."""
+    return re.sub(r"(from|path)=([^,]+)", lambda m: f"{m[1]}={os.path.basename(m[2])}", spec)
 
 
 def _plt():
@@ -30,7 +36,7 @@ def _save(fig, path: str) -> None:
 def bar_chart(rows: list[dict], path: str) -> None:
     """Two panels: error e and inference ms/cycle per selector, 95 % CI whiskers."""
     plt = _plt()
-    names = [r["selector"] for r in rows]
+    names = [short_label(r["selector"]) for r in rows]
     fig, axes = plt.subplots(1, 2, figsize=(max(6, 1.0 * len(rows) + 3), 3.6))
     for ax, key, title in ((axes[0], "error", "error e (m + rad)"),
                            (axes[1], "inference_ms", "inference ms / cycle")):
@@ -55,7 +61,7 @@ def scatter(rows: list[dict], per_episode: dict[str, list[tuple[float, float]]],
         c = cmap(i % 20)
         ax.scatter(pts[:, 1], pts[:, 0], s=14, color=c, alpha=0.5)
         ax.scatter([r["inference_ms"]], [r["error"]], s=80, marker="X", color=c,
-                   edgecolor="k", label=r["selector"])
+                   edgecolor="k", label=short_label(r["selector"]))
     ax.set_xlabel("inference time per cycle, ms")
     ax.set_ylabel("error e (m + rad)")
     ax.grid(alpha=0.3)

@@ -52,7 +52,8 @@ def run_episode(env, selector, seed: int = 0, max_steps: int | None = None,
         from ado_gym.eval.logs import LogRecorder
 
         recorder = LogRecorder([1000 * base.latency.nominal(i) for i in range(base.n)],
-                               base.model_names)
+                               base.model_names, [1000 * r for r in base.latency.replay_s],
+                               base.config.inactive_every)
     actions, errors, terrain, progress = [], [], [], []
     steps = 0
     while True:

@@ -188,9 +188,29 @@ def _check_log(log: Mapping, j: int) -> tuple[dict, int, int]:
     return a, n, K
 
 
+def choice_latency_ms(log: Mapping) -> np.ndarray:
+    """(T, n) ms per control cycle of each model's planning, as if it were active at t.
+
+    The logged overhead includes replaying the *active* model every cycle and each
+    inactive one every ``inactive_every`` cycles, so choosing model c instead of the
+    logged a changes the overhead by ``(1 - 1 / inactive_every) (replay_c - replay_a)``.
+    Logs without ``replay_ms`` (synthetic ones) get no correction.
+    """
+    lat = np.asarray(log["model_latency_ms"], dtype=np.float64)
+    T = np.asarray(log["errors"]).shape[0]
+    out = np.broadcast_to(lat, (T, lat.size)).copy()
+    if "replay_ms" in log and "action" in log:
+        replay = np.asarray(log["replay_ms"], dtype=np.float64)
+        every = float(np.asarray(log.get("inactive_every", 5)))
+        active = np.asarray(log["action"], dtype=np.intp)
+        out += (1.0 - 1.0 / every) * (replay[None, :] - replay[active][:, None])
+    return out
+
+
 def _pool(logs) -> _Steps:
     """Check the logs and pool their used steps (see ``_Steps``)."""
     parts, segments, rows, start, shape = [], [], [], 0, None
+    logs_by_part = []
     logs = _log_list(logs)
     for j, log in enumerate(logs):
         a, n, K = _check_log(log, j)
@@ -204,6 +224,7 @@ def _pool(logs) -> _Steps:
         rows.append(used)
         if used.size:
             parts.append((a, used))
+            logs_by_part.append(log)
             segments.append((start, start + used.size))
             start += used.size
     if not parts:
@@ -220,8 +241,8 @@ def _pool(logs) -> _Steps:
         E=comp[:, :n], V=comp[:, n:2 * n], C=comp[:, 2 * n:],
         E_k=cmap[:, :n * K].reshape(T, n, K), V_k=cmap[:, n * K:].reshape(T, n, K),
         p_ahead=cat(lambda a: a["terrain_ahead"]), errors=cat(lambda a: a["errors"]),
-        latency_ms=cat(lambda a: np.broadcast_to(a["model_latency_ms"],
-                                                 a["errors"].shape)),
+        latency_ms=np.concatenate([choice_latency_ms(logs_by_part[k])[used]
+                                   for k, (_, used) in enumerate(parts)]),
         overhead_ms=cat(lambda a: a["overhead_ms"]),
         segments=segments, rows=rows, n_logs=len(logs))
 
@@ -528,13 +549,13 @@ def sweep_loop(logs, mode: str, configs, *,
     names = _model_names(model_names, steps.n)
     observations, errors, cycle_ms, first = [], [], [], []
     for log, rows in zip(logs, steps.rows, strict=True):
+        choice_ms = choice_latency_ms(log)
         for j, t in enumerate(rows):
             observations.append({key: log[key][t] for key in
                                  ("competence", "competence_map", "terrain_now",
                                   "terrain_ahead") if key in log})
             errors.append([float(v) for v in log["errors"][t]])
-            cycle_ms.append([float(v) + float(log["overhead_ms"][t])
-                             for v in log["model_latency_ms"]])
+            cycle_ms.append([float(v) + float(log["overhead_ms"][t]) for v in choice_ms[t]])
             first.append(j == 0)
     N = configs.shape[0]
     out = {key: np.empty(N) for key in ("error", "inference_ms", "switch_rate")}

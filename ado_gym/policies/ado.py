@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ado_gym.envs.ado_offroad import unpack_competence
@@ -22,8 +24,8 @@ class ADOSelector:
     def __init__(self, proactive: bool, alpha: float = 1.0, beta: float = 1.0,
                  gamma: float = 0.3) -> None:
         for key, v in (("alpha", alpha), ("beta", beta), ("gamma", gamma)):
-            if not (isinstance(v, (int, float)) and v >= 0):
-                raise ValueError(f"ADO {key} must be a number >= 0, got {v!r}")
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"ADO {key} must be a finite number >= 0, got {v!r}")
         self.proactive = proactive
         self.alpha, self.beta, self.gamma = float(alpha), float(beta), float(gamma)
         self.name = ("ado-proactive" if proactive else "ado-reactive")

@@ -83,6 +83,9 @@ class TrainConfig:
         for key in ("eval_freq", "eval_episodes", "checkpoint_freq"):
             if getattr(self, key) < 0:
                 raise ValueError(f"{key}: must be >= 0, got {getattr(self, key)!r}")
+        if self.eval_freq and self.eval_episodes < 1:
+            raise ValueError("eval_episodes: must be >= 1 when eval_freq > 0 (use "
+                             "--eval-freq 0 to train without evaluations)")
         unknown = sorted(set(self.hyperparams) - set(DEFAULT_HYPERPARAMS[self.algo]))
         if unknown:
             raise ValueError(f"hyperparams: unknown key(s) {unknown} for {self.algo}; valid: "
@@ -238,7 +241,11 @@ def plot_learning_curve(run_dir: str, out_png: str) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    tmp = out_png[:-4] + ".tmp.png"
+    root, ext = os.path.splitext(out_png)
+    if ext.lower() != ".png":
+        plt.close(fig)
+        raise ValueError(f"learning curve file must end in .png, got {out_png!r}")
+    tmp = f"{root}.tmp.png"
     fig.savefig(tmp, dpi=120)
     plt.close(fig)
     os.replace(tmp, out_png)

@@ -121,3 +121,31 @@ def test_logs_of_another_env_setting_are_not_reused(first_run):
     with pytest.raises(ValueError, match="recorded for another run"):
         compare(ENV, ["fixed-m1"], 1, out, workers=1, env_kwargs={"max_seconds": 3.0},
                 progress=False)
+
+
+def test_bad_inputs_of_adapt_and_compare(tmp_path):
+    from ado_gym.eval.adapt import adapt
+
+    with pytest.raises(ValueError, match="--episodes"):
+        adapt(ENV, str(tmp_path), episodes=0)
+    with pytest.raises(ValueError, match="unknown env"):
+        adapt("Foo-v0", str(tmp_path))
+    with pytest.raises(ValueError, match="named course"):
+        adapt("ADOOffroadProcedural-v0", str(tmp_path))
+    with pytest.raises(ValueError, match="first-seed"):
+        compare(ENV, ["fixed-m1"], 1, str(tmp_path), first_seed=-1)
+    with pytest.raises(ValueError, match="share the log folder"):
+        batch.plan_jobs(ENV, ["ppo:runs/a/m.zip", "ppo:runs_a/m.zip"], [0], str(tmp_path))
+
+
+def test_changed_selector_weights_invalidate_its_logs(first_run, tmp_path, capsys):
+    """A from=sweep.json selector whose sweep file changed is recorded again."""
+    out, _ = first_run
+    sweep_file = tmp_path / "sweep.json"
+    point = {"mode": "proactive", "alpha": 1.0, "beta": 0.0, "gamma": 0.1}
+    sweep_file.write_text(json.dumps({"operating_point": point}))
+    spec = f"ado-proactive:from={sweep_file}"
+    compare(ENV, [spec], 1, out, workers=1, env_kwargs=SHORT, progress=False)
+    sweep_file.write_text(json.dumps({"operating_point": {**point, "gamma": 0.9}}))
+    compare(ENV, [spec], 1, out, workers=1, env_kwargs=SHORT, progress=False)
+    assert "recording it again" in capsys.readouterr().err

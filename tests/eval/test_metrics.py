@@ -50,7 +50,7 @@ def test_stretch_metrics_on_a_hand_made_log():
     m = stretch_metrics(arrays, meta, (2.0, 4.0))  # steps 2, 3, 4: M1, M3, M3
     assert m["error"] == pytest.approx((0.4 + 0.1 + 0.1) / 3)
     assert m["inference_ms"] == pytest.approx((2.7 + 17.4 + 17.4) / 3 + 3.0)
-    assert m["stretch_s"] == pytest.approx(1.0)
+    assert m["stretch_s"] == pytest.approx(1.5)  # from the end of step 1 to the end of step 4
     assert m["switches"] == 1
     # the unscored first step never counts
     assert stretch_metrics(arrays, meta, (0.0, 1.0))["error"] == pytest.approx(0.4)

@@ -291,3 +291,19 @@ def test_operating_point_comes_from_the_dominating_mode():
     assert op["mode"] == "reactive"
     kr = res["reactive"].point(res["reactive"].knee())
     assert op["error"] == pytest.approx(kr["error"])
+
+
+def test_each_choice_is_charged_its_own_replay_overhead():
+    """A log driven by M1: choosing M3 instead costs M3's latency plus the difference of the
+    active-model replay, (1 - 1/5) (replay_M3 - replay_M1), on top of the logged overhead."""
+    log = known_log()
+    log["replay_ms"] = np.array([0.8, 2.0, 2.3])
+    log["inactive_every"] = np.asarray(5)
+    res = sweep(log, "reactive", COARSE)
+    m1, m3 = res.endpoints["M1"], res.endpoints["M3"]
+    assert m1.inference_ms == pytest.approx(LATENCY_MS[0] + 2.0)
+    assert m3.inference_ms == pytest.approx(LATENCY_MS[2] + 2.0 + 0.8 * (2.3 - 0.8))
+    sub = as_configs(COARSE)[::7]
+    loop = sweep_loop(log, "reactive", sub)
+    np.testing.assert_allclose(sweep(log, "reactive", sub).inference_ms, loop.inference_ms,
+                               rtol=1e-12)

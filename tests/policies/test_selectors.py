@@ -48,7 +48,7 @@ def test_bad_names_and_parameters_list_the_valid_ones():
         make_selector("ado-proactive:delta=1")
     with pytest.raises(ValueError, match="key=value"):
         make_selector("ado-reactive:alpha")
-    with pytest.raises(ValueError, match="alpha must be a number >= 0"):
+    with pytest.raises(ValueError, match="alpha must be a finite number >= 0"):
         make_selector("ado-reactive:alpha=-1")
     assert "fixed-m2" in selector_names()
 
