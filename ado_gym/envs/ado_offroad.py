@@ -287,7 +287,7 @@ class ADOOffroadEnv(gym.Env):
                              if infos else np.zeros((0, 12), np.float32)),
             "cycle_controls": (np.stack([i.cycle.control for i in infos]).astype(np.float32)
                                if infos else np.zeros((0, 2), np.float32)),
-            "progress_m": float(loop.loop.progress()[0]),
+            "progress_m": float(self._last_progress),  # set by reset/step before this
         }
         if done:
             ep = self._episode

@@ -27,14 +27,9 @@ def hard_stretch(course, cls: str = "rock", lead_m: float = LEAD_M,
                  spacing: float = 0.05) -> tuple[float, float]:
     """(start, end) arc length (m) of the longest contiguous run of ``cls`` along the path,
     starting ``lead_m`` early. On the testbed: the rocky hill (about 9.8 .. 13.4 m)."""
-    from ado_gym.planning.path import ReferencePath
-    from ado_gym.terrain.classes import terrain_class
+    from ado_gym.eval.drive import classes_along_path
 
-    path = ReferencePath(course.waypoints)
-    s = np.arange(0.0, path.length, spacing)
-    on = course.label_at(np.array([path.point_at(v) for v in s])) == terrain_class(cls).id
-    k = max(1, int(0.3 / spacing))  # class-border flicker is not a gap
-    on = np.convolve(on.astype(float), np.ones(k) / k, mode="same") > 0.5
+    s, on = classes_along_path(course, [cls], spacing)
     if not on.any():
         raise ValueError(f"course {course.name!r} has no {cls} on its path")
     best, start = (0, 0), None

@@ -51,7 +51,8 @@ def compare(env_id: str, selectors, episodes: int, out: str, workers: int = 2,
     seeds = range(first_seed, first_seed + episodes)
     jobs = plan_jobs(env_id, selectors, seeds, out, env_kwargs)
     run_jobs(jobs, workers=workers, progress=progress)
-    logs = {j.path: lg for j, lg in zip(jobs, _read_in_order(jobs), strict=True)}
+    # one read per log: None where unreadable (read_logs reports it)
+    logs = {j.path: next(iter(read_logs([j.path])), None) for j in jobs}
     rows = []
     for s in selectors:
         mine = [logs[j.path] for j in jobs if j.selector == s and logs[j.path] is not None]
@@ -62,15 +63,6 @@ def compare(env_id: str, selectors, episodes: int, out: str, workers: int = 2,
         rows.append(row)
     write_outputs(rows, [lg for lg in logs.values() if lg is not None], out, env_id)
     return rows
-
-
-def _read_in_order(jobs):
-    """Each job's (arrays, meta), or None where the log is unreadable (reported)."""
-    out = []
-    for j in jobs:
-        got = read_logs([j.path])
-        out.append(got[0] if got else None)
-    return out
 
 
 def rows_to_csv(rows: list[dict]) -> str:

@@ -51,17 +51,22 @@ HARD_CLASSES = ("sand", "stone_dust", "rock")
 
 def terrain_changes(course, spacing: float = 0.05) -> list[float]:
     """Arc lengths (m) along the reference path where easy terrain turns into hard terrain."""
+    s, smooth = classes_along_path(course, HARD_CLASSES, spacing)
+    return [float(s[i]) for i in np.nonzero(~smooth[:-1] & smooth[1:])[0] + 1]
+
+
+def classes_along_path(course, classes, spacing: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """(arc lengths s (m), bool: the path is on one of ``classes`` there), sampled every
+    ``spacing`` m; flickers shorter than 0.3 m are smoothed away (class-border noise)."""
     from ado_gym.planning.path import ReferencePath
     from ado_gym.terrain.classes import terrain_class
 
     path = ReferencePath(course.waypoints)
     s = np.arange(0.0, path.length, spacing)
     pts = np.array([path.point_at(v) for v in s])
-    hard = np.isin(course.label_at(pts), [terrain_class(c).id for c in HARD_CLASSES])
-    # ignore flickers shorter than 0.3 m so class-border noise is not a "change"
+    on = np.isin(course.label_at(pts), [terrain_class(c).id for c in classes])
     k = max(1, int(0.3 / spacing))
-    smooth = np.convolve(hard.astype(float), np.ones(k) / k, mode="same") > 0.5
-    return [float(s[i]) for i in np.nonzero(~smooth[:-1] & smooth[1:])[0] + 1]
+    return s, np.convolve(on.astype(float), np.ones(k) / k, mode="same") > 0.5
 
 
 def switch_points(record, course) -> list[dict]:
