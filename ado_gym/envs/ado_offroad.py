@@ -158,15 +158,19 @@ class ADOOffroadEnv(gym.Env):
         infos = []
         outcome = None
         for _ in range(cfg.decision_every):
-            info = loop.control_cycle(action)
+            # replays wait for the flush below: nothing reads the competence map within
+            # a decision, and one batch per model is several times cheaper
+            info = loop.control_cycle(action, defer=True)
             infos.append(info)
-            for i, e in info.errors.items():
-                self._latest_errors[i] = e
             self._path_xy.append(world.state()[:2].copy())
             self._path_models.append(action)
             outcome = self._outcome()
             if outcome is not None:
                 break
+        loop.flush()
+        for info in infos:
+            for i, e in info.errors.items():
+                self._latest_errors[i] = e
         self._plan_xy = infos[-1].cycle.plan.trajectory[:, :2].numpy()
         progress, cross = loop.loop.progress()
         self._episode["cross_track"].append(abs(cross))

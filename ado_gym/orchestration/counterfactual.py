@@ -53,21 +53,71 @@ class CounterfactualReplay:
         return [i for i in range(n)
                 if i == active or (cycle + i) % self.inactive_every == 0]
 
+    def ready(self, history: History) -> bool:
+        """Whether the newest recorded state ends a complete window (the first command must
+        already act at the window start)."""
+        if history.size < 2:
+            return False
+        t, t_control = history.oldest_times()
+        return history.newest_time() - max(t, t_control) >= self.span_s - 1e-9
+
+    def windows(self, history: History, ends: np.ndarray) -> tuple[torch.Tensor, torch.Tensor,
+                                                                   np.ndarray]:
+        """Windows ending at the recorded state times ``ends`` (M,), s.
+
+        Returns:
+            states (M, N + 1, 12), controls (M, N, 2) clamped to [-1, 1], float32, and
+            P(k | xi) at each window start (M, K).
+        """
+        t, states, t_control, controls, resp = history.arrays()
+        starts = np.asarray(ends, dtype=np.float64) - self.span_s
+        s, u = interpolate_windows(t, states, t_control, controls, starts,
+                                   self.residual.window, self.dt)
+        k = np.searchsorted(t, starts + 1e-9, side="right") - 1
+        return (torch.from_numpy(s).float(), torch.from_numpy(u).float().clamp(-1, 1),
+                resp[np.maximum(k, 0)])
+
     def latest_window(self, history: History) -> tuple[torch.Tensor, torch.Tensor,
                                                         np.ndarray] | None:
         """(states (1, N + 1, 12), controls (1, N, 2), P(k | xi) at the window start) or None."""
-        t, states, t_control, controls, resp = history.arrays()
-        # the first command must already act at the window start
-        if len(t) < 2 or t[-1] - max(t[0], t_control[0]) < self.span_s - 1e-9:
+        if not self.ready(history):
             return None
-        start = t[-1] - self.span_s
-        s, u = interpolate_windows(t, states, t_control, controls, np.array([start]),
-                                   self.residual.window, self.dt)
-        k = int(np.searchsorted(t, start + 1e-9, side="right") - 1)
-        return (torch.from_numpy(s).float(), torch.from_numpy(u).float().clamp(-1, 1),
-                resp[max(k, 0)])
+        states, controls, resp = self.windows(history, np.array([history.newest_time()]))
+        return states, controls, resp[0]
 
     @torch.inference_mode()
+    def evaluate_many(self, history: History, requests: list[tuple[float, list[int]]],
+                      terrain) -> list[tuple[dict[int, float], np.ndarray]]:
+        """Residual errors on several windows at once.
+
+        Args:
+            requests: (window end time in s, a recorded state time; models to score) per
+                window, each window complete (``ready`` when its end was the newest state).
+
+        Returns:
+            per request, ({model index: e_i}, P(k | xi) at the window start). Each model is
+            rolled out once over all windows that ask for it: a replay of one short window
+            costs mostly fixed per-call work, so batching the windows of one decision is
+            several times cheaper than replaying them one by one. ``last_time_s`` holds the
+            wall time spent.
+        """
+        start = time.perf_counter()
+        out = [({}, None) for _ in requests]
+        if requests:
+            states, controls, resp = self.windows(history, np.array([r[0] for r in requests]))
+            for i, model in enumerate(self.library):
+                rows = [j for j, (_, models) in enumerate(requests) if i in models]
+                if not rows:
+                    continue
+                idx = torch.tensor(rows)
+                pred = model.rollout(states[idx, 0], controls[idx], terrain)
+                e = discounted_residual_error(pred, states[idx], self.residual.lam)
+                for j, ej in zip(rows, e.tolist()):
+                    out[j][0][i] = ej
+            out = [(errors, resp[j]) for j, (errors, _) in enumerate(out)]
+        self.last_time_s = time.perf_counter() - start
+        return out
+
     def evaluate(self, history: History, models: list[int], terrain
                  ) -> tuple[dict[int, float], np.ndarray | None]:
         """Residual error e_i of each model in ``models`` on the latest window.
@@ -76,15 +126,7 @@ class CounterfactualReplay:
             ({model index: e_i}, P(k | xi) at the window start); empty when the
             history is shorter than a window. ``last_time_s`` holds the wall time spent.
         """
-        start = time.perf_counter()
-        window = self.latest_window(history)
-        if window is None:
-            self.last_time_s = time.perf_counter() - start
+        if not self.ready(history):
+            self.last_time_s = 0.0
             return {}, None
-        states, controls, resp = window
-        errors = {}
-        for i in models:
-            pred = self.library[i].rollout(states[:, 0], controls, terrain)
-            errors[i] = float(discounted_residual_error(pred, states, self.residual.lam)[0])
-        self.last_time_s = time.perf_counter() - start
-        return errors, resp
+        return self.evaluate_many(history, [(history.newest_time(), list(models))], terrain)[0]

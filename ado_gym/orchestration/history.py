@@ -37,6 +37,15 @@ class History:
         self._head = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
+    def newest_time(self) -> float:
+        """Time of the newest recorded state, s."""
+        return float(self.t[(self._head - 1) % self.capacity])
+
+    def oldest_times(self) -> tuple[float, float]:
+        """(state time, command effect time) of the oldest kept cycle, s."""
+        i = (self._head - self.size) % self.capacity
+        return float(self.t[i]), float(self.t_control[i])
+
     def arrays(self) -> tuple[np.ndarray, ...]:
         """(t, states, t_control, controls, resp) oldest first."""
         idx = (self._head - self.size + np.arange(self.size)) % self.capacity

@@ -8,7 +8,10 @@ model; ``ado-gym drive`` calls it with a selector's model. One cycle:
 2. MPPI with the chosen model; the command acts after the model's latency;
 3. the executed (state, command, P(k | xi)) goes into the history;
 4. counterfactual replay scores the active model (and the inactive ones due)
-   on the latest window -> competence map;
+   on the latest window -> competence map. With ``defer=True`` the replays of
+   several cycles wait for ``flush()`` and run as one batch per model; the
+   competence map then receives the same updates in the same order, only later
+   (the env flushes at the end of each decision, before anyone reads the map);
 5. P(k | xi_future) is sampled along the plan's predicted trajectory over the
    span of one error window (N model steps): the stretch the next scores are about.
 """
@@ -34,7 +37,8 @@ class CycleInfo:
 
     Attributes:
         cycle: the planner/world cycle. model: model index used.
-        errors: {model index: e_i} scored this cycle (may be empty).
+        errors: {model index: e_i} scored this cycle (may be empty; filled by
+            ``OrchestratedLoop.flush`` when the cycle's replays were deferred).
         p_now: (K,) responsibilities at the robot. p_future: (K,) along the plan.
         latency_s: planning latency acting on the robot.
         overhead_s: ADO's perception + counterfactual replay cost this cycle, charged by
@@ -50,6 +54,8 @@ class CycleInfo:
     latency_s: float
     overhead_s: float
     overhead_wall_s: float
+    replayed: tuple = ()
+    frames: int = 0
 
 
 class OrchestratedLoop:
@@ -67,6 +73,9 @@ class OrchestratedLoop:
             ignores them: a render costs several ms).
     """
 
+    #: Deferred cycles at most; more flush first (the history keeps their windows).
+    MAX_PENDING = 32
+
     def __init__(self, loop: ClosedLoop, perception, latency: LatencyModel,
                  residual: ResidualConfig | None = None, eta: float = 0.05,
                  inactive_every: int = 5, camera_hz: float = 10.0,
@@ -81,7 +90,9 @@ class OrchestratedLoop:
         self.lookahead = (residual or ResidualConfig()).window
         period = loop.sim.control_period
         span = self.replay.span_s
-        self.history = History(int(np.ceil(span / period)) + 8, self.k)
+        # one window plus margin, plus the cycles whose replays may wait for flush()
+        self.history = History(int(np.ceil(span / period)) + 8 + self.MAX_PENDING, self.k)
+        self._pending: list[tuple[CycleInfo, float]] = []
         self.eta = eta
         self.camera_every = max(1, int(round(loop.sim.control_hz / camera_hz)))
         self.use_camera = use_camera
@@ -94,6 +105,7 @@ class OrchestratedLoop:
         state = self.loop.reset(seed, course=course)
         self.perception.reset(self.loop.course.extent, course=self.loop.course)
         self.history.clear()
+        self._pending.clear()
         self.competence = (prior.copy() if prior is not None
                            else CompetenceMap(self.model_names, self.k, self.eta))
         for i in range(len(self.model_names)):  # what each model is expected to cost
@@ -102,15 +114,20 @@ class OrchestratedLoop:
         self.p_future = self.perception.ahead(state[None, :2])
         return state
 
-    def control_cycle(self, model: int) -> CycleInfo:
-        """Run one control cycle with model index ``model``."""
+    def control_cycle(self, model: int, defer: bool = False) -> CycleInfo:
+        """Run one control cycle with model index ``model``.
+
+        Args:
+            defer: leave this cycle's counterfactual replays for ``flush()`` (its
+                ``errors`` stay empty until then); False replays now.
+        """
         world = self.loop.world
-        overhead = 0.0
+        perception_s = 0.0
         frames = 0
         if self.use_camera and self.cycles % self.camera_every == 0:
             start = time.perf_counter()
             self.perception.update(world.capture())
-            overhead += time.perf_counter() - start
+            perception_s = time.perf_counter() - start
             frames = 1
         state = world.state()
         p_now = self.perception.now(state[:2])
@@ -119,17 +136,36 @@ class OrchestratedLoop:
         t_start = world.time - cycle.duration_s
         self.history.record(t_start, cycle.state, t_start + latency, cycle.control, p_now)
         self.competence.update_cost(model, latency / self.loop.sim.control_period)
-        due = self.replay.due(model, self.cycles)
-        errors, p_start = self.replay.evaluate(self.history, due, self.loop.terrain)
-        overhead += self.replay.last_time_s
-        for i, e in errors.items():
-            self.competence.update_error(i, e, p_start)
+        replayed = (tuple(self.replay.due(model, self.cycles)) if self.replay.ready(self.history)
+                    else ())
         # the next N model steps of the plan, not all H: E_k is learned on N-step windows,
         # and the far end of the plan is where the model in use matters least
         self.p_future = self.perception.ahead(
             cycle.plan.trajectory[: self.lookahead + 1, :2].numpy())
         self.cycles += 1
-        return CycleInfo(cycle=cycle, model=model, errors=errors, p_now=p_now,
+        info = CycleInfo(cycle=cycle, model=model, errors={}, p_now=p_now,
                          p_future=self.p_future, latency_s=latency,
-                         overhead_s=self.latency.overhead(frames, list(errors), overhead),
-                         overhead_wall_s=overhead)
+                         overhead_s=self.latency.overhead(frames, list(replayed), perception_s),
+                         overhead_wall_s=perception_s, replayed=replayed, frames=frames)
+        if replayed:
+            self._pending.append((info, t_start))
+        if not defer or len(self._pending) >= self.MAX_PENDING:
+            self.flush()
+        return info
+
+    def flush(self) -> None:
+        """Run the deferred replays (one batch per model) and fold their errors into the
+        competence map in cycle order; fills each deferred ``CycleInfo.errors``."""
+        if not self._pending:
+            return
+        pending, self._pending = self._pending, []
+        results = self.replay.evaluate_many(
+            self.history, [(t_end, info.replayed) for info, t_end in pending], self.loop.terrain)
+        share = self.replay.last_time_s / len(pending)  # wall time, split evenly
+        for (info, _), (errors, p_start) in zip(pending, results):
+            info.errors = errors
+            for i, e in errors.items():
+                self.competence.update_error(i, e, p_start)
+            info.overhead_wall_s += share
+            info.overhead_s = self.latency.overhead(info.frames, list(info.replayed),
+                                                    info.overhead_wall_s)

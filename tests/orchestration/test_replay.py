@@ -89,3 +89,27 @@ def test_schedule_and_short_history():
     assert replay.evaluate(hist, [0], None) == ({}, None)
     with pytest.raises(ValueError):
         CounterfactualReplay([BicycleSE3()], inactive_every=0)
+
+
+def test_batched_windows_equal_one_by_one_replays():
+    """evaluate_many over windows ending at earlier states = evaluate when each was newest."""
+    terrain = TerrainMap.from_course(make_course("flat"))
+    library = [BicycleSE3(), Shifted()]
+    replay = CounterfactualReplay(library, ResidualConfig(window=5, lam=0.9), dt=0.15,
+                                  inactive_every=2)
+    t, states, u = _log(3)
+    hist = History(200, 2)
+    one_by_one, requests = [], []
+    for i in range(len(t)):
+        hist.record(t[i], states[i], t[i] + 0.005, u[i], np.array([i / 150, 1 - i / 150]))
+        if replay.ready(hist) and i >= 130:
+            due = replay.due(0, i)
+            one_by_one.append(replay.evaluate(hist, due, terrain))
+            requests.append((t[i], due))
+    assert len(requests) == 20 and any(len(d) == 2 for _, d in requests)
+    batched = replay.evaluate_many(hist, requests, terrain)
+    for (e1, p1), (e2, p2) in zip(one_by_one, batched):
+        assert e1.keys() == e2.keys()
+        for i in e1:
+            assert e2[i] == pytest.approx(e1[i], abs=1e-6)
+        np.testing.assert_array_equal(p1, p2)
