@@ -11,6 +11,7 @@ from typing import Protocol, runtime_checkable
 
 import torch
 import torch.nn.functional as F
+from torch import nn
 
 from ado_gym.config import DynamicsConfig
 from ado_gym.dynamics.terrain_map import TerrainMap, wrap_angle
@@ -145,6 +146,29 @@ def plane_fit_attitude(x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor,
     """``PlaneFit`` for poses of any shape (...): z (m), roll, pitch (rad), each (...)."""
     z, roll, pitch = PlaneFit(terrain, cfg).from_basis(pose_basis(x, y, yaw))
     return z.view(x.shape), roll.view(x.shape), pitch.view(x.shape)
+
+
+def mlp_forward(net: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """``net(x)`` for a Sequential of Linear and ReLU layers, faster when no grad is needed.
+
+    Without autograd each Linear runs as ``mm`` then an in-place bias add, and each ReLU
+    in place: ``addmm`` first copies the broadcast bias into a fresh output and every ReLU
+    allocates another, which at rollout sizes (K = 2000, hidden 96) cost as much as the
+    products themselves. Same values as ``net(x)`` (tested bit for bit).
+    """
+    if torch.is_grad_enabled():
+        return net(x)
+    fresh = False  # never write into the caller's tensor
+    for layer in net:
+        if isinstance(layer, nn.Linear):
+            x, fresh = torch.mm(x, layer.weight.T), True
+            if layer.bias is not None:
+                x.add_(layer.bias)
+        elif isinstance(layer, nn.ReLU):
+            x = x.relu_() if fresh else torch.relu(x)
+        else:
+            raise TypeError(f"mlp_forward handles Linear and ReLU layers, not {layer!r}")
+    return x
 
 
 #: The per-step state a sequential model carries: the parts of the 12-vector it predicts.

@@ -41,9 +41,11 @@ class BicycleSE3:
         y = x0[:, 1:2] + torch.cumsum(v * torch.sin(mid) * dt, dim=1)
         z, roll, pitch = plane_fit_attitude(x, y, yaw_end, terrain, cfg)  # one batched fit
         k, h = v.shape
-        # Assemble as (12, K, H + 1) and return the permuted view: contiguous writes.
-        out = x0.new_zeros(12, k, h + 1)
+        # Assemble as (12, K, H + 1) and return the permuted view: contiguous writes, and
+        # only the unmodelled channels (vy, vz, wx, wy) zeroed instead of the whole buffer.
+        out = x0.new_empty(12, k, h + 1)
         out[:, :, 0] = x0.T
+        out[7:11, :, 1:] = 0.0
         for i, part in ((0, x), (1, y), (2, z), (3, roll), (4, pitch), (5, wrap_angle(yaw_end)),
                         (6, v), (11, yaw_rate)):
             out[i, :, 1:] = part

@@ -17,6 +17,7 @@ from torch import nn
 from ado_gym.config import DynamicsConfig
 from ado_gym.dynamics.base import (
     N_STEP_FEATURES,
+    mlp_forward,
     PlaneFit,
     check_rollout_inputs,
     commanded_motion,
@@ -42,7 +43,7 @@ class ResidualMLP(nn.Module):
                                  nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 3))
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
-        return self.net(features)
+        return mlp_forward(self.net, features)
 
 
 class BicycleResidual(nn.Module):

@@ -35,6 +35,7 @@ from ado_gym.dynamics.base import (
     check_rollout_inputs,
     commanded_motion,
     grid_projection,
+    mlp_forward,
     parts_of,
     planar_step,
     pose_basis,
@@ -116,7 +117,7 @@ class DynamicsHead(nn.Module):
             nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 6))
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
-        return self.net(features)
+        return mlp_forward(self.net, features)
 
 
 class TerrainNet(nn.Module):
