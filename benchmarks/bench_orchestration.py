@@ -3,7 +3,8 @@
 Run: ``python benchmarks/bench_orchestration.py [--cycles 200]``. Drives the
 testbed with M1 (fast planner) to fill a history, then times, per cycle, the
 replay of each model on the latest window, the scheduled replay (active every
-cycle, inactive every ``inactive_every``), and one camera frame through the
+cycle, inactive every ``inactive_every``) one window at a time and batched per
+decision of 10 cycles as the env runs it, and one camera frame through the
 perception pipeline (features, GMM, semantic map), as a share of the 20 ms
 control period. The camera runs at 10 Hz, so its per-cycle cost is a fifth of
 a frame's.
@@ -37,10 +38,12 @@ def main() -> None:
     loop = ClosedLoop(world, library, MPPIConfig.fast())
     loop.reset(0)
     replay = CounterfactualReplay(library)
-    history = History(int(np.ceil(replay.span_s / 0.02)) + 8, 5)
+    batch = 10  # cycles per decision of the fast variant
+    history = History(int(np.ceil(replay.span_s / 0.02)) + 8 + batch, 5)
     perception = Perception()
     perception.reset(course.extent)
     frames, per_model, scheduled = [], {m.name: [] for m in library}, []
+    batched, requests = [], []
     for i in range(args.cycles):
         cycle = loop.cycle(0)
         history.record(world.time - 0.02, cycle.state, world.time - 0.02, cycle.control,
@@ -57,6 +60,11 @@ def main() -> None:
             per_model[model.name].append(replay.last_time_s)
         replay.evaluate(history, replay.due(0, i), loop.terrain)
         scheduled.append(replay.last_time_s)
+        requests.append((history.newest_time(), replay.due(0, i)))
+        if len(requests) == batch:
+            replay.evaluate_many(history, requests, loop.terrain)
+            batched += [replay.last_time_s / batch] * batch
+            requests = []
     world.close()
     period_ms = 20.0
     print("| overhead | median ms | share of the 20 ms period |")
@@ -67,6 +75,10 @@ def main() -> None:
     ms = 1000 * statistics.mean(scheduled)
     print(f"| scheduled replay per cycle (active M1 + inactive every 5), mean | {ms:.2f} | "
           f"{ms / period_ms:.1%} |")
+    mb = 1000 * statistics.mean(batched)
+    print(f"| the same, batched per decision of {batch} cycles (the env), mean | {mb:.2f} | "
+          f"{mb / period_ms:.1%} |")
+    print(f"| batched / one window at a time | {mb / ms:.2f} | |")
     fm = 1000 * statistics.median(frames)
     print(f"| perception, one 96x72 frame | {fm:.2f} | {fm / period_ms:.1%} |")
     print(f"| perception per cycle at 10 Hz | {fm / 5:.2f} | {fm / 5 / period_ms:.1%} |")
