@@ -43,7 +43,10 @@ class CycleInfo:
         latency_s: planning latency acting on the robot.
         overhead_s: ADO's perception + counterfactual replay cost this cycle, charged by
             the latency model (deterministic unless latency is ``measured``).
-        overhead_wall_s: the wall time they actually took.
+        overhead_wall_s: the wall time they actually took (a deferred cycle gets an even
+            share of its batch's replay time).
+        replayed: model indices replayed for this cycle's window (empty before the
+            history holds a full window). frames: camera frames processed (0 or 1).
     """
 
     cycle: Cycle
