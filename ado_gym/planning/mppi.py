@@ -170,6 +170,9 @@ class MPPI:
         weights = torch.softmax(-(costs - best) / c.temperature, dim=0)
         self.nominal = (weights[:, None, None] * controls).sum(0)
         trajectory = (weights @ states.reshape(c.samples, -1)).view(c.horizon + 1, 12)
-        return PlanResult(u0=self.nominal[0].clone(), nominal=self.nominal.clone(),
+        # every sample lies within the bounds, but their float32 weighted mean can overshoot
+        # a saturated bound by one rounding step (1.0000001), which the actuators reject
+        u0 = torch.maximum(torch.minimum(self.nominal[0], self.u_max), self.u_min)
+        return PlanResult(u0=u0, nominal=self.nominal.clone(),
                           trajectory=trajectory, best_cost=float(best),
                           time_s=time.perf_counter() - start)

@@ -1,4 +1,5 @@
-"""Named courses: ``testbed``, ``flat``, ``rocky`` and the seeded ``procedural`` generator.
+"""Named courses: ``testbed``, ``flat``, ``rocky``, ``causeway`` and the seeded ``procedural``
+generator.
 
 Every course is built the same way (``_assemble``): a smooth base height field,
 class regions from competing score fields (argmax, with smooth noise so borders
@@ -267,8 +268,78 @@ def uniform(class_name: str, slope_rad: float = 0.0, cfg: TerrainConfig = Terrai
                      waypoints, origin)
 
 
+def _distance_to_polyline(xx: np.ndarray, yy: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """(ny, nx) distance (m) from every grid sample to the densely sampled (M, 2) ``line``."""
+    pts = np.stack([xx.ravel(), yy.ravel()], axis=-1)
+    best = np.full(len(pts), np.inf)
+    for i in range(0, len(line), 64):
+        chunk = line[i:i + 64]
+        d = np.hypot(pts[:, None, 0] - chunk[None, :, 0], pts[:, None, 1] - chunk[None, :, 1])
+        best = np.minimum(best, d.min(axis=1))
+    return best.reshape(xx.shape)
+
+
+#: ``causeway`` geometry (m): the gully's x range, its depth, the causeway's flat top width,
+#: the horizontal run of its walls, and the weave (wavelength, amplitude).
+_CAUSEWAY_BAND = (-2.3, 2.3)
+_CAUSEWAY_DEPTH = 0.40
+_CAUSEWAY_TOP = 0.44
+_CAUSEWAY_WAVE = (2.5, 0.25)
+_CAUSEWAY_WALL = 0.25
+
+
+def causeway(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> Course:
+    """A narrow weaving stone-dust causeway across a 0.4 m deep sand gully (fixed).
+
+    Concrete and grass from the south-west pad, then a gully spanning the whole
+    map between x = -2.3 and 2.3 m, crossed on a causeway with a 0.44 m flat top
+    (the crawler's track is 0.25 m) that weaves (wavelength 2.5 m, amplitude
+    0.25 m, tightest path radius about 0.9 m), its smooth walls (up to about
+    65 deg) dropping to a loose sand floor; then grass to the north-east pad. The
+    path itself is level (footprint slope under 5 deg) and has no obstacles.
+
+    Why: on the other courses MPPI replanning absorbs every model's errors and
+    all three models succeed. Here a lateral error of about 0.1 m puts the outer
+    wheels over the edge and the crawler rolls down the wall, so the course
+    rewards what the cheap model lacks: M1 is the fastest model under the
+    latency-scaled speed limit and, being kinematic, does not predict the
+    understeer on stone dust, so it reaches the first weave fastest and can run
+    wide; the slower, terrain-aware M3 stays on top.
+    """
+    rng = np.random.default_rng(4)
+    xx, yy, origin = _grid(cfg)
+    # The route: a straight diagonal from the south-west pad to the north-east pad with
+    # a sinusoidal weave that starts at the gully's west edge, faded in and out over 0.6 m.
+    start, goal = np.array([-3.2, -2.8]), np.array([3.2, 2.8])
+    length = float(np.hypot(*(goal - start)))
+    along = (goal - start) / length
+    normal = np.array([-along[1], along[0]])
+    s = np.arange(0.0, length + 1e-9, 0.2)
+    wave, amp = _CAUSEWAY_WAVE
+    fade = np.clip(np.minimum(s - 1.2, length - 1.2 - s) / 0.6, 0.0, 1.0)
+    offset = amp * np.sin(2 * np.pi * (s - 1.2) / wave) * fade
+    waypoints = _route(list(start + s[:, None] * along + offset[:, None] * normal))
+    dense = resample_polyline(waypoints, 0.02)
+    d = _distance_to_polyline(xx, yy, dense)
+    lo, hi = _CAUSEWAY_BAND
+    band = _sigmoid((xx - lo) / 0.08) * _sigmoid((hi - xx) / 0.08)        # 1 inside the gully
+    off = np.clip((d - _CAUSEWAY_TOP / 2) / _CAUSEWAY_WALL, 0.0, 1.0)
+    drop = off * off * (3.0 - 2.0 * off)                                  # smoothstep wall
+    heights = -_CAUSEWAY_DEPTH * band * drop
+    scores = np.zeros((N_CLASSES,) + xx.shape) - 10.0
+    scores[CONCRETE.id] = 0.5 * _sigmoid((lo - 0.6 - xx) / 0.2)
+    scores[GRASS.id] = 0.3 + 0.1 * smooth_noise(rng, xx.shape, 0.8 / cfg.resolution_m)
+    scores[SAND.id] = 2.0 * band * drop
+    scores[STONE_DUST.id] = 1.0 * band * (1.0 - drop)
+    labels = _labels_from_scores(rng, scores, cfg, wobble=0.05)
+    heights = _add_roughness(rng, heights, labels, cfg)
+    heights = _flatten_pads(heights, xx, yy, [tuple(waypoints[0]), tuple(waypoints[-1])])
+    return _assemble("causeway", cfg, None, heights - heights.min(), labels, waypoints, origin)
+
+
 _BUILDERS: dict[str, Callable[..., Course]] = {
     "testbed": testbed, "flat": flat, "rocky": rocky, "procedural": procedural,
+    "causeway": causeway,
 }
 #: Names accepted by ``make_course``.
 COURSE_NAMES: tuple[str, ...] = tuple(_BUILDERS)

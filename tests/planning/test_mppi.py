@@ -90,3 +90,20 @@ def test_presets():
     assert (MPPIConfig.paper().samples, MPPIConfig.paper().horizon) == (2000, 30)
     fast = MPPIConfig.fast()
     assert fast.samples < 2000 and fast.horizon * fast.model_dt >= 3.0
+
+
+def test_executed_command_stays_within_bounds_when_the_mean_rounds_over():
+    """All weight on samples saturated at steer = 1: their float32 weighted mean can come out
+    as 1.0000001, which the actuators reject; the executed u0 is clamped to the bounds."""
+    overshoots = 0
+    for seed in range(10):
+        cfg = MPPIConfig(samples=101, horizon=1, model_dt=0.1, sigma=(0.5, 100.0),
+                         smoothing=0.0, temperature=1.0)
+        mppi = MPPI(cfg)
+        mppi.reset(seed)
+        result = mppi.plan(torch.zeros(12), Integrator(0.1), TERRAIN,
+                           lambda s, c: -1000 * c[..., 1].sum(1))
+        overshoots += int(result.nominal[0, 1] > 1.0)
+        assert -1.0 <= float(result.u0[1]) <= 1.0
+        assert float(result.u0[1]) == pytest.approx(1.0)
+    assert overshoots > 0  # the rounding this guards against does happen here
