@@ -1,10 +1,12 @@
 """Env throughput: decisions per second per variant and fixed action, and the env's overhead.
 
 Run: ``python benchmarks/bench_env.py [--steps 30]``. For each variant and each
-fixed action, times ``env.step`` and, in the same process, the planner +
-physics alone (``ClosedLoop.cycle`` with the same model, preset and latency)
-for the same number of control cycles; the ratio is the env's overhead
-(perception, counterfactual replay, observation, reward). Goal: <= 1.25.
+fixed action, times ``env.step`` over one episode and, inside those same steps,
+the time spent in the planner + physics (``ClosedLoop.cycle``: MPPI with the
+model, latency, simulation). Their ratio is the env's overhead (perception,
+counterfactual replay, observation, reward, bookkeeping). Goal: <= 1.25. Timing
+both inside the same steps makes the ratio immune to this machine's drift (a
+separate bare run drifted by 10-20 % and gave ratios below 1).
 
 The camera variants also render a frame at the camera rate (10 Hz). That render is
 the simulator's sensor, not the env's bookkeeping, so a second ratio divides by
@@ -21,6 +23,46 @@ import gymnasium as gym
 import ado_gym  # noqa: F401 - registers the ids
 
 
+class _Timed:
+    """Wraps a bound method and sums the wall time spent in it, s."""
+
+    def __init__(self, obj, name: str) -> None:
+        self.obj, self.name, self.inner, self.total = obj, name, getattr(obj, name), 0.0
+        setattr(obj, name, self)
+
+    def __call__(self, *args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return self.inner(*args, **kwargs)
+        finally:
+            self.total += time.perf_counter() - start
+
+    def restore(self) -> None:
+        setattr(self.obj, self.name, self.inner)
+
+
+def measure(env, action: int, steps: int) -> tuple[float, float, float]:
+    """(env, planner + physics, camera render) seconds per decision over ``steps`` steps
+    of one seed-0 episode with a fixed action, all timed inside the same steps."""
+    base = env.unwrapped
+    env.reset(seed=0)
+    loop = base._loop.loop
+    cycle, render = _Timed(loop, "cycle"), _Timed(loop.world, "capture")
+    try:
+        start = time.perf_counter()
+        done = 0
+        for _ in range(steps):
+            _, _, term, trunc, _ = env.step(action)
+            done += 1
+            if term or trunc:
+                break
+        total = time.perf_counter() - start
+    finally:
+        cycle.restore()
+        render.restore()
+    return total / done, cycle.total / done, render.total / done
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=30)
@@ -33,31 +75,7 @@ def main() -> None:
         env = gym.make(env_id)
         base = env.unwrapped
         for action in range(base.n):
-            env.reset(seed=0)
-            start = time.perf_counter()
-            steps = 0
-            for _ in range(args.steps):
-                _, _, term, trunc, _ = env.step(action)
-                steps += 1
-                if term or trunc:
-                    break
-            env_s = (time.perf_counter() - start) / steps
-            # the bare loop: same cycles, same model, same latency, nothing else
-            env.reset(seed=0)
-            orchestrated = base._loop
-            loop = orchestrated.loop
-            cycles = steps * base.config.decision_every
-            start = time.perf_counter()
-            for _ in range(cycles):
-                loop.cycle(action, latency=base.latency.of)
-            bare_s = (time.perf_counter() - start) / steps
-            # the camera frames the env rendered in those cycles
-            frames = (sum(1 for c in range(cycles) if c % orchestrated.camera_every == 0)
-                      if orchestrated.use_camera else 0)
-            start = time.perf_counter()
-            for _ in range(frames):
-                loop.world.capture()
-            render_s = (time.perf_counter() - start) / steps
+            env_s, bare_s, render_s = measure(env, action, args.steps)
             print(f"| {env_id} | {base.model_names[action]} | {1 / env_s:.2f} | "
                   f"{1000 * env_s:.1f} | {1000 * bare_s:.1f} | {1000 * render_s:.1f} | "
                   f"{env_s / bare_s:.2f} | {env_s / (bare_s + render_s):.2f} |")
