@@ -23,15 +23,19 @@ from ado_gym.planning.path import PathField, ReferencePath
 from ado_gym.terrain.courses import make_course
 
 
-def median_ms(fn, repeats: int) -> float:
-    for _ in range(3):
-        fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return 1000 * statistics.median(times)
+def interleaved_ms(fns: dict, repeats: int) -> dict:
+    """Median ms per call of each function, calling them in turn ``repeats`` times."""
+    with torch.inference_mode():
+        for fn in fns.values():
+            for _ in range(3):
+                fn()
+        times = {name: [] for name in fns}
+        for _ in range(repeats):
+            for name, fn in fns.items():
+                start = time.perf_counter()
+                fn()
+                times[name].append(time.perf_counter() - start)
+    return {name: 1000 * statistics.median(t) for name, t in times.items()}
 
 
 def pytorch_mppi_planner(model, terrain, cost, cfg):
@@ -74,14 +78,17 @@ def main() -> None:
         cfg = make()
         for model in load_library():
             ours = MPPI(cfg)
-            ms = median_ms(lambda o=ours, m=model: o.plan(state, m, terrain, cost), args.repeats)
-            ref = ""
-            ratio = ""
+            fns = {"ours": lambda o=ours, m=model: o.plan(state, m, terrain, cost)}
             if not args.skip_reference:
                 theirs = pytorch_mppi_planner(model, terrain, cost, cfg)
-                with torch.inference_mode():
-                    rms = median_ms(lambda t=theirs: t.command(state), max(5, args.repeats // 4))
-                ref, ratio = f"{rms:.1f}", f"{rms / ms:.1f}x"
+                fns["theirs"] = lambda t=theirs: t.command(state)
+            # alternate the two planners call by call: this machine's speed drifts by
+            # 10-20 % over a minute, which would bias a ratio of two separate runs
+            times = interleaved_ms(fns, args.repeats)
+            ms = times["ours"]
+            ref = ratio = ""
+            if "theirs" in times:
+                ref, ratio = f"{times['theirs']:.1f}", f"{times['theirs'] / ms:.1f}x"
             print(f"| {preset} | {cfg.samples} x {cfg.horizon} | {model.name} | {ms:.1f} | "
                   f"{ref} | {ratio} |")
 
