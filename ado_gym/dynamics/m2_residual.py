@@ -17,10 +17,10 @@ from torch import nn
 from ado_gym.config import DynamicsConfig
 from ado_gym.dynamics.base import (
     N_STEP_FEATURES,
-    mlp_forward,
     PlaneFit,
     check_rollout_inputs,
     commanded_motion,
+    mlp_forward,
     parts_of,
     planar_step,
     pose_basis,

@@ -112,7 +112,7 @@ class CounterfactualReplay:
                 idx = torch.tensor(rows)
                 pred = model.rollout(states[idx, 0], controls[idx], terrain)
                 e = discounted_residual_error(pred, states[idx], self.residual.lam)
-                for j, ej in zip(rows, e.tolist()):
+                for j, ej in zip(rows, e.tolist(), strict=True):
                     out[j][0][i] = ej
             out = [(errors, resp[j]) for j, (errors, _) in enumerate(out)]
         self.last_time_s = time.perf_counter() - start

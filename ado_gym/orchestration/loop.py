@@ -165,7 +165,7 @@ class OrchestratedLoop:
         results = self.replay.evaluate_many(
             self.history, [(t_end, info.replayed) for info, t_end in pending], self.loop.terrain)
         share = self.replay.last_time_s / len(pending)  # wall time, split evenly
-        for (info, _), (errors, p_start) in zip(pending, results):
+        for (info, _), (errors, p_start) in zip(pending, results, strict=True):
             info.errors = errors
             for i, e in errors.items():
                 self.competence.update_error(i, e, p_start)

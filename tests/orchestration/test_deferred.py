@@ -28,7 +28,7 @@ def test_deferred_replays_give_the_same_errors_and_competence():
     now, comp_now = _run(defer=False)
     later, comp_later = _run(defer=True)
     # the robot drove the same: replays never act on the world
-    for a, b in zip(now, later):
+    for a, b in zip(now, later, strict=True):
         np.testing.assert_array_equal(a.cycle.state, b.cycle.state)
         assert a.replayed == b.replayed
         assert a.errors.keys() == b.errors.keys()

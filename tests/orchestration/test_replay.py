@@ -108,7 +108,7 @@ def test_batched_windows_equal_one_by_one_replays():
             requests.append((t[i], due))
     assert len(requests) == 20 and any(len(d) == 2 for _, d in requests)
     batched = replay.evaluate_many(hist, requests, terrain)
-    for (e1, p1), (e2, p2) in zip(one_by_one, batched):
+    for (e1, p1), (e2, p2) in zip(one_by_one, batched, strict=True):
         assert e1.keys() == e2.keys()
         for i in e1:
             assert e2[i] == pytest.approx(e1[i], abs=1e-6)
