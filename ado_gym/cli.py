@@ -184,6 +184,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ado_gym.eval.batch import read_logs
+    from ado_gym.eval.logs import with_replay_costs
     from ado_gym.eval.report import describe_sweep
     from ado_gym.eval.sweep import MODES, sweep, write_sweep
 
@@ -195,9 +196,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             paths.append(item)
         else:
             raise ValueError(f"{item} is neither a log file nor a folder of logs")
-    from ado_gym.eval.logs import with_replay_costs
-
     read = read_logs(paths)
+    if not read:
+        raise ValueError(f"no readable logs in {' '.join(args.logs)}; record some with "
+                         "`ado-gym compare`")
     groups = sorted({json.dumps([m["env_id"], m.get("env_kwargs", {}), m.get("options", {})],
                                 sort_keys=True) for _, m in read})
     if len(groups) > 1:
@@ -207,9 +209,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if any(not np.any(a["model_latency_ms"]) for a in logs):
         raise ValueError("these logs record no model latencies (latency=measured or zero); "
                          "record with latency=jetson or profile:PATH to sweep them")
-    if not logs:
-        raise ValueError(f"no readable logs in {' '.join(args.logs)}; record some with "
-                         "`ado-gym compare`")
     modes = MODES if args.mode == "both" else (args.mode,)
     results = [sweep(logs, m) for m in modes]
     written = write_sweep(results, args.out, max_inference_ms=args.max_inference_ms)

@@ -72,13 +72,10 @@ def adapt(env_id: str, out: str, episodes: int = 3, selectors=("ado-reactive", "
           env_kwargs: dict | None = None, progress: bool = True) -> list[dict]:
     """Run the conditions and write ``adapt.md`` / ``adapt.json``; returns the rows."""
     import ado_gym
-    from ado_gym.eval.compare import check_selectors
+    from ado_gym.eval.compare import check_run, check_selectors
     from ado_gym.terrain.courses import make_course
 
-    if env_id not in ado_gym.ENV_IDS:
-        raise ValueError(f"unknown env {env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}")
-    if episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+    check_run(env_id, episodes)
     course = {**ado_gym.ENV_SPECS[env_id][0], **(env_kwargs or {})}.get("course")
     if course == "procedural":
         raise ValueError("adapt needs a named course (each procedural episode drives its own "

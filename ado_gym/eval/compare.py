@@ -31,6 +31,16 @@ def check_selectors(selectors) -> None:
         make_selector(s)
 
 
+def check_run(env_id: str, episodes: int) -> None:
+    """A registered env id and at least one episode, or a ValueError naming the fix."""
+    import ado_gym
+
+    if env_id not in ado_gym.ENV_IDS:
+        raise ValueError(f"unknown env {env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}")
+    if episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+
+
 def compare(env_id: str, selectors, episodes: int, out: str, workers: int = 2,
             env_kwargs: dict | None = None, first_seed: int = 0,
             progress: bool = True) -> list[dict]:
@@ -38,12 +48,7 @@ def compare(env_id: str, selectors, episodes: int, out: str, workers: int = 2,
 
     Returns the summary rows (``eval.metrics.summarize`` plus ``model_share``).
     """
-    import ado_gym
-
-    if env_id not in ado_gym.ENV_IDS:
-        raise ValueError(f"unknown env {env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}")
-    if episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+    check_run(env_id, episodes)
     if first_seed < 0:
         raise ValueError(f"--first-seed must be >= 0, got {first_seed}")
     selectors = list(dict.fromkeys(selectors))

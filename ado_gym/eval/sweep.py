@@ -210,7 +210,6 @@ def choice_latency_ms(log: Mapping) -> np.ndarray:
 def _pool(logs) -> _Steps:
     """Check the logs and pool their used steps (see ``_Steps``)."""
     parts, segments, rows, start, shape = [], [], [], 0, None
-    logs_by_part = []
     logs = _log_list(logs)
     for j, log in enumerate(logs):
         a, n, K = _check_log(log, j)
@@ -223,8 +222,8 @@ def _pool(logs) -> _Steps:
         used = np.flatnonzero((a["errors"] >= 0).all(axis=1))
         rows.append(used)
         if used.size:
+            a["latency_ms"] = choice_latency_ms(log)  # needs the log's action and replay_ms
             parts.append((a, used))
-            logs_by_part.append(log)
             segments.append((start, start + used.size))
             start += used.size
     if not parts:
@@ -241,8 +240,7 @@ def _pool(logs) -> _Steps:
         E=comp[:, :n], V=comp[:, n:2 * n], C=comp[:, 2 * n:],
         E_k=cmap[:, :n * K].reshape(T, n, K), V_k=cmap[:, n * K:].reshape(T, n, K),
         p_ahead=cat(lambda a: a["terrain_ahead"]), errors=cat(lambda a: a["errors"]),
-        latency_ms=np.concatenate([choice_latency_ms(logs_by_part[k])[used]
-                                   for k, (_, used) in enumerate(parts)]),
+        latency_ms=cat(lambda a: a["latency_ms"]),
         overhead_ms=cat(lambda a: a["overhead_ms"]),
         segments=segments, rows=rows, n_logs=len(logs))
 

@@ -77,14 +77,6 @@ class CounterfactualReplay:
         return (torch.from_numpy(s).float(), torch.from_numpy(u).float().clamp(-1, 1),
                 resp[np.maximum(k, 0)])
 
-    def latest_window(self, history: History) -> tuple[torch.Tensor, torch.Tensor,
-                                                        np.ndarray] | None:
-        """(states (1, N + 1, 12), controls (1, N, 2), P(k | xi) at the window start) or None."""
-        if not self.ready(history):
-            return None
-        states, controls, resp = self.windows(history, np.array([history.newest_time()]))
-        return states, controls, resp[0]
-
     @torch.inference_mode()
     def evaluate_many(self, history: History, requests: list[tuple[float, list[int]]],
                       terrain) -> list[tuple[dict[int, float], np.ndarray]]:

@@ -217,6 +217,9 @@ def monitor_episodes(run_dir: str) -> list[tuple[float, float, int]]:
 
 def plot_learning_curve(run_dir: str, out_png: str) -> None:
     """Episode return against cumulative env steps, with a running mean and evaluations."""
+    root, ext = os.path.splitext(out_png)
+    if ext.lower() != ".png":
+        raise ValueError(f"learning curve file must end in .png, got {out_png!r}")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -241,10 +244,6 @@ def plot_learning_curve(run_dir: str, out_png: str) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    root, ext = os.path.splitext(out_png)
-    if ext.lower() != ".png":
-        plt.close(fig)
-        raise ValueError(f"learning curve file must end in .png, got {out_png!r}")
     tmp = f"{root}.tmp.png"
     fig.savefig(tmp, dpi=120)
     plt.close(fig)
