@@ -33,13 +33,25 @@ def bilinear(field: torch.Tensor, origin: tuple[float, float], resolution: float
     Returns:
         (..., C) interpolated values.
     """
+    c = field.shape[0]
+    channels = bilinear_channels(field, origin, resolution, xy)
+    return channels.reshape(c, -1).T.reshape(*xy.shape[:-1], c)
+
+
+def bilinear_channels(field: torch.Tensor, origin: tuple[float, float], resolution: float,
+                      xy: torch.Tensor) -> torch.Tensor:
+    """``bilinear`` with the channels first: (C, ...), each channel contiguous.
+
+    This is ``grid_sample``'s own output layout, so it needs no transposing copy,
+    and a caller that uses the channels one by one reads each contiguously.
+    """
     c, ny, nx = field.shape
     scale = xy.new_tensor([2.0 / (resolution * (nx - 1)), 2.0 / (resolution * (ny - 1))])
     offset = xy.new_tensor([origin[0], origin[1]])
     grid = (xy.reshape(1, -1, 1, 2) - offset) * scale - 1.0
     out = F.grid_sample(field[None], grid, mode="bilinear", padding_mode="border",
                         align_corners=True)                       # (1, C, N, 1)
-    return out[0, :, :, 0].T.reshape(*xy.shape[:-1], c)
+    return out.view(c, *xy.shape[:-1])
 
 
 class TerrainMap:

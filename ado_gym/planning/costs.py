@@ -87,17 +87,20 @@ class PathCost:
         """states (K, H + 1, 12), controls (K, H, 2) -> (K,) total cost."""
         w = self.weights
         xy = states[:, 1:, :2]
-        f = self.field.sample(xy)                                   # (K, H, 4)
-        heading_err = 1.0 - (f[..., 2] * torch.cos(states[:, 1:, 5])
-                             + f[..., 3] * torch.sin(states[:, 1:, 5]))
-        tilt = states[:, 1:, 3:5].abs()
-        excess = (tilt - w.attitude_soft).clamp(min=0.0)
-        running = (w.path * f[..., 0] + w.heading * heading_err
-                   + w.attitude * (excess**2).sum(-1)
-                   + w.rollover * (tilt.max(-1).values > w.rollover_limit).float()
+        # Per channel and per angle rather than over trailing axes of size 2 or 4: each
+        # term then reads contiguous (K, H) values (same values as the stacked form).
+        dist, s, tangent_cos, tangent_sin = self.field.sample_channels(xy)    # 4 x (K, H)
+        heading_err = 1.0 - (tangent_cos * torch.cos(states[:, 1:, 5])
+                             + tangent_sin * torch.sin(states[:, 1:, 5]))
+        roll, pitch = states[:, 1:, 3].abs(), states[:, 1:, 4].abs()
+        excess_roll = (roll - w.attitude_soft).clamp(min=0.0)
+        excess_pitch = (pitch - w.attitude_soft).clamp(min=0.0)
+        rolled = (roll > w.rollover_limit) | (pitch > w.rollover_limit)
+        running = (w.path * dist + w.heading * heading_err
+                   + w.attitude * (excess_roll * excess_roll + excess_pitch * excess_pitch)
+                   + w.rollover * rolled.float()
                    + w.off_map * (~self.terrain.contains(xy, w.map_margin)).float()
                    + w.reverse * (-controls[..., 0]).clamp(min=0.0))
-        s = f[..., 1]
         inside = (s >= self.s0 - 1.0) & (s <= self.s0 + w.corridor_ahead)
         running = running + w.corridor * (~inside).float()
         # progress counts only along the corridor: the last in-corridor point of each sample

@@ -136,14 +136,16 @@ class MPPI:
         c = self.config
         white = torch.randn(c.samples, c.horizon, 2, generator=self.generator)
         if c.smoothing > 0:
+            # AR(1) along the horizon: n_0 = w_0, n_k = a n_(k-1) + sqrt(1 - a^2) w_k.
+            # Run it on an (H, K, 2) copy so each step's update is one contiguous in-place
+            # op over K x 2 values instead of strided slices (same values, bit for bit).
             a = c.smoothing
-            scale = math.sqrt(1 - a * a)
-            out = torch.empty_like(white)
-            out[:, 0] = white[:, 0]
+            steps = white.transpose(0, 1).contiguous()
+            steps[1:].mul_(math.sqrt(1 - a * a))
             for k in range(1, c.horizon):
-                out[:, k] = a * out[:, k - 1] + scale * white[:, k]
-            white = out
-        noise = white * self.sigma
+                steps[k].add_(steps[k - 1] * a)
+            white = steps.transpose(0, 1)
+        noise = torch.mul(white, self.sigma, out=torch.empty(c.samples, c.horizon, 2))
         noise[0] = 0.0
         return noise
 
@@ -160,8 +162,8 @@ class MPPI:
         u_max = self.u_max
         if self.throttle_max < float(u_max[0]):
             u_max = torch.tensor([self.throttle_max, float(u_max[1])])
-        controls = torch.maximum(torch.minimum(self.nominal + self.sample_noise(), u_max),
-                                 self.u_min)
+        controls = self.sample_noise().add_(self.nominal)         # (K, H, 2), in place
+        torch.maximum(torch.minimum(controls, u_max, out=controls), self.u_min, out=controls)
         x0 = torch.as_tensor(state, dtype=torch.float32).reshape(1, 12).expand(c.samples, 12)
         states = model.rollout(x0.contiguous(), controls, terrain)
         costs = cost(states, controls)

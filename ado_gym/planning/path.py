@@ -113,3 +113,9 @@ class PathField:
         from ado_gym.dynamics.terrain_map import bilinear
 
         return bilinear(self.field, self.origin, self.resolution, xy)
+
+    def sample_channels(self, xy: torch.Tensor) -> torch.Tensor:
+        """``sample`` with the channels first: (4, ...), each contiguous."""
+        from ado_gym.dynamics.terrain_map import bilinear_channels
+
+        return bilinear_channels(self.field, self.origin, self.resolution, xy)

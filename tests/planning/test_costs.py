@@ -1,0 +1,86 @@
+import math
+
+import torch
+
+from ado_gym.dynamics.library import load_library
+from ado_gym.dynamics.terrain_map import TerrainMap, bilinear, bilinear_channels
+from ado_gym.planning.costs import PathCost
+from ado_gym.planning.mppi import MPPI, MPPIConfig
+from ado_gym.planning.path import PathField, ReferencePath
+from ado_gym.terrain.courses import make_course
+
+
+def stacked_reference_cost(cost: PathCost, states, controls):
+    """The cost written over stacked trailing axes, as first implemented."""
+    w = cost.weights
+    xy = states[:, 1:, :2]
+    f = cost.field.sample(xy)                                   # (K, H, 4)
+    heading_err = 1.0 - (f[..., 2] * torch.cos(states[:, 1:, 5])
+                         + f[..., 3] * torch.sin(states[:, 1:, 5]))
+    tilt = states[:, 1:, 3:5].abs()
+    excess = (tilt - w.attitude_soft).clamp(min=0.0)
+    running = (w.path * f[..., 0] + w.heading * heading_err
+               + w.attitude * (excess**2).sum(-1)
+               + w.rollover * (tilt.max(-1).values > w.rollover_limit).float()
+               + w.off_map * (~cost.terrain.contains(xy, w.map_margin)).float()
+               + w.reverse * (-controls[..., 0]).clamp(min=0.0))
+    s = f[..., 1]
+    inside = (s >= cost.s0 - 1.0) & (s <= cost.s0 + w.corridor_ahead)
+    running = running + w.corridor * (~inside).float()
+    s_in = torch.where(inside, s, torch.full_like(s, -1e9)).amax(1)
+    total = -w.progress * (s_in - cost.s0).clamp(min=0.0, max=w.corridor_ahead)
+    if cost.length - cost.s0 <= w.corridor_ahead:
+        to_goal = torch.linalg.vector_norm(xy - cost.goal, dim=-1)
+        reached = torch.cumsum((to_goal <= w.goal_radius).float(), dim=1) > 0
+        running = running * (~reached).float()
+        total = (total + w.goal * to_goal[:, -1] * (~reached[:, -1]).float()
+                 - w.goal_reach * reached[:, -1].float())
+    return running.mean(1) + total
+
+
+def test_cost_equals_the_stacked_form_bit_for_bit_for_every_model_layout():
+    course = make_course("testbed")
+    terrain = TerrainMap.from_course(course)
+    path = ReferencePath(course.waypoints)
+    cost = PathCost(PathField(path, course.extent), terrain)
+    g = torch.Generator().manual_seed(0)
+    k, h = 300, 12
+    for model in load_library():        # M1 and M2/M3 return differently permuted states
+        for s0 in (3.0, path.length - 2.0):  # mid-course, and the goal branch
+            p = path.point_at(s0)
+            x0 = torch.zeros(k, 12)
+            x0[:, 0], x0[:, 1], x0[:, 6] = float(p[0]), float(p[1]), 0.5
+            controls = torch.rand(k, h, 2, generator=g) * 2 - 1
+            with torch.inference_mode():
+                states = model.rollout(x0, controls, terrain)
+            cost.s0 = s0
+            ours, ref = cost(states, controls), stacked_reference_cost(cost, states, controls)
+            assert torch.equal(ours, ref), (model.name, s0)
+            # and the terms respond: tipping one sample past the rollover limit costs more
+            tipped = states.clone()
+            tipped[0, 3:, 3] = 1.0
+            assert cost(tipped, controls)[0] > ours[0] + cost.weights.rollover / 2
+
+
+def test_bilinear_channels_is_bilinear_with_the_channels_first():
+    course = make_course("rocky")
+    tm = TerrainMap.from_course(course)
+    xy = torch.rand(40, 3, 2, generator=torch.Generator().manual_seed(1)) * 6 - 3
+    field = torch.stack([tm.heights, -tm.heights, tm.heights**2])
+    first = bilinear_channels(field, tm.origin, tm.resolution, xy)
+    assert first.shape == (3, 40, 3) and first[0].is_contiguous()
+    assert torch.equal(first.permute(1, 2, 0), bilinear(field, tm.origin, tm.resolution, xy))
+
+
+def test_noise_is_the_ar1_recursion_scaled_by_sigma():
+    cfg = MPPIConfig(samples=64, horizon=9, sigma=(0.3, 0.5), smoothing=0.6, seed=4)
+    noise = MPPI(cfg).sample_noise()
+    white = torch.randn(64, 9, 2, generator=torch.Generator().manual_seed(4))
+    a, scale = 0.6, math.sqrt(1 - 0.36)
+    ref = torch.empty_like(white)
+    ref[:, 0] = white[:, 0]
+    for k in range(1, 9):
+        ref[:, k] = a * ref[:, k - 1] + scale * white[:, k]
+    ref = ref * torch.tensor([0.3, 0.5])
+    ref[0] = 0.0
+    assert noise.is_contiguous() and torch.equal(noise, ref)
