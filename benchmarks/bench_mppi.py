@@ -1,10 +1,11 @@
 """One MPPI iteration per model and preset, and against pytorch_mppi's ``MPPI``.
 
 Run: ``pip install pytorch-mppi`` (benchmark only, not a dependency), then
-``python benchmarks/bench_mppi.py [--repeats 20]``. Prints median ms per
+``python benchmarks/bench_mppi.py [--repeats 40]``. Prints median ms per
 planning call for our MPPI (horizon-parallel M1, sequential M2/M3) and for
 pytorch_mppi driving the same model one step at a time with the same K, H and
-cost, and the ratio. The control period at 50 Hz is 20 ms.
+cost, and their speed ratio (the median over rounds of the ratio of one call
+of each). The control period at 50 Hz is 20 ms.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from ado_gym.terrain.courses import make_course
 
 
 def interleaved_ms(fns: dict, repeats: int) -> dict:
-    """Median ms per call of each function, calling them in turn ``repeats`` times."""
+    """ms per call of each function, calling them in turn ``repeats`` times: {name: [ms]}."""
     with torch.inference_mode():
         for fn in fns.values():
             for _ in range(3):
@@ -34,8 +35,8 @@ def interleaved_ms(fns: dict, repeats: int) -> dict:
             for name, fn in fns.items():
                 start = time.perf_counter()
                 fn()
-                times[name].append(time.perf_counter() - start)
-    return {name: 1000 * statistics.median(t) for name, t in times.items()}
+                times[name].append(1000 * (time.perf_counter() - start))
+    return times
 
 
 def pytorch_mppi_planner(model, terrain, cost, cfg):
@@ -61,7 +62,7 @@ def pytorch_mppi_planner(model, terrain, cost, cfg):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--repeats", type=int, default=40)
     parser.add_argument("--skip-reference", action="store_true",
                         help="do not run pytorch_mppi (if it is not installed)")
     args = parser.parse_args()
@@ -85,10 +86,14 @@ def main() -> None:
             # alternate the two planners call by call: this machine's speed drifts by
             # 10-20 % over a minute, which would bias a ratio of two separate runs
             times = interleaved_ms(fns, args.repeats)
-            ms = times["ours"]
+            ms = statistics.median(times["ours"])
             ref = ratio = ""
             if "theirs" in times:
-                ref, ratio = f"{times['theirs']:.1f}", f"{times['theirs'] / ms:.1f}x"
+                # the ratio of each round's pair of calls, then the median: a drift in the
+                # machine's speed during the run scales both calls of a round alike
+                pairs = [t / o for t, o in zip(times["theirs"], times["ours"], strict=True)]
+                ref = f"{statistics.median(times['theirs']):.1f}"
+                ratio = f"{statistics.median(pairs):.1f}x"
             print(f"| {preset} | {cfg.samples} x {cfg.horizon} | {model.name} | {ms:.1f} | "
                   f"{ref} | {ratio} |")
 

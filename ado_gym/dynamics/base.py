@@ -10,11 +10,10 @@ from __future__ import annotations
 from typing import Protocol, runtime_checkable
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from ado_gym.config import DynamicsConfig
-from ado_gym.dynamics.terrain_map import TerrainMap, wrap_angle
+from ado_gym.dynamics.terrain_map import TerrainMap, grid_sample_points, wrap_angle
 
 STATE_DIM = 12
 CONTROL_DIM = 2
@@ -98,9 +97,8 @@ def grid_projection(points: torch.Tensor, origin: tuple[float, float], resolutio
 def sample_grid(field: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:
     """Bilinear read of ``field`` (C, ny, nx) at (N, 2P) normalised coords -> (N, P, C)."""
     n, p2 = coords.shape
-    out = F.grid_sample(field[None], coords.reshape(1, -1, 1, 2), mode="bilinear",
-                        padding_mode="border", align_corners=True)  # (1, C, N * P, 1)
-    return out[0, :, :, 0].T.reshape(n, p2 // 2, field.shape[0])
+    out = grid_sample_points(field, coords)                         # (C, N * P)
+    return out.T.reshape(n, p2 // 2, field.shape[0])
 
 
 class PlaneFit:

@@ -16,13 +16,45 @@ import torch.nn.functional as F
 from ado_gym.terrain.classes import N_CLASSES
 from ado_gym.terrain.course import Course
 
+#: Reads of at least this many points are split across the intra-op threads (see
+#: ``grid_sample_points``); below it the fork/join costs more than it saves.
+SPLIT_POINTS = 32768
+
+
+def grid_sample_points(field: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
+    """Bilinear, border-clamped ``grid_sample`` of ``field`` (C, ny, nx) at points -> (C, N).
+
+    Args:
+        grid: (N, 2) or any (..., 2) ``align_corners=True`` normalised coordinates.
+
+    ``grid_sample`` parallelises over its batch only, so one batch of N points runs
+    on one core. Large reads are therefore cut into one chunk per thread, passed as
+    a batch over the same (expanded, not copied) field. Each point is computed
+    exactly as before, so the values are the same bit for bit.
+    """
+    c = field.shape[0]
+    points = grid.reshape(-1, 2)
+    n = points.shape[0]
+    parts = torch.get_num_threads()
+    if parts < 2 or n < SPLIT_POINTS:
+        out = F.grid_sample(field[None], points.view(1, n, 1, 2), mode="bilinear",
+                            padding_mode="border", align_corners=True)   # (1, C, N, 1)
+        return out.view(c, n)
+    chunk = -(-n // parts)
+    if chunk * parts != n:  # pad to equal chunks; the padding is dropped below
+        points = torch.cat([points, points.new_zeros(chunk * parts - n, 2)])
+    out = F.grid_sample(field[None].expand(parts, -1, -1, -1), points.view(parts, chunk, 1, 2),
+                        mode="bilinear", padding_mode="border", align_corners=True)
+    return out.view(parts, c, chunk).transpose(0, 1).reshape(c, parts * chunk)[:, :n]
+
 
 def bilinear(field: torch.Tensor, origin: tuple[float, float], resolution: float,
              xy: torch.Tensor) -> torch.Tensor:
     """Bilinear lookup of a gridded field at world points, clamped at the border.
 
-    Uses ``grid_sample`` (one fused kernel): on 2 cores it reads 240k points in
-    about 0.4 ms, three to five times faster than gathering the four corners.
+    Uses ``grid_sample`` (one fused kernel, see ``grid_sample_points``): on 2 cores it
+    reads 240k points in about 0.4 ms, three to five times faster than gathering the
+    four corners.
 
     Args:
         field: (C, ny, nx) values on the grid.
@@ -48,10 +80,8 @@ def bilinear_channels(field: torch.Tensor, origin: tuple[float, float], resoluti
     c, ny, nx = field.shape
     scale = xy.new_tensor([2.0 / (resolution * (nx - 1)), 2.0 / (resolution * (ny - 1))])
     offset = xy.new_tensor([origin[0], origin[1]])
-    grid = (xy.reshape(1, -1, 1, 2) - offset) * scale - 1.0
-    out = F.grid_sample(field[None], grid, mode="bilinear", padding_mode="border",
-                        align_corners=True)                       # (1, C, N, 1)
-    return out.view(c, *xy.shape[:-1])
+    grid = (xy.reshape(-1, 2) - offset) * scale - 1.0
+    return grid_sample_points(field, grid).view(c, *xy.shape[:-1])
 
 
 class TerrainMap:

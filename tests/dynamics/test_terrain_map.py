@@ -70,3 +70,27 @@ def test_bad_shapes_raise():
         TerrainMap(torch.zeros(5), (0, 0), 0.1)
     with pytest.raises(ValueError, match="semantics must be"):
         TerrainMap(torch.zeros(5, 5), (0, 0), 0.1, torch.zeros(5, 4, 4))
+
+
+def test_split_grid_sample_equals_one_batch_bit_for_bit(monkeypatch):
+    import ado_gym.dynamics.terrain_map as terrain_map
+    from ado_gym.dynamics.terrain_map import grid_sample_points
+
+    g = torch.Generator().manual_seed(2)
+    field = torch.randn(3, 40, 50, generator=g)
+    for n in (1001, 1000):  # unequal chunks (padded) and equal ones
+        grid = torch.rand(n, 2, generator=g) * 2.4 - 1.2      # some points off the grid
+        monkeypatch.setattr(terrain_map, "SPLIT_POINTS", 10**9)
+        whole = grid_sample_points(field, grid)
+        monkeypatch.setattr(terrain_map, "SPLIT_POINTS", 1)
+        old_threads = torch.get_num_threads()
+        try:
+            torch.set_num_threads(3)
+            split = grid_sample_points(field, grid)
+        finally:
+            torch.set_num_threads(old_threads)
+        assert whole.shape == split.shape == (3, n)
+        assert torch.equal(whole, split)
+        # and it is the bilinear value: exact at a grid node
+        node = torch.tensor([[-1.0, -1.0]])
+        assert torch.equal(grid_sample_points(field, node)[:, 0], field[:, 0, 0])
