@@ -1,7 +1,7 @@
 """One MPPI iteration per model and preset, and against pytorch_mppi's ``MPPI``.
 
 Run: ``pip install pytorch-mppi`` (benchmark only, not a dependency), then
-``python benchmarks/bench_mppi.py [--repeats 40]``. Prints median ms per
+``python benchmarks/bench_mppi.py [--repeats 40] [--breakdown]``. Prints median ms per
 planning call for our MPPI (horizon-parallel M1, sequential M2/M3) and for
 pytorch_mppi driving the same model one step at a time with the same K, H and
 cost, and their speed ratio (the median over rounds of the ratio of one call
@@ -60,11 +60,36 @@ def pytorch_mppi_planner(model, terrain, cost, cfg):
                      terminal_state_cost=terminal)
 
 
+def phase_ms(planner: MPPI, state, model, terrain, cost, repeats: int) -> dict:
+    """Median ms of each phase of ``planner.plan``, run as its parts (same work)."""
+    names = ("sample", "rollout", "cost", "update")
+    times = {n: [] for n in names}
+    x0 = state.reshape(1, 12).expand(planner.config.samples, 12).contiguous()
+    with torch.inference_mode():
+        for i in range(repeats + 3):
+            t0 = time.perf_counter()
+            controls = planner.sample_controls()
+            t1 = time.perf_counter()
+            states = model.rollout(x0, controls, terrain)
+            t2 = time.perf_counter()
+            costs = cost(states, controls)
+            t3 = time.perf_counter()
+            planner.update(controls, states, costs)
+            t4 = time.perf_counter()
+            if i >= 3:
+                for n, dt in zip(names, (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
+                    times[n].append(1000 * dt)
+    return {n: statistics.median(t) for n, t in times.items()}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=40)
     parser.add_argument("--skip-reference", action="store_true",
                         help="do not run pytorch_mppi (if it is not installed)")
+    parser.add_argument("--breakdown", action="store_true",
+                        help="also time the phases of our call: sampling (shift, noise, "
+                             "clamp), rollout, cost, update (weights, nominal, trajectory)")
     args = parser.parse_args()
     course = make_course("testbed")
     terrain = TerrainMap.from_course(course)
@@ -96,6 +121,15 @@ def main() -> None:
                 ratio = f"{statistics.median(pairs):.1f}x"
             print(f"| {preset} | {cfg.samples} x {cfg.horizon} | {model.name} | {ms:.1f} | "
                   f"{ref} | {ratio} |")
+
+    if args.breakdown:
+        print("\n| preset | model | sample ms | rollout ms | cost ms | update ms | sum ms |")
+        print("|---|---|---:|---:|---:|---:|---:|")
+        for preset, make in PRESETS.items():
+            for model in load_library():
+                ms = phase_ms(MPPI(make()), state, model, terrain, cost, args.repeats)
+                cells = " | ".join(f"{v:.2f}" for v in ms.values())
+                print(f"| {preset} | {model.name} | {cells} | {sum(ms.values()):.2f} |")
 
 
 if __name__ == "__main__":

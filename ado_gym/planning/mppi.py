@@ -149,24 +149,27 @@ class MPPI:
         noise[0] = 0.0
         return noise
 
-    @torch.inference_mode()
-    def plan(self, state: torch.Tensor, model, terrain: TerrainMap, cost) -> PlanResult:
-        """One MPPI iteration from ``state`` (12,) with ``model`` and ``cost``.
-
-        Args:
-            cost: callable (states (K, H + 1, 12), controls (K, H, 2)) -> (K,).
-        """
-        start = time.perf_counter()
-        c = self.config
+    def sample_controls(self) -> torch.Tensor:
+        """Shift the nominal one control period, then (K, H, 2) perturbed, clamped sequences."""
         self.shift()
         u_max = self.u_max
         if self.throttle_max < float(u_max[0]):
             u_max = torch.tensor([self.throttle_max, float(u_max[1])])
         controls = self.sample_noise().add_(self.nominal)         # (K, H, 2), in place
         torch.maximum(torch.minimum(controls, u_max, out=controls), self.u_min, out=controls)
-        x0 = torch.as_tensor(state, dtype=torch.float32).reshape(1, 12).expand(c.samples, 12)
-        states = model.rollout(x0.contiguous(), controls, terrain)
-        costs = cost(states, controls)
+        return controls
+
+    def update(self, controls: torch.Tensor, states: torch.Tensor, costs: torch.Tensor
+               ) -> tuple[torch.Tensor, torch.Tensor, float]:
+        """Softmax-weight the samples by cost; the weighted mean becomes the nominal.
+
+        Args:
+            controls: (K, H, 2). states: (K, H + 1, 12) their rollouts. costs: (K,).
+
+        Returns:
+            u0 (2,) to execute, the weighted-mean trajectory (H + 1, 12), the best cost.
+        """
+        c = self.config
         costs = torch.where(torch.isfinite(costs), costs, torch.full_like(costs, 1e9))
         best = costs.min()
         weights = torch.softmax(-(costs - best) / c.temperature, dim=0)
@@ -175,6 +178,20 @@ class MPPI:
         # every sample lies within the bounds, but their float32 weighted mean can overshoot
         # a saturated bound by one rounding step (1.0000001), which the actuators reject
         u0 = torch.maximum(torch.minimum(self.nominal[0], self.u_max), self.u_min)
-        return PlanResult(u0=u0, nominal=self.nominal.clone(),
-                          trajectory=trajectory, best_cost=float(best),
-                          time_s=time.perf_counter() - start)
+        return u0, trajectory, float(best)
+
+    @torch.inference_mode()
+    def plan(self, state: torch.Tensor, model, terrain: TerrainMap, cost) -> PlanResult:
+        """One MPPI iteration from ``state`` (12,) with ``model`` and ``cost``.
+
+        Args:
+            cost: callable (states (K, H + 1, 12), controls (K, H, 2)) -> (K,).
+        """
+        start = time.perf_counter()
+        controls = self.sample_controls()
+        x0 = torch.as_tensor(state, dtype=torch.float32).reshape(1, 12)
+        states = model.rollout(x0.expand(self.config.samples, 12).contiguous(), controls,
+                               terrain)
+        u0, trajectory, best = self.update(controls, states, cost(states, controls))
+        return PlanResult(u0=u0, nominal=self.nominal.clone(), trajectory=trajectory,
+                          best_cost=best, time_s=time.perf_counter() - start)

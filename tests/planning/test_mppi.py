@@ -107,3 +107,18 @@ def test_executed_command_stays_within_bounds_when_the_mean_rounds_over():
         assert -1.0 <= float(result.u0[1]) <= 1.0
         assert float(result.u0[1]) == pytest.approx(1.0)
     assert overshoots > 0  # the rounding this guards against does happen here
+
+
+def test_plan_is_its_parts_run_in_order():
+    """plan = sample_controls, rollout, cost, update (benchmarks time the parts)."""
+    cfg = MPPIConfig(samples=64, horizon=5, model_dt=0.1)
+    whole, parts = MPPI(cfg), MPPI(cfg)
+    model, cost = Integrator(0.1), quadratic_cost(1.0, 0.01)
+    state = torch.zeros(12)
+    for _ in range(3):
+        result = whole.plan(state, model, TERRAIN, cost)
+        controls = parts.sample_controls()
+        states = model.rollout(state.expand(64, 12), controls, TERRAIN)
+        u0, trajectory, best = parts.update(controls, states, cost(states, controls))
+        assert torch.equal(result.u0, u0) and torch.equal(result.nominal, parts.nominal)
+        assert torch.equal(result.trajectory, trajectory) and result.best_cost == best
