@@ -1,5 +1,8 @@
 """Rollout cost of each model of the library: median ms and ns per sample-step, ratio to M1.
 
+The models are called in turn, one rollout each per round; the ratio to M1 is the
+median of the per-round ratios (see ``timing.py``).
+
 Run: ``python benchmarks/bench_models.py [--repeats 30]``. Sizes: the paper's MPPI
 (K=2000, H=30) and the ``fast`` preset. Goal on a 2-core CPU: M1 <= 3 ms,
 M2 <= 15 ms, M3 <= 30 ms at 2000 x 30, with cost order M1 < M2 < M3.
@@ -9,9 +12,9 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import time
 
 import torch
+from timing import interleaved_ms, paired_ratio
 
 from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.terrain_map import TerrainMap
@@ -20,18 +23,6 @@ from ado_gym.terrain.courses import make_course
 
 #: (label, K, H) of the planner presets.
 SIZES = tuple((name, make().samples, make().horizon) for name, make in PRESETS.items())
-
-
-def median_ms(model, x0, u, terrain, repeats: int) -> float:
-    with torch.inference_mode():
-        for _ in range(3):
-            model.rollout(x0, u, terrain)
-        times = []
-        for _ in range(repeats):
-            start = time.perf_counter()
-            model.rollout(x0, u, terrain)
-            times.append(time.perf_counter() - start)
-    return 1000 * statistics.median(times)
 
 
 def main() -> None:
@@ -48,12 +39,15 @@ def main() -> None:
         x0 = torch.zeros(k, 12)
         x0[:, 0], x0[:, 1], x0[:, 6] = -3.0, -3.0, 1.0
         u = torch.rand(k, h, 2, generator=gen) * 2 - 1
-        base = None
+        # the models in turn, one rollout each per round (see timing.py)
+        times = interleaved_ms({m.name: (lambda m=m, x0=x0, u=u: m.rollout(x0, u, terrain))
+                                for m in library}, args.repeats)
+        first = library[0].name
         for model in library:
-            ms = median_ms(model, x0, u, terrain, args.repeats)
-            base = base or ms
+            ms = statistics.median(times[model.name])
+            ratio = paired_ratio(times[model.name], times[first])
             print(f"| {label} | {k} x {h} | {model.name} | {ms:.2f} | {1e6 * ms / (k * h):.0f} | "
-                  f"{ms / base:.1f} |")
+                  f"{ratio:.1f} |")
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ import statistics
 import time
 
 import torch
+from timing import interleaved_ms, paired_ratio
 
 from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.terrain_map import TerrainMap
@@ -22,21 +23,6 @@ from ado_gym.planning.costs import PathCost
 from ado_gym.planning.mppi import MPPI, PRESETS
 from ado_gym.planning.path import PathField, ReferencePath
 from ado_gym.terrain.courses import make_course
-
-
-def interleaved_ms(fns: dict, repeats: int) -> dict:
-    """ms per call of each function, calling them in turn ``repeats`` times: {name: [ms]}."""
-    with torch.inference_mode():
-        for fn in fns.values():
-            for _ in range(3):
-                fn()
-        times = {name: [] for name in fns}
-        for _ in range(repeats):
-            for name, fn in fns.items():
-                start = time.perf_counter()
-                fn()
-                times[name].append(1000 * (time.perf_counter() - start))
-    return times
 
 
 def pytorch_mppi_planner(model, terrain, cost, cfg):
@@ -108,17 +94,13 @@ def main() -> None:
             if not args.skip_reference:
                 theirs = pytorch_mppi_planner(model, terrain, cost, cfg)
                 fns["theirs"] = lambda t=theirs: t.command(state)
-            # alternate the two planners call by call: this machine's speed drifts by
-            # 10-20 % over a minute, which would bias a ratio of two separate runs
+            # alternate the two planners call by call (see timing.py)
             times = interleaved_ms(fns, args.repeats)
             ms = statistics.median(times["ours"])
             ref = ratio = ""
             if "theirs" in times:
-                # the ratio of each round's pair of calls, then the median: a drift in the
-                # machine's speed during the run scales both calls of a round alike
-                pairs = [t / o for t, o in zip(times["theirs"], times["ours"], strict=True)]
                 ref = f"{statistics.median(times['theirs']):.1f}"
-                ratio = f"{statistics.median(pairs):.1f}x"
+                ratio = f"{paired_ratio(times['theirs'], times['ours']):.1f}x"
             print(f"| {preset} | {cfg.samples} x {cfg.horizon} | {model.name} | {ms:.1f} | "
                   f"{ref} | {ratio} |")
 
