@@ -30,13 +30,16 @@ def grid_sample_points(field: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
     ``grid_sample`` parallelises over its batch only, so one batch of N points runs
     on one core. Large reads are therefore cut into one chunk per thread, passed as
     a batch over the same (expanded, not copied) field. Each point is computed
-    exactly as before, so the values are the same bit for bit.
+    exactly as before, so the values are the same bit for bit. Under autograd it
+    does not split: the field's gradient would then be summed over the chunks in a
+    different order (and the planner, which needs the speed, runs without it).
     """
     c = field.shape[0]
     points = grid.reshape(-1, 2)
     n = points.shape[0]
     parts = torch.get_num_threads()
-    if parts < 2 or n < SPLIT_POINTS:
+    grad = torch.is_grad_enabled() and (field.requires_grad or grid.requires_grad)
+    if parts < 2 or n < SPLIT_POINTS or grad:
         out = F.grid_sample(field[None], points.view(1, n, 1, 2), mode="bilinear",
                             padding_mode="border", align_corners=True)   # (1, C, N, 1)
         return out.view(c, n)

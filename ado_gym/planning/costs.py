@@ -87,8 +87,9 @@ class PathCost:
         """states (K, H + 1, 12), controls (K, H, 2) -> (K,) total cost."""
         w = self.weights
         xy = states[:, 1:, :2]
-        # Per channel and per angle rather than over trailing axes of size 2 or 4: each
-        # term then reads contiguous (K, H) values (same values as the stacked form).
+        # Per channel and per angle rather than over trailing axes of size 2 or 4: the path
+        # field's channels come out contiguous and no term reduces over a tiny last axis
+        # (same values as the stacked form).
         dist, s, tangent_cos, tangent_sin = self.field.sample_channels(xy)    # 4 x (K, H)
         heading_err = 1.0 - (tangent_cos * torch.cos(states[:, 1:, 5])
                              + tangent_sin * torch.sin(states[:, 1:, 5]))

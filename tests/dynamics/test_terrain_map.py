@@ -78,19 +78,29 @@ def test_split_grid_sample_equals_one_batch_bit_for_bit(monkeypatch):
 
     g = torch.Generator().manual_seed(2)
     field = torch.randn(3, 40, 50, generator=g)
-    for n in (1001, 1000):  # unequal chunks (padded) and equal ones
-        grid = torch.rand(n, 2, generator=g) * 2.4 - 1.2      # some points off the grid
-        monkeypatch.setattr(terrain_map, "SPLIT_POINTS", 10**9)
-        whole = grid_sample_points(field, grid)
-        monkeypatch.setattr(terrain_map, "SPLIT_POINTS", 1)
-        old_threads = torch.get_num_threads()
+    old_threads = torch.get_num_threads()
+
+    def read(f, grid, split: bool):
+        monkeypatch.setattr(terrain_map, "SPLIT_POINTS", 1 if split else 10**9)
+        torch.set_num_threads(3)
         try:
-            torch.set_num_threads(3)
-            split = grid_sample_points(field, grid)
+            return grid_sample_points(f, grid)
         finally:
             torch.set_num_threads(old_threads)
+
+    for n in (1001, 1002):  # with 3 threads: unequal chunks (padded) and equal ones
+        grid = torch.rand(n, 2, generator=g) * 2.4 - 1.2      # some points off the grid
+        whole, split = read(field, grid, False), read(field, grid, True)
         assert whole.shape == split.shape == (3, n)
         assert torch.equal(whole, split)
-        # and it is the bilinear value: exact at a grid node
-        node = torch.tensor([[-1.0, -1.0]])
-        assert torch.equal(grid_sample_points(field, node)[:, 0], field[:, 0, 0])
+        # under autograd it does not split, so the field's gradient keeps its summation order
+        grads = []
+        for want_split in (False, True):
+            f = field.clone().requires_grad_()
+            with torch.enable_grad():
+                read(f, grid, want_split).sum().backward()
+            grads.append(f.grad)
+        assert torch.equal(*grads)
+    # and it is the bilinear value: exact at a grid node
+    node = torch.tensor([[-1.0, -1.0]])
+    assert torch.equal(grid_sample_points(field, node)[:, 0], field[:, 0, 0])

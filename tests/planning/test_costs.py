@@ -53,13 +53,25 @@ def test_cost_equals_the_stacked_form_bit_for_bit_for_every_model_layout():
             controls = torch.rand(k, h, 2, generator=g) * 2 - 1
             with torch.inference_mode():
                 states = model.rollout(x0, controls, terrain)
+            states = states.clone()  # a normal tensor, to edit below
+            # the rollouts stay nearly level here: spread roll and pitch over [-1, 1] rad in
+            # half of the samples so the attitude and rollover terms are not all zero
+            states[: k // 2, :, 3:5] = torch.rand(k // 2, h + 1, 2, generator=g) * 2 - 1
             cost.s0 = s0
             ours, ref = cost(states, controls), stacked_reference_cost(cost, states, controls)
             assert torch.equal(ours, ref), (model.name, s0)
-            # and the terms respond: tipping one sample past the rollover limit costs more
-            tipped = states.clone()
-            tipped[0, 3:, 3] = 1.0
-            assert cost(tipped, controls)[0] > ours[0] + cost.weights.rollover / 2
+            # and the terms respond: tipping a level sample past the limit, in roll or in
+            # pitch alone, costs the rollover penalty on each tipped step
+            for angle in (3, 4):
+                tipped = states.clone()
+                tipped[-1, 3:, angle] = 1.0
+                assert cost(tipped, controls)[-1] > ours[-1] + cost.weights.rollover / 2
+            # a NaN attitude makes the sample's cost NaN in both forms (MPPI drops it)
+            broken = states.clone()
+            broken[-2, 4, 3] = float("nan")
+            broken[-2, 4, 4] = 1.0
+            assert cost(broken, controls)[-2].isnan() and stacked_reference_cost(
+                cost, broken, controls)[-2].isnan()
 
 
 def test_bilinear_channels_is_bilinear_with_the_channels_first():

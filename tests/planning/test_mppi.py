@@ -122,3 +122,18 @@ def test_plan_is_its_parts_run_in_order():
         u0, trajectory, best = parts.update(controls, states, cost(states, controls))
         assert torch.equal(result.u0, u0) and torch.equal(result.nominal, parts.nominal)
         assert torch.equal(result.trajectory, trajectory) and result.best_cost == best
+
+
+def test_sampled_controls_are_nominal_plus_noise_clamped_with_the_throttle_cap():
+    """sample_controls = the shifted nominal + noise, clamped to [u_min, min(u_max, cap)]."""
+    cfg = MPPIConfig(samples=200, horizon=6, sigma=(0.8, 0.8), seed=3)
+    planner, reference = MPPI(cfg), MPPI(cfg)
+    planner.nominal = reference.nominal = torch.linspace(-0.5, 0.9, 12).view(6, 2)
+    planner.throttle_max = 0.4
+    controls = planner.sample_controls()
+    reference.shift()
+    raw = reference.nominal + reference.sample_noise()
+    cap = torch.tensor([0.4, 1.0])
+    expected = torch.maximum(torch.minimum(raw, cap), torch.tensor([-1.0, -1.0]))
+    assert torch.equal(controls, expected)
+    assert controls[..., 0].max() == 0.4 and controls[..., 1].max() > 0.4  # the cap bites
