@@ -19,12 +19,9 @@ which every model, the planner and its cost import).
 
 from __future__ import annotations
 
-import functools
-
 import torch
 
 
-@functools.cache
 def warm_up_vector_math() -> None:
-    """Run one single-threaded transcendental op, once per process."""
+    """Run one single-threaded transcendental op (a few microseconds; harmless to repeat)."""
     torch.cos(torch.zeros(16))

@@ -94,9 +94,10 @@ class CounterfactualReplay:
             wall time spent.
         """
         start = time.perf_counter()
-        out = [({}, None) for _ in requests]
+        out = []
         if requests:
             states, controls, resp = self.windows(history, np.array([r[0] for r in requests]))
+            errors: list[dict[int, float]] = [{} for _ in requests]
             for i, model in enumerate(self.library):
                 rows = [j for j, (_, models) in enumerate(requests) if i in models]
                 if not rows:
@@ -105,8 +106,8 @@ class CounterfactualReplay:
                 pred = model.rollout(states[idx, 0], controls[idx], terrain)
                 e = discounted_residual_error(pred, states[idx], self.residual.lam)
                 for j, ej in zip(rows, e.tolist(), strict=True):
-                    out[j][0][i] = ej
-            out = [(errors, resp[j]) for j, (errors, _) in enumerate(out)]
+                    errors[j][i] = ej
+            out = list(zip(errors, resp, strict=True))
         self.last_time_s = time.perf_counter() - start
         return out
 
