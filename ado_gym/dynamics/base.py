@@ -10,10 +10,9 @@ from __future__ import annotations
 from typing import Protocol, runtime_checkable
 
 import torch
-from torch import nn
 
 from ado_gym.config import DynamicsConfig
-from ado_gym.dynamics.terrain_map import TerrainMap, grid_sample_points, wrap_angle
+from ado_gym.dynamics.terrain_map import TerrainMap, grid_sample_points
 
 STATE_DIM = 12
 CONTROL_DIM = 2
@@ -94,6 +93,17 @@ def grid_projection(points: torch.Tensor, origin: tuple[float, float], resolutio
     return torch.stack([gx, gy], dim=2).reshape(5, -1).float()
 
 
+def point_projection(points: torch.Tensor, origin: tuple[float, float], resolution: float,
+                     shape: tuple[int, int]) -> torch.Tensor:
+    """``grid_projection`` as (P, 5, 2): ``basis (K, 5) @ it`` is (P, K, 2), point-major.
+
+    Point-major coordinates make ``grid_sample_points`` return (C, P * K), which is
+    (C * P, K) rows without a copy (the row layout of ``sequential``).
+    """
+    m = grid_projection(points, origin, resolution, shape)
+    return m.view(5, -1, 2).permute(1, 0, 2).contiguous()
+
+
 def sample_grid(field: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:
     """Bilinear read of ``field`` (C, ny, nx) at (N, 2P) normalised coords -> (N, P, C)."""
     n, p2 = coords.shape
@@ -112,7 +122,8 @@ class PlaneFit:
 
     Built once per (terrain, rollout): it precomputes the projection of the
     wheel points, so each call is two small matrix products and one
-    ``grid_sample``.
+    ``grid_sample``. ``from_basis`` returns per-pose columns (M1 fits all K x H
+    poses at once); ``rows`` returns (3, N) rows for the sequential models.
     """
 
     def __init__(self, terrain: TerrainMap, cfg: DynamicsConfig) -> None:
@@ -125,6 +136,9 @@ class PlaneFit:
         sign_l = torch.tensor([1.0, -1.0, 1.0, -1.0])
         # (4, 3): heights -> (a, b, c)
         self.fit = torch.stack([torch.full((4,), 0.25), sign_f / (4 * hb), sign_l / (4 * ht)], 1)
+        self.point_projection = point_projection(wheel_offsets(cfg), terrain.origin,
+                                                 terrain.resolution, terrain.shape)
+        self.fit_rows = self.fit.T.contiguous()                 # (3, 4)
 
     def from_basis(self, basis: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """z, roll, pitch, each (N,), for ``pose_basis`` rows (N, 5)."""
@@ -137,6 +151,17 @@ class PlaneFit:
         z = a + self.cfg.ride_height * torch.rsqrt(1 + b * b + c * c)
         return z, roll, pitch
 
+    def rows(self, basis: torch.Tensor) -> torch.Tensor:
+        """(3, N) rows [z, roll, pitch] for ``pose_basis`` rows (N, 5); ``from_basis`` in rows."""
+        n = basis.shape[0]
+        h = grid_sample_points(self.terrain.heights[None],
+                               torch.matmul(basis, self.point_projection)).view(4, n)
+        abc = self.fit_rows @ h                                  # (3, N): a, b, c
+        inv = torch.rsqrt(torch.cumsum(abc[1:] * abc[1:], 0) + 1)  # cos(pitch), n_z
+        z = torch.add(abc[0], inv[1], alpha=self.cfg.ride_height)
+        roll_pitch = torch.atan(torch.stack([abc[2] * inv[0], -abc[1]]))
+        return torch.cat([z[None], roll_pitch])
+
 
 def plane_fit_attitude(x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor,
                        terrain: TerrainMap, cfg: DynamicsConfig
@@ -144,97 +169,3 @@ def plane_fit_attitude(x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor,
     """``PlaneFit`` for poses of any shape (...): z (m), roll, pitch (rad), each (...)."""
     z, roll, pitch = PlaneFit(terrain, cfg).from_basis(pose_basis(x, y, yaw))
     return z.view(x.shape), roll.view(x.shape), pitch.view(x.shape)
-
-
-def mlp_forward(net: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
-    """``net(x)`` for a Sequential of Linear and ReLU layers, faster when no grad is needed.
-
-    Without autograd each Linear runs as ``mm`` then an in-place bias add, and each ReLU
-    in place: ``addmm`` first copies the broadcast bias into a fresh output and every ReLU
-    allocates another, which at rollout sizes (K = 2000, hidden 96) cost as much as the
-    products themselves. Same values as ``net(x)`` (tested bit for bit).
-    """
-    if torch.is_grad_enabled():
-        return net(x)
-    fresh = False  # never write into the caller's tensor
-    for layer in net:
-        if isinstance(layer, nn.Linear):
-            x, fresh = torch.mm(x, layer.weight.T), True
-            if layer.bias is not None:
-                x.add_(layer.bias)
-        elif isinstance(layer, nn.ReLU):
-            x = x.relu_() if fresh else torch.relu(x)
-        else:
-            raise TypeError(f"mlp_forward handles Linear and ReLU layers, not {layer!r}")
-    return x
-
-
-#: The per-step state a sequential model carries: the parts of the 12-vector it predicts.
-#: vz, wx, wy are not modelled by the library and stay zero.
-Parts = tuple  # (x, y, z, roll, pitch, yaw, vx, vy, wz), each (K,)
-
-#: Number of features ``step_features`` returns.
-N_STEP_FEATURES = 8
-
-
-def parts_of(x0: torch.Tensor) -> Parts:
-    """Split (K, 12) states into the modelled parts."""
-    return tuple(x0[:, i] for i in (0, 1, 2, 3, 4, 5, 6, 7, 11))
-
-
-def step_features(p: Parts, u: torch.Tensor, yaw_rate: torch.Tensor, cfg: DynamicsConfig
-                  ) -> torch.Tensor:
-    """Inputs of the learned models for one step, roughly unit scale.
-
-    Args:
-        p: state parts at the start of the step. u: (K, 2) the step's control.
-        yaw_rate: (K,) the bicycle's commanded yaw rate for ``u`` (rad/s).
-
-    Returns:
-        (K, 8): vx, vy (/ v_max), wz (/ 2 rad/s), roll, pitch (rad), throttle,
-        steer and the commanded yaw rate (/ 2 rad/s).
-    """
-    # (8, K) then a transposed view: Linear layers take it without a copy.
-    return torch.stack([p[6] / cfg.v_max, p[7] / cfg.v_max, p[8] * 0.5, p[3], p[4],
-                        u[:, 0], u[:, 1], yaw_rate * 0.5], dim=0).T
-
-
-def planar_step(p: Parts, v: torch.Tensor, yaw_rate: torch.Tensor, residual: torch.Tensor,
-                cfg: DynamicsConfig) -> tuple[torch.Tensor, ...]:
-    """Bicycle prior + a learned residual for one step.
-
-    Args:
-        p: state parts at the start of the step.
-        v, yaw_rate: (K,) commanded speed (m/s) and yaw rate (rad/s) of the step.
-        residual: (K, >= 3); its first three columns correct the step's mean
-            (vx, vy, wz), in units of (v_max, v_max, 2 rad/s).
-
-    Returns:
-        x, y, yaw (unwrapped) after the step and the step's mean vx, vy, wz, each (K,).
-    """
-    dt = cfg.dt
-    vx = v + residual[:, 0] * cfg.v_max
-    vy = residual[:, 1] * cfg.v_max
-    wz = yaw_rate + residual[:, 2] * 2.0
-    mid = p[5] + (0.5 * dt) * wz
-    c, s = torch.cos(mid), torch.sin(mid)
-    x = p[0] + dt * (c * vx - s * vy)
-    y = p[1] + dt * (s * vx + c * vy)
-    return x, y, p[5] + dt * wz, vx, vy, wz
-
-
-def stack_parts(history: list[Parts]) -> torch.Tensor:
-    """(K, H + 1, 12) states from H + 1 steps of parts, with one copy.
-
-    The result is a permuted view of a (H + 1, 12, K) buffer: writing the
-    parts contiguously and permuting once is several times cheaper than
-    stacking along the last axis.
-    """
-    zeros = torch.zeros_like(history[0][0])
-    flat = []
-    for x, y, z, roll, pitch, yaw, vx, vy, wz in history:
-        flat += [x, y, z, roll, pitch, yaw, vx, vy, zeros, zeros, zeros, wz]
-    k = zeros.shape[0]
-    out = torch.stack(flat, 0).view(len(history), 12, k)
-    out[:, 5] = wrap_angle(out[:, 5])  # models integrate yaw unwrapped; wrap once here
-    return out.permute(2, 0, 1)

@@ -15,18 +15,7 @@ import torch
 from torch import nn
 
 from ado_gym.config import DynamicsConfig
-from ado_gym.dynamics.base import (
-    N_STEP_FEATURES,
-    PlaneFit,
-    check_rollout_inputs,
-    commanded_motion,
-    mlp_forward,
-    parts_of,
-    planar_step,
-    pose_basis,
-    stack_parts,
-    step_features,
-)
+from ado_gym.dynamics.sequential import N_STEP_FEATURES, linear_layers, sequential_rollout
 from ado_gym.dynamics.terrain_map import TerrainMap
 from ado_gym.dynamics.weights import WEIGHTS_DIR, header_int, load_into, read_weights
 
@@ -34,7 +23,7 @@ M2_WEIGHTS = os.path.join(WEIGHTS_DIR, "m2_residual.npz")
 
 
 class ResidualMLP(nn.Module):
-    """(K, 8) step features -> (K, 3) planar residual (scaled units, see ``planar_step``)."""
+    """8 step features -> 3 planar residual rows (units: see ``dynamics.sequential``)."""
 
     def __init__(self, hidden: int = 48) -> None:
         super().__init__()
@@ -43,7 +32,8 @@ class ResidualMLP(nn.Module):
                                  nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 3))
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
-        return mlp_forward(self.net, features)
+        """(N, 8) -> (N, 3); rollouts run the same layers in row layout (``sequential``)."""
+        return self.net(features)
 
 
 class BicycleResidual(nn.Module):
@@ -70,17 +60,4 @@ class BicycleResidual(nn.Module):
     def rollout(self, x0: torch.Tensor, controls: torch.Tensor,
                 terrain: TerrainMap) -> torch.Tensor:
         """x0 (K, 12), controls (K, H, 2) -> states (K, H + 1, 12)."""
-        check_rollout_inputs(x0, controls)
-        cfg = self.config
-        plane = PlaneFit(terrain, cfg)
-        v_cmd, r_cmd = commanded_motion(controls, cfg)  # (K, H) each, for all steps at once
-        parts = parts_of(x0)
-        history = [parts]
-        for k in range(controls.shape[1]):
-            v, r = v_cmd[:, k], r_cmd[:, k]
-            residual = self.mlp(step_features(parts, controls[:, k], r, cfg))
-            x, y, yaw, vx, vy, wz = planar_step(parts, v, r, residual, cfg)
-            z, roll, pitch = plane.from_basis(pose_basis(x, y, yaw))
-            parts = (x, y, z, roll, pitch, yaw, vx, vy, wz)
-            history.append(parts)
-        return stack_parts(history)
+        return sequential_rollout(x0, controls, terrain, self.config, linear_layers(self.mlp.net))

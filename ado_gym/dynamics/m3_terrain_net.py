@@ -29,21 +29,9 @@ import torch.nn.functional as F
 from torch import nn
 
 from ado_gym.config import DynamicsConfig
-from ado_gym.dynamics.base import (
-    N_STEP_FEATURES,
-    PlaneFit,
-    check_rollout_inputs,
-    commanded_motion,
-    grid_projection,
-    mlp_forward,
-    parts_of,
-    planar_step,
-    pose_basis,
-    sample_grid,
-    stack_parts,
-    step_features,
-)
-from ado_gym.dynamics.terrain_map import TerrainMap
+from ado_gym.dynamics.base import point_projection
+from ado_gym.dynamics.sequential import N_STEP_FEATURES, linear_layers, sequential_rollout
+from ado_gym.dynamics.terrain_map import TerrainMap, grid_sample_points
 from ado_gym.dynamics.weights import WEIGHTS_DIR, header_int, load_into, read_weights
 from ado_gym.terrain.classes import N_CLASSES
 
@@ -81,7 +69,7 @@ def map_layers(terrain: TerrainMap) -> torch.Tensor:
 class TerrainEncoder(nn.Module):
     """(B, 1 + N_CLASSES, ny, nx) -> (B, embed, ceil(ny / 2), ceil(nx / 2)); cell i <- input 2i."""
 
-    def __init__(self, embed: int = 8, width: int = 16) -> None:
+    def __init__(self, embed: int = 4, width: int = 16) -> None:
         super().__init__()
         self.embed = embed
         self.net = nn.Sequential(
@@ -97,7 +85,7 @@ class TerrainEncoder(nn.Module):
 class PatchDecoder(nn.Module):
     """Autoencoder head: (B, embed) -> (B, 1 + N_CLASSES, AE_PATCH, AE_PATCH)."""
 
-    def __init__(self, embed: int = 8, hidden: int = 128) -> None:
+    def __init__(self, embed: int = 4, hidden: int = 128) -> None:
         super().__init__()
         self.net = nn.Sequential(nn.Linear(embed, hidden), nn.ReLU(),
                                  nn.Linear(hidden, (1 + N_CLASSES) * AE_PATCH * AE_PATCH))
@@ -107,9 +95,13 @@ class PatchDecoder(nn.Module):
 
 
 class DynamicsHead(nn.Module):
-    """(K, 8 + P * embed) -> (K, 6): planar residual (3) and z/roll/pitch corrections (3)."""
+    """(K, 8 + P * embed) -> (K, 6): planar residual (3) and z/roll/pitch corrections (3).
 
-    def __init__(self, embed: int = 8, hidden: int = 96) -> None:
+    Input columns: the 8 step features, then the embeddings channel-major (column
+    ``8 + c * P + p`` is channel c at SAMPLE_POINTS[p]), the order of M3's reads.
+    """
+
+    def __init__(self, embed: int = 4, hidden: int = 48) -> None:
         super().__init__()
         self.hidden = hidden
         self.net = nn.Sequential(
@@ -117,7 +109,8 @@ class DynamicsHead(nn.Module):
             nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 6))
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
-        return mlp_forward(self.net, features)
+        """(N, F) -> (N, 6); rollouts run the same layers in row layout (``sequential``)."""
+        return self.net(features)
 
 
 class TerrainNet(nn.Module):
@@ -125,11 +118,11 @@ class TerrainNet(nn.Module):
 
     name = "M3"
     description = ("map-conditioned network: conv terrain encoder (once per map update), then "
-                   "per step a bilinear read of the embedding at 6 body points and a 56-96-96-6 "
+                   "per step a bilinear read of the embedding at 6 body points and a 32-48-48-6 "
                    "MLP; sequential over the horizon")
 
-    def __init__(self, config: DynamicsConfig | None = None, embed: int = 8,
-                 hidden: int = 96) -> None:
+    def __init__(self, config: DynamicsConfig | None = None, embed: int = 4,
+                 hidden: int = 48) -> None:
         super().__init__()
         self.config = config or DynamicsConfig()
         self.encoder = TerrainEncoder(embed)
@@ -161,13 +154,17 @@ class TerrainNet(nn.Module):
         return emb
 
     def terrain_reader(self, terrain: TerrainMap, emb: torch.Tensor):
-        """A function pose_basis rows (N, 5) -> (N, P * embed) embeddings at SAMPLE_POINTS."""
-        ny, nx = emb.shape[1:]
-        projection = grid_projection(self.points, terrain.origin, 2 * terrain.resolution,
-                                     (ny, nx))
+        """A function pose rows (K, 5) -> (embed * P, K) embedding rows at SAMPLE_POINTS.
+
+        Row ``c * P + p`` is channel c at point p: the reads are point-major, so the
+        ``grid_sample`` output is already in rows (see ``base.point_projection``).
+        """
+        projection = point_projection(self.points, terrain.origin, 2 * terrain.resolution,
+                                      tuple(emb.shape[1:]))
 
         def read(basis: torch.Tensor) -> torch.Tensor:
-            return sample_grid(emb, basis @ projection).reshape(basis.shape[0], -1)
+            coords = torch.matmul(basis, projection)                 # (P, K, 2)
+            return grid_sample_points(emb, coords).view(-1, basis.shape[0])
 
         return read
 
@@ -179,25 +176,6 @@ class TerrainNet(nn.Module):
     def rollout_with_embedding(self, x0: torch.Tensor, controls: torch.Tensor,
                                terrain: TerrainMap, emb: torch.Tensor) -> torch.Tensor:
         """``rollout`` with a precomputed ``embedding(terrain)`` (training reuses it)."""
-        check_rollout_inputs(x0, controls)
-        cfg = self.config
-        read = self.terrain_reader(terrain, emb)
-        plane = PlaneFit(terrain, cfg)
-        v_cmd, r_cmd = commanded_motion(controls, cfg)
-        parts = parts_of(x0)
-        history = [parts]
-        seen = read(pose_basis(parts[0], parts[1], parts[5]))  # terrain at the current pose
-        horizon = controls.shape[1]
-        for k in range(horizon):
-            v, r = v_cmd[:, k], r_cmd[:, k]
-            features = torch.cat([step_features(parts, controls[:, k], r, cfg), seen], dim=-1)
-            out = self.head(features)
-            x, y, yaw, vx, vy, wz = planar_step(parts, v, r, out, cfg)
-            basis = pose_basis(x, y, yaw)  # the new pose, shared by both terrain reads
-            z, roll, pitch = plane.from_basis(basis)
-            att = out[:, 3:] * self.attitude_scale
-            parts = (x, y, z + att[:, 0], roll + att[:, 1], pitch + att[:, 2], yaw, vx, vy, wz)
-            history.append(parts)
-            if k + 1 < horizon:
-                seen = read(basis)
-        return stack_parts(history)
+        return sequential_rollout(x0, controls, terrain, self.config,
+                                  linear_layers(self.head.net), self.terrain_reader(terrain, emb),
+                                  self.attitude_scale[:, None])

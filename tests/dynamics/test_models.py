@@ -149,28 +149,3 @@ def test_learned_models_beat_m1_on_held_out_rough_terrain(library):
             errors[model.name] = float(e.mean())
     assert errors["M2"] < 0.7 * errors["M1"], errors
     assert errors["M3"] < 0.7 * errors["M1"], errors
-
-
-def test_mlp_forward_equals_the_module_bit_for_bit():
-    from torch import nn
-
-    from ado_gym.dynamics.base import mlp_forward
-
-    torch.manual_seed(0)
-    net = nn.Sequential(nn.Linear(56, 96), nn.ReLU(), nn.Linear(96, 96), nn.ReLU(),
-                        nn.Linear(96, 6))
-    for k in (1, 7, 2000):
-        x = torch.randn(k, 56)
-        before = x.clone()
-        with torch.inference_mode():
-            assert torch.equal(mlp_forward(net, x), net(x))
-        assert torch.equal(x, before)  # the input is never written
-    relu_first = nn.Sequential(nn.ReLU(), nn.Linear(4, 2))
-    x = torch.randn(3, 4)
-    with torch.no_grad():
-        assert torch.equal(mlp_forward(relu_first, x), relu_first(x))
-    assert (x < 0).any()  # still the caller's values
-    out = mlp_forward(net, torch.randn(2, 56))  # with autograd: the module itself
-    assert out.requires_grad
-    with torch.no_grad(), pytest.raises(TypeError, match="Linear and ReLU"):
-        mlp_forward(nn.Sequential(nn.Tanh()), x)

@@ -1,0 +1,136 @@
+"""The sequential rollout M2 and M3 share: the bicycle prior plus a learned correction, per step.
+
+Both models predict one step at a time because each step's MLP input is the
+previous step's predicted velocity (the paper's "sequential time dependency").
+At the planner's size (K = 2000 samples, H = 30 steps) a step's work is a few
+hundred small torch ops, so their count, not their arithmetic, sets the cost.
+The step therefore keeps the state in *row layout*: each quantity is an
+(n, K) tensor with the samples along the last axis, so one op updates all of
+(x, y), all of (vx, vy, wz) or all of (z, roll, pitch) at once, and the MLP runs
+as ``W @ X`` on (features, K) rows, whose inputs are a single ``cat`` of rows.
+
+Per step the head sees, as rows: the body velocities vx, vy (/ v_max) and wz
+(/ 2 rad/s), roll and pitch (rad), the step's throttle and steer and the
+bicycle's commanded yaw rate (/ 2 rad/s), then, for M3, the terrain features
+read at the pose the step starts from. Its output rows 0-2 correct the step's
+mean (vx, vy, wz) over the bicycle's (v_cmd, 0, r_cmd), in units of (v_max,
+v_max, 2 rad/s); M3's rows 3-5, times ``attitude_scale``, correct the plane
+fit's z, roll, pitch at the new pose.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import torch
+from torch import nn
+
+from ado_gym.config import DynamicsConfig
+from ado_gym.dynamics.base import PlaneFit, check_rollout_inputs, commanded_motion
+from ado_gym.dynamics.terrain_map import TerrainMap, wrap_angle
+
+#: Rows of the step state and control every learned head starts with (see the module doc).
+N_STEP_FEATURES = 8
+#: Phase shifts that turn one cos call into (cos a, sin a) and (cos a, sin a, -sin a, cos a).
+_SIN = torch.tensor([[0.0], [-math.pi / 2]])
+_ROTATION = torch.tensor([[0.0], [-math.pi / 2], [math.pi / 2], [0.0]])
+
+Layers = list  # [(weight (out, in), bias (out, 1)), ...]: Linear layers with ReLU between
+
+
+def linear_layers(net: nn.Sequential) -> Layers:
+    """The (weight, bias column) pairs of an MLP of Linear layers with a ReLU between each two.
+
+    Raises:
+        TypeError: ``net`` is not Linear, ReLU, Linear, ..., Linear.
+    """
+    mods = list(net)
+    shape_ok = len(mods) % 2 == 1 and all(
+        isinstance(m, nn.Linear if i % 2 == 0 else nn.ReLU) for i, m in enumerate(mods))
+    if not shape_ok:
+        raise TypeError(f"expected Linear, ReLU, ..., Linear layers, got {net!r}")
+    return [(m.weight, m.bias[:, None]) for m in mods[::2]]
+
+
+def mlp_rows(layers: Layers, x: torch.Tensor) -> torch.Tensor:
+    """The MLP on row-layout inputs: (in, K) -> (out, K).
+
+    Each layer is ``mm`` then an in-place bias add (``addmm`` would first copy the
+    broadcast bias into a fresh output), and each ReLU is in place on that fresh
+    product; both are valid under autograd, which training needs.
+    """
+    last = len(layers) - 1
+    for i, (weight, bias) in enumerate(layers):
+        x = torch.mm(weight, x).add_(bias)
+        if i < last:
+            x = x.relu_()
+    return x
+
+
+def pose_rows(pos: torch.Tensor, yaw: torch.Tensor, ones: torch.Tensor) -> torch.Tensor:
+    """``base.pose_basis`` rows (K, 5) = [x, y, cos yaw, sin yaw, 1] from pos (2, K), yaw (K,)."""
+    return torch.cat([pos, torch.cos(yaw + _SIN), ones]).T  # sin a = cos(a - pi / 2)
+
+
+def sequential_rollout(x0: torch.Tensor, controls: torch.Tensor, terrain: TerrainMap,
+                       cfg: DynamicsConfig, layers: Layers,
+                       read: Callable[[torch.Tensor], torch.Tensor] | None = None,
+                       attitude_scale: torch.Tensor | None = None) -> torch.Tensor:
+    """x0 (K, 12), controls (K, H, 2) -> states (K, H + 1, 12), one model step at a time.
+
+    Args:
+        layers: the head (``linear_layers``): (N_STEP_FEATURES + R) rows in, 3 rows out
+            (6 with ``attitude_scale``).
+        read: pose rows (K, 5) (``pose_rows``) -> (R, K) terrain features at those poses,
+            or None for a head without terrain input.
+        attitude_scale: (3, 1) scale of the head's z, roll, pitch rows, or None.
+    """
+    check_rollout_inputs(x0, controls)
+    dt = cfg.dt
+    k, horizon = controls.shape[:2]
+    plane = PlaneFit(terrain, cfg)
+    v_cmd, r_cmd = commanded_motion(controls, cfg)                          # (K, H) each
+    # Per-step rows for the whole horizon at once, (H, 3, K): the bicycle's mean
+    # (vx, vy, wz) and the head's control inputs.
+    prior = torch.stack([v_cmd, torch.zeros_like(v_cmd), r_cmd]).permute(2, 0, 1).contiguous()
+    inputs = torch.stack([controls[..., 0], controls[..., 1], 0.5 * r_cmd]
+                         ).permute(2, 0, 1).contiguous()
+    in_scale = x0.new_tensor([[1.0 / cfg.v_max], [1.0 / cfg.v_max], [0.5]])
+    out_scale = x0.new_tensor([[cfg.v_max], [cfg.v_max], [2.0]])
+    ones = x0.new_ones(1, k)
+    rows = x0.T
+    pos, att, yaw, vel = rows[0:2], rows[2:5], rows[5], rows[[6, 7, 11]]
+    history = [(pos, att, yaw, vel)]
+    seen = read(pose_rows(pos, yaw, ones)) if read is not None else None
+    for step in range(horizon):
+        features = [vel * in_scale, att[1:3], inputs[step]]
+        out = mlp_rows(layers, torch.cat(features if seen is None else [*features, seen]))
+        vel = torch.addcmul(prior[step], out[:3], out_scale)     # the step's mean vx, vy, wz
+        mid = torch.add(yaw, vel[2], alpha=0.5 * dt)             # midpoint-rule heading
+        rot = torch.cos(mid + _ROTATION)                         # cos, sin, -sin, cos of mid
+        pos = torch.add(pos, torch.addcmul(rot[0:2] * vel[0], rot[2:4], vel[1]), alpha=dt)
+        yaw = torch.add(yaw, vel[2], alpha=dt)                   # unwrapped; wrapped at the end
+        basis = pose_rows(pos, yaw, ones)  # the new pose, shared by both terrain reads
+        att = plane.rows(basis)
+        if attitude_scale is not None:
+            att = torch.addcmul(att, out[3:6], attitude_scale)
+        history.append((pos, att, yaw, vel))
+        if read is not None and step + 1 < horizon:
+            seen = read(basis)
+    return _stack_rows(history, k)
+
+
+def _stack_rows(history: list, k: int) -> torch.Tensor:
+    """(K, H + 1, 12) from per-step (pos, att, yaw, vel) rows, with one copy.
+
+    vz, wx, wy are not modelled by the library and stay zero. The result is a
+    permuted view of a (H + 1, 12, K) buffer written contiguously.
+    """
+    zeros = history[0][0].new_zeros(3, k)
+    flat = []
+    for pos, att, yaw, vel in history:
+        flat += [pos, att, yaw[None], vel[0:2], zeros, vel[2:3]]
+    out = torch.cat(flat).view(len(history), 12, k)
+    out[:, 5] = wrap_angle(out[:, 5])
+    return out.permute(2, 0, 1)

@@ -1,0 +1,121 @@
+"""The row-layout sequential rollout of M2/M3 against a plain per-step reference."""
+
+import math
+
+import pytest
+import torch
+from torch import nn
+
+from ado_gym.dynamics.base import PlaneFit, plane_fit_attitude, pose_basis
+from ado_gym.dynamics.library import load_library
+from ado_gym.dynamics.sequential import linear_layers, mlp_rows
+from ado_gym.dynamics.terrain_map import TerrainMap, bilinear
+from ado_gym.terrain.courses import make_course
+
+
+@pytest.fixture(scope="module")
+def library():
+    return load_library()
+
+
+@pytest.fixture(scope="module")
+def testbed():
+    return TerrainMap.from_course(make_course("testbed"), semantic=True)
+
+
+def reference_rollout(model, x0, controls, terrain):
+    """M2 or M3 written out step by step in the usual (K, features) layout."""
+    cfg = model.config
+    m3 = hasattr(model, "head")
+    net = model.head.net if m3 else model.mlp.net
+    x, y, z, roll, pitch, yaw, vx, vy, wz = (x0[:, i] for i in (0, 1, 2, 3, 4, 5, 6, 7, 11))
+    states = [x0]
+    for k in range(controls.shape[1]):
+        u = controls[:, k]
+        v = u[:, 0] * cfg.v_max
+        r = v * torch.tan(u[:, 1] * cfg.max_steer) / cfg.wheelbase
+        features = [vx / cfg.v_max, vy / cfg.v_max, wz / 2, roll, pitch, u[:, 0], u[:, 1], r / 2]
+        if m3:
+            c, s = torch.cos(yaw), torch.sin(yaw)
+            seen = torch.stack([
+                bilinear(model.embedding(terrain), terrain.origin, 2 * terrain.resolution,
+                         torch.stack([x + c * f - s * left, y + s * f + c * left], -1))
+                for f, left in model.points.tolist()], dim=2)           # (K, E, P)
+            features += list(seen.reshape(len(x), -1).T)                # channel-major
+        out = net(torch.stack(features, dim=1))
+        vx, vy, wz = v + out[:, 0] * cfg.v_max, out[:, 1] * cfg.v_max, r + 2 * out[:, 2]
+        mid = yaw + 0.5 * cfg.dt * wz
+        x = x + cfg.dt * (torch.cos(mid) * vx - torch.sin(mid) * vy)
+        y = y + cfg.dt * (torch.sin(mid) * vx + torch.cos(mid) * vy)
+        yaw = yaw + cfg.dt * wz
+        z, roll, pitch = plane_fit_attitude(x, y, yaw, terrain, cfg)
+        if m3:
+            z, roll, pitch = (z + out[:, 3] * 0.02, roll + out[:, 4] * 0.05,
+                              pitch + out[:, 5] * 0.05)
+        zero = torch.zeros_like(x)
+        wrapped = torch.atan2(torch.sin(yaw), torch.cos(yaw))
+        states.append(torch.stack([x, y, z, roll, pitch, wrapped, vx, vy, zero, zero, zero, wz],
+                                  dim=1))
+    return torch.stack(states, dim=1)
+
+
+def test_m2_and_m3_equal_the_plain_reference(library, testbed):
+    gen = torch.Generator().manual_seed(3)
+    k, h = 64, 12
+    x0 = torch.zeros(k, 12)
+    x0[:, 0] = torch.rand(k, generator=gen) * 4 - 3
+    x0[:, 1] = torch.rand(k, generator=gen) * 4 - 3
+    x0[:, 5] = torch.rand(k, generator=gen) * 2 * math.pi - math.pi
+    x0[:, 6] = torch.rand(k, generator=gen) * 1.5
+    x0[:, 7] = 0.1 * torch.randn(k, generator=gen)
+    x0[:, 11] = torch.randn(k, generator=gen)
+    controls = torch.rand(k, h, 2, generator=gen) * 2 - 1
+    with torch.no_grad():
+        for model in library[1:]:
+            ours = model.rollout(x0, controls, testbed)
+            ref = reference_rollout(model, x0, controls, testbed)
+            assert ours.shape == ref.shape == (k, h + 1, 12)
+            # yaw compared on the circle; everything else directly
+            dyaw = torch.atan2(torch.sin(ours[..., 5] - ref[..., 5]),
+                               torch.cos(ours[..., 5] - ref[..., 5]))
+            assert dyaw.abs().max() < 1e-4, model.name
+            ours[..., 5] = ref[..., 5]
+            torch.testing.assert_close(ours, ref, atol=1e-4, rtol=1e-4, msg=model.name)
+            assert ours[:, 1:].std(dim=0).mean() > 0.01  # the samples did move apart
+
+
+def test_plane_rows_equal_from_basis(testbed):
+    from ado_gym.config import DynamicsConfig
+
+    gen = torch.Generator().manual_seed(1)
+    n = 500
+    x, y = torch.rand(n, generator=gen) * 7 - 3.5, torch.rand(n, generator=gen) * 7 - 3.5
+    yaw = torch.rand(n, generator=gen) * 6.3 - 3.15
+    plane = PlaneFit(testbed, DynamicsConfig())
+    basis = pose_basis(x, y, yaw)
+    rows = plane.rows(basis)
+    z, roll, pitch = plane.from_basis(basis)
+    assert rows.shape == (3, n)
+    torch.testing.assert_close(rows, torch.stack([z, roll, pitch]), atol=2e-6, rtol=1e-5)
+    assert roll.abs().max() > 0.05 and pitch.abs().max() > 0.05  # the testbed's slopes
+
+
+def test_mlp_rows_equals_the_module():
+    torch.manual_seed(0)
+    net = nn.Sequential(nn.Linear(32, 48), nn.ReLU(), nn.Linear(48, 48), nn.ReLU(),
+                        nn.Linear(48, 6))
+    for k in (1, 7, 2000):
+        x = torch.randn(k, 32)
+        rows = x.T.contiguous()
+        before = rows.clone()
+        with torch.inference_mode():
+            out = mlp_rows(linear_layers(net), rows)
+            torch.testing.assert_close(out, net(x).T, atol=1e-5, rtol=1e-5)
+        assert torch.equal(rows, before)  # the input is never written
+    out = mlp_rows(linear_layers(net), torch.randn(32, 3))  # training: under autograd
+    out.sum().backward()
+    assert net[0].weight.grad is not None and net[0].weight.grad.abs().sum() > 0
+    for bad in (nn.Sequential(nn.Tanh()), nn.Sequential(nn.ReLU(), nn.Linear(4, 2)),
+                nn.Sequential(nn.Linear(4, 4), nn.Linear(4, 2))):
+        with pytest.raises(TypeError, match="Linear, ReLU"):
+            linear_layers(bad)
