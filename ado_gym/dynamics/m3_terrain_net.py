@@ -69,7 +69,7 @@ def map_layers(terrain: TerrainMap) -> torch.Tensor:
 class TerrainEncoder(nn.Module):
     """(B, 1 + N_CLASSES, ny, nx) -> (B, embed, ceil(ny / 2), ceil(nx / 2)); cell i <- input 2i."""
 
-    def __init__(self, embed: int = 4, width: int = 16) -> None:
+    def __init__(self, embed: int = 8, width: int = 16) -> None:
         super().__init__()
         self.embed = embed
         self.net = nn.Sequential(
@@ -85,7 +85,7 @@ class TerrainEncoder(nn.Module):
 class PatchDecoder(nn.Module):
     """Autoencoder head: (B, embed) -> (B, 1 + N_CLASSES, AE_PATCH, AE_PATCH)."""
 
-    def __init__(self, embed: int = 4, hidden: int = 128) -> None:
+    def __init__(self, embed: int = 8, hidden: int = 128) -> None:
         super().__init__()
         self.net = nn.Sequential(nn.Linear(embed, hidden), nn.ReLU(),
                                  nn.Linear(hidden, (1 + N_CLASSES) * AE_PATCH * AE_PATCH))
@@ -101,7 +101,7 @@ class DynamicsHead(nn.Module):
     ``8 + c * P + p`` is channel c at SAMPLE_POINTS[p]), the order of M3's reads.
     """
 
-    def __init__(self, embed: int = 4, hidden: int = 48) -> None:
+    def __init__(self, embed: int = 8, hidden: int = 48) -> None:
         super().__init__()
         self.hidden = hidden
         self.net = nn.Sequential(
@@ -118,10 +118,10 @@ class TerrainNet(nn.Module):
 
     name = "M3"
     description = ("map-conditioned network: conv terrain encoder (once per map update), then "
-                   "per step a bilinear read of the embedding at 6 body points and a 32-48-48-6 "
+                   "per step a bilinear read of the embedding at 6 body points and a 56-48-48-6 "
                    "MLP; sequential over the horizon")
 
-    def __init__(self, config: DynamicsConfig | None = None, embed: int = 4,
+    def __init__(self, config: DynamicsConfig | None = None, embed: int = 8,
                  hidden: int = 48) -> None:
         super().__init__()
         self.config = config or DynamicsConfig()
