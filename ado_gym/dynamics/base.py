@@ -97,8 +97,9 @@ def point_projection(points: torch.Tensor, origin: tuple[float, float], resoluti
                      shape: tuple[int, int]) -> torch.Tensor:
     """``grid_projection`` as (P, 5, 2): ``basis (K, 5) @ it`` is (P, K, 2), point-major.
 
-    Point-major coordinates make ``grid_sample_points`` return (C, P * K), which is
-    (C * P, K) rows without a copy (the row layout of ``sequential``).
+    Point-major coordinates make ``grid_sample_points`` return (C, P * K), which
+    reshapes to (C * P, K) rows (the row layout of ``sequential``), without a copy
+    unless a split read had to be padded.
     """
     m = grid_projection(points, origin, resolution, shape)
     return m.view(5, -1, 2).permute(1, 0, 2).contiguous()
@@ -157,7 +158,8 @@ class PlaneFit:
         h = grid_sample_points(self.terrain.heights[None],
                                torch.matmul(basis, self.point_projection)).view(4, n)
         abc = self.fit_rows @ h                                  # (3, N): a, b, c
-        inv = torch.rsqrt(torch.cumsum(abc[1:] * abc[1:], 0) + 1)  # cos(pitch), n_z
+        # cumsum of [b^2, c^2] is [b^2, b^2 + c^2], so this is [cos(pitch), n_z]
+        inv = torch.rsqrt(torch.cumsum(abc[1:] * abc[1:], 0) + 1)
         z = torch.add(abc[0], inv[1], alpha=self.cfg.ride_height)
         roll_pitch = torch.atan(torch.stack([abc[2] * inv[0], -abc[1]]))
         return torch.cat([z[None], roll_pitch])

@@ -2,7 +2,7 @@
 
 The MLP sees the previous step's predicted state (body velocities, roll,
 pitch) and the step's control, and predicts the correction to the bicycle's
-planar displacement. That dependence on its own previous output is what makes
+mean velocities over the step (vx, vy, wz). That dependence on its own previous output is what makes
 M2 sequential over the horizon (the paper's "sequential time dependency"),
 and what lets it capture the speed and steering transients M1 ignores.
 """

@@ -15,8 +15,9 @@ M3 still reads terrain at every step of every sample: those points move and
 turn with the vehicle.
 
 Dynamics: per step, (state features, the sampled embeddings) -> an MLP ->
-corrections to the bicycle's planar displacement and to the plane-fit z,
-roll, pitch at the new pose. Sequential over the horizon.
+corrections to the bicycle's mean velocities over the step (vx, vy, wz) and to
+the plane-fit z, roll, pitch at the new pose. Sequential over the horizon
+(``dynamics.sequential``).
 """
 
 from __future__ import annotations
@@ -164,7 +165,8 @@ class TerrainNet(nn.Module):
 
         def read(basis: torch.Tensor) -> torch.Tensor:
             coords = torch.matmul(basis, projection)                 # (P, K, 2)
-            return grid_sample_points(emb, coords).view(-1, basis.shape[0])
+            # a view, except for split reads that were padded (see grid_sample_points)
+            return grid_sample_points(emb, coords).reshape(-1, basis.shape[0])
 
         return read
 

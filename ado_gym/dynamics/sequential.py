@@ -2,8 +2,10 @@
 
 Both models predict one step at a time because each step's MLP input is the
 previous step's predicted velocity (the paper's "sequential time dependency").
-At the planner's size (K = 2000 samples, H = 30 steps) a step's work is a few
-hundred small torch ops, so their count, not their arithmetic, sets the cost.
+At the planner's size (K = 2000 samples, H = 30 steps) a step is a few dozen
+small torch ops on (K,)-sized data, so their count, more than their
+arithmetic, sets the cost (about 40 ops per step here, against about 75 when
+each quantity was its own (K,) tensor).
 The step therefore keeps the state in *row layout*: each quantity is an
 (n, K) tensor with the samples along the last axis, so one op updates all of
 (x, y), all of (vx, vy, wz) or all of (z, roll, pitch) at once, and the MLP runs
@@ -36,20 +38,21 @@ N_STEP_FEATURES = 8
 _SIN = torch.tensor([[0.0], [-math.pi / 2]])
 _ROTATION = torch.tensor([[0.0], [-math.pi / 2], [math.pi / 2], [0.0]])
 
-Layers = list  # [(weight (out, in), bias (out, 1)), ...]: Linear layers with ReLU between
+#: An MLP as [(weight (out, in), bias (out, 1)), ...]: Linear layers with a ReLU between each two.
+Layers = list[tuple[torch.Tensor, torch.Tensor]]
 
 
 def linear_layers(net: nn.Sequential) -> Layers:
     """The (weight, bias column) pairs of an MLP of Linear layers with a ReLU between each two.
 
     Raises:
-        TypeError: ``net`` is not Linear, ReLU, Linear, ..., Linear.
+        TypeError: ``net`` is not Linear, ReLU, Linear, ..., Linear with biases.
     """
     mods = list(net)
     shape_ok = len(mods) % 2 == 1 and all(
         isinstance(m, nn.Linear if i % 2 == 0 else nn.ReLU) for i, m in enumerate(mods))
-    if not shape_ok:
-        raise TypeError(f"expected Linear, ReLU, ..., Linear layers, got {net!r}")
+    if not shape_ok or any(m.bias is None for m in mods[::2]):
+        raise TypeError(f"expected Linear, ReLU, ..., Linear layers with biases, got {net!r}")
     return [(m.weight, m.bias[:, None]) for m in mods[::2]]
 
 
@@ -79,6 +82,8 @@ def sequential_rollout(x0: torch.Tensor, controls: torch.Tensor, terrain: Terrai
                        attitude_scale: torch.Tensor | None = None) -> torch.Tensor:
     """x0 (K, 12), controls (K, H, 2) -> states (K, H + 1, 12), one model step at a time.
 
+    ``states[:, 0]`` is x0 with yaw wrapped and the unmodelled vz, wx, wy set to zero.
+
     Args:
         layers: the head (``linear_layers``): (N_STEP_FEATURES + R) rows in, 3 rows out
             (6 with ``attitude_scale``).
@@ -93,9 +98,10 @@ def sequential_rollout(x0: torch.Tensor, controls: torch.Tensor, terrain: Terrai
     v_cmd, r_cmd = commanded_motion(controls, cfg)                          # (K, H) each
     # Per-step rows for the whole horizon at once, (H, 3, K): the bicycle's mean
     # (vx, vy, wz) and the head's control inputs.
-    prior = torch.stack([v_cmd, torch.zeros_like(v_cmd), r_cmd]).permute(2, 0, 1).contiguous()
-    inputs = torch.stack([controls[..., 0], controls[..., 1], 0.5 * r_cmd]
-                         ).permute(2, 0, 1).contiguous()
+    bicycle_rows = torch.stack([v_cmd, torch.zeros_like(v_cmd), r_cmd]
+                               ).permute(2, 0, 1).contiguous()
+    control_rows = torch.stack([controls[..., 0], controls[..., 1], 0.5 * r_cmd]
+                               ).permute(2, 0, 1).contiguous()
     in_scale = x0.new_tensor([[1.0 / cfg.v_max], [1.0 / cfg.v_max], [0.5]])
     out_scale = x0.new_tensor([[cfg.v_max], [cfg.v_max], [2.0]])
     ones = x0.new_ones(1, k)
@@ -104,9 +110,9 @@ def sequential_rollout(x0: torch.Tensor, controls: torch.Tensor, terrain: Terrai
     history = [(pos, att, yaw, vel)]
     seen = read(pose_rows(pos, yaw, ones)) if read is not None else None
     for step in range(horizon):
-        features = [vel * in_scale, att[1:3], inputs[step]]
+        features = [vel * in_scale, att[1:3], control_rows[step]]
         out = mlp_rows(layers, torch.cat(features if seen is None else [*features, seen]))
-        vel = torch.addcmul(prior[step], out[:3], out_scale)     # the step's mean vx, vy, wz
+        vel = torch.addcmul(bicycle_rows[step], out[:3], out_scale)  # step's mean vx, vy, wz
         mid = torch.add(yaw, vel[2], alpha=0.5 * dt)             # midpoint-rule heading
         rot = torch.cos(mid + _ROTATION)                         # cos, sin, -sin, cos of mid
         pos = torch.add(pos, torch.addcmul(rot[0:2] * vel[0], rot[2:4], vel[1]), alpha=dt)

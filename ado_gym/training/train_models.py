@@ -5,7 +5,7 @@ windows of N model steps from the true initial state, with a discounted
 per-step loss on pose and velocity (a smooth stand-in for the paper's
 residual error, which the validation reports exactly). M3's terrain encoder is
 first trained as an autoencoder on the training courses' maps (TAL-style),
-then frozen while its dynamics head trains.
+then fine-tuned with its dynamics head at a tenth of the head's step size.
 
 The last layer of every residual head starts at zero, so both models start
 out as M1 and only learn corrections.

@@ -1,5 +1,6 @@
 """The row-layout sequential rollout of M2/M3 against a plain per-step reference."""
 
+import copy
 import math
 
 import pytest
@@ -59,29 +60,97 @@ def reference_rollout(model, x0, controls, terrain):
     return torch.stack(states, dim=1)
 
 
-def test_m2_and_m3_equal_the_plain_reference(library, testbed):
-    gen = torch.Generator().manual_seed(3)
-    k, h = 64, 12
+def random_start(k, gen):
+    """(K, 12) start states over the testbed, with every modelled channel non-zero."""
     x0 = torch.zeros(k, 12)
     x0[:, 0] = torch.rand(k, generator=gen) * 4 - 3
     x0[:, 1] = torch.rand(k, generator=gen) * 4 - 3
+    x0[:, 2] = 0.1 + 0.05 * torch.rand(k, generator=gen)
+    x0[:, 3:5] = 0.1 * torch.randn(k, 2, generator=gen)
     x0[:, 5] = torch.rand(k, generator=gen) * 2 * math.pi - math.pi
     x0[:, 6] = torch.rand(k, generator=gen) * 1.5
     x0[:, 7] = 0.1 * torch.randn(k, generator=gen)
     x0[:, 11] = torch.randn(k, generator=gen)
+    return x0
+
+
+def models_with_random_heads(library):
+    """The shipped M2 and M3, and copies whose heads are freshly initialised (seeded)."""
+    torch.manual_seed(5)
+    out = list(library[1:])
+    for model in library[1:]:
+        twin = copy.deepcopy(model)
+        for layer in (twin.head.net if hasattr(twin, "head") else twin.mlp.net):
+            if isinstance(layer, nn.Linear):
+                layer.reset_parameters()
+        out.append(twin)
+    return out
+
+
+def assert_states_close(ours, ref, name):
+    # yaw compared on the circle; everything else directly
+    dyaw = torch.atan2(torch.sin(ours[..., 5] - ref[..., 5]), torch.cos(ours[..., 5] - ref[..., 5]))
+    assert dyaw.abs().max() < 1e-4, name
+    ours = ours.clone()
+    ours[..., 5] = ref[..., 5]
+    torch.testing.assert_close(ours, ref, atol=1e-4, rtol=1e-4, msg=name)
+
+
+def test_m2_and_m3_equal_the_plain_reference(library, testbed):
+    gen = torch.Generator().manual_seed(3)
+    k, h = 64, 12
+    x0 = random_start(k, gen)
     controls = torch.rand(k, h, 2, generator=gen) * 2 - 1
     with torch.no_grad():
-        for model in library[1:]:
+        for model in models_with_random_heads(library):
             ours = model.rollout(x0, controls, testbed)
             ref = reference_rollout(model, x0, controls, testbed)
             assert ours.shape == ref.shape == (k, h + 1, 12)
-            # yaw compared on the circle; everything else directly
-            dyaw = torch.atan2(torch.sin(ours[..., 5] - ref[..., 5]),
-                               torch.cos(ours[..., 5] - ref[..., 5]))
-            assert dyaw.abs().max() < 1e-4, model.name
-            ours[..., 5] = ref[..., 5]
-            torch.testing.assert_close(ours, ref, atol=1e-4, rtol=1e-4, msg=model.name)
+            assert_states_close(ours, ref, model.name)
             assert ours[:, 1:].std(dim=0).mean() > 0.01  # the samples did move apart
+            # the start state: x0 with yaw wrapped and vz, wx, wy zero
+            torch.testing.assert_close(ours[:, 0, [0, 1, 2, 3, 4, 6, 7, 11]],
+                                       x0[:, [0, 1, 2, 3, 4, 6, 7, 11]])
+
+
+def test_gradients_equal_the_plain_reference(library, testbed):
+    """Training differentiates the rollout: its gradients must match the reference's."""
+    gen = torch.Generator().manual_seed(4)
+    k, h = 16, 6
+    x0 = random_start(k, gen)
+    controls = torch.rand(k, h, 2, generator=gen) * 2 - 1
+    weights = torch.rand(k, h + 1, 12, generator=gen)
+    weights[..., 5] = 0.0  # yaw wraps differently at +-pi; the other channels carry it
+    for model in library[1:]:
+        params = [p for p in model.parameters() if p.requires_grad]
+        grads = []
+        for rollout in (model.rollout, lambda *a, m=model: reference_rollout(m, *a)):
+            loss = (rollout(x0, controls, testbed) * weights).sum()
+            grads.append(torch.autograd.grad(loss, params))
+        for ours, ref in zip(*grads, strict=True):
+            torch.testing.assert_close(ours, ref, atol=1e-4, rtol=1e-3, msg=model.name)
+        assert sum(float(g.abs().sum()) for g in grads[0]) > 0
+
+
+def test_m3_reads_split_across_threads_with_padding(library, testbed):
+    """6 K >= SPLIT_POINTS with K odd: grid_sample_points pads, the rows must still come out."""
+    m3 = library[2]
+    threads = torch.get_num_threads()
+    k = 5463
+    gen = torch.Generator().manual_seed(6)
+    x0 = random_start(k, gen)
+    basis = pose_basis(x0[:, 0], x0[:, 1], x0[:, 5])
+    with torch.no_grad():
+        emb = m3.embedding(testbed)
+        read = m3.terrain_reader(testbed, emb)
+        whole = read(basis)
+        try:
+            torch.set_num_threads(4)
+            split = read(basis)
+        finally:
+            torch.set_num_threads(threads)
+    assert whole.shape == split.shape == (m3.embed * len(m3.points), k)
+    assert torch.equal(whole, split)
 
 
 def test_plane_rows_equal_from_basis(testbed):
@@ -112,10 +181,14 @@ def test_mlp_rows_equals_the_module():
             out = mlp_rows(linear_layers(net), rows)
             torch.testing.assert_close(out, net(x).T, atol=1e-5, rtol=1e-5)
         assert torch.equal(rows, before)  # the input is never written
-    out = mlp_rows(linear_layers(net), torch.randn(32, 3))  # training: under autograd
-    out.sum().backward()
-    assert net[0].weight.grad is not None and net[0].weight.grad.abs().sum() > 0
+    x = torch.randn(3, 32)
+    ours = torch.autograd.grad(mlp_rows(linear_layers(net), x.T).sum(), list(net.parameters()))
+    ref = torch.autograd.grad(net(x).sum(), list(net.parameters()))
+    for a, b in zip(ours, ref, strict=True):  # training runs it under autograd
+        torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-5)
+    assert ours[0].abs().sum() > 0
     for bad in (nn.Sequential(nn.Tanh()), nn.Sequential(nn.ReLU(), nn.Linear(4, 2)),
-                nn.Sequential(nn.Linear(4, 4), nn.Linear(4, 2))):
+                nn.Sequential(nn.Linear(4, 4), nn.Linear(4, 2)),
+                nn.Sequential(nn.Linear(4, 2, bias=False))):
         with pytest.raises(TypeError, match="Linear, ReLU"):
             linear_layers(bad)
