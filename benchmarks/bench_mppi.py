@@ -50,7 +50,7 @@ def phase_ms(planner: MPPI, state, model, terrain, cost, repeats: int) -> dict:
     """Median ms of each phase of ``planner.plan``, run as its parts (same work)."""
     names = ("sample", "rollout", "cost", "update")
     times = {n: [] for n in names}
-    x0 = state.reshape(1, 12).expand(planner.config.samples, 12).contiguous()
+    x0 = planner.start_states(state)
     with torch.inference_mode():
         for i in range(repeats + 3):
             t0 = time.perf_counter()
@@ -83,12 +83,13 @@ def main() -> None:
     cost = PathCost(PathField(path, course.extent), terrain)
     state = torch.zeros(12)
     state[0], state[1], state[6] = course.start[0], course.start[1], 0.5
+    library = load_library()
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; control period 20 ms")
     print("| preset | K x H | model | ours: median ms | pytorch_mppi: median ms | speed-up |")
     print("|---|---|---|---:|---:|---:|")
     for preset, make in PRESETS.items():
         cfg = make()
-        for model in load_library():
+        for model in library:
             ours = MPPI(cfg)
             fns = {"ours": lambda o=ours, m=model: o.plan(state, m, terrain, cost)}
             if not args.skip_reference:
@@ -108,7 +109,7 @@ def main() -> None:
         print("\n| preset | model | sample ms | rollout ms | cost ms | update ms | sum ms |")
         print("|---|---|---:|---:|---:|---:|---:|")
         for preset, make in PRESETS.items():
-            for model in load_library():
+            for model in library:
                 ms = phase_ms(MPPI(make()), state, model, terrain, cost, args.repeats)
                 cells = " | ".join(f"{v:.2f}" for v in ms.values())
                 print(f"| {preset} | {model.name} | {cells} | {sum(ms.values()):.2f} |")

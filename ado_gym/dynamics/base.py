@@ -7,6 +7,7 @@ velocities. Controls (2): ``throttle, steer`` in [-1, 1].
 
 from __future__ import annotations
 
+import functools
 from typing import Protocol, runtime_checkable
 
 import torch
@@ -121,25 +122,34 @@ class PlaneFit:
     Euler angles of a body lying on that plane) and ``z = a + ride_height * n_z``
     with ``n_z`` the plane normal's vertical component. Exact on a plane.
 
-    Built once per (terrain, rollout): it precomputes the projection of the
-    wheel points, so each call is two small matrix products and one
+    Built once per (terrain, rollout): the projection of the wheel points is made
+    on first use and kept, so each call is two small matrix products and one
     ``grid_sample``. ``from_basis`` returns per-pose columns (M1 fits all K x H
-    poses at once); ``rows`` returns (3, N) rows for the sequential models.
+    poses at once); ``rows`` returns (3, N) rows for the sequential models. Each
+    builds only the projection it reads.
     """
 
     def __init__(self, terrain: TerrainMap, cfg: DynamicsConfig) -> None:
         self.terrain = terrain
         self.cfg = cfg
-        self.projection = grid_projection(wheel_offsets(cfg), terrain.origin,
-                                          terrain.resolution, terrain.shape)
         hb, ht = cfg.wheelbase / 2, cfg.track / 2
         sign_f = torch.tensor([1.0, 1.0, -1.0, -1.0])
         sign_l = torch.tensor([1.0, -1.0, 1.0, -1.0])
         # (4, 3): heights -> (a, b, c)
         self.fit = torch.stack([torch.full((4,), 0.25), sign_f / (4 * hb), sign_l / (4 * ht)], 1)
-        self.point_projection = point_projection(wheel_offsets(cfg), terrain.origin,
-                                                 terrain.resolution, terrain.shape)
         self.fit_rows = self.fit.T.contiguous()                 # (3, 4)
+
+    @functools.cached_property
+    def projection(self) -> torch.Tensor:
+        """(5, 8) ``grid_projection`` of the wheels, for ``from_basis``."""
+        t = self.terrain
+        return grid_projection(wheel_offsets(self.cfg), t.origin, t.resolution, t.shape)
+
+    @functools.cached_property
+    def point_projection(self) -> torch.Tensor:
+        """(4, 5, 2) ``point_projection`` of the wheels, for ``rows``."""
+        t = self.terrain
+        return point_projection(wheel_offsets(self.cfg), t.origin, t.resolution, t.shape)
 
     def from_basis(self, basis: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """z, roll, pitch, each (N,), for ``pose_basis`` rows (N, 5)."""

@@ -159,6 +159,11 @@ class MPPI:
         torch.maximum(torch.minimum(controls, u_max, out=controls), self.u_min, out=controls)
         return controls
 
+    def start_states(self, state: torch.Tensor) -> torch.Tensor:
+        """(K, 12) copies of ``state`` (12,), the rollouts' common start."""
+        x0 = torch.as_tensor(state, dtype=torch.float32).reshape(1, 12)
+        return x0.expand(self.config.samples, 12).contiguous()
+
     def update(self, controls: torch.Tensor, states: torch.Tensor, costs: torch.Tensor
                ) -> tuple[torch.Tensor, torch.Tensor, float]:
         """Softmax-weight the samples by cost; the weighted mean becomes the nominal.
@@ -189,9 +194,7 @@ class MPPI:
         """
         start = time.perf_counter()
         controls = self.sample_controls()
-        x0 = torch.as_tensor(state, dtype=torch.float32).reshape(1, 12)
-        states = model.rollout(x0.expand(self.config.samples, 12).contiguous(), controls,
-                               terrain)
+        states = model.rollout(self.start_states(state), controls, terrain)
         u0, trajectory, best = self.update(controls, states, cost(states, controls))
         return PlanResult(u0=u0, nominal=self.nominal.clone(), trajectory=trajectory,
                           best_cost=best, time_s=time.perf_counter() - start)
