@@ -40,9 +40,16 @@ def _cmd_render_course(args: argparse.Namespace) -> int:
 
 
 def _cmd_terrain_physics(args: argparse.Namespace) -> int:
-    from ado_gym.sim.calibration import format_table, terrain_table
+    from ado_gym.sim.calibration import (
+        format_step_response,
+        format_table,
+        step_response,
+        terrain_table,
+    )
 
     print(format_table(terrain_table(seconds=args.seconds)))
+    print()
+    print(format_step_response(step_response()))
     return 0
 
 

@@ -186,6 +186,11 @@ class DynamicsConfig:
             crawler's measured top speed on concrete, ``ado-gym terrain-physics``).
         wheelbase: m. track: m. max_steer: bicycle steering angle at steer 1, rad.
         ride_height: chassis origin above the contact plane, m.
+        speed_lag: time constant of the speed's first-order response to throttle, s
+            (0: the speed follows the command at once).
+        steer_lag: time constant of the path curvature's first-order response to
+            steer, s (0: at once). Both lags are the crawler's step responses on
+            concrete, measured by ``ado-gym terrain-physics`` (0.157 s and 0.038 s).
     """
 
     dt: float = 0.15
@@ -194,9 +199,15 @@ class DynamicsConfig:
     track: float = 0.25
     max_steer: float = 0.5
     ride_height: float = 0.092
+    speed_lag: float = 0.16
+    steer_lag: float = 0.04
 
     def __post_init__(self) -> None:
         _check_positive(self, "dt", "v_max", "wheelbase", "track", "max_steer", "ride_height")
+        for name in ("speed_lag", "steer_lag"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and value >= 0):
+                raise ValueError(f"DynamicsConfig.{name} must be a number >= 0, got {value!r}")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -8,6 +8,7 @@ velocities. Controls (2): ``throttle, steer`` in [-1, 1].
 from __future__ import annotations
 
 import functools
+import math
 from typing import Protocol, runtime_checkable
 
 import torch
@@ -46,12 +47,77 @@ def check_rollout_inputs(x0: torch.Tensor, controls: torch.Tensor) -> None:
                          f"got {tuple(controls.shape)}")
 
 
-def commanded_motion(controls: torch.Tensor, cfg: DynamicsConfig
-                     ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Kinematic bicycle: commanded speed (m/s) and yaw rate (rad/s), each (..., H)."""
-    v = controls[..., 0] * cfg.v_max
-    yaw_rate = v * torch.tan(controls[..., 1] * cfg.max_steer) / cfg.wheelbase
-    return v, yaw_rate
+@functools.lru_cache(maxsize=16)
+def _lag_filter(horizon: int, tau: float, dt: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """(H, H) matrix A^T and (H,) weights q with ``step means = target @ A^T + start * q``.
+
+    The exact discretisation of ``y' = (target - y) / tau`` under a target held
+    over each step: ``y_k = a y_(k-1) + (1 - a) target_k`` at step ends with
+    ``a = exp(-dt / tau)``, and step k's mean is ``target_k + m (y_(k-1) - target_k)``
+    with ``m = tau / dt (1 - a)``. Both are linear in (targets, start), so the
+    whole horizon's means are one matrix product (built in float64, cached).
+    """
+    a = math.exp(-dt / tau)
+    m = tau / dt * (1 - a)
+    k = torch.arange(horizon, dtype=torch.float64)
+    gap = k[:, None] - k[None, :]                                    # i - j
+    ends = torch.where(gap >= 0, (1 - a) * a ** gap.clamp(min=0), 0.0)  # y_i from target_j
+    means = (1 - m) * torch.eye(horizon, dtype=torch.float64)
+    means[1:] += m * ends[:-1]                                       # m * y_(i-1)
+    return means.T.float().contiguous(), (m * a ** k).float()
+
+
+def first_order_lag(target: torch.Tensor, start: torch.Tensor, tau: float,
+                    dt: float) -> torch.Tensor:
+    """Step means of a first-order lag driven by a per-step target, whole horizon at once.
+
+    Args:
+        target: (K, H) value each step drives towards. start: (K, 1) value at t = 0.
+        tau: time constant, s (0: the value jumps to the target). dt: step, s.
+
+    Returns:
+        (K, H) mean of the lagged value over each step.
+    """
+    if tau == 0:
+        return target
+    means_t, q = _lag_filter(target.shape[1], float(tau), float(dt))
+    return torch.addmm(start * q.to(target.dtype), target, means_t.to(target.dtype))
+
+
+def bicycle_motion(x0: torch.Tensor, controls: torch.Tensor, cfg: DynamicsConfig
+                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The kinematic bicycle's mean body velocities over each step: vx, vy (m/s), wz (rad/s).
+
+    Speed and path curvature follow throttle and steer through first-order lags
+    (``cfg.speed_lag``, ``cfg.steer_lag``) from their values in x0. The
+    reference point is the chassis origin, midway between the axles, so the
+    body slips sideways by ``beta = atan(kappa * wheelbase / 2)`` (the
+    kinematic bicycle at its centre; Rajamani, Vehicle Dynamics and Control,
+    section 2.2).
+
+    Args:
+        x0: (K, 12) start states. controls: (K, H, 2) throttle, steer in [-1, 1].
+
+    Returns:
+        Three (K, H) tensors.
+    """
+    vx0, vy0, wz0 = x0[:, 6:7], x0[:, 7:8], x0[:, 11:12]
+    half_base = 0.5 * cfg.wheelbase
+    speed0 = torch.copysign(torch.hypot(vx0, vy0), vx0)
+    # tan(beta) = kappa * wheelbase / 2 in x0, from wz = vx * kappa; it tends to 0
+    # (straight) as the crawler stops. The lag is linear, so lagging tan(beta)
+    # is lagging the curvature.
+    slip0 = wz0 * vx0 * half_base / (vx0 * vx0 + _STOPPED_SPEED ** 2)
+    speed = first_order_lag(controls[..., 0] * cfg.v_max, speed0, cfg.speed_lag, cfg.dt)
+    slip = first_order_lag(torch.tan(controls[..., 1] * cfg.max_steer).mul_(half_base),
+                           slip0, cfg.steer_lag, cfg.dt)                   # tan(beta)
+    vx = slip.square().add_(1.0).rsqrt_().mul_(speed)              # speed * cos(beta)
+    vy = vx * slip                                                 # speed * sin(beta)
+    return vx, vy, vy * (1.0 / half_base)                          # wz = vx * kappa
+
+
+#: Speed (m/s) below which the curvature in a start state is read as going to zero.
+_STOPPED_SPEED = 0.1
 
 
 def wheel_offsets(cfg: DynamicsConfig) -> torch.Tensor:

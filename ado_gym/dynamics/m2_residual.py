@@ -1,10 +1,14 @@
-"""M2, bicycle + learned residual: the M1 prior corrected by a small MLP, step by step.
+"""M2, bicycle + learned residual: the bicycle prior corrected by a small MLP, step by step.
 
 The MLP sees the previous step's predicted state (body velocities, roll,
-pitch) and the step's control, and predicts the correction to the bicycle's
-mean velocities over the step (vx, vy, wz). That dependence on its own previous output is what makes
-M2 sequential over the horizon (the paper's "sequential time dependency"),
-and what lets it capture the speed and steering transients M1 ignores.
+pitch) and the step's control, and predicts the correction to the steady-state
+bicycle's mean velocities over the step (vx, vy, wz). That dependence on its own
+previous output is what makes M2 sequential over the horizon (the paper's
+"sequential time dependency"), and what lets it capture the speed and steering
+transients of the vehicle.
+It is fitted on firm ground only (``training.train_models.M2_CLASSES``) and
+sees no terrain: like M1 it cannot express slip on sand or rock (the paper's
+split between M2 and M3).
 """
 
 from __future__ import annotations

@@ -4,13 +4,16 @@ For every class, on a uniform course (``terrain.courses.uniform``), the crawler
 holds a command for a few seconds and we record the steady forward speed,
 the wheel slip, the yaw rate under full steer and a jolt measure (mean
 |roll rate| + |pitch rate|). ``ado-gym terrain-physics`` prints the table.
+
+``step_response`` measures, on flat concrete, the constants of M1's bicycle
+(``DynamicsConfig.speed_lag``, ``steer_lag``) and its centre sideslip.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ado_gym.sim.vehicle import WHEEL_RADIUS
+from ado_gym.sim.vehicle import WHEEL_RADIUS, WHEELBASE
 from ado_gym.sim.world import World
 from ado_gym.terrain.classes import TERRAIN_CLASSES
 from ado_gym.terrain.courses import uniform
@@ -65,3 +68,53 @@ def format_table(rows: list[dict]) -> str:
         lines.append(f"| {r['class']} | {r['slope_deg']:g} | {r['speed_mps']:.2f} | "
                      f"{r['slip']:.0%} | {r['yaw_rate_full_steer']:.2f} | {r['jolt_radps']:.2f} |")
     return "\n".join(lines)
+
+
+def fit_time_constant(t: np.ndarray, y: np.ndarray, final: float) -> float:
+    """Least-squares tau (s) of ``y = final * (1 - exp(-t / tau))`` over a 1 ms grid."""
+    taus = np.arange(0.005, 0.6, 0.001)
+    resid = y[None, :] - final * (1.0 - np.exp(-t[None, :] / taus[:, None]))
+    return float(taus[np.argmin((resid ** 2).sum(1))])
+
+
+def step_response(seconds: float = 2.0, fit_s: float = 1.0) -> dict:
+    """Step responses of the crawler on flat concrete, from rest and from straight driving.
+
+    - speed: full throttle from rest; tau of the forward speed vx (s).
+    - steer: full steer after ``seconds`` straight at half throttle; tau of the
+      path curvature wz / vx (s), and the steady sideslip atan2(vy, vx) (rad)
+      against the kinematic bicycle's ``atan(kappa * wheelbase / 2)`` at the centre.
+    """
+    with World(uniform("concrete", 0.0)) as world:
+        period = world.sim_config.control_period
+        speed = _hold(world, 1.0, 0.0, seconds)[:, 6]
+        world.reset()
+        _hold(world, 0.5, 0.0, seconds)
+        turn = _hold(world, 0.5, 1.0, seconds)
+        max_steer = world.vehicle.config.max_steer
+    t = np.arange(1, len(speed) + 1) * period
+    fit = t <= fit_s + 1e-9
+    kappa = turn[:, 11] / turn[:, 6]
+    steady = slice(-25, None)
+    return {
+        "speed_lag_s": fit_time_constant(t[fit], speed[fit], float(speed[steady].mean())),
+        "steer_lag_s": fit_time_constant(t[fit], kappa[fit], float(kappa[steady].mean())),
+        "sideslip_rad": float(np.arctan2(turn[steady, 7].mean(), turn[steady, 6].mean())),
+        "bicycle_sideslip_rad": float(np.arctan(0.5 * WHEELBASE * float(kappa[steady].mean()))),
+        "curvature_per_m": float(kappa[steady].mean()),
+        "bicycle_curvature_per_m": float(np.tan(max_steer) / WHEELBASE),
+    }
+
+
+def format_step_response(r: dict) -> str:
+    """The step-response measurements as a short markdown table."""
+    return "\n".join([
+        "| M1 bicycle constant (flat concrete) | measured | bicycle |",
+        "|---|---:|---:|",
+        f"| speed lag, full throttle from rest (s) | {r['speed_lag_s']:.3f} | |",
+        f"| curvature lag, full steer at half throttle (s) | {r['steer_lag_s']:.3f} | |",
+        f"| steady curvature at full steer (1/m) | {r['curvature_per_m']:.2f} | "
+        f"{r['bicycle_curvature_per_m']:.2f} |",
+        f"| steady sideslip of the chassis centre (rad) | {r['sideslip_rad']:.3f} | "
+        f"{r['bicycle_sideslip_rad']:.3f} |",
+    ])

@@ -7,8 +7,16 @@ residual error, which the validation reports exactly). M3's terrain encoder is
 first trained as an autoencoder on the training courses' maps (TAL-style),
 then fine-tuned with its dynamics head at a tenth of the head's step size.
 
+M2 is fitted on firm-ground windows only (``M2_CLASSES``): in the paper M2's
+residual captures the vehicle's own velocity-dependent transients, while slip
+and speed loss on loose or rough ground are what only M3 can express. Fitted
+on every class, the terrain-blind residual learns the *average* terrain's slip
+and under-predicts speed on concrete (held-out flat concrete e 0.117, against
+0.054 for M1 and 0.058 fitted on firm ground).
+
 The last layer of every residual head starts at zero, so both models start
-out as M1 and only learn corrections.
+out as the steady-state bicycle (``base.bicycle_motion`` without lags) and
+only learn corrections.
 """
 
 from __future__ import annotations
@@ -35,6 +43,7 @@ from ado_gym.dynamics.terrain_map import wrap_angle
 from ado_gym.dynamics.weights import WEIGHTS_DIR, save_weights
 from ado_gym.io import atomic_write_text
 from ado_gym.orchestration.residual import discount_weights
+from ado_gym.terrain.classes import CLASS_NAMES
 from ado_gym.training.windows import Windows, course_maps, make_windows
 
 METADATA = os.path.join(WEIGHTS_DIR, "metadata.json")
@@ -107,8 +116,21 @@ def _fit(name: str, params, step_loss, sampler: _CourseSampler, iters: int, lr: 
     return losses
 
 
+#: Terrain classes M2 is fitted on: firm ground, wheel slip <= 1 % (``ado-gym terrain-physics``).
+M2_CLASSES = ("concrete", "grass")
+
+
+def firm_ground(windows: Windows) -> torch.Tensor:
+    """(M,) bool: windows at least ``PURITY`` on one class of ``M2_CLASSES``."""
+    from ado_gym.dynamics.evaluate import PURITY
+
+    ids = torch.tensor([CLASS_NAMES.index(c) for c in M2_CLASSES])
+    return (windows.purity >= PURITY) & torch.isin(windows.majority_class, ids)
+
+
 def train_m2(windows: Windows, maps, seed: int, iters: int, lam: float,
              progress: bool = True) -> tuple[BicycleResidual, list[float]]:
+    """M2 fitted on ``windows`` (the caller picks them: ``train_models`` passes firm ground)."""
     torch.manual_seed(seed)  # parameter init only; batches use the generator below
     model = BicycleResidual()
     _zero_last_layer(model.mlp.net)
@@ -211,7 +233,11 @@ def train_models(data_path: str, out_dir: str = WEIGHTS_DIR, seed: int = 0,
     maps = course_maps(data)
     train_w = make_windows(data, rcfg.window, cfg.dt, stride=2, courses=train_c)
     held_w = make_windows(data, rcfg.window, cfg.dt, stride=5, courses=held_c)
-    m2, m2_losses = train_m2(train_w, maps, seed, iters, rcfg.lam, progress)
+    m2_w = train_w.subset(firm_ground(train_w))
+    if len(m2_w) == 0:
+        raise ValueError(f"{data_path} has no training windows on {', '.join(M2_CLASSES)} "
+                         "to fit M2 on; collect on courses that include them")
+    m2, m2_losses = train_m2(m2_w, maps, seed, iters, rcfg.lam, progress)
     m3_iters = iters if m3_iters is None else m3_iters
     m3, ae_losses, m3_losses = train_m3(train_w, maps, seed, m3_iters, ae_iters, rcfg.lam,
                                         progress)
@@ -224,6 +250,7 @@ def train_models(data_path: str, out_dir: str = WEIGHTS_DIR, seed: int = 0,
         "train_courses": [str(data["course_names"][c]) for c in train_c],
         "heldout_courses": [str(data["course_names"][c]) for c in held_c],
         "train_windows": len(train_w),
+        "m2_train_windows": {"classes": list(M2_CLASSES), "windows": len(m2_w)},
         "heldout_windows": len(held_w),
         "final_loss": {"M2": float(np.mean(m2_losses[-50:])),
                        "M3": float(np.mean(m3_losses[-50:])),

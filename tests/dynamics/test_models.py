@@ -5,12 +5,14 @@ import pytest
 import torch
 
 from ado_gym.config import DynamicsConfig
-from ado_gym.dynamics.base import KinodynamicModel, plane_fit_attitude
+from ado_gym.dynamics.base import KinodynamicModel, bicycle_motion, plane_fit_attitude
 from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.m1_bicycle import BicycleSE3
 from ado_gym.dynamics.terrain_map import TerrainMap
 from ado_gym.orchestration.residual import rotation_matrices
 from ado_gym.terrain.courses import make_course
+
+from .reference import reference_bicycle
 
 CFG = DynamicsConfig()
 
@@ -39,20 +41,19 @@ def test_plane_fit_is_exact_on_an_inclined_plane(p, q):
 
 
 def _reference_m1(x0, controls, terrain):
-    """Step-by-step bicycle, the textbook way, for comparison with the cumsum form."""
+    """Step-by-step bicycle, the textbook way, for comparison with the matrix/cumsum form."""
+    vx, vy, wz = reference_bicycle(x0, controls, CFG)
     states = [x0.clone()]
     s = x0.clone()
     for k in range(controls.shape[1]):
-        v = controls[:, k, 0] * CFG.v_max
-        r = v * torch.tan(controls[:, k, 1] * CFG.max_steer) / CFG.wheelbase
-        mid = s[:, 5] + 0.5 * r * CFG.dt
+        mid = s[:, 5] + 0.5 * wz[:, k] * CFG.dt
         s = s.clone()
-        s[:, 0] = s[:, 0] + v * torch.cos(mid) * CFG.dt
-        s[:, 1] = s[:, 1] + v * torch.sin(mid) * CFG.dt
-        s[:, 5] = s[:, 5] + r * CFG.dt
+        s[:, 0] = s[:, 0] + (vx[:, k] * torch.cos(mid) - vy[:, k] * torch.sin(mid)) * CFG.dt
+        s[:, 1] = s[:, 1] + (vx[:, k] * torch.sin(mid) + vy[:, k] * torch.cos(mid)) * CFG.dt
+        s[:, 5] = s[:, 5] + wz[:, k] * CFG.dt
         s[:, 2], s[:, 3], s[:, 4] = plane_fit_attitude(s[:, 0], s[:, 1], s[:, 5], terrain, CFG)
-        s[:, 6], s[:, 11] = v, r
-        s[:, 7:11] = 0
+        s[:, 6], s[:, 7], s[:, 11] = vx[:, k], vy[:, k], wz[:, k]
+        s[:, 8:11] = 0
         states.append(s)
     out = torch.stack(states, 1)
     out[..., 5] = torch.remainder(out[..., 5] + math.pi, 2 * math.pi) - math.pi
@@ -65,10 +66,32 @@ def test_m1_horizon_parallel_equals_step_by_step():
     x0 = torch.zeros(64, 12)
     x0[:, :2] = torch.rand(64, 2, generator=g) * 4 - 2
     x0[:, 5] = torch.rand(64, generator=g) * 6 - 3
+    x0[:, 6] = torch.rand(64, generator=g) * 2.4 - 0.6    # some reversing, some stopped
+    x0[:, 7] = 0.1 * torch.randn(64, generator=g)
+    x0[:, 11] = torch.randn(64, generator=g)
     u = torch.rand(64, 20, 2, generator=g) * 2 - 1
     ours = BicycleSE3().rollout(x0, u, tm)
     ref = _reference_m1(x0, u, tm)
     torch.testing.assert_close(ours[:, 1:], ref[:, 1:], atol=2e-4, rtol=0)
+
+
+def test_bicycle_lags_settle_on_the_command_and_slip_sideways():
+    """Held controls: speed and curvature reach the command; the centre slips by beta."""
+    x0 = torch.zeros(3, 12)
+    x0[:, 6] = torch.tensor([0.0, 1.0, -0.5])
+    u = torch.tensor([[0.5, 0.0], [0.8, 1.0], [-0.3, -0.6]])[:, None].expand(3, 40, 2).contiguous()
+    vx, vy, wz = bicycle_motion(x0, u, CFG)
+    speed = u[:, 0, 0] * CFG.v_max
+    kappa = torch.tan(u[:, 0, 1] * CFG.max_steer) / CFG.wheelbase
+    beta = torch.atan(0.5 * CFG.wheelbase * kappa)
+    torch.testing.assert_close(vx[:, -1], speed * torch.cos(beta))
+    torch.testing.assert_close(vy[:, -1], speed * torch.sin(beta))
+    torch.testing.assert_close(wz[:, -1], speed * torch.cos(beta) * kappa)
+    # the first step lags: from rest the mean speed is well below the command
+    assert 0.1 * speed[0] < vx[0, 0] < 0.7 * speed[0]
+    # with no lag the first step already moves at the command
+    instant = DynamicsConfig(speed_lag=0.0, steer_lag=0.0)
+    torch.testing.assert_close(bicycle_motion(x0, u, instant)[0][:, 0], vx[:, -1])
 
 
 @pytest.fixture(scope="module")

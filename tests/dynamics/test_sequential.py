@@ -1,6 +1,7 @@
 """The row-layout sequential rollout of M2/M3 against a plain per-step reference."""
 
 import copy
+import dataclasses
 import math
 
 import pytest
@@ -12,6 +13,8 @@ from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.sequential import linear_layers, mlp_rows
 from ado_gym.dynamics.terrain_map import TerrainMap, bilinear
 from ado_gym.terrain.courses import make_course
+
+from .reference import reference_bicycle
 
 
 @pytest.fixture(scope="module")
@@ -30,11 +33,12 @@ def reference_rollout(model, x0, controls, terrain):
     m3 = hasattr(model, "head")
     net = model.head.net if m3 else model.mlp.net
     x, y, z, roll, pitch, yaw, vx, vy, wz = (x0[:, i] for i in (0, 1, 2, 3, 4, 5, 6, 7, 11))
+    # the heads correct the bicycle's steady state (no lags; see dynamics.sequential)
+    prior = reference_bicycle(x0, controls, dataclasses.replace(cfg, speed_lag=0.0, steer_lag=0.0))
     states = [x0]
     for k in range(controls.shape[1]):
         u = controls[:, k]
-        v = u[:, 0] * cfg.v_max
-        r = v * torch.tan(u[:, 1] * cfg.max_steer) / cfg.wheelbase
+        bx, by, r = (p[:, k] for p in prior)
         features = [vx / cfg.v_max, vy / cfg.v_max, wz / 2, roll, pitch, u[:, 0], u[:, 1], r / 2]
         if m3:
             c, s = torch.cos(yaw), torch.sin(yaw)
@@ -44,7 +48,7 @@ def reference_rollout(model, x0, controls, terrain):
                 for f, left in model.points.tolist()], dim=2)           # (K, E, P)
             features += list(seen.reshape(len(x), -1).T)                # channel-major
         out = net(torch.stack(features, dim=1))
-        vx, vy, wz = v + out[:, 0] * cfg.v_max, out[:, 1] * cfg.v_max, r + 2 * out[:, 2]
+        vx, vy, wz = bx + out[:, 0] * cfg.v_max, by + out[:, 1] * cfg.v_max, r + 2 * out[:, 2]
         mid = yaw + 0.5 * cfg.dt * wz
         x = x + cfg.dt * (torch.cos(mid) * vx - torch.sin(mid) * vy)
         y = y + cfg.dt * (torch.sin(mid) * vx + torch.cos(mid) * vy)

@@ -41,6 +41,9 @@ def test_collect_resumes_and_train_models_writes_loadable_weights(tmp_path, caps
     meta = json.loads((weights / "metadata.json").read_text())
     assert meta["command"].startswith("ado-gym train-models") and meta["seed"] == 0
     assert set(meta["heldout_error"]["all"]) >= {"M1", "M2", "M3"}
+    # M2 is fitted on firm ground only: the flat course's concrete, not the procedural mix
+    assert meta["m2_train_windows"]["classes"] == ["concrete", "grass"]
+    assert 0 < meta["m2_train_windows"]["windows"] < meta["train_windows"]
     library = load_library(str(weights))
     x0 = torch.zeros(2, 12)
     out_states = library[2].rollout(x0, torch.zeros(2, 3, 2),
