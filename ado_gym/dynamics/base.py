@@ -109,8 +109,8 @@ def bicycle_motion(x0: torch.Tensor, controls: torch.Tensor, cfg: DynamicsConfig
     # is lagging the curvature.
     slip0 = wz0 * vx0 * half_base / (vx0 * vx0 + _STOPPED_SPEED ** 2)
     speed = first_order_lag(controls[..., 0] * cfg.v_max, speed0, cfg.speed_lag, cfg.dt)
-    slip = first_order_lag(torch.tan(controls[..., 1] * cfg.max_steer).mul_(half_base),
-                           slip0, cfg.steer_lag, cfg.dt)                   # tan(beta)
+    slip = first_order_lag(torch.tan(controls[..., 1] * cfg.max_steer).mul_(0.5),
+                           slip0, cfg.steer_lag, cfg.dt)   # tan(beta) = tan(delta) / 2
     vx = slip.square().add_(1.0).rsqrt_().mul_(speed)              # speed * cos(beta)
     vy = vx * slip                                                 # speed * sin(beta)
     return vx, vy, vy * (1.0 / half_base)                          # wz = vx * kappa
