@@ -31,16 +31,19 @@ def from_dict(cls: type[T], values: Mapping[str, Any] | None) -> T:
     return cls(**values)
 
 
-def check_non_negative(owner: object, prefix: str = "") -> None:
-    """Every field of the dataclass ``owner`` must be a number >= 0 (weights, costs).
+def check_non_negative(owner: object, prefix: str = "", names: tuple[str, ...] = ()) -> None:
+    """Fields of the dataclass ``owner`` must be numbers >= 0 (weights, costs, lags).
+
+    Args:
+        names: the fields to check; empty: all of them.
 
     Raises:
         ValueError: naming the field as ``prefix + name``.
     """
-    for f in dataclasses.fields(owner):
-        v = getattr(owner, f.name)
+    for name in names or [f.name for f in dataclasses.fields(owner)]:
+        v = getattr(owner, name)
         if not (isinstance(v, (int, float)) and v >= 0):
-            raise ValueError(f"{prefix}{f.name} must be a number >= 0, got {v!r}")
+            raise ValueError(f"{prefix}{name} must be a number >= 0, got {v!r}")
 
 
 def _check_positive(owner: object, *names: str) -> None:
@@ -204,10 +207,7 @@ class DynamicsConfig:
 
     def __post_init__(self) -> None:
         _check_positive(self, "dt", "v_max", "wheelbase", "track", "max_steer", "ride_height")
-        for name in ("speed_lag", "steer_lag"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and value >= 0):
-                raise ValueError(f"DynamicsConfig.{name} must be a number >= 0, got {value!r}")
+        check_non_negative(self, "DynamicsConfig.", ("speed_lag", "steer_lag"))
 
 
 @dataclasses.dataclass(frozen=True)

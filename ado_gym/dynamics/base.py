@@ -84,8 +84,12 @@ def first_order_lag(target: torch.Tensor, start: torch.Tensor, tau: float,
     return torch.addmm(start * q.to(target.dtype), target, means_t.to(target.dtype))
 
 
-def bicycle_motion(x0: torch.Tensor, controls: torch.Tensor, cfg: DynamicsConfig
-                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+#: Speed (m/s) below which the curvature in a start state is read as going to zero.
+_STOPPED_SPEED = 0.1
+
+
+def bicycle_motion(x0: torch.Tensor, controls: torch.Tensor, cfg: DynamicsConfig,
+                   lagged: bool = True) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The kinematic bicycle's mean body velocities over each step: vx, vy (m/s), wz (rad/s).
 
     Speed and path curvature follow throttle and steer through first-order lags
@@ -97,27 +101,26 @@ def bicycle_motion(x0: torch.Tensor, controls: torch.Tensor, cfg: DynamicsConfig
 
     Args:
         x0: (K, 12) start states. controls: (K, H, 2) throttle, steer in [-1, 1].
+        lagged: False: the steady state, as if both lags were 0 (x0 is not read).
 
     Returns:
         Three (K, H) tensors.
     """
-    vx0, vy0, wz0 = x0[:, 6:7], x0[:, 7:8], x0[:, 11:12]
+    speed = controls[..., 0] * cfg.v_max
+    slip = torch.tan(controls[..., 1] * cfg.max_steer).mul_(0.5)  # tan(beta) = tan(delta) / 2
     half_base = 0.5 * cfg.wheelbase
-    speed0 = torch.copysign(torch.hypot(vx0, vy0), vx0)
-    # tan(beta) = kappa * wheelbase / 2 in x0, from wz = vx * kappa; it tends to 0
-    # (straight) as the crawler stops. The lag is linear, so lagging tan(beta)
-    # is lagging the curvature.
-    slip0 = wz0 * vx0 * half_base / (vx0 * vx0 + _STOPPED_SPEED ** 2)
-    speed = first_order_lag(controls[..., 0] * cfg.v_max, speed0, cfg.speed_lag, cfg.dt)
-    slip = first_order_lag(torch.tan(controls[..., 1] * cfg.max_steer).mul_(0.5),
-                           slip0, cfg.steer_lag, cfg.dt)   # tan(beta) = tan(delta) / 2
+    if lagged:
+        vx0, vy0, wz0 = x0[:, 6:7], x0[:, 7:8], x0[:, 11:12]
+        speed0 = torch.copysign(torch.hypot(vx0, vy0), vx0)
+        # tan(beta) = kappa * wheelbase / 2 in x0, from wz = vx * kappa; it tends to 0
+        # (straight) as the crawler stops. The lag is linear, so lagging tan(beta)
+        # is lagging the curvature.
+        slip0 = wz0 * vx0 * half_base / (vx0 * vx0 + _STOPPED_SPEED ** 2)
+        speed = first_order_lag(speed, speed0, cfg.speed_lag, cfg.dt)
+        slip = first_order_lag(slip, slip0, cfg.steer_lag, cfg.dt)
     vx = slip.square().add_(1.0).rsqrt_().mul_(speed)              # speed * cos(beta)
     vy = vx * slip                                                 # speed * sin(beta)
     return vx, vy, vy * (1.0 / half_base)                          # wz = vx * kappa
-
-
-#: Speed (m/s) below which the curvature in a start state is read as going to zero.
-_STOPPED_SPEED = 0.1
 
 
 def wheel_offsets(cfg: DynamicsConfig) -> torch.Tensor:

@@ -15,15 +15,13 @@ Per step the head sees, as rows: the body velocities vx, vy (/ v_max) and wz
 (/ 2 rad/s), roll and pitch (rad), the step's throttle and steer and the
 bicycle's yaw rate for the step (/ 2 rad/s), then, for M3, the terrain features
 read at the pose the step starts from. Its output rows 0-2 correct the step's
-mean (vx, vy, wz) over M1's (``base.bicycle_motion``, computed for the whole
-horizon from x0), in units of (v_max, v_max, 2 rad/s); M3's rows 3-5, times
+mean (vx, vy, wz) over the bicycle's steady state (``base.bicycle_motion``
+without M1's lags), in units of (v_max, v_max, 2 rad/s); M3's rows 3-5, times
 ``attitude_scale``, correct the plane fit's z, roll, pitch at the new pose.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import functools
 import math
 from collections.abc import Callable
 
@@ -78,11 +76,6 @@ def pose_rows(pos: torch.Tensor, yaw: torch.Tensor, ones: torch.Tensor) -> torch
     return torch.cat([pos, torch.cos(yaw + _SIN), ones]).T  # sin a = cos(a - pi / 2)
 
 
-@functools.lru_cache(maxsize=8)
-def _steady(cfg: DynamicsConfig) -> DynamicsConfig:
-    return dataclasses.replace(cfg, speed_lag=0.0, steer_lag=0.0)
-
-
 def sequential_rollout(x0: torch.Tensor, controls: torch.Tensor, terrain: TerrainMap,
                        cfg: DynamicsConfig, layers: Layers,
                        read: Callable[[torch.Tensor], torch.Tensor] | None = None,
@@ -105,7 +98,7 @@ def sequential_rollout(x0: torch.Tensor, controls: torch.Tensor, terrain: Terrai
     # The bicycle's steady state (no lags): the head sees its own previous velocity
     # and learns the transients; an x0-anchored lag would make its target depend on
     # the step index, which it does not see.
-    vx, vy, wz = bicycle_motion(x0, controls, _steady(cfg))                # (K, H) each
+    vx, vy, wz = bicycle_motion(x0, controls, cfg, lagged=False)          # (K, H) each
     # Per-step rows for the whole horizon at once, (H, 3, K): the bicycle's mean
     # (vx, vy, wz) and the head's control inputs.
     bicycle_rows = torch.stack([vx, vy, wz]).permute(2, 0, 1).contiguous()
