@@ -1,4 +1,4 @@
-"""Process-wide set-up of torch's vector math, so that same seed means same episode.
+"""Process-wide set-up: torch's vector math (same seed, same episode) and malloc (steady timing).
 
 On this machine (torch 2.13.0 CPU with MKL 2024.2, 2 threads), the *first*
 threaded call of a transcendental op in a process, e.g. ``torch.tan`` over
@@ -15,13 +15,66 @@ processes differed, also after raising the thread count to 4, and the env's
 first planner call was the same in 40 of 40 processes. The torch-based modules
 call ``warm_up_vector_math`` when they are imported (``dynamics.terrain_map``,
 which every model, the planner and its cost import).
+
+The same import calls ``keep_freed_memory``, which makes glibc's malloc keep
+the memory torch frees instead of handing it back to the kernel. A planning
+call allocates and frees a few hundred tensors of 0.1-3 MB (K x H floats and
+the (K, H + 1, 12) states). With glibc's defaults, blocks above its mmap
+threshold (128 KB, raised on the fly up to the largest block freed so far)
+are fresh mmaps, and freed space at the top of the heap beyond twice that
+threshold is trimmed, so the next call page-faults the same memory back in.
+That cost depends on what the process allocated before: one M1 rollout at
+2000 x 30 took 3.1 ms as the first work of a process, and 2.0 ms once the
+semantic map and the learned models had been built; with the memory kept, 2.0
+ms in both (``benchmarks/bench_malloc.py``, which also shows the price: 4 %
+more peak memory).
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import functools
+import os
+import platform
+
 import torch
+
+#: glibc ``mallopt`` parameters (malloc.h) and the values ``keep_freed_memory`` sets.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+#: Blocks below this come from the heap, which reuses them (bytes).
+MMAP_THRESHOLD = 64 << 20
+#: Free space at the top of the heap is returned to the kernel only beyond this (bytes).
+TRIM_THRESHOLD = 256 << 20
+#: ``ADO_GYM_MALLOC=default`` keeps glibc's defaults (for ``bench_malloc``'s baseline).
+MALLOC_ENV = "ADO_GYM_MALLOC"
 
 
 def warm_up_vector_math() -> None:
     """Run one single-threaded transcendental op (a few microseconds; harmless to repeat)."""
     torch.cos(torch.zeros(16))
+
+
+@functools.cache
+def keep_freed_memory() -> bool:
+    """Raise glibc's mmap and trim thresholds (``MMAP_THRESHOLD``, ``TRIM_THRESHOLD``), once.
+
+    Process-wide: the process keeps up to ``TRIM_THRESHOLD`` of freed memory for
+    reuse instead of returning it. Skipped (returns False) off glibc, when
+    ``ADO_GYM_MALLOC=default``, or when the user already tunes malloc through
+    glibc's own ``MALLOC_MMAP_THRESHOLD_`` / ``MALLOC_TRIM_THRESHOLD_`` /
+    ``MALLOC_TOP_PAD_`` variables.
+
+    Returns:
+        True if both thresholds were set.
+    """
+    if os.environ.get(MALLOC_ENV, "") == "default" or platform.libc_ver()[0] != "glibc":
+        return False
+    if any(os.environ.get(f"MALLOC_{name}_") for name in
+           ("MMAP_THRESHOLD", "TRIM_THRESHOLD", "TOP_PAD")):
+        return False
+    libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+    # mallopt returns 1 on success; setting either threshold also stops glibc from
+    # raising the mmap threshold on the fly, so both are set
+    return bool(libc.mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD)
+                and libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD))

@@ -1,5 +1,9 @@
+import os
+import platform
 import subprocess
 import sys
+
+import pytest
 
 # A fresh process: the first threaded call of a transcendental op, against a second one.
 SCRIPT = """
@@ -18,3 +22,46 @@ def test_the_first_threaded_math_call_of_a_process_agrees_with_later_ones():
     runs = [subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True,
                            check=True).stdout.strip() for _ in range(8)]
     assert runs == ["1"] * 8
+
+
+# A fresh process frees a 48 MB tensor (above the 32 MB up to which glibc raises its
+# mmap threshold on the fly, below the package's 64 MB) and prints how much freed
+# memory the heap keeps (mallinfo2's fordblks, MB) and what keep_freed_memory returned.
+MALLOC_SCRIPT = """
+import ctypes
+import torch
+import ado_gym.dynamics.terrain_map  # the torch-based modules set malloc up
+from ado_gym.numerics import keep_freed_memory
+
+class Info(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_size_t) for n in ("arena ordblks smblks hblks hblkhd usmblks "
+                                               "fsmblks uordblks fordblks keepcost").split()]
+
+libc = ctypes.CDLL("libc.so.6")
+libc.mallinfo2.restype = Info
+x = torch.ones(12 << 20)
+del x
+print(keep_freed_memory(), libc.mallinfo2().fordblks >> 20)
+"""
+
+
+def run_malloc_script(**env) -> tuple[str, int]:
+    clean = {k: v for k, v in os.environ.items()
+             if k != "ADO_GYM_MALLOC" and not k.startswith("MALLOC_")}
+    out = subprocess.run([sys.executable, "-c", MALLOC_SCRIPT], capture_output=True, text=True,
+                         check=True, env={**clean, **env}).stdout.split()
+    return out[0], int(out[1])
+
+
+@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's malloc only")
+def test_freed_tensors_stay_in_the_heap_for_reuse():
+    kept, free_mb = run_malloc_script()
+    assert kept == "True" and free_mb >= 48
+
+
+@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's malloc only")
+@pytest.mark.parametrize("env", [{"ADO_GYM_MALLOC": "default"}, {"MALLOC_TOP_PAD_": "0"}])
+def test_malloc_defaults_on_request_or_when_the_user_tunes_malloc(env):
+    kept, free_mb = run_malloc_script(**env)
+    # the 48 MB block was an mmap, handed back when freed
+    assert kept == "False" and free_mb < 48

@@ -13,12 +13,14 @@ import math
 import torch
 import torch.nn.functional as F
 
-from ado_gym.numerics import warm_up_vector_math
+from ado_gym.numerics import keep_freed_memory, warm_up_vector_math
 from ado_gym.terrain.classes import N_CLASSES
 from ado_gym.terrain.course import Course
 
-# before any threaded math in this process (see ado_gym/numerics.py)
+# before any threaded math in this process, and before the planner's first
+# allocations (see ado_gym/numerics.py)
 warm_up_vector_math()
+keep_freed_memory()
 
 #: Reads of at least this many points are split across the intra-op threads (see
 #: ``grid_sample_points``); below it the fork/join costs more than it saves.
