@@ -82,7 +82,8 @@ def sequential_rollout(x0: torch.Tensor, controls: torch.Tensor, terrain: Terrai
                        attitude_scale: torch.Tensor | None = None) -> torch.Tensor:
     """x0 (K, 12), controls (K, H, 2) -> states (K, H + 1, 12), one model step at a time.
 
-    ``states[:, 0]`` is x0 with yaw wrapped and the unmodelled vz, wx, wy set to zero.
+    ``states[:, 0]`` is x0 as given; later steps have yaw wrapped and the unmodelled
+    vz, wx, wy zero.
 
     Args:
         layers: the head (``linear_layers``): (N_STEP_FEATURES + R) rows in, 3 rows out
@@ -126,19 +127,19 @@ def sequential_rollout(x0: torch.Tensor, controls: torch.Tensor, terrain: Terrai
         history.append((pos, att, yaw, vel))
         if read is not None and step + 1 < horizon:
             seen = read(basis)
-    return _stack_rows(history, k)
+    return _stack_rows(x0, history[1:])
 
 
-def _stack_rows(history: list, k: int) -> torch.Tensor:
-    """(K, H + 1, 12) from per-step (pos, att, yaw, vel) rows, with one copy.
+def _stack_rows(x0: torch.Tensor, history: list) -> torch.Tensor:
+    """(K, H + 1, 12): x0 (K, 12), then the per-step (pos, att, yaw, vel) rows, with one copy.
 
-    vz, wx, wy are not modelled by the library and stay zero. The result is a
+    vz, wx, wy are not modelled by the library and stay zero after x0. The result is a
     permuted view of a (H + 1, 12, K) buffer written contiguously.
     """
-    zeros = history[0][0].new_zeros(3, k)
-    flat = []
+    zeros = x0.new_zeros(3, x0.shape[0])
+    flat = [x0.T]
     for pos, att, yaw, vel in history:
         flat += [pos, att, yaw[None], vel[0:2], zeros, vel[2:3]]
-    out = torch.cat(flat).view(len(history), 12, k)
-    out[:, 5] = wrap_angle(out[:, 5])
+    out = torch.cat(flat).view(len(history) + 1, 12, x0.shape[0])
+    out[1:, 5] = wrap_angle(out[1:, 5])
     return out.permute(2, 0, 1)

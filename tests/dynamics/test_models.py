@@ -114,6 +114,11 @@ def test_every_model_keeps_the_protocol(library):
         torch.testing.assert_close(out[:, 0], x0)
         assert torch.isfinite(out).all()
         assert (out[:, -1, 0] > x0[:, 0] + 0.2).all(), model.name  # half throttle moves it
+        # states[:, 0] is x0 as given, also its unmodelled channels and an unwrapped yaw
+        start = torch.rand(5, 12, generator=torch.Generator().manual_seed(1)) - 0.5
+        start[:, 5] = 4.0
+        with torch.inference_mode():
+            assert torch.equal(model.rollout(start, u, tm)[:, 0], start), model.name
     with pytest.raises(ValueError, match="controls must be"):
         library[0].rollout(x0, torch.zeros(4, 7, 2), tm)
     with pytest.raises(ValueError, match="x0 must be"):

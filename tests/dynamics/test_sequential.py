@@ -112,9 +112,7 @@ def test_m2_and_m3_equal_the_plain_reference(library, testbed):
             assert ours.shape == ref.shape == (k, h + 1, 12)
             assert_states_close(ours, ref, model.name)
             assert ours[:, 1:].std(dim=0).mean() > 0.01  # the samples did move apart
-            # the start state: x0 with yaw wrapped and vz, wx, wy zero
-            torch.testing.assert_close(ours[:, 0, [0, 1, 2, 3, 4, 6, 7, 11]],
-                                       x0[:, [0, 1, 2, 3, 4, 6, 7, 11]])
+            assert torch.equal(ours[:, 0], x0), model.name  # the start state as given
 
 
 def test_gradients_equal_the_plain_reference(library, testbed):
