@@ -24,10 +24,12 @@ threshold (128 KB, raised on the fly up to the largest block freed so far)
 are fresh mmaps, and freed space at the top of the heap beyond twice that
 threshold is trimmed, so the next call page-faults the same memory back in.
 That cost depends on what the process allocated before: one M1 rollout at
-2000 x 30 took 3.1 ms as the first work of a process, and 2.0 ms once the
+2000 x 30 took 3.3 ms as the first work of a process, and 2.0 ms once the
 semantic map and the learned models had been built; with the memory kept, 2.0
-ms in both (``benchmarks/bench_malloc.py``, which also shows the price: 4 %
-more peak memory).
+ms in both (``benchmarks/bench_malloc.py``; peak memory +1 %). The thresholds
+are small on purpose: a 256 MB trim threshold was as fast but kept 165 MB more
+resident in the env (``benchmarks/bench_soak.py``: 533 against 368 MB); with
+16 MB and 32 MB the env's footprint is that of glibc's defaults.
 """
 
 from __future__ import annotations
@@ -43,9 +45,9 @@ import torch
 #: glibc ``mallopt`` parameters (malloc.h) and the values ``keep_freed_memory`` sets.
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 #: Blocks below this come from the heap, which reuses them (bytes).
-MMAP_THRESHOLD = 64 << 20
+MMAP_THRESHOLD = 16 << 20
 #: Free space at the top of the heap is returned to the kernel only beyond this (bytes).
-TRIM_THRESHOLD = 256 << 20
+TRIM_THRESHOLD = 32 << 20
 #: ``ADO_GYM_MALLOC=default`` keeps glibc's defaults (for ``bench_malloc``'s baseline).
 MALLOC_ENV = "ADO_GYM_MALLOC"
 
