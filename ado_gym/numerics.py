@@ -24,9 +24,10 @@ threshold (128 KB, raised on the fly up to the largest block freed so far)
 are fresh mmaps, and freed space at the top of the heap beyond twice that
 threshold is trimmed, so the next call page-faults the same memory back in.
 That cost depends on what the process allocated before: one M1 rollout at
-2000 x 30 took 3.3 ms as the first work of a process, and 2.0 ms once the
+2000 x 30 took about 3 ms as the first work of a process, and 2.0 ms once the
 semantic map and the learned models had been built; with the memory kept, 2.0
-ms in both (``benchmarks/bench_malloc.py``; peak memory +1 %). The thresholds
+ms in both (``benchmarks/bench_malloc.py``: 2.97 against 2.01 ms, peak memory
++2 %, in the run the README shows). The thresholds
 are small on purpose: a 256 MB trim threshold was as fast but kept 165 MB more
 resident in the env (``benchmarks/bench_soak.py``: 533 against 368 MB); with
 16 MB and 32 MB the env's footprint is that of glibc's defaults.
