@@ -1,5 +1,6 @@
 import math
 
+import numpy as np
 import torch
 
 from ado_gym.dynamics.library import load_library
@@ -96,3 +97,64 @@ def test_noise_is_the_ar1_recursion_scaled_by_sigma():
     ref = ref * torch.tensor([0.3, 0.5])
     ref[0] = 0.0
     assert noise.is_contiguous() and torch.equal(noise, ref)
+
+
+def test_each_cost_term_pushes_the_right_way_by_its_weight():
+    """Hand-made trajectories on `flat` that differ from a clean one in one way each."""
+    import dataclasses
+
+    course = make_course("flat")
+    terrain = TerrainMap.from_course(course)
+    path = ReferencePath(course.waypoints)
+    cost = PathCost(PathField(path, course.extent), terrain)
+    w, h = cost.weights, 20
+
+    def along(s_from, s_to, offset=0.0, yaw=0.0, shift=(0.0, 0.0)):
+        """(H + 1, 12) states on the path from s_from to s_to (m), moved sideways by offset."""
+        s = torch.linspace(s_from, s_to, h + 2).tolist()
+        pts = torch.from_numpy(np.array([path.point_at(v) for v in s], dtype=np.float32))
+        d = pts[1:] - pts[:-1]
+        heading = torch.atan2(d[:, 1], d[:, 0])
+        states = torch.zeros(h + 1, 12)
+        normal = torch.stack([-torch.sin(heading), torch.cos(heading)], -1)
+        states[:, :2] = pts[:-1] + offset * normal + torch.tensor(shift)
+        states[:, 5] = heading + yaw
+        return states
+
+    def costs(*trajectories, controls=None, s0=2.0, weights=w):
+        c = PathCost(cost.field, terrain, weights)
+        c.s0 = s0
+        states = torch.stack(trajectories)
+        u = torch.zeros(len(trajectories), h, 2) if controls is None else controls
+        return c(states, u)
+
+    clean = along(2.0, 4.0)
+    base, off, turned, short = costs(clean, along(2.0, 4.0, offset=0.3),
+                                     along(2.0, 4.0, yaw=math.pi / 2), along(2.0, 2.5))
+    # 0.3 m off the path on every step: + w.path * 0.3 (bilinear lookup of the distance)
+    assert 0.8 * w.path * 0.3 < off - base < 1.2 * w.path * 0.3
+    # heading across the path: 1 - cos(90 deg) = 1 per step
+    assert 0.9 * w.heading < turned - base < 1.1 * w.heading
+    # 1.5 m less progress along the path: the terminal reward shrinks by w.progress * 1.5
+    assert 0.9 * w.progress * 1.5 < short - base < 1.1 * w.progress * 1.5
+    # roll 0.5 rad: beyond the soft limit (0.3), below the rollover limit
+    tilted = clean.clone()
+    tilted[1:, 3] = 0.5
+    assert torch.isclose(costs(tilted) - base, torch.tensor(w.attitude * 0.2**2), atol=1e-4)
+    # reversing: w.reverse per unit of negative throttle
+    reverse = torch.zeros(1, h, 2)
+    reverse[..., 0] = -0.5
+    assert torch.isclose(costs(clean, controls=reverse) - base,
+                         torch.tensor(w.reverse * 0.5), atol=1e-5)
+    # off the map: only the off-map weight tells the two apart, on the steps outside
+    x_max = terrain.origin[0] + (terrain.shape[1] - 1) * terrain.resolution
+    outside = clean.clone()
+    outside[h // 2 + 1:, 0] = x_max + 1.0
+    no_off_map = dataclasses.replace(w, off_map=0.0)
+    delta = costs(outside) - costs(outside, weights=no_off_map)
+    assert torch.isclose(delta, torch.tensor(w.off_map * (h // 2) / h), atol=1e-4)
+    assert costs(clean) == costs(clean, weights=no_off_map)
+    # near the goal: entering the goal circle beats stopping 0.8 m short of it
+    end = path.length
+    reach, stop = costs(along(end - 1.5, end), along(end - 1.5, end - 0.8), s0=end - 1.5)
+    assert reach < stop - w.goal_reach / 2

@@ -9,7 +9,7 @@ from ado_gym.cli import main
 from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.terrain_map import TerrainMap
 from ado_gym.terrain.courses import make_course
-from ado_gym.training.collect import Episode, collect, run_episode
+from ado_gym.training.collect import Episode, run_episode
 
 
 def test_episode_recording_is_deterministic():
@@ -22,17 +22,22 @@ def test_episode_recording_is_deterministic():
 
 def test_collect_resumes_and_train_models_writes_loadable_weights(tmp_path, capsys):
     out = str(tmp_path / "d.npz")
-    episodes = [Episode("procedural", 1, "train", 1, 3.0), Episode("flat", None, "train", 2, 3.0),
-                Episode("procedural", 10_001, "heldout", 3, 3.0)]
-    summary = collect(out, episodes, workers=1, progress=False)
-    assert summary["episodes"] == 3 and summary["courses"] == {"train": 2, "heldout": 1}
-    shard = tmp_path / "d.npz.parts" / f"{episodes[0].key}.npz"
-    stamp = shard.stat().st_mtime_ns
-    collect(out, episodes, workers=1, progress=False)  # resume: nothing is re-driven
-    assert shard.stat().st_mtime_ns == stamp
+    # the command as a user runs it: one episode per kind of course of the default plan
+    collect_cmd = ["collect", "--out", out, "--train-courses", "1", "--heldout-courses", "1",
+                   "--named-repeats", "1", "--seconds", "3", "--workers", "1"]
+    assert main(collect_cmd) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["episodes"] == 5 and summary["courses"] == {"train": 3, "heldout": 2}
+    shards = sorted((tmp_path / "d.npz.parts").glob("*.npz"))
+    assert len(shards) == 5
+    stamps = [shard.stat().st_mtime_ns for shard in shards]
+    assert main(collect_cmd) == 0  # resume: nothing is re-driven
+    capsys.readouterr()
+    assert [shard.stat().st_mtime_ns for shard in shards] == stamps
     with np.load(out, allow_pickle=False) as data:
-        assert data["course_heights"].shape == (3, 161, 161)
-        assert list(data["course_split"]) == ["train", "train", "heldout"]
+        assert data["course_heights"].shape[0] == 5
+        assert list(data["course_split"]) == ["train"] * 3 + ["heldout"] * 2
+        assert {"flat", "rocky", "testbed"} <= set(data["course_names"].tolist())
 
     weights = tmp_path / "w"
     assert main(["train-models", "--data", out, "--out", str(weights), "--iters", "4",
