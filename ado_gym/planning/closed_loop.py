@@ -59,6 +59,14 @@ class ClosedLoop:
         self.world = world
         self.library = list(library)
         self.planner = MPPI(mppi or MPPIConfig.paper())
+        # the warm-start shift and the replay windows assume the planner's step is the models'
+        for model in self.library:
+            if model.config.dt != self.planner.config.model_dt:
+                raise ValueError(
+                    f"model {model.name} steps {model.config.dt} s but MPPIConfig.model_dt is "
+                    f"{self.planner.config.model_dt} s: pass MPPIConfig(model_dt="
+                    f"{model.config.dt}) or models built with DynamicsConfig(dt="
+                    f"{self.planner.config.model_dt})")
         self.weights = weights or CostWeights()
         self._build(world.course, terrain)
 

@@ -33,6 +33,9 @@ def test_latency_delays_the_command_and_stretches_long_cycles():
         assert world.time == pytest.approx(0.055)
         with pytest.raises(ValueError, match="model index"):
             loop.cycle(3)
+        # a planner stepping the horizon at another rate than the models is refused
+        with pytest.raises(ValueError, match=r"model M1 steps 0.15 s but MPPIConfig.model_dt"):
+            ClosedLoop(world, load_library(), MPPIConfig.fast(model_dt=0.1))
 
 
 def test_reference_path_projection():
