@@ -3,14 +3,19 @@
 The models are called in turn, one rollout each per round; the ratio to M1 is the
 median of the per-round ratios (see ``timing.py``).
 
-Run: ``python benchmarks/bench_models.py [--repeats 30]``. Sizes: the paper's MPPI
-(K=2000, H=30) and the ``fast`` preset. Goal on a 2-core CPU: M1 <= 3 ms,
-M2 <= 15 ms, M3 <= 30 ms at 2000 x 30, with cost order M1 < M2 < M3.
+Run: ``python benchmarks/bench_models.py [--repeats 30] [--accuracy FILE]``. Sizes:
+the paper's MPPI (K=2000, H=30) and the ``fast`` preset. Goal on a 2-core CPU:
+M1 <= 3 ms, M2 <= 15 ms, M3 <= 30 ms at 2000 x 30, with cost order M1 < M2 < M3.
+
+With ``--accuracy`` (the JSON of ``ado-gym eval-models --json``), a second table
+puts each model's held-out error beside its paper-size rollout time and marks
+the accuracy/efficiency Pareto front: the models no other model beats in both.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 
 import torch
@@ -28,13 +33,20 @@ SIZES = tuple((name, make().samples, make().horizon) for name, make in PRESETS.i
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=30)
+    parser.add_argument("--accuracy", default=None,
+                        help="eval-models JSON (e.g. results/model_accuracy.json): Pareto table")
     args = parser.parse_args()
+    accuracy = None
+    if args.accuracy:
+        with open(args.accuracy) as f:
+            accuracy = json.load(f)["all"]
     terrain = TerrainMap.from_course(make_course("testbed"))
     library = load_library()
     gen = torch.Generator().manual_seed(0)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
     print("| preset | K x H | model | median ms | ns per sample-step | vs M1 |")
     print("|---|---|---|---:|---:|---:|")
+    paper_ms = {}
     for label, k, h in SIZES:
         x0 = torch.zeros(k, 12)
         x0[:, 0], x0[:, 1], x0[:, 6] = -3.0, -3.0, 1.0
@@ -48,6 +60,24 @@ def main() -> None:
             ratio = paired_ratio(times[model.name], times[first])
             print(f"| {label} | {k} x {h} | {model.name} | {ms:.2f} | {1e6 * ms / (k * h):.0f} | "
                   f"{ratio:.1f} |")
+            if label == "paper":
+                paper_ms[model.name] = ms
+    if accuracy is not None:
+        print_pareto(paper_ms, accuracy)
+
+
+def print_pareto(ms: dict[str, float], accuracy: dict) -> None:
+    """Held-out error e against paper-size rollout ms; a model is on the front unless
+    another is at least as fast and as accurate, and better in one."""
+    print()
+    print(f"| model | held-out e ({accuracy['windows']} windows) | rollout ms, 2000 x 30 | "
+          "on the Pareto front |")
+    print("|---|---:|---:|---|")
+    for name, t in ms.items():
+        e = accuracy[name]
+        dominated = any(ms[o] <= t and accuracy[o] <= e and (ms[o] < t or accuracy[o] < e)
+                        for o in ms if o != name)
+        print(f"| {name} | {e:.3f} | {t:.2f} | {'no' if dominated else 'yes'} |")
 
 
 if __name__ == "__main__":
