@@ -8,6 +8,7 @@ import torch
 from ado_gym.cli import main
 from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.terrain_map import TerrainMap
+from ado_gym.dynamics.weights import read_weights
 from ado_gym.terrain.courses import make_course
 from ado_gym.training.collect import Episode, run_episode
 
@@ -49,8 +50,32 @@ def test_collect_resumes_and_train_models_writes_loadable_weights(tmp_path, caps
     # M2 is fitted on firm ground only: the flat course's concrete, not the procedural mix
     assert meta["m2_train_windows"]["classes"] == ["concrete", "grass"]
     assert 0 < meta["m2_train_windows"]["windows"] < meta["train_windows"]
+    # same seed, same weights, bit for bit; another seed, other weights
+    again, other = tmp_path / "w_again", tmp_path / "w_seed1"
+    for folder, seed in ((again, "0"), (other, "1")):
+        assert main(["train-models", "--data", out, "--out", str(folder), "--iters", "4",
+                     "--m3-iters", "4", "--ae-iters", "2", "--seed", seed]) == 0
+    for name in ("m2_residual.npz", "m3_terrain.npz"):
+        first, _ = read_weights(str(weights / name))
+        same, _ = read_weights(str(again / name))
+        differ, _ = read_weights(str(other / name))
+        assert first.keys() == same.keys() == differ.keys()
+        assert all(torch.equal(first[k], same[k]) for k in first)
+        assert not all(torch.equal(first[k], differ[k]) for k in first)
     library = load_library(str(weights))
     x0 = torch.zeros(2, 12)
     out_states = library[2].rollout(x0, torch.zeros(2, 3, 2),
                                     TerrainMap.from_course(make_course("flat")))
     assert out_states.shape == (2, 4, 12)
+
+
+def test_autoencoder_pretraining_learns_to_reconstruct_the_patches():
+    from ado_gym.dynamics.m3_terrain_net import TerrainNet
+    from ado_gym.training.train_models import pretrain_autoencoder
+
+    maps = [TerrainMap.from_course(make_course(name)) for name in ("flat", "rocky", "testbed")]
+    torch.manual_seed(0)
+    losses = pretrain_autoencoder(TerrainNet(), maps, seed=0, iters=40, progress=False)
+    assert len(losses) == 40
+    # about 0.17 at the start, under 0.05 after 40 steps here
+    assert np.mean(losses[-5:]) < 0.5 * np.mean(losses[:5])
