@@ -48,3 +48,24 @@ def test_reference_path_projection():
     np.testing.assert_allclose(path.point_at(3.0), [2.0, 1.0])
     with pytest.raises(ValueError):
         ReferencePath(np.zeros((1, 2)))
+
+
+@pytest.mark.parametrize("name", ["testbed", "causeway"])
+def test_path_field_agrees_with_the_exact_projection(name):
+    import torch
+
+    from ado_gym.planning.path import PathField
+
+    course = make_course(name)
+    path = ReferencePath(course.waypoints)
+    field = PathField(path, course.extent)
+    rng = np.random.default_rng(0)
+    along = np.array([path.point_at(s) for s in rng.uniform(0, path.length, 2000)])
+    pts = along + rng.normal(0.0, 0.4, (2000, 2))          # within about 1 m of the path
+    progress, cross, tangent = path.project(pts)
+    dist, s, cos_t, sin_t = field.sample(torch.tensor(pts, dtype=torch.float32)).numpy().T
+    # bilinear on a 0.1 m grid: errors of about a centimetre, larger only near corners
+    assert np.percentile(np.abs(dist - np.abs(cross)), 95) < 0.03
+    assert np.percentile(np.abs(s - progress), 95) < 0.05
+    heading_err = np.abs(np.angle(np.exp(1j * (np.arctan2(sin_t, cos_t) - tangent))))
+    assert np.percentile(heading_err, 95) < 0.2
