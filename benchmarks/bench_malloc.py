@@ -36,7 +36,6 @@ def measure(repeats: int) -> dict:
     from ado_gym.dynamics.terrain_map import TerrainMap
     from ado_gym.planning.costs import PathCost
     from ado_gym.planning.mppi import MPPI, MPPIConfig
-    from ado_gym.planning.path import PathField, ReferencePath
     from ado_gym.terrain.courses import make_course
 
     course = make_course("testbed")
@@ -45,14 +44,13 @@ def measure(repeats: int) -> dict:
     state[0], state[1], state[6] = course.start[0], course.start[1], 0.5
     x0 = MPPI(cfg).start_states(state)
     u = torch.rand(cfg.samples, cfg.horizon, 2, generator=torch.Generator().manual_seed(0)) * 2 - 1
-    # M1 on a plain height map first, before the semantic map and the learned models
-    # exist (as in bench_models): what the process allocated before decides, under
-    # glibc's defaults, how far its mmap threshold has been raised
-    m1, plain = BicycleSE3(), TerrainMap.from_course(course)
+    # M1 first, before the cost's path field and the learned models exist (as in
+    # bench_models): what the process allocated before decides, under glibc's
+    # defaults, how far its mmap threshold has been raised
+    m1, terrain = BicycleSE3(), TerrainMap.from_course(course)
     result = {"M1 alone": statistics.median(
-        interleaved_ms({"M1": lambda: m1.rollout(x0, u, plain)}, repeats)["M1"])}
-    terrain = TerrainMap.from_course(course, semantic=True)
-    cost = PathCost(PathField(ReferencePath(course.waypoints), course.extent), terrain)
+        interleaved_ms({"M1": lambda: m1.rollout(x0, u, terrain)}, repeats)["M1"])}
+    cost = PathCost.for_course(course, terrain)
     library = load_library()
     fns = {}
     for model in library:

@@ -67,18 +67,18 @@ def main() -> None:
 
 
 def print_pareto(ms: dict[str, float], accuracy: dict) -> None:
-    """Held-out error e against paper-size rollout ms; a model is on the front unless
-    another is at least as fast and as accurate, and better in one."""
+    """Held-out error e against paper-size rollout ms, the front from ``eval.sweep``."""
+    from ado_gym.eval.sweep import pareto_front
+
+    names = list(ms)
+    front = set(pareto_front([accuracy[n] for n in names], [ms[n] for n in names]).tolist())
     print()
     print(f"| model | held-out e ({accuracy['windows']} windows) | rollout ms, 2000 x 30 | "
           "on the Pareto front |")
     print("|---|---:|---:|---|")
-    for name, t in ms.items():
-        e = accuracy[name]
-        dominated = any(ms[o] <= t and accuracy[o] <= e and (ms[o] < t or accuracy[o] < e)
-                        for o in ms if o != name)
-        print(f"| {name} | {e:.3f} | {t:.2f} | {'no' if dominated else 'yes'} |")
-
+    for i, name in enumerate(names):
+        print(f"| {name} | {accuracy[name]:.3f} | {ms[name]:.2f} | "
+              f"{'yes' if i in front else 'no'} |")
 
 if __name__ == "__main__":
     main()

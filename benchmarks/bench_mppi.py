@@ -21,7 +21,6 @@ from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.terrain_map import TerrainMap
 from ado_gym.planning.costs import PathCost
 from ado_gym.planning.mppi import MPPI, PRESETS
-from ado_gym.planning.path import PathField, ReferencePath
 from ado_gym.terrain.courses import make_course
 
 
@@ -79,8 +78,7 @@ def main() -> None:
     args = parser.parse_args()
     course = make_course("testbed")
     terrain = TerrainMap.from_course(course)
-    path = ReferencePath(course.waypoints)
-    cost = PathCost(PathField(path, course.extent), terrain)
+    cost = PathCost.for_course(course, terrain)
     state = torch.zeros(12)
     state[0], state[1], state[6] = course.start[0], course.start[1], 0.5
     library = load_library()

@@ -110,7 +110,7 @@ def sequential_rollout(x0: torch.Tensor, controls: torch.Tensor, terrain: Terrai
     ones = x0.new_ones(1, k)
     rows = x0.T
     pos, att, yaw, vel = rows[0:2], rows[2:5], rows[5], rows[[6, 7, 11]]
-    history = [(pos, att, yaw, vel)]
+    history = []                                                  # steps 1..H
     seen = read(pose_rows(pos, yaw, ones)) if read is not None else None
     for step in range(horizon):
         features = [vel * in_scale, att[1:3], control_rows[step]]
@@ -127,7 +127,7 @@ def sequential_rollout(x0: torch.Tensor, controls: torch.Tensor, terrain: Terrai
         history.append((pos, att, yaw, vel))
         if read is not None and step + 1 < horizon:
             seen = read(basis)
-    return _stack_rows(x0, history[1:])
+    return _stack_rows(x0, history)
 
 
 def _stack_rows(x0: torch.Tensor, history: list) -> torch.Tensor:

@@ -13,7 +13,7 @@ import torch
 
 from ado_gym.config import _check_positive, check_non_negative
 from ado_gym.dynamics.terrain_map import TerrainMap
-from ado_gym.planning.path import PathField
+from ado_gym.planning.path import PathField, ReferencePath
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,6 +82,12 @@ class PathCost:
         self.length = field.path.length
         #: the robot's current arc-length progress, m; set by the closed loop each cycle
         self.s0 = 0.0
+
+    @classmethod
+    def for_course(cls, course, terrain: TerrainMap,
+                   weights: CostWeights | None = None) -> PathCost:
+        """The cost of following ``course``'s waypoints (a ``terrain.course.Course``)."""
+        return cls(PathField(ReferencePath(course.waypoints), course.extent), terrain, weights)
 
     def __call__(self, states: torch.Tensor, controls: torch.Tensor) -> torch.Tensor:
         """states (K, H + 1, 12), controls (K, H, 2) -> (K,) total cost."""

@@ -20,14 +20,13 @@ def profile_models(preset: str = "paper", repeats: int = 20, course: str = "test
     from ado_gym.dynamics.terrain_map import TerrainMap
     from ado_gym.planning.costs import PathCost
     from ado_gym.planning.mppi import MPPI, PRESETS
-    from ado_gym.planning.path import PathField, ReferencePath
     from ado_gym.terrain.courses import make_course
 
     if preset not in PRESETS:
         raise ValueError(f"unknown planner preset {preset!r}; valid: {', '.join(PRESETS)}")
     c = make_course(course)
     terrain = TerrainMap.from_course(c)
-    cost = PathCost(PathField(ReferencePath(c.waypoints), c.extent), terrain)
+    cost = PathCost.for_course(c, terrain)
     state = torch.zeros(12)
     state[0], state[1], state[5] = c.start
     out = {}

@@ -105,11 +105,10 @@ def test_each_cost_term_pushes_the_right_way_by_its_weight():
 
     course = make_course("flat")
     terrain = TerrainMap.from_course(course)
-    path = ReferencePath(course.waypoints)
-    cost = PathCost(PathField(path, course.extent), terrain)
-    w, h = cost.weights, 20
+    cost = PathCost.for_course(course, terrain)
+    path, w, h = cost.field.path, cost.weights, 20
 
-    def along(s_from, s_to, offset=0.0, yaw=0.0, shift=(0.0, 0.0)):
+    def along(s_from, s_to, offset=0.0, yaw=0.0):
         """(H + 1, 12) states on the path from s_from to s_to (m), moved sideways by offset."""
         s = torch.linspace(s_from, s_to, h + 2).tolist()
         pts = torch.from_numpy(np.array([path.point_at(v) for v in s], dtype=np.float32))
@@ -117,7 +116,7 @@ def test_each_cost_term_pushes_the_right_way_by_its_weight():
         heading = torch.atan2(d[:, 1], d[:, 0])
         states = torch.zeros(h + 1, 12)
         normal = torch.stack([-torch.sin(heading), torch.cos(heading)], -1)
-        states[:, :2] = pts[:-1] + offset * normal + torch.tensor(shift)
+        states[:, :2] = pts[:-1] + offset * normal
         states[:, 5] = heading + yaw
         return states
 
