@@ -1,4 +1,4 @@
-"""Process-wide set-up: torch's vector math (same seed, same episode) and malloc (steady timing).
+"""Numerics of the torch code: process set-up (vector math, malloc) and weights without subnormals.
 
 On this machine (torch 2.13.0 CPU with MKL 2024.2, 2 threads), the *first*
 threaded call of a transcendental op in a process, e.g. ``torch.tan`` over
@@ -31,6 +31,9 @@ ms in both (``benchmarks/bench_malloc.py``: 2.97 against 2.01 ms, peak memory
 are small on purpose: a 256 MB trim threshold was as fast but kept 165 MB more
 resident in the env (``benchmarks/bench_soak.py``: 533 against 368 MB); with
 16 MB and 32 MB the env's footprint is that of glibc's defaults.
+
+``drop_negligible`` is for the weights of weighted sums (the lag filters, MPPI's
+softmax): it zeroes the weights whose products would be subnormal floats.
 """
 
 from __future__ import annotations
@@ -51,6 +54,26 @@ MMAP_THRESHOLD = 16 << 20
 TRIM_THRESHOLD = 32 << 20
 #: ``ADO_GYM_MALLOC=default`` keeps glibc's defaults (for ``bench_malloc``'s baseline).
 MALLOC_ENV = "ADO_GYM_MALLOC"
+
+
+#: Weights below this are dropped by ``drop_negligible``.
+NEGLIGIBLE_WEIGHT = 1e-20
+
+
+def drop_negligible(weights: torch.Tensor) -> torch.Tensor:
+    """``weights`` with entries of magnitude below ``NEGLIGIBLE_WEIGHT`` set to 0.
+
+    For the weights of a weighted sum (a lag filter's matrix, MPPI's softmax)
+    whose tiny entries would make float32 subnormals (below 1.2e-38): x86 works
+    on those in microcode, many times slower than on normal floats. The steer
+    lag's (2000 x 30) @ (30 x 30) product took 0.34 ms against the speed lag's
+    0.05 ms, whose weights are all above 1e-12; about 5 % of MPPI's 2000 softmax
+    weights are subnormal in a typical call. A weight under 1e-20 moves its sum by
+    less than 1e-20 of the term it weighs, far below float32's resolution (1.2e-7)
+    of any sum of order 1e-12 or more, so the results are unchanged (bit for bit
+    on the rollouts and planning calls checked, see the tests).
+    """
+    return torch.where(weights.abs() < NEGLIGIBLE_WEIGHT, torch.zeros_like(weights), weights)
 
 
 def warm_up_vector_math() -> None:

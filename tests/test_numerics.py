@@ -1,9 +1,11 @@
+import math
 import os
 import platform
 import subprocess
 import sys
 
 import pytest
+import torch
 
 # A fresh process: the first threaded call of a transcendental op, against a second one.
 SCRIPT = """
@@ -65,3 +67,34 @@ def test_malloc_defaults_on_request_or_when_the_user_tunes_malloc(env):
     kept, free_mb = run_malloc_script(**env)
     # the 12 MB block was an mmap, handed back when freed
     assert kept == "False" and free_mb < 12
+
+
+def test_drop_negligible_zeroes_only_the_tiny_weights():
+    from ado_gym.numerics import NEGLIGIBLE_WEIGHT, drop_negligible
+
+    w = torch.tensor([0.5, -0.25, 2e-20, -3e-21, 1e-39, 0.0, 1e-12])
+    assert NEGLIGIBLE_WEIGHT == 1e-20
+    assert drop_negligible(w).tolist() == [0.5, -0.25, w[2].item(), 0.0, 0.0, 0.0, w[6].item()]
+
+
+def test_the_steer_lag_filter_has_no_subnormal_making_weights_and_keeps_its_means():
+    """The fast steer lag's far weights (down to 1e-45) are dropped, and the step means still
+    equal the float64 recursion they discretise."""
+    from ado_gym.config import DynamicsConfig
+    from ado_gym.dynamics.base import _lag_filter, first_order_lag
+
+    cfg = DynamicsConfig()
+    means_t, q = _lag_filter(30, cfg.steer_lag, cfg.dt)
+    nonzero = torch.cat([means_t[means_t != 0].abs(), q[q != 0].abs()])
+    assert nonzero.min() >= 1e-20
+    assert (means_t == 0).sum() > 435  # the upper triangle, and the dropped far weights
+    target = torch.rand(64, 30, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    start = torch.rand(64, 1, generator=torch.Generator().manual_seed(1), dtype=torch.float64)
+    a = math.exp(-cfg.dt / cfg.steer_lag)
+    m = cfg.steer_lag / cfg.dt * (1 - a)
+    y, expected = start[:, 0], []
+    for k in range(30):  # step mean, then the value at the step's end
+        expected.append(target[:, k] + m * (y - target[:, k]))
+        y = a * y + (1 - a) * target[:, k]
+    got = first_order_lag(target.float(), start.float(), cfg.steer_lag, cfg.dt)
+    assert torch.allclose(got.double(), torch.stack(expected, 1), atol=1e-6)

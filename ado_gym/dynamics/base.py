@@ -15,6 +15,7 @@ import torch
 
 from ado_gym.config import DynamicsConfig
 from ado_gym.dynamics.terrain_map import TerrainMap, grid_sample_points
+from ado_gym.numerics import drop_negligible
 
 STATE_DIM = 12
 CONTROL_DIM = 2
@@ -55,7 +56,9 @@ def _lag_filter(horizon: int, tau: float, dt: float) -> tuple[torch.Tensor, torc
     over each step: ``y_k = a y_(k-1) + (1 - a) target_k`` at step ends with
     ``a = exp(-dt / tau)``, and step k's mean is ``target_k + m (y_(k-1) - target_k)``
     with ``m = tau / dt (1 - a)``. Both are linear in (targets, start), so the
-    whole horizon's means are one matrix product (built in float64, cached).
+    whole horizon's means are one matrix product (built in float64, cached). The steer
+    lag's far weights (a ** gap with a = 0.024) reach 1e-45 and are dropped: see
+    ``numerics.drop_negligible``.
     """
     a = math.exp(-dt / tau)
     m = tau / dt * (1 - a)
@@ -64,7 +67,7 @@ def _lag_filter(horizon: int, tau: float, dt: float) -> tuple[torch.Tensor, torc
     ends = torch.where(gap >= 0, (1 - a) * a ** gap.clamp(min=0), 0.0)  # y_i from target_j
     means = (1 - m) * torch.eye(horizon, dtype=torch.float64)
     means[1:] += m * ends[:-1]                                       # m * y_(i-1)
-    return means.T.float().contiguous(), (m * a ** k).float()
+    return drop_negligible(means.T.float()).contiguous(), drop_negligible((m * a ** k).float())
 
 
 def first_order_lag(target: torch.Tensor, start: torch.Tensor, tau: float,

@@ -17,6 +17,7 @@ import time
 import torch
 
 from ado_gym.dynamics.terrain_map import TerrainMap
+from ado_gym.numerics import drop_negligible
 
 
 @dataclasses.dataclass(frozen=True)
@@ -177,7 +178,8 @@ class MPPI:
         c = self.config
         costs = torch.where(torch.isfinite(costs), costs, torch.full_like(costs, 1e9))
         best = costs.min()
-        weights = torch.softmax(-(costs - best) / c.temperature, dim=0)
+        # without its subnormal weights, which are many times slower to multiply (numerics)
+        weights = drop_negligible(torch.softmax(-(costs - best) / c.temperature, dim=0))
         self.nominal = (weights[:, None, None] * controls).sum(0)
         trajectory = (weights @ states.reshape(c.samples, -1)).view(c.horizon + 1, 12)
         # every sample lies within the bounds, but their float32 weighted mean can overshoot

@@ -137,3 +137,32 @@ def test_sampled_controls_are_nominal_plus_noise_clamped_with_the_throttle_cap()
     expected = torch.maximum(torch.minimum(raw, cap), torch.tensor([-1.0, -1.0]))
     assert torch.equal(controls, expected)
     assert controls[..., 0].max() == 0.4 and controls[..., 1].max() > 0.4  # the cap bites
+
+
+def test_update_equals_the_raw_softmax_mean_bit_for_bit():
+    """MPPI drops its weights under 1e-20 (subnormals are slow to multiply); on a paper-size
+    call with M1 on the testbed that changes neither the nominal nor the trajectory."""
+    from ado_gym.dynamics.m1_bicycle import BicycleSE3
+    from ado_gym.planning.costs import PathCost
+    from ado_gym.terrain.courses import make_course
+
+    testbed_course = make_course("testbed")
+    terrain = TerrainMap.from_course(testbed_course)
+    cost = PathCost.for_course(testbed_course, terrain)
+    planner = MPPI(MPPIConfig.paper())
+    state = torch.zeros(12)
+    state[:2] = torch.tensor(testbed_course.waypoints[0], dtype=torch.float32)
+    model = BicycleSE3()
+    dropped = 0
+    with torch.inference_mode():
+        for _ in range(3):
+            controls = planner.sample_controls()
+            states = model.rollout(planner.start_states(state), controls, terrain)
+            costs = cost(states, controls)
+            raw = torch.softmax(-(costs - costs.min()) / planner.config.temperature, dim=0)
+            dropped += int(((raw > 0) & (raw < 1e-20)).sum())
+            nominal = (raw[:, None, None] * controls).sum(0)
+            trajectory = (raw @ states.reshape(len(raw), -1)).view(-1, 12)
+            _, got_trajectory, _ = planner.update(controls, states, costs)
+            assert torch.equal(planner.nominal, nominal) and torch.equal(got_trajectory, trajectory)
+    assert dropped > 0  # the case the drop is for does occur
