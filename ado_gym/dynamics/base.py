@@ -48,7 +48,25 @@ def check_rollout_inputs(x0: torch.Tensor, controls: torch.Tensor) -> None:
                          f"got {tuple(controls.shape)}")
 
 
-@functools.lru_cache(maxsize=16)
+def cached_constants(maxsize: int):
+    """``functools.lru_cache`` for functions that build constant tensors.
+
+    The tensors are built outside inference mode whatever the caller's mode: one
+    built first under the planner's ``inference_mode`` would otherwise be an
+    inference tensor, which autograd (training) refuses to save for backward.
+    Callers must not modify the returned tensors.
+    """
+    def wrap(build):
+        @functools.lru_cache(maxsize=maxsize)
+        @functools.wraps(build)
+        def cached(*args):
+            with torch.inference_mode(False):
+                return build(*args)
+        return cached
+    return wrap
+
+
+@cached_constants(maxsize=16)
 def _lag_filter(horizon: int, tau: float, dt: float) -> tuple[torch.Tensor, torch.Tensor]:
     """(H, H) matrix A^T and (H,) weights q with ``step means = target @ A^T + start * q``.
 
@@ -104,10 +122,11 @@ def bicycle_motion(x0: torch.Tensor, controls: torch.Tensor, cfg: DynamicsConfig
 
     Args:
         x0: (K, 12) start states. controls: (K, H, 2) throttle, steer in [-1, 1].
-        lagged: False: the steady state, as if both lags were 0 (x0 is not read).
+        lagged: False: the steady state, as if both lags were 0. x0 is then not read,
+            and the result is elementwise in the controls: any (..., 2) layout works.
 
     Returns:
-        Three (K, H) tensors.
+        Three (K, H) tensors (with ``lagged=False``, of the controls' leading shape).
     """
     speed = controls[..., 0] * cfg.v_max
     slip = torch.tan(controls[..., 1] * cfg.max_steer).mul_(0.5)  # tan(beta) = tan(delta) / 2
@@ -126,9 +145,9 @@ def bicycle_motion(x0: torch.Tensor, controls: torch.Tensor, cfg: DynamicsConfig
     return vx, vy, vy * (1.0 / half_base)                          # wz = vx * kappa
 
 
-def wheel_offsets(cfg: DynamicsConfig) -> torch.Tensor:
+def wheel_offsets(wheelbase: float, track: float) -> torch.Tensor:
     """(4, 2) body-frame (forward, left) wheel contact points: fl, fr, rl, rr (m)."""
-    a, b = cfg.wheelbase / 2, cfg.track / 2
+    a, b = wheelbase / 2, track / 2
     return torch.tensor([[a, b], [a, -b], [-a, b], [-a, -b]], dtype=torch.float32)
 
 
@@ -166,18 +185,6 @@ def grid_projection(points: torch.Tensor, origin: tuple[float, float], resolutio
     return torch.stack([gx, gy], dim=2).reshape(5, -1).float()
 
 
-def point_projection(points: torch.Tensor, origin: tuple[float, float], resolution: float,
-                     shape: tuple[int, int]) -> torch.Tensor:
-    """``grid_projection`` as (P, 5, 2): ``basis (K, 5) @ it`` is (P, K, 2), point-major.
-
-    Point-major coordinates make ``grid_sample_points`` return (C, P * K), which
-    reshapes to (C * P, K) rows (the row layout of ``sequential``), without a copy
-    unless a split read had to be padded.
-    """
-    m = grid_projection(points, origin, resolution, shape)
-    return m.view(5, -1, 2).permute(1, 0, 2).contiguous()
-
-
 def sample_grid(field: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:
     """Bilinear read of ``field`` (C, ny, nx) at (N, 2P) normalised coords -> (N, P, C)."""
     n, p2 = coords.shape
@@ -194,57 +201,61 @@ class PlaneFit:
     Euler angles of a body lying on that plane) and ``z = a + ride_height * n_z``
     with ``n_z`` the plane normal's vertical component. Exact on a plane.
 
-    Built once per (terrain, rollout): the projection of the wheel points is made
-    on first use and kept, so each call is two small matrix products and one
-    ``grid_sample``. ``from_basis`` returns per-pose columns (M1 fits all K x H
-    poses at once); ``rows`` returns (3, N) rows for the sequential models. Each
-    builds only the projection it reads.
+    Cheap to build per (terrain, rollout): the fit matrix and the projections of
+    the wheel points depend only on the wheel geometry and the grid, and are
+    cached across instances (``_wheel_fit``, ``_wheel_projection``), so each call
+    is two small matrix products and one ``grid_sample``. ``from_basis`` returns
+    per-pose columns (M1 fits all K x H poses at once); ``rows`` returns (3, N)
+    rows for the sequential models.
     """
 
     def __init__(self, terrain: TerrainMap, cfg: DynamicsConfig) -> None:
         self.terrain = terrain
         self.cfg = cfg
-        hb, ht = cfg.wheelbase / 2, cfg.track / 2
-        sign_f = torch.tensor([1.0, 1.0, -1.0, -1.0])
-        sign_l = torch.tensor([1.0, -1.0, 1.0, -1.0])
-        # (4, 3): heights -> (a, b, c)
-        self.fit = torch.stack([torch.full((4,), 0.25), sign_f / (4 * hb), sign_l / (4 * ht)], 1)
-        self.fit_rows = self.fit.T.contiguous()                 # (3, 4)
+        self.fit_rows = _wheel_fit(cfg.wheelbase, cfg.track)     # (3, 4): heights -> a, b, c
 
-    @functools.cached_property
-    def projection(self) -> torch.Tensor:
-        """(5, 8) ``grid_projection`` of the wheels, for ``from_basis``."""
-        t = self.terrain
-        return grid_projection(wheel_offsets(self.cfg), t.origin, t.resolution, t.shape)
-
-    @functools.cached_property
-    def point_projection(self) -> torch.Tensor:
-        """(4, 5, 2) ``point_projection`` of the wheels, for ``rows``."""
-        t = self.terrain
-        return point_projection(wheel_offsets(self.cfg), t.origin, t.resolution, t.shape)
+    def _projection(self) -> torch.Tensor:
+        """(5, 8) ``grid_projection`` of the wheels on the terrain's grid."""
+        t, cfg = self.terrain, self.cfg
+        return _wheel_projection(cfg.wheelbase, cfg.track, t.origin, t.resolution, t.shape)
 
     def from_basis(self, basis: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """z, roll, pitch, each (N,), for ``pose_basis`` rows (N, 5)."""
-        h = sample_grid(self.terrain.heights[None], basis @ self.projection)[..., 0]  # (N, 4)
-        abc = h @ self.fit
-        a, b, c = abc[:, 0], abc[:, 1], abc[:, 2]
-        cos_pitch = torch.rsqrt(1 + b * b)          # cos(atan(b))
-        pitch = -torch.atan(b)
+        h = sample_grid(self.terrain.heights[None], basis @ self._projection())[..., 0]
+        # (3, 4) @ (4, N): a, b, c come out as contiguous rows (same values as h @ fit)
+        a, b, c = self.fit_rows @ h.T
+        bb = b * b
+        cos_pitch = torch.rsqrt(1 + bb)          # cos(atan(b))
+        pitch = torch.atan(b).neg_()
         roll = torch.atan(c * cos_pitch)
-        z = a + self.cfg.ride_height * torch.rsqrt(1 + b * b + c * c)
+        z = a + self.cfg.ride_height * torch.rsqrt(bb.add_(1).add_(c * c))   # n_z = rsqrt(...)
         return z, roll, pitch
 
     def rows(self, basis: torch.Tensor) -> torch.Tensor:
         """(3, N) rows [z, roll, pitch] for ``pose_basis`` rows (N, 5); ``from_basis`` in rows."""
         n = basis.shape[0]
-        h = grid_sample_points(self.terrain.heights[None],
-                               torch.matmul(basis, self.point_projection)).view(4, n)
-        abc = self.fit_rows @ h                                  # (3, N): a, b, c
+        h = grid_sample_points(self.terrain.heights[None], basis @ self._projection())
+        abc = self.fit_rows @ h.view(n, 4).T                     # (3, N): a, b, c
         # cumsum of [b^2, c^2] is [b^2, b^2 + c^2], so this is [cos(pitch), n_z]
         inv = torch.rsqrt(torch.cumsum(abc[1:] * abc[1:], 0) + 1)
         z = torch.add(abc[0], inv[1], alpha=self.cfg.ride_height)
         roll_pitch = torch.atan(torch.stack([abc[2] * inv[0], -abc[1]]))
         return torch.cat([z[None], roll_pitch])
+
+
+@cached_constants(maxsize=8)
+def _wheel_fit(wheelbase: float, track: float) -> torch.Tensor:
+    """(3, 4) least-squares plane fit: wheel heights (fl, fr, rl, rr) -> (a, b, c)."""
+    sign_f = torch.tensor([1.0, 1.0, -1.0, -1.0])
+    sign_l = torch.tensor([1.0, -1.0, 1.0, -1.0])
+    return torch.stack([torch.full((4,), 0.25), sign_f / (2 * wheelbase), sign_l / (2 * track)])
+
+
+@cached_constants(maxsize=32)
+def _wheel_projection(wheelbase: float, track: float, origin: tuple[float, float],
+                      resolution: float, shape: tuple[int, int]) -> torch.Tensor:
+    """The wheels' (5, 8) ``grid_projection`` on a grid; shared, read-only."""
+    return grid_projection(wheel_offsets(wheelbase, track), origin, resolution, shape)
 
 
 def plane_fit_attitude(x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor,

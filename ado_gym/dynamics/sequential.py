@@ -99,12 +99,14 @@ def sequential_rollout(x0: torch.Tensor, controls: torch.Tensor, terrain: Terrai
     # The bicycle's steady state (no lags): the head sees its own previous velocity
     # and learns the transients; an x0-anchored lag would make its target depend on
     # the step index, which it does not see.
-    vx, vy, wz = bicycle_motion(x0, controls, cfg, lagged=False)          # (K, H) each
-    # Per-step rows for the whole horizon at once, (H, 3, K): the bicycle's mean
-    # (vx, vy, wz) and the head's control inputs.
-    bicycle_rows = torch.stack([vx, vy, wz]).permute(2, 0, 1).contiguous()
-    control_rows = torch.stack([controls[..., 0], controls[..., 1], 0.5 * wz]
-                               ).permute(2, 0, 1).contiguous()
+    # Without lags it is elementwise, so it runs on the controls in step-major
+    # layout (H, K, 2): one transposing copy, and the per-step rows for the whole
+    # horizon, (H, 3, K), are plain stacks: the bicycle's mean (vx, vy, wz) and the
+    # head's control inputs.
+    steps = controls.transpose(0, 1).contiguous()
+    vx, vy, wz = bicycle_motion(x0, steps, cfg, lagged=False)             # (H, K) each
+    bicycle_rows = torch.stack([vx, vy, wz], dim=1)
+    control_rows = torch.stack([steps[..., 0], steps[..., 1], 0.5 * wz], dim=1)
     in_scale = x0.new_tensor([[1.0 / cfg.v_max], [1.0 / cfg.v_max], [0.5]])
     out_scale = x0.new_tensor([[cfg.v_max], [cfg.v_max], [2.0]])
     ones = x0.new_ones(1, k)

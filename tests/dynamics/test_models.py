@@ -177,3 +177,25 @@ def test_learned_models_beat_m1_on_held_out_rough_terrain(library):
             errors[model.name] = float(e.mean())
     assert errors["M2"] < 0.7 * errors["M1"], errors
     assert errors["M3"] < 0.7 * errors["M1"], errors
+
+
+def test_constants_cached_under_inference_mode_still_serve_autograd():
+    """The plane fit's and lag filters' cached tensors, first built inside the planner's
+    inference mode, are normal tensors: a later gradient through them works (training)."""
+    from ado_gym.dynamics.base import _lag_filter, _wheel_fit, _wheel_projection, first_order_lag
+
+    for cache in (_lag_filter, _wheel_fit, _wheel_projection):
+        cache.cache_clear()
+    tm = plane(0.2, -0.1)
+    x0 = torch.zeros(4, 12)
+    x0[:, 6] = 1.0
+    u = torch.full((4, 5, 2), 0.3)
+    with torch.inference_mode():
+        BicycleSE3(CFG).rollout(x0, u, tm)                       # fills the caches
+    yaw = torch.linspace(-1.0, 1.0, 4, requires_grad=True)
+    z, roll, pitch = plane_fit_attitude(torch.zeros(4), torch.zeros(4), yaw, tm, CFG)
+    (roll + pitch).sum().backward()
+    assert torch.isfinite(yaw.grad).all() and yaw.grad.abs().sum() > 0
+    target = u[..., 1].clone().requires_grad_(True)
+    first_order_lag(target, torch.zeros(4, 1), CFG.steer_lag, CFG.dt).sum().backward()
+    assert target.grad.abs().sum() > 0
