@@ -185,6 +185,18 @@ def grid_projection(points: torch.Tensor, origin: tuple[float, float], resolutio
     return torch.stack([gx, gy], dim=2).reshape(5, -1).float()
 
 
+def point_projection(points: torch.Tensor, origin: tuple[float, float], resolution: float,
+                     shape: tuple[int, int]) -> torch.Tensor:
+    """``grid_projection`` as (P, 5, 2): ``basis (K, 5) @ it`` is (P, K, 2), point-major.
+
+    Point-major coordinates make ``grid_sample_points`` return (C, P * K), which
+    reshapes to (C * P, K) rows (the row layout of ``sequential``), without a copy
+    unless a split read had to be padded.
+    """
+    m = grid_projection(points, origin, resolution, shape)
+    return m.view(5, -1, 2).permute(1, 0, 2).contiguous()
+
+
 def sample_grid(field: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:
     """Bilinear read of ``field`` (C, ny, nx) at (N, 2P) normalised coords -> (N, P, C)."""
     n, p2 = coords.shape
@@ -203,7 +215,7 @@ class PlaneFit:
 
     Cheap to build per (terrain, rollout): the fit matrix and the projections of
     the wheel points depend only on the wheel geometry and the grid, and are
-    cached across instances (``_wheel_fit``, ``_wheel_projection``), so each call
+    cached across instances (``_wheel_fit``, ``_wheel_projections``), so each call
     is two small matrix products and one ``grid_sample``. ``from_basis`` returns
     per-pose columns (M1 fits all K x H poses at once); ``rows`` returns (3, N)
     rows for the sequential models.
@@ -212,18 +224,20 @@ class PlaneFit:
     def __init__(self, terrain: TerrainMap, cfg: DynamicsConfig) -> None:
         self.terrain = terrain
         self.cfg = cfg
-        self.fit_rows = _wheel_fit(cfg.wheelbase, cfg.track)     # (3, 4): heights -> a, b, c
+        # heights -> (a, b, c): (4, 3) for from_basis, (3, 4) for rows
+        self.fit, self.fit_rows = _wheel_fit(cfg.wheelbase, cfg.track)
 
-    def _projection(self) -> torch.Tensor:
-        """(5, 8) ``grid_projection`` of the wheels on the terrain's grid."""
+    def _projections(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The wheels' (5, 8) ``grid_projection`` and (4, 5, 2) ``point_projection``."""
         t, cfg = self.terrain, self.cfg
-        return _wheel_projection(cfg.wheelbase, cfg.track, t.origin, t.resolution, t.shape)
+        return _wheel_projections(cfg.wheelbase, cfg.track, t.origin, t.resolution, t.shape)
 
     def from_basis(self, basis: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """z, roll, pitch, each (N,), for ``pose_basis`` rows (N, 5)."""
-        h = sample_grid(self.terrain.heights[None], basis @ self._projection())[..., 0]
-        # (3, 4) @ (4, N): a, b, c come out as contiguous rows (same values as h @ fit)
-        a, b, c = self.fit_rows @ h.T
+        h = sample_grid(self.terrain.heights[None], basis @ self._projections()[0])[..., 0]
+        # a, b, c as contiguous rows for the elementwise work below. (Not fit_rows @ h.T:
+        # for N < 12 that product differs from h @ fit in the last bit.)
+        a, b, c = (h @ self.fit).T.contiguous()
         bb = b * b
         cos_pitch = torch.rsqrt(1 + bb)          # cos(atan(b))
         pitch = torch.atan(b).neg_()
@@ -234,8 +248,12 @@ class PlaneFit:
     def rows(self, basis: torch.Tensor) -> torch.Tensor:
         """(3, N) rows [z, roll, pitch] for ``pose_basis`` rows (N, 5); ``from_basis`` in rows."""
         n = basis.shape[0]
-        h = grid_sample_points(self.terrain.heights[None], basis @ self._projection())
-        abc = self.fit_rows @ h.view(n, 4).T                     # (3, N): a, b, c
+        # Point-major reads give (4, N) rows. (One (N, 5) @ (5, 8) product, then a
+        # transpose, is faster than this batched one, but for N < 40 it differs from
+        # it in the last bit, and counterfactual replay rolls out a few windows.)
+        h = grid_sample_points(self.terrain.heights[None],
+                               torch.matmul(basis, self._projections()[1])).view(4, n)
+        abc = self.fit_rows @ h                                  # (3, N): a, b, c
         # cumsum of [b^2, c^2] is [b^2, b^2 + c^2], so this is [cos(pitch), n_z]
         inv = torch.rsqrt(torch.cumsum(abc[1:] * abc[1:], 0) + 1)
         z = torch.add(abc[0], inv[1], alpha=self.cfg.ride_height)
@@ -244,18 +262,24 @@ class PlaneFit:
 
 
 @cached_constants(maxsize=8)
-def _wheel_fit(wheelbase: float, track: float) -> torch.Tensor:
-    """(3, 4) least-squares plane fit: wheel heights (fl, fr, rl, rr) -> (a, b, c)."""
+def _wheel_fit(wheelbase: float, track: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """The least-squares plane fit, wheel heights (fl, fr, rl, rr) -> (a, b, c), as a
+    contiguous (4, 3) matrix and its contiguous (3, 4) transpose."""
     sign_f = torch.tensor([1.0, 1.0, -1.0, -1.0])
     sign_l = torch.tensor([1.0, -1.0, 1.0, -1.0])
-    return torch.stack([torch.full((4,), 0.25), sign_f / (2 * wheelbase), sign_l / (2 * track)])
+    fit = torch.stack([torch.full((4,), 0.25), sign_f / (2 * wheelbase), sign_l / (2 * track)], 1)
+    return fit, fit.T.contiguous()
 
 
 @cached_constants(maxsize=32)
-def _wheel_projection(wheelbase: float, track: float, origin: tuple[float, float],
-                      resolution: float, shape: tuple[int, int]) -> torch.Tensor:
-    """The wheels' (5, 8) ``grid_projection`` on a grid; shared, read-only."""
-    return grid_projection(wheel_offsets(wheelbase, track), origin, resolution, shape)
+def _wheel_projections(wheelbase: float, track: float, origin: tuple[float, float],
+                       resolution: float, shape: tuple[int, int]
+                       ) -> tuple[torch.Tensor, torch.Tensor]:
+    """The wheels' ``grid_projection`` (``from_basis``) and ``point_projection``
+    (``rows``) on a grid; shared, read-only."""
+    wheels = wheel_offsets(wheelbase, track)
+    return (grid_projection(wheels, origin, resolution, shape),
+            point_projection(wheels, origin, resolution, shape))
 
 
 def plane_fit_attitude(x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor,

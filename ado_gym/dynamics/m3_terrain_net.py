@@ -30,7 +30,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ado_gym.config import DynamicsConfig
-from ado_gym.dynamics.base import grid_projection
+from ado_gym.dynamics.base import point_projection
 from ado_gym.dynamics.sequential import N_STEP_FEATURES, linear_layers, sequential_rollout
 from ado_gym.dynamics.terrain_map import TerrainMap, grid_sample_points
 from ado_gym.dynamics.weights import WEIGHTS_DIR, header_int, load_into, read_weights
@@ -157,19 +157,16 @@ class TerrainNet(nn.Module):
     def terrain_reader(self, terrain: TerrainMap, emb: torch.Tensor):
         """A function pose rows (K, 5) -> (embed * P, K) embedding rows at SAMPLE_POINTS.
 
-        Row ``c * P + p`` is channel c at point p: the reads are made point-major, so
-        the ``grid_sample`` output (C, P * K) is already in rows.
+        Row ``c * P + p`` is channel c at point p: the reads are point-major, so the
+        ``grid_sample`` output is already in rows (see ``base.point_projection``).
         """
-        projection = grid_projection(self.points, terrain.origin, 2 * terrain.resolution,
-                                     tuple(emb.shape[1:]))
+        projection = point_projection(self.points, terrain.origin, 2 * terrain.resolution,
+                                      tuple(emb.shape[1:]))
 
         def read(basis: torch.Tensor) -> torch.Tensor:
-            k = basis.shape[0]
-            # one (K, 5) @ (5, 2P) product, then point-major (P, K, 2) coordinates (one
-            # small copy): faster than a batched (P, K, 5) @ (P, 5, 2) product, same values
-            coords = (basis @ projection).view(k, -1, 2).transpose(0, 1)
+            coords = torch.matmul(basis, projection)                 # (P, K, 2)
             # a view, except for split reads that were padded (see grid_sample_points)
-            return grid_sample_points(emb, coords).reshape(-1, k)
+            return grid_sample_points(emb, coords).reshape(-1, basis.shape[0])
 
         return read
 
