@@ -73,7 +73,7 @@ def drop_negligible(weights: torch.Tensor) -> torch.Tensor:
     of any sum of order 1e-12 or more, so the results are unchanged (bit for bit
     on the rollouts and planning calls checked, see the tests).
     """
-    return torch.where(weights.abs() < NEGLIGIBLE_WEIGHT, torch.zeros_like(weights), weights)
+    return weights.masked_fill(weights.abs() < NEGLIGIBLE_WEIGHT, 0.0)
 
 
 def warm_up_vector_math() -> None:

@@ -80,5 +80,6 @@ def print_pareto(ms: dict[str, float], accuracy: dict) -> None:
         print(f"| {name} | {accuracy[name]:.3f} | {ms[name]:.2f} | "
               f"{'yes' if i in front else 'no'} |")
 
+
 if __name__ == "__main__":
     main()

@@ -226,15 +226,13 @@ class PlaneFit:
         self.cfg = cfg
         # heights -> (a, b, c): (4, 3) for from_basis, (3, 4) for rows
         self.fit, self.fit_rows = _wheel_fit(cfg.wheelbase, cfg.track)
-
-    def _projections(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """The wheels' (5, 8) ``grid_projection`` and (4, 5, 2) ``point_projection``."""
-        t, cfg = self.terrain, self.cfg
-        return _wheel_projections(cfg.wheelbase, cfg.track, t.origin, t.resolution, t.shape)
+        # the wheels' (5, 8) grid_projection (from_basis), (4, 5, 2) point_projection (rows)
+        self.projection, self.point_projection = _wheel_projections(
+            cfg.wheelbase, cfg.track, terrain.origin, terrain.resolution, terrain.shape)
 
     def from_basis(self, basis: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """z, roll, pitch, each (N,), for ``pose_basis`` rows (N, 5)."""
-        h = sample_grid(self.terrain.heights[None], basis @ self._projections()[0])[..., 0]
+        h = sample_grid(self.terrain.heights[None], basis @ self.projection)[..., 0]
         # a, b, c as contiguous rows for the elementwise work below. (Not fit_rows @ h.T:
         # for N < 12 that product differs from h @ fit in the last bit.)
         a, b, c = (h @ self.fit).T.contiguous()
@@ -252,7 +250,7 @@ class PlaneFit:
         # transpose, is faster than this batched one, but for N < 40 it differs from
         # it in the last bit, and counterfactual replay rolls out a few windows.)
         h = grid_sample_points(self.terrain.heights[None],
-                               torch.matmul(basis, self._projections()[1])).view(4, n)
+                               torch.matmul(basis, self.point_projection)).view(4, n)
         abc = self.fit_rows @ h                                  # (3, N): a, b, c
         # cumsum of [b^2, c^2] is [b^2, b^2 + c^2], so this is [cos(pitch), n_z]
         inv = torch.rsqrt(torch.cumsum(abc[1:] * abc[1:], 0) + 1)
