@@ -233,9 +233,11 @@ class PlaneFit:
     def from_basis(self, basis: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """z, roll, pitch, each (N,), for ``pose_basis`` rows (N, 5)."""
         h = sample_grid(self.terrain.heights[None], basis @ self.projection)[..., 0]
-        # a, b, c as contiguous rows for the elementwise work below. (Not fit_rows @ h.T:
-        # for N < 12 that product differs from h @ fit in the last bit.)
-        a, b, c = (h @ self.fit).T.contiguous()
+        # a, b, c as strided columns of the (N, 3) product: the elementwise ops below read
+        # them in place, and a transposing copy into rows cost more than that saves
+        # (0.53 against 0.10 ms with the ops after it, at N = 60000). (Not fit_rows @ h.T:
+        # for most N that product differs from h @ fit in the last bit.)
+        a, b, c = (h @ self.fit).unbind(1)
         bb = b * b
         cos_pitch = torch.rsqrt(1 + bb)          # cos(atan(b))
         pitch = torch.atan(b).neg_()

@@ -87,9 +87,11 @@ def bilinear_channels(field: torch.Tensor, origin: tuple[float, float], resoluti
     and a caller that uses the channels one by one reads each contiguously.
     """
     c, ny, nx = field.shape
-    scale = xy.new_tensor([2.0 / (resolution * (nx - 1)), 2.0 / (resolution * (ny - 1))])
-    offset = xy.new_tensor([origin[0], origin[1]])
-    grid = (xy.reshape(-1, 2) - offset) * scale - 1.0
+    # x and y apart, then interleaved: ops that broadcast a (2,) tensor over the last axis
+    # run element by element, these run vectorised (same float32 ops, same values)
+    gx = (xy[..., 0] - origin[0]) * (2.0 / (resolution * (nx - 1))) - 1.0
+    gy = (xy[..., 1] - origin[1]) * (2.0 / (resolution * (ny - 1))) - 1.0
+    grid = torch.stack([gx.reshape(-1), gy.reshape(-1)], dim=1)
     return grid_sample_points(field, grid).view(c, *xy.shape[:-1])
 
 

@@ -93,31 +93,35 @@ class PathCost:
         """states (K, H + 1, 12), controls (K, H, 2) -> (K,) total cost."""
         w = self.weights
         xy = states[:, 1:, :2]
+        yaw = states[:, 1:, 5]
         # Per channel and per angle rather than over trailing axes of size 2 or 4: the path
-        # field's channels come out contiguous and no term reduces over a tiny last axis
-        # (same values as the stacked form).
+        # field's channels come out contiguous and no term reduces over a tiny last axis.
+        # The terms are summed in place, in the order of the formula: the same values as
+        # the expression with a fresh (K, H) tensor per operation, with a working set of
+        # a few tensors instead of about 25, which is what the planning call's memory
+        # traffic (not its arithmetic) is made of.
         dist, s, tangent_cos, tangent_sin = self.field.sample_channels(xy)    # 4 x (K, H)
-        heading_err = 1.0 - (tangent_cos * torch.cos(states[:, 1:, 5])
-                             + tangent_sin * torch.sin(states[:, 1:, 5]))
+        heading_err = torch.cos(yaw).mul_(tangent_cos).add_(torch.sin(yaw).mul_(tangent_sin))
+        heading_err.neg_().add_(1.0)                              # 1 - cos(yaw - tangent)
         roll, pitch = states[:, 1:, 3].abs(), states[:, 1:, 4].abs()
-        excess_roll = (roll - w.attitude_soft).clamp(min=0.0)
-        excess_pitch = (pitch - w.attitude_soft).clamp(min=0.0)
-        rolled = (roll > w.rollover_limit) | (pitch > w.rollover_limit)
-        running = (w.path * dist + w.heading * heading_err
-                   + w.attitude * (excess_roll * excess_roll + excess_pitch * excess_pitch)
-                   + w.rollover * rolled.float()
-                   + w.off_map * (~self.terrain.contains(xy, w.map_margin)).float()
-                   + w.reverse * (-controls[..., 0]).clamp(min=0.0))
-        inside = (s >= self.s0 - 1.0) & (s <= self.s0 + w.corridor_ahead)
-        running = running + w.corridor * (~inside).float()
+        rolled = (roll > w.rollover_limit).logical_or_(pitch > w.rollover_limit).float()
+        excess_roll = roll.sub_(w.attitude_soft).clamp_(min=0.0)
+        excess_pitch = pitch.sub_(w.attitude_soft).clamp_(min=0.0)
+        attitude = excess_roll.mul_(excess_roll).add_(excess_pitch.mul_(excess_pitch))
+        running = dist.mul(w.path).add_(heading_err.mul_(w.heading))
+        running.add_(attitude.mul_(w.attitude)).add_(rolled.mul_(w.rollover))
+        running.add_((~self.terrain.contains(xy, w.map_margin)).float().mul_(w.off_map))
+        running.add_(controls[..., 0].neg().clamp_(min=0.0).mul_(w.reverse))
+        inside = (s >= self.s0 - 1.0).logical_and_(s <= self.s0 + w.corridor_ahead)
+        outside = ~inside
+        running.add_(outside.float().mul_(w.corridor))
         # progress counts only along the corridor: the last in-corridor point of each sample
-        s_in = torch.where(inside, s, torch.full_like(s, -1e9)).amax(1)
-        progress = (s_in - self.s0).clamp(min=0.0, max=w.corridor_ahead)
-        total = -w.progress * progress
+        s_in = s.masked_fill(outside, -1e9).amax(1)
+        total = s_in.sub_(self.s0).clamp_(min=0.0, max=w.corridor_ahead).mul_(-w.progress)
         if self.length - self.s0 <= w.corridor_ahead:
             to_goal = torch.linalg.vector_norm(xy - self.goal, dim=-1)      # (K, H)
             reached = torch.cumsum((to_goal <= w.goal_radius).float(), dim=1) > 0
-            running = running * (~reached).float()                           # episode over
+            running.mul_((~reached).float())                                 # episode over
             total = (total + w.goal * to_goal[:, -1] * (~reached[:, -1]).float()
                      - w.goal_reach * reached[:, -1].float())
         return running.mean(1) + total

@@ -143,8 +143,10 @@ class MPPI:
             a = c.smoothing
             steps = white.transpose(0, 1).contiguous()
             steps[1:].mul_(math.sqrt(1 - a * a))
-            for k in range(1, c.horizon):
-                steps[k].add_(steps[k - 1] * a)
+            rows, carry = steps.unbind(0), torch.empty(c.samples, 2)
+            for prev, row in zip(rows[:-1], rows[1:]):
+                # not add_(prev, alpha=a): that is one fused multiply-add, rounded once
+                row.add_(torch.mul(prev, a, out=carry))
             white = steps.transpose(0, 1)
         noise = torch.mul(white, self.sigma, out=torch.empty(c.samples, c.horizon, 2))
         noise[0] = 0.0
@@ -153,11 +155,13 @@ class MPPI:
     def sample_controls(self) -> torch.Tensor:
         """Shift the nominal one control period, then (K, H, 2) perturbed, clamped sequences."""
         self.shift()
-        u_max = self.u_max
-        if self.throttle_max < float(u_max[0]):
-            u_max = torch.tensor([self.throttle_max, float(u_max[1])])
         controls = self.sample_noise().add_(self.nominal)         # (K, H, 2), in place
-        torch.maximum(torch.minimum(controls, u_max, out=controls), self.u_min, out=controls)
+        # per channel with float bounds: a (2,) bound tensor broadcast over the last
+        # axis would run element by element (3x slower, same values)
+        lo = float(self.u_min[0])
+        # a cap below the lower bound leaves the lower bound (clamp_ would take the cap)
+        controls[..., 0].clamp_(lo, max(lo, min(self.throttle_max, float(self.u_max[0]))))
+        controls[..., 1].clamp_(float(self.u_min[1]), float(self.u_max[1]))
         return controls
 
     def start_states(self, state: torch.Tensor) -> torch.Tensor:
