@@ -197,6 +197,19 @@ def point_projection(points: torch.Tensor, origin: tuple[float, float], resoluti
     return m.view(5, -1, 2).permute(1, 0, 2).contiguous()
 
 
+def project_points(basis: torch.Tensor, projection: torch.Tensor) -> torch.Tensor:
+    """``torch.matmul(basis, projection)`` for basis (K, 5) and a ``point_projection`` (P, 5, 2):
+    (P, K, 2) point-major grid coordinates.
+
+    Without autograd ``matmul`` expands ``basis`` over the P points and calls ``bmm``;
+    calling that directly skips about 7 us of dispatch per read (two reads per step of
+    M3). With autograd ``matmul`` takes another route, kept as it is.
+    """
+    if torch.is_grad_enabled():
+        return torch.matmul(basis, projection)
+    return torch.bmm(basis.expand(projection.shape[0], -1, -1), projection)
+
+
 def sample_grid(field: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:
     """Bilinear read of ``field`` (C, ny, nx) at (N, 2P) normalised coords -> (N, P, C)."""
     n, p2 = coords.shape
@@ -245,20 +258,28 @@ class PlaneFit:
         z = a + self.cfg.ride_height * torch.rsqrt(bb.add_(1).add_(c * c))   # n_z = rsqrt(...)
         return z, roll, pitch
 
-    def rows(self, basis: torch.Tensor) -> torch.Tensor:
-        """(3, N) rows [z, roll, pitch] for ``pose_basis`` rows (N, 5); ``from_basis`` in rows."""
+    def rows(self, basis: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
+        """(3, N) rows [z, roll, pitch] for ``pose_basis`` rows (N, 5); ``from_basis`` in rows.
+
+        Args:
+            out: optional (3, N) tensor to write the rows into (not under autograd).
+        """
         n = basis.shape[0]
         # Point-major reads give (4, N) rows. (One (N, 5) @ (5, 8) product, then a
         # transpose, is faster than this batched one, but for N < 40 it differs from
         # it in the last bit, and counterfactual replay rolls out a few windows.)
         h = grid_sample_points(self.terrain.heights[None],
-                               torch.matmul(basis, self.point_projection)).view(4, n)
+                               project_points(basis, self.point_projection)).view(4, n)
         abc = self.fit_rows @ h                                  # (3, N): a, b, c
         # cumsum of [b^2, c^2] is [b^2, b^2 + c^2], so this is [cos(pitch), n_z]
         inv = torch.rsqrt(torch.cumsum(abc[1:] * abc[1:], 0) + 1)
-        z = torch.add(abc[0], inv[1], alpha=self.cfg.ride_height)
-        roll_pitch = torch.atan(torch.stack([abc[2] * inv[0], -abc[1]]))
-        return torch.cat([z[None], roll_pitch])
+        roll_pitch = torch.stack([abc[2] * inv[0], -abc[1]])          # tan of roll, pitch
+        if out is None:
+            z = torch.add(abc[0], inv[1], alpha=self.cfg.ride_height)
+            return torch.cat([z[None], torch.atan(roll_pitch)])
+        torch.add(abc[0], inv[1], alpha=self.cfg.ride_height, out=out[0])
+        torch.atan(roll_pitch, out=out[1:])
+        return out
 
 
 @cached_constants(maxsize=8)

@@ -30,7 +30,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ado_gym.config import DynamicsConfig
-from ado_gym.dynamics.base import cached_constants, point_projection
+from ado_gym.dynamics.base import cached_constants, point_projection, project_points
 from ado_gym.dynamics.sequential import N_STEP_FEATURES, linear_layers, sequential_rollout
 from ado_gym.dynamics.terrain_map import TerrainMap, grid_sample_points
 from ado_gym.dynamics.weights import WEIGHTS_DIR, header_int, load_into, read_weights
@@ -164,7 +164,7 @@ class TerrainNet(nn.Module):
                                       2 * terrain.resolution, tuple(emb.shape[1:]))
 
         def read(basis: torch.Tensor) -> torch.Tensor:
-            coords = torch.matmul(basis, projection)                 # (P, K, 2)
+            coords = project_points(basis, projection)               # (P, K, 2)
             # a view, except for split reads that were padded (see grid_sample_points)
             return grid_sample_points(emb, coords).reshape(-1, basis.shape[0])
 

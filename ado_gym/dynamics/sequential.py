@@ -112,28 +112,54 @@ def sequential_rollout(x0: torch.Tensor, controls: torch.Tensor, terrain: Terrai
     ones = x0.new_ones(1, k)
     rows = x0.T
     pos, att, yaw, vel = rows[0:2], rows[2:5], rows[5], rows[[6, 7, 11]]
-    history = []                                                  # steps 1..H
+    # Without autograd each step writes its rows straight into the output (out=), which
+    # saves stacking them at the end (about 1 ms per 2000 x 30 rollout); autograd does
+    # not take out=, so training keeps the steps and stacks them once.
+    states = x0.new_empty(horizon + 1, 12, k) if not torch.is_grad_enabled() else None
+    vels = x0.new_empty(horizon, 3, k) if states is not None else None   # vx, vy, wz
+    history = []                                                  # steps 1..H, with autograd
     seen = read(pose_rows(pos, yaw, ones)) if read is not None else None
     for step in range(horizon):
+        to_pos, to_att, to_yaw, to_vel = _step_outputs(states, vels, step)
         features = [vel * in_scale, att[1:3], control_rows[step]]
         out = mlp_rows(layers, torch.cat(features if seen is None else [*features, seen]))
-        vel = torch.addcmul(bicycle_rows[step], out[:3], out_scale)  # step's mean vx, vy, wz
+        vel = torch.addcmul(bicycle_rows[step], out[:3], out_scale, **to_vel)  # mean vx, vy, wz
         mid = torch.add(yaw, vel[2], alpha=0.5 * dt)             # midpoint-rule heading
         rot = torch.cos(mid + _ROTATION)                         # cos, sin, -sin, cos of mid
-        pos = torch.add(pos, torch.addcmul(rot[0:2] * vel[0], rot[2:4], vel[1]), alpha=dt)
-        yaw = torch.add(yaw, vel[2], alpha=dt)                   # unwrapped; wrapped at the end
+        pos = torch.add(pos, torch.addcmul(rot[0:2] * vel[0], rot[2:4], vel[1]), alpha=dt,
+                        **to_pos)
+        yaw = torch.add(yaw, vel[2], alpha=dt, **to_yaw)         # unwrapped; wrapped at the end
         basis = pose_rows(pos, yaw, ones)  # the new pose, shared by both terrain reads
-        att = plane.rows(basis)
+        att = plane.rows(basis, **to_att)
         if attitude_scale is not None:
-            att = torch.addcmul(att, out[3:6], attitude_scale)
-        history.append((pos, att, yaw, vel))
+            att = torch.addcmul(att, out[3:6], attitude_scale, **to_att)
+        if states is None:
+            history.append((pos, att, yaw, vel))
         if read is not None and step + 1 < horizon:
             seen = read(basis)
-    return _stack_rows(x0, history)
+    if states is None:
+        return _stack_rows(x0, history)
+    states[0] = x0.T
+    states[1:, 6:8] = vels[:, 0:2]
+    states[1:, 8:11] = 0.0
+    states[1:, 11] = vels[:, 2]
+    states[1:, 5] = wrap_angle(states[1:, 5])
+    return states.permute(2, 0, 1)
+
+
+def _step_outputs(states: torch.Tensor | None, vels: torch.Tensor | None, step: int
+                  ) -> tuple[dict, dict, dict, dict]:
+    """``out=`` keyword arguments for step ``step``'s pos (2, K), att (3, K), yaw (K,) rows in
+    ``states`` (H + 1, 12, K) and its vel rows (3, K) in ``vels`` (H, 3, K); empty without."""
+    if states is None:
+        return {}, {}, {}, {}
+    here = states[step + 1]
+    return {"out": here[0:2]}, {"out": here[2:5]}, {"out": here[5]}, {"out": vels[step]}
 
 
 def _stack_rows(x0: torch.Tensor, history: list) -> torch.Tensor:
-    """(K, H + 1, 12): x0 (K, 12), then the per-step (pos, att, yaw, vel) rows, with one copy.
+    """(K, H + 1, 12): x0 (K, 12), then the per-step (pos, att, yaw, vel) rows, with one copy
+    (the autograd path; the same layout as the direct writes of ``sequential_rollout``).
 
     vz, wx, wy are not modelled by the library and stay zero after x0. The result is a
     permuted view of a (H + 1, 12, K) buffer written contiguously.

@@ -25,6 +25,12 @@ keep_freed_memory()
 #: Reads of at least this many points are split across the intra-op threads (see
 #: ``grid_sample_points``); below it the fork/join costs more than it saves.
 SPLIT_POINTS = 32768
+#: Reads of at least this many points of a field with a multiple of the thread count of
+#: channels are split by channel instead. ``grid_sample`` runs its batch on one thread
+#: unless there are at least ``at::internal::GRAIN_SIZE / 4`` = 8192 points per batch
+#: entry (its grain is 32768 / (4 points) batch entries), so this is the smallest
+#: size at which a split can run in parallel at all.
+SPLIT_CHANNEL_POINTS = 8192
 
 
 def grid_sample_points(field: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
@@ -34,18 +40,27 @@ def grid_sample_points(field: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
         grid: (N, 2) or any (..., 2) ``align_corners=True`` normalised coordinates.
 
     ``grid_sample`` parallelises over its batch only, so one batch of N points runs
-    on one core. Large reads are therefore cut into one chunk per thread, passed as
-    a batch over the same (expanded, not copied) field. Each point is computed
-    exactly as before, so the values are the same bit for bit. Under autograd it
-    does not split: the field's gradient would then be summed over the chunks in a
-    different order (and the planner, which needs the speed, runs without it).
+    on one core. Large reads are therefore cut into one part per thread, passed as
+    a batch: by channel where the channels divide evenly (the field viewed as
+    (threads, C / threads, ny, nx), the points expanded, not copied, and the output
+    already in channel order), else by point (the same field expanded, the points
+    cut into equal chunks; their outputs are interleaved back with one copy). Each
+    value is computed exactly as in one batch, so the values are the same bit for
+    bit. Under autograd it does not split: the field's gradient would then be summed
+    in a different order (and the planner, which needs the speed, runs without it).
     """
     c = field.shape[0]
     points = grid.reshape(-1, 2)
     n = points.shape[0]
     parts = torch.get_num_threads()
-    grad = torch.is_grad_enabled() and (field.requires_grad or grid.requires_grad)
-    if parts < 2 or n < SPLIT_POINTS or grad:
+    split = parts >= 2 and n >= SPLIT_CHANNEL_POINTS and not (
+        torch.is_grad_enabled() and (field.requires_grad or grid.requires_grad))
+    if split and c % parts == 0 and field.is_contiguous():
+        out = F.grid_sample(field.view(parts, c // parts, *field.shape[1:]),
+                            points.view(1, n, 1, 2).expand(parts, n, 1, 2), mode="bilinear",
+                            padding_mode="border", align_corners=True)
+        return out.view(c, n)                   # (threads, C / threads, N, 1): channel order
+    if not split or n < SPLIT_POINTS:
         out = F.grid_sample(field[None], points.view(1, n, 1, 2), mode="bilinear",
                             padding_mode="border", align_corners=True)   # (1, C, N, 1)
         return out.view(c, n)

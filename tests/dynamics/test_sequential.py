@@ -134,10 +134,11 @@ def test_gradients_equal_the_plain_reference(library, testbed):
         assert sum(float(g.abs().sum()) for g in grads[0]) > 0
 
 
-def test_m3_reads_split_across_threads_with_padding(library, testbed):
-    """6 K >= SPLIT_POINTS with K odd: grid_sample_points pads, the rows must still come out."""
+@pytest.mark.parametrize("threads", [4, 5])
+def test_m3_reads_split_across_threads(library, testbed, threads):
+    """6 K >= SPLIT_POINTS: 4 threads split M3's 8 channels, 5 split the points (K odd: padded)."""
     m3 = library[2]
-    threads = torch.get_num_threads()
+    old_threads = torch.get_num_threads()
     k = 5463
     gen = torch.Generator().manual_seed(6)
     x0 = random_start(k, gen)
@@ -145,12 +146,13 @@ def test_m3_reads_split_across_threads_with_padding(library, testbed):
     with torch.no_grad():
         emb = m3.embedding(testbed)
         read = m3.terrain_reader(testbed, emb)
-        whole = read(basis)
         try:
-            torch.set_num_threads(4)
+            torch.set_num_threads(1)
+            whole = read(basis)
+            torch.set_num_threads(threads)
             split = read(basis)
         finally:
-            torch.set_num_threads(threads)
+            torch.set_num_threads(old_threads)
     assert whole.shape == split.shape == (m3.embed * len(m3.points), k)
     assert torch.equal(whole, split)
 

@@ -72,35 +72,52 @@ def test_bad_shapes_raise():
         TerrainMap(torch.zeros(5, 5), (0, 0), 0.1, torch.zeros(5, 4, 4))
 
 
-def test_split_grid_sample_equals_one_batch_bit_for_bit(monkeypatch):
+@pytest.mark.parametrize("channels, threads, n", [
+    (6, 3, 1001),    # split by channel: 3 threads x 2 channels
+    (3, 2, 1001),    # by point, unequal chunks (padded)
+    (3, 2, 1002),    # by point, equal chunks
+])
+def test_split_grid_sample_equals_one_batch_bit_for_bit(monkeypatch, channels, threads, n):
     import ado_gym.dynamics.terrain_map as terrain_map
     from ado_gym.dynamics.terrain_map import grid_sample_points
 
     g = torch.Generator().manual_seed(2)
-    field = torch.randn(3, 40, 50, generator=g)
+    field = torch.randn(channels, 40, 50, generator=g)
     old_threads = torch.get_num_threads()
 
     def read(f, grid, split: bool):
-        monkeypatch.setattr(terrain_map, "SPLIT_POINTS", 1 if split else 10**9)
-        torch.set_num_threads(3)
+        for name in ("SPLIT_POINTS", "SPLIT_CHANNEL_POINTS"):
+            monkeypatch.setattr(terrain_map, name, 1 if split else 10**9)
+        torch.set_num_threads(threads)
         try:
             return grid_sample_points(f, grid)
         finally:
             torch.set_num_threads(old_threads)
 
-    for n in (1001, 1002):  # with 3 threads: unequal chunks (padded) and equal ones
-        grid = torch.rand(n, 2, generator=g) * 2.4 - 1.2      # some points off the grid
-        whole, split = read(field, grid, False), read(field, grid, True)
-        assert whole.shape == split.shape == (3, n)
-        assert torch.equal(whole, split)
-        # under autograd it does not split, so the field's gradient keeps its summation order
-        grads = []
-        for want_split in (False, True):
-            f = field.clone().requires_grad_()
-            with torch.enable_grad():
-                read(f, grid, want_split).sum().backward()
-            grads.append(f.grad)
-        assert torch.equal(*grads)
+    batches = []
+    grid_sample = terrain_map.F.grid_sample
+
+    def counting(fields, points, **kwargs):
+        batches.append(fields.shape[0])
+        return grid_sample(fields, points, **kwargs)
+
+    monkeypatch.setattr(terrain_map.F, "grid_sample", counting)
+    grid = torch.rand(n, 2, generator=g) * 2.4 - 1.2      # some points off the grid
+    whole, split = read(field, grid, False), read(field, grid, True)
+    assert batches == [1, threads]                        # the split did run
+    assert whole.shape == split.shape == (channels, n)
+    assert torch.equal(whole, split)
+    # a non-contiguous field cannot be viewed by channel groups: split by point
+    strided = field.transpose(1, 2).contiguous().transpose(1, 2)
+    assert torch.equal(read(strided, grid, True), whole)
+    # under autograd it does not split, so the field's gradient keeps its summation order
+    grads = []
+    for want_split in (False, True):
+        f = field.clone().requires_grad_()
+        with torch.enable_grad():
+            read(f, grid, want_split).sum().backward()
+        grads.append(f.grad)
+    assert torch.equal(*grads)
     # and it is the bilinear value: exact at a grid node
     node = torch.tensor([[-1.0, -1.0]])
     assert torch.equal(grid_sample_points(field, node)[:, 0], field[:, 0, 0])
