@@ -144,7 +144,7 @@ class MPPI:
             steps = white.transpose(0, 1).contiguous()
             steps[1:].mul_(math.sqrt(1 - a * a))
             rows, carry = steps.unbind(0), torch.empty(c.samples, 2)
-            for prev, row in zip(rows[:-1], rows[1:]):
+            for prev, row in zip(rows[:-1], rows[1:], strict=True):
                 # not add_(prev, alpha=a): that is one fused multiply-add, rounded once
                 row.add_(torch.mul(prev, a, out=carry))
             white = steps.transpose(0, 1)
