@@ -92,18 +92,26 @@ class PathCost:
     def __call__(self, states: torch.Tensor, controls: torch.Tensor) -> torch.Tensor:
         """states (K, H + 1, 12), controls (K, H, 2) -> (K,) total cost."""
         w = self.weights
-        xy = states[:, 1:, :2]
-        yaw = states[:, 1:, 5]
+        # M2's and M3's states are a view of a step-major (H + 1, 12, K) buffer. For them
+        # the terms run on (H, K) views, whose rows are contiguous, rather than on (K, H)
+        # views that read every channel with a stride of 12 K and mix with the path
+        # field's (K, H) reads element by element. The terms are elementwise, so their
+        # values are the same either way, and the sums over the horizon below run on a
+        # (K, H) tensor in both cases.
+        step_major = states.shape[0] > 1 and states.stride(0) == 1
+        steps = states[:, 1:].transpose(0, 1) if step_major else states[:, 1:]  # (H, K, 12)
+        throttle = controls[..., 0].T if step_major else controls[..., 0]       # or (K, H, ...)
+        xy, yaw = steps[..., :2], steps[..., 5]
         # Per channel and per angle rather than over trailing axes of size 2 or 4: the path
         # field's channels come out contiguous and no term reduces over a tiny last axis.
         # The terms are summed in place, in the order of the formula: the same values as
-        # the expression with a fresh (K, H) tensor per operation, with a working set of
-        # a few tensors instead of about 25, which is what the planning call's memory
-        # traffic (not its arithmetic) is made of.
-        dist, s, tangent_cos, tangent_sin = self.field.sample_channels(xy)    # 4 x (K, H)
+        # the expression with a fresh tensor per operation, with a working set of a few
+        # tensors instead of about 25, which is what the planning call's memory traffic
+        # (not its arithmetic) is made of.
+        dist, s, tangent_cos, tangent_sin = self.field.sample_channels(xy)
         heading_err = torch.cos(yaw).mul_(tangent_cos).add_(torch.sin(yaw).mul_(tangent_sin))
         heading_err.neg_().add_(1.0)                              # 1 - cos(yaw - tangent)
-        roll, pitch = states[:, 1:, 3].abs(), states[:, 1:, 4].abs()
+        roll, pitch = steps[..., 3].abs(), steps[..., 4].abs()
         rolled = (roll > w.rollover_limit).logical_or_(pitch > w.rollover_limit).float()
         excess_roll = roll.sub_(w.attitude_soft).clamp_(min=0.0)
         excess_pitch = pitch.sub_(w.attitude_soft).clamp_(min=0.0)
@@ -111,15 +119,17 @@ class PathCost:
         running = dist.mul(w.path).add_(heading_err.mul_(w.heading))
         running.add_(attitude.mul_(w.attitude)).add_(rolled.mul_(w.rollover))
         running.add_((~self.terrain.contains(xy, w.map_margin)).float().mul_(w.off_map))
-        running.add_(controls[..., 0].neg().clamp_(min=0.0).mul_(w.reverse))
+        running.add_(throttle.neg().clamp_(min=0.0).mul_(w.reverse))
         inside = (s >= self.s0 - 1.0).logical_and_(s <= self.s0 + w.corridor_ahead)
         outside = ~inside
         running.add_(outside.float().mul_(w.corridor))
         # progress counts only along the corridor: the last in-corridor point of each sample
-        s_in = s.masked_fill(outside, -1e9).amax(1)
+        s_in = s.masked_fill(outside, -1e9).amax(0 if step_major else 1)
         total = s_in.sub_(self.s0).clamp_(min=0.0, max=w.corridor_ahead).mul_(-w.progress)
+        if step_major:
+            running = running.T.contiguous()                                 # (K, H)
         if self.length - self.s0 <= w.corridor_ahead:
-            to_goal = torch.linalg.vector_norm(xy - self.goal, dim=-1)      # (K, H)
+            to_goal = torch.linalg.vector_norm(states[:, 1:, :2] - self.goal, dim=-1)  # (K, H)
             reached = torch.cumsum((to_goal <= w.goal_radius).float(), dim=1) > 0
             running.mul_((~reached).float())                                 # episode over
             total = (total + w.goal * to_goal[:, -1] * (~reached[:, -1]).float()
