@@ -16,6 +16,7 @@ import time
 
 import torch
 
+from ado_gym.dynamics.base import cached_constants
 from ado_gym.dynamics.terrain_map import TerrainMap
 from ado_gym.numerics import drop_negligible
 
@@ -124,13 +125,9 @@ class MPPI:
 
     def shift(self) -> None:
         """Advance the nominal by one control period (fractional steps, linear interpolation)."""
-        c = self.config
-        shift = 1.0 / (c.control_hz * c.model_dt)
-        t = torch.arange(c.horizon, dtype=torch.float32) + shift
-        lo = t.floor().long().clamp(max=c.horizon - 1)
-        hi = (lo + 1).clamp(max=c.horizon - 1)
-        frac = (t - t.floor())[:, None]
-        self.nominal = (1 - frac) * self.nominal[lo] + frac * self.nominal[hi]
+        lo, hi, frac, keep = _shift_weights(self.config.horizon, self.config.control_hz,
+                                            self.config.model_dt)
+        self.nominal = keep * self.nominal[lo] + frac * self.nominal[hi]
 
     def sample_noise(self) -> torch.Tensor:
         """(K, H, 2) perturbations; sample 0 is zero (the nominal is always evaluated)."""
@@ -204,3 +201,15 @@ class MPPI:
         u0, trajectory, best = self.update(controls, states, cost(states, controls))
         return PlanResult(u0=u0, nominal=self.nominal.clone(), trajectory=trajectory,
                           best_cost=best, time_s=time.perf_counter() - start)
+
+
+@cached_constants(maxsize=8)
+def _shift_weights(horizon: int, control_hz: float, model_dt: float
+                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``MPPI.shift``'s interpolation, step k of the new nominal = ``keep[k] * old[lo[k]] +
+    frac[k] * old[hi[k]]``: indices (H,), weights (H, 1). Constant per planner; cached."""
+    t = torch.arange(horizon, dtype=torch.float32) + 1.0 / (control_hz * model_dt)
+    lo = t.floor().long().clamp(max=horizon - 1)
+    hi = (lo + 1).clamp(max=horizon - 1)
+    frac = (t - t.floor())[:, None]
+    return lo, hi, frac, 1 - frac
