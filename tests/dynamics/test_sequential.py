@@ -115,6 +115,22 @@ def test_m2_and_m3_equal_the_plain_reference(library, testbed):
             assert torch.equal(ours[:, 0], x0), model.name  # the start state as given
 
 
+def test_direct_writes_equal_the_autograd_path_bit_for_bit(library, testbed):
+    """Without autograd the steps write into the output (out=); with it they are stacked."""
+    gen = torch.Generator().manual_seed(5)
+    for k, h in ((1, 1), (7, 5), (300, 12)):
+        x0 = random_start(k, gen)
+        controls = torch.rand(k, h, 2, generator=gen) * 2 - 1
+        for model in library[1:]:
+            with torch.enable_grad():
+                stacked = model.rollout(x0, controls, testbed)
+            assert stacked.requires_grad, model.name          # it did take the autograd path
+            with torch.no_grad():
+                direct = model.rollout(x0, controls, testbed)
+            assert torch.equal(direct, stacked.detach()), (model.name, k, h)
+            assert direct.stride() == stacked.stride()
+
+
 def test_gradients_equal_the_plain_reference(library, testbed):
     """Training differentiates the rollout: its gradients must match the reference's."""
     gen = torch.Generator().manual_seed(4)
