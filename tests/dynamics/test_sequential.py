@@ -115,20 +115,39 @@ def test_m2_and_m3_equal_the_plain_reference(library, testbed):
             assert torch.equal(ours[:, 0], x0), model.name  # the start state as given
 
 
-def test_direct_writes_equal_the_autograd_path_bit_for_bit(library, testbed):
-    """Without autograd the steps write into the output (out=); with it they are stacked."""
+def test_direct_writes_equal_the_stacked_steps_bit_for_bit(library, testbed, monkeypatch):
+    """Without autograd the steps write into the output (out=); with it they are stacked.
+
+    The models' weights are frozen here, so autograd records nothing and every product
+    takes the same kernel on both paths (with weights that need gradients, ``matmul``
+    routes the terrain reads' products differently, which moves small batches by one
+    rounding step); what differs is only where each step's rows are written.
+    """
+    import ado_gym.dynamics.sequential as sequential
+
+    stacked_calls = []
+    stack_rows = sequential._stack_rows
+
+    def spy(*args):
+        stacked_calls.append(1)
+        return stack_rows(*args)
+
+    monkeypatch.setattr(sequential, "_stack_rows", spy)
     gen = torch.Generator().manual_seed(5)
     for k, h in ((1, 1), (7, 5), (300, 12)):
         x0 = random_start(k, gen)
         controls = torch.rand(k, h, 2, generator=gen) * 2 - 1
         for model in library[1:]:
+            frozen = copy.deepcopy(model).requires_grad_(False)
             with torch.enable_grad():
-                stacked = model.rollout(x0, controls, testbed)
-            assert stacked.requires_grad, model.name          # it did take the autograd path
+                stacked = frozen.rollout(x0, controls, testbed)
+            assert len(stacked_calls) == 1
             with torch.no_grad():
-                direct = model.rollout(x0, controls, testbed)
-            assert torch.equal(direct, stacked.detach()), (model.name, k, h)
+                direct = frozen.rollout(x0, controls, testbed)
+            assert len(stacked_calls) == 1                      # this one wrote directly
+            assert torch.equal(direct, stacked), (model.name, k, h)
             assert direct.stride() == stacked.stride()
+            stacked_calls.clear()
 
 
 def test_gradients_equal_the_plain_reference(library, testbed):
