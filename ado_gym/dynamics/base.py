@@ -201,11 +201,12 @@ def project_points(basis: torch.Tensor, projection: torch.Tensor) -> torch.Tenso
     """``torch.matmul(basis, projection)`` for basis (K, 5) and a ``point_projection`` (P, 5, 2):
     (P, K, 2) point-major grid coordinates.
 
-    Without autograd ``matmul`` expands ``basis`` over the P points and calls ``bmm``;
-    calling that directly skips about 7 us of dispatch per read (two reads per step of
-    M3). With autograd ``matmul`` takes another route, kept as it is.
+    Unless an operand requires grad, ``matmul`` expands ``basis`` over the P points and
+    calls ``bmm``; calling that directly skips about 7 us of dispatch per read (two reads
+    per step of M3). When one does, ``matmul`` folds the product into an ``mm`` (which
+    differs from ``bmm`` in the last bit for small K), so that route is left to it.
     """
-    if torch.is_grad_enabled():
+    if basis.requires_grad or projection.requires_grad:
         return torch.matmul(basis, projection)
     return torch.bmm(basis.expand(projection.shape[0], -1, -1), projection)
 
@@ -249,7 +250,7 @@ class PlaneFit:
         # a, b, c as strided columns of the (N, 3) product: the elementwise ops below read
         # them in place, and a transposing copy into rows cost more than that saves
         # (0.53 against 0.10 ms with the ops after it, at N = 60000). (Not fit_rows @ h.T:
-        # for most N that product differs from h @ fit in the last bit.)
+        # for N < 12 that product differs from h @ fit in the last bit.)
         a, b, c = (h @ self.fit).unbind(1)
         bb = b * b
         cos_pitch = torch.rsqrt(1 + bb)          # cos(atan(b))

@@ -26,10 +26,10 @@ keep_freed_memory()
 #: ``grid_sample_points``); below it the fork/join costs more than it saves.
 SPLIT_POINTS = 32768
 #: Reads of at least this many points of a field with a multiple of the thread count of
-#: channels are split by channel instead. ``grid_sample`` runs its batch on one thread
-#: unless there are at least ``at::internal::GRAIN_SIZE / 4`` = 8192 points per batch
-#: entry (its grain is 32768 / (4 points) batch entries), so this is the smallest
-#: size at which a split can run in parallel at all.
+#: channels are split by channel instead. ``grid_sample``'s grain is
+#: ``divup(at::internal::GRAIN_SIZE, 4 N)`` = divup(32768, 4 N) batch entries of N points,
+#: so with 2 threads its 2 entries run in parallel only from N = 8192 on; below that
+#: they would run one after the other.
 SPLIT_CHANNEL_POINTS = 8192
 
 
@@ -55,7 +55,7 @@ def grid_sample_points(field: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
     parts = torch.get_num_threads()
     split = parts >= 2 and n >= SPLIT_CHANNEL_POINTS and not (
         torch.is_grad_enabled() and (field.requires_grad or grid.requires_grad))
-    if split and c % parts == 0 and field.is_contiguous():
+    if split and c % parts == 0:                # splitting dim 0 is always a view
         out = F.grid_sample(field.view(parts, c // parts, *field.shape[1:]),
                             points.view(1, n, 1, 2).expand(parts, n, 1, 2), mode="bilinear",
                             padding_mode="border", align_corners=True)
@@ -102,6 +102,8 @@ def bilinear_channels(field: torch.Tensor, origin: tuple[float, float], resoluti
     and a caller that uses the channels one by one reads each contiguously.
     """
     c, ny, nx = field.shape
+    if xy.shape[-1] != 2:
+        raise ValueError(f"xy must be (..., 2) world points, got {tuple(xy.shape)}")
     # x and y apart, then interleaved: ops that broadcast a (2,) tensor over the last axis
     # run element by element, these run vectorised (same float32 ops, same values)
     gx = (xy[..., 0] - origin[0]) * (2.0 / (resolution * (nx - 1))) - 1.0

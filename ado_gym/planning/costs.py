@@ -90,7 +90,16 @@ class PathCost:
         return cls(PathField(ReferencePath(course.waypoints), course.extent), terrain, weights)
 
     def __call__(self, states: torch.Tensor, controls: torch.Tensor) -> torch.Tensor:
-        """states (K, H + 1, 12), controls (K, H, 2) -> (K,) total cost."""
+        """states (K, H + 1, 12), controls (K, H, 2) -> (K,) total cost.
+
+        Raises:
+            ValueError: autograd would record the call: the terms are summed in place,
+                so the cost is not differentiable (sampling planners do not need it).
+        """
+        if torch.is_grad_enabled() and (states.requires_grad or controls.requires_grad):
+            raise ValueError("PathCost is computed in place and is not differentiable: call "
+                             "it under torch.no_grad() or torch.inference_mode() (as "
+                             "MPPI.plan does), or on detached states and controls")
         w = self.weights
         # M2's and M3's states are a view of a step-major (H + 1, 12, K) buffer. For them
         # the terms run on (H, K) views, whose rows are contiguous, rather than on (K, H)

@@ -155,9 +155,10 @@ class MPPI:
         controls = self.sample_noise().add_(self.nominal)         # (K, H, 2), in place
         # per channel with float bounds: a (2,) bound tensor broadcast over the last
         # axis would run element by element (3x slower, same values)
-        lo = float(self.u_min[0])
-        # a cap below the lower bound leaves the lower bound (clamp_ would take the cap)
-        controls[..., 0].clamp_(lo, max(lo, min(self.throttle_max, float(self.u_max[0]))))
+        lo, hi = float(self.u_min[0]), float(self.u_max[0])
+        if self.throttle_max < hi:                                # (a NaN cap is no cap)
+            hi = max(lo, self.throttle_max)   # below the lower bound: the lower bound
+        controls[..., 0].clamp_(lo, hi)
         controls[..., 1].clamp_(float(self.u_min[1]), float(self.u_max[1]))
         return controls
 

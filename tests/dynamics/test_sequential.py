@@ -169,9 +169,19 @@ def test_gradients_equal_the_plain_reference(library, testbed):
         assert sum(float(g.abs().sum()) for g in grads[0]) > 0
 
 
-@pytest.mark.parametrize("threads", [4, 5])
-def test_m3_reads_split_across_threads(library, testbed, threads):
+@pytest.mark.parametrize("threads, entry_channels", [(4, 2), (5, 8)])
+def test_m3_reads_split_across_threads(library, testbed, monkeypatch, threads, entry_channels):
     """6 K >= SPLIT_POINTS: 4 threads split M3's 8 channels, 5 split the points (K odd: padded)."""
+    import ado_gym.dynamics.terrain_map as terrain_map
+
+    entries = []
+    grid_sample = terrain_map.F.grid_sample
+
+    def counting(fields, points, **kwargs):
+        entries.append(tuple(fields.shape[:2]))
+        return grid_sample(fields, points, **kwargs)
+
+    monkeypatch.setattr(terrain_map.F, "grid_sample", counting)
     m3 = library[2]
     old_threads = torch.get_num_threads()
     k = 5463
@@ -188,6 +198,7 @@ def test_m3_reads_split_across_threads(library, testbed, threads):
             split = read(basis)
         finally:
             torch.set_num_threads(old_threads)
+    assert entries == [(1, m3.embed), (threads, entry_channels)]   # one batch, then split
     assert whole.shape == split.shape == (m3.embed * len(m3.points), k)
     assert torch.equal(whole, split)
 

@@ -72,12 +72,13 @@ def test_bad_shapes_raise():
         TerrainMap(torch.zeros(5, 5), (0, 0), 0.1, torch.zeros(5, 4, 4))
 
 
-@pytest.mark.parametrize("channels, threads, n", [
-    (6, 3, 1001),    # split by channel: 3 threads x 2 channels
-    (3, 2, 1001),    # by point, unequal chunks (padded)
-    (3, 2, 1002),    # by point, equal chunks
+@pytest.mark.parametrize("channels, threads, n, entry_channels", [
+    (6, 3, 1001, 2),    # split by channel: 3 threads x 2 channels
+    (3, 2, 1001, 3),    # by point, unequal chunks (padded)
+    (3, 2, 1002, 3),    # by point, equal chunks
 ])
-def test_split_grid_sample_equals_one_batch_bit_for_bit(monkeypatch, channels, threads, n):
+def test_split_grid_sample_equals_one_batch_bit_for_bit(monkeypatch, channels, threads, n,
+                                                        entry_channels):
     import ado_gym.dynamics.terrain_map as terrain_map
     from ado_gym.dynamics.terrain_map import grid_sample_points
 
@@ -94,22 +95,24 @@ def test_split_grid_sample_equals_one_batch_bit_for_bit(monkeypatch, channels, t
         finally:
             torch.set_num_threads(old_threads)
 
-    batches = []
+    entries = []                                  # (batch size, channels per entry, points)
     grid_sample = terrain_map.F.grid_sample
 
     def counting(fields, points, **kwargs):
-        batches.append(fields.shape[0])
+        entries.append((fields.shape[0], fields.shape[1], points.shape[1]))
         return grid_sample(fields, points, **kwargs)
 
     monkeypatch.setattr(terrain_map.F, "grid_sample", counting)
     grid = torch.rand(n, 2, generator=g) * 2.4 - 1.2      # some points off the grid
     whole, split = read(field, grid, False), read(field, grid, True)
-    assert batches == [1, threads]                        # the split did run
+    points_per_entry = n if entry_channels < channels else -(-n // threads)
+    assert entries == [(1, channels, n), (threads, entry_channels, points_per_entry)]
     assert whole.shape == split.shape == (channels, n)
     assert torch.equal(whole, split)
-    # a non-contiguous field cannot be viewed by channel groups: split by point
+    # a non-contiguous field splits the same way (dim 0 always splits into a view)
     strided = field.transpose(1, 2).contiguous().transpose(1, 2)
     assert torch.equal(read(strided, grid, True), whole)
+    assert entries[-1] == entries[1]
     # under autograd it does not split, so the field's gradient keeps its summation order
     grads = []
     for want_split in (False, True):

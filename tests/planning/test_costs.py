@@ -1,6 +1,7 @@
 import math
 
 import numpy as np
+import pytest
 import torch
 
 from ado_gym.dynamics.library import load_library
@@ -73,6 +74,27 @@ def test_cost_equals_the_stacked_form_bit_for_bit_for_every_model_layout():
             broken[-2, 4, 4] = 1.0
             assert cost(broken, controls)[-2].isnan() and stacked_reference_cost(
                 cost, broken, controls)[-2].isnan()
+
+
+def test_cost_under_autograd_raises_a_clear_error():
+    """The terms are summed in place: refuse to be recorded rather than fail in backward."""
+    course = make_course("flat")
+    terrain = TerrainMap.from_course(course)
+    cost = PathCost.for_course(course, terrain)
+    states = torch.zeros(4, 6, 12)
+    states[..., 0], states[..., 1] = float(course.start[0]), float(course.start[1])
+    controls = torch.zeros(4, 5, 2)
+    expected = cost(states, controls)
+    with pytest.raises(ValueError, match="not differentiable"):
+        cost(states.clone().requires_grad_(), controls)
+    with torch.no_grad():
+        assert torch.equal(cost(states.clone().requires_grad_(), controls), expected)
+
+
+def test_bilinear_rejects_points_that_are_not_pairs():
+    tm = TerrainMap.from_course(make_course("flat"))
+    with pytest.raises(ValueError, match=r"\(\.\.\., 2\)"):
+        bilinear_channels(tm.heights[None], tm.origin, tm.resolution, torch.zeros(4, 3))
 
 
 def test_bilinear_channels_is_bilinear_with_the_channels_first():

@@ -139,6 +139,29 @@ def test_sampled_controls_are_nominal_plus_noise_clamped_with_the_throttle_cap()
     assert controls[..., 0].max() == 0.4 and controls[..., 1].max() > 0.4  # the cap bites
 
 
+@pytest.mark.parametrize("cap, u_min, expected_low", [
+    (float("nan"), -1.0, None),   # a NaN cap is no cap
+    (-2.0, -1.0, -1.0),           # a cap below the lower bound leaves the lower bound
+    (0.1, 0.2, 0.2),
+    (5.0, -1.0, None),            # a cap above the upper bound changes nothing
+])
+def test_throttle_cap_edge_cases_clamp_as_max_of_min(cap, u_min, expected_low):
+    """The per-channel clamp equals max(min(x, cap), u_min) with the cap taken if below u_max."""
+    cfg = MPPIConfig(samples=200, horizon=6, sigma=(0.8, 0.8), seed=3, u_min=(u_min, -1.0))
+    planner, reference = MPPI(cfg), MPPI(cfg)
+    planner.throttle_max = cap
+    controls = planner.sample_controls()
+    reference.shift()
+    raw = reference.nominal + reference.sample_noise()
+    upper = torch.tensor([cap if cap < 1.0 else 1.0, 1.0])
+    expected = torch.maximum(torch.minimum(raw, upper), torch.tensor([u_min, -1.0]))
+    assert torch.equal(controls, expected)
+    if expected_low is None:
+        assert controls[..., 0].max() == 1.0
+    else:
+        assert (controls[..., 0] == expected_low).all()
+
+
 def test_update_equals_the_raw_softmax_mean_bit_for_bit():
     """MPPI drops its weights under 1e-20 (subnormals are slow to multiply); on a paper-size
     call with M1 on the testbed that changes neither the nominal nor the trajectory."""
