@@ -34,6 +34,8 @@ resident in the env (``benchmarks/bench_soak.py``: 533 against 368 MB); with
 
 ``drop_negligible`` is for the weights of weighted sums (the lag filters, MPPI's
 softmax): it zeroes the weights whose products would be subnormal floats.
+``cached_constants`` caches the constant tensors the models and the planner build
+(filter matrices, projections, interpolation weights).
 """
 
 from __future__ import annotations
@@ -74,6 +76,24 @@ def drop_negligible(weights: torch.Tensor) -> torch.Tensor:
     on the rollouts and planning calls checked, see the tests).
     """
     return weights.masked_fill(weights.abs() < NEGLIGIBLE_WEIGHT, 0.0)
+
+
+def cached_constants(maxsize: int):
+    """``functools.lru_cache`` for functions that build constant tensors.
+
+    The tensors are built outside inference mode whatever the caller's mode: one
+    built first under the planner's ``inference_mode`` would otherwise be an
+    inference tensor, which autograd (training) refuses to save for backward.
+    Callers must not modify the returned tensors.
+    """
+    def wrap(build):
+        @functools.lru_cache(maxsize=maxsize)
+        @functools.wraps(build)
+        def cached(*args):
+            with torch.inference_mode(False):
+                return build(*args)
+        return cached
+    return wrap
 
 
 def warm_up_vector_math() -> None:

@@ -7,7 +7,6 @@ velocities. Controls (2): ``throttle, steer`` in [-1, 1].
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import Protocol, runtime_checkable
 
@@ -15,7 +14,7 @@ import torch
 
 from ado_gym.config import DynamicsConfig
 from ado_gym.dynamics.terrain_map import TerrainMap, grid_sample_points
-from ado_gym.numerics import drop_negligible
+from ado_gym.numerics import cached_constants, drop_negligible
 
 STATE_DIM = 12
 CONTROL_DIM = 2
@@ -46,24 +45,6 @@ def check_rollout_inputs(x0: torch.Tensor, controls: torch.Tensor) -> None:
     if controls.ndim != 3 or controls.shape[2] != CONTROL_DIM or controls.shape[0] != x0.shape[0]:
         raise ValueError(f"controls must be (K={x0.shape[0]}, H, {CONTROL_DIM}), "
                          f"got {tuple(controls.shape)}")
-
-
-def cached_constants(maxsize: int):
-    """``functools.lru_cache`` for functions that build constant tensors.
-
-    The tensors are built outside inference mode whatever the caller's mode: one
-    built first under the planner's ``inference_mode`` would otherwise be an
-    inference tensor, which autograd (training) refuses to save for backward.
-    Callers must not modify the returned tensors.
-    """
-    def wrap(build):
-        @functools.lru_cache(maxsize=maxsize)
-        @functools.wraps(build)
-        def cached(*args):
-            with torch.inference_mode(False):
-                return build(*args)
-        return cached
-    return wrap
 
 
 @cached_constants(maxsize=16)
@@ -147,8 +128,13 @@ def bicycle_motion(x0: torch.Tensor, controls: torch.Tensor, cfg: DynamicsConfig
 
 def wheel_offsets(wheelbase: float, track: float) -> torch.Tensor:
     """(4, 2) body-frame (forward, left) wheel contact points: fl, fr, rl, rr (m)."""
+    return torch.tensor(_wheel_points(wheelbase, track), dtype=torch.float32)
+
+
+def _wheel_points(wheelbase: float, track: float) -> tuple[tuple[float, float], ...]:
+    """``wheel_offsets`` as a tuple (a cache key for ``body_projections``)."""
     a, b = wheelbase / 2, track / 2
-    return torch.tensor([[a, b], [a, -b], [-a, b], [-a, -b]], dtype=torch.float32)
+    return ((a, b), (a, -b), (-a, b), (-a, -b))
 
 
 def pose_basis(x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
@@ -229,7 +215,7 @@ class PlaneFit:
 
     Cheap to build per (terrain, rollout): the fit matrix and the projections of
     the wheel points depend only on the wheel geometry and the grid, and are
-    cached across instances (``_wheel_fit``, ``_wheel_projections``), so each call
+    cached across instances (``_wheel_fit``, ``body_projections``), so each call
     is two small matrix products and one ``grid_sample``. ``from_basis`` returns
     per-pose columns (M1 fits all K x H poses at once); ``rows`` returns (3, N)
     rows for the sequential models.
@@ -241,8 +227,9 @@ class PlaneFit:
         # heights -> (a, b, c): (4, 3) for from_basis, (3, 4) for rows
         self.fit, self.fit_rows = _wheel_fit(cfg.wheelbase, cfg.track)
         # the wheels' (5, 8) grid_projection (from_basis), (4, 5, 2) point_projection (rows)
-        self.projection, self.point_projection = _wheel_projections(
-            cfg.wheelbase, cfg.track, terrain.origin, terrain.resolution, terrain.shape)
+        self.projection, self.point_projection = body_projections(
+            _wheel_points(cfg.wheelbase, cfg.track), terrain.origin, terrain.resolution,
+            terrain.shape)
 
     def from_basis(self, basis: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """z, roll, pitch, each (N,), for ``pose_basis`` rows (N, 5)."""
@@ -294,14 +281,15 @@ def _wheel_fit(wheelbase: float, track: float) -> tuple[torch.Tensor, torch.Tens
 
 
 @cached_constants(maxsize=32)
-def _wheel_projections(wheelbase: float, track: float, origin: tuple[float, float],
-                       resolution: float, shape: tuple[int, int]
-                       ) -> tuple[torch.Tensor, torch.Tensor]:
-    """The wheels' ``grid_projection`` (``from_basis``) and ``point_projection``
-    (``rows``) on a grid; shared, read-only."""
-    wheels = wheel_offsets(wheelbase, track)
-    return (grid_projection(wheels, origin, resolution, shape),
-            point_projection(wheels, origin, resolution, shape))
+def body_projections(points: tuple[tuple[float, float], ...], origin: tuple[float, float],
+                     resolution: float, shape: tuple[int, int]
+                     ) -> tuple[torch.Tensor, torch.Tensor]:
+    """``grid_projection`` (5, 2P) and ``point_projection`` (P, 5, 2) of fixed body points
+    (forward, left; m) on a grid, cached per points and grid (the plane fit's wheels, M3's
+    read points); shared, read-only."""
+    offsets = torch.tensor(points, dtype=torch.float32)
+    return (grid_projection(offsets, origin, resolution, shape),
+            point_projection(offsets, origin, resolution, shape))
 
 
 def plane_fit_attitude(x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor,

@@ -30,7 +30,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ado_gym.config import DynamicsConfig
-from ado_gym.dynamics.base import cached_constants, point_projection, project_points
+from ado_gym.dynamics.base import body_projections, project_points
 from ado_gym.dynamics.sequential import N_STEP_FEATURES, linear_layers, sequential_rollout
 from ado_gym.dynamics.terrain_map import TerrainMap, grid_sample_points
 from ado_gym.dynamics.weights import WEIGHTS_DIR, header_int, load_into, read_weights
@@ -160,8 +160,9 @@ class TerrainNet(nn.Module):
         Row ``c * P + p`` is channel c at point p: the reads are point-major, so the
         ``grid_sample`` output is already in rows (see ``base.point_projection``).
         """
-        projection = _read_projection(tuple(map(tuple, self.points.tolist())), terrain.origin,
-                                      2 * terrain.resolution, tuple(emb.shape[1:]))
+        _, projection = body_projections(tuple(map(tuple, self.points.tolist())),
+                                         terrain.origin, 2 * terrain.resolution,
+                                         tuple(emb.shape[1:]))
 
         def read(basis: torch.Tensor) -> torch.Tensor:
             coords = project_points(basis, projection)               # (P, K, 2)
@@ -182,10 +183,3 @@ class TerrainNet(nn.Module):
                                   linear_layers(self.head.net), self.terrain_reader(terrain, emb),
                                   self.attitude_scale[:, None])
 
-
-@cached_constants(maxsize=32)
-def _read_projection(points: tuple, origin: tuple[float, float], resolution: float,
-                     shape: tuple[int, int]) -> torch.Tensor:
-    """``point_projection`` of the read points on the embedding grid; cached per grid
-    (built once instead of once per rollout), shared, read-only."""
-    return point_projection(torch.tensor(points, dtype=torch.float32), origin, resolution, shape)

@@ -31,6 +31,8 @@ SPLIT_POINTS = 32768
 #: so with 2 threads its 2 entries run in parallel only from N = 8192 on; below that
 #: they would run one after the other.
 SPLIT_CHANNEL_POINTS = 8192
+#: How every read samples: bilinear, clamped at the border, on the cell centres.
+_BILINEAR = {"mode": "bilinear", "padding_mode": "border", "align_corners": True}
 
 
 def grid_sample_points(field: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
@@ -57,18 +59,16 @@ def grid_sample_points(field: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
         torch.is_grad_enabled() and (field.requires_grad or grid.requires_grad))
     if split and c % parts == 0:                # splitting dim 0 is always a view
         out = F.grid_sample(field.view(parts, c // parts, *field.shape[1:]),
-                            points.view(1, n, 1, 2).expand(parts, n, 1, 2), mode="bilinear",
-                            padding_mode="border", align_corners=True)
+                            points.view(1, n, 1, 2).expand(parts, n, 1, 2), **_BILINEAR)
         return out.view(c, n)                   # (threads, C / threads, N, 1): channel order
     if not split or n < SPLIT_POINTS:
-        out = F.grid_sample(field[None], points.view(1, n, 1, 2), mode="bilinear",
-                            padding_mode="border", align_corners=True)   # (1, C, N, 1)
+        out = F.grid_sample(field[None], points.view(1, n, 1, 2), **_BILINEAR)  # (1, C, N, 1)
         return out.view(c, n)
     chunk = -(-n // parts)
     if chunk * parts != n:  # pad to equal chunks; the padding is dropped below
         points = torch.cat([points, points.new_zeros(chunk * parts - n, 2)])
     out = F.grid_sample(field[None].expand(parts, -1, -1, -1), points.view(parts, chunk, 1, 2),
-                        mode="bilinear", padding_mode="border", align_corners=True)
+                        **_BILINEAR)
     return out.view(parts, c, chunk).transpose(0, 1).reshape(c, parts * chunk)[:, :n]
 
 
@@ -207,8 +207,7 @@ class TerrainMap:
         layers = self.heights[None]
         if self.semantics is not None:
             layers = torch.cat([layers, self.semantics], dim=0)
-        out = F.grid_sample(layers[None].expand(b, -1, -1, -1), grid, mode="bilinear",
-                            padding_mode="border", align_corners=True)
+        out = F.grid_sample(layers[None].expand(b, -1, -1, -1), grid, **_BILINEAR)
         centre = self.height(xy)
         out[:, 0] -= centre[:, None, None]
         return out

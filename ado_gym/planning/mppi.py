@@ -16,9 +16,8 @@ import time
 
 import torch
 
-from ado_gym.dynamics.base import cached_constants
 from ado_gym.dynamics.terrain_map import TerrainMap
-from ado_gym.numerics import drop_negligible
+from ado_gym.numerics import cached_constants, drop_negligible
 
 
 @dataclasses.dataclass(frozen=True)

@@ -182,9 +182,9 @@ def test_learned_models_beat_m1_on_held_out_rough_terrain(library):
 def test_constants_cached_under_inference_mode_still_serve_autograd():
     """The plane fit's and lag filters' cached tensors, first built inside the planner's
     inference mode, are normal tensors: a later gradient through them works (training)."""
-    from ado_gym.dynamics.base import _lag_filter, _wheel_fit, _wheel_projections, first_order_lag
+    from ado_gym.dynamics.base import _lag_filter, _wheel_fit, body_projections, first_order_lag
 
-    for cache in (_lag_filter, _wheel_fit, _wheel_projections):
+    for cache in (_lag_filter, _wheel_fit, body_projections):
         cache.cache_clear()
     tm = plane(0.2, -0.1)
     x0 = torch.zeros(4, 12)
