@@ -11,11 +11,16 @@ separate bare run drifted by 10-20 % and gave ratios below 1).
 The camera variants also render a frame at the camera rate (10 Hz). That render is
 the simulator's sensor, not the env's bookkeeping, so a second ratio divides by
 planner + physics + render; both are printed.
+
+The last column is the median MPPI call in the loop (``PlanResult.time_s`` of each
+control cycle): the planner between physics steps, perception and replays, rather
+than called back to back as in ``bench_mppi``. The control period is 20 ms.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 
 import gymnasium as gym
@@ -24,30 +29,37 @@ import ado_gym  # noqa: F401 - registers the ids
 
 
 class _Timed:
-    """Wraps a bound method and sums the wall time spent in it, s."""
+    """Wraps a bound method and sums the wall time spent in it, s; ``record`` (optional)
+    maps each call's result to a value kept in ``kept``."""
 
-    def __init__(self, obj, name: str) -> None:
+    def __init__(self, obj, name: str, record=None) -> None:
         self.obj, self.name, self.inner, self.total = obj, name, getattr(obj, name), 0.0
+        self.record, self.kept = record, []
         setattr(obj, name, self)
 
     def __call__(self, *args, **kwargs):
         start = time.perf_counter()
         try:
-            return self.inner(*args, **kwargs)
+            result = self.inner(*args, **kwargs)
         finally:
             self.total += time.perf_counter() - start
+        if self.record is not None:
+            self.kept.append(self.record(result))
+        return result
 
     def restore(self) -> None:
         setattr(self.obj, self.name, self.inner)
 
 
-def measure(env, action: int, steps: int) -> tuple[float, float, float]:
+def measure(env, action: int, steps: int) -> tuple[float, float, float, float]:
     """(env, planner + physics, camera render) seconds per decision over ``steps`` steps
-    of one seed-0 episode with a fixed action, all timed inside the same steps."""
+    of one seed-0 episode with a fixed action, all timed inside the same steps, and the
+    median MPPI call in them, s."""
     base = env.unwrapped
     env.reset(seed=0)
     loop = base._loop.loop
-    cycle, render = _Timed(loop, "cycle"), _Timed(loop.world, "capture")
+    cycle = _Timed(loop, "cycle", record=lambda c: c.plan.time_s)
+    render = _Timed(loop.world, "capture")
     try:
         start = time.perf_counter()
         done = 0
@@ -60,7 +72,7 @@ def measure(env, action: int, steps: int) -> tuple[float, float, float]:
     finally:
         cycle.restore()
         render.restore()
-    return total / done, cycle.total / done, render.total / done
+    return total / done, cycle.total / done, render.total / done, statistics.median(cycle.kept)
 
 
 def main() -> None:
@@ -69,16 +81,17 @@ def main() -> None:
     parser.add_argument("--variants", nargs="+", default=["ADOOffroadFast-v0", "ADOOffroad-v0"])
     args = parser.parse_args()
     print("| variant | action | decisions/s | env ms/decision | planner+physics ms | "
-          "camera render ms | ratio | ratio incl. render |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|")
+          "camera render ms | ratio | ratio incl. render | MPPI ms per plan |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
     for env_id in args.variants:
         env = gym.make(env_id)
         base = env.unwrapped
         for action in range(base.n):
-            env_s, bare_s, render_s = measure(env, action, args.steps)
+            env_s, bare_s, render_s, plan_s = measure(env, action, args.steps)
             print(f"| {env_id} | {base.model_names[action]} | {1 / env_s:.2f} | "
                   f"{1000 * env_s:.1f} | {1000 * bare_s:.1f} | {1000 * render_s:.1f} | "
-                  f"{env_s / bare_s:.2f} | {env_s / (bare_s + render_s):.2f} |")
+                  f"{env_s / bare_s:.2f} | {env_s / (bare_s + render_s):.2f} | "
+                  f"{1000 * plan_s:.1f} |")
         env.close()
 
 

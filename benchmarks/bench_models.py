@@ -1,9 +1,12 @@
 """Rollout cost of each model of the library: median ms and ns per sample-step, ratio to M1.
 
-The models are called in turn, one rollout each per round; the ratio to M1 is the
-median of the per-round ratios (see ``timing.py``).
+The models are called in turn, a burst of rollouts each per round (3 by default):
+"median ms" is the warm time, the last rollout of each burst, as a planner calling one
+model every cycle sees it; "first call" is the first of each burst, right after the
+other models' (see ``timing.py``). The ratio to M1 is the median of the per-round
+ratios of warm times.
 
-Run: ``python benchmarks/bench_models.py [--repeats 30] [--accuracy FILE]``. Sizes:
+Run: ``python benchmarks/bench_models.py [--repeats 30] [--burst 3] [--accuracy FILE]``. Sizes:
 the paper's MPPI (K=2000, H=30) and the ``fast`` preset. Goal on a 2-core CPU:
 M1 <= 3 ms, M2 <= 15 ms, M3 <= 30 ms at 2000 x 30, with cost order M1 < M2 < M3.
 
@@ -19,7 +22,7 @@ import json
 import statistics
 
 import torch
-from timing import interleaved_ms, paired_ratio
+from timing import first_and_warm, interleaved_bursts_ms, paired_ratio
 
 from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.terrain_map import TerrainMap
@@ -33,6 +36,8 @@ SIZES = tuple((name, make().samples, make().horizon) for name, make in PRESETS.i
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=30)
+    parser.add_argument("--burst", type=int, default=3,
+                        help="rollouts per model per round; the last one is timed warm")
     parser.add_argument("--accuracy", default=None,
                         help="eval-models JSON (e.g. results/model_accuracy.json): Pareto table")
     args = parser.parse_args()
@@ -44,21 +49,23 @@ def main() -> None:
     library = load_library()
     gen = torch.Generator().manual_seed(0)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
-    print("| preset | K x H | model | median ms | ns per sample-step | vs M1 |")
-    print("|---|---|---|---:|---:|---:|")
+    print("| preset | K x H | model | median ms | first call, ms | ns per sample-step | vs M1 |")
+    print("|---|---|---|---:|---:|---:|---:|")
     paper_ms = {}
     for label, k, h in SIZES:
         x0 = torch.zeros(k, 12)
         x0[:, 0], x0[:, 1], x0[:, 6] = -3.0, -3.0, 1.0
         u = torch.rand(k, h, 2, generator=gen) * 2 - 1
-        # the models in turn, one rollout each per round (see timing.py)
-        times = interleaved_ms({m.name: (lambda m=m, x0=x0, u=u: m.rollout(x0, u, terrain))
-                                for m in library}, args.repeats)
+        # the models in turn, a burst of rollouts each per round (see timing.py)
+        firsts, times = first_and_warm(interleaved_bursts_ms(
+            {m.name: (lambda m=m, x0=x0, u=u: m.rollout(x0, u, terrain)) for m in library},
+            args.repeats, args.burst))
         first = library[0].name
         for model in library:
             ms = statistics.median(times[model.name])
             ratio = paired_ratio(times[model.name], times[first])
-            print(f"| {label} | {k} x {h} | {model.name} | {ms:.2f} | {1e6 * ms / (k * h):.0f} | "
+            print(f"| {label} | {k} x {h} | {model.name} | {ms:.2f} | "
+                  f"{statistics.median(firsts[model.name]):.2f} | {1e6 * ms / (k * h):.0f} | "
                   f"{ratio:.1f} |")
             if label == "paper":
                 paper_ms[model.name] = ms

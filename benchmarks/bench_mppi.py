@@ -1,11 +1,14 @@
 """One MPPI iteration per model and preset, and against pytorch_mppi's ``MPPI``.
 
 Run: ``pip install pytorch-mppi`` (benchmark only, not a dependency), then
-``python benchmarks/bench_mppi.py [--repeats 40] [--breakdown]``. Prints median ms per
-planning call for our MPPI (horizon-parallel M1, sequential M2/M3) and for
+``python benchmarks/bench_mppi.py [--repeats 40] [--burst 3] [--breakdown]``. Prints median
+ms per planning call for our MPPI (horizon-parallel M1, sequential M2/M3) and for
 pytorch_mppi driving the same model one step at a time with the same K, H and
 cost, and their speed ratio (the median over rounds of the ratio of one call
-of each). The control period at 50 Hz is 20 ms.
+of each). The two planners alternate in bursts of calls (``timing.py``): the
+medians and the ratio are of warm calls, the last of each burst, as a planner
+running every cycle makes them; ours is also given as the first call of each
+burst, right after pytorch_mppi's. The control period at 50 Hz is 20 ms.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import statistics
 import time
 
 import torch
-from timing import interleaved_ms, paired_ratio
+from timing import first_and_warm, interleaved_bursts_ms, paired_ratio
 
 from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.terrain_map import TerrainMap
@@ -70,6 +73,8 @@ def phase_ms(planner: MPPI, state, model, terrain, cost, repeats: int) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=40)
+    parser.add_argument("--burst", type=int, default=3,
+                        help="calls per planner per round; the last one is timed warm")
     parser.add_argument("--skip-reference", action="store_true",
                         help="do not run pytorch_mppi (if it is not installed)")
     parser.add_argument("--breakdown", action="store_true",
@@ -83,8 +88,9 @@ def main() -> None:
     state[0], state[1], state[6] = course.start[0], course.start[1], 0.5
     library = load_library()
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; control period 20 ms")
-    print("| preset | K x H | model | ours: median ms | pytorch_mppi: median ms | speed-up |")
-    print("|---|---|---|---:|---:|---:|")
+    print("| preset | K x H | model | ours: median ms | ours: first call, ms | "
+          "pytorch_mppi: median ms | speed-up |")
+    print("|---|---|---|---:|---:|---:|---:|")
     for preset, make in PRESETS.items():
         cfg = make()
         for model in library:
@@ -93,15 +99,15 @@ def main() -> None:
             if not args.skip_reference:
                 theirs = pytorch_mppi_planner(model, terrain, cost, cfg)
                 fns["theirs"] = lambda t=theirs: t.command(state)
-            # alternate the two planners call by call (see timing.py)
-            times = interleaved_ms(fns, args.repeats)
+            # alternate the two planners, a burst of calls each (see timing.py)
+            firsts, times = first_and_warm(interleaved_bursts_ms(fns, args.repeats, args.burst))
             ms = statistics.median(times["ours"])
             ref = ratio = ""
             if "theirs" in times:
                 ref = f"{statistics.median(times['theirs']):.1f}"
                 ratio = f"{paired_ratio(times['theirs'], times['ours']):.1f}x"
             print(f"| {preset} | {cfg.samples} x {cfg.horizon} | {model.name} | {ms:.1f} | "
-                  f"{ref} | {ratio} |")
+                  f"{statistics.median(firsts['ours']):.1f} | {ref} | {ratio} |")
 
     if args.breakdown:
         print("\n| preset | model | sample ms | rollout ms | cost ms | update ms | sum ms |")

@@ -4,6 +4,13 @@ This machine is a VM whose speed drifts by 10-20 % within a minute. Timing one
 function for a while, then the next, folds that drift into their ratio;
 calling them in turn, one call each per round, and taking the median of the
 per-round ratios cancels it.
+
+A call right after another function's runs on caches that function filled: M1's
+2000 x 30 rollout took 2.8 ms as the first call after an M3 rollout and 2.3 ms as
+the third of three in a row, while M2's and M3's did not change. A planner calls
+the same model every cycle, so the functions can be called in bursts: each turn
+calls one function ``burst`` times, the last call is the *warm* time and the first
+the *first-call* time (after the other functions).
 """
 
 from __future__ import annotations
@@ -14,19 +21,43 @@ import time
 import torch
 
 
-def interleaved_ms(fns: dict, repeats: int, warmup: int = 3) -> dict[str, list[float]]:
-    """ms per call of each function, calling them in turn ``repeats`` times: {name: [ms]}."""
+def interleaved_bursts_ms(fns: dict, repeats: int, burst: int = 3, warmup: int = 3
+                          ) -> dict[str, list[list[float]]]:
+    """ms per call of each function, in turns of ``burst`` calls each, ``repeats`` rounds:
+    {name: [[ms of call 1, ..., call burst] for each round]}."""
+    if burst < 1:
+        raise ValueError(f"burst must be >= 1, got {burst}")
     with torch.inference_mode():
         for fn in fns.values():
             for _ in range(warmup):
                 fn()
-        times: dict[str, list[float]] = {name: [] for name in fns}
+        times: dict[str, list[list[float]]] = {name: [] for name in fns}
         for _ in range(repeats):
             for name, fn in fns.items():
-                start = time.perf_counter()
-                fn()
-                times[name].append(1000 * (time.perf_counter() - start))
+                turn = []
+                for _ in range(burst):
+                    start = time.perf_counter()
+                    fn()
+                    turn.append(1000 * (time.perf_counter() - start))
+                times[name].append(turn)
     return times
+
+
+def interleaved_ms(fns: dict, repeats: int, warmup: int = 3, burst: int = 1
+                   ) -> dict[str, list[float]]:
+    """ms per call of each function, calling them in turn ``repeats`` times: {name: [ms]}.
+
+    With ``burst`` > 1 each turn is that many calls and the last one (warm) is kept.
+    """
+    bursts = interleaved_bursts_ms(fns, repeats, burst, warmup)
+    return {name: [turn[-1] for turn in turns] for name, turns in bursts.items()}
+
+
+def first_and_warm(bursts: dict[str, list[list[float]]]
+                   ) -> tuple[dict[str, list[float]], dict[str, list[float]]]:
+    """``interleaved_bursts_ms``'s result split into first-call and warm (last-call) ms."""
+    return ({name: [turn[0] for turn in turns] for name, turns in bursts.items()},
+            {name: [turn[-1] for turn in turns] for name, turns in bursts.items()})
 
 
 def paired_ratio(numerator: list[float], denominator: list[float]) -> float:

@@ -91,7 +91,8 @@ _STOPPED_SPEED = 0.1
 
 
 def bicycle_motion(x0: torch.Tensor, controls: torch.Tensor, cfg: DynamicsConfig,
-                   lagged: bool = True) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                   lagged: bool = True, out: tuple[torch.Tensor, ...] | None = None
+                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The kinematic bicycle's mean body velocities over each step: vx, vy (m/s), wz (rad/s).
 
     Speed and path curvature follow throttle and steer through first-order lags
@@ -105,6 +106,8 @@ def bicycle_motion(x0: torch.Tensor, controls: torch.Tensor, cfg: DynamicsConfig
         x0: (K, 12) start states. controls: (K, H, 2) throttle, steer in [-1, 1].
         lagged: False: the steady state, as if both lags were 0. x0 is then not read,
             and the result is elementwise in the controls: any (..., 2) layout works.
+        out: optional (vx, vy, wz) tensors of the result's shape to write into, e.g.
+            strided views of a rollout's output (not under autograd).
 
     Returns:
         Three (K, H) tensors (with ``lagged=False``, of the controls' leading shape).
@@ -121,9 +124,10 @@ def bicycle_motion(x0: torch.Tensor, controls: torch.Tensor, cfg: DynamicsConfig
         slip0 = wz0 * vx0 * half_base / (vx0 * vx0 + _STOPPED_SPEED ** 2)
         speed = first_order_lag(speed, speed0, cfg.speed_lag, cfg.dt)
         slip = first_order_lag(slip, slip0, cfg.steer_lag, cfg.dt)
-    vx = slip.square().add_(1.0).rsqrt_().mul_(speed)              # speed * cos(beta)
-    vy = vx * slip                                                 # speed * sin(beta)
-    return vx, vy, vy * (1.0 / half_base)                          # wz = vx * kappa
+    vx_out, vy_out, wz_out = (None, None, None) if out is None else out
+    vx = torch.mul(slip.square().add_(1.0).rsqrt_(), speed, out=vx_out)  # speed * cos(beta)
+    vy = torch.mul(vx, slip, out=vy_out)                                 # speed * sin(beta)
+    return vx, vy, torch.mul(vy, 1.0 / half_base, out=wz_out)            # wz = vx * kappa
 
 
 def wheel_offsets(wheelbase: float, track: float) -> torch.Tensor:
@@ -144,8 +148,9 @@ def pose_basis(x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor) -> torch.Ten
     linear function of this row (``grid_projection``), so reading terrain at
     many points of many poses costs one matrix product.
     """
-    rows = torch.stack([x.reshape(-1), y.reshape(-1), torch.cos(yaw).reshape(-1),
-                        torch.sin(yaw).reshape(-1), torch.ones_like(x).reshape(-1)], dim=0)
+    # stacked in their own shape, so strided views (M1's output rows) are read in place
+    ones = x.new_ones(()).expand(x.shape)
+    rows = torch.stack([x, y, torch.cos(yaw), torch.sin(yaw), ones]).view(5, -1)
     return rows.T  # a transposed view: matmul takes it without a copy
 
 
@@ -231,19 +236,34 @@ class PlaneFit:
             _wheel_points(cfg.wheelbase, cfg.track), terrain.origin, terrain.resolution,
             terrain.shape)
 
-    def from_basis(self, basis: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        """z, roll, pitch, each (N,), for ``pose_basis`` rows (N, 5)."""
+    def from_basis(self, basis: torch.Tensor, out: tuple[torch.Tensor, ...] | None = None
+                   ) -> tuple[torch.Tensor, ...]:
+        """z, roll, pitch, each (N,), for ``pose_basis`` rows (N, 5).
+
+        Args:
+            out: optional (z, roll, pitch) tensors of N elements each, of one shape, to
+                write into (e.g. strided (K, H) views of M1's output; not under autograd).
+                The results then have that shape.
+        """
         h = sample_grid(self.terrain.heights[None], basis @ self.projection)[..., 0]
         # a, b, c as strided columns of the (N, 3) product: the elementwise ops below read
         # them in place, and a transposing copy into rows cost more than that saves
         # (0.53 against 0.10 ms with the ops after it, at N = 60000). (Not fit_rows @ h.T:
         # for N < 12 that product differs from h @ fit in the last bit.)
         a, b, c = (h @ self.fit).unbind(1)
+        z_out, roll_out, pitch_out = (None, None, None) if out is None else out
+        if out is not None:
+            a, b, c = a.view(z_out.shape), b.view(z_out.shape), c.view(z_out.shape)
         bb = b * b
         cos_pitch = torch.rsqrt(1 + bb)          # cos(atan(b))
-        pitch = torch.atan(b).neg_()
+        pitch = torch.neg(torch.atan(b), out=pitch_out)
         roll = torch.atan(c * cos_pitch)
-        z = a + self.cfg.ride_height * torch.rsqrt(bb.add_(1).add_(c * c))   # n_z = rsqrt(...)
+        if roll_out is not None:
+            # copied rather than atan(out=): into a strided view the kernel would take its
+            # scalar tail loop for part of each row, whose atan may differ in the last bit
+            roll = roll_out.copy_(roll)
+        z = torch.add(a, self.cfg.ride_height * torch.rsqrt(bb.add_(1).add_(c * c)),  # n_z
+                      out=z_out)
         return z, roll, pitch
 
     def rows(self, basis: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
@@ -293,8 +313,14 @@ def body_projections(points: tuple[tuple[float, float], ...], origin: tuple[floa
 
 
 def plane_fit_attitude(x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor,
-                       terrain: TerrainMap, cfg: DynamicsConfig
+                       terrain: TerrainMap, cfg: DynamicsConfig,
+                       out: tuple[torch.Tensor, ...] | None = None
                        ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """``PlaneFit`` for poses of any shape (...): z (m), roll, pitch (rad), each (...)."""
-    z, roll, pitch = PlaneFit(terrain, cfg).from_basis(pose_basis(x, y, yaw))
-    return z.view(x.shape), roll.view(x.shape), pitch.view(x.shape)
+    """``PlaneFit`` for poses of any shape (...): z (m), roll, pitch (rad), each (...).
+
+    Args:
+        out: optional (z, roll, pitch) tensors of shape (...) to write into (not under
+            autograd).
+    """
+    fit = PlaneFit(terrain, cfg).from_basis(pose_basis(x, y, yaw), out=out)
+    return fit if out is not None else tuple(t.view(x.shape) for t in fit)

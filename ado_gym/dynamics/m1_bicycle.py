@@ -33,23 +33,30 @@ class BicycleSE3:
                 terrain: TerrainMap) -> torch.Tensor:
         """x0 (K, 12), controls (K, H, 2) -> states (K, H + 1, 12)."""
         check_rollout_inputs(x0, controls)
+        if torch.is_grad_enabled() and (x0.requires_grad or controls.requires_grad):
+            raise ValueError("M1's rollout is not differentiable (it writes into its output "
+                             "in place): pass tensors that do not require grad, or call it "
+                             "under torch.no_grad()")
         cfg = self.config
         dt = cfg.dt
-        vx, vy, wz = bicycle_motion(x0, controls, cfg)           # (K, H) step means
+        k, h = controls.shape[:2]
+        # The output is a (12, K, H + 1) buffer, returned as a permuted view: each channel's
+        # steps 1..H are a (K, H) view (rows of H + 1) that its last op writes into (out=),
+        # so nothing is copied into place at the end; only the unmodelled channels (vz, wx,
+        # wy) are zeroed.
+        out = x0.new_empty(12, k, h + 1)
+        out[:, :, 0] = x0.T
+        steps = out[:, :, 1:]
+        steps[8:11] = 0.0
+        vx, vy, wz = bicycle_motion(x0, controls, cfg,                # (K, H) step means
+                                    out=(steps[6], steps[7], steps[11]))
         dyaw = wz * dt
         yaw_end = x0[:, 5:6] + torch.cumsum(dyaw, dim=1)         # heading after each step
         mid = yaw_end - 0.5 * dyaw                               # midpoint-rule heading
         cos, sin = torch.cos(mid), torch.sin(mid)
-        x = x0[:, 0:1] + torch.cumsum((cos * vx - sin * vy) * dt, dim=1)
-        y = x0[:, 1:2] + torch.cumsum((sin * vx + cos * vy) * dt, dim=1)
-        z, roll, pitch = plane_fit_attitude(x, y, yaw_end, terrain, cfg)  # one batched fit
-        k, h = vx.shape
-        # Assemble as (12, K, H + 1) and return the permuted view: contiguous writes, and
-        # only the unmodelled channels (vz, wx, wy) zeroed instead of the whole buffer.
-        out = x0.new_empty(12, k, h + 1)
-        out[:, :, 0] = x0.T
-        out[8:11, :, 1:] = 0.0
-        for i, part in ((0, x), (1, y), (2, z), (3, roll), (4, pitch), (5, wrap_angle(yaw_end)),
-                        (6, vx), (7, vy), (11, wz)):
-            out[i, :, 1:] = part
+        x = torch.add(x0[:, 0:1], torch.cumsum((cos * vx - sin * vy) * dt, dim=1), out=steps[0])
+        y = torch.add(x0[:, 1:2], torch.cumsum((sin * vx + cos * vy) * dt, dim=1), out=steps[1])
+        plane_fit_attitude(x, y, yaw_end, terrain, cfg,          # one batched fit: z, roll,
+                           out=(steps[2], steps[3], steps[4]))   # pitch
+        wrap_angle(yaw_end, out=steps[5])
         return out.permute(1, 2, 0)

@@ -143,7 +143,7 @@ def sequential_rollout(x0: torch.Tensor, controls: torch.Tensor, terrain: Terrai
     states[1:, 6:8] = vels[:, 0:2]
     states[1:, 8:11] = 0.0
     states[1:, 11] = vels[:, 2]
-    states[1:, 5] = wrap_angle(states[1:, 5])
+    wrap_angle(states[1:, 5], out=states[1:, 5])
     return states.permute(2, 0, 1)
 
 

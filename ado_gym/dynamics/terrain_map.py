@@ -221,6 +221,7 @@ class TerrainMap:
                 & (xy[..., 1] >= y0 + margin) & (xy[..., 1] <= y1 - margin))
 
 
-def wrap_angle(a: torch.Tensor) -> torch.Tensor:
-    """Angles wrapped to [-pi, pi)."""
-    return torch.remainder(a + math.pi, 2 * math.pi) - math.pi
+def wrap_angle(a: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
+    """Angles wrapped to [-pi, pi); ``out``: a tensor of a's shape to write them into (may be
+    ``a`` itself; not under autograd)."""
+    return torch.sub(torch.remainder(a + math.pi, 2 * math.pi), math.pi, out=out)

@@ -75,6 +75,32 @@ def test_m1_horizon_parallel_equals_step_by_step():
     torch.testing.assert_close(ours[:, 1:], ref[:, 1:], atol=2e-4, rtol=0)
 
 
+
+def test_m1_direct_writes_match_fresh_results():
+    """The plane fit and the bicycle written into strided views (M1's output rows) give
+    the same values, bit for bit, as returned fresh; M1 refuses autograd clearly."""
+    tm = TerrainMap.from_course(make_course("testbed"))
+    g = torch.Generator().manual_seed(1)
+    k, h = 37, 11
+    x, y = torch.rand(k, h, generator=g) * 4 - 2, torch.rand(k, h, generator=g) * 4 - 2
+    yaw = torch.rand(k, h, generator=g) * 6 - 3
+    buffer = torch.full((3, k, h + 1), float("nan"))
+    views = tuple(buffer[:, :, 1:])
+    written = plane_fit_attitude(x, y, yaw, tm, CFG, out=views)
+    for got, view, fresh in zip(written, views, plane_fit_attitude(x, y, yaw, tm, CFG),
+                                strict=True):
+        assert got.data_ptr() == view.data_ptr() and torch.equal(view, fresh)
+    assert torch.isnan(buffer[:, :, 0]).all()                    # nothing written outside
+    x0 = torch.zeros(k, 12)
+    x0[:, 6], x0[:, 11] = 1.0, 0.3
+    u = torch.rand(k, h, 2, generator=g) * 2 - 1
+    buffer = torch.empty(3, k, h)
+    bicycle_motion(x0, u, CFG, out=tuple(buffer))
+    for got, fresh in zip(buffer, bicycle_motion(x0, u, CFG), strict=True):
+        assert torch.equal(got, fresh)
+    with pytest.raises(ValueError, match="not differentiable"):
+        BicycleSE3().rollout(x0.requires_grad_(), u, tm)
+
 def test_bicycle_lags_settle_on_the_command_and_slip_sideways():
     """Held controls: speed and curvature reach the command; the centre slips by beta."""
     x0 = torch.zeros(3, 12)
