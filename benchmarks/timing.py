@@ -6,8 +6,9 @@ calling them in turn, one call each per round, and taking the median of the
 per-round ratios cancels it.
 
 A call right after another function's runs on caches that function filled: M1's
-2000 x 30 rollout took 2.8 ms as the first call after an M3 rollout and 2.3 ms as
-the third of three in a row, while M2's and M3's did not change. A planner calls
+2000 x 30 rollout is about 0.5 ms slower as the first call after an M3 rollout than
+as the third of three in a row (``bench_models`` prints both), while M2's and M3's
+hardly change. A planner calls
 the same model every cycle, so the functions can be called in bursts: each turn
 calls one function ``burst`` times, the last call is the *warm* time and the first
 the *first-call* time (after the other functions).
