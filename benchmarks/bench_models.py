@@ -6,11 +6,14 @@ model every cycle sees it; "first call" is the first of each burst, right after 
 other models' (see ``timing.py``). The ratio to M1 is the median of the per-round
 ratios of warm times.
 
-Run: ``python benchmarks/bench_models.py [--repeats 30] [--burst 3] [--accuracy FILE]``. Sizes:
+Run: ``python benchmarks/bench_models.py [--repeats 30] [--burst 3] [--runs N]
+[--accuracy FILE]``. With ``--runs`` > 1 the measurement is repeated and another
+table gives, per model, the spread of the runs' medians and how many runs meet the
+goal: on this VM the speed drifts by up to 1.5x within minutes. Sizes:
 the paper's MPPI (K=2000, H=30) and the ``fast`` preset. Goal on a 2-core CPU:
 M1 <= 3 ms, M2 <= 15 ms, M3 <= 30 ms at 2000 x 30, with cost order M1 < M2 < M3.
 
-With ``--accuracy`` (the JSON of ``ado-gym eval-models --json``), a second table
+With ``--accuracy`` (the JSON of ``ado-gym eval-models --json``), a last table
 puts each model's held-out error beside its paper-size rollout time and marks
 the accuracy/efficiency Pareto front: the models no other model beats in both.
 """
@@ -18,6 +21,7 @@ the accuracy/efficiency Pareto front: the models no other model beats in both.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import statistics
 
@@ -31,6 +35,18 @@ from ado_gym.terrain.courses import make_course
 
 #: (label, K, H) of the planner presets.
 SIZES = tuple((name, make().samples, make().horizon) for name, make in PRESETS.items())
+#: The issue's goals for a 2000 x 30 rollout on this 2-core CPU, ms.
+GOALS_MS = {"M1": 3.0, "M2": 15.0, "M3": 30.0}
+
+
+def measure(library, terrain, x0, u, repeats: int, burst: int) -> dict[str, tuple]:
+    """{model name: (warm median ms, first-call median ms, warm ratio to the first model)}."""
+    # the models in turn, a burst of rollouts each per round (see timing.py)
+    firsts, times = first_and_warm(interleaved_bursts_ms(
+        {m.name: (lambda m=m: m.rollout(x0, u, terrain)) for m in library}, repeats, burst))
+    base = library[0].name
+    return {m.name: (statistics.median(times[m.name]), statistics.median(firsts[m.name]),
+                     paired_ratio(times[m.name], times[base])) for m in library}
 
 
 def main() -> None:
@@ -38,9 +54,14 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=30)
     parser.add_argument("--burst", type=int, default=3,
                         help="rollouts per model per round; the last one is timed warm")
+    parser.add_argument("--runs", type=int, default=1,
+                        help="repeat the whole measurement; > 1 adds a table of the goals "
+                             "over the runs")
     parser.add_argument("--accuracy", default=None,
                         help="eval-models JSON (e.g. results/model_accuracy.json): Pareto table")
     args = parser.parse_args()
+    if args.runs < 1:
+        parser.error("--runs must be >= 1")
     accuracy = None
     if args.accuracy:
         with open(args.accuracy) as f:
@@ -48,29 +69,56 @@ def main() -> None:
     terrain = TerrainMap.from_course(make_course("testbed"))
     library = load_library()
     gen = torch.Generator().manual_seed(0)
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
-    print("| preset | K x H | model | median ms | first call, ms | ns per sample-step | vs M1 |")
-    print("|---|---|---|---:|---:|---:|---:|")
-    paper_ms = {}
+    inputs = {}
     for label, k, h in SIZES:
         x0 = torch.zeros(k, 12)
         x0[:, 0], x0[:, 1], x0[:, 6] = -3.0, -3.0, 1.0
-        u = torch.rand(k, h, 2, generator=gen) * 2 - 1
-        # the models in turn, a burst of rollouts each per round (see timing.py)
-        firsts, times = first_and_warm(interleaved_bursts_ms(
-            {m.name: (lambda m=m, x0=x0, u=u: m.rollout(x0, u, terrain)) for m in library},
-            args.repeats, args.burst))
-        first = library[0].name
-        for model in library:
-            ms = statistics.median(times[model.name])
-            ratio = paired_ratio(times[model.name], times[first])
-            print(f"| {label} | {k} x {h} | {model.name} | {ms:.2f} | "
-                  f"{statistics.median(firsts[model.name]):.2f} | {1e6 * ms / (k * h):.0f} | "
-                  f"{ratio:.1f} |")
-            if label == "paper":
-                paper_ms[model.name] = ms
+        inputs[label] = (k, h, x0, torch.rand(k, h, 2, generator=gen) * 2 - 1)
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
+    paper_runs = []
+    for run in range(args.runs):
+        results = {label: measure(library, terrain, x0, u, args.repeats, args.burst)
+                   for label, (k, h, x0, u) in inputs.items()}
+        paper_runs.append(results["paper"])
+        if run == 0:
+            print_table(results, inputs)
+    if args.runs > 1:
+        print_goals(paper_runs)
     if accuracy is not None:
-        print_pareto(paper_ms, accuracy)
+        print_pareto({name: r[0] for name, r in paper_runs[0].items()}, accuracy)
+
+
+def print_table(results: dict, inputs: dict) -> None:
+    """One run: per preset and model, warm and first-call medians, ns per sample-step, ratio."""
+    print("| preset | K x H | model | median ms | first call, ms | ns per sample-step | vs M1 |")
+    print("|---|---|---|---:|---:|---:|---:|")
+    for label, by_model in results.items():
+        k, h = inputs[label][:2]
+        for name, (ms, first_ms, ratio) in by_model.items():
+            print(f"| {label} | {k} x {h} | {name} | {ms:.2f} | {first_ms:.2f} | "
+                  f"{1e6 * ms / (k * h):.0f} | {ratio:.1f} |")
+
+
+def spread(values: list[float]) -> str:
+    """'min / median / max' of ``values``."""
+    return f"{min(values):.2f} / {statistics.median(values):.2f} / {max(values):.2f}"
+
+
+def print_goals(runs: list[dict]) -> None:
+    """The paper-size goals over several runs: the spread of the run medians, runs within."""
+    n = len(runs)
+    print(f"\nGoals at 2000 x 30 over {n} runs (each run's median; min / median / max):\n")
+    print("| model | goal, ms | median ms | runs within the goal | first call, ms |")
+    print("|---|---:|---:|---:|---:|")
+    for name in runs[0]:
+        warm = [r[name][0] for r in runs]
+        goal = GOALS_MS.get(name)
+        within = f"{sum(ms <= goal for ms in warm)} of {n}" if goal is not None else ""
+        print(f"| {name} | {goal if goal is not None else ''} | {spread(warm)} | {within} | "
+              f"{spread([r[name][1] for r in runs])} |")
+    names = list(runs[0])
+    ordered = sum(all(r[a][0] < r[b][0] for a, b in itertools.pairwise(names)) for r in runs)
+    print(f"\nCost order {' < '.join(names)} in {ordered} of {n} runs.")
 
 
 def print_pareto(ms: dict[str, float], accuracy: dict) -> None:

@@ -1,14 +1,17 @@
 """One MPPI iteration per model and preset, and against pytorch_mppi's ``MPPI``.
 
 Run: ``pip install pytorch-mppi`` (benchmark only, not a dependency), then
-``python benchmarks/bench_mppi.py [--repeats 40] [--burst 3] [--breakdown]``. Prints median
-ms per planning call for our MPPI (horizon-parallel M1, sequential M2/M3) and for
+``python benchmarks/bench_mppi.py [--repeats 40] [--burst 3] [--runs N] [--breakdown]``.
+Prints median ms per planning call for our MPPI (horizon-parallel M1, sequential M2/M3) and for
 pytorch_mppi driving the same model one step at a time with the same K, H and
 cost, and their speed ratio (the median over rounds of the ratio of one call
 of each). The two planners alternate in bursts of calls (``timing.py``): the
 medians and the ratio are of warm calls, the last of each burst, as a planner
 running every cycle makes them; ours is also given as the first call of each
-burst, right after pytorch_mppi's. The control period at 50 Hz is 20 ms.
+burst, right after pytorch_mppi's. The control period at 50 Hz is 20 ms. With
+``--runs`` > 1 the measurement is repeated and another table gives the spread of the
+runs' medians and how many runs meet each goal (this VM's speed drifts by up to
+1.5x within minutes); the table above is the first run.
 """
 
 from __future__ import annotations
@@ -70,17 +73,75 @@ def phase_ms(planner: MPPI, state, model, terrain, cost, repeats: int) -> dict:
     return {n: statistics.median(t) for n, t in times.items()}
 
 
+#: The issue's goals at the paper preset: speed-up over pytorch_mppi at least this much,
+#: and every call within the 20 ms control period.
+MIN_SPEEDUP = {"M1": 3.0, "M2": 1.0, "M3": 1.0}
+CONTROL_PERIOD_MS = 20.0
+
+
+def measure(library, terrain, cost, state, repeats: int, burst: int, reference: bool
+            ) -> dict[tuple[str, str], tuple]:
+    """{(preset, model): (ours warm ms, ours first-call ms, pytorch_mppi warm ms or None,
+    speed-up or None)}, medians over ``repeats`` rounds."""
+    out = {}
+    for preset, make in PRESETS.items():
+        cfg = make()
+        for model in library:
+            ours = MPPI(cfg)
+            fns = {"ours": lambda o=ours, m=model: o.plan(state, m, terrain, cost)}
+            if reference:
+                theirs = pytorch_mppi_planner(model, terrain, cost, cfg)
+                fns["theirs"] = lambda t=theirs: t.command(state)
+            # alternate the two planners, a burst of calls each (see timing.py)
+            firsts, times = first_and_warm(interleaved_bursts_ms(fns, repeats, burst))
+            ref = ratio = None
+            if reference:
+                ref = statistics.median(times["theirs"])
+                ratio = paired_ratio(times["theirs"], times["ours"])
+            out[preset, model.name] = (statistics.median(times["ours"]),
+                                       statistics.median(firsts["ours"]), ref, ratio)
+    return out
+
+
+def print_goals(runs: list[dict]) -> None:
+    """Paper-preset goals over several runs: the spread of the run medians, runs within."""
+    n = len(runs)
+    print(f"\nGoals at the paper preset over {n} runs (each run's median; min / median / "
+          "max):\n")
+    print("| model | ours: median ms | runs within 20 ms | speed-up | runs meeting the "
+          "speed-up goal |")
+    print("|---|---:|---:|---:|---:|")
+    for (preset, name) in runs[0]:
+        if preset != "paper":
+            continue
+        ms = [r[preset, name][0] for r in runs]
+        cells = [f"{min(ms):.1f} / {statistics.median(ms):.1f} / {max(ms):.1f}",
+                 f"{sum(v <= CONTROL_PERIOD_MS for v in ms)} of {n}", "", ""]
+        ratios = [r[preset, name][3] for r in runs]
+        if ratios[0] is not None:
+            goal = MIN_SPEEDUP[name]
+            cells[2] = (f"{min(ratios):.2f} / {statistics.median(ratios):.2f} / "
+                        f"{max(ratios):.2f}x")
+            cells[3] = f"{sum(v >= goal for v in ratios)} of {n} (>= {goal:g}x)"
+        print(f"| {name} | " + " | ".join(cells) + " |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=40)
     parser.add_argument("--burst", type=int, default=3,
                         help="calls per planner per round; the last one is timed warm")
+    parser.add_argument("--runs", type=int, default=1,
+                        help="repeat the whole measurement; > 1 adds a table of the goals "
+                             "over the runs")
     parser.add_argument("--skip-reference", action="store_true",
                         help="do not run pytorch_mppi (if it is not installed)")
     parser.add_argument("--breakdown", action="store_true",
                         help="also time the phases of our call: sampling (shift, noise, "
                              "clamp), rollout, cost, update (weights, nominal, trajectory)")
     args = parser.parse_args()
+    if args.runs < 1:
+        parser.error("--runs must be >= 1")
     course = make_course("testbed")
     terrain = TerrainMap.from_course(course)
     cost = PathCost.for_course(course, terrain)
@@ -88,26 +149,19 @@ def main() -> None:
     state[0], state[1], state[6] = course.start[0], course.start[1], 0.5
     library = load_library()
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; control period 20 ms")
+    runs = [measure(library, terrain, cost, state, args.repeats, args.burst,
+                    not args.skip_reference) for _ in range(args.runs)]
     print("| preset | K x H | model | ours: median ms | ours: first call, ms | "
           "pytorch_mppi: median ms | speed-up |")
     print("|---|---|---|---:|---:|---:|---:|")
-    for preset, make in PRESETS.items():
-        cfg = make()
-        for model in library:
-            ours = MPPI(cfg)
-            fns = {"ours": lambda o=ours, m=model: o.plan(state, m, terrain, cost)}
-            if not args.skip_reference:
-                theirs = pytorch_mppi_planner(model, terrain, cost, cfg)
-                fns["theirs"] = lambda t=theirs: t.command(state)
-            # alternate the two planners, a burst of calls each (see timing.py)
-            firsts, times = first_and_warm(interleaved_bursts_ms(fns, args.repeats, args.burst))
-            ms = statistics.median(times["ours"])
-            ref = ratio = ""
-            if "theirs" in times:
-                ref = f"{statistics.median(times['theirs']):.1f}"
-                ratio = f"{paired_ratio(times['theirs'], times['ours']):.1f}x"
-            print(f"| {preset} | {cfg.samples} x {cfg.horizon} | {model.name} | {ms:.1f} | "
-                  f"{statistics.median(firsts['ours']):.1f} | {ref} | {ratio} |")
+    for (preset, name), (ms, first_ms, ref, ratio) in runs[0].items():
+        cfg = PRESETS[preset]()
+        ref_cell = "" if ref is None else f"{ref:.1f}"
+        ratio_cell = "" if ratio is None else f"{ratio:.1f}x"
+        print(f"| {preset} | {cfg.samples} x {cfg.horizon} | {name} | {ms:.1f} | "
+              f"{first_ms:.1f} | {ref_cell} | {ratio_cell} |")
+    if args.runs > 1:
+        print_goals(runs)
 
     if args.breakdown:
         print("\n| preset | model | sample ms | rollout ms | cost ms | update ms | sum ms |")
