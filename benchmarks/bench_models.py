@@ -1,15 +1,17 @@
 """Rollout cost of each model of the library: median ms and ns per sample-step, ratio to M1.
 
 The models are called in turn, a burst of rollouts each per round (3 by default):
-"median ms" is the warm time, the last rollout of each burst, as a planner calling one
-model every cycle sees it; "first call" is the first of each burst, right after the
-other models' (see ``timing.py``). The ratio to M1 is the median of the per-round
-ratios of warm times.
+"median ms" is the warm time, the last rollout of each burst, back to back (a lower
+bound: inside the env other work runs between a model's rollouts, see ``bench_env``);
+"first call" is the first of each burst, right after the other models' (see
+``timing.py``). The ratio to M1 is the median of the per-round ratios of warm times.
 
 Run: ``python benchmarks/bench_models.py [--repeats 30] [--burst 3] [--runs N]
-[--accuracy FILE]``. With ``--runs`` > 1 the measurement is repeated and another
-table gives, per model, the spread of the runs' medians and how many runs meet the
-goal: on this VM the speed drifts by up to 1.5x within minutes. Sizes:
+[--interval S] [--accuracy FILE]``. With ``--runs`` > 1 the measurement is repeated,
+``--interval`` seconds apart, and another table gives, per model, the spread of the
+runs' medians and how many runs have their median within the goal: on this VM the
+speed drifts by up to 1.5x within minutes, so runs spread over a longer time sample
+more of it (the runs share one process). Sizes:
 the paper's MPPI (K=2000, H=30) and the ``fast`` preset. Goal on a 2-core CPU:
 M1 <= 3 ms, M2 <= 15 ms, M3 <= 30 ms at 2000 x 30, with cost order M1 < M2 < M3.
 
@@ -24,6 +26,7 @@ import argparse
 import itertools
 import json
 import statistics
+import time
 
 import torch
 from timing import first_and_warm, interleaved_bursts_ms, paired_ratio
@@ -43,7 +46,8 @@ def measure(library, terrain, x0, u, repeats: int, burst: int) -> dict[str, tupl
     """{model name: (warm median ms, first-call median ms, warm ratio to the first model)}."""
     # the models in turn, a burst of rollouts each per round (see timing.py)
     firsts, times = first_and_warm(interleaved_bursts_ms(
-        {m.name: (lambda m=m: m.rollout(x0, u, terrain)) for m in library}, repeats, burst))
+        {m.name: (lambda m=m: m.rollout(x0, u, terrain)) for m in library}, repeats,
+        burst=burst))
     base = library[0].name
     return {m.name: (statistics.median(times[m.name]), statistics.median(firsts[m.name]),
                      paired_ratio(times[m.name], times[base])) for m in library}
@@ -57,11 +61,13 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=1,
                         help="repeat the whole measurement; > 1 adds a table of the goals "
                              "over the runs")
+    parser.add_argument("--interval", type=float, default=0.0,
+                        help="seconds to wait between runs")
     parser.add_argument("--accuracy", default=None,
                         help="eval-models JSON (e.g. results/model_accuracy.json): Pareto table")
     args = parser.parse_args()
-    if args.runs < 1:
-        parser.error("--runs must be >= 1")
+    if args.runs < 1 or args.interval < 0:
+        parser.error("--runs must be >= 1 and --interval >= 0")
     accuracy = None
     if args.accuracy:
         with open(args.accuracy) as f:
@@ -76,14 +82,18 @@ def main() -> None:
         inputs[label] = (k, h, x0, torch.rand(k, h, 2, generator=gen) * 2 - 1)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
     paper_runs = []
+    start = time.monotonic()
     for run in range(args.runs):
+        if run:
+            time.sleep(args.interval)
         results = {label: measure(library, terrain, x0, u, args.repeats, args.burst)
                    for label, (k, h, x0, u) in inputs.items()}
         paper_runs.append(results["paper"])
         if run == 0:
             print_table(results, inputs)
     if args.runs > 1:
-        print_goals(paper_runs)
+        k, h = inputs["paper"][:2]
+        print_goals(paper_runs, f"{k} x {h}", time.monotonic() - start)
     if accuracy is not None:
         print_pareto({name: r[0] for name, r in paper_runs[0].items()}, accuracy)
 
@@ -104,11 +114,14 @@ def spread(values: list[float]) -> str:
     return f"{min(values):.2f} / {statistics.median(values):.2f} / {max(values):.2f}"
 
 
-def print_goals(runs: list[dict]) -> None:
-    """The paper-size goals over several runs: the spread of the run medians, runs within."""
+def print_goals(runs: list[dict], size: str, seconds: float) -> None:
+    """The paper-size goals over several runs: the spread of the run medians, and how many
+    runs' medians are within each goal. The cost order is the library's order."""
     n = len(runs)
-    print(f"\nGoals at 2000 x 30 over {n} runs (each run's median; min / median / max):\n")
-    print("| model | goal, ms | median ms | runs within the goal | first call, ms |")
+    print(f"\nGoals at {size} over {n} runs in {seconds:.0f} s (each run's median; "
+          "min / median / max):\n")
+    print("| model | goal, ms | median ms | runs with the median within the goal | "
+          "first call, ms |")
     print("|---|---:|---:|---:|---:|")
     for name in runs[0]:
         warm = [r[name][0] for r in runs]

@@ -1,17 +1,19 @@
 """One MPPI iteration per model and preset, and against pytorch_mppi's ``MPPI``.
 
 Run: ``pip install pytorch-mppi`` (benchmark only, not a dependency), then
-``python benchmarks/bench_mppi.py [--repeats 40] [--burst 3] [--runs N] [--breakdown]``.
-Prints median ms per planning call for our MPPI (horizon-parallel M1, sequential M2/M3) and for
-pytorch_mppi driving the same model one step at a time with the same K, H and
-cost, and their speed ratio (the median over rounds of the ratio of one call
-of each). The two planners alternate in bursts of calls (``timing.py``): the
-medians and the ratio are of warm calls, the last of each burst, as a planner
-running every cycle makes them; ours is also given as the first call of each
-burst, right after pytorch_mppi's. The control period at 50 Hz is 20 ms. With
-``--runs`` > 1 the measurement is repeated and another table gives the spread of the
-runs' medians and how many runs meet each goal (this VM's speed drifts by up to
-1.5x within minutes); the table above is the first run.
+``python benchmarks/bench_mppi.py [--repeats 40] [--burst 3] [--runs N] [--interval S]
+[--breakdown]``. Prints median ms per planning call for our MPPI (horizon-parallel M1,
+sequential M2/M3) and for pytorch_mppi driving the same model one step at a time with
+the same K, H and cost, and their speed ratio (the median over rounds of the ratio of
+one warm call of each). The two planners alternate in bursts of calls (``timing.py``):
+the medians and the ratio are of warm calls, the last of each burst, back to back (a
+lower bound: in the env, physics, perception and replays run between plans, see
+``bench_env``); ours is also given as the first call of each burst, right after
+pytorch_mppi's (with ``--skip-reference``, after our own previous burst). The control
+period at 50 Hz is 20 ms. With ``--runs`` > 1 the measurement is repeated,
+``--interval`` seconds apart, and another table gives the spread of the runs' medians
+and how many runs meet each goal with their median (this VM's speed drifts by up to
+1.5x within minutes); the first table is the first run.
 """
 
 from __future__ import annotations
@@ -74,7 +76,7 @@ def phase_ms(planner: MPPI, state, model, terrain, cost, repeats: int) -> dict:
 
 
 #: The issue's goals at the paper preset: speed-up over pytorch_mppi at least this much,
-#: and every call within the 20 ms control period.
+#: and the median call within the 20 ms control period.
 MIN_SPEEDUP = {"M1": 3.0, "M2": 1.0, "M3": 1.0}
 CONTROL_PERIOD_MS = 20.0
 
@@ -93,7 +95,7 @@ def measure(library, terrain, cost, state, repeats: int, burst: int, reference: 
                 theirs = pytorch_mppi_planner(model, terrain, cost, cfg)
                 fns["theirs"] = lambda t=theirs: t.command(state)
             # alternate the two planners, a burst of calls each (see timing.py)
-            firsts, times = first_and_warm(interleaved_bursts_ms(fns, repeats, burst))
+            firsts, times = first_and_warm(interleaved_bursts_ms(fns, repeats, burst=burst))
             ref = ratio = None
             if reference:
                 ref = statistics.median(times["theirs"])
@@ -103,13 +105,14 @@ def measure(library, terrain, cost, state, repeats: int, burst: int, reference: 
     return out
 
 
-def print_goals(runs: list[dict]) -> None:
-    """Paper-preset goals over several runs: the spread of the run medians, runs within."""
+def print_goals(runs: list[dict], seconds: float) -> None:
+    """Paper-preset goals over several runs: the spread of the run medians, and how many
+    runs' medians meet each goal."""
     n = len(runs)
-    print(f"\nGoals at the paper preset over {n} runs (each run's median; min / median / "
-          "max):\n")
-    print("| model | ours: median ms | runs within 20 ms | speed-up | runs meeting the "
-          "speed-up goal |")
+    print(f"\nGoals at the paper preset over {n} runs in {seconds:.0f} s (each run's median; "
+          "min / median / max):\n")
+    print(f"| model | ours: median ms | runs with the median within {CONTROL_PERIOD_MS:g} ms | "
+          "speed-up | runs meeting the speed-up goal |")
     print("|---|---:|---:|---:|---:|")
     for (preset, name) in runs[0]:
         if preset != "paper":
@@ -118,8 +121,8 @@ def print_goals(runs: list[dict]) -> None:
         cells = [f"{min(ms):.1f} / {statistics.median(ms):.1f} / {max(ms):.1f}",
                  f"{sum(v <= CONTROL_PERIOD_MS for v in ms)} of {n}", "", ""]
         ratios = [r[preset, name][3] for r in runs]
-        if ratios[0] is not None:
-            goal = MIN_SPEEDUP[name]
+        goal = MIN_SPEEDUP.get(name)
+        if ratios[0] is not None and goal is not None:
             cells[2] = (f"{min(ratios):.2f} / {statistics.median(ratios):.2f} / "
                         f"{max(ratios):.2f}x")
             cells[3] = f"{sum(v >= goal for v in ratios)} of {n} (>= {goal:g}x)"
@@ -134,14 +137,16 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=1,
                         help="repeat the whole measurement; > 1 adds a table of the goals "
                              "over the runs")
+    parser.add_argument("--interval", type=float, default=0.0,
+                        help="seconds to wait between runs")
     parser.add_argument("--skip-reference", action="store_true",
                         help="do not run pytorch_mppi (if it is not installed)")
     parser.add_argument("--breakdown", action="store_true",
                         help="also time the phases of our call: sampling (shift, noise, "
                              "clamp), rollout, cost, update (weights, nominal, trajectory)")
     args = parser.parse_args()
-    if args.runs < 1:
-        parser.error("--runs must be >= 1")
+    if args.runs < 1 or args.interval < 0:
+        parser.error("--runs must be >= 1 and --interval >= 0")
     course = make_course("testbed")
     terrain = TerrainMap.from_course(course)
     cost = PathCost.for_course(course, terrain)
@@ -149,8 +154,14 @@ def main() -> None:
     state[0], state[1], state[6] = course.start[0], course.start[1], 0.5
     library = load_library()
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; control period 20 ms")
-    runs = [measure(library, terrain, cost, state, args.repeats, args.burst,
-                    not args.skip_reference) for _ in range(args.runs)]
+    start = time.monotonic()
+    runs = []
+    for run in range(args.runs):
+        if run:
+            time.sleep(args.interval)
+        runs.append(measure(library, terrain, cost, state, args.repeats, args.burst,
+                            not args.skip_reference))
+    seconds = time.monotonic() - start
     print("| preset | K x H | model | ours: median ms | ours: first call, ms | "
           "pytorch_mppi: median ms | speed-up |")
     print("|---|---|---|---:|---:|---:|---:|")
@@ -161,7 +172,7 @@ def main() -> None:
         print(f"| {preset} | {cfg.samples} x {cfg.horizon} | {name} | {ms:.1f} | "
               f"{first_ms:.1f} | {ref_cell} | {ratio_cell} |")
     if args.runs > 1:
-        print_goals(runs)
+        print_goals(runs, seconds)
 
     if args.breakdown:
         print("\n| preset | model | sample ms | rollout ms | cost ms | update ms | sum ms |")

@@ -6,12 +6,12 @@ calling them in turn, one call each per round, and taking the median of the
 per-round ratios cancels it.
 
 A call right after another function's runs on caches that function filled: M1's
-2000 x 30 rollout is about 0.5 ms slower as the first call after an M3 rollout than
-as the third of three in a row (``bench_models`` prints both), while M2's and M3's
-hardly change. A planner calls
-the same model every cycle, so the functions can be called in bursts: each turn
-calls one function ``burst`` times, the last call is the *warm* time and the first
-the *first-call* time (after the other functions).
+2000 x 30 rollout is slower as the first call after an M3 rollout than as the third
+of three in a row (``bench_models`` prints both), while M2's and M3's hardly change.
+So the functions can be called in bursts: each turn calls one function ``burst``
+times, the last call is the *warm* time (back to back: a lower bound on what the
+function costs inside a larger loop) and the first the *first-call* time (after the
+other functions).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import time
 import torch
 
 
-def interleaved_bursts_ms(fns: dict, repeats: int, burst: int = 3, warmup: int = 3
+def interleaved_bursts_ms(fns: dict, repeats: int, *, burst: int = 3, warmup: int = 3
                           ) -> dict[str, list[list[float]]]:
     """ms per call of each function, in turns of ``burst`` calls each, ``repeats`` rounds:
     {name: [[ms of call 1, ..., call burst] for each round]}."""
@@ -44,14 +44,10 @@ def interleaved_bursts_ms(fns: dict, repeats: int, burst: int = 3, warmup: int =
     return times
 
 
-def interleaved_ms(fns: dict, repeats: int, warmup: int = 3, burst: int = 1
-                   ) -> dict[str, list[float]]:
-    """ms per call of each function, calling them in turn ``repeats`` times: {name: [ms]}.
-
-    With ``burst`` > 1 each turn is that many calls and the last one (warm) is kept.
-    """
-    bursts = interleaved_bursts_ms(fns, repeats, burst, warmup)
-    return {name: [turn[-1] for turn in turns] for name, turns in bursts.items()}
+def interleaved_ms(fns: dict, repeats: int, *, warmup: int = 3) -> dict[str, list[float]]:
+    """ms per call of each function, calling them in turn ``repeats`` times: {name: [ms]}."""
+    bursts = interleaved_bursts_ms(fns, repeats, burst=1, warmup=warmup)
+    return {name: [turn[0] for turn in turns] for name, turns in bursts.items()}
 
 
 def first_and_warm(bursts: dict[str, list[list[float]]]

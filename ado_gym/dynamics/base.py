@@ -91,7 +91,8 @@ _STOPPED_SPEED = 0.1
 
 
 def bicycle_motion(x0: torch.Tensor, controls: torch.Tensor, cfg: DynamicsConfig,
-                   lagged: bool = True, out: tuple[torch.Tensor, ...] | None = None
+                   lagged: bool = True,
+                   out: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The kinematic bicycle's mean body velocities over each step: vx, vy (m/s), wz (rad/s).
 
@@ -142,7 +143,8 @@ def _wheel_points(wheelbase: float, track: float) -> tuple[tuple[float, float], 
 
 
 def pose_basis(x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
-    """(N, 5) rows ``[x, y, cos yaw, sin yaw, 1]`` for poses given as (...) tensors.
+    """(N, 5) rows ``[x, y, cos yaw, sin yaw, 1]`` for poses given as tensors of one shape
+    (...): x, y in m, yaw in rad; N is their number of elements.
 
     Any body-frame point of a pose, in any grid's normalised coordinates, is a
     linear function of this row (``grid_projection``), so reading terrain at
@@ -236,14 +238,18 @@ class PlaneFit:
             _wheel_points(cfg.wheelbase, cfg.track), terrain.origin, terrain.resolution,
             terrain.shape)
 
-    def from_basis(self, basis: torch.Tensor, out: tuple[torch.Tensor, ...] | None = None
-                   ) -> tuple[torch.Tensor, ...]:
-        """z, roll, pitch, each (N,), for ``pose_basis`` rows (N, 5).
+    def from_basis(self, basis: torch.Tensor,
+                   out: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
+                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """z (m), roll, pitch (rad), each (N,), for ``pose_basis`` rows (N, 5).
 
         Args:
             out: optional (z, roll, pitch) tensors of N elements each, of one shape, to
                 write into (e.g. strided (K, H) views of M1's output; not under autograd).
                 The results then have that shape.
+
+        Raises:
+            ValueError: ``out`` is not three tensors of one shape with N elements.
         """
         h = sample_grid(self.terrain.heights[None], basis @ self.projection)[..., 0]
         # a, b, c as strided columns of the (N, 3) product: the elementwise ops below read
@@ -253,6 +259,10 @@ class PlaneFit:
         a, b, c = (h @ self.fit).unbind(1)
         z_out, roll_out, pitch_out = (None, None, None) if out is None else out
         if out is not None:
+            shapes = {tuple(t.shape) for t in out}
+            if len(out) != 3 or len(shapes) != 1 or z_out.numel() != a.numel():
+                raise ValueError(f"out must be (z, roll, pitch) tensors of one shape with "
+                                 f"{a.numel()} elements each, got shapes {sorted(shapes)}")
             a, b, c = a.view(z_out.shape), b.view(z_out.shape), c.view(z_out.shape)
         bb = b * b
         cos_pitch = torch.rsqrt(1 + bb)          # cos(atan(b))
@@ -314,7 +324,7 @@ def body_projections(points: tuple[tuple[float, float], ...], origin: tuple[floa
 
 def plane_fit_attitude(x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor,
                        terrain: TerrainMap, cfg: DynamicsConfig,
-                       out: tuple[torch.Tensor, ...] | None = None
+                       out: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
                        ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``PlaneFit`` for poses of any shape (...): z (m), roll, pitch (rad), each (...).
 

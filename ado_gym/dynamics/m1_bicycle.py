@@ -46,17 +46,17 @@ class BicycleSE3:
         # wy) are zeroed.
         out = x0.new_empty(12, k, h + 1)
         out[:, :, 0] = x0.T
-        steps = out[:, :, 1:]
-        steps[8:11] = 0.0
-        vx, vy, wz = bicycle_motion(x0, controls, cfg,                # (K, H) step means
-                                    out=(steps[6], steps[7], steps[11]))
+        rows = out[:, :, 1:]                                     # (12, K, H): steps 1..H
+        rows[8:11] = 0.0
+        vx, vy, wz = bicycle_motion(x0, controls, cfg,           # (K, H) step means
+                                    out=(rows[6], rows[7], rows[11]))
         dyaw = wz * dt
         yaw_end = x0[:, 5:6] + torch.cumsum(dyaw, dim=1)         # heading after each step
         mid = yaw_end - 0.5 * dyaw                               # midpoint-rule heading
         cos, sin = torch.cos(mid), torch.sin(mid)
-        x = torch.add(x0[:, 0:1], torch.cumsum((cos * vx - sin * vy) * dt, dim=1), out=steps[0])
-        y = torch.add(x0[:, 1:2], torch.cumsum((sin * vx + cos * vy) * dt, dim=1), out=steps[1])
-        plane_fit_attitude(x, y, yaw_end, terrain, cfg,          # one batched fit: z, roll,
-                           out=(steps[2], steps[3], steps[4]))   # pitch
-        wrap_angle(yaw_end, out=steps[5])
+        x = torch.add(x0[:, 0:1], torch.cumsum((cos * vx - sin * vy) * dt, dim=1), out=rows[0])
+        y = torch.add(x0[:, 1:2], torch.cumsum((sin * vx + cos * vy) * dt, dim=1), out=rows[1])
+        # one batched plane fit for all K x H poses: z, roll, pitch
+        plane_fit_attitude(x, y, yaw_end, terrain, cfg, out=(rows[2], rows[3], rows[4]))
+        wrap_angle(yaw_end, out=rows[5])
         return out.permute(1, 2, 0)

@@ -8,7 +8,7 @@ from ado_gym.config import DynamicsConfig
 from ado_gym.dynamics.base import KinodynamicModel, bicycle_motion, plane_fit_attitude
 from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.m1_bicycle import BicycleSE3
-from ado_gym.dynamics.terrain_map import TerrainMap
+from ado_gym.dynamics.terrain_map import TerrainMap, wrap_angle
 from ado_gym.orchestration.residual import rotation_matrices
 from ado_gym.terrain.courses import make_course
 
@@ -75,12 +75,37 @@ def test_m1_horizon_parallel_equals_step_by_step():
     torch.testing.assert_close(ours[:, 1:], ref[:, 1:], atol=2e-4, rtol=0)
 
 
+def _m1_assembled(x0, controls, terrain):
+    """M1 with every channel computed fresh and stacked at the end (no writes in place)."""
+    dt = CFG.dt
+    vx, vy, wz = bicycle_motion(x0, controls, CFG)
+    dyaw = wz * dt
+    yaw_end = x0[:, 5:6] + torch.cumsum(dyaw, dim=1)
+    mid = yaw_end - 0.5 * dyaw
+    cos, sin = torch.cos(mid), torch.sin(mid)
+    x = x0[:, 0:1] + torch.cumsum((cos * vx - sin * vy) * dt, dim=1)
+    y = x0[:, 1:2] + torch.cumsum((sin * vx + cos * vy) * dt, dim=1)
+    z, roll, pitch = plane_fit_attitude(x, y, yaw_end, terrain, CFG)
+    zeros = torch.zeros_like(x)
+    steps = torch.stack([x, y, z, roll, pitch, wrap_angle(yaw_end), vx, vy, zeros, zeros,
+                         zeros, wz], dim=2)
+    return torch.cat([x0[:, None], steps], dim=1)
+
 
 def test_m1_direct_writes_match_fresh_results():
-    """The plane fit and the bicycle written into strided views (M1's output rows) give
-    the same values, bit for bit, as returned fresh; M1 refuses autograd clearly."""
+    """M1 writes each channel into its strided (K, H) view of the output: the same values,
+    bit for bit, as computed fresh and stacked; the plane fit's and the bicycle's ``out=``
+    likewise; bad ``out`` and autograd get clear errors."""
     tm = TerrainMap.from_course(make_course("testbed"))
     g = torch.Generator().manual_seed(1)
+    with torch.inference_mode():
+        for k, h in ((1, 1), (7, 30), (37, 11), (300, 20)):
+            x0 = torch.zeros(k, 12)
+            x0[:, :2] = torch.rand(k, 2, generator=g) * 4 - 2
+            x0[:, 5], x0[:, 6] = torch.rand(k, generator=g) * 6 - 3, torch.rand(k, generator=g)
+            x0[:, 11] = torch.rand(k, generator=g) - 0.5
+            u = torch.rand(k, h, 2, generator=g) * 2 - 1
+            assert torch.equal(BicycleSE3().rollout(x0, u, tm), _m1_assembled(x0, u, tm))
     k, h = 37, 11
     x, y = torch.rand(k, h, generator=g) * 4 - 2, torch.rand(k, h, generator=g) * 4 - 2
     yaw = torch.rand(k, h, generator=g) * 6 - 3
@@ -91,6 +116,8 @@ def test_m1_direct_writes_match_fresh_results():
                                 strict=True):
         assert got.data_ptr() == view.data_ptr() and torch.equal(view, fresh)
     assert torch.isnan(buffer[:, :, 0]).all()                    # nothing written outside
+    with pytest.raises(ValueError, match="one shape"):
+        plane_fit_attitude(x, y, yaw, tm, CFG, out=(views[0], views[1], views[2][:, :5]))
     x0 = torch.zeros(k, 12)
     x0[:, 6], x0[:, 11] = 1.0, 0.3
     u = torch.rand(k, h, 2, generator=g) * 2 - 1
@@ -100,6 +127,7 @@ def test_m1_direct_writes_match_fresh_results():
         assert torch.equal(got, fresh)
     with pytest.raises(ValueError, match="not differentiable"):
         BicycleSE3().rollout(x0.requires_grad_(), u, tm)
+
 
 def test_bicycle_lags_settle_on_the_command_and_slip_sideways():
     """Held controls: speed and curvature reach the command; the centre slips by beta."""
