@@ -35,7 +35,8 @@ resident in the env (``benchmarks/bench_soak.py``: 533 against 368 MB); with
 ``drop_negligible`` is for the weights of weighted sums (the lag filters, MPPI's
 softmax): it zeroes the weights whose products would be subnormal floats.
 ``cached_constants`` caches the constant tensors the models and the planner build
-(filter matrices, projections, interpolation weights).
+(filter matrices, projections, interpolation weights); ``recorded_by_autograd`` tells
+the in-place fast paths when autograd would record them.
 """
 
 from __future__ import annotations
@@ -94,6 +95,12 @@ def cached_constants(maxsize: int):
                 return build(*args)
         return cached
     return wrap
+
+
+def recorded_by_autograd(*tensors: torch.Tensor) -> bool:
+    """Whether autograd would record an op on ``tensors``: grad mode is on and one of them
+    requires grad (the in-place and split fast paths are skipped or refused then)."""
+    return torch.is_grad_enabled() and any(t.requires_grad for t in tensors)
 
 
 def warm_up_vector_math() -> None:

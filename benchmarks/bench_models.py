@@ -28,8 +28,8 @@ import json
 import statistics
 import time
 
+import timing
 import torch
-from timing import first_and_warm, interleaved_bursts_ms, paired_ratio
 
 from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.terrain_map import TerrainMap
@@ -45,29 +45,20 @@ GOALS_MS = {"M1": 3.0, "M2": 15.0, "M3": 30.0}
 def measure(library, terrain, x0, u, repeats: int, burst: int) -> dict[str, tuple]:
     """{model name: (warm median ms, first-call median ms, warm ratio to the first model)}."""
     # the models in turn, a burst of rollouts each per round (see timing.py)
-    firsts, times = first_and_warm(interleaved_bursts_ms(
+    firsts, times = timing.first_and_warm(timing.interleaved_bursts_ms(
         {m.name: (lambda m=m: m.rollout(x0, u, terrain)) for m in library}, repeats,
         burst=burst))
     base = library[0].name
     return {m.name: (statistics.median(times[m.name]), statistics.median(firsts[m.name]),
-                     paired_ratio(times[m.name], times[base])) for m in library}
+                     timing.paired_ratio(times[m.name], times[base])) for m in library}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=30)
-    parser.add_argument("--burst", type=int, default=3,
-                        help="rollouts per model per round; the last one is timed warm")
-    parser.add_argument("--runs", type=int, default=1,
-                        help="repeat the whole measurement; > 1 adds a table of the goals "
-                             "over the runs")
-    parser.add_argument("--interval", type=float, default=0.0,
-                        help="seconds to wait between runs")
+    timing.add_run_options(parser, repeats=30, calls="rollouts per model")
     parser.add_argument("--accuracy", default=None,
                         help="eval-models JSON (e.g. results/model_accuracy.json): Pareto table")
-    args = parser.parse_args()
-    if args.runs < 1 or args.interval < 0:
-        parser.error("--runs must be >= 1 and --interval >= 0")
+    args = timing.parse_run_options(parser)
     accuracy = None
     if args.accuracy:
         with open(args.accuracy) as f:
@@ -83,14 +74,12 @@ def main() -> None:
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
     paper_runs = []
     start = time.monotonic()
-    for run in range(args.runs):
-        if run:
-            time.sleep(args.interval)
-        results = {label: measure(library, terrain, x0, u, args.repeats, args.burst)
-                   for label, (k, h, x0, u) in inputs.items()}
-        paper_runs.append(results["paper"])
-        if run == 0:
+    for results in timing.spaced_runs(
+            lambda: {label: measure(library, terrain, x0, u, args.repeats, args.burst)
+                     for label, (k, h, x0, u) in inputs.items()}, args.runs, args.interval):
+        if not paper_runs:
             print_table(results, inputs)
+        paper_runs.append(results["paper"])
     if args.runs > 1:
         k, h = inputs["paper"][:2]
         print_goals(paper_runs, f"{k} x {h}", time.monotonic() - start)
@@ -109,11 +98,6 @@ def print_table(results: dict, inputs: dict) -> None:
                   f"{1e6 * ms / (k * h):.0f} | {ratio:.1f} |")
 
 
-def spread(values: list[float]) -> str:
-    """'min / median / max' of ``values``."""
-    return f"{min(values):.2f} / {statistics.median(values):.2f} / {max(values):.2f}"
-
-
 def print_goals(runs: list[dict], size: str, seconds: float) -> None:
     """The paper-size goals over several runs: the spread of the run medians, and how many
     runs' medians are within each goal. The cost order is the library's order."""
@@ -127,8 +111,8 @@ def print_goals(runs: list[dict], size: str, seconds: float) -> None:
         warm = [r[name][0] for r in runs]
         goal = GOALS_MS.get(name)
         within = f"{sum(ms <= goal for ms in warm)} of {n}" if goal is not None else ""
-        print(f"| {name} | {goal if goal is not None else ''} | {spread(warm)} | {within} | "
-              f"{spread([r[name][1] for r in runs])} |")
+        print(f"| {name} | {goal if goal is not None else ''} | {timing.spread(warm)} | "
+              f"{within} | {timing.spread([r[name][1] for r in runs])} |")
     names = list(runs[0])
     ordered = sum(all(r[a][0] < r[b][0] for a, b in itertools.pairwise(names)) for r in runs)
     print(f"\nCost order {' < '.join(names)} in {ordered} of {n} runs.")

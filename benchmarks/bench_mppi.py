@@ -22,8 +22,8 @@ import argparse
 import statistics
 import time
 
+import timing
 import torch
-from timing import first_and_warm, interleaved_bursts_ms, paired_ratio
 
 from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.terrain_map import TerrainMap
@@ -95,11 +95,12 @@ def measure(library, terrain, cost, state, repeats: int, burst: int, reference: 
                 theirs = pytorch_mppi_planner(model, terrain, cost, cfg)
                 fns["theirs"] = lambda t=theirs: t.command(state)
             # alternate the two planners, a burst of calls each (see timing.py)
-            firsts, times = first_and_warm(interleaved_bursts_ms(fns, repeats, burst=burst))
+            bursts = timing.interleaved_bursts_ms(fns, repeats, burst=burst)
+            firsts, times = timing.first_and_warm(bursts)
             ref = ratio = None
             if reference:
                 ref = statistics.median(times["theirs"])
-                ratio = paired_ratio(times["theirs"], times["ours"])
+                ratio = timing.paired_ratio(times["theirs"], times["ours"])
             out[preset, model.name] = (statistics.median(times["ours"]),
                                        statistics.median(firsts["ours"]), ref, ratio)
     return out
@@ -118,35 +119,25 @@ def print_goals(runs: list[dict], seconds: float) -> None:
         if preset != "paper":
             continue
         ms = [r[preset, name][0] for r in runs]
-        cells = [f"{min(ms):.1f} / {statistics.median(ms):.1f} / {max(ms):.1f}",
+        cells = [timing.spread(ms, digits=1),
                  f"{sum(v <= CONTROL_PERIOD_MS for v in ms)} of {n}", "", ""]
         ratios = [r[preset, name][3] for r in runs]
         goal = MIN_SPEEDUP.get(name)
         if ratios[0] is not None and goal is not None:
-            cells[2] = (f"{min(ratios):.2f} / {statistics.median(ratios):.2f} / "
-                        f"{max(ratios):.2f}x")
+            cells[2] = f"{timing.spread(ratios)}x"
             cells[3] = f"{sum(v >= goal for v in ratios)} of {n} (>= {goal:g}x)"
         print(f"| {name} | " + " | ".join(cells) + " |")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=40)
-    parser.add_argument("--burst", type=int, default=3,
-                        help="calls per planner per round; the last one is timed warm")
-    parser.add_argument("--runs", type=int, default=1,
-                        help="repeat the whole measurement; > 1 adds a table of the goals "
-                             "over the runs")
-    parser.add_argument("--interval", type=float, default=0.0,
-                        help="seconds to wait between runs")
+    timing.add_run_options(parser, repeats=40, calls="calls per planner")
     parser.add_argument("--skip-reference", action="store_true",
                         help="do not run pytorch_mppi (if it is not installed)")
     parser.add_argument("--breakdown", action="store_true",
                         help="also time the phases of our call: sampling (shift, noise, "
                              "clamp), rollout, cost, update (weights, nominal, trajectory)")
-    args = parser.parse_args()
-    if args.runs < 1 or args.interval < 0:
-        parser.error("--runs must be >= 1 and --interval >= 0")
+    args = timing.parse_run_options(parser)
     course = make_course("testbed")
     terrain = TerrainMap.from_course(course)
     cost = PathCost.for_course(course, terrain)
@@ -155,12 +146,9 @@ def main() -> None:
     library = load_library()
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; control period 20 ms")
     start = time.monotonic()
-    runs = []
-    for run in range(args.runs):
-        if run:
-            time.sleep(args.interval)
-        runs.append(measure(library, terrain, cost, state, args.repeats, args.burst,
-                            not args.skip_reference))
+    runs = list(timing.spaced_runs(
+        lambda: measure(library, terrain, cost, state, args.repeats, args.burst,
+                        not args.skip_reference), args.runs, args.interval))
     seconds = time.monotonic() - start
     print("| preset | K x H | model | ours: median ms | ours: first call, ms | "
           "pytorch_mppi: median ms | speed-up |")

@@ -16,8 +16,10 @@ other functions).
 
 from __future__ import annotations
 
+import argparse
 import statistics
 import time
+from collections.abc import Callable, Iterator
 
 import torch
 
@@ -60,3 +62,38 @@ def first_and_warm(bursts: dict[str, list[list[float]]]
 def paired_ratio(numerator: list[float], denominator: list[float]) -> float:
     """Median over rounds of ``numerator[i] / denominator[i]``."""
     return statistics.median(a / b for a, b in zip(numerator, denominator, strict=True))
+
+
+def add_run_options(parser: argparse.ArgumentParser, repeats: int, calls: str) -> None:
+    """The options of a benchmark that times ``calls`` in bursts and may repeat the whole
+    measurement: --repeats, --burst, --runs, --interval (check with ``parse_run_options``)."""
+    parser.add_argument("--repeats", type=int, default=repeats)
+    parser.add_argument("--burst", type=int, default=3,
+                        help=f"{calls} per round; the last one is timed warm")
+    parser.add_argument("--runs", type=int, default=1,
+                        help="repeat the whole measurement; > 1 adds a table of the goals "
+                             "over the runs")
+    parser.add_argument("--interval", type=float, default=0.0,
+                        help="seconds to wait between runs")
+
+
+def parse_run_options(parser: argparse.ArgumentParser) -> argparse.Namespace:
+    """``parser.parse_args()``, exiting with a usage error on a bad run option."""
+    args = parser.parse_args()
+    if args.repeats < 1 or args.burst < 1 or args.runs < 1 or args.interval < 0:
+        parser.error("--repeats, --burst and --runs must be >= 1 and --interval >= 0")
+    return args
+
+
+def spaced_runs(measure: Callable[[], object], runs: int, interval: float) -> Iterator:
+    """``measure()`` ``runs`` times, ``interval`` seconds apart: yields each result."""
+    for run in range(runs):
+        if run:
+            time.sleep(interval)
+        yield measure()
+
+
+def spread(values: list[float], digits: int = 2) -> str:
+    """'min / median / max' of ``values``."""
+    return " / ".join(f"{v:.{digits}f}" for v in
+                      (min(values), statistics.median(values), max(values)))

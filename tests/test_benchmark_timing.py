@@ -29,3 +29,22 @@ def test_single_calls_and_bad_burst():
     assert calls == ["a", "b"] * 3 and [len(v) for v in times.values()] == [3, 3]
     with pytest.raises(ValueError, match="burst"):
         interleaved_bursts_ms({"a": lambda: None}, repeats=1, burst=0)
+
+
+def test_run_options_runs_and_spread(monkeypatch):
+    import argparse
+
+    from timing import add_run_options, parse_run_options, spaced_runs, spread
+
+    parser = argparse.ArgumentParser()
+    add_run_options(parser, repeats=7, calls="calls")
+    monkeypatch.setattr(sys, "argv", ["bench", "--runs", "3"])
+    args = parse_run_options(parser)
+    assert (args.repeats, args.burst, args.runs, args.interval) == (7, 3, 3, 0.0)
+    monkeypatch.setattr(sys, "argv", ["bench", "--interval", "-1"])
+    with pytest.raises(SystemExit):
+        parse_run_options(parser)
+    count = iter(range(10))
+    assert list(spaced_runs(lambda: next(count), runs=3, interval=0.0)) == [0, 1, 2]
+    assert spread([3.0, 1.0, 2.5]) == "1.00 / 2.50 / 3.00"
+    assert spread([3.0, 1.0], digits=1) == "1.0 / 2.0 / 3.0"

@@ -257,12 +257,13 @@ class PlaneFit:
         # (0.53 against 0.10 ms with the ops after it, at N = 60000). (Not fit_rows @ h.T:
         # for N < 12 that product differs from h @ fit in the last bit.)
         a, b, c = (h @ self.fit).unbind(1)
-        z_out, roll_out, pitch_out = (None, None, None) if out is None else out
+        z_out = roll_out = pitch_out = None
         if out is not None:
             shapes = {tuple(t.shape) for t in out}
-            if len(out) != 3 or len(shapes) != 1 or z_out.numel() != a.numel():
+            if len(out) != 3 or len(shapes) != 1 or out[0].numel() != a.numel():
                 raise ValueError(f"out must be (z, roll, pitch) tensors of one shape with "
                                  f"{a.numel()} elements each, got shapes {sorted(shapes)}")
+            z_out, roll_out, pitch_out = out
             a, b, c = a.view(z_out.shape), b.view(z_out.shape), c.view(z_out.shape)
         bb = b * b
         cos_pitch = torch.rsqrt(1 + bb)          # cos(atan(b))
@@ -292,10 +293,10 @@ class PlaneFit:
         # cumsum of [b^2, c^2] is [b^2, b^2 + c^2], so this is [cos(pitch), n_z]
         inv = torch.rsqrt(torch.cumsum(abc[1:] * abc[1:], 0) + 1)
         roll_pitch = torch.stack([abc[2] * inv[0], -abc[1]])          # tan of roll, pitch
+        z = torch.add(abc[0], inv[1], alpha=self.cfg.ride_height,
+                      out=None if out is None else out[0])
         if out is None:
-            z = torch.add(abc[0], inv[1], alpha=self.cfg.ride_height)
             return torch.cat([z[None], torch.atan(roll_pitch)])
-        torch.add(abc[0], inv[1], alpha=self.cfg.ride_height, out=out[0])
         torch.atan(roll_pitch, out=out[1:])
         return out
 

@@ -16,6 +16,7 @@ import torch
 from ado_gym.config import DynamicsConfig
 from ado_gym.dynamics.base import bicycle_motion, check_rollout_inputs, plane_fit_attitude
 from ado_gym.dynamics.terrain_map import TerrainMap, wrap_angle
+from ado_gym.numerics import recorded_by_autograd
 
 
 class BicycleSE3:
@@ -33,7 +34,7 @@ class BicycleSE3:
                 terrain: TerrainMap) -> torch.Tensor:
         """x0 (K, 12), controls (K, H, 2) -> states (K, H + 1, 12)."""
         check_rollout_inputs(x0, controls)
-        if torch.is_grad_enabled() and (x0.requires_grad or controls.requires_grad):
+        if recorded_by_autograd(x0, controls):
             raise ValueError("M1's rollout is not differentiable (it writes into its output "
                              "in place): pass tensors that do not require grad, or call it "
                              "under torch.no_grad()")

@@ -182,4 +182,3 @@ class TerrainNet(nn.Module):
         return sequential_rollout(x0, controls, terrain, self.config,
                                   linear_layers(self.head.net), self.terrain_reader(terrain, emb),
                                   self.attitude_scale[:, None])
-

@@ -13,7 +13,7 @@ import math
 import torch
 import torch.nn.functional as F
 
-from ado_gym.numerics import keep_freed_memory, warm_up_vector_math
+from ado_gym.numerics import keep_freed_memory, recorded_by_autograd, warm_up_vector_math
 from ado_gym.terrain.classes import N_CLASSES
 from ado_gym.terrain.course import Course
 
@@ -55,8 +55,7 @@ def grid_sample_points(field: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
     points = grid.reshape(-1, 2)
     n = points.shape[0]
     parts = torch.get_num_threads()
-    split = parts >= 2 and n >= SPLIT_CHANNEL_POINTS and not (
-        torch.is_grad_enabled() and (field.requires_grad or grid.requires_grad))
+    split = parts >= 2 and n >= SPLIT_CHANNEL_POINTS and not recorded_by_autograd(field, grid)
     if split and c % parts == 0:                # splitting dim 0 is always a view
         out = F.grid_sample(field.view(parts, c // parts, *field.shape[1:]),
                             points.view(1, n, 1, 2).expand(parts, n, 1, 2), **_BILINEAR)

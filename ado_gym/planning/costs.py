@@ -13,6 +13,7 @@ import torch
 
 from ado_gym.config import _check_positive, check_non_negative
 from ado_gym.dynamics.terrain_map import TerrainMap
+from ado_gym.numerics import recorded_by_autograd
 from ado_gym.planning.path import PathField, ReferencePath
 
 
@@ -96,7 +97,7 @@ class PathCost:
             ValueError: autograd would record the call: the terms are summed in place,
                 so the cost is not differentiable (sampling planners do not need it).
         """
-        if torch.is_grad_enabled() and (states.requires_grad or controls.requires_grad):
+        if recorded_by_autograd(states, controls):
             raise ValueError("PathCost is computed in place and is not differentiable: call "
                              "it under torch.no_grad() or torch.inference_mode() (as "
                              "MPPI.plan does), or on detached states and controls")
