@@ -122,10 +122,12 @@ class VehicleConfig:
     """Drive-train and suspension of the 1/10-scale crawler.
 
     The wheel motors are modelled as DC motors behind a gearbox: the torque at
-    the wheel is ``stall_torque * (throttle - omega / free_speed)``, clipped to
-    +-``stall_torque``. Load (slopes, sand drag) therefore shows up as speed
-    loss, as on the real robot, instead of being absorbed by an ideal velocity
-    controller.
+    the wheel is ``stall_torque * (V - omega / free_speed)``, clipped to
+    +-``stall_torque``, where the ESC sets the voltage fraction
+    ``V = clip(throttle + esc_gain * (throttle - omega / free_speed), -1, 1)``: the
+    throttle commands a speed, and below it the motor gets its full voltage. Load
+    (slopes, sand) shows up as speed loss once the voltage saturates, as on the real
+    robot, and a speed limit (a capped throttle) does not cap the torque at low speed.
 
     Attributes:
         stall_torque: per wheel, N m.
@@ -135,6 +137,8 @@ class VehicleConfig:
         spring_k: suspension spring rate per corner, N/m.
         spring_c: suspension damping per corner, N s/m.
         spring_preload: suspension force at zero compression, N.
+        esc_gain: proportional gain of the ESC's speed loop (0: the throttle is the
+            voltage, a plain DC motor).
     """
 
     stall_torque: float = 0.6
@@ -144,10 +148,12 @@ class VehicleConfig:
     spring_k: float = 400.0
     spring_c: float = 12.0
     spring_preload: float = 3.0
+    esc_gain: float = 4.0
 
     def __post_init__(self) -> None:
         _check_positive(self, "stall_torque", "free_speed", "max_steer", "steer_force")
         _check_positive(self, "spring_k", "spring_c")
+        check_non_negative(self, "VehicleConfig.", ("esc_gain",))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -3,8 +3,13 @@
 Actuation happens once per physics substep (``pre_step``), because the motor and
 spring models are explicit forces that Bullet forgets after each step:
 
-- wheels: DC motor behind a gearbox, ``tau = stall * (throttle - omega / free)``
-  clipped to +-stall (N m), so load shows up as speed loss;
+- wheels: DC motors behind a gearbox, ``tau = stall * (V - omega / free)`` clipped to
+  +-stall (N m), with the voltage fraction ``V`` set by a speed-controlling ESC: the
+  throttle is a speed command (a fraction of the free speed) and
+  ``V = clip(throttle + gain * (throttle - omega / free), -1, 1)``, so below the
+  commanded speed the motor has its full voltage and torque, as on a crawler's ESC.
+  At full throttle that is the plain DC motor; load shows up as speed loss once the
+  voltage saturates;
 - suspension: spring + damper + preload on each prismatic corner joint;
 - steering: position-controlled knuckles with Ackermann geometry.
 
@@ -71,6 +76,15 @@ class Vehicle:
             client.changeDynamics(self.body, link, linearDamping=0.0, angularDamping=0.0)
         self.throttle = 0.0
         self.steer = 0.0
+        #: (4,) wheel speeds read at the last ``pre_step``, rad/s (fl, fr, rl, rr)
+        self.wheel_omega = np.zeros(4)
+        #: (4,) depth of each wheel's rut, m: the corner's rest point and bump stop move up
+        #: by it (``set_sinkage_offset``)
+        self.sinkage_offset = np.zeros(4)
+        # (droop, bump) travel of each corner, m; Bullet applies a changed limit only when
+        # both ends are given
+        self._travel = [client.getJointInfo(self.body, j)[8:10] for j in self.susp_joints]
+        self._stop_offset = np.zeros(4)
         self.apply(0.0, 0.0)
 
     # -- commands -------------------------------------------------------------------------
@@ -79,7 +93,8 @@ class Vehicle:
         """Set the command held until the next call.
 
         Args:
-            throttle: motor voltage fraction in [-1, 1] (negative drives backwards).
+            throttle: speed command in [-1, 1], a fraction of the wheels' free speed
+                (negative drives backwards); the ESC holds it with up to full torque.
             steer: bicycle steering fraction in [-1, 1]; positive turns left (CCW).
 
         Raises:
@@ -114,14 +129,36 @@ class Vehicle:
         omega = np.array([s[1] for s in states[:4]])
         q = np.array([s[0] for s in states[4:]])
         qdot = np.array([s[1] for s in states[4:]])
-        torque = np.clip(cfg.stall_torque * (self.throttle - omega / cfg.free_speed),
-                         -cfg.stall_torque, cfg.stall_torque)
+        self.wheel_omega = omega
+        ratio = omega / cfg.free_speed
+        voltage = np.clip(self.throttle + cfg.esc_gain * (self.throttle - ratio), -1.0, 1.0)
+        torque = np.clip(cfg.stall_torque * (voltage - ratio), -cfg.stall_torque,
+                         cfg.stall_torque)
         # q > 0: wheel pushed up into the chassis (compression); the spring pushes it back.
-        spring = -(cfg.spring_preload + cfg.spring_k * q) - cfg.spring_c * qdot
+        # A wheel sunk into a rut sits that much higher relative to the chassis.
+        spring = (-(cfg.spring_preload + cfg.spring_k * (q - self.sinkage_offset))
+                  - cfg.spring_c * qdot)
         self.client.setJointMotorControlArray(
             self.body, self._driven, self.client.TORQUE_CONTROL,
             forces=list(torque) + list(spring),
         )
+
+    def set_sinkage_offset(self, offset: np.ndarray) -> None:
+        """Lower each corner by its wheel's rut depth (4,), m (``sim.wheel_terrain``).
+
+        The wheel keeps its rigid contact with the heightfield; the chassis comes down
+        around it, as it does around a wheel sunk into soil. Offsets that moved by more
+        than a millimetre also move that corner's bump stop.
+        """
+        offset = np.asarray(offset, dtype=np.float64)
+        moved = np.abs(offset - self._stop_offset) > 1e-3
+        for slot in np.nonzero(moved)[0]:
+            droop, bump = self._travel[slot]
+            self.client.changeDynamics(self.body, self.susp_joints[slot],
+                                       jointLowerLimit=droop + offset[slot],
+                                       jointUpperLimit=bump + offset[slot])
+            self._stop_offset[slot] = offset[slot]
+        self.sinkage_offset = offset
 
     # -- readings -------------------------------------------------------------------------
 

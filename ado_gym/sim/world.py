@@ -122,7 +122,7 @@ class World:
                    for link in range(-1, c.getNumJoints(self.vehicle.body)))
         self.mass = mass
         self.wheel_terrain = WheelTerrain(c, self.vehicle, self.terrain_body, self.course,
-                                          wheel_load=mass * cfg.gravity / 4)
+                                          wheel_load=mass * cfg.gravity / 4, dt=cfg.physics_dt)
         c.changeDynamics(self.vehicle.body, -1, activationState=c.ACTIVATION_STATE_DISABLE_SLEEPING)
         self.camera = Camera(c, self.vehicle, self.camera_config)
         self.time = 0.0

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from ado_gym.terrain.soil import DRY_SAND, SANDY_LOAM, Soil
+
 
 @dataclasses.dataclass(frozen=True)
 class TextureRecipe:
@@ -59,6 +61,9 @@ class TerrainClass:
         roughness_m: standard deviation of the small-scale height bumps the
             course generator adds where this class lies, m.
         texture: the look.
+        soil: Bekker and dig-in parameters of a deformable class (``terrain.soil``), or
+            None for firm ground. On a deformable class the soil model replaces
+            ``sinkage_m`` and ``rolling_resistance``.
     """
 
     id: int
@@ -69,6 +74,7 @@ class TerrainClass:
     sinkage_m: float
     roughness_m: float
     texture: TextureRecipe
+    soil: Soil | None = None
 
 
 CONCRETE = TerrainClass(
@@ -83,16 +89,18 @@ GRASS = TerrainClass(
                           ripple=8, ripple_period_px=3.0),
 )
 SAND = TerrainClass(
-    id=2, name="sand", lateral_friction=0.55, rolling_resistance=0.15, drag=3.5,
+    id=2, name="sand", lateral_friction=0.55, rolling_resistance=0.15, drag=2.0,
     sinkage_m=0.015, roughness_m=0.002,
     texture=TextureRecipe(base_rgb=(226, 192, 112), blotch=10, blotch_scale_px=12, grain=5,
                           ripple=12, ripple_period_px=9.0),
+    soil=DRY_SAND,
 )
 STONE_DUST = TerrainClass(
     id=3, name="stone_dust", lateral_friction=0.55, rolling_resistance=0.15, drag=1.2,
     sinkage_m=0.007, roughness_m=0.004,
     texture=TextureRecipe(base_rgb=(184, 178, 170), blotch=10, blotch_scale_px=4, grain=16,
                           speckle=0.12, speckle_rgb=(95, 90, 85)),
+    soil=SANDY_LOAM,
 )
 ROCK = TerrainClass(
     id=4, name="rock", lateral_friction=0.8, rolling_resistance=0.03, drag=0.0,

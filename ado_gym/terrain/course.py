@@ -33,6 +33,8 @@ class Course:
         waypoints: (N, 2) float64 reference path from start to goal, m.
         goal_radius: the goal counts as reached within this distance, m.
         seed: generator seed for seeded courses, else None.
+        hazards: the ``terrain.hazards.Hazard`` records of the hazards written into the
+            grids, in route order (empty for courses without placed hazards).
     """
 
     name: str
@@ -45,6 +47,7 @@ class Course:
     waypoints: np.ndarray
     goal_radius: float = 0.4
     seed: int | None = None
+    hazards: tuple = ()
 
     def __post_init__(self) -> None:
         heights = np.ascontiguousarray(self.heights, dtype=np.float32)
@@ -67,6 +70,7 @@ class Course:
         object.__setattr__(self, "origin", (float(self.origin[0]), float(self.origin[1])))
         object.__setattr__(self, "start", tuple(float(v) for v in self.start))
         object.__setattr__(self, "goal", (float(self.goal[0]), float(self.goal[1])))
+        object.__setattr__(self, "hazards", tuple(self.hazards))
 
     # -- geometry -------------------------------------------------------------------------
 
@@ -150,4 +154,5 @@ class Course:
             "path_length_m": round(self.path_length(), 2),
             "classes": dict(zip(CLASS_NAMES, self.class_fractions().round(3).tolist(),
                                 strict=True)),
+            "hazards": [h.as_dict() for h in self.hazards],
         }

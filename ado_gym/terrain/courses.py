@@ -15,6 +15,16 @@ from collections.abc import Callable
 import numpy as np
 
 from ado_gym.config import TerrainConfig
+from ado_gym.terrain.build import (
+    add_boulders,
+    add_roughness,
+    assemble,
+    flatten_pads,
+    grid,
+    hand_route,
+    labels_from_scores,
+    sigmoid,
+)
 from ado_gym.terrain.classes import (
     CONCRETE,
     GRASS,
@@ -22,102 +32,15 @@ from ado_gym.terrain.classes import (
     ROCK,
     SAND,
     STONE_DUST,
-    TERRAIN_CLASSES,
 )
 from ado_gym.terrain.course import Course
 from ado_gym.terrain.noise import fractal_noise, gaussian_bump, smooth_noise
 from ado_gym.terrain.paths import (
+    distance_to_polyline,
     path_max_slope,
     plan_reference_path,
     resample_polyline,
-    smooth_polyline,
 )
-
-
-def _sigmoid(v: np.ndarray) -> np.ndarray:
-    return 1.0 / (1.0 + np.exp(-v))
-
-
-def _grid(cfg: TerrainConfig) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
-    n = cfg.n_samples
-    half = cfg.size_m / 2.0
-    xs = np.linspace(-half, half, n)
-    xx, yy = np.meshgrid(xs, xs)
-    return xx, yy, (-half, -half)
-
-
-def _labels_from_scores(
-    rng: np.random.Generator, scores: np.ndarray, cfg: TerrainConfig, wobble: float = 0.12
-) -> np.ndarray:
-    """Argmax over (N_CLASSES, ny, nx) scores, each perturbed by smooth noise."""
-    sigma = 0.2 / cfg.resolution_m
-    noisy = scores + wobble * np.stack(
-        [smooth_noise(rng, scores.shape[1:], sigma) for _ in range(N_CLASSES)]
-    )
-    return np.argmax(noisy, axis=0).astype(np.uint8)
-
-
-def _add_roughness(
-    rng: np.random.Generator, heights: np.ndarray, labels: np.ndarray, cfg: TerrainConfig
-) -> np.ndarray:
-    """Per-class small-scale bumps: std ``roughness_m`` with ~10 cm correlation length."""
-    rough = np.array([c.roughness_m for c in TERRAIN_CLASSES])[labels]
-    return heights + rough * smooth_noise(rng, heights.shape, 0.05 / cfg.resolution_m)
-
-
-def _add_boulders(
-    rng: np.random.Generator, heights: np.ndarray, labels: np.ndarray,
-    xx: np.ndarray, yy: np.ndarray, count: int, keep_clear: np.ndarray, clear_radius: float = 0.6,
-    radius: tuple[float, float] = (0.06, 0.16), height: tuple[float, float] = (0.03, 0.10),
-) -> np.ndarray:
-    """Gaussian boulders on rock cells, none centred within ``clear_radius`` m of the
-    (M, 2) ``keep_clear`` points."""
-    rock_cells = np.argwhere(labels == ROCK.id)
-    if len(rock_cells) == 0 or count <= 0:
-        return heights
-    heights = heights.copy()
-    picks = rock_cells[rng.integers(0, len(rock_cells), size=count)]
-    radii = rng.uniform(*radius, size=count)
-    tops = rng.uniform(*height, size=count)
-    keep_clear = np.asarray(keep_clear, dtype=np.float64).reshape(-1, 2)
-    for (iy, ix), r, h in zip(picks, radii, tops, strict=True):
-        cx, cy = xx[iy, ix], yy[iy, ix]
-        if np.hypot(keep_clear[:, 0] - cx, keep_clear[:, 1] - cy).min() < clear_radius:
-            continue
-        heights += gaussian_bump(xx, yy, cx, cy, r, h)
-    return heights
-
-
-def _flatten_pads(
-    heights: np.ndarray, xx: np.ndarray, yy: np.ndarray, points: list[tuple[float, float]],
-    radius: float = 0.45,
-) -> np.ndarray:
-    """Blend the terrain toward its local mean around start and goal (no spawning on bumps)."""
-    heights = heights.copy()
-    for px, py in points:
-        d = np.hypot(xx - px, yy - py)
-        w = np.clip(1.5 - d / radius, 0.0, 1.0)
-        level = heights[d < radius].mean()
-        heights = (1 - w) * heights + w * level
-    return heights
-
-
-def _route(points: list[tuple[float, float]]) -> np.ndarray:
-    """Hand-drawn route: resample to 10 cm, smooth the corners, resample to 0.4 m."""
-    return resample_polyline(smooth_polyline(resample_polyline(np.array(points), 0.1), 9), 0.4)
-
-
-def _assemble(
-    name: str, cfg: TerrainConfig, seed: int | None, heights: np.ndarray, labels: np.ndarray,
-    waypoints: np.ndarray, origin: tuple[float, float],
-) -> Course:
-    heading = waypoints[min(2, len(waypoints) - 1)] - waypoints[0]
-    start = (waypoints[0, 0], waypoints[0, 1], float(np.arctan2(heading[1], heading[0])))
-    return Course(
-        name=name, heights=heights, labels=labels, resolution=cfg.resolution_m, origin=origin,
-        start=start, goal=tuple(waypoints[-1]), waypoints=waypoints, seed=seed,
-    )
-
 
 # ---- named courses ----------------------------------------------------------------------
 
@@ -131,78 +54,78 @@ def testbed(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> Co
     descent to the goal in the north-west corner. Elevation range about 0.7 m.
     """
     rng = np.random.default_rng(20240611)
-    xx, yy, origin = _grid(cfg)
+    xx, yy, origin = grid(cfg)
     hill = (0.4, 2.3)
     d_hill = np.hypot(xx - hill[0], yy - hill[1])
     s = 0.3
     scores = np.zeros((N_CLASSES,) + xx.shape)
-    scores[CONCRETE.id] = 0.9 * _sigmoid((-1.3 - xx) / s) * _sigmoid((-1.0 - yy) / s)
+    scores[CONCRETE.id] = 0.9 * sigmoid((-1.3 - xx) / s) * sigmoid((-1.0 - yy) / s)
     scores[GRASS.id] = 0.35
-    scores[SAND.id] = 0.95 * _sigmoid((xx - 0.0) / s) * _sigmoid((-0.9 - yy) / s)
-    scores[STONE_DUST.id] = (0.9 * _sigmoid((xx - 1.9) / s) * _sigmoid((yy + 0.9) / s)
-                             * _sigmoid((1.4 - yy) / s))
+    scores[SAND.id] = 0.95 * sigmoid((xx - 0.0) / s) * sigmoid((-0.9 - yy) / s)
+    scores[STONE_DUST.id] = (0.9 * sigmoid((xx - 1.9) / s) * sigmoid((yy + 0.9) / s)
+                             * sigmoid((1.4 - yy) / s))
     scores[ROCK.id] = 1.3 - d_hill / 1.4
-    labels = _labels_from_scores(rng, scores, cfg)
+    labels = labels_from_scores(rng, scores, cfg)
 
     heights = (
         gaussian_bump(xx, yy, *hill, radius=0.85, height=0.50)
         + gaussian_bump(xx, yy, 1.6, -2.5, radius=0.8, height=-0.07)     # sand basin
-        + 0.12 * _sigmoid((yy + 0.3) / 0.5) * _sigmoid((xx - 1.6) / 0.4)  # east ramp
+        + 0.12 * sigmoid((yy + 0.3) / 0.5) * sigmoid((xx - 1.6) / 0.4)  # east ramp
         + 0.02 * smooth_noise(rng, xx.shape, 0.8 / cfg.resolution_m)
     )
-    heights = _add_roughness(rng, heights, labels, cfg)
-    waypoints = _route([
+    heights = add_roughness(rng, heights, labels, cfg)
+    waypoints = hand_route([
         (-3.2, -3.0), (-2.0, -3.0), (-0.8, -2.9), (0.6, -2.7), (1.8, -2.5), (2.8, -1.7),
         (3.1, -0.5), (3.0, 0.9), (2.3, 1.9), (1.3, 2.35), (0.4, 2.4), (-0.6, 2.4),
         (-1.6, 2.6), (-2.4, 2.8), (-3.1, 2.9),
     ])
     ends = [tuple(waypoints[0]), tuple(waypoints[-1])]
     # Boulders flank the route; the route itself climbs the rough hill (rock roughness).
-    heights = _add_boulders(rng, heights, labels, xx, yy, 45,
+    heights = add_boulders(rng, heights, labels, xx, yy, 45,
                             resample_polyline(waypoints, 0.05), clear_radius=0.3)
-    heights = _flatten_pads(heights, xx, yy, ends)
-    return _assemble("testbed", cfg, None, heights - heights.min(), labels, waypoints, origin)
+    heights = flatten_pads(heights, xx, yy, ends)
+    return assemble("testbed", cfg, None, heights - heights.min(), labels, waypoints, origin)
 
 
 def flat(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> Course:
     """Near-flat concrete and grass (fixed): the easy case where all models should agree."""
     rng = np.random.default_rng(7)
-    xx, yy, origin = _grid(cfg)
+    xx, yy, origin = grid(cfg)
     scores = np.zeros((N_CLASSES,) + xx.shape) - 10.0
     scores[CONCRETE.id] = smooth_noise(rng, xx.shape, 1.0 / cfg.resolution_m)
     scores[GRASS.id] = smooth_noise(rng, xx.shape, 1.0 / cfg.resolution_m)
-    labels = _labels_from_scores(rng, scores, cfg, wobble=0.0)
+    labels = labels_from_scores(rng, scores, cfg, wobble=0.0)
     heights = 0.01 * smooth_noise(rng, xx.shape, 0.6 / cfg.resolution_m)
-    heights = _add_roughness(rng, heights, labels, cfg)
-    waypoints = _route([(-3.2, -3.0), (-1.6, -2.6), (-0.3, -1.2), (0.4, 0.6), (1.6, 2.2),
+    heights = add_roughness(rng, heights, labels, cfg)
+    waypoints = hand_route([(-3.2, -3.0), (-1.6, -2.6), (-0.3, -1.2), (0.4, 0.6), (1.6, 2.2),
                         (3.1, 3.0)])
-    return _assemble("flat", cfg, None, heights - heights.min(), labels, waypoints, origin)
+    return assemble("flat", cfg, None, heights - heights.min(), labels, waypoints, origin)
 
 
 def rocky(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> Course:
     """Mostly rock, boulders and slopes with stone-dust patches (fixed); path by A*."""
     rng = np.random.default_rng(31)
-    xx, yy, origin = _grid(cfg)
+    xx, yy, origin = grid(cfg)
     scores = np.zeros((N_CLASSES,) + xx.shape) - 10.0
     scores[ROCK.id] = 0.45 + 0.3 * smooth_noise(rng, xx.shape, 0.8 / cfg.resolution_m)
     scores[STONE_DUST.id] = 0.3 * smooth_noise(rng, xx.shape, 0.8 / cfg.resolution_m)
     scores[GRASS.id] = 0.3 * smooth_noise(rng, xx.shape, 0.8 / cfg.resolution_m) - 0.2
-    labels = _labels_from_scores(rng, scores, cfg)
+    labels = labels_from_scores(rng, scores, cfg)
     heights = (
         gaussian_bump(xx, yy, -1.2, 0.8, radius=0.9, height=0.38)
         + gaussian_bump(xx, yy, 1.4, -1.0, radius=0.8, height=0.30)
         + 0.06 * fractal_noise(rng, xx.shape, (0.8 / cfg.resolution_m, 0.3 / cfg.resolution_m),
                                (1.0, 0.4))
     )
-    heights = _add_roughness(rng, heights, labels, cfg)
+    heights = add_roughness(rng, heights, labels, cfg)
     start, goal = (-3.2, -3.1), (3.1, 3.2)
-    heights = _add_boulders(rng, heights, labels, xx, yy, 140, [start, goal])
-    heights = _flatten_pads(heights, xx, yy, [start, goal])
+    heights = add_boulders(rng, heights, labels, xx, yy, 140, [start, goal])
+    heights = flatten_pads(heights, xx, yy, [start, goal])
     heights -= heights.min()
     waypoints = plan_reference_path(heights, cfg.resolution_m, origin, start, goal)
     if waypoints is None:  # the fixed seed is checked by the tests; this guards edits
         raise RuntimeError("rocky course has no drivable path; change its seed or layout")
-    return _assemble("rocky", cfg, None, heights, labels, waypoints, origin)
+    return assemble("rocky", cfg, None, heights, labels, waypoints, origin)
 
 
 def procedural(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> Course:
@@ -213,7 +136,7 @@ def procedural(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) ->
     """
     seed = 0 if seed is None else int(seed)
     rng = np.random.default_rng(seed)
-    xx, yy, origin = _grid(cfg)
+    xx, yy, origin = grid(cfg)
     half = cfg.size_m / 2.0
     cell = cfg.resolution_m
     corner = rng.integers(4)
@@ -225,7 +148,7 @@ def procedural(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) ->
     bias = rng.normal(0.0, 0.25, size=N_CLASSES)
     scores = np.stack([bias[c] + smooth_noise(rng, xx.shape, rng.uniform(0.5, 1.2) / cell)
                        for c in range(N_CLASSES)])
-    labels = _labels_from_scores(rng, scores, cfg)
+    labels = labels_from_scores(rng, scores, cfg)
     relief = fractal_noise(rng, xx.shape, (1.2 / cell, 0.4 / cell), (1.0, 0.3))
     for attempt in range(8):
         amplitude = rng.uniform(0.05, 0.15) * 0.8**attempt
@@ -234,14 +157,14 @@ def procedural(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) ->
             heights = heights + gaussian_bump(
                 xx, yy, rng.uniform(-half + 1, half - 1), rng.uniform(-half + 1, half - 1),
                 rng.uniform(0.6, 1.1), rng.uniform(0.15, 0.45) * 0.8**attempt)
-        heights = _add_roughness(rng, heights, labels, cfg)
-        heights = _add_boulders(rng, heights, labels, xx, yy, int(rng.integers(20, 90)),
+        heights = add_roughness(rng, heights, labels, cfg)
+        heights = add_boulders(rng, heights, labels, xx, yy, int(rng.integers(20, 90)),
                                 [start, goal])
-        heights = _flatten_pads(heights, xx, yy, [start, goal])
+        heights = flatten_pads(heights, xx, yy, [start, goal])
         heights -= heights.min()
         waypoints = plan_reference_path(heights, cell, origin, start, goal)
         if waypoints is not None:
-            return _assemble("procedural", cfg, seed, heights, labels, waypoints, origin)
+            return assemble("procedural", cfg, seed, heights, labels, waypoints, origin)
     raise RuntimeError(f"procedural course seed {seed}: no drivable path after 8 attempts")
 
 
@@ -256,27 +179,16 @@ def uniform(class_name: str, slope_rad: float = 0.0, cfg: TerrainConfig = Terrai
 
     cls = terrain_class(class_name)
     rng = np.random.default_rng(seed)
-    xx, yy, origin = _grid(cfg)
+    xx, yy, origin = grid(cfg)
     labels = np.full(xx.shape, cls.id, dtype=np.uint8)
     heights = np.tan(slope_rad) * (xx - xx.min())
-    heights = _add_roughness(rng, heights, labels, cfg)
+    heights = add_roughness(rng, heights, labels, cfg)
     if cls.id == ROCK.id:
-        heights = _add_boulders(rng, heights, labels, xx, yy, 60, np.array([[-3.0, 0.0]]))
+        heights = add_boulders(rng, heights, labels, xx, yy, 60, np.array([[-3.0, 0.0]]))
     half = cfg.size_m / 2.0
     waypoints = resample_polyline(np.array([[-half + 1.0, 0.0], [half - 1.0, 0.0]]), 0.4)
-    return _assemble(f"uniform-{cls.name}", cfg, seed, heights - heights.min(), labels,
+    return assemble(f"uniform-{cls.name}", cfg, seed, heights - heights.min(), labels,
                      waypoints, origin)
-
-
-def _distance_to_polyline(xx: np.ndarray, yy: np.ndarray, line: np.ndarray) -> np.ndarray:
-    """(ny, nx) distance (m) from every grid sample to the densely sampled (M, 2) ``line``."""
-    pts = np.stack([xx.ravel(), yy.ravel()], axis=-1)
-    best = np.full(len(pts), np.inf)
-    for i in range(0, len(line), 64):
-        chunk = line[i:i + 64]
-        d = np.hypot(pts[:, None, 0] - chunk[None, :, 0], pts[:, None, 1] - chunk[None, :, 1])
-        best = np.minimum(best, d.min(axis=1))
-    return best.reshape(xx.shape)
 
 
 #: ``causeway`` geometry (m): the gully's x range, its depth, the causeway's flat top width,
@@ -307,7 +219,7 @@ def causeway(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> C
     wide; the slower, terrain-aware M3 stays on top.
     """
     rng = np.random.default_rng(4)
-    xx, yy, origin = _grid(cfg)
+    xx, yy, origin = grid(cfg)
     # The route: a straight diagonal from the south-west pad to the north-east pad with
     # a sinusoidal weave that starts at the gully's west edge, faded in and out over 0.6 m.
     start, goal = np.array([-3.2, -2.8]), np.array([3.2, 2.8])
@@ -318,23 +230,23 @@ def causeway(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> C
     wave, amp = _CAUSEWAY_WAVE
     fade = np.clip(np.minimum(s - 1.2, length - 1.2 - s) / 0.6, 0.0, 1.0)
     offset = amp * np.sin(2 * np.pi * (s - 1.2) / wave) * fade
-    waypoints = _route(list(start + s[:, None] * along + offset[:, None] * normal))
+    waypoints = hand_route(list(start + s[:, None] * along + offset[:, None] * normal))
     dense = resample_polyline(waypoints, 0.02)
-    d = _distance_to_polyline(xx, yy, dense)
+    d = distance_to_polyline(xx, yy, dense)
     lo, hi = _CAUSEWAY_BAND
-    band = _sigmoid((xx - lo) / 0.08) * _sigmoid((hi - xx) / 0.08)        # 1 inside the gully
+    band = sigmoid((xx - lo) / 0.08) * sigmoid((hi - xx) / 0.08)        # 1 inside the gully
     off = np.clip((d - _CAUSEWAY_TOP / 2) / _CAUSEWAY_WALL, 0.0, 1.0)
     drop = off * off * (3.0 - 2.0 * off)                                  # smoothstep wall
     heights = -_CAUSEWAY_DEPTH * band * drop
     scores = np.zeros((N_CLASSES,) + xx.shape) - 10.0
-    scores[CONCRETE.id] = 0.5 * _sigmoid((lo - 0.6 - xx) / 0.2)
+    scores[CONCRETE.id] = 0.5 * sigmoid((lo - 0.6 - xx) / 0.2)
     scores[GRASS.id] = 0.3 + 0.1 * smooth_noise(rng, xx.shape, 0.8 / cfg.resolution_m)
     scores[SAND.id] = 2.0 * band * drop
     scores[STONE_DUST.id] = 1.0 * band * (1.0 - drop)
-    labels = _labels_from_scores(rng, scores, cfg, wobble=0.05)
-    heights = _add_roughness(rng, heights, labels, cfg)
-    heights = _flatten_pads(heights, xx, yy, [tuple(waypoints[0]), tuple(waypoints[-1])])
-    return _assemble("causeway", cfg, None, heights - heights.min(), labels, waypoints, origin)
+    labels = labels_from_scores(rng, scores, cfg, wobble=0.05)
+    heights = add_roughness(rng, heights, labels, cfg)
+    heights = flatten_pads(heights, xx, yy, [tuple(waypoints[0]), tuple(waypoints[-1])])
+    return assemble("causeway", cfg, None, heights - heights.min(), labels, waypoints, origin)
 
 
 _BUILDERS: dict[str, Callable[..., Course]] = {

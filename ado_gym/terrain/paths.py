@@ -152,3 +152,14 @@ def path_max_slope(
     iy = np.clip(np.rint((pts[:, 1] - origin[1]) / resolution).astype(int), 0,
                  heights.shape[0] - 1)
     return float(slope[iy, ix].max())
+
+
+def distance_to_polyline(xx: np.ndarray, yy: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """(ny, nx) distance (m) from every grid sample to the densely sampled (M, 2) ``line``."""
+    pts = np.stack([xx.ravel(), yy.ravel()], axis=-1)
+    best = np.full(len(pts), np.inf)
+    for i in range(0, len(line), 64):
+        chunk = line[i:i + 64]
+        d = np.hypot(pts[:, None, 0] - chunk[None, :, 0], pts[:, None, 1] - chunk[None, :, 1])
+        best = np.minimum(best, d.min(axis=1))
+    return best.reshape(xx.shape)

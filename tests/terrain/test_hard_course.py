@@ -6,11 +6,15 @@ import pytest
 from ado_gym.terrain.classes import SAND, STONE_DUST
 from ado_gym.terrain.courses import (
     COURSE_NAMES,
-    _distance_to_polyline,
     check_drivable,
     make_course,
 )
-from ado_gym.terrain.paths import MAX_PATH_SLOPE, footprint_slope, resample_polyline
+from ado_gym.terrain.paths import (
+    MAX_PATH_SLOPE,
+    distance_to_polyline,
+    footprint_slope,
+    resample_polyline,
+)
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +77,7 @@ def test_the_causeway_is_the_only_way_across(course):
     ground = course.height_at(np.array(course.start[:2]))
     pts, _ = _path_frame(course, 0.02)
     gully = (np.abs(xx) < 2.0) & (course.heights > ground - 0.1)
-    dist = _distance_to_polyline(xx[gully], yy[gully], pts)
+    dist = distance_to_polyline(xx[gully], yy[gully], pts)
     assert dist.max() < 0.35
 
 
