@@ -9,6 +9,13 @@ __version__ = "0.1.0"
 #: Registered env ids and their fixed kwargs. Bump the version when dynamics,
 #: reward or observation change.
 ENV_SPECS = {
+    "ADOOffroad-v1": ({"course": "proving_ground", "planner": "paper", "perception": "camera",
+                       "start_jitter": 0.05}, 1200),
+    "ADOOffroadProcedural-v1": ({"course": "hazards", "planner": "paper",
+                                 "perception": "camera", "start_jitter": 0.05}, 1200),
+    "ADOOffroadFast-v1": ({"course": "proving_ground", "planner": "fast",
+                           "perception": "privileged", "decision_every": 10,
+                           "start_jitter": 0.05}, 600),
     "ADOOffroad-v0": ({"course": "testbed", "planner": "paper", "perception": "camera"}, 1200),
     "ADOOffroadProcedural-v0": ({"course": "procedural", "planner": "paper",
                                  "perception": "camera"}, 1200),

@@ -106,9 +106,25 @@ class ADOOffroadEnv(gym.Env):
 
     def _course(self):
         from ado_gym.terrain.courses import make_course
+        from ado_gym.terrain.hazard_courses import SPLITS
 
-        seed = int(self.np_random.integers(2**31)) if self.config.course == "procedural" else None
-        return make_course(self.config.course, seed=seed)
+        name = self.config.course
+        seed = None
+        if name == "procedural":
+            seed = int(self.np_random.integers(2**31))
+        elif name == "hazards":  # a course of the frozen split (train / validation / test)
+            split = SPLITS[self.config.course_split]
+            seed = int(split[int(self.np_random.integers(len(split)))])
+        return make_course(name, seed=seed)
+
+    def _start_pose(self, course) -> tuple[float, float, float] | None:
+        """The course's start, jittered by up to ``start_jitter`` (m, m, rad)."""
+        j = self.config.start_jitter
+        if j <= 0:
+            return None
+        dx, dy, dyaw = self.np_random.uniform(-j, j, size=3)
+        x, y, yaw = course.start
+        return (x + float(dx), y + float(dy), yaw + float(dyaw))
 
     # -- gymnasium API --------------------------------------------------------------------
 
@@ -128,9 +144,10 @@ class ADOOffroadEnv(gym.Env):
         course = self._course()
         if self._loop is None:
             self._loop = self._make_loop(course)
-            self._loop.reset(int(self.np_random.integers(2**31)), prior=prior)
-        else:
-            self._loop.reset(int(self.np_random.integers(2**31)), course=course, prior=prior)
+            course = None  # the loop was built on it
+        planner_seed = int(self.np_random.integers(2**31))
+        pose = self._start_pose(course or self._loop.loop.course)
+        self._loop.reset(planner_seed, course=course, prior=prior, pose=pose)
         self._active = 0
         self._throttle_max = 1.0
         self._loop.loop.planner.throttle_max = 1.0

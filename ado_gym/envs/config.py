@@ -42,8 +42,10 @@ class EnvConfig:
         decision_every: control cycles (50 Hz) per env step.
         latency: ``jetson`` (the paper's per-model figures), ``measured``, ``zero`` or
             ``profile:PATH`` (from ``ado-gym profile``).
-        speed_limit_gain: c in ``throttle_max = 1 / (1 + c * latency / period)``: the
-            paper's latency-scaled speed limit; 0 disables it.
+        speed_limit_gain: c in ``v_max_fraction = 1 / (1 + c * latency / period)``: the
+            paper's kinematic penalty, a velocity limit that shrinks as the model's latency
+            grows (the planner's throttle, a speed command to the crawler's ESC, is capped
+            at it; below it the motors keep their full torque); 0 disables it.
         perception: ``camera`` (RGB pipeline) or ``privileged`` (true labels).
         eta: competence learning rate. inactive_every: cycles between replays of an
             inactive model. window, lam: residual error window (model steps) and discount.
@@ -52,6 +54,11 @@ class EnvConfig:
         competence_prior: path of a saved competence map to start every episode from.
         save_competence: path to write the competence map to at the end of each episode.
         image_obs: add the front camera image (H, W, 3) uint8 as observation ``image``.
+        course_split: for ``hazards`` courses, the frozen seed split the course seed of each
+            reset is drawn from (``train``, ``validation`` or ``test``; see
+            ``terrain.hazard_courses``). Other courses ignore it.
+        start_jitter: the start pose is shifted by up to this much in x and y (m) and in
+            yaw (rad), drawn from the env's generator (0: the course's start exactly).
         reward: reward weights (``RewardConfig`` fields as a dict).
     """
 
@@ -70,6 +77,8 @@ class EnvConfig:
     competence_prior: str | None = None
     save_competence: str | None = None
     image_obs: bool = False
+    course_split: str = "train"
+    start_jitter: float = 0.0
     reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
@@ -89,6 +98,11 @@ class EnvConfig:
             raise ValueError(f"decision_every: must be an int >= 1, got {self.decision_every!r}")
         if not (self.max_seconds > 0 and self.stuck_seconds > 0):
             raise ValueError("max_seconds and stuck_seconds must be > 0")
+        if self.course_split not in ("train", "validation", "test"):
+            raise ValueError(f"course_split: must be 'train', 'validation' or 'test', got "
+                             f"{self.course_split!r}")
+        if not 0.0 <= self.start_jitter <= 0.5:
+            raise ValueError(f"start_jitter: must be in [0, 0.5], got {self.start_jitter!r}")
         if self.speed_limit_gain < 0:
             raise ValueError(f"speed_limit_gain: must be >= 0, got {self.speed_limit_gain!r}")
         if isinstance(self.reward, dict):

@@ -103,9 +103,11 @@ class OrchestratedLoop:
         self.cycles = 0
         self.p_future = np.full(self.k, 1.0 / self.k)
 
-    def reset(self, seed: int = 0, course=None, prior: CompetenceMap | None = None) -> np.ndarray:
-        """New episode; ``prior`` starts the competence map from a saved one (Table II)."""
-        state = self.loop.reset(seed, course=course)
+    def reset(self, seed: int = 0, course=None, prior: CompetenceMap | None = None,
+              pose: tuple[float, float, float] | None = None) -> np.ndarray:
+        """New episode; ``prior`` starts the competence map from a saved one (Table II);
+        ``pose`` (x, y, yaw) replaces the course's start pose."""
+        state = self.loop.reset(seed, course=course, pose=pose)
         self.perception.reset(self.loop.course.extent, course=self.loop.course)
         self.history.clear()
         self._pending.clear()

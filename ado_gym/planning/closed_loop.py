@@ -81,13 +81,15 @@ class ClosedLoop:
         return self.world.sim_config
 
     def reset(self, seed: int = 0, course: Course | None = None,
-              terrain: TerrainMap | None = None) -> np.ndarray:
-        """Restart the episode (optionally on a new course); returns the first state."""
+              terrain: TerrainMap | None = None,
+              pose: tuple[float, float, float] | None = None) -> np.ndarray:
+        """Restart the episode (optionally on a new course, from ``pose`` (x, y, yaw) instead
+        of the course's start); returns the first state."""
         if course is not None and course is not self.course:
-            self.world.reset(course=course)
+            self.world.reset(course=course, pose=pose)
             self._build(course, terrain)
         else:
-            self.world.reset()
+            self.world.reset(pose=pose)
         self.planner.reset(seed)
         self._s = 0.0
         self._s = self.progress()[0]

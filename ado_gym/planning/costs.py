@@ -1,4 +1,5 @@
-"""MPPI cost: follow the reference path, stay upright, make progress, stay on the map.
+"""MPPI cost: follow the reference path, stay upright, make progress, keep moving as commanded,
+stay on the map.
 
 Running cost per step (averaged over the horizon) and a terminal cost on the
 last predicted state, as in the paper's cost formulation. All terms are
@@ -11,7 +12,7 @@ import dataclasses
 
 import torch
 
-from ado_gym.config import _check_positive, check_non_negative
+from ado_gym.config import DynamicsConfig, _check_positive, check_non_negative
 from ado_gym.dynamics.terrain_map import TerrainMap
 from ado_gym.numerics import recorded_by_autograd
 from ado_gym.planning.path import PathField, ReferencePath
@@ -42,9 +43,13 @@ class CostWeights:
         off_map: added per step spent within ``map_margin`` m of the map edge or beyond.
         map_margin: m.
         reverse: per unit of negative throttle (running): the crawler should drive forward.
+        speed_loss: per m/s by which the predicted forward speed falls short of the
+            commanded one, ``throttle * v_max`` (running). A model that foresees the
+            crawler bogging down in sand or hanging on a rock makes such trajectories
+            dear; a model that does not, cannot.
     """
 
-    path: float = 10.0
+    path: float = 5.0
     heading: float = 1.0
     attitude: float = 30.0
     attitude_soft: float = 0.3
@@ -59,6 +64,7 @@ class CostWeights:
     off_map: float = 100.0
     map_margin: float = 0.3
     reverse: float = 0.5
+    speed_loss: float = 4.0
 
     def __post_init__(self) -> None:
         check_non_negative(self, "CostWeights.")
@@ -72,13 +78,16 @@ class PathCost:
         field: the course's ``PathField``.
         terrain: the map (for the off-map test).
         weights: cost weights.
+        v_max: forward speed at throttle 1 on firm flat ground, m/s (the models'
+            ``DynamicsConfig.v_max``): the commanded speed of the speed-loss term.
     """
 
     def __init__(self, field: PathField, terrain: TerrainMap,
-                 weights: CostWeights | None = None) -> None:
+                 weights: CostWeights | None = None, v_max: float | None = None) -> None:
         self.field = field
         self.terrain = terrain
         self.weights = weights or CostWeights()
+        self.v_max = DynamicsConfig().v_max if v_max is None else float(v_max)
         self.goal = torch.tensor(field.path.goal, dtype=torch.float32)
         self.length = field.path.length
         #: the robot's current arc-length progress, m; set by the closed loop each cycle
@@ -130,6 +139,9 @@ class PathCost:
         running.add_(attitude.mul_(w.attitude)).add_(rolled.mul_(w.rollover))
         running.add_((~self.terrain.contains(xy, w.map_margin)).float().mul_(w.off_map))
         running.add_(throttle.neg().clamp_(min=0.0).mul_(w.reverse))
+        if w.speed_loss > 0:  # commanded minus predicted forward speed, where positive
+            shortfall = throttle.mul(self.v_max).sub_(steps[..., 6]).clamp_(min=0.0)
+            running.add_(shortfall.mul_(w.speed_loss))
         inside = (s >= self.s0 - 1.0).logical_and_(s <= self.s0 + w.corridor_ahead)
         outside = ~inside
         running.add_(outside.float().mul_(w.corridor))

@@ -27,9 +27,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ado_gym.terrain.soil import resistance, sinkage_step, static_sinkage
 from ado_gym.terrain.classes import TERRAIN_CLASSES
 from ado_gym.terrain.course import Course
+from ado_gym.terrain.soil import resistance, sinkage_step, static_sinkage
 
 #: Stiffness used for rigid classes (sinkage 0), N/m: about 0.2 mm under load.
 RIGID_STIFFNESS = 3.0e4

@@ -34,6 +34,7 @@ from ado_gym.terrain.classes import (
     STONE_DUST,
 )
 from ado_gym.terrain.course import Course
+from ado_gym.terrain.hazard_courses import hazard_course, proving_ground
 from ado_gym.terrain.noise import fractal_noise, gaussian_bump, smooth_noise
 from ado_gym.terrain.paths import (
     distance_to_polyline,
@@ -251,7 +252,7 @@ def causeway(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> C
 
 _BUILDERS: dict[str, Callable[..., Course]] = {
     "testbed": testbed, "flat": flat, "rocky": rocky, "procedural": procedural,
-    "causeway": causeway,
+    "causeway": causeway, "proving_ground": proving_ground, "hazards": hazard_course,
 }
 #: Names accepted by ``make_course``.
 COURSE_NAMES: tuple[str, ...] = tuple(_BUILDERS)
@@ -269,14 +270,17 @@ def make_course(
     Args:
         name: one of ``COURSE_NAMES``.
         seed: generator seed for ``procedural`` (default 0); fixed courses ignore it.
-        config: grid size and resolution (default 8 x 8 m at 5 cm).
+        config: grid size and resolution (default: the course's own, 8 x 8 m at 5 cm for
+            the v0 courses, 12 x 12 m for ``proving_ground`` and ``hazards``).
 
     Raises:
         ValueError: unknown name (the message lists the valid ones).
     """
     if name not in _BUILDERS:
         raise ValueError(f"unknown course {name!r}; valid courses: {', '.join(COURSE_NAMES)}")
-    return _BUILDERS[name](config or TerrainConfig(), seed)
+    builder = _BUILDERS[name]
+    # each builder has its own default grid (8 m for the v0 courses, 12 m for the hazard ones)
+    return builder(seed=seed) if config is None else builder(config, seed)
 
 
 def check_drivable(course: Course) -> float:

@@ -8,9 +8,15 @@ interrupted collection resumes where it stopped; the shards are then merged
 into one compressed ``.npz`` that also holds every course's height and label
 grids (what M3 needs).
 
-Courses are split by course, never by time: training courses are procedural
-seeds plus ``flat`` and ``rocky``; held-out courses are other procedural seeds
-plus the ``testbed`` (which the models therefore never see in training).
+Courses are split by course, never by time: training courses are ``hazards`` courses of
+the frozen training split (``terrain.hazard_courses.TRAIN_SEEDS``); held-out courses are
+courses of the validation split plus the ``proving_ground`` (which the models therefore
+never see in training).
+
+When the crawler is stranded (no speed for a few seconds), rolls over or leaves the map,
+the episode goes on from a new pose along the route: a new *segment* (``segment`` in the
+shard), so one episode records several of the hazards' outcomes and no window spans a
+restart.
 """
 
 from __future__ import annotations
@@ -24,9 +30,10 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 import numpy as np
 
 from ado_gym.io import atomic_write_bytes
+from ado_gym.terrain.hazard_courses import TRAIN_SEEDS, VALIDATION_SEEDS
 
-#: Procedural seeds of held-out courses start here (training seeds are small).
-HELDOUT_SEED_BASE = 10_000
+#: Seconds without speed that count as stranded (the segment restarts).
+STRANDED_S = 4.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,18 +51,21 @@ class Episode:
         return f"{self.course}-{self.course_seed}-{self.seed}"
 
 
-def plan_episodes(train_procedural: int = 32, heldout_procedural: int = 6,
-                  seconds: float = 40.0, seed: int = 0, named_repeats: int = 3
+def plan_episodes(train_procedural: int = 60, heldout_procedural: int = 8,
+                  seconds: float = 60.0, seed: int = 0, named_repeats: int = 3
                   ) -> list[Episode]:
-    """The default collection plan (about 0.5 h of driving with the defaults)."""
-    eps = [Episode("procedural", i, "train", seed * 1000 + i, seconds)
+    """The default collection plan (about 1.2 h of driving with the defaults).
+
+    Args:
+        train_procedural: ``hazards`` courses of the training split (its first seeds).
+        heldout_procedural: ``hazards`` courses of the validation split.
+        named_repeats: held-out episodes on the ``proving_ground``.
+    """
+    eps = [Episode("hazards", TRAIN_SEEDS[i], "train", seed * 1000 + i, seconds)
            for i in range(train_procedural)]
-    for name in ("flat", "rocky"):
-        eps += [Episode(name, None, "train", seed * 1000 + 500 + r, seconds)
-                for r in range(named_repeats)]
-    eps += [Episode("procedural", HELDOUT_SEED_BASE + i, "heldout", seed * 1000 + 700 + i,
+    eps += [Episode("hazards", VALIDATION_SEEDS[i], "heldout", seed * 1000 + 700 + i,
                     seconds) for i in range(heldout_procedural)]
-    eps += [Episode("testbed", None, "heldout", seed * 1000 + 900 + r, seconds)
+    eps += [Episode("proving_ground", None, "heldout", seed * 1000 + 900 + r, seconds)
             for r in range(named_repeats)]
     return eps
 
@@ -68,36 +78,43 @@ def run_episode(ep: Episode) -> dict[str, np.ndarray]:
 
     course = make_course(ep.course, seed=ep.course_seed)
     rng = np.random.default_rng(ep.seed)
+    wp = course.waypoints
     with World(course) as world:
-        # Start somewhere along the route, heading along it, so episodes cover the course.
-        wp = course.waypoints
-        i = int(rng.integers(0, max(1, len(wp) - 3)))
-        heading = np.arctan2(*(wp[i + 1] - wp[i])[::-1]) + rng.normal(0, 0.3)
-        world.reset(pose=(wp[i, 0], wp[i, 1], float(heading)))
-        explorer = Explorer(course, rng, world.sim_config.control_period)
         period = world.sim_config.control_period
         rows: dict[str, list] = {k: [] for k in ("t", "states", "controls", "classes",
-                                                 "wheel_classes")}
-        slow = 0.0
-        for _ in range(int(round(ep.seconds / period))):
+                                                 "wheel_classes", "segment")}
+        segment, t_offset, explorer, slow = -1, 0.0, None, 0.0
+        steps = int(round(ep.seconds / period))
+        for _ in range(steps):
+            if explorer is None:
+                # (re)start somewhere along the route, heading along it, so the episode
+                # covers the course; the clock runs on across segments
+                t_offset += world.time + (period if segment >= 0 else 0.0)
+                i = int(rng.integers(0, max(1, len(wp) - 3)))
+                heading = np.arctan2(*(wp[i + 1] - wp[i])[::-1]) + rng.normal(0, 0.3)
+                world.reset(pose=(wp[i, 0], wp[i, 1], float(heading)))
+                explorer = Explorer(course, rng, period)
+                segment, slow = segment + 1, 0.0
             state = world.state()
             throttle, steer = explorer(state)
-            rows["t"].append(world.time)
+            rows["t"].append(t_offset + world.time)
             rows["states"].append(state)
             rows["controls"].append((throttle, steer))
             rows["classes"].append(course.label_at(state[:2]))
             rows["wheel_classes"].append(world.wheel_classes())
+            rows["segment"].append(segment)
             world.apply(throttle, steer)
             world.simulate(period)
             slow = slow + period if abs(state[6]) < 0.03 else 0.0
-            if world.out_of_map(margin=0.15) or world.rolled_over() or slow > 8.0:
-                break
+            if world.out_of_map(margin=0.15) or world.rolled_over() or slow > STRANDED_S:
+                explorer = None
     return {
         "t": np.asarray(rows["t"], np.float32),
         "states": np.asarray(rows["states"], np.float32),
         "controls": np.asarray(rows["controls"], np.float32),
         "classes": np.asarray(rows["classes"], np.uint8),
         "wheel_classes": np.clip(np.asarray(rows["wheel_classes"]), 0, 255).astype(np.uint8),
+        "segment": np.asarray(rows["segment"], np.int32),
     }
 
 
@@ -156,11 +173,11 @@ def merge(out: str, episodes: list[Episode], parts: str, command: str) -> dict:
             course_keys.append((ep.course, ep.course_seed))
     courses = [make_course(name, seed=seed) for name, seed in course_keys]
     arrays: dict[str, list] = {k: [] for k in ("t", "states", "controls", "classes",
-                                               "wheel_classes", "episode")}
+                                               "wheel_classes", "segment", "episode")}
     ep_course, ep_seed = [], []
     for e, ep in enumerate(episodes):
         with np.load(_shard_path(parts, ep), allow_pickle=False) as shard:
-            for k in ("t", "states", "controls", "classes", "wheel_classes"):
+            for k in ("t", "states", "controls", "classes", "wheel_classes", "segment"):
                 arrays[k].append(shard[k])
             arrays["episode"].append(np.full(len(shard["t"]), e, np.int32))
         ep_course.append(course_keys.index((ep.course, ep.course_seed)))

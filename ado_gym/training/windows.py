@@ -70,22 +70,26 @@ def make_windows(data, window: int = 10, dt: float = 0.15, stride: int = 2,
                            "purity")}
     episode = data["episode"]
     ep_course = data["episode_course"]
+    # an episode restarted after a stranding is several segments; no window spans two
+    segment = data["segment"] if "segment" in data else np.zeros(len(episode), np.int32)
     for e in range(len(ep_course)):
         if courses is not None and int(ep_course[e]) not in courses:
             continue
-        sel = episode == e
-        res = _episode_windows(data["t"][sel].astype(np.float64), data["states"][sel],
-                               data["controls"][sel].astype(np.float64), data["classes"][sel],
-                               window, dt, stride)
-        if res is None:
-            continue
-        states, controls, majority, purity, _ = res
-        out["states"].append(states)
-        out["controls"].append(controls)
-        out["course"].append(np.full(len(states), ep_course[e]))
-        out["episode"].append(np.full(len(states), e))
-        out["majority_class"].append(majority)
-        out["purity"].append(purity)
+        in_episode = episode == e
+        for g in np.unique(segment[in_episode]):
+            sel = in_episode & (segment == g)
+            res = _episode_windows(data["t"][sel].astype(np.float64), data["states"][sel],
+                                   data["controls"][sel].astype(np.float64),
+                                   data["classes"][sel], window, dt, stride)
+            if res is None:
+                continue
+            states, controls, majority, purity, _ = res
+            out["states"].append(states)
+            out["controls"].append(controls)
+            out["course"].append(np.full(len(states), ep_course[e]))
+            out["episode"].append(np.full(len(states), e))
+            out["majority_class"].append(majority)
+            out["purity"].append(purity)
     if not out["states"]:
         raise ValueError(f"no episode is long enough for windows of {window} x {dt} s")
     cat = {k: np.concatenate(v) for k, v in out.items()}

@@ -1,0 +1,190 @@
+"""The consequential courses of ``ADOOffroad-v1``: routes through hazards that strand or roll a
+crawler whose planner mispredicts them.
+
+Both courses are 12 x 12 m at 5 cm. The reference route is planned (or drawn) on the base
+relief, the way a global planner sees the terrain at the scale of metres: it knows slopes,
+not soil or rocks. The hazards (``terrain.hazards``) are then written along it, so the
+route runs into them and it is the local planner, with the model it is given, that must
+foresee what they do:
+
+- ``proving_ground`` (fixed): a paper-like loop of about 38 m: concrete start, a level
+  sand flat, a grass bend, a sand bunker on the route, a stone-dust climb, a rock garden
+  with belly-high and wheel-high boulders, a grass descent, a second bunker and a second
+  rock garden before the goal;
+- ``hazards`` (procedural): a new course per seed: relief, an easy class mix, a route
+  from one corner through two random via points to the far corner, and one hazard every
+  4-7 m of route, at least one bunker and one rock garden.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ado_gym.config import TerrainConfig
+from ado_gym.terrain.build import add_roughness, assemble, flatten_pads, grid, hand_route
+from ado_gym.terrain.classes import CONCRETE, GRASS, STONE_DUST
+from ado_gym.terrain.course import Course
+from ado_gym.terrain.hazards import Hazard, bunker, rock_garden, sand_flat
+from ado_gym.terrain.noise import fractal_noise, gaussian_bump, smooth_noise
+from ado_gym.terrain.paths import plan_reference_path, resample_polyline
+
+#: Grid of the v1 courses: 12 x 12 m at 5 cm.
+HAZARD_TERRAIN = TerrainConfig(size_m=12.0, resolution_m=0.05)
+#: Frozen splits of ``hazards`` course seeds. Models (``ado-gym collect``) and selectors are
+#: trained on ``TRAIN_SEEDS`` courses, tuned (sweeps, model selection) on
+#: ``VALIDATION_SEEDS`` and reported on ``TEST_SEEDS``; no command trains on the others.
+TRAIN_SEEDS = range(0, 10_000)
+VALIDATION_SEEDS = range(10_000, 11_000)
+TEST_SEEDS = range(20_000, 21_000)
+#: Split name -> course seeds.
+SPLITS = {"train": TRAIN_SEEDS, "validation": VALIDATION_SEEDS, "test": TEST_SEEDS}
+#: Hazard kinds the procedural generator draws from, with their probabilities.
+HAZARD_KINDS = ("bunker", "rock_garden", "sand_flat")
+_KIND_P = (0.4, 0.4, 0.2)
+
+
+def _arc(route: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(route, axis=0), axis=1))])
+
+
+def _point_at(route: np.ndarray, s: np.ndarray, at: float) -> tuple[np.ndarray, np.ndarray]:
+    """Position (2,) and unit left normal (2,) of the dense ``route`` at arc length ``at``."""
+    i = int(np.clip(np.searchsorted(s, at), 1, len(route) - 1))
+    tangent = route[i] - route[i - 1]
+    tangent = tangent / max(np.linalg.norm(tangent), 1e-9)
+    t = (at - s[i - 1]) / max(s[i] - s[i - 1], 1e-9)
+    return route[i - 1] + t * (route[i] - route[i - 1]), np.array([-tangent[1], tangent[0]])
+
+
+def _stretch(route: np.ndarray, s: np.ndarray, a: float, b: float) -> np.ndarray:
+    keep = (s >= a) & (s <= b)
+    return route[keep] if keep.sum() >= 2 else route[max(0, np.searchsorted(s, a) - 1):][:2]
+
+
+def place_hazard(rng: np.random.Generator, kind: str, heights: np.ndarray, labels: np.ndarray,
+                 xx: np.ndarray, yy: np.ndarray, route: np.ndarray, s: np.ndarray, at: float
+                 ) -> tuple[np.ndarray, np.ndarray, Hazard]:
+    """Write one hazard of ``kind`` centred at arc length ``at`` (m) of the dense ``route``.
+
+    Returns:
+        New (heights, labels) and the hazard's record.
+    """
+    centre, normal = _point_at(route, s, at)
+    if kind == "bunker":
+        radius = float(rng.uniform(0.8, 1.1))
+        offset = float(rng.uniform(-0.3, 0.3))
+        cx, cy = centre + offset * normal
+        heights, labels = bunker(heights, labels, xx, yy, cx, cy, radius,
+                                 depth=float(rng.uniform(0.16, 0.24)),
+                                 wall=float(rng.uniform(0.45, 0.6)))
+        span = radius + 0.25
+        return heights, labels, Hazard(kind, at - span, at + span, (float(cx), float(cy)))
+    if kind == "rock_garden":
+        half = float(rng.uniform(1.0, 1.5))
+        part = _stretch(route, s, at - half, at + half)
+        heights, labels = rock_garden(rng, heights, labels, xx, yy, part,
+                                      half_width=float(rng.uniform(0.7, 1.0)),
+                                      belly=int(rng.integers(1, 4)), tall=int(rng.integers(0, 3)))
+        return heights, labels, Hazard(kind, at - half, at + half,
+                                       (float(centre[0]), float(centre[1])))
+    if kind == "sand_flat":
+        half = float(rng.uniform(0.8, 1.5))
+        labels = sand_flat(labels, xx, yy, _stretch(route, s, at - half, at + half),
+                           half_width=float(rng.uniform(0.8, 1.2)))
+        return heights, labels, Hazard(kind, at - half, at + half,
+                                       (float(centre[0]), float(centre[1])))
+    raise ValueError(f"unknown hazard kind {kind!r}; valid: {', '.join(HAZARD_KINDS)}")
+
+
+def _easy_labels(rng: np.random.Generator, shape: tuple[int, int], cell: float) -> np.ndarray:
+    """Concrete, grass and a little stone dust in smooth patches."""
+    scores = np.stack([smooth_noise(rng, shape, rng.uniform(0.6, 1.2) / cell) + bias
+                       for bias in (0.0, 0.1, -0.6)])
+    easy = np.array([CONCRETE.id, GRASS.id, STONE_DUST.id], dtype=np.uint8)
+    return easy[np.argmax(scores, axis=0)]
+
+
+def proving_ground(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) -> Course:
+    """The v1 proving ground (fixed): a 38 m loop through bunkers and rock gardens."""
+    rng = np.random.default_rng(20261218)
+    xx, yy, origin = grid(cfg)
+    cell = cfg.resolution_m
+    heights = (gaussian_bump(xx, yy, 3.2, 2.4, radius=1.6, height=0.45)       # NE hill
+               + gaussian_bump(xx, yy, -3.5, 3.5, radius=1.4, height=0.25)    # NW rise
+               + 0.04 * fractal_noise(rng, xx.shape, (1.0 / cell, 0.4 / cell), (1.0, 0.3)))
+    labels = _easy_labels(rng, xx.shape, cell)
+    labels[(xx < -1.5) & (yy < -3.5)] = CONCRETE.id                            # start apron
+    route = hand_route([
+        (-5.0, -5.0), (-3.0, -5.0), (-1.0, -5.0), (1.0, -5.0), (3.0, -4.6), (4.6, -3.4),
+        (5.0, -1.6), (4.8, 0.2), (4.2, 1.8), (3.2, 3.4), (1.8, 4.4), (0.0, 4.8),
+        (-1.8, 4.6), (-3.4, 3.8), (-4.6, 2.4), (-4.9, 0.6), (-4.4, -0.9), (-3.2, -1.8),
+        (-1.6, -2.0),
+    ])
+    dense = resample_polyline(route, 0.02)
+    s = _arc(dense)
+    hazards = []
+    plan = (("sand_flat", 6.0), ("bunker", 12.8), ("rock_garden", 19.5), ("bunker", 27.5),
+            ("rock_garden", 33.0))
+    for kind, at in plan:
+        heights, labels, record = place_hazard(rng, kind, heights, labels, xx, yy, dense, s, at)
+        hazards.append(record)
+    heights = add_roughness(rng, heights, labels, cfg)
+    heights = flatten_pads(heights, xx, yy, [tuple(route[0]), tuple(route[-1])])
+    return assemble("proving_ground", cfg, None, heights - heights.min(), labels, route,
+                    origin, hazards=tuple(hazards))
+
+
+def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) -> Course:
+    """A new hazard course per seed: relief, a winding route, a hazard every 4-7 m."""
+    seed = 0 if seed is None else int(seed)
+    rng = np.random.default_rng(seed)
+    xx, yy, origin = grid(cfg)
+    cell = cfg.resolution_m
+    half = cfg.size_m / 2.0
+    inset = half - 1.0
+    corner = int(rng.integers(4))
+    sx, sy = [(-1, -1), (1, -1), (1, 1), (-1, 1)][corner]
+    start = (sx * inset + rng.uniform(-0.3, 0.3), sy * inset + rng.uniform(-0.3, 0.3))
+    goal = (-sx * inset + rng.uniform(-0.3, 0.3), -sy * inset + rng.uniform(-0.3, 0.3))
+    # via points in the two other quadrants make the route wind (about 25-40 m)
+    vias = [(-sx * rng.uniform(1.5, inset - 0.5), sy * rng.uniform(0.5, 2.5)),
+            (sx * rng.uniform(0.5, 2.5), -sy * rng.uniform(1.5, inset - 0.5))]
+    if rng.random() < 0.5:
+        vias = vias[::-1]
+    for attempt in range(8):
+        scale = 0.8**attempt
+        heights = scale * rng.uniform(0.06, 0.15) * fractal_noise(
+            rng, xx.shape, (1.2 / cell, 0.4 / cell), (1.0, 0.3))
+        for _ in range(int(rng.integers(1, 4))):
+            heights = heights + gaussian_bump(
+                xx, yy, rng.uniform(-half + 1.5, half - 1.5), rng.uniform(-half + 1.5, half - 1.5),
+                rng.uniform(0.8, 1.6), scale * rng.uniform(0.15, 0.45))
+        legs = [plan_reference_path(heights, cell, origin, a, b)
+                for a, b in zip([start, *vias], [*vias, goal], strict=True)]
+        if all(leg is not None for leg in legs):
+            break
+    else:
+        raise RuntimeError(f"hazard course seed {seed}: no drivable route after 8 attempts")
+    route = hand_route(np.concatenate([legs[0]] + [leg[1:] for leg in legs[1:]]))
+    dense = resample_polyline(route, 0.02)
+    s = _arc(dense)
+    labels = _easy_labels(rng, xx.shape, cell)
+    at, kinds, hazards = 3.0 + float(rng.uniform(0.0, 2.0)), [], []
+    while at < s[-1] - 3.0:
+        kinds.append(at)
+        at += float(rng.uniform(4.0, 7.0))
+    picks = list(rng.choice(HAZARD_KINDS, size=len(kinds), p=_KIND_P))
+    # every course tests both traps: a bunker and a rock garden, wherever the draw put them
+    for need in ("bunker", "rock_garden"):
+        if need not in picks and picks:
+            spare = [i for i, k in enumerate(picks) if picks.count(k) > 1 or k == "sand_flat"]
+            picks[spare[int(rng.integers(len(spare)))] if spare else 0] = need
+    for kind, where in zip(picks, kinds, strict=True):
+        heights, labels, record = place_hazard(rng, str(kind), heights, labels, xx, yy, dense,
+                                               s, where)
+        hazards.append(record)
+    heights = add_roughness(rng, heights, labels, cfg)
+    heights = flatten_pads(heights, xx, yy, [tuple(route[0]), tuple(route[-1])])
+    return assemble("hazards", cfg, seed, heights - heights.min(), labels, route, origin,
+                    hazards=tuple(hazards))
+

@@ -1,0 +1,66 @@
+"""The v1 courses: ``proving_ground`` and the procedural ``hazards`` with frozen seed splits."""
+
+import numpy as np
+import pytest
+
+from ado_gym.terrain.classes import ROCK, SAND
+from ado_gym.terrain.courses import make_course
+from ado_gym.terrain.hazard_courses import (
+    SPLITS,
+    TEST_SEEDS,
+    TRAIN_SEEDS,
+    VALIDATION_SEEDS,
+    place_hazard,
+)
+from ado_gym.terrain.hazards import GROUND_CLEARANCE
+
+
+def test_splits_are_disjoint_and_frozen():
+    train, val, test = set(TRAIN_SEEDS), set(VALIDATION_SEEDS), set(TEST_SEEDS)
+    assert not (train & val or train & test or val & test)
+    assert SPLITS == {"train": TRAIN_SEEDS, "validation": VALIDATION_SEEDS, "test": TEST_SEEDS}
+    assert (TRAIN_SEEDS.start, VALIDATION_SEEDS.start, TEST_SEEDS.start) == (0, 10_000, 20_000)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 10_000, 20_000, 20_007])
+def test_procedural_hazard_courses(seed):
+    course = make_course("hazards", seed=seed)
+    again = make_course("hazards", seed=seed)
+    np.testing.assert_array_equal(course.heights, again.heights)
+    np.testing.assert_array_equal(course.labels, again.labels)
+    assert course.extent == (-6.0, 6.0, -6.0, 6.0)
+    assert 15.0 < course.path_length() < 45.0
+    kinds = [h.kind for h in course.hazards]
+    assert "bunker" in kinds and "rock_garden" in kinds
+    starts = [h.s_start for h in course.hazards]
+    assert starts == sorted(starts) and starts[0] > 1.0  # the start pad is clear
+    assert not np.array_equal(course.heights, make_course("hazards", seed=seed + 1).heights)
+
+
+def test_proving_ground_is_fixed_and_runs_through_both_traps():
+    course = make_course("proving_ground")
+    assert course.seed is None and 30.0 < course.path_length() < 45.0
+    assert [h.kind for h in course.hazards].count("bunker") == 2
+    assert [h.kind for h in course.hazards].count("rock_garden") == 2
+    np.testing.assert_array_equal(course.heights, make_course("proving_ground").heights)
+
+
+def test_bunkers_are_sand_bowls_and_rock_gardens_have_belly_high_boulders():
+    rng = np.random.default_rng(3)
+    n = 121
+    xs = np.linspace(-3, 3, n)
+    xx, yy = np.meshgrid(xs, xs)
+    route = np.stack([np.linspace(-2.5, 2.5, 251), np.zeros(251)], axis=1)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(route, axis=0), axis=1))])
+    flat = np.zeros((n, n))
+    labels = np.zeros((n, n), np.uint8)
+    h, lab, rec = place_hazard(rng, "bunker", flat, labels, xx, yy, route, s, 2.5)
+    assert rec.kind == "bunker" and rec.s_start < 2.5 < rec.s_end
+    assert 0.16 <= -h.min() <= 0.24                       # a bowl 16-24 cm deep
+    assert (lab[h < -0.05] == SAND.id).all()              # all of it loose sand
+    h, lab, rec = place_hazard(rng, "rock_garden", flat, labels, xx, yy, route, s, 2.5)
+    on_route = np.abs(yy) < 0.04
+    assert h[on_route].max() > GROUND_CLEARANCE           # something to hang up on
+    assert (lab[on_route & (np.abs(xx) < 0.8)] == ROCK.id).all()
+    with pytest.raises(ValueError, match="unknown hazard kind"):
+        place_hazard(rng, "lava", flat, labels, xx, yy, route, s, 2.5)
