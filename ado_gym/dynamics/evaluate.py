@@ -62,3 +62,44 @@ def format_accuracy(table: dict) -> str:
         ratio = (f"{row['M1'] / row['M3']:.2f}" if row.get("M1") and row.get("M3") else "")
         lines.append(f"| {cls} | {row['windows']} | {vals} | {ratio} |")
     return "\n".join(lines)
+
+
+#: Stall foresight: a window is a *stall* when the throttle asks for motion (mean throttle
+#: above ``STALL_THROTTLE``), the crawler starts it moving (forward speed above
+#: ``GO_SPEED`` m/s) and ends it stopped (below ``STALL_SPEED`` m/s): the onset of bogging
+#: down or hanging up, not a crawler already stuck. It is a *go* when the speed stays above
+#: ``GO_SPEED`` at the end. A model foresees the stall when it predicts an end speed below
+#: ``FORESEEN_SPEED`` m/s.
+STALL_THROTTLE, STALL_SPEED, GO_SPEED, FORESEEN_SPEED = 0.3, 0.1, 0.4, 0.25
+
+
+@torch.no_grad()
+def stall_foresight(models, windows, maps) -> dict:
+    """How often each model predicts the crawler bogging down or hanging up when it does.
+
+    On open-loop windows (the true initial state, the executed controls): among *stall*
+    windows, the share where the model's predicted forward speed at the window's end is
+    below ``FORESEEN_SPEED`` (foreseen); among *go* windows the same share (false alarms).
+
+    Returns:
+        ``{"stall_windows": n, "go_windows": n, model: {"foreseen": f, "false_alarms": f}}``.
+    """
+    asks = (windows.controls[:, :, 0].mean(1) > STALL_THROTTLE) & (
+        windows.states[:, 0, 6] > GO_SPEED)
+    end_speed = windows.states[:, -1, 6]
+    stall = asks & (end_speed < STALL_SPEED)
+    go = asks & (end_speed > GO_SPEED)
+    table: dict = {"stall_windows": int(stall.sum()), "go_windows": int(go.sum())}
+    for model in models:
+        predicted = torch.empty(len(windows))
+        for c in torch.unique(windows.course).tolist():
+            sel = torch.nonzero(windows.course == c)[:, 0]
+            for chunk in sel.split(4096):
+                pred = model.rollout(windows.states[chunk, 0], windows.controls[chunk], maps[c])
+                predicted[chunk] = pred[:, -1, 6]
+        low = predicted < FORESEEN_SPEED
+        table[model.name] = {
+            "foreseen": round(float(low[stall].float().mean()), 3) if stall.any() else None,
+            "false_alarms": round(float(low[go].float().mean()), 3) if go.any() else None,
+        }
+    return table

@@ -43,13 +43,15 @@ class CostWeights:
         off_map: added per step spent within ``map_margin`` m of the map edge or beyond.
         map_margin: m.
         reverse: per unit of negative throttle (running): the crawler should drive forward.
-        speed_loss: per m/s by which the predicted forward speed falls short of the
-            commanded one, ``throttle * v_max`` (running). A model that foresees the
-            crawler bogging down in sand or hanging on a rock makes such trajectories
-            dear; a model that does not, cannot.
+        speed_loss: per m/s by which the predicted forward speed falls short of
+            ``speed_kept`` times the commanded one, ``throttle * v_max`` (running). A model
+            that foresees the crawler bogging down in sand or hanging on a rock makes such
+            trajectories dear; a model that does not, cannot.
+        speed_kept: share of the commanded speed below which a predicted speed counts as
+            lost; the ordinary lag and slip of driving stay above it.
     """
 
-    path: float = 5.0
+    path: float = 10.0
     heading: float = 1.0
     attitude: float = 30.0
     attitude_soft: float = 0.3
@@ -65,6 +67,7 @@ class CostWeights:
     map_margin: float = 0.3
     reverse: float = 0.5
     speed_loss: float = 4.0
+    speed_kept: float = 0.5
 
     def __post_init__(self) -> None:
         check_non_negative(self, "CostWeights.")
@@ -140,7 +143,8 @@ class PathCost:
         running.add_((~self.terrain.contains(xy, w.map_margin)).float().mul_(w.off_map))
         running.add_(throttle.neg().clamp_(min=0.0).mul_(w.reverse))
         if w.speed_loss > 0:  # commanded minus predicted forward speed, where positive
-            shortfall = throttle.mul(self.v_max).sub_(steps[..., 6]).clamp_(min=0.0)
+            shortfall = throttle.mul(self.v_max * w.speed_kept).sub_(steps[..., 6])
+            shortfall.clamp_(min=0.0)
             running.add_(shortfall.mul_(w.speed_loss))
         inside = (s >= self.s0 - 1.0).logical_and_(s <= self.s0 + w.corridor_ahead)
         outside = ~inside

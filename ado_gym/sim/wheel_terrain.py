@@ -76,11 +76,11 @@ class WheelTerrain:
         self.c_rr = np.array([c.rolling_resistance for c in TERRAIN_CLASSES])
         self.drag = np.array([c.drag for c in TERRAIN_CLASSES])
         self.soils = [c.soil for c in TERRAIN_CLASSES]
-        # Bekker's sinkage under the static wheel load; the soft contact scales it with the
-        # actual load (stiffness = static load / sinkage)
+        #: (N_CLASSES,) Bekker's sinkage under the static wheel load, m (0: firm ground)
         self.rest = np.array([0.0 if s is None else
                               float(static_sinkage(s, wheel_load, TYRE_WIDTH, self.diameter))
                               for s in self.soils])
+        self.soil_of = np.array([-1 if s is None else i for i, s in enumerate(self.soils)])
 
     def _set_class(self, slot: int, class_id: int) -> None:
         cls = TERRAIN_CLASSES[class_id]
@@ -97,24 +97,32 @@ class WheelTerrain:
         )
         self.classes[slot] = class_id
 
-    def _soil_update(self, under: np.ndarray, quats: np.ndarray, velocities: np.ndarray
-                     ) -> None:
-        """Advance each wheel's sinkage on its class (0 on rigid ground).
+    def _soil_update(self, under: np.ndarray, quats: np.ndarray, velocities: np.ndarray,
+                     normal: np.ndarray) -> np.ndarray:
+        """Advance each wheel's sinkage on its class (0 on rigid ground); (4,) soil
+        resistance of each wheel, N (NaN on rigid ground).
 
         Args:
             under: (4,) class ids. quats: (4, 4) wheel link orientations, PyBullet
                 (x, y, z, w). velocities: (4, 3) wheel-centre velocities, world frame, m/s.
+            normal: (4,) contact normal forces, N.
         """
         rim = self.vehicle.wheel_omega * (self.diameter / 2.0)
         along = np.einsum("ij,ij->i", velocities, wheel_headings(quats))
-        for slot in range(4):
-            soil = self.soils[under[slot]]
+        soil_resistance = np.full(4, np.nan)
+        self.sinkage[self.soil_of[under] < 0] = 0.0
+        for class_id in np.unique(under):  # the wheels on one soil at a time (usually one)
+            soil = self.soils[class_id]
             if soil is None:
-                self.sinkage[slot] = 0.0
                 continue
-            self.sinkage[slot] = float(sinkage_step(
-                soil, self.sinkage[slot:slot + 1], self.rest[under[slot]:under[slot] + 1],
-                rim[slot:slot + 1], along[slot:slot + 1], self.dt)[0])
+            on = under == class_id
+            rest = self.rest[class_id]
+            self.sinkage[on] = sinkage_step(soil, self.sinkage[on], np.full(on.sum(), rest),
+                                            rim[on], along[on], self.dt)
+            soil_resistance[on] = np.minimum(resistance(soil, self.sinkage[on], rest,
+                                                        TYRE_WIDTH),
+                                             MAX_RESISTANCE_PER_LOAD * normal[on])
+        return soil_resistance
 
     def pre_step(self) -> None:
         """Update wheel materials and apply resistance forces for the next substep."""
@@ -136,19 +144,13 @@ class WheelTerrain:
         self.normal_force = normal
         for slot in np.nonzero(under != self.classes)[0]:
             self._set_class(int(slot), int(under[slot]))
-        self._soil_update(under, quats, velocities)
+        soil_resistance = self._soil_update(under, quats, velocities, normal)
         self.vehicle.set_sinkage_offset(np.maximum(self.sinkage - self.rest[under], 0.0))
 
         speed = np.linalg.norm(velocities, axis=1)
         direction = velocities / np.maximum(speed, V_EPS)[:, None]
-        resist = self.c_rr[under] * normal
-        for slot in range(4):
-            soil = self.soils[under[slot]]
-            if soil is not None:
-                resist[slot] = min(
-                    float(resistance(soil, self.sinkage[slot], self.rest[under[slot]],
-                                     TYRE_WIDTH)),
-                    MAX_RESISTANCE_PER_LOAD * normal[slot])
+        resist = np.where(np.isnan(soil_resistance), self.c_rr[under] * normal,
+                          soil_resistance)
         magnitude = (resist + self.drag[under] * speed) * (normal > 0)
         force = -magnitude[:, None] * direction
         for slot in range(4):

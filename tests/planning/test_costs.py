@@ -26,7 +26,7 @@ def stacked_reference_cost(cost: PathCost, states, controls):
                + w.rollover * (tilt.max(-1).values > w.rollover_limit).float()
                + w.off_map * (~cost.terrain.contains(xy, w.map_margin)).float()
                + w.reverse * (-controls[..., 0]).clamp(min=0.0)
-               + w.speed_loss * (controls[..., 0] * cost.v_max
+               + w.speed_loss * (controls[..., 0] * (cost.v_max * w.speed_kept)
                                  - states[:, 1:, 6]).clamp(min=0.0))
     s = f[..., 1]
     inside = (s >= cost.s0 - 1.0) & (s <= cost.s0 + w.corridor_ahead)
@@ -170,13 +170,13 @@ def test_each_cost_term_pushes_the_right_way_by_its_weight():
     assert torch.isclose(costs(clean, controls=reverse) - base,
                          torch.tensor(w.reverse * 0.5), atol=1e-5)
     # bogging down: full throttle commanded, the states standing still: w.speed_loss per
-    # m/s of the commanded speed not reached (on every step)
+    # m/s of the kept share of the commanded speed not reached (on every step)
     full = torch.zeros(1, h, 2)
     full[..., 0] = 1.0
     moving = clean.clone()
     moving[1:, 6] = cost.v_max
     assert torch.isclose(costs(clean, controls=full) - costs(moving, controls=full),
-                         torch.tensor(w.speed_loss * cost.v_max), atol=1e-4)
+                         torch.tensor(w.speed_loss * w.speed_kept * cost.v_max), atol=1e-4)
     # off the map: only the off-map weight tells the two apart, on the steps outside
     x_max = terrain.origin[0] + (terrain.shape[1] - 1) * terrain.resolution
     outside = clean.clone()
