@@ -49,6 +49,12 @@ class CostWeights:
             trajectories dear; a model that does not, cannot.
         speed_kept: share of the commanded speed below which a predicted speed counts as
             lost; the ordinary lag and slip of driving stay above it.
+        stall: per m/s by which the predicted forward speed at the end of the horizon
+            falls short of ``stall_speed`` (terminal), unless the goal is reached: the
+            trajectory must end in a state the crawler can go on from, not bogged down in a
+            bowl of sand or hung up on a rock. Only a model that foresees the stall makes
+            such an ending dear.
+        stall_speed: m/s.
     """
 
     path: float = 10.0
@@ -57,7 +63,7 @@ class CostWeights:
     attitude_soft: float = 0.3
     rollover: float = 50.0
     rollover_limit: float = 0.75
-    progress: float = 2.0
+    progress: float = 4.0
     goal: float = 1.0
     goal_reach: float = 20.0
     goal_radius: float = 0.4
@@ -68,6 +74,8 @@ class CostWeights:
     reverse: float = 0.5
     speed_loss: float = 4.0
     speed_kept: float = 0.5
+    stall: float = 40.0
+    stall_speed: float = 0.25
 
     def __post_init__(self) -> None:
         check_non_negative(self, "CostWeights.")
@@ -154,10 +162,13 @@ class PathCost:
         total = s_in.sub_(self.s0).clamp_(min=0.0, max=w.corridor_ahead).mul_(-w.progress)
         if step_major:
             running = running.T.contiguous()                                 # (K, H)
+        end_speed = states[:, -1, 6]
+        stalled = end_speed.neg().add_(w.stall_speed).clamp_(min=0.0).mul_(w.stall)
         if self.length - self.s0 <= w.corridor_ahead:
             to_goal = torch.linalg.vector_norm(states[:, 1:, :2] - self.goal, dim=-1)  # (K, H)
             reached = torch.cumsum((to_goal <= w.goal_radius).float(), dim=1) > 0
             running.mul_((~reached).float())                                 # episode over
             total = (total + w.goal * to_goal[:, -1] * (~reached[:, -1]).float()
                      - w.goal_reach * reached[:, -1].float())
-        return running.mean(1) + total
+            stalled.mul_((~reached[:, -1]).float())                # stopping at the goal is fine
+        return running.mean(1) + total + stalled

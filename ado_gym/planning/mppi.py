@@ -29,7 +29,12 @@ class MPPIConfig:
         model_dt: model step, s (must match the models' ``DynamicsConfig.dt``).
         control_hz: planning/actuation rate, Hz (sets the warm-start shift).
         sigma: std of the (throttle, steer) noise.
-        temperature: lambda, in units of cost.
+        temperature: lambda, in units of cost: the lowest temperature of the softmax.
+        ess_target: the effective sample size ``1 / sum(w^2)`` the softmax weights must
+            reach, as a share of K; the temperature doubles from ``temperature`` until
+            they do (at most 12 times). Without it, one sample far better than the rest
+            takes all the weight and the nominal jumps from one sample to another
+            between cycles. 0: the fixed ``temperature``.
         smoothing: AR(1) coefficient of the noise along the horizon, in [0, 1).
         u_min, u_max: control bounds (throttle, steer).
         seed: of the planner's torch generator.
@@ -41,6 +46,7 @@ class MPPIConfig:
     control_hz: float = 50.0
     sigma: tuple[float, float] = (0.3, 0.5)
     temperature: float = 0.3
+    ess_target: float = 0.01
     smoothing: float = 0.6
     u_min: tuple[float, float] = (-1.0, -1.0)
     u_max: tuple[float, float] = (1.0, 1.0)
@@ -56,6 +62,8 @@ class MPPIConfig:
         object.__setattr__(self, "u_max", tuple(float(s) for s in self.u_max))
         if len(self.sigma) != 2 or any(not s >= 0 for s in self.sigma):
             raise ValueError(f"MPPIConfig.sigma must be two numbers >= 0, got {self.sigma!r}")
+        if not 0.0 <= self.ess_target <= 1.0:
+            raise ValueError(f"MPPIConfig.ess_target must be in [0, 1], got {self.ess_target!r}")
         if not self.temperature > 0:
             raise ValueError(f"MPPIConfig.temperature must be > 0, got {self.temperature!r}")
         if not 0.0 <= self.smoothing < 1.0:
@@ -180,7 +188,8 @@ class MPPI:
         costs = torch.where(torch.isfinite(costs), costs, torch.full_like(costs, 1e9))
         best = costs.min()
         # without its subnormal weights, which are many times slower to multiply (numerics)
-        weights = drop_negligible(torch.softmax(-(costs - best) / c.temperature, dim=0))
+        weights = drop_negligible(softmax_weights(costs - best, c.temperature,
+                                                  c.ess_target * c.samples))
         self.nominal = (weights[:, None, None] * controls).sum(0)
         trajectory = (weights @ states.reshape(c.samples, -1)).view(c.horizon + 1, 12)
         # every sample lies within the bounds, but their float32 weighted mean can overshoot
@@ -201,6 +210,20 @@ class MPPI:
         u0, trajectory, best = self.update(controls, states, cost(states, controls))
         return PlanResult(u0=u0, nominal=self.nominal.clone(), trajectory=trajectory,
                           best_cost=best, time_s=time.perf_counter() - start)
+
+
+def softmax_weights(excess: torch.Tensor, temperature: float, ess: float) -> torch.Tensor:
+    """(K,) softmax weights of costs above the best, ``excess`` (K,) >= 0, at the lowest
+    temperature of ``temperature * 2^j`` (j = 0..12) whose effective sample size
+    ``1 / sum(w^2)`` reaches ``ess`` samples (0: ``temperature`` as given)."""
+    lam = float(temperature)
+    weights = torch.softmax(-excess / lam, dim=0)
+    for _ in range(12):
+        if ess <= 0 or 1.0 / float(weights.square().sum()) >= ess:
+            break
+        lam *= 2.0
+        weights = torch.softmax(-excess / lam, dim=0)
+    return weights
 
 
 @cached_constants(maxsize=8)

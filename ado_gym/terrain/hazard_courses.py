@@ -7,10 +7,10 @@ not soil or rocks. The hazards (``terrain.hazards``) are then written along it, 
 route runs into them and it is the local planner, with the model it is given, that must
 foresee what they do:
 
-- ``proving_ground`` (fixed): a paper-like loop of about 38 m: concrete start, a level
+- ``proving_ground`` (fixed): a paper-like loop of about 37 m: concrete start, a level
   sand flat, a grass bend, a sand bunker on the route, a stone-dust climb, a rock garden
-  with belly-high and wheel-high boulders, a grass descent, a second bunker and a second
-  rock garden before the goal;
+  with belly-high and wheel-high boulders, a grass descent, a second bunker, a second
+  rock garden and a firm finish;
 - ``hazards`` (procedural): a new course per seed: relief, an easy class mix, a route
   from one corner through two random via points to the far corner, and one hazard every
   4-7 m of route, at least one bunker and one rock garden.
@@ -71,8 +71,10 @@ def place_hazard(rng: np.random.Generator, kind: str, heights: np.ndarray, label
     """
     centre, normal = _point_at(route, s, at)
     if kind == "bunker":
-        radius = float(rng.uniform(0.8, 1.1))
-        offset = float(rng.uniform(-0.3, 0.3))
+        # off the route's centre: the route crosses one side of the bowl, and the firm
+        # line past it lies about half a metre to the other side
+        radius = float(rng.uniform(0.7, 1.0))
+        offset = float(rng.uniform(0.3, 0.55)) * radius * float(rng.choice([-1.0, 1.0]))
         cx, cy = centre + offset * normal
         heights, labels = bunker(heights, labels, xx, yy, cx, cy, radius,
                                  depth=float(rng.uniform(0.16, 0.24)),
@@ -105,7 +107,7 @@ def _easy_labels(rng: np.random.Generator, shape: tuple[int, int], cell: float) 
 
 
 def proving_ground(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) -> Course:
-    """The v1 proving ground (fixed): a 38 m loop through bunkers and rock gardens."""
+    """The v1 proving ground (fixed): a 37 m loop through bunkers and rock gardens."""
     rng = np.random.default_rng(20261218)
     xx, yy, origin = grid(cfg)
     cell = cfg.resolution_m
@@ -118,13 +120,13 @@ def proving_ground(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None)
         (-5.0, -5.0), (-3.0, -5.0), (-1.0, -5.0), (1.0, -5.0), (3.0, -4.6), (4.6, -3.4),
         (5.0, -1.6), (4.8, 0.2), (4.2, 1.8), (3.2, 3.4), (1.8, 4.4), (0.0, 4.8),
         (-1.8, 4.6), (-3.4, 3.8), (-4.6, 2.4), (-4.9, 0.6), (-4.4, -0.9), (-3.2, -1.8),
-        (-1.6, -2.0),
+        (-1.6, -2.0), (0.0, -1.7), (1.2, -0.7), (1.6, 0.9),
     ])
     dense = resample_polyline(route, 0.02)
     s = _arc(dense)
     hazards = []
     plan = (("sand_flat", 6.0), ("bunker", 12.8), ("rock_garden", 19.5), ("bunker", 27.5),
-            ("rock_garden", 33.0))
+            ("rock_garden", 32.5))
     for kind, at in plan:
         heights, labels, record = place_hazard(rng, kind, heights, labels, xx, yy, dense, s, at)
         hazards.append(record)
@@ -170,7 +172,7 @@ def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) 
     s = _arc(dense)
     labels = _easy_labels(rng, xx.shape, cell)
     at, kinds, hazards = 3.0 + float(rng.uniform(0.0, 2.0)), [], []
-    while at < s[-1] - 3.0:
+    while at < s[-1] - 4.0:  # the last hazard ends before the goal
         kinds.append(at)
         at += float(rng.uniform(4.0, 7.0))
     picks = list(rng.choice(HAZARD_KINDS, size=len(kinds), p=_KIND_P))

@@ -211,9 +211,17 @@ def split_courses(data) -> tuple[list[int], list[int]]:
             [i for i, s in enumerate(split) if s == "heldout"])
 
 
+#: Model steps of the open-loop windows M2 and M3 are trained on (3 s): longer than the
+#: paper's 10-step error window, so a model learns how its errors compound over much of the
+#: planner's 30-step horizon (a bowl of sand is crossed, and stalls at its far wall, within
+#: about 3 s).
+TRAIN_WINDOW = 20
+
+
 def train_models(data_path: str, out_dir: str = WEIGHTS_DIR, seed: int = 0,
                  iters: int = 2500, ae_iters: int = 800, m3_iters: int | None = None,
-                 command: str = "", progress: bool = True) -> dict:
+                 command: str = "", progress: bool = True,
+                 train_window: int = TRAIN_WINDOW) -> dict:
     """Train M2 and M3 from ``data_path`` and write their weights and metadata to ``out_dir``.
 
     Returns:
@@ -231,7 +239,7 @@ def train_models(data_path: str, out_dir: str = WEIGHTS_DIR, seed: int = 0,
         raise ValueError(f"{data_path} needs both training and held-out courses "
                          "(see `ado-gym collect --help`)")
     maps = course_maps(data)
-    train_w = make_windows(data, rcfg.window, cfg.dt, stride=2, courses=train_c)
+    train_w = make_windows(data, train_window, cfg.dt, stride=2, courses=train_c)
     held_w = make_windows(data, rcfg.window, cfg.dt, stride=5, courses=held_c)
     m2_w = train_w.subset(firm_ground(train_w))
     if len(m2_w) == 0:
@@ -246,6 +254,7 @@ def train_models(data_path: str, out_dir: str = WEIGHTS_DIR, seed: int = 0,
         "command": command,
         "seed": seed,
         "iters": {"M2": iters, "M3": m3_iters, "M3_autoencoder": ae_iters},
+        "train_window": train_window,
         "dataset": json.loads(str(data["summary"])),
         "train_courses": [str(data["course_names"][c]) for c in train_c],
         "heldout_courses": [str(data["course_names"][c]) for c in held_c],
