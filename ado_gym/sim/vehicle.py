@@ -50,13 +50,22 @@ class Vehicle:
         yaw, roll, pitch: initial attitude (ZYX Euler), rad.
     """
 
-    def __init__(self, client, config: VehicleConfig, position, yaw: float,
-                 roll: float = 0.0, pitch: float = 0.0) -> None:
+    def __init__(
+        self,
+        client,
+        config: VehicleConfig,
+        position,
+        yaw: float,
+        roll: float = 0.0,
+        pitch: float = 0.0,
+    ) -> None:
         self.client = client
         self.config = config
         quat = client.getQuaternionFromEuler([roll, pitch, yaw])
         self.body = client.loadURDF(
-            URDF_PATH, basePosition=list(position), baseOrientation=quat,
+            URDF_PATH,
+            basePosition=list(position),
+            baseOrientation=quat,
             flags=client.URDF_USE_INERTIA_FROM_FILE,
         )
         joints = {}
@@ -101,14 +110,20 @@ class Vehicle:
             ValueError: a value is NaN or outside [-1, 1].
         """
         for name, value in (("throttle", throttle), ("steer", steer)):
-            if not (isinstance(value, (int, float, np.floating, np.integer))
-                    and math.isfinite(value) and -1.0 <= value <= 1.0):
+            if not (
+                isinstance(value, (int, float, np.floating, np.integer))
+                and math.isfinite(value)
+                and -1.0 <= value <= 1.0
+            ):
                 raise ValueError(f"{name} must be a finite number in [-1, 1], got {value!r}")
         self.throttle, self.steer = float(throttle), float(steer)
         left, right = self.ackermann(self.steer * self.config.max_steer)
         self.client.setJointMotorControlArray(
-            self.body, self.steer_joints, self.client.POSITION_CONTROL,
-            targetPositions=[left, right], forces=[self.config.steer_force] * 2,
+            self.body,
+            self.steer_joints,
+            self.client.POSITION_CONTROL,
+            targetPositions=[left, right],
+            forces=[self.config.steer_force] * 2,
             positionGains=[0.3, 0.3],
         )
 
@@ -132,14 +147,16 @@ class Vehicle:
         self.wheel_omega = omega
         ratio = omega / cfg.free_speed
         voltage = np.clip(self.throttle + cfg.esc_gain * (self.throttle - ratio), -1.0, 1.0)
-        torque = np.clip(cfg.stall_torque * (voltage - ratio), -cfg.stall_torque,
-                         cfg.stall_torque)
+        torque = np.clip(cfg.stall_torque * (voltage - ratio), -cfg.stall_torque, cfg.stall_torque)
         # q > 0: wheel pushed up into the chassis (compression); the spring pushes it back.
         # A wheel sunk into a rut sits that much higher relative to the chassis.
-        spring = (-(cfg.spring_preload + cfg.spring_k * (q - self.sinkage_offset))
-                  - cfg.spring_c * qdot)
+        spring = (
+            -(cfg.spring_preload + cfg.spring_k * (q - self.sinkage_offset)) - cfg.spring_c * qdot
+        )
         self.client.setJointMotorControlArray(
-            self.body, self._driven, self.client.TORQUE_CONTROL,
+            self.body,
+            self._driven,
+            self.client.TORQUE_CONTROL,
             forces=list(torque) + list(spring),
         )
 
@@ -154,9 +171,12 @@ class Vehicle:
         moved = np.abs(offset - self._stop_offset) > 1e-3
         for slot in np.nonzero(moved)[0]:
             droop, bump = self._travel[slot]
-            self.client.changeDynamics(self.body, self.susp_joints[slot],
-                                       jointLowerLimit=droop + offset[slot],
-                                       jointUpperLimit=bump + offset[slot])
+            self.client.changeDynamics(
+                self.body,
+                self.susp_joints[slot],
+                jointLowerLimit=droop + offset[slot],
+                jointUpperLimit=bump + offset[slot],
+            )
             self._stop_offset[slot] = offset[slot]
         self.sinkage_offset = offset
 

@@ -58,8 +58,9 @@ class WheelTerrain:
         sinkage: (4,) sinkage of each wheel, m (0 on rigid classes).
     """
 
-    def __init__(self, client, vehicle, terrain_body: int, course: Course,
-                 wheel_load: float, dt: float) -> None:
+    def __init__(
+        self, client, vehicle, terrain_body: int, course: Course, wheel_load: float, dt: float
+    ) -> None:
         from ado_gym.sim.vehicle import WHEEL_RADIUS
 
         self.client = client
@@ -77,9 +78,14 @@ class WheelTerrain:
         self.drag = np.array([c.drag for c in TERRAIN_CLASSES])
         self.soils = [c.soil for c in TERRAIN_CLASSES]
         #: (N_CLASSES,) Bekker's sinkage under the static wheel load, m (0: firm ground)
-        self.rest = np.array([0.0 if s is None else
-                              float(static_sinkage(s, wheel_load, TYRE_WIDTH, self.diameter))
-                              for s in self.soils])
+        self.rest = np.array(
+            [
+                0.0
+                if s is None
+                else float(static_sinkage(s, wheel_load, TYRE_WIDTH, self.diameter))
+                for s in self.soils
+            ]
+        )
         self.soil_of = np.array([-1 if s is None else i for i, s in enumerate(self.soils)])
 
     def _set_class(self, slot: int, class_id: int) -> None:
@@ -91,14 +97,19 @@ class WheelTerrain:
             stiffness = RIGID_STIFFNESS
         damping = 2.0 * np.sqrt(stiffness * mass_per_wheel)  # about critical
         self.client.changeDynamics(
-            self.vehicle.body, self.vehicle.wheel_links[slot],
-            lateralFriction=cls.lateral_friction, rollingFriction=0.0, spinningFriction=0.0,
-            contactStiffness=float(stiffness), contactDamping=float(damping),
+            self.vehicle.body,
+            self.vehicle.wheel_links[slot],
+            lateralFriction=cls.lateral_friction,
+            rollingFriction=0.0,
+            spinningFriction=0.0,
+            contactStiffness=float(stiffness),
+            contactDamping=float(damping),
         )
         self.classes[slot] = class_id
 
-    def _soil_update(self, under: np.ndarray, quats: np.ndarray, velocities: np.ndarray,
-                     normal: np.ndarray) -> np.ndarray:
+    def _soil_update(
+        self, under: np.ndarray, quats: np.ndarray, velocities: np.ndarray, normal: np.ndarray
+    ) -> np.ndarray:
         """Advance each wheel's sinkage on its class (0 on rigid ground); (4,) soil
         resistance of each wheel, N (NaN on rigid ground).
 
@@ -117,11 +128,13 @@ class WheelTerrain:
                 continue
             on = under == class_id
             rest = self.rest[class_id]
-            self.sinkage[on] = sinkage_step(soil, self.sinkage[on], np.full(on.sum(), rest),
-                                            rim[on], along[on], self.dt)
-            soil_resistance[on] = np.minimum(resistance(soil, self.sinkage[on], rest,
-                                                        TYRE_WIDTH),
-                                             MAX_RESISTANCE_PER_LOAD * normal[on])
+            self.sinkage[on] = sinkage_step(
+                soil, self.sinkage[on], np.full(on.sum(), rest), rim[on], along[on], self.dt
+            )
+            soil_resistance[on] = np.minimum(
+                resistance(soil, self.sinkage[on], rest, TYRE_WIDTH),
+                MAX_RESISTANCE_PER_LOAD * normal[on],
+            )
         return soil_resistance
 
     def pre_step(self) -> None:
@@ -149,15 +162,18 @@ class WheelTerrain:
 
         speed = np.linalg.norm(velocities, axis=1)
         direction = velocities / np.maximum(speed, V_EPS)[:, None]
-        resist = np.where(np.isnan(soil_resistance), self.c_rr[under] * normal,
-                          soil_resistance)
+        resist = np.where(np.isnan(soil_resistance), self.c_rr[under] * normal, soil_resistance)
         magnitude = (resist + self.drag[under] * speed) * (normal > 0)
         force = -magnitude[:, None] * direction
         for slot in range(4):
             if normal[slot] > 0:
-                client.applyExternalForce(body, self.vehicle.wheel_links[slot],
-                                          force[slot].tolist(), contact_at[slot].tolist(),
-                                          client.WORLD_FRAME)
+                client.applyExternalForce(
+                    body,
+                    self.vehicle.wheel_links[slot],
+                    force[slot].tolist(),
+                    contact_at[slot].tolist(),
+                    client.WORLD_FRAME,
+                )
 
 
 def wheel_headings(quats: np.ndarray) -> np.ndarray:

@@ -47,9 +47,16 @@ def add_roughness(
 
 
 def add_boulders(
-    rng: np.random.Generator, heights: np.ndarray, labels: np.ndarray,
-    xx: np.ndarray, yy: np.ndarray, count: int, keep_clear: np.ndarray, clear_radius: float = 0.6,
-    radius: tuple[float, float] = (0.06, 0.16), height: tuple[float, float] = (0.03, 0.10),
+    rng: np.random.Generator,
+    heights: np.ndarray,
+    labels: np.ndarray,
+    xx: np.ndarray,
+    yy: np.ndarray,
+    count: int,
+    keep_clear: np.ndarray,
+    clear_radius: float = 0.6,
+    radius: tuple[float, float] = (0.06, 0.16),
+    height: tuple[float, float] = (0.03, 0.10),
 ) -> np.ndarray:
     """Gaussian boulders on rock cells, none centred within ``clear_radius`` m of the
     (M, 2) ``keep_clear`` points."""
@@ -70,7 +77,10 @@ def add_boulders(
 
 
 def flatten_pads(
-    heights: np.ndarray, xx: np.ndarray, yy: np.ndarray, points: list[tuple[float, float]],
+    heights: np.ndarray,
+    xx: np.ndarray,
+    yy: np.ndarray,
+    points: list[tuple[float, float]],
     radius: float = 0.45,
 ) -> np.ndarray:
     """Blend the terrain toward its local mean around start and goal (no spawning on bumps)."""
@@ -89,14 +99,27 @@ def hand_route(points: list[tuple[float, float]]) -> np.ndarray:
 
 
 def assemble(
-    name: str, cfg: TerrainConfig, seed: int | None, heights: np.ndarray, labels: np.ndarray,
-    waypoints: np.ndarray, origin: tuple[float, float], hazards: tuple = (),
+    name: str,
+    cfg: TerrainConfig,
+    seed: int | None,
+    heights: np.ndarray,
+    labels: np.ndarray,
+    waypoints: np.ndarray,
+    origin: tuple[float, float],
+    hazards: tuple = (),
 ) -> Course:
     """The ``Course``: start at the first waypoint, heading along the route, goal at the last."""
     heading = waypoints[min(2, len(waypoints) - 1)] - waypoints[0]
     start = (waypoints[0, 0], waypoints[0, 1], float(np.arctan2(heading[1], heading[0])))
     return Course(
-        name=name, heights=heights, labels=labels, resolution=cfg.resolution_m, origin=origin,
-        start=start, goal=tuple(waypoints[-1]), waypoints=waypoints, seed=seed,
+        name=name,
+        heights=heights,
+        labels=labels,
+        resolution=cfg.resolution_m,
+        origin=origin,
+        start=start,
+        goal=tuple(waypoints[-1]),
+        waypoints=waypoints,
+        seed=seed,
         hazards=hazards,
     )

@@ -63,27 +63,43 @@ def testbed(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> Co
     scores[CONCRETE.id] = 0.9 * sigmoid((-1.3 - xx) / s) * sigmoid((-1.0 - yy) / s)
     scores[GRASS.id] = 0.35
     scores[SAND.id] = 0.95 * sigmoid((xx - 0.0) / s) * sigmoid((-0.9 - yy) / s)
-    scores[STONE_DUST.id] = (0.9 * sigmoid((xx - 1.9) / s) * sigmoid((yy + 0.9) / s)
-                             * sigmoid((1.4 - yy) / s))
+    scores[STONE_DUST.id] = (
+        0.9 * sigmoid((xx - 1.9) / s) * sigmoid((yy + 0.9) / s) * sigmoid((1.4 - yy) / s)
+    )
     scores[ROCK.id] = 1.3 - d_hill / 1.4
     labels = labels_from_scores(rng, scores, cfg)
 
     heights = (
         gaussian_bump(xx, yy, *hill, radius=0.85, height=0.50)
-        + gaussian_bump(xx, yy, 1.6, -2.5, radius=0.8, height=-0.07)     # sand basin
+        + gaussian_bump(xx, yy, 1.6, -2.5, radius=0.8, height=-0.07)  # sand basin
         + 0.12 * sigmoid((yy + 0.3) / 0.5) * sigmoid((xx - 1.6) / 0.4)  # east ramp
         + 0.02 * smooth_noise(rng, xx.shape, 0.8 / cfg.resolution_m)
     )
     heights = add_roughness(rng, heights, labels, cfg)
-    waypoints = hand_route([
-        (-3.2, -3.0), (-2.0, -3.0), (-0.8, -2.9), (0.6, -2.7), (1.8, -2.5), (2.8, -1.7),
-        (3.1, -0.5), (3.0, 0.9), (2.3, 1.9), (1.3, 2.35), (0.4, 2.4), (-0.6, 2.4),
-        (-1.6, 2.6), (-2.4, 2.8), (-3.1, 2.9),
-    ])
+    waypoints = hand_route(
+        [
+            (-3.2, -3.0),
+            (-2.0, -3.0),
+            (-0.8, -2.9),
+            (0.6, -2.7),
+            (1.8, -2.5),
+            (2.8, -1.7),
+            (3.1, -0.5),
+            (3.0, 0.9),
+            (2.3, 1.9),
+            (1.3, 2.35),
+            (0.4, 2.4),
+            (-0.6, 2.4),
+            (-1.6, 2.6),
+            (-2.4, 2.8),
+            (-3.1, 2.9),
+        ]
+    )
     ends = [tuple(waypoints[0]), tuple(waypoints[-1])]
     # Boulders flank the route; the route itself climbs the rough hill (rock roughness).
-    heights = add_boulders(rng, heights, labels, xx, yy, 45,
-                            resample_polyline(waypoints, 0.05), clear_radius=0.3)
+    heights = add_boulders(
+        rng, heights, labels, xx, yy, 45, resample_polyline(waypoints, 0.05), clear_radius=0.3
+    )
     heights = flatten_pads(heights, xx, yy, ends)
     return assemble("testbed", cfg, None, heights - heights.min(), labels, waypoints, origin)
 
@@ -98,8 +114,9 @@ def flat(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> Cours
     labels = labels_from_scores(rng, scores, cfg, wobble=0.0)
     heights = 0.01 * smooth_noise(rng, xx.shape, 0.6 / cfg.resolution_m)
     heights = add_roughness(rng, heights, labels, cfg)
-    waypoints = hand_route([(-3.2, -3.0), (-1.6, -2.6), (-0.3, -1.2), (0.4, 0.6), (1.6, 2.2),
-                        (3.1, 3.0)])
+    waypoints = hand_route(
+        [(-3.2, -3.0), (-1.6, -2.6), (-0.3, -1.2), (0.4, 0.6), (1.6, 2.2), (3.1, 3.0)]
+    )
     return assemble("flat", cfg, None, heights - heights.min(), labels, waypoints, origin)
 
 
@@ -115,8 +132,8 @@ def rocky(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> Cour
     heights = (
         gaussian_bump(xx, yy, -1.2, 0.8, radius=0.9, height=0.38)
         + gaussian_bump(xx, yy, 1.4, -1.0, radius=0.8, height=0.30)
-        + 0.06 * fractal_noise(rng, xx.shape, (0.8 / cfg.resolution_m, 0.3 / cfg.resolution_m),
-                               (1.0, 0.4))
+        + 0.06
+        * fractal_noise(rng, xx.shape, (0.8 / cfg.resolution_m, 0.3 / cfg.resolution_m), (1.0, 0.4))
     )
     heights = add_roughness(rng, heights, labels, cfg)
     start, goal = (-3.2, -3.1), (3.1, 3.2)
@@ -147,8 +164,12 @@ def procedural(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) ->
     goal = (-sx * inset + rng.uniform(-0.3, 0.3), -sy * inset + rng.uniform(-0.3, 0.3))
 
     bias = rng.normal(0.0, 0.25, size=N_CLASSES)
-    scores = np.stack([bias[c] + smooth_noise(rng, xx.shape, rng.uniform(0.5, 1.2) / cell)
-                       for c in range(N_CLASSES)])
+    scores = np.stack(
+        [
+            bias[c] + smooth_noise(rng, xx.shape, rng.uniform(0.5, 1.2) / cell)
+            for c in range(N_CLASSES)
+        ]
+    )
     labels = labels_from_scores(rng, scores, cfg)
     relief = fractal_noise(rng, xx.shape, (1.2 / cell, 0.4 / cell), (1.0, 0.3))
     for attempt in range(8):
@@ -156,11 +177,17 @@ def procedural(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) ->
         heights = amplitude * relief
         for _ in range(int(rng.integers(0, 4))):
             heights = heights + gaussian_bump(
-                xx, yy, rng.uniform(-half + 1, half - 1), rng.uniform(-half + 1, half - 1),
-                rng.uniform(0.6, 1.1), rng.uniform(0.15, 0.45) * 0.8**attempt)
+                xx,
+                yy,
+                rng.uniform(-half + 1, half - 1),
+                rng.uniform(-half + 1, half - 1),
+                rng.uniform(0.6, 1.1),
+                rng.uniform(0.15, 0.45) * 0.8**attempt,
+            )
         heights = add_roughness(rng, heights, labels, cfg)
-        heights = add_boulders(rng, heights, labels, xx, yy, int(rng.integers(20, 90)),
-                                [start, goal])
+        heights = add_boulders(
+            rng, heights, labels, xx, yy, int(rng.integers(20, 90)), [start, goal]
+        )
         heights = flatten_pads(heights, xx, yy, [start, goal])
         heights -= heights.min()
         waypoints = plan_reference_path(heights, cell, origin, start, goal)
@@ -169,8 +196,9 @@ def procedural(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) ->
     raise RuntimeError(f"procedural course seed {seed}: no drivable path after 8 attempts")
 
 
-def uniform(class_name: str, slope_rad: float = 0.0, cfg: TerrainConfig = TerrainConfig(),
-            seed: int = 0) -> Course:
+def uniform(
+    class_name: str, slope_rad: float = 0.0, cfg: TerrainConfig = TerrainConfig(), seed: int = 0
+) -> Course:
     """One terrain class everywhere, an optional uphill slope along +x, the class roughness.
 
     Not a named course: a controlled set-up for tests, benchmarks and per-class
@@ -188,8 +216,9 @@ def uniform(class_name: str, slope_rad: float = 0.0, cfg: TerrainConfig = Terrai
         heights = add_boulders(rng, heights, labels, xx, yy, 60, np.array([[-3.0, 0.0]]))
     half = cfg.size_m / 2.0
     waypoints = resample_polyline(np.array([[-half + 1.0, 0.0], [half - 1.0, 0.0]]), 0.4)
-    return assemble(f"uniform-{cls.name}", cfg, seed, heights - heights.min(), labels,
-                     waypoints, origin)
+    return assemble(
+        f"uniform-{cls.name}", cfg, seed, heights - heights.min(), labels, waypoints, origin
+    )
 
 
 #: ``causeway`` geometry (m): the gully's x range, its depth, the causeway's flat top width,
@@ -235,9 +264,9 @@ def causeway(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> C
     dense = resample_polyline(waypoints, 0.02)
     d = distance_to_polyline(xx, yy, dense)
     lo, hi = _CAUSEWAY_BAND
-    band = sigmoid((xx - lo) / 0.08) * sigmoid((hi - xx) / 0.08)        # 1 inside the gully
+    band = sigmoid((xx - lo) / 0.08) * sigmoid((hi - xx) / 0.08)  # 1 inside the gully
     off = np.clip((d - _CAUSEWAY_TOP / 2) / _CAUSEWAY_WALL, 0.0, 1.0)
-    drop = off * off * (3.0 - 2.0 * off)                                  # smoothstep wall
+    drop = off * off * (3.0 - 2.0 * off)  # smoothstep wall
     heights = -_CAUSEWAY_DEPTH * band * drop
     scores = np.zeros((N_CLASSES,) + xx.shape) - 10.0
     scores[CONCRETE.id] = 0.5 * sigmoid((lo - 0.6 - xx) / 0.2)
@@ -251,8 +280,13 @@ def causeway(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> C
 
 
 _BUILDERS: dict[str, Callable[..., Course]] = {
-    "testbed": testbed, "flat": flat, "rocky": rocky, "procedural": procedural,
-    "causeway": causeway, "proving_ground": proving_ground, "hazards": hazard_course,
+    "testbed": testbed,
+    "flat": flat,
+    "rocky": rocky,
+    "procedural": procedural,
+    "causeway": causeway,
+    "proving_ground": proving_ground,
+    "hazards": hazard_course,
 }
 #: Names accepted by ``make_course``.
 COURSE_NAMES: tuple[str, ...] = tuple(_BUILDERS)
@@ -262,9 +296,7 @@ COURSE_DESCRIPTIONS: dict[str, str] = {
 }
 
 
-def make_course(
-    name: str, seed: int | None = None, config: TerrainConfig | None = None
-) -> Course:
+def make_course(name: str, seed: int | None = None, config: TerrainConfig | None = None) -> Course:
     """Build a course by name.
 
     Args:

@@ -58,12 +58,20 @@ def _point_at(route: np.ndarray, s: np.ndarray, at: float) -> tuple[np.ndarray, 
 
 def _stretch(route: np.ndarray, s: np.ndarray, a: float, b: float) -> np.ndarray:
     keep = (s >= a) & (s <= b)
-    return route[keep] if keep.sum() >= 2 else route[max(0, np.searchsorted(s, a) - 1):][:2]
+    return route[keep] if keep.sum() >= 2 else route[max(0, np.searchsorted(s, a) - 1) :][:2]
 
 
-def place_hazard(rng: np.random.Generator, kind: str, heights: np.ndarray, labels: np.ndarray,
-                 xx: np.ndarray, yy: np.ndarray, route: np.ndarray, s: np.ndarray, at: float
-                 ) -> tuple[np.ndarray, np.ndarray, Hazard]:
+def place_hazard(
+    rng: np.random.Generator,
+    kind: str,
+    heights: np.ndarray,
+    labels: np.ndarray,
+    xx: np.ndarray,
+    yy: np.ndarray,
+    route: np.ndarray,
+    s: np.ndarray,
+    at: float,
+) -> tuple[np.ndarray, np.ndarray, Hazard]:
     """Write one hazard of ``kind`` centred at arc length ``at`` (m) of the dense ``route``.
 
     Returns:
@@ -76,32 +84,60 @@ def place_hazard(rng: np.random.Generator, kind: str, heights: np.ndarray, label
         radius = float(rng.uniform(0.7, 1.0))
         offset = float(rng.uniform(0.3, 0.55)) * radius * float(rng.choice([-1.0, 1.0]))
         cx, cy = centre + offset * normal
-        heights, labels = bunker(heights, labels, xx, yy, cx, cy, radius,
-                                 depth=float(rng.uniform(0.16, 0.24)),
-                                 wall=float(rng.uniform(0.45, 0.6)))
+        heights, labels = bunker(
+            heights,
+            labels,
+            xx,
+            yy,
+            cx,
+            cy,
+            radius,
+            depth=float(rng.uniform(0.16, 0.24)),
+            wall=float(rng.uniform(0.45, 0.6)),
+        )
         span = radius + 0.25
         return heights, labels, Hazard(kind, at - span, at + span, (float(cx), float(cy)))
     if kind == "rock_garden":
         half = float(rng.uniform(1.0, 1.5))
         part = _stretch(route, s, at - half, at + half)
-        heights, labels = rock_garden(rng, heights, labels, xx, yy, part,
-                                      half_width=float(rng.uniform(0.7, 1.0)),
-                                      belly=int(rng.integers(1, 4)), tall=int(rng.integers(0, 3)))
-        return heights, labels, Hazard(kind, at - half, at + half,
-                                       (float(centre[0]), float(centre[1])))
+        heights, labels = rock_garden(
+            rng,
+            heights,
+            labels,
+            xx,
+            yy,
+            part,
+            half_width=float(rng.uniform(0.7, 1.0)),
+            belly=int(rng.integers(1, 4)),
+            tall=int(rng.integers(0, 3)),
+        )
+        return (
+            heights,
+            labels,
+            Hazard(kind, at - half, at + half, (float(centre[0]), float(centre[1]))),
+        )
     if kind == "sand_flat":
         half = float(rng.uniform(0.8, 1.5))
-        labels = sand_flat(labels, xx, yy, _stretch(route, s, at - half, at + half),
-                           half_width=float(rng.uniform(0.8, 1.2)))
-        return heights, labels, Hazard(kind, at - half, at + half,
-                                       (float(centre[0]), float(centre[1])))
+        labels = sand_flat(
+            labels,
+            xx,
+            yy,
+            _stretch(route, s, at - half, at + half),
+            half_width=float(rng.uniform(0.8, 1.2)),
+        )
+        return (
+            heights,
+            labels,
+            Hazard(kind, at - half, at + half, (float(centre[0]), float(centre[1]))),
+        )
     raise ValueError(f"unknown hazard kind {kind!r}; valid: {', '.join(HAZARD_KINDS)}")
 
 
 def _easy_labels(rng: np.random.Generator, shape: tuple[int, int], cell: float) -> np.ndarray:
     """Concrete, grass and a little stone dust in smooth patches."""
-    scores = np.stack([smooth_noise(rng, shape, rng.uniform(0.6, 1.2) / cell) + bias
-                       for bias in (0.0, 0.1, -0.6)])
+    scores = np.stack(
+        [smooth_noise(rng, shape, rng.uniform(0.6, 1.2) / cell) + bias for bias in (0.0, 0.1, -0.6)]
+    )
     easy = np.array([CONCRETE.id, GRASS.id, STONE_DUST.id], dtype=np.uint8)
     return easy[np.argmax(scores, axis=0)]
 
@@ -111,29 +147,64 @@ def proving_ground(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None)
     rng = np.random.default_rng(20261218)
     xx, yy, origin = grid(cfg)
     cell = cfg.resolution_m
-    heights = (gaussian_bump(xx, yy, 3.2, 2.4, radius=1.6, height=0.45)       # NE hill
-               + gaussian_bump(xx, yy, -3.5, 3.5, radius=1.4, height=0.25)    # NW rise
-               + 0.04 * fractal_noise(rng, xx.shape, (1.0 / cell, 0.4 / cell), (1.0, 0.3)))
+    heights = (
+        gaussian_bump(xx, yy, 3.2, 2.4, radius=1.6, height=0.45)  # NE hill
+        + gaussian_bump(xx, yy, -3.5, 3.5, radius=1.4, height=0.25)  # NW rise
+        + 0.04 * fractal_noise(rng, xx.shape, (1.0 / cell, 0.4 / cell), (1.0, 0.3))
+    )
     labels = _easy_labels(rng, xx.shape, cell)
-    labels[(xx < -1.5) & (yy < -3.5)] = CONCRETE.id                            # start apron
-    route = hand_route([
-        (-5.0, -5.0), (-3.0, -5.0), (-1.0, -5.0), (1.0, -5.0), (3.0, -4.6), (4.6, -3.4),
-        (5.0, -1.6), (4.8, 0.2), (4.2, 1.8), (3.2, 3.4), (1.8, 4.4), (0.0, 4.8),
-        (-1.8, 4.6), (-3.4, 3.8), (-4.6, 2.4), (-4.9, 0.6), (-4.4, -0.9), (-3.2, -1.8),
-        (-1.6, -2.0), (0.0, -1.7), (1.2, -0.7), (1.6, 0.9),
-    ])
+    labels[(xx < -1.5) & (yy < -3.5)] = CONCRETE.id  # start apron
+    route = hand_route(
+        [
+            (-5.0, -5.0),
+            (-3.0, -5.0),
+            (-1.0, -5.0),
+            (1.0, -5.0),
+            (3.0, -4.6),
+            (4.6, -3.4),
+            (5.0, -1.6),
+            (4.8, 0.2),
+            (4.2, 1.8),
+            (3.2, 3.4),
+            (1.8, 4.4),
+            (0.0, 4.8),
+            (-1.8, 4.6),
+            (-3.4, 3.8),
+            (-4.6, 2.4),
+            (-4.9, 0.6),
+            (-4.4, -0.9),
+            (-3.2, -1.8),
+            (-1.6, -2.0),
+            (0.0, -1.7),
+            (1.2, -0.7),
+            (1.6, 0.9),
+        ]
+    )
     dense = resample_polyline(route, 0.02)
     s = _arc(dense)
     hazards = []
-    plan = (("sand_flat", 6.0), ("bunker", 12.8), ("rock_garden", 19.5), ("bunker", 27.5),
-            ("rock_garden", 32.5))
+    plan = (
+        ("sand_flat", 6.0),
+        ("bunker", 12.8),
+        ("rock_garden", 19.5),
+        ("bunker", 27.5),
+        ("rock_garden", 32.5),
+    )
     for kind, at in plan:
         heights, labels, record = place_hazard(rng, kind, heights, labels, xx, yy, dense, s, at)
         hazards.append(record)
     heights = add_roughness(rng, heights, labels, cfg)
     heights = flatten_pads(heights, xx, yy, [tuple(route[0]), tuple(route[-1])])
-    return assemble("proving_ground", cfg, None, heights - heights.min(), labels, route,
-                    origin, hazards=tuple(hazards))
+    return assemble(
+        "proving_ground",
+        cfg,
+        None,
+        heights - heights.min(),
+        labels,
+        route,
+        origin,
+        hazards=tuple(hazards),
+    )
 
 
 def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) -> Course:
@@ -149,20 +220,32 @@ def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) 
     start = (sx * inset + rng.uniform(-0.3, 0.3), sy * inset + rng.uniform(-0.3, 0.3))
     goal = (-sx * inset + rng.uniform(-0.3, 0.3), -sy * inset + rng.uniform(-0.3, 0.3))
     # via points in the two other quadrants make the route wind (about 25-40 m)
-    vias = [(-sx * rng.uniform(1.5, inset - 0.5), sy * rng.uniform(0.5, 2.5)),
-            (sx * rng.uniform(0.5, 2.5), -sy * rng.uniform(1.5, inset - 0.5))]
+    vias = [
+        (-sx * rng.uniform(1.5, inset - 0.5), sy * rng.uniform(0.5, 2.5)),
+        (sx * rng.uniform(0.5, 2.5), -sy * rng.uniform(1.5, inset - 0.5)),
+    ]
     if rng.random() < 0.5:
         vias = vias[::-1]
     for attempt in range(8):
         scale = 0.8**attempt
-        heights = scale * rng.uniform(0.06, 0.15) * fractal_noise(
-            rng, xx.shape, (1.2 / cell, 0.4 / cell), (1.0, 0.3))
+        heights = (
+            scale
+            * rng.uniform(0.06, 0.15)
+            * fractal_noise(rng, xx.shape, (1.2 / cell, 0.4 / cell), (1.0, 0.3))
+        )
         for _ in range(int(rng.integers(1, 4))):
             heights = heights + gaussian_bump(
-                xx, yy, rng.uniform(-half + 1.5, half - 1.5), rng.uniform(-half + 1.5, half - 1.5),
-                rng.uniform(0.8, 1.6), scale * rng.uniform(0.15, 0.45))
-        legs = [plan_reference_path(heights, cell, origin, a, b)
-                for a, b in zip([start, *vias], [*vias, goal], strict=True)]
+                xx,
+                yy,
+                rng.uniform(-half + 1.5, half - 1.5),
+                rng.uniform(-half + 1.5, half - 1.5),
+                rng.uniform(0.8, 1.6),
+                scale * rng.uniform(0.15, 0.45),
+            )
+        legs = [
+            plan_reference_path(heights, cell, origin, a, b)
+            for a, b in zip([start, *vias], [*vias, goal], strict=True)
+        ]
         if all(leg is not None for leg in legs):
             break
     else:
@@ -182,11 +265,12 @@ def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) 
             spare = [i for i, k in enumerate(picks) if picks.count(k) > 1 or k == "sand_flat"]
             picks[spare[int(rng.integers(len(spare)))] if spare else 0] = need
     for kind, where in zip(picks, kinds, strict=True):
-        heights, labels, record = place_hazard(rng, str(kind), heights, labels, xx, yy, dense,
-                                               s, where)
+        heights, labels, record = place_hazard(
+            rng, str(kind), heights, labels, xx, yy, dense, s, where
+        )
         hazards.append(record)
     heights = add_roughness(rng, heights, labels, cfg)
     heights = flatten_pads(heights, xx, yy, [tuple(route[0]), tuple(route[-1])])
-    return assemble("hazards", cfg, seed, heights - heights.min(), labels, route, origin,
-                    hazards=tuple(hazards))
-
+    return assemble(
+        "hazards", cfg, seed, heights - heights.min(), labels, route, origin, hazards=tuple(hazards)
+    )

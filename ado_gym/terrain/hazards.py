@@ -46,13 +46,17 @@ class Hazard:
     centre: tuple[float, float]
 
     def as_dict(self) -> dict:
-        return {"kind": self.kind, "s_start": round(self.s_start, 2),
-                "s_end": round(self.s_end, 2),
-                "centre": [round(self.centre[0], 2), round(self.centre[1], 2)]}
+        return {
+            "kind": self.kind,
+            "s_start": round(self.s_start, 2),
+            "s_end": round(self.s_end, 2),
+            "centre": [round(self.centre[0], 2), round(self.centre[1], 2)],
+        }
 
 
-def boulder(xx: np.ndarray, yy: np.ndarray, cx: float, cy: float, radius: float,
-            height: float) -> np.ndarray:
+def boulder(
+    xx: np.ndarray, yy: np.ndarray, cx: float, cy: float, radius: float, height: float
+) -> np.ndarray:
     """An ellipsoid-cap boulder ``height sqrt(1 - (d / radius)^2)`` (m) on the grid."""
     d2 = ((xx - cx) ** 2 + (yy - cy) ** 2) / radius**2
     return height * np.sqrt(np.clip(1.0 - d2, 0.0, 1.0))
@@ -63,9 +67,17 @@ def _smoothstep(t: np.ndarray) -> np.ndarray:
     return t * t * (3.0 - 2.0 * t)
 
 
-def bunker(heights: np.ndarray, labels: np.ndarray, xx: np.ndarray, yy: np.ndarray,
-           cx: float, cy: float, radius: float, depth: float, wall: float
-           ) -> tuple[np.ndarray, np.ndarray]:
+def bunker(
+    heights: np.ndarray,
+    labels: np.ndarray,
+    xx: np.ndarray,
+    yy: np.ndarray,
+    cx: float,
+    cy: float,
+    radius: float,
+    depth: float,
+    wall: float,
+) -> tuple[np.ndarray, np.ndarray]:
     """A sand bowl: flat floor of radius ``radius - wall``, smooth walls of horizontal run
     ``wall`` m down to ``depth`` m, sand out to 0.25 m beyond the rim.
 
@@ -73,17 +85,25 @@ def bunker(heights: np.ndarray, labels: np.ndarray, xx: np.ndarray, yy: np.ndarr
         New (heights, labels).
     """
     d = np.hypot(xx - cx, yy - cy)
-    inside = 1.0 - _smoothstep((d - (radius - wall)) / wall)   # 1 on the floor, 0 outside
+    inside = 1.0 - _smoothstep((d - (radius - wall)) / wall)  # 1 on the floor, 0 outside
     heights = heights - depth * inside
     labels = labels.copy()
     labels[d <= radius + 0.25] = SAND.id
     return heights, labels
 
 
-def rock_garden(rng: np.random.Generator, heights: np.ndarray, labels: np.ndarray,
-                xx: np.ndarray, yy: np.ndarray, route: np.ndarray, half_width: float,
-                density: float = 5.0, belly: int = 2, tall: int = 1
-                ) -> tuple[np.ndarray, np.ndarray]:
+def rock_garden(
+    rng: np.random.Generator,
+    heights: np.ndarray,
+    labels: np.ndarray,
+    xx: np.ndarray,
+    yy: np.ndarray,
+    route: np.ndarray,
+    half_width: float,
+    density: float = 5.0,
+    belly: int = 2,
+    tall: int = 1,
+) -> tuple[np.ndarray, np.ndarray]:
     """Rock with boulders along ``route``, an (M, 2) polyline sampled densely (m).
 
     Args:
@@ -129,8 +149,9 @@ def rock_garden(rng: np.random.Generator, heights: np.ndarray, labels: np.ndarra
     return heights, labels
 
 
-def sand_flat(labels: np.ndarray, xx: np.ndarray, yy: np.ndarray, route: np.ndarray,
-              half_width: float) -> np.ndarray:
+def sand_flat(
+    labels: np.ndarray, xx: np.ndarray, yy: np.ndarray, route: np.ndarray, half_width: float
+) -> np.ndarray:
     """Level loose sand along ``route`` (M, 2), ``half_width`` m either side: new labels."""
     labels = labels.copy()
     labels[distance_to_polyline(xx, yy, route) <= half_width] = SAND.id

@@ -80,13 +80,33 @@ class Soil:
 #: Dry sand (Land Locomotion Laboratory; Wong Table 2.3: n 1.1, k_c 0.99 kN/m^(n+1),
 #: k_phi 1528.43 kN/m^(n+2), c 1.04 kPa, phi 28 deg; dry sand weighs about 15.7 kN/m^3).
 #: Loose and deep enough to strand the crawler.
-DRY_SAND = Soil(n=1.1, k_c=0.99e3, k_phi=1528.43e3, cohesion=1.04e3, friction_deg=28.0,
-                unit_weight=15.7e3, dig_rate=0.05, slip_onset=0.5, relax_m=0.3, max_m=0.09)
+DRY_SAND = Soil(
+    n=1.1,
+    k_c=0.99e3,
+    k_phi=1528.43e3,
+    cohesion=1.04e3,
+    friction_deg=28.0,
+    unit_weight=15.7e3,
+    dig_rate=0.05,
+    slip_onset=0.5,
+    relax_m=0.3,
+    max_m=0.09,
+)
 #: Sandy loam (Michigan; Wong Table 2.3: n 0.7, k_c 5.27, k_phi 1515.04, c 1.72 kPa,
 #: phi 29 deg; about 17 kN/m^3 compacted): firm stone dust that ruts a little under a
 #: spinning wheel.
-SANDY_LOAM = Soil(n=0.7, k_c=5.27e3, k_phi=1515.04e3, cohesion=1.72e3, friction_deg=29.0,
-                  unit_weight=17.0e3, dig_rate=0.01, slip_onset=0.5, relax_m=0.2, max_m=0.008)
+SANDY_LOAM = Soil(
+    n=0.7,
+    k_c=5.27e3,
+    k_phi=1515.04e3,
+    cohesion=1.72e3,
+    friction_deg=29.0,
+    unit_weight=17.0e3,
+    dig_rate=0.01,
+    slip_onset=0.5,
+    relax_m=0.2,
+    max_m=0.008,
+)
 
 
 def static_sinkage(soil: Soil, load: np.ndarray, width: float, diameter: float) -> np.ndarray:
@@ -118,8 +138,9 @@ def resistance(soil: Soil, sinkage: np.ndarray, rest: float, width: float) -> np
     """Total soil resistance (N) of wheels sunk ``sinkage`` m where the static sinkage is
     ``rest`` m: compaction at the static sinkage plus bulldozing in the rut beyond it."""
     z = np.asarray(sinkage, dtype=np.float64)
-    return (compaction_resistance(soil, np.minimum(z, rest), width)
-            + bulldozing_resistance(soil, z - rest, width))
+    return compaction_resistance(soil, np.minimum(z, rest), width) + bulldozing_resistance(
+        soil, z - rest, width
+    )
 
 
 def slip_ratio(rim_speed: np.ndarray, ground_speed: np.ndarray) -> np.ndarray:
@@ -139,8 +160,14 @@ def slip_ratio(rim_speed: np.ndarray, ground_speed: np.ndarray) -> np.ndarray:
     return np.clip(i, 0.0, 1.0)
 
 
-def sinkage_step(soil: Soil, sinkage: np.ndarray, rest: np.ndarray, rim_speed: np.ndarray,
-                 ground_speed: np.ndarray, dt: float) -> np.ndarray:
+def sinkage_step(
+    soil: Soil,
+    sinkage: np.ndarray,
+    rest: np.ndarray,
+    rim_speed: np.ndarray,
+    ground_speed: np.ndarray,
+    dt: float,
+) -> np.ndarray:
     """Advance the wheels' sinkage by ``dt`` s (explicit, stable for the simulator's step).
 
     Args:

@@ -51,9 +51,13 @@ class Episode:
         return f"{self.course}-{self.course_seed}-{self.seed}"
 
 
-def plan_episodes(train_procedural: int = 60, heldout_procedural: int = 8,
-                  seconds: float = 60.0, seed: int = 0, named_repeats: int = 3
-                  ) -> list[Episode]:
+def plan_episodes(
+    train_procedural: int = 60,
+    heldout_procedural: int = 8,
+    seconds: float = 60.0,
+    seed: int = 0,
+    named_repeats: int = 3,
+) -> list[Episode]:
     """The default collection plan (about 1.2 h of driving with the defaults).
 
     Args:
@@ -61,12 +65,18 @@ def plan_episodes(train_procedural: int = 60, heldout_procedural: int = 8,
         heldout_procedural: ``hazards`` courses of the validation split.
         named_repeats: held-out episodes on the ``proving_ground``.
     """
-    eps = [Episode("hazards", TRAIN_SEEDS[i], "train", seed * 1000 + i, seconds)
-           for i in range(train_procedural)]
-    eps += [Episode("hazards", VALIDATION_SEEDS[i], "heldout", seed * 1000 + 700 + i,
-                    seconds) for i in range(heldout_procedural)]
-    eps += [Episode("proving_ground", None, "heldout", seed * 1000 + 900 + r, seconds)
-            for r in range(named_repeats)]
+    eps = [
+        Episode("hazards", TRAIN_SEEDS[i], "train", seed * 1000 + i, seconds)
+        for i in range(train_procedural)
+    ]
+    eps += [
+        Episode("hazards", VALIDATION_SEEDS[i], "heldout", seed * 1000 + 700 + i, seconds)
+        for i in range(heldout_procedural)
+    ]
+    eps += [
+        Episode("proving_ground", None, "heldout", seed * 1000 + 900 + r, seconds)
+        for r in range(named_repeats)
+    ]
     return eps
 
 
@@ -81,8 +91,9 @@ def run_episode(ep: Episode) -> dict[str, np.ndarray]:
     wp = course.waypoints
     with World(course) as world:
         period = world.sim_config.control_period
-        rows: dict[str, list] = {k: [] for k in ("t", "states", "controls", "classes",
-                                                 "wheel_classes", "segment")}
+        rows: dict[str, list] = {
+            k: [] for k in ("t", "states", "controls", "classes", "wheel_classes", "segment")
+        }
         segment, t_offset, explorer, slow = -1, 0.0, None, 0.0
         steps = int(round(ep.seconds / period))
         for _ in range(steps):
@@ -135,8 +146,9 @@ def _collect_one(args: tuple[Episode, str]) -> str:
     return path
 
 
-def collect(out: str, episodes: list[Episode], workers: int = 2, command: str = "",
-            progress: bool = True) -> dict:
+def collect(
+    out: str, episodes: list[Episode], workers: int = 2, command: str = "", progress: bool = True
+) -> dict:
     """Run (or resume) the episodes and merge them into ``out``.
 
     Returns:
@@ -147,8 +159,13 @@ def collect(out: str, episodes: list[Episode], workers: int = 2, command: str = 
     parts = out + ".parts"
     os.makedirs(parts, exist_ok=True)
     todo = [ep for ep in episodes if not os.path.exists(_shard_path(parts, ep))]
-    bar = tqdm(total=len(episodes), initial=len(episodes) - len(todo), desc="collect",
-               unit="episode", disable=not progress)
+    bar = tqdm(
+        total=len(episodes),
+        initial=len(episodes) - len(todo),
+        desc="collect",
+        unit="episode",
+        disable=not progress,
+    )
     if workers > 1 and len(todo) > 1:
         with ProcessPoolExecutor(max_workers=workers) as pool:
             for fut in as_completed([pool.submit(_collect_one, (ep, parts)) for ep in todo]):
@@ -172,8 +189,9 @@ def merge(out: str, episodes: list[Episode], parts: str, command: str) -> dict:
         if (ep.course, ep.course_seed) not in course_keys:
             course_keys.append((ep.course, ep.course_seed))
     courses = [make_course(name, seed=seed) for name, seed in course_keys]
-    arrays: dict[str, list] = {k: [] for k in ("t", "states", "controls", "classes",
-                                               "wheel_classes", "segment", "episode")}
+    arrays: dict[str, list] = {
+        k: [] for k in ("t", "states", "controls", "classes", "wheel_classes", "segment", "episode")
+    }
     ep_course, ep_seed = [], []
     for e, ep in enumerate(episodes):
         with np.load(_shard_path(parts, ep), allow_pickle=False) as shard:
@@ -190,8 +208,10 @@ def merge(out: str, episodes: list[Episode], parts: str, command: str) -> dict:
         "episodes": len(episodes),
         "samples": int(n),
         "driving_s": round(float(n) * 0.02, 1),
-        "courses": {"train": sum(1 for k in course_keys if split[k] == "train"),
-                    "heldout": sum(1 for k in course_keys if split[k] == "heldout")},
+        "courses": {
+            "train": sum(1 for k in course_keys if split[k] == "train"),
+            "heldout": sum(1 for k in course_keys if split[k] == "heldout"),
+        },
         "class_counts": np.bincount(data["classes"], minlength=5).tolist(),
     }
     data.update(

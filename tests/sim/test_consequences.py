@@ -34,8 +34,11 @@ def ramp(class_name, slope_deg):
 def one_boulder(height, radius, offset):
     """Rock with one boulder ``offset`` m left of the straight route at x = 0."""
     xx, yy, _ = grid(CFG)
-    return _straight("boulder", boulder(xx, yy, 0.0, offset, radius, height),
-                     np.full(xx.shape, ROCK.id, np.uint8))
+    return _straight(
+        "boulder",
+        boulder(xx, yy, 0.0, offset, radius, height),
+        np.full(xx.shape, ROCK.id, np.uint8),
+    )
 
 
 def drive(course, throttle, seconds=8.0, until_x=2.0):
@@ -52,11 +55,11 @@ def drive(course, throttle, seconds=8.0, until_x=2.0):
         return False, max_roll, s
 
 
-@pytest.mark.parametrize("class_name, slope, through", [
-    ("sand", 0.0, True), ("sand", 12.0, False), ("concrete", 20.0, True),
-    ("grass", 20.0, True)])
-def test_loose_sand_strands_the_crawler_on_a_slope_firm_ground_climbs(class_name, slope,
-                                                                      through):
+@pytest.mark.parametrize(
+    "class_name, slope, through",
+    [("sand", 0.0, True), ("sand", 12.0, False), ("concrete", 20.0, True), ("grass", 20.0, True)],
+)
+def test_loose_sand_strands_the_crawler_on_a_slope_firm_ground_climbs(class_name, slope, through):
     got_through, _, state = drive(ramp(class_name, slope), 1.0, until_x=2.5)
     assert got_through == through
     if not through:

@@ -56,11 +56,11 @@ def test_bunkers_are_sand_bowls_and_rock_gardens_have_belly_high_boulders():
     labels = np.zeros((n, n), np.uint8)
     h, lab, rec = place_hazard(rng, "bunker", flat, labels, xx, yy, route, s, 2.5)
     assert rec.kind == "bunker" and rec.s_start < 2.5 < rec.s_end
-    assert 0.16 <= -h.min() <= 0.24                       # a bowl 16-24 cm deep
-    assert (lab[h < -0.05] == SAND.id).all()              # all of it loose sand
+    assert 0.16 <= -h.min() <= 0.24  # a bowl 16-24 cm deep
+    assert (lab[h < -0.05] == SAND.id).all()  # all of it loose sand
     h, lab, rec = place_hazard(rng, "rock_garden", flat, labels, xx, yy, route, s, 2.5)
     on_route = np.abs(yy) < 0.04
-    assert h[on_route].max() > GROUND_CLEARANCE           # something to hang up on
+    assert h[on_route].max() > GROUND_CLEARANCE  # something to hang up on
     assert (lab[on_route & (np.abs(xx) < 0.8)] == ROCK.id).all()
     with pytest.raises(ValueError, match="unknown hazard kind"):
         place_hazard(rng, "lava", flat, labels, xx, yy, route, s, 2.5)

@@ -38,15 +38,17 @@ def test_bulldozing_is_rankine_passive_pressure_and_zero_without_a_rut():
     assert bulldozing_resistance(DRY_SAND, -0.01, WIDTH) == 0.0
     rest = static_sinkage(DRY_SAND, LOAD, WIDTH, DIAMETER)
     assert resistance(DRY_SAND, rest, rest, WIDTH) == pytest.approx(
-        compaction_resistance(DRY_SAND, rest, WIDTH))
+        compaction_resistance(DRY_SAND, rest, WIDTH)
+    )
     # a 4 cm rut resists more than the crawler's wheel can push (mu N = 0.55 * 6 N)
     assert resistance(DRY_SAND, rest + 0.04, rest, WIDTH) > 0.55 * LOAD
 
 
 def test_slip_ratio():
-    np.testing.assert_allclose(slip_ratio([1.0, 1.0, 1.0, 0.0, -1.0, 1.0],
-                                          [1.0, 0.5, 0.0, 0.3, -0.5, 2.0]),
-                               [0.0, 0.5, 1.0, 0.0, 0.5, 0.0])
+    np.testing.assert_allclose(
+        slip_ratio([1.0, 1.0, 1.0, 0.0, -1.0, 1.0], [1.0, 0.5, 0.0, 0.3, -0.5, 2.0]),
+        [0.0, 0.5, 1.0, 0.0, 0.5, 0.0],
+    )
 
 
 def test_a_spinning_wheel_digs_in_and_a_rolling_one_climbs_out():
@@ -59,8 +61,7 @@ def test_a_spinning_wheel_digs_in_and_a_rolling_one_climbs_out():
     dug = z.copy()
     for _ in range(240):  # one second rolling at 1 m/s without slip: 3.3 relax lengths
         z = sinkage_step(DRY_SAND, z, rest, np.full(4, 1.0), np.full(4, 1.0), dt)
-    np.testing.assert_allclose(z - rest, (dug - rest) * np.exp(-1.0 / DRY_SAND.relax_m),
-                               rtol=1e-6)
+    np.testing.assert_allclose(z - rest, (dug - rest) * np.exp(-1.0 / DRY_SAND.relax_m), rtol=1e-6)
     # below the onset slip nothing digs; standing still keeps the rut
     still = sinkage_step(DRY_SAND, dug, rest, np.zeros(4), np.zeros(4), dt)
     np.testing.assert_array_equal(still, dug)
@@ -69,8 +70,18 @@ def test_a_spinning_wheel_digs_in_and_a_rolling_one_climbs_out():
 
 
 def test_soil_rejects_bad_parameters():
-    good = dict(n=1.0, k_c=1.0, k_phi=1.0, cohesion=0.0, friction_deg=30.0, unit_weight=1.0,
-                dig_rate=0.0, slip_onset=0.5, relax_m=0.1, max_m=0.05)
+    good = dict(
+        n=1.0,
+        k_c=1.0,
+        k_phi=1.0,
+        cohesion=0.0,
+        friction_deg=30.0,
+        unit_weight=1.0,
+        dig_rate=0.0,
+        slip_onset=0.5,
+        relax_m=0.1,
+        max_m=0.05,
+    )
     Soil(**good)
     for key, bad in (("n", 0.0), ("slip_onset", 1.0), ("dig_rate", -1.0), ("max_m", 0.0)):
         with pytest.raises(ValueError, match=key if key != "dig_rate" else "dig_rate"):
