@@ -77,14 +77,17 @@ class EnvConfig:
         from ado_gym.terrain.courses import COURSE_NAMES
 
         if self.course not in COURSE_NAMES:
-            raise ValueError(f"course: unknown course {self.course!r}; valid courses: "
-                             f"{', '.join(COURSE_NAMES)}")
+            raise ValueError(
+                f"course: unknown course {self.course!r}; valid courses: {', '.join(COURSE_NAMES)}"
+            )
         if self.planner not in PRESETS:
-            raise ValueError(f"planner: unknown preset {self.planner!r}; valid: "
-                             f"{', '.join(PRESETS)}")
+            raise ValueError(
+                f"planner: unknown preset {self.planner!r}; valid: {', '.join(PRESETS)}"
+            )
         if self.perception not in ("camera", "privileged"):
-            raise ValueError(f"perception: must be 'camera' or 'privileged', "
-                             f"got {self.perception!r}")
+            raise ValueError(
+                f"perception: must be 'camera' or 'privileged', got {self.perception!r}"
+            )
         if not (isinstance(self.decision_every, int) and self.decision_every >= 1):
             raise ValueError(f"decision_every: must be an int >= 1, got {self.decision_every!r}")
         if not (self.max_seconds > 0 and self.stuck_seconds > 0):

@@ -46,8 +46,14 @@ def log_path(out_dir: str, spec: str, seed: int) -> str:
     return os.path.join(out_dir, "logs", selector_slug(spec), f"seed_{seed:03d}.npz")
 
 
-def plan_jobs(env_id: str, selectors, seeds, out_dir: str, env_kwargs: dict | None = None,
-              options: dict | None = None) -> list[Job]:
+def plan_jobs(
+    env_id: str,
+    selectors,
+    seeds,
+    out_dir: str,
+    env_kwargs: dict | None = None,
+    options: dict | None = None,
+) -> list[Job]:
     """Jobs for every selector x seed, seed-major: an interrupted run has covered every
     selector on the first seeds rather than a few selectors on all seeds."""
     kw = json.dumps(env_kwargs or {}, sort_keys=True)
@@ -56,10 +62,15 @@ def plan_jobs(env_id: str, selectors, seeds, out_dir: str, env_kwargs: dict | No
     for s in selectors:
         other = folders.setdefault(selector_slug(s), s)
         if other != s:
-            raise ValueError(f"selectors {other!r} and {s!r} would share the log folder "
-                             f"{selector_slug(s)!r}; give one of them a different spelling")
-    return [Job(env_id, kw, s, int(seed), log_path(out_dir, s, seed), opt)
-            for seed in seeds for s in selectors]
+            raise ValueError(
+                f"selectors {other!r} and {s!r} would share the log folder "
+                f"{selector_slug(s)!r}; give one of them a different spelling"
+            )
+    return [
+        Job(env_id, kw, s, int(seed), log_path(out_dir, s, seed), opt)
+        for seed in seeds
+        for s in selectors
+    ]
 
 
 def selector_identity(selector) -> str:
@@ -111,10 +122,16 @@ def run_job(job: Job) -> dict:
     options = json.loads(job.options_json) or None
     record = run_episode(env, selector, seed=job.seed, options=options, record_log=True)
     base = env.unwrapped
-    meta = {"env_id": job.env_id, "env_kwargs": json.loads(job.env_kwargs_json),
-            "selector": job.selector, "selector_identity": selector_identity(selector),
-            "seed": job.seed, "options": options or {},
-            "course": base._loop.loop.course.name, "metrics": record.metrics}
+    meta = {
+        "env_id": job.env_id,
+        "env_kwargs": json.loads(job.env_kwargs_json),
+        "selector": job.selector,
+        "selector_identity": selector_identity(selector),
+        "seed": job.seed,
+        "options": options or {},
+        "course": base._loop.loop.course.name,
+        "metrics": record.metrics,
+    }
     write_log(job.path, record.log, meta)
     return meta
 
@@ -141,12 +158,14 @@ def run_jobs(jobs: list[Job], workers: int = 2, progress: bool = True) -> list[d
                 _check_same_run(job, meta)
                 if job.selector not in identity:
                     identity[job.selector] = selector_identity(make_selector(job.selector))
-                if meta.get("selector_identity", identity[job.selector]) == identity[
-                        job.selector]:
+                if meta.get("selector_identity", identity[job.selector]) == identity[job.selector]:
                     metas[job.path] = meta
                     continue
-                print(f"note: {job.path} was recorded with {meta['selector_identity']}, "
-                      f"now {identity[job.selector]}; recording it again", file=sys.stderr)
+                print(
+                    f"note: {job.path} was recorded with {meta['selector_identity']}, "
+                    f"now {identity[job.selector]}; recording it again",
+                    file=sys.stderr,
+                )
         todo.append(job)
     if todo:
         bar = tqdm(total=len(todo), desc="episodes", disable=not progress)
@@ -158,9 +177,11 @@ def run_jobs(jobs: list[Job], workers: int = 2, progress: bool = True) -> list[d
         else:
             import multiprocessing as mp
 
-            with ProcessPoolExecutor(max_workers=min(workers, len(todo)),
-                                     mp_context=mp.get_context("spawn"),
-                                     initializer=_init_worker) as pool:
+            with ProcessPoolExecutor(
+                max_workers=min(workers, len(todo)),
+                mp_context=mp.get_context("spawn"),
+                initializer=_init_worker,
+            ) as pool:
                 try:
                     futures = {pool.submit(run_job, j): j for j in todo}
                     for fut in as_completed(futures):
@@ -175,15 +196,21 @@ def run_jobs(jobs: list[Job], workers: int = 2, progress: bool = True) -> list[d
 
 def _check_same_run(job: Job, meta: dict) -> None:
     """A finished log is reused only for the same env, kwargs, options, selector and seed."""
-    want = {"env_id": job.env_id, "env_kwargs": json.loads(job.env_kwargs_json),
-            "options": json.loads(job.options_json), "selector": job.selector,
-            "seed": job.seed}
+    want = {
+        "env_id": job.env_id,
+        "env_kwargs": json.loads(job.env_kwargs_json),
+        "options": json.loads(job.options_json),
+        "selector": job.selector,
+        "seed": job.seed,
+    }
     have = {k: meta.get(k) for k in want}
     have["options"] = have["options"] or {}
     if have != want:
         diff = {k: (have[k], want[k]) for k in want if have[k] != want[k]}
-        raise ValueError(f"{job.path} was recorded for another run ({diff}, as (logged, "
-                         "asked)); use another --out folder or delete the old logs")
+        raise ValueError(
+            f"{job.path} was recorded for another run ({diff}, as (logged, "
+            "asked)); use another --out folder or delete the old logs"
+        )
 
 
 def read_logs(paths, warn=True) -> list[tuple[dict, dict]]:

@@ -20,8 +20,13 @@ def selector_for(model_or_selector: str) -> str:
     return model_or_selector
 
 
-def make_env(course: str, planner: str = "paper", perception: str = "camera",
-             course_seed: int | None = None, **kwargs):
+def make_env(
+    course: str,
+    planner: str = "paper",
+    perception: str = "camera",
+    course_seed: int | None = None,
+    **kwargs,
+):
     import gymnasium as gym
 
     import ado_gym  # noqa: F401 - registers the ids
@@ -30,8 +35,14 @@ def make_env(course: str, planner: str = "paper", perception: str = "camera",
     return gym.make(env_id, course=course, planner=planner, perception=perception, **kwargs)
 
 
-def drive_episode(course: str, selector_spec: str, seed: int = 0, planner: str = "paper",
-                  perception: str = "camera", **env_kwargs):
+def drive_episode(
+    course: str,
+    selector_spec: str,
+    seed: int = 0,
+    planner: str = "paper",
+    perception: str = "camera",
+    **env_kwargs,
+):
     """One episode; returns (EpisodeRecord, course)."""
     from ado_gym.eval.runner import run_episode
     from ado_gym.policies.base import make_selector
@@ -78,9 +89,15 @@ def switch_points(record, course) -> list[dict]:
     for step in record.switches:
         s = float(record.progress_m[step - 1])
         nearest = min(changes, key=lambda c: abs(c - s)) if changes else float("nan")
-        out.append({"step": step, "model": MODEL_NAMES[int(record.actions[step])],
-                    "progress_m": s, "terrain": int(record.terrain[step - 1]),
-                    "to_change_m": nearest - s})
+        out.append(
+            {
+                "step": step,
+                "model": MODEL_NAMES[int(record.actions[step])],
+                "progress_m": s,
+                "terrain": int(record.terrain[step - 1]),
+                "to_change_m": nearest - s,
+            }
+        )
     return out
 
 
@@ -106,13 +123,24 @@ def _job(job):
     course, spec, seed, planner, perception = job
     record, _ = drive_episode(course, spec, seed, planner, perception)
     m = dict(record.metrics)
-    m.update(course=course, selector=record.selector, seed=seed,
-             model_share=np.bincount(record.actions, minlength=len(MODEL_NAMES)).tolist())
+    m.update(
+        course=course,
+        selector=record.selector,
+        seed=seed,
+        model_share=np.bincount(record.actions, minlength=len(MODEL_NAMES)).tolist(),
+    )
     return m
 
 
-def drive_table(courses, selectors, seeds: int, planner: str, perception: str,
-                workers: int = 2, first_seed: int = 0) -> list[dict]:
+def drive_table(
+    courses,
+    selectors,
+    seeds: int,
+    planner: str,
+    perception: str,
+    workers: int = 2,
+    first_seed: int = 0,
+) -> list[dict]:
     """Every (course, selector, seed) episode's metrics, seeds first_seed .. + seeds - 1."""
     from tqdm import tqdm
 
@@ -120,8 +148,12 @@ def drive_table(courses, selectors, seeds: int, planner: str, perception: str,
 
     for s in selectors:
         make_selector(selector_for(s))  # fail early on bad names
-    jobs = [(c, s, k, planner, perception) for c in courses for s in selectors
-            for k in range(first_seed, first_seed + seeds)]
+    jobs = [
+        (c, s, k, planner, perception)
+        for c in courses
+        for s in selectors
+        for k in range(first_seed, first_seed + seeds)
+    ]
     if workers <= 1:
         return [_job(j) for j in tqdm(jobs, desc="drive")]
     with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -134,21 +166,26 @@ def format_drive_table(rows: list[dict]) -> str:
     for r in rows:
         if (r["course"], r["selector"]) not in keys:
             keys.append((r["course"], r["selector"]))
-    lines = ["| course | selector | success | traversal s (successes) | rollovers | "
-             "cross-track m | error e | error variance | inference ms/cycle | model share |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+    lines = [
+        "| course | selector | success | traversal s (successes) | rollovers | "
+        "cross-track m | error e | error variance | inference ms/cycle | model share |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
     for course, sel in keys:
         rs = [r for r in rows if r["course"] == course and r["selector"] == sel]
         ok = [r["traversal_s"] for r in rs if r["success"]]
         lines.append(
-            f"| {course} | {sel} | {sum(r['success'] for r in rs)}/{len(rs)} | "
-            f"{np.mean(ok):.1f} |" if ok else
-            f"| {course} | {sel} | 0/{len(rs)} | - |")
+            f"| {course} | {sel} | {sum(r['success'] for r in rs)}/{len(rs)} | {np.mean(ok):.1f} |"
+            if ok
+            else f"| {course} | {sel} | 0/{len(rs)} | - |"
+        )
         share = np.sum([r["model_share"] for r in rs], axis=0)
         share = " / ".join(f"{v:.0%}" for v in share / max(share.sum(), 1))
-        lines[-1] += (f" {sum(r['outcome'] == 'rollover' for r in rs)} | "
-                      f"{np.nanmean([r.get('cross_track_m', np.nan) for r in rs]):.3f} | "
-                      f"{np.mean([r['error_mean'] for r in rs]):.3f} | "
-                      f"{np.mean([r['error_var'] for r in rs]):.4f} | "
-                      f"{np.mean([r['inference_ms'] for r in rs]):.1f} | {share} |")
+        lines[-1] += (
+            f" {sum(r['outcome'] == 'rollover' for r in rs)} | "
+            f"{np.nanmean([r.get('cross_track_m', np.nan) for r in rs]):.3f} | "
+            f"{np.mean([r['error_mean'] for r in rs]):.3f} | "
+            f"{np.mean([r['error_var'] for r in rs]):.4f} | "
+            f"{np.mean([r['inference_ms'] for r in rs]):.1f} | {share} |"
+        )
     return "\n".join(lines)

@@ -52,8 +52,9 @@ class CompetenceMap:
         min_weight: cumulative responsibility below which a cluster entry is unknown.
     """
 
-    def __init__(self, model_names, n_clusters: int, eta: float = 0.05,
-                 min_weight: float = 0.5) -> None:
+    def __init__(
+        self, model_names, n_clusters: int, eta: float = 0.05, min_weight: float = 0.5
+    ) -> None:
         if not 0 < eta <= 1:
             raise ValueError(f"eta must be in (0, 1], got {eta!r}")
         if n_clusters < 1:
@@ -91,8 +92,9 @@ class CompetenceMap:
         first = ~seen & (p >= FIRST_RESPONSIBILITY)
         a = eta * p
         e_k = np.where(first, e, np.where(seen, (1 - a) * self.E_k[i] + a * e, self.E_k[i]))
-        v_k = np.where(first, 0.0, np.where(seen, (1 - a) * self.V_k[i] + a * (e - e_k) ** 2,
-                                            self.V_k[i]))
+        v_k = np.where(
+            first, 0.0, np.where(seen, (1 - a) * self.V_k[i] + a * (e - e_k) ** 2, self.V_k[i])
+        )
         self.E_k[i], self.V_k[i] = e_k, v_k
         self.W_k[i] += np.where(seen | first, p, 0.0)
 
@@ -103,18 +105,33 @@ class CompetenceMap:
     def estimates(self) -> tuple[np.ndarray, np.ndarray]:
         """(E_k, V_k) with unknown entries replaced by the model's global E_i, V_i."""
         known = self.W_k >= self.min_weight
-        return (np.where(known, self.E_k, self.E[:, None]),
-                np.where(known, self.V_k, self.V[:, None]))
+        return (
+            np.where(known, self.E_k, self.E[:, None]),
+            np.where(known, self.V_k, self.V[:, None]),
+        )
 
     # -- persistence ----------------------------------------------------------------------
 
     def save(self, path: str) -> None:
         """Write the map as ``.npz`` (no pickle), atomically."""
-        header = {"model_names": list(self.model_names), "n_clusters": self.k, "eta": self.eta,
-                  "min_weight": self.min_weight}
+        header = {
+            "model_names": list(self.model_names),
+            "n_clusters": self.k,
+            "eta": self.eta,
+            "min_weight": self.min_weight,
+        }
         buf = io.BytesIO()
-        np.savez_compressed(buf, E=self.E, V=self.V, C=self.C, count=self.count, E_k=self.E_k,
-                            V_k=self.V_k, W_k=self.W_k, header=np.array(json.dumps(header)))
+        np.savez_compressed(
+            buf,
+            E=self.E,
+            V=self.V,
+            C=self.C,
+            count=self.count,
+            E_k=self.E_k,
+            V_k=self.V_k,
+            W_k=self.W_k,
+            header=np.array(json.dumps(header)),
+        )
         atomic_write_bytes(path, buf.getvalue())
 
     @classmethod
@@ -125,8 +142,10 @@ class CompetenceMap:
             ValueError: missing or unreadable file, or made for another library or K.
         """
         if not os.path.exists(path):
-            raise ValueError(f"competence map {path} does not exist; an env run with "
-                             "save_competence=PATH (or CompetenceMap.save) writes one")
+            raise ValueError(
+                f"competence map {path} does not exist; an env run with "
+                "save_competence=PATH (or CompetenceMap.save) writes one"
+            )
         try:
             with np.load(path, allow_pickle=False) as d:
                 header = json.loads(str(d["header"]))
@@ -135,13 +154,17 @@ class CompetenceMap:
             raise ValueError(f"competence map {path} is unreadable ({exc})") from exc
         names = tuple(header["model_names"])
         if model_names is not None and tuple(model_names) != names:
-            raise ValueError(f"competence map {path} was made for models {list(names)}, "
-                             f"not {list(model_names)}")
+            raise ValueError(
+                f"competence map {path} was made for models {list(names)}, not {list(model_names)}"
+            )
         if n_clusters is not None and int(header["n_clusters"]) != n_clusters:
-            raise ValueError(f"competence map {path} has K={header['n_clusters']} clusters, "
-                             f"this run uses K={n_clusters}")
-        out = cls(names, int(header["n_clusters"]), float(header["eta"]),
-                  float(header["min_weight"]))
+            raise ValueError(
+                f"competence map {path} has K={header['n_clusters']} clusters, "
+                f"this run uses K={n_clusters}"
+            )
+        out = cls(
+            names, int(header["n_clusters"]), float(header["eta"]), float(header["min_weight"])
+        )
         for k, v in arrays.items():
             setattr(out, k, v.astype(np.int64 if k == "count" else np.float64))
         return out

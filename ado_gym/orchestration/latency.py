@@ -30,15 +30,18 @@ DEFAULT_PROFILE = os.path.join(os.path.dirname(__file__), "profile.json")
 
 def _read_profile(path: str) -> dict:
     if not os.path.exists(path):
-        raise ValueError(f"latency profile {path} does not exist; write one with "
-                         "`ado-gym profile --out PATH`")
+        raise ValueError(
+            f"latency profile {path} does not exist; write one with `ado-gym profile --out PATH`"
+        )
     try:
         with open(path) as fh:
             data = json.load(fh)
         data["median_ms"], data["overhead_ms"]  # noqa: B018 - both sections are required
     except (OSError, ValueError, KeyError) as exc:
-        raise ValueError(f"latency profile {path} is unreadable or incomplete ({exc}); "
-                         "rewrite it with `ado-gym profile --out PATH`") from exc
+        raise ValueError(
+            f"latency profile {path} is unreadable or incomplete ({exc}); "
+            "rewrite it with `ado-gym profile --out PATH`"
+        ) from exc
     return data
 
 
@@ -62,8 +65,9 @@ class LatencyModel:
             profile_path = spec.split(":", 1)[1]
             table = _read_profile(profile_path)["median_ms"]
         else:
-            raise ValueError(f"unknown latency model {spec!r}; valid: jetson, measured, zero, "
-                             "profile:PATH")
+            raise ValueError(
+                f"unknown latency model {spec!r}; valid: jetson, measured, zero, profile:PATH"
+            )
         if table is not None:
             missing = [m for m in self.model_names if m not in table]
             if missing:

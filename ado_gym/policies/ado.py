@@ -21,18 +21,20 @@ class ADOSelector:
         alpha, beta, gamma: score weights.
     """
 
-    def __init__(self, proactive: bool, alpha: float = 1.0, beta: float = 1.0,
-                 gamma: float = 0.3) -> None:
+    def __init__(
+        self, proactive: bool, alpha: float = 1.0, beta: float = 1.0, gamma: float = 0.3
+    ) -> None:
         for key, v in (("alpha", alpha), ("beta", beta), ("gamma", gamma)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"ADO {key} must be a finite number >= 0, got {v!r}")
         self.proactive = proactive
         self.alpha, self.beta, self.gamma = float(alpha), float(beta), float(gamma)
-        self.name = ("ado-proactive" if proactive else "ado-reactive")
+        self.name = "ado-proactive" if proactive else "ado-reactive"
 
     @classmethod
-    def from_spec(cls, proactive: bool, alpha: float, beta: float, gamma: float,
-                  **kw) -> ADOSelector:
+    def from_spec(
+        cls, proactive: bool, alpha: float, beta: float, gamma: float, **kw
+    ) -> ADOSelector:
         """Registry factory: ``from=sweep.json`` takes the weights from ``ado-gym sweep``'s
         operating point (or, when that point is of the other mode, from this mode's knee)."""
         path = kw.pop("from", None)
@@ -49,9 +51,15 @@ class ADOSelector:
     def scores(self, obs: dict) -> np.ndarray:
         E, V, C, E_k, V_k = unpack_competence(obs)
         if self.proactive:
-            return proactive_scores(E_k, V_k, C,
-                                    np.asarray(obs["terrain_ahead"], dtype=np.float64),
-                                    self.alpha, self.beta, self.gamma)
+            return proactive_scores(
+                E_k,
+                V_k,
+                C,
+                np.asarray(obs["terrain_ahead"], dtype=np.float64),
+                self.alpha,
+                self.beta,
+                self.gamma,
+            )
         return reactive_scores(E, V, C, self.alpha, self.beta, self.gamma)
 
     def select(self, obs: dict, info: dict) -> int:

@@ -29,18 +29,24 @@ class SB3Selector:
 
         path = path or SHIPPED[algo]
         if path is None:
-            raise ValueError(f"no {algo} selector ships with ado-gym; train one with "
-                             f"`ado-gym train-selector --algo {algo} --out DIR` and use "
-                             f"`{algo}:DIR/model.zip`")
+            raise ValueError(
+                f"no {algo} selector ships with ado-gym; train one with "
+                f"`ado-gym train-selector --algo {algo} --out DIR` and use "
+                f"`{algo}:DIR/model.zip`"
+            )
         if not os.path.exists(path):
-            raise ValueError(f"{algo} selector file {path} does not exist; train one with "
-                             f"`ado-gym train-selector --algo {algo} --out DIR`")
+            raise ValueError(
+                f"{algo} selector file {path} does not exist; train one with "
+                f"`ado-gym train-selector --algo {algo} --out DIR`"
+            )
         cls = PPO if algo == "ppo" else DQN
         try:
             self.model = cls.load(path, device="cpu")
         except (zipfile.BadZipFile, KeyError, ValueError, RuntimeError, EOFError) as exc:
-            raise ValueError(f"{path} is not a readable {algo} model ({exc}); retrain it with "
-                             f"`ado-gym train-selector --algo {algo}`") from exc
+            raise ValueError(
+                f"{path} is not a readable {algo} model ({exc}); retrain it with "
+                f"`ado-gym train-selector --algo {algo}`"
+            ) from exc
         self.algo = algo
         self.path = path
         self.name = algo if path == SHIPPED[algo] else f"{algo}:{os.path.basename(path)}"
@@ -52,14 +58,18 @@ class SB3Selector:
         """Raise ValueError if the policy was trained on a different observation layout."""
         want = self.model.observation_space
         if set(want.spaces) != set(observation_space.spaces) or any(
-                want[k].shape != observation_space[k].shape for k in want.spaces):
-            raise ValueError(f"{self.path} was trained on observations "
-                             f"{ {k: s.shape for k, s in want.spaces.items()} }, this env gives "
-                             f"{ {k: s.shape for k, s in observation_space.spaces.items()} }")
+            want[k].shape != observation_space[k].shape for k in want.spaces
+        ):
+            raise ValueError(
+                f"{self.path} was trained on observations "
+                f"{ {k: s.shape for k, s in want.spaces.items()} }, this env gives "
+                f"{ {k: s.shape for k, s in observation_space.spaces.items()} }"
+            )
 
     def select(self, obs: dict, info: dict) -> int:
-        action, _ = self.model.predict({k: np.asarray(obs[k]) for k in self.model.observation_space
-                                        .spaces}, deterministic=True)
+        action, _ = self.model.predict(
+            {k: np.asarray(obs[k]) for k in self.model.observation_space.spaces}, deterministic=True
+        )
         return int(np.asarray(action).reshape(-1)[0])
 
     def update(self, obs, action, reward, next_obs, info) -> None:
@@ -70,8 +80,7 @@ def _register() -> None:
     from ado_gym.policies.base import register
 
     for algo in ("ppo", "dqn"):
-        register(algo, lambda path=None, a=algo: SB3Selector(a, path), positional="path",
-                 path=None)
+        register(algo, lambda path=None, a=algo: SB3Selector(a, path), positional="path", path=None)
 
 
 _register()

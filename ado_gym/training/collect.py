@@ -44,19 +44,30 @@ class Episode:
         return f"{self.course}-{self.course_seed}-{self.seed}"
 
 
-def plan_episodes(train_procedural: int = 32, heldout_procedural: int = 6,
-                  seconds: float = 40.0, seed: int = 0, named_repeats: int = 3
-                  ) -> list[Episode]:
+def plan_episodes(
+    train_procedural: int = 32,
+    heldout_procedural: int = 6,
+    seconds: float = 40.0,
+    seed: int = 0,
+    named_repeats: int = 3,
+) -> list[Episode]:
     """The default collection plan (about 0.5 h of driving with the defaults)."""
-    eps = [Episode("procedural", i, "train", seed * 1000 + i, seconds)
-           for i in range(train_procedural)]
+    eps = [
+        Episode("procedural", i, "train", seed * 1000 + i, seconds) for i in range(train_procedural)
+    ]
     for name in ("flat", "rocky"):
-        eps += [Episode(name, None, "train", seed * 1000 + 500 + r, seconds)
-                for r in range(named_repeats)]
-    eps += [Episode("procedural", HELDOUT_SEED_BASE + i, "heldout", seed * 1000 + 700 + i,
-                    seconds) for i in range(heldout_procedural)]
-    eps += [Episode("testbed", None, "heldout", seed * 1000 + 900 + r, seconds)
-            for r in range(named_repeats)]
+        eps += [
+            Episode(name, None, "train", seed * 1000 + 500 + r, seconds)
+            for r in range(named_repeats)
+        ]
+    eps += [
+        Episode("procedural", HELDOUT_SEED_BASE + i, "heldout", seed * 1000 + 700 + i, seconds)
+        for i in range(heldout_procedural)
+    ]
+    eps += [
+        Episode("testbed", None, "heldout", seed * 1000 + 900 + r, seconds)
+        for r in range(named_repeats)
+    ]
     return eps
 
 
@@ -76,8 +87,9 @@ def run_episode(ep: Episode) -> dict[str, np.ndarray]:
         world.reset(pose=(wp[i, 0], wp[i, 1], float(heading)))
         explorer = Explorer(course, rng, world.sim_config.control_period)
         period = world.sim_config.control_period
-        rows: dict[str, list] = {k: [] for k in ("t", "states", "controls", "classes",
-                                                 "wheel_classes")}
+        rows: dict[str, list] = {
+            k: [] for k in ("t", "states", "controls", "classes", "wheel_classes")
+        }
         slow = 0.0
         for _ in range(int(round(ep.seconds / period))):
             state = world.state()
@@ -118,8 +130,9 @@ def _collect_one(args: tuple[Episode, str]) -> str:
     return path
 
 
-def collect(out: str, episodes: list[Episode], workers: int = 2, command: str = "",
-            progress: bool = True) -> dict:
+def collect(
+    out: str, episodes: list[Episode], workers: int = 2, command: str = "", progress: bool = True
+) -> dict:
     """Run (or resume) the episodes and merge them into ``out``.
 
     Returns:
@@ -130,8 +143,13 @@ def collect(out: str, episodes: list[Episode], workers: int = 2, command: str = 
     parts = out + ".parts"
     os.makedirs(parts, exist_ok=True)
     todo = [ep for ep in episodes if not os.path.exists(_shard_path(parts, ep))]
-    bar = tqdm(total=len(episodes), initial=len(episodes) - len(todo), desc="collect",
-               unit="episode", disable=not progress)
+    bar = tqdm(
+        total=len(episodes),
+        initial=len(episodes) - len(todo),
+        desc="collect",
+        unit="episode",
+        disable=not progress,
+    )
     if workers > 1 and len(todo) > 1:
         with ProcessPoolExecutor(max_workers=workers) as pool:
             for fut in as_completed([pool.submit(_collect_one, (ep, parts)) for ep in todo]):
@@ -155,8 +173,9 @@ def merge(out: str, episodes: list[Episode], parts: str, command: str) -> dict:
         if (ep.course, ep.course_seed) not in course_keys:
             course_keys.append((ep.course, ep.course_seed))
     courses = [make_course(name, seed=seed) for name, seed in course_keys]
-    arrays: dict[str, list] = {k: [] for k in ("t", "states", "controls", "classes",
-                                               "wheel_classes", "episode")}
+    arrays: dict[str, list] = {
+        k: [] for k in ("t", "states", "controls", "classes", "wheel_classes", "episode")
+    }
     ep_course, ep_seed = [], []
     for e, ep in enumerate(episodes):
         with np.load(_shard_path(parts, ep), allow_pickle=False) as shard:
@@ -173,8 +192,10 @@ def merge(out: str, episodes: list[Episode], parts: str, command: str) -> dict:
         "episodes": len(episodes),
         "samples": int(n),
         "driving_s": round(float(n) * 0.02, 1),
-        "courses": {"train": sum(1 for k in course_keys if split[k] == "train"),
-                    "heldout": sum(1 for k in course_keys if split[k] == "heldout")},
+        "courses": {
+            "train": sum(1 for k in course_keys if split[k] == "train"),
+            "heldout": sum(1 for k in course_keys if split[k] == "heldout"),
+        },
         "class_counts": np.bincount(data["classes"], minlength=5).tolist(),
     }
     data.update(

@@ -34,11 +34,27 @@ ALGOS = ("ppo", "dqn")
 #: Hyperparameters per algorithm, chosen for short CPU runs on the fast variant
 #: (episodes of 100-300 decisions); every key is a keyword of the SB3 class.
 DEFAULT_HYPERPARAMS = {
-    "ppo": {"n_steps": 256, "batch_size": 64, "n_epochs": 10, "learning_rate": 3e-4,
-            "gamma": 0.99, "gae_lambda": 0.95, "ent_coef": 0.01, "clip_range": 0.2},
-    "dqn": {"buffer_size": 50_000, "learning_starts": 500, "batch_size": 64,
-            "learning_rate": 5e-4, "gamma": 0.99, "train_freq": 4, "target_update_interval": 500,
-            "exploration_fraction": 0.3, "exploration_final_eps": 0.05},
+    "ppo": {
+        "n_steps": 256,
+        "batch_size": 64,
+        "n_epochs": 10,
+        "learning_rate": 3e-4,
+        "gamma": 0.99,
+        "gae_lambda": 0.95,
+        "ent_coef": 0.01,
+        "clip_range": 0.2,
+    },
+    "dqn": {
+        "buffer_size": 50_000,
+        "learning_starts": 500,
+        "batch_size": 64,
+        "learning_rate": 5e-4,
+        "gamma": 0.99,
+        "train_freq": 4,
+        "target_update_interval": 500,
+        "exploration_fraction": 0.3,
+        "exploration_final_eps": 0.05,
+    },
 }
 
 
@@ -74,8 +90,9 @@ class TrainConfig:
         if self.algo not in ALGOS:
             raise ValueError(f"algo: unknown algorithm {self.algo!r}; valid: {', '.join(ALGOS)}")
         if self.env_id not in ado_gym.ENV_IDS:
-            raise ValueError(f"env: unknown env id {self.env_id!r}; valid: "
-                             f"{', '.join(ado_gym.ENV_IDS)}")
+            raise ValueError(
+                f"env: unknown env id {self.env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}"
+            )
         for key in ("timesteps", "n_envs"):
             value = getattr(self, key)
             if not (isinstance(value, int) and value >= 1):
@@ -84,12 +101,16 @@ class TrainConfig:
             if getattr(self, key) < 0:
                 raise ValueError(f"{key}: must be >= 0, got {getattr(self, key)!r}")
         if self.eval_freq and self.eval_episodes < 1:
-            raise ValueError("eval_episodes: must be >= 1 when eval_freq > 0 (use "
-                             "--eval-freq 0 to train without evaluations)")
+            raise ValueError(
+                "eval_episodes: must be >= 1 when eval_freq > 0 (use "
+                "--eval-freq 0 to train without evaluations)"
+            )
         unknown = sorted(set(self.hyperparams) - set(DEFAULT_HYPERPARAMS[self.algo]))
         if unknown:
-            raise ValueError(f"hyperparams: unknown key(s) {unknown} for {self.algo}; valid: "
-                             f"{', '.join(DEFAULT_HYPERPARAMS[self.algo])}")
+            raise ValueError(
+                f"hyperparams: unknown key(s) {unknown} for {self.algo}; valid: "
+                f"{', '.join(DEFAULT_HYPERPARAMS[self.algo])}"
+            )
 
 
 def make_env(env_id: str, env_kwargs: dict, monitor_path: str | None = None):
@@ -110,9 +131,15 @@ def make_env(env_id: str, env_kwargs: dict, monitor_path: str | None = None):
 def _vec_env(cfg: TrainConfig, n: int, seed: int, monitor_dir: str | None):
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    fns = [functools.partial(make_env, cfg.env_id, cfg.env_kwargs,
-                             os.path.join(monitor_dir, str(i)) if monitor_dir else None)
-           for i in range(n)]
+    fns = [
+        functools.partial(
+            make_env,
+            cfg.env_id,
+            cfg.env_kwargs,
+            os.path.join(monitor_dir, str(i)) if monitor_dir else None,
+        )
+        for i in range(n)
+    ]
     vec = SubprocVecEnv(fns, start_method="spawn") if n > 1 else DummyVecEnv(fns)
     vec.seed(seed)
     return vec
@@ -127,7 +154,7 @@ def _write_json(path: str, data: dict) -> None:
 
 def save_model(model, path: str) -> None:
     """Save an SB3 model to ``path`` (``.zip``) atomically (SB3 writes in place)."""
-    tmp = path[:-len(".zip")] + ".tmp.zip" if path.endswith(".zip") else f"{path}.tmp.zip"
+    tmp = path[: -len(".zip")] + ".tmp.zip" if path.endswith(".zip") else f"{path}.tmp.zip"
     model.save(tmp)
     os.replace(tmp, path if path.endswith(".zip") else f"{path}.zip")
 
@@ -148,25 +175,43 @@ def train_selector(cfg: TrainConfig, out: str, command: str | None = None) -> di
     eval_env = None
     if cfg.eval_freq:
         eval_env = _vec_env(cfg, 1, cfg.seed + 10_000, None)
-        callbacks.append(EvalCallback(
-            eval_env, n_eval_episodes=cfg.eval_episodes,
-            eval_freq=max(cfg.eval_freq // cfg.n_envs, 1), deterministic=True,
-            best_model_save_path=os.path.join(out, "best"),
-            log_path=os.path.join(out, "eval"), verbose=0))
+        callbacks.append(
+            EvalCallback(
+                eval_env,
+                n_eval_episodes=cfg.eval_episodes,
+                eval_freq=max(cfg.eval_freq // cfg.n_envs, 1),
+                deterministic=True,
+                best_model_save_path=os.path.join(out, "best"),
+                log_path=os.path.join(out, "eval"),
+                verbose=0,
+            )
+        )
     if cfg.checkpoint_freq:
-        callbacks.append(CheckpointCallback(max(cfg.checkpoint_freq // cfg.n_envs, 1),
-                                            os.path.join(out, "checkpoints"),
-                                            name_prefix=cfg.algo))
+        callbacks.append(
+            CheckpointCallback(
+                max(cfg.checkpoint_freq // cfg.n_envs, 1),
+                os.path.join(out, "checkpoints"),
+                name_prefix=cfg.algo,
+            )
+        )
     hyper = {**DEFAULT_HYPERPARAMS[cfg.algo], **cfg.hyperparams}
     cls = PPO if cfg.algo == "ppo" else DQN
-    model = cls("MultiInputPolicy", env, seed=cfg.seed, device="cpu", verbose=0,
-                tensorboard_log=os.path.join(out, "tb"), **hyper)
+    model = cls(
+        "MultiInputPolicy",
+        env,
+        seed=cfg.seed,
+        device="cpu",
+        verbose=0,
+        tensorboard_log=os.path.join(out, "tb"),
+        **hyper,
+    )
     t0 = time.perf_counter()
     # the eval env runs in this process while training envs are subprocesses: same envs
     warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
     try:
-        model.learn(cfg.timesteps, callback=callbacks, progress_bar=cfg.progress_bar,
-                    tb_log_name=cfg.algo)
+        model.learn(
+            cfg.timesteps, callback=callbacks, progress_bar=cfg.progress_bar, tb_log_name=cfg.algo
+        )
     finally:
         env.close()
         if eval_env is not None:
@@ -198,8 +243,10 @@ def _evaluations(out: str) -> list[dict]:
     if not os.path.exists(path):
         return []
     data = np.load(path)
-    return [{"timesteps": int(t), "mean_return": float(np.mean(r)), "std_return": float(np.std(r))}
-            for t, r in zip(data["timesteps"], data["results"], strict=True)]
+    return [
+        {"timesteps": int(t), "mean_return": float(np.mean(r)), "std_return": float(np.std(r))}
+        for t, r in zip(data["timesteps"], data["results"], strict=True)
+    ]
 
 
 def monitor_episodes(run_dir: str) -> list[tuple[float, float, int]]:
@@ -233,12 +280,17 @@ def plot_learning_curve(run_dir: str, out_png: str) -> None:
     w = min(10, len(returns))
     if w > 1:
         run = np.convolve(returns, np.ones(w) / w, mode="valid")
-        ax.plot(steps[w - 1:], run, "-", label=f"running mean ({w})")
+        ax.plot(steps[w - 1 :], run, "-", label=f"running mean ({w})")
     evals = _evaluations(run_dir)
     if evals:
-        ax.errorbar([e["timesteps"] for e in evals], [e["mean_return"] for e in evals],
-                    [e["std_return"] for e in evals], fmt="s-", capsize=3,
-                    label="evaluation (deterministic)")
+        ax.errorbar(
+            [e["timesteps"] for e in evals],
+            [e["mean_return"] for e in evals],
+            [e["std_return"] for e in evals],
+            fmt="s-",
+            capsize=3,
+            label="evaluation (deterministic)",
+        )
     ax.set_xlabel("env steps (decisions)")
     ax.set_ylabel("episode return")
     ax.grid(alpha=0.3)
