@@ -1,23 +1,118 @@
-"""Atomic file writes: nothing the package writes is ever left half-written."""
+"""Safe writes: nothing the package writes is ever left half-written or mixed.
+
+- ``atomic_write_bytes`` / ``atomic_write_text``: one file via a temp file in the same
+  folder, ``fsync`` and a rename, then an ``fsync`` of the folder so the rename itself
+  survives a power cut.
+- ``install_folder``: a set of files (weights and their metadata) as one unit: written to
+  a temp folder, then swapped in with one rename, so an interrupt leaves the old set or
+  the new one, never a mix.
+- ``FolderLock``: one run at a time per output folder (an ``flock``, released by the OS
+  when its process dies, so a lock left by a killed run is taken over).
+- ``clean_stale_temps``: removes the ``.tmp-*`` files a killed writer left behind.
+
+A write that the OS refuses (read-only folder, disk full, name too long) raises an
+``AdoGymError`` naming the path.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import errno
 import os
+import shutil
+import signal
 import tempfile
+import time
+
+from ado_gym.errors import AdoGymError
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
+#: Prefix of every temp file and folder the package writes.
+TMP_PREFIX = ".tmp-"
+#: Temp files older than this (s) belong to a killed writer: every write takes far less.
+STALE_AFTER_S = 600.0
+#: Longest file name most file systems take (ext4, xfs, btrfs, tmpfs).
+NAME_MAX = 255
+
+
+def _tmp_suffix(name: str) -> str:
+    """``-name`` shortened so that prefix + 8 random characters + suffix fit ``NAME_MAX``."""
+    room = NAME_MAX - len(TMP_PREFIX) - 8 - 1
+    return "-" + name[-room:]
+
+
+def fsync_dir(folder: str | os.PathLike) -> None:
+    """Flush a folder's entries (renames, new files) to disk; a no-op where unsupported."""
+    try:
+        fd = os.open(os.fspath(folder), os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass  # some file systems cannot fsync a folder
+    finally:
+        os.close(fd)
+
+
+def _write_error(path: str, exc: OSError) -> AdoGymError:
+    reason = exc.strerror or type(exc).__name__
+    if exc.errno == errno.ENAMETOOLONG:
+        reason += f" (a file name may have at most {NAME_MAX} characters)"
+    return AdoGymError(f"cannot write {path}: {reason}; choose a writable folder and a "
+                       "shorter name")
+
+
+def clean_stale_temps(folder: str | os.PathLike, min_age_s: float = STALE_AFTER_S,
+                      recursive: bool = False) -> list[str]:
+    """Remove ``.tmp-*`` files and folders older than ``min_age_s`` under ``folder``.
+
+    Call it with ``min_age_s=0`` only while holding the folder's ``FolderLock`` (no other
+    writer can be mid-write then). Returns the removed paths.
+    """
+    folder = os.fspath(folder)
+    removed = []
+    now = time.time()
+    walk = os.walk(folder) if recursive else [(folder, [], [])]
+    for root, _, _ in walk:
+        try:
+            entries = list(os.scandir(root))
+        except OSError:
+            continue
+        for entry in entries:
+            if not entry.name.startswith(TMP_PREFIX):
+                continue
+            try:
+                if now - entry.stat(follow_symlinks=False).st_mtime < min_age_s:
+                    continue
+                if entry.is_dir(follow_symlinks=False):
+                    shutil.rmtree(entry.path)
+                else:
+                    os.unlink(entry.path)
+                removed.append(entry.path)
+            except OSError:
+                pass  # gone already, or not ours to remove
+    return removed
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to ``path`` via a temp file in the same folder and a rename.
 
     A crash or Ctrl-C leaves either the old file or the new one, never a torn one.
+
+    Raises:
+        AdoGymError: the OS refused the write (the message names ``path``).
     """
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
+    name = os.path.basename(path)
+    try:
+        os.makedirs(folder, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=TMP_PREFIX, suffix=_tmp_suffix(name))
+    except OSError as exc:
+        raise _write_error(path, exc) from exc
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -25,12 +120,181 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
             os.fsync(fh.fileno())
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual permissions
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise _write_error(path, exc) from exc
         raise
+    fsync_dir(folder)
+    _clean_own_temps(folder, name)
+
+
+def _clean_own_temps(folder: str, name: str) -> None:
+    """Stale temp files of this target only (cheap: no listing of unrelated files)."""
+    import glob
+
+    now = time.time()
+    for tmp in glob.glob(os.path.join(glob.escape(folder), TMP_PREFIX + "*"
+                                      + glob.escape(_tmp_suffix(name)))):
+        with contextlib.suppress(OSError):
+            if now - os.stat(tmp).st_mtime > STALE_AFTER_S:
+                os.unlink(tmp)
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     """``atomic_write_bytes`` for UTF-8 text."""
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+# -- folders as one unit ---------------------------------------------------------------------
+
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+def _exchange(a: str, b: str) -> bool:
+    """Swap two paths in one atomic step (Linux ``renameat2``); False where unsupported."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                          ctypes.c_uint]
+    if renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
+        return False  # the file system or kernel cannot exchange
+    raise OSError(err, os.strerror(err), b)
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """Hold SIGINT/SIGTERM back for a few system calls that must not be split."""
+    sigs = {signal.SIGINT, signal.SIGTERM}
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    except (AttributeError, ValueError, OSError):
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def install_folder(dest: str | os.PathLike, files: dict[str, bytes]) -> None:
+    """Make ``dest`` a folder holding exactly ``files`` (``{name: content}``), as one unit.
+
+    The files are written and flushed in a temp folder next to ``dest``, which then takes
+    ``dest``'s place in one atomic exchange (Linux) or two renames with SIGINT/SIGTERM held
+    back; the old folder is removed afterwards. Readers see the old set or the new one.
+
+    Raises:
+        AdoGymError: ``dest`` is a file, or holds files other than ``files`` (they would
+            be lost: write to a new or empty folder), or the OS refused a write.
+    """
+    dest = os.path.abspath(os.fspath(dest))
+    parent, name = os.path.split(dest)
+    if os.path.exists(dest) and not os.path.isdir(dest):
+        raise AdoGymError(f"cannot write the folder {dest}: a file of that name exists")
+    if os.path.isdir(dest):
+        other = sorted(n for n in os.listdir(dest)
+                       if n not in files and not n.startswith(TMP_PREFIX))
+        if other:
+            raise AdoGymError(f"{dest} holds other files ({', '.join(other[:5])}); these files "
+                              "are written as one set into a folder of their own: give a new "
+                              "or empty folder")
+    try:
+        os.makedirs(parent, exist_ok=True)
+        clean_stale_temps(parent)
+        tmp = tempfile.mkdtemp(dir=parent, prefix=TMP_PREFIX, suffix=_tmp_suffix(name))
+    except OSError as exc:
+        raise _write_error(dest, exc) from exc
+    try:
+        for fname, data in files.items():
+            with open(os.path.join(tmp, fname), "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.chmod(os.path.join(tmp, fname), 0o666 & ~_UMASK)
+        os.chmod(tmp, 0o777 & ~_UMASK)
+        fsync_dir(tmp)
+        with _signals_deferred():
+            if not os.path.isdir(dest):
+                os.rename(tmp, dest)
+            elif not _exchange(tmp, dest):
+                old = tempfile.mkdtemp(dir=parent, prefix=TMP_PREFIX, suffix="-old")
+                os.rename(dest, os.path.join(old, name))
+                os.rename(tmp, dest)
+                tmp = old
+        fsync_dir(parent)
+    except OSError as exc:
+        raise _write_error(dest, exc) from exc
+    finally:
+        if os.path.isdir(tmp):
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+# -- one run per output folder ----------------------------------------------------------------
+
+#: Name of the lock file ``FolderLock`` keeps in a folder.
+LOCK_NAME = ".ado-gym.lock"
+
+
+class FolderLock:
+    """Exclusive use of an output folder by one process, as a context manager.
+
+    A second run on the same folder fails at once with an ``AdoGymError`` naming the
+    process that holds it. The lock is an ``flock`` on ``FOLDER/.ado-gym.lock``: the OS
+    drops it when the holding process exits or is killed, so a lock left behind by a
+    dead run is simply taken over.
+
+    Args:
+        folder: created if missing.
+        what: the command, for the message (e.g. ``"ado-gym compare"``).
+    """
+
+    def __init__(self, folder: str | os.PathLike, what: str = "another ado-gym run") -> None:
+        self.folder = os.fspath(folder)
+        self.what = what
+        self.path = os.path.join(self.folder, LOCK_NAME)
+        self._fd: int | None = None
+
+    def acquire(self) -> FolderLock:
+        import fcntl
+
+        try:
+            os.makedirs(self.folder, exist_ok=True)
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666 & ~_UMASK)
+        except OSError as exc:
+            raise _write_error(self.path, exc) from exc
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(fd)
+            if exc.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                raise _write_error(self.path, exc) from exc
+            holder = ""
+            with contextlib.suppress(OSError, ValueError):
+                with open(self.path) as fh:
+                    holder = f" (pid {int(fh.read().split()[0])})"
+            raise AdoGymError(f"{self.folder} is in use by {self.what}{holder}; wait for it "
+                              "to finish or give another --out folder") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()} {time.strftime('%Y-%m-%dT%H:%M:%S')}\n".encode())
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # closing drops the flock
+            self._fd = None
+
+    def __enter__(self) -> FolderLock:
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()

@@ -26,10 +26,11 @@ from __future__ import annotations
 
 import io
 import json
-import os
 
 import numpy as np
 
+from ado_gym.artifacts import check_array, json_field, read_npz
+from ado_gym.errors import ArtifactError
 from ado_gym.io import atomic_write_bytes
 
 #: Arrays every log has (``read_log`` checks them).
@@ -40,8 +41,11 @@ CYCLE_KEYS = ("states", "controls", "cycle_model")
 CONST_KEYS = ("model_latency_ms", "model_names")
 
 
-class LogError(ValueError):
-    """A log file is missing, corrupt or incomplete."""
+#: A log file is missing, corrupt or incomplete (the name is kept for callers; it is the
+#: project's ``ArtifactError``).
+LogError = ArtifactError
+#: Told to the user whenever a log cannot be used.
+HOW_TO_REBUILD = "delete it and rerun the command to record it again"
 
 
 class LogRecorder:
@@ -114,21 +118,29 @@ def write_log(path: str, arrays: dict, meta: dict) -> None:
 
 
 def read_log(path: str) -> tuple[dict[str, np.ndarray], dict]:
-    """(arrays, meta) of a log; raises ``LogError`` naming the file if it is unusable."""
-    if not os.path.exists(path):
-        raise LogError(f"log {path} does not exist")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-        meta = json.loads(str(arrays.pop("meta")))
-    except Exception as exc:  # zip, npy and JSON errors all mean "corrupt"
-        raise LogError(f"log {path} is corrupt ({type(exc).__name__}: {exc}); delete it and "
-                       "rerun the command to record it again") from exc
+    """(arrays, meta) of a log.
+
+    Raises:
+        LogError: the file is missing, corrupt (zip, CRC, JSON), incomplete, or has
+            arrays of inconsistent lengths, non-numeric or non-finite values.
+    """
+    what = "log"
+    arrays = read_npz(path, what, HOW_TO_REBUILD)
+    meta = json_field(arrays, "meta", path, what, HOW_TO_REBUILD)
+    del arrays["meta"]
     missing = [k for k in STEP_KEYS + CYCLE_KEYS + CONST_KEYS if k not in arrays]
-    if missing or "metrics" not in meta:
+    if missing or not isinstance(meta, dict) or "metrics" not in meta:
         raise LogError(f"log {path} is incomplete (missing {missing or ['meta.metrics']}); "
                        "delete it and rerun the command")
-    lengths = {k: len(arrays[k]) for k in STEP_KEYS}
+    lengths = {k: len(arrays[k]) if arrays[k].ndim else -1 for k in STEP_KEYS}
     if len(set(lengths.values())) != 1:
-        raise LogError(f"log {path} has step arrays of different lengths {lengths}")
+        raise LogError(f"log {path} has step arrays of different lengths {lengths}; "
+                       f"{HOW_TO_REBUILD}")
+    cycles = len(arrays["states"]) if arrays["states"].ndim else -1
+    for key in STEP_KEYS + CYCLE_KEYS:
+        width = {"states": 12, "controls": 2}.get(key)
+        shape = (cycles, width) if width else None
+        if key in CYCLE_KEYS and not width:
+            shape = (cycles,)
+        check_array(arrays[key], key, path, what, HOW_TO_REBUILD, shape, kind="fiub")
     return arrays, meta

@@ -32,14 +32,19 @@ from __future__ import annotations
 
 import io
 import json
-import os
 
 import numpy as np
 
+from ado_gym.artifacts import check_array, check_number, json_field, read_npz
+from ado_gym.errors import ArtifactError, ConfigError
 from ado_gym.io import atomic_write_bytes
 
 #: Responsibility a window needs to give a cluster its first estimate.
 FIRST_RESPONSIBILITY = 0.5
+#: Told to the user whenever a saved map cannot be used.
+HOW_TO_REBUILD = ("delete it and rerun the episode with save_competence=PATH (or "
+                  "CompetenceMap.save) to write a new one")
+_ARRAYS = ("E", "V", "C", "count", "E_k", "V_k", "W_k")
 
 
 class CompetenceMap:
@@ -54,10 +59,14 @@ class CompetenceMap:
 
     def __init__(self, model_names, n_clusters: int, eta: float = 0.05,
                  min_weight: float = 0.5) -> None:
-        if not 0 < eta <= 1:
-            raise ValueError(f"eta must be in (0, 1], got {eta!r}")
-        if n_clusters < 1:
-            raise ValueError(f"n_clusters must be >= 1, got {n_clusters!r}")
+        if isinstance(eta, bool) or not isinstance(eta, (int, float)) or not 0 < eta <= 1:
+            raise ConfigError(f"eta must be a number in (0, 1], got {eta!r}")
+        if isinstance(n_clusters, bool) or not isinstance(n_clusters, (int, np.integer)) or (
+                n_clusters < 1):
+            raise ConfigError(f"n_clusters must be an int >= 1, got {n_clusters!r}")
+        if isinstance(min_weight, bool) or not isinstance(min_weight, (int, float)) or not (
+                min_weight >= 0):
+            raise ConfigError(f"min_weight must be a number >= 0, got {min_weight!r}")
         self.model_names = tuple(model_names)
         self.n = len(self.model_names)
         self.k = int(n_clusters)
@@ -122,28 +131,37 @@ class CompetenceMap:
         """Read a saved map; checks it was made for this library and K when given.
 
         Raises:
-            ValueError: missing or unreadable file, or made for another library or K.
+            ArtifactError: missing or unreadable file, wrong shapes, NaN or negative
+                entries, or made for another library or K.
         """
-        if not os.path.exists(path):
-            raise ValueError(f"competence map {path} does not exist; an env run with "
-                             "save_competence=PATH (or CompetenceMap.save) writes one")
-        try:
-            with np.load(path, allow_pickle=False) as d:
-                header = json.loads(str(d["header"]))
-                arrays = {k: d[k] for k in ("E", "V", "C", "count", "E_k", "V_k", "W_k")}
-        except Exception as exc:  # noqa: BLE001 - any decoding failure means a bad file
-            raise ValueError(f"competence map {path} is unreadable ({exc})") from exc
+        what, fix = "competence map", HOW_TO_REBUILD
+        data = read_npz(path, what, fix, required=(*_ARRAYS, "header"))
+        header = json_field(data, "header", path, what, fix)
+        if not isinstance(header, dict) or not isinstance(header.get("model_names"), list) or (
+                not all(isinstance(m, str) for m in header["model_names"])):
+            raise ArtifactError(f"{what} {path}: header needs model_names (a list of names); "
+                                f"{fix}")
         names = tuple(header["model_names"])
+        k = check_number(header.get("n_clusters"), "header n_clusters", path, what, fix, 1,
+                         1024, integer=True)
+        eta = check_number(header.get("eta"), "header eta", path, what, fix, 0, 1)
+        min_weight = check_number(header.get("min_weight"), "header min_weight", path, what,
+                                  fix, 0)
+        if eta == 0:
+            raise ArtifactError(f"{what} {path}: header eta must be > 0; {fix}")
         if model_names is not None and tuple(model_names) != names:
-            raise ValueError(f"competence map {path} was made for models {list(names)}, "
-                             f"not {list(model_names)}")
-        if n_clusters is not None and int(header["n_clusters"]) != n_clusters:
-            raise ValueError(f"competence map {path} has K={header['n_clusters']} clusters, "
-                             f"this run uses K={n_clusters}")
-        out = cls(names, int(header["n_clusters"]), float(header["eta"]),
-                  float(header["min_weight"]))
-        for k, v in arrays.items():
-            setattr(out, k, v.astype(np.int64 if k == "count" else np.float64))
+            raise ArtifactError(f"competence map {path} was made for models {list(names)}, "
+                                f"not {list(model_names)}")
+        if n_clusters is not None and k != n_clusters:
+            raise ArtifactError(f"competence map {path} has K={k} clusters, this run uses "
+                                f"K={n_clusters}")
+        n = len(names)
+        out = cls(names, k, eta, min_weight)
+        for key in _ARRAYS:
+            shape = (n, k) if key.endswith("_k") else (n,)
+            kind = "iu" if key == "count" else "f"
+            a = check_array(data[key], key, path, what, fix, shape, kind, low=0)
+            setattr(out, key, a.astype(np.int64 if key == "count" else np.float64))
         return out
 
     def copy(self) -> CompetenceMap:

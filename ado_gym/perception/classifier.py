@@ -24,10 +24,11 @@ import io
 import json
 import os
 import types
-import zipfile
 
 import numpy as np
 
+from ado_gym.artifacts import json_field, read_npz
+from ado_gym.errors import ArtifactError
 from ado_gym.io import atomic_write_bytes
 
 #: Where the shipped parameters live.
@@ -43,8 +44,9 @@ _ARRAYS = ("feature_mean", "feature_std", "pca_mean", "pca_components", "weights
            "precisions_cholesky", "covariances", "feature_names")
 
 
-class PerceptionParamsError(RuntimeError):
-    """A perception parameter file is missing, corrupt or inconsistent."""
+#: A perception parameter file is missing, corrupt or inconsistent (the name is kept for
+#: callers; it is the project's ``ArtifactError``).
+PerceptionParamsError = ArtifactError
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -166,24 +168,10 @@ class TerrainGMM:
                 names the file and the command that rebuilds it.
         """
         path = os.fspath(path)
-        if not os.path.exists(path):
-            raise PerceptionParamsError(f"perception parameter file {path} is missing; "
-                                        f"{HOW_TO_REBUILD}")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                missing = [n for n in (*_ARRAYS, "__header__") if n not in data.files]
-                if missing:
-                    raise PerceptionParamsError(
-                        f"perception parameter file {path} lacks {', '.join(missing)}; "
-                        f"{HOW_TO_REBUILD}")
-                header = json.loads(str(data["__header__"]))
-                arrays = {n: np.array(data[n]) for n in _ARRAYS}
-        except PerceptionParamsError:
-            raise
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
-            raise PerceptionParamsError(f"perception parameter file {path} is corrupt "
-                                        f"({type(exc).__name__}: {exc}); {HOW_TO_REBUILD}"
-                                        ) from exc
+        what = "perception parameter file"
+        data = read_npz(path, what, HOW_TO_REBUILD, required=(*_ARRAYS, "__header__"))
+        header = json_field(data, "__header__", path, what, HOW_TO_REBUILD)
+        arrays = {n: data[n] for n in _ARRAYS}
         if not isinstance(header, dict) or header.get("format") != FORMAT:
             raise PerceptionParamsError(f"perception parameter file {path} is not a "
                                         f"{FORMAT} file; {HOW_TO_REBUILD}")
@@ -195,11 +183,11 @@ class TerrainGMM:
         if names.dtype.kind != "U" or names.ndim != 1:
             raise PerceptionParamsError(f"perception parameter file {path}: feature_names must "
                                         f"be a 1-D string array; {HOW_TO_REBUILD}")
-        try:
-            arrays = {n: a.astype(np.float64) for n, a in arrays.items()}
-        except (TypeError, ValueError) as exc:
+        numeric = [n for n, a in arrays.items() if a.dtype.kind not in "fiu"]
+        if numeric:
             raise PerceptionParamsError(f"perception parameter file {path}: non-numeric arrays "
-                                        f"({exc}); {HOW_TO_REBUILD}") from exc
+                                        f"{', '.join(numeric)}; {HOW_TO_REBUILD}")
+        arrays = {n: a.astype(np.float64) for n, a in arrays.items()}
         probe = types.SimpleNamespace(feature_names=tuple(names.tolist()), **arrays)
         problems = _shape_problems(probe)
         if not problems and header.get("k") != probe.weights.shape[0]:

@@ -29,13 +29,17 @@ import time
 
 import numpy as np
 
-from ado_gym.io import atomic_write_text
+from ado_gym.errors import ConfigError
+from ado_gym.io import install_folder
 from ado_gym.perception.classifier import DEFAULT_PARAMS_PATH, TerrainGMM, fit_classifier
 from ado_gym.perception.encoder import PatchEncoder, default_encoder
 from ado_gym.perception.features import chroma_spread, ground_mask
 from ado_gym.perception.projection import patch_ground_points
 from ado_gym.terrain.classes import CLASS_NAMES, N_CLASSES
 
+#: Where ``ado-gym train-perception`` writes unless told otherwise (``--install``: the
+#: package's shipped parameters).
+DEFAULT_OUT = os.path.join("runs", "perception", "terrain_gmm.npz")
 #: Course seeds of held-out uniform and procedural courses are offset by this.
 HELDOUT_SEED_BASE = 10_000
 #: Default training-patch filter, Lab units (see ``train_perception``). On the
@@ -383,23 +387,23 @@ def _timing(classifier: TerrainGMM, patches: PatchSet) -> dict:
             "cpu": platform.processor() or platform.machine(), "cpu_count": os.cpu_count()}
 
 
-def train_perception(out_path: str | os.PathLike = DEFAULT_PARAMS_PATH, seed: int = 0,
+def train_perception(out_path: str | os.PathLike, seed: int = 0,
                      k: int = 5, frames_per_drive: int = 12, drives: list[Drive] | None = None,
-                     metadata_path: str | os.PathLike | None = None,
                      patches: PatchSet | None = None, encoder: PatchEncoder | None = None,
                      max_chroma_spread: float = MAX_CHROMA_SPREAD, command: str | None = None,
                      progress: bool = True) -> dict:
     """Collect images, fit the classifier on the training drives, measure it, write it.
 
     Args:
-        out_path: parameter file to write (default: the shipped
-            ``ado_gym/perception/params/terrain_gmm.npz``).
+        out_path: parameter file to write (``DEFAULT_PARAMS_PATH`` replaces the shipped
+            one). It and ``metadata.json`` next to it are installed as one unit
+            (``io.install_folder``), so its folder must be new, empty or an earlier
+            parameter folder.
         seed: seed of the capture plan and of the mixture initialisation.
         k: number of clusters K.
         frames_per_drive: frames per drive of the default plan.
         drives: capture plan (default ``plan_drives(seed, frames_per_drive)``); needs
             at least one ``train`` drive.
-        metadata_path: JSON report (default ``metadata.json`` next to ``out_path``).
         patches: already collected patches (skips the driving; they must come from
             ``encoder``).
         encoder: patch encoder (default OpenCV).
@@ -416,12 +420,11 @@ def train_perception(out_path: str | os.PathLike = DEFAULT_PARAMS_PATH, seed: in
         progress: show progress bars.
 
     Returns:
-        The metadata written to ``metadata_path``.
+        The metadata written to ``metadata.json``.
     """
     out_path = os.fspath(out_path)
+    check_train_options(k, frames_per_drive, max_chroma_spread)
     encoder = encoder or default_encoder()
-    metadata_path = os.fspath(metadata_path) if metadata_path is not None else os.path.join(
-        os.path.dirname(os.path.abspath(out_path)), "metadata.json")
     start = time.perf_counter()
     if patches is None:
         patches = collect_images(drives, seed=seed, frames_per_drive=frames_per_drive,
@@ -432,9 +435,9 @@ def train_perception(out_path: str | os.PathLike = DEFAULT_PARAMS_PATH, seed: in
     fit = train.select(train.chroma_spread < max_chroma_spread)
     if len(fit) == 0:
         raise ValueError(f"no training patch has chroma spread < {max_chroma_spread}")
-    if command is None:  # the equivalent CLI call; the shipped default path is implied
-        default = os.path.abspath(out_path) == os.path.abspath(DEFAULT_PARAMS_PATH)
-        command = ("ado-gym train-perception" + ("" if default else f" --out {out_path}")
+    if command is None:  # the equivalent CLI call
+        shipped = os.path.abspath(out_path) == os.path.abspath(DEFAULT_PARAMS_PATH)
+        command = ("ado-gym train-perception" + (" --install" if shipped else f" --out {out_path}")
                    + f" --seed {seed} --k {k} --frames-per-drive {frames_per_drive}")
     header = {"command": command, "seed": int(seed), "encoder": encoder_info(encoder),
               "n_fit_patches": len(fit), "max_chroma_spread": float(max_chroma_spread)}
@@ -446,10 +449,9 @@ def train_perception(out_path: str | os.PathLike = DEFAULT_PARAMS_PATH, seed: in
     # The majority class per cluster is only a display name: the orchestrator uses
     # cluster indices, and nothing guarantees one class per cluster.
     clf = dataclasses.replace(clf, header={**clf.header, "cluster_class": table["cluster_class"]})
-    clf.save(out_path)
-    size = os.path.getsize(out_path)
-    with open(out_path, "rb") as fh:
-        digest = hashlib.sha256(fh.read()).hexdigest()
+    params = clf.to_bytes()
+    size = len(params)
+    digest = hashlib.sha256(params).hexdigest()
     frames = {s: len(np.unique(patches.split(s).frame)) for s in ("train", "heldout")}
     meta = {
         "command": command,
@@ -474,16 +476,37 @@ def train_perception(out_path: str | os.PathLike = DEFAULT_PARAMS_PATH, seed: in
         "drives": [dataclasses.asdict(d) for d in patches.drives],
         "train_seconds": round(time.perf_counter() - start, 1),
     }
-    atomic_write_text(metadata_path, json.dumps(meta, indent=2) + "\n")
+    install_folder(os.path.dirname(os.path.abspath(out_path)), {
+        os.path.basename(out_path): params,
+        "metadata.json": (json.dumps(meta, indent=2) + "\n").encode()})
     return meta
+
+
+def check_train_options(k, frames_per_drive, max_chroma_spread) -> None:
+    """``train-perception``'s numbers, checked before ~30 s of capture.
+
+    Raises:
+        ConfigError: naming the option.
+    """
+    import math
+
+    for key, value, low in (("k", k, 1), ("frames_per_drive", frames_per_drive, 1)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise ConfigError(f"{key}: must be an int >= {low}, got {value!r}")
+    if isinstance(max_chroma_spread, bool) or not isinstance(max_chroma_spread, (int, float)) or (
+            math.isnan(max_chroma_spread) or max_chroma_spread <= 0):
+        raise ConfigError(f"max_chroma_spread: must be a number > 0 (inf: no filter), got "
+                          f"{max_chroma_spread!r}")
 
 
 def run_train(args) -> int:
     """Run ``train_perception`` from ``ado-gym train-perception`` options; print the table.
 
-    Uses ``args.command_line`` (if the CLI sets it) as the recorded command.
+    Uses ``args.command_line`` (if the CLI sets it) as the recorded command. Without
+    ``--out`` the parameters go to ``DEFAULT_OUT``, or with ``--install`` (``args.install``)
+    replace the package's shipped ones.
     """
-    out = args.out or DEFAULT_PARAMS_PATH
+    out = args.out or (DEFAULT_PARAMS_PATH if getattr(args, "install", False) else DEFAULT_OUT)
     meta = train_perception(out, seed=args.seed, k=args.k,
                             frames_per_drive=args.frames_per_drive,
                             max_chroma_spread=args.max_chroma_spread,

@@ -40,13 +40,26 @@ from ado_gym.dynamics.m3_terrain_net import (
     map_layers,
 )
 from ado_gym.dynamics.terrain_map import wrap_angle
-from ado_gym.dynamics.weights import WEIGHTS_DIR, save_weights
-from ado_gym.io import atomic_write_text
+from ado_gym.dynamics.weights import WEIGHTS_DIR, weights_bytes
+from ado_gym.errors import ArtifactError
+from ado_gym.io import install_folder
 from ado_gym.orchestration.residual import discount_weights
 from ado_gym.terrain.classes import CLASS_NAMES
+from ado_gym.training.dataset import load_dataset
 from ado_gym.training.windows import Windows, course_maps, make_windows
 
 METADATA = os.path.join(WEIGHTS_DIR, "metadata.json")
+#: Where ``ado-gym train-models`` writes unless told otherwise (``--install``: the package).
+DEFAULT_OUT = os.path.join("runs", "models")
+
+
+def out_dir_for(out: str | None, install: bool = False) -> str:
+    """The weights folder of ``ado-gym train-models``: ``--out``, else the package's
+    shipped weights with ``--install``, else ``DEFAULT_OUT`` (never the package by default:
+    it may be read-only, and its weights are what the README's results were made with)."""
+    if out:
+        return out
+    return WEIGHTS_DIR if install else DEFAULT_OUT
 
 
 def rollout_loss(pred: torch.Tensor, true: torch.Tensor, lam: float) -> torch.Tensor:
@@ -211,10 +224,15 @@ def split_courses(data) -> tuple[list[int], list[int]]:
             [i for i, s in enumerate(split) if s == "heldout"])
 
 
-def train_models(data_path: str, out_dir: str = WEIGHTS_DIR, seed: int = 0,
+def train_models(data_path: str, out_dir: str, seed: int = 0,
                  iters: int = 2500, ae_iters: int = 800, m3_iters: int | None = None,
                  command: str = "", progress: bool = True) -> dict:
     """Train M2 and M3 from ``data_path`` and write their weights and metadata to ``out_dir``.
+
+    The three files are installed as one unit (``io.install_folder``): an interrupt leaves
+    the old set or the new one. ``out_dir`` must be new, empty or an earlier weights folder
+    (pass ``WEIGHTS_DIR`` to replace the shipped weights; ``load_library(out_dir)`` loads
+    the others).
 
     Returns:
         The metadata written (command, seed, dataset summary, validation errors).
@@ -224,18 +242,17 @@ def train_models(data_path: str, out_dir: str = WEIGHTS_DIR, seed: int = 0,
 
     start = time.time()
     cfg, rcfg = DynamicsConfig(), ResidualConfig()
-    with np.load(data_path, allow_pickle=False) as npz:
-        data = {k: npz[k] for k in npz.files}
+    data = load_dataset(data_path)
     train_c, held_c = split_courses(data)
     if not train_c or not held_c:
-        raise ValueError(f"{data_path} needs both training and held-out courses "
-                         "(see `ado-gym collect --help`)")
+        raise ArtifactError(f"dataset {data_path} needs both training and held-out courses "
+                            "(see `ado-gym collect --help`)")
     maps = course_maps(data)
     train_w = make_windows(data, rcfg.window, cfg.dt, stride=2, courses=train_c)
     held_w = make_windows(data, rcfg.window, cfg.dt, stride=5, courses=held_c)
     m2_w = train_w.subset(firm_ground(train_w))
     if len(m2_w) == 0:
-        raise ValueError(f"{data_path} has no training windows on {', '.join(M2_CLASSES)} "
+        raise ArtifactError(f"{data_path} has no training windows on {', '.join(M2_CLASSES)} "
                          "to fit M2 on; collect on courses that include them")
     m2, m2_losses = train_m2(m2_w, maps, seed, iters, rcfg.lam, progress)
     m3_iters = iters if m3_iters is None else m3_iters
@@ -258,12 +275,13 @@ def train_models(data_path: str, out_dir: str = WEIGHTS_DIR, seed: int = 0,
         "heldout_error": table,
         "train_seconds": round(time.time() - start, 1),
     }
-    os.makedirs(out_dir, exist_ok=True)
-    provenance = {"command": command, "seed": seed, "dataset_samples": meta["dataset"]["samples"]}
-    save_weights(os.path.join(out_dir, os.path.basename(M2_WEIGHTS)), m2.mlp,
-                 {"model": "M2", "hidden": m2.mlp.hidden, **provenance})
-    save_weights(os.path.join(out_dir, os.path.basename(M3_WEIGHTS)), m3,
-                 {"model": "M3", "embed": m3.embed, "hidden": m3.head.hidden, **provenance})
-    atomic_write_text(os.path.join(out_dir, os.path.basename(METADATA)),
-                      json.dumps(meta, indent=2) + "\n")
+    provenance = {"command": command, "seed": seed,
+                  "dataset_samples": meta["dataset"].get("samples")}
+    install_folder(out_dir, {
+        os.path.basename(M2_WEIGHTS): weights_bytes(
+            m2.mlp, {"model": "M2", "hidden": m2.mlp.hidden, **provenance}),
+        os.path.basename(M3_WEIGHTS): weights_bytes(
+            m3, {"model": "M3", "embed": m3.embed, "hidden": m3.head.hidden, **provenance}),
+        os.path.basename(METADATA): (json.dumps(meta, indent=2) + "\n").encode(),
+    })
     return meta

@@ -13,6 +13,7 @@ import dataclasses
 import numpy as np
 import torch
 
+from ado_gym.errors import ArtifactError
 from ado_gym.orchestration.windowing import interpolate_windows
 
 
@@ -60,7 +61,7 @@ def _episode_windows(t, states, controls, classes, window: int, dt: float, strid
 
 def make_windows(data, window: int = 10, dt: float = 0.15, stride: int = 2,
                  courses: list[int] | None = None) -> Windows:
-    """Windows from a loaded dataset (``np.load`` of ``ado-gym collect`` output).
+    """Windows from a loaded dataset (``dataset.load_dataset`` of ``ado-gym collect`` output).
 
     Args:
         window: N model steps. dt: model step, s. stride: control cycles between
@@ -87,7 +88,8 @@ def make_windows(data, window: int = 10, dt: float = 0.15, stride: int = 2,
         out["majority_class"].append(majority)
         out["purity"].append(purity)
     if not out["states"]:
-        raise ValueError(f"no episode is long enough for windows of {window} x {dt} s")
+        raise ArtifactError(f"no episode of the dataset is long enough for windows of {window} "
+                            f"x {dt} s; collect longer episodes (`ado-gym collect --seconds`)")
     cat = {k: np.concatenate(v) for k, v in out.items()}
     return Windows(
         states=torch.from_numpy(cat["states"]).float(),

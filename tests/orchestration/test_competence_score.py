@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from ado_gym.errors import ArtifactError
 from ado_gym.orchestration.competence import CompetenceMap
 from ado_gym.orchestration.score import proactive_scores, reactive_scores, select
 
@@ -62,10 +63,10 @@ def test_save_load_round_trip_and_mismatch_errors(tmp_path):
         CompetenceMap.load(path, ("A", "B"), 2)
     with pytest.raises(ValueError, match="K=2"):
         CompetenceMap.load(path, NAMES, 5)
-    with pytest.raises(ValueError, match="does not exist"):
+    with pytest.raises(ArtifactError, match="nope.npz is missing"):
         CompetenceMap.load(str(tmp_path / "nope.npz"))
     (tmp_path / "bad.npz").write_bytes(b"garbage")
-    with pytest.raises(ValueError, match="unreadable"):
+    with pytest.raises(ArtifactError, match="bad.npz is corrupt"):
         CompetenceMap.load(str(tmp_path / "bad.npz"))
 
 
