@@ -9,8 +9,12 @@ unknown keys with an error that names the key and lists the valid ones.
 from __future__ import annotations
 
 import dataclasses
+import math
+import numbers
 from collections.abc import Mapping
 from typing import Any, TypeVar
+
+from ado_gym.errors import ConfigError
 
 T = TypeVar("T")
 
@@ -19,38 +23,84 @@ def from_dict(cls: type[T], values: Mapping[str, Any] | None) -> T:
     """Build the dataclass ``cls`` from a mapping, rejecting unknown keys.
 
     Raises:
-        ValueError: a key is not a field of ``cls``; the message lists the fields.
+        ConfigError: ``values`` is not a mapping, or a key is not a field of ``cls``;
+            the message lists the fields.
     """
+    if values is not None and not isinstance(values, Mapping):
+        raise ConfigError(f"{cls.__name__} settings must be an object of key: value, got "
+                          f"{values!r}")
     values = dict(values or {})
     names = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(values) - set(names))
+    unknown = sorted(set(values) - set(names), key=str)
     if unknown:
-        raise ValueError(
+        raise ConfigError(
             f"unknown {cls.__name__} key(s) {unknown}; valid keys are: {', '.join(names)}"
         )
     return cls(**values)
 
 
+def check_number(name: str, value: Any, low: float = -math.inf, high: float = math.inf, *,
+                 low_open: bool = False, high_open: bool = False,
+                 integer: bool = False) -> float | int:
+    """``value`` if it is a finite number in the range, else a ``ConfigError`` naming it.
+
+    Booleans are not numbers here (``True`` would pass as 1), nor are strings ("10").
+
+    Args:
+        name: the key, as the user spells it (``"max_seconds"``, ``"reward.time"``).
+        low, high: the range; each end included unless ``low_open`` / ``high_open``.
+        integer: require an ``int`` (``1.5`` and ``2.0`` are refused).
+    """
+    if integer:
+        ok = isinstance(value, numbers.Integral) and not isinstance(value, bool)
+    else:
+        ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(
+            value)
+    if ok:
+        ok = (value > low if low_open else value >= low) and (
+            value < high if high_open else value <= high)
+    if not ok:
+        kind = "an int" if integer else "a finite number"
+        rng = []
+        if low > -math.inf:
+            rng.append(f"{'>' if low_open else '>='} {low:g}")
+        if high < math.inf:
+            rng.append(f"{'<' if high_open else '<='} {high:g}")
+        raise ConfigError(f"{name} must be {kind}{' ' if rng else ''}{' and '.join(rng)}, got "
+                          f"{value!r}")
+    return value
+
+
+def check_choice(name: str, value: Any, choices) -> str:
+    """``value`` if it is one of the strings ``choices``, else a ``ConfigError``."""
+    if not isinstance(value, str) or value not in choices:
+        raise ConfigError(f"{name}: must be one of {', '.join(choices)}, got {value!r}")
+    return value
+
+
+def check_bool(name: str, value: Any) -> bool:
+    """``value`` if it is ``True`` or ``False`` (not 0, 1 or "no"), else a ``ConfigError``."""
+    if not isinstance(value, bool):
+        raise ConfigError(f"{name} must be true or false, got {value!r}")
+    return value
+
+
 def check_non_negative(owner: object, prefix: str = "", names: tuple[str, ...] = ()) -> None:
-    """Fields of the dataclass ``owner`` must be numbers >= 0 (weights, costs, lags).
+    """Fields of the dataclass ``owner`` must be finite numbers >= 0 (weights, costs, lags).
 
     Args:
         names: the fields to check; empty: all of them.
 
     Raises:
-        ValueError: naming the field as ``prefix + name``.
+        ConfigError: naming the field as ``prefix + name``.
     """
     for name in names or [f.name for f in dataclasses.fields(owner)]:
-        v = getattr(owner, name)
-        if not (isinstance(v, (int, float)) and v >= 0):
-            raise ValueError(f"{prefix}{name} must be a number >= 0, got {v!r}")
+        check_number(f"{prefix}{name}", getattr(owner, name), 0.0)
 
 
 def _check_positive(owner: object, *names: str) -> None:
     for name in names:
-        value = getattr(owner, name)
-        if not value > 0:
-            raise ValueError(f"{type(owner).__name__}.{name} must be > 0, got {value!r}")
+        check_number(f"{type(owner).__name__}.{name}", getattr(owner, name), 0.0, low_open=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,9 +120,9 @@ class TerrainConfig:
     def __post_init__(self) -> None:
         _check_positive(self, "size_m", "resolution_m")
         cells = self.size_m / self.resolution_m
-        if abs(cells - round(cells)) > 1e-6 or round(cells) < 16:
-            raise ValueError(
-                f"TerrainConfig: size_m / resolution_m must be a whole number >= 16 "
+        if abs(cells - round(cells)) > 1e-6 or not 16 <= round(cells) <= 4096:
+            raise ConfigError(
+                f"TerrainConfig: size_m / resolution_m must be a whole number in 16..4096 "
                 f"(got {self.size_m} / {self.resolution_m} = {cells:g}); valid examples: "
                 "size_m=8.0 with resolution_m in (0.025, 0.05, 0.1, 0.2)"
             )
@@ -101,9 +151,10 @@ class SimConfig:
     solver_iterations: int = 50
 
     def __post_init__(self) -> None:
-        _check_positive(self, "physics_hz", "control_hz", "gravity", "solver_iterations")
+        _check_positive(self, "physics_hz", "control_hz", "gravity")
+        check_number("SimConfig.solver_iterations", self.solver_iterations, 1, integer=True)
         if self.control_hz > self.physics_hz:
-            raise ValueError(
+            raise ConfigError(
                 f"SimConfig: control_hz ({self.control_hz}) must not exceed "
                 f"physics_hz ({self.physics_hz})"
             )
@@ -173,9 +224,16 @@ class CameraConfig:
     hz: float = 10.0
 
     def __post_init__(self) -> None:
-        _check_positive(self, "width", "height", "fov_deg", "near", "far", "hz")
+        for name in ("width", "height"):
+            check_number(f"CameraConfig.{name}", getattr(self, name), 1, 4096, integer=True)
+        _check_positive(self, "fov_deg", "near", "far", "hz")
+        check_number("CameraConfig.pitch_down_deg", self.pitch_down_deg)
         if self.far <= self.near:
-            raise ValueError(f"CameraConfig: far ({self.far}) must exceed near ({self.near})")
+            raise ConfigError(f"CameraConfig: far ({self.far}) must exceed near ({self.near})")
+        if not (isinstance(self.mount_xyz, (tuple, list)) and len(self.mount_xyz) == 3):
+            raise ConfigError(f"CameraConfig.mount_xyz must be 3 numbers, got {self.mount_xyz!r}")
+        for v in self.mount_xyz:
+            check_number("CameraConfig.mount_xyz", v)
         object.__setattr__(self, "mount_xyz", tuple(float(v) for v in self.mount_xyz))
 
 
@@ -210,6 +268,11 @@ class DynamicsConfig:
         check_non_negative(self, "DynamicsConfig.", ("speed_lag", "steer_lag"))
 
 
+#: Longest residual window, model steps (150 s at 0.15 s; the paper uses 10): the replay
+#: history is sized from it.
+MAX_WINDOW = 1000
+
+
 @dataclasses.dataclass(frozen=True)
 class ResidualConfig:
     """Counterfactual residual error of the paper (DESIGN.md section 8).
@@ -223,7 +286,5 @@ class ResidualConfig:
     lam: float = 0.9
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.window, int) and self.window >= 1):
-            raise ValueError(f"ResidualConfig.window must be an int >= 1, got {self.window!r}")
-        if not 0.0 < self.lam <= 1.0:
-            raise ValueError(f"ResidualConfig.lam must be in (0, 1], got {self.lam!r}")
+        check_number("ResidualConfig.window", self.window, 1, MAX_WINDOW, integer=True)
+        check_number("ResidualConfig.lam", self.lam, 0.0, 1.0, low_open=True)

@@ -25,7 +25,7 @@ import signal
 import tempfile
 import time
 
-from ado_gym.errors import AdoGymError
+from ado_gym.errors import AdoGymError, ConfigError
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -63,6 +63,38 @@ def _write_error(path: str, exc: OSError) -> AdoGymError:
         reason += f" (a file name may have at most {NAME_MAX} characters)"
     return AdoGymError(f"cannot write {path}: {reason}; choose a writable folder and a "
                        "shorter name")
+
+
+def check_writable(path: str | os.PathLike, what: str = "output", folder: bool = False) -> str:
+    """``path`` if a file (or, with ``folder``, a folder) can be written there, checked
+    without writing anything, so a command can refuse a bad output before its work.
+
+    Refused: a file where a folder is wanted and the other way round, a name longer than
+    ``NAME_MAX``, and a location whose nearest existing folder is not writable.
+
+    Raises:
+        ConfigError: naming ``what`` (e.g. ``"--out"``) and ``path``.
+    """
+    path = os.fspath(path)
+    if not path:
+        raise ConfigError(f"{what}: empty path")
+    full = os.path.abspath(path)
+    if folder and os.path.exists(full) and not os.path.isdir(full):
+        raise ConfigError(f"{what}: {path} is a file; give a folder")
+    if not folder and (os.path.isdir(full) or path.endswith(os.sep)):
+        raise ConfigError(f"{what}: {path} is a folder; give a file name")
+    too_long = [p for p in full.split(os.sep) if len(os.fsencode(p)) > NAME_MAX]
+    if too_long:
+        raise ConfigError(f"{what}: the name {too_long[0][:40]}... has more than {NAME_MAX} "
+                          "characters")
+    probe = full if folder and os.path.isdir(full) else os.path.dirname(full)
+    while not os.path.exists(probe):
+        probe = os.path.dirname(probe)
+    if not os.path.isdir(probe):
+        raise ConfigError(f"{what}: cannot write {path}: {probe} is a file, not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ConfigError(f"{what}: cannot write {path}: {probe} is not writable")
+    return path
 
 
 def clean_stale_temps(folder: str | os.PathLike, min_age_s: float = STALE_AFTER_S,

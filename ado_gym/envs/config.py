@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import dataclasses
 
-from ado_gym.config import check_non_negative, from_dict
+from ado_gym.config import (
+    MAX_WINDOW,
+    check_bool,
+    check_choice,
+    check_non_negative,
+    check_number,
+    from_dict,
+)
+from ado_gym.errors import ConfigError
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,6 +38,10 @@ class RewardConfig:
 
     def __post_init__(self) -> None:
         check_non_negative(self, "reward.")
+
+
+#: Most control cycles per decision or between replays (an hour at 50 Hz).
+MAX_CYCLES = 180_000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,29 +85,47 @@ class EnvConfig:
     reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
+        """Checks every key before anything is built (errors are ``ConfigError``s naming it)."""
+        from ado_gym.orchestration.latency import check_latency_spec
         from ado_gym.planning.mppi import PRESETS
         from ado_gym.terrain.courses import COURSE_NAMES
 
-        if self.course not in COURSE_NAMES:
-            raise ValueError(f"course: unknown course {self.course!r}; valid courses: "
-                             f"{', '.join(COURSE_NAMES)}")
-        if self.planner not in PRESETS:
-            raise ValueError(f"planner: unknown preset {self.planner!r}; valid: "
-                             f"{', '.join(PRESETS)}")
-        if self.perception not in ("camera", "privileged"):
-            raise ValueError(f"perception: must be 'camera' or 'privileged', "
-                             f"got {self.perception!r}")
-        if not (isinstance(self.decision_every, int) and self.decision_every >= 1):
-            raise ValueError(f"decision_every: must be an int >= 1, got {self.decision_every!r}")
-        if not (self.max_seconds > 0 and self.stuck_seconds > 0):
-            raise ValueError("max_seconds and stuck_seconds must be > 0")
-        if self.speed_limit_gain < 0:
-            raise ValueError(f"speed_limit_gain: must be >= 0, got {self.speed_limit_gain!r}")
-        if isinstance(self.reward, dict):
+        if not isinstance(self.course, str) or self.course not in COURSE_NAMES:
+            raise ConfigError(f"course: unknown course {self.course!r}; valid courses: "
+                              f"{', '.join(COURSE_NAMES)}")
+        if not isinstance(self.planner, str) or self.planner not in PRESETS:
+            raise ConfigError(f"planner: unknown preset {self.planner!r}; valid: "
+                              f"{', '.join(PRESETS)}")
+        check_choice("perception", self.perception, ("camera", "privileged"))
+        check_latency_spec(self.latency)
+        check_number("decision_every", self.decision_every, 1, MAX_CYCLES, integer=True)
+        check_number("inactive_every", self.inactive_every, 1, MAX_CYCLES, integer=True)
+        check_number("window", self.window, 1, MAX_WINDOW, integer=True)
+        check_number("lam", self.lam, 0.0, 1.0, low_open=True)
+        check_number("eta", self.eta, 0.0, 1.0, low_open=True)
+        check_number("speed_limit_gain", self.speed_limit_gain, 0.0)
+        check_number("max_seconds", self.max_seconds, 0.0, low_open=True)
+        check_number("stuck_seconds", self.stuck_seconds, 0.0, low_open=True)
+        check_bool("image_obs", self.image_obs)
+        for key in ("competence_prior", "save_competence"):
+            value = getattr(self, key)
+            if value is not None and not (isinstance(value, str) and value):
+                raise ConfigError(f"{key} must be a file path or null, got {value!r}")
+        if self.save_competence is not None:
+            from ado_gym.io import check_writable
+
+            check_writable(self.save_competence, "save_competence")
+        if isinstance(self.reward, dict):  # RewardConfig names a bad value as reward.KEY
             try:
                 object.__setattr__(self, "reward", from_dict(RewardConfig, self.reward))
-            except ValueError as exc:
-                raise ValueError(f"reward: {exc}") from exc
+            except ConfigError as exc:
+                if str(exc).startswith("reward."):
+                    raise
+                raise ConfigError(f"reward: {exc}") from exc
+        elif not isinstance(self.reward, RewardConfig):
+            raise ConfigError(f"reward must be an object of weights (keys: "
+                              f"{', '.join(f.name for f in dataclasses.fields(RewardConfig))}), "
+                              f"got {self.reward!r}")
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> EnvConfig:

@@ -1,19 +1,38 @@
 """Selectors trained with stable-baselines3: ``ppo:PATH.zip`` and ``dqn:PATH.zip``.
 
 Without a path, ``ppo`` loads the PPO selector shipped for ``ADOOffroadFast-v0``
-(``ado_gym/policies/trained/ppo_fast.zip``, made by the command recorded in the
+(``ado_gym/policies/trained/ppo_fast.zip``, made by the commands recorded in the
 JSON next to it). The policy acts deterministically (the argmax action).
+
+Policy files are read without unpickling (``policies.policy_file``): a file made by
+``ado-gym train-selector`` or ``policy_file.export`` carries a JSON description and
+plain weights, and nothing in it can run code. Any other SB3 ``.zip`` (checkpoints,
+files from older versions or other tools) can only be read by SB3's ``load``, which
+unpickles parts of the file and so runs whatever code its author put there; it is
+refused unless you trust the file: ``ppo:path=FILE,trust=1``, or the environment
+variable ``ADO_GYM_TRUST_PICKLE=1``.
 """
 
 from __future__ import annotations
 
 import os
-import zipfile
 
 import numpy as np
 
+from ado_gym.artifacts import require_file
+from ado_gym.errors import ArtifactError, ConfigError
+from ado_gym.policies import policy_file
+
 TRAINED_DIR = os.path.join(os.path.dirname(__file__), "trained")
 SHIPPED = {"ppo": os.path.join(TRAINED_DIR, "ppo_fast.zip"), "dqn": None}
+#: Environment variable that trusts every policy file (lets SB3 unpickle them).
+TRUST_ENV = "ADO_GYM_TRUST_PICKLE"
+
+
+def _trusted(trust) -> bool:
+    if trust not in (0, 1, True, False):
+        raise ConfigError(f"selector parameter trust must be 0 or 1, got {trust!r}")
+    return bool(trust) or os.environ.get(TRUST_ENV, "") == "1"
 
 
 class SB3Selector:
@@ -22,25 +41,34 @@ class SB3Selector:
     Args:
         algo: ``ppo`` or ``dqn``. path: the ``.zip`` written by ``ado-gym train-selector``;
             ``None`` takes the shipped one.
+        trust: 1 lets SB3 unpickle a file without a description (runs code from it).
+
+    Raises:
+        ArtifactError: the file is missing, corrupt, of the other algorithm, or would
+            need unpickling and is not trusted.
     """
 
-    def __init__(self, algo: str, path: str | None = None) -> None:
-        from stable_baselines3 import DQN, PPO
-
+    def __init__(self, algo: str, path: str | None = None, trust: int = 0) -> None:
+        trusted = _trusted(trust)
         path = path or SHIPPED[algo]
+        fix = policy_file.rebuild_hint(algo)
         if path is None:
-            raise ValueError(f"no {algo} selector ships with ado-gym; train one with "
-                             f"`ado-gym train-selector --algo {algo} --out DIR` and use "
-                             f"`{algo}:DIR/model.zip`")
-        if not os.path.exists(path):
-            raise ValueError(f"{algo} selector file {path} does not exist; train one with "
-                             f"`ado-gym train-selector --algo {algo} --out DIR`")
-        cls = PPO if algo == "ppo" else DQN
-        try:
-            self.model = cls.load(path, device="cpu")
-        except (zipfile.BadZipFile, KeyError, ValueError, RuntimeError, EOFError) as exc:
-            raise ValueError(f"{path} is not a readable {algo} model ({exc}); retrain it with "
-                             f"`ado-gym train-selector --algo {algo}`") from exc
+            raise ArtifactError(f"no {algo} selector ships with ado-gym; train one with "
+                                f"`ado-gym train-selector --algo {algo} --out DIR` and use "
+                                f"`{algo}:DIR/model.zip`")
+        path = require_file(str(path), f"{algo} selector file", fix)
+        if policy_file.has_description(path):
+            self.policy, _ = policy_file.load_policy(path, algo)
+        elif trusted:
+            self.policy = _load_trusted(algo, path)
+        else:
+            raise ArtifactError(
+                f"{path} has no {policy_file.DESCRIPTION}: loading it means letting SB3 "
+                "unpickle it, which runs any code the file holds, so it is refused. If you "
+                f"made it, load it as {algo}:path={path},trust=1 (or set {TRUST_ENV}=1), or "
+                f"convert it once with `python -m ado_gym.policies.policy_file {path} "
+                f"OUT.zip --algo {algo} --trust`")
+        self.observation_space = self.policy.observation_space
         self.algo = algo
         self.path = path
         self.name = algo if path == SHIPPED[algo] else f"{algo}:{os.path.basename(path)}"
@@ -49,29 +77,41 @@ class SB3Selector:
         pass
 
     def check_space(self, observation_space) -> None:
-        """Raise ValueError if the policy was trained on a different observation layout."""
-        want = self.model.observation_space
-        if set(want.spaces) != set(observation_space.spaces) or any(
-                want[k].shape != observation_space[k].shape for k in want.spaces):
-            raise ValueError(f"{self.path} was trained on observations "
-                             f"{ {k: s.shape for k, s in want.spaces.items()} }, this env gives "
-                             f"{ {k: s.shape for k, s in observation_space.spaces.items()} }")
+        """Raise ConfigError if the policy was trained on a different observation layout."""
+        want, have = self.observation_space, observation_space
+        if set(want.spaces) != set(have.spaces) or any(
+                want[k].shape != have[k].shape for k in want.spaces):
+            raise ConfigError(f"{self.path} was trained on observations "
+                              f"{ {k: s.shape for k, s in want.spaces.items()} }, this env "
+                              f"gives { {k: s.shape for k, s in have.spaces.items()} }")
 
     def select(self, obs: dict, info: dict) -> int:
-        action, _ = self.model.predict({k: np.asarray(obs[k]) for k in self.model.observation_space
-                                        .spaces}, deterministic=True)
+        action, _ = self.policy.predict({k: np.asarray(obs[k]) for k in
+                                         self.observation_space.spaces}, deterministic=True)
         return int(np.asarray(action).reshape(-1)[0])
 
     def update(self, obs, action, reward, next_obs, info) -> None:
         pass
 
 
+def _load_trusted(algo: str, path: str):
+    """The policy of a trusted SB3 zip through SB3's own (unpickling) ``load``."""
+    from stable_baselines3 import DQN, PPO
+
+    try:
+        model = (PPO if algo == "ppo" else DQN).load(path, device="cpu")
+    except Exception as exc:  # noqa: BLE001 - SB3 raises anything on a bad file
+        raise ArtifactError(f"{path} is not a readable {algo} model ({type(exc).__name__}: "
+                            f"{exc}); {policy_file.rebuild_hint(algo)}") from exc
+    return model.policy
+
+
 def _register() -> None:
     from ado_gym.policies.base import register
 
     for algo in ("ppo", "dqn"):
-        register(algo, lambda path=None, a=algo: SB3Selector(a, path), positional="path",
-                 path=None)
+        register(algo, lambda path=None, trust=0, a=algo: SB3Selector(a, path, trust),
+                 positional="path", path=None, trust=0)
 
 
 _register()

@@ -6,7 +6,7 @@ One run directory holds everything a run produces::
       model.zip           the final policy (load it as ``ppo:OUT/model.zip``)
       config.json         command, algorithm, env, seed, hyperparameters, timing
       best/best_model.zip the best policy by the evaluation callback
-      checkpoints/        periodic snapshots
+      checkpoints/        periodic snapshots (plain SB3 files: load them with trust=1)
       monitor/            Monitor CSVs of the training envs (episode return, length)
       eval/evaluations.npz the evaluation callback's results
       tb/                 TensorBoard logs
@@ -28,6 +28,8 @@ import time
 import warnings
 
 import numpy as np
+
+from ado_gym.errors import ConfigError
 
 ALGOS = ("ppo", "dqn")
 
@@ -72,24 +74,58 @@ class TrainConfig:
         import ado_gym
 
         if self.algo not in ALGOS:
-            raise ValueError(f"algo: unknown algorithm {self.algo!r}; valid: {', '.join(ALGOS)}")
+            raise ConfigError(f"algo: unknown algorithm {self.algo!r}; valid: "
+                              f"{', '.join(ALGOS)}")
         if self.env_id not in ado_gym.ENV_IDS:
-            raise ValueError(f"env: unknown env id {self.env_id!r}; valid: "
-                             f"{', '.join(ado_gym.ENV_IDS)}")
-        for key in ("timesteps", "n_envs"):
+            raise ConfigError(f"env: unknown env id {self.env_id!r}; valid: "
+                              f"{', '.join(ado_gym.ENV_IDS)}")
+        for key, low in (("timesteps", 1), ("n_envs", 1), ("seed", 0), ("eval_freq", 0),
+                         ("eval_episodes", 0), ("checkpoint_freq", 0)):
             value = getattr(self, key)
-            if not (isinstance(value, int) and value >= 1):
-                raise ValueError(f"{key}: must be an int >= 1, got {value!r}")
-        for key in ("eval_freq", "eval_episodes", "checkpoint_freq"):
-            if getattr(self, key) < 0:
-                raise ValueError(f"{key}: must be >= 0, got {getattr(self, key)!r}")
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ConfigError(f"{key}: must be an int >= {low}, got {value!r}")
         if self.eval_freq and self.eval_episodes < 1:
-            raise ValueError("eval_episodes: must be >= 1 when eval_freq > 0 (use "
-                             "--eval-freq 0 to train without evaluations)")
+            raise ConfigError("eval_episodes: must be >= 1 when eval_freq > 0 (use "
+                              "--eval-freq 0 to train without evaluations)")
+        if not isinstance(self.env_kwargs, dict):
+            raise ConfigError(f"env_kwargs: must be an object, got {self.env_kwargs!r}")
+        from ado_gym.envs.config import EnvConfig
+
+        EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[self.env_id][0], **self.env_kwargs})
+        if not isinstance(self.hyperparams, dict):
+            raise ConfigError(f"hyperparams: must be an object, got {self.hyperparams!r}")
         unknown = sorted(set(self.hyperparams) - set(DEFAULT_HYPERPARAMS[self.algo]))
         if unknown:
-            raise ValueError(f"hyperparams: unknown key(s) {unknown} for {self.algo}; valid: "
-                             f"{', '.join(DEFAULT_HYPERPARAMS[self.algo])}")
+            raise ConfigError(f"hyperparams: unknown key(s) {unknown} for {self.algo}; valid: "
+                              f"{', '.join(DEFAULT_HYPERPARAMS[self.algo])}")
+        for key, value in self.hyperparams.items():
+            check_hyperparam(key, value, DEFAULT_HYPERPARAMS[self.algo][key])
+
+
+#: Hyperparameters that are fractions in (0, 1] ([0, 1] for the final epsilon).
+_FRACTIONS = ("gamma", "gae_lambda", "exploration_fraction", "exploration_final_eps")
+
+
+def check_hyperparam(key: str, value, default) -> None:
+    """A hyperparameter of the same kind as its default: an int >= 1 (``learning_starts``
+    >= 0) or a finite number >= 0 (fractions at most 1).
+
+    Raises:
+        ConfigError: naming the key.
+    """
+    import math
+
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if isinstance(default, int):
+        low = 0 if key == "learning_starts" else 1
+        ok = number and isinstance(value, int) and value >= low
+        kind = f"an int >= {low}"
+    else:
+        high = 1.0 if key in _FRACTIONS else math.inf
+        ok = number and math.isfinite(value) and 0 <= value <= high
+        kind = "a number in [0, 1]" if key in _FRACTIONS else "a finite number >= 0"
+    if not ok:
+        raise ConfigError(f"hyperparams: {key} must be {kind}, got {value!r}")
 
 
 def make_env(env_id: str, env_kwargs: dict, monitor_path: str | None = None):
@@ -125,11 +161,31 @@ def _write_json(path: str, data: dict) -> None:
     os.replace(tmp, path)
 
 
-def save_model(model, path: str) -> None:
-    """Save an SB3 model to ``path`` (``.zip``) atomically (SB3 writes in place)."""
+def save_model(model, path: str, algo: str) -> None:
+    """Save an SB3 model to ``path`` (``.zip``) atomically (SB3 writes in place), with the
+    description that lets ``ppo:PATH`` load it without unpickling (``policy_file``)."""
+    from ado_gym.policies.policy_file import add_description
+
     tmp = path[:-len(".zip")] + ".tmp.zip" if path.endswith(".zip") else f"{path}.tmp.zip"
     model.save(tmp)
+    add_description(tmp, algo, model)
     os.replace(tmp, path if path.endswith(".zip") else f"{path}.zip")
+
+
+def _describe_best(algo: str, path: str):
+    """An ``EvalCallback`` hook: describe ``best_model.zip`` right after SB3 saved it (the
+    live model is then the best one)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from ado_gym.policies.policy_file import add_description
+
+    class DescribeBest(BaseCallback):
+        def _on_step(self) -> bool:
+            if os.path.exists(path):
+                add_description(path, algo, self.model)
+            return True
+
+    return DescribeBest()
 
 
 def train_selector(cfg: TrainConfig, out: str, command: str | None = None) -> dict:
@@ -152,6 +208,8 @@ def train_selector(cfg: TrainConfig, out: str, command: str | None = None) -> di
             eval_env, n_eval_episodes=cfg.eval_episodes,
             eval_freq=max(cfg.eval_freq // cfg.n_envs, 1), deterministic=True,
             best_model_save_path=os.path.join(out, "best"),
+            callback_on_new_best=_describe_best(cfg.algo, os.path.join(out, "best",
+                                                                       "best_model.zip")),
             log_path=os.path.join(out, "eval"), verbose=0))
     if cfg.checkpoint_freq:
         callbacks.append(CheckpointCallback(max(cfg.checkpoint_freq // cfg.n_envs, 1),
@@ -172,7 +230,7 @@ def train_selector(cfg: TrainConfig, out: str, command: str | None = None) -> di
         if eval_env is not None:
             eval_env.close()
     seconds = time.perf_counter() - t0
-    save_model(model, os.path.join(out, "model.zip"))
+    save_model(model, os.path.join(out, "model.zip"), cfg.algo)
     meta = {
         "command": command,
         "algo": cfg.algo,

@@ -61,4 +61,4 @@ def test_registry_has_every_selector_of_the_benchmark():
 
 def test_shipped_ppo_selector_loads():
     sel = make_selector("ppo")
-    assert sel.name == "ppo" and sel.model.observation_space["competence"].shape == (9,)
+    assert sel.name == "ppo" and sel.observation_space["competence"].shape == (9,)
