@@ -14,6 +14,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ado_gym.envs.config import EnvConfig
+from ado_gym.errors import AdoGymError, ConfigError
 
 #: Observation bound for errors, variances and costs; larger values are clipped.
 OBS_CLIP = 10.0
@@ -51,7 +52,7 @@ class ADOOffroadEnv(gym.Env):
 
     def __init__(self, render_mode: str | None = None, **kwargs) -> None:
         if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.config = EnvConfig.from_kwargs(**kwargs)
         self.render_mode = render_mode
         cfg = self.config
@@ -116,10 +117,12 @@ class ADOOffroadEnv(gym.Env):
         super().reset(seed=seed)
         if self._closed:
             raise RuntimeError("this env is closed; make a new one")
+        if options is not None and not isinstance(options, dict):
+            raise ConfigError(f"reset options must be a dict, got {options!r}")
         options = dict(options or {})
-        unknown = sorted(set(options) - {"competence_prior"})
+        unknown = sorted(set(options) - {"competence_prior"}, key=str)
         if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; valid: competence_prior")
+            raise ConfigError(f"unknown reset option(s) {unknown}; valid: competence_prior")
         prior = self._prior
         if options.get("competence_prior"):
             from ado_gym.orchestration.competence import CompetenceMap
@@ -203,18 +206,18 @@ class ADOOffroadEnv(gym.Env):
     def _check_action(self, action) -> int:
         if isinstance(action, np.ndarray):
             if action.shape not in ((), (1,)):
-                raise ValueError(f"action must be a single model index, got shape "
-                                 f"{action.shape}")
+                raise AdoGymError(f"action must be a single model index, got shape "
+                                  f"{action.shape}")
             action = action.reshape(-1)[0]
         if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
             if isinstance(action, (float, np.floating)) and float(action).is_integer():
                 action = int(action)
             else:
-                raise ValueError(f"action must be an int model index in [0, {self.n - 1}] "
-                                 f"({', '.join(self.model_names)}), got {action!r}")
+                raise AdoGymError(f"action must be an int model index in [0, {self.n - 1}] "
+                                  f"({', '.join(self.model_names)}), got {action!r}")
         if not 0 <= int(action) < self.n:
-            raise ValueError(f"action {int(action)} out of range: valid model indices are "
-                             f"0..{self.n - 1} ({', '.join(self.model_names)})")
+            raise AdoGymError(f"action {int(action)} out of range: valid model indices are "
+                              f"0..{self.n - 1} ({', '.join(self.model_names)})")
         return int(action)
 
     def _set_speed_limit(self, model: int) -> None:

@@ -12,6 +12,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from ado_gym.config import check_number
+
+
+def check_weights(alpha, beta, gamma) -> tuple[float, float, float]:
+    """(alpha, beta, gamma) as floats if each is a finite number >= 0.
+
+    Raises:
+        ConfigError: naming the weight.
+    """
+    return tuple(float(check_number(key, v, 0.0)) for key, v in
+                 (("alpha", alpha), ("beta", beta), ("gamma", gamma)))  # type: ignore[return-value]
+
 
 def reactive_scores(E, V, C, alpha, beta, gamma) -> np.ndarray:
     """E, V, C (..., n) -> J (..., n); alpha, beta, gamma broadcast against (..., 1)."""

@@ -16,8 +16,15 @@ import time
 
 import torch
 
+from ado_gym.config import check_number
 from ado_gym.dynamics.terrain_map import TerrainMap
+from ado_gym.errors import ConfigError
 from ado_gym.numerics import cached_constants, drop_negligible
+
+#: Largest sample count K and horizon H: each plan holds K x (H + 1) x 12 floats, so
+#: larger values are typos that would exhaust memory (the paper: K = 2000, H = 30).
+MAX_SAMPLES = 100_000
+MAX_HORIZON = 1000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,25 +54,24 @@ class MPPIConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.samples, int) and self.samples >= 1):
-            raise ValueError(f"MPPIConfig.samples (K) must be an int >= 1, got {self.samples!r}")
-        if not (isinstance(self.horizon, int) and self.horizon >= 1):
-            raise ValueError(f"MPPIConfig.horizon (H) must be an int >= 1, got {self.horizon!r}")
-        object.__setattr__(self, "sigma", tuple(float(s) for s in self.sigma))
-        object.__setattr__(self, "u_min", tuple(float(s) for s in self.u_min))
-        object.__setattr__(self, "u_max", tuple(float(s) for s in self.u_max))
-        if len(self.sigma) != 2 or any(not s >= 0 for s in self.sigma):
-            raise ValueError(f"MPPIConfig.sigma must be two numbers >= 0, got {self.sigma!r}")
-        if not self.temperature > 0:
-            raise ValueError(f"MPPIConfig.temperature must be > 0, got {self.temperature!r}")
-        if not 0.0 <= self.smoothing < 1.0:
-            raise ValueError(f"MPPIConfig.smoothing must be in [0, 1), got {self.smoothing!r}")
-        if not (self.model_dt > 0 and self.control_hz > 0):
-            raise ValueError("MPPIConfig.model_dt and control_hz must be > 0")
-        if len(self.u_min) != 2 or len(self.u_max) != 2 or any(
-                lo >= hi for lo, hi in zip(self.u_min, self.u_max, strict=True)):
-            raise ValueError(f"MPPIConfig bounds need u_min < u_max, got {self.u_min}, "
-                             f"{self.u_max}")
+        check_number("MPPIConfig.samples (K)", self.samples, 1, MAX_SAMPLES, integer=True)
+        check_number("MPPIConfig.horizon (H)", self.horizon, 1, MAX_HORIZON, integer=True)
+        check_number("MPPIConfig.seed", self.seed, 0, integer=True)
+        for name in ("sigma", "u_min", "u_max"):
+            value = getattr(self, name)
+            if not (isinstance(value, (tuple, list)) and len(value) == 2):
+                raise ConfigError(f"MPPIConfig.{name} must be two numbers (throttle, steer), "
+                                  f"got {value!r}")
+            for v in value:
+                check_number(f"MPPIConfig.{name}", v, 0.0 if name == "sigma" else -math.inf)
+            object.__setattr__(self, name, tuple(float(v) for v in value))
+        check_number("MPPIConfig.temperature", self.temperature, 0.0, low_open=True)
+        check_number("MPPIConfig.smoothing", self.smoothing, 0.0, 1.0, high_open=True)
+        check_number("MPPIConfig.model_dt", self.model_dt, 0.0, low_open=True)
+        check_number("MPPIConfig.control_hz", self.control_hz, 0.0, low_open=True)
+        if any(lo >= hi for lo, hi in zip(self.u_min, self.u_max, strict=True)):
+            raise ConfigError(f"MPPIConfig bounds need u_min < u_max, got {self.u_min}, "
+                              f"{self.u_max}")
 
     @classmethod
     def paper(cls, **overrides) -> MPPIConfig:

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ado_gym.envs.ado_offroad import unpack_competence
-from ado_gym.orchestration.score import proactive_scores, reactive_scores, select
+from ado_gym.errors import ArtifactError
+from ado_gym.orchestration.score import (
+    check_weights,
+    proactive_scores,
+    reactive_scores,
+    select,
+)
 
 #: Default weights (accuracy, uncertainty, cost); ``ado-gym sweep`` finds tuned ones.
 DEFAULT_WEIGHTS = {"alpha": 1.0, "beta": 1.0, "gamma": 0.3}
@@ -23,11 +27,8 @@ class ADOSelector:
 
     def __init__(self, proactive: bool, alpha: float = 1.0, beta: float = 1.0,
                  gamma: float = 0.3) -> None:
-        for key, v in (("alpha", alpha), ("beta", beta), ("gamma", gamma)):
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"ADO {key} must be a finite number >= 0, got {v!r}")
         self.proactive = proactive
-        self.alpha, self.beta, self.gamma = float(alpha), float(beta), float(gamma)
+        self.alpha, self.beta, self.gamma = check_weights(alpha, beta, gamma)
         self.name = ("ado-proactive" if proactive else "ado-reactive")
 
     @classmethod
@@ -63,17 +64,29 @@ class ADOSelector:
 
 def weights_from_sweep(path: str, proactive: bool) -> tuple[float, float, float]:
     """(alpha, beta, gamma) for this mode from a ``sweep.json`` written by ``ado-gym sweep``."""
-    import json
     import os
 
+    from ado_gym.artifacts import read_json
     from ado_gym.eval.sweep import load_operating_point
 
-    op = load_operating_point(path)  # validates the file, errors name it
+    try:
+        op = load_operating_point(path)  # validates the file, errors name it
+    except ArtifactError:
+        raise
+    except ValueError as exc:
+        raise ArtifactError(str(exc)) from exc
     mode = "proactive" if proactive else "reactive"
     if op["mode"] == mode:
         return op["alpha"], op["beta"], op["gamma"]
-    with open(os.path.join(path, "sweep.json") if os.path.isdir(path) else path) as fh:
-        knee = json.load(fh).get("modes", {}).get(mode, {}).get("knee")
-    if not knee:
-        raise ValueError(f"{path} has no {mode} sweep; rerun `ado-gym sweep` with both modes")
-    return float(knee["alpha"]), float(knee["beta"]), float(knee["gamma"])
+    fix = "rerun `ado-gym sweep` with both modes"
+    doc = read_json(os.path.join(path, "sweep.json") if os.path.isdir(path) else path,
+                    "sweep file", fix)
+    modes = doc.get("modes") if isinstance(doc, dict) else None
+    knee = modes.get(mode, {}).get("knee") if isinstance(modes, dict) and isinstance(
+        modes.get(mode), dict) else None
+    if not isinstance(knee, dict):
+        raise ArtifactError(f"{path} has no {mode} sweep; {fix}")
+    try:
+        return check_weights(knee.get("alpha"), knee.get("beta"), knee.get("gamma"))
+    except ValueError as exc:
+        raise ArtifactError(f"{path}: {mode} knee: {exc}; {fix}") from exc

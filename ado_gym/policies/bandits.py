@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from ado_gym.envs.ado_offroad import UNSCORED, unpack_competence
+from ado_gym.errors import ConfigError
 
 
 def check_param(selector: str, key: str, value, low: float, high: float = math.inf,
@@ -43,7 +44,7 @@ def check_param(selector: str, key: str, value, low: float, high: float = math.i
         bracket = "(" if low_open else "["
         upper = "inf)" if high == math.inf else f"{high:g}]"
         kind = "an integer" if integer else "a number"
-        raise ValueError(f"{selector} parameter {key} must be {kind} in "
+        raise ConfigError(f"{selector} parameter {key} must be {kind} in "
                          f"{bracket}{low:g}, {upper}, got {value!r}")
     return float(value)
 

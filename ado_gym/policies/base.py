@@ -10,6 +10,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
+from ado_gym.errors import ConfigError
+
 
 @runtime_checkable
 class Selector(Protocol):
@@ -60,13 +62,16 @@ def make_selector(spec: str) -> Selector:
     """Build a selector from ``name`` or ``name:key=value,key=value``.
 
     Raises:
-        ValueError: unknown name or parameter (the message lists the valid ones), or a
+        ConfigError: unknown name or parameter (the message lists the valid ones), or a
             malformed parameter.
     """
     _load_builtins()
+    if not isinstance(spec, str):
+        raise ConfigError(f"a selector spec is a string like 'ado-proactive:gamma=0.2', got "
+                          f"{spec!r}")
     name, _, params = spec.partition(":")
     if name not in _REGISTRY:
-        raise ValueError(f"unknown selector {name!r}; valid selectors: "
+        raise ConfigError(f"unknown selector {name!r}; valid selectors: "
                          f"{', '.join(selector_names())}")
     factory, defaults, positional = _REGISTRY[name]
     kwargs = {}
@@ -75,9 +80,9 @@ def make_selector(spec: str) -> Selector:
     for item in filter(None, params.split(",")):
         key, eq, value = item.partition("=")
         if not eq:
-            raise ValueError(f"selector parameter {item!r} must be key=value")
+            raise ConfigError(f"selector parameter {item!r} must be key=value")
         if key not in defaults:
             valid = ", ".join(defaults) or "(none)"
-            raise ValueError(f"selector {name!r} has no parameter {key!r}; valid: {valid}")
+            raise ConfigError(f"selector {name!r} has no parameter {key!r}; valid: {valid}")
         kwargs[key] = _parse_value(value)
     return factory(**{**defaults, **kwargs})
