@@ -15,7 +15,7 @@ import os
 
 import numpy as np
 
-from ado_gym.eval.batch import log_path, plan_jobs, read_logs, run_jobs
+from ado_gym.eval.batch import holds_out_lock, log_path, plan_jobs, read_logs, run_jobs
 from ado_gym.eval.metrics import format_cell, mean_ci
 from ado_gym.io import atomic_write_text
 
@@ -67,6 +67,7 @@ def stretch_metrics(arrays: dict, meta: dict, stretch: tuple[float, float]) -> d
     }
 
 
+@holds_out_lock("ado-gym adapt")
 def adapt(env_id: str, out: str, episodes: int = 3, selectors=("ado-reactive", "ado-proactive"),
           prior_selectors=("ado-proactive",), workers: int = 2, prior_seed: int = 1000,
           env_kwargs: dict | None = None, progress: bool = True) -> list[dict]:

@@ -10,13 +10,16 @@ recorded again.
 from __future__ import annotations
 
 import dataclasses
+import functools
+import inspect
 import json
 import os
 import re
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
 
+from ado_gym.errors import ConfigError
 from ado_gym.eval.logs import LogError, read_log, write_log
+from ado_gym.io import FolderLock, clean_stale_temps
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,17 +49,34 @@ def log_path(out_dir: str, spec: str, seed: int) -> str:
     return os.path.join(out_dir, "logs", selector_slug(spec), f"seed_{seed:03d}.npz")
 
 
+def check_env_kwargs(env_id: str, env_kwargs: dict | None) -> None:
+    """The env's settings, checked in this process before any worker builds a world.
+
+    Raises:
+        ConfigError: an unknown env id, kwargs that are not a JSON object, or a bad key.
+    """
+    import ado_gym
+    from ado_gym.envs.config import EnvConfig
+
+    if env_id not in ado_gym.ENV_SPECS:
+        raise ConfigError(f"unknown env {env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}")
+    if env_kwargs is not None and not isinstance(env_kwargs, dict):
+        raise ConfigError(f"env kwargs must be a JSON object, got {env_kwargs!r}")
+    EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[env_id][0], **(env_kwargs or {})})
+
+
 def plan_jobs(env_id: str, selectors, seeds, out_dir: str, env_kwargs: dict | None = None,
               options: dict | None = None) -> list[Job]:
     """Jobs for every selector x seed, seed-major: an interrupted run has covered every
     selector on the first seeds rather than a few selectors on all seeds."""
+    check_env_kwargs(env_id, env_kwargs)
     kw = json.dumps(env_kwargs or {}, sort_keys=True)
     opt = json.dumps(options or {}, sort_keys=True)
     folders: dict[str, str] = {}
     for s in selectors:
         other = folders.setdefault(selector_slug(s), s)
         if other != s:
-            raise ValueError(f"selectors {other!r} and {s!r} would share the log folder "
+            raise ConfigError(f"selectors {other!r} and {s!r} would share the log folder "
                              f"{selector_slug(s)!r}; give one of them a different spelling")
     return [Job(env_id, kw, s, int(seed), log_path(out_dir, s, seed), opt)
             for seed in seeds for s in selectors]
@@ -99,6 +119,30 @@ def _init_worker() -> None:
     torch.set_num_threads(1)  # one process per core; more threads thrash on 2 cores
 
 
+def holds_out_lock(what: str):
+    """Decorator: the function runs holding the ``FolderLock`` of its ``out`` argument, after
+    removing the temp files a killed run left there (no other writer can be mid-write).
+
+    A second run on the same folder fails at once with a one-line ``AdoGymError``.
+    """
+    def decorate(fn):
+        signature = inspect.signature(fn)
+
+        @functools.wraps(fn)
+        def locked(*args, **kwargs):
+            out = signature.bind(*args, **kwargs).arguments["out"]
+            from ado_gym.io import check_writable
+
+            check_writable(out, "--out", folder=True)
+            with FolderLock(out, what):
+                clean_stale_temps(out, min_age_s=0, recursive=True)
+                return fn(*args, **kwargs)
+
+        return locked
+
+    return decorate
+
+
 def run_job(job: Job) -> dict:
     """Run one episode, write its log; returns the log's meta (with ``metrics``)."""
     from ado_gym.eval.runner import run_episode
@@ -122,7 +166,8 @@ def run_job(job: Job) -> dict:
 def run_jobs(jobs: list[Job], workers: int = 2, progress: bool = True) -> list[dict]:
     """Run the jobs whose logs are missing or corrupt; returns every job's meta, in order.
 
-    A KeyboardInterrupt stops the pool; logs already written stay and are reused next time.
+    SIGINT or SIGTERM stops every worker (``workers.run_pool``) and raises ``Interrupted``;
+    logs already written stay and are reused next time.
     """
     from tqdm import tqdm
 
@@ -149,27 +194,19 @@ def run_jobs(jobs: list[Job], workers: int = 2, progress: bool = True) -> list[d
                       f"now {identity[job.selector]}; recording it again", file=sys.stderr)
         todo.append(job)
     if todo:
-        bar = tqdm(total=len(todo), desc="episodes", disable=not progress)
-        if workers <= 1 or len(todo) == 1:
-            _init_worker()
-            for job in todo:
-                metas[job.path] = run_job(job)
-                bar.update()
-        else:
-            import multiprocessing as mp
+        from ado_gym.workers import run_pool
 
-            with ProcessPoolExecutor(max_workers=min(workers, len(todo)),
-                                     mp_context=mp.get_context("spawn"),
-                                     initializer=_init_worker) as pool:
-                try:
-                    futures = {pool.submit(run_job, j): j for j in todo}
-                    for fut in as_completed(futures):
-                        metas[futures[fut].path] = fut.result()
-                        bar.update()
-                except BaseException:
-                    pool.shutdown(wait=False, cancel_futures=True)
-                    raise
-        bar.close()
+        bar = tqdm(total=len(todo), desc="episodes", disable=not progress)
+
+        def done(i: int, meta: dict) -> None:
+            metas[todo[i].path] = meta
+            bar.update()
+
+        try:
+            run_pool(run_job, todo, workers, on_result=done, what="episodes",
+                     initializer=_init_worker)
+        finally:
+            bar.close()
     return [metas[j.path] for j in jobs]
 
 
@@ -182,8 +219,8 @@ def _check_same_run(job: Job, meta: dict) -> None:
     have["options"] = have["options"] or {}
     if have != want:
         diff = {k: (have[k], want[k]) for k in want if have[k] != want[k]}
-        raise ValueError(f"{job.path} was recorded for another run ({diff}, as (logged, "
-                         "asked)); use another --out folder or delete the old logs")
+        raise ConfigError(f"{job.path} was recorded for another run ({diff}, as (logged, "
+                          "asked)); use another --out folder or delete the old logs")
 
 
 def read_logs(paths, warn=True) -> list[tuple[dict, dict]]:

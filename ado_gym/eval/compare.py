@@ -15,7 +15,9 @@ import os
 
 import numpy as np
 
-from ado_gym.eval.batch import plan_jobs, read_logs, run_jobs
+from ado_gym.config import check_number
+from ado_gym.errors import ConfigError
+from ado_gym.eval.batch import holds_out_lock, plan_jobs, read_logs, run_jobs
 from ado_gym.eval.metrics import COLUMNS, format_table, summarize
 from ado_gym.io import atomic_write_text
 
@@ -36,11 +38,11 @@ def check_run(env_id: str, episodes: int) -> None:
     import ado_gym
 
     if env_id not in ado_gym.ENV_IDS:
-        raise ValueError(f"unknown env {env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}")
-    if episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+        raise ConfigError(f"unknown env {env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}")
+    check_number("--episodes", episodes, 1, integer=True)
 
 
+@holds_out_lock("ado-gym compare")
 def compare(env_id: str, selectors, episodes: int, out: str, workers: int = 2,
             env_kwargs: dict | None = None, first_seed: int = 0,
             progress: bool = True) -> list[dict]:
@@ -49,8 +51,7 @@ def compare(env_id: str, selectors, episodes: int, out: str, workers: int = 2,
     Returns the summary rows (``eval.metrics.summarize`` plus ``model_share``).
     """
     check_run(env_id, episodes)
-    if first_seed < 0:
-        raise ValueError(f"--first-seed must be >= 0, got {first_seed}")
+    check_number("--first-seed", first_seed, 0, integer=True)
     selectors = list(dict.fromkeys(selectors))
     check_selectors(selectors)
     seeds = range(first_seed, first_seed + episodes)

@@ -6,8 +6,6 @@ model, ADO and a learned selector are driven by exactly the same loop.
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
-
 import numpy as np
 
 from ado_gym.dynamics.library import MODEL_NAMES
@@ -32,17 +30,25 @@ def make_env(course: str, planner: str = "paper", perception: str = "camera",
 
 def drive_episode(course: str, selector_spec: str, seed: int = 0, planner: str = "paper",
                   perception: str = "camera", **env_kwargs):
-    """One episode; returns (EpisodeRecord, course)."""
+    """One episode; returns (EpisodeRecord, course).
+
+    Raises:
+        Interrupted: SIGINT or SIGTERM arrived (``workers.interruptible``).
+    """
+    from ado_gym.config import check_number
     from ado_gym.eval.runner import run_episode
     from ado_gym.policies.base import make_selector
+    from ado_gym.workers import interruptible
 
+    check_number("--seed", seed, 0, 2**32 - 1, integer=True)
     selector = make_selector(selector_for(selector_spec))
-    env = make_env(course, planner, perception, **env_kwargs)
-    try:
-        record = run_episode(env, selector, seed=seed)
-        return record, env.unwrapped._loop.loop.course
-    finally:
-        env.close()
+    with interruptible("drive"):
+        env = make_env(course, planner, perception, **env_kwargs)
+        try:
+            record = run_episode(env, selector, seed=seed)
+            return record, env.unwrapped._loop.loop.course
+        finally:
+            env.close()
 
 
 #: Classes where the cheap model's error is large (see the README's accuracy table).
@@ -100,9 +106,6 @@ def escalations(record, course, window_m: float = 3.0) -> list[dict]:
 
 
 def _job(job):
-    import torch
-
-    torch.set_num_threads(1)  # one process per core
     course, spec, seed, planner, perception = job
     record, _ = drive_episode(course, spec, seed, planner, perception)
     m = dict(record.metrics)
@@ -116,16 +119,23 @@ def drive_table(courses, selectors, seeds: int, planner: str, perception: str,
     """Every (course, selector, seed) episode's metrics, seeds first_seed .. + seeds - 1."""
     from tqdm import tqdm
 
+    from ado_gym.config import check_number
+    from ado_gym.envs.config import EnvConfig
     from ado_gym.policies.base import make_selector
+    from ado_gym.workers import run_pool
 
+    check_number("--seeds", seeds, 1, integer=True)
+    check_number("--first-seed", first_seed, 0, integer=True)
+    check_number("--workers", workers, 1, integer=True)
+    for c in courses:  # fail early on bad names, before any worker starts
+        EnvConfig(course=c, planner=planner, perception=perception)
     for s in selectors:
-        make_selector(selector_for(s))  # fail early on bad names
+        make_selector(selector_for(s))
     jobs = [(c, s, k, planner, perception) for c in courses for s in selectors
             for k in range(first_seed, first_seed + seeds)]
-    if workers <= 1:
-        return [_job(j) for j in tqdm(jobs, desc="drive")]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(tqdm(pool.map(_job, jobs), total=len(jobs), desc="drive"))
+    with tqdm(total=len(jobs), desc="drive") as bar:
+        return run_pool(_job, jobs, workers, on_result=lambda i, r: bar.update(),
+                        what="drive-table")
 
 
 def format_drive_table(rows: list[dict]) -> str:

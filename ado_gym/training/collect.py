@@ -18,12 +18,14 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+import math
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import sys
 
 import numpy as np
 
-from ado_gym.io import atomic_write_bytes
+from ado_gym.errors import AdoGymError, ArtifactError, ConfigError
+from ado_gym.io import FolderLock, atomic_write_bytes, check_writable, clean_stale_temps
 
 #: Procedural seeds of held-out courses start here (training seeds are small).
 HELDOUT_SEED_BASE = 10_000
@@ -111,43 +113,88 @@ def _shard_path(parts: str, ep: Episode) -> str:
     return os.path.join(parts, f"{ep.key}.npz")
 
 
+def _episode_json(ep: Episode) -> str:
+    """The settings a shard was recorded with (stored in it, checked on resume)."""
+    return json.dumps(dataclasses.asdict(ep), sort_keys=True)
+
+
 def _collect_one(args: tuple[Episode, str]) -> str:
     ep, parts = args
     path = _shard_path(parts, ep)
-    atomic_write_bytes(path, _npz_bytes(run_episode(ep)))
+    arrays = run_episode(ep)
+    arrays["episode_settings"] = np.asarray(_episode_json(ep))
+    atomic_write_bytes(path, _npz_bytes(arrays))
     return path
+
+
+def _check_plan(episodes: list[Episode]) -> None:
+    """At least one episode, each with a finite positive duration and a known split."""
+    if not episodes:
+        raise ConfigError("the collection plan has no episodes; ask for at least one course")
+    for ep in episodes:
+        if isinstance(ep.seconds, bool) or not isinstance(ep.seconds, (int, float)) or not (
+                math.isfinite(ep.seconds) and ep.seconds > 0):
+            raise ConfigError(f"--seconds must be a finite number > 0, got {ep.seconds!r}")
+        if ep.split not in ("train", "heldout"):
+            raise ConfigError(f"episode {ep.key}: split must be train or heldout, got "
+                              f"{ep.split!r}")
+
+
+def _shard_is_current(parts: str, ep: Episode) -> bool:
+    """Whether the shard of ``ep`` exists, is readable and was recorded with the same
+    settings; a stale or corrupt one is reported and recorded again."""
+    from ado_gym.artifacts import read_npz
+
+    path = _shard_path(parts, ep)
+    if not os.path.exists(path):
+        return False
+    try:
+        shard = read_npz(path, "shard", "it is recorded again")
+    except ArtifactError as exc:
+        print(f"warning: {exc}", file=sys.stderr)
+        return False
+    stored = shard.get("episode_settings")
+    settings = str(stored) if stored is not None and stored.ndim == 0 else None
+    if settings != _episode_json(ep):
+        print(f"note: {path} was recorded with other settings ({settings or 'unknown'}, now "
+              f"{_episode_json(ep)}); recording it again", file=sys.stderr)
+        return False
+    return True
 
 
 def collect(out: str, episodes: list[Episode], workers: int = 2, command: str = "",
             progress: bool = True) -> dict:
     """Run (or resume) the episodes and merge them into ``out``.
 
+    A rerun reuses the shards in ``OUT.parts/`` recorded with the same settings (course,
+    seeds, split, duration) and records the others again. One collection at a time may
+    use an output (``FolderLock`` on ``OUT.parts``); SIGINT or SIGTERM stops every worker
+    (``workers.run_pool``) and keeps the finished shards.
+
     Returns:
         A summary: episodes, samples, seconds of driving, per-split and per-class counts.
     """
     from tqdm import tqdm
 
+    from ado_gym.workers import run_pool
+
+    _check_plan(episodes)
+    check_writable(out, "--out")
     parts = out + ".parts"
-    os.makedirs(parts, exist_ok=True)
-    todo = [ep for ep in episodes if not os.path.exists(_shard_path(parts, ep))]
-    bar = tqdm(total=len(episodes), initial=len(episodes) - len(todo), desc="collect",
-               unit="episode", disable=not progress)
-    if workers > 1 and len(todo) > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for fut in as_completed([pool.submit(_collect_one, (ep, parts)) for ep in todo]):
-                fut.result()
-                bar.update()
-    else:
-        for ep in todo:
-            _collect_one((ep, parts))
-            bar.update()
-    bar.close()
-    summary = merge(out, episodes, parts, command)
-    return summary
+    check_writable(parts, "--out", folder=True)
+    with FolderLock(parts, "another ado-gym collect"):
+        clean_stale_temps(parts, min_age_s=0)
+        todo = [ep for ep in episodes if not _shard_is_current(parts, ep)]
+        with tqdm(total=len(episodes), initial=len(episodes) - len(todo), desc="collect",
+                  unit="episode", disable=not progress) as bar:
+            run_pool(_collect_one, [(ep, parts) for ep in todo], workers,
+                     on_result=lambda i, r: bar.update(), what="collect")
+        return merge(out, episodes, parts, command)
 
 
 def merge(out: str, episodes: list[Episode], parts: str, command: str) -> dict:
     """Concatenate the shards of ``episodes`` and the course grids into ``out`` (atomic)."""
+    from ado_gym.artifacts import read_npz
     from ado_gym.terrain.courses import make_course
 
     course_keys: list[tuple[str, int | None]] = []
@@ -159,15 +206,18 @@ def merge(out: str, episodes: list[Episode], parts: str, command: str) -> dict:
                                                "wheel_classes", "episode")}
     ep_course, ep_seed = [], []
     for e, ep in enumerate(episodes):
-        with np.load(_shard_path(parts, ep), allow_pickle=False) as shard:
-            for k in ("t", "states", "controls", "classes", "wheel_classes"):
-                arrays[k].append(shard[k])
-            arrays["episode"].append(np.full(len(shard["t"]), e, np.int32))
+        shard = read_npz(_shard_path(parts, ep), "shard", "rerun the same collect command")
+        for k in ("t", "states", "controls", "classes", "wheel_classes"):
+            arrays[k].append(shard[k])
+        arrays["episode"].append(np.full(len(shard["t"]), e, np.int32))
         ep_course.append(course_keys.index((ep.course, ep.course_seed)))
         ep_seed.append(ep.seed)
     split = {(ep.course, ep.course_seed): ep.split for ep in episodes}
     data = {k: np.concatenate(v) for k, v in arrays.items()}
     n = sum(len(x) for x in arrays["t"])
+    if n == 0:
+        raise AdoGymError("the episodes recorded no samples (each ended at once); nothing "
+                          f"written to {out}")
     summary = {
         "command": command,
         "episodes": len(episodes),
