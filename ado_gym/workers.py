@@ -82,6 +82,21 @@ def interruptible(what: str = "run"):
         signal.signal(signal.SIGTERM, previous)
 
 
+@contextlib.contextmanager
+def _sigint_blocked():
+    """Block SIGINT while workers are spawned: they inherit the mask, so a Ctrl-C that
+    reaches the whole process group cannot hit a worker before it ignores SIGINT. A
+    SIGINT that arrives meanwhile is delivered to this process when the block ends."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def _die_with_parent(parent_pid: int) -> None:
     """Linux: ask for SIGTERM when the parent dies; exit now if it already has."""
     if not sys.platform.startswith("linux"):
@@ -176,7 +191,8 @@ def run_pool(fn: Callable[[Any], Any], tasks: Iterable, workers: int = 2, *,
                                    initializer=_init_worker,
                                    initargs=(os.getpid(), initializer, initargs))
         try:
-            futures = {pool.submit(fn, task): i for i, task in enumerate(tasks)}
+            with _sigint_blocked():  # workers start (at submit) with SIGINT blocked
+                futures = {pool.submit(fn, task): i for i, task in enumerate(tasks)}
             for fut in as_completed(futures):
                 done(futures[fut], fut.result())
         except BaseException:
