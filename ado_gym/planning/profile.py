@@ -16,14 +16,15 @@ import torch
 
 def profile_models(preset: str = "paper", repeats: int = 20, course: str = "testbed") -> dict:
     """Median planning time (ms) per model of the shipped library."""
+    from ado_gym.config import check_choice, check_number
     from ado_gym.dynamics.library import load_library
     from ado_gym.dynamics.terrain_map import TerrainMap
     from ado_gym.planning.costs import PathCost
     from ado_gym.planning.mppi import MPPI, PRESETS
     from ado_gym.terrain.courses import make_course
 
-    if preset not in PRESETS:
-        raise ValueError(f"unknown planner preset {preset!r}; valid: {', '.join(PRESETS)}")
+    check_choice("--preset", preset, tuple(PRESETS))
+    check_number("--repeats", repeats, 1, 10_000, integer=True)
     c = make_course(course)
     terrain = TerrainMap.from_course(c)
     cost = PathCost.for_course(c, terrain)

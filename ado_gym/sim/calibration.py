@@ -53,7 +53,15 @@ UPHILL = (("concrete", 20.0), ("grass", 20.0), ("sand", 10.0))
 
 
 def terrain_table(seconds: float = 3.0) -> list[dict]:
-    """``measure_class`` for every class on the flat, plus the ``UPHILL`` cases."""
+    """``measure_class`` for every class on the flat, plus the ``UPHILL`` cases.
+
+    Args:
+        seconds: length of each test drive, s, in [0.5, 600] (the speed is averaged over
+            its last 0.5 s).
+    """
+    from ado_gym.config import check_number
+
+    check_number("--seconds", seconds, 0.5, 600.0)
     rows = [measure_class(c.name, 0.0, seconds) for c in TERRAIN_CLASSES]
     rows += [measure_class(name, np.radians(deg), seconds) for name, deg in UPHILL]
     return rows

@@ -19,6 +19,10 @@ START_RGB = (40, 200, 255)
 GOAL_RGB = (255, 60, 60)
 
 
+#: Longest side of a top-down picture, pixels (an 8 m course at 60 px/m is 480).
+MAX_PX = 8192
+
+
 class TopDownView:
     """A north-up picture of a course with a world -> pixel mapping.
 
@@ -33,9 +37,13 @@ class TopDownView:
                  texture: np.ndarray | None = None) -> None:
         import cv2
 
+        from ado_gym.config import check_number
+
+        xmin, xmax, ymin, ymax = course.extent
+        check_number("px_per_m", px_per_m, 0.0, MAX_PX / max(xmax - xmin, ymax - ymin),
+                     low_open=True)
         self.course = course
         self.px_per_m = float(px_per_m)
-        xmin, xmax, ymin, ymax = course.extent
         self.size = (int(round((ymax - ymin) * px_per_m)), int(round((xmax - xmin) * px_per_m)))
         if texture is None:
             texture = paint_texture(course.labels, px_per_cell=2)
