@@ -61,11 +61,14 @@ def check_number(name: str, value: Any, low: float = -math.inf, high: float = ma
             value < high if high_open else value <= high)
     if not ok:
         kind = "an int" if integer else "a finite number"
+
+        def fmt(v):
+            return str(int(v)) if integer else f"{v:g}"
         rng = []
         if low > -math.inf:
-            rng.append(f"{'>' if low_open else '>='} {low:g}")
+            rng.append(f"{'>' if low_open else '>='} {fmt(low)}")
         if high < math.inf:
-            rng.append(f"{'<' if high_open else '<='} {high:g}")
+            rng.append(f"{'<' if high_open else '<='} {fmt(high)}")
         raise ConfigError(f"{name} must be {kind}{' ' if rng else ''}{' and '.join(rng)}, got "
                           f"{value!r}")
     return value

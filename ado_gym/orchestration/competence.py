@@ -42,8 +42,8 @@ from ado_gym.io import atomic_write_bytes
 #: Responsibility a window needs to give a cluster its first estimate.
 FIRST_RESPONSIBILITY = 0.5
 #: Told to the user whenever a saved map cannot be used.
-HOW_TO_REBUILD = ("delete it and rerun the episode with save_competence=PATH (or "
-                  "CompetenceMap.save) to write a new one")
+HOW_TO_REBUILD = ("save a new one with the env option save_competence=PATH (or "
+                  "CompetenceMap.save)")
 _ARRAYS = ("E", "V", "C", "count", "E_k", "V_k", "W_k")
 
 
@@ -151,10 +151,10 @@ class CompetenceMap:
             raise ArtifactError(f"{what} {path}: header eta must be > 0; {fix}")
         if model_names is not None and tuple(model_names) != names:
             raise ArtifactError(f"competence map {path} was made for models {list(names)}, "
-                                f"not {list(model_names)}")
+                                f"not {list(model_names)}; use a map saved by this library")
         if n_clusters is not None and k != n_clusters:
             raise ArtifactError(f"competence map {path} has K={k} clusters, this run uses "
-                                f"K={n_clusters}")
+                                f"K={n_clusters}; use a map saved with K={n_clusters}")
         n = len(names)
         out = cls(names, k, eta, min_weight)
         for key in _ARRAYS:

@@ -16,6 +16,7 @@ variable ``ADO_GYM_TRUST_PICKLE=1``.
 from __future__ import annotations
 
 import os
+import zipfile
 
 import numpy as np
 
@@ -57,6 +58,9 @@ class SB3Selector:
                                 f"`ado-gym train-selector --algo {algo} --out DIR` and use "
                                 f"`{algo}:DIR/model.zip`")
         path = require_file(str(path), f"{algo} selector file", fix)
+        if not zipfile.is_zipfile(path):
+            raise ArtifactError(f"{algo} selector file {path} is corrupt or not a policy file "
+                                f"(not a zip archive); {fix}")
         if policy_file.has_description(path):
             self.policy, _ = policy_file.load_policy(path, algo)
         elif trusted:
