@@ -217,6 +217,25 @@ def _signals_deferred():
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
+def check_install_target(dest: str | os.PathLike, names) -> str:
+    """``dest`` (absolute) if ``install_folder`` may put the files ``names`` there: a new
+    folder, or one that holds nothing but files of those names (an earlier set).
+
+    Raises:
+        ConfigError: ``dest`` is a file, cannot be written, or holds other files (they
+            would be lost: give a new or empty folder).
+    """
+    dest = os.path.abspath(check_writable(os.fspath(dest), "--out", folder=True))
+    if os.path.isdir(dest):
+        other = sorted(n for n in os.listdir(dest)
+                       if n not in names and not n.startswith(TMP_PREFIX))
+        if other:
+            raise ConfigError(f"{dest} holds other files ({', '.join(other[:5])}); these files "
+                              "are written as one set into a folder of their own: give a new "
+                              "or empty folder")
+    return dest
+
+
 def install_folder(dest: str | os.PathLike, files: dict[str, bytes]) -> None:
     """Make ``dest`` a folder holding exactly ``files`` (``{name: content}``), as one unit.
 
@@ -225,20 +244,11 @@ def install_folder(dest: str | os.PathLike, files: dict[str, bytes]) -> None:
     back; the old folder is removed afterwards. Readers see the old set or the new one.
 
     Raises:
-        AdoGymError: ``dest`` is a file, or holds files other than ``files`` (they would
-            be lost: write to a new or empty folder), or the OS refused a write.
+        ConfigError: ``dest`` is not a possible target (``check_install_target``).
+        AdoGymError: the OS refused a write.
     """
-    dest = os.path.abspath(os.fspath(dest))
+    dest = check_install_target(dest, files)
     parent, name = os.path.split(dest)
-    if os.path.exists(dest) and not os.path.isdir(dest):
-        raise AdoGymError(f"cannot write the folder {dest}: a file of that name exists")
-    if os.path.isdir(dest):
-        other = sorted(n for n in os.listdir(dest)
-                       if n not in files and not n.startswith(TMP_PREFIX))
-        if other:
-            raise AdoGymError(f"{dest} holds other files ({', '.join(other[:5])}); these files "
-                              "are written as one set into a folder of their own: give a new "
-                              "or empty folder")
     try:
         os.makedirs(parent, exist_ok=True)
         clean_stale_temps(parent)

@@ -55,6 +55,8 @@ class Case:
         may_pass: returning is fine when ``run`` returns True (it checked the result is
             safe, e.g. an identical load); returning False counts as accepted bad input.
         marker: a file whose appearance means code from the input ran.
+        pending: why the case cannot pass yet (the command-line layer that owns it); the
+            tests expect it to fail until then.
     """
 
     group: str
@@ -62,6 +64,7 @@ class Case:
     run: Callable[[str], object]
     may_pass: bool = False
     marker: str | None = None
+    pending: str | None = None
 
 
 @dataclasses.dataclass
@@ -861,9 +864,115 @@ def make_fixtures(fixtures: str) -> None:
     small_dataset(os.path.join(fixtures, "data.npz"))
 
 
+class _WorkStarted(BaseException):
+    """Raised by a command's work function: the bad option was not refused first."""
+
+
+def _cli(argv: list[str], work: tuple[str, ...] = ()):
+    """Run ``ado-gym ARGV`` in this process; a one-line error with status 2 is a clear error.
+
+    Args:
+        work: ``module:function`` the command would run; if it is called, the option was
+            checked after the work started (a failure even if an error follows).
+    """
+    import importlib
+
+    from ado_gym.cli import main
+    from ado_gym.errors import AdoGymError
+
+    def started(*a, **k):
+        raise _WorkStarted()
+    saved = []
+    for target in work:
+        mod, attr = target.split(":")
+        module = importlib.import_module(mod)
+        saved.append((module, attr, getattr(module, attr)))
+        setattr(module, attr, started)
+    err = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            rc = main(argv)
+    except _WorkStarted:
+        raise RuntimeError("the work started before the bad option was refused") from None
+    finally:
+        for module, attr, real in saved:
+            setattr(module, attr, real)
+    lines = [ln for ln in err.getvalue().splitlines() if ln.strip()]
+    if rc == 2 and len(lines) == 1:
+        raise AdoGymError(lines[0])
+    raise RuntimeError(f"exit status {rc}, stderr {err.getvalue()[-300:]!r}")
+
+
+#: Why the pending command-line cases fail on this branch: the CLI layer owns them.
+CLI_PENDING = "the CLI checks output paths before the work (issue 24, command-line layer)"
+
+
+def cli_cases(fixtures: str) -> list[Case]:
+    """The same bad inputs through ``ado-gym`` itself: one line on stderr, exit status 2."""
+    g = "Command line (ado-gym ...)"
+    log = os.path.join(fixtures, "log.npz")
+    rows = [
+        ("drive --seed -1", ["drive", "--seed", "-1", "--preset", "fast"], (), None),
+        ("drive --selector ppo:<directory>", ["drive", "--selector", "ppo:{f}"], (), None),
+        ("drive --out <directory>", ["drive", "--out", "{f}", "--preset", "fast"],
+         ("ado_gym.eval.drive:drive_episode",), CLI_PENDING),
+        ("drive-table --seeds 0", ["drive-table", "--seeds", "0"], (), None),
+        ("drive-table --json <directory>", ["drive-table", "--json", "{f}"],
+         ("ado_gym.eval.drive:drive_table",), CLI_PENDING),
+        ("render-course testbed --px-per-m 1e6", ["render-course", "testbed", "--px-per-m",
+                                                  "1e6", "--out", "{f}/c.png"], (), None),
+        ("terrain-physics --seconds 0", ["terrain-physics", "--seconds", "0"], (), None),
+        ("collect --seconds -5", ["collect", "--seconds", "-5", "--out", "{f}/d.npz"], (), None),
+        ("collect --out <directory>", ["collect", "--out", "{f}", "--seconds", "1"],
+         ("ado_gym.training.collect:run_episode",), None),
+        ("train-models --data <directory>", ["train-models", "--data", "{f}", "--out",
+                                             "{f}/w"], (), None),
+        ("train-models --out <a file>", ["train-models", "--data", "{data}", "--out", "{data}"],
+         ("ado_gym.training.train_models:train_m2",), None),
+        ("eval-models --data <directory>", ["eval-models", "--data", "{f}"], (), CLI_PENDING),
+        ("train-perception --frames-per-drive 0", ["train-perception", "--frames-per-drive",
+                                                   "0", "--out", "{f}/p/g.npz"],
+         ("ado_gym.perception.train:collect_images",), None),
+        ("train-perception --out <directory>", ["train-perception", "--out", "{f}"],
+         ("ado_gym.perception.train:collect_images",), None),
+        ("profile --repeats -5", ["profile", "--repeats", "-5", "--out", "{f}/p.json"], (),
+         None),
+        ("profile --out <directory>", ["profile", "--out", "{f}"],
+         ("ado_gym.planning.profile:profile_models",), CLI_PENDING),
+        ("compare --out <a file>", ["compare", "--out", "{data}"],
+         ("ado_gym.eval.batch:run_jobs",), None),
+        ("compare --env-kwargs '{\"max_seconds\": \"10\"}'",
+         ["compare", "--out", "{f}/c", "--env-kwargs", '{"max_seconds": "10"}'],
+         ("ado_gym.eval.batch:run_jobs",), None),
+        ("compare --selectors ppo:evil.zip", ["compare", "--out", "{f}/c", "--selectors",
+                                              "ppo:{evil}"], ("ado_gym.eval.batch:run_jobs",),
+         None),
+        ("adapt --out <a file>", ["adapt", "--out", "{data}"], ("ado_gym.eval.batch:run_jobs",),
+         None),
+        ("sweep LOG --out <a file>", ["sweep", log, "--out", "{data}"],
+         ("ado_gym.eval.sweep:sweep",), CLI_PENDING),
+        ("report <a file>", ["report", "{data}"], (), None),
+        ("train-selector --hyperparams '{\"n_steps\": \"x\"}'",
+         ["train-selector", "--hyperparams", '{"n_steps": "x"}', "--out", "{f}/r"], (), None),
+        ("train-selector --out <a file>", ["train-selector", "--out", "{data}"],
+         ("ado_gym.training.train_selector:_vec_env",), None),
+    ]
+    cases = []
+    for name, argv, work, pending in rows:
+        def run(folder, argv=argv, work=work):
+            marker = os.path.join(folder, "ran")
+            values = {"f": folder, "data": small_dataset(os.path.join(folder, "d.npz")),
+                      "evil": evil_sb3_zip(os.path.join(folder, "evil.zip"), marker)}
+            for key, value in values.items():
+                argv = [a.replace("{" + key + "}", value) for a in argv]
+            return _cli(argv, work)
+        cases.append(Case(g, name, run, pending=pending))
+    return cases
+
+
 def all_cases(fixtures: str, signals: bool = True) -> list[Case]:
     """Every case; ``fixtures`` must hold ``make_fixtures``' files."""
-    return (crafted_cases(fixtures) + corruption_cases(fixtures)
+    return (crafted_cases(fixtures) + corruption_cases(fixtures) + cli_cases(fixtures)
             + (signal_cases() if signals else []))
 
 

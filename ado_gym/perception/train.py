@@ -30,7 +30,7 @@ import time
 import numpy as np
 
 from ado_gym.errors import ConfigError
-from ado_gym.io import install_folder
+from ado_gym.io import check_install_target, check_writable, install_folder
 from ado_gym.perception.classifier import DEFAULT_PARAMS_PATH, TerrainGMM, fit_classifier
 from ado_gym.perception.encoder import PatchEncoder, default_encoder
 from ado_gym.perception.features import chroma_spread, ground_mask
@@ -424,6 +424,9 @@ def train_perception(out_path: str | os.PathLike, seed: int = 0,
     """
     out_path = os.fspath(out_path)
     check_train_options(k, frames_per_drive, max_chroma_spread)
+    check_writable(out_path, "--out")
+    check_install_target(os.path.dirname(os.path.abspath(out_path)),
+                         (os.path.basename(out_path), "metadata.json"))
     encoder = encoder or default_encoder()
     start = time.perf_counter()
     if patches is None:

@@ -42,7 +42,7 @@ from ado_gym.dynamics.m3_terrain_net import (
 from ado_gym.dynamics.terrain_map import wrap_angle
 from ado_gym.dynamics.weights import WEIGHTS_DIR, weights_bytes
 from ado_gym.errors import ArtifactError
-from ado_gym.io import install_folder
+from ado_gym.io import check_install_target, install_folder
 from ado_gym.orchestration.residual import discount_weights
 from ado_gym.terrain.classes import CLASS_NAMES
 from ado_gym.training.dataset import load_dataset
@@ -242,6 +242,8 @@ def train_models(data_path: str, out_dir: str, seed: int = 0,
 
     start = time.time()
     cfg, rcfg = DynamicsConfig(), ResidualConfig()
+    names = [os.path.basename(p) for p in (M2_WEIGHTS, M3_WEIGHTS, METADATA)]
+    check_install_target(out_dir, names)  # before training, not after
     data = load_dataset(data_path)
     train_c, held_c = split_courses(data)
     if not train_c or not held_c:

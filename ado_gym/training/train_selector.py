@@ -194,6 +194,9 @@ def train_selector(cfg: TrainConfig, out: str, command: str | None = None) -> di
     from stable_baselines3 import DQN, PPO
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 
+    from ado_gym.io import check_writable
+
+    check_writable(out, "--out", folder=True)
     os.makedirs(out, exist_ok=True)
     torch.set_num_threads(1)
     torch.manual_seed(cfg.seed)

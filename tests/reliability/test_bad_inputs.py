@@ -26,7 +26,12 @@ bad_inputs.make_fixtures(_FIXTURES)
 CASES = bad_inputs.all_cases(_FIXTURES)
 
 
-@pytest.mark.parametrize("case", CASES, ids=[f"{c.group}: {c.name}" for c in CASES])
+def _param(case):
+    marks = [pytest.mark.xfail(strict=True, reason=case.pending)] if case.pending else []
+    return pytest.param(case, id=f"{case.group}: {case.name}", marks=marks)
+
+
+@pytest.mark.parametrize("case", [_param(c) for c in CASES])
 def test_bad_input_ends_in_a_clear_error(case):
     outcome = bad_inputs.run_case(case, _SCRATCH)
     assert not outcome.code_ran, f"code from the file ran: {outcome.detail}"

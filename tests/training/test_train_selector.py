@@ -67,7 +67,7 @@ def test_bad_configs_and_files_are_reported(tmp_path):
     bad.write_bytes(b"garbage")
     with pytest.raises(ValueError, match="model.zip"):
         make_selector(f"ppo:{bad}")
-    with pytest.raises(ValueError, match="does not exist"):
+    with pytest.raises(ValueError, match="missing.zip is missing"):
         make_selector(f"ppo:{tmp_path}/missing.zip")
     with pytest.raises(ValueError, match="no dqn selector ships"):
         make_selector("dqn")
