@@ -40,10 +40,10 @@ class Interrupted(AdoGymError):
         signum: the signal. exit_code: the shell convention, 128 + signal number.
     """
 
-    def __init__(self, signum: int, what: str = "run") -> None:
+    def __init__(self, signum: int, what: str = "run", resumable: bool = True) -> None:
         name = signal.Signals(signum).name
-        super().__init__(f"{what} interrupted by {name}; finished work is kept: rerun the same "
-                         "command to resume")
+        hint = "; finished work is kept: rerun the same command to resume" if resumable else ""
+        super().__init__(f"{what} interrupted by {name}{hint}")
         self.signum = signum
         self.exit_code = 128 + signum
 
@@ -57,7 +57,7 @@ def _on_sigterm(signum, frame) -> None:
 
 
 @contextlib.contextmanager
-def interruptible(what: str = "run"):
+def interruptible(what: str = "run", resumable: bool = True):
     """SIGTERM and SIGINT inside the block become one ``Interrupted`` error.
 
     Without it SIGTERM kills the process at once (no cleanup runs) and Ctrl-C raises a
@@ -75,9 +75,9 @@ def interruptible(what: str = "run"):
     try:
         yield
     except KeyboardInterrupt:
-        raise Interrupted(signal.SIGINT, what) from None
+        raise Interrupted(signal.SIGINT, what, resumable) from None
     except _Terminated:
-        raise Interrupted(signal.SIGTERM, what) from None
+        raise Interrupted(signal.SIGTERM, what, resumable) from None
     finally:
         signal.signal(signal.SIGTERM, previous)
 
@@ -148,7 +148,8 @@ def _stop(pool) -> None:
 
 def run_pool(fn: Callable[[Any], Any], tasks: Iterable, workers: int = 2, *,
              on_result: Callable[[int, Any], None] | None = None, what: str = "run",
-             initializer: Callable | None = None, initargs: tuple = ()) -> list:
+             resumable: bool = True, initializer: Callable | None = None,
+             initargs: tuple = ()) -> list:
     """``[fn(task) for task in tasks]``, computed in worker processes.
 
     Args:
@@ -158,6 +159,8 @@ def run_pool(fn: Callable[[Any], Any], tasks: Iterable, workers: int = 2, *,
         on_result: called in this process as ``on_result(index, result)`` as each task
             finishes (progress bars, writing results as they come).
         what: names the run in the ``Interrupted`` message (e.g. ``"collect"``).
+        resumable: the message says that a rerun resumes (the results are saved as they
+            come); False for runs that keep nothing.
         initializer, initargs: run once in each worker (after the signal setup).
 
     Returns:
@@ -176,7 +179,7 @@ def run_pool(fn: Callable[[Any], Any], tasks: Iterable, workers: int = 2, *,
         if on_result is not None:
             on_result(i, result)
 
-    with interruptible(what):
+    with interruptible(what, resumable):
         if workers <= 1 or len(tasks) <= 1:
             if initializer is not None:
                 initializer(*initargs)

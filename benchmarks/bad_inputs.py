@@ -842,6 +842,11 @@ def signal_cases() -> list[Case]:
                 os.path.join(folder, "d.npz"), "--train-courses", "4", "--heldout-courses", "0",
                 "--named-repeats", "0", "--seconds", "60", "--workers", "2"]
 
+    def drive_table_argv(folder):
+        return [sys.executable, "-m", "ado_gym.cli", "drive-table", "--courses", "flat",
+                "--selectors", "M1", "M2", "--seeds", "2", "--workers", "2", "--preset", "fast",
+                "--perception", "privileged"]
+
     return [
         Case(g, "SIGTERM to the parent of a worker pool", _signal_case(pool_argv,
                                                                        signal.SIGTERM)),
@@ -853,6 +858,8 @@ def signal_cases() -> list[Case]:
             compare_argv, signal.SIGTERM, settle_s=3.0)),
         Case(g, "Ctrl-C to `ado-gym collect --workers 2` mid-episode", _signal_case(
             collect_argv, signal.SIGINT, group=True, settle_s=2.0)),
+        Case(g, "SIGTERM to `ado-gym drive-table --workers 2` mid-episode", _signal_case(
+            drive_table_argv, signal.SIGTERM, settle_s=3.0)),
     ]
 
 

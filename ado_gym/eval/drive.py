@@ -42,7 +42,7 @@ def drive_episode(course: str, selector_spec: str, seed: int = 0, planner: str =
 
     check_number("--seed", seed, 0, 2**32 - 1, integer=True)
     selector = make_selector(selector_for(selector_spec))
-    with interruptible("drive"):
+    with interruptible("drive", resumable=False):
         env = make_env(course, planner, perception, **env_kwargs)
         try:
             record = run_episode(env, selector, seed=seed)
@@ -135,7 +135,7 @@ def drive_table(courses, selectors, seeds: int, planner: str, perception: str,
             for k in range(first_seed, first_seed + seeds)]
     with tqdm(total=len(jobs), desc="drive") as bar:
         return run_pool(_job, jobs, workers, on_result=lambda i, r: bar.update(),
-                        what="drive-table")
+                        what="drive-table", resumable=False)
 
 
 def format_drive_table(rows: list[dict]) -> str:

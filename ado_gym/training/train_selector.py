@@ -19,6 +19,7 @@ two cores without oversubscribing them.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import glob
@@ -195,6 +196,7 @@ def train_selector(cfg: TrainConfig, out: str, command: str | None = None) -> di
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 
     from ado_gym.io import check_writable
+    from ado_gym.workers import interruptible
 
     check_writable(out, "--out", folder=True)
     os.makedirs(out, exist_ok=True)
@@ -226,12 +228,15 @@ def train_selector(cfg: TrainConfig, out: str, command: str | None = None) -> di
     # the eval env runs in this process while training envs are subprocesses: same envs
     warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
     try:
-        model.learn(cfg.timesteps, callback=callbacks, progress_bar=cfg.progress_bar,
-                    tb_log_name=cfg.algo)
+        with interruptible("train-selector", resumable=False):
+            model.learn(cfg.timesteps, callback=callbacks, progress_bar=cfg.progress_bar,
+                        tb_log_name=cfg.algo)
     finally:
-        env.close()
-        if eval_env is not None:
-            eval_env.close()
+        # after Ctrl-C the env workers have already left (SB3 ends them on SIGINT)
+        for vec in (env, eval_env):
+            with contextlib.suppress(BrokenPipeError, EOFError, ConnectionError):
+                if vec is not None:
+                    vec.close()
     seconds = time.perf_counter() - t0
     save_model(model, os.path.join(out, "model.zip"), cfg.algo)
     meta = {
