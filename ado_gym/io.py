@@ -20,6 +20,7 @@ import contextlib
 import ctypes
 import errno
 import os
+import re
 import shutil
 import signal
 import tempfile
@@ -35,6 +36,8 @@ TMP_PREFIX = ".tmp-"
 STALE_AFTER_S = 600.0
 #: Longest file name most file systems take (ext4, xfs, btrfs, tmpfs).
 NAME_MAX = 255
+#: The names ``tempfile.mkstemp``/``mkdtemp`` give with ``TMP_PREFIX`` and a ``-name`` suffix.
+_TMP_NAME = re.compile(r"^\.tmp-[a-z0-9_]{8}-.")
 
 
 def _tmp_suffix(name: str) -> str:
@@ -98,28 +101,39 @@ def check_writable(path: str | os.PathLike, what: str = "output", folder: bool =
 
 
 def clean_stale_temps(folder: str | os.PathLike, min_age_s: float = STALE_AFTER_S,
-                      recursive: bool = False) -> list[str]:
-    """Remove ``.tmp-*`` files and folders older than ``min_age_s`` under ``folder``.
+                      recursive: bool = False, max_depth: int = 3) -> list[str]:
+    """Remove the temp files and folders this package leaves when killed mid-write
+    (``.tmp-`` + 8 random characters + ``-name``) older than ``min_age_s`` in ``folder``.
+
+    Args:
+        recursive: also in subfolders, ``max_depth`` levels down (files only there: a batch
+            output's ``logs/<selector>/`` folders).
 
     Call it with ``min_age_s=0`` only while holding the folder's ``FolderLock`` (no other
     writer can be mid-write then). Returns the removed paths.
     """
-    folder = os.fspath(folder)
+    folder = os.path.abspath(os.fspath(folder))
     removed = []
     now = time.time()
+    base_depth = folder.rstrip(os.sep).count(os.sep)
     walk = os.walk(folder) if recursive else [(folder, [], [])]
-    for root, _, _ in walk:
+    for root, dirs, _ in walk:
+        depth = root.rstrip(os.sep).count(os.sep) - base_depth
+        if depth >= max_depth:
+            dirs[:] = []
         try:
             entries = list(os.scandir(root))
         except OSError:
             continue
         for entry in entries:
-            if not entry.name.startswith(TMP_PREFIX):
+            if not _TMP_NAME.match(entry.name):
                 continue
             try:
-                if now - entry.stat(follow_symlinks=False).st_mtime < min_age_s:
+                is_dir = entry.is_dir(follow_symlinks=False)
+                if (is_dir and depth > 0) or now - entry.stat(
+                        follow_symlinks=False).st_mtime < min_age_s:
                     continue
-                if entry.is_dir(follow_symlinks=False):
+                if is_dir:
                     shutil.rmtree(entry.path)
                 else:
                     os.unlink(entry.path)
@@ -268,7 +282,7 @@ def install_folder(dest: str | os.PathLike, files: dict[str, bytes]) -> None:
             if not os.path.isdir(dest):
                 os.rename(tmp, dest)
             elif not _exchange(tmp, dest):
-                old = tempfile.mkdtemp(dir=parent, prefix=TMP_PREFIX, suffix="-old")
+                old = tempfile.mkdtemp(dir=parent, prefix=TMP_PREFIX, suffix=_tmp_suffix(name))
                 os.rename(dest, os.path.join(old, name))
                 os.rename(tmp, dest)
                 tmp = old

@@ -33,5 +33,5 @@ def test_ado_episode_scores_every_model_and_saves_the_competence_map(tmp_path):
 
 
 def test_bad_prior_is_a_clear_error(tmp_path):
-    with pytest.raises(ValueError, match="does not exist"):
+    with pytest.raises(ValueError, match="none.npz is missing"):
         gym.make("ADOOffroadFast-v0", competence_prior=str(tmp_path / "none.npz"))
