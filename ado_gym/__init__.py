@@ -10,10 +10,20 @@ __version__ = "0.1.0"
 #: reward or observation change.
 ENV_SPECS = {
     "ADOOffroad-v0": ({"course": "testbed", "planner": "paper", "perception": "camera"}, 1200),
-    "ADOOffroadProcedural-v0": ({"course": "procedural", "planner": "paper",
-                                 "perception": "camera"}, 1200),
-    "ADOOffroadFast-v0": ({"course": "testbed", "planner": "fast", "perception": "privileged",
-                           "decision_every": 10, "max_seconds": 90.0}, 450),
+    "ADOOffroadProcedural-v0": (
+        {"course": "procedural", "planner": "paper", "perception": "camera"},
+        1200,
+    ),
+    "ADOOffroadFast-v0": (
+        {
+            "course": "testbed",
+            "planner": "fast",
+            "perception": "privileged",
+            "decision_every": 10,
+            "max_seconds": 90.0,
+        },
+        450,
+    ),
 }
 ENV_IDS = tuple(ENV_SPECS)
 
@@ -24,8 +34,12 @@ def register_envs() -> None:
 
     for env_id, (kwargs, max_steps) in ENV_SPECS.items():
         if env_id not in gym.registry:
-            gym.register(env_id, entry_point="ado_gym.envs.ado_offroad:ADOOffroadEnv",
-                         kwargs=dict(kwargs), max_episode_steps=max_steps)
+            gym.register(
+                env_id,
+                entry_point="ado_gym.envs.ado_offroad:ADOOffroadEnv",
+                kwargs=dict(kwargs),
+                max_episode_steps=max_steps,
+            )
 
 
 try:  # registering needs only gymnasium, which is a dependency

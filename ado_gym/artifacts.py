@@ -71,8 +71,10 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> np.ndarray:
             raise ValueError(f"{info.filename} holds Python objects (would need pickle)")
         nbytes = math.prod(shape) * dtype.itemsize
         if nbytes > min(MAX_ARRAY_BYTES, info.file_size):
-            raise ValueError(f"{info.filename} declares {nbytes} bytes of data but holds at "
-                             f"most {info.file_size}")
+            raise ValueError(
+                f"{info.filename} declares {nbytes} bytes of data but holds at "
+                f"most {info.file_size}"
+            )
         data = fh.read(nbytes)
         if len(data) != nbytes:
             raise ValueError(f"{info.filename} is truncated")
@@ -81,8 +83,9 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> np.ndarray:
     return np.frombuffer(data, dtype=dtype).reshape(shape, order=order).copy(order=order)
 
 
-def read_npz(path: str | os.PathLike, what: str, rebuild: str,
-             required: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+def read_npz(
+    path: str | os.PathLike, what: str, rebuild: str, required: tuple[str, ...] = ()
+) -> dict[str, np.ndarray]:
     """Every array of an ``.npz`` file, read without pickle and fully verified.
 
     Args:
@@ -113,8 +116,7 @@ def read_npz(path: str | os.PathLike, what: str, rebuild: str,
     return arrays
 
 
-def json_field(arrays: dict[str, np.ndarray], key: str, path: str, what: str,
-               rebuild: str) -> Any:
+def json_field(arrays: dict[str, np.ndarray], key: str, path: str, what: str, rebuild: str) -> Any:
     """The JSON document stored as the 0-d string array ``arrays[key]``."""
     a = arrays.get(key)
     if a is None or a.dtype.kind != "U" or a.ndim != 0:
@@ -137,9 +139,17 @@ def read_json(path: str | os.PathLike, what: str, rebuild: str) -> Any:
         raise corrupt(path, what, rebuild, _reason(exc)) from exc
 
 
-def check_array(a: Any, name: str, path: str, what: str, rebuild: str,
-                shape: tuple[int | None, ...] | None = None, kind: str = "f",
-                finite: bool = True, low: float | None = None) -> np.ndarray:
+def check_array(
+    a: Any,
+    name: str,
+    path: str,
+    what: str,
+    rebuild: str,
+    shape: tuple[int | None, ...] | None = None,
+    kind: str = "f",
+    finite: bool = True,
+    low: float | None = None,
+) -> np.ndarray:
     """``a`` as an array of the expected shape and kind, else an ``ArtifactError``.
 
     Args:
@@ -153,8 +163,10 @@ def check_array(a: Any, name: str, path: str, what: str, rebuild: str,
         problem = f"is not an array ({type(a).__name__})"
     elif a.dtype.kind not in kind:
         problem = f"has dtype {a.dtype}, expected kind {kind!r}"
-    elif shape is not None and (a.ndim != len(shape) or any(
-            s is not None and s != n for s, n in zip(shape, a.shape, strict=True))):
+    elif shape is not None and (
+        a.ndim != len(shape)
+        or any(s is not None and s != n for s, n in zip(shape, a.shape, strict=True))
+    ):
         want = tuple("*" if s is None else s for s in shape)
         problem = f"has shape {a.shape}, expected {want}"
     elif finite and a.dtype.kind == "f" and not np.isfinite(a).all():
@@ -166,15 +178,23 @@ def check_array(a: Any, name: str, path: str, what: str, rebuild: str,
     return a
 
 
-def check_number(value: Any, name: str, path: str, what: str, rebuild: str,
-                 low: float = -math.inf, high: float = math.inf,
-                 integer: bool = False) -> float:
+def check_number(
+    value: Any,
+    name: str,
+    path: str,
+    what: str,
+    rebuild: str,
+    low: float = -math.inf,
+    high: float = math.inf,
+    integer: bool = False,
+) -> float:
     """A finite JSON number in ``[low, high]`` (an integer when asked), else an error."""
     ok = isinstance(value, (int, float)) and not isinstance(value, bool)
     ok = ok and math.isfinite(value) and low <= value <= high
     ok = ok and (not integer or float(value).is_integer())
     if not ok:
         kind = "an integer" if integer else "a finite number"
-        raise ArtifactError(f"{what} {path}: {name} must be {kind} in [{low:g}, {high:g}], "
-                            f"got {value!r}; {rebuild}")
+        raise ArtifactError(
+            f"{what} {path}: {name} must be {kind} in [{low:g}, {high:g}], got {value!r}; {rebuild}"
+        )
     return int(value) if integer else float(value)

@@ -27,8 +27,9 @@ def from_dict(cls: type[T], values: Mapping[str, Any] | None) -> T:
             the message lists the fields.
     """
     if values is not None and not isinstance(values, Mapping):
-        raise ConfigError(f"{cls.__name__} settings must be an object of key: value, got "
-                          f"{values!r}")
+        raise ConfigError(
+            f"{cls.__name__} settings must be an object of key: value, got {values!r}"
+        )
     values = dict(values or {})
     names = [f.name for f in dataclasses.fields(cls)]
     unknown = sorted(set(values) - set(names), key=str)
@@ -39,9 +40,16 @@ def from_dict(cls: type[T], values: Mapping[str, Any] | None) -> T:
     return cls(**values)
 
 
-def check_number(name: str, value: Any, low: float = -math.inf, high: float = math.inf, *,
-                 low_open: bool = False, high_open: bool = False,
-                 integer: bool = False) -> float | int:
+def check_number(
+    name: str,
+    value: Any,
+    low: float = -math.inf,
+    high: float = math.inf,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+    integer: bool = False,
+) -> float | int:
     """``value`` if it is a finite number in the range, else a ``ConfigError`` naming it.
 
     Booleans are not numbers here (``True`` would pass as 1), nor are strings ("10").
@@ -54,23 +62,27 @@ def check_number(name: str, value: Any, low: float = -math.inf, high: float = ma
     if integer:
         ok = isinstance(value, numbers.Integral) and not isinstance(value, bool)
     else:
-        ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(
-            value)
+        ok = (
+            isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+        )
     if ok:
         ok = (value > low if low_open else value >= low) and (
-            value < high if high_open else value <= high)
+            value < high if high_open else value <= high
+        )
     if not ok:
         kind = "an int" if integer else "a finite number"
 
         def fmt(v):
             return str(int(v)) if integer else f"{v:g}"
+
         rng = []
         if low > -math.inf:
             rng.append(f"{'>' if low_open else '>='} {fmt(low)}")
         if high < math.inf:
             rng.append(f"{'<' if high_open else '<='} {fmt(high)}")
-        raise ConfigError(f"{name} must be {kind}{' ' if rng else ''}{' and '.join(rng)}, got "
-                          f"{value!r}")
+        raise ConfigError(
+            f"{name} must be {kind}{' ' if rng else ''}{' and '.join(rng)}, got {value!r}"
+        )
     return value
 
 

@@ -64,8 +64,9 @@ def _write_error(path: str, exc: OSError) -> AdoGymError:
     reason = exc.strerror or type(exc).__name__
     if exc.errno == errno.ENAMETOOLONG:
         reason += f" (a file name may have at most {NAME_MAX} characters)"
-    return AdoGymError(f"cannot write {path}: {reason}; choose a writable folder and a "
-                       "shorter name")
+    return AdoGymError(
+        f"cannot write {path}: {reason}; choose a writable folder and a shorter name"
+    )
 
 
 def check_writable(path: str | os.PathLike, what: str = "output", folder: bool = False) -> str:
@@ -88,8 +89,9 @@ def check_writable(path: str | os.PathLike, what: str = "output", folder: bool =
         raise ConfigError(f"{what}: {path} is a folder; give a file name")
     too_long = [p for p in full.split(os.sep) if len(os.fsencode(p)) > NAME_MAX]
     if too_long:
-        raise ConfigError(f"{what}: the name {too_long[0][:40]}... has more than {NAME_MAX} "
-                          "characters")
+        raise ConfigError(
+            f"{what}: the name {too_long[0][:40]}... has more than {NAME_MAX} characters"
+        )
     probe = full if folder and os.path.isdir(full) else os.path.dirname(full)
     while not os.path.exists(probe):
         probe = os.path.dirname(probe)
@@ -100,8 +102,12 @@ def check_writable(path: str | os.PathLike, what: str = "output", folder: bool =
     return path
 
 
-def clean_stale_temps(folder: str | os.PathLike, min_age_s: float = STALE_AFTER_S,
-                      recursive: bool = False, max_depth: int = 3) -> list[str]:
+def clean_stale_temps(
+    folder: str | os.PathLike,
+    min_age_s: float = STALE_AFTER_S,
+    recursive: bool = False,
+    max_depth: int = 3,
+) -> list[str]:
     """Remove the temp files and folders this package leaves when killed mid-write
     (``.tmp-`` + 8 random characters + ``-name``) older than ``min_age_s`` in ``folder``.
 
@@ -131,7 +137,8 @@ def clean_stale_temps(folder: str | os.PathLike, min_age_s: float = STALE_AFTER_
             try:
                 is_dir = entry.is_dir(follow_symlinks=False)
                 if (is_dir and depth > 0) or now - entry.stat(
-                        follow_symlinks=False).st_mtime < min_age_s:
+                    follow_symlinks=False
+                ).st_mtime < min_age_s:
                     continue
                 if is_dir:
                     shutil.rmtree(entry.path)
@@ -181,8 +188,9 @@ def _clean_own_temps(folder: str, name: str) -> None:
     import glob
 
     now = time.time()
-    for tmp in glob.glob(os.path.join(glob.escape(folder), TMP_PREFIX + "*"
-                                      + glob.escape(_tmp_suffix(name)))):
+    for tmp in glob.glob(
+        os.path.join(glob.escape(folder), TMP_PREFIX + "*" + glob.escape(_tmp_suffix(name)))
+    ):
         with contextlib.suppress(OSError):
             if now - os.stat(tmp).st_mtime > STALE_AFTER_S:
                 os.unlink(tmp)
@@ -206,8 +214,13 @@ def _exchange(a: str, b: str) -> bool:
         renameat2 = libc.renameat2
     except (OSError, AttributeError):
         return False
-    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
-                          ctypes.c_uint]
+    renameat2.argtypes = [
+        ctypes.c_int,
+        ctypes.c_char_p,
+        ctypes.c_int,
+        ctypes.c_char_p,
+        ctypes.c_uint,
+    ]
     if renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
         return True
     err = ctypes.get_errno()
@@ -241,12 +254,15 @@ def check_install_target(dest: str | os.PathLike, names) -> str:
     """
     dest = os.path.abspath(check_writable(os.fspath(dest), "--out", folder=True))
     if os.path.isdir(dest):
-        other = sorted(n for n in os.listdir(dest)
-                       if n not in names and not n.startswith(TMP_PREFIX))
+        other = sorted(
+            n for n in os.listdir(dest) if n not in names and not n.startswith(TMP_PREFIX)
+        )
         if other:
-            raise ConfigError(f"{dest} holds other files ({', '.join(other[:5])}); these files "
-                              "are written as one set into a folder of their own: give a new "
-                              "or empty folder")
+            raise ConfigError(
+                f"{dest} holds other files ({', '.join(other[:5])}); these files "
+                "are written as one set into a folder of their own: give a new "
+                "or empty folder"
+            )
     return dest
 
 
@@ -337,8 +353,10 @@ class FolderLock:
             with contextlib.suppress(OSError, ValueError):
                 with open(self.path) as fh:
                     holder = f" (pid {int(fh.read().split()[0])})"
-            raise AdoGymError(f"{self.folder} is in use by {self.what}{holder}; wait for it "
-                              "to finish or give another --out folder") from None
+            raise AdoGymError(
+                f"{self.folder} is in use by {self.what}{holder}; wait for it "
+                "to finish or give another --out folder"
+            ) from None
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()} {time.strftime('%Y-%m-%dT%H:%M:%S')}\n".encode())
         self._fd = fd

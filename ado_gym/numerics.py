@@ -87,13 +87,16 @@ def cached_constants(maxsize: int):
     inference tensor, which autograd (training) refuses to save for backward.
     Callers must not modify the returned tensors.
     """
+
     def wrap(build):
         @functools.lru_cache(maxsize=maxsize)
         @functools.wraps(build)
         def cached(*args):
             with torch.inference_mode(False):
                 return build(*args)
+
         return cached
+
     return wrap
 
 
@@ -123,11 +126,15 @@ def keep_freed_memory() -> bool:
     """
     if os.environ.get(MALLOC_ENV, "") == "default" or platform.libc_ver()[0] != "glibc":
         return False
-    if any(os.environ.get(f"MALLOC_{name}_") for name in
-           ("MMAP_THRESHOLD", "TRIM_THRESHOLD", "TOP_PAD")):
+    if any(
+        os.environ.get(f"MALLOC_{name}_")
+        for name in ("MMAP_THRESHOLD", "TRIM_THRESHOLD", "TOP_PAD")
+    ):
         return False
     libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
     # mallopt returns 1 on success; setting either threshold also stops glibc from
     # raising the mmap threshold on the fly, so both are set
-    return bool(libc.mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD)
-                and libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD))
+    return bool(
+        libc.mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD)
+        and libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)
+    )

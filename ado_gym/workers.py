@@ -68,7 +68,8 @@ def interruptible(what: str = "run", resumable: bool = True):
     import multiprocessing as mp
 
     if threading.current_thread() is not threading.main_thread() or (
-            mp.parent_process() is not None):
+        mp.parent_process() is not None
+    ):
         yield
         return
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
@@ -146,10 +147,17 @@ def _stop(pool) -> None:
                 p.join(STOP_TIMEOUT_S)
 
 
-def run_pool(fn: Callable[[Any], Any], tasks: Iterable, workers: int = 2, *,
-             on_result: Callable[[int, Any], None] | None = None, what: str = "run",
-             resumable: bool = True, initializer: Callable | None = None,
-             initargs: tuple = ()) -> list:
+def run_pool(
+    fn: Callable[[Any], Any],
+    tasks: Iterable,
+    workers: int = 2,
+    *,
+    on_result: Callable[[int, Any], None] | None = None,
+    what: str = "run",
+    resumable: bool = True,
+    initializer: Callable | None = None,
+    initargs: tuple = (),
+) -> list:
     """``[fn(task) for task in tasks]``, computed in worker processes.
 
     Args:
@@ -189,10 +197,12 @@ def run_pool(fn: Callable[[Any], Any], tasks: Iterable, workers: int = 2, *,
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)),
-                                   mp_context=mp.get_context("spawn"),
-                                   initializer=_init_worker,
-                                   initargs=(os.getpid(), initializer, initargs))
+        pool = ProcessPoolExecutor(
+            max_workers=min(workers, len(tasks)),
+            mp_context=mp.get_context("spawn"),
+            initializer=_init_worker,
+            initargs=(os.getpid(), initializer, initargs),
+        )
         try:
             with _sigint_blocked():  # workers start (at submit) with SIGINT blocked
                 futures = {pool.submit(fn, task): i for i, task in enumerate(tasks)}

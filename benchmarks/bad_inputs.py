@@ -103,6 +103,7 @@ def run_case(case: Case, scratch: str) -> Outcome:
 
 # -- helpers -----------------------------------------------------------------------------------
 
+
 def _write(folder: str, name: str, data: bytes | str) -> str:
     path = os.path.join(folder, name)
     with open(path, "wb") as fh:
@@ -136,9 +137,13 @@ def evil_sb3_zip(path: str, marker: str) -> str:
     """An SB3-style zip whose ``data`` entry carries a cloudpickle payload (as SB3 stores
     spaces and classes): SB3's ``load`` runs it while reading the file."""
     payload = base64.b64encode(pickle.dumps(_Evil(marker))).decode()
-    data = {"policy_class": {":type:": "<class 'abc.ABCMeta'>", ":serialized:": payload},
-            "observation_space": {":type:": "<class 'gymnasium.spaces.dict.Dict'>",
-                                  ":serialized:": payload}}
+    data = {
+        "policy_class": {":type:": "<class 'abc.ABCMeta'>", ":serialized:": payload},
+        "observation_space": {
+            ":type:": "<class 'gymnasium.spaces.dict.Dict'>",
+            ":serialized:": payload,
+        },
+    }
     with zipfile.ZipFile(path, "w") as zf:
         zf.writestr("data", json.dumps(data))
         zf.writestr("policy.pth", b"")
@@ -183,20 +188,36 @@ def small_log(path: str, steps: int = 12, nan: bool = False) -> str:
         "terrain_now": np.full((steps, k), 0.2, np.float32),
         "terrain_ahead": np.full((steps, k), 0.2, np.float32),
         "vehicle": rng.random((steps, 8)).astype(np.float32),
-        "action": rng.integers(0, n, steps), "errors": rng.random((steps, n)),
-        "reward": rng.random(steps), "latency_ms": np.full(steps, 2.7),
-        "overhead_ms": np.full(steps, 1.0), "terrain_class": np.zeros(steps, np.int64),
-        "progress_m": np.linspace(0, 3, steps), "time_s": np.linspace(0, 1, steps),
+        "action": rng.integers(0, n, steps),
+        "errors": rng.random((steps, n)),
+        "reward": rng.random(steps),
+        "latency_ms": np.full(steps, 2.7),
+        "overhead_ms": np.full(steps, 1.0),
+        "terrain_class": np.zeros(steps, np.int64),
+        "progress_m": np.linspace(0, 3, steps),
+        "time_s": np.linspace(0, 1, steps),
         "states": rng.random((c, 12)).astype(np.float32),
         "controls": rng.random((c, 2)).astype(np.float32),
-        "cycle_model": np.zeros(c, np.int64), "model_latency_ms": np.array([2.7, 12.5, 17.4]),
-        "model_names": np.array(["M1", "M2", "M3"]), "replay_ms": np.array([0.6, 1.9, 2.3]),
+        "cycle_model": np.zeros(c, np.int64),
+        "model_latency_ms": np.array([2.7, 12.5, 17.4]),
+        "model_names": np.array(["M1", "M2", "M3"]),
+        "replay_ms": np.array([0.6, 1.9, 2.3]),
         "inactive_every": np.asarray(5),
     }
     if nan:
         arrays["reward"][3] = np.nan
-    write_log(path, arrays, {"env_id": "ADOOffroadFast-v0", "env_kwargs": {}, "options": {},
-                             "selector": "fixed-m1", "seed": 0, "metrics": {"success": True}})
+    write_log(
+        path,
+        arrays,
+        {
+            "env_id": "ADOOffroadFast-v0",
+            "env_kwargs": {},
+            "options": {},
+            "selector": "fixed-m1",
+            "seed": 0,
+            "metrics": {"success": True},
+        },
+    )
     return path
 
 
@@ -205,14 +226,14 @@ def small_dataset(path: str, samples: int = 200) -> str:
     rng = np.random.default_rng(0)
     half = samples // 2
     data = {
-        "t": np.concatenate([np.arange(half), np.arange(samples - half)]).astype(np.float32)
-        * 0.02,
+        "t": np.concatenate([np.arange(half), np.arange(samples - half)]).astype(np.float32) * 0.02,
         "states": rng.random((samples, 12)).astype(np.float32),
         "controls": rng.uniform(-1, 1, (samples, 2)).astype(np.float32),
         "classes": np.zeros(samples, np.uint8),
         "wheel_classes": np.zeros((samples, 4), np.uint8),
         "episode": np.repeat([0, 1], [half, samples - half]).astype(np.int32),
-        "episode_course": np.array([0, 1], np.int32), "episode_seed": np.array([1, 2]),
+        "episode_course": np.array([0, 1], np.int32),
+        "episode_seed": np.array([1, 2]),
         "course_names": np.array(["flat", "testbed"]),
         "course_split": np.array(["train", "heldout"]),
         "course_heights": np.zeros((2, 17, 17), np.float32),
@@ -240,6 +261,7 @@ def competence_map_file(path: str) -> str:
 
 # -- the corruption suite ----------------------------------------------------------------------
 
+
 def _artefacts(fixtures: str) -> dict[str, tuple[str, Callable[[str], object]]]:
     """{name: (file, load(path) -> comparable content)} of every artefact the suite damages."""
     from ado_gym.dynamics.m2_residual import M2_WEIGHTS, BicycleResidual
@@ -266,13 +288,21 @@ def _artefacts(fixtures: str) -> dict[str, tuple[str, Callable[[str], object]]]:
     return {
         "M2 weights (m2_residual.npz)": (M2_WEIGHTS, lambda p: state(BicycleResidual.load(p))),
         "M3 weights (m3_terrain.npz)": (M3_WEIGHTS, lambda p: state(TerrainNet.load(p))),
-        "perception parameters (terrain_gmm.npz)": (DEFAULT_PARAMS_PATH, lambda p: arrays(
-            TerrainGMM.load(p), ("feature_mean", "pca_components", "means", "weights"))),
-        "competence map (.npz)": (os.path.join(fixtures, "cm.npz"),
-                                  lambda p: arrays(CompetenceMap.load(p), ("E", "V", "E_k"))),
+        "perception parameters (terrain_gmm.npz)": (
+            DEFAULT_PARAMS_PATH,
+            lambda p: arrays(
+                TerrainGMM.load(p), ("feature_mean", "pca_components", "means", "weights")
+            ),
+        ),
+        "competence map (.npz)": (
+            os.path.join(fixtures, "cm.npz"),
+            lambda p: arrays(CompetenceMap.load(p), ("E", "V", "E_k")),
+        ),
         "latency profile (profile.json)": (DEFAULT_PROFILE, latency),
-        "PPO selector (ppo_fast.zip)": (SHIPPED["ppo"], lambda p: state(
-            SB3Selector("ppo", p).policy)),
+        "PPO selector (ppo_fast.zip)": (
+            SHIPPED["ppo"],
+            lambda p: state(SB3Selector("ppo", p).policy),
+        ),
         "episode log (.npz)": (os.path.join(fixtures, "log.npz"), lambda p: read_log(p)[0]),
         "dataset (collect output)": (os.path.join(fixtures, "data.npz"), load_dataset),
     }
@@ -302,27 +332,41 @@ def corruption_cases(fixtures: str) -> list[Case]:
         base = os.path.basename(path)
         cuts = sorted({0, 1, n // 8, n // 4, n // 2, 3 * n // 4, n - 22, n - 1})[:TRUNCATIONS]
         for cut in cuts:
+
             def run(folder, cut=cut, base=base, load=load, ref=reference, raw=original):
                 return _same(load(_write(folder, base, raw[:cut])), ref)
-            cases.append(Case(f"Corrupt files: {name}", f"truncated to {cut} of {n} bytes", run,
-                              may_pass=True))
+
+            cases.append(
+                Case(
+                    f"Corrupt files: {name}", f"truncated to {cut} of {n} bytes", run, may_pass=True
+                )
+            )
         rng = np.random.default_rng(24)
-        positions = np.unique(np.concatenate([np.linspace(0, n - 1, FLIPS // 2).astype(int),
-                                              rng.integers(0, n, FLIPS)]))[:FLIPS]
+        positions = np.unique(
+            np.concatenate(
+                [np.linspace(0, n - 1, FLIPS // 2).astype(int), rng.integers(0, n, FLIPS)]
+            )
+        )[:FLIPS]
         for pos in positions:
             bit = int(pos) % 8
 
-            def run(folder, pos=int(pos), bit=bit, base=base, load=load, ref=reference,
-                    raw=original):
+            def run(
+                folder, pos=int(pos), bit=bit, base=base, load=load, ref=reference, raw=original
+            ):
                 data = bytearray(raw)
                 data[pos] ^= 1 << bit
                 return _same(load(_write(folder, base, bytes(data))), ref)
-            cases.append(Case(f"Corrupt files: {name}", f"bit {bit} of byte {pos} flipped", run,
-                              may_pass=True))
+
+            cases.append(
+                Case(
+                    f"Corrupt files: {name}", f"bit {bit} of byte {pos} flipped", run, may_pass=True
+                )
+            )
     return cases
 
 
 # -- the catalogue -----------------------------------------------------------------------------
+
 
 def crafted_cases(fixtures: str) -> list[Case]:
     """Hand-made bad files and values, grouped by input class."""
@@ -349,22 +393,35 @@ def crafted_cases(fixtures: str) -> list[Case]:
 
     # 1. selector files: code planted in a policy file must never run
     g = "Selector files (untrusted code)"
-    for spec_name, spec in (("ppo:evil.zip (cloudpickle payload in SB3's data entry)", "ppo:{}"),
-                            ("ppo:path=evil.zip,trust=0", "ppo:path={},trust=0"),
-                            ("dqn:evil.zip", "dqn:{}")):
+    for spec_name, spec in (
+        ("ppo:evil.zip (cloudpickle payload in SB3's data entry)", "ppo:{}"),
+        ("ppo:path=evil.zip,trust=0", "ppo:path={},trust=0"),
+        ("dqn:evil.zip", "dqn:{}"),
+    ):
         marker = os.path.join(fixtures, f"ran-{len(cases)}")
 
         def run(folder, spec=spec, marker=marker):
-            return make_selector(spec.format(evil_sb3_zip(os.path.join(folder, "evil.zip"),
-                                                          marker)))
+            return make_selector(
+                spec.format(evil_sb3_zip(os.path.join(folder, "evil.zip"), marker))
+            )
+
         add(g, spec_name, run, marker=marker)
     marker = os.path.join(fixtures, "ran-described")
-    add(g, "described zip whose policy.pth is a pickle payload",
-        lambda f, m=marker: make_selector("ppo:" + evil_described_zip(
-            os.path.join(f, "evil.zip"), m)), marker=marker)
+    add(
+        g,
+        "described zip whose policy.pth is a pickle payload",
+        lambda f, m=marker: make_selector(
+            "ppo:" + evil_described_zip(os.path.join(f, "evil.zip"), m)
+        ),
+        marker=marker,
+    )
     marker = os.path.join(fixtures, "ran-resume")
-    add(g, "compare resume check meets a log of ppo:evil.zip",
-        lambda f, m=marker: _resume_with_evil(f, m), marker=marker)
+    add(
+        g,
+        "compare resume check meets a log of ppo:evil.zip",
+        lambda f, m=marker: _resume_with_evil(f, m),
+        marker=marker,
+    )
     add(g, "ppo:<directory>", lambda f: make_selector(f"ppo:{f}"))
     add(g, "ppo:missing.zip", lambda f: make_selector(f"ppo:{f}/missing.zip"))
     add(g, "ppo: a garbage file", lambda f: make_selector("ppo:" + _write(f, "g.zip", "junk")))
@@ -384,17 +441,31 @@ def crafted_cases(fixtures: str) -> list[Case]:
             arrays["__header__"] = np.array(json.dumps({**header, **(hdr or {})}))
             data = _npz(arrays)
         return BicycleResidual.load(_write(folder, "m2.npz", data))
+
     add(g, "weights header hidden=1e9", lambda f: weights_file(f, {"hidden": 1e9}))
     add(g, "weights header hidden='x'", lambda f: weights_file(f, {"hidden": "x"}))
     add(g, "weights header hidden=true", lambda f: weights_file(f, {"hidden": True}))
-    add(g, "weights with a NaN", lambda f: weights_file(f, tens={
-        **tensors, "net.0.bias": torch.full_like(tensors["net.0.bias"], float("nan"))}))
+    add(
+        g,
+        "weights with a NaN",
+        lambda f: weights_file(
+            f, tens={**tensors, "net.0.bias": torch.full_like(tensors["net.0.bias"], float("nan"))}
+        ),
+    )
     add(g, "weights of the wrong shape", lambda f: weights_file(f, {"hidden": 32}))
     add(g, "weights file is a folder", lambda f: BicycleResidual.load(f))
-    add(g, "weights header not JSON", lambda f: BicycleResidual.load(_write(
-        f, "m2.npz", _npz({"__header__": np.array("{oops")}))))
-    add(g, "perception parameters with an object array (would need pickle)",
-        lambda f: TerrainGMM.load(_write(f, "p.npz", _object_npz())))
+    add(
+        g,
+        "weights header not JSON",
+        lambda f: BicycleResidual.load(
+            _write(f, "m2.npz", _npz({"__header__": np.array("{oops")}))
+        ),
+    )
+    add(
+        g,
+        "perception parameters with an object array (would need pickle)",
+        lambda f: TerrainGMM.load(_write(f, "p.npz", _object_npz())),
+    )
     add(g, "perception parameters missing", lambda f: TerrainGMM.load(f"{f}/none.npz"))
 
     cm_path = os.path.join(fixtures, "cm.npz")
@@ -408,34 +479,69 @@ def crafted_cases(fixtures: str) -> list[Case]:
             else:
                 arrays[key] = value
         return CompetenceMap.load(_write(folder, "cm.npz", _npz(arrays)))
+
     add(g, "competence map without header", lambda f: cm_variant(f, header=None))
-    add(g, "competence map header not an object", lambda f: cm_variant(
-        f, header=np.array(json.dumps([1, 2]))))
-    add(g, "competence map header n_clusters='x'", lambda f: cm_variant(
-        f, header=np.array(json.dumps({"model_names": ["M1", "M2", "M3"], "n_clusters": "x",
-                                       "eta": 0.05, "min_weight": 0.5}))))
+    add(
+        g,
+        "competence map header not an object",
+        lambda f: cm_variant(f, header=np.array(json.dumps([1, 2]))),
+    )
+    add(
+        g,
+        "competence map header n_clusters='x'",
+        lambda f: cm_variant(
+            f,
+            header=np.array(
+                json.dumps(
+                    {
+                        "model_names": ["M1", "M2", "M3"],
+                        "n_clusters": "x",
+                        "eta": 0.05,
+                        "min_weight": 0.5,
+                    }
+                )
+            ),
+        ),
+    )
     add(g, "competence map E_k of the wrong shape", lambda f: cm_variant(f, E_k=np.zeros((3, 4))))
     add(g, "competence map with NaN", lambda f: cm_variant(f, E=np.array([0.1, np.nan, 0.2])))
-    add(g, "competence map with a negative variance", lambda f: cm_variant(
-        f, V=np.array([0.1, -1.0, 0.2])))
+    add(
+        g,
+        "competence map with a negative variance",
+        lambda f: cm_variant(f, V=np.array([0.1, -1.0, 0.2])),
+    )
     add(g, "competence map for other models", lambda f: CompetenceMap.load(cm_path, ("A", "B"), 5))
 
     def profile(folder, doc):
         path = _write(folder, "p.json", doc if isinstance(doc, str) else json.dumps(doc))
         return LatencyModel(f"profile:{path}", ("M1", "M2", "M3"))
-    good = {"median_ms": {"M1": 1.0, "M2": 2.0, "M3": 3.0},
-            "overhead_ms": {"perception_frame": 1.0, "replay": {"M1": 1, "M2": 1, "M3": 1}}}
+
+    good = {
+        "median_ms": {"M1": 1.0, "M2": 2.0, "M3": 3.0},
+        "overhead_ms": {"perception_frame": 1.0, "replay": {"M1": 1, "M2": 1, "M3": 1}},
+    }
     add(g, "latency profile not an object", lambda f: profile(f, [1, 2]))
-    add(g, "latency profile without median_ms", lambda f: profile(
-        f, {"overhead_ms": good["overhead_ms"]}))
-    add(g, "latency profile without M3", lambda f: profile(
-        f, {**good, "median_ms": {"M1": 1.0, "M2": 2.0}}))
-    add(g, "latency profile with a negative latency", lambda f: profile(
-        f, {**good, "median_ms": {"M1": -1.0, "M2": 2.0, "M3": 3.0}}))
-    add(g, "latency profile with NaN", lambda f: profile(
-        f, json.dumps(good).replace("3.0", "NaN")))
-    add(g, "latency profile with a string latency", lambda f: profile(
-        f, {**good, "median_ms": {"M1": "1", "M2": 2.0, "M3": 3.0}}))
+    add(
+        g,
+        "latency profile without median_ms",
+        lambda f: profile(f, {"overhead_ms": good["overhead_ms"]}),
+    )
+    add(
+        g,
+        "latency profile without M3",
+        lambda f: profile(f, {**good, "median_ms": {"M1": 1.0, "M2": 2.0}}),
+    )
+    add(
+        g,
+        "latency profile with a negative latency",
+        lambda f: profile(f, {**good, "median_ms": {"M1": -1.0, "M2": 2.0, "M3": 3.0}}),
+    )
+    add(g, "latency profile with NaN", lambda f: profile(f, json.dumps(good).replace("3.0", "NaN")))
+    add(
+        g,
+        "latency profile with a string latency",
+        lambda f: profile(f, {**good, "median_ms": {"M1": "1", "M2": 2.0, "M3": 3.0}}),
+    )
     add(g, "latency profile empty", lambda f: profile(f, ""))
     add(g, "latency profile is a folder", lambda f: LatencyModel(f"profile:{f}", ("M1",)))
 
@@ -444,39 +550,92 @@ def crafted_cases(fixtures: str) -> list[Case]:
     def train(folder, path):
         from ado_gym.training.train_models import train_models
 
-        return train_models(path, os.path.join(folder, "w"), iters=1, ae_iters=1, m3_iters=1,
-                            progress=False)
+        return train_models(
+            path, os.path.join(folder, "w"), iters=1, ae_iters=1, m3_iters=1, progress=False
+        )
+
     with open(data_path, "rb") as fh:
         data_bytes = fh.read()
-    add(g, "train-models --data truncated", lambda f: train(
-        f, _write(f, "d.npz", data_bytes[:len(data_bytes) // 2])))
+    add(
+        g,
+        "train-models --data truncated",
+        lambda f: train(f, _write(f, "d.npz", data_bytes[: len(data_bytes) // 2])),
+    )
     flipped = bytearray(data_bytes)
     flipped[len(flipped) // 3] ^= 4
-    add(g, "train-models --data bit-flipped",
-        lambda f: train(f, _write(f, "d.npz", bytes(flipped))))
+    add(
+        g, "train-models --data bit-flipped", lambda f: train(f, _write(f, "d.npz", bytes(flipped)))
+    )
     add(g, "train-models --data empty file", lambda f: train(f, _write(f, "d.npz", b"")))
     add(g, "train-models --data a directory", lambda f: train(f, f))
-    add(g, "dataset without course_split", lambda f: load_dataset(_write(f, "d.npz", _npz(
-        {k: v for k, v in np.load(data_path).items() if k != "course_split"}))))
-    add(g, "dataset with 0 samples", lambda f: load_dataset(small_dataset(
-        os.path.join(f, "d.npz"), samples=0)))
+    add(
+        g,
+        "dataset without course_split",
+        lambda f: load_dataset(
+            _write(
+                f,
+                "d.npz",
+                _npz({k: v for k, v in np.load(data_path).items() if k != "course_split"}),
+            )
+        ),
+    )
+    add(
+        g,
+        "dataset with 0 samples",
+        lambda f: load_dataset(small_dataset(os.path.join(f, "d.npz"), samples=0)),
+    )
     add(g, "log with NaN", lambda f: read_log(small_log(os.path.join(f, "l.npz"), nan=True)))
-    add(g, "log of steps of different lengths", lambda f: read_log(_write(f, "l.npz", _npz({
-        **dict(np.load(small_log(os.path.join(f, "a.npz")))), "reward": np.zeros(3)}))))
+    add(
+        g,
+        "log of steps of different lengths",
+        lambda f: read_log(
+            _write(
+                f,
+                "l.npz",
+                _npz({**dict(np.load(small_log(os.path.join(f, "a.npz")))), "reward": np.zeros(3)}),
+            )
+        ),
+    )
 
     # 3. env configuration: refused at construction, before any world is built
     g = "Env configuration (EnvConfig)"
-    for kw in ({"speed_limit_gain": float("nan")}, {"speed_limit_gain": float("inf")},
-               {"speed_limit_gain": -1}, {"reward": 3}, {"reward": "fast"},
-               {"reward": {"time": -1}}, {"reward": {"tim": 1}}, {"latency": 5},
-               {"latency": "fast"}, {"latency": "profile:"}, {"planner": 1},
-               {"planner": "huge"}, {"eta": 0}, {"eta": 2}, {"eta": float("nan")},
-               {"window": 0}, {"window": 1.5}, {"window": 10**9}, {"lam": 0}, {"lam": 1.5},
-               {"inactive_every": 0}, {"inactive_every": 1.5}, {"image_obs": "no"},
-               {"image_obs": 1}, {"max_seconds": "10"}, {"max_seconds": float("inf")},
-               {"max_seconds": 0}, {"stuck_seconds": -1}, {"decision_every": True},
-               {"decision_every": 0}, {"course": "moon"}, {"perception": "lidar"},
-               {"competence_prior": 5}, {"save_competence": ""}, {"colour": "red"}):
+    for kw in (
+        {"speed_limit_gain": float("nan")},
+        {"speed_limit_gain": float("inf")},
+        {"speed_limit_gain": -1},
+        {"reward": 3},
+        {"reward": "fast"},
+        {"reward": {"time": -1}},
+        {"reward": {"tim": 1}},
+        {"latency": 5},
+        {"latency": "fast"},
+        {"latency": "profile:"},
+        {"planner": 1},
+        {"planner": "huge"},
+        {"eta": 0},
+        {"eta": 2},
+        {"eta": float("nan")},
+        {"window": 0},
+        {"window": 1.5},
+        {"window": 10**9},
+        {"lam": 0},
+        {"lam": 1.5},
+        {"inactive_every": 0},
+        {"inactive_every": 1.5},
+        {"image_obs": "no"},
+        {"image_obs": 1},
+        {"max_seconds": "10"},
+        {"max_seconds": float("inf")},
+        {"max_seconds": 0},
+        {"stuck_seconds": -1},
+        {"decision_every": True},
+        {"decision_every": 0},
+        {"course": "moon"},
+        {"perception": "lidar"},
+        {"competence_prior": 5},
+        {"save_competence": ""},
+        {"colour": "red"},
+    ):
         add(g, json.dumps(kw, default=str), lambda f, kw=kw: _env_config(**kw))
     add(g, "save_competence is a folder", lambda f: _env_config(save_competence=f))
 
@@ -490,34 +649,58 @@ def crafted_cases(fixtures: str) -> list[Case]:
     add(g, "collect --seconds -5", lambda f: _collect(f, -5))
     add(g, "collect --seconds nan", lambda f: _collect(f, float("nan")))
     add(g, "profile --repeats -5", lambda f: profile_models(repeats=-5))
-    add(g, "train-perception --frames-per-drive 0", lambda f: _train_perception(
-        f, frames_per_drive=0))
+    add(
+        g,
+        "train-perception --frames-per-drive 0",
+        lambda f: _train_perception(f, frames_per_drive=0),
+    )
     add(g, "train-perception --k 0 (before capture)", lambda f: _train_perception(f, k=0))
-    add(g, "train-selector --hyperparams '{\"n_steps\": \"x\"}'", lambda f: _train_config(
-        hyperparams={"n_steps": "x"}))
+    add(
+        g,
+        'train-selector --hyperparams \'{"n_steps": "x"}\'',
+        lambda f: _train_config(hyperparams={"n_steps": "x"}),
+    )
     add(g, "train-selector --timesteps 0", lambda f: _train_config(timesteps=0))
-    add(g, "train-selector --env-kwargs '{\"eta\": 5}'", lambda f: _train_config(
-        env_kwargs={"eta": 5}))
+    add(
+        g,
+        "train-selector --env-kwargs '{\"eta\": 5}'",
+        lambda f: _train_config(env_kwargs={"eta": 5}),
+    )
     add(g, "MPPIConfig samples 10**9", lambda f: _mppi(samples=10**9))
     add(g, "MPPIConfig sigma (nan, 1)", lambda f: _mppi(sigma=(float("nan"), 1.0)))
     add(g, "compare --episodes 0", lambda f: _compare(f, episodes=0))
-    add(g, "compare --env-kwargs '{\"max_seconds\": \"10\"}'", lambda f: _compare(
-        f, env_kwargs={"max_seconds": "10"}))
+    add(
+        g,
+        'compare --env-kwargs \'{"max_seconds": "10"}\'',
+        lambda f: _compare(f, env_kwargs={"max_seconds": "10"}),
+    )
     add(g, "selector ado-proactive:gamma=nan", lambda f: make_selector("ado-proactive:gamma=nan"))
     add(g, "selector ucb1:c=-1", lambda f: make_selector("ucb1:c=-1"))
 
     # 5. outputs checked before the work
     g = "Output paths (library checks)"
     add(g, "compare --out a file", lambda f: _compare(f, out=_write(f, "x", "")))
-    add(g, "adapt --out a file", lambda f: adapt("ADOOffroadFast-v0", _write(f, "x", ""),
-                                                 episodes=1))
+    add(
+        g,
+        "adapt --out a file",
+        lambda f: adapt("ADOOffroadFast-v0", _write(f, "x", ""), episodes=1),
+    )
     add(g, "collect --out a folder", lambda f: _collect(f, 1.0, out=f))
-    add(g, "collect --out inside a file", lambda f: _collect(
-        f, 1.0, out=os.path.join(_write(f, "x", ""), "d.npz")))
-    add(g, "install weights into a folder holding other files",
-        lambda f: _write(f, "mine.txt", "keep") and aio.install_folder(f, {"a.npz": b"1"}))
-    add(g, "a file name longer than the file system allows",
-        lambda f: aio.atomic_write_text(os.path.join(f, "n" * 300), "x"))
+    add(
+        g,
+        "collect --out inside a file",
+        lambda f: _collect(f, 1.0, out=os.path.join(_write(f, "x", ""), "d.npz")),
+    )
+    add(
+        g,
+        "install weights into a folder holding other files",
+        lambda f: _write(f, "mine.txt", "keep") and aio.install_folder(f, {"a.npz": b"1"}),
+    )
+    add(
+        g,
+        "a file name longer than the file system allows",
+        lambda f: aio.atomic_write_text(os.path.join(f, "n" * 300), "x"),
+    )
 
     # 6. data safety: runs that must not mix or lose data
     g = "Concurrent runs and leftovers"
@@ -530,16 +713,38 @@ def crafted_cases(fixtures: str) -> list[Case]:
 
     # 7. actions and reset options
     g = "Actions and reset options"
-    for action in (-1, 3, 1.5, "1", None, True, np.array([0, 1]), np.array([[1]]), [1],
-                   np.float64(2.5), float("nan"), float("inf"), 10**20, np.array(["a"])):
+    for action in (
+        -1,
+        3,
+        1.5,
+        "1",
+        None,
+        True,
+        np.array([0, 1]),
+        np.array([[1]]),
+        [1],
+        np.float64(2.5),
+        float("nan"),
+        float("inf"),
+        10**20,
+        np.array(["a"]),
+    ):
         add(g, f"step({action!r})", lambda f, a=action: _check_action(a))
-    for name, options in (("reset(options='fast')", "fast"), ("reset(options={'seed': 1})",
-                                                               {"seed": 1})):
+    for name, options in (
+        ("reset(options='fast')", "fast"),
+        ("reset(options={'seed': 1})", {"seed": 1}),
+    ):
         add(g, name, lambda f, o=options: _env().reset(options=o))
-    add(g, "reset(options={'competence_prior': missing file})",
-        lambda f: _env().reset(options={"competence_prior": os.path.join(f, "none.npz")}))
-    add(g, "reset(options={'competence_prior': a log file})",
-        lambda f: _env().reset(options={"competence_prior": os.path.join(fixtures, "log.npz")}))
+    add(
+        g,
+        "reset(options={'competence_prior': missing file})",
+        lambda f: _env().reset(options={"competence_prior": os.path.join(f, "none.npz")}),
+    )
+    add(
+        g,
+        "reset(options={'competence_prior': a log file})",
+        lambda f: _env().reset(options={"competence_prior": os.path.join(fixtures, "log.npz")}),
+    )
     return cases
 
 
@@ -557,8 +762,7 @@ def _env():
 
 def _object_npz() -> bytes:
     buf = io.BytesIO()
-    np.savez(buf, weights=np.array([{"x": 1}, None], dtype=object),
-             __header__=np.array("{}"))
+    np.savez(buf, weights=np.array([{"x": 1}, None], dtype=object), __header__=np.array("{}"))
     return buf.getvalue()
 
 
@@ -593,8 +797,12 @@ def _render(px):
 def _collect(folder, seconds, out=None):
     from ado_gym.training.collect import Episode, collect
 
-    return collect(out or os.path.join(folder, "d.npz"),
-                   [Episode("flat", None, "train", 0, seconds)], workers=1, progress=False)
+    return collect(
+        out or os.path.join(folder, "d.npz"),
+        [Episode("flat", None, "train", 0, seconds)],
+        workers=1,
+        progress=False,
+    )
 
 
 def _train_perception(folder, **kw):
@@ -618,8 +826,15 @@ def _mppi(**kw):
 def _compare(folder, out=None, episodes=1, env_kwargs=None):
     from ado_gym.eval.compare import compare
 
-    return compare("ADOOffroadFast-v0", ["fixed-m1"], episodes, out or os.path.join(folder, "o"),
-                   workers=1, env_kwargs=env_kwargs or {"max_seconds": 1.0}, progress=False)
+    return compare(
+        "ADOOffroadFast-v0",
+        ["fixed-m1"],
+        episodes,
+        out or os.path.join(folder, "o"),
+        workers=1,
+        env_kwargs=env_kwargs or {"max_seconds": 1.0},
+        progress=False,
+    )
 
 
 def _resume_with_evil(folder, marker):
@@ -642,10 +857,13 @@ def _resume_with_evil(folder, marker):
 def _second_lock(folder):
     from ado_gym.io import FolderLock
 
-    code = ("import sys, time; from ado_gym.io import FolderLock; "
-            "l = FolderLock(sys.argv[1]).acquire(); print('locked', flush=True); time.sleep(30)")
-    holder = subprocess.Popen([sys.executable, "-c", code, folder], stdout=subprocess.PIPE,
-                              text=True)
+    code = (
+        "import sys, time; from ado_gym.io import FolderLock; "
+        "l = FolderLock(sys.argv[1]).acquire(); print('locked', flush=True); time.sleep(30)"
+    )
+    holder = subprocess.Popen(
+        [sys.executable, "-c", code, folder], stdout=subprocess.PIPE, text=True
+    )
     try:
         holder.stdout.readline()
         with FolderLock(folder, "ado-gym compare"):
@@ -700,6 +918,7 @@ def _interrupted_install(folder):
         if len(calls) == 2:
             raise Stop()
         return real(fd)
+
     os.fsync = failing
     try:
         aio.install_folder(dest, {"a.npz": b"new-a", "b.npz": b"new-b"})
@@ -716,16 +935,17 @@ def _collect_resume(folder):
     from ado_gym.training import collect as c
 
     out = os.path.join(folder, "d.npz")
-    first = c.collect(out, [c.Episode("flat", None, "train", 0, 0.2)], workers=1,
-                      progress=False)
+    first = c.collect(out, [c.Episode("flat", None, "train", 0, 0.2)], workers=1, progress=False)
     err = io.StringIO()
     with contextlib.redirect_stderr(err):
-        second = c.collect(out, [c.Episode("flat", None, "train", 0, 0.4)], workers=1,
-                           progress=False)
-    return (second["samples"] > first["samples"] and "recording it again" in err.getvalue())
+        second = c.collect(
+            out, [c.Episode("flat", None, "train", 0, 0.4)], workers=1, progress=False
+        )
+    return second["samples"] > first["samples"] and "recording it again" in err.getvalue()
 
 
 # -- signals to running batches ----------------------------------------------------------------
+
 
 def sleepy(i: int) -> int:
     """A pool task that outlasts the test (module-level: workers import it)."""
@@ -733,11 +953,13 @@ def sleepy(i: int) -> int:
     return i
 
 
-POOL_CHILD = ("import sys; sys.path.insert(0, {bench!r}); import bad_inputs; "
-              "from ado_gym.workers import run_pool\n"
-              "try:\n    run_pool(bad_inputs.sleepy, range(6), 2, what='test run')\n"
-              "except Exception as e:\n    print('error:', e, file=sys.stderr); "
-              "sys.exit(getattr(e, 'exit_code', 2))")
+POOL_CHILD = (
+    "import sys; sys.path.insert(0, {bench!r}); import bad_inputs; "
+    "from ado_gym.workers import run_pool\n"
+    "try:\n    run_pool(bad_inputs.sleepy, range(6), 2, what='test run')\n"
+    "except Exception as e:\n    print('error:', e, file=sys.stderr); "
+    "sys.exit(getattr(e, 'exit_code', 2))"
+)
 
 
 def _children(pid: int) -> list[int]:
@@ -756,8 +978,14 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def signal_run(argv: list[str], sig: int, workers: int = 2, group: bool = False,
-               settle_s: float = 0.0, timeout_s: float = 120.0) -> dict:
+def signal_run(
+    argv: list[str],
+    sig: int,
+    workers: int = 2,
+    group: bool = False,
+    settle_s: float = 0.0,
+    timeout_s: float = 120.0,
+) -> dict:
     """Start ``argv``, wait until it has ``workers`` pool workers and ``settle_s`` more, send
     ``sig`` to it (or to its process group, as Ctrl-C in a terminal does), and report what
     happened.
@@ -766,8 +994,15 @@ def signal_run(argv: list[str], sig: int, workers: int = 2, group: bool = False,
         ``{"rc", "stderr", "workers", "orphans"}``: orphans are worker pids still running.
     """
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    proc = subprocess.Popen(argv, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                            text=True, start_new_session=True, env=env, cwd=ROOT)
+    proc = subprocess.Popen(
+        argv,
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        text=True,
+        start_new_session=True,
+        env=env,
+        cwd=ROOT,
+    )
     deadline = time.time() + timeout_s
     pool = []
     while time.time() < deadline and proc.poll() is None:
@@ -802,8 +1037,9 @@ def _cmdline(pid: int) -> bytes:
         return b""
 
 
-def _signal_case(argv_of: Callable[[str], list[str]], sig: int, group: bool = False,
-                 settle_s: float = 0.0):
+def _signal_case(
+    argv_of: Callable[[str], list[str]], sig: int, group: bool = False, settle_s: float = 0.0
+):
     from ado_gym.errors import AdoGymError
 
     def run(folder):
@@ -822,6 +1058,7 @@ def _signal_case(argv_of: Callable[[str], list[str]], sig: int, group: bool = Fa
             raise RuntimeError("; ".join(problems))
         # a clean stop: classified as the one-line error the user saw
         raise AdoGymError(lines[0] if lines else f"killed (exit {r['rc']}), no orphans")
+
     return run
 
 
@@ -833,33 +1070,94 @@ def signal_cases() -> list[Case]:
         return [sys.executable, "-c", POOL_CHILD.format(bench=bench)]
 
     def compare_argv(folder):
-        return [sys.executable, "-m", "ado_gym.cli", "compare", "--env", "ADOOffroadFast-v0",
-                "--selectors", "fixed-m1", "fixed-m2", "--episodes", "1", "--workers", "2",
-                "--out", os.path.join(folder, "cmp"), "--env-kwargs", '{"max_seconds": 60}']
+        return [
+            sys.executable,
+            "-m",
+            "ado_gym.cli",
+            "compare",
+            "--env",
+            "ADOOffroadFast-v0",
+            "--selectors",
+            "fixed-m1",
+            "fixed-m2",
+            "--episodes",
+            "1",
+            "--workers",
+            "2",
+            "--out",
+            os.path.join(folder, "cmp"),
+            "--env-kwargs",
+            '{"max_seconds": 60}',
+        ]
 
     def collect_argv(folder):
-        return [sys.executable, "-m", "ado_gym.cli", "collect", "--out",
-                os.path.join(folder, "d.npz"), "--train-courses", "4", "--heldout-courses", "0",
-                "--named-repeats", "0", "--seconds", "60", "--workers", "2"]
+        return [
+            sys.executable,
+            "-m",
+            "ado_gym.cli",
+            "collect",
+            "--out",
+            os.path.join(folder, "d.npz"),
+            "--train-courses",
+            "4",
+            "--heldout-courses",
+            "0",
+            "--named-repeats",
+            "0",
+            "--seconds",
+            "60",
+            "--workers",
+            "2",
+        ]
 
     def drive_table_argv(folder):
-        return [sys.executable, "-m", "ado_gym.cli", "drive-table", "--courses", "flat",
-                "--selectors", "M1", "M2", "--seeds", "2", "--workers", "2", "--preset", "fast",
-                "--perception", "privileged"]
+        return [
+            sys.executable,
+            "-m",
+            "ado_gym.cli",
+            "drive-table",
+            "--courses",
+            "flat",
+            "--selectors",
+            "M1",
+            "M2",
+            "--seeds",
+            "2",
+            "--workers",
+            "2",
+            "--preset",
+            "fast",
+            "--perception",
+            "privileged",
+        ]
 
     return [
-        Case(g, "SIGTERM to the parent of a worker pool", _signal_case(pool_argv,
-                                                                       signal.SIGTERM)),
-        Case(g, "SIGINT to the process group (Ctrl-C)", _signal_case(pool_argv, signal.SIGINT,
-                                                                     group=True)),
-        Case(g, "SIGKILL to the parent (workers die with it)", _signal_case(pool_argv,
-                                                                           signal.SIGKILL)),
-        Case(g, "SIGTERM to `ado-gym compare --workers 2` mid-episode", _signal_case(
-            compare_argv, signal.SIGTERM, settle_s=3.0)),
-        Case(g, "Ctrl-C to `ado-gym collect --workers 2` mid-episode", _signal_case(
-            collect_argv, signal.SIGINT, group=True, settle_s=2.0)),
-        Case(g, "SIGTERM to `ado-gym drive-table --workers 2` mid-episode", _signal_case(
-            drive_table_argv, signal.SIGTERM, settle_s=3.0)),
+        Case(g, "SIGTERM to the parent of a worker pool", _signal_case(pool_argv, signal.SIGTERM)),
+        Case(
+            g,
+            "SIGINT to the process group (Ctrl-C)",
+            _signal_case(pool_argv, signal.SIGINT, group=True),
+        ),
+        Case(
+            g,
+            "SIGKILL to the parent (workers die with it)",
+            _signal_case(pool_argv, signal.SIGKILL),
+        ),
+        Case(
+            g,
+            "SIGTERM to `ado-gym compare --workers 2` mid-episode",
+            _signal_case(compare_argv, signal.SIGTERM, settle_s=3.0),
+        ),
+        Case(
+            g,
+            "Ctrl-C to `ado-gym collect --workers 2` mid-episode",
+            _signal_case(collect_argv, signal.SIGINT, group=True, settle_s=2.0),
+        ),
+        Case(
+            g,
+            "SIGTERM to `ado-gym drive-table --workers 2` mid-episode",
+            _signal_case(drive_table_argv, signal.SIGTERM, settle_s=3.0),
+        ),
     ]
 
 
@@ -889,6 +1187,7 @@ def _cli(argv: list[str], work: tuple[str, ...] = ()):
 
     def started(*a, **k):
         raise _WorkStarted()
+
     saved = []
     for target in work:
         mod, attr = target.split(":")
@@ -921,93 +1220,176 @@ def cli_cases(fixtures: str) -> list[Case]:
     rows = [
         ("drive --seed -1", ["drive", "--seed", "-1", "--preset", "fast"], (), None),
         ("drive --selector ppo:<directory>", ["drive", "--selector", "ppo:{f}"], (), None),
-        ("drive --out <directory>", ["drive", "--out", "{f}", "--preset", "fast"],
-         ("ado_gym.eval.drive:drive_episode",), CLI_PENDING),
+        (
+            "drive --out <directory>",
+            ["drive", "--out", "{f}", "--preset", "fast"],
+            ("ado_gym.eval.drive:drive_episode",),
+            CLI_PENDING,
+        ),
         ("drive-table --seeds 0", ["drive-table", "--seeds", "0"], (), None),
-        ("drive-table --json <directory>", ["drive-table", "--json", "{f}"],
-         ("ado_gym.eval.drive:drive_table",), CLI_PENDING),
-        ("render-course testbed --px-per-m 1e6", ["render-course", "testbed", "--px-per-m",
-                                                  "1e6", "--out", "{f}/c.png"], (), None),
+        (
+            "drive-table --json <directory>",
+            ["drive-table", "--json", "{f}"],
+            ("ado_gym.eval.drive:drive_table",),
+            CLI_PENDING,
+        ),
+        (
+            "render-course testbed --px-per-m 1e6",
+            ["render-course", "testbed", "--px-per-m", "1e6", "--out", "{f}/c.png"],
+            (),
+            None,
+        ),
         ("terrain-physics --seconds 0", ["terrain-physics", "--seconds", "0"], (), None),
         ("collect --seconds -5", ["collect", "--seconds", "-5", "--out", "{f}/d.npz"], (), None),
-        ("collect --out <directory>", ["collect", "--out", "{f}", "--seconds", "1"],
-         ("ado_gym.training.collect:run_episode",), None),
-        ("train-models --data <directory>", ["train-models", "--data", "{f}", "--out",
-                                             "{f}/w"], (), None),
-        ("train-models --out <a file>", ["train-models", "--data", "{data}", "--out", "{data}"],
-         ("ado_gym.training.train_models:train_m2",), None),
-        ("eval-models --data <directory>", ["eval-models", "--data", "{f}"], (),
-         "the CLI reads --data with training.dataset.load_dataset (issue 24, command-line layer)"),
-        ("train-perception --frames-per-drive 0", ["train-perception", "--frames-per-drive",
-                                                   "0", "--out", "{f}/p/g.npz"],
-         ("ado_gym.perception.train:collect_images",), None),
-        ("train-perception --out <directory>", ["train-perception", "--out", "{f}"],
-         ("ado_gym.perception.train:collect_images",), None),
-        ("profile --repeats -5", ["profile", "--repeats", "-5", "--out", "{f}/p.json"], (),
-         None),
-        ("profile --out <directory>", ["profile", "--out", "{f}"],
-         ("ado_gym.planning.profile:profile_models",), CLI_PENDING),
-        ("compare --out <a file>", ["compare", "--out", "{data}"],
-         ("ado_gym.eval.batch:run_jobs",), None),
-        ("compare --env-kwargs '{\"max_seconds\": \"10\"}'",
-         ["compare", "--out", "{f}/c", "--env-kwargs", '{"max_seconds": "10"}'],
-         ("ado_gym.eval.batch:run_jobs",), None),
-        ("compare --selectors ppo:evil.zip", ["compare", "--out", "{f}/c", "--selectors",
-                                              "ppo:{evil}"], ("ado_gym.eval.batch:run_jobs",),
-         None),
-        ("adapt --out <a file>", ["adapt", "--out", "{data}"], ("ado_gym.eval.batch:run_jobs",),
-         None),
-        ("sweep LOG --out <a file>", ["sweep", log, "--out", "{data}"],
-         ("ado_gym.eval.sweep:sweep",), CLI_PENDING),
+        (
+            "collect --out <directory>",
+            ["collect", "--out", "{f}", "--seconds", "1"],
+            ("ado_gym.training.collect:run_episode",),
+            None,
+        ),
+        (
+            "train-models --data <directory>",
+            ["train-models", "--data", "{f}", "--out", "{f}/w"],
+            (),
+            None,
+        ),
+        (
+            "train-models --out <a file>",
+            ["train-models", "--data", "{data}", "--out", "{data}"],
+            ("ado_gym.training.train_models:train_m2",),
+            None,
+        ),
+        (
+            "eval-models --data <directory>",
+            ["eval-models", "--data", "{f}"],
+            (),
+            "the CLI reads --data with training.dataset.load_dataset (issue 24, command-line layer)",
+        ),
+        (
+            "train-perception --frames-per-drive 0",
+            ["train-perception", "--frames-per-drive", "0", "--out", "{f}/p/g.npz"],
+            ("ado_gym.perception.train:collect_images",),
+            None,
+        ),
+        (
+            "train-perception --out <directory>",
+            ["train-perception", "--out", "{f}"],
+            ("ado_gym.perception.train:collect_images",),
+            None,
+        ),
+        ("profile --repeats -5", ["profile", "--repeats", "-5", "--out", "{f}/p.json"], (), None),
+        (
+            "profile --out <directory>",
+            ["profile", "--out", "{f}"],
+            ("ado_gym.planning.profile:profile_models",),
+            CLI_PENDING,
+        ),
+        (
+            "compare --out <a file>",
+            ["compare", "--out", "{data}"],
+            ("ado_gym.eval.batch:run_jobs",),
+            None,
+        ),
+        (
+            'compare --env-kwargs \'{"max_seconds": "10"}\'',
+            ["compare", "--out", "{f}/c", "--env-kwargs", '{"max_seconds": "10"}'],
+            ("ado_gym.eval.batch:run_jobs",),
+            None,
+        ),
+        (
+            "compare --selectors ppo:evil.zip",
+            ["compare", "--out", "{f}/c", "--selectors", "ppo:{evil}"],
+            ("ado_gym.eval.batch:run_jobs",),
+            None,
+        ),
+        (
+            "adapt --out <a file>",
+            ["adapt", "--out", "{data}"],
+            ("ado_gym.eval.batch:run_jobs",),
+            None,
+        ),
+        (
+            "sweep LOG --out <a file>",
+            ["sweep", log, "--out", "{data}"],
+            ("ado_gym.eval.sweep:sweep",),
+            CLI_PENDING,
+        ),
         ("report <a file>", ["report", "{data}"], (), None),
-        ("train-selector --hyperparams '{\"n_steps\": \"x\"}'",
-         ["train-selector", "--hyperparams", '{"n_steps": "x"}', "--out", "{f}/r"], (), None),
-        ("train-selector --out <a file>", ["train-selector", "--out", "{data}"],
-         ("ado_gym.training.train_selector:_vec_env",), None),
+        (
+            'train-selector --hyperparams \'{"n_steps": "x"}\'',
+            ["train-selector", "--hyperparams", '{"n_steps": "x"}', "--out", "{f}/r"],
+            (),
+            None,
+        ),
+        (
+            "train-selector --out <a file>",
+            ["train-selector", "--out", "{data}"],
+            ("ado_gym.training.train_selector:_vec_env",),
+            None,
+        ),
     ]
     cases = []
     for name, argv, work, pending in rows:
+
         def run(folder, argv=argv, work=work):
             marker = os.path.join(folder, "ran")
-            values = {"f": folder, "data": small_dataset(os.path.join(folder, "d.npz")),
-                      "evil": evil_sb3_zip(os.path.join(folder, "evil.zip"), marker)}
+            values = {
+                "f": folder,
+                "data": small_dataset(os.path.join(folder, "d.npz")),
+                "evil": evil_sb3_zip(os.path.join(folder, "evil.zip"), marker),
+            }
             for key, value in values.items():
                 argv = [a.replace("{" + key + "}", value) for a in argv]
             return _cli(argv, work)
+
         cases.append(Case(g, name, run, pending=pending))
     return cases
 
 
 def all_cases(fixtures: str, signals: bool = True) -> list[Case]:
     """Every case; ``fixtures`` must hold ``make_fixtures``' files."""
-    return (crafted_cases(fixtures) + corruption_cases(fixtures) + cli_cases(fixtures)
-            + (signal_cases() if signals else []))
+    return (
+        crafted_cases(fixtures)
+        + corruption_cases(fixtures)
+        + cli_cases(fixtures)
+        + (signal_cases() if signals else [])
+    )
 
 
 # -- the table ---------------------------------------------------------------------------------
+
 
 def table(outcomes: list[Outcome]) -> str:
     groups: dict[str, list[Outcome]] = {}
     for o in outcomes:
         groups.setdefault(o.case.group, []).append(o)
-    lines = ["| input class | cases tried | clear one-line errors | handled safely (no error "
-             "needed) | tracebacks or bad input accepted | code executed from an untrusted file |",
-             "|---|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| input class | cases tried | clear one-line errors | handled safely (no error "
+        "needed) | tracebacks or bad input accepted | code executed from an untrusted file |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
     total = {"n": 0, "clear": 0, "safe": 0, "traceback": 0, "ran": 0}
     for group, outs in groups.items():
-        row = {"n": len(outs), "clear": sum(o.kind == "clear" for o in outs),
-               "safe": sum(o.kind == "safe" for o in outs),
-               "traceback": sum(o.kind == "traceback" for o in outs),
-               "ran": sum(o.code_ran for o in outs)}
+        row = {
+            "n": len(outs),
+            "clear": sum(o.kind == "clear" for o in outs),
+            "safe": sum(o.kind == "safe" for o in outs),
+            "traceback": sum(o.kind == "traceback" for o in outs),
+            "ran": sum(o.code_ran for o in outs),
+        }
         for k in total:
             total[k] += row[k]
         planted = sum(o.case.marker is not None for o in outs)
         ran = f"{row['ran']} of {planted}" if planted else "-"
-        lines.append(f"| {group} | {row['n']} | {row['clear']} | {row['safe']} | "
-                     f"{row['traceback']} | {ran} |")
+        lines.append(
+            f"| {group} | {row['n']} | {row['clear']} | {row['safe']} | "
+            f"{row['traceback']} | {ran} |"
+        )
     planted = sum(o.case.marker is not None for o in outcomes)
-    lines.append(f"| **all** | **{total['n']}** | **{total['clear']}** | **{total['safe']}** | "
-                 f"**{total['traceback']}** | **{total['ran']} of {planted}** |")
+    lines.append(
+        f"| **all** | **{total['n']}** | **{total['clear']}** | **{total['safe']}** | "
+        f"**{total['traceback']}** | **{total['ran']} of {planted}** |"
+    )
     return "\n".join(lines)
 
 
@@ -1032,15 +1414,16 @@ def main(argv=None) -> int:
     print(text)
     print(f"\n{len(outcomes)} cases in {seconds:.0f} s")
     bad = [o for o in outcomes if o.kind == "traceback" or o.code_ran]
-    for o in (outcomes if args.list else bad):
-        print(f"- [{o.kind}{', CODE RAN' if o.code_ran else ''}] {o.case.group}: "
-              f"{o.case.name}: {o.detail}")
+    for o in outcomes if args.list else bad:
+        print(
+            f"- [{o.kind}{', CODE RAN' if o.code_ran else ''}] {o.case.group}: "
+            f"{o.case.name}: {o.detail}"
+        )
     if args.write:
         with open(DOC) as fh:
             doc = fh.read()
         block = f"{BEGIN}\n{text}\n{END}"
-        doc = re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _: block, doc,
-                     flags=re.S)
+        doc = re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _: block, doc, flags=re.S)
         with open(DOC, "w") as fh:
             fh.write(doc)
         print(f"wrote the table into {DOC}")

@@ -80,18 +80,22 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=30)
     parser.add_argument("--variants", nargs="+", default=["ADOOffroadFast-v0", "ADOOffroad-v0"])
     args = parser.parse_args()
-    print("| variant | action | decisions/s | env ms/decision | planner+physics ms | "
-          "camera render ms | ratio | ratio incl. render | MPPI ms per plan |")
+    print(
+        "| variant | action | decisions/s | env ms/decision | planner+physics ms | "
+        "camera render ms | ratio | ratio incl. render | MPPI ms per plan |"
+    )
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
     for env_id in args.variants:
         env = gym.make(env_id)
         base = env.unwrapped
         for action in range(base.n):
             env_s, bare_s, render_s, plan_s = measure(env, action, args.steps)
-            print(f"| {env_id} | {base.model_names[action]} | {1 / env_s:.2f} | "
-                  f"{1000 * env_s:.1f} | {1000 * bare_s:.1f} | {1000 * render_s:.1f} | "
-                  f"{env_s / bare_s:.2f} | {env_s / (bare_s + render_s):.2f} | "
-                  f"{1000 * plan_s:.1f} |")
+            print(
+                f"| {env_id} | {base.model_names[action]} | {1 / env_s:.2f} | "
+                f"{1000 * env_s:.1f} | {1000 * bare_s:.1f} | {1000 * render_s:.1f} | "
+                f"{env_s / bare_s:.2f} | {env_s / (bare_s + render_s):.2f} | "
+                f"{1000 * plan_s:.1f} |"
+            )
         env.close()
 
 

@@ -48,8 +48,11 @@ def measure(repeats: int) -> dict:
     # bench_models): what the process allocated before decides, under glibc's
     # defaults, how far its mmap threshold has been raised
     m1, terrain = BicycleSE3(), TerrainMap.from_course(course)
-    result = {"M1 alone": statistics.median(
-        interleaved_ms({"M1": lambda: m1.rollout(x0, u, terrain)}, repeats)["M1"])}
+    result = {
+        "M1 alone": statistics.median(
+            interleaved_ms({"M1": lambda: m1.rollout(x0, u, terrain)}, repeats)["M1"]
+        )
+    }
     cost = PathCost.for_course(course, terrain)
     library = load_library()
     fns = {}
@@ -67,8 +70,13 @@ def child(default_malloc: bool, repeats: int) -> dict:
     env.pop(MALLOC_ENV, None)
     if default_malloc:
         env[MALLOC_ENV] = "default"
-    out = subprocess.run([sys.executable, __file__, "--child", "--repeats", str(repeats)],
-                         env=env, capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", "--repeats", str(repeats)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     return json.loads(out.splitlines()[-1])
 
 
@@ -85,16 +93,20 @@ def main() -> None:
     for _ in range(args.rounds):
         runs["default"].append(child(True, args.repeats))
         runs["kept"].append(child(False, args.repeats))
-    print(f"torch {torch.__version__}; {args.rounds} rounds of two fresh processes; "
-          f"paper preset 2000 x 30")
-    print("| timed (ms, median over rounds) | glibc defaults | freed memory kept "
-          "| kept / default |")
+    print(
+        f"torch {torch.__version__}; {args.rounds} rounds of two fresh processes; "
+        f"paper preset 2000 x 30"
+    )
+    print(
+        "| timed (ms, median over rounds) | glibc defaults | freed memory kept | kept / default |"
+    )
     print("|---|---:|---:|---:|")
     for label in runs["kept"][0]:
         d = statistics.median(r[label] for r in runs["default"])
         k = statistics.median(r[label] for r in runs["kept"])
-        ratio = statistics.median(b[label] / a[label]
-                                  for a, b in zip(runs["default"], runs["kept"], strict=True))
+        ratio = statistics.median(
+            b[label] / a[label] for a, b in zip(runs["default"], runs["kept"], strict=True)
+        )
         print(f"| {label} | {d:.2f} | {k:.2f} | {ratio:.2f} |")
 
 

@@ -45,19 +45,30 @@ GOALS_MS = {"M1": 3.0, "M2": 15.0, "M3": 30.0}
 def measure(library, terrain, x0, u, repeats: int, burst: int) -> dict[str, tuple]:
     """{model name: (warm median ms, first-call median ms, warm ratio to the first model)}."""
     # the models in turn, a burst of rollouts each per round (see timing.py)
-    firsts, times = timing.first_and_warm(timing.interleaved_bursts_ms(
-        {m.name: (lambda m=m: m.rollout(x0, u, terrain)) for m in library}, repeats,
-        burst=burst))
+    firsts, times = timing.first_and_warm(
+        timing.interleaved_bursts_ms(
+            {m.name: (lambda m=m: m.rollout(x0, u, terrain)) for m in library}, repeats, burst=burst
+        )
+    )
     base = library[0].name
-    return {m.name: (statistics.median(times[m.name]), statistics.median(firsts[m.name]),
-                     timing.paired_ratio(times[m.name], times[base])) for m in library}
+    return {
+        m.name: (
+            statistics.median(times[m.name]),
+            statistics.median(firsts[m.name]),
+            timing.paired_ratio(times[m.name], times[base]),
+        )
+        for m in library
+    }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     timing.add_run_options(parser, repeats=30, calls="rollouts per model")
-    parser.add_argument("--accuracy", default=None,
-                        help="eval-models JSON (e.g. results/model_accuracy.json): Pareto table")
+    parser.add_argument(
+        "--accuracy",
+        default=None,
+        help="eval-models JSON (e.g. results/model_accuracy.json): Pareto table",
+    )
     args = timing.parse_run_options(parser)
     accuracy = None
     if args.accuracy:
@@ -75,8 +86,13 @@ def main() -> None:
     paper_runs = []
     start = time.monotonic()
     for results in timing.spaced_runs(
-            lambda: {label: measure(library, terrain, x0, u, args.repeats, args.burst)
-                     for label, (k, h, x0, u) in inputs.items()}, args.runs, args.interval):
+        lambda: {
+            label: measure(library, terrain, x0, u, args.repeats, args.burst)
+            for label, (k, h, x0, u) in inputs.items()
+        },
+        args.runs,
+        args.interval,
+    ):
         if not paper_runs:
             print_table(results, inputs)
         paper_runs.append(results["paper"])
@@ -94,25 +110,32 @@ def print_table(results: dict, inputs: dict) -> None:
     for label, by_model in results.items():
         k, h = inputs[label][:2]
         for name, (ms, first_ms, ratio) in by_model.items():
-            print(f"| {label} | {k} x {h} | {name} | {ms:.2f} | {first_ms:.2f} | "
-                  f"{1e6 * ms / (k * h):.0f} | {ratio:.1f} |")
+            print(
+                f"| {label} | {k} x {h} | {name} | {ms:.2f} | {first_ms:.2f} | "
+                f"{1e6 * ms / (k * h):.0f} | {ratio:.1f} |"
+            )
 
 
 def print_goals(runs: list[dict], size: str, seconds: float) -> None:
     """The paper-size goals over several runs: the spread of the run medians, and how many
     runs' medians are within each goal. The cost order is the library's order."""
     n = len(runs)
-    print(f"\nGoals at {size} over {n} runs in {seconds:.0f} s (each run's median; "
-          "min / median / max):\n")
-    print("| model | goal, ms | median ms | runs with the median within the goal | "
-          "first call, ms |")
+    print(
+        f"\nGoals at {size} over {n} runs in {seconds:.0f} s (each run's median; "
+        "min / median / max):\n"
+    )
+    print(
+        "| model | goal, ms | median ms | runs with the median within the goal | first call, ms |"
+    )
     print("|---|---:|---:|---:|---:|")
     for name in runs[0]:
         warm = [r[name][0] for r in runs]
         goal = GOALS_MS.get(name)
         within = f"{sum(ms <= goal for ms in warm)} of {n}" if goal is not None else ""
-        print(f"| {name} | {goal if goal is not None else ''} | {timing.spread(warm)} | "
-              f"{within} | {timing.spread([r[name][1] for r in runs])} |")
+        print(
+            f"| {name} | {goal if goal is not None else ''} | {timing.spread(warm)} | "
+            f"{within} | {timing.spread([r[name][1] for r in runs])} |"
+        )
     names = list(runs[0])
     ordered = sum(all(r[a][0] < r[b][0] for a, b in itertools.pairwise(names)) for r in runs)
     print(f"\nCost order {' < '.join(names)} in {ordered} of {n} runs.")
@@ -125,12 +148,15 @@ def print_pareto(ms: dict[str, float], accuracy: dict) -> None:
     names = list(ms)
     front = set(pareto_front([accuracy[n] for n in names], [ms[n] for n in names]).tolist())
     print()
-    print(f"| model | held-out e ({accuracy['windows']} windows) | rollout ms, 2000 x 30 | "
-          "on the Pareto front |")
+    print(
+        f"| model | held-out e ({accuracy['windows']} windows) | rollout ms, 2000 x 30 | "
+        "on the Pareto front |"
+    )
     print("|---|---:|---:|---|")
     for i, name in enumerate(names):
-        print(f"| {name} | {accuracy[name]:.3f} | {ms[name]:.2f} | "
-              f"{'yes' if i in front else 'no'} |")
+        print(
+            f"| {name} | {accuracy[name]:.3f} | {ms[name]:.2f} | {'yes' if i in front else 'no'} |"
+        )
 
 
 if __name__ == "__main__":

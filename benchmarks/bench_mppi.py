@@ -47,10 +47,18 @@ def pytorch_mppi_planner(model, terrain, cost, cfg):
         s = states[0]
         return cost(torch.cat([s[:, :1], s], dim=1), actions[0])
 
-    return TorchMPPI(dynamics, running_cost, 12, torch.diag(torch.tensor(cfg.sigma) ** 2),
-                     num_samples=cfg.samples, horizon=cfg.horizon, lambda_=cfg.temperature,
-                     u_min=torch.tensor(cfg.u_min), u_max=torch.tensor(cfg.u_max),
-                     terminal_state_cost=terminal)
+    return TorchMPPI(
+        dynamics,
+        running_cost,
+        12,
+        torch.diag(torch.tensor(cfg.sigma) ** 2),
+        num_samples=cfg.samples,
+        horizon=cfg.horizon,
+        lambda_=cfg.temperature,
+        u_min=torch.tensor(cfg.u_min),
+        u_max=torch.tensor(cfg.u_max),
+        terminal_state_cost=terminal,
+    )
 
 
 def phase_ms(planner: MPPI, state, model, terrain, cost, repeats: int) -> dict:
@@ -81,8 +89,9 @@ MIN_SPEEDUP = {"M1": 3.0, "M2": 1.0, "M3": 1.0}
 CONTROL_PERIOD_MS = 20.0
 
 
-def measure(library, terrain, cost, state, repeats: int, burst: int, reference: bool
-            ) -> dict[tuple[str, str], tuple]:
+def measure(
+    library, terrain, cost, state, repeats: int, burst: int, reference: bool
+) -> dict[tuple[str, str], tuple]:
     """{(preset, model): (ours warm ms, ours first-call ms, pytorch_mppi warm ms or None,
     speed-up or None)}, medians over ``repeats`` rounds."""
     out = {}
@@ -101,8 +110,12 @@ def measure(library, terrain, cost, state, repeats: int, burst: int, reference: 
             if reference:
                 ref = statistics.median(times["theirs"])
                 ratio = timing.paired_ratio(times["theirs"], times["ours"])
-            out[preset, model.name] = (statistics.median(times["ours"]),
-                                       statistics.median(firsts["ours"]), ref, ratio)
+            out[preset, model.name] = (
+                statistics.median(times["ours"]),
+                statistics.median(firsts["ours"]),
+                ref,
+                ratio,
+            )
     return out
 
 
@@ -110,17 +123,25 @@ def print_goals(runs: list[dict], seconds: float) -> None:
     """Paper-preset goals over several runs: the spread of the run medians, and how many
     runs' medians meet each goal."""
     n = len(runs)
-    print(f"\nGoals at the paper preset over {n} runs in {seconds:.0f} s (each run's median; "
-          "min / median / max):\n")
-    print(f"| model | ours: median ms | runs with the median within {CONTROL_PERIOD_MS:g} ms | "
-          "speed-up | runs meeting the speed-up goal |")
+    print(
+        f"\nGoals at the paper preset over {n} runs in {seconds:.0f} s (each run's median; "
+        "min / median / max):\n"
+    )
+    print(
+        f"| model | ours: median ms | runs with the median within {CONTROL_PERIOD_MS:g} ms | "
+        "speed-up | runs meeting the speed-up goal |"
+    )
     print("|---|---:|---:|---:|---:|")
-    for (preset, name) in runs[0]:
+    for preset, name in runs[0]:
         if preset != "paper":
             continue
         ms = [r[preset, name][0] for r in runs]
-        cells = [timing.spread(ms, digits=1),
-                 f"{sum(v <= CONTROL_PERIOD_MS for v in ms)} of {n}", "", ""]
+        cells = [
+            timing.spread(ms, digits=1),
+            f"{sum(v <= CONTROL_PERIOD_MS for v in ms)} of {n}",
+            "",
+            "",
+        ]
         ratios = [r[preset, name][3] for r in runs]
         goal = MIN_SPEEDUP.get(name)
         if ratios[0] is not None and goal is not None:
@@ -132,11 +153,17 @@ def print_goals(runs: list[dict], seconds: float) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     timing.add_run_options(parser, repeats=40, calls="calls per planner")
-    parser.add_argument("--skip-reference", action="store_true",
-                        help="do not run pytorch_mppi (if it is not installed)")
-    parser.add_argument("--breakdown", action="store_true",
-                        help="also time the phases of our call: sampling (shift, noise, "
-                             "clamp), rollout, cost, update (weights, nominal, trajectory)")
+    parser.add_argument(
+        "--skip-reference",
+        action="store_true",
+        help="do not run pytorch_mppi (if it is not installed)",
+    )
+    parser.add_argument(
+        "--breakdown",
+        action="store_true",
+        help="also time the phases of our call: sampling (shift, noise, "
+        "clamp), rollout, cost, update (weights, nominal, trajectory)",
+    )
     args = timing.parse_run_options(parser)
     course = make_course("testbed")
     terrain = TerrainMap.from_course(course)
@@ -146,19 +173,29 @@ def main() -> None:
     library = load_library()
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; control period 20 ms")
     start = time.monotonic()
-    runs = list(timing.spaced_runs(
-        lambda: measure(library, terrain, cost, state, args.repeats, args.burst,
-                        not args.skip_reference), args.runs, args.interval))
+    runs = list(
+        timing.spaced_runs(
+            lambda: measure(
+                library, terrain, cost, state, args.repeats, args.burst, not args.skip_reference
+            ),
+            args.runs,
+            args.interval,
+        )
+    )
     seconds = time.monotonic() - start
-    print("| preset | K x H | model | ours: median ms | ours: first call, ms | "
-          "pytorch_mppi: median ms | speed-up |")
+    print(
+        "| preset | K x H | model | ours: median ms | ours: first call, ms | "
+        "pytorch_mppi: median ms | speed-up |"
+    )
     print("|---|---|---|---:|---:|---:|---:|")
     for (preset, name), (ms, first_ms, ref, ratio) in runs[0].items():
         cfg = PRESETS[preset]()
         ref_cell = "" if ref is None else f"{ref:.1f}"
         ratio_cell = "" if ratio is None else f"{ratio:.1f}x"
-        print(f"| {preset} | {cfg.samples} x {cfg.horizon} | {name} | {ms:.1f} | "
-              f"{first_ms:.1f} | {ref_cell} | {ratio_cell} |")
+        print(
+            f"| {preset} | {cfg.samples} x {cfg.horizon} | {name} | {ms:.1f} | "
+            f"{first_ms:.1f} | {ref_cell} | {ratio_cell} |"
+        )
     if args.runs > 1:
         print_goals(runs, seconds)
 

@@ -46,8 +46,9 @@ def main() -> None:
     batched, requests = [], []
     for i in range(args.cycles):
         cycle = loop.cycle(0)
-        history.record(world.time - 0.02, cycle.state, world.time - 0.02, cycle.control,
-                       np.full(5, 0.2))
+        history.record(
+            world.time - 0.02, cycle.state, world.time - 0.02, cycle.control, np.full(5, 0.2)
+        )
         if i % 5 == 0:
             frame = world.capture()
             start = time.perf_counter()
@@ -73,11 +74,15 @@ def main() -> None:
         ms = 1000 * statistics.median(times)
         print(f"| replay of {name} on one window (N=10) | {ms:.2f} | {ms / period_ms:.1%} |")
     ms = 1000 * statistics.mean(scheduled)
-    print(f"| scheduled replay per cycle (active M1 + inactive every 5), mean | {ms:.2f} | "
-          f"{ms / period_ms:.1%} |")
+    print(
+        f"| scheduled replay per cycle (active M1 + inactive every 5), mean | {ms:.2f} | "
+        f"{ms / period_ms:.1%} |"
+    )
     mb = 1000 * statistics.mean(batched)
-    print(f"| the same, batched per decision of {batch} cycles (the env), mean | {mb:.2f} | "
-          f"{mb / period_ms:.1%} |")
+    print(
+        f"| the same, batched per decision of {batch} cycles (the env), mean | {mb:.2f} | "
+        f"{mb / period_ms:.1%} |"
+    )
     print(f"| batched / one window at a time | {mb / ms:.2f} | |")
     fm = 1000 * statistics.median(frames)
     print(f"| perception, one 96x72 frame | {fm:.2f} | {fm / period_ms:.1%} |")

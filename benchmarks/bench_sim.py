@@ -65,10 +65,16 @@ def main() -> None:
     rows = [
         ("physics steps/s, bare stepSimulation", bare, 1.0),
         ("physics steps/s, with motors + suspension + wheel-terrain", full, full / bare),
-        (f"control cycles/s ({cfg.control_hz:g} Hz, {substeps:g} substeps)", cycles,
-         cycles * substeps / bare),
-        (f"camera frames/s ({world.camera_config.width}x{world.camera_config.height} RGB-D)",
-         frames, None),
+        (
+            f"control cycles/s ({cfg.control_hz:g} Hz, {substeps:g} substeps)",
+            cycles,
+            cycles * substeps / bare,
+        ),
+        (
+            f"camera frames/s ({world.camera_config.width}x{world.camera_config.height} RGB-D)",
+            frames,
+            None,
+        ),
     ]
     print("| measurement (testbed course) | rate | vs bare physics |")
     print("|---|---:|---:|")

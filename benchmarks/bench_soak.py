@@ -41,8 +41,10 @@ def main() -> None:
     end = rss_mb()
     env.close()
     base = after_first if after_first is not None else end
-    print(f"{args.steps} steps, {episodes} episodes: RSS after the first episode {base:.1f} MB, "
-          f"at the end {end:.1f} MB, growth {end - base:+.1f} MB")
+    print(
+        f"{args.steps} steps, {episodes} episodes: RSS after the first episode {base:.1f} MB, "
+        f"at the end {end:.1f} MB, growth {end - base:+.1f} MB"
+    )
 
 
 if __name__ == "__main__":

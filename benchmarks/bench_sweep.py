@@ -18,11 +18,15 @@ import numpy as np
 
 from ado_gym.eval.sweep import TABLE3_GRID, as_configs, sweep, sweep_loop
 
-LATENCY_MS = np.array([5.948, 17.77, 34.812])         # orchestration/profile.json medians
+LATENCY_MS = np.array([5.948, 17.77, 34.812])  # orchestration/profile.json medians
 #: Mean error e per model (rows M1, M2, M3) and terrain cluster (columns).
-ERROR_MEAN = np.array([[0.04, 0.35, 0.08, 0.50, 0.06],
-                       [0.035, 0.18, 0.06, 0.25, 0.05],
-                       [0.03, 0.06, 0.04, 0.07, 0.035]])
+ERROR_MEAN = np.array(
+    [
+        [0.04, 0.35, 0.08, 0.50, 0.06],
+        [0.035, 0.18, 0.06, 0.25, 0.05],
+        [0.03, 0.06, 0.04, 0.07, 0.035],
+    ]
+)
 
 
 def synthetic_log(seed: int = 0, steps: int = 600, period_s: float = 0.1) -> dict:
@@ -39,18 +43,18 @@ def synthetic_log(seed: int = 0, steps: int = 600, period_s: float = 0.1) -> dic
     t = 0
     while t < steps:
         run = int(rng.integers(30, 101))
-        cluster[t:t + run] = rng.integers(K)
+        cluster[t : t + run] = rng.integers(K)
         t += run
     p_now = np.full((steps, K), 0.15 / (K - 1))
     p_now[np.arange(steps), cluster] = 0.85
     ahead = np.minimum(np.arange(steps) + int(round(0.3 / period_s)), steps - 1)
     p_ahead = p_now[ahead]
     errors = ERROR_MEAN[:, cluster].T * rng.lognormal(0.0, 0.25, (steps, n))
-    errors[:5, 1:] = -1.0                      # inactive models are scored later
+    errors[:5, 1:] = -1.0  # inactive models are scored later
     errors[0, 0] = -1.0
     E = np.full(n, 0.1)
     V = np.full(n, 0.001)
-    E_k = ERROR_MEAN.copy()                    # a prior learnt on a previous run
+    E_k = ERROR_MEAN.copy()  # a prior learnt on a previous run
     V_k = np.full((n, K), 0.001)
     competence = np.empty((steps, 3 * n), np.float32)
     cmap = np.empty((steps, 2 * n * K), np.float32)
@@ -58,7 +62,7 @@ def synthetic_log(seed: int = 0, steps: int = 600, period_s: float = 0.1) -> dic
         C = LATENCY_MS / 20.0 * (1 + 0.02 * rng.standard_normal(n))
         competence[t] = np.concatenate([E, V, np.maximum(C, 0)])
         cmap[t] = np.concatenate([E_k.ravel(), V_k.ravel()])
-        scored = errors[t] >= 0                 # what was learnt after step t
+        scored = errors[t] >= 0  # what was learnt after step t
         d = errors[t] - E
         E = np.where(scored, E + 0.3 * d, E)
         V = np.where(scored, 0.7 * (V + 0.3 * d * d), V)
@@ -67,19 +71,28 @@ def synthetic_log(seed: int = 0, steps: int = 600, period_s: float = 0.1) -> dic
         E_k = E_k + w * dk
         V_k = (1 - w) * (V_k + w * dk * dk)
     return {
-        "competence": competence, "competence_map": cmap,
-        "terrain_now": p_now.astype(np.float32), "terrain_ahead": p_ahead.astype(np.float32),
-        "action": np.zeros(steps, np.int64), "errors": errors,
-        "overhead_ms": 2.3 + 0.3 * rng.random(steps), "model_latency_ms": LATENCY_MS,
-        "terrain_class": cluster, "time_s": np.arange(steps) * period_s,
+        "competence": competence,
+        "competence_map": cmap,
+        "terrain_now": p_now.astype(np.float32),
+        "terrain_ahead": p_ahead.astype(np.float32),
+        "action": np.zeros(steps, np.int64),
+        "errors": errors,
+        "overhead_ms": 2.3 + 0.3 * rng.random(steps),
+        "model_latency_ms": LATENCY_MS,
+        "terrain_class": cluster,
+        "time_s": np.arange(steps) * period_s,
     }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--log", help="a recorded episode log (.npz) instead of synthetic")
-    parser.add_argument("--loop-configs", type=int, default=300,
-                        help="configurations the plain loop runs (random subsample)")
+    parser.add_argument(
+        "--loop-configs",
+        type=int,
+        default=300,
+        help="configurations the plain loop runs (random subsample)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     if args.log:
@@ -100,34 +113,57 @@ def main() -> None:
         start = time.perf_counter()
         ref = sweep_loop(log, mode, configs[subsample])
         loop_s = time.perf_counter() - start
-        equal = all(np.allclose(getattr(res, k)[subsample], getattr(ref, k), rtol=1e-9,
-                                atol=1e-12)
-                    for k in ("error", "inference_ms", "switch_rate"))
+        equal = all(
+            np.allclose(getattr(res, k)[subsample], getattr(ref, k), rtol=1e-9, atol=1e-12)
+            for k in ("error", "inference_ms", "switch_rate")
+        )
         fast_rate, loop_rate = len(res) / fast_s, len(subsample) / loop_s
-        rows.append((mode, len(res), res.steps, fast_s, fast_rate, len(subsample), loop_s,
-                     loop_rate, fast_rate / loop_rate, res.exact_checks, equal))
+        rows.append(
+            (
+                mode,
+                len(res),
+                res.steps,
+                fast_s,
+                fast_rate,
+                len(subsample),
+                loop_s,
+                loop_rate,
+                fast_rate / loop_rate,
+                res.exact_checks,
+                equal,
+            )
+        )
         results[mode] = res
     print(f"log: {source}")
     print()
-    print("| mode | configs | steps | vectorised s | configs/s | loop configs | loop s | "
-          "loop configs/s | speed ratio | exact re-checks | equal to loop |")
+    print(
+        "| mode | configs | steps | vectorised s | configs/s | loop configs | loop s | "
+        "loop configs/s | speed ratio | exact re-checks | equal to loop |"
+    )
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     for r in rows:
-        print(f"| {r[0]} | {r[1]:,} | {r[2]} | {r[3]:.2f} | {r[4]:,.0f} | {r[5]} | "
-              f"{r[6]:.2f} | {r[7]:,.1f} | {r[8]:,.0f}x | {r[9]:,} | "
-              f"{'yes' if r[10] else 'NO'} |")
+        print(
+            f"| {r[0]} | {r[1]:,} | {r[2]} | {r[3]:.2f} | {r[4]:,.0f} | {r[5]} | "
+            f"{r[6]:.2f} | {r[7]:,.1f} | {r[8]:,.0f}x | {r[9]:,} | "
+            f"{'yes' if r[10] else 'NO'} |"
+        )
     print()
     names = list(next(iter(results.values())).endpoints)
-    print("| mode | front points | knee (alpha, beta, gamma) | knee error / ms | "
-          + " | ".join(f"{name} alone error / ms" for name in names)
-          + " | oracle error / ms |")
+    print(
+        "| mode | front points | knee (alpha, beta, gamma) | knee error / ms | "
+        + " | ".join(f"{name} alone error / ms" for name in names)
+        + " | oracle error / ms |"
+    )
     print("|---|---:|---|---|" + "---|" * len(names) + "---|")
     for mode, res in results.items():
         k = res.point(res.knee())
         refs = [*res.endpoints.values(), res.oracle]
-        print(f"| {mode} | {res.front().size} | ({k['alpha']:g}, {k['beta']:g}, "
-              f"{k['gamma']:g}) | {k['error']:.4f} / {k['inference_ms']:.2f} | "
-              + " | ".join(f"{e.error:.4f} / {e.inference_ms:.2f}" for e in refs) + " |")
+        print(
+            f"| {mode} | {res.front().size} | ({k['alpha']:g}, {k['beta']:g}, "
+            f"{k['gamma']:g}) | {k['error']:.4f} / {k['inference_ms']:.2f} | "
+            + " | ".join(f"{e.error:.4f} / {e.inference_ms:.2f}" for e in refs)
+            + " |"
+        )
 
 
 if __name__ == "__main__":

@@ -23,9 +23,16 @@ def main() -> None:
     args = parser.parse_args()
     rows = []
     for n_envs in (1, 2):
-        cfg = TrainConfig(algo="ppo", env_id=args.env, timesteps=args.timesteps, n_envs=n_envs,
-                          eval_freq=0, checkpoint_freq=0, progress_bar=False,
-                          hyperparams={"n_steps": 256 // n_envs})
+        cfg = TrainConfig(
+            algo="ppo",
+            env_id=args.env,
+            timesteps=args.timesteps,
+            n_envs=n_envs,
+            eval_freq=0,
+            checkpoint_freq=0,
+            progress_bar=False,
+            hyperparams={"n_steps": 256 // n_envs},
+        )
         with tempfile.TemporaryDirectory() as out:
             meta = train_selector(cfg, out)
         rows.append((n_envs, meta["timesteps"], meta["train_seconds"], meta["steps_per_second"]))

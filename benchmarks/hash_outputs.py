@@ -52,8 +52,9 @@ def main() -> None:
         course = make_course(name)
         terrain = TerrainMap.from_course(course)
         cost = PathCost.for_course(course, terrain)
-        sizes = [*range(1, 41), 64, 100, 256, 257, 1000, 2000] if name == "rocky" else \
-            [1, 7, 256, 2000]
+        sizes = (
+            [*range(1, 41), 64, 100, 256, 257, 1000, 2000] if name == "rocky" else [1, 7, 256, 2000]
+        )
         with torch.inference_mode():
             for k in sizes:
                 for h in (1, 10, 20, 30):
@@ -63,10 +64,10 @@ def main() -> None:
                     outs = [m.rollout(x0, u, terrain) for m in library]
                     cost.s0 = float(k % 7)
                     far = [digest(cost(o, u)) for o in outs]
-                    cost.s0 = cost.length - 1.0 - (k % 5)            # the goal in reach
+                    cost.s0 = cost.length - 1.0 - (k % 5)  # the goal in reach
                     near = [digest(cost(o, u)) for o in outs]
                     print(name, k, h, *[digest(o) for o in outs], *far, *near)
-        for k in (1, 5, 64, 300):                                    # autograd enabled
+        for k in (1, 5, 64, 300):  # autograd enabled
             gen = torch.Generator().manual_seed(k)
             x0 = torch.zeros(k, 12)
             x0[:, :2] = torch.rand(k, 2, generator=gen) * 4 - 2
@@ -84,8 +85,12 @@ def main() -> None:
                     parts = []
                     for _ in range(4):
                         plan = planner.plan(state, model, terrain, cost)
-                        parts += [plan.u0, plan.trajectory.flatten(), plan.nominal.flatten(),
-                                  torch.tensor([plan.best_cost])]
+                        parts += [
+                            plan.u0,
+                            plan.trajectory.flatten(),
+                            plan.nominal.flatten(),
+                            torch.tensor([plan.best_cost]),
+                        ]
                         state = plan.trajectory[1].clone()
                     planner.reset(3)
                     parts.append(planner.sample_controls().flatten())

@@ -24,8 +24,9 @@ from collections.abc import Callable, Iterator
 import torch
 
 
-def interleaved_bursts_ms(fns: dict, repeats: int, *, burst: int = 3, warmup: int = 3
-                          ) -> dict[str, list[list[float]]]:
+def interleaved_bursts_ms(
+    fns: dict, repeats: int, *, burst: int = 3, warmup: int = 3
+) -> dict[str, list[list[float]]]:
     """ms per call of each function, in turns of ``burst`` calls each, ``repeats`` rounds:
     {name: [[ms of call 1, ..., call burst] for each round]}."""
     if burst < 1:
@@ -52,11 +53,14 @@ def interleaved_ms(fns: dict, repeats: int, *, warmup: int = 3) -> dict[str, lis
     return {name: [turn[0] for turn in turns] for name, turns in bursts.items()}
 
 
-def first_and_warm(bursts: dict[str, list[list[float]]]
-                   ) -> tuple[dict[str, list[float]], dict[str, list[float]]]:
+def first_and_warm(
+    bursts: dict[str, list[list[float]]],
+) -> tuple[dict[str, list[float]], dict[str, list[float]]]:
     """``interleaved_bursts_ms``'s result split into first-call and warm (last-call) ms."""
-    return ({name: [turn[0] for turn in turns] for name, turns in bursts.items()},
-            {name: [turn[-1] for turn in turns] for name, turns in bursts.items()})
+    return (
+        {name: [turn[0] for turn in turns] for name, turns in bursts.items()},
+        {name: [turn[-1] for turn in turns] for name, turns in bursts.items()},
+    )
 
 
 def paired_ratio(numerator: list[float], denominator: list[float]) -> float:
@@ -68,13 +72,16 @@ def add_run_options(parser: argparse.ArgumentParser, repeats: int, calls: str) -
     """The options of a benchmark that times ``calls`` in bursts and may repeat the whole
     measurement: --repeats, --burst, --runs, --interval (check with ``parse_run_options``)."""
     parser.add_argument("--repeats", type=int, default=repeats)
-    parser.add_argument("--burst", type=int, default=3,
-                        help=f"{calls} per round; the last one is timed warm")
-    parser.add_argument("--runs", type=int, default=1,
-                        help="repeat the whole measurement; > 1 adds a table of the goals "
-                             "over the runs")
-    parser.add_argument("--interval", type=float, default=0.0,
-                        help="seconds to wait between runs")
+    parser.add_argument(
+        "--burst", type=int, default=3, help=f"{calls} per round; the last one is timed warm"
+    )
+    parser.add_argument(
+        "--runs",
+        type=int,
+        default=1,
+        help="repeat the whole measurement; > 1 adds a table of the goals over the runs",
+    )
+    parser.add_argument("--interval", type=float, default=0.0, help="seconds to wait between runs")
 
 
 def parse_run_options(parser: argparse.ArgumentParser) -> argparse.Namespace:
@@ -95,5 +102,6 @@ def spaced_runs(measure: Callable[[], object], runs: int, interval: float) -> It
 
 def spread(values: list[float], digits: int = 2) -> str:
     """'min / median / max' of ``values``."""
-    return " / ".join(f"{v:.{digits}f}" for v in
-                      (min(values), statistics.median(values), max(values)))
+    return " / ".join(
+        f"{v:.{digits}f}" for v in (min(values), statistics.median(values), max(values))
+    )

@@ -14,8 +14,10 @@ def test_bursts_call_each_function_in_turn_and_split_first_from_warm():
     fns = {"a": lambda: calls.append("a"), "b": lambda: calls.append("b")}
     bursts = interleaved_bursts_ms(fns, repeats=2, burst=3, warmup=1)
     assert calls == ["a", "b"] + ["a"] * 3 + ["b"] * 3 + ["a"] * 3 + ["b"] * 3
-    assert {name: [len(turn) for turn in turns] for name, turns in bursts.items()} == \
-        {"a": [3, 3], "b": [3, 3]}
+    assert {name: [len(turn) for turn in turns] for name, turns in bursts.items()} == {
+        "a": [3, 3],
+        "b": [3, 3],
+    }
     firsts, warm = first_and_warm(bursts)
     assert firsts["a"] == [turn[0] for turn in bursts["a"]]
     assert warm["b"] == [turn[-1] for turn in bursts["b"]]
@@ -24,8 +26,9 @@ def test_bursts_call_each_function_in_turn_and_split_first_from_warm():
 
 def test_single_calls_and_bad_burst():
     calls = []
-    times = interleaved_ms({"a": lambda: calls.append("a"), "b": lambda: calls.append("b")},
-                           repeats=3, warmup=0)
+    times = interleaved_ms(
+        {"a": lambda: calls.append("a"), "b": lambda: calls.append("b")}, repeats=3, warmup=0
+    )
     assert calls == ["a", "b"] * 3 and [len(v) for v in times.values()] == [3, 3]
     with pytest.raises(ValueError, match="burst"):
         interleaved_bursts_ms({"a": lambda: None}, repeats=1, burst=0)

@@ -33,8 +33,10 @@ def test_unknown_course_is_a_clear_error(capsys, tmp_path):
 
 
 def test_console_script_help_is_quick_and_does_not_import_heavy_modules():
-    code = ("import sys; from ado_gym.cli import build_parser; build_parser(); "
-            "print(sorted(m for m in ('torch', 'pybullet', 'cv2') if m in sys.modules))")
+    code = (
+        "import sys; from ado_gym.cli import build_parser; build_parser(); "
+        "print(sorted(m for m in ('torch', 'pybullet', 'cv2') if m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
 
@@ -45,11 +47,30 @@ def test_drive_prints_the_result_and_writes_the_picture(tmp_path, capsys):
     import cv2
 
     out = tmp_path / "drive.png"
-    assert main(["drive", "--course", "flat", "--model", "M1", "--preset", "fast",
-                 "--perception", "privileged", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "drive",
+                "--course",
+                "flat",
+                "--model",
+                "M1",
+                "--preset",
+                "fast",
+                "--perception",
+                "privileged",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
-    m = re.search(r"flat with fixed-m1 \(fast planner, seed 0\): (\w+), traversal ([\d.]+) s, "
-                  r"mean cross-track ([\d.]+) m", text)
+    m = re.search(
+        r"flat with fixed-m1 \(fast planner, seed 0\): (\w+), traversal ([\d.]+) s, "
+        r"mean cross-track ([\d.]+) m",
+        text,
+    )
     assert m, text
     assert m.group(1) == "success" and 0 < float(m.group(2)) < 30 and float(m.group(3)) < 0.2
     picture = cv2.imread(str(out))

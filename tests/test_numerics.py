@@ -21,8 +21,12 @@ print(int(torch.equal(first, torch.tan(x))))
 def test_the_first_threaded_math_call_of_a_process_agrees_with_later_ones():
     # Without ado_gym.numerics' warm-up, 5 of 40 fresh processes disagreed, so 8 runs
     # catch a regression about two times in three; with it, 0 of 40 disagreed.
-    runs = [subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True,
-                           check=True).stdout.strip() for _ in range(8)]
+    runs = [
+        subprocess.run(
+            [sys.executable, "-c", SCRIPT], capture_output=True, text=True, check=True
+        ).stdout.strip()
+        for _ in range(8)
+    ]
     assert runs == ["1"] * 8
 
 
@@ -48,10 +52,16 @@ print(keep_freed_memory(), libc.mallinfo2().fordblks >> 20)
 
 
 def run_malloc_script(**env) -> tuple[str, int]:
-    clean = {k: v for k, v in os.environ.items()
-             if k != "ADO_GYM_MALLOC" and not k.startswith("MALLOC_")}
-    out = subprocess.run([sys.executable, "-c", MALLOC_SCRIPT], capture_output=True, text=True,
-                         check=True, env={**clean, **env}).stdout.split()
+    clean = {
+        k: v for k, v in os.environ.items() if k != "ADO_GYM_MALLOC" and not k.startswith("MALLOC_")
+    }
+    out = subprocess.run(
+        [sys.executable, "-c", MALLOC_SCRIPT],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={**clean, **env},
+    ).stdout.split()
     return out[0], int(out[1])
 
 

@@ -28,8 +28,9 @@ class KinodynamicModel(Protocol):
     description: str
     config: DynamicsConfig
 
-    def rollout(self, x0: torch.Tensor, controls: torch.Tensor,
-                terrain: TerrainMap) -> torch.Tensor:
+    def rollout(
+        self, x0: torch.Tensor, controls: torch.Tensor, terrain: TerrainMap
+    ) -> torch.Tensor:
         """x0 (K, 12), controls (K, H, 2) -> states (K, H + 1, 12); states[:, 0] == x0."""
         ...
 
@@ -43,8 +44,9 @@ def check_rollout_inputs(x0: torch.Tensor, controls: torch.Tensor) -> None:
     if x0.ndim != 2 or x0.shape[1] != STATE_DIM:
         raise ValueError(f"x0 must be (K, {STATE_DIM}), got {tuple(x0.shape)}")
     if controls.ndim != 3 or controls.shape[2] != CONTROL_DIM or controls.shape[0] != x0.shape[0]:
-        raise ValueError(f"controls must be (K={x0.shape[0]}, H, {CONTROL_DIM}), "
-                         f"got {tuple(controls.shape)}")
+        raise ValueError(
+            f"controls must be (K={x0.shape[0]}, H, {CONTROL_DIM}), got {tuple(controls.shape)}"
+        )
 
 
 @cached_constants(maxsize=16)
@@ -62,15 +64,16 @@ def _lag_filter(horizon: int, tau: float, dt: float) -> tuple[torch.Tensor, torc
     a = math.exp(-dt / tau)
     m = tau / dt * (1 - a)
     k = torch.arange(horizon, dtype=torch.float64)
-    gap = k[:, None] - k[None, :]                                    # i - j
+    gap = k[:, None] - k[None, :]  # i - j
     ends = torch.where(gap >= 0, (1 - a) * a ** gap.clamp(min=0), 0.0)  # y_i from target_j
     means = (1 - m) * torch.eye(horizon, dtype=torch.float64)
-    means[1:] += m * ends[:-1]                                       # m * y_(i-1)
-    return drop_negligible(means.T.float()).contiguous(), drop_negligible((m * a ** k).float())
+    means[1:] += m * ends[:-1]  # m * y_(i-1)
+    return drop_negligible(means.T.float()).contiguous(), drop_negligible((m * a**k).float())
 
 
-def first_order_lag(target: torch.Tensor, start: torch.Tensor, tau: float,
-                    dt: float) -> torch.Tensor:
+def first_order_lag(
+    target: torch.Tensor, start: torch.Tensor, tau: float, dt: float
+) -> torch.Tensor:
     """Step means of a first-order lag driven by a per-step target, whole horizon at once.
 
     Args:
@@ -90,10 +93,13 @@ def first_order_lag(target: torch.Tensor, start: torch.Tensor, tau: float,
 _STOPPED_SPEED = 0.1
 
 
-def bicycle_motion(x0: torch.Tensor, controls: torch.Tensor, cfg: DynamicsConfig,
-                   lagged: bool = True,
-                   out: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
-                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def bicycle_motion(
+    x0: torch.Tensor,
+    controls: torch.Tensor,
+    cfg: DynamicsConfig,
+    lagged: bool = True,
+    out: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The kinematic bicycle's mean body velocities over each step: vx, vy (m/s), wz (rad/s).
 
     Speed and path curvature follow throttle and steer through first-order lags
@@ -122,13 +128,13 @@ def bicycle_motion(x0: torch.Tensor, controls: torch.Tensor, cfg: DynamicsConfig
         # tan(beta) = kappa * wheelbase / 2 in x0, from wz = vx * kappa; it tends to 0
         # (straight) as the crawler stops. The lag is linear, so lagging tan(beta)
         # is lagging the curvature.
-        slip0 = wz0 * vx0 * half_base / (vx0 * vx0 + _STOPPED_SPEED ** 2)
+        slip0 = wz0 * vx0 * half_base / (vx0 * vx0 + _STOPPED_SPEED**2)
         speed = first_order_lag(speed, speed0, cfg.speed_lag, cfg.dt)
         slip = first_order_lag(slip, slip0, cfg.steer_lag, cfg.dt)
     vx_out, vy_out, wz_out = (None, None, None) if out is None else out
     vx = torch.mul(slip.square().add_(1.0).rsqrt_(), speed, out=vx_out)  # speed * cos(beta)
-    vy = torch.mul(vx, slip, out=vy_out)                                 # speed * sin(beta)
-    return vx, vy, torch.mul(vy, 1.0 / half_base, out=wz_out)            # wz = vx * kappa
+    vy = torch.mul(vx, slip, out=vy_out)  # speed * sin(beta)
+    return vx, vy, torch.mul(vy, 1.0 / half_base, out=wz_out)  # wz = vx * kappa
 
 
 def wheel_offsets(wheelbase: float, track: float) -> torch.Tensor:
@@ -156,8 +162,9 @@ def pose_basis(x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor) -> torch.Ten
     return rows.T  # a transposed view: matmul takes it without a copy
 
 
-def grid_projection(points: torch.Tensor, origin: tuple[float, float], resolution: float,
-                    shape: tuple[int, int]) -> torch.Tensor:
+def grid_projection(
+    points: torch.Tensor, origin: tuple[float, float], resolution: float, shape: tuple[int, int]
+) -> torch.Tensor:
     """(5, 2P) map from ``pose_basis`` rows to grid_sample coordinates of body points.
 
     Args:
@@ -178,8 +185,9 @@ def grid_projection(points: torch.Tensor, origin: tuple[float, float], resolutio
     return torch.stack([gx, gy], dim=2).reshape(5, -1).float()
 
 
-def point_projection(points: torch.Tensor, origin: tuple[float, float], resolution: float,
-                     shape: tuple[int, int]) -> torch.Tensor:
+def point_projection(
+    points: torch.Tensor, origin: tuple[float, float], resolution: float, shape: tuple[int, int]
+) -> torch.Tensor:
     """``grid_projection`` as (P, 5, 2): ``basis (K, 5) @ it`` is (P, K, 2), point-major.
 
     Point-major coordinates make ``grid_sample_points`` return (C, P * K), which
@@ -207,7 +215,7 @@ def project_points(basis: torch.Tensor, projection: torch.Tensor) -> torch.Tenso
 def sample_grid(field: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:
     """Bilinear read of ``field`` (C, ny, nx) at (N, 2P) normalised coords -> (N, P, C)."""
     n, p2 = coords.shape
-    out = grid_sample_points(field, coords)                         # (C, N * P)
+    out = grid_sample_points(field, coords)  # (C, N * P)
     return out.T.reshape(n, p2 // 2, field.shape[0])
 
 
@@ -235,12 +243,17 @@ class PlaneFit:
         self.fit, self.fit_rows = _wheel_fit(cfg.wheelbase, cfg.track)
         # the wheels' (5, 8) grid_projection (from_basis), (4, 5, 2) point_projection (rows)
         self.projection, self.point_projection = body_projections(
-            _wheel_points(cfg.wheelbase, cfg.track), terrain.origin, terrain.resolution,
-            terrain.shape)
+            _wheel_points(cfg.wheelbase, cfg.track),
+            terrain.origin,
+            terrain.resolution,
+            terrain.shape,
+        )
 
-    def from_basis(self, basis: torch.Tensor,
-                   out: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
-                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def from_basis(
+        self,
+        basis: torch.Tensor,
+        out: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """z (m), roll, pitch (rad), each (N,), for ``pose_basis`` rows (N, 5).
 
         Args:
@@ -261,20 +274,25 @@ class PlaneFit:
         if out is not None:
             shapes = {tuple(t.shape) for t in out}
             if len(out) != 3 or len(shapes) != 1 or out[0].numel() != a.numel():
-                raise ValueError(f"out must be (z, roll, pitch) tensors of one shape with "
-                                 f"{a.numel()} elements each, got shapes {sorted(shapes)}")
+                raise ValueError(
+                    f"out must be (z, roll, pitch) tensors of one shape with "
+                    f"{a.numel()} elements each, got shapes {sorted(shapes)}"
+                )
             z_out, roll_out, pitch_out = out
             a, b, c = a.view(z_out.shape), b.view(z_out.shape), c.view(z_out.shape)
         bb = b * b
-        cos_pitch = torch.rsqrt(1 + bb)          # cos(atan(b))
+        cos_pitch = torch.rsqrt(1 + bb)  # cos(atan(b))
         pitch = torch.neg(torch.atan(b), out=pitch_out)
         roll = torch.atan(c * cos_pitch)
         if roll_out is not None:
             # copied rather than atan(out=): into a strided view the kernel would take its
             # scalar tail loop for part of each row, whose atan may differ in the last bit
             roll = roll_out.copy_(roll)
-        z = torch.add(a, self.cfg.ride_height * torch.rsqrt(bb.add_(1).add_(c * c)),  # n_z
-                      out=z_out)
+        z = torch.add(
+            a,
+            self.cfg.ride_height * torch.rsqrt(bb.add_(1).add_(c * c)),  # n_z
+            out=z_out,
+        )
         return z, roll, pitch
 
     def rows(self, basis: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
@@ -287,14 +305,16 @@ class PlaneFit:
         # Point-major reads give (4, N) rows. (One (N, 5) @ (5, 8) product, then a
         # transpose, is faster than this batched one, but for N < 40 it differs from
         # it in the last bit, and counterfactual replay rolls out a few windows.)
-        h = grid_sample_points(self.terrain.heights[None],
-                               project_points(basis, self.point_projection)).view(4, n)
-        abc = self.fit_rows @ h                                  # (3, N): a, b, c
+        h = grid_sample_points(
+            self.terrain.heights[None], project_points(basis, self.point_projection)
+        ).view(4, n)
+        abc = self.fit_rows @ h  # (3, N): a, b, c
         # cumsum of [b^2, c^2] is [b^2, b^2 + c^2], so this is [cos(pitch), n_z]
         inv = torch.rsqrt(torch.cumsum(abc[1:] * abc[1:], 0) + 1)
-        roll_pitch = torch.stack([abc[2] * inv[0], -abc[1]])          # tan of roll, pitch
-        z = torch.add(abc[0], inv[1], alpha=self.cfg.ride_height,
-                      out=None if out is None else out[0])
+        roll_pitch = torch.stack([abc[2] * inv[0], -abc[1]])  # tan of roll, pitch
+        z = torch.add(
+            abc[0], inv[1], alpha=self.cfg.ride_height, out=None if out is None else out[0]
+        )
         if out is None:
             return torch.cat([z[None], torch.atan(roll_pitch)])
         torch.atan(roll_pitch, out=out[1:])
@@ -312,21 +332,30 @@ def _wheel_fit(wheelbase: float, track: float) -> tuple[torch.Tensor, torch.Tens
 
 
 @cached_constants(maxsize=32)
-def body_projections(points: tuple[tuple[float, float], ...], origin: tuple[float, float],
-                     resolution: float, shape: tuple[int, int]
-                     ) -> tuple[torch.Tensor, torch.Tensor]:
+def body_projections(
+    points: tuple[tuple[float, float], ...],
+    origin: tuple[float, float],
+    resolution: float,
+    shape: tuple[int, int],
+) -> tuple[torch.Tensor, torch.Tensor]:
     """``grid_projection`` (5, 2P) and ``point_projection`` (P, 5, 2) of fixed body points
     (forward, left; m) on a grid, cached per points and grid (the plane fit's wheels, M3's
     read points); shared, read-only."""
     offsets = torch.tensor(points, dtype=torch.float32)
-    return (grid_projection(offsets, origin, resolution, shape),
-            point_projection(offsets, origin, resolution, shape))
+    return (
+        grid_projection(offsets, origin, resolution, shape),
+        point_projection(offsets, origin, resolution, shape),
+    )
 
 
-def plane_fit_attitude(x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor,
-                       terrain: TerrainMap, cfg: DynamicsConfig,
-                       out: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
-                       ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def plane_fit_attitude(
+    x: torch.Tensor,
+    y: torch.Tensor,
+    yaw: torch.Tensor,
+    terrain: TerrainMap,
+    cfg: DynamicsConfig,
+    out: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``PlaneFit`` for poses of any shape (...): z (m), roll, pitch (rad), each (...).
 
     Args:

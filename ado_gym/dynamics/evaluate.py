@@ -42,8 +42,11 @@ def accuracy_table(models, windows, maps, lam: float) -> dict:
         for name, e in errors.items():
             row[name] = round(float(e[sel].mean()), 4) if sel.any() else None
         table["classes"][cls] = row
-    flat = pure & (windows.majority_class == 0) & (
-        windows.states[:, :, 3:5].abs().amax(dim=(1, 2)) < FLAT_TILT)
+    flat = (
+        pure
+        & (windows.majority_class == 0)
+        & (windows.states[:, :, 3:5].abs().amax(dim=(1, 2)) < FLAT_TILT)
+    )
     row = {"windows": int(flat.sum())}
     for name, e in errors.items():
         row[name] = round(float(e[flat].mean()), 4) if flat.any() else None
@@ -59,6 +62,6 @@ def format_accuracy(table: dict) -> str:
     rows = list(table["classes"].items()) + [("all held-out windows", table["all"])]
     for cls, row in rows:
         vals = " | ".join("" if row.get(m) is None else f"{row[m]:.3f}" for m in models)
-        ratio = (f"{row['M1'] / row['M3']:.2f}" if row.get("M1") and row.get("M3") else "")
+        ratio = f"{row['M1'] / row['M3']:.2f}" if row.get("M1") and row.get("M3") else ""
         lines.append(f"| {cls} | {row['windows']} | {vals} | {ratio} |")
     return "\n".join(lines)

@@ -23,21 +23,26 @@ class BicycleSE3:
     """M1. Stateless and parameter-free beyond ``DynamicsConfig``."""
 
     name = "M1"
-    description = ("SE(3) bicycle: horizon-parallel kinematics (lag filters as matrix products, "
-                   "cumulative sums) and one batched 4-point plane fit per pose; no learned "
-                   "parameters")
+    description = (
+        "SE(3) bicycle: horizon-parallel kinematics (lag filters as matrix products, "
+        "cumulative sums) and one batched 4-point plane fit per pose; no learned "
+        "parameters"
+    )
 
     def __init__(self, config: DynamicsConfig | None = None) -> None:
         self.config = config or DynamicsConfig()
 
-    def rollout(self, x0: torch.Tensor, controls: torch.Tensor,
-                terrain: TerrainMap) -> torch.Tensor:
+    def rollout(
+        self, x0: torch.Tensor, controls: torch.Tensor, terrain: TerrainMap
+    ) -> torch.Tensor:
         """x0 (K, 12), controls (K, H, 2) -> states (K, H + 1, 12)."""
         check_rollout_inputs(x0, controls)
         if recorded_by_autograd(x0, controls):
-            raise ValueError("M1's rollout is not differentiable (it writes into its output "
-                             "in place): pass tensors that do not require grad, or call it "
-                             "under torch.no_grad()")
+            raise ValueError(
+                "M1's rollout is not differentiable (it writes into its output "
+                "in place): pass tensors that do not require grad, or call it "
+                "under torch.no_grad()"
+            )
         cfg = self.config
         dt = cfg.dt
         k, h = controls.shape[:2]
@@ -47,13 +52,17 @@ class BicycleSE3:
         # wy) are zeroed.
         out = x0.new_empty(12, k, h + 1)
         out[:, :, 0] = x0.T
-        rows = out[:, :, 1:]                                     # (12, K, H): steps 1..H
+        rows = out[:, :, 1:]  # (12, K, H): steps 1..H
         rows[8:11] = 0.0
-        vx, vy, wz = bicycle_motion(x0, controls, cfg,           # (K, H) step means
-                                    out=(rows[6], rows[7], rows[11]))
+        vx, vy, wz = bicycle_motion(
+            x0,
+            controls,
+            cfg,  # (K, H) step means
+            out=(rows[6], rows[7], rows[11]),
+        )
         dyaw = wz * dt
-        yaw_end = x0[:, 5:6] + torch.cumsum(dyaw, dim=1)         # heading after each step
-        mid = yaw_end - 0.5 * dyaw                               # midpoint-rule heading
+        yaw_end = x0[:, 5:6] + torch.cumsum(dyaw, dim=1)  # heading after each step
+        mid = yaw_end - 0.5 * dyaw  # midpoint-rule heading
         cos, sin = torch.cos(mid), torch.sin(mid)
         x = torch.add(x0[:, 0:1], torch.cumsum((cos * vx - sin * vy) * dt, dim=1), out=rows[0])
         y = torch.add(x0[:, 1:2], torch.cumsum((sin * vx + cos * vy) * dt, dim=1), out=rows[1])

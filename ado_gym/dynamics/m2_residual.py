@@ -32,8 +32,13 @@ class ResidualMLP(nn.Module):
     def __init__(self, hidden: int = 48) -> None:
         super().__init__()
         self.hidden = hidden
-        self.net = nn.Sequential(nn.Linear(N_STEP_FEATURES, hidden), nn.ReLU(),
-                                 nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 3))
+        self.net = nn.Sequential(
+            nn.Linear(N_STEP_FEATURES, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, 3),
+        )
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         """(N, 8) -> (N, 3); rollouts run the same layers in row layout (``sequential``)."""
@@ -44,8 +49,10 @@ class BicycleResidual(nn.Module):
     """M2."""
 
     name = "M2"
-    description = ("bicycle + residual MLP (8-48-48-3): sequential over the horizon, one MLP "
-                   "call and one 4-point plane fit per step")
+    description = (
+        "bicycle + residual MLP (8-48-48-3): sequential over the horizon, one MLP "
+        "call and one 4-point plane fit per step"
+    )
 
     def __init__(self, config: DynamicsConfig | None = None, hidden: int = 48) -> None:
         super().__init__()
@@ -61,7 +68,8 @@ class BicycleResidual(nn.Module):
         model.header = header
         return model.eval()
 
-    def rollout(self, x0: torch.Tensor, controls: torch.Tensor,
-                terrain: TerrainMap) -> torch.Tensor:
+    def rollout(
+        self, x0: torch.Tensor, controls: torch.Tensor, terrain: TerrainMap
+    ) -> torch.Tensor:
         """x0 (K, 12), controls (K, H, 2) -> states (K, H + 1, 12)."""
         return sequential_rollout(x0, controls, terrain, self.config, linear_layers(self.mlp.net))

@@ -39,8 +39,14 @@ from ado_gym.terrain.classes import N_CLASSES
 M3_WEIGHTS = os.path.join(WEIGHTS_DIR, "m3_terrain.npz")
 #: Body-frame (forward, left) points where the embedding is read, m: centre,
 #: the four wheels, and the ground the vehicle reaches within one step at top speed.
-SAMPLE_POINTS = ((0.0, 0.0), (0.16, 0.125), (0.16, -0.125), (-0.16, 0.125), (-0.16, -0.125),
-                 (0.35, 0.0))
+SAMPLE_POINTS = (
+    (0.0, 0.0),
+    (0.16, 0.125),
+    (0.16, -0.125),
+    (-0.16, 0.125),
+    (-0.16, -0.125),
+    (0.35, 0.0),
+)
 #: Heights are fed relative to a Gaussian local mean of this sigma (m), in units of HEIGHT_SCALE.
 LOCAL_MEAN_SIGMA = 0.3
 HEIGHT_SCALE = 0.05
@@ -53,8 +59,10 @@ ATTITUDE_SCALE = (0.02, 0.05, 0.05)
 def map_layers(terrain: TerrainMap) -> torch.Tensor:
     """(1 + N_CLASSES, ny, nx) encoder input: relative height and class channels."""
     if terrain.semantics is None or terrain.semantics.shape[0] != N_CLASSES:
-        raise ValueError(f"M3 needs a TerrainMap with a {N_CLASSES}-class semantic layer, e.g. "
-                         "TerrainMap.from_course(course, semantic=True)")
+        raise ValueError(
+            f"M3 needs a TerrainMap with a {N_CLASSES}-class semantic layer, e.g. "
+            "TerrainMap.from_course(course, semantic=True)"
+        )
     sigma = LOCAL_MEAN_SIGMA / terrain.resolution
     radius = int(3 * sigma)
     t = torch.arange(-radius, radius + 1, dtype=torch.float32)
@@ -74,8 +82,10 @@ class TerrainEncoder(nn.Module):
         super().__init__()
         self.embed = embed
         self.net = nn.Sequential(
-            nn.Conv2d(1 + N_CLASSES, width, 5, stride=2, padding=2), nn.ReLU(),
-            nn.Conv2d(width, width, 3, padding=1), nn.ReLU(),
+            nn.Conv2d(1 + N_CLASSES, width, 5, stride=2, padding=2),
+            nn.ReLU(),
+            nn.Conv2d(width, width, 3, padding=1),
+            nn.ReLU(),
             nn.Conv2d(width, embed, 3, padding=1),
         )
 
@@ -88,8 +98,11 @@ class PatchDecoder(nn.Module):
 
     def __init__(self, embed: int = 8, hidden: int = 128) -> None:
         super().__init__()
-        self.net = nn.Sequential(nn.Linear(embed, hidden), nn.ReLU(),
-                                 nn.Linear(hidden, (1 + N_CLASSES) * AE_PATCH * AE_PATCH))
+        self.net = nn.Sequential(
+            nn.Linear(embed, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, (1 + N_CLASSES) * AE_PATCH * AE_PATCH),
+        )
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
         return self.net(z).view(-1, 1 + N_CLASSES, AE_PATCH, AE_PATCH)
@@ -106,8 +119,12 @@ class DynamicsHead(nn.Module):
         super().__init__()
         self.hidden = hidden
         self.net = nn.Sequential(
-            nn.Linear(N_STEP_FEATURES + len(SAMPLE_POINTS) * embed, hidden), nn.ReLU(),
-            nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 6))
+            nn.Linear(N_STEP_FEATURES + len(SAMPLE_POINTS) * embed, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, 6),
+        )
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         """(N, F) -> (N, 6); rollouts run the same layers in row layout (``sequential``)."""
@@ -118,12 +135,15 @@ class TerrainNet(nn.Module):
     """M3."""
 
     name = "M3"
-    description = ("map-conditioned network: conv terrain encoder (once per map update), then "
-                   "per step a bilinear read of the embedding at 6 body points and a 56-48-48-6 "
-                   "MLP; sequential over the horizon")
+    description = (
+        "map-conditioned network: conv terrain encoder (once per map update), then "
+        "per step a bilinear read of the embedding at 6 body points and a 56-48-48-6 "
+        "MLP; sequential over the horizon"
+    )
 
-    def __init__(self, config: DynamicsConfig | None = None, embed: int = 8,
-                 hidden: int = 48) -> None:
+    def __init__(
+        self, config: DynamicsConfig | None = None, embed: int = 8, hidden: int = 48
+    ) -> None:
         super().__init__()
         self.config = config or DynamicsConfig()
         self.encoder = TerrainEncoder(embed)
@@ -137,8 +157,9 @@ class TerrainNet(nn.Module):
     def load(cls, path: str = M3_WEIGHTS) -> TerrainNet:
         """The model with weights from ``path`` (default: the shipped ones)."""
         tensors, header = read_weights(path)
-        model = cls(embed=header_int(header, "embed", path),
-                    hidden=header_int(header, "hidden", path))
+        model = cls(
+            embed=header_int(header, "embed", path), hidden=header_int(header, "hidden", path)
+        )
         load_into(model, tensors, path)
         model.header = header
         return model.eval()
@@ -146,8 +167,12 @@ class TerrainNet(nn.Module):
     def embedding(self, terrain: TerrainMap) -> torch.Tensor:
         """(embed, ceil(ny / 2), ceil(nx / 2)) embedding grid of a map, cached per map version."""
         cache = self._cache
-        if cache is not None and cache[0]() is terrain and cache[1] == terrain.version \
-                and not torch.is_grad_enabled():
+        if (
+            cache is not None
+            and cache[0]() is terrain
+            and cache[1] == terrain.version
+            and not torch.is_grad_enabled()
+        ):
             return cache[2]
         emb = self.encoder(map_layers(terrain)[None])[0]
         if not torch.is_grad_enabled():
@@ -160,25 +185,36 @@ class TerrainNet(nn.Module):
         Row ``c * P + p`` is channel c at point p: the reads are point-major, so the
         ``grid_sample`` output is already in rows (see ``base.point_projection``).
         """
-        _, projection = body_projections(tuple(map(tuple, self.points.tolist())),
-                                         terrain.origin, 2 * terrain.resolution,
-                                         tuple(emb.shape[1:]))
+        _, projection = body_projections(
+            tuple(map(tuple, self.points.tolist())),
+            terrain.origin,
+            2 * terrain.resolution,
+            tuple(emb.shape[1:]),
+        )
 
         def read(basis: torch.Tensor) -> torch.Tensor:
-            coords = project_points(basis, projection)               # (P, K, 2)
+            coords = project_points(basis, projection)  # (P, K, 2)
             # a view, except for split reads that were padded (see grid_sample_points)
             return grid_sample_points(emb, coords).reshape(-1, basis.shape[0])
 
         return read
 
-    def rollout(self, x0: torch.Tensor, controls: torch.Tensor,
-                terrain: TerrainMap) -> torch.Tensor:
+    def rollout(
+        self, x0: torch.Tensor, controls: torch.Tensor, terrain: TerrainMap
+    ) -> torch.Tensor:
         """x0 (K, 12), controls (K, H, 2) -> states (K, H + 1, 12)."""
         return self.rollout_with_embedding(x0, controls, terrain, self.embedding(terrain))
 
-    def rollout_with_embedding(self, x0: torch.Tensor, controls: torch.Tensor,
-                               terrain: TerrainMap, emb: torch.Tensor) -> torch.Tensor:
+    def rollout_with_embedding(
+        self, x0: torch.Tensor, controls: torch.Tensor, terrain: TerrainMap, emb: torch.Tensor
+    ) -> torch.Tensor:
         """``rollout`` with a precomputed ``embedding(terrain)`` (training reuses it)."""
-        return sequential_rollout(x0, controls, terrain, self.config,
-                                  linear_layers(self.head.net), self.terrain_reader(terrain, emb),
-                                  self.attitude_scale[:, None])
+        return sequential_rollout(
+            x0,
+            controls,
+            terrain,
+            self.config,
+            linear_layers(self.head.net),
+            self.terrain_reader(terrain, emb),
+            self.attitude_scale[:, None],
+        )

@@ -50,7 +50,8 @@ def linear_layers(net: nn.Sequential) -> Layers:
     """
     mods = list(net)
     shape_ok = len(mods) % 2 == 1 and all(
-        isinstance(m, nn.Linear if i % 2 == 0 else nn.ReLU) for i, m in enumerate(mods))
+        isinstance(m, nn.Linear if i % 2 == 0 else nn.ReLU) for i, m in enumerate(mods)
+    )
     if not shape_ok or any(m.bias is None for m in mods[::2]):
         raise TypeError(f"expected Linear, ReLU, ..., Linear layers with biases, got {net!r}")
     return [(m.weight, m.bias[:, None]) for m in mods[::2]]
@@ -76,10 +77,15 @@ def pose_rows(pos: torch.Tensor, yaw: torch.Tensor, ones: torch.Tensor) -> torch
     return torch.cat([pos, torch.cos(yaw + _SIN), ones]).T  # sin a = cos(a - pi / 2)
 
 
-def sequential_rollout(x0: torch.Tensor, controls: torch.Tensor, terrain: TerrainMap,
-                       cfg: DynamicsConfig, layers: Layers,
-                       read: Callable[[torch.Tensor], torch.Tensor] | None = None,
-                       attitude_scale: torch.Tensor | None = None) -> torch.Tensor:
+def sequential_rollout(
+    x0: torch.Tensor,
+    controls: torch.Tensor,
+    terrain: TerrainMap,
+    cfg: DynamicsConfig,
+    layers: Layers,
+    read: Callable[[torch.Tensor], torch.Tensor] | None = None,
+    attitude_scale: torch.Tensor | None = None,
+) -> torch.Tensor:
     """x0 (K, 12), controls (K, H, 2) -> states (K, H + 1, 12), one model step at a time.
 
     ``states[:, 0]`` is x0 as given; later steps have yaw wrapped and the unmodelled
@@ -104,7 +110,7 @@ def sequential_rollout(x0: torch.Tensor, controls: torch.Tensor, terrain: Terrai
     # horizon, (H, 3, K), are plain stacks: the bicycle's mean (vx, vy, wz) and the
     # head's control inputs.
     steps = controls.transpose(0, 1).contiguous()
-    vx, vy, wz = bicycle_motion(x0, steps, cfg, lagged=False)             # (H, K) each
+    vx, vy, wz = bicycle_motion(x0, steps, cfg, lagged=False)  # (H, K) each
     bicycle_rows = torch.stack([vx, vy, wz], dim=1)
     control_rows = torch.stack([steps[..., 0], steps[..., 1], 0.5 * wz], dim=1)
     in_scale = x0.new_tensor([[1.0 / cfg.v_max], [1.0 / cfg.v_max], [0.5]])
@@ -116,19 +122,18 @@ def sequential_rollout(x0: torch.Tensor, controls: torch.Tensor, terrain: Terrai
     # saves stacking them at the end (about 1 ms per 2000 x 30 rollout); autograd does
     # not take out=, so training keeps the steps and stacks them once.
     states = x0.new_empty(horizon + 1, 12, k) if not torch.is_grad_enabled() else None
-    vels = x0.new_empty(horizon, 3, k) if states is not None else None   # vx, vy, wz
-    history = []                                                  # steps 1..H, with autograd
+    vels = x0.new_empty(horizon, 3, k) if states is not None else None  # vx, vy, wz
+    history = []  # steps 1..H, with autograd
     seen = read(pose_rows(pos, yaw, ones)) if read is not None else None
     for step in range(horizon):
         to_pos, to_att, to_yaw, to_vel = _step_outputs(states, vels, step)
         features = [vel * in_scale, att[1:3], control_rows[step]]
         out = mlp_rows(layers, torch.cat(features if seen is None else [*features, seen]))
         vel = torch.addcmul(bicycle_rows[step], out[:3], out_scale, **to_vel)  # mean vx, vy, wz
-        mid = torch.add(yaw, vel[2], alpha=0.5 * dt)             # midpoint-rule heading
-        rot = torch.cos(mid + _ROTATION)                         # cos, sin, -sin, cos of mid
-        pos = torch.add(pos, torch.addcmul(rot[0:2] * vel[0], rot[2:4], vel[1]), alpha=dt,
-                        **to_pos)
-        yaw = torch.add(yaw, vel[2], alpha=dt, **to_yaw)         # unwrapped; wrapped at the end
+        mid = torch.add(yaw, vel[2], alpha=0.5 * dt)  # midpoint-rule heading
+        rot = torch.cos(mid + _ROTATION)  # cos, sin, -sin, cos of mid
+        pos = torch.add(pos, torch.addcmul(rot[0:2] * vel[0], rot[2:4], vel[1]), alpha=dt, **to_pos)
+        yaw = torch.add(yaw, vel[2], alpha=dt, **to_yaw)  # unwrapped; wrapped at the end
         basis = pose_rows(pos, yaw, ones)  # the new pose, shared by both terrain reads
         att = plane.rows(basis, **to_att)
         if attitude_scale is not None:
@@ -147,8 +152,9 @@ def sequential_rollout(x0: torch.Tensor, controls: torch.Tensor, terrain: Terrai
     return states.permute(2, 0, 1)
 
 
-def _step_outputs(states: torch.Tensor | None, vels: torch.Tensor | None, step: int
-                  ) -> tuple[dict, dict, dict, dict]:
+def _step_outputs(
+    states: torch.Tensor | None, vels: torch.Tensor | None, step: int
+) -> tuple[dict, dict, dict, dict]:
     """``out=`` keyword arguments for step ``step``'s pos (2, K), att (3, K), yaw (K,) rows in
     ``states`` (H + 1, 12, K) and its vel rows (3, K) in ``vels`` (H, 3, K); empty without."""
     if states is None:

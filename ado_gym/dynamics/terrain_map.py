@@ -56,23 +56,28 @@ def grid_sample_points(field: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
     n = points.shape[0]
     parts = torch.get_num_threads()
     split = parts >= 2 and n >= SPLIT_CHANNEL_POINTS and not recorded_by_autograd(field, grid)
-    if split and c % parts == 0:                # splitting dim 0 is always a view
-        out = F.grid_sample(field.view(parts, c // parts, *field.shape[1:]),
-                            points.view(1, n, 1, 2).expand(parts, n, 1, 2), **_BILINEAR)
-        return out.view(c, n)                   # (threads, C / threads, N, 1): channel order
+    if split and c % parts == 0:  # splitting dim 0 is always a view
+        out = F.grid_sample(
+            field.view(parts, c // parts, *field.shape[1:]),
+            points.view(1, n, 1, 2).expand(parts, n, 1, 2),
+            **_BILINEAR,
+        )
+        return out.view(c, n)  # (threads, C / threads, N, 1): channel order
     if not split or n < SPLIT_POINTS:
         out = F.grid_sample(field[None], points.view(1, n, 1, 2), **_BILINEAR)  # (1, C, N, 1)
         return out.view(c, n)
     chunk = -(-n // parts)
     if chunk * parts != n:  # pad to equal chunks; the padding is dropped below
         points = torch.cat([points, points.new_zeros(chunk * parts - n, 2)])
-    out = F.grid_sample(field[None].expand(parts, -1, -1, -1), points.view(parts, chunk, 1, 2),
-                        **_BILINEAR)
+    out = F.grid_sample(
+        field[None].expand(parts, -1, -1, -1), points.view(parts, chunk, 1, 2), **_BILINEAR
+    )
     return out.view(parts, c, chunk).transpose(0, 1).reshape(c, parts * chunk)[:, :n]
 
 
-def bilinear(field: torch.Tensor, origin: tuple[float, float], resolution: float,
-             xy: torch.Tensor) -> torch.Tensor:
+def bilinear(
+    field: torch.Tensor, origin: tuple[float, float], resolution: float, xy: torch.Tensor
+) -> torch.Tensor:
     """Bilinear lookup of a gridded field at world points, clamped at the border.
 
     Uses ``grid_sample`` (one fused kernel, see ``grid_sample_points``): on 2 cores it
@@ -93,8 +98,9 @@ def bilinear(field: torch.Tensor, origin: tuple[float, float], resolution: float
     return channels.reshape(c, -1).T.reshape(*xy.shape[:-1], c)
 
 
-def bilinear_channels(field: torch.Tensor, origin: tuple[float, float], resolution: float,
-                      xy: torch.Tensor) -> torch.Tensor:
+def bilinear_channels(
+    field: torch.Tensor, origin: tuple[float, float], resolution: float, xy: torch.Tensor
+) -> torch.Tensor:
     """``bilinear`` with the channels first: (C, ...), each channel contiguous.
 
     This is ``grid_sample``'s own output layout, so it needs no transposing copy,
@@ -121,16 +127,23 @@ class TerrainMap:
         semantics: optional (C, ny, nx) class probabilities per cell.
     """
 
-    def __init__(self, heights: torch.Tensor, origin: tuple[float, float], resolution: float,
-                 semantics: torch.Tensor | None = None) -> None:
+    def __init__(
+        self,
+        heights: torch.Tensor,
+        origin: tuple[float, float],
+        resolution: float,
+        semantics: torch.Tensor | None = None,
+    ) -> None:
         heights = torch.as_tensor(heights, dtype=torch.float32)
         if heights.ndim != 2 or min(heights.shape) < 2:
             raise ValueError(f"heights must be (ny >= 2, nx >= 2), got {tuple(heights.shape)}")
         if semantics is not None:
             semantics = torch.as_tensor(semantics, dtype=torch.float32)
             if semantics.ndim != 3 or semantics.shape[1:] != heights.shape:
-                raise ValueError(f"semantics must be (C, {heights.shape[0]}, "
-                                 f"{heights.shape[1]}), got {tuple(semantics.shape)}")
+                raise ValueError(
+                    f"semantics must be (C, {heights.shape[0]}, "
+                    f"{heights.shape[1]}), got {tuple(semantics.shape)}"
+                )
         self.heights = heights.contiguous()
         self.semantics = None if semantics is None else semantics.contiguous()
         self.origin = (float(origin[0]), float(origin[1]))
@@ -139,9 +152,15 @@ class TerrainMap:
         self.version = 0
 
     @classmethod
-    def from_grids(cls, heights, labels, origin: tuple[float, float], resolution: float,
-                   noise_std: float = 0.0, generator: torch.Generator | None = None
-                   ) -> TerrainMap:
+    def from_grids(
+        cls,
+        heights,
+        labels,
+        origin: tuple[float, float],
+        resolution: float,
+        noise_std: float = 0.0,
+        generator: torch.Generator | None = None,
+    ) -> TerrainMap:
         """From numpy grids: heights (ny, nx) m and labels (ny, nx) class ids (or None).
 
         The labels become the one-hot semantic layer; ``noise_std`` (m) adds Gaussian
@@ -157,12 +176,22 @@ class TerrainMap:
         return cls(h, origin, resolution, semantics)
 
     @classmethod
-    def from_course(cls, course: Course, noise_std: float = 0.0,
-                    generator: torch.Generator | None = None,
-                    semantic: bool = True) -> TerrainMap:
+    def from_course(
+        cls,
+        course: Course,
+        noise_std: float = 0.0,
+        generator: torch.Generator | None = None,
+        semantic: bool = True,
+    ) -> TerrainMap:
         """The map of a course (see ``from_grids``); ``semantic`` adds the true labels."""
-        return cls.from_grids(course.heights, course.labels if semantic else None,
-                              course.origin, course.resolution, noise_std, generator)
+        return cls.from_grids(
+            course.heights,
+            course.labels if semantic else None,
+            course.origin,
+            course.resolution,
+            noise_std,
+            generator,
+        )
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -178,8 +207,9 @@ class TerrainMap:
             raise ValueError("this TerrainMap has no semantic layer")
         return bilinear(self.semantics, self.origin, self.resolution, xy)
 
-    def patches(self, xy: torch.Tensor, yaw: torch.Tensor, size: int,
-                resolution: float | None = None) -> torch.Tensor:
+    def patches(
+        self, xy: torch.Tensor, yaw: torch.Tensor, size: int, resolution: float | None = None
+    ) -> torch.Tensor:
         """Local patches rotated into the vehicle's heading.
 
         Args:
@@ -216,8 +246,12 @@ class TerrainMap:
         ny, nx = self.shape
         x0, y0 = self.origin
         x1, y1 = x0 + (nx - 1) * self.resolution, y0 + (ny - 1) * self.resolution
-        return ((xy[..., 0] >= x0 + margin) & (xy[..., 0] <= x1 - margin)
-                & (xy[..., 1] >= y0 + margin) & (xy[..., 1] <= y1 - margin))
+        return (
+            (xy[..., 0] >= x0 + margin)
+            & (xy[..., 0] <= x1 - margin)
+            & (xy[..., 1] >= y0 + margin)
+            & (xy[..., 1] <= y1 - margin)
+        )
 
 
 def wrap_angle(a: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:

@@ -20,8 +20,10 @@ from ado_gym.io import atomic_write_bytes
 
 #: Where shipped weights live.
 WEIGHTS_DIR = os.path.join(os.path.dirname(__file__), "weights")
-HOW_TO_REBUILD = ("rebuild it with `ado-gym collect --out data/dynamics.npz` then "
-                  "`ado-gym train-models --data data/dynamics.npz`")
+HOW_TO_REBUILD = (
+    "rebuild it with `ado-gym collect --out data/dynamics.npz` then "
+    "`ado-gym train-models --data data/dynamics.npz`"
+)
 
 
 #: Largest architecture size a header may ask for (hidden units, embedding channels):
@@ -36,8 +38,9 @@ WeightsError = ArtifactError
 
 def weights_bytes(module: torch.nn.Module, header: dict) -> bytes:
     """The weights file of ``module.state_dict()`` and ``header`` (``.npz`` contents)."""
-    arrays = {k: v.detach().cpu().numpy().astype(np.float32)
-              for k, v in module.state_dict().items()}
+    arrays = {
+        k: v.detach().cpu().numpy().astype(np.float32) for k, v in module.state_dict().items()
+    }
     arrays["__header__"] = np.array(json.dumps(header, sort_keys=True))
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
@@ -61,8 +64,11 @@ def read_weights(path: str) -> tuple[dict[str, torch.Tensor], dict]:
     header = json_field(arrays, "__header__", path, what, HOW_TO_REBUILD)
     if not isinstance(header, dict):
         raise WeightsError(f"{what} {path}: __header__ must be a JSON object; {HOW_TO_REBUILD}")
-    tensors = {k: torch.from_numpy(check_array(a, k, path, what, HOW_TO_REBUILD))
-               for k, a in arrays.items() if k != "__header__"}
+    tensors = {
+        k: torch.from_numpy(check_array(a, k, path, what, HOW_TO_REBUILD))
+        for k, a in arrays.items()
+        if k != "__header__"
+    }
     return tensors, header
 
 
@@ -70,10 +76,15 @@ def header_int(header: dict, key: str, path: str) -> int:
     """An integer architecture field of a weights header in [1, ``MAX_WIDTH``], or a
     ``WeightsError`` (checked before the model is built, so nothing huge is allocated)."""
     value = header.get(key)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-            1 <= value <= MAX_WIDTH and float(value).is_integer()):
-        raise WeightsError(f"weights file {path}: header lacks a valid {key!r} (an integer in "
-                           f"1..{MAX_WIDTH}, got {value!r}); {HOW_TO_REBUILD}")
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not (1 <= value <= MAX_WIDTH and float(value).is_integer())
+    ):
+        raise WeightsError(
+            f"weights file {path}: header lacks a valid {key!r} (an integer in "
+            f"1..{MAX_WIDTH}, got {value!r}); {HOW_TO_REBUILD}"
+        )
     return int(value)
 
 
@@ -82,12 +93,23 @@ def load_into(module: torch.nn.Module, tensors: dict[str, torch.Tensor], path: s
     expected = module.state_dict()
     missing = sorted(set(expected) - set(tensors))
     extra = sorted(set(tensors) - set(expected))
-    wrong = sorted(k for k in set(expected) & set(tensors)
-                   if tuple(expected[k].shape) != tuple(tensors[k].shape))
+    wrong = sorted(
+        k
+        for k in set(expected) & set(tensors)
+        if tuple(expected[k].shape) != tuple(tensors[k].shape)
+    )
     if missing or extra or wrong:
         details = "; ".join(
-            f"{label}: {', '.join(names[:4])}" for label, names in
-            (("missing", missing), ("unexpected", extra), ("wrong shape", wrong)) if names)
-        raise WeightsError(f"weights file {path} does not fit {type(module).__name__} "
-                           f"({details}); {HOW_TO_REBUILD}")
+            f"{label}: {', '.join(names[:4])}"
+            for label, names in (
+                ("missing", missing),
+                ("unexpected", extra),
+                ("wrong shape", wrong),
+            )
+            if names
+        )
+        raise WeightsError(
+            f"weights file {path} does not fit {type(module).__name__} "
+            f"({details}); {HOW_TO_REBUILD}"
+        )
     module.load_state_dict(tensors)

@@ -21,8 +21,16 @@ OBS_CLIP = 10.0
 #: Value of ``info["errors"][i]`` before model i has been scored in the episode.
 UNSCORED = -1.0
 #: Layout of the ``vehicle`` observation.
-VEHICLE_FIELDS = ("speed_mps", "roll", "pitch", "yaw_rate", "cross_track_m", "heading_error",
-                  "progress_frac", "throttle_max")
+VEHICLE_FIELDS = (
+    "speed_mps",
+    "roll",
+    "pitch",
+    "yaw_rate",
+    "cross_track_m",
+    "heading_error",
+    "progress_frac",
+    "throttle_max",
+)
 _VEHICLE_LOW = np.array([-3.0, -np.pi, -np.pi, -10.0, -8.0, -np.pi, 0.0, 0.0], np.float32)
 _VEHICLE_HIGH = np.array([3.0, np.pi, np.pi, 10.0, 8.0, np.pi, 1.0, 1.0], np.float32)
 
@@ -33,8 +41,13 @@ def unpack_competence(obs: dict) -> tuple[np.ndarray, ...]:
     n = comp.shape[-1] // 3
     cmap = np.asarray(obs["competence_map"], dtype=np.float64)
     k = cmap.shape[-1] // (2 * n)
-    return (comp[:n], comp[n:2 * n], comp[2 * n:], cmap[:n * k].reshape(n, k),
-            cmap[n * k:].reshape(n, k))
+    return (
+        comp[:n],
+        comp[n : 2 * n],
+        comp[2 * n :],
+        cmap[: n * k].reshape(n, k),
+        cmap[n * k :].reshape(n, k),
+    )
 
 
 class ADOOffroadEnv(gym.Env):
@@ -101,9 +114,15 @@ class ADOOffroadEnv(gym.Env):
         world = World(course)
         loop = ClosedLoop(world, self.library, PRESETS[cfg.planner]())
         perception = make_perception(cfg.perception, course)
-        return OrchestratedLoop(loop, perception, self.latency,
-                                ResidualConfig(window=cfg.window, lam=cfg.lam), cfg.eta,
-                                cfg.inactive_every, use_camera=cfg.perception == "camera")
+        return OrchestratedLoop(
+            loop,
+            perception,
+            self.latency,
+            ResidualConfig(window=cfg.window, lam=cfg.lam),
+            cfg.eta,
+            cfg.inactive_every,
+            use_camera=cfg.perception == "camera",
+        )
 
     def _course(self):
         from ado_gym.terrain.courses import make_course
@@ -142,8 +161,13 @@ class ADOOffroadEnv(gym.Env):
         self._path_xy = [self._loop.loop.world.state()[:2].copy()]
         self._path_models: list[int] = []
         self._plan_xy = None
-        self._episode = {"errors": [], "inference_ms": [], "cross_track": [], "steps": 0,
-                         "return": 0.0}
+        self._episode = {
+            "errors": [],
+            "inference_ms": [],
+            "cross_track": [],
+            "steps": 0,
+            "return": 0.0,
+        }
         self._last_progress = self._loop.loop.progress()[0]
         self._best_progress, self._best_progress_t = self._last_progress, 0.0
         return self._observation(), self._info({}, done=False)
@@ -206,18 +230,21 @@ class ADOOffroadEnv(gym.Env):
     def _check_action(self, action) -> int:
         if isinstance(action, np.ndarray):
             if action.shape not in ((), (1,)):
-                raise AdoGymError(f"action must be a single model index, got shape "
-                                  f"{action.shape}")
+                raise AdoGymError(f"action must be a single model index, got shape {action.shape}")
             action = action.reshape(-1)[0]
         if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
             if isinstance(action, (float, np.floating)) and float(action).is_integer():
                 action = int(action)
             else:
-                raise AdoGymError(f"action must be an int model index in [0, {self.n - 1}] "
-                                  f"({', '.join(self.model_names)}), got {action!r}")
+                raise AdoGymError(
+                    f"action must be an int model index in [0, {self.n - 1}] "
+                    f"({', '.join(self.model_names)}), got {action!r}"
+                )
         if not 0 <= int(action) < self.n:
-            raise AdoGymError(f"action {int(action)} out of range: valid model indices are "
-                              f"0..{self.n - 1} ({', '.join(self.model_names)})")
+            raise AdoGymError(
+                f"action {int(action)} out of range: valid model indices are "
+                f"0..{self.n - 1} ({', '.join(self.model_names)})"
+            )
         return int(action)
 
     def _set_speed_limit(self, model: int) -> None:
@@ -255,9 +282,19 @@ class ADOOffroadEnv(gym.Env):
         s = world.state()
         progress, cross, tangent = loop.loop.track()
         heading_err = float(np.arctan2(np.sin(s[5] - tangent), np.cos(s[5] - tangent)))
-        vehicle = np.array([s[6], s[3], s[4], s[11], cross, heading_err,
-                            float(progress) / loop.loop.path.length,
-                            self._throttle_max], np.float32)
+        vehicle = np.array(
+            [
+                s[6],
+                s[3],
+                s[4],
+                s[11],
+                cross,
+                heading_err,
+                float(progress) / loop.loop.path.length,
+                self._throttle_max,
+            ],
+            np.float32,
+        )
         active = np.zeros(self.n, np.float32)
         active[self._active] = 1.0
         obs = {
@@ -273,16 +310,16 @@ class ADOOffroadEnv(gym.Env):
             obs["image"] = world.capture().rgb
         return obs
 
-    def _info(self, terms: dict, done: bool, outcome: str | None = None,
-              infos: list | None = None) -> dict:
+    def _info(
+        self, terms: dict, done: bool, outcome: str | None = None, infos: list | None = None
+    ) -> dict:
         loop = self._loop
         world = loop.loop.world
         info = {
             "errors": self._latest_errors.copy(),
             "active_model": self._active,
             "latency_ms": 1000 * (infos[-1].latency_s if infos else 0.0),
-            "overhead_ms": 1000 * (float(np.mean([i.overhead_s for i in infos]))
-                                   if infos else 0.0),
+            "overhead_ms": 1000 * (float(np.mean([i.overhead_s for i in infos])) if infos else 0.0),
             "terrain_class": world.class_under_vehicle(),
             "success": outcome == "success",
             "outcome": outcome,
@@ -290,10 +327,16 @@ class ADOOffroadEnv(gym.Env):
             "time_s": world.time,
             # per control cycle of this step, for logs: (d, 12) states at cycle start, (d, 2)
             # executed [throttle, steer]
-            "cycle_states": (np.stack([i.cycle.state for i in infos]).astype(np.float32)
-                             if infos else np.zeros((0, 12), np.float32)),
-            "cycle_controls": (np.stack([i.cycle.control for i in infos]).astype(np.float32)
-                               if infos else np.zeros((0, 2), np.float32)),
+            "cycle_states": (
+                np.stack([i.cycle.state for i in infos]).astype(np.float32)
+                if infos
+                else np.zeros((0, 12), np.float32)
+            ),
+            "cycle_controls": (
+                np.stack([i.cycle.control for i in infos]).astype(np.float32)
+                if infos
+                else np.zeros((0, 2), np.float32)
+            ),
             "progress_m": float(self._last_progress),  # set by reset/step before this
         }
         if done:
@@ -305,8 +348,7 @@ class ADOOffroadEnv(gym.Env):
                 "error_mean": float(np.mean(ep["errors"])) if ep["errors"] else UNSCORED,
                 "error_var": float(np.var(ep["errors"])) if ep["errors"] else UNSCORED,
                 "inference_ms": float(np.mean(ep["inference_ms"])) if ep["inference_ms"] else 0.0,
-                "cross_track_m": (float(np.mean(ep["cross_track"])) if ep["cross_track"]
-                                  else 0.0),
+                "cross_track_m": (float(np.mean(ep["cross_track"])) if ep["cross_track"] else 0.0),
                 "success": outcome == "success",
                 "outcome": outcome,
                 "return": ep["return"],

@@ -91,11 +91,13 @@ class EnvConfig:
         from ado_gym.terrain.courses import COURSE_NAMES
 
         if not isinstance(self.course, str) or self.course not in COURSE_NAMES:
-            raise ConfigError(f"course: unknown course {self.course!r}; valid courses: "
-                              f"{', '.join(COURSE_NAMES)}")
+            raise ConfigError(
+                f"course: unknown course {self.course!r}; valid courses: {', '.join(COURSE_NAMES)}"
+            )
         if not isinstance(self.planner, str) or self.planner not in PRESETS:
-            raise ConfigError(f"planner: unknown preset {self.planner!r}; valid: "
-                              f"{', '.join(PRESETS)}")
+            raise ConfigError(
+                f"planner: unknown preset {self.planner!r}; valid: {', '.join(PRESETS)}"
+            )
         check_choice("perception", self.perception, ("camera", "privileged"))
         check_latency_spec(self.latency)
         check_number("decision_every", self.decision_every, 1, MAX_CYCLES, integer=True)
@@ -123,9 +125,11 @@ class EnvConfig:
                     raise
                 raise ConfigError(f"reward: {exc}") from exc
         elif not isinstance(self.reward, RewardConfig):
-            raise ConfigError(f"reward must be an object of weights (keys: "
-                              f"{', '.join(f.name for f in dataclasses.fields(RewardConfig))}), "
-                              f"got {self.reward!r}")
+            raise ConfigError(
+                f"reward must be an object of weights (keys: "
+                f"{', '.join(f.name for f in dataclasses.fields(RewardConfig))}), "
+                f"got {self.reward!r}"
+            )
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> EnvConfig:

@@ -23,8 +23,9 @@ from ado_gym.io import atomic_write_text
 LEAD_M = 1.0
 
 
-def hard_stretch(course, cls: str = "rock", lead_m: float = LEAD_M,
-                 spacing: float = 0.05) -> tuple[float, float]:
+def hard_stretch(
+    course, cls: str = "rock", lead_m: float = LEAD_M, spacing: float = 0.05
+) -> tuple[float, float]:
     """(start, end) arc length (m) of the longest contiguous run of ``cls`` along the path,
     starting ``lead_m`` early. On the testbed: the rocky hill (about 9.8 .. 13.4 m)."""
     from ado_gym.eval.drive import classes_along_path
@@ -58,8 +59,9 @@ def stretch_metrics(arrays: dict, meta: dict, stretch: tuple[float, float]) -> d
     return {
         "error": float(err[scored].mean()) if scored.any() else np.nan,
         "error_var": float(err[scored].var()) if scored.any() else np.nan,
-        "inference_ms": (float((arrays["latency_ms"] + arrays["overhead_ms"])[on].mean())
-                         if on.any() else np.nan),
+        "inference_ms": (
+            float((arrays["latency_ms"] + arrays["overhead_ms"])[on].mean()) if on.any() else np.nan
+        ),
         "stretch_s": float(times[-1] - times[0]) if len(times) > 1 else np.nan,
         "switches": int(np.count_nonzero(np.diff(acts))) if len(acts) > 1 else 0,
         "reached_end": bool(prog.max() >= s1),
@@ -68,9 +70,17 @@ def stretch_metrics(arrays: dict, meta: dict, stretch: tuple[float, float]) -> d
 
 
 @holds_out_lock("ado-gym adapt")
-def adapt(env_id: str, out: str, episodes: int = 3, selectors=("ado-reactive", "ado-proactive"),
-          prior_selectors=("ado-proactive",), workers: int = 2, prior_seed: int = 1000,
-          env_kwargs: dict | None = None, progress: bool = True) -> list[dict]:
+def adapt(
+    env_id: str,
+    out: str,
+    episodes: int = 3,
+    selectors=("ado-reactive", "ado-proactive"),
+    prior_selectors=("ado-proactive",),
+    workers: int = 2,
+    prior_seed: int = 1000,
+    env_kwargs: dict | None = None,
+    progress: bool = True,
+) -> list[dict]:
     """Run the conditions and write ``adapt.md`` / ``adapt.json``; returns the rows."""
     import ado_gym
     from ado_gym.eval.compare import check_run, check_selectors
@@ -79,17 +89,24 @@ def adapt(env_id: str, out: str, episodes: int = 3, selectors=("ado-reactive", "
     check_run(env_id, episodes)
     course = {**ado_gym.ENV_SPECS[env_id][0], **(env_kwargs or {})}.get("course")
     if course == "procedural":
-        raise ValueError("adapt needs a named course (each procedural episode drives its own "
-                         "course, so there is no common hard stretch); use ADOOffroad-v0 or "
-                         "--env-kwargs '{\"course\": \"rocky\"}'")
+        raise ValueError(
+            "adapt needs a named course (each procedural episode drives its own "
+            "course, so there is no common hard stretch); use ADOOffroad-v0 or "
+            '--env-kwargs \'{"course": "rocky"}\''
+        )
     check_selectors(list(selectors) + list(prior_selectors))
     env_kwargs = dict(env_kwargs or {})
     prior_path = os.path.abspath(os.path.join(out, "prior_competence.npz"))
     prior_dir = os.path.join(out, "prior_run")
     seeds = range(episodes)
     # the previous run: one proactive episode that leaves its competence map behind
-    prior_job = plan_jobs(env_id, ["ado-proactive"], [prior_seed], prior_dir,
-                          {**env_kwargs, "save_competence": prior_path})
+    prior_job = plan_jobs(
+        env_id,
+        ["ado-proactive"],
+        [prior_seed],
+        prior_dir,
+        {**env_kwargs, "save_competence": prior_path},
+    )
     if not os.path.exists(prior_path) and os.path.exists(prior_job[0].path):
         os.unlink(prior_job[0].path)  # its map is gone: record the run again
     run_jobs(prior_job, workers=1, progress=False)
@@ -97,8 +114,14 @@ def adapt(env_id: str, out: str, episodes: int = 3, selectors=("ado-reactive", "
     jobs = []
     for sel, prior in conditions:
         sub = os.path.join(out, "prior" if prior else "no_prior")
-        jobs += plan_jobs(env_id, [sel], seeds, sub, env_kwargs,
-                          {"competence_prior": prior_path} if prior else None)
+        jobs += plan_jobs(
+            env_id,
+            [sel],
+            seeds,
+            sub,
+            env_kwargs,
+            {"competence_prior": prior_path} if prior else None,
+        )
     run_jobs(jobs, workers=workers, progress=progress)
     rows = []
     stretch = None
@@ -115,20 +138,25 @@ def adapt(env_id: str, out: str, episodes: int = 3, selectors=("ado-reactive", "
         rows.append(row)
     if stretch is None:
         raise ValueError(f"no readable logs under {out}; delete the folder and rerun adapt")
-    atomic_write_text(os.path.join(out, "adapt.md"),
-                      f"Table II analogue on {env_id}, hard stretch {stretch[0]:.1f}-"
-                      f"{stretch[1]:.1f} m of the path (mean ± 95 % CI)\n\n"
-                      f"{format_adapt(rows)}\n")
-    atomic_write_text(os.path.join(out, "adapt.json"),
-                      json.dumps({"env_id": env_id, "stretch_m": stretch, "rows": rows},
-                                 indent=2) + "\n")
+    atomic_write_text(
+        os.path.join(out, "adapt.md"),
+        f"Table II analogue on {env_id}, hard stretch {stretch[0]:.1f}-"
+        f"{stretch[1]:.1f} m of the path (mean ± 95 % CI)\n\n"
+        f"{format_adapt(rows)}\n",
+    )
+    atomic_write_text(
+        os.path.join(out, "adapt.json"),
+        json.dumps({"env_id": env_id, "stretch_m": stretch, "rows": rows}, indent=2) + "\n",
+    )
     return rows
 
 
 def format_adapt(rows: list[dict]) -> str:
-    lines = ["| selector | prior | episodes | error e | variance | inference ms/cycle | "
-             "time on stretch s | switches | success |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| selector | prior | episodes | error e | variance | inference ms/cycle | "
+        "time on stretch s | switches | success |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for r in rows:
         lines.append(
             f"| {r['selector']} | {'yes' if r['prior'] else 'no'} | {r['episodes']} | "
@@ -136,5 +164,6 @@ def format_adapt(rows: list[dict]) -> str:
             f"{format_cell(r['error_var'], r['error_var_ci'], 4)} | "
             f"{format_cell(r['inference_ms'], r['inference_ms_ci'], 1)} | "
             f"{format_cell(r['stretch_s'], r['stretch_s_ci'], 1)} | "
-            f"{format_cell(r['switches'], r['switches_ci'], 1)} | {r['success']:.2f} |")
+            f"{format_cell(r['switches'], r['switches_ci'], 1)} | {r['success']:.2f} |"
+        )
     return "\n".join(lines)

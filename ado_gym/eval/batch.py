@@ -65,8 +65,14 @@ def check_env_kwargs(env_id: str, env_kwargs: dict | None) -> None:
     EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[env_id][0], **(env_kwargs or {})})
 
 
-def plan_jobs(env_id: str, selectors, seeds, out_dir: str, env_kwargs: dict | None = None,
-              options: dict | None = None) -> list[Job]:
+def plan_jobs(
+    env_id: str,
+    selectors,
+    seeds,
+    out_dir: str,
+    env_kwargs: dict | None = None,
+    options: dict | None = None,
+) -> list[Job]:
     """Jobs for every selector x seed, seed-major: an interrupted run has covered every
     selector on the first seeds rather than a few selectors on all seeds."""
     check_env_kwargs(env_id, env_kwargs)
@@ -76,10 +82,15 @@ def plan_jobs(env_id: str, selectors, seeds, out_dir: str, env_kwargs: dict | No
     for s in selectors:
         other = folders.setdefault(selector_slug(s), s)
         if other != s:
-            raise ConfigError(f"selectors {other!r} and {s!r} would share the log folder "
-                             f"{selector_slug(s)!r}; give one of them a different spelling")
-    return [Job(env_id, kw, s, int(seed), log_path(out_dir, s, seed), opt)
-            for seed in seeds for s in selectors]
+            raise ConfigError(
+                f"selectors {other!r} and {s!r} would share the log folder "
+                f"{selector_slug(s)!r}; give one of them a different spelling"
+            )
+    return [
+        Job(env_id, kw, s, int(seed), log_path(out_dir, s, seed), opt)
+        for seed in seeds
+        for s in selectors
+    ]
 
 
 def selector_identity(selector) -> str:
@@ -125,6 +136,7 @@ def holds_out_lock(what: str):
 
     A second run on the same folder fails at once with a one-line ``AdoGymError``.
     """
+
     def decorate(fn):
         signature = inspect.signature(fn)
 
@@ -155,10 +167,16 @@ def run_job(job: Job) -> dict:
     options = json.loads(job.options_json) or None
     record = run_episode(env, selector, seed=job.seed, options=options, record_log=True)
     base = env.unwrapped
-    meta = {"env_id": job.env_id, "env_kwargs": json.loads(job.env_kwargs_json),
-            "selector": job.selector, "selector_identity": selector_identity(selector),
-            "seed": job.seed, "options": options or {},
-            "course": base._loop.loop.course.name, "metrics": record.metrics}
+    meta = {
+        "env_id": job.env_id,
+        "env_kwargs": json.loads(job.env_kwargs_json),
+        "selector": job.selector,
+        "selector_identity": selector_identity(selector),
+        "seed": job.seed,
+        "options": options or {},
+        "course": base._loop.loop.course.name,
+        "metrics": record.metrics,
+    }
     write_log(job.path, record.log, meta)
     return meta
 
@@ -186,12 +204,14 @@ def run_jobs(jobs: list[Job], workers: int = 2, progress: bool = True) -> list[d
                 _check_same_run(job, meta)
                 if job.selector not in identity:
                     identity[job.selector] = selector_identity(make_selector(job.selector))
-                if meta.get("selector_identity", identity[job.selector]) == identity[
-                        job.selector]:
+                if meta.get("selector_identity", identity[job.selector]) == identity[job.selector]:
                     metas[job.path] = meta
                     continue
-                print(f"note: {job.path} was recorded with {meta['selector_identity']}, "
-                      f"now {identity[job.selector]}; recording it again", file=sys.stderr)
+                print(
+                    f"note: {job.path} was recorded with {meta['selector_identity']}, "
+                    f"now {identity[job.selector]}; recording it again",
+                    file=sys.stderr,
+                )
         todo.append(job)
     if todo:
         from ado_gym.workers import run_pool
@@ -203,8 +223,9 @@ def run_jobs(jobs: list[Job], workers: int = 2, progress: bool = True) -> list[d
             bar.update()
 
         try:
-            run_pool(run_job, todo, workers, on_result=done, what="episodes",
-                     initializer=_init_worker)
+            run_pool(
+                run_job, todo, workers, on_result=done, what="episodes", initializer=_init_worker
+            )
         finally:
             bar.close()
     return [metas[j.path] for j in jobs]
@@ -212,15 +233,21 @@ def run_jobs(jobs: list[Job], workers: int = 2, progress: bool = True) -> list[d
 
 def _check_same_run(job: Job, meta: dict) -> None:
     """A finished log is reused only for the same env, kwargs, options, selector and seed."""
-    want = {"env_id": job.env_id, "env_kwargs": json.loads(job.env_kwargs_json),
-            "options": json.loads(job.options_json), "selector": job.selector,
-            "seed": job.seed}
+    want = {
+        "env_id": job.env_id,
+        "env_kwargs": json.loads(job.env_kwargs_json),
+        "options": json.loads(job.options_json),
+        "selector": job.selector,
+        "seed": job.seed,
+    }
     have = {k: meta.get(k) for k in want}
     have["options"] = have["options"] or {}
     if have != want:
         diff = {k: (have[k], want[k]) for k in want if have[k] != want[k]}
-        raise ConfigError(f"{job.path} was recorded for another run ({diff}, as (logged, "
-                          "asked)); use another --out folder or delete the old logs")
+        raise ConfigError(
+            f"{job.path} was recorded for another run ({diff}, as (logged, "
+            "asked)); use another --out folder or delete the old logs"
+        )
 
 
 def read_logs(paths, warn=True) -> list[tuple[dict, dict]]:

@@ -43,9 +43,16 @@ def check_run(env_id: str, episodes: int) -> None:
 
 
 @holds_out_lock("ado-gym compare")
-def compare(env_id: str, selectors, episodes: int, out: str, workers: int = 2,
-            env_kwargs: dict | None = None, first_seed: int = 0,
-            progress: bool = True) -> list[dict]:
+def compare(
+    env_id: str,
+    selectors,
+    episodes: int,
+    out: str,
+    workers: int = 2,
+    env_kwargs: dict | None = None,
+    first_seed: int = 0,
+    progress: bool = True,
+) -> list[dict]:
     """Run (or reuse) ``episodes`` seeds of each selector and write the table and figures.
 
     Returns the summary rows (``eval.metrics.summarize`` plus ``model_share``).
@@ -87,20 +94,23 @@ def write_outputs(rows: list[dict], logs: list, out: str, env_id: str) -> None:
 
     os.makedirs(out, exist_ok=True)
     table = format_table(rows)
-    atomic_write_text(os.path.join(out, "compare.md"),
-                      f"Table I analogue on {env_id} (mean ± 95 % CI over episodes)\n\n"
-                      f"{table}\n")
+    atomic_write_text(
+        os.path.join(out, "compare.md"),
+        f"Table I analogue on {env_id} (mean ± 95 % CI over episodes)\n\n{table}\n",
+    )
     atomic_write_text(os.path.join(out, "compare.csv"), rows_to_csv(rows))
-    atomic_write_text(os.path.join(out, "compare.json"),
-                      json.dumps({"env_id": env_id, "rows": rows}, indent=2, default=float)
-                      + "\n")
+    atomic_write_text(
+        os.path.join(out, "compare.json"),
+        json.dumps({"env_id": env_id, "rows": rows}, indent=2, default=float) + "\n",
+    )
     plots.bar_chart(rows, os.path.join(out, "bars.png"))
     per_episode: dict[str, list] = {}
     for _, meta in logs:
         m = meta["metrics"]
         if m["error_mean"] >= 0:
-            per_episode.setdefault(meta["selector"], []).append((m["error_mean"],
-                                                                 m["inference_ms"]))
+            per_episode.setdefault(meta["selector"], []).append(
+                (m["error_mean"], m["inference_ms"])
+            )
     plots.scatter(rows, per_episode, os.path.join(out, "scatter.png"))
     _trajectories(rows, logs, os.path.join(out, "trajectories.jpg"))
 

@@ -18,8 +18,13 @@ def selector_for(model_or_selector: str) -> str:
     return model_or_selector
 
 
-def make_env(course: str, planner: str = "paper", perception: str = "camera",
-             course_seed: int | None = None, **kwargs):
+def make_env(
+    course: str,
+    planner: str = "paper",
+    perception: str = "camera",
+    course_seed: int | None = None,
+    **kwargs,
+):
     import gymnasium as gym
 
     import ado_gym  # noqa: F401 - registers the ids
@@ -28,8 +33,14 @@ def make_env(course: str, planner: str = "paper", perception: str = "camera",
     return gym.make(env_id, course=course, planner=planner, perception=perception, **kwargs)
 
 
-def drive_episode(course: str, selector_spec: str, seed: int = 0, planner: str = "paper",
-                  perception: str = "camera", **env_kwargs):
+def drive_episode(
+    course: str,
+    selector_spec: str,
+    seed: int = 0,
+    planner: str = "paper",
+    perception: str = "camera",
+    **env_kwargs,
+):
     """One episode; returns (EpisodeRecord, course).
 
     Raises:
@@ -84,9 +95,15 @@ def switch_points(record, course) -> list[dict]:
     for step in record.switches:
         s = float(record.progress_m[step - 1])
         nearest = min(changes, key=lambda c: abs(c - s)) if changes else float("nan")
-        out.append({"step": step, "model": MODEL_NAMES[int(record.actions[step])],
-                    "progress_m": s, "terrain": int(record.terrain[step - 1]),
-                    "to_change_m": nearest - s})
+        out.append(
+            {
+                "step": step,
+                "model": MODEL_NAMES[int(record.actions[step])],
+                "progress_m": s,
+                "terrain": int(record.terrain[step - 1]),
+                "to_change_m": nearest - s,
+            }
+        )
     return out
 
 
@@ -109,13 +126,24 @@ def _job(job):
     course, spec, seed, planner, perception = job
     record, _ = drive_episode(course, spec, seed, planner, perception)
     m = dict(record.metrics)
-    m.update(course=course, selector=record.selector, seed=seed,
-             model_share=np.bincount(record.actions, minlength=len(MODEL_NAMES)).tolist())
+    m.update(
+        course=course,
+        selector=record.selector,
+        seed=seed,
+        model_share=np.bincount(record.actions, minlength=len(MODEL_NAMES)).tolist(),
+    )
     return m
 
 
-def drive_table(courses, selectors, seeds: int, planner: str, perception: str,
-                workers: int = 2, first_seed: int = 0) -> list[dict]:
+def drive_table(
+    courses,
+    selectors,
+    seeds: int,
+    planner: str,
+    perception: str,
+    workers: int = 2,
+    first_seed: int = 0,
+) -> list[dict]:
     """Every (course, selector, seed) episode's metrics, seeds first_seed .. + seeds - 1."""
     from tqdm import tqdm
 
@@ -131,11 +159,21 @@ def drive_table(courses, selectors, seeds: int, planner: str, perception: str,
         EnvConfig(course=c, planner=planner, perception=perception)
     for s in selectors:
         make_selector(selector_for(s))
-    jobs = [(c, s, k, planner, perception) for c in courses for s in selectors
-            for k in range(first_seed, first_seed + seeds)]
+    jobs = [
+        (c, s, k, planner, perception)
+        for c in courses
+        for s in selectors
+        for k in range(first_seed, first_seed + seeds)
+    ]
     with tqdm(total=len(jobs), desc="drive") as bar:
-        return run_pool(_job, jobs, workers, on_result=lambda i, r: bar.update(),
-                        what="drive-table", resumable=False)
+        return run_pool(
+            _job,
+            jobs,
+            workers,
+            on_result=lambda i, r: bar.update(),
+            what="drive-table",
+            resumable=False,
+        )
 
 
 def format_drive_table(rows: list[dict]) -> str:
@@ -144,21 +182,26 @@ def format_drive_table(rows: list[dict]) -> str:
     for r in rows:
         if (r["course"], r["selector"]) not in keys:
             keys.append((r["course"], r["selector"]))
-    lines = ["| course | selector | success | traversal s (successes) | rollovers | "
-             "cross-track m | error e | error variance | inference ms/cycle | model share |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+    lines = [
+        "| course | selector | success | traversal s (successes) | rollovers | "
+        "cross-track m | error e | error variance | inference ms/cycle | model share |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
     for course, sel in keys:
         rs = [r for r in rows if r["course"] == course and r["selector"] == sel]
         ok = [r["traversal_s"] for r in rs if r["success"]]
         lines.append(
-            f"| {course} | {sel} | {sum(r['success'] for r in rs)}/{len(rs)} | "
-            f"{np.mean(ok):.1f} |" if ok else
-            f"| {course} | {sel} | 0/{len(rs)} | - |")
+            f"| {course} | {sel} | {sum(r['success'] for r in rs)}/{len(rs)} | {np.mean(ok):.1f} |"
+            if ok
+            else f"| {course} | {sel} | 0/{len(rs)} | - |"
+        )
         share = np.sum([r["model_share"] for r in rs], axis=0)
         share = " / ".join(f"{v:.0%}" for v in share / max(share.sum(), 1))
-        lines[-1] += (f" {sum(r['outcome'] == 'rollover' for r in rs)} | "
-                      f"{np.nanmean([r.get('cross_track_m', np.nan) for r in rs]):.3f} | "
-                      f"{np.mean([r['error_mean'] for r in rs]):.3f} | "
-                      f"{np.mean([r['error_var'] for r in rs]):.4f} | "
-                      f"{np.mean([r['inference_ms'] for r in rs]):.1f} | {share} |")
+        lines[-1] += (
+            f" {sum(r['outcome'] == 'rollover' for r in rs)} | "
+            f"{np.nanmean([r.get('cross_track_m', np.nan) for r in rs]):.3f} | "
+            f"{np.mean([r['error_mean'] for r in rs]):.3f} | "
+            f"{np.mean([r['error_var'] for r in rs]):.4f} | "
+            f"{np.mean([r['inference_ms'] for r in rs]):.1f} | {share} |"
+        )
     return "\n".join(lines)

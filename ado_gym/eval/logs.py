@@ -34,9 +34,21 @@ from ado_gym.errors import ArtifactError
 from ado_gym.io import atomic_write_bytes
 
 #: Arrays every log has (``read_log`` checks them).
-STEP_KEYS = ("competence", "competence_map", "terrain_now", "terrain_ahead", "vehicle", "action",
-             "errors", "reward", "latency_ms", "overhead_ms", "terrain_class", "progress_m",
-             "time_s")
+STEP_KEYS = (
+    "competence",
+    "competence_map",
+    "terrain_now",
+    "terrain_ahead",
+    "vehicle",
+    "action",
+    "errors",
+    "reward",
+    "latency_ms",
+    "overhead_ms",
+    "terrain_class",
+    "progress_m",
+    "time_s",
+)
 CYCLE_KEYS = ("states", "controls", "cycle_model")
 CONST_KEYS = ("model_latency_ms", "model_names")
 
@@ -51,13 +63,17 @@ HOW_TO_REBUILD = "delete it and rerun the command to record it again"
 class LogRecorder:
     """Collects one episode's arrays step by step (used by ``runner.run_episode``)."""
 
-    def __init__(self, model_latency_ms, model_names, replay_ms=None,
-                 inactive_every: int = 5) -> None:
+    def __init__(
+        self, model_latency_ms, model_names, replay_ms=None, inactive_every: int = 5
+    ) -> None:
         self.rows: dict[str, list] = {k: [] for k in STEP_KEYS + CYCLE_KEYS}
         self.model_latency_ms = np.asarray(model_latency_ms, np.float64)
         self.model_names = np.asarray(model_names, dtype=str)
-        self.replay_ms = (np.zeros(len(self.model_names)) if replay_ms is None
-                          else np.asarray(replay_ms, np.float64))
+        self.replay_ms = (
+            np.zeros(len(self.model_names))
+            if replay_ms is None
+            else np.asarray(replay_ms, np.float64)
+        )
         self.inactive_every = int(inactive_every)
 
     def add(self, obs: dict, action: int, reward: float, info: dict) -> None:
@@ -83,7 +99,7 @@ class LogRecorder:
         for key, rows in self.rows.items():
             if key in ("states", "controls"):
                 width = 12 if key == "states" else 2
-                out[key] = (np.stack(rows) if rows else np.zeros((0, width), np.float32))
+                out[key] = np.stack(rows) if rows else np.zeros((0, width), np.float32)
             else:
                 out[key] = np.asarray(rows)
         out["model_latency_ms"] = self.model_latency_ms
@@ -106,8 +122,11 @@ def with_replay_costs(arrays: dict, meta: dict) -> dict:
     cfg = EnvConfig.from_kwargs(**{**base, **meta.get("env_kwargs", {})})
     names = [str(n) for n in arrays["model_names"]]
     replay = LatencyModel(cfg.latency, names).replay_s
-    return {**arrays, "replay_ms": 1000 * np.asarray(replay),
-            "inactive_every": np.asarray(cfg.inactive_every)}
+    return {
+        **arrays,
+        "replay_ms": 1000 * np.asarray(replay),
+        "inactive_every": np.asarray(cfg.inactive_every),
+    }
 
 
 def write_log(path: str, arrays: dict, meta: dict) -> None:
@@ -130,12 +149,15 @@ def read_log(path: str) -> tuple[dict[str, np.ndarray], dict]:
     del arrays["meta"]
     missing = [k for k in STEP_KEYS + CYCLE_KEYS + CONST_KEYS if k not in arrays]
     if missing or not isinstance(meta, dict) or "metrics" not in meta:
-        raise LogError(f"log {path} is incomplete (missing {missing or ['meta.metrics']}); "
-                       "delete it and rerun the command")
+        raise LogError(
+            f"log {path} is incomplete (missing {missing or ['meta.metrics']}); "
+            "delete it and rerun the command"
+        )
     lengths = {k: len(arrays[k]) if arrays[k].ndim else -1 for k in STEP_KEYS}
     if len(set(lengths.values())) != 1:
-        raise LogError(f"log {path} has step arrays of different lengths {lengths}; "
-                       f"{HOW_TO_REBUILD}")
+        raise LogError(
+            f"log {path} has step arrays of different lengths {lengths}; {HOW_TO_REBUILD}"
+        )
     cycles = len(arrays["states"]) if arrays["states"].ndim else -1
     for key in STEP_KEYS + CYCLE_KEYS:
         width = {"states": 12, "controls": 2}.get(key)

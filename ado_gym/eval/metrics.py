@@ -73,13 +73,20 @@ def format_cell(mean: float, ci: float, digits: int) -> str:
 
 def format_table(rows: list[dict]) -> str:
     """Markdown table of summary rows (mean ± 95 % CI over episodes)."""
-    digits = {"traversal_s": 1, "error": 3, "error_var": 4, "inference_ms": 1, "success": 2,
-              "return": 1}
+    digits = {
+        "traversal_s": 1,
+        "error": 3,
+        "error_var": 4,
+        "inference_ms": 1,
+        "success": 2,
+        "return": 1,
+    }
     head = "| selector | episodes | " + " | ".join(t for _, _, t in COLUMNS) + " | model share |"
     lines = [head, "|---|---:|" + "---:|" * len(COLUMNS) + "---|"]
     for r in rows:
         cells = [format_cell(r[k], r[f"{k}_ci"], digits[k]) for k, _, _ in COLUMNS]
         share = " / ".join(f"{v:.0%}" for v in r.get("model_share", []))
-        lines.append(f"| {r['selector']} | {r['episodes']} | " + " | ".join(cells)
-                     + f" | {share} |")
+        lines.append(
+            f"| {r['selector']} | {r['episodes']} | " + " | ".join(cells) + f" | {share} |"
+        )
     return "\n".join(lines)

@@ -14,8 +14,11 @@ import os
 from ado_gym.io import atomic_write_text
 
 SECTIONS = (
-    ("compare.md", "Table I analogue: every selector", ("bars.png", "scatter.png",
-                                                        "trajectories.jpg")),
+    (
+        "compare.md",
+        "Table I analogue: every selector",
+        ("bars.png", "scatter.png", "trajectories.jpg"),
+    ),
     ("adapt.md", "Table II analogue: adaptation on the hard stretch", ()),
     ("sweep.json", "Table III / Fig. 4a analogue: offline parameter sweep", ("pareto.png",)),
 )
@@ -23,8 +26,10 @@ SECTIONS = (
 
 def describe_sweep(doc: dict) -> str:
     """Markdown summary of a ``sweep.json``: endpoints, oracle, knee per mode, operating point."""
-    lines = ["| policy | error e | inference ms/cycle | alpha | beta | gamma | front points |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| policy | error e | inference ms/cycle | alpha | beta | gamma | front points |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
     modes = doc["modes"]
     first = next(iter(modes.values()))
     for name, ep in first["endpoints"].items():
@@ -33,13 +38,18 @@ def describe_sweep(doc: dict) -> str:
     lines.append(f"| oracle (hindsight) | {o['error']:.3f} | {o['inference_ms']:.1f} | | | | |")
     for mode, m in modes.items():
         k = m["knee"]
-        lines.append(f"| {mode} knee | {k['error']:.3f} | {k['inference_ms']:.1f} | "
-                     f"{k['alpha']:g} | {k['beta']:g} | {k['gamma']:g} | {len(m['front'])} |")
+        lines.append(
+            f"| {mode} knee | {k['error']:.3f} | {k['inference_ms']:.1f} | "
+            f"{k['alpha']:g} | {k['beta']:g} | {k['gamma']:g} | {len(m['front'])} |"
+        )
     op = doc["operating_point"]
-    lines += ["", f"{first['configs']:,} configurations per mode over {first['steps']} steps "
-              f"of {first['logs']} logs. Operating point ({doc.get('operating_rule', '')}): "
-              f"{op['mode']}, alpha {op['alpha']:g}, beta {op['beta']:g}, gamma "
-              f"{op['gamma']:g} -> error {op['error']:.3f}, {op['inference_ms']:.1f} ms/cycle."]
+    lines += [
+        "",
+        f"{first['configs']:,} configurations per mode over {first['steps']} steps "
+        f"of {first['logs']} logs. Operating point ({doc.get('operating_rule', '')}): "
+        f"{op['mode']}, alpha {op['alpha']:g}, beta {op['beta']:g}, gamma "
+        f"{op['gamma']:g} -> error {op['error']:.3f}, {op['inference_ms']:.1f} ms/cycle.",
+    ]
     return "\n".join(lines)
 
 
@@ -77,8 +87,10 @@ def build_report(out: str) -> str:
                     link = fig if rel == "." else f"{rel}/{fig}"
                     parts += [f"![{fig}]({link})", ""]
     if not found:
-        raise ValueError(f"nothing to report in {out}: run `ado-gym compare --out {out}` "
-                         "(and adapt / sweep with outputs under it) first")
+        raise ValueError(
+            f"nothing to report in {out}: run `ado-gym compare --out {out}` "
+            "(and adapt / sweep with outputs under it) first"
+        )
     text = "\n".join(parts).rstrip() + "\n"
     atomic_write_text(os.path.join(out, "report.md"), text)
     return text

@@ -36,8 +36,14 @@ class EpisodeRecord:
     log: dict | None = None
 
 
-def run_episode(env, selector, seed: int = 0, max_steps: int | None = None,
-                options: dict | None = None, record_log: bool = False) -> EpisodeRecord:
+def run_episode(
+    env,
+    selector,
+    seed: int = 0,
+    max_steps: int | None = None,
+    options: dict | None = None,
+    record_log: bool = False,
+) -> EpisodeRecord:
     """One episode of ``selector`` on ``env`` (a plain or wrapped ``ADOOffroadEnv``).
 
     Args:
@@ -51,9 +57,12 @@ def run_episode(env, selector, seed: int = 0, max_steps: int | None = None,
     if record_log:
         from ado_gym.eval.logs import LogRecorder
 
-        recorder = LogRecorder([1000 * base.latency.nominal(i) for i in range(base.n)],
-                               base.model_names, [1000 * r for r in base.latency.replay_s],
-                               base.config.inactive_every)
+        recorder = LogRecorder(
+            [1000 * base.latency.nominal(i) for i in range(base.n)],
+            base.model_names,
+            [1000 * r for r in base.latency.replay_s],
+            base.config.inactive_every,
+        )
     actions, errors, terrain, progress = [], [], [], []
     steps = 0
     while True:
@@ -70,12 +79,21 @@ def run_episode(env, selector, seed: int = 0, max_steps: int | None = None,
         steps += 1
         if terminated or truncated or (max_steps is not None and steps >= max_steps):
             break
-    metrics = info.get("episode_metrics") or base._info({}, done=True,
-                                                        outcome="limit")["episode_metrics"]
+    metrics = (
+        info.get("episode_metrics") or base._info({}, done=True, outcome="limit")["episode_metrics"]
+    )
     acts = np.asarray(actions)
     switches = [int(i) for i in np.nonzero(np.diff(acts))[0] + 1]
-    return EpisodeRecord(selector=selector.name, seed=seed, metrics=metrics,
-                         xy=np.asarray(base._path_xy), models=np.asarray(base._path_models),
-                         actions=acts, errors=np.asarray(errors), terrain=np.asarray(terrain),
-                         progress_m=np.asarray(progress), switches=switches,
-                         log=recorder.arrays() if recorder is not None else None)
+    return EpisodeRecord(
+        selector=selector.name,
+        seed=seed,
+        metrics=metrics,
+        xy=np.asarray(base._path_xy),
+        models=np.asarray(base._path_models),
+        actions=acts,
+        errors=np.asarray(errors),
+        terrain=np.asarray(terrain),
+        progress_m=np.asarray(progress),
+        switches=switches,
+        log=recorder.arrays() if recorder is not None else None,
+    )

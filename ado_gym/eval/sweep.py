@@ -100,8 +100,9 @@ def as_configs(grid) -> np.ndarray:
     configs = grid.configs() if isinstance(grid, Grid) else np.asarray(grid, np.float64)
     configs = np.atleast_2d(configs)
     if configs.ndim != 2 or configs.shape[1] != 3:
-        raise ValueError(f"configurations must be (N, 3) rows (alpha, beta, gamma), got "
-                         f"shape {configs.shape}")
+        raise ValueError(
+            f"configurations must be (N, 3) rows (alpha, beta, gamma), got shape {configs.shape}"
+        )
     if not (np.isfinite(configs).all() and (configs >= 0).all()):
         raise ValueError("alpha, beta, gamma must be finite numbers >= 0 (as ADOSelector's)")
     return configs
@@ -118,17 +119,17 @@ class _Steps:
     logged arrays exactly as ``unpack_competence`` casts an observation.
     """
 
-    E: np.ndarray            # (T, n) global competence
-    V: np.ndarray            # (T, n)
-    C: np.ndarray            # (T, n) latency / control period
-    E_k: np.ndarray          # (T, n, K)
-    V_k: np.ndarray          # (T, n, K)
-    p_ahead: np.ndarray      # (T, K) terrain_ahead
-    errors: np.ndarray       # (T, n) e_i after the step
-    latency_ms: np.ndarray   # (T, n) each model's planning latency per cycle
+    E: np.ndarray  # (T, n) global competence
+    V: np.ndarray  # (T, n)
+    C: np.ndarray  # (T, n) latency / control period
+    E_k: np.ndarray  # (T, n, K)
+    V_k: np.ndarray  # (T, n, K)
+    p_ahead: np.ndarray  # (T, K) terrain_ahead
+    errors: np.ndarray  # (T, n) e_i after the step
+    latency_ms: np.ndarray  # (T, n) each model's planning latency per cycle
     overhead_ms: np.ndarray  # (T,)
-    segments: list           # [(start, stop)] rows of each log (empty logs omitted)
-    rows: list               # per log, the indices of its used rows in the log
+    segments: list  # [(start, stop)] rows of each log (empty logs omitted)
+    rows: list  # per log, the indices of its used rows in the log
     n_logs: int
 
     @property
@@ -147,8 +148,14 @@ class _Steps:
         return cont
 
 
-_REQUIRED = ("competence", "competence_map", "terrain_ahead", "errors", "overhead_ms",
-             "model_latency_ms")
+_REQUIRED = (
+    "competence",
+    "competence_map",
+    "terrain_ahead",
+    "errors",
+    "overhead_ms",
+    "model_latency_ms",
+)
 
 
 def _log_list(logs) -> list:
@@ -170,15 +177,21 @@ def _check_log(log: Mapping, j: int) -> tuple[dict, int, int]:
         raise ValueError(f"log {j}: model_latency_ms must be (n,) with 1 <= n <= 127")
     T = a["competence"].shape[0] if a["competence"].ndim == 2 else -1
     if T < 0 or a["competence"].shape[1] != 3 * n:
-        raise ValueError(f"log {j}: competence must be (T, 3 n) = (T, {3 * n}), got "
-                         f"{a['competence'].shape}")
+        raise ValueError(
+            f"log {j}: competence must be (T, 3 n) = (T, {3 * n}), got {a['competence'].shape}"
+        )
     width = a["competence_map"].shape[-1]
     if a["competence_map"].shape[0] != T or width % (2 * n) or width == 0:
-        raise ValueError(f"log {j}: competence_map must be (T, 2 n K), got "
-                         f"{a['competence_map'].shape}")
+        raise ValueError(
+            f"log {j}: competence_map must be (T, 2 n K), got {a['competence_map'].shape}"
+        )
     K = width // (2 * n)
-    expected = {"competence_map": (T, 2 * n * K), "terrain_ahead": (T, K),
-                "errors": (T, n), "overhead_ms": (T,)}
+    expected = {
+        "competence_map": (T, 2 * n * K),
+        "terrain_ahead": (T, K),
+        "errors": (T, n),
+        "overhead_ms": (T,),
+    }
     for key, shape in expected.items():
         if a[key].shape != shape:
             raise ValueError(f"log {j}: {key} must have shape {shape}, got {a[key].shape}")
@@ -214,8 +227,9 @@ def _pool(logs) -> _Steps:
     for j, log in enumerate(logs):
         a, n, K = _check_log(log, j)
         if shape is not None and (n, K) != shape:
-            raise ValueError(f"log {j}: {n} models x {K} clusters, but log 0 has "
-                             f"{shape[0]} x {shape[1]}")
+            raise ValueError(
+                f"log {j}: {n} models x {K} clusters, but log 0 has {shape[0]} x {shape[1]}"
+            )
         shape = (n, K)
         # errors are the models' *latest* scores, -1 until a model is first scored;
         # comparing models needs every one of them scored
@@ -237,12 +251,19 @@ def _pool(logs) -> _Steps:
     cmap = cat(lambda a: a["competence_map"])
     T = comp.shape[0]
     return _Steps(
-        E=comp[:, :n], V=comp[:, n:2 * n], C=comp[:, 2 * n:],
-        E_k=cmap[:, :n * K].reshape(T, n, K), V_k=cmap[:, n * K:].reshape(T, n, K),
-        p_ahead=cat(lambda a: a["terrain_ahead"]), errors=cat(lambda a: a["errors"]),
+        E=comp[:, :n],
+        V=comp[:, n : 2 * n],
+        C=comp[:, 2 * n :],
+        E_k=cmap[:, : n * K].reshape(T, n, K),
+        V_k=cmap[:, n * K :].reshape(T, n, K),
+        p_ahead=cat(lambda a: a["terrain_ahead"]),
+        errors=cat(lambda a: a["errors"]),
         latency_ms=cat(lambda a: a["latency_ms"]),
         overhead_ms=cat(lambda a: a["overhead_ms"]),
-        segments=segments, rows=rows, n_logs=len(logs))
+        segments=segments,
+        rows=rows,
+        n_logs=len(logs),
+    )
 
 
 def _features(steps: _Steps, mode: str) -> tuple[np.ndarray, np.ndarray]:
@@ -258,17 +279,25 @@ def _features(steps: _Steps, mode: str) -> tuple[np.ndarray, np.ndarray]:
             pairs for the exact check, never fewer.
     """
     if mode == "reactive":
-        feats = np.stack([steps.E, steps.V, steps.C])                     # (3, T, n)
+        feats = np.stack([steps.E, steps.V, steps.C])  # (3, T, n)
         mags = np.abs(feats)
     elif mode == "proactive":
         p = steps.p_ahead
-        feats = np.stack([np.einsum("tk,tik->ti", p, steps.E_k),
-                          np.einsum("tk,tik->ti", p, steps.V_k),
-                          steps.C * p.sum(-1, keepdims=True)])
+        feats = np.stack(
+            [
+                np.einsum("tk,tik->ti", p, steps.E_k),
+                np.einsum("tk,tik->ti", p, steps.V_k),
+                steps.C * p.sum(-1, keepdims=True),
+            ]
+        )
         q = np.abs(p)
-        mags = np.stack([np.einsum("tk,tik->ti", q, np.abs(steps.E_k)),
-                         np.einsum("tk,tik->ti", q, np.abs(steps.V_k)),
-                         np.abs(steps.C) * q.sum(-1, keepdims=True)])
+        mags = np.stack(
+            [
+                np.einsum("tk,tik->ti", q, np.abs(steps.E_k)),
+                np.einsum("tk,tik->ti", q, np.abs(steps.V_k)),
+                np.abs(steps.C) * q.sum(-1, keepdims=True),
+            ]
+        )
     else:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     x = np.ascontiguousarray(feats.transpose(0, 2, 1).reshape(3, -1))
@@ -278,8 +307,9 @@ def _features(steps: _Steps, mode: str) -> tuple[np.ndarray, np.ndarray]:
 # --------------------------------------------------------------------------- choices
 
 
-def _fast_choices(w: np.ndarray, x: np.ndarray, scale: np.ndarray, n: int,
-                  T: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _fast_choices(
+    w: np.ndarray, x: np.ndarray, scale: np.ndarray, n: int, T: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """argmin_i J for a chunk of configurations, and the pairs that need an exact check.
 
     Args:
@@ -289,12 +319,12 @@ def _fast_choices(w: np.ndarray, x: np.ndarray, scale: np.ndarray, n: int,
         choice (m, T) int8 (valid where not flagged), and the flagged (config row,
         step) index arrays: pairs where two or more models score within the margin.
     """
-    J = w @ x                                                      # (m, n T)
-    blocks = [J[:, i * T:(i + 1) * T] for i in range(n)]
+    J = w @ x  # (m, n T)
+    blocks = [J[:, i * T : (i + 1) * T] for i in range(n)]
     best = blocks[0].copy()
     for block in blocks[1:]:
         np.minimum(best, block, out=best)
-    thr = best + (_REL_TOL * (w @ scale))[:, None]                # (m, T)
+    thr = best + (_REL_TOL * (w @ scale))[:, None]  # (m, T)
     # exactly one model is within the margin of the minimum unless it is a near tie,
     # so the model index is the sum of i * [J_i <= thr] (cheaper than an argmin over a
     # length-n axis, which numpy runs row by row)
@@ -317,14 +347,15 @@ def _exact_choices(steps: _Steps, mode: str, w: np.ndarray, t: np.ndarray) -> np
     """
     out = np.empty(t.size, np.intp)
     for s in range(0, t.size, _EXACT_BATCH):
-        ww, tt = w[s:s + _EXACT_BATCH], t[s:s + _EXACT_BATCH]
+        ww, tt = w[s : s + _EXACT_BATCH], t[s : s + _EXACT_BATCH]
         a, b, g = ww[:, 0], ww[:, 1], ww[:, 2]
         if mode == "reactive":
             J = reactive_scores(steps.E[tt], steps.V[tt], steps.C[tt], a, b, g)
         else:
-            J = proactive_scores(steps.E_k[tt], steps.V_k[tt], steps.C[tt],
-                                 steps.p_ahead[tt], a, b, g)
-        out[s:s + _EXACT_BATCH] = select(J, steps.C[tt])
+            J = proactive_scores(
+                steps.E_k[tt], steps.V_k[tt], steps.C[tt], steps.p_ahead[tt], a, b, g
+            )
+        out[s : s + _EXACT_BATCH] = select(J, steps.C[tt])
     return out
 
 
@@ -341,15 +372,16 @@ def _one_blas_thread():
         yield
 
 
-def _iter_choices(steps: _Steps, mode: str, configs: np.ndarray,
-                  chunk_entries: int) -> Iterator[tuple[int, np.ndarray, int]]:
+def _iter_choices(
+    steps: _Steps, mode: str, configs: np.ndarray, chunk_entries: int
+) -> Iterator[tuple[int, np.ndarray, int]]:
     """Yields (first config index, (m, T) int8 choices, number of exact re-checks)."""
     x, scale = _features(steps, mode)
     n, T = steps.n, steps.T
     m = max(1, chunk_entries // (n * T))
     with _one_blas_thread():
         for s in range(0, configs.shape[0], m):
-            w = configs[s:s + m]
+            w = configs[s : s + m]
             choice, rows, cols = _fast_choices(w, x, scale, n, T)
             if rows.size:
                 choice[rows, cols] = _exact_choices(steps, mode, w[rows], cols)
@@ -371,7 +403,7 @@ def select_many(logs, mode: str, configs) -> np.ndarray:
     steps, configs = _pool(logs), as_configs(configs)
     out = np.empty((configs.shape[0], steps.T), np.int8)
     for s, choice, _ in _iter_choices(steps, mode, configs, _CHUNK_ENTRIES):
-        out[s:s + choice.shape[0]] = choice
+        out[s : s + choice.shape[0]] = choice
     return out
 
 
@@ -393,8 +425,11 @@ class Endpoint:
     switch_rate: float = 0.0
 
     def as_dict(self) -> dict:
-        return {"error": self.error, "inference_ms": self.inference_ms,
-                "switch_rate": self.switch_rate}
+        return {
+            "error": self.error,
+            "inference_ms": self.inference_ms,
+            "switch_rate": self.switch_rate,
+        }
 
 
 @dataclasses.dataclass(eq=False)
@@ -443,10 +478,14 @@ class SweepResult:
 
     def point(self, i: int) -> dict:
         """Configuration ``i`` and its outcome as plain floats."""
-        return {"alpha": float(self.alpha[i]), "beta": float(self.beta[i]),
-                "gamma": float(self.gamma[i]), "error": float(self.error[i]),
-                "inference_ms": float(self.inference_ms[i]),
-                "switch_rate": float(self.switch_rate[i])}
+        return {
+            "alpha": float(self.alpha[i]),
+            "beta": float(self.beta[i]),
+            "gamma": float(self.gamma[i]),
+            "error": float(self.error[i]),
+            "inference_ms": float(self.inference_ms[i]),
+            "switch_rate": float(self.switch_rate[i]),
+        }
 
 
 def _switch_rate(choice: np.ndarray, cont: np.ndarray) -> np.ndarray:
@@ -459,15 +498,19 @@ def _switch_rate(choice: np.ndarray, cont: np.ndarray) -> np.ndarray:
 
 def _references(steps: _Steps, names: Sequence[str]) -> tuple[dict, Endpoint]:
     """Fixed-model endpoints and the hindsight oracle on the used steps."""
-    cycle = steps.latency_ms + steps.overhead_ms[:, None]               # (T, n) ms
-    endpoints = {name: Endpoint(name, float(steps.errors[:, i].mean()),
-                                float(cycle[:, i].mean()))
-                 for i, name in enumerate(names)}
-    best = select(steps.errors, steps.latency_ms)       # lowest error, ties to cheaper
+    cycle = steps.latency_ms + steps.overhead_ms[:, None]  # (T, n) ms
+    endpoints = {
+        name: Endpoint(name, float(steps.errors[:, i].mean()), float(cycle[:, i].mean()))
+        for i, name in enumerate(names)
+    }
+    best = select(steps.errors, steps.latency_ms)  # lowest error, ties to cheaper
     t = np.arange(steps.T)
-    oracle = Endpoint("oracle", float(steps.errors[t, best].mean()),
-                      float(cycle[t, best].mean()),
-                      float(_switch_rate(best, steps.continuous())))
+    oracle = Endpoint(
+        "oracle",
+        float(steps.errors[t, best].mean()),
+        float(cycle[t, best].mean()),
+        float(_switch_rate(best, steps.continuous())),
+    )
     return endpoints, oracle
 
 
@@ -478,8 +521,14 @@ def _model_names(names, n: int) -> tuple:
     return names
 
 
-def sweep(logs, mode: str, grid=TABLE3_GRID, *, model_names: Sequence[str] | None = None,
-          chunk_entries: int = _CHUNK_ENTRIES) -> SweepResult:
+def sweep(
+    logs,
+    mode: str,
+    grid=TABLE3_GRID,
+    *,
+    model_names: Sequence[str] | None = None,
+    chunk_entries: int = _CHUNK_ENTRIES,
+) -> SweepResult:
     """Error and inference time of every configuration of ``grid``, vectorised.
 
     Args:
@@ -501,7 +550,7 @@ def sweep(logs, mode: str, grid=TABLE3_GRID, *, model_names: Sequence[str] | Non
     names = _model_names(model_names, steps.n)
     N, T = configs.shape[0], steps.T
     error, lat_sum, switch = np.empty(N), np.zeros(N), np.empty(N)
-    err_table = steps.errors.T.ravel()                   # model-major, as the choices
+    err_table = steps.errors.T.ravel()  # model-major, as the choices
     offsets = np.arange(T)
     cont = steps.continuous()
     # usually every log has the same model latencies: then counting each model's steps
@@ -523,15 +572,25 @@ def sweep(logs, mode: str, grid=TABLE3_GRID, *, model_names: Sequence[str] | Non
         switch[s:e] = _switch_rate(choice, cont)
         checks += n_exact
     endpoints, oracle = _references(steps, names)
-    return SweepResult(mode=mode, alpha=configs[:, 0].copy(), beta=configs[:, 1].copy(),
-                       gamma=configs[:, 2].copy(), error=error,
-                       inference_ms=lat_sum / T + steps.overhead_ms.mean(),
-                       switch_rate=switch, endpoints=endpoints, oracle=oracle,
-                       steps=T, logs=steps.n_logs, exact_checks=checks)
+    return SweepResult(
+        mode=mode,
+        alpha=configs[:, 0].copy(),
+        beta=configs[:, 1].copy(),
+        gamma=configs[:, 2].copy(),
+        error=error,
+        inference_ms=lat_sum / T + steps.overhead_ms.mean(),
+        switch_rate=switch,
+        endpoints=endpoints,
+        oracle=oracle,
+        steps=T,
+        logs=steps.n_logs,
+        exact_checks=checks,
+    )
 
 
-def sweep_loop(logs, mode: str, configs, *,
-               model_names: Sequence[str] | None = None) -> SweepResult:
+def sweep_loop(
+    logs, mode: str, configs, *, model_names: Sequence[str] | None = None
+) -> SweepResult:
     """Reference: ``sweep`` by a plain loop over configurations and steps.
 
     Each configuration is an ``ADOSelector`` asked, one recorded observation at a time,
@@ -549,9 +608,13 @@ def sweep_loop(logs, mode: str, configs, *,
     for log, rows in zip(logs, steps.rows, strict=True):
         choice_ms = choice_latency_ms(log)
         for j, t in enumerate(rows):
-            observations.append({key: log[key][t] for key in
-                                 ("competence", "competence_map", "terrain_now",
-                                  "terrain_ahead") if key in log})
+            observations.append(
+                {
+                    key: log[key][t]
+                    for key in ("competence", "competence_map", "terrain_now", "terrain_ahead")
+                    if key in log
+                }
+            )
             errors.append([float(v) for v in log["errors"][t]])
             cycle_ms.append([float(v) + float(log["overhead_ms"][t]) for v in choice_ms[t]])
             first.append(j == 0)
@@ -574,9 +637,17 @@ def sweep_loop(logs, mode: str, configs, *,
         out["inference_ms"][c] = ms_sum / len(observations)
         out["switch_rate"][c] = switches / max(transitions, 1)
     endpoints, oracle = _references(steps, names)
-    return SweepResult(mode=mode, alpha=configs[:, 0].copy(), beta=configs[:, 1].copy(),
-                       gamma=configs[:, 2].copy(), endpoints=endpoints, oracle=oracle,
-                       steps=steps.T, logs=steps.n_logs, **out)
+    return SweepResult(
+        mode=mode,
+        alpha=configs[:, 0].copy(),
+        beta=configs[:, 1].copy(),
+        gamma=configs[:, 2].copy(),
+        endpoints=endpoints,
+        oracle=oracle,
+        steps=steps.T,
+        logs=steps.n_logs,
+        **out,
+    )
 
 
 # --------------------------------------------------------------------------- front
@@ -602,7 +673,7 @@ def pareto_front(error, inference) -> np.ndarray:
     ok = np.flatnonzero(np.isfinite(e) & np.isfinite(c))
     if ok.size == 0:
         return ok
-    order = ok[np.lexsort((ok, e[ok], c[ok]))]       # inference, then error, then index
+    order = ok[np.lexsort((ok, e[ok], c[ok]))]  # inference, then error, then index
     es = e[order]
     keep = np.ones(order.size, bool)
     # sorted so, a point is on the front iff it beats the error of everything before it
@@ -647,9 +718,11 @@ def best_under(error, inference, max_inference_ms: float, front=None) -> int:
     within = f[c[f] <= max_inference_ms]
     if within.size == 0:
         cheapest = c[f].min() if f.size else float("nan")
-        raise ValueError(f"no configuration within max_inference_ms={max_inference_ms:g}"
-                         f" (the cheapest takes {cheapest:.3f} ms)")
-    return int(within[-1])                   # front: inference up, error down
+        raise ValueError(
+            f"no configuration within max_inference_ms={max_inference_ms:g}"
+            f" (the cheapest takes {cheapest:.3f} ms)"
+        )
+    return int(within[-1])  # front: inference up, error down
 
 
 def _by_mode(results) -> dict:
@@ -694,12 +767,16 @@ def operating_point(results, max_inference_ms: float | None = None) -> dict:
         try:
             i = best_under(error, inference, max_inference_ms, front)
         except ValueError:
-            raise ValueError(f"no configuration within max_inference_ms={max_inference_ms:g} "
-                             f"(the cheapest takes {float(np.nanmin(inference)):.3f} ms)") from None
+            raise ValueError(
+                f"no configuration within max_inference_ms={max_inference_ms:g} "
+                f"(the cheapest takes {float(np.nanmin(inference)):.3f} ms)"
+            ) from None
     mode = order[int(owner[i])]
     point = by_mode[mode].point(int(i - offset[owner[i]]))
-    return {"mode": mode, **{k: point[k] for k in
-                             ("alpha", "beta", "gamma", "error", "inference_ms")}}
+    return {
+        "mode": mode,
+        **{k: point[k] for k in ("alpha", "beta", "gamma", "error", "inference_ms")},
+    }
 
 
 # --------------------------------------------------------------------------- files
@@ -707,27 +784,41 @@ def operating_point(results, max_inference_ms: float | None = None) -> dict:
 
 def _mode_summary(r: SweepResult) -> dict:
     front = r.front()
-    return {"configs": len(r), "steps": r.steps, "logs": r.logs,
-            "exact_checks": r.exact_checks,
-            "front": [r.point(i) for i in front],
-            "knee": r.point(knee(r.error, r.inference_ms, front)),
-            "endpoints": {name: ep.as_dict() for name, ep in r.endpoints.items()},
-            "oracle": r.oracle.as_dict()}
+    return {
+        "configs": len(r),
+        "steps": r.steps,
+        "logs": r.logs,
+        "exact_checks": r.exact_checks,
+        "front": [r.point(i) for i in front],
+        "knee": r.point(knee(r.error, r.inference_ms, front)),
+        "endpoints": {name: ep.as_dict() for name, ep in r.endpoints.items()},
+        "oracle": r.oracle.as_dict(),
+    }
 
 
 def _front_csv(by_mode: dict) -> str:
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(["mode", "alpha", "beta", "gamma", "error", "inference_ms",
-                     "switch_rate", "knee"])
+    writer.writerow(
+        ["mode", "alpha", "beta", "gamma", "error", "inference_ms", "switch_rate", "knee"]
+    )
     for mode, r in by_mode.items():
         front = r.front()
         k = knee(r.error, r.inference_ms, front)
         for i in front:
             p = r.point(i)
-            writer.writerow([mode, repr(p["alpha"]), repr(p["beta"]), repr(p["gamma"]),
-                             repr(p["error"]), repr(p["inference_ms"]),
-                             repr(p["switch_rate"]), int(i == k)])
+            writer.writerow(
+                [
+                    mode,
+                    repr(p["alpha"]),
+                    repr(p["beta"]),
+                    repr(p["gamma"]),
+                    repr(p["error"]),
+                    repr(p["inference_ms"]),
+                    repr(p["switch_rate"]),
+                    int(i == k),
+                ]
+            )
     return buf.getvalue()
 
 
@@ -735,8 +826,7 @@ def _front_csv(by_mode: dict) -> str:
 _MODE_COLOURS = {"reactive": "tab:orange", "proactive": "tab:purple"}
 
 
-def plot_pareto(results, operating: dict | None = None, max_points: int = 20000,
-                seed: int = 0):
+def plot_pareto(results, operating: dict | None = None, max_points: int = 20000, seed: int = 0):
     """Fig. 4a: every configuration (subsampled), the fronts, M1..Mn, oracle, knees.
 
     Returns:
@@ -752,39 +842,78 @@ def plot_pareto(results, operating: dict | None = None, max_points: int = 20000,
     ax = fig.add_subplot()
     for mode, r in by_mode.items():
         colour = _MODE_COLOURS.get(mode, "grey")
-        shown = (np.arange(len(r)) if len(r) <= max_points
-                 else rng.choice(len(r), max_points, replace=False))
-        ax.scatter(r.inference_ms[shown], r.error[shown], s=3, color=colour, alpha=0.08,
-                   linewidths=0, rasterized=True)
+        shown = (
+            np.arange(len(r))
+            if len(r) <= max_points
+            else rng.choice(len(r), max_points, replace=False)
+        )
+        ax.scatter(
+            r.inference_ms[shown],
+            r.error[shown],
+            s=3,
+            color=colour,
+            alpha=0.08,
+            linewidths=0,
+            rasterized=True,
+        )
         front = r.front()
-        ax.step(r.inference_ms[front], r.error[front], where="post", color=colour, lw=1.6,
-                label=f"{mode} ADO: Pareto front")
+        ax.step(
+            r.inference_ms[front],
+            r.error[front],
+            where="post",
+            color=colour,
+            lw=1.6,
+            label=f"{mode} ADO: Pareto front",
+        )
         k = knee(r.error, r.inference_ms, front)
-        ax.plot(r.inference_ms[k], r.error[k], "o", ms=10, mfc="none", mec=colour, mew=2,
-                label=f"{mode} knee (\u03b1={r.alpha[k]:g}, \u03b2={r.beta[k]:g}, "
-                      f"\u03b3={r.gamma[k]:g})")
+        ax.plot(
+            r.inference_ms[k],
+            r.error[k],
+            "o",
+            ms=10,
+            mfc="none",
+            mec=colour,
+            mew=2,
+            label=f"{mode} knee (\u03b1={r.alpha[k]:g}, \u03b2={r.beta[k]:g}, "
+            f"\u03b3={r.gamma[k]:g})",
+        )
     first = next(iter(by_mode.values()))
     for i, (name, ep) in enumerate(first.endpoints.items()):
         rgb = np.array(MODEL_RGB[i % len(MODEL_RGB)]) / 255
-        ax.plot(ep.inference_ms, ep.error, "s", ms=9, color=rgb, mec="black",
-                label=f"{name} alone")
-    ax.plot(first.oracle.inference_ms, first.oracle.error, "*", ms=14, color="gold",
-            mec="black", label="oracle (hindsight)")
+        ax.plot(ep.inference_ms, ep.error, "s", ms=9, color=rgb, mec="black", label=f"{name} alone")
+    ax.plot(
+        first.oracle.inference_ms,
+        first.oracle.error,
+        "*",
+        ms=14,
+        color="gold",
+        mec="black",
+        label="oracle (hindsight)",
+    )
     if operating is not None:
-        ax.plot(operating["inference_ms"], operating["error"], "x", ms=12, color="black",
-                mew=2, label=f"operating point ({operating['mode']})")
+        ax.plot(
+            operating["inference_ms"],
+            operating["error"],
+            "x",
+            ms=12,
+            color="black",
+            mew=2,
+            label=f"operating point ({operating['mode']})",
+        )
     ax.set_xlabel("mean inference time per control cycle (ms)")
     ax.set_ylabel("mean prediction error e of the active model")
-    ax.set_title(f"(\u03b1, \u03b2, \u03b3) sweep: {len(first):,} configurations, "
-                 f"{first.steps} steps")
+    ax.set_title(
+        f"(\u03b1, \u03b2, \u03b3) sweep: {len(first):,} configurations, {first.steps} steps"
+    )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
     return fig
 
 
-def write_sweep(results, out_dir: str | os.PathLike, *,
-                max_inference_ms: float | None = None) -> dict:
+def write_sweep(
+    results, out_dir: str | os.PathLike, *, max_inference_ms: float | None = None
+) -> dict:
     """Write ``sweep.json``, ``pareto_front.csv`` and ``pareto.png`` to ``out_dir``.
 
     Each file is written atomically (temp file in ``out_dir``, then ``os.replace``);
@@ -803,19 +932,26 @@ def write_sweep(results, out_dir: str | os.PathLike, *,
     out_dir = os.fspath(out_dir)
     os.makedirs(out_dir, exist_ok=True)
     op = operating_point(by_mode, max_inference_ms)
-    paths = {"json": os.path.join(out_dir, "sweep.json"),
-             "csv": os.path.join(out_dir, "pareto_front.csv"),
-             "png": os.path.join(out_dir, "pareto.png")}
+    paths = {
+        "json": os.path.join(out_dir, "sweep.json"),
+        "csv": os.path.join(out_dir, "pareto_front.csv"),
+        "png": os.path.join(out_dir, "pareto.png"),
+    }
     fig = plot_pareto(by_mode, op)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=130)
     atomic_write_bytes(paths["png"], buf.getvalue())
     atomic_write_text(paths["csv"], _front_csv(by_mode))
-    rule = ("knee of the front pooled over both modes"
-            if max_inference_ms is None
-            else f"lowest error with inference_ms <= {max_inference_ms:g}")
-    doc = {"operating_point": op, "operating_rule": rule,
-           "modes": {m: _mode_summary(r) for m, r in by_mode.items()}}
+    rule = (
+        "knee of the front pooled over both modes"
+        if max_inference_ms is None
+        else f"lowest error with inference_ms <= {max_inference_ms:g}"
+    )
+    doc = {
+        "operating_point": op,
+        "operating_rule": rule,
+        "modes": {m: _mode_summary(r) for m, r in by_mode.items()},
+    }
     atomic_write_text(paths["json"], json.dumps(doc, indent=1) + "\n")
     return paths
 
@@ -841,14 +977,20 @@ def load_operating_point(path: str | os.PathLike) -> dict:
     if not isinstance(op, dict):
         raise ValueError(f"{path}: no operating_point; {_MISSING_HINT}")
     if op.get("mode") not in MODES:
-        raise ValueError(f"{path}: operating_point mode must be one of {MODES}, got "
-                         f"{op.get('mode')!r}; {_MISSING_HINT}")
+        raise ValueError(
+            f"{path}: operating_point mode must be one of {MODES}, got "
+            f"{op.get('mode')!r}; {_MISSING_HINT}"
+        )
     out = {"mode": op["mode"]}
     for key in ("alpha", "beta", "gamma"):
         v = op.get(key)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
-                math.isfinite(v) and v >= 0):
-            raise ValueError(f"{path}: operating_point {key} must be a number >= 0, got "
-                             f"{v!r}; {_MISSING_HINT}")
+        if (
+            isinstance(v, bool)
+            or not isinstance(v, (int, float))
+            or not (math.isfinite(v) and v >= 0)
+        ):
+            raise ValueError(
+                f"{path}: operating_point {key} must be a number >= 0, got {v!r}; {_MISSING_HINT}"
+            )
         out[key] = float(v)
     return out

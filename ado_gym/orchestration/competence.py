@@ -42,8 +42,7 @@ from ado_gym.io import atomic_write_bytes
 #: Responsibility a window needs to give a cluster its first estimate.
 FIRST_RESPONSIBILITY = 0.5
 #: Told to the user whenever a saved map cannot be used.
-HOW_TO_REBUILD = ("save a new one with the env option save_competence=PATH (or "
-                  "CompetenceMap.save)")
+HOW_TO_REBUILD = "save a new one with the env option save_competence=PATH (or CompetenceMap.save)"
 _ARRAYS = ("E", "V", "C", "count", "E_k", "V_k", "W_k")
 
 
@@ -57,15 +56,22 @@ class CompetenceMap:
         min_weight: cumulative responsibility below which a cluster entry is unknown.
     """
 
-    def __init__(self, model_names, n_clusters: int, eta: float = 0.05,
-                 min_weight: float = 0.5) -> None:
+    def __init__(
+        self, model_names, n_clusters: int, eta: float = 0.05, min_weight: float = 0.5
+    ) -> None:
         if isinstance(eta, bool) or not isinstance(eta, (int, float)) or not 0 < eta <= 1:
             raise ConfigError(f"eta must be a number in (0, 1], got {eta!r}")
-        if isinstance(n_clusters, bool) or not isinstance(n_clusters, (int, np.integer)) or (
-                n_clusters < 1):
+        if (
+            isinstance(n_clusters, bool)
+            or not isinstance(n_clusters, (int, np.integer))
+            or (n_clusters < 1)
+        ):
             raise ConfigError(f"n_clusters must be an int >= 1, got {n_clusters!r}")
-        if isinstance(min_weight, bool) or not isinstance(min_weight, (int, float)) or not (
-                min_weight >= 0):
+        if (
+            isinstance(min_weight, bool)
+            or not isinstance(min_weight, (int, float))
+            or not (min_weight >= 0)
+        ):
             raise ConfigError(f"min_weight must be a number >= 0, got {min_weight!r}")
         self.model_names = tuple(model_names)
         self.n = len(self.model_names)
@@ -100,8 +106,9 @@ class CompetenceMap:
         first = ~seen & (p >= FIRST_RESPONSIBILITY)
         a = eta * p
         e_k = np.where(first, e, np.where(seen, (1 - a) * self.E_k[i] + a * e, self.E_k[i]))
-        v_k = np.where(first, 0.0, np.where(seen, (1 - a) * self.V_k[i] + a * (e - e_k) ** 2,
-                                            self.V_k[i]))
+        v_k = np.where(
+            first, 0.0, np.where(seen, (1 - a) * self.V_k[i] + a * (e - e_k) ** 2, self.V_k[i])
+        )
         self.E_k[i], self.V_k[i] = e_k, v_k
         self.W_k[i] += np.where(seen | first, p, 0.0)
 
@@ -112,18 +119,33 @@ class CompetenceMap:
     def estimates(self) -> tuple[np.ndarray, np.ndarray]:
         """(E_k, V_k) with unknown entries replaced by the model's global E_i, V_i."""
         known = self.W_k >= self.min_weight
-        return (np.where(known, self.E_k, self.E[:, None]),
-                np.where(known, self.V_k, self.V[:, None]))
+        return (
+            np.where(known, self.E_k, self.E[:, None]),
+            np.where(known, self.V_k, self.V[:, None]),
+        )
 
     # -- persistence ----------------------------------------------------------------------
 
     def save(self, path: str) -> None:
         """Write the map as ``.npz`` (no pickle), atomically."""
-        header = {"model_names": list(self.model_names), "n_clusters": self.k, "eta": self.eta,
-                  "min_weight": self.min_weight}
+        header = {
+            "model_names": list(self.model_names),
+            "n_clusters": self.k,
+            "eta": self.eta,
+            "min_weight": self.min_weight,
+        }
         buf = io.BytesIO()
-        np.savez_compressed(buf, E=self.E, V=self.V, C=self.C, count=self.count, E_k=self.E_k,
-                            V_k=self.V_k, W_k=self.W_k, header=np.array(json.dumps(header)))
+        np.savez_compressed(
+            buf,
+            E=self.E,
+            V=self.V,
+            C=self.C,
+            count=self.count,
+            E_k=self.E_k,
+            V_k=self.V_k,
+            W_k=self.W_k,
+            header=np.array(json.dumps(header)),
+        )
         atomic_write_bytes(path, buf.getvalue())
 
     @classmethod
@@ -137,24 +159,30 @@ class CompetenceMap:
         what, fix = "competence map", HOW_TO_REBUILD
         data = read_npz(path, what, fix, required=(*_ARRAYS, "header"))
         header = json_field(data, "header", path, what, fix)
-        if not isinstance(header, dict) or not isinstance(header.get("model_names"), list) or (
-                not all(isinstance(m, str) for m in header["model_names"])):
-            raise ArtifactError(f"{what} {path}: header needs model_names (a list of names); "
-                                f"{fix}")
+        if (
+            not isinstance(header, dict)
+            or not isinstance(header.get("model_names"), list)
+            or (not all(isinstance(m, str) for m in header["model_names"]))
+        ):
+            raise ArtifactError(f"{what} {path}: header needs model_names (a list of names); {fix}")
         names = tuple(header["model_names"])
-        k = check_number(header.get("n_clusters"), "header n_clusters", path, what, fix, 1,
-                         1024, integer=True)
+        k = check_number(
+            header.get("n_clusters"), "header n_clusters", path, what, fix, 1, 1024, integer=True
+        )
         eta = check_number(header.get("eta"), "header eta", path, what, fix, 0, 1)
-        min_weight = check_number(header.get("min_weight"), "header min_weight", path, what,
-                                  fix, 0)
+        min_weight = check_number(header.get("min_weight"), "header min_weight", path, what, fix, 0)
         if eta == 0:
             raise ArtifactError(f"{what} {path}: header eta must be > 0; {fix}")
         if model_names is not None and tuple(model_names) != names:
-            raise ArtifactError(f"competence map {path} was made for models {list(names)}, "
-                                f"not {list(model_names)}; use a map saved by this library")
+            raise ArtifactError(
+                f"competence map {path} was made for models {list(names)}, "
+                f"not {list(model_names)}; use a map saved by this library"
+            )
         if n_clusters is not None and k != n_clusters:
-            raise ArtifactError(f"competence map {path} has K={k} clusters, this run uses "
-                                f"K={n_clusters}; use a map saved with K={n_clusters}")
+            raise ArtifactError(
+                f"competence map {path} has K={k} clusters, this run uses "
+                f"K={n_clusters}; use a map saved with K={n_clusters}"
+            )
         n = len(names)
         out = cls(names, k, eta, min_weight)
         for key in _ARRAYS:

@@ -32,8 +32,13 @@ class CounterfactualReplay:
         inactive_every: cycles between evaluations of an inactive model (>= 1).
     """
 
-    def __init__(self, library, residual: ResidualConfig | None = None, dt: float = 0.15,
-                 inactive_every: int = 5) -> None:
+    def __init__(
+        self,
+        library,
+        residual: ResidualConfig | None = None,
+        dt: float = 0.15,
+        inactive_every: int = 5,
+    ) -> None:
         if inactive_every < 1:
             raise ValueError(f"inactive_every must be >= 1, got {inactive_every!r}")
         self.library = list(library)
@@ -50,8 +55,7 @@ class CounterfactualReplay:
     def due(self, active: int, cycle: int) -> list[int]:
         """Models to score at control cycle ``cycle``: the active one and the inactive due."""
         n = len(self.library)
-        return [i for i in range(n)
-                if i == active or (cycle + i) % self.inactive_every == 0]
+        return [i for i in range(n) if i == active or (cycle + i) % self.inactive_every == 0]
 
     def ready(self, history: History) -> bool:
         """Whether the newest recorded state ends a complete window (the first command must
@@ -61,8 +65,9 @@ class CounterfactualReplay:
         t, t_control = history.oldest_times()
         return history.newest_time() - max(t, t_control) >= self.span_s - 1e-9
 
-    def windows(self, history: History, ends: np.ndarray) -> tuple[torch.Tensor, torch.Tensor,
-                                                                   np.ndarray]:
+    def windows(
+        self, history: History, ends: np.ndarray
+    ) -> tuple[torch.Tensor, torch.Tensor, np.ndarray]:
         """Windows ending at the recorded state times ``ends`` (M,), s.
 
         Returns:
@@ -71,15 +76,20 @@ class CounterfactualReplay:
         """
         t, states, t_control, controls, resp = history.arrays()
         starts = np.asarray(ends, dtype=np.float64) - self.span_s
-        s, u = interpolate_windows(t, states, t_control, controls, starts,
-                                   self.residual.window, self.dt)
+        s, u = interpolate_windows(
+            t, states, t_control, controls, starts, self.residual.window, self.dt
+        )
         k = np.searchsorted(t, starts + 1e-9, side="right") - 1
-        return (torch.from_numpy(s).float(), torch.from_numpy(u).float().clamp(-1, 1),
-                resp[np.maximum(k, 0)])
+        return (
+            torch.from_numpy(s).float(),
+            torch.from_numpy(u).float().clamp(-1, 1),
+            resp[np.maximum(k, 0)],
+        )
 
     @torch.inference_mode()
-    def evaluate_many(self, history: History, requests: list[tuple[float, list[int]]],
-                      terrain) -> list[tuple[dict[int, float], np.ndarray]]:
+    def evaluate_many(
+        self, history: History, requests: list[tuple[float, list[int]]], terrain
+    ) -> list[tuple[dict[int, float], np.ndarray]]:
         """Residual errors on several windows at once.
 
         Args:
@@ -111,8 +121,9 @@ class CounterfactualReplay:
         self.last_time_s = time.perf_counter() - start
         return out
 
-    def evaluate(self, history: History, models: list[int], terrain
-                 ) -> tuple[dict[int, float], np.ndarray | None]:
+    def evaluate(
+        self, history: History, models: list[int], terrain
+    ) -> tuple[dict[int, float], np.ndarray | None]:
         """Residual error e_i of each model in ``models`` on the latest window.
 
         Returns:

@@ -28,8 +28,9 @@ class History:
         self.size = 0
         self._head = 0
 
-    def record(self, t: float, state: np.ndarray, t_control: float, control: np.ndarray,
-               resp: np.ndarray) -> None:
+    def record(
+        self, t: float, state: np.ndarray, t_control: float, control: np.ndarray, resp: np.ndarray
+    ) -> None:
         """Append a cycle: ``state`` at time ``t`` (s); ``control`` acted from ``t_control``."""
         i = self._head
         self.t[i], self.states[i], self.resp[i] = t, state, resp
@@ -49,5 +50,10 @@ class History:
     def arrays(self) -> tuple[np.ndarray, ...]:
         """(t, states, t_control, controls, resp) oldest first."""
         idx = (self._head - self.size + np.arange(self.size)) % self.capacity
-        return (self.t[idx], self.states[idx], self.t_control[idx], self.controls[idx],
-                self.resp[idx])
+        return (
+            self.t[idx],
+            self.states[idx],
+            self.t_control[idx],
+            self.controls[idx],
+            self.resp[idx],
+        )

@@ -39,14 +39,21 @@ MAX_MS = 60_000.0
 def _ms_table(value, name: str, path: str, model_names) -> dict[str, float]:
     """``{model: ms}`` for every model of the library: finite numbers in [0, ``MAX_MS``]."""
     if not isinstance(value, dict):
-        raise ArtifactError(f"latency profile {path}: {name} must be an object of "
-                            f"milliseconds per model; {HOW_TO_REBUILD}")
+        raise ArtifactError(
+            f"latency profile {path}: {name} must be an object of "
+            f"milliseconds per model; {HOW_TO_REBUILD}"
+        )
     missing = [m for m in model_names if m not in value]
     if missing:
-        raise ArtifactError(f"latency profile {path}: {name} has no entry for {missing}; "
-                            f"{HOW_TO_REBUILD}")
-    return {m: check_number(value[m], f"{name}.{m}", path, "latency profile", HOW_TO_REBUILD,
-                            0.0, MAX_MS) for m in model_names}
+        raise ArtifactError(
+            f"latency profile {path}: {name} has no entry for {missing}; {HOW_TO_REBUILD}"
+        )
+    return {
+        m: check_number(
+            value[m], f"{name}.{m}", path, "latency profile", HOW_TO_REBUILD, 0.0, MAX_MS
+        )
+        for m in model_names
+    }
 
 
 def _read_profile(path: str, model_names) -> dict:
@@ -58,16 +65,25 @@ def _read_profile(path: str, model_names) -> dict:
     """
     data = read_json(path, "latency profile", HOW_TO_REBUILD)
     if not isinstance(data, dict) or not isinstance(data.get("overhead_ms"), dict):
-        raise ArtifactError(f"latency profile {path} must be a JSON object with median_ms and "
-                            f"overhead_ms; {HOW_TO_REBUILD}")
+        raise ArtifactError(
+            f"latency profile {path} must be a JSON object with median_ms and "
+            f"overhead_ms; {HOW_TO_REBUILD}"
+        )
     over = data["overhead_ms"]
     return {
         "median_ms": _ms_table(data.get("median_ms"), "median_ms", path, model_names),
         "overhead_ms": {
-            "perception_frame": check_number(over.get("perception_frame"),
-                                             "overhead_ms.perception_frame", path,
-                                             "latency profile", HOW_TO_REBUILD, 0.0, MAX_MS),
-            "replay": _ms_table(over.get("replay"), "overhead_ms.replay", path, model_names)},
+            "perception_frame": check_number(
+                over.get("perception_frame"),
+                "overhead_ms.perception_frame",
+                path,
+                "latency profile",
+                HOW_TO_REBUILD,
+                0.0,
+                MAX_MS,
+            ),
+            "replay": _ms_table(over.get("replay"), "overhead_ms.replay", path, model_names),
+        },
     }
 
 
@@ -77,10 +93,13 @@ def check_latency_spec(spec) -> str:
     Raises:
         ConfigError: not a string, or not one of jetson, measured, zero, profile:PATH.
     """
-    if not isinstance(spec, str) or not (spec in ("jetson", "measured", "zero") or (
-            spec.startswith("profile:") and len(spec) > len("profile:"))):
-        raise ConfigError(f"latency: unknown latency model {spec!r}; valid: jetson, measured, "
-                          "zero, profile:PATH")
+    if not isinstance(spec, str) or not (
+        spec in ("jetson", "measured", "zero")
+        or (spec.startswith("profile:") and len(spec) > len("profile:"))
+    ):
+        raise ConfigError(
+            f"latency: unknown latency model {spec!r}; valid: jetson, measured, zero, profile:PATH"
+        )
     return spec
 
 

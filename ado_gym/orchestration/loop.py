@@ -79,17 +79,25 @@ class OrchestratedLoop:
     #: Deferred cycles at most; more flush first (the history keeps their windows).
     MAX_PENDING = 32
 
-    def __init__(self, loop: ClosedLoop, perception, latency: LatencyModel,
-                 residual: ResidualConfig | None = None, eta: float = 0.05,
-                 inactive_every: int = 5, camera_hz: float = 10.0,
-                 use_camera: bool = True) -> None:
+    def __init__(
+        self,
+        loop: ClosedLoop,
+        perception,
+        latency: LatencyModel,
+        residual: ResidualConfig | None = None,
+        eta: float = 0.05,
+        inactive_every: int = 5,
+        camera_hz: float = 10.0,
+        use_camera: bool = True,
+    ) -> None:
         self.loop = loop
         self.perception = perception
         self.latency = latency
         self.model_names = tuple(m.name for m in loop.library)
         self.k = int(perception.k)
-        self.replay = CounterfactualReplay(loop.library, residual, loop.planner.config.model_dt,
-                                           inactive_every)
+        self.replay = CounterfactualReplay(
+            loop.library, residual, loop.planner.config.model_dt, inactive_every
+        )
         self.lookahead = (residual or ResidualConfig()).window
         period = loop.sim.control_period
         span = self.replay.span_s
@@ -109,8 +117,9 @@ class OrchestratedLoop:
         self.perception.reset(self.loop.course.extent, course=self.loop.course)
         self.history.clear()
         self._pending.clear()
-        self.competence = (prior.copy() if prior is not None
-                           else CompetenceMap(self.model_names, self.k, self.eta))
+        self.competence = (
+            prior.copy() if prior is not None else CompetenceMap(self.model_names, self.k, self.eta)
+        )
         for i in range(len(self.model_names)):  # what each model is expected to cost
             self.competence.update_cost(i, self.latency.nominal(i) / self.loop.sim.control_period)
         self.cycles = 0
@@ -139,17 +148,27 @@ class OrchestratedLoop:
         t_start = world.time - cycle.duration_s
         self.history.record(t_start, cycle.state, t_start + latency, cycle.control, p_now)
         self.competence.update_cost(model, latency / self.loop.sim.control_period)
-        replayed = (tuple(self.replay.due(model, self.cycles)) if self.replay.ready(self.history)
-                    else ())
+        replayed = (
+            tuple(self.replay.due(model, self.cycles)) if self.replay.ready(self.history) else ()
+        )
         # the next N model steps of the plan, not all H: E_k is learned on N-step windows,
         # and the far end of the plan is where the model in use matters least
         self.p_future = self.perception.ahead(
-            cycle.plan.trajectory[: self.lookahead + 1, :2].numpy())
+            cycle.plan.trajectory[: self.lookahead + 1, :2].numpy()
+        )
         self.cycles += 1
-        info = CycleInfo(cycle=cycle, model=model, errors={}, p_now=p_now,
-                         p_future=self.p_future, latency_s=latency,
-                         overhead_s=self.latency.overhead(frames, list(replayed), perception_s),
-                         overhead_wall_s=perception_s, replayed=replayed, frames=frames)
+        info = CycleInfo(
+            cycle=cycle,
+            model=model,
+            errors={},
+            p_now=p_now,
+            p_future=self.p_future,
+            latency_s=latency,
+            overhead_s=self.latency.overhead(frames, list(replayed), perception_s),
+            overhead_wall_s=perception_s,
+            replayed=replayed,
+            frames=frames,
+        )
         if replayed:
             self._pending.append((info, t_start))
         if not defer or len(self._pending) >= self.MAX_PENDING:
@@ -163,12 +182,14 @@ class OrchestratedLoop:
             return
         pending, self._pending = self._pending, []
         results = self.replay.evaluate_many(
-            self.history, [(t_end, info.replayed) for info, t_end in pending], self.loop.terrain)
+            self.history, [(t_end, info.replayed) for info, t_end in pending], self.loop.terrain
+        )
         share = self.replay.last_time_s / len(pending)  # wall time, split evenly
         for (info, _), (errors, p_start) in zip(pending, results, strict=True):
             info.errors = errors
             for i, e in errors.items():
                 self.competence.update_error(i, e, p_start)
             info.overhead_wall_s += share
-            info.overhead_s = self.latency.overhead(info.frames, list(info.replayed),
-                                                    info.overhead_wall_s)
+            info.overhead_s = self.latency.overhead(
+                info.frames, list(info.replayed), info.overhead_wall_s
+            )

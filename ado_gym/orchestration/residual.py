@@ -35,7 +35,7 @@ def pose_errors(pred: torch.Tensor, true: torch.Tensor) -> tuple[torch.Tensor, t
 def discount_weights(n: int, lam: float, dtype=torch.float32) -> torch.Tensor:
     """(n,) weights ``(1 - lam) / (1 - lam^n) * lam^(j-1)``, j = 1..n (sum to 1)."""
     j = torch.arange(n, dtype=torch.float64)
-    w = lam ** j
+    w = lam**j
     return (w / w.sum()).to(dtype)
 
 

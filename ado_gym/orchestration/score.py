@@ -21,14 +21,19 @@ def check_weights(alpha, beta, gamma) -> tuple[float, float, float]:
     Raises:
         ConfigError: naming the weight.
     """
-    return tuple(float(check_number(key, v, 0.0)) for key, v in
-                 (("alpha", alpha), ("beta", beta), ("gamma", gamma)))  # type: ignore[return-value]
+    return tuple(
+        float(check_number(key, v, 0.0))
+        for key, v in (("alpha", alpha), ("beta", beta), ("gamma", gamma))
+    )  # type: ignore[return-value]
 
 
 def reactive_scores(E, V, C, alpha, beta, gamma) -> np.ndarray:
     """E, V, C (..., n) -> J (..., n); alpha, beta, gamma broadcast against (..., 1)."""
-    return (np.asarray(alpha)[..., None] * E + np.asarray(beta)[..., None] * V
-            + np.asarray(gamma)[..., None] * C)
+    return (
+        np.asarray(alpha)[..., None] * E
+        + np.asarray(beta)[..., None] * V
+        + np.asarray(gamma)[..., None] * C
+    )
 
 
 def proactive_scores(E_k, V_k, C, p_future, alpha, beta, gamma) -> np.ndarray:
@@ -37,14 +42,15 @@ def proactive_scores(E_k, V_k, C, p_future, alpha, beta, gamma) -> np.ndarray:
     a = np.asarray(alpha)[..., None]
     b = np.asarray(beta)[..., None]
     g = np.asarray(gamma)[..., None]
-    per_cluster = (a[..., None] * E_k + b[..., None] * V_k)       # (..., n, K)
+    per_cluster = a[..., None] * E_k + b[..., None] * V_k  # (..., n, K)
     return (p * per_cluster).sum(-1) + g * C * np.asarray(p_future).sum(-1)[..., None]
 
 
 def select(J, C) -> np.ndarray:
     """argmin over the last axis; exact ties resolved toward lower cost C."""
     J = np.asarray(J, dtype=np.float64)
-    order = np.argsort(np.asarray(C), axis=-1, kind="stable")       # cheapest first
+    order = np.argsort(np.asarray(C), axis=-1, kind="stable")  # cheapest first
     ranked = np.take_along_axis(J, np.broadcast_to(order, J.shape), axis=-1)
-    return np.take_along_axis(np.broadcast_to(order, J.shape),
-                              ranked.argmin(-1)[..., None], axis=-1)[..., 0]
+    return np.take_along_axis(
+        np.broadcast_to(order, J.shape), ranked.argmin(-1)[..., None], axis=-1
+    )[..., 0]

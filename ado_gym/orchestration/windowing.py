@@ -12,9 +12,15 @@ from __future__ import annotations
 import numpy as np
 
 
-def interpolate_windows(state_t: np.ndarray, states: np.ndarray, control_t: np.ndarray,
-                        controls: np.ndarray, starts: np.ndarray, window: int, dt: float
-                        ) -> tuple[np.ndarray, np.ndarray]:
+def interpolate_windows(
+    state_t: np.ndarray,
+    states: np.ndarray,
+    control_t: np.ndarray,
+    controls: np.ndarray,
+    starts: np.ndarray,
+    window: int,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray]:
     """Windows starting at times ``starts``.
 
     Args:
@@ -27,14 +33,15 @@ def interpolate_windows(state_t: np.ndarray, states: np.ndarray, control_t: np.n
     Returns:
         states (M, N + 1, 12) and controls (M, N, 2), float64.
     """
-    q = starts[:, None] + dt * np.arange(window + 1)                  # (M, N + 1)
+    q = starts[:, None] + dt * np.arange(window + 1)  # (M, N + 1)
     s = states.astype(np.float64).copy()
     s[:, 5] = np.unwrap(s[:, 5])
     out = np.stack([np.interp(q, state_t, s[:, c]) for c in range(s.shape[1])], axis=-1)
     out[..., 5] = (out[..., 5] + np.pi) % (2 * np.pi) - np.pi
     period = float(np.median(np.diff(control_t))) if len(control_t) > 1 else dt
     edges = np.concatenate([control_t, [control_t[-1] + period]])
-    cum = np.concatenate([np.zeros((1, controls.shape[1])),
-                          np.cumsum(controls * np.diff(edges)[:, None], axis=0)])
+    cum = np.concatenate(
+        [np.zeros((1, controls.shape[1])), np.cumsum(controls * np.diff(edges)[:, None], axis=0)]
+    )
     at = np.stack([np.interp(q, edges, cum[:, i]) for i in range(controls.shape[1])], axis=-1)
     return out, (at[:, 1:] - at[:, :-1]) / dt

@@ -26,8 +26,19 @@ from ado_gym.perception.pipeline import (
 from ado_gym.perception.semantic_map import SemanticMap
 
 __all__ = [
-    "DEFAULT_PARAMS_PATH", "FEATURE_NAMES", "OpenCVEncoder", "PatchEncoder", "Perception",
-    "PerceptionParamsError", "PrivilegedPerception", "SemanticMap", "TerrainContext",
-    "TerrainGMM", "default_encoder", "fit_classifier", "ground_mask", "make_perception",
+    "DEFAULT_PARAMS_PATH",
+    "FEATURE_NAMES",
+    "OpenCVEncoder",
+    "PatchEncoder",
+    "Perception",
+    "PerceptionParamsError",
+    "PrivilegedPerception",
+    "SemanticMap",
+    "TerrainContext",
+    "TerrainGMM",
+    "default_encoder",
+    "fit_classifier",
+    "ground_mask",
+    "make_perception",
     "patch_features",
 ]

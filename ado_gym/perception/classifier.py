@@ -40,8 +40,17 @@ HOW_TO_REBUILD = "rebuild it with `ado-gym train-perception`"
 
 FORMAT = "ado-gym-terrain-gmm"
 FORMAT_VERSION = 1
-_ARRAYS = ("feature_mean", "feature_std", "pca_mean", "pca_components", "weights", "means",
-           "precisions_cholesky", "covariances", "feature_names")
+_ARRAYS = (
+    "feature_mean",
+    "feature_std",
+    "pca_mean",
+    "pca_components",
+    "weights",
+    "means",
+    "precisions_cholesky",
+    "covariances",
+    "feature_names",
+)
 
 
 #: A perception parameter file is missing, corrupt or inconsistent (the name is kept for
@@ -118,8 +127,10 @@ class TerrainGMM:
         """(P, K) log p(xi, k) = log w_k + log N(z; mu_k, Sigma_k), z the PCA projection."""
         z = self.project(features)
         # y[p, k] = (z_p - mu_k) @ L_k: Mahalanobis distance is |y|^2 (scikit-learn's form).
-        y = np.einsum("pd,kde->pke", z, self.precisions_cholesky) - np.einsum(
-            "kd,kde->ke", self.means, self.precisions_cholesky)[None]
+        y = (
+            np.einsum("pd,kde->pke", z, self.precisions_cholesky)
+            - np.einsum("kd,kde->ke", self.means, self.precisions_cholesky)[None]
+        )
         return self._log_norm[None] - 0.5 * np.einsum("pke,pke->pk", y, y)
 
     def predict_proba(self, features: np.ndarray) -> np.ndarray:
@@ -145,8 +156,13 @@ class TerrainGMM:
     def to_bytes(self) -> bytes:
         """The ``.npz`` file contents (no pickled objects)."""
         header = dict(self.header)
-        header.update(format=FORMAT, version=FORMAT_VERSION, k=self.k,
-                      n_components=self.n_components, n_features=self.n_features)
+        header.update(
+            format=FORMAT,
+            version=FORMAT_VERSION,
+            k=self.k,
+            n_components=self.n_components,
+            n_features=self.n_features,
+        )
         arrays = {name: getattr(self, name) for name in _ARRAYS[:-1]}
         arrays["feature_names"] = np.array(self.feature_names, dtype=np.str_)
         arrays["__header__"] = np.array(json.dumps(header, sort_keys=True))
@@ -173,28 +189,36 @@ class TerrainGMM:
         header = json_field(data, "__header__", path, what, HOW_TO_REBUILD)
         arrays = {n: data[n] for n in _ARRAYS}
         if not isinstance(header, dict) or header.get("format") != FORMAT:
-            raise PerceptionParamsError(f"perception parameter file {path} is not a "
-                                        f"{FORMAT} file; {HOW_TO_REBUILD}")
+            raise PerceptionParamsError(
+                f"perception parameter file {path} is not a {FORMAT} file; {HOW_TO_REBUILD}"
+            )
         if header.get("version") != FORMAT_VERSION:
             raise PerceptionParamsError(
                 f"perception parameter file {path} has format version "
-                f"{header.get('version')!r}, this code reads {FORMAT_VERSION}; {HOW_TO_REBUILD}")
+                f"{header.get('version')!r}, this code reads {FORMAT_VERSION}; {HOW_TO_REBUILD}"
+            )
         names = arrays.pop("feature_names")
         if names.dtype.kind != "U" or names.ndim != 1:
-            raise PerceptionParamsError(f"perception parameter file {path}: feature_names must "
-                                        f"be a 1-D string array; {HOW_TO_REBUILD}")
+            raise PerceptionParamsError(
+                f"perception parameter file {path}: feature_names must "
+                f"be a 1-D string array; {HOW_TO_REBUILD}"
+            )
         numeric = [n for n, a in arrays.items() if a.dtype.kind not in "fiu"]
         if numeric:
-            raise PerceptionParamsError(f"perception parameter file {path}: non-numeric arrays "
-                                        f"{', '.join(numeric)}; {HOW_TO_REBUILD}")
+            raise PerceptionParamsError(
+                f"perception parameter file {path}: non-numeric arrays "
+                f"{', '.join(numeric)}; {HOW_TO_REBUILD}"
+            )
         arrays = {n: a.astype(np.float64) for n, a in arrays.items()}
         probe = types.SimpleNamespace(feature_names=tuple(names.tolist()), **arrays)
         problems = _shape_problems(probe)
         if not problems and header.get("k") != probe.weights.shape[0]:
             problems = [f"header k={header.get('k')!r} but {probe.weights.shape[0]} weights"]
         if problems:
-            raise PerceptionParamsError(f"perception parameter file {path} is inconsistent "
-                                        f"({'; '.join(problems)}); {HOW_TO_REBUILD}")
+            raise PerceptionParamsError(
+                f"perception parameter file {path} is inconsistent "
+                f"({'; '.join(problems)}); {HOW_TO_REBUILD}"
+            )
         return cls(feature_names=tuple(names.tolist()), header=header, **arrays)
 
 
@@ -207,8 +231,13 @@ def _shape_problems(m) -> list[str]:
     d, f = np.shape(m.pca_components)
     k = np.shape(m.weights)[0] if np.ndim(m.weights) == 1 else -1
     expect = {
-        "feature_mean": (f,), "feature_std": (f,), "pca_mean": (f,), "weights": (k,),
-        "means": (k, d), "precisions_cholesky": (k, d, d), "covariances": (k, d, d),
+        "feature_mean": (f,),
+        "feature_std": (f,),
+        "pca_mean": (f,),
+        "weights": (k,),
+        "means": (k, d),
+        "precisions_cholesky": (k, d, d),
+        "covariances": (k, d, d),
     }
     if k < 1:
         problems.append(f"weights must be 1-D (K,), got shape {np.shape(m.weights)}")
@@ -234,9 +263,16 @@ def _shape_problems(m) -> list[str]:
     return problems
 
 
-def fit_classifier(features: np.ndarray, k: int = 5, seed: int = 0, n_components: int = 3,
-                   feature_names: tuple[str, ...] | None = None, n_init: int = 4,
-                   max_iter: int = 500, header: dict | None = None):
+def fit_classifier(
+    features: np.ndarray,
+    k: int = 5,
+    seed: int = 0,
+    n_components: int = 3,
+    feature_names: tuple[str, ...] | None = None,
+    n_init: int = 4,
+    max_iter: int = 500,
+    header: dict | None = None,
+):
     """Fit standardisation, PCA and a full-covariance Gaussian mixture (scikit-learn).
 
     Args:
@@ -258,8 +294,10 @@ def fit_classifier(features: np.ndarray, k: int = 5, seed: int = 0, n_components
 
     x = np.asarray(features, dtype=np.float64)
     if x.ndim != 2 or len(x) < max(10 * k, n_components + 1):
-        raise ValueError(f"need (N >= {max(10 * k, n_components + 1)}, F) features to fit "
-                         f"K={k} clusters, got {x.shape}")
+        raise ValueError(
+            f"need (N >= {max(10 * k, n_components + 1)}, F) features to fit "
+            f"K={k} clusters, got {x.shape}"
+        )
     if not np.isfinite(x).all():
         raise ValueError("training features contain non-finite values")
     mean = x.mean(axis=0)
@@ -268,17 +306,35 @@ def fit_classifier(features: np.ndarray, k: int = 5, seed: int = 0, n_components
     xs = (x - mean) / std
     pca = PCA(n_components=n_components, svd_solver="full").fit(xs)
     z = pca.transform(xs)
-    gmm = GaussianMixture(n_components=k, covariance_type="full", n_init=n_init,
-                          max_iter=max_iter, random_state=seed, reg_covar=1e-6).fit(z)
-    names = tuple(feature_names) if feature_names is not None else tuple(
-        f"f{i}" for i in range(x.shape[1]))
+    gmm = GaussianMixture(
+        n_components=k,
+        covariance_type="full",
+        n_init=n_init,
+        max_iter=max_iter,
+        random_state=seed,
+        reg_covar=1e-6,
+    ).fit(z)
+    names = (
+        tuple(feature_names)
+        if feature_names is not None
+        else tuple(f"f{i}" for i in range(x.shape[1]))
+    )
     info = dict(header or {})
-    info.update(pca_explained_variance_ratio=[round(float(v), 6)
-                                              for v in pca.explained_variance_ratio_],
-                gmm_converged=bool(gmm.converged_), gmm_lower_bound=float(gmm.lower_bound_))
+    info.update(
+        pca_explained_variance_ratio=[round(float(v), 6) for v in pca.explained_variance_ratio_],
+        gmm_converged=bool(gmm.converged_),
+        gmm_lower_bound=float(gmm.lower_bound_),
+    )
     clf = TerrainGMM(
-        feature_mean=mean, feature_std=std, pca_mean=pca.mean_, pca_components=pca.components_,
-        weights=gmm.weights_, means=gmm.means_, precisions_cholesky=gmm.precisions_cholesky_,
-        covariances=gmm.covariances_, feature_names=names, header=info,
+        feature_mean=mean,
+        feature_std=std,
+        pca_mean=pca.mean_,
+        pca_components=pca.components_,
+        weights=gmm.weights_,
+        means=gmm.means_,
+        precisions_cholesky=gmm.precisions_cholesky_,
+        covariances=gmm.covariances_,
+        feature_names=names,
+        header=info,
     )
     return clf, pca, gmm

@@ -36,8 +36,9 @@ class PatchEncoder(Protocol):
     feature_names: tuple[str, ...]
     patch_px: int
 
-    def encode(self, rgb: np.ndarray, valid: np.ndarray | None = None
-               ) -> tuple[np.ndarray, np.ndarray]:
+    def encode(
+        self, rgb: np.ndarray, valid: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Features of the ground patches of one image.
 
         Args:
@@ -69,8 +70,9 @@ class OpenCVEncoder:
         if self.feature_names != FEATURE_NAMES:
             raise ValueError("OpenCVEncoder.feature_names is fixed by features.FEATURE_NAMES")
 
-    def encode(self, rgb: np.ndarray, valid: np.ndarray | None = None
-               ) -> tuple[np.ndarray, np.ndarray]:
+    def encode(
+        self, rgb: np.ndarray, valid: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """See ``PatchEncoder.encode`` and ``features.patch_features``."""
         return patch_features(rgb, valid, self.patch_px, self.min_valid)
 

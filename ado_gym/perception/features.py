@@ -33,7 +33,11 @@ import numpy as np
 
 #: Names of the feature columns, in order.
 FEATURE_NAMES: tuple[str, ...] = (
-    "lab_l_mean", "lab_a_mean", "lab_b_mean", "lab_l_std", "log_laplacian_var",
+    "lab_l_mean",
+    "lab_a_mean",
+    "lab_b_mean",
+    "lab_l_std",
+    "log_laplacian_var",
     "log_gradient_mean",
 )
 N_FEATURES = len(FEATURE_NAMES)
@@ -63,13 +67,15 @@ def patch_grid(shape: tuple[int, int], patch_px: int) -> tuple[int, int]:
     """(rows, columns) of whole patches that fit an image of ``shape`` (H, W)."""
     h, w = int(shape[0]), int(shape[1])
     if patch_px < 2 or patch_px > min(h, w):
-        raise ValueError(f"patch_px must be in [2, {min(h, w)}] for a {h} x {w} image, "
-                         f"got {patch_px}")
+        raise ValueError(
+            f"patch_px must be in [2, {min(h, w)}] for a {h} x {w} image, got {patch_px}"
+        )
     return h // patch_px, w // patch_px
 
 
-def _lab_and_mask(rgb: np.ndarray, valid: np.ndarray | None, patch_px: int
-                  ) -> tuple[np.ndarray, np.ndarray, int, int]:
+def _lab_and_mask(
+    rgb: np.ndarray, valid: np.ndarray | None, patch_px: int
+) -> tuple[np.ndarray, np.ndarray, int, int]:
     """Checked inputs cropped to whole patches.
 
     Returns ``(lab, mask, ny, nx)``: (h, w, 3) float32 8-bit Lab, *integer valued*
@@ -101,8 +107,9 @@ def _block_sums(stack: np.ndarray, ny: int, nx: int, patch_px: int) -> np.ndarra
     return stack.reshape(ny, patch_px, nx, patch_px, c).sum(axis=(1, 3)).reshape(-1, c)
 
 
-def patch_features(rgb: np.ndarray, valid: np.ndarray | None = None, patch_px: int = 8,
-                   min_valid: float = 0.75) -> tuple[np.ndarray, np.ndarray]:
+def patch_features(
+    rgb: np.ndarray, valid: np.ndarray | None = None, patch_px: int = 8, min_valid: float = 0.75
+) -> tuple[np.ndarray, np.ndarray]:
     """Colour and texture features of every ground patch of an image.
 
     Pixels outside ``valid`` are excluded from every statistic; the filter-based
@@ -170,8 +177,9 @@ def patch_features(rgb: np.ndarray, valid: np.ndarray | None = None, patch_px: i
     return features, pixels.astype(np.float32)
 
 
-def chroma_spread(rgb: np.ndarray, valid: np.ndarray | None, pixels: np.ndarray,
-                  patch_px: int = 8) -> np.ndarray:
+def chroma_spread(
+    rgb: np.ndarray, valid: np.ndarray | None, pixels: np.ndarray, patch_px: int = 8
+) -> np.ndarray:
     """Spread of the colour inside each patch: ``sqrt(var a* + var b*)`` over its valid pixels.
 
     Lighting changes L*, not a* and b*, so a large spread means the patch
@@ -190,7 +198,7 @@ def chroma_spread(rgb: np.ndarray, valid: np.ndarray | None, pixels: np.ndarray,
     stack = np.concatenate([mask[..., None], ab, ab * lab[..., 1:]], axis=2).astype(np.float64)
     sums = _block_sums(stack, ny, nx, patch_px)
     pixels = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
-    idx = (np.floor(pixels[:, 1] / patch_px) * nx + np.floor(pixels[:, 0] / patch_px))
+    idx = np.floor(pixels[:, 1] / patch_px) * nx + np.floor(pixels[:, 0] / patch_px)
     sums = sums[idx.astype(np.int64)]
     n = np.maximum(sums[:, 0], 1.0)
     var = np.maximum(sums[:, 3:5] / n[:, None] - (sums[:, 1:3] / n[:, None]) ** 2, 0.0)

@@ -113,23 +113,36 @@ class Perception:
         ValueError: the classifier was fitted on different features or patches.
     """
 
-    def __init__(self, classifier: TerrainGMM | None = None,
-                 encoder: PatchEncoder | None = None,
-                 params_path: str | None = None, resolution: float = 0.1,
-                 far: float = CameraConfig().far, range_scale_m: float = 2.0,
-                 max_count: float = 20.0, extent: Extent | None = None) -> None:
-        self.classifier = classifier if classifier is not None else TerrainGMM.load(
-            params_path or DEFAULT_PARAMS_PATH)
+    def __init__(
+        self,
+        classifier: TerrainGMM | None = None,
+        encoder: PatchEncoder | None = None,
+        params_path: str | None = None,
+        resolution: float = 0.1,
+        far: float = CameraConfig().far,
+        range_scale_m: float = 2.0,
+        max_count: float = 20.0,
+        extent: Extent | None = None,
+    ) -> None:
+        self.classifier = (
+            classifier
+            if classifier is not None
+            else TerrainGMM.load(params_path or DEFAULT_PARAMS_PATH)
+        )
         self.encoder = encoder if encoder is not None else default_encoder()
         names = tuple(self.encoder.feature_names)
         if names != self.classifier.feature_names:
-            raise ValueError(f"classifier expects features {self.classifier.feature_names}, "
-                             f"the encoder gives {names}; {HOW_TO_REBUILD} for this encoder")
+            raise ValueError(
+                f"classifier expects features {self.classifier.feature_names}, "
+                f"the encoder gives {names}; {HOW_TO_REBUILD} for this encoder"
+            )
         fitted = self.classifier.header.get("encoder")
         fitted_px = fitted.get("patch_px") if isinstance(fitted, dict) else None
         if fitted_px is not None and fitted_px != self.encoder.patch_px:
-            raise ValueError(f"classifier was fitted on {fitted_px}-pixel patches, the encoder "
-                             f"uses {self.encoder.patch_px}; {HOW_TO_REBUILD} for this encoder")
+            raise ValueError(
+                f"classifier was fitted on {fitted_px}-pixel patches, the encoder "
+                f"uses {self.encoder.patch_px}; {HOW_TO_REBUILD} for this encoder"
+            )
         if not range_scale_m > 0:
             raise ValueError(f"range_scale_m must be > 0, got {range_scale_m}")
         self.k = self.classifier.k
@@ -178,8 +191,9 @@ class Perception:
         start = time.perf_counter()
         probs, pixels = self.classify(frame)
         if len(pixels):
-            points, patch, distance = patch_ground_points(frame, pixels, self.encoder.patch_px,
-                                                          self.far)
+            points, patch, distance = patch_ground_points(
+                frame, pixels, self.encoder.patch_px, self.far
+            )
             weights = 1.0 / (1.0 + (distance / self.range_scale_m) ** 2)
             semantic_map.update(points[:, :2], probs[patch], weights)
         self.last_patches = len(pixels)
@@ -230,8 +244,10 @@ class PrivilegedPerception:
 
     def __init__(self, course: Course, k: int = N_CLASSES) -> None:
         if k != N_CLASSES:
-            raise ValueError(f"PrivilegedPerception reports the {N_CLASSES} true classes, so "
-                             f"k must be {N_CLASSES}, got {k}")
+            raise ValueError(
+                f"PrivilegedPerception reports the {N_CLASSES} true classes, so "
+                f"k must be {N_CLASSES}, got {k}"
+            )
         self.k = N_CLASSES
         self.course = course
         self.last_update_s = 0.0
@@ -247,8 +263,10 @@ class PrivilegedPerception:
         if course is not None:
             self.course = course
         if not np.allclose(course_extent, self.course.extent):
-            raise ValueError(f"extent {course_extent} is not that of course "
-                             f"{self.course.name!r} {self.course.extent}; pass course=")
+            raise ValueError(
+                f"extent {course_extent} is not that of course "
+                f"{self.course.name!r} {self.course.extent}; pass course="
+            )
         self.last_update_s = 0.0
         self.total_update_s = 0.0
         self.n_updates = 0

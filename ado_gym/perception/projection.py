@@ -34,7 +34,7 @@ def patch_index_image(shape: tuple[int, int], pixels: np.ndarray, patch_px: int)
     grid = np.full((ny, nx), -1, dtype=np.int64)
     grid[iy, ix] = np.arange(len(pixels))
     out = np.full((h, w), -1, dtype=np.int64)
-    out[:ny * patch_px, :nx * patch_px] = np.repeat(np.repeat(grid, patch_px, 0), patch_px, 1)
+    out[: ny * patch_px, : nx * patch_px] = np.repeat(np.repeat(grid, patch_px, 0), patch_px, 1)
     return out
 
 
@@ -45,8 +45,9 @@ def pixel_rays(intrinsics: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarr
     return pix @ kinv.T
 
 
-def patch_ground_points(frame: Frame, pixels: np.ndarray, patch_px: int, far: float
-                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def patch_ground_points(
+    frame: Frame, pixels: np.ndarray, patch_px: int, far: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World points of the ground pixels of each patch.
 
     Same geometry as ``ado_gym.sim.camera.unproject``: pixel (v, u) with depth z

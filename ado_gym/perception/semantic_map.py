@@ -39,12 +39,18 @@ class SemanticMap:
         count: (ny, nx) float64 confidence (sum of observation weights, capped).
     """
 
-    def __init__(self, extent: tuple[float, float, float, float], resolution: float = 0.1,
-                 k: int = 5, max_count: float = 20.0) -> None:
+    def __init__(
+        self,
+        extent: tuple[float, float, float, float],
+        resolution: float = 0.1,
+        k: int = 5,
+        max_count: float = 20.0,
+    ) -> None:
         xmin, xmax, ymin, ymax = (float(v) for v in extent)
         if not (math.isfinite(xmin + xmax + ymin + ymax) and xmax > xmin and ymax > ymin):
-            raise ValueError(f"extent must be finite (xmin, xmax, ymin, ymax) with max > min, "
-                             f"got {extent}")
+            raise ValueError(
+                f"extent must be finite (xmin, xmax, ymin, ymax) with max > min, got {extent}"
+            )
         if not resolution > 0:
             raise ValueError(f"resolution must be > 0 m, got {resolution}")
         if int(k) < 1:
@@ -87,8 +93,7 @@ class SemanticMap:
         iy = np.clip(np.nan_to_num(fy, nan=-1), 0, self.ny - 1).astype(np.int64)
         return iy, ix, inside
 
-    def update(self, xy: np.ndarray, probs: np.ndarray, weights: np.ndarray | None = None
-               ) -> int:
+    def update(self, xy: np.ndarray, probs: np.ndarray, weights: np.ndarray | None = None) -> int:
         """Blend observations into the cells they fall in.
 
         Args:
@@ -117,8 +122,16 @@ class SemanticMap:
         w_sum = np.bincount(cell, weights=w, minlength=size)
         hits = np.bincount(cell, minlength=size)
         touched = np.flatnonzero(w_sum > 0)
-        q = np.stack([np.bincount(cell, weights=w * probs[:, j], minlength=size)[touched]
-                      for j in range(self.k)], axis=1) / w_sum[touched, None]
+        q = (
+            np.stack(
+                [
+                    np.bincount(cell, weights=w * probs[:, j], minlength=size)[touched]
+                    for j in range(self.k)
+                ],
+                axis=1,
+            )
+            / w_sum[touched, None]
+        )
         w_obs = w_sum[touched] / hits[touched]
         flat_p = self.probs.reshape(size, self.k)
         flat_c = self.count.reshape(size)
@@ -155,8 +168,12 @@ class SemanticMap:
             x1, y1 = np.minimum(x0 + 1, self.nx - 1), np.minimum(y0 + 1, self.ny - 1)
             tx, ty = (fx - x0)[..., None], (fy - y0)[..., None]
             p = self.probs
-            out = ((1 - tx) * (1 - ty) * p[y0, x0] + tx * (1 - ty) * p[y0, x1]
-                   + (1 - tx) * ty * p[y1, x0] + tx * ty * p[y1, x1])
+            out = (
+                (1 - tx) * (1 - ty) * p[y0, x0]
+                + tx * (1 - ty) * p[y0, x1]
+                + (1 - tx) * ty * p[y1, x0]
+                + tx * ty * p[y1, x1]
+            )
         else:
             raise ValueError(f"mode must be 'bilinear' or 'nearest', got {mode!r}")
         return np.where(inside[..., None], out, 1.0 / self.k)

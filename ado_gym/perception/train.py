@@ -73,8 +73,11 @@ class Drive:
         from ado_gym.terrain.courses import make_course, uniform
 
         if self.course.startswith("uniform:"):
-            return uniform(self.course.split(":", 1)[1], slope_rad=self.slope_rad,
-                           seed=int(self.course_seed or 0))
+            return uniform(
+                self.course.split(":", 1)[1],
+                slope_rad=self.slope_rad,
+                seed=int(self.course_seed or 0),
+            )
         return make_course(self.course, seed=self.course_seed)
 
 
@@ -91,19 +94,22 @@ def plan_drives(seed: int = 0, frames_per_drive: int = 12) -> list[Drive]:
     drives = []
     for c, name in enumerate(CLASS_NAMES):
         for r, slope in enumerate((0.0, 0.12)):
-            drives.append(Drive(f"uniform:{name}", base + 10 * c + r, base + 10 * c + r,
-                                "train", n, slope))
+            drives.append(
+                Drive(f"uniform:{name}", base + 10 * c + r, base + 10 * c + r, "train", n, slope)
+            )
     for p in range(3):
         for r in range(2):
             drives.append(Drive("procedural", base + p, base + 100 + 10 * p + r, "train", n))
     for r in range(3):
         drives.append(Drive("testbed", None, base + 200 + r, "train", n))
     for c, name in enumerate(CLASS_NAMES):
-        drives.append(Drive(f"uniform:{name}", HELDOUT_SEED_BASE + base + c,
-                            base + 300 + c, "heldout", n, 0.06))
+        drives.append(
+            Drive(
+                f"uniform:{name}", HELDOUT_SEED_BASE + base + c, base + 300 + c, "heldout", n, 0.06
+            )
+        )
     for r in range(2):
-        drives.append(Drive("procedural", HELDOUT_SEED_BASE + base, base + 400 + r,
-                            "heldout", n))
+        drives.append(Drive("procedural", HELDOUT_SEED_BASE + base, base + 400 + r, "heldout", n))
     for r in range(2):
         drives.append(Drive("testbed", None, base + 500 + r, "heldout", n))
     return drives
@@ -156,13 +162,20 @@ class PatchSet:
     def select(self, mask: np.ndarray) -> PatchSet:
         """A subset of the patches (``encode_s`` is kept whole)."""
         return dataclasses.replace(
-            self, features=self.features[mask], labels=self.labels[mask],
-            label_share=self.label_share[mask], distance=self.distance[mask],
-            chroma_spread=self.chroma_spread[mask], frame=self.frame[mask], drive=self.drive[mask])
+            self,
+            features=self.features[mask],
+            labels=self.labels[mask],
+            label_share=self.label_share[mask],
+            distance=self.distance[mask],
+            chroma_spread=self.chroma_spread[mask],
+            frame=self.frame[mask],
+            drive=self.drive[mask],
+        )
 
 
-def label_patches(frame, pixels: np.ndarray, patch_px: int, course, far: float
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def label_patches(
+    frame, pixels: np.ndarray, patch_px: int, course, far: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """True class of the ground each patch sees.
 
     Args:
@@ -192,27 +205,42 @@ def encoder_info(encoder: PatchEncoder) -> dict:
     """JSON-friendly description of an encoder, stored in the parameter header."""
     info = {"name": type(encoder).__name__, "patch_px": int(encoder.patch_px)}
     if dataclasses.is_dataclass(encoder):
-        info.update({f.name: getattr(encoder, f.name) for f in dataclasses.fields(encoder)
-                     if f.name != "feature_names"})
+        info.update(
+            {
+                f.name: getattr(encoder, f.name)
+                for f in dataclasses.fields(encoder)
+                if f.name != "feature_names"
+            }
+        )
     return info
 
 
-def _start_pose(course, rng: np.random.Generator, uniform_course: bool
-                ) -> tuple[float, float, float]:
+def _start_pose(
+    course, rng: np.random.Generator, uniform_course: bool
+) -> tuple[float, float, float]:
     """A random start: anywhere 1.5 m inside the edge, or on the route heading along it."""
     xmin, xmax, ymin, ymax = course.extent
     if uniform_course or rng.random() < 0.5:
-        return (float(rng.uniform(xmin + 1.5, xmax - 1.5)),
-                float(rng.uniform(ymin + 1.5, ymax - 1.5)), float(rng.uniform(-np.pi, np.pi)))
+        return (
+            float(rng.uniform(xmin + 1.5, xmax - 1.5)),
+            float(rng.uniform(ymin + 1.5, ymax - 1.5)),
+            float(rng.uniform(-np.pi, np.pi)),
+        )
     wp = course.waypoints
     i = int(rng.integers(0, max(1, len(wp) - 1)))
     d = wp[min(i + 1, len(wp) - 1)] - wp[max(min(i, len(wp) - 2), 0)]
     return float(wp[i, 0]), float(wp[i, 1]), float(np.arctan2(d[1], d[0]) + rng.normal(0, 0.4))
 
 
-def collect_images(drives: list[Drive] | None = None, seed: int = 0, frames_per_drive: int = 12,
-                   capture_interval_s: float = 0.5, encoder: PatchEncoder | None = None,
-                   camera=None, progress: bool = True) -> PatchSet:
+def collect_images(
+    drives: list[Drive] | None = None,
+    seed: int = 0,
+    frames_per_drive: int = 12,
+    capture_interval_s: float = 0.5,
+    encoder: PatchEncoder | None = None,
+    camera=None,
+    progress: bool = True,
+) -> PatchSet:
     """Drive the simulator, capture frames and record labelled patch features.
 
     Args:
@@ -239,11 +267,16 @@ def collect_images(drives: list[Drive] | None = None, seed: int = 0, frames_per_
         raise ValueError("no drives to collect")
     encoder = encoder or default_encoder()
     camera = camera or CameraConfig()
-    cols: dict[str, list] = {k: [] for k in ("features", "labels", "share", "dist", "chroma",
-                                            "frame", "drive")}
+    cols: dict[str, list] = {
+        k: [] for k in ("features", "labels", "share", "dist", "chroma", "frame", "drive")
+    }
     encode_s: list[float] = []
-    bar = tqdm(total=sum(d.frames for d in drives), desc="perception frames", unit="frame",
-               disable=not progress)
+    bar = tqdm(
+        total=sum(d.frames for d in drives),
+        desc="perception frames",
+        unit="frame",
+        disable=not progress,
+    )
     world = None
     try:
         for di, drive in enumerate(drives):
@@ -269,8 +302,9 @@ def collect_images(drives: list[Drive] | None = None, seed: int = 0, frames_per_
                 feats, pixels = encoder.encode(frame.rgb, valid)
                 encode_s.append(time.perf_counter() - start)
                 spread = chroma_spread(frame.rgb, valid, pixels, encoder.patch_px)
-                labels, share, dist = label_patches(frame, pixels, encoder.patch_px, course,
-                                                    camera.far)
+                labels, share, dist = label_patches(
+                    frame, pixels, encoder.patch_px, course, camera.far
+                )
                 keep = labels >= 0
                 cols["features"].append(feats[keep])
                 cols["labels"].append(labels[keep])
@@ -294,13 +328,13 @@ def collect_images(drives: list[Drive] | None = None, seed: int = 0, frames_per_
         chroma_spread=np.concatenate(cols["chroma"]).astype(np.float32),
         frame=np.concatenate(cols["frame"]).astype(np.int64),
         drive=np.concatenate(cols["drive"]).astype(np.int64),
-        drives=tuple(drives), feature_names=tuple(encoder.feature_names),
+        drives=tuple(drives),
+        feature_names=tuple(encoder.feature_names),
         encode_s=np.asarray(encode_s),
     )
 
 
-def cluster_class_table(classifier: TerrainGMM, patches: PatchSet, min_share: float = 0.0
-                        ) -> dict:
+def cluster_class_table(classifier: TerrainGMM, patches: PatchSet, min_share: float = 0.0) -> dict:
     """How well the clusters match the true terrain classes.
 
     Args:
@@ -344,12 +378,15 @@ def cluster_class_table(classifier: TerrainGMM, patches: PatchSet, min_share: fl
         "soft_confusion": np.round(soft, 3).tolist(),
         "purity": round(float(confusion.max(axis=1).sum() / n), 4),
         "soft_purity": round(float(soft.max(axis=1).sum() / n), 4),
-        "cluster_class": [CLASS_NAMES[int(c)] if per_cluster[i] else None
-                          for i, c in enumerate(confusion.argmax(axis=1))],
+        "cluster_class": [
+            CLASS_NAMES[int(c)] if per_cluster[i] else None
+            for i, c in enumerate(confusion.argmax(axis=1))
+        ],
         "cluster_purity": [None if np.isnan(v) else round(float(v), 4) for v in cluster_purity],
         "cluster_share": np.round(per_cluster / n, 4).tolist(),
-        "class_best_cluster": [int(c) if per_class[j] else None
-                               for j, c in enumerate(confusion.argmax(axis=0))],
+        "class_best_cluster": [
+            int(c) if per_class[j] else None for j, c in enumerate(confusion.argmax(axis=0))
+        ],
         "class_best_share": [None if np.isnan(v) else round(float(v), 4) for v in best_share],
     }
 
@@ -361,11 +398,16 @@ def format_table(table: dict) -> str:
     lines = [head]
     for i, row in enumerate(table["confusion"]):
         purity = table["cluster_purity"][i]
-        lines.append(f"{i:7d}  " + " ".join(f"{v:10d}" for v in row)
-                     + f"   {'-' if purity is None else f'{purity:.3f}':>6s}  "
-                     + f"{table['cluster_class'][i] or '-'}")
-    lines.append(f"purity {table['purity']:.3f} (soft {table['soft_purity']:.3f}) over "
-                 f"{table['n_patches']} patches")
+        lines.append(
+            f"{i:7d}  "
+            + " ".join(f"{v:10d}" for v in row)
+            + f"   {'-' if purity is None else f'{purity:.3f}':>6s}  "
+            + f"{table['cluster_class'][i] or '-'}"
+        )
+    lines.append(
+        f"purity {table['purity']:.3f} (soft {table['soft_purity']:.3f}) over "
+        f"{table['n_patches']} patches"
+    )
     return "\n".join(lines)
 
 
@@ -380,18 +422,28 @@ def _timing(classifier: TerrainGMM, patches: PatchSet) -> dict:
         classify.append(time.perf_counter() - start)
     enc = np.median(patches.encode_s) * 1e3
     cls = float(np.median(classify)) * 1e3 if classify else float("nan")
-    return {"features_ms_per_frame": round(float(enc), 3),
-            "classify_ms_per_frame": round(cls, 3),
-            "features_plus_classify_ms_per_frame": round(float(enc) + cls, 3),
-            "patches_per_frame": round(len(patches) / max(1, len(np.unique(patches.frame))), 1),
-            "cpu": platform.processor() or platform.machine(), "cpu_count": os.cpu_count()}
+    return {
+        "features_ms_per_frame": round(float(enc), 3),
+        "classify_ms_per_frame": round(cls, 3),
+        "features_plus_classify_ms_per_frame": round(float(enc) + cls, 3),
+        "patches_per_frame": round(len(patches) / max(1, len(np.unique(patches.frame))), 1),
+        "cpu": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+    }
 
 
-def train_perception(out_path: str | os.PathLike, seed: int = 0,
-                     k: int = 5, frames_per_drive: int = 12, drives: list[Drive] | None = None,
-                     patches: PatchSet | None = None, encoder: PatchEncoder | None = None,
-                     max_chroma_spread: float = MAX_CHROMA_SPREAD, command: str | None = None,
-                     progress: bool = True) -> dict:
+def train_perception(
+    out_path: str | os.PathLike,
+    seed: int = 0,
+    k: int = 5,
+    frames_per_drive: int = 12,
+    drives: list[Drive] | None = None,
+    patches: PatchSet | None = None,
+    encoder: PatchEncoder | None = None,
+    max_chroma_spread: float = MAX_CHROMA_SPREAD,
+    command: str | None = None,
+    progress: bool = True,
+) -> dict:
     """Collect images, fit the classifier on the training drives, measure it, write it.
 
     Args:
@@ -425,13 +477,15 @@ def train_perception(out_path: str | os.PathLike, seed: int = 0,
     out_path = os.fspath(out_path)
     check_train_options(k, frames_per_drive, max_chroma_spread)
     check_writable(out_path, "--out")
-    check_install_target(os.path.dirname(os.path.abspath(out_path)),
-                         (os.path.basename(out_path), "metadata.json"))
+    check_install_target(
+        os.path.dirname(os.path.abspath(out_path)), (os.path.basename(out_path), "metadata.json")
+    )
     encoder = encoder or default_encoder()
     start = time.perf_counter()
     if patches is None:
-        patches = collect_images(drives, seed=seed, frames_per_drive=frames_per_drive,
-                                 encoder=encoder, progress=progress)
+        patches = collect_images(
+            drives, seed=seed, frames_per_drive=frames_per_drive, encoder=encoder, progress=progress
+        )
     train, heldout = patches.split("train"), patches.split("heldout")
     if len(train) == 0:
         raise ValueError("the capture plan has no training patches")
@@ -440,12 +494,21 @@ def train_perception(out_path: str | os.PathLike, seed: int = 0,
         raise ValueError(f"no training patch has chroma spread < {max_chroma_spread}")
     if command is None:  # the equivalent CLI call
         shipped = os.path.abspath(out_path) == os.path.abspath(DEFAULT_PARAMS_PATH)
-        command = ("ado-gym train-perception" + (" --install" if shipped else f" --out {out_path}")
-                   + f" --seed {seed} --k {k} --frames-per-drive {frames_per_drive}")
-    header = {"command": command, "seed": int(seed), "encoder": encoder_info(encoder),
-              "n_fit_patches": len(fit), "max_chroma_spread": float(max_chroma_spread)}
-    clf, _, _ = fit_classifier(fit.features, k=k, seed=seed, feature_names=patches.feature_names,
-                               header=header)
+        command = (
+            "ado-gym train-perception"
+            + (" --install" if shipped else f" --out {out_path}")
+            + f" --seed {seed} --k {k} --frames-per-drive {frames_per_drive}"
+        )
+    header = {
+        "command": command,
+        "seed": int(seed),
+        "encoder": encoder_info(encoder),
+        "n_fit_patches": len(fit),
+        "max_chroma_spread": float(max_chroma_spread),
+    }
+    clf, _, _ = fit_classifier(
+        fit.features, k=k, seed=seed, feature_names=patches.feature_names, header=header
+    )
     evaluation = heldout if len(heldout) else train
     table = cluster_class_table(clf, evaluation)
     table_clean = cluster_class_table(clf, evaluation, min_share=0.9)
@@ -467,10 +530,11 @@ def train_perception(out_path: str | os.PathLike, seed: int = 0,
         "feature_names": list(patches.feature_names),
         "pca_explained_variance_ratio": clf.header["pca_explained_variance_ratio"],
         "gmm_converged": clf.header["gmm_converged"],
-        "sizes": {"drives": {s: sum(d.split == s for d in patches.drives)
-                             for s in ("train", "heldout")},
-                  "frames": frames,
-                  "patches": {"train": len(train), "fit": len(fit), "heldout": len(heldout)}},
+        "sizes": {
+            "drives": {s: sum(d.split == s for d in patches.drives) for s in ("train", "heldout")},
+            "frames": frames,
+            "patches": {"train": len(train), "fit": len(fit), "heldout": len(heldout)},
+        },
         "max_chroma_spread": float(max_chroma_spread),
         "evaluated_on": "heldout" if len(heldout) else "train",
         "cluster_vs_class": table,
@@ -479,9 +543,13 @@ def train_perception(out_path: str | os.PathLike, seed: int = 0,
         "drives": [dataclasses.asdict(d) for d in patches.drives],
         "train_seconds": round(time.perf_counter() - start, 1),
     }
-    install_folder(os.path.dirname(os.path.abspath(out_path)), {
-        os.path.basename(out_path): params,
-        "metadata.json": (json.dumps(meta, indent=2) + "\n").encode()})
+    install_folder(
+        os.path.dirname(os.path.abspath(out_path)),
+        {
+            os.path.basename(out_path): params,
+            "metadata.json": (json.dumps(meta, indent=2) + "\n").encode(),
+        },
+    )
     return meta
 
 
@@ -496,10 +564,14 @@ def check_train_options(k, frames_per_drive, max_chroma_spread) -> None:
     for key, value, low in (("k", k, 1), ("frames_per_drive", frames_per_drive, 1)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ConfigError(f"{key}: must be an int >= {low}, got {value!r}")
-    if isinstance(max_chroma_spread, bool) or not isinstance(max_chroma_spread, (int, float)) or (
-            math.isnan(max_chroma_spread) or max_chroma_spread <= 0):
-        raise ConfigError(f"max_chroma_spread: must be a number > 0 (inf: no filter), got "
-                          f"{max_chroma_spread!r}")
+    if (
+        isinstance(max_chroma_spread, bool)
+        or not isinstance(max_chroma_spread, (int, float))
+        or (math.isnan(max_chroma_spread) or max_chroma_spread <= 0)
+    ):
+        raise ConfigError(
+            f"max_chroma_spread: must be a number > 0 (inf: no filter), got {max_chroma_spread!r}"
+        )
 
 
 def run_train(args) -> int:
@@ -510,12 +582,18 @@ def run_train(args) -> int:
     replace the package's shipped ones.
     """
     out = args.out or (DEFAULT_PARAMS_PATH if getattr(args, "install", False) else DEFAULT_OUT)
-    meta = train_perception(out, seed=args.seed, k=args.k,
-                            frames_per_drive=args.frames_per_drive,
-                            max_chroma_spread=args.max_chroma_spread,
-                            command=getattr(args, "command_line", None))
+    meta = train_perception(
+        out,
+        seed=args.seed,
+        k=args.k,
+        frames_per_drive=args.frames_per_drive,
+        max_chroma_spread=args.max_chroma_spread,
+        command=getattr(args, "command_line", None),
+    )
     print(format_table(meta["cluster_vs_class"]))
     timing = meta["timing"]
-    print(f"features + classify: {timing['features_plus_classify_ms_per_frame']:.2f} ms/frame; "
-          f"{out} ({meta['params_bytes']} bytes) written in {meta['train_seconds']} s")
+    print(
+        f"features + classify: {timing['features_plus_classify_ms_per_frame']:.2f} ms/frame; "
+        f"{out} ({meta['params_bytes']} bytes) written in {meta['train_seconds']} s"
+    )
     return 0

@@ -54,8 +54,14 @@ class ClosedLoop:
         terrain: the map the models read (default: the privileged course map).
     """
 
-    def __init__(self, world, library, mppi: MPPIConfig | None = None,
-                 weights: CostWeights | None = None, terrain: TerrainMap | None = None) -> None:
+    def __init__(
+        self,
+        world,
+        library,
+        mppi: MPPIConfig | None = None,
+        weights: CostWeights | None = None,
+        terrain: TerrainMap | None = None,
+    ) -> None:
         self.world = world
         self.library = list(library)
         self.planner = MPPI(mppi or MPPIConfig.paper())
@@ -66,7 +72,8 @@ class ClosedLoop:
                     f"model {model.name} steps {model.config.dt} s but MPPIConfig.model_dt is "
                     f"{self.planner.config.model_dt} s: pass MPPIConfig(model_dt="
                     f"{model.config.dt}) or models built with DynamicsConfig(dt="
-                    f"{self.planner.config.model_dt})")
+                    f"{self.planner.config.model_dt})"
+                )
         self.weights = weights or CostWeights()
         self._build(world.course, terrain)
 
@@ -80,8 +87,9 @@ class ClosedLoop:
     def sim(self) -> SimConfig:
         return self.world.sim_config
 
-    def reset(self, seed: int = 0, course: Course | None = None,
-              terrain: TerrainMap | None = None) -> np.ndarray:
+    def reset(
+        self, seed: int = 0, course: Course | None = None, terrain: TerrainMap | None = None
+    ) -> np.ndarray:
         """Restart the episode (optionally on a new course); returns the first state."""
         if course is not None and course is not self.course:
             self.world.reset(course=course)
@@ -101,12 +109,14 @@ class ClosedLoop:
                 or a callable ``(model_index, plan_time_s) -> s`` (a ``LatencyModel.of``).
         """
         if not 0 <= model_index < len(self.library):
-            raise ValueError(f"model index must be in [0, {len(self.library) - 1}], "
-                             f"got {model_index!r}")
+            raise ValueError(
+                f"model index must be in [0, {len(self.library) - 1}], got {model_index!r}"
+            )
         state = self.world.state()
         self.cost.s0 = self.progress()[0]
-        plan = self.planner.plan(torch.from_numpy(state).float(), self.library[model_index],
-                                 self.terrain, self.cost)
+        plan = self.planner.plan(
+            torch.from_numpy(state).float(), self.library[model_index], self.terrain, self.cost
+        )
         period = self.sim.control_period
         if callable(latency):
             latency = latency(model_index, plan.time_s)
@@ -118,8 +128,13 @@ class ClosedLoop:
         rest = period - latency
         if rest > 0:
             self.world.simulate(rest)
-        return Cycle(state=state, control=command, plan=plan, duration_s=max(period, latency),
-                     latency_s=latency)
+        return Cycle(
+            state=state,
+            control=command,
+            plan=plan,
+            duration_s=max(period, latency),
+            latency_s=latency,
+        )
 
     # -- episode status -------------------------------------------------------------------
 

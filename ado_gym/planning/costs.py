@@ -74,8 +74,9 @@ class PathCost:
         weights: cost weights.
     """
 
-    def __init__(self, field: PathField, terrain: TerrainMap,
-                 weights: CostWeights | None = None) -> None:
+    def __init__(
+        self, field: PathField, terrain: TerrainMap, weights: CostWeights | None = None
+    ) -> None:
         self.field = field
         self.terrain = terrain
         self.weights = weights or CostWeights()
@@ -85,8 +86,9 @@ class PathCost:
         self.s0 = 0.0
 
     @classmethod
-    def for_course(cls, course, terrain: TerrainMap,
-                   weights: CostWeights | None = None) -> PathCost:
+    def for_course(
+        cls, course, terrain: TerrainMap, weights: CostWeights | None = None
+    ) -> PathCost:
         """The cost of following ``course``'s waypoints (a ``terrain.course.Course``)."""
         return cls(PathField(ReferencePath(course.waypoints), course.extent), terrain, weights)
 
@@ -98,9 +100,11 @@ class PathCost:
                 so the cost is not differentiable (sampling planners do not need it).
         """
         if recorded_by_autograd(states, controls):
-            raise ValueError("PathCost is computed in place and is not differentiable: call "
-                             "it under torch.no_grad() or torch.inference_mode() (as "
-                             "MPPI.plan does), or on detached states and controls")
+            raise ValueError(
+                "PathCost is computed in place and is not differentiable: call "
+                "it under torch.no_grad() or torch.inference_mode() (as "
+                "MPPI.plan does), or on detached states and controls"
+            )
         w = self.weights
         # M2's and M3's states are a view of a step-major (H + 1, 12, K) buffer. For them
         # the terms run on (H, K) views, whose rows are contiguous, rather than on (K, H)
@@ -110,7 +114,7 @@ class PathCost:
         # (K, H) tensor in both cases.
         step_major = states.shape[0] > 1 and states.stride(0) == 1
         steps = states[:, 1:].transpose(0, 1) if step_major else states[:, 1:]  # (H, K, 12)
-        throttle = controls[..., 0].T if step_major else controls[..., 0]       # or (K, H, ...)
+        throttle = controls[..., 0].T if step_major else controls[..., 0]  # or (K, H, ...)
         xy, yaw = steps[..., :2], steps[..., 5]
         # Per channel and per angle rather than over trailing axes of size 2 or 4: the path
         # field's channels come out contiguous and no term reduces over a tiny last axis.
@@ -120,7 +124,7 @@ class PathCost:
         # (not its arithmetic) is made of.
         dist, s, tangent_cos, tangent_sin = self.field.sample_channels(xy)
         heading_err = torch.cos(yaw).mul_(tangent_cos).add_(torch.sin(yaw).mul_(tangent_sin))
-        heading_err.neg_().add_(1.0)                              # 1 - cos(yaw - tangent)
+        heading_err.neg_().add_(1.0)  # 1 - cos(yaw - tangent)
         roll, pitch = steps[..., 3].abs(), steps[..., 4].abs()
         rolled = (roll > w.rollover_limit).logical_or_(pitch > w.rollover_limit).float()
         excess_roll = roll.sub_(w.attitude_soft).clamp_(min=0.0)
@@ -137,11 +141,14 @@ class PathCost:
         s_in = s.masked_fill(outside, -1e9).amax(0 if step_major else 1)
         total = s_in.sub_(self.s0).clamp_(min=0.0, max=w.corridor_ahead).mul_(-w.progress)
         if step_major:
-            running = running.T.contiguous()                                 # (K, H)
+            running = running.T.contiguous()  # (K, H)
         if self.length - self.s0 <= w.corridor_ahead:
             to_goal = torch.linalg.vector_norm(states[:, 1:, :2] - self.goal, dim=-1)  # (K, H)
             reached = torch.cumsum((to_goal <= w.goal_radius).float(), dim=1) > 0
-            running.mul_((~reached).float())                                 # episode over
-            total = (total + w.goal * to_goal[:, -1] * (~reached[:, -1]).float()
-                     - w.goal_reach * reached[:, -1].float())
+            running.mul_((~reached).float())  # episode over
+            total = (
+                total
+                + w.goal * to_goal[:, -1] * (~reached[:, -1]).float()
+                - w.goal_reach * reached[:, -1].float()
+            )
         return running.mean(1) + total

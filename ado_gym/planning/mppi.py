@@ -60,8 +60,9 @@ class MPPIConfig:
         for name in ("sigma", "u_min", "u_max"):
             value = getattr(self, name)
             if not (isinstance(value, (tuple, list)) and len(value) == 2):
-                raise ConfigError(f"MPPIConfig.{name} must be two numbers (throttle, steer), "
-                                  f"got {value!r}")
+                raise ConfigError(
+                    f"MPPIConfig.{name} must be two numbers (throttle, steer), got {value!r}"
+                )
             for v in value:
                 check_number(f"MPPIConfig.{name}", v, 0.0 if name == "sigma" else -math.inf)
             object.__setattr__(self, name, tuple(float(v) for v in value))
@@ -70,8 +71,9 @@ class MPPIConfig:
         check_number("MPPIConfig.model_dt", self.model_dt, 0.0, low_open=True)
         check_number("MPPIConfig.control_hz", self.control_hz, 0.0, low_open=True)
         if any(lo >= hi for lo, hi in zip(self.u_min, self.u_max, strict=True)):
-            raise ConfigError(f"MPPIConfig bounds need u_min < u_max, got {self.u_min}, "
-                              f"{self.u_max}")
+            raise ConfigError(
+                f"MPPIConfig bounds need u_min < u_max, got {self.u_min}, {self.u_max}"
+            )
 
     @classmethod
     def paper(cls, **overrides) -> MPPIConfig:
@@ -130,8 +132,9 @@ class MPPI:
 
     def shift(self) -> None:
         """Advance the nominal by one control period (fractional steps, linear interpolation)."""
-        lo, hi, frac, keep = _shift_weights(self.config.horizon, self.config.control_hz,
-                                            self.config.model_dt)
+        lo, hi, frac, keep = _shift_weights(
+            self.config.horizon, self.config.control_hz, self.config.model_dt
+        )
         self.nominal = keep * self.nominal[lo] + frac * self.nominal[hi]
 
     def sample_noise(self) -> torch.Tensor:
@@ -157,12 +160,12 @@ class MPPI:
     def sample_controls(self) -> torch.Tensor:
         """Shift the nominal one control period, then (K, H, 2) perturbed, clamped sequences."""
         self.shift()
-        controls = self.sample_noise().add_(self.nominal)         # (K, H, 2), in place
+        controls = self.sample_noise().add_(self.nominal)  # (K, H, 2), in place
         # per channel with float bounds: a (2,) bound tensor broadcast over the last
         # axis would run element by element (3x slower, same values)
         lo, hi = float(self.u_min[0]), float(self.u_max[0])
-        if self.throttle_max < hi:                                # (a NaN cap is no cap)
-            hi = max(lo, self.throttle_max)   # below the lower bound: the lower bound
+        if self.throttle_max < hi:  # (a NaN cap is no cap)
+            hi = max(lo, self.throttle_max)  # below the lower bound: the lower bound
         controls[..., 0].clamp_(lo, hi)
         controls[..., 1].clamp_(float(self.u_min[1]), float(self.u_max[1]))
         return controls
@@ -172,8 +175,9 @@ class MPPI:
         x0 = torch.as_tensor(state, dtype=torch.float32).reshape(1, 12)
         return x0.expand(self.config.samples, 12).contiguous()
 
-    def update(self, controls: torch.Tensor, states: torch.Tensor, costs: torch.Tensor
-               ) -> tuple[torch.Tensor, torch.Tensor, float]:
+    def update(
+        self, controls: torch.Tensor, states: torch.Tensor, costs: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, float]:
         """Softmax-weight the samples by cost; the weighted mean becomes the nominal.
 
         Args:
@@ -205,13 +209,19 @@ class MPPI:
         controls = self.sample_controls()
         states = model.rollout(self.start_states(state), controls, terrain)
         u0, trajectory, best = self.update(controls, states, cost(states, controls))
-        return PlanResult(u0=u0, nominal=self.nominal.clone(), trajectory=trajectory,
-                          best_cost=best, time_s=time.perf_counter() - start)
+        return PlanResult(
+            u0=u0,
+            nominal=self.nominal.clone(),
+            trajectory=trajectory,
+            best_cost=best,
+            time_s=time.perf_counter() - start,
+        )
 
 
 @cached_constants(maxsize=8)
-def _shift_weights(horizon: int, control_hz: float, model_dt: float
-                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+def _shift_weights(
+    horizon: int, control_hz: float, model_dt: float
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """``MPPI.shift``'s interpolation, step k of the new nominal = ``keep[k] * old[lo[k]] +
     frac[k] * old[hi[k]]``: indices (H,), weights (H, 1). Constant per planner; cached."""
     t = torch.arange(horizon, dtype=torch.float32) + 1.0 / (control_hz * model_dt)

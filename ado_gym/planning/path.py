@@ -40,8 +40,9 @@ class ReferencePath:
     def goal(self) -> np.ndarray:
         return self.points[-1]
 
-    def project(self, xy: np.ndarray, s_min: float | None = None, s_max: float | None = None
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def project(
+        self, xy: np.ndarray, s_min: float | None = None, s_max: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Nearest point on the path for world points (..., 2).
 
         Args:
@@ -56,14 +57,14 @@ class ReferencePath:
         """
         xy = np.asarray(xy, dtype=np.float64)
         flat = xy.reshape(-1, 2)
-        rel = flat[:, None, :] - self.points[None, :-1, :]                  # (M, S, 2)
-        t = np.clip((rel * self.seg).sum(-1) / self.seg_len**2, 0.0, 1.0)   # (M, S)
+        rel = flat[:, None, :] - self.points[None, :-1, :]  # (M, S, 2)
+        t = np.clip((rel * self.seg).sum(-1) / self.seg_len**2, 0.0, 1.0)  # (M, S)
         foot = self.points[None, :-1] + t[..., None] * self.seg
         d = np.linalg.norm(flat[:, None] - foot, axis=-1)
         if s_min is not None or s_max is not None:
             lo = -np.inf if s_min is None else s_min
             hi = np.inf if s_max is None else s_max
-            outside = (self.s[1:] < lo) | (self.s[:-1] > hi)                # segment off range
+            outside = (self.s[1:] < lo) | (self.s[:-1] > hi)  # segment off range
             if outside.all():
                 outside[np.argmin(np.abs(self.s[:-1] - np.clip(lo, 0, self.length)))] = False
             d = np.where(outside[None, :], np.inf, d)
@@ -75,14 +76,14 @@ class ReferencePath:
         progress = self.s[j] + t[rows, j] * self.seg_len[j]
         tangent = np.arctan2(seg[:, 1], seg[:, 0])
         shape = xy.shape[:-1]
-        return (progress.reshape(shape), (sign * d[rows, j]).reshape(shape),
-                tangent.reshape(shape))
+        return (progress.reshape(shape), (sign * d[rows, j]).reshape(shape), tangent.reshape(shape))
 
     def point_at(self, progress: float) -> np.ndarray:
         """World point (2,) at arc length ``progress`` (clamped to the path)."""
         s = float(np.clip(progress, 0.0, self.length))
-        return np.array([np.interp(s, self.s, self.points[:, 0]),
-                         np.interp(s, self.s, self.points[:, 1])])
+        return np.array(
+            [np.interp(s, self.s, self.points[:, 0]), np.interp(s, self.s, self.points[:, 1])]
+        )
 
 
 class PathField:
@@ -92,8 +93,12 @@ class PathField:
     the path tangent. Grid cell size ``resolution`` (m) over ``extent``.
     """
 
-    def __init__(self, path: ReferencePath, extent: tuple[float, float, float, float],
-                 resolution: float = 0.1) -> None:
+    def __init__(
+        self,
+        path: ReferencePath,
+        extent: tuple[float, float, float, float],
+        resolution: float = 0.1,
+    ) -> None:
         xmin, xmax, ymin, ymax = extent
         xs = np.arange(xmin, xmax + 1e-9, resolution)
         ys = np.arange(ymin, ymax + 1e-9, resolution)
@@ -105,8 +110,9 @@ class PathField:
         self.path = path
         self.origin = (float(xs[0]), float(ys[0]))
         self.resolution = float(resolution)
-        self.field = torch.from_numpy(np.stack([np.abs(cross), progress, np.cos(tangent),
-                                                np.sin(tangent)]).astype(np.float32))
+        self.field = torch.from_numpy(
+            np.stack([np.abs(cross), progress, np.cos(tangent), np.sin(tangent)]).astype(np.float32)
+        )
 
     def sample(self, xy: torch.Tensor) -> torch.Tensor:
         """(..., 2) world points -> (..., 4): distance, progress, cos and sin of the tangent."""

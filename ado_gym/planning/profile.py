@@ -36,10 +36,14 @@ def profile_models(preset: str = "paper", repeats: int = 20, course: str = "test
         mppi = MPPI(PRESETS[preset]())
         times = [mppi.plan(state, model, terrain, cost).time_s for _ in range(repeats + 3)][3:]
         out[model.name] = round(1000 * statistics.median(times), 3)
-    return {"median_ms": out, "overhead_ms": _overheads(c, library, repeats),
-            "preset": preset, "repeats": repeats,
-            "torch_threads": torch.get_num_threads(), "machine": platform.processor()
-            or platform.machine()}
+    return {
+        "median_ms": out,
+        "overhead_ms": _overheads(c, library, repeats),
+        "preset": preset,
+        "repeats": repeats,
+        "torch_threads": torch.get_num_threads(),
+        "machine": platform.processor() or platform.machine(),
+    }
 
 
 def _overheads(course, library, repeats: int) -> dict:

@@ -25,15 +25,17 @@ class ADOSelector:
         alpha, beta, gamma: score weights.
     """
 
-    def __init__(self, proactive: bool, alpha: float = 1.0, beta: float = 1.0,
-                 gamma: float = 0.3) -> None:
+    def __init__(
+        self, proactive: bool, alpha: float = 1.0, beta: float = 1.0, gamma: float = 0.3
+    ) -> None:
         self.proactive = proactive
         self.alpha, self.beta, self.gamma = check_weights(alpha, beta, gamma)
-        self.name = ("ado-proactive" if proactive else "ado-reactive")
+        self.name = "ado-proactive" if proactive else "ado-reactive"
 
     @classmethod
-    def from_spec(cls, proactive: bool, alpha: float, beta: float, gamma: float,
-                  **kw) -> ADOSelector:
+    def from_spec(
+        cls, proactive: bool, alpha: float, beta: float, gamma: float, **kw
+    ) -> ADOSelector:
         """Registry factory: ``from=sweep.json`` takes the weights from ``ado-gym sweep``'s
         operating point (or, when that point is of the other mode, from this mode's knee)."""
         path = kw.pop("from", None)
@@ -50,9 +52,15 @@ class ADOSelector:
     def scores(self, obs: dict) -> np.ndarray:
         E, V, C, E_k, V_k = unpack_competence(obs)
         if self.proactive:
-            return proactive_scores(E_k, V_k, C,
-                                    np.asarray(obs["terrain_ahead"], dtype=np.float64),
-                                    self.alpha, self.beta, self.gamma)
+            return proactive_scores(
+                E_k,
+                V_k,
+                C,
+                np.asarray(obs["terrain_ahead"], dtype=np.float64),
+                self.alpha,
+                self.beta,
+                self.gamma,
+            )
         return reactive_scores(E, V, C, self.alpha, self.beta, self.gamma)
 
     def select(self, obs: dict, info: dict) -> int:
@@ -79,11 +87,15 @@ def weights_from_sweep(path: str, proactive: bool) -> tuple[float, float, float]
     if op["mode"] == mode:
         return op["alpha"], op["beta"], op["gamma"]
     fix = "rerun `ado-gym sweep` with both modes"
-    doc = read_json(os.path.join(path, "sweep.json") if os.path.isdir(path) else path,
-                    "sweep file", fix)
+    doc = read_json(
+        os.path.join(path, "sweep.json") if os.path.isdir(path) else path, "sweep file", fix
+    )
     modes = doc.get("modes") if isinstance(doc, dict) else None
-    knee = modes.get(mode, {}).get("knee") if isinstance(modes, dict) and isinstance(
-        modes.get(mode), dict) else None
+    knee = (
+        modes.get(mode, {}).get("knee")
+        if isinstance(modes, dict) and isinstance(modes.get(mode), dict)
+        else None
+    )
     if not isinstance(knee, dict):
         raise ArtifactError(f"{path} has no {mode} sweep; {fix}")
     try:

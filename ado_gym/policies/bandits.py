@@ -24,8 +24,15 @@ from ado_gym.envs.ado_offroad import UNSCORED, unpack_competence
 from ado_gym.errors import ConfigError
 
 
-def check_param(selector: str, key: str, value, low: float, high: float = math.inf,
-                low_open: bool = False, integer: bool = False) -> float:
+def check_param(
+    selector: str,
+    key: str,
+    value,
+    low: float,
+    high: float = math.inf,
+    low_open: bool = False,
+    integer: bool = False,
+) -> float:
     """``value`` as a float if it is a number in the range, else ValueError naming it.
 
     Args:
@@ -34,7 +41,8 @@ def check_param(selector: str, key: str, value, low: float, high: float = math.i
         integer: require an integer value.
     """
     is_number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
-        value, (bool, np.bool_))
+        value, (bool, np.bool_)
+    )
     ok = is_number and math.isfinite(float(value))
     if ok:
         v = float(value)
@@ -44,8 +52,9 @@ def check_param(selector: str, key: str, value, low: float, high: float = math.i
         bracket = "(" if low_open else "["
         upper = "inf)" if high == math.inf else f"{high:g}]"
         kind = "an integer" if integer else "a number"
-        raise ConfigError(f"{selector} parameter {key} must be {kind} in "
-                         f"{bracket}{low:g}, {upper}, got {value!r}")
+        raise ConfigError(
+            f"{selector} parameter {key} must be {kind} in {bracket}{low:g}, {upper}, got {value!r}"
+        )
     return float(value)
 
 
@@ -190,8 +199,9 @@ class ThompsonSelector(_ArmSelector):
 
     name = "thompson"
 
-    def __init__(self, prior_var: float = 1.0, noise_var: float = 1.0,
-                 n: int | None = None) -> None:
+    def __init__(
+        self, prior_var: float = 1.0, noise_var: float = 1.0, n: int | None = None
+    ) -> None:
         self.prior_var = check_param(self.name, "prior_var", prior_var, 0.0, low_open=True)
         self.noise_var = check_param(self.name, "noise_var", noise_var, 0.0, low_open=True)
         super().__init__(n)
@@ -302,8 +312,14 @@ class HedgeSelector(_ArmSelector):
 
     name = "hedge"
 
-    def __init__(self, eta: float = 0.5, error_weight: float = 0.5,
-                 compute_weight: float = 0.05, greedy: int = 0, n: int | None = None) -> None:
+    def __init__(
+        self,
+        eta: float = 0.5,
+        error_weight: float = 0.5,
+        compute_weight: float = 0.05,
+        greedy: int = 0,
+        n: int | None = None,
+    ) -> None:
         self.eta = check_param(self.name, "eta", eta, 0.0, low_open=True)
         self.error_weight = check_param(self.name, "error_weight", error_weight, 0.0)
         self.compute_weight = check_param(self.name, "compute_weight", compute_weight, 0.0)

@@ -21,15 +21,15 @@ class Selector(Protocol):
 
     def select(self, obs: dict, info: dict) -> int: ...
 
-    def update(self, obs: dict, action: int, reward: float, next_obs: dict,
-               info: dict) -> None: ...
+    def update(self, obs: dict, action: int, reward: float, next_obs: dict, info: dict) -> None: ...
 
 
 _REGISTRY: dict[str, tuple[Callable[..., Selector], dict, str | None]] = {}
 
 
-def register(name: str, factory: Callable[..., Selector], positional: str | None = None,
-             **defaults) -> None:
+def register(
+    name: str, factory: Callable[..., Selector], positional: str | None = None, **defaults
+) -> None:
     """Make ``name`` buildable; ``defaults`` lists the accepted keyword parameters.
 
     ``positional`` names the parameter that a bare value takes: with
@@ -67,12 +67,14 @@ def make_selector(spec: str) -> Selector:
     """
     _load_builtins()
     if not isinstance(spec, str):
-        raise ConfigError(f"a selector spec is a string like 'ado-proactive:gamma=0.2', got "
-                          f"{spec!r}")
+        raise ConfigError(
+            f"a selector spec is a string like 'ado-proactive:gamma=0.2', got {spec!r}"
+        )
     name, _, params = spec.partition(":")
     if name not in _REGISTRY:
-        raise ConfigError(f"unknown selector {name!r}; valid selectors: "
-                         f"{', '.join(selector_names())}")
+        raise ConfigError(
+            f"unknown selector {name!r}; valid selectors: {', '.join(selector_names())}"
+        )
     factory, defaults, positional = _REGISTRY[name]
     kwargs = {}
     if positional and params and "=" not in params:

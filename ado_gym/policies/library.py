@@ -18,10 +18,18 @@ from ado_gym.policies.fixed import FixedSelector
 for _i, _m in enumerate(("m1", "m2", "m3")):
     register(f"fixed-{_m}", lambda i=_i, m=_m: FixedSelector(i, f"fixed-{m}"))
 # ``from=PATH``: weights from ``ado-gym sweep``'s sweep.json (overrides the three weights)
-register("ado-reactive", lambda **kw: ADOSelector.from_spec(False, **kw),
-         **DEFAULT_WEIGHTS, **{"from": None})
-register("ado-proactive", lambda **kw: ADOSelector.from_spec(True, **kw),
-         **DEFAULT_WEIGHTS, **{"from": None})
+register(
+    "ado-reactive",
+    lambda **kw: ADOSelector.from_spec(False, **kw),
+    **DEFAULT_WEIGHTS,
+    **{"from": None},
+)
+register(
+    "ado-proactive",
+    lambda **kw: ADOSelector.from_spec(True, **kw),
+    **DEFAULT_WEIGHTS,
+    **{"from": None},
+)
 
 # bandits and simple baselines (ado_gym/policies/bandits.py); n comes from the observation
 register("random", RandomSelector)

@@ -65,6 +65,7 @@ def _policy_class(algo: str, name: str):
 
 # -- writing ----------------------------------------------------------------------------------
 
+
 def _bound(a) -> float | list:
     a = np.asarray(a, dtype=np.float64)
     if a.size and (a == a.flat[0]).all():
@@ -97,11 +98,19 @@ def describe(algo: str, model) -> dict:
             raise ValueError(f"policy_kwargs {key}={value!r} is not plain data") from exc
         plain[key] = value
     return {
-        "format": FORMAT, "version": FORMAT_VERSION, "algo": algo,
+        "format": FORMAT,
+        "version": FORMAT_VERSION,
+        "algo": algo,
         "policy_class": type(policy).__name__,
-        "observation_space": {k: {"shape": list(s.shape), "dtype": str(s.dtype),
-                                  "low": _bound(s.low), "high": _bound(s.high)}
-                              for k, s in obs.spaces.items()},
+        "observation_space": {
+            k: {
+                "shape": list(s.shape),
+                "dtype": str(s.dtype),
+                "low": _bound(s.low),
+                "high": _bound(s.high),
+            }
+            for k, s in obs.spaces.items()
+        },
         "action_space": {"n": int(policy.action_space.n)},
         "policy_kwargs": plain,
     }
@@ -148,6 +157,7 @@ def add_description(path: str | os.PathLike, algo: str, model) -> None:
 
 # -- reading ----------------------------------------------------------------------------------
 
+
 def has_description(path: str) -> bool:
     """Whether ``path`` is a zip with a policy description (False for anything else)."""
     try:
@@ -169,8 +179,11 @@ def _space(desc: dict):
         if not isinstance(box, dict):
             raise ValueError(f"observation_space.{key} must be an object")
         shape = box.get("shape")
-        if not (isinstance(shape, list) and shape and all(
-                isinstance(n, int) and not isinstance(n, bool) and 1 <= n for n in shape)):
+        if not (
+            isinstance(shape, list)
+            and shape
+            and all(isinstance(n, int) and not isinstance(n, bool) and 1 <= n for n in shape)
+        ):
             raise ValueError(f"observation_space.{key}.shape must be a list of ints >= 1")
         total += math.prod(shape)
         if total > MAX_OBS_ELEMENTS:
@@ -178,17 +191,23 @@ def _space(desc: dict):
         if box.get("dtype") not in ("float32", "float64", "uint8"):
             raise ValueError(f"observation_space.{key}.dtype must be float32, float64 or uint8")
         try:
-            bounds = [np.broadcast_to(np.asarray(box.get(b), dtype=np.float64), shape)
-                      for b in ("low", "high")]
+            bounds = [
+                np.broadcast_to(np.asarray(box.get(b), dtype=np.float64), shape)
+                for b in ("low", "high")
+            ]
         except (TypeError, ValueError) as exc:
             raise ValueError(f"observation_space.{key} bounds do not fit its shape") from exc
         if not all(np.isfinite(b).all() for b in bounds) or (bounds[0] > bounds[1]).any():
             raise ValueError(f"observation_space.{key} needs finite bounds low <= high")
         dtype = np.dtype(box["dtype"])
-        boxes[key] = spaces.Box(bounds[0].astype(dtype), bounds[1].astype(dtype), tuple(shape),
-                                dtype)
-    n = desc.get("action_space", {}).get("n") if isinstance(desc.get("action_space"), dict) \
+        boxes[key] = spaces.Box(
+            bounds[0].astype(dtype), bounds[1].astype(dtype), tuple(shape), dtype
+        )
+    n = (
+        desc.get("action_space", {}).get("n")
+        if isinstance(desc.get("action_space"), dict)
         else None
+    )
     if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 64):
         raise ValueError("action_space.n must be an int in 1..64")
     return spaces.Dict(boxes), spaces.Discrete(n)
@@ -239,15 +258,23 @@ def load_policy(path: str | os.PathLike, algo: str):
     except ArtifactError:
         raise
     except Exception as exc:  # noqa: BLE001 - any parse failure of the archive means corrupt
-        raise ArtifactError(f"{what} {path} is corrupt ({type(exc).__name__}: {exc}); "
-                            f"{fix}") from exc
-    if not isinstance(desc, dict) or desc.get("format") != FORMAT or desc.get(
-            "version") != FORMAT_VERSION:
-        raise ArtifactError(f"{what} {path}: {DESCRIPTION} is not a {FORMAT} version "
-                            f"{FORMAT_VERSION} description; {fix}")
+        raise ArtifactError(
+            f"{what} {path} is corrupt ({type(exc).__name__}: {exc}); {fix}"
+        ) from exc
+    if (
+        not isinstance(desc, dict)
+        or desc.get("format") != FORMAT
+        or desc.get("version") != FORMAT_VERSION
+    ):
+        raise ArtifactError(
+            f"{what} {path}: {DESCRIPTION} is not a {FORMAT} version "
+            f"{FORMAT_VERSION} description; {fix}"
+        )
     if desc.get("algo") != algo:
-        raise ArtifactError(f"{path} holds a {desc.get('algo')!r} policy, not {algo!r}; load it "
-                            f"as {desc.get('algo')}:{path}")
+        raise ArtifactError(
+            f"{path} holds a {desc.get('algo')!r} policy, not {algo!r}; load it "
+            f"as {desc.get('algo')}:{path}"
+        )
     try:
         cls = _policy_class(algo, desc.get("policy_class"))
         obs_space, act_space = _space(desc)
@@ -256,23 +283,40 @@ def load_policy(path: str | os.PathLike, algo: str):
         raise ArtifactError(f"{what} {path}: {DESCRIPTION} is invalid ({exc}); {fix}") from exc
     try:
         state = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, TypeError, KeyError,
-            AttributeError, ImportError, OSError, IndexError) as exc:
-        raise ArtifactError(f"{what} {path}: {WEIGHTS} is not a plain state dict (refused "
-                            f"without unpickling: {type(exc).__name__}); {fix}") from exc
-    if not (isinstance(state, dict) and all(
-            isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items())):
+    except (
+        pickle.UnpicklingError,
+        RuntimeError,
+        EOFError,
+        ValueError,
+        TypeError,
+        KeyError,
+        AttributeError,
+        ImportError,
+        OSError,
+        IndexError,
+    ) as exc:
+        raise ArtifactError(
+            f"{what} {path}: {WEIGHTS} is not a plain state dict (refused "
+            f"without unpickling: {type(exc).__name__}); {fix}"
+        ) from exc
+    if not (
+        isinstance(state, dict)
+        and all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items())
+    ):
         raise ArtifactError(f"{what} {path}: {WEIGHTS} is not a dict of tensors; {fix}")
     bad = [k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all()]
     if bad:
-        raise ArtifactError(f"{what} {path}: {WEIGHTS} has non-finite values in "
-                            f"{', '.join(bad[:3])}; {fix}")
+        raise ArtifactError(
+            f"{what} {path}: {WEIGHTS} has non-finite values in {', '.join(bad[:3])}; {fix}"
+        )
     try:
         policy = cls(obs_space, act_space, lambda _: 0.0, **kwargs)
         policy.load_state_dict(state, strict=True)
     except (TypeError, ValueError, RuntimeError, KeyError) as exc:
-        raise ArtifactError(f"{what} {path}: the weights do not fit the described policy "
-                            f"({str(exc).splitlines()[0][:300]}); {fix}") from exc
+        raise ArtifactError(
+            f"{what} {path}: the weights do not fit the described policy "
+            f"({str(exc).splitlines()[0][:300]}); {fix}"
+        ) from exc
     policy.set_training_mode(False)
     return policy, desc
 
@@ -284,13 +328,17 @@ def main(argv=None) -> int:
 
     p = argparse.ArgumentParser(
         prog="python -m ado_gym.policies.policy_file",
-        description="Write the slim, pickle-free policy file of an SB3 .zip you made.")
+        description="Write the slim, pickle-free policy file of an SB3 .zip you made.",
+    )
     p.add_argument("src", help="SB3 .zip (from ado-gym train-selector or SB3's model.save)")
     p.add_argument("dest", help="policy file to write (load it as ALGO:DEST)")
     p.add_argument("--algo", default="ppo", choices=sorted(POLICY_CLASSES))
-    p.add_argument("--trust", action="store_true",
-                   help="required: reading SRC through SB3 unpickles it, which runs any code "
-                        "it holds; pass it only for files you made")
+    p.add_argument(
+        "--trust",
+        action="store_true",
+        help="required: reading SRC through SB3 unpickles it, which runs any code "
+        "it holds; pass it only for files you made",
+    )
     args = p.parse_args(argv)
     if not args.trust:
         print("error: converting unpickles SRC; pass --trust if you made it", file=sys.stderr)

@@ -54,13 +54,17 @@ class SB3Selector:
         path = path or SHIPPED[algo]
         fix = policy_file.rebuild_hint(algo)
         if path is None:
-            raise ArtifactError(f"no {algo} selector ships with ado-gym; train one with "
-                                f"`ado-gym train-selector --algo {algo} --out DIR` and use "
-                                f"`{algo}:DIR/model.zip`")
+            raise ArtifactError(
+                f"no {algo} selector ships with ado-gym; train one with "
+                f"`ado-gym train-selector --algo {algo} --out DIR` and use "
+                f"`{algo}:DIR/model.zip`"
+            )
         path = require_file(str(path), f"{algo} selector file", fix)
         if not zipfile.is_zipfile(path):
-            raise ArtifactError(f"{algo} selector file {path} is corrupt or not a policy file "
-                                f"(not a zip archive); {fix}")
+            raise ArtifactError(
+                f"{algo} selector file {path} is corrupt or not a policy file "
+                f"(not a zip archive); {fix}"
+            )
         if policy_file.has_description(path):
             self.policy, _ = policy_file.load_policy(path, algo)
         elif trusted:
@@ -71,7 +75,8 @@ class SB3Selector:
                 "unpickle it, which runs any code the file holds, so it is refused. If you "
                 f"made it, load it as {algo}:path={path},trust=1 (or set {TRUST_ENV}=1), or "
                 f"convert it once with `python -m ado_gym.policies.policy_file {path} "
-                f"OUT.zip --algo {algo} --trust`")
+                f"OUT.zip --algo {algo} --trust`"
+            )
         self.observation_space = self.policy.observation_space
         self.algo = algo
         self.path = path
@@ -84,14 +89,18 @@ class SB3Selector:
         """Raise ConfigError if the policy was trained on a different observation layout."""
         want, have = self.observation_space, observation_space
         if set(want.spaces) != set(have.spaces) or any(
-                want[k].shape != have[k].shape for k in want.spaces):
-            raise ConfigError(f"{self.path} was trained on observations "
-                              f"{ {k: s.shape for k, s in want.spaces.items()} }, this env "
-                              f"gives { {k: s.shape for k, s in have.spaces.items()} }")
+            want[k].shape != have[k].shape for k in want.spaces
+        ):
+            raise ConfigError(
+                f"{self.path} was trained on observations "
+                f"{ {k: s.shape for k, s in want.spaces.items()} }, this env "
+                f"gives { {k: s.shape for k, s in have.spaces.items()} }"
+            )
 
     def select(self, obs: dict, info: dict) -> int:
-        action, _ = self.policy.predict({k: np.asarray(obs[k]) for k in
-                                         self.observation_space.spaces}, deterministic=True)
+        action, _ = self.policy.predict(
+            {k: np.asarray(obs[k]) for k in self.observation_space.spaces}, deterministic=True
+        )
         return int(np.asarray(action).reshape(-1)[0])
 
     def update(self, obs, action, reward, next_obs, info) -> None:
@@ -105,8 +114,10 @@ def _load_trusted(algo: str, path: str):
     try:
         model = (PPO if algo == "ppo" else DQN).load(path, device="cpu")
     except Exception as exc:  # noqa: BLE001 - SB3 raises anything on a bad file
-        raise ArtifactError(f"{path} is not a readable {algo} model ({type(exc).__name__}: "
-                            f"{exc}); {policy_file.rebuild_hint(algo)}") from exc
+        raise ArtifactError(
+            f"{path} is not a readable {algo} model ({type(exc).__name__}: "
+            f"{exc}); {policy_file.rebuild_hint(algo)}"
+        ) from exc
     return model.policy
 
 
@@ -114,8 +125,13 @@ def _register() -> None:
     from ado_gym.policies.base import register
 
     for algo in ("ppo", "dqn"):
-        register(algo, lambda path=None, trust=0, a=algo: SB3Selector(a, path, trust),
-                 positional="path", path=None, trust=0)
+        register(
+            algo,
+            lambda path=None, trust=0, a=algo: SB3Selector(a, path, trust),
+            positional="path",
+            path=None,
+            trust=0,
+        )
 
 
 _register()

@@ -69,12 +69,17 @@ def terrain_table(seconds: float = 3.0) -> list[dict]:
 
 def format_table(rows: list[dict]) -> str:
     """Markdown table of ``terrain_table`` rows."""
-    lines = ["| class | slope (deg) | speed at full throttle (m/s) | wheel slip | "
-             "yaw rate, full steer at half throttle (rad/s) | jolt: mean abs(roll, pitch rate) "
-             "(rad/s) |", "|---|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| class | slope (deg) | speed at full throttle (m/s) | wheel slip | "
+        "yaw rate, full steer at half throttle (rad/s) | jolt: mean abs(roll, pitch rate) "
+        "(rad/s) |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
     for r in rows:
-        lines.append(f"| {r['class']} | {r['slope_deg']:g} | {r['speed_mps']:.2f} | "
-                     f"{r['slip']:.0%} | {r['yaw_rate_full_steer']:.2f} | {r['jolt_radps']:.2f} |")
+        lines.append(
+            f"| {r['class']} | {r['slope_deg']:g} | {r['speed_mps']:.2f} | "
+            f"{r['slip']:.0%} | {r['yaw_rate_full_steer']:.2f} | {r['jolt_radps']:.2f} |"
+        )
     return "\n".join(lines)
 
 
@@ -82,7 +87,7 @@ def fit_time_constant(t: np.ndarray, y: np.ndarray, final: float) -> float:
     """Least-squares tau (s) of ``y = final * (1 - exp(-t / tau))`` over a 1 ms grid."""
     taus = np.arange(0.005, 0.6, 0.001)
     resid = y[None, :] - final * (1.0 - np.exp(-t[None, :] / taus[:, None]))
-    return float(taus[np.argmin((resid ** 2).sum(1))])
+    return float(taus[np.argmin((resid**2).sum(1))])
 
 
 def step_response(seconds: float = 2.0, fit_s: float = 1.0) -> dict:
@@ -116,13 +121,15 @@ def step_response(seconds: float = 2.0, fit_s: float = 1.0) -> dict:
 
 def format_step_response(r: dict) -> str:
     """The step-response measurements as a short markdown table."""
-    return "\n".join([
-        "| M1 bicycle constant (flat concrete) | measured | bicycle |",
-        "|---|---:|---:|",
-        f"| speed lag, full throttle from rest (s) | {r['speed_lag_s']:.3f} | |",
-        f"| curvature lag, full steer at half throttle (s) | {r['steer_lag_s']:.3f} | |",
-        f"| steady curvature at full steer (1/m) | {r['curvature_per_m']:.2f} | "
-        f"{r['bicycle_curvature_per_m']:.2f} |",
-        f"| steady sideslip of the chassis centre (rad) | {r['sideslip_rad']:.3f} | "
-        f"{r['bicycle_sideslip_rad']:.3f} |",
-    ])
+    return "\n".join(
+        [
+            "| M1 bicycle constant (flat concrete) | measured | bicycle |",
+            "|---|---:|---:|",
+            f"| speed lag, full throttle from rest (s) | {r['speed_lag_s']:.3f} | |",
+            f"| curvature lag, full steer at half throttle (s) | {r['steer_lag_s']:.3f} | |",
+            f"| steady curvature at full steer (1/m) | {r['curvature_per_m']:.2f} | "
+            f"{r['bicycle_curvature_per_m']:.2f} |",
+            f"| steady sideslip of the chassis centre (rad) | {r['sideslip_rad']:.3f} | "
+            f"{r['bicycle_sideslip_rad']:.3f} |",
+        ]
+    )

@@ -45,7 +45,8 @@ class Camera:
         self.config = config
         aspect = config.width / config.height
         self._projection = client.computeProjectionMatrixFOV(
-            config.fov_deg, aspect, config.near, config.far)
+            config.fov_deg, aspect, config.near, config.far
+        )
         pitch = np.deg2rad(config.pitch_down_deg)
         # Camera axes in the chassis frame (columns: x right, y down, z forward).
         forward = np.array([np.cos(pitch), 0.0, -np.sin(pitch)])
@@ -77,15 +78,24 @@ class Camera:
         up = -pose[:3, 1]
         view = self.client.computeViewMatrix(eye.tolist(), target.tolist(), up.tolist())
         _, _, rgba, zbuf, _ = self.client.getCameraImage(
-            c.width, c.height, view, self._projection,
-            renderer=self.client.ER_TINY_RENDERER, shadow=0,
+            c.width,
+            c.height,
+            view,
+            self._projection,
+            renderer=self.client.ER_TINY_RENDERER,
+            shadow=0,
             flags=self.client.ER_NO_SEGMENTATION_MASK,
         )
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4)[..., :3]
         zbuf = np.asarray(zbuf, dtype=np.float64).reshape(c.height, c.width)
         depth = c.far * c.near / (c.far - (c.far - c.near) * zbuf)
-        return Frame(rgb=np.ascontiguousarray(rgb), depth=depth.astype(np.float32), pose=pose,
-                     intrinsics=self.intrinsics(), time=time)
+        return Frame(
+            rgb=np.ascontiguousarray(rgb),
+            depth=depth.astype(np.float32),
+            pose=pose,
+            intrinsics=self.intrinsics(),
+            time=time,
+        )
 
 
 def unproject(frame: Frame) -> np.ndarray:

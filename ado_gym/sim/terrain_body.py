@@ -44,8 +44,9 @@ def create_terrain_body(client, course: Course, texture_path: str) -> int:
     centre = [(xmin + xmax) / 2, (ymin + ymax) / 2, (heights.min() + heights.max()) / 2]
     body = client.createMultiBody(0, shape, basePosition=centre)
     client.changeDynamics(body, -1, lateralFriction=1.0, restitution=0.0)
-    client.changeVisualShape(body, -1, textureUniqueId=client.loadTexture(texture_path),
-                             rgbaColor=[1, 1, 1, 1])
+    client.changeVisualShape(
+        body, -1, textureUniqueId=client.loadTexture(texture_path), rgbaColor=[1, 1, 1, 1]
+    )
     return body
 
 

@@ -45,13 +45,22 @@ class Vehicle:
         yaw, roll, pitch: initial attitude (ZYX Euler), rad.
     """
 
-    def __init__(self, client, config: VehicleConfig, position, yaw: float,
-                 roll: float = 0.0, pitch: float = 0.0) -> None:
+    def __init__(
+        self,
+        client,
+        config: VehicleConfig,
+        position,
+        yaw: float,
+        roll: float = 0.0,
+        pitch: float = 0.0,
+    ) -> None:
         self.client = client
         self.config = config
         quat = client.getQuaternionFromEuler([roll, pitch, yaw])
         self.body = client.loadURDF(
-            URDF_PATH, basePosition=list(position), baseOrientation=quat,
+            URDF_PATH,
+            basePosition=list(position),
+            baseOrientation=quat,
             flags=client.URDF_USE_INERTIA_FROM_FILE,
         )
         joints = {}
@@ -86,14 +95,20 @@ class Vehicle:
             ValueError: a value is NaN or outside [-1, 1].
         """
         for name, value in (("throttle", throttle), ("steer", steer)):
-            if not (isinstance(value, (int, float, np.floating, np.integer))
-                    and math.isfinite(value) and -1.0 <= value <= 1.0):
+            if not (
+                isinstance(value, (int, float, np.floating, np.integer))
+                and math.isfinite(value)
+                and -1.0 <= value <= 1.0
+            ):
                 raise ValueError(f"{name} must be a finite number in [-1, 1], got {value!r}")
         self.throttle, self.steer = float(throttle), float(steer)
         left, right = self.ackermann(self.steer * self.config.max_steer)
         self.client.setJointMotorControlArray(
-            self.body, self.steer_joints, self.client.POSITION_CONTROL,
-            targetPositions=[left, right], forces=[self.config.steer_force] * 2,
+            self.body,
+            self.steer_joints,
+            self.client.POSITION_CONTROL,
+            targetPositions=[left, right],
+            forces=[self.config.steer_force] * 2,
             positionGains=[0.3, 0.3],
         )
 
@@ -114,12 +129,17 @@ class Vehicle:
         omega = np.array([s[1] for s in states[:4]])
         q = np.array([s[0] for s in states[4:]])
         qdot = np.array([s[1] for s in states[4:]])
-        torque = np.clip(cfg.stall_torque * (self.throttle - omega / cfg.free_speed),
-                         -cfg.stall_torque, cfg.stall_torque)
+        torque = np.clip(
+            cfg.stall_torque * (self.throttle - omega / cfg.free_speed),
+            -cfg.stall_torque,
+            cfg.stall_torque,
+        )
         # q > 0: wheel pushed up into the chassis (compression); the spring pushes it back.
         spring = -(cfg.spring_preload + cfg.spring_k * q) - cfg.spring_c * qdot
         self.client.setJointMotorControlArray(
-            self.body, self._driven, self.client.TORQUE_CONTROL,
+            self.body,
+            self._driven,
+            self.client.TORQUE_CONTROL,
             forces=list(torque) + list(spring),
         )
 

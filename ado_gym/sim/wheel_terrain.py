@@ -38,8 +38,9 @@ class WheelTerrain:
         wheel_load: static normal load per wheel, N (sets contact stiffness).
     """
 
-    def __init__(self, client, vehicle, terrain_body: int, course: Course,
-                 wheel_load: float) -> None:
+    def __init__(
+        self, client, vehicle, terrain_body: int, course: Course, wheel_load: float
+    ) -> None:
         self.client = client
         self.vehicle = vehicle
         self.terrain_body = terrain_body
@@ -60,9 +61,13 @@ class WheelTerrain:
             stiffness = RIGID_STIFFNESS
         damping = 2.0 * np.sqrt(stiffness * mass_per_wheel)  # about critical
         self.client.changeDynamics(
-            self.vehicle.body, self.vehicle.wheel_links[slot],
-            lateralFriction=cls.lateral_friction, rollingFriction=0.0, spinningFriction=0.0,
-            contactStiffness=float(stiffness), contactDamping=float(damping),
+            self.vehicle.body,
+            self.vehicle.wheel_links[slot],
+            lateralFriction=cls.lateral_friction,
+            rollingFriction=0.0,
+            spinningFriction=0.0,
+            contactStiffness=float(stiffness),
+            contactDamping=float(damping),
         )
         self.classes[slot] = class_id
 
@@ -91,6 +96,10 @@ class WheelTerrain:
         force = -magnitude[:, None] * direction
         for slot in range(4):
             if normal[slot] > 0:
-                client.applyExternalForce(body, self.vehicle.wheel_links[slot],
-                                          force[slot].tolist(), contact_at[slot].tolist(),
-                                          client.WORLD_FRAME)
+                client.applyExternalForce(
+                    body,
+                    self.vehicle.wheel_links[slot],
+                    force[slot].tolist(),
+                    contact_at[slot].tolist(),
+                    client.WORLD_FRAME,
+                )

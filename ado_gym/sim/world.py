@@ -67,9 +67,14 @@ class World:
         time: simulated time since the last reset, s.
     """
 
-    def __init__(self, course: Course, sim: SimConfig | None = None,
-                 vehicle: VehicleConfig | None = None, camera: CameraConfig | None = None,
-                 texture_px: int = 4) -> None:
+    def __init__(
+        self,
+        course: Course,
+        sim: SimConfig | None = None,
+        vehicle: VehicleConfig | None = None,
+        camera: CameraConfig | None = None,
+        texture_px: int = 4,
+    ) -> None:
         with _quiet_c_output():  # PyBullet prints its build banner on import and connect
             import pybullet
             from pybullet_utils.bullet_client import BulletClient
@@ -91,8 +96,12 @@ class World:
 
     # -- lifecycle ------------------------------------------------------------------------
 
-    def reset(self, course: Course | None = None,
-              pose: tuple[float, float, float] | None = None, settle_s: float = 0.5) -> None:
+    def reset(
+        self,
+        course: Course | None = None,
+        pose: tuple[float, float, float] | None = None,
+        settle_s: float = 0.5,
+    ) -> None:
         """Rebuild the simulation, optionally on a new course, and place the vehicle.
 
         Args:
@@ -109,8 +118,9 @@ class World:
         c.resetSimulation()
         c.setGravity(0, 0, -cfg.gravity)
         c.setTimeStep(cfg.physics_dt)
-        c.setPhysicsEngineParameter(numSolverIterations=cfg.solver_iterations,
-                                    deterministicOverlappingPairs=1)
+        c.setPhysicsEngineParameter(
+            numSolverIterations=cfg.solver_iterations, deterministicOverlappingPairs=1
+        )
         if self._texture_for is not self.course:  # painting costs ~0.1 s: once per course
             self._texture_path = write_texture(self.course, self._texture_dir, self.texture_px)
             self._texture_for = self.course
@@ -118,11 +128,14 @@ class World:
         x, y, yaw = pose if pose is not None else self.course.start
         z, roll, pitch = self._resting_attitude(x, y, yaw)
         self.vehicle = Vehicle(c, self.vehicle_config, (x, y, z + 0.02), yaw, roll, pitch)
-        mass = sum(c.getDynamicsInfo(self.vehicle.body, link)[0]
-                   for link in range(-1, c.getNumJoints(self.vehicle.body)))
+        mass = sum(
+            c.getDynamicsInfo(self.vehicle.body, link)[0]
+            for link in range(-1, c.getNumJoints(self.vehicle.body))
+        )
         self.mass = mass
-        self.wheel_terrain = WheelTerrain(c, self.vehicle, self.terrain_body, self.course,
-                                          wheel_load=mass * cfg.gravity / 4)
+        self.wheel_terrain = WheelTerrain(
+            c, self.vehicle, self.terrain_body, self.course, wheel_load=mass * cfg.gravity / 4
+        )
         c.changeDynamics(self.vehicle.body, -1, activationState=c.ACTIVATION_STATE_DISABLE_SLEEPING)
         self.camera = Camera(c, self.vehicle, self.camera_config)
         self.time = 0.0
@@ -139,10 +152,18 @@ class World:
         vehicle is spawned parallel to a slope instead of nose-first into it.
         """
         cy, sy = np.cos(yaw), np.sin(yaw)
-        local = np.array([[WHEELBASE / 2, TRACK / 2], [WHEELBASE / 2, -TRACK / 2],
-                          [-WHEELBASE / 2, TRACK / 2], [-WHEELBASE / 2, -TRACK / 2]])
-        world = np.stack([x + cy * local[:, 0] - sy * local[:, 1],
-                          y + sy * local[:, 0] + cy * local[:, 1]], axis=1)
+        local = np.array(
+            [
+                [WHEELBASE / 2, TRACK / 2],
+                [WHEELBASE / 2, -TRACK / 2],
+                [-WHEELBASE / 2, TRACK / 2],
+                [-WHEELBASE / 2, -TRACK / 2],
+            ]
+        )
+        world = np.stack(
+            [x + cy * local[:, 0] - sy * local[:, 1], y + sy * local[:, 0] + cy * local[:, 1]],
+            axis=1,
+        )
         h = self.course.height_at(world)
         # Least-squares plane h = a + b * forward + c * left in the vehicle's frame.
         design = np.column_stack([np.ones(4), local])

@@ -94,8 +94,10 @@ class Course:
         xy = np.asarray(xy, dtype=np.float64)
         xmin, xmax, ymin, ymax = self.extent
         return (
-            (xy[..., 0] >= xmin + margin) & (xy[..., 0] <= xmax - margin)
-            & (xy[..., 1] >= ymin + margin) & (xy[..., 1] <= ymax - margin)
+            (xy[..., 0] >= xmin + margin)
+            & (xy[..., 0] <= xmax - margin)
+            & (xy[..., 1] >= ymin + margin)
+            & (xy[..., 1] <= ymax - margin)
         )
 
     def _fractional_index(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -114,8 +116,10 @@ class Course:
         tx, ty = fx - ix, fy - iy
         h = self.heights
         return (
-            h[iy, ix] * (1 - tx) * (1 - ty) + h[iy, ix + 1] * tx * (1 - ty)
-            + h[iy + 1, ix] * (1 - tx) * ty + h[iy + 1, ix + 1] * tx * ty
+            h[iy, ix] * (1 - tx) * (1 - ty)
+            + h[iy, ix + 1] * tx * (1 - ty)
+            + h[iy + 1, ix] * (1 - tx) * ty
+            + h[iy + 1, ix + 1] * tx * ty
         )
 
     def label_at(self, xy: np.ndarray) -> np.ndarray:
@@ -148,6 +152,7 @@ class Course:
             "resolution_m": self.resolution,
             "elevation_range_m": float(self.heights.max() - self.heights.min()),
             "path_length_m": round(self.path_length(), 2),
-            "classes": dict(zip(CLASS_NAMES, self.class_fractions().round(3).tolist(),
-                                strict=True)),
+            "classes": dict(
+                zip(CLASS_NAMES, self.class_fractions().round(3).tolist(), strict=True)
+            ),
         }

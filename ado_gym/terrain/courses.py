@@ -66,9 +66,16 @@ def _add_roughness(
 
 
 def _add_boulders(
-    rng: np.random.Generator, heights: np.ndarray, labels: np.ndarray,
-    xx: np.ndarray, yy: np.ndarray, count: int, keep_clear: np.ndarray, clear_radius: float = 0.6,
-    radius: tuple[float, float] = (0.06, 0.16), height: tuple[float, float] = (0.03, 0.10),
+    rng: np.random.Generator,
+    heights: np.ndarray,
+    labels: np.ndarray,
+    xx: np.ndarray,
+    yy: np.ndarray,
+    count: int,
+    keep_clear: np.ndarray,
+    clear_radius: float = 0.6,
+    radius: tuple[float, float] = (0.06, 0.16),
+    height: tuple[float, float] = (0.03, 0.10),
 ) -> np.ndarray:
     """Gaussian boulders on rock cells, none centred within ``clear_radius`` m of the
     (M, 2) ``keep_clear`` points."""
@@ -89,7 +96,10 @@ def _add_boulders(
 
 
 def _flatten_pads(
-    heights: np.ndarray, xx: np.ndarray, yy: np.ndarray, points: list[tuple[float, float]],
+    heights: np.ndarray,
+    xx: np.ndarray,
+    yy: np.ndarray,
+    points: list[tuple[float, float]],
     radius: float = 0.45,
 ) -> np.ndarray:
     """Blend the terrain toward its local mean around start and goal (no spawning on bumps)."""
@@ -108,14 +118,26 @@ def _route(points: list[tuple[float, float]]) -> np.ndarray:
 
 
 def _assemble(
-    name: str, cfg: TerrainConfig, seed: int | None, heights: np.ndarray, labels: np.ndarray,
-    waypoints: np.ndarray, origin: tuple[float, float],
+    name: str,
+    cfg: TerrainConfig,
+    seed: int | None,
+    heights: np.ndarray,
+    labels: np.ndarray,
+    waypoints: np.ndarray,
+    origin: tuple[float, float],
 ) -> Course:
     heading = waypoints[min(2, len(waypoints) - 1)] - waypoints[0]
     start = (waypoints[0, 0], waypoints[0, 1], float(np.arctan2(heading[1], heading[0])))
     return Course(
-        name=name, heights=heights, labels=labels, resolution=cfg.resolution_m, origin=origin,
-        start=start, goal=tuple(waypoints[-1]), waypoints=waypoints, seed=seed,
+        name=name,
+        heights=heights,
+        labels=labels,
+        resolution=cfg.resolution_m,
+        origin=origin,
+        start=start,
+        goal=tuple(waypoints[-1]),
+        waypoints=waypoints,
+        seed=seed,
     )
 
 
@@ -139,27 +161,43 @@ def testbed(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> Co
     scores[CONCRETE.id] = 0.9 * _sigmoid((-1.3 - xx) / s) * _sigmoid((-1.0 - yy) / s)
     scores[GRASS.id] = 0.35
     scores[SAND.id] = 0.95 * _sigmoid((xx - 0.0) / s) * _sigmoid((-0.9 - yy) / s)
-    scores[STONE_DUST.id] = (0.9 * _sigmoid((xx - 1.9) / s) * _sigmoid((yy + 0.9) / s)
-                             * _sigmoid((1.4 - yy) / s))
+    scores[STONE_DUST.id] = (
+        0.9 * _sigmoid((xx - 1.9) / s) * _sigmoid((yy + 0.9) / s) * _sigmoid((1.4 - yy) / s)
+    )
     scores[ROCK.id] = 1.3 - d_hill / 1.4
     labels = _labels_from_scores(rng, scores, cfg)
 
     heights = (
         gaussian_bump(xx, yy, *hill, radius=0.85, height=0.50)
-        + gaussian_bump(xx, yy, 1.6, -2.5, radius=0.8, height=-0.07)     # sand basin
+        + gaussian_bump(xx, yy, 1.6, -2.5, radius=0.8, height=-0.07)  # sand basin
         + 0.12 * _sigmoid((yy + 0.3) / 0.5) * _sigmoid((xx - 1.6) / 0.4)  # east ramp
         + 0.02 * smooth_noise(rng, xx.shape, 0.8 / cfg.resolution_m)
     )
     heights = _add_roughness(rng, heights, labels, cfg)
-    waypoints = _route([
-        (-3.2, -3.0), (-2.0, -3.0), (-0.8, -2.9), (0.6, -2.7), (1.8, -2.5), (2.8, -1.7),
-        (3.1, -0.5), (3.0, 0.9), (2.3, 1.9), (1.3, 2.35), (0.4, 2.4), (-0.6, 2.4),
-        (-1.6, 2.6), (-2.4, 2.8), (-3.1, 2.9),
-    ])
+    waypoints = _route(
+        [
+            (-3.2, -3.0),
+            (-2.0, -3.0),
+            (-0.8, -2.9),
+            (0.6, -2.7),
+            (1.8, -2.5),
+            (2.8, -1.7),
+            (3.1, -0.5),
+            (3.0, 0.9),
+            (2.3, 1.9),
+            (1.3, 2.35),
+            (0.4, 2.4),
+            (-0.6, 2.4),
+            (-1.6, 2.6),
+            (-2.4, 2.8),
+            (-3.1, 2.9),
+        ]
+    )
     ends = [tuple(waypoints[0]), tuple(waypoints[-1])]
     # Boulders flank the route; the route itself climbs the rough hill (rock roughness).
-    heights = _add_boulders(rng, heights, labels, xx, yy, 45,
-                            resample_polyline(waypoints, 0.05), clear_radius=0.3)
+    heights = _add_boulders(
+        rng, heights, labels, xx, yy, 45, resample_polyline(waypoints, 0.05), clear_radius=0.3
+    )
     heights = _flatten_pads(heights, xx, yy, ends)
     return _assemble("testbed", cfg, None, heights - heights.min(), labels, waypoints, origin)
 
@@ -174,8 +212,9 @@ def flat(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> Cours
     labels = _labels_from_scores(rng, scores, cfg, wobble=0.0)
     heights = 0.01 * smooth_noise(rng, xx.shape, 0.6 / cfg.resolution_m)
     heights = _add_roughness(rng, heights, labels, cfg)
-    waypoints = _route([(-3.2, -3.0), (-1.6, -2.6), (-0.3, -1.2), (0.4, 0.6), (1.6, 2.2),
-                        (3.1, 3.0)])
+    waypoints = _route(
+        [(-3.2, -3.0), (-1.6, -2.6), (-0.3, -1.2), (0.4, 0.6), (1.6, 2.2), (3.1, 3.0)]
+    )
     return _assemble("flat", cfg, None, heights - heights.min(), labels, waypoints, origin)
 
 
@@ -191,8 +230,8 @@ def rocky(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> Cour
     heights = (
         gaussian_bump(xx, yy, -1.2, 0.8, radius=0.9, height=0.38)
         + gaussian_bump(xx, yy, 1.4, -1.0, radius=0.8, height=0.30)
-        + 0.06 * fractal_noise(rng, xx.shape, (0.8 / cfg.resolution_m, 0.3 / cfg.resolution_m),
-                               (1.0, 0.4))
+        + 0.06
+        * fractal_noise(rng, xx.shape, (0.8 / cfg.resolution_m, 0.3 / cfg.resolution_m), (1.0, 0.4))
     )
     heights = _add_roughness(rng, heights, labels, cfg)
     start, goal = (-3.2, -3.1), (3.1, 3.2)
@@ -223,8 +262,12 @@ def procedural(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) ->
     goal = (-sx * inset + rng.uniform(-0.3, 0.3), -sy * inset + rng.uniform(-0.3, 0.3))
 
     bias = rng.normal(0.0, 0.25, size=N_CLASSES)
-    scores = np.stack([bias[c] + smooth_noise(rng, xx.shape, rng.uniform(0.5, 1.2) / cell)
-                       for c in range(N_CLASSES)])
+    scores = np.stack(
+        [
+            bias[c] + smooth_noise(rng, xx.shape, rng.uniform(0.5, 1.2) / cell)
+            for c in range(N_CLASSES)
+        ]
+    )
     labels = _labels_from_scores(rng, scores, cfg)
     relief = fractal_noise(rng, xx.shape, (1.2 / cell, 0.4 / cell), (1.0, 0.3))
     for attempt in range(8):
@@ -232,11 +275,17 @@ def procedural(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) ->
         heights = amplitude * relief
         for _ in range(int(rng.integers(0, 4))):
             heights = heights + gaussian_bump(
-                xx, yy, rng.uniform(-half + 1, half - 1), rng.uniform(-half + 1, half - 1),
-                rng.uniform(0.6, 1.1), rng.uniform(0.15, 0.45) * 0.8**attempt)
+                xx,
+                yy,
+                rng.uniform(-half + 1, half - 1),
+                rng.uniform(-half + 1, half - 1),
+                rng.uniform(0.6, 1.1),
+                rng.uniform(0.15, 0.45) * 0.8**attempt,
+            )
         heights = _add_roughness(rng, heights, labels, cfg)
-        heights = _add_boulders(rng, heights, labels, xx, yy, int(rng.integers(20, 90)),
-                                [start, goal])
+        heights = _add_boulders(
+            rng, heights, labels, xx, yy, int(rng.integers(20, 90)), [start, goal]
+        )
         heights = _flatten_pads(heights, xx, yy, [start, goal])
         heights -= heights.min()
         waypoints = plan_reference_path(heights, cell, origin, start, goal)
@@ -245,8 +294,9 @@ def procedural(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) ->
     raise RuntimeError(f"procedural course seed {seed}: no drivable path after 8 attempts")
 
 
-def uniform(class_name: str, slope_rad: float = 0.0, cfg: TerrainConfig = TerrainConfig(),
-            seed: int = 0) -> Course:
+def uniform(
+    class_name: str, slope_rad: float = 0.0, cfg: TerrainConfig = TerrainConfig(), seed: int = 0
+) -> Course:
     """One terrain class everywhere, an optional uphill slope along +x, the class roughness.
 
     Not a named course: a controlled set-up for tests, benchmarks and per-class
@@ -264,8 +314,9 @@ def uniform(class_name: str, slope_rad: float = 0.0, cfg: TerrainConfig = Terrai
         heights = _add_boulders(rng, heights, labels, xx, yy, 60, np.array([[-3.0, 0.0]]))
     half = cfg.size_m / 2.0
     waypoints = resample_polyline(np.array([[-half + 1.0, 0.0], [half - 1.0, 0.0]]), 0.4)
-    return _assemble(f"uniform-{cls.name}", cfg, seed, heights - heights.min(), labels,
-                     waypoints, origin)
+    return _assemble(
+        f"uniform-{cls.name}", cfg, seed, heights - heights.min(), labels, waypoints, origin
+    )
 
 
 def _distance_to_polyline(xx: np.ndarray, yy: np.ndarray, line: np.ndarray) -> np.ndarray:
@@ -273,7 +324,7 @@ def _distance_to_polyline(xx: np.ndarray, yy: np.ndarray, line: np.ndarray) -> n
     pts = np.stack([xx.ravel(), yy.ravel()], axis=-1)
     best = np.full(len(pts), np.inf)
     for i in range(0, len(line), 64):
-        chunk = line[i:i + 64]
+        chunk = line[i : i + 64]
         d = np.hypot(pts[:, None, 0] - chunk[None, :, 0], pts[:, None, 1] - chunk[None, :, 1])
         best = np.minimum(best, d.min(axis=1))
     return best.reshape(xx.shape)
@@ -322,9 +373,9 @@ def causeway(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> C
     dense = resample_polyline(waypoints, 0.02)
     d = _distance_to_polyline(xx, yy, dense)
     lo, hi = _CAUSEWAY_BAND
-    band = _sigmoid((xx - lo) / 0.08) * _sigmoid((hi - xx) / 0.08)        # 1 inside the gully
+    band = _sigmoid((xx - lo) / 0.08) * _sigmoid((hi - xx) / 0.08)  # 1 inside the gully
     off = np.clip((d - _CAUSEWAY_TOP / 2) / _CAUSEWAY_WALL, 0.0, 1.0)
-    drop = off * off * (3.0 - 2.0 * off)                                  # smoothstep wall
+    drop = off * off * (3.0 - 2.0 * off)  # smoothstep wall
     heights = -_CAUSEWAY_DEPTH * band * drop
     scores = np.zeros((N_CLASSES,) + xx.shape) - 10.0
     scores[CONCRETE.id] = 0.5 * _sigmoid((lo - 0.6 - xx) / 0.2)
@@ -338,7 +389,10 @@ def causeway(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> C
 
 
 _BUILDERS: dict[str, Callable[..., Course]] = {
-    "testbed": testbed, "flat": flat, "rocky": rocky, "procedural": procedural,
+    "testbed": testbed,
+    "flat": flat,
+    "rocky": rocky,
+    "procedural": procedural,
     "causeway": causeway,
 }
 #: Names accepted by ``make_course``.
@@ -349,9 +403,7 @@ COURSE_DESCRIPTIONS: dict[str, str] = {
 }
 
 
-def make_course(
-    name: str, seed: int | None = None, config: TerrainConfig | None = None
-) -> Course:
+def make_course(name: str, seed: int | None = None, config: TerrainConfig | None = None) -> Course:
     """Build a course by name.
 
     Args:

@@ -37,7 +37,9 @@ def smooth_noise(rng: np.random.Generator, shape: tuple[int, int], sigma: float)
 
 
 def fractal_noise(
-    rng: np.random.Generator, shape: tuple[int, int], sigmas: tuple[float, ...],
+    rng: np.random.Generator,
+    shape: tuple[int, int],
+    sigmas: tuple[float, ...],
     gains: tuple[float, ...],
 ) -> np.ndarray:
     """Sum of ``smooth_noise`` octaves with the given blur sigmas (cells) and gains."""

@@ -50,8 +50,9 @@ def astar(
     ny, nx = cost.shape
     if not (np.isfinite(cost[start]) and np.isfinite(cost[goal])):
         return None
-    moves = [(dy, dx, float(np.hypot(dy, dx))) for dy in (-1, 0, 1) for dx in (-1, 0, 1)
-             if dy or dx]
+    moves = [
+        (dy, dx, float(np.hypot(dy, dx))) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx
+    ]
     gy, gx = goal
     best = np.full(cost.shape, np.inf)
     parent = np.full(cost.shape + (2,), -1, dtype=np.int64)
@@ -97,8 +98,7 @@ def smooth_polyline(points: np.ndarray, window: int = 5) -> np.ndarray:
     if len(points) <= 2 or window < 2:
         return points.copy()
     pad = window // 2
-    padded = np.concatenate([np.repeat(points[:1], pad, 0), points,
-                             np.repeat(points[-1:], pad, 0)])
+    padded = np.concatenate([np.repeat(points[:1], pad, 0), points, np.repeat(points[-1:], pad, 0)])
     kernel = np.ones(window) / window
     out = np.stack([np.convolve(padded[:, i], kernel, mode="valid") for i in range(2)], axis=1)
     out[0], out[-1] = points[0], points[-1]
@@ -106,9 +106,14 @@ def smooth_polyline(points: np.ndarray, window: int = 5) -> np.ndarray:
 
 
 def plan_reference_path(
-    heights: np.ndarray, resolution: float, origin: tuple[float, float],
-    start_xy: tuple[float, float], goal_xy: tuple[float, float],
-    extra_cost: np.ndarray | None = None, stride: int = 2, spacing: float = 0.4,
+    heights: np.ndarray,
+    resolution: float,
+    origin: tuple[float, float],
+    start_xy: tuple[float, float],
+    goal_xy: tuple[float, float],
+    extra_cost: np.ndarray | None = None,
+    stride: int = 2,
+    spacing: float = 0.4,
 ) -> np.ndarray | None:
     """A drivable, smoothed reference path from start to goal, or None.
 
@@ -142,13 +147,14 @@ def plan_reference_path(
 
 
 def path_max_slope(
-    heights: np.ndarray, resolution: float, origin: tuple[float, float], waypoints: np.ndarray,
+    heights: np.ndarray,
+    resolution: float,
+    origin: tuple[float, float],
+    waypoints: np.ndarray,
 ) -> float:
     """Steepest footprint slope (rad) met along a polyline, sampled every 5 cm."""
     slope = footprint_slope(heights, resolution)
     pts = resample_polyline(waypoints, 0.05)
-    ix = np.clip(np.rint((pts[:, 0] - origin[0]) / resolution).astype(int), 0,
-                 heights.shape[1] - 1)
-    iy = np.clip(np.rint((pts[:, 1] - origin[1]) / resolution).astype(int), 0,
-                 heights.shape[0] - 1)
+    ix = np.clip(np.rint((pts[:, 0] - origin[0]) / resolution).astype(int), 0, heights.shape[1] - 1)
+    iy = np.clip(np.rint((pts[:, 1] - origin[1]) / resolution).astype(int), 0, heights.shape[0] - 1)
     return float(slope[iy, ix].max())

@@ -33,15 +33,17 @@ class TopDownView:
             ``paint_texture``); painted from the labels when omitted.
     """
 
-    def __init__(self, course: Course, px_per_m: float = 60.0,
-                 texture: np.ndarray | None = None) -> None:
+    def __init__(
+        self, course: Course, px_per_m: float = 60.0, texture: np.ndarray | None = None
+    ) -> None:
         import cv2
 
         from ado_gym.config import check_number
 
         xmin, xmax, ymin, ymax = course.extent
-        check_number("px_per_m", px_per_m, 0.0, MAX_PX / max(xmax - xmin, ymax - ymin),
-                     low_open=True)
+        check_number(
+            "px_per_m", px_per_m, 0.0, MAX_PX / max(xmax - xmin, ymax - ymin), low_open=True
+        )
         self.course = course
         self.px_per_m = float(px_per_m)
         self.size = (int(round((ymax - ymin) * px_per_m)), int(round((xmax - xmin) * px_per_m)))
@@ -76,44 +78,85 @@ class TopDownView:
         """A fresh copy of the terrain picture, (H, W, 3) uint8 RGB."""
         return self.base.copy()
 
-    def draw_polyline(self, img: np.ndarray, xy: np.ndarray, rgb: Sequence[int],
-                      thickness: int = 2) -> np.ndarray:
+    def draw_polyline(
+        self, img: np.ndarray, xy: np.ndarray, rgb: Sequence[int], thickness: int = 2
+    ) -> np.ndarray:
         import cv2
 
         if len(xy) >= 2:
-            cv2.polylines(img, [self.to_px(xy).reshape(-1, 1, 2)], False, tuple(map(int, rgb)),
-                          thickness, lineType=cv2.LINE_AA)
+            cv2.polylines(
+                img,
+                [self.to_px(xy).reshape(-1, 1, 2)],
+                False,
+                tuple(map(int, rgb)),
+                thickness,
+                lineType=cv2.LINE_AA,
+            )
         return img
 
-    def draw_segments(self, img: np.ndarray, xy: np.ndarray, colours: np.ndarray,
-                      thickness: int = 3) -> np.ndarray:
+    def draw_segments(
+        self, img: np.ndarray, xy: np.ndarray, colours: np.ndarray, thickness: int = 3
+    ) -> np.ndarray:
         """Draw a path whose segment i (from xy[i] to xy[i+1]) has colour ``colours[i]``."""
         import cv2
 
         px = self.to_px(xy)
         for i in range(len(px) - 1):
-            cv2.line(img, tuple(map(int, px[i])), tuple(map(int, px[i + 1])),
-                     tuple(int(c) for c in colours[i]), thickness, lineType=cv2.LINE_AA)
+            cv2.line(
+                img,
+                tuple(map(int, px[i])),
+                tuple(map(int, px[i + 1])),
+                tuple(int(c) for c in colours[i]),
+                thickness,
+                lineType=cv2.LINE_AA,
+            )
         return img
 
-    def draw_pose(self, img: np.ndarray, x: float, y: float, yaw: float, rgb: Sequence[int],
-                  length_m: float = 0.35) -> np.ndarray:
+    def draw_pose(
+        self,
+        img: np.ndarray,
+        x: float,
+        y: float,
+        yaw: float,
+        rgb: Sequence[int],
+        length_m: float = 0.35,
+    ) -> np.ndarray:
         """An arrow at (x, y) pointing along ``yaw`` (rad)."""
         import cv2
 
         tip = (x + length_m * np.cos(yaw), y + length_m * np.sin(yaw))
         a, b = self.to_px(np.array([x, y])), self.to_px(np.array(tip))
-        cv2.arrowedLine(img, tuple(map(int, a)), tuple(map(int, b)), tuple(map(int, rgb)), 3,
-                        tipLength=0.35, line_type=cv2.LINE_AA)
+        cv2.arrowedLine(
+            img,
+            tuple(map(int, a)),
+            tuple(map(int, b)),
+            tuple(map(int, rgb)),
+            3,
+            tipLength=0.35,
+            line_type=cv2.LINE_AA,
+        )
         return img
 
-    def draw_circle(self, img: np.ndarray, x: float, y: float, radius_m: float,
-                    rgb: Sequence[int], thickness: int = 2) -> np.ndarray:
+    def draw_circle(
+        self,
+        img: np.ndarray,
+        x: float,
+        y: float,
+        radius_m: float,
+        rgb: Sequence[int],
+        thickness: int = 2,
+    ) -> np.ndarray:
         import cv2
 
         centre = tuple(map(int, self.to_px(np.array([x, y]))))
-        cv2.circle(img, centre, max(1, int(radius_m * self.px_per_m)), tuple(map(int, rgb)),
-                   thickness, lineType=cv2.LINE_AA)
+        cv2.circle(
+            img,
+            centre,
+            max(1, int(radius_m * self.px_per_m)),
+            tuple(map(int, rgb)),
+            thickness,
+            lineType=cv2.LINE_AA,
+        )
         return img
 
     def course_image(self) -> np.ndarray:

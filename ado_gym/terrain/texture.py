@@ -23,14 +23,16 @@ def _normalised(field: np.ndarray) -> np.ndarray:
     return (field - field.mean()) / std if std > 0 else field
 
 
-def paint_class(recipe: TextureRecipe, shape: tuple[int, int], rng: np.random.Generator
-                ) -> np.ndarray:
+def paint_class(
+    recipe: TextureRecipe, shape: tuple[int, int], rng: np.random.Generator
+) -> np.ndarray:
     """(H, W, 3) float32 RGB in 0..255 for one class over the whole image."""
     h, w = shape
     img = np.empty((h, w, 3), dtype=np.float32)
     img[:] = recipe.base_rgb
-    blotch = _normalised(_blur(rng.standard_normal(shape).astype(np.float32),
-                               recipe.blotch_scale_px))
+    blotch = _normalised(
+        _blur(rng.standard_normal(shape).astype(np.float32), recipe.blotch_scale_px)
+    )
     tint = rng.normal(1.0, 0.08, size=3).astype(np.float32)  # blotches shift hue a little
     img += recipe.blotch * blotch[..., None] * tint
     img += recipe.grain * rng.standard_normal(shape).astype(np.float32)[..., None]

@@ -46,19 +46,30 @@ class Episode:
         return f"{self.course}-{self.course_seed}-{self.seed}"
 
 
-def plan_episodes(train_procedural: int = 32, heldout_procedural: int = 6,
-                  seconds: float = 40.0, seed: int = 0, named_repeats: int = 3
-                  ) -> list[Episode]:
+def plan_episodes(
+    train_procedural: int = 32,
+    heldout_procedural: int = 6,
+    seconds: float = 40.0,
+    seed: int = 0,
+    named_repeats: int = 3,
+) -> list[Episode]:
     """The default collection plan (about 0.5 h of driving with the defaults)."""
-    eps = [Episode("procedural", i, "train", seed * 1000 + i, seconds)
-           for i in range(train_procedural)]
+    eps = [
+        Episode("procedural", i, "train", seed * 1000 + i, seconds) for i in range(train_procedural)
+    ]
     for name in ("flat", "rocky"):
-        eps += [Episode(name, None, "train", seed * 1000 + 500 + r, seconds)
-                for r in range(named_repeats)]
-    eps += [Episode("procedural", HELDOUT_SEED_BASE + i, "heldout", seed * 1000 + 700 + i,
-                    seconds) for i in range(heldout_procedural)]
-    eps += [Episode("testbed", None, "heldout", seed * 1000 + 900 + r, seconds)
-            for r in range(named_repeats)]
+        eps += [
+            Episode(name, None, "train", seed * 1000 + 500 + r, seconds)
+            for r in range(named_repeats)
+        ]
+    eps += [
+        Episode("procedural", HELDOUT_SEED_BASE + i, "heldout", seed * 1000 + 700 + i, seconds)
+        for i in range(heldout_procedural)
+    ]
+    eps += [
+        Episode("testbed", None, "heldout", seed * 1000 + 900 + r, seconds)
+        for r in range(named_repeats)
+    ]
     return eps
 
 
@@ -78,8 +89,9 @@ def run_episode(ep: Episode) -> dict[str, np.ndarray]:
         world.reset(pose=(wp[i, 0], wp[i, 1], float(heading)))
         explorer = Explorer(course, rng, world.sim_config.control_period)
         period = world.sim_config.control_period
-        rows: dict[str, list] = {k: [] for k in ("t", "states", "controls", "classes",
-                                                 "wheel_classes")}
+        rows: dict[str, list] = {
+            k: [] for k in ("t", "states", "controls", "classes", "wheel_classes")
+        }
         slow = 0.0
         for _ in range(int(round(ep.seconds / period))):
             state = world.state()
@@ -132,12 +144,14 @@ def _check_plan(episodes: list[Episode]) -> None:
     if not episodes:
         raise ConfigError("the collection plan has no episodes; ask for at least one course")
     for ep in episodes:
-        if isinstance(ep.seconds, bool) or not isinstance(ep.seconds, (int, float)) or not (
-                math.isfinite(ep.seconds) and ep.seconds > 0):
+        if (
+            isinstance(ep.seconds, bool)
+            or not isinstance(ep.seconds, (int, float))
+            or not (math.isfinite(ep.seconds) and ep.seconds > 0)
+        ):
             raise ConfigError(f"--seconds must be a finite number > 0, got {ep.seconds!r}")
         if ep.split not in ("train", "heldout"):
-            raise ConfigError(f"episode {ep.key}: split must be train or heldout, got "
-                              f"{ep.split!r}")
+            raise ConfigError(f"episode {ep.key}: split must be train or heldout, got {ep.split!r}")
 
 
 def _shard_is_current(parts: str, ep: Episode) -> bool:
@@ -156,14 +170,18 @@ def _shard_is_current(parts: str, ep: Episode) -> bool:
     stored = shard.get("episode_settings")
     settings = str(stored) if stored is not None and stored.ndim == 0 else None
     if settings != _episode_json(ep):
-        print(f"note: {path} was recorded with other settings ({settings or 'unknown'}, now "
-              f"{_episode_json(ep)}); recording it again", file=sys.stderr)
+        print(
+            f"note: {path} was recorded with other settings ({settings or 'unknown'}, now "
+            f"{_episode_json(ep)}); recording it again",
+            file=sys.stderr,
+        )
         return False
     return True
 
 
-def collect(out: str, episodes: list[Episode], workers: int = 2, command: str = "",
-            progress: bool = True) -> dict:
+def collect(
+    out: str, episodes: list[Episode], workers: int = 2, command: str = "", progress: bool = True
+) -> dict:
     """Run (or resume) the episodes and merge them into ``out``.
 
     A rerun reuses the shards in ``OUT.parts/`` recorded with the same settings (course,
@@ -185,10 +203,20 @@ def collect(out: str, episodes: list[Episode], workers: int = 2, command: str = 
     with FolderLock(parts, "another ado-gym collect"):
         clean_stale_temps(parts, min_age_s=0)
         todo = [ep for ep in episodes if not _shard_is_current(parts, ep)]
-        with tqdm(total=len(episodes), initial=len(episodes) - len(todo), desc="collect",
-                  unit="episode", disable=not progress) as bar:
-            run_pool(_collect_one, [(ep, parts) for ep in todo], workers,
-                     on_result=lambda i, r: bar.update(), what="collect")
+        with tqdm(
+            total=len(episodes),
+            initial=len(episodes) - len(todo),
+            desc="collect",
+            unit="episode",
+            disable=not progress,
+        ) as bar:
+            run_pool(
+                _collect_one,
+                [(ep, parts) for ep in todo],
+                workers,
+                on_result=lambda i, r: bar.update(),
+                what="collect",
+            )
         return merge(out, episodes, parts, command)
 
 
@@ -202,8 +230,9 @@ def merge(out: str, episodes: list[Episode], parts: str, command: str) -> dict:
         if (ep.course, ep.course_seed) not in course_keys:
             course_keys.append((ep.course, ep.course_seed))
     courses = [make_course(name, seed=seed) for name, seed in course_keys]
-    arrays: dict[str, list] = {k: [] for k in ("t", "states", "controls", "classes",
-                                               "wheel_classes", "episode")}
+    arrays: dict[str, list] = {
+        k: [] for k in ("t", "states", "controls", "classes", "wheel_classes", "episode")
+    }
     ep_course, ep_seed = [], []
     for e, ep in enumerate(episodes):
         shard = read_npz(_shard_path(parts, ep), "shard", "rerun the same collect command")
@@ -216,15 +245,18 @@ def merge(out: str, episodes: list[Episode], parts: str, command: str) -> dict:
     data = {k: np.concatenate(v) for k, v in arrays.items()}
     n = sum(len(x) for x in arrays["t"])
     if n == 0:
-        raise AdoGymError("the episodes recorded no samples (each ended at once); nothing "
-                          f"written to {out}")
+        raise AdoGymError(
+            f"the episodes recorded no samples (each ended at once); nothing written to {out}"
+        )
     summary = {
         "command": command,
         "episodes": len(episodes),
         "samples": int(n),
         "driving_s": round(float(n) * 0.02, 1),
-        "courses": {"train": sum(1 for k in course_keys if split[k] == "train"),
-                    "heldout": sum(1 for k in course_keys if split[k] == "heldout")},
+        "courses": {
+            "train": sum(1 for k in course_keys if split[k] == "train"),
+            "heldout": sum(1 for k in course_keys if split[k] == "heldout"),
+        },
         "class_counts": np.bincount(data["classes"], minlength=5).tolist(),
     }
     data.update(

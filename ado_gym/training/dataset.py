@@ -31,9 +31,23 @@ def load_dataset(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """
     path = os.fspath(path)
     what, fix = "dataset", HOW_TO_REBUILD
-    keys = ("t", "states", "controls", "classes", "wheel_classes", "episode", "episode_course",
-            "episode_seed", "course_names", "course_split", "course_heights", "course_labels",
-            "course_origin", "course_resolution", "summary")
+    keys = (
+        "t",
+        "states",
+        "controls",
+        "classes",
+        "wheel_classes",
+        "episode",
+        "episode_course",
+        "episode_seed",
+        "course_names",
+        "course_split",
+        "course_heights",
+        "course_labels",
+        "course_origin",
+        "course_resolution",
+        "summary",
+    )
     d = read_npz(path, what, fix, required=keys)
     if not isinstance(json_field(d, "summary", path, what, fix), dict):
         raise ArtifactError(f"dataset {path}: summary must be a JSON object; {fix}")
@@ -43,8 +57,9 @@ def load_dataset(path: str | os.PathLike) -> dict[str, np.ndarray]:
 
     n = len(check("t", (None,)))
     if n == 0:
-        raise ArtifactError(f"dataset {path} has no samples (were the episodes 0 s long?); "
-                            f"{fix} and --seconds > 0")
+        raise ArtifactError(
+            f"dataset {path} has no samples (were the episodes 0 s long?); {fix} and --seconds > 0"
+        )
     check("states", (n, 12))
     check("controls", (n, 2))
     check("classes", (n,), "iu")
@@ -62,11 +77,13 @@ def load_dataset(path: str | os.PathLike) -> dict[str, np.ndarray]:
     if int(d["classes"].max()) >= N_CLASSES or int(d["course_labels"].max()) >= N_CLASSES:
         problems.append(f"terrain class ids must be < {N_CLASSES}")
     if int(episode.max()) >= len(ep_course):
-        problems.append(f"episode ids reach {int(episode.max())} but {len(ep_course)} "
-                        "episodes are listed")
+        problems.append(
+            f"episode ids reach {int(episode.max())} but {len(ep_course)} episodes are listed"
+        )
     if len(ep_course) and int(ep_course.max()) >= courses:
-        problems.append(f"episode_course reaches {int(ep_course.max())} but {courses} courses "
-                        "are listed")
+        problems.append(
+            f"episode_course reaches {int(ep_course.max())} but {courses} courses are listed"
+        )
     if not set(split.tolist()) <= set(SPLITS):
         problems.append(f"course_split must hold only {SPLITS}")
     if problems:

@@ -27,8 +27,9 @@ from ado_gym.terrain.paths import resample_polyline
 EDGE_GUARD = 1.4
 
 
-def pure_pursuit_steer(state: np.ndarray, target: np.ndarray, wheelbase: float,
-                       max_steer: float) -> float:
+def pure_pursuit_steer(
+    state: np.ndarray, target: np.ndarray, wheelbase: float, max_steer: float
+) -> float:
     """Steer fraction in [-1, 1] that points the bicycle at ``target`` (x, y)."""
     dx, dy = target[0] - state[0], target[1] - state[1]
     alpha = math.atan2(dy, dx) - state[5]
@@ -49,8 +50,14 @@ class Explorer:
         control_period: s between calls.
     """
 
-    def __init__(self, course: Course, rng: np.random.Generator, control_period: float,
-                 wheelbase: float = 0.32, max_steer: float = 0.5) -> None:
+    def __init__(
+        self,
+        course: Course,
+        rng: np.random.Generator,
+        control_period: float,
+        wheelbase: float = 0.32,
+        max_steer: float = 0.5,
+    ) -> None:
         self.course = course
         self.rng = rng
         self.dt = control_period
@@ -68,8 +75,9 @@ class Explorer:
         r = self.rng
         self._kind = "path" if r.random() < 0.4 else "random"
         self._segment_left = r.uniform(2.0, 5.0)
-        self._mean_throttle = r.choice([r.uniform(0.2, 1.0), r.uniform(0.5, 1.0),
-                                        r.uniform(-0.6, -0.2)], p=[0.55, 0.37, 0.08])
+        self._mean_throttle = r.choice(
+            [r.uniform(0.2, 1.0), r.uniform(0.5, 1.0), r.uniform(-0.6, -0.2)], p=[0.55, 0.37, 0.08]
+        )
         self._throttle_sigma = r.uniform(0.05, 0.5)
         self._steer_sigma = r.uniform(0.2, 1.0)
         self._tau = r.uniform(0.3, 1.5)  # OU time constant, s
@@ -102,8 +110,9 @@ class Explorer:
         self._segment_left -= self.dt
         if self._segment_left <= 0:
             self._new_segment()
-        self.throttle = float(np.clip(self._ou(self.throttle, self._mean_throttle,
-                                               self._throttle_sigma), -1, 1))
+        self.throttle = float(
+            np.clip(self._ou(self.throttle, self._mean_throttle, self._throttle_sigma), -1, 1)
+        )
         if self._kind == "path":
             d = np.hypot(self.path[:, 0] - state[0], self.path[:, 1] - state[1])
             ahead = min(int(np.argmin(d)) + 8, len(self.path) - 1)  # 0.8 m look-ahead

@@ -66,8 +66,9 @@ def rollout_loss(pred: torch.Tensor, true: torch.Tensor, lam: float) -> torch.Te
     """Discounted Huber loss on position (5 cm units), attitude (0.05 rad) and velocities."""
     w = discount_weights(pred.shape[1] - 1, lam)
     p, t = pred[:, 1:], true[:, 1:]
-    pos = nn.functional.huber_loss((p[..., :3] - t[..., :3]) / 0.05,
-                                   torch.zeros_like(p[..., :3]), reduction="none").sum(-1)
+    pos = nn.functional.huber_loss(
+        (p[..., :3] - t[..., :3]) / 0.05, torch.zeros_like(p[..., :3]), reduction="none"
+    ).sum(-1)
     ang = wrap_angle(p[..., 3:6] - t[..., 3:6]) / 0.05
     rot = nn.functional.huber_loss(ang, torch.zeros_like(ang), reduction="none").sum(-1)
     dv = (p[..., [6, 7, 11]] - t[..., [6, 7, 11]]) / torch.tensor([0.2, 0.2, 0.3])
@@ -84,12 +85,14 @@ def _zero_last_layer(seq: nn.Sequential) -> None:
 class _CourseSampler:
     """Draws mini-batches of windows grouped by course (a rollout reads one map)."""
 
-    def __init__(self, windows: Windows, gen: torch.Generator, courses_per_batch: int,
-                 per_course: int) -> None:
+    def __init__(
+        self, windows: Windows, gen: torch.Generator, courses_per_batch: int, per_course: int
+    ) -> None:
         self.windows = windows
         self.gen = gen
-        self.by_course = {int(c): torch.nonzero(windows.course == c)[:, 0]
-                          for c in torch.unique(windows.course)}
+        self.by_course = {
+            int(c): torch.nonzero(windows.course == c)[:, 0] for c in torch.unique(windows.course)
+        }
         self.keys = list(self.by_course)
         counts = torch.tensor([len(self.by_course[k]) for k in self.keys], dtype=torch.float)
         self.p = counts / counts.sum()
@@ -97,23 +100,26 @@ class _CourseSampler:
         self.per_course = per_course
 
     def __call__(self):
-        picks = torch.multinomial(self.p, self.courses_per_batch, replacement=False,
-                                  generator=self.gen)
+        picks = torch.multinomial(
+            self.p, self.courses_per_batch, replacement=False, generator=self.gen
+        )
         for k in picks.tolist():
             idx = self.by_course[self.keys[k]]
             sel = idx[torch.randint(len(idx), (self.per_course,), generator=self.gen)]
             yield self.keys[k], self.windows.states[sel], self.windows.controls[sel]
 
 
-def _fit(name: str, params, step_loss, sampler: _CourseSampler, iters: int, lr: float,
-         progress: bool) -> list[float]:
+def _fit(
+    name: str, params, step_loss, sampler: _CourseSampler, iters: int, lr: float, progress: bool
+) -> list[float]:
     """Adam with cosine decay; ``params`` is a list of tensors or of param groups."""
     from tqdm import tqdm
 
     opt = torch.optim.Adam(params, lr=lr)
     flat = [p for g in opt.param_groups for p in g["params"]]
     sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda i: 0.5 * (1 + math.cos(math.pi * min(i, iters) / iters)) * 0.95 + 0.05)
+        opt, lambda i: 0.5 * (1 + math.cos(math.pi * min(i, iters) / iters)) * 0.95 + 0.05
+    )
     losses = []
     bar = tqdm(range(iters), desc=f"train {name}", disable=not progress)
     for _ in bar:
@@ -141,8 +147,9 @@ def firm_ground(windows: Windows) -> torch.Tensor:
     return (windows.purity >= PURITY) & torch.isin(windows.majority_class, ids)
 
 
-def train_m2(windows: Windows, maps, seed: int, iters: int, lam: float,
-             progress: bool = True) -> tuple[BicycleResidual, list[float]]:
+def train_m2(
+    windows: Windows, maps, seed: int, iters: int, lam: float, progress: bool = True
+) -> tuple[BicycleResidual, list[float]]:
     """M2 fitted on ``windows`` (the caller picks them: ``train_models`` passes firm ground)."""
     torch.manual_seed(seed)  # parameter init only; batches use the generator below
     model = BicycleResidual()
@@ -157,8 +164,9 @@ def train_m2(windows: Windows, maps, seed: int, iters: int, lam: float,
     return model.eval(), losses
 
 
-def pretrain_autoencoder(model: TerrainNet, maps, seed: int, iters: int,
-                         progress: bool = True) -> list[float]:
+def pretrain_autoencoder(
+    model: TerrainNet, maps, seed: int, iters: int, progress: bool = True
+) -> list[float]:
     """TAL-style: the embedding at a cell must reconstruct the AE_PATCH patch around it."""
     from tqdm import tqdm
 
@@ -175,16 +183,16 @@ def pretrain_autoencoder(model: TerrainNet, maps, seed: int, iters: int,
         total = 0.0
         for c in torch.randint(len(layers), (4,), generator=gen).tolist():
             lay = layers[c]
-            emb = model.encoder(lay[None])[0]                      # (E, ny/2, nx/2)
+            emb = model.encoder(lay[None])[0]  # (E, ny/2, nx/2)
             ny, nx = lay.shape[1:]
             # even cells line up with embedding cells exactly (stride 2)
             iy = 2 * torch.randint(half // 2 + 1, (ny - half) // 2 - 1, (64,), generator=gen)
             ix = 2 * torch.randint(half // 2 + 1, (nx - half) // 2 - 1, (64,), generator=gen)
-            z = emb[:, iy // 2, ix // 2].T                          # (64, E)
+            z = emb[:, iy // 2, ix // 2].T  # (64, E)
             offs = torch.arange(-half, half)
             rows = (iy[:, None] + offs)[:, :, None].expand(-1, -1, AE_PATCH)
             cols = (ix[:, None] + offs)[:, None, :].expand(-1, AE_PATCH, -1)
-            target = lay[:, rows, cols].permute(1, 0, 2, 3)         # (64, C, S, S)
+            target = lay[:, rows, cols].permute(1, 0, 2, 3)  # (64, C, S, S)
             total = total + nn.functional.mse_loss(decoder(z), target)
         total.backward()
         opt.step()
@@ -192,14 +200,16 @@ def pretrain_autoencoder(model: TerrainNet, maps, seed: int, iters: int,
     return losses
 
 
-def train_m3(windows: Windows, maps, seed: int, iters: int, ae_iters: int, lam: float,
-             progress: bool = True) -> tuple[TerrainNet, list[float], list[float]]:
+def train_m3(
+    windows: Windows, maps, seed: int, iters: int, ae_iters: int, lam: float, progress: bool = True
+) -> tuple[TerrainNet, list[float], list[float]]:
     torch.manual_seed(seed)
     model = TerrainNet()
     _zero_last_layer(model.head.net)
     train_courses = sorted(set(windows.course.tolist()))
-    ae_losses = pretrain_autoencoder(model, [maps[c] for c in train_courses], seed, ae_iters,
-                                     progress)
+    ae_losses = pretrain_autoencoder(
+        model, [maps[c] for c in train_courses], seed, ae_iters, progress
+    )
     layers = {c: map_layers(maps[c])[None] for c in train_courses}
     gen = torch.Generator().manual_seed(seed)
     sampler = _CourseSampler(windows, gen, courses_per_batch=4, per_course=64)
@@ -211,8 +221,10 @@ def train_m3(windows: Windows, maps, seed: int, iters: int, ae_iters: int, lam: 
         pred = model.rollout_with_embedding(x[:, 0], u, maps[course], emb)
         return rollout_loss(pred, x, lam)
 
-    groups = [{"params": list(model.head.parameters())},
-              {"params": list(model.encoder.parameters()), "lr": 2e-4}]
+    groups = [
+        {"params": list(model.head.parameters())},
+        {"params": list(model.encoder.parameters()), "lr": 2e-4},
+    ]
     losses = _fit("M3", groups, loss, sampler, iters, 2e-3, progress)
     return model.eval(), ae_losses, losses
 
@@ -220,13 +232,22 @@ def train_m3(windows: Windows, maps, seed: int, iters: int, ae_iters: int, lam: 
 def split_courses(data) -> tuple[list[int], list[int]]:
     """Indices of training and held-out courses of a dataset."""
     split = [str(s) for s in data["course_split"]]
-    return ([i for i, s in enumerate(split) if s == "train"],
-            [i for i, s in enumerate(split) if s == "heldout"])
+    return (
+        [i for i, s in enumerate(split) if s == "train"],
+        [i for i, s in enumerate(split) if s == "heldout"],
+    )
 
 
-def train_models(data_path: str, out_dir: str, seed: int = 0,
-                 iters: int = 2500, ae_iters: int = 800, m3_iters: int | None = None,
-                 command: str = "", progress: bool = True) -> dict:
+def train_models(
+    data_path: str,
+    out_dir: str,
+    seed: int = 0,
+    iters: int = 2500,
+    ae_iters: int = 800,
+    m3_iters: int | None = None,
+    command: str = "",
+    progress: bool = True,
+) -> dict:
     """Train M2 and M3 from ``data_path`` and write their weights and metadata to ``out_dir``.
 
     The three files are installed as one unit (``io.install_folder``): an interrupt leaves
@@ -247,19 +268,22 @@ def train_models(data_path: str, out_dir: str, seed: int = 0,
     data = load_dataset(data_path)
     train_c, held_c = split_courses(data)
     if not train_c or not held_c:
-        raise ArtifactError(f"dataset {data_path} needs both training and held-out courses "
-                            "(see `ado-gym collect --help`)")
+        raise ArtifactError(
+            f"dataset {data_path} needs both training and held-out courses "
+            "(see `ado-gym collect --help`)"
+        )
     maps = course_maps(data)
     train_w = make_windows(data, rcfg.window, cfg.dt, stride=2, courses=train_c)
     held_w = make_windows(data, rcfg.window, cfg.dt, stride=5, courses=held_c)
     m2_w = train_w.subset(firm_ground(train_w))
     if len(m2_w) == 0:
-        raise ArtifactError(f"{data_path} has no training windows on {', '.join(M2_CLASSES)} "
-                         "to fit M2 on; collect on courses that include them")
+        raise ArtifactError(
+            f"{data_path} has no training windows on {', '.join(M2_CLASSES)} "
+            "to fit M2 on; collect on courses that include them"
+        )
     m2, m2_losses = train_m2(m2_w, maps, seed, iters, rcfg.lam, progress)
     m3_iters = iters if m3_iters is None else m3_iters
-    m3, ae_losses, m3_losses = train_m3(train_w, maps, seed, m3_iters, ae_iters, rcfg.lam,
-                                        progress)
+    m3, ae_losses, m3_losses = train_m3(train_w, maps, seed, m3_iters, ae_iters, rcfg.lam, progress)
     table = accuracy_table([BicycleSE3(cfg), m2, m3], held_w, maps, rcfg.lam)
     meta = {
         "command": command,
@@ -271,19 +295,29 @@ def train_models(data_path: str, out_dir: str, seed: int = 0,
         "train_windows": len(train_w),
         "m2_train_windows": {"classes": list(M2_CLASSES), "windows": len(m2_w)},
         "heldout_windows": len(held_w),
-        "final_loss": {"M2": float(np.mean(m2_losses[-50:])),
-                       "M3": float(np.mean(m3_losses[-50:])),
-                       "M3_autoencoder": float(np.mean(ae_losses[-50:]))},
+        "final_loss": {
+            "M2": float(np.mean(m2_losses[-50:])),
+            "M3": float(np.mean(m3_losses[-50:])),
+            "M3_autoencoder": float(np.mean(ae_losses[-50:])),
+        },
         "heldout_error": table,
         "train_seconds": round(time.time() - start, 1),
     }
-    provenance = {"command": command, "seed": seed,
-                  "dataset_samples": meta["dataset"].get("samples")}
-    install_folder(out_dir, {
-        os.path.basename(M2_WEIGHTS): weights_bytes(
-            m2.mlp, {"model": "M2", "hidden": m2.mlp.hidden, **provenance}),
-        os.path.basename(M3_WEIGHTS): weights_bytes(
-            m3, {"model": "M3", "embed": m3.embed, "hidden": m3.head.hidden, **provenance}),
-        os.path.basename(METADATA): (json.dumps(meta, indent=2) + "\n").encode(),
-    })
+    provenance = {
+        "command": command,
+        "seed": seed,
+        "dataset_samples": meta["dataset"].get("samples"),
+    }
+    install_folder(
+        out_dir,
+        {
+            os.path.basename(M2_WEIGHTS): weights_bytes(
+                m2.mlp, {"model": "M2", "hidden": m2.mlp.hidden, **provenance}
+            ),
+            os.path.basename(M3_WEIGHTS): weights_bytes(
+                m3, {"model": "M3", "embed": m3.embed, "hidden": m3.head.hidden, **provenance}
+            ),
+            os.path.basename(METADATA): (json.dumps(meta, indent=2) + "\n").encode(),
+        },
+    )
     return meta

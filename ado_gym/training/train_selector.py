@@ -37,11 +37,27 @@ ALGOS = ("ppo", "dqn")
 #: Hyperparameters per algorithm, chosen for short CPU runs on the fast variant
 #: (episodes of 100-300 decisions); every key is a keyword of the SB3 class.
 DEFAULT_HYPERPARAMS = {
-    "ppo": {"n_steps": 256, "batch_size": 64, "n_epochs": 10, "learning_rate": 3e-4,
-            "gamma": 0.99, "gae_lambda": 0.95, "ent_coef": 0.01, "clip_range": 0.2},
-    "dqn": {"buffer_size": 50_000, "learning_starts": 500, "batch_size": 64,
-            "learning_rate": 5e-4, "gamma": 0.99, "train_freq": 4, "target_update_interval": 500,
-            "exploration_fraction": 0.3, "exploration_final_eps": 0.05},
+    "ppo": {
+        "n_steps": 256,
+        "batch_size": 64,
+        "n_epochs": 10,
+        "learning_rate": 3e-4,
+        "gamma": 0.99,
+        "gae_lambda": 0.95,
+        "ent_coef": 0.01,
+        "clip_range": 0.2,
+    },
+    "dqn": {
+        "buffer_size": 50_000,
+        "learning_starts": 500,
+        "batch_size": 64,
+        "learning_rate": 5e-4,
+        "gamma": 0.99,
+        "train_freq": 4,
+        "target_update_interval": 500,
+        "exploration_fraction": 0.3,
+        "exploration_final_eps": 0.05,
+    },
 }
 
 
@@ -75,19 +91,27 @@ class TrainConfig:
         import ado_gym
 
         if self.algo not in ALGOS:
-            raise ConfigError(f"algo: unknown algorithm {self.algo!r}; valid: "
-                              f"{', '.join(ALGOS)}")
+            raise ConfigError(f"algo: unknown algorithm {self.algo!r}; valid: {', '.join(ALGOS)}")
         if self.env_id not in ado_gym.ENV_IDS:
-            raise ConfigError(f"env: unknown env id {self.env_id!r}; valid: "
-                              f"{', '.join(ado_gym.ENV_IDS)}")
-        for key, low in (("timesteps", 1), ("n_envs", 1), ("seed", 0), ("eval_freq", 0),
-                         ("eval_episodes", 0), ("checkpoint_freq", 0)):
+            raise ConfigError(
+                f"env: unknown env id {self.env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}"
+            )
+        for key, low in (
+            ("timesteps", 1),
+            ("n_envs", 1),
+            ("seed", 0),
+            ("eval_freq", 0),
+            ("eval_episodes", 0),
+            ("checkpoint_freq", 0),
+        ):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ConfigError(f"{key}: must be an int >= {low}, got {value!r}")
         if self.eval_freq and self.eval_episodes < 1:
-            raise ConfigError("eval_episodes: must be >= 1 when eval_freq > 0 (use "
-                              "--eval-freq 0 to train without evaluations)")
+            raise ConfigError(
+                "eval_episodes: must be >= 1 when eval_freq > 0 (use "
+                "--eval-freq 0 to train without evaluations)"
+            )
         if not isinstance(self.env_kwargs, dict):
             raise ConfigError(f"env_kwargs: must be an object, got {self.env_kwargs!r}")
         from ado_gym.envs.config import EnvConfig
@@ -97,8 +121,10 @@ class TrainConfig:
             raise ConfigError(f"hyperparams: must be an object, got {self.hyperparams!r}")
         unknown = sorted(set(self.hyperparams) - set(DEFAULT_HYPERPARAMS[self.algo]))
         if unknown:
-            raise ConfigError(f"hyperparams: unknown key(s) {unknown} for {self.algo}; valid: "
-                              f"{', '.join(DEFAULT_HYPERPARAMS[self.algo])}")
+            raise ConfigError(
+                f"hyperparams: unknown key(s) {unknown} for {self.algo}; valid: "
+                f"{', '.join(DEFAULT_HYPERPARAMS[self.algo])}"
+            )
         for key, value in self.hyperparams.items():
             check_hyperparam(key, value, DEFAULT_HYPERPARAMS[self.algo][key])
 
@@ -147,9 +173,15 @@ def make_env(env_id: str, env_kwargs: dict, monitor_path: str | None = None):
 def _vec_env(cfg: TrainConfig, n: int, seed: int, monitor_dir: str | None):
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    fns = [functools.partial(make_env, cfg.env_id, cfg.env_kwargs,
-                             os.path.join(monitor_dir, str(i)) if monitor_dir else None)
-           for i in range(n)]
+    fns = [
+        functools.partial(
+            make_env,
+            cfg.env_id,
+            cfg.env_kwargs,
+            os.path.join(monitor_dir, str(i)) if monitor_dir else None,
+        )
+        for i in range(n)
+    ]
     vec = SubprocVecEnv(fns, start_method="spawn") if n > 1 else DummyVecEnv(fns)
     vec.seed(seed)
     return vec
@@ -167,7 +199,7 @@ def save_model(model, path: str, algo: str) -> None:
     description that lets ``ppo:PATH`` load it without unpickling (``policy_file``)."""
     from ado_gym.policies.policy_file import add_description
 
-    tmp = path[:-len(".zip")] + ".tmp.zip" if path.endswith(".zip") else f"{path}.tmp.zip"
+    tmp = path[: -len(".zip")] + ".tmp.zip" if path.endswith(".zip") else f"{path}.tmp.zip"
     model.save(tmp)
     add_description(tmp, algo, model)
     os.replace(tmp, path if path.endswith(".zip") else f"{path}.zip")
@@ -209,28 +241,50 @@ def train_selector(cfg: TrainConfig, out: str, command: str | None = None) -> di
     eval_env = None
     if cfg.eval_freq:
         eval_env = _vec_env(cfg, 1, cfg.seed + 10_000, None)
-        callbacks.append(EvalCallback(
-            eval_env, n_eval_episodes=cfg.eval_episodes,
-            eval_freq=max(cfg.eval_freq // cfg.n_envs, 1), deterministic=True,
-            best_model_save_path=os.path.join(out, "best"),
-            callback_on_new_best=_describe_best(cfg.algo, os.path.join(out, "best",
-                                                                       "best_model.zip")),
-            log_path=os.path.join(out, "eval"), verbose=0))
+        callbacks.append(
+            EvalCallback(
+                eval_env,
+                n_eval_episodes=cfg.eval_episodes,
+                eval_freq=max(cfg.eval_freq // cfg.n_envs, 1),
+                deterministic=True,
+                best_model_save_path=os.path.join(out, "best"),
+                callback_on_new_best=_describe_best(
+                    cfg.algo, os.path.join(out, "best", "best_model.zip")
+                ),
+                log_path=os.path.join(out, "eval"),
+                verbose=0,
+            )
+        )
     if cfg.checkpoint_freq:
-        callbacks.append(CheckpointCallback(max(cfg.checkpoint_freq // cfg.n_envs, 1),
-                                            os.path.join(out, "checkpoints"),
-                                            name_prefix=cfg.algo))
+        callbacks.append(
+            CheckpointCallback(
+                max(cfg.checkpoint_freq // cfg.n_envs, 1),
+                os.path.join(out, "checkpoints"),
+                name_prefix=cfg.algo,
+            )
+        )
     hyper = {**DEFAULT_HYPERPARAMS[cfg.algo], **cfg.hyperparams}
     cls = PPO if cfg.algo == "ppo" else DQN
-    model = cls("MultiInputPolicy", env, seed=cfg.seed, device="cpu", verbose=0,
-                tensorboard_log=os.path.join(out, "tb"), **hyper)
+    model = cls(
+        "MultiInputPolicy",
+        env,
+        seed=cfg.seed,
+        device="cpu",
+        verbose=0,
+        tensorboard_log=os.path.join(out, "tb"),
+        **hyper,
+    )
     t0 = time.perf_counter()
     # the eval env runs in this process while training envs are subprocesses: same envs
     warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
     try:
         with interruptible("train-selector", resumable=False):
-            model.learn(cfg.timesteps, callback=callbacks, progress_bar=cfg.progress_bar,
-                        tb_log_name=cfg.algo)
+            model.learn(
+                cfg.timesteps,
+                callback=callbacks,
+                progress_bar=cfg.progress_bar,
+                tb_log_name=cfg.algo,
+            )
     finally:
         # after Ctrl-C the env workers have already left (SB3 ends them on SIGINT)
         for vec in (env, eval_env):
@@ -264,8 +318,10 @@ def _evaluations(out: str) -> list[dict]:
     if not os.path.exists(path):
         return []
     data = np.load(path)
-    return [{"timesteps": int(t), "mean_return": float(np.mean(r)), "std_return": float(np.std(r))}
-            for t, r in zip(data["timesteps"], data["results"], strict=True)]
+    return [
+        {"timesteps": int(t), "mean_return": float(np.mean(r)), "std_return": float(np.std(r))}
+        for t, r in zip(data["timesteps"], data["results"], strict=True)
+    ]
 
 
 def monitor_episodes(run_dir: str) -> list[tuple[float, float, int]]:
@@ -299,12 +355,17 @@ def plot_learning_curve(run_dir: str, out_png: str) -> None:
     w = min(10, len(returns))
     if w > 1:
         run = np.convolve(returns, np.ones(w) / w, mode="valid")
-        ax.plot(steps[w - 1:], run, "-", label=f"running mean ({w})")
+        ax.plot(steps[w - 1 :], run, "-", label=f"running mean ({w})")
     evals = _evaluations(run_dir)
     if evals:
-        ax.errorbar([e["timesteps"] for e in evals], [e["mean_return"] for e in evals],
-                    [e["std_return"] for e in evals], fmt="s-", capsize=3,
-                    label="evaluation (deterministic)")
+        ax.errorbar(
+            [e["timesteps"] for e in evals],
+            [e["mean_return"] for e in evals],
+            [e["std_return"] for e in evals],
+            fmt="s-",
+            capsize=3,
+            label="evaluation (deterministic)",
+        )
     ax.set_xlabel("env steps (decisions)")
     ax.set_ylabel("episode return")
     ax.grid(alpha=0.3)

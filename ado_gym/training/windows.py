@@ -59,25 +59,31 @@ def _episode_windows(t, states, controls, classes, window: int, dt: float, strid
     return interp, u, counts.argmax(1), counts.max(1) / n_in, starts
 
 
-def make_windows(data, window: int = 10, dt: float = 0.15, stride: int = 2,
-                 courses: list[int] | None = None) -> Windows:
+def make_windows(
+    data, window: int = 10, dt: float = 0.15, stride: int = 2, courses: list[int] | None = None
+) -> Windows:
     """Windows from a loaded dataset (``dataset.load_dataset`` of ``ado-gym collect`` output).
 
     Args:
         window: N model steps. dt: model step, s. stride: control cycles between
             window starts. courses: restrict to these course indices.
     """
-    out = {k: [] for k in ("states", "controls", "course", "episode", "majority_class",
-                           "purity")}
+    out = {k: [] for k in ("states", "controls", "course", "episode", "majority_class", "purity")}
     episode = data["episode"]
     ep_course = data["episode_course"]
     for e in range(len(ep_course)):
         if courses is not None and int(ep_course[e]) not in courses:
             continue
         sel = episode == e
-        res = _episode_windows(data["t"][sel].astype(np.float64), data["states"][sel],
-                               data["controls"][sel].astype(np.float64), data["classes"][sel],
-                               window, dt, stride)
+        res = _episode_windows(
+            data["t"][sel].astype(np.float64),
+            data["states"][sel],
+            data["controls"][sel].astype(np.float64),
+            data["classes"][sel],
+            window,
+            dt,
+            stride,
+        )
         if res is None:
             continue
         states, controls, majority, purity, _ = res
@@ -88,8 +94,10 @@ def make_windows(data, window: int = 10, dt: float = 0.15, stride: int = 2,
         out["majority_class"].append(majority)
         out["purity"].append(purity)
     if not out["states"]:
-        raise ArtifactError(f"no episode of the dataset is long enough for windows of {window} "
-                            f"x {dt} s; collect longer episodes (`ado-gym collect --seconds`)")
+        raise ArtifactError(
+            f"no episode of the dataset is long enough for windows of {window} "
+            f"x {dt} s; collect longer episodes (`ado-gym collect --seconds`)"
+        )
     cat = {k: np.concatenate(v) for k, v in out.items()}
     return Windows(
         states=torch.from_numpy(cat["states"]).float(),
@@ -105,8 +113,12 @@ def course_maps(data, semantic: bool = True):
     """One ``TerrainMap`` per course of a loaded dataset."""
     from ado_gym.dynamics.terrain_map import TerrainMap
 
-    return [TerrainMap.from_grids(data["course_heights"][c],
-                                  data["course_labels"][c] if semantic else None,
-                                  tuple(data["course_origin"][c].tolist()),
-                                  float(data["course_resolution"][c]))
-            for c in range(len(data["course_names"]))]
+    return [
+        TerrainMap.from_grids(
+            data["course_heights"][c],
+            data["course_labels"][c] if semantic else None,
+            tuple(data["course_origin"][c].tolist()),
+            float(data["course_resolution"][c]),
+        )
+        for c in range(len(data["course_names"]))
+    ]

@@ -36,8 +36,9 @@ def test_plane_fit_is_exact_on_an_inclined_plane(p, q):
     torch.testing.assert_close(body_z, normal.expand_as(body_z), atol=1e-5, rtol=0)
     # the chassis origin sits ride_height along the normal above the ground point
     ground = p * 0.4 + q * -0.7
-    torch.testing.assert_close(z, torch.full_like(z, ground + CFG.ride_height * float(normal[2])),
-                               atol=1e-5, rtol=0)
+    torch.testing.assert_close(
+        z, torch.full_like(z, ground + CFG.ride_height * float(normal[2])), atol=1e-5, rtol=0
+    )
 
 
 def _reference_m1(x0, controls, terrain):
@@ -66,7 +67,7 @@ def test_m1_horizon_parallel_equals_step_by_step():
     x0 = torch.zeros(64, 12)
     x0[:, :2] = torch.rand(64, 2, generator=g) * 4 - 2
     x0[:, 5] = torch.rand(64, generator=g) * 6 - 3
-    x0[:, 6] = torch.rand(64, generator=g) * 2.4 - 0.6    # some reversing, some stopped
+    x0[:, 6] = torch.rand(64, generator=g) * 2.4 - 0.6  # some reversing, some stopped
     x0[:, 7] = 0.1 * torch.randn(64, generator=g)
     x0[:, 11] = torch.randn(64, generator=g)
     u = torch.rand(64, 20, 2, generator=g) * 2 - 1
@@ -87,8 +88,9 @@ def _m1_assembled(x0, controls, terrain):
     y = x0[:, 1:2] + torch.cumsum((sin * vx + cos * vy) * dt, dim=1)
     z, roll, pitch = plane_fit_attitude(x, y, yaw_end, terrain, CFG)
     zeros = torch.zeros_like(x)
-    steps = torch.stack([x, y, z, roll, pitch, wrap_angle(yaw_end), vx, vy, zeros, zeros,
-                         zeros, wz], dim=2)
+    steps = torch.stack(
+        [x, y, z, roll, pitch, wrap_angle(yaw_end), vx, vy, zeros, zeros, zeros, wz], dim=2
+    )
     return torch.cat([x0[:, None], steps], dim=1)
 
 
@@ -112,10 +114,11 @@ def test_m1_direct_writes_match_fresh_results():
     buffer = torch.full((3, k, h + 1), float("nan"))
     views = tuple(buffer[:, :, 1:])
     written = plane_fit_attitude(x, y, yaw, tm, CFG, out=views)
-    for got, view, fresh in zip(written, views, plane_fit_attitude(x, y, yaw, tm, CFG),
-                                strict=True):
+    for got, view, fresh in zip(
+        written, views, plane_fit_attitude(x, y, yaw, tm, CFG), strict=True
+    ):
         assert got.data_ptr() == view.data_ptr() and torch.equal(view, fresh)
-    assert torch.isnan(buffer[:, :, 0]).all()                    # nothing written outside
+    assert torch.isnan(buffer[:, :, 0]).all()  # nothing written outside
     with pytest.raises(ValueError, match="one shape"):
         plane_fit_attitude(x, y, yaw, tm, CFG, out=(views[0], views[1], views[2][:, :5]))
     x0 = torch.zeros(k, 12)
@@ -245,7 +248,7 @@ def test_constants_cached_under_inference_mode_still_serve_autograd():
     x0[:, 6] = 1.0
     u = torch.full((4, 5, 2), 0.3)
     with torch.inference_mode():
-        BicycleSE3(CFG).rollout(x0, u, tm)                       # fills the caches
+        BicycleSE3(CFG).rollout(x0, u, tm)  # fills the caches
     yaw = torch.linspace(-1.0, 1.0, 4, requires_grad=True)
     z, roll, pitch = plane_fit_attitude(torch.zeros(4), torch.zeros(4), yaw, tm, CFG)
     (roll + pitch).sum().backward()

@@ -32,8 +32,8 @@ def test_rotation_matrices_are_zyx():
 def test_errors_of_known_offsets():
     true = torch.zeros(3, 12)
     pred = true.clone()
-    pred[1, :3] = torch.tensor([0.3, 0.4, 0.0])      # 0.5 m off
-    pred[2, 5] = 0.25                                 # 0.25 rad yaw off
+    pred[1, :3] = torch.tensor([0.3, 0.4, 0.0])  # 0.5 m off
+    pred[2, 5] = 0.25  # 0.25 rad yaw off
     e_pos, e_rot = pose_errors(pred, true)
     torch.testing.assert_close(e_pos, torch.tensor([0.0, 0.5, 0.0]))
     torch.testing.assert_close(e_rot, torch.tensor([0.0, 0.0, 0.25]), atol=1e-4, rtol=0)

@@ -42,11 +42,19 @@ def reference_rollout(model, x0, controls, terrain):
         features = [vx / cfg.v_max, vy / cfg.v_max, wz / 2, roll, pitch, u[:, 0], u[:, 1], r / 2]
         if m3:
             c, s = torch.cos(yaw), torch.sin(yaw)
-            seen = torch.stack([
-                bilinear(model.embedding(terrain), terrain.origin, 2 * terrain.resolution,
-                         torch.stack([x + c * f - s * left, y + s * f + c * left], -1))
-                for f, left in model.points.tolist()], dim=2)           # (K, E, P)
-            features += list(seen.reshape(len(x), -1).T)                # channel-major
+            seen = torch.stack(
+                [
+                    bilinear(
+                        model.embedding(terrain),
+                        terrain.origin,
+                        2 * terrain.resolution,
+                        torch.stack([x + c * f - s * left, y + s * f + c * left], -1),
+                    )
+                    for f, left in model.points.tolist()
+                ],
+                dim=2,
+            )  # (K, E, P)
+            features += list(seen.reshape(len(x), -1).T)  # channel-major
         out = net(torch.stack(features, dim=1))
         vx, vy, wz = bx + out[:, 0] * cfg.v_max, by + out[:, 1] * cfg.v_max, r + 2 * out[:, 2]
         mid = yaw + 0.5 * cfg.dt * wz
@@ -55,12 +63,16 @@ def reference_rollout(model, x0, controls, terrain):
         yaw = yaw + cfg.dt * wz
         z, roll, pitch = plane_fit_attitude(x, y, yaw, terrain, cfg)
         if m3:
-            z, roll, pitch = (z + out[:, 3] * 0.02, roll + out[:, 4] * 0.05,
-                              pitch + out[:, 5] * 0.05)
+            z, roll, pitch = (
+                z + out[:, 3] * 0.02,
+                roll + out[:, 4] * 0.05,
+                pitch + out[:, 5] * 0.05,
+            )
         zero = torch.zeros_like(x)
         wrapped = torch.atan2(torch.sin(yaw), torch.cos(yaw))
-        states.append(torch.stack([x, y, z, roll, pitch, wrapped, vx, vy, zero, zero, zero, wz],
-                                  dim=1))
+        states.append(
+            torch.stack([x, y, z, roll, pitch, wrapped, vx, vy, zero, zero, zero, wz], dim=1)
+        )
     return torch.stack(states, dim=1)
 
 
@@ -84,7 +96,7 @@ def models_with_random_heads(library):
     out = list(library[1:])
     for model in library[1:]:
         twin = copy.deepcopy(model)
-        for layer in (twin.head.net if hasattr(twin, "head") else twin.mlp.net):
+        for layer in twin.head.net if hasattr(twin, "head") else twin.mlp.net:
             if isinstance(layer, nn.Linear):
                 layer.reset_parameters()
         out.append(twin)
@@ -144,7 +156,7 @@ def test_direct_writes_equal_the_stacked_steps_bit_for_bit(library, testbed, mon
             assert len(stacked_calls) == 1
             with torch.no_grad():
                 direct = frozen.rollout(x0, controls, testbed)
-            assert len(stacked_calls) == 1                      # this one wrote directly
+            assert len(stacked_calls) == 1  # this one wrote directly
             assert torch.equal(direct, stacked), (model.name, k, h)
             assert direct.stride() == stacked.stride()
             stacked_calls.clear()
@@ -198,7 +210,7 @@ def test_m3_reads_split_across_threads(library, testbed, monkeypatch, threads, e
             split = read(basis)
         finally:
             torch.set_num_threads(old_threads)
-    assert entries == [(1, m3.embed), (threads, entry_channels)]   # one batch, then split
+    assert entries == [(1, m3.embed), (threads, entry_channels)]  # one batch, then split
     assert whole.shape == split.shape == (m3.embed * len(m3.points), k)
     assert torch.equal(whole, split)
 
@@ -221,8 +233,9 @@ def test_plane_rows_equal_from_basis(testbed):
 
 def test_mlp_rows_equals_the_module():
     torch.manual_seed(0)
-    net = nn.Sequential(nn.Linear(32, 48), nn.ReLU(), nn.Linear(48, 48), nn.ReLU(),
-                        nn.Linear(48, 6))
+    net = nn.Sequential(
+        nn.Linear(32, 48), nn.ReLU(), nn.Linear(48, 48), nn.ReLU(), nn.Linear(48, 6)
+    )
     for k in (1, 7, 2000):
         x = torch.randn(k, 32)
         rows = x.T.contiguous()
@@ -237,8 +250,11 @@ def test_mlp_rows_equals_the_module():
     for a, b in zip(ours, ref, strict=True):  # training runs it under autograd
         torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-5)
     assert ours[0].abs().sum() > 0
-    for bad in (nn.Sequential(nn.Tanh()), nn.Sequential(nn.ReLU(), nn.Linear(4, 2)),
-                nn.Sequential(nn.Linear(4, 4), nn.Linear(4, 2)),
-                nn.Sequential(nn.Linear(4, 2, bias=False))):
+    for bad in (
+        nn.Sequential(nn.Tanh()),
+        nn.Sequential(nn.ReLU(), nn.Linear(4, 2)),
+        nn.Sequential(nn.Linear(4, 4), nn.Linear(4, 2)),
+        nn.Sequential(nn.Linear(4, 2, bias=False)),
+    ):
         with pytest.raises(TypeError, match="Linear, ReLU"):
             linear_layers(bad)

@@ -72,13 +72,17 @@ def test_bad_shapes_raise():
         TerrainMap(torch.zeros(5, 5), (0, 0), 0.1, torch.zeros(5, 4, 4))
 
 
-@pytest.mark.parametrize("channels, threads, n, entry_channels", [
-    (6, 3, 1001, 2),    # split by channel: 3 threads x 2 channels
-    (3, 2, 1001, 3),    # by point, unequal chunks (padded)
-    (3, 2, 1002, 3),    # by point, equal chunks
-])
-def test_split_grid_sample_equals_one_batch_bit_for_bit(monkeypatch, channels, threads, n,
-                                                        entry_channels):
+@pytest.mark.parametrize(
+    "channels, threads, n, entry_channels",
+    [
+        (6, 3, 1001, 2),  # split by channel: 3 threads x 2 channels
+        (3, 2, 1001, 3),  # by point, unequal chunks (padded)
+        (3, 2, 1002, 3),  # by point, equal chunks
+    ],
+)
+def test_split_grid_sample_equals_one_batch_bit_for_bit(
+    monkeypatch, channels, threads, n, entry_channels
+):
     import ado_gym.dynamics.terrain_map as terrain_map
     from ado_gym.dynamics.terrain_map import grid_sample_points
 
@@ -95,7 +99,7 @@ def test_split_grid_sample_equals_one_batch_bit_for_bit(monkeypatch, channels, t
         finally:
             torch.set_num_threads(old_threads)
 
-    entries = []                                  # (batch size, channels per entry, points)
+    entries = []  # (batch size, channels per entry, points)
     grid_sample = terrain_map.F.grid_sample
 
     def counting(fields, points, **kwargs):
@@ -103,7 +107,7 @@ def test_split_grid_sample_equals_one_batch_bit_for_bit(monkeypatch, channels, t
         return grid_sample(fields, points, **kwargs)
 
     monkeypatch.setattr(terrain_map.F, "grid_sample", counting)
-    grid = torch.rand(n, 2, generator=g) * 2.4 - 1.2      # some points off the grid
+    grid = torch.rand(n, 2, generator=g) * 2.4 - 1.2  # some points off the grid
     whole, split = read(field, grid, False), read(field, grid, True)
     points_per_entry = n if entry_channels < channels else -(-n // threads)
     assert entries == [(1, channels, n), (threads, entry_channels, points_per_entry)]

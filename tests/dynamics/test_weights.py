@@ -20,8 +20,7 @@ def test_round_trip(tmp_path):
     path = str(tmp_path / "m2.npz")
     save_weights(path, model.mlp, {"model": "M2", "hidden": model.mlp.hidden})
     loaded = BicycleResidual.load(path)
-    for a, b in zip(model.mlp.state_dict().values(), loaded.mlp.state_dict().values(),
-                    strict=True):
+    for a, b in zip(model.mlp.state_dict().values(), loaded.mlp.state_dict().values(), strict=True):
         torch.testing.assert_close(a, b)
 
 
@@ -42,8 +41,9 @@ def test_wrong_shape_is_a_clear_error(tmp_path):
     path = str(tmp_path / "m2.npz")
     small = BicycleResidual(hidden=16)
     save_weights(path, small.mlp, {"model": "M2", "hidden": 32})  # header lies about the size
-    with pytest.raises(WeightsError,
-                       match="m2.npz does not fit.*wrong shape.*ado-gym train-models"):
+    with pytest.raises(
+        WeightsError, match="m2.npz does not fit.*wrong shape.*ado-gym train-models"
+    ):
         BicycleResidual.load(path)
     save_weights(path, small.mlp, {"model": "M2"})
     with pytest.raises(WeightsError, match="header"):
@@ -53,7 +53,7 @@ def test_wrong_shape_is_a_clear_error(tmp_path):
 def test_m3_truncated_or_foreign_file_is_a_clear_error(tmp_path):
     truncated = tmp_path / "m3.npz"
     data = open(M3_WEIGHTS, "rb").read()
-    truncated.write_bytes(data[: len(data) // 2])            # an interrupted copy
+    truncated.write_bytes(data[: len(data) // 2])  # an interrupted copy
     with pytest.raises(WeightsError, match="m3.npz is corrupt.*ado-gym train-models"):
         TerrainNet.load(str(truncated))
     # M2's file where M3's should be: named, with the fix

@@ -35,8 +35,13 @@ class _no_warnings:
 
     def __exit__(self, *exc):
         self._ctx.__exit__(*exc)
-        relevant = [w for w in self.records if "ado_gym" in str(w.filename)
-                    or "gymnasium" in str(w.filename) or "stable_baselines3" in str(w.filename)]
+        relevant = [
+            w
+            for w in self.records
+            if "ado_gym" in str(w.filename)
+            or "gymnasium" in str(w.filename)
+            or "stable_baselines3" in str(w.filename)
+        ]
         assert not relevant, [str(w.message) for w in relevant]
 
 
@@ -129,8 +134,14 @@ def test_info_and_render():
         env.reset(seed=0)
         for _ in range(3):
             obs, reward, term, trunc, info = env.step(2)
-        assert set(info["reward_terms"]) == {"progress", "time", "error", "compute", "failure",
-                                             "goal"}
+        assert set(info["reward_terms"]) == {
+            "progress",
+            "time",
+            "error",
+            "compute",
+            "failure",
+            "goal",
+        }
         assert reward == pytest.approx(sum(info["reward_terms"].values()))
         assert info["errors"].shape == (3,) and info["active_model"] == 2
         assert info["latency_ms"] == pytest.approx(17.4)
@@ -142,8 +153,9 @@ def test_info_and_render():
 
 def test_async_vector_env_steps():
     # spawn, not fork: a forked child inherits torch's OpenMP pool and can hang in it
-    envs = gym.vector.AsyncVectorEnv([lambda: gym.make("ado_gym:ADOOffroadFast-v0")] * 2,
-                                     context="spawn")
+    envs = gym.vector.AsyncVectorEnv(
+        [lambda: gym.make("ado_gym:ADOOffroadFast-v0")] * 2, context="spawn"
+    )
     try:
         envs.reset(seed=3)
         obs, rew, term, trunc, info = envs.step(np.array([0, 1]))

@@ -15,16 +15,23 @@ SHORT = {"max_seconds": 2.0}
 @pytest.fixture(scope="module")
 def first_run(tmp_path_factory):
     out = str(tmp_path_factory.mktemp("cmp"))
-    rows = compare(ENV, ["fixed-m1", "ado-proactive"], 1, out, workers=1, env_kwargs=SHORT,
-                   progress=False)
+    rows = compare(
+        ENV, ["fixed-m1", "ado-proactive"], 1, out, workers=1, env_kwargs=SHORT, progress=False
+    )
     return out, rows
 
 
 def test_compare_writes_the_table_and_figures(first_run):
     out, rows = first_run
     assert [r["selector"] for r in rows] == ["fixed-m1", "ado-proactive"]
-    for name in ("compare.md", "compare.csv", "compare.json", "bars.png", "scatter.png",
-                 "trajectories.jpg"):
+    for name in (
+        "compare.md",
+        "compare.csv",
+        "compare.json",
+        "bars.png",
+        "scatter.png",
+        "trajectories.jpg",
+    ):
         assert os.path.getsize(os.path.join(out, name)) > 0, name
     data = json.load(open(os.path.join(out, "compare.json")))
     assert data["rows"][0]["model_share"] == [1.0, 0.0, 0.0]
@@ -38,16 +45,18 @@ def test_rerun_reuses_finished_episodes_and_redoes_corrupt_ones(first_run, monke
     ran = []
     real = batch.run_job
     monkeypatch.setattr(batch, "run_job", lambda job: ran.append(job.selector) or real(job))
-    again = compare(ENV, ["fixed-m1", "ado-proactive"], 1, out, workers=1, env_kwargs=SHORT,
-                    progress=False)
+    again = compare(
+        ENV, ["fixed-m1", "ado-proactive"], 1, out, workers=1, env_kwargs=SHORT, progress=False
+    )
     assert ran == []  # everything was there
     assert again[0]["error"] == rows[0]["error"]
     # tear one log: it is reported by name and recorded again, the other is reused
     path = batch.log_path(out, "ado-proactive", 0)
     with open(path, "r+b") as fh:
         fh.truncate(50)
-    again = compare(ENV, ["fixed-m1", "ado-proactive"], 1, out, workers=1, env_kwargs=SHORT,
-                    progress=False)
+    again = compare(
+        ENV, ["fixed-m1", "ado-proactive"], 1, out, workers=1, env_kwargs=SHORT, progress=False
+    )
     assert ran == ["ado-proactive"]
     assert "seed_000.npz is corrupt" in capsys.readouterr().err
     assert again[1]["error"] == pytest.approx(rows[1]["error"])  # same seed, same episode
@@ -98,7 +107,10 @@ def test_adapt_runs_the_three_conditions(tmp_path):
     out = str(tmp_path)
     rows = adapt(ENV, out, episodes=1, workers=1, env_kwargs=SHORT, progress=False)
     assert [(r["selector"], r["prior"]) for r in rows] == [
-        ("ado-reactive", False), ("ado-proactive", False), ("ado-proactive", True)]
+        ("ado-reactive", False),
+        ("ado-proactive", False),
+        ("ado-proactive", True),
+    ]
     assert os.path.exists(os.path.join(out, "prior_competence.npz"))
     assert "hard stretch" in open(os.path.join(out, "adapt.md")).read()
     fresh, _ = read_log(batch.log_path(os.path.join(out, "no_prior"), "ado-proactive", 0))
@@ -111,16 +123,24 @@ def test_adapt_runs_the_three_conditions(tmp_path):
 def test_two_worker_processes_give_the_same_episodes(first_run, tmp_path):
     """The spawn pool path: same logs as the in-process run (seed 0 of both selectors)."""
     out, rows = first_run
-    par = compare(ENV, ["fixed-m1", "ado-proactive"], 1, str(tmp_path), workers=2,
-                  env_kwargs=SHORT, progress=False)
+    par = compare(
+        ENV,
+        ["fixed-m1", "ado-proactive"],
+        1,
+        str(tmp_path),
+        workers=2,
+        env_kwargs=SHORT,
+        progress=False,
+    )
     assert [r["error"] for r in par] == [r["error"] for r in rows]
 
 
 def test_logs_of_another_env_setting_are_not_reused(first_run):
     out, _ = first_run
     with pytest.raises(ValueError, match="recorded for another run"):
-        compare(ENV, ["fixed-m1"], 1, out, workers=1, env_kwargs={"max_seconds": 3.0},
-                progress=False)
+        compare(
+            ENV, ["fixed-m1"], 1, out, workers=1, env_kwargs={"max_seconds": 3.0}, progress=False
+        )
 
 
 def test_bad_inputs_of_adapt_and_compare(tmp_path):

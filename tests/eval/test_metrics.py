@@ -21,19 +21,34 @@ def hand_log(T=6, n=3, K=5):
         "terrain_now": np.full((T, K), 0.2, np.float32),
         "terrain_ahead": np.full((T, K), 0.2, np.float32),
         "vehicle": np.zeros((T, 8), np.float32),
-        "action": action, "errors": errors, "reward": np.ones(T),
-        "latency_ms": np.where(action == 0, 2.7, 17.4), "overhead_ms": np.full(T, 3.0),
-        "terrain_class": np.zeros(T, int), "progress_m": np.arange(T, dtype=float),
+        "action": action,
+        "errors": errors,
+        "reward": np.ones(T),
+        "latency_ms": np.where(action == 0, 2.7, 17.4),
+        "overhead_ms": np.full(T, 3.0),
+        "terrain_class": np.zeros(T, int),
+        "progress_m": np.arange(T, dtype=float),
         "time_s": 0.5 * np.arange(T, dtype=float),
-        "states": np.zeros((T * 2, 12), np.float32), "controls": np.zeros((T * 2, 2), np.float32),
+        "states": np.zeros((T * 2, 12), np.float32),
+        "controls": np.zeros((T * 2, 2), np.float32),
         "cycle_model": np.repeat(action, 2),
-        "model_latency_ms": np.array([2.7, 12.5, 17.4]), "model_names": np.array(["M1", "M2",
-                                                                                  "M3"]),
+        "model_latency_ms": np.array([2.7, 12.5, 17.4]),
+        "model_names": np.array(["M1", "M2", "M3"]),
     }
-    meta = {"selector": "x", "seed": 0, "course": "testbed",
-            "metrics": {"traversal_s": 3.0, "error_mean": 0.25, "error_var": 0.0225,
-                        "inference_ms": 13.0, "success": True, "outcome": "success",
-                        "return": 6.0}}
+    meta = {
+        "selector": "x",
+        "seed": 0,
+        "course": "testbed",
+        "metrics": {
+            "traversal_s": 3.0,
+            "error_mean": 0.25,
+            "error_var": 0.0225,
+            "inference_ms": 13.0,
+            "success": True,
+            "outcome": "success",
+            "return": 6.0,
+        },
+    }
     return arrays, meta
 
 
@@ -58,8 +73,10 @@ def test_stretch_metrics_on_a_hand_made_log():
 
 def test_summary_and_table():
     _, meta = hand_log()
-    meta2 = {**meta, "metrics": {**meta["metrics"], "error_mean": 0.35, "success": False,
-                                 "outcome": "rollover"}}
+    meta2 = {
+        **meta,
+        "metrics": {**meta["metrics"], "error_mean": 0.35, "success": False, "outcome": "rollover"},
+    }
     row = summarize("x", [meta, meta2])
     assert row["error"] == pytest.approx(0.30)
     assert row["success"] == pytest.approx(0.5)

@@ -43,8 +43,7 @@ def random_log(seed, T=80, n=3, K=5, latency=LATENCY_MS):
     C = np.broadcast_to(latency / 20.0, (T, n)) * rng.uniform(0.95, 1.05, (T, n))
     E_k = rng.uniform(0.0, 0.6, (T, n, K))
     V_k = rng.uniform(0.0, 0.05, (T, n, K))
-    for rows, with_cost in ((slice(10, 15), True), (slice(20, 25), False),
-                            (slice(30, 35), False)):
+    for rows, with_cost in ((slice(10, 15), True), (slice(20, 25), False), (slice(30, 35), False)):
         E[rows, 2], V[rows, 2] = E[rows, 1], V[rows, 1]
         E_k[rows, 2], V_k[rows, 2] = E_k[rows, 1], V_k[rows, 1]
         if with_cost:
@@ -56,15 +55,20 @@ def random_log(seed, T=80, n=3, K=5, latency=LATENCY_MS):
     C[rows, :2] = C[rows, :2][:, ::-1]
     p = rng.dirichlet(np.ones(K), T)
     errors = rng.uniform(0.0, 0.5, (T, n))
-    errors[:3, 1:] = -1.0                                    # not scored yet
-    return {"competence": np.concatenate([E, V, C], 1).astype(np.float32),
-            "competence_map": np.concatenate([E_k.reshape(T, -1), V_k.reshape(T, -1)],
-                                             1).astype(np.float32),
-            "terrain_now": p.astype(np.float32),
-            "terrain_ahead": np.roll(p, -2, axis=0).astype(np.float32),
-            "action": np.zeros(T, np.int64), "errors": errors,
-            "overhead_ms": rng.uniform(1.5, 3.0, T), "model_latency_ms": np.asarray(latency),
-            "reward": np.zeros(T)}
+    errors[:3, 1:] = -1.0  # not scored yet
+    return {
+        "competence": np.concatenate([E, V, C], 1).astype(np.float32),
+        "competence_map": np.concatenate([E_k.reshape(T, -1), V_k.reshape(T, -1)], 1).astype(
+            np.float32
+        ),
+        "terrain_now": p.astype(np.float32),
+        "terrain_ahead": np.roll(p, -2, axis=0).astype(np.float32),
+        "action": np.zeros(T, np.int64),
+        "errors": errors,
+        "overhead_ms": rng.uniform(1.5, 3.0, T),
+        "model_latency_ms": np.asarray(latency),
+        "reward": np.zeros(T),
+    }
 
 
 def known_log(block=20, blocks=11):
@@ -76,18 +80,25 @@ def known_log(block=20, blocks=11):
     n, K = 3, 2
     cluster = np.repeat(np.arange(blocks) % 2, block)
     T = cluster.size
-    table = np.array([[0.02, 1.0], [0.8, 0.8], [0.01, 0.01]])          # (n, K)
-    errors = table[:, cluster].T                                       # (T, n)
+    table = np.array([[0.02, 1.0], [0.8, 0.8], [0.01, 0.01]])  # (n, K)
+    errors = table[:, cluster].T  # (T, n)
     previous = np.concatenate([errors[:1], errors[:-1]])
     onehot = np.eye(K)[cluster]
-    comp = np.concatenate([previous, np.zeros((T, n)),
-                           np.broadcast_to(LATENCY_MS / 20.0, (T, n))], 1)
+    comp = np.concatenate(
+        [previous, np.zeros((T, n)), np.broadcast_to(LATENCY_MS / 20.0, (T, n))], 1
+    )
     cmap = np.broadcast_to(np.concatenate([table.ravel(), np.zeros(n * K)]), (T, 2 * n * K))
-    return {"competence": comp.astype(np.float32), "competence_map": cmap.astype(np.float32),
-            "terrain_now": onehot.astype(np.float32),
-            "terrain_ahead": onehot.astype(np.float32), "action": np.zeros(T, np.int64),
-            "errors": errors, "overhead_ms": np.full(T, 2.0),
-            "model_latency_ms": LATENCY_MS, "terrain_class": cluster}
+    return {
+        "competence": comp.astype(np.float32),
+        "competence_map": cmap.astype(np.float32),
+        "terrain_now": onehot.astype(np.float32),
+        "terrain_ahead": onehot.astype(np.float32),
+        "action": np.zeros(T, np.int64),
+        "errors": errors,
+        "overhead_ms": np.full(T, 2.0),
+        "model_latency_ms": LATENCY_MS,
+        "terrain_class": cluster,
+    }
 
 
 def ado_choices(logs, mode, configs):
@@ -98,8 +109,7 @@ def ado_choices(logs, mode, configs):
         row = []
         for log in logs:
             for t in np.flatnonzero((log["errors"] >= 0).all(1)):
-                obs = {k: log[k][t] for k in ("competence", "competence_map",
-                                              "terrain_ahead")}
+                obs = {k: log[k][t] for k in ("competence", "competence_map", "terrain_ahead")}
                 row.append(sel.select(obs, {}))
         out.append(row)
     return np.array(out)
@@ -109,8 +119,19 @@ def subsample(count, seed=0):
     """Random Table III configurations plus the corners and a few gamma = 0 rows."""
     configs = as_configs(TABLE3_GRID)
     rng = np.random.default_rng(seed)
-    special = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0.5, 0, 0], [0, 3, 0],
-               [1, 3, 1], [0.3, 0.2, 0], [0.5, 0.5, 0], [1, 1, 0], [0.3, 0.3, 0]]
+    special = [
+        [0, 0, 0],
+        [1, 0, 0],
+        [0, 1, 0],
+        [0, 0, 1],
+        [0.5, 0, 0],
+        [0, 3, 0],
+        [1, 3, 1],
+        [0.3, 0.2, 0],
+        [0.5, 0.5, 0],
+        [1, 1, 0],
+        [0.3, 0.3, 0],
+    ]
     return np.concatenate([special, configs[rng.choice(len(configs), count, False)]])
 
 
@@ -130,14 +151,16 @@ def test_vectorised_equals_ado_selector_and_loop(mode):
     # two logs with different latencies (pooled; the latency gather path) and K = 5
     logs = [random_log(1), random_log(2, T=50, latency=np.array([5.0, 20.0, 30.0]))]
     configs = subsample(40)
-    np.testing.assert_array_equal(select_many(logs, mode, configs),
-                                  ado_choices(logs, mode, configs))
+    np.testing.assert_array_equal(
+        select_many(logs, mode, configs), ado_choices(logs, mode, configs)
+    )
     fast = sweep(logs, mode, configs)
     ref = sweep_loop(logs, mode, configs)
-    assert fast.exact_checks > 0              # the designed ties went the exact way
+    assert fast.exact_checks > 0  # the designed ties went the exact way
     for key in ("error", "inference_ms", "switch_rate"):
-        np.testing.assert_allclose(getattr(fast, key), getattr(ref, key), rtol=1e-12,
-                                   atol=1e-12, err_msg=key)
+        np.testing.assert_allclose(
+            getattr(fast, key), getattr(ref, key), rtol=1e-12, atol=1e-12, err_msg=key
+        )
     assert fast.steps == ref.steps == 77 + 47 and fast.logs == 2
 
 
@@ -146,14 +169,15 @@ def test_vectorised_equals_ado_selector_many_clusters():
     log = random_log(3, T=40, K=9)
     configs = subsample(30, seed=1)
     for mode in MODES:
-        np.testing.assert_array_equal(select_many(log, mode, configs),
-                                      ado_choices([log], mode, configs))
+        np.testing.assert_array_equal(
+            select_many(log, mode, configs), ado_choices([log], mode, configs)
+        )
 
 
 def test_chunking_does_not_change_results():
     log = random_log(4)
     whole = sweep(log, "proactive", COARSE)
-    tiny = sweep(log, "proactive", COARSE, chunk_entries=1)    # one config per chunk
+    tiny = sweep(log, "proactive", COARSE, chunk_entries=1)  # one config per chunk
     np.testing.assert_array_equal(whole.error, tiny.error)
     np.testing.assert_array_equal(whole.inference_ms, tiny.inference_ms)
 
@@ -168,16 +192,18 @@ def test_known_answer_front_knee_and_proactive_advantage():
     for result in res.values():
         front = result.front()
         assert (result.error[front[0]], result.inference_ms[front[0]]) == pytest.approx(
-            (m1.error, m1.inference_ms))                      # cheapest end: M1 alone
+            (m1.error, m1.inference_ms)
+        )  # cheapest end: M1 alone
         assert (result.error[front[-1]], result.inference_ms[front[-1]]) == pytest.approx(
-            (m3.error, m3.inference_ms))                      # accurate end: M3 alone
+            (m3.error, m3.inference_ms)
+        )  # accurate end: M3 alone
     # proactive knee: M1 on cluster 0, M3 on cluster 1
     k = p.point(p.knee())
     assert k["error"] == pytest.approx((120 * 0.02 + 100 * 0.01) / 220)
     assert k["inference_ms"] == pytest.approx((120 * 8 + 100 * 37) / 220)
     chosen = select_many(log, "proactive", [[k["alpha"], k["beta"], k["gamma"]]])[0]
     np.testing.assert_array_equal(chosen, np.where(log["terrain_class"] == 0, 0, 2))
-    assert p.front().size == 3                # M1 alone, the mix, M3 alone
+    assert p.front().size == 3  # M1 alone, the mix, M3 alone
     # reactive switches one step late: same compute, more error; proactive wins
     kr = r.point(r.knee())
     assert kr["inference_ms"] == pytest.approx(k["inference_ms"])
@@ -202,7 +228,7 @@ def test_pareto_front_knee_and_budget_on_hand_made_points():
     error = [3.0, 2.0, 2.0, 2.5, 1.0, 1.0, 0.5, 4.0, 0.0]
     # 2 duplicates 1 (lowest index kept), 3 and 5 are dominated, 8 is not finite
     np.testing.assert_array_equal(pareto_front(error, inference), [7, 0, 1, 4, 6])
-    assert knee(error, inference) == 4        # largest 1 - x - y in normalised units
+    assert knee(error, inference) == 4  # largest 1 - x - y in normalised units
     assert best_under(error, inference, 3.5) == 4
     assert best_under(error, inference, 100.0) == 6
     with pytest.raises(ValueError, match="max_inference_ms"):
@@ -226,7 +252,8 @@ def test_write_sweep_and_load_operating_point(tmp_path):
         assert set(summary["endpoints"]) == {"M1", "M2", "M3"}
         assert summary["oracle"]["error"] <= summary["knee"]["error"]
         assert [pt["inference_ms"] for pt in summary["front"]] == sorted(
-            pt["inference_ms"] for pt in summary["front"])
+            pt["inference_ms"] for pt in summary["front"]
+        )
     with open(paths["csv"]) as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == sum(len(doc["modes"][m]["front"]) for m in MODES)
@@ -234,12 +261,14 @@ def test_write_sweep_and_load_operating_point(tmp_path):
     with open(paths["png"], "rb") as fh:
         assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
-        "pareto.png", "pareto_front.csv", "sweep.json"]          # no temp files left
+        "pareto.png",
+        "pareto_front.csv",
+        "sweep.json",
+    ]  # no temp files left
     loaded = load_operating_point(paths["json"])
     assert loaded == {k: op[k] for k in ("mode", "alpha", "beta", "gamma")}
-    assert load_operating_point(tmp_path / "out") == loaded      # the folder works too
-    ADOSelector(loaded["mode"] == "proactive", loaded["alpha"], loaded["beta"],
-                loaded["gamma"])
+    assert load_operating_point(tmp_path / "out") == loaded  # the folder works too
+    ADOSelector(loaded["mode"] == "proactive", loaded["alpha"], loaded["beta"], loaded["gamma"])
     # a budget picks the lowest error within it: M1 alone here
     write_sweep(res, tmp_path / "cheap", max_inference_ms=10.0)
     cheap = json.loads((tmp_path / "cheap" / "sweep.json").read_text())["operating_point"]
@@ -248,15 +277,19 @@ def test_write_sweep_and_load_operating_point(tmp_path):
         write_sweep(res, tmp_path / "none", max_inference_ms=1.0)
 
 
-@pytest.mark.parametrize("content", [
-    None, "{not json", "[]", json.dumps({"modes": {}}),
-    json.dumps({"operating_point": {"mode": "proactive", "alpha": 1, "beta": 0}}),
-    json.dumps({"operating_point": {"mode": "proactive", "alpha": -1, "beta": 0,
-                                    "gamma": 0}}),
-    json.dumps({"operating_point": {"mode": "psychic", "alpha": 1, "beta": 0, "gamma": 0}}),
-    json.dumps({"operating_point": {"mode": "reactive", "alpha": "1", "beta": 0,
-                                    "gamma": 0}}),
-])
+@pytest.mark.parametrize(
+    "content",
+    [
+        None,
+        "{not json",
+        "[]",
+        json.dumps({"modes": {}}),
+        json.dumps({"operating_point": {"mode": "proactive", "alpha": 1, "beta": 0}}),
+        json.dumps({"operating_point": {"mode": "proactive", "alpha": -1, "beta": 0, "gamma": 0}}),
+        json.dumps({"operating_point": {"mode": "psychic", "alpha": 1, "beta": 0, "gamma": 0}}),
+        json.dumps({"operating_point": {"mode": "reactive", "alpha": "1", "beta": 0, "gamma": 0}}),
+    ],
+)
 def test_load_operating_point_rejects_missing_or_corrupt(tmp_path, content):
     path = tmp_path / "sweep.json"
     if content is not None:
@@ -305,5 +338,6 @@ def test_each_choice_is_charged_its_own_replay_overhead():
     assert m3.inference_ms == pytest.approx(LATENCY_MS[2] + 2.0 + 0.8 * (2.3 - 0.8))
     sub = as_configs(COARSE)[::7]
     loop = sweep_loop(log, "reactive", sub)
-    np.testing.assert_allclose(sweep(log, "reactive", sub).inference_ms, loop.inference_ms,
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        sweep(log, "reactive", sub).inference_ms, loop.inference_ms, rtol=1e-12
+    )

@@ -11,7 +11,7 @@ NAMES = ("M1", "M2", "M3")
 def test_ema_updates_follow_the_paper():
     cm = CompetenceMap(NAMES, 2, eta=0.1)
     p = np.array([0.75, 0.25])
-    cm.update_error(0, 0.4, p)          # first estimate taken as is
+    cm.update_error(0, 0.4, p)  # first estimate taken as is
     assert cm.E[0] == pytest.approx(0.4) and cm.V[0] == 0.0
     # cluster 0 (P = .75) takes its first value; cluster 1 (P = .25 < .5) stays unseen
     np.testing.assert_allclose(cm.E_k[0], [0.4, 0.0])
@@ -34,7 +34,7 @@ def test_ema_updates_follow_the_paper():
 
 def test_uniform_responsibilities_do_not_imprint_every_cluster():
     cm = CompetenceMap(NAMES, 5, eta=0.05)
-    cm.update_error(1, 0.33, np.full(5, 0.2))   # ground not seen yet: a start-up transient
+    cm.update_error(1, 0.33, np.full(5, 0.2))  # ground not seen yet: a start-up transient
     assert (cm.W_k[1] == 0).all()
     E_k, _ = cm.estimates()
     np.testing.assert_allclose(E_k[1], cm.E[1])  # unknown everywhere: the global value

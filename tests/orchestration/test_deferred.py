@@ -37,7 +37,7 @@ def test_deferred_replays_give_the_same_errors_and_competence():
             # angle near zero (acos near 1) magnifies that to ~1e-6
             assert b.errors[i] == pytest.approx(a.errors[i], abs=2e-5)
         assert b.overhead_s == pytest.approx(a.overhead_s)
-    scored = [i for i in now if i.errors]   # windows are complete 1.5 s (75 cycles) in
+    scored = [i for i in now if i.errors]  # windows are complete 1.5 s (75 cycles) in
     assert len(scored) >= 15
     assert any(len(i.errors) > 1 for i in scored)  # the inactive models were scored too
     np.testing.assert_allclose(comp_later.E, comp_now.E, atol=2e-5)

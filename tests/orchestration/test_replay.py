@@ -27,11 +27,13 @@ def _log(seed):
     """A 3 s synthetic drive recorded at 50 Hz with a random smooth command."""
     rng = np.random.default_rng(seed)
     t = np.arange(150) * 0.02
-    u = np.stack([0.6 + 0.3 * np.sin(t * rng.uniform(1, 3)),
-                  0.5 * np.sin(t * rng.uniform(1, 3))], 1)
+    u = np.stack(
+        [0.6 + 0.3 * np.sin(t * rng.uniform(1, 3)), 0.5 * np.sin(t * rng.uniform(1, 3))], 1
+    )
     x0 = torch.zeros(1, 12)
-    states = BicycleSE3().rollout(x0, torch.from_numpy(u[None]).float() * 1.0,
-                                  TerrainMap.from_course(make_course("flat")))
+    states = BicycleSE3().rollout(
+        x0, torch.from_numpy(u[None]).float() * 1.0, TerrainMap.from_course(make_course("flat"))
+    )
     return t, states[0, :-1].numpy() + rng.normal(0, 0.01, (150, 12)), u
 
 
@@ -68,8 +70,9 @@ def test_error_does_not_depend_on_who_drove():
     """Two logs, scored with every model: which model is 'active' changes only the schedule."""
     terrain = TerrainMap.from_course(make_course("flat"))
     library = [BicycleSE3(), Shifted()]
-    replay = CounterfactualReplay(library, ResidualConfig(window=5, lam=0.9), dt=0.15,
-                                  inactive_every=1)
+    replay = CounterfactualReplay(
+        library, ResidualConfig(window=5, lam=0.9), dt=0.15, inactive_every=1
+    )
     for seed in (1, 2):
         t, states, u = _log(seed)
         hist = History(100, 2)
@@ -95,8 +98,9 @@ def test_batched_windows_equal_one_by_one_replays():
     """evaluate_many over windows ending at earlier states = evaluate when each was newest."""
     terrain = TerrainMap.from_course(make_course("flat"))
     library = [BicycleSE3(), Shifted()]
-    replay = CounterfactualReplay(library, ResidualConfig(window=5, lam=0.9), dt=0.15,
-                                  inactive_every=2)
+    replay = CounterfactualReplay(
+        library, ResidualConfig(window=5, lam=0.9), dt=0.15, inactive_every=2
+    )
     t, states, u = _log(3)
     hist = History(200, 2)
     one_by_one, requests = [], []

@@ -40,4 +40,3 @@ def make_world():
     yield _make
     for world in worlds:
         world.close()
-

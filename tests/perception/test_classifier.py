@@ -63,8 +63,16 @@ def test_save_load_round_trip_without_pickle(fitted, tmp_path):
         header = json.loads(str(data["__header__"]))
     assert header["k"] == 4 and header["n_components"] == 3 and header["n_features"] == 6
     back = TerrainGMM.load(path)
-    for name in ("feature_mean", "feature_std", "pca_mean", "pca_components", "weights",
-                 "means", "precisions_cholesky", "covariances"):
+    for name in (
+        "feature_mean",
+        "feature_std",
+        "pca_mean",
+        "pca_components",
+        "weights",
+        "means",
+        "precisions_cholesky",
+        "covariances",
+    ):
         np.testing.assert_array_equal(getattr(back, name), getattr(clf, name))
     assert back.feature_names == clf.feature_names and back.k == 4
     x, _ = blobs(n=50, seed=3)
@@ -112,10 +120,14 @@ def test_bad_parameter_files_raise_clear_errors(fitted, tmp_path):
         "nan": ({"weights": np.array([0.25, np.nan, 0.25, 0.25])}, "non-finite"),
         "bad_weights": ({"weights": np.array([0.5, 0.5, 0.5, 0.5])}, "sum to 1"),
         "names": ({"feature_names": np.array(["a", "b"])}, "2 feature names"),
-        "format": ({"__header__": np.array(json.dumps({**header, "format": "x"}))},
-                   "not a ado-gym-terrain-gmm"),
-        "version": ({"__header__": np.array(json.dumps({**header, "version": 99}))},
-                    "format version 99"),
+        "format": (
+            {"__header__": np.array(json.dumps({**header, "format": "x"}))},
+            "not a ado-gym-terrain-gmm",
+        ),
+        "version": (
+            {"__header__": np.array(json.dumps({**header, "version": 99}))},
+            "format version 99",
+        ),
         "k": ({"__header__": np.array(json.dumps({**header, "k": 3}))}, "header k=3"),
     }
     for name, (changes, fragment) in cases.items():

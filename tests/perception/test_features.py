@@ -40,7 +40,7 @@ def test_sky_patches_are_dropped(class_frames):
     rows = (pixels[:, 1] // 8).astype(int)
     cols = (pixels[:, 0] // 8).astype(int)
     for r, c in zip(rows, cols, strict=True):
-        assert valid[r * 8:(r + 1) * 8, c * 8:(c + 1) * 8].all()
+        assert valid[r * 8 : (r + 1) * 8, c * 8 : (c + 1) * 8].all()
     all_feats, _ = patch_features(frame.rgb, None)
     assert len(all_feats) == 12 * 9 > len(pixels)
     nothing, none_px = patch_features(frame.rgb, np.zeros_like(valid))
@@ -82,11 +82,12 @@ def test_classes_differ(class_frames):
     """Per-class mean features are far apart relative to the spread inside a class."""
     stats = {}
     for name in CLASS_NAMES:
-        feats = np.concatenate([patch_features(f.rgb, ground_mask(f.depth, FAR))[0]
-                                for f in class_frames[name]])
+        feats = np.concatenate(
+            [patch_features(f.rgb, ground_mask(f.depth, FAR))[0] for f in class_frames[name]]
+        )
         stats[name] = (feats.mean(0), feats.std(0))
     for i, a in enumerate(CLASS_NAMES):
-        for b in CLASS_NAMES[i + 1:]:
+        for b in CLASS_NAMES[i + 1 :]:
             (ma, sa), (mb, sb) = stats[a], stats[b]
             separation = np.abs(ma - mb) / np.sqrt(0.5 * (sa**2 + sb**2))
             assert separation.max() > 3.0, (a, b, separation.round(2))  # measured min 5.2

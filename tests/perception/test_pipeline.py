@@ -61,8 +61,9 @@ def test_now_ahead_bookkeeping_and_unseen_ground(class_frames, shipped):
     seen = ahead_points(frame)[3]
     assert perception.map.observed(seen) and perception.now(np.r_[seen, 0.3]).max() > 0.8
     mixed = np.stack([behind, seen])
-    np.testing.assert_allclose(perception.ahead(mixed),
-                               0.5 * (perception.now(behind) + perception.now(seen)))
+    np.testing.assert_allclose(
+        perception.ahead(mixed), 0.5 * (perception.now(behind) + perception.now(seen))
+    )
     np.testing.assert_allclose(perception.ahead(mixed, observed_only=True), perception.now(seen))
     np.testing.assert_allclose(perception.ahead(np.zeros((0, 2))), 0.2)
     for other in class_frames["sand"][1:]:
@@ -104,8 +105,9 @@ def test_privileged_mode_returns_one_hot_of_the_true_class():
     assert len(np.unique(truth)) == N_CLASSES  # the testbed has every class
     for xy, label in zip(points[:40], truth[:40], strict=True):
         np.testing.assert_array_equal(perception.now(xy), np.eye(N_CLASSES)[label])
-    np.testing.assert_allclose(perception.ahead(points),
-                               np.bincount(truth, minlength=N_CLASSES) / len(points))
+    np.testing.assert_allclose(
+        perception.ahead(points), np.bincount(truth, minlength=N_CLASSES) / len(points)
+    )
     perception.update(None)
     assert perception.n_updates == 1 and perception.last_update_s >= 0
     with pytest.raises(ValueError, match="k must be 5"):

@@ -25,8 +25,9 @@ def test_unseen_cells_are_uniform_and_unobserved():
 def test_update_is_a_capped_running_weighted_average():
     m = SemanticMap(EXTENT, resolution=0.5, k=2, max_count=3.0)
     # Two points in one cell, one frame: averaged into one observation of weight 0.75.
-    n = m.update(np.array([[0.1, 0.1], [0.2, 0.3]]), np.array([[1.0, 0.0], [0.0, 1.0]]),
-                 np.array([1.0, 0.5]))
+    n = m.update(
+        np.array([[0.1, 0.1], [0.2, 0.3]]), np.array([[1.0, 0.0], [0.0, 1.0]]), np.array([1.0, 0.5])
+    )
     assert n == 1
     iy, ix, inside = m.cell_index(np.array([0.1, 0.1]))
     assert inside

@@ -32,12 +32,17 @@ MIN_PURITY = 0.9
 def _synthetic_patches(features, labels):
     n = len(labels)
     return PatchSet(
-        features=features.astype(np.float32), labels=labels.astype(np.int64),
-        label_share=np.ones(n, np.float32), distance=np.ones(n, np.float32),
-        chroma_spread=np.zeros(n, np.float32), frame=np.arange(n) // 10,
-        drive=np.zeros(n, np.int64), drives=(Drive("flat", None, 0, "heldout", 1),),
+        features=features.astype(np.float32),
+        labels=labels.astype(np.int64),
+        label_share=np.ones(n, np.float32),
+        distance=np.ones(n, np.float32),
+        chroma_spread=np.zeros(n, np.float32),
+        frame=np.arange(n) // 10,
+        drive=np.zeros(n, np.int64),
+        drives=(Drive("flat", None, 0, "heldout", 1),),
         feature_names=tuple(f"c{i}" for i in range(features.shape[1])),
-        encode_s=np.zeros((n + 9) // 10))
+        encode_s=np.zeros((n + 9) // 10),
+    )
 
 
 def test_cluster_class_table_counts():
@@ -67,13 +72,17 @@ def test_plan_drives_is_seeded_and_split():
     train_courses = {(d.course, d.course_seed) for d in a if d.split == "train"}
     held = [d for d in a if d.split == "heldout"]
     # held-out uniform and procedural courses are never trained on; testbed drives differ
-    assert all((d.course, d.course_seed) not in train_courses for d in held
-               if d.course != "testbed")
+    assert all(
+        (d.course, d.course_seed) not in train_courses for d in held if d.course != "testbed"
+    )
     assert {d.seed for d in held}.isdisjoint({d.seed for d in a if d.split == "train"})
 
 
-TINY = [Drive("uniform:grass", 5, 1, "train", 3), Drive("uniform:sand", 6, 2, "train", 3),
-        Drive("procedural", 7, 3, "heldout", 2)]
+TINY = [
+    Drive("uniform:grass", 5, 1, "train", 3),
+    Drive("uniform:sand", 6, 2, "train", 3),
+    Drive("procedural", 7, 3, "heldout", 2),
+]
 
 
 def test_training_is_deterministic_and_writes_params_and_metadata(tmp_path):
@@ -84,16 +93,27 @@ def test_training_is_deterministic_and_writes_params_and_metadata(tmp_path):
         gmms.append(TerrainGMM.load(out))
         assert (tmp_path / run / "metadata.json").exists()
     a, b = gmms
-    for name in ("feature_mean", "feature_std", "pca_components", "weights", "means",
-                 "precisions_cholesky"):
+    for name in (
+        "feature_mean",
+        "feature_std",
+        "pca_components",
+        "weights",
+        "means",
+        "precisions_cholesky",
+    ):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     meta = json.loads((tmp_path / "a" / "metadata.json").read_text())
-    assert meta["seed"] == 3 and meta["k"] == 2 and meta["command"].startswith(
-        "ado-gym train-perception")
+    assert (
+        meta["seed"] == 3
+        and meta["k"] == 2
+        and meta["command"].startswith("ado-gym train-perception")
+    )
     assert meta["sizes"]["frames"] == {"train": 6, "heldout": 2}
     assert meta["evaluated_on"] == "heldout"
-    assert meta["params_sha256"] == hashlib.sha256(
-        (tmp_path / "a" / "gmm.npz").read_bytes()).hexdigest()
+    assert (
+        meta["params_sha256"]
+        == hashlib.sha256((tmp_path / "a" / "gmm.npz").read_bytes()).hexdigest()
+    )
     assert np.asarray(meta["cluster_vs_class"]["confusion"]).shape == (2, 5)
     assert a.header["encoder"]["patch_px"] == 8 and a.feature_names == FEATURE_NAMES
 
@@ -112,10 +132,14 @@ def test_collected_patches_carry_true_labels():
 def test_shipped_classifier_is_pure_on_held_out_frames():
     """Frames from courses, texture seeds and drives the shipped fit never saw."""
     clf = TerrainGMM.load(DEFAULT_PARAMS_PATH)
-    drives = [Drive(f"uniform:{name}", 30_000 + c, 30_100 + c, "heldout", 2, 0.05)
-              for c, name in enumerate(CLASS_NAMES)]
-    drives += [Drive("testbed", None, 30_200, "heldout", 4),
-               Drive("procedural", 30_300, 30_301, "heldout", 3)]
+    drives = [
+        Drive(f"uniform:{name}", 30_000 + c, 30_100 + c, "heldout", 2, 0.05)
+        for c, name in enumerate(CLASS_NAMES)
+    ]
+    drives += [
+        Drive("testbed", None, 30_200, "heldout", 4),
+        Drive("procedural", 30_300, 30_301, "heldout", 3),
+    ]
     patches = collect_images(drives, progress=False)
     table = cluster_class_table(clf, patches)
     assert table["purity"] > MIN_PURITY, format_table(table)
@@ -143,8 +167,9 @@ def test_cli_parses_and_runs(monkeypatch, capsys, tmp_path):
     assert args.frames_per_drive == 12 and args.max_chroma_spread == train.MAX_CHROMA_SPREAD
     # Run on the tiny plan: the CLI path is exercised without 40 s of driving.
     monkeypatch.setattr(train, "plan_drives", lambda seed, frames: TINY)
-    assert main(["train-perception", "--seed", "2", "--k", "2",
-                 "--out", str(tmp_path / "g.npz")]) == 0
+    assert (
+        main(["train-perception", "--seed", "2", "--k", "2", "--out", str(tmp_path / "g.npz")]) == 0
+    )
     assert "purity" in capsys.readouterr().out
     meta = json.loads((tmp_path / "metadata.json").read_text())
     assert meta["seed"] == 2 and meta["command"].startswith("ado-gym train-perception --seed 2")

@@ -61,7 +61,7 @@ def test_path_field_agrees_with_the_exact_projection(name):
     field = PathField(path, course.extent)
     rng = np.random.default_rng(0)
     along = np.array([path.point_at(s) for s in rng.uniform(0, path.length, 2000)])
-    pts = along + rng.normal(0.0, 0.4, (2000, 2))          # within about 1 m of the path
+    pts = along + rng.normal(0.0, 0.4, (2000, 2))  # within about 1 m of the path
     progress, cross, tangent = path.project(pts)
     dist, s, cos_t, sin_t = field.sample(torch.tensor(pts, dtype=torch.float32)).numpy().T
     # bilinear on a 0.1 m grid: errors of about a centimetre, larger only near corners

@@ -16,16 +16,20 @@ def stacked_reference_cost(cost: PathCost, states, controls):
     """The cost written over stacked trailing axes, as first implemented."""
     w = cost.weights
     xy = states[:, 1:, :2]
-    f = cost.field.sample(xy)                                   # (K, H, 4)
-    heading_err = 1.0 - (f[..., 2] * torch.cos(states[:, 1:, 5])
-                         + f[..., 3] * torch.sin(states[:, 1:, 5]))
+    f = cost.field.sample(xy)  # (K, H, 4)
+    heading_err = 1.0 - (
+        f[..., 2] * torch.cos(states[:, 1:, 5]) + f[..., 3] * torch.sin(states[:, 1:, 5])
+    )
     tilt = states[:, 1:, 3:5].abs()
     excess = (tilt - w.attitude_soft).clamp(min=0.0)
-    running = (w.path * f[..., 0] + w.heading * heading_err
-               + w.attitude * (excess**2).sum(-1)
-               + w.rollover * (tilt.max(-1).values > w.rollover_limit).float()
-               + w.off_map * (~cost.terrain.contains(xy, w.map_margin)).float()
-               + w.reverse * (-controls[..., 0]).clamp(min=0.0))
+    running = (
+        w.path * f[..., 0]
+        + w.heading * heading_err
+        + w.attitude * (excess**2).sum(-1)
+        + w.rollover * (tilt.max(-1).values > w.rollover_limit).float()
+        + w.off_map * (~cost.terrain.contains(xy, w.map_margin)).float()
+        + w.reverse * (-controls[..., 0]).clamp(min=0.0)
+    )
     s = f[..., 1]
     inside = (s >= cost.s0 - 1.0) & (s <= cost.s0 + w.corridor_ahead)
     running = running + w.corridor * (~inside).float()
@@ -35,8 +39,11 @@ def stacked_reference_cost(cost: PathCost, states, controls):
         to_goal = torch.linalg.vector_norm(xy - cost.goal, dim=-1)
         reached = torch.cumsum((to_goal <= w.goal_radius).float(), dim=1) > 0
         running = running * (~reached).float()
-        total = (total + w.goal * to_goal[:, -1] * (~reached[:, -1]).float()
-                 - w.goal_reach * reached[:, -1].float())
+        total = (
+            total
+            + w.goal * to_goal[:, -1] * (~reached[:, -1]).float()
+            - w.goal_reach * reached[:, -1].float()
+        )
     return running.mean(1) + total
 
 
@@ -47,7 +54,7 @@ def test_cost_equals_the_stacked_form_bit_for_bit_for_every_model_layout():
     cost = PathCost(PathField(path, course.extent), terrain)
     g = torch.Generator().manual_seed(0)
     k, h = 300, 12
-    for model in load_library():        # M1 and M2/M3 return differently permuted states
+    for model in load_library():  # M1 and M2/M3 return differently permuted states
         for s0 in (3.0, path.length - 2.0):  # mid-course, and the goal branch
             p = path.point_at(s0)
             x0 = torch.zeros(k, 12)
@@ -72,8 +79,10 @@ def test_cost_equals_the_stacked_form_bit_for_bit_for_every_model_layout():
             broken = states.clone()
             broken[-2, 4, 3] = float("nan")
             broken[-2, 4, 4] = 1.0
-            assert cost(broken, controls)[-2].isnan() and stacked_reference_cost(
-                cost, broken, controls)[-2].isnan()
+            assert (
+                cost(broken, controls)[-2].isnan()
+                and stacked_reference_cost(cost, broken, controls)[-2].isnan()
+            )
 
 
 def test_cost_under_autograd_raises_a_clear_error():
@@ -150,8 +159,9 @@ def test_each_cost_term_pushes_the_right_way_by_its_weight():
         return c(states, u)
 
     clean = along(2.0, 4.0)
-    base, off, turned, short = costs(clean, along(2.0, 4.0, offset=0.3),
-                                     along(2.0, 4.0, yaw=math.pi / 2), along(2.0, 2.5))
+    base, off, turned, short = costs(
+        clean, along(2.0, 4.0, offset=0.3), along(2.0, 4.0, yaw=math.pi / 2), along(2.0, 2.5)
+    )
     # 0.3 m off the path on every step: + w.path * 0.3 (bilinear lookup of the distance)
     assert 0.8 * w.path * 0.3 < off - base < 1.2 * w.path * 0.3
     # heading across the path: 1 - cos(90 deg) = 1 per step
@@ -165,12 +175,13 @@ def test_each_cost_term_pushes_the_right_way_by_its_weight():
     # reversing: w.reverse per unit of negative throttle
     reverse = torch.zeros(1, h, 2)
     reverse[..., 0] = -0.5
-    assert torch.isclose(costs(clean, controls=reverse) - base,
-                         torch.tensor(w.reverse * 0.5), atol=1e-5)
+    assert torch.isclose(
+        costs(clean, controls=reverse) - base, torch.tensor(w.reverse * 0.5), atol=1e-5
+    )
     # off the map: only the off-map weight tells the two apart, on the steps outside
     x_max = terrain.origin[0] + (terrain.shape[1] - 1) * terrain.resolution
     outside = clean.clone()
-    outside[h // 2 + 1:, 0] = x_max + 1.0
+    outside[h // 2 + 1 :, 0] = x_max + 1.0
     no_off_map = dataclasses.replace(w, off_map=0.0)
     delta = costs(outside) - costs(outside, weights=no_off_map)
     assert torch.isclose(delta, torch.tensor(w.off_map * (h // 2) / h), atol=1e-4)

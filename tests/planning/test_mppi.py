@@ -25,6 +25,7 @@ class Integrator:
 def quadratic_cost(goal, effort):
     def cost(states, controls):
         return (states[:, -1, 0] - goal) ** 2 + effort * (controls[..., 0] ** 2).sum(1)
+
     return cost
 
 
@@ -32,8 +33,9 @@ TERRAIN = TerrainMap(torch.zeros(4, 4), (0.0, 0.0), 1.0)
 
 
 def test_converges_to_the_known_optimum_of_a_linear_quadratic_problem():
-    cfg = MPPIConfig(samples=2000, horizon=10, model_dt=0.1, sigma=(0.3, 0.1), temperature=0.01,
-                     smoothing=0.0)
+    cfg = MPPIConfig(
+        samples=2000, horizon=10, model_dt=0.1, sigma=(0.3, 0.1), temperature=0.01, smoothing=0.0
+    )
     mppi = MPPI(cfg)
     goal, effort, h, dt = 0.5, 0.01, 10, 0.1
     # minimise (h dt u - goal)^2 + effort h u^2 over a constant u
@@ -78,9 +80,18 @@ def test_warm_start_shift_is_fractional():
     assert mppi.nominal[3, 0] == pytest.approx(4.5)  # the end is held
 
 
-@pytest.mark.parametrize("bad", [dict(samples=0), dict(horizon=0), dict(sigma=(-0.1, 0.2)),
-                                 dict(temperature=0.0), dict(smoothing=1.0),
-                                 dict(u_min=(1.0, -1.0), u_max=(0.5, 1.0)), dict(samples=2.5)])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(samples=0),
+        dict(horizon=0),
+        dict(sigma=(-0.1, 0.2)),
+        dict(temperature=0.0),
+        dict(smoothing=1.0),
+        dict(u_min=(1.0, -1.0), u_max=(0.5, 1.0)),
+        dict(samples=2.5),
+    ],
+)
 def test_invalid_configs_raise(bad):
     with pytest.raises(ValueError, match="MPPIConfig"):
         MPPIConfig(**bad)
@@ -97,12 +108,14 @@ def test_executed_command_stays_within_bounds_when_the_mean_rounds_over():
     as 1.0000001, which the actuators reject; the executed u0 is clamped to the bounds."""
     overshoots = 0
     for seed in range(10):
-        cfg = MPPIConfig(samples=101, horizon=1, model_dt=0.1, sigma=(0.5, 100.0),
-                         smoothing=0.0, temperature=1.0)
+        cfg = MPPIConfig(
+            samples=101, horizon=1, model_dt=0.1, sigma=(0.5, 100.0), smoothing=0.0, temperature=1.0
+        )
         mppi = MPPI(cfg)
         mppi.reset(seed)
-        result = mppi.plan(torch.zeros(12), Integrator(0.1), TERRAIN,
-                           lambda s, c: -1000 * c[..., 1].sum(1))
+        result = mppi.plan(
+            torch.zeros(12), Integrator(0.1), TERRAIN, lambda s, c: -1000 * c[..., 1].sum(1)
+        )
         overshoots += int(result.nominal[0, 1] > 1.0)
         assert -1.0 <= float(result.u0[1]) <= 1.0
         assert float(result.u0[1]) == pytest.approx(1.0)
@@ -139,12 +152,15 @@ def test_sampled_controls_are_nominal_plus_noise_clamped_with_the_throttle_cap()
     assert controls[..., 0].max() == 0.4 and controls[..., 1].max() > 0.4  # the cap bites
 
 
-@pytest.mark.parametrize("cap, u_min, expected_low", [
-    (float("nan"), -1.0, None),   # a NaN cap is no cap
-    (-2.0, -1.0, -1.0),           # a cap below the lower bound leaves the lower bound
-    (0.1, 0.2, 0.2),
-    (5.0, -1.0, None),            # a cap above the upper bound changes nothing
-])
+@pytest.mark.parametrize(
+    "cap, u_min, expected_low",
+    [
+        (float("nan"), -1.0, None),  # a NaN cap is no cap
+        (-2.0, -1.0, -1.0),  # a cap below the lower bound leaves the lower bound
+        (0.1, 0.2, 0.2),
+        (5.0, -1.0, None),  # a cap above the upper bound changes nothing
+    ],
+)
 def test_throttle_cap_edge_cases_clamp_as_max_of_min(cap, u_min, expected_low):
     """The per-channel clamp equals max(min(x, cap), u_min) with the cap taken if below u_max."""
     cfg = MPPIConfig(samples=200, horizon=6, sigma=(0.8, 0.8), seed=3, u_min=(u_min, -1.0))

@@ -21,11 +21,12 @@ NEW_SELECTORS = ("random", "egreedy", "ucb1", "thompson", "linucb", "hedge", "or
 def fake_obs(terrain=None, cost=(0.1, 0.5, 0.9), active=0):
     """An observation with the env's keys and shapes (n = 3, K = 5)."""
     terrain = np.full(K, 1.0 / K) if terrain is None else terrain
-    return {"active_model": np.eye(N, dtype=np.float32)[active],
-            "terrain_now": np.asarray(terrain, np.float32),
-            "competence": np.concatenate([np.full(N, 0.3), np.full(N, 0.01),
-                                          cost]).astype(np.float32),
-            "competence_map": np.zeros(2 * N * K, np.float32)}
+    return {
+        "active_model": np.eye(N, dtype=np.float32)[active],
+        "terrain_now": np.asarray(terrain, np.float32),
+        "competence": np.concatenate([np.full(N, 0.3), np.full(N, 0.01), cost]).astype(np.float32),
+        "competence_map": np.zeros(2 * N * K, np.float32),
+    }
 
 
 def play(selector, means, steps, seed, noise=0.5):
@@ -46,9 +47,14 @@ def play(selector, means, steps, seed, noise=0.5):
     return actions
 
 
-@pytest.mark.parametrize("make", [lambda: EpsilonGreedySelector(0.1),
-                                  lambda: UCB1Selector(1.0),
-                                  lambda: ThompsonSelector(1.0, 0.25)])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: EpsilonGreedySelector(0.1),
+        lambda: UCB1Selector(1.0),
+        lambda: ThompsonSelector(1.0, 0.25),
+    ],
+)
 def test_bandits_estimate_the_means_and_pull_the_best_arm_most(make):
     means = np.array([0.2, 0.8, 0.5])
     selector = make()
@@ -73,9 +79,9 @@ def test_ucb1_regret_grows_sublinearly():
 
 def test_linucb_learns_the_best_arm_per_terrain():
     # best arm differs by terrain cluster: 0, 1, 2, 0, 1
-    means = np.array([[1.0, 0.2, 0.4, 0.9, 0.1],
-                      [0.3, 1.0, 0.2, 0.4, 0.8],
-                      [0.1, 0.5, 1.0, 0.3, 0.2]])
+    means = np.array(
+        [[1.0, 0.2, 0.4, 0.9, 0.1], [0.3, 1.0, 0.2, 0.4, 0.8], [0.1, 0.5, 1.0, 0.3, 0.2]]
+    )
     selector = LinUCBSelector(alpha=0.5)
     selector.reset(0)
     rng = np.random.default_rng(7)
@@ -125,8 +131,9 @@ def test_oracle_picks_the_lowest_recent_error():
     assert oracle.select(fake_obs(active=2), {"errors": np.full(N, UNSCORED)}) == 2
     assert oracle.select(fake_obs(), {"errors": np.array([0.4, UNSCORED, 0.3])}) == 2
     weighted = WindowOracleSelector(compute_weight=1.0)
-    assert weighted.select(fake_obs(cost=(0.1, 0.5, 0.9)),
-                           {"errors": np.array([0.4, 0.35, 0.3])}) == 0
+    assert (
+        weighted.select(fake_obs(cost=(0.1, 0.5, 0.9)), {"errors": np.array([0.4, 0.35, 0.3])}) == 0
+    )
 
 
 @pytest.mark.parametrize("name", NEW_SELECTORS)
@@ -154,8 +161,10 @@ def test_make_selector_parameters_and_errors():
     assert make_selector("ucb1:c=2").c == 2.0
     hedge = make_selector("hedge:eta=0.1,greedy=1")
     assert hedge.eta == 0.1 and hedge.greedy
-    with pytest.raises(ValueError, match="valid selectors: .*egreedy.*hedge.*linucb.*oracle"
-                                         ".*random.*thompson.*ucb1"):
+    with pytest.raises(
+        ValueError,
+        match="valid selectors: .*egreedy.*hedge.*linucb.*oracle.*random.*thompson.*ucb1",
+    ):
         make_selector("ucb2")
     with pytest.raises(ValueError, match="no parameter 'alpha'; valid: c"):
         make_selector("ucb1:alpha=1")

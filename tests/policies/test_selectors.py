@@ -8,9 +8,11 @@ from ado_gym.policies.base import make_selector, selector_names
 
 def obs_from(cm: CompetenceMap, p_ahead):
     e_k, v_k = cm.estimates()
-    return {"competence": np.concatenate([cm.E, cm.V, cm.C]).astype(np.float32),
-            "competence_map": np.concatenate([e_k.ravel(), v_k.ravel()]).astype(np.float32),
-            "terrain_ahead": np.asarray(p_ahead, np.float32)}
+    return {
+        "competence": np.concatenate([cm.E, cm.V, cm.C]).astype(np.float32),
+        "competence_map": np.concatenate([e_k.ravel(), v_k.ravel()]).astype(np.float32),
+        "terrain_ahead": np.asarray(p_ahead, np.float32),
+    }
 
 
 def test_ado_selectors_reproduce_the_orchestrator_argmin():
@@ -55,8 +57,21 @@ def test_bad_names_and_parameters_list_the_valid_ones():
 
 def test_registry_has_every_selector_of_the_benchmark():
     assert set(selector_names()) >= {
-        "fixed-m1", "fixed-m2", "fixed-m3", "ado-reactive", "ado-proactive", "egreedy", "ucb1",
-        "thompson", "linucb", "hedge", "ppo", "dqn", "random", "oracle"}
+        "fixed-m1",
+        "fixed-m2",
+        "fixed-m3",
+        "ado-reactive",
+        "ado-proactive",
+        "egreedy",
+        "ucb1",
+        "thompson",
+        "linucb",
+        "hedge",
+        "ppo",
+        "dqn",
+        "random",
+        "oracle",
+    }
 
 
 def test_shipped_ppo_selector_loads():

@@ -56,8 +56,16 @@ def test_the_planted_payload_is_live_and_only_trust_runs_it(tmp_path):
 
 def test_the_corruption_suite_covers_every_shipped_artefact():
     groups = {c.group for c in CASES if c.group.startswith("Corrupt files: ")}
-    for name in ("M2 weights", "M3 weights", "perception parameters", "competence map",
-                 "latency profile", "PPO selector", "episode log", "dataset"):
+    for name in (
+        "M2 weights",
+        "M3 weights",
+        "perception parameters",
+        "competence map",
+        "latency profile",
+        "PPO selector",
+        "episode log",
+        "dataset",
+    ):
         assert any(name in g for g in groups), name
     flips = [c for c in CASES if "flipped" in c.name]
     assert len(flips) >= 8 * 30

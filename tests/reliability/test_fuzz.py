@@ -23,15 +23,19 @@ FAST = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCh
 
 #: Values a user (or a JSON file) might put anywhere.
 ANY = st.one_of(
-    st.none(), st.booleans(), st.integers(-10**12, 10**12),
-    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=12),
-    st.sampled_from(["testbed", "fast", "paper", "camera", "jetson", "profile:", "zero", "1",
-                     "nan", "no", ""]),
-    st.lists(st.integers(-3, 3), max_size=3), st.dictionaries(st.text(max_size=5),
-                                                               st.integers(), max_size=2))
+    st.none(),
+    st.booleans(),
+    st.integers(-(10**12), 10**12),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=12),
+    st.sampled_from(
+        ["testbed", "fast", "paper", "camera", "jetson", "profile:", "zero", "1", "nan", "no", ""]
+    ),
+    st.lists(st.integers(-3, 3), max_size=3),
+    st.dictionaries(st.text(max_size=5), st.integers(), max_size=2),
+)
 FIELDS = [f for f in EnvConfig.__dataclass_fields__]
-ENV_KWARGS = st.dictionaries(st.sampled_from(FIELDS + ["colour", "reward.time"]), ANY,
-                             max_size=4)
+ENV_KWARGS = st.dictionaries(st.sampled_from(FIELDS + ["colour", "reward.time"]), ANY, max_size=4)
 
 
 def _one_line(exc: Exception) -> None:
@@ -64,8 +68,13 @@ def test_env_kwargs_give_a_valid_config_or_a_config_error(kwargs):
 
 
 @FAST
-@given(st.dictionaries(st.sampled_from(["progress", "time", "error", "compute", "failure",
-                                        "goal", "gain"]), ANY, max_size=3))
+@given(
+    st.dictionaries(
+        st.sampled_from(["progress", "time", "error", "compute", "failure", "goal", "gain"]),
+        ANY,
+        max_size=3,
+    )
+)
 def test_reward_weights_are_checked_at_construction(reward):
     try:
         cfg = EnvConfig.from_kwargs(reward=reward)
@@ -76,10 +85,14 @@ def test_reward_weights_are_checked_at_construction(reward):
         _valid(cfg)
 
 
-JSON = st.recursive(st.one_of(st.none(), st.booleans(), st.integers(), st.floats(),
-                              st.text(max_size=6)),
-                    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(
-                        st.sampled_from(FIELDS + ["x"]), inner, max_size=3), max_leaves=6)
+JSON = st.recursive(
+    st.one_of(st.none(), st.booleans(), st.integers(), st.floats(), st.text(max_size=6)),
+    lambda inner: (
+        st.lists(inner, max_size=3)
+        | st.dictionaries(st.sampled_from(FIELDS + ["x"]), inner, max_size=3)
+    ),
+    max_leaves=6,
+)
 
 
 @FAST
@@ -93,9 +106,13 @@ def test_env_kwargs_json_of_the_batch_commands(value, env_id):
 
 
 _STUB = types.SimpleNamespace(n=3, model_names=("M1", "M2", "M3"))
-ACTIONS = st.one_of(ANY, st.integers(-5, 8).map(np.int64), st.floats(width=32).map(np.float32),
-                    st.lists(st.integers(0, 2), min_size=0, max_size=3).map(np.array),
-                    st.integers(0, 2).map(lambda i: np.array([[i]])))
+ACTIONS = st.one_of(
+    ANY,
+    st.integers(-5, 8).map(np.int64),
+    st.floats(width=32).map(np.float32),
+    st.lists(st.integers(0, 2), min_size=0, max_size=3).map(np.array),
+    st.integers(0, 2).map(lambda i: np.array([[i]])),
+)
 
 
 @settings(max_examples=300, deadline=None)
@@ -116,9 +133,17 @@ NAMES = [n for n in selector_names() if n not in ("ppo", "dqn")]  # ppo/dqn read
 def specs(draw):
     name = draw(st.sampled_from(NAMES + ["nope", ""]))
     keys = list(_REGISTRY.get(name, (None, {}, None))[1]) + ["zzz"]
-    items = draw(st.lists(st.tuples(st.sampled_from(keys), st.sampled_from(
-        ["0", "1", "-1", "0.5", "nan", "inf", "-inf", "1e400", "x", "", "2", "10"])),
-        max_size=3))
+    items = draw(
+        st.lists(
+            st.tuples(
+                st.sampled_from(keys),
+                st.sampled_from(
+                    ["0", "1", "-1", "0.5", "nan", "inf", "-inf", "1e400", "x", "", "2", "10"]
+                ),
+            ),
+            max_size=3,
+        )
+    )
     sep = draw(st.sampled_from([":", ":", "::", ""]))
     return name + (sep + ",".join(f"{k}={v}" for k, v in items) if items else "")
 
@@ -150,9 +175,11 @@ def test_counts_of_the_entry_points_are_checked_first(seconds, seeds, px):
     episode is driven (their checks run first; valid numbers are not driven here)."""
     from ado_gym.config import check_number
 
-    for name, value, kw in (("--seconds", seconds, {"low": 0.0, "low_open": True}),
-                            ("--seeds", seeds, {"low": 1, "integer": True}),
-                            ("px_per_m", px, {"low": 0.0, "high": 1024, "low_open": True})):
+    for name, value, kw in (
+        ("--seconds", seconds, {"low": 0.0, "low_open": True}),
+        ("--seeds", seeds, {"low": 1, "integer": True}),
+        ("px_per_m", px, {"low": 0.0, "high": 1024, "low_open": True}),
+    ):
         try:
             v = check_number(name, value, **kw)
         except ConfigError as exc:

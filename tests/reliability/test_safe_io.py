@@ -49,7 +49,10 @@ def test_install_folder_replaces_the_set_as_one_unit(tmp_path):
     aio.install_folder(dest, {"a.npz": b"1", "b.npz": b"2"})
     aio.install_folder(dest, {"a.npz": b"3", "b.npz": b"4", "metadata.json": b"{}"})
     assert {p.name: p.read_bytes() for p in dest.iterdir()} == {
-        "a.npz": b"3", "b.npz": b"4", "metadata.json": b"{}"}
+        "a.npz": b"3",
+        "b.npz": b"4",
+        "metadata.json": b"{}",
+    }
     assert [p.name for p in tmp_path.iterdir()] == ["weights"]  # no temp folder left
 
 
@@ -72,10 +75,16 @@ def test_check_writable_refuses_before_any_work(tmp_path):
 
 
 def test_folder_lock_is_exclusive_across_processes_and_released_on_exit(tmp_path):
-    code = ("import sys; from ado_gym.io import FolderLock; FolderLock(sys.argv[1]).acquire(); "
-            "print('held', flush=True); sys.stdin.read()")
-    holder = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)],
-                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    code = (
+        "import sys; from ado_gym.io import FolderLock; FolderLock(sys.argv[1]).acquire(); "
+        "print('held', flush=True); sys.stdin.read()"
+    )
+    holder = subprocess.Popen(
+        [sys.executable, "-c", code, str(tmp_path)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "held"
         with pytest.raises(AdoGymError, match=f"in use by .*pid {holder.pid}"):
@@ -94,7 +103,8 @@ def test_training_commands_do_not_write_into_the_package_by_default():
     from ado_gym.training.train_models import DEFAULT_OUT, out_dir_for
 
     assert out_dir_for(None) == DEFAULT_OUT and not os.path.abspath(DEFAULT_OUT).startswith(
-        os.path.dirname(WEIGHTS_DIR))
+        os.path.dirname(WEIGHTS_DIR)
+    )
     assert out_dir_for(None, install=True) == WEIGHTS_DIR and out_dir_for("x", True) == "x"
     assert os.path.abspath(ptrain.DEFAULT_OUT) != os.path.abspath(DEFAULT_PARAMS_PATH)
 
@@ -106,10 +116,13 @@ class _TinyEnv(gym.Env):
         from ado_gym.envs.ado_offroad import _VEHICLE_HIGH, _VEHICLE_LOW
 
         box = gym.spaces.Box
-        self.observation_space = gym.spaces.Dict({
-            "competence": box(0, 10, (9,), np.float32), "vehicle": box(
-                _VEHICLE_LOW, _VEHICLE_HIGH, dtype=np.float32),
-            "terrain_ahead": box(0, 1, (5,), np.float32)})
+        self.observation_space = gym.spaces.Dict(
+            {
+                "competence": box(0, 10, (9,), np.float32),
+                "vehicle": box(_VEHICLE_LOW, _VEHICLE_HIGH, dtype=np.float32),
+                "terrain_ahead": box(0, 1, (5,), np.float32),
+            }
+        )
         self.action_space = gym.spaces.Discrete(3)
 
     def reset(self, *, seed=None, options=None):
@@ -129,8 +142,13 @@ def test_policy_files_load_without_unpickling_and_act_as_sb3(tmp_path, algo):
     from ado_gym.training.train_selector import save_model
 
     cls = PPO if algo == "ppo" else DQN
-    model = cls("MultiInputPolicy", _TinyEnv(), seed=0, device="cpu",
-                policy_kwargs={"net_arch": [16, 16], "activation_fn": torch.nn.Tanh})
+    model = cls(
+        "MultiInputPolicy",
+        _TinyEnv(),
+        seed=0,
+        device="cpu",
+        policy_kwargs={"net_arch": [16, 16], "activation_fn": torch.nn.Tanh},
+    )
     path = str(tmp_path / "model.zip")
     save_model(model, path, algo)
     with zipfile.ZipFile(path) as zf:

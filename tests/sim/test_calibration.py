@@ -9,8 +9,7 @@ from ado_gym.sim.calibration import fit_time_constant, step_response
 
 def test_fit_time_constant_recovers_a_known_lag():
     t = np.arange(1, 51) * 0.02
-    assert fit_time_constant(t, 2.0 * (1 - np.exp(-t / 0.12)), 2.0) == pytest.approx(0.12,
-                                                                                         abs=1e-3)
+    assert fit_time_constant(t, 2.0 * (1 - np.exp(-t / 0.12)), 2.0) == pytest.approx(0.12, abs=1e-3)
 
 
 def test_dynamics_config_matches_the_measured_step_responses():

@@ -25,13 +25,20 @@ def _quadrant_course():
     """A 4 x 4 m flat course whose quadrants carry different classes."""
     n = 81
     labels = np.zeros((n, n), dtype=np.uint8)
-    labels[: n // 2, : n // 2] = 0   # south-west: concrete
-    labels[: n // 2, n // 2:] = 2    # south-east: sand
-    labels[n // 2:, : n // 2] = 1    # north-west: grass
-    labels[n // 2:, n // 2:] = 4     # north-east: rock
-    return Course(name="quadrants", heights=np.zeros((n, n)), labels=labels, resolution=0.05,
-                  origin=(-2.0, -2.0), start=(0.0, 0.0, 0.0), goal=(1.0, 1.0),
-                  waypoints=np.array([[0.0, 0.0], [1.0, 1.0]]))
+    labels[: n // 2, : n // 2] = 0  # south-west: concrete
+    labels[: n // 2, n // 2 :] = 2  # south-east: sand
+    labels[n // 2 :, : n // 2] = 1  # north-west: grass
+    labels[n // 2 :, n // 2 :] = 4  # north-east: rock
+    return Course(
+        name="quadrants",
+        heights=np.zeros((n, n)),
+        labels=labels,
+        resolution=0.05,
+        origin=(-2.0, -2.0),
+        start=(0.0, 0.0, 0.0),
+        goal=(1.0, 1.0),
+        waypoints=np.array([[0.0, 0.0], [1.0, 1.0]]),
+    )
 
 
 def test_texture_orientation_in_a_top_down_render(make_world):
@@ -47,6 +54,6 @@ def test_texture_orientation_in_a_top_down_render(make_world):
     q = size // 4
     expected = {(q, q): 1, (q, 3 * q): 4, (3 * q, q): 0, (3 * q, 3 * q): 2}  # (row, col): class
     for (row, col), cls in expected.items():
-        mean = img[row - 4:row + 4, col - 4:col + 4].reshape(-1, 3).mean(0)
+        mean = img[row - 4 : row + 4, col - 4 : col + 4].reshape(-1, 3).mean(0)
         nearest = np.argmin([np.linalg.norm(mean - t.texture.base_rgb) for t in TERRAIN_CLASSES])
         assert nearest == cls, f"pixel {(row, col)} looks like {TERRAIN_CLASSES[nearest].name}"

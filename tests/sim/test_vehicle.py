@@ -72,8 +72,9 @@ def test_rock_jolts_the_vehicle(make_world):
     assert jolt("rock") > 4.0 * jolt("concrete")
 
 
-@pytest.mark.parametrize("bad", [(float("nan"), 0.0), (0.0, float("nan")), (1.5, 0.0),
-                                 (0.0, -1.01), ("fast", 0.0)])
+@pytest.mark.parametrize(
+    "bad", [(float("nan"), 0.0), (0.0, float("nan")), (1.5, 0.0), (0.0, -1.01), ("fast", 0.0)]
+)
 def test_invalid_controls_raise(make_world, bad):
     world = make_world(uniform("concrete"))
     with pytest.raises(ValueError, match="must be a finite number in"):

@@ -32,9 +32,15 @@ def test_unknown_course_lists_valid_names():
         make_course("moon")
 
 
-@pytest.mark.parametrize("kwargs", [dict(size_m=8.0, resolution_m=0.07),
-                                    dict(size_m=-1.0), dict(resolution_m=0.0),
-                                    dict(size_m=0.5, resolution_m=0.05)])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(size_m=8.0, resolution_m=0.07),
+        dict(size_m=-1.0),
+        dict(resolution_m=0.0),
+        dict(size_m=0.5, resolution_m=0.05),
+    ],
+)
 def test_invalid_grid_raises(kwargs):
     with pytest.raises(ValueError, match="resolution_m|size_m"):
         TerrainConfig(**kwargs)
@@ -53,11 +59,19 @@ def test_named_course_goal_is_reachable(courses, name):
     cost = np.where(mask, 1.0, np.inf)
 
     def cell(xy):
-        return (int(round((xy[1] - course.origin[1]) / course.resolution)),
-                int(round((xy[0] - course.origin[0]) / course.resolution)))
+        return (
+            int(round((xy[1] - course.origin[1]) / course.resolution)),
+            int(round((xy[0] - course.origin[0]) / course.resolution)),
+        )
 
-    assert astar(cost[::2, ::2], tuple(v // 2 for v in cell(course.start[:2])),
-                 tuple(v // 2 for v in cell(course.goal))) is not None
+    assert (
+        astar(
+            cost[::2, ::2],
+            tuple(v // 2 for v in cell(course.start[:2])),
+            tuple(v // 2 for v in cell(course.goal)),
+        )
+        is not None
+    )
     # and the reference path itself is drivable, starts at start and ends at the goal
     assert check_drivable(course) <= MAX_PATH_SLOPE
     np.testing.assert_allclose(course.waypoints[0], course.start[:2])

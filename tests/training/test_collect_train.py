@@ -24,8 +24,21 @@ def test_episode_recording_is_deterministic():
 def test_collect_resumes_and_train_models_writes_loadable_weights(tmp_path, capsys):
     out = str(tmp_path / "d.npz")
     # the command as a user runs it: one episode per kind of course of the default plan
-    collect_cmd = ["collect", "--out", out, "--train-courses", "1", "--heldout-courses", "1",
-                   "--named-repeats", "1", "--seconds", "3", "--workers", "1"]
+    collect_cmd = [
+        "collect",
+        "--out",
+        out,
+        "--train-courses",
+        "1",
+        "--heldout-courses",
+        "1",
+        "--named-repeats",
+        "1",
+        "--seconds",
+        "3",
+        "--workers",
+        "1",
+    ]
     assert main(collect_cmd) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["episodes"] == 5 and summary["courses"] == {"train": 3, "heldout": 2}
@@ -41,8 +54,24 @@ def test_collect_resumes_and_train_models_writes_loadable_weights(tmp_path, caps
         assert {"flat", "rocky", "testbed"} <= set(data["course_names"].tolist())
 
     weights = tmp_path / "w"
-    assert main(["train-models", "--data", out, "--out", str(weights), "--iters", "4",
-                 "--m3-iters", "4", "--ae-iters", "2"]) == 0
+    assert (
+        main(
+            [
+                "train-models",
+                "--data",
+                out,
+                "--out",
+                str(weights),
+                "--iters",
+                "4",
+                "--m3-iters",
+                "4",
+                "--ae-iters",
+                "2",
+            ]
+        )
+        == 0
+    )
     assert "M1 / M3" in capsys.readouterr().out
     meta = json.loads((weights / "metadata.json").read_text())
     assert meta["command"].startswith("ado-gym train-models") and meta["seed"] == 0
@@ -53,8 +82,26 @@ def test_collect_resumes_and_train_models_writes_loadable_weights(tmp_path, caps
     # same seed, same weights, bit for bit; another seed, other weights
     again, other = tmp_path / "w_again", tmp_path / "w_seed1"
     for folder, seed in ((again, "0"), (other, "1")):
-        assert main(["train-models", "--data", out, "--out", str(folder), "--iters", "4",
-                     "--m3-iters", "4", "--ae-iters", "2", "--seed", seed]) == 0
+        assert (
+            main(
+                [
+                    "train-models",
+                    "--data",
+                    out,
+                    "--out",
+                    str(folder),
+                    "--iters",
+                    "4",
+                    "--m3-iters",
+                    "4",
+                    "--ae-iters",
+                    "2",
+                    "--seed",
+                    seed,
+                ]
+            )
+            == 0
+        )
     for name in ("m2_residual.npz", "m3_terrain.npz"):
         first, _ = read_weights(str(weights / name))
         same, _ = read_weights(str(again / name))
@@ -64,8 +111,9 @@ def test_collect_resumes_and_train_models_writes_loadable_weights(tmp_path, caps
         assert not all(torch.equal(first[k], differ[k]) for k in first)
     library = load_library(str(weights))
     x0 = torch.zeros(2, 12)
-    out_states = library[2].rollout(x0, torch.zeros(2, 3, 2),
-                                    TerrainMap.from_course(make_course("flat")))
+    out_states = library[2].rollout(
+        x0, torch.zeros(2, 3, 2), TerrainMap.from_course(make_course("flat"))
+    )
     assert out_states.shape == (2, 4, 12)
 
 

@@ -17,9 +17,18 @@ SHORT = {"max_seconds": 2.0}
 @pytest.fixture(scope="module")
 def ppo_run(tmp_path_factory):
     out = str(tmp_path_factory.mktemp("ppo"))
-    cfg = TrainConfig(algo="ppo", timesteps=96, n_envs=1, seed=0, env_kwargs=SHORT,
-                      hyperparams={"n_steps": 48, "batch_size": 16, "n_epochs": 2},
-                      eval_freq=48, eval_episodes=1, checkpoint_freq=48, progress_bar=False)
+    cfg = TrainConfig(
+        algo="ppo",
+        timesteps=96,
+        n_envs=1,
+        seed=0,
+        env_kwargs=SHORT,
+        hyperparams={"n_steps": 48, "batch_size": 16, "n_epochs": 2},
+        eval_freq=48,
+        eval_episodes=1,
+        checkpoint_freq=48,
+        progress_bar=False,
+    )
     meta = train_selector(cfg, out, command="test")
     return out, meta
 
@@ -27,8 +36,13 @@ def ppo_run(tmp_path_factory):
 def test_ppo_trains_saves_and_loads_as_a_selector(ppo_run):
     out, meta = ppo_run
     assert meta["timesteps"] >= 96 and meta["steps_per_second"] > 0
-    for name in ("model.zip", "config.json", "learning_curve.png", "best/best_model.zip",
-                 "eval/evaluations.npz"):
+    for name in (
+        "model.zip",
+        "config.json",
+        "learning_curve.png",
+        "best/best_model.zip",
+        "eval/evaluations.npz",
+    ):
         assert os.path.exists(os.path.join(out, name)), name
     assert os.listdir(os.path.join(out, "checkpoints"))
     assert os.listdir(os.path.join(out, "tb"))
@@ -46,9 +60,16 @@ def test_ppo_trains_saves_and_loads_as_a_selector(ppo_run):
 
 
 def test_dqn_trains_a_few_steps(tmp_path):
-    cfg = TrainConfig(algo="dqn", timesteps=64, n_envs=1, env_kwargs=SHORT,
-                      hyperparams={"learning_starts": 16, "buffer_size": 1000},
-                      eval_freq=0, checkpoint_freq=0, progress_bar=False)
+    cfg = TrainConfig(
+        algo="dqn",
+        timesteps=64,
+        n_envs=1,
+        env_kwargs=SHORT,
+        hyperparams={"learning_starts": 16, "buffer_size": 1000},
+        eval_freq=0,
+        checkpoint_freq=0,
+        progress_bar=False,
+    )
     train_selector(cfg, str(tmp_path))
     sel = make_selector(f"dqn:path={tmp_path}/model.zip")
     assert sel.name.startswith("dqn")

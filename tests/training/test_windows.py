@@ -16,9 +16,14 @@ def synthetic_dataset(period=0.02, seconds=3.0):
     controls = np.zeros((len(t), 2), np.float32)
     controls[:, 0] = np.where(t < 1.0, 0.2, 0.8)
     classes = np.where(t < 1.5, 0, 2).astype(np.uint8)
-    return {"t": t.astype(np.float32), "states": states, "controls": controls,
-            "classes": classes, "episode": np.zeros(len(t), np.int32),
-            "episode_course": np.array([0], np.int32)}
+    return {
+        "t": t.astype(np.float32),
+        "states": states,
+        "controls": controls,
+        "classes": classes,
+        "episode": np.zeros(len(t), np.int32),
+        "episode_course": np.array([0], np.int32),
+    }
 
 
 def test_windows_interpolate_states_and_average_controls():
