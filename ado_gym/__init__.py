@@ -7,23 +7,18 @@
 __version__ = "0.1.0"
 
 #: Registered env ids and their fixed kwargs. Bump the version when dynamics,
-#: reward or observation change.
+#: reward or observation change. The step limit follows ``max_seconds`` (the env's
+#: ``max_episode_steps``), so no ``TimeLimit`` is registered.
 ENV_SPECS = {
-    "ADOOffroad-v0": ({"course": "testbed", "planner": "paper", "perception": "camera"}, 1200),
-    "ADOOffroadProcedural-v0": (
-        {"course": "procedural", "planner": "paper", "perception": "camera"},
-        1200,
-    ),
-    "ADOOffroadFast-v0": (
-        {
-            "course": "testbed",
-            "planner": "fast",
-            "perception": "privileged",
-            "decision_every": 10,
-            "max_seconds": 90.0,
-        },
-        450,
-    ),
+    "ADOOffroad-v0": {"course": "testbed", "planner": "paper", "perception": "camera"},
+    "ADOOffroadProcedural-v0": {"course": "procedural", "planner": "paper", "perception": "camera"},
+    "ADOOffroadFast-v0": {
+        "course": "testbed",
+        "planner": "fast",
+        "perception": "privileged",
+        "decision_every": 10,
+        "max_seconds": 90.0,
+    },
 }
 ENV_IDS = tuple(ENV_SPECS)
 
@@ -32,13 +27,10 @@ def register_envs() -> None:
     """Register ``ENV_IDS`` with Gymnasium (idempotent)."""
     import gymnasium as gym
 
-    for env_id, (kwargs, max_steps) in ENV_SPECS.items():
+    for env_id, kwargs in ENV_SPECS.items():
         if env_id not in gym.registry:
             gym.register(
-                env_id,
-                entry_point="ado_gym.envs.ado_offroad:ADOOffroadEnv",
-                kwargs=dict(kwargs),
-                max_episode_steps=max_steps,
+                env_id, entry_point="ado_gym.envs.ado_offroad:ADOOffroadEnv", kwargs=dict(kwargs)
             )
 
 

@@ -68,8 +68,8 @@ def _cmd_collect(args: argparse.Namespace) -> int:
 
 
 def _cmd_train_models(args: argparse.Namespace) -> int:
-    from ado_gym.dynamics.evaluate import format_accuracy
     from ado_gym.dynamics.weights import WEIGHTS_DIR
+    from ado_gym.training.accuracy import format_accuracy
     from ado_gym.training.train_models import train_models
 
     meta = train_models(
@@ -90,8 +90,8 @@ def _cmd_eval_models(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ado_gym.config import DynamicsConfig, ResidualConfig
-    from ado_gym.dynamics.evaluate import accuracy_table, format_accuracy
     from ado_gym.dynamics.library import load_library
+    from ado_gym.training.accuracy import accuracy_table, format_accuracy
     from ado_gym.training.train_models import split_courses
     from ado_gym.training.windows import course_maps, make_windows
 
@@ -333,13 +333,13 @@ def _cmd_learning_curve(args: argparse.Namespace) -> int:
 
 
 def _cmd_train_perception(args: argparse.Namespace) -> int:
-    from ado_gym.perception.train import run_train
+    from ado_gym.training.train_perception import run_train
 
     return run_train(args)
 
 
 def _cmd_profile(args: argparse.Namespace) -> int:
-    from ado_gym.planning.profile import write_profile
+    from ado_gym.orchestration.profile import write_profile
 
     result = write_profile(args.out, preset=args.preset, repeats=args.repeats)
     print(json.dumps(result["median_ms"]))

@@ -18,6 +18,11 @@ from ado_gym.numerics import cached_constants, drop_negligible
 
 STATE_DIM = 12
 CONTROL_DIM = 2
+#: Names of the state vector's entries, in order (units in the module docstring).
+STATE_FIELDS = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz")
+#: Index of each entry: ``state[VX]`` is the forward speed (m/s, body frame), ``state[WZ]``
+#: the yaw rate (rad/s, body frame).
+X, Y, Z, ROLL, PITCH, YAW, VX, VY, VZ, WX, WY, WZ = range(STATE_DIM)
 
 
 @runtime_checkable

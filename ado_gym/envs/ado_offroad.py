@@ -1,63 +1,138 @@
-"""``ADOOffroadEnv``: model selection for MPPI as a Gymnasium environment.
-
-The action is which model of the library (M1, M2, M3) MPPI uses for the next
-``decision_every`` control cycles. Everything else (perception, planning,
-latency, physics, counterfactual replay, competence map) runs inside, in
-``OrchestratedLoop``; the observation exposes what ADO's score needs, so every
-selector sees the same information as ADO.
-"""
+"""``ADOOffroadEnv``: model selection for MPPI as a Gymnasium environment (spec in the class)."""
 
 from __future__ import annotations
+
+import math
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from ado_gym.config import CameraConfig, ResidualConfig, SimConfig
+from ado_gym.dynamics.base import PITCH, ROLL, VX, WZ, YAW
+from ado_gym.dynamics.library import MODEL_NAMES, load_library
 from ado_gym.envs.config import EnvConfig
-
-#: Observation bound for errors, variances and costs; larger values are clipped.
-OBS_CLIP = 10.0
-#: Value of ``info["errors"][i]`` before model i has been scored in the episode.
-UNSCORED = -1.0
-#: Layout of the ``vehicle`` observation.
-VEHICLE_FIELDS = (
-    "speed_mps",
-    "roll",
-    "pitch",
-    "yaw_rate",
-    "cross_track_m",
-    "heading_error",
-    "progress_frac",
-    "throttle_max",
+from ado_gym.envs.observation import (
+    UNSCORED,
+    observation_space,
+    pack_competence,
+    vehicle_vector,
 )
-_VEHICLE_LOW = np.array([-3.0, -np.pi, -np.pi, -10.0, -8.0, -np.pi, 0.0, 0.0], np.float32)
-_VEHICLE_HIGH = np.array([3.0, np.pi, np.pi, 10.0, 8.0, np.pi, 1.0, 1.0], np.float32)
+from ado_gym.orchestration.competence import CompetenceMap
+from ado_gym.orchestration.latency import LatencyModel
+from ado_gym.orchestration.loop import OrchestratedLoop
+from ado_gym.perception.pipeline import make_perception, perception_clusters
+from ado_gym.planning.closed_loop import ClosedLoop
+from ado_gym.planning.mppi import PRESETS
+from ado_gym.sim.world import World
+from ado_gym.terrain.courses import make_course
+from ado_gym.terrain.render import TopDownView
+
+#: Outcomes that end an episode as ``terminated`` (the MDP's end) and as ``truncated``.
+TERMINAL_OUTCOMES = ("success", "rollover", "off_map")
+TRUNCATING_OUTCOMES = ("stuck", "timeout")
+#: Outcomes charged the ``failure`` reward term.
+FAILURES = ("rollover", "off_map", "stuck")
 
 
-def unpack_competence(obs: dict) -> tuple[np.ndarray, ...]:
-    """E, V, C (n,) and E_k, V_k (n, K) from an observation (batch dims not supported)."""
-    comp = np.asarray(obs["competence"], dtype=np.float64)
-    n = comp.shape[-1] // 3
-    cmap = np.asarray(obs["competence_map"], dtype=np.float64)
-    k = cmap.shape[-1] // (2 * n)
-    return (
-        comp[:n],
-        comp[n : 2 * n],
-        comp[2 * n :],
-        cmap[: n * k].reshape(n, k),
-        cmap[n * k :].reshape(n, k),
-    )
+def max_episode_steps(config: EnvConfig, sim: SimConfig | None = None) -> int:
+    """Env steps in ``config.max_seconds``: ceil(max_seconds / (decision_every x period))."""
+    period = (sim or SimConfig()).control_period
+    return max(1, math.ceil(round(config.max_seconds / (config.decision_every * period), 9)))
 
 
 class ADOOffroadEnv(gym.Env):
-    """See the module docstring and ``EnvConfig`` for the options.
+    """Model selection for MPPI on a simulated off-road crawler.
 
-    Observation (Dict, float32; the competence entries are flat 1-D vectors so SB3's
-    ``MultiInputPolicy`` takes them as they are: ``unpack_competence`` restores the shapes):
-        competence (3 n): E (n), then V (n), then C (n) (C = latency / control period);
-        competence_map (2 n K): E_k (n x K, row-major), then V_k (n x K) (unknown -> global);
-        terrain_now (K): P(k | xi) at the robot; terrain_ahead (K): along the plan;
-        vehicle (8): ``VEHICLE_FIELDS``; active_model (n): one-hot of the last action.
+    ## Description
+
+    A 1/10-scale crawler in PyBullet drives a course of mixed terrain (concrete, grass,
+    sand, stone dust, rock, slopes) from its start to its goal along a reference path.
+    An MPPI planner steers it at 50 Hz with one model of a library of kinodynamic models:
+    M1, a kinematic SE(3) bicycle; M2, the bicycle with a learned residual; M3, a
+    map-conditioned network. The agent's action is *which model MPPI uses* for the next
+    ``decision_every`` control cycles. Everything else runs inside the env, in
+    ``orchestration.OrchestratedLoop``: camera perception, planning, the latency that each
+    model's planning time puts on the robot, physics, counterfactual replay of the
+    executed controls through every model and the competence map built from it. The
+    observation exposes what ADO's score needs, so every selector sees the same
+    information as ADO (``policies.ado.ADOSelector`` is a function of the observation).
+
+    ## Action Space
+
+    ``Discrete(n)`` with n = 3: the model index, 0 = M1, 1 = M2, 2 = M3 (cheapest first).
+    A numpy scalar or a one-element array is accepted; anything else raises ``ValueError``.
+
+    ## Observation Space
+
+    A ``Dict`` of float32 vectors, for n models and K terrain clusters (K = 5: the
+    perception classifier's clusters, or the five classes with privileged perception);
+    the layout and ``pack_competence`` / ``unpack_competence`` are in
+    ``envs.observation``:
+
+    - ``competence`` (3 n,) in [0, 10]: E (n), V (n), C (n): the competence (EMA of
+      the counterfactual error e), its variance, and latency / control period;
+    - ``competence_map`` (2 n K,) in [0, 10]: E_k (n x K, row-major), then V_k;
+    - ``terrain_now`` (K,) in [0, 1]: P(k | xi) at the robot;
+    - ``terrain_ahead`` (K,) in [0, 1]: P(k | xi) along the next N model steps of the plan;
+    - ``vehicle`` (8,) in [``VEHICLE_LOW``, ``VEHICLE_HIGH``]: speed (m/s), roll, pitch
+      (rad), yaw rate (rad/s), cross-track error (m), heading error (rad), progress
+      (fraction of the path), throttle limit;
+    - ``active_model`` (n,) in [0, 1]: one-hot of the last action;
+    - ``image`` (72, 96, 3) uint8: the front camera, only with ``image_obs=True``.
+
+    Values beyond the bounds are clipped.
+
+    ## Rewards
+
+    Per step, the sum of named terms, each reported in ``info["reward_terms"]`` and
+    weighted by ``RewardConfig`` (defaults in brackets): ``progress`` [+1 per metre of
+    arc length gained along the path], ``time`` [-0.1 per simulated second], ``error``
+    [-0.5 x the active model's latest counterfactual error e], ``compute`` [-0.05 x its
+    latency as a fraction of the 20 ms control period], ``failure`` [-10 once on
+    rollover, leaving the map or getting stuck] and ``goal`` [+10 once on reaching the
+    goal].
+
+    ## Starting State
+
+    The robot rests at the course's start pose; the competence map starts empty (or from
+    ``competence_prior``) with each model's cost C set from its nominal latency. On the
+    ``procedural`` course a new course is drawn from ``np_random`` at every reset. The
+    reset seed also seeds the planner's noise, so the same seed gives the same episode.
+
+    ## Episode End
+
+    Terminated on ``success`` (within the goal radius), ``rollover`` (roll or pitch
+    beyond 1.2 rad) or ``off_map`` (within 5 cm of the map edge). Truncated on ``stuck``
+    (less than 0.2 m of progress in ``stuck_seconds``) or ``timeout``: the simulated time
+    reaches ``max_seconds``, which is ``max_episode_steps(config)`` env steps
+    (``self.max_episode_steps``; the registered ids set no ``TimeLimit`` of their own).
+    ``info["outcome"]`` names the reason and ``info["episode_metrics"]`` holds the
+    episode's Table I metrics (traversal time, mean error and its variance, inference
+    ms per cycle, cross-track error, success, return, decisions).
+
+    ## Arguments
+
+    ``gym.make(id, **kwargs)`` takes the fields of ``envs.config.EnvConfig``: ``course``,
+    ``planner`` (``paper``: K = 2000, H = 30; ``fast``: K = 256, H = 20),
+    ``decision_every``, ``latency`` (``jetson``, ``measured``, ``zero``,
+    ``profile:PATH``), ``speed_limit_gain``, ``perception`` (``camera`` or
+    ``privileged``), ``eta``, ``inactive_every``, ``window``, ``lam``, ``max_seconds``,
+    ``stuck_seconds``, ``competence_prior``, ``save_competence``, ``image_obs`` and
+    ``reward`` (a dict of ``RewardConfig`` weights). Unknown keys and bad values raise
+    an error naming the key. ``render_mode="rgb_array"`` draws the course top-down
+    with the driven path coloured by model and the current plan.
+
+    ## Reset Arguments
+
+    ``seed``; ``options={"competence_prior": PATH}`` starts this episode's competence
+    map from a saved one (``CompetenceMap.save``, or ``save_competence=PATH``), as the
+    paper's Table II does.
+
+    ## Version History
+
+    - v0: the testbed, procedural and fast variants (``ADOOffroad-v0``,
+      ``ADOOffroadProcedural-v0``, ``ADOOffroadFast-v0``).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -68,51 +143,34 @@ class ADOOffroadEnv(gym.Env):
         self.config = EnvConfig.from_kwargs(**kwargs)
         self.render_mode = render_mode
         cfg = self.config
-        from ado_gym.dynamics.library import MODEL_NAMES, load_library
-        from ado_gym.orchestration.latency import LatencyModel
-
         self.model_names = MODEL_NAMES
         self.library = load_library()
         self.latency = LatencyModel(cfg.latency, self.model_names)
         self.n = len(self.library)
-        self.k = 5
-        self._loop = None  # built at the first reset (needs the course)
+        self.k = perception_clusters(cfg.perception)
+        #: The step limit that ``max_seconds`` sets.
+        self.max_episode_steps = max_episode_steps(cfg)
+        self._loop: OrchestratedLoop | None = None  # built at the first reset (needs the course)
         self.action_space = spaces.Discrete(self.n)
-        obs = {
-            "competence": spaces.Box(0.0, OBS_CLIP, (3 * self.n,), np.float32),
-            "competence_map": spaces.Box(0.0, OBS_CLIP, (2 * self.n * self.k,), np.float32),
-            "terrain_now": spaces.Box(0.0, 1.0, (self.k,), np.float32),
-            "terrain_ahead": spaces.Box(0.0, 1.0, (self.k,), np.float32),
-            "vehicle": spaces.Box(_VEHICLE_LOW, _VEHICLE_HIGH, dtype=np.float32),
-            "active_model": spaces.Box(0.0, 1.0, (self.n,), np.float32),
-        }
-        if cfg.image_obs:
-            from ado_gym.config import CameraConfig
-
-            cam = CameraConfig()
-            obs["image"] = spaces.Box(0, 255, (cam.height, cam.width, 3), np.uint8)
-        self.observation_space = spaces.Dict(obs)
+        cam = CameraConfig()
+        self.observation_space = observation_space(
+            self.n, self.k, (cam.height, cam.width) if cfg.image_obs else None
+        )
         self._prior = None
         if cfg.competence_prior:
-            from ado_gym.orchestration.competence import CompetenceMap
-
             self._prior = CompetenceMap.load(cfg.competence_prior, self.model_names, self.k)
+        self._view: TopDownView | None = None
         self._closed = False
 
     # -- construction ---------------------------------------------------------------------
 
-    def _make_loop(self, course):
-        from ado_gym.config import ResidualConfig
-        from ado_gym.orchestration.loop import OrchestratedLoop
-        from ado_gym.perception.pipeline import make_perception
-        from ado_gym.planning.closed_loop import ClosedLoop
-        from ado_gym.planning.mppi import PRESETS
-        from ado_gym.sim.world import World
-
+    def _make_loop(self, course) -> OrchestratedLoop:
         cfg = self.config
         world = World(course)
         loop = ClosedLoop(world, self.library, PRESETS[cfg.planner]())
         perception = make_perception(cfg.perception, course)
+        if perception.k != self.k:
+            raise ValueError(f"perception has {perception.k} clusters, the env expects {self.k}")
         return OrchestratedLoop(
             loop,
             perception,
@@ -124,10 +182,13 @@ class ADOOffroadEnv(gym.Env):
         )
 
     def _course(self):
-        from ado_gym.terrain.courses import make_course
-
         seed = int(self.np_random.integers(2**31)) if self.config.course == "procedural" else None
         return make_course(self.config.course, seed=seed)
+
+    @property
+    def course(self):
+        """The course of the current episode (None before the first reset)."""
+        return None if self._loop is None else self._loop.course
 
     # -- gymnasium API --------------------------------------------------------------------
 
@@ -141,8 +202,6 @@ class ADOOffroadEnv(gym.Env):
             raise ValueError(f"unknown reset option(s) {unknown}; valid: competence_prior")
         prior = self._prior
         if options.get("competence_prior"):
-            from ado_gym.orchestration.competence import CompetenceMap
-
             prior = CompetenceMap.load(options["competence_prior"], self.model_names, self.k)
         course = self._course()
         if self._loop is None:
@@ -152,10 +211,10 @@ class ADOOffroadEnv(gym.Env):
             self._loop.reset(int(self.np_random.integers(2**31)), course=course, prior=prior)
         self._active = 0
         self._throttle_max = 1.0
-        self._loop.loop.planner.throttle_max = 1.0
+        self._loop.planner.throttle_max = 1.0
         # -1 marks "not scored yet this episode" (NaN would break equality checks on info)
         self._latest_errors = np.full(self.n, UNSCORED)
-        self._path_xy = [self._loop.loop.world.state()[:2].copy()]
+        self._path_xy = [self._loop.world.state()[:2].copy()]
         self._path_models: list[int] = []
         self._plan_xy = None
         self._episode = {
@@ -165,28 +224,45 @@ class ADOOffroadEnv(gym.Env):
             "steps": 0,
             "return": 0.0,
         }
-        self._last_progress = self._loop.loop.progress()[0]
+        self._last_progress = self._loop.progress()[0]
         self._best_progress, self._best_progress_t = self._last_progress, 0.0
-        return self._observation(), self._info({}, done=False)
+        return self._observation(), self._info({}, [], outcome=None)
 
     def step(self, action):
+        """Simulate one decision, then the reward terms, termination, truncation and info."""
         if self._loop is None:
             raise RuntimeError("call reset() before step()")
         action = self._check_action(action)
-        cfg = self.config
+        t0 = self._loop.world.time
+        infos, outcome = self._simulate(action)
+        progress, cross = self._loop.progress()
+        terms = self._reward_terms(action, infos, outcome, progress, self._loop.world.time - t0)
+        reward = float(sum(terms.values()))
+        self._last_progress = progress
+        self._record(action, infos, reward, cross)
+        terminated = self._is_terminated(outcome)
+        truncated = self._is_truncated(outcome)
+        info = self._info(terms, infos, outcome)
+        if terminated or truncated:
+            info["episode_metrics"] = self.episode_metrics(outcome)
+            self._end_episode()
+        return self._observation(), reward, terminated, truncated, info
+
+    # -- step hooks -----------------------------------------------------------------------
+
+    def _simulate(self, action: int) -> tuple[list, str | None]:
+        """Run ``decision_every`` control cycles with model ``action`` (fewer if the episode
+        ends); returns their ``CycleInfo`` and the outcome (None while it goes on)."""
         loop = self._loop
-        world = loop.loop.world
         self._active = action
-        t0 = world.time
         self._set_speed_limit(action)
         infos = []
         outcome = None
-        for _ in range(cfg.decision_every):
+        for _ in range(self.config.decision_every):
             # replays wait for the flush below: nothing reads the competence map within
             # a decision, and one batch per model is several times cheaper
-            info = loop.control_cycle(action, defer=True)
-            infos.append(info)
-            self._path_xy.append(world.state()[:2].copy())
+            infos.append(loop.control_cycle(action, defer=True))
+            self._path_xy.append(loop.world.state()[:2].copy())
             self._path_models.append(action)
             outcome = self._outcome()
             if outcome is not None:
@@ -196,33 +272,47 @@ class ADOOffroadEnv(gym.Env):
             for i, e in info.errors.items():
                 self._latest_errors[i] = e
         self._plan_xy = infos[-1].cycle.plan.trajectory[:, :2].numpy()
-        progress, cross = loop.loop.progress()
-        self._episode["cross_track"].append(abs(cross))
-        dt = world.time - t0
+        if outcome is None and self._episode["steps"] + 1 >= self.max_episode_steps:
+            outcome = "timeout"
+        return infos, outcome
+
+    def _reward_terms(
+        self, action: int, infos: list, outcome: str | None, progress: float, dt: float
+    ) -> dict[str, float]:
+        """The named reward terms of one step (``RewardConfig``), each signed."""
         error = self._latest_errors[action]
         error = 0.0 if error == UNSCORED else float(error)
-        compute = float(np.mean([i.latency_s for i in infos])) / loop.loop.sim.control_period
-        w = cfg.reward
-        terms = {
+        compute = float(np.mean([i.latency_s for i in infos])) / self._loop.sim.control_period
+        w = self.config.reward
+        return {
             "progress": w.progress * (progress - self._last_progress),
             "time": -w.time * dt,
             "error": -w.error * error,
             "compute": -w.compute * compute,
-            "failure": -w.failure if outcome in ("rollover", "off_map", "stuck") else 0.0,
+            "failure": -w.failure if outcome in FAILURES else 0.0,
             "goal": w.goal if outcome == "success" else 0.0,
         }
-        reward = float(sum(terms.values()))
-        self._last_progress = progress
+
+    def _is_terminated(self, outcome: str | None) -> bool:
+        return outcome in TERMINAL_OUTCOMES
+
+    def _is_truncated(self, outcome: str | None) -> bool:
+        return outcome in TRUNCATING_OUTCOMES
+
+    def _record(self, action: int, infos: list, reward: float, cross: float) -> None:
+        """Add one step to the episode's metrics."""
         ep = self._episode
+        ep["cross_track"].append(abs(cross))
         ep["steps"] += 1
         ep["return"] += reward
         if self._latest_errors[action] != UNSCORED:
             ep["errors"].append(float(self._latest_errors[action]))
         ep["inference_ms"] += [1000 * (i.latency_s + i.overhead_s) for i in infos]
-        terminated = outcome in ("success", "rollover", "off_map")
-        truncated = outcome in ("stuck", "timeout")
-        info = self._info(terms, done=terminated or truncated, outcome=outcome, infos=infos)
-        return self._observation(), reward, terminated, truncated, info
+
+    def _end_episode(self) -> None:
+        """What happens once an episode ends: the competence map is saved if asked."""
+        if self.config.save_competence:
+            self._loop.competence.save(self.config.save_competence)
 
     def _check_action(self, action) -> int:
         if isinstance(action, np.ndarray):
@@ -245,13 +335,13 @@ class ADOOffroadEnv(gym.Env):
         return int(action)
 
     def _set_speed_limit(self, model: int) -> None:
-        period = self._loop.loop.sim.control_period
+        period = self._loop.sim.control_period
         ratio = self.latency.nominal(model) / period
         self._throttle_max = 1.0 / (1.0 + self.config.speed_limit_gain * ratio)
-        self._loop.loop.planner.throttle_max = self._throttle_max
+        self._loop.planner.throttle_max = self._throttle_max
 
     def _outcome(self) -> str | None:
-        loop = self._loop.loop
+        loop = self._loop
         world = loop.world
         state = world.state()
         if loop.reached_goal(state):
@@ -275,44 +365,36 @@ class ADOOffroadEnv(gym.Env):
         loop = self._loop
         comp = loop.competence
         e_k, v_k = comp.estimates()
-        world = loop.loop.world
+        world = loop.world
         s = world.state()
-        progress, cross, tangent = loop.loop.track()
-        heading_err = float(np.arctan2(np.sin(s[5] - tangent), np.cos(s[5] - tangent)))
-        vehicle = np.array(
-            [
-                s[6],
-                s[3],
-                s[4],
-                s[11],
-                cross,
-                heading_err,
-                float(progress) / loop.loop.path.length,
-                self._throttle_max,
-            ],
-            np.float32,
-        )
+        progress, cross, tangent = loop.track()
+        heading_err = float(np.arctan2(np.sin(s[YAW] - tangent), np.cos(s[YAW] - tangent)))
         active = np.zeros(self.n, np.float32)
         active[self._active] = 1.0
         obs = {
-            "competence": np.clip(np.concatenate([comp.E, comp.V, comp.C]), 0, OBS_CLIP),
-            "competence_map": np.clip(np.concatenate([e_k.ravel(), v_k.ravel()]), 0, OBS_CLIP),
-            "terrain_now": np.clip(loop.perception.now(s[:2]), 0, 1),
-            "terrain_ahead": np.clip(loop.p_future, 0, 1),
-            "vehicle": np.clip(vehicle, _VEHICLE_LOW, _VEHICLE_HIGH),
+            **pack_competence(comp.E, comp.V, comp.C, e_k, v_k),
+            "terrain_now": np.clip(loop.perception.now(s[:2]), 0, 1).astype(np.float32),
+            "terrain_ahead": np.clip(loop.p_future, 0, 1).astype(np.float32),
+            "vehicle": vehicle_vector(
+                speed_mps=s[VX],
+                roll=s[ROLL],
+                pitch=s[PITCH],
+                yaw_rate=s[WZ],
+                cross_track_m=cross,
+                heading_error=heading_err,
+                progress_frac=float(progress) / loop.path.length,
+                throttle_max=self._throttle_max,
+            ),
             "active_model": active,
         }
-        obs = {k: v.astype(np.float32) for k, v in obs.items()}
         if self.config.image_obs:
             obs["image"] = world.capture().rgb
         return obs
 
-    def _info(
-        self, terms: dict, done: bool, outcome: str | None = None, infos: list | None = None
-    ) -> dict:
-        loop = self._loop
-        world = loop.loop.world
-        info = {
+    def _info(self, terms: dict, infos: list, outcome: str | None) -> dict:
+        """What a step reports (no side effects)."""
+        world = self._loop.world
+        return {
             "errors": self._latest_errors.copy(),
             "active_model": self._active,
             "latency_ms": 1000 * (infos[-1].latency_s if infos else 0.0),
@@ -336,24 +418,24 @@ class ADOOffroadEnv(gym.Env):
             ),
             "progress_m": float(self._last_progress),  # set by reset/step before this
         }
-        if done:
-            ep = self._episode
-            if self.config.save_competence:
-                loop.competence.save(self.config.save_competence)
-            info["episode_metrics"] = {
-                "traversal_s": world.time,
-                "error_mean": float(np.mean(ep["errors"])) if ep["errors"] else UNSCORED,
-                "error_var": float(np.var(ep["errors"])) if ep["errors"] else UNSCORED,
-                "inference_ms": float(np.mean(ep["inference_ms"])) if ep["inference_ms"] else 0.0,
-                "cross_track_m": (float(np.mean(ep["cross_track"])) if ep["cross_track"] else 0.0),
-                "success": outcome == "success",
-                "outcome": outcome,
-                "return": ep["return"],
-                "decisions": ep["steps"],
-            }
-        return info
 
-    def competence_map(self):
+    def episode_metrics(self, outcome: str | None) -> dict:
+        """The episode's Table I metrics so far, as ``info["episode_metrics"]`` reports them
+        at the end (``outcome``: why it ended)."""
+        ep = self._episode
+        return {
+            "traversal_s": self._loop.world.time,
+            "error_mean": float(np.mean(ep["errors"])) if ep["errors"] else UNSCORED,
+            "error_var": float(np.var(ep["errors"])) if ep["errors"] else UNSCORED,
+            "inference_ms": float(np.mean(ep["inference_ms"])) if ep["inference_ms"] else 0.0,
+            "cross_track_m": (float(np.mean(ep["cross_track"])) if ep["cross_track"] else 0.0),
+            "success": outcome == "success",
+            "outcome": outcome,
+            "return": ep["return"],
+            "decisions": ep["steps"],
+        }
+
+    def competence_map(self) -> CompetenceMap:
         """The live ``CompetenceMap`` (save it with ``.save(path)``)."""
         return self._loop.competence
 
@@ -362,17 +444,11 @@ class ADOOffroadEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array" or self._loop is None:
             return None
-        from ado_gym.eval.pictures import MODEL_RGB
-        from ado_gym.terrain.render import TopDownView
-
-        course = self._loop.loop.course
-        if getattr(self, "_view_for", None) is not course:
+        course = self._loop.course
+        if self._view is None or self._view.course is not course:
             self._view = TopDownView(course, px_per_m=40)
-            self._view_for = course
         img = self._view.course_image()
-        if self._path_models:
-            colours = np.array([MODEL_RGB[m] for m in self._path_models])
-            self._view.draw_segments(img, np.asarray(self._path_xy), colours, 3)
+        self._view.draw_models(img, np.asarray(self._path_xy), self._path_models, 3)
         if self._plan_xy is not None:
             self._view.draw_polyline(img, self._plan_xy, (255, 230, 0), 2)
         return img
@@ -382,5 +458,5 @@ class ADOOffroadEnv(gym.Env):
             return
         self._closed = True
         if self._loop is not None:
-            self._loop.loop.world.close()
+            self._loop.world.close()
             self._loop = None

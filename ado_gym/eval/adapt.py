@@ -86,7 +86,7 @@ def adapt(
     from ado_gym.terrain.courses import make_course
 
     check_run(env_id, episodes)
-    course = {**ado_gym.ENV_SPECS[env_id][0], **(env_kwargs or {})}.get("course")
+    course = {**ado_gym.ENV_SPECS[env_id], **(env_kwargs or {})}.get("course")
     if course == "procedural":
         raise ValueError(
             "adapt needs a named course (each procedural episode drives its own "

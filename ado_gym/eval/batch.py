@@ -129,7 +129,7 @@ def run_job(job: Job) -> dict:
         "selector_identity": selector_identity(selector),
         "seed": job.seed,
         "options": options or {},
-        "course": base._loop.loop.course.name,
+        "course": base.course.name,
         "metrics": record.metrics,
     }
     write_log(job.path, record.log, meta)

@@ -51,7 +51,7 @@ def drive_episode(
     env = make_env(course, planner, perception, **env_kwargs)
     try:
         record = run_episode(env, selector, seed=seed)
-        return record, env.unwrapped._loop.loop.course
+        return record, env.unwrapped.course
     finally:
         env.close()
 

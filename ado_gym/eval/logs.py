@@ -114,7 +114,7 @@ def with_replay_costs(arrays: dict, meta: dict) -> dict:
     from ado_gym.envs.config import EnvConfig
     from ado_gym.orchestration.latency import LatencyModel
 
-    base = ado_gym.ENV_SPECS.get(meta.get("env_id"), ({}, 0))[0]
+    base = ado_gym.ENV_SPECS.get(meta.get("env_id"), {})
     cfg = EnvConfig.from_kwargs(**{**base, **meta.get("env_kwargs", {})})
     names = [str(n) for n in arrays["model_names"]]
     replay = LatencyModel(cfg.latency, names).replay_s

@@ -1,5 +1,9 @@
-"""Figures of ``ado-gym compare``: bars of error and inference time, error/latency scatter,
-and trajectories coloured by the active model (the paper's Fig. 3)."""
+"""The figures of the evaluation commands.
+
+``ado-gym compare``: bars of error and inference time, the error/latency scatter and
+trajectories coloured by the active model (the paper's Fig. 3); ``ado-gym drive``: one
+drive's picture; ``ado-gym sweep``: the Pareto plot (the paper's Fig. 4a).
+"""
 
 from __future__ import annotations
 
@@ -8,7 +12,7 @@ import re
 
 import numpy as np
 
-from ado_gym.eval.pictures import MODEL_RGB
+from ado_gym.terrain.render import MODEL_RGB, TopDownView, save_rgb
 
 
 def short_label(spec: str) -> str:
@@ -84,15 +88,11 @@ def trajectories(
     """A grid of top-down views, one per (label, xy (C+1, 2), models (C,)), like Fig. 3."""
     import cv2
 
-    from ado_gym.terrain.render import TopDownView, save_rgb
-
     view = TopDownView(course, px_per_m=30)  # 240 px tiles: a grid of 15 stays < 0.5 MB
     tiles = []
     for label, xy, models in labelled_paths:
         img = view.course_image()
-        if len(models):
-            colours = np.array([MODEL_RGB[int(m) % len(MODEL_RGB)] for m in models])
-            view.draw_segments(img, xy[: len(models) + 1], colours, thickness=3)
+        view.draw_models(img, xy, models, thickness=3)
         for colour, width in (((0, 0, 0), 3), ((255, 255, 255), 1)):  # outlined text
             cv2.putText(
                 img, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, width, cv2.LINE_AA
@@ -106,3 +106,105 @@ def trajectories(
         tiles.append(blank)
     grid = np.vstack([np.hstack(tiles[i : i + columns]) for i in range(0, len(tiles), columns)])
     save_rgb(path, grid)
+
+
+def drive_picture(course, records, px_per_m: float = 60.0) -> np.ndarray:
+    """Course image with each record's path (``xy``, ``models``) coloured by model."""
+    view = TopDownView(course, px_per_m=px_per_m)
+    img = view.course_image()
+    for r in records:
+        view.draw_models(img, r.xy, r.models, thickness=3)
+    return img
+
+
+#: Front colours per mode; models keep their colours of the paths (M1 green ...).
+MODE_COLOURS = {"reactive": "tab:orange", "proactive": "tab:purple"}
+
+
+def plot_pareto(by_mode, operating: dict | None = None, max_points: int = 20000, seed: int = 0):
+    """Fig. 4a: every configuration (subsampled), the fronts, M1..Mn, oracle, knees.
+
+    Args:
+        by_mode: {mode: ``eval.sweep.SweepResult``} (``eval.sweep.front.results_by_mode``).
+        operating: the operating point (``eval.sweep.operating_point``) to mark.
+        max_points: configurations drawn per mode (a random subset beyond it).
+        seed: seed of that subset.
+
+    Returns:
+        a ``matplotlib.figure.Figure`` (Agg canvas; pyplot's state is not touched).
+    """
+    from matplotlib.figure import Figure
+
+    rng = np.random.default_rng(seed)
+    # the legend goes below the axes, so it hides no marker (M2 sits in the upper right)
+    fig = Figure(figsize=(6.4, 5.6))
+    ax = fig.add_subplot()
+    for mode, r in by_mode.items():
+        colour = MODE_COLOURS.get(mode, "grey")
+        shown = (
+            np.arange(len(r))
+            if len(r) <= max_points
+            else rng.choice(len(r), max_points, replace=False)
+        )
+        ax.scatter(
+            r.inference_ms[shown],
+            r.error[shown],
+            s=3,
+            color=colour,
+            alpha=0.08,
+            linewidths=0,
+            rasterized=True,
+        )
+        front = r.front()
+        ax.step(
+            r.inference_ms[front],
+            r.error[front],
+            where="post",
+            color=colour,
+            lw=1.6,
+            label=f"{mode} ADO: Pareto front",
+        )
+        k = r.knee()
+        ax.plot(
+            r.inference_ms[k],
+            r.error[k],
+            "o",
+            ms=10,
+            mfc="none",
+            mec=colour,
+            mew=2,
+            label=f"{mode} knee (\u03b1={r.alpha[k]:g}, \u03b2={r.beta[k]:g}, "
+            f"\u03b3={r.gamma[k]:g})",
+        )
+    first = next(iter(by_mode.values()))
+    for i, (name, ep) in enumerate(first.endpoints.items()):
+        rgb = np.array(MODEL_RGB[i % len(MODEL_RGB)]) / 255
+        ax.plot(ep.inference_ms, ep.error, "s", ms=9, color=rgb, mec="black", label=f"{name} alone")
+    ax.plot(
+        first.oracle.inference_ms,
+        first.oracle.error,
+        "*",
+        ms=14,
+        color="gold",
+        mec="black",
+        label="oracle (hindsight)",
+    )
+    if operating is not None:
+        ax.plot(
+            operating["inference_ms"],
+            operating["error"],
+            "x",
+            ms=12,
+            color="black",
+            mew=2,
+            label=f"operating point ({operating['mode']})",
+        )
+    ax.set_xlabel("mean inference time per control cycle (ms)")
+    ax.set_ylabel("mean prediction error e of the active model")
+    ax.set_title(
+        f"(\u03b1, \u03b2, \u03b3) sweep: {len(first):,} configurations, {first.steps} steps"
+    )
+    ax.grid(alpha=0.3)
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=8)
+    fig.tight_layout(rect=(0, 0.2, 1, 1))
+    return fig

@@ -79,9 +79,7 @@ def run_episode(
         steps += 1
         if terminated or truncated or (max_steps is not None and steps >= max_steps):
             break
-    metrics = (
-        info.get("episode_metrics") or base._info({}, done=True, outcome="limit")["episode_metrics"]
-    )
+    metrics = info.get("episode_metrics") or base.episode_metrics("limit")
     acts = np.asarray(actions)
     switches = [int(i) for i in np.nonzero(np.diff(acts))[0] + 1]
     return EpisodeRecord(

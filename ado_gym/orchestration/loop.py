@@ -1,6 +1,6 @@
 """The orchestrated control cycle: perception, planning, actuation, replay, competence.
 
-This is the one loop of the benchmark (DESIGN.md section 3). The Gymnasium env
+This is the one loop of the benchmark (docs: Architecture, the control cycle). The Gymnasium env
 calls ``control_cycle`` ``decision_every`` times per step with the agent's
 model; ``ado-gym drive`` calls it with a selector's model. One cycle:
 
@@ -110,6 +110,47 @@ class OrchestratedLoop:
         self.competence = CompetenceMap(self.model_names, self.k, eta)
         self.cycles = 0
         self.p_future = np.full(self.k, 1.0 / self.k)
+
+    # -- the parts of the closed loop, for the env and the tools --------------------------
+
+    @property
+    def world(self):
+        """The ``sim.World`` being driven."""
+        return self.loop.world
+
+    @property
+    def planner(self):
+        """The ``planning.MPPI`` planner (its ``throttle_max`` is the speed limit)."""
+        return self.loop.planner
+
+    @property
+    def sim(self):
+        """The world's ``SimConfig`` (``control_period``, s)."""
+        return self.loop.sim
+
+    @property
+    def course(self):
+        """The course of the current episode."""
+        return self.loop.course
+
+    @property
+    def path(self):
+        """The course's ``ReferencePath`` (``length``, m)."""
+        return self.loop.path
+
+    def track(self) -> tuple[float, float, float]:
+        """(progress m, cross-track m, path tangent rad) now: ``ClosedLoop.track``."""
+        return self.loop.track()
+
+    def progress(self) -> tuple[float, float]:
+        """(progress m, cross-track m) now: ``ClosedLoop.progress``."""
+        return self.loop.progress()
+
+    def reached_goal(self, state: np.ndarray | None = None) -> bool:
+        """Whether the robot is within the goal radius: ``ClosedLoop.reached_goal``."""
+        return self.loop.reached_goal(state)
+
+    # -- the cycle --------------------------------------------------------------------------
 
     def reset(self, seed: int = 0, course=None, prior: CompetenceMap | None = None) -> np.ndarray:
         """New episode; ``prior`` starts the competence map from a saved one (Table II)."""

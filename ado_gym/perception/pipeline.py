@@ -297,6 +297,17 @@ class PrivilegedPerception:
         return self._one_hot(pts).mean(axis=0)
 
 
+def perception_clusters(mode: str, params_path: str | None = None) -> int:
+    """The number of terrain clusters K that ``make_perception(mode)`` will have: the
+    fitted classifier's (``params_path``, default the shipped file) for ``"camera"``,
+    ``N_CLASSES`` for ``"privileged"``."""
+    if mode == "camera":
+        return TerrainGMM.load(params_path or DEFAULT_PARAMS_PATH).k
+    if mode == "privileged":
+        return N_CLASSES
+    raise ValueError(f"unknown perception mode {mode!r}; valid modes: camera, privileged")
+
+
 def make_perception(mode: str, course: Course, **kwargs) -> Perception | PrivilegedPerception:
     """A reset terrain context by name: ``"camera"`` (``Perception``) or ``"privileged"``.
 

@@ -6,11 +6,9 @@ import math
 
 import numpy as np
 
-from ado_gym.envs.ado_offroad import unpack_competence
+from ado_gym.envs.observation import unpack_competence
 from ado_gym.orchestration.score import proactive_scores, reactive_scores, select
-
-#: Default weights (accuracy, uncertainty, cost); ``ado-gym sweep`` finds tuned ones.
-DEFAULT_WEIGHTS = {"alpha": 1.0, "beta": 1.0, "gamma": 0.3}
+from ado_gym.policies.operating_point import mode_weights
 
 
 class ADOSelector:
@@ -18,32 +16,30 @@ class ADOSelector:
 
     Args:
         proactive: use the competence map and ``terrain_ahead``.
-        alpha, beta, gamma: score weights.
+        alpha, beta, gamma: score weights (accuracy, uncertainty, cost), >= 0.
+        source: a ``sweep.json`` of ``ado-gym sweep`` (or its folder; the spec's
+            ``from=PATH``) whose weights replace alpha, beta, gamma: the operating point
+            if it is of this mode, else this mode's knee.
     """
 
     def __init__(
-        self, proactive: bool, alpha: float = 1.0, beta: float = 1.0, gamma: float = 0.3
+        self,
+        proactive: bool,
+        alpha: float = 1.0,
+        beta: float = 1.0,
+        gamma: float = 0.3,
+        source: str | None = None,
     ) -> None:
+        if source:
+            alpha, beta, gamma = mode_weights(str(source), proactive)
         for key, v in (("alpha", alpha), ("beta", beta), ("gamma", gamma)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"ADO {key} must be a finite number >= 0, got {v!r}")
         self.proactive = proactive
         self.alpha, self.beta, self.gamma = float(alpha), float(beta), float(gamma)
         self.name = "ado-proactive" if proactive else "ado-reactive"
-
-    @classmethod
-    def from_spec(
-        cls, proactive: bool, alpha: float, beta: float, gamma: float, **kw
-    ) -> ADOSelector:
-        """Registry factory: ``from=sweep.json`` takes the weights from ``ado-gym sweep``'s
-        operating point (or, when that point is of the other mode, from this mode's knee)."""
-        path = kw.pop("from", None)
-        if path:
-            alpha, beta, gamma = weights_from_sweep(str(path), proactive)
-        selector = cls(proactive, alpha, beta, gamma)
-        if path:
-            selector.name += f":from={path}"
-        return selector
+        if source:
+            self.name += f":from={source}"
 
     def reset(self, seed: int | None = None) -> None:
         pass
@@ -67,21 +63,3 @@ class ADOSelector:
 
     def update(self, obs, action, reward, next_obs, info) -> None:
         pass
-
-
-def weights_from_sweep(path: str, proactive: bool) -> tuple[float, float, float]:
-    """(alpha, beta, gamma) for this mode from a ``sweep.json`` written by ``ado-gym sweep``."""
-    import json
-    import os
-
-    from ado_gym.eval.sweep import load_operating_point
-
-    op = load_operating_point(path)  # validates the file, errors name it
-    mode = "proactive" if proactive else "reactive"
-    if op["mode"] == mode:
-        return op["alpha"], op["beta"], op["gamma"]
-    with open(os.path.join(path, "sweep.json") if os.path.isdir(path) else path) as fh:
-        knee = json.load(fh).get("modes", {}).get(mode, {}).get("knee")
-    if not knee:
-        raise ValueError(f"{path} has no {mode} sweep; rerun `ado-gym sweep` with both modes")
-    return float(knee["alpha"]), float(knee["beta"]), float(knee["gamma"])

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from ado_gym.envs.ado_offroad import UNSCORED, unpack_competence
+from ado_gym.envs.observation import UNSCORED, unpack_competence
 
 
 def check_param(

@@ -74,13 +74,3 @@ class SB3Selector:
 
     def update(self, obs, action, reward, next_obs, info) -> None:
         pass
-
-
-def _register() -> None:
-    from ado_gym.policies.base import register
-
-    for algo in ("ppo", "dqn"):
-        register(algo, lambda path=None, a=algo: SB3Selector(a, path), positional="path", path=None)
-
-
-_register()

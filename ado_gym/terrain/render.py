@@ -17,6 +17,8 @@ from ado_gym.terrain.texture import paint_texture
 PATH_RGB = (255, 255, 255)
 START_RGB = (40, 200, 255)
 GOAL_RGB = (255, 60, 60)
+#: RGB per model of the library: M1 green, M2 blue, M3 red (the paper's Fig. 1 colours).
+MODEL_RGB = ((40, 200, 60), (40, 110, 255), (230, 40, 40))
 
 
 class TopDownView:
@@ -101,6 +103,16 @@ class TopDownView:
                 thickness,
                 lineType=cv2.LINE_AA,
             )
+        return img
+
+    def draw_models(
+        self, img: np.ndarray, xy: np.ndarray, models: Sequence[int], thickness: int = 3
+    ) -> np.ndarray:
+        """Draw a driven path coloured by the model in use: segment i (``xy[i]`` to
+        ``xy[i + 1]``, m) in ``MODEL_RGB[models[i]]``; ``xy`` may have extra points."""
+        if len(models):
+            colours = np.array([MODEL_RGB[int(m) % len(MODEL_RGB)] for m in models])
+            self.draw_segments(img, np.asarray(xy)[: len(models) + 1], colours, thickness)
         return img
 
     def draw_pose(

@@ -128,7 +128,7 @@ M2_CLASSES = ("concrete", "grass")
 
 def firm_ground(windows: Windows) -> torch.Tensor:
     """(M,) bool: windows at least ``PURITY`` on one class of ``M2_CLASSES``."""
-    from ado_gym.dynamics.evaluate import PURITY
+    from ado_gym.training.accuracy import PURITY
 
     ids = torch.tensor([CLASS_NAMES.index(c) for c in M2_CLASSES])
     return (windows.purity >= PURITY) & torch.isin(windows.majority_class, ids)
@@ -240,8 +240,8 @@ def train_models(
     Returns:
         The metadata written (command, seed, dataset summary, validation errors).
     """
-    from ado_gym.dynamics.evaluate import accuracy_table
     from ado_gym.dynamics.m1_bicycle import BicycleSE3
+    from ado_gym.training.accuracy import accuracy_table
 
     start = time.time()
     cfg, rcfg = DynamicsConfig(), ResidualConfig()

@@ -93,9 +93,9 @@ def test_procedural_variant_differs_across_seeds():
     a = make("ADOOffroadProcedural-v0")
     try:
         a.reset(seed=1)
-        first = a.unwrapped._loop.loop.course.heights.copy()
+        first = a.unwrapped.course.heights.copy()
         a.reset(seed=2)
-        assert np.abs(a.unwrapped._loop.loop.course.heights - first).mean() > 0.01
+        assert np.abs(a.unwrapped.course.heights - first).mean() > 0.01
     finally:
         a.close()
 

@@ -13,7 +13,6 @@ from ado_gym.eval.sweep import (
     as_configs,
     best_under,
     knee,
-    load_operating_point,
     operating_point,
     pareto_front,
     select_many,
@@ -22,6 +21,7 @@ from ado_gym.eval.sweep import (
     write_sweep,
 )
 from ado_gym.policies.ado import ADOSelector
+from ado_gym.policies.operating_point import load_operating_point
 
 LATENCY_MS = np.array([6.0, 18.0, 35.0])
 #: A small grid holding the knee of the known-answer log (alpha 1, gamma .1 ...).

@@ -9,7 +9,8 @@ import pytest
 
 from ado_gym.perception.classifier import DEFAULT_PARAMS_PATH, TerrainGMM, fit_classifier
 from ado_gym.perception.features import FEATURE_NAMES
-from ado_gym.perception.train import (
+from ado_gym.terrain.classes import CLASS_NAMES
+from ado_gym.training.train_perception import (
     Drive,
     PatchSet,
     cluster_class_table,
@@ -18,7 +19,6 @@ from ado_gym.perception.train import (
     plan_drives,
     train_perception,
 )
-from ado_gym.terrain.classes import CLASS_NAMES
 
 #: Held-out purity the shipped classifier must reach on frames it never saw.
 #: Measured: 0.964 on the 108 held-out frames of the training plan (metadata.json)
@@ -161,7 +161,7 @@ def test_shipped_metadata_describes_the_shipped_file():
 
 def test_cli_parses_and_runs(monkeypatch, capsys, tmp_path):
     from ado_gym.cli import build_parser, main
-    from ado_gym.perception import train
+    from ado_gym.training import train_perception as train
 
     args = build_parser().parse_args(["train-perception"])
     assert args.frames_per_drive == 12 and args.max_chroma_spread == train.MAX_CHROMA_SPREAD

@@ -1,12 +1,4 @@
-"""Offline sweep of ADO's score weights (alpha, beta, gamma) over recorded episode logs.
-
-The paper's Table III grid and Fig. 4a. A model's counterfactual error depends only on
-what the robot executed, not on which model was driving, so one log says, for every
-decision, what each model would have cost. Replaying the decision rule of
-``ado_gym.orchestration.score`` over the log for every configuration therefore gives
-the error and inference time each configuration would have reached, and the Pareto
-front of those two. The log's observations are taken as they were recorded (the
-offline assumption of the paper: switching does not change the competence estimates).
+"""Replay of ADO's decision rule over recorded logs, for many weight configurations at once.
 
 Speed. Both scores are linear in the weights,
 ``J_i = alpha E'_i + beta V'_i + gamma C'_i``, with ``(E', V', C') = (E, V, C)``
@@ -32,20 +24,16 @@ and switch rate (share of consecutive decisions of one log whose model differs).
 from __future__ import annotations
 
 import contextlib
-import csv
 import dataclasses
-import io
-import json
-import math
-import os
 from collections.abc import Iterator, Mapping, Sequence
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
-from ado_gym.io import atomic_write_bytes, atomic_write_text
+from ado_gym.eval.sweep.front import best_under, knee, pareto_front
+from ado_gym.eval.sweep.grid import MODES, TABLE3_GRID, as_configs
 from ado_gym.orchestration.score import proactive_scores, reactive_scores, select
-
-MODES = ("reactive", "proactive")
+from ado_gym.policies.ado import ADOSelector
 
 #: Relative margin (of ``alpha S_E + beta S_V + gamma S_C``, S = the largest score terms
 #: in the log) under which the fast argmin is re-checked exactly. Rounding is ~1e-15 of
@@ -56,59 +44,6 @@ _REL_TOL = 1e-9
 _CHUNK_ENTRIES = 1 << 18
 #: (configuration, step) pairs re-scored exactly per batch (bounds that path's memory).
 _EXACT_BATCH = 1 << 15
-_MISSING_HINT = "run `ado-gym sweep` on recorded logs to create it"
-
-
-# --------------------------------------------------------------------------- grid
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class Grid:
-    """A product grid of weights; configurations run alpha-major, then beta, then gamma.
-
-    Attributes:
-        alpha, beta, gamma: 1-D axes (unitless weights >= 0).
-    """
-
-    alpha: np.ndarray
-    beta: np.ndarray
-    gamma: np.ndarray
-
-    def __len__(self) -> int:
-        return self.alpha.size * self.beta.size * self.gamma.size
-
-    def configs(self) -> np.ndarray:
-        """(len(self), 3) float64 rows (alpha, beta, gamma)."""
-        a, b, g = np.meshgrid(self.alpha, self.beta, self.gamma, indexing="ij")
-        return np.stack([a.ravel(), b.ravel(), g.ravel()], axis=1)
-
-
-def _axis(steps: int, per_unit: int) -> np.ndarray:
-    """0, 1/per_unit, ..., steps/per_unit from integers: each value is the double nearest
-    its decimal (0.07 == 7 / 100), which float accumulation would not give."""
-    axis = np.arange(steps + 1) / per_unit
-    axis.setflags(write=False)
-    return axis
-
-
-#: The paper's Table III: alpha 0..1 step .01, beta 0..3 step .1, gamma 0..1 step .01.
-TABLE3_GRID = Grid(alpha=_axis(100, 100), beta=_axis(30, 10), gamma=_axis(100, 100))
-
-
-def as_configs(grid) -> np.ndarray:
-    """A ``Grid`` or an (N, 3) array-like -> (N, 3) float64, checked finite and >= 0."""
-    configs = grid.configs() if isinstance(grid, Grid) else np.asarray(grid, np.float64)
-    configs = np.atleast_2d(configs)
-    if configs.ndim != 2 or configs.shape[1] != 3:
-        raise ValueError(
-            f"configurations must be (N, 3) rows (alpha, beta, gamma), got shape {configs.shape}"
-        )
-    if not (np.isfinite(configs).all() and (configs >= 0).all()):
-        raise ValueError("alpha, beta, gamma must be finite numbers >= 0 (as ADOSelector's)")
-    return configs
-
-
-# --------------------------------------------------------------------------- logs
 
 
 @dataclasses.dataclass(eq=False)
@@ -304,9 +239,6 @@ def _features(steps: _Steps, mode: str) -> tuple[np.ndarray, np.ndarray]:
     return x, mags.reshape(3, -1).max(axis=1)
 
 
-# --------------------------------------------------------------------------- choices
-
-
 def _fast_choices(
     w: np.ndarray, x: np.ndarray, scale: np.ndarray, n: int, T: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -362,12 +294,7 @@ def _exact_choices(steps: _Steps, mode: str, w: np.ndarray, t: np.ndarray) -> np
 @contextlib.contextmanager
 def _one_blas_thread():
     """The chunks are small products with an inner dimension of 3: BLAS threads cost
-    more than they bring (5x slower measured on 2 busy cores), so use one if we can."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn
-        yield
-        return
+    more than they bring (5x slower measured on 2 busy cores), so use one."""
     with threadpool_limits(limits=1, user_api="blas"):
         yield
 
@@ -405,9 +332,6 @@ def select_many(logs, mode: str, configs) -> np.ndarray:
     for s, choice, _ in _iter_choices(steps, mode, configs, _CHUNK_ENTRIES):
         out[s : s + choice.shape[0]] = choice
     return out
-
-
-# --------------------------------------------------------------------------- results
 
 
 @dataclasses.dataclass(frozen=True)
@@ -597,8 +521,6 @@ def sweep_loop(
     which model it picks: the ground truth ``sweep`` must equal. Slow (~15 ms per
     configuration per 600 steps): for tests and the benchmark only.
     """
-    from ado_gym.policies.ado import ADOSelector
-
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     logs = _log_list(logs)
@@ -648,349 +570,3 @@ def sweep_loop(
         logs=steps.n_logs,
         **out,
     )
-
-
-# --------------------------------------------------------------------------- front
-
-
-def pareto_front(error, inference) -> np.ndarray:
-    """Indices of the non-dominated points (minimising both), sorted by inference.
-
-    A point is dominated if another is no worse in both and better in one. Identical
-    points do not dominate each other; only the lowest index of each is returned (many
-    configurations make the same choices). Non-finite points are ignored.
-
-    Args:
-        error, inference: (N,) values.
-
-    Returns:
-        (F,) int indices, inference ascending (so error strictly descending).
-    """
-    e = np.asarray(error, np.float64).ravel()
-    c = np.asarray(inference, np.float64).ravel()
-    if e.shape != c.shape:
-        raise ValueError(f"error and inference differ in size: {e.size} vs {c.size}")
-    ok = np.flatnonzero(np.isfinite(e) & np.isfinite(c))
-    if ok.size == 0:
-        return ok
-    order = ok[np.lexsort((ok, e[ok], c[ok]))]  # inference, then error, then index
-    es = e[order]
-    keep = np.ones(order.size, bool)
-    # sorted so, a point is on the front iff it beats the error of everything before it
-    keep[1:] = es[1:] < np.minimum.accumulate(es)[:-1]
-    return order[keep]
-
-
-def knee(error, inference, front=None) -> int:
-    """Index of the front's knee.
-
-    The front is normalised to [0, 1] in both axes by its own ranges, so its extremes
-    (cheapest, most accurate) sit at (0, 1) and (1, 0); the knee is the point farthest
-    from the chord joining them on the side of the ideal (0, 0), i.e. the largest
-    ``1 - x - y``. The signed distance (not its absolute value) is used because a point
-    beyond the chord is a worse trade than either extreme, not a knee. The
-    normalisation makes the choice independent of units. Ties (e.g. a two-point front,
-    both on the chord) go to the cheaper point, as ``select`` breaks ties.
-
-    Args:
-        error, inference: (N,) values. front: their ``pareto_front`` if known.
-    """
-    e = np.asarray(error, np.float64).ravel()
-    c = np.asarray(inference, np.float64).ravel()
-    f = pareto_front(e, c) if front is None else np.asarray(front, np.intp)
-    if f.size == 0:
-        raise ValueError("empty Pareto front: no finite point")
-    if f.size == 1:
-        return int(f[0])
-    x = (c[f] - c[f[0]]) / (c[f[-1]] - c[f[0]])
-    y = (e[f] - e[f[-1]]) / (e[f[0]] - e[f[-1]])
-    return int(f[np.argmax(1.0 - x - y)])
-
-
-def best_under(error, inference, max_inference_ms: float, front=None) -> int:
-    """Index of the lowest error among points with ``inference <= max_inference_ms``.
-
-    Raises:
-        ValueError: if no point is within the budget.
-    """
-    c = np.asarray(inference, np.float64).ravel()
-    f = pareto_front(error, c) if front is None else np.asarray(front, np.intp)
-    within = f[c[f] <= max_inference_ms]
-    if within.size == 0:
-        cheapest = c[f].min() if f.size else float("nan")
-        raise ValueError(
-            f"no configuration within max_inference_ms={max_inference_ms:g}"
-            f" (the cheapest takes {cheapest:.3f} ms)"
-        )
-    return int(within[-1])  # front: inference up, error down
-
-
-def _by_mode(results) -> dict:
-    """A ``SweepResult``, a sequence of them, or {mode: result} -> {mode: result}."""
-    if isinstance(results, SweepResult):
-        results = [results]
-    if isinstance(results, Mapping):
-        results = list(results.values())
-    by_mode = {}
-    for r in results:
-        if r.mode in by_mode:
-            raise ValueError(f"two sweep results for mode {r.mode!r}")
-        by_mode[r.mode] = r
-    if not by_mode:
-        raise ValueError("no sweep results")
-    return {m: by_mode[m] for m in MODES if m in by_mode}
-
-
-def operating_point(results, max_inference_ms: float | None = None) -> dict:
-    """The configuration to run, from one or both modes' sweeps.
-
-    Both modes' configurations are pooled, so a mode whose front is dominated by the
-    other's never supplies the operating point. Without a budget: the knee of the
-    pooled front. With ``max_inference_ms``: the lowest pooled error within the budget.
-    Exact ties go to the proactive mode (pooled first; ``pareto_front`` keeps the lowest
-    index among identical points).
-
-    Returns:
-        {"mode", "alpha", "beta", "gamma", "error", "inference_ms"} (floats but mode).
-    """
-    by_mode = _by_mode(results)
-    # proactive first: pareto_front keeps the lowest index among identical points
-    order = sorted(by_mode, key=lambda m: m != "proactive")
-    error = np.concatenate([by_mode[m].error for m in order])
-    inference = np.concatenate([by_mode[m].inference_ms for m in order])
-    owner = np.concatenate([np.full(len(by_mode[m]), j) for j, m in enumerate(order)])
-    offset = np.concatenate([[0], np.cumsum([len(by_mode[m]) for m in order])])
-    front = pareto_front(error, inference)
-    if max_inference_ms is None:
-        i = knee(error, inference, front)
-    else:
-        try:
-            i = best_under(error, inference, max_inference_ms, front)
-        except ValueError:
-            raise ValueError(
-                f"no configuration within max_inference_ms={max_inference_ms:g} "
-                f"(the cheapest takes {float(np.nanmin(inference)):.3f} ms)"
-            ) from None
-    mode = order[int(owner[i])]
-    point = by_mode[mode].point(int(i - offset[owner[i]]))
-    return {
-        "mode": mode,
-        **{k: point[k] for k in ("alpha", "beta", "gamma", "error", "inference_ms")},
-    }
-
-
-# --------------------------------------------------------------------------- files
-
-
-def _mode_summary(r: SweepResult) -> dict:
-    front = r.front()
-    return {
-        "configs": len(r),
-        "steps": r.steps,
-        "logs": r.logs,
-        "exact_checks": r.exact_checks,
-        "front": [r.point(i) for i in front],
-        "knee": r.point(knee(r.error, r.inference_ms, front)),
-        "endpoints": {name: ep.as_dict() for name, ep in r.endpoints.items()},
-        "oracle": r.oracle.as_dict(),
-    }
-
-
-def _front_csv(by_mode: dict) -> str:
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(
-        ["mode", "alpha", "beta", "gamma", "error", "inference_ms", "switch_rate", "knee"]
-    )
-    for mode, r in by_mode.items():
-        front = r.front()
-        k = knee(r.error, r.inference_ms, front)
-        for i in front:
-            p = r.point(i)
-            writer.writerow(
-                [
-                    mode,
-                    repr(p["alpha"]),
-                    repr(p["beta"]),
-                    repr(p["gamma"]),
-                    repr(p["error"]),
-                    repr(p["inference_ms"]),
-                    repr(p["switch_rate"]),
-                    int(i == k),
-                ]
-            )
-    return buf.getvalue()
-
-
-#: Front colours per mode; models keep their colours of the paths (M1 green ...).
-_MODE_COLOURS = {"reactive": "tab:orange", "proactive": "tab:purple"}
-
-
-def plot_pareto(results, operating: dict | None = None, max_points: int = 20000, seed: int = 0):
-    """Fig. 4a: every configuration (subsampled), the fronts, M1..Mn, oracle, knees.
-
-    Returns:
-        a ``matplotlib.figure.Figure`` (Agg canvas; pyplot's state is not touched).
-    """
-    from matplotlib.figure import Figure
-
-    from ado_gym.eval.pictures import MODEL_RGB
-
-    by_mode = _by_mode(results)
-    rng = np.random.default_rng(seed)
-    fig = Figure(figsize=(6.4, 4.4))
-    ax = fig.add_subplot()
-    for mode, r in by_mode.items():
-        colour = _MODE_COLOURS.get(mode, "grey")
-        shown = (
-            np.arange(len(r))
-            if len(r) <= max_points
-            else rng.choice(len(r), max_points, replace=False)
-        )
-        ax.scatter(
-            r.inference_ms[shown],
-            r.error[shown],
-            s=3,
-            color=colour,
-            alpha=0.08,
-            linewidths=0,
-            rasterized=True,
-        )
-        front = r.front()
-        ax.step(
-            r.inference_ms[front],
-            r.error[front],
-            where="post",
-            color=colour,
-            lw=1.6,
-            label=f"{mode} ADO: Pareto front",
-        )
-        k = knee(r.error, r.inference_ms, front)
-        ax.plot(
-            r.inference_ms[k],
-            r.error[k],
-            "o",
-            ms=10,
-            mfc="none",
-            mec=colour,
-            mew=2,
-            label=f"{mode} knee (\u03b1={r.alpha[k]:g}, \u03b2={r.beta[k]:g}, "
-            f"\u03b3={r.gamma[k]:g})",
-        )
-    first = next(iter(by_mode.values()))
-    for i, (name, ep) in enumerate(first.endpoints.items()):
-        rgb = np.array(MODEL_RGB[i % len(MODEL_RGB)]) / 255
-        ax.plot(ep.inference_ms, ep.error, "s", ms=9, color=rgb, mec="black", label=f"{name} alone")
-    ax.plot(
-        first.oracle.inference_ms,
-        first.oracle.error,
-        "*",
-        ms=14,
-        color="gold",
-        mec="black",
-        label="oracle (hindsight)",
-    )
-    if operating is not None:
-        ax.plot(
-            operating["inference_ms"],
-            operating["error"],
-            "x",
-            ms=12,
-            color="black",
-            mew=2,
-            label=f"operating point ({operating['mode']})",
-        )
-    ax.set_xlabel("mean inference time per control cycle (ms)")
-    ax.set_ylabel("mean prediction error e of the active model")
-    ax.set_title(
-        f"(\u03b1, \u03b2, \u03b3) sweep: {len(first):,} configurations, {first.steps} steps"
-    )
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
-    return fig
-
-
-def write_sweep(
-    results, out_dir: str | os.PathLike, *, max_inference_ms: float | None = None
-) -> dict:
-    """Write ``sweep.json``, ``pareto_front.csv`` and ``pareto.png`` to ``out_dir``.
-
-    Each file is written atomically (temp file in ``out_dir``, then ``os.replace``);
-    ``sweep.json`` goes last, so its presence means the set is complete. The operating
-    point is ``operating_point(results, max_inference_ms)``.
-
-    Args:
-        results: a ``SweepResult``, several (one per mode), or {mode: result}.
-        out_dir: folder, created if needed.
-        max_inference_ms: optional budget (ms per cycle) for the operating point.
-
-    Returns:
-        {"json", "csv", "png"}: the paths written.
-    """
-    by_mode = _by_mode(results)
-    out_dir = os.fspath(out_dir)
-    os.makedirs(out_dir, exist_ok=True)
-    op = operating_point(by_mode, max_inference_ms)
-    paths = {
-        "json": os.path.join(out_dir, "sweep.json"),
-        "csv": os.path.join(out_dir, "pareto_front.csv"),
-        "png": os.path.join(out_dir, "pareto.png"),
-    }
-    fig = plot_pareto(by_mode, op)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=130)
-    atomic_write_bytes(paths["png"], buf.getvalue())
-    atomic_write_text(paths["csv"], _front_csv(by_mode))
-    rule = (
-        "knee of the front pooled over both modes"
-        if max_inference_ms is None
-        else f"lowest error with inference_ms <= {max_inference_ms:g}"
-    )
-    doc = {
-        "operating_point": op,
-        "operating_rule": rule,
-        "modes": {m: _mode_summary(r) for m, r in by_mode.items()},
-    }
-    atomic_write_text(paths["json"], json.dumps(doc, indent=1) + "\n")
-    return paths
-
-
-def load_operating_point(path: str | os.PathLike) -> dict:
-    """{"mode", "alpha", "beta", "gamma"} from a ``sweep.json`` (or its folder).
-
-    Raises:
-        ValueError: naming the file, if it is missing, not JSON, or lacks a valid
-            operating point.
-    """
-    path = os.fspath(path)
-    if os.path.isdir(path):
-        path = os.path.join(path, "sweep.json")
-    try:
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
-    except FileNotFoundError:
-        raise ValueError(f"{path}: no such sweep file; {_MISSING_HINT}") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: unreadable sweep file ({exc}); {_MISSING_HINT}") from None
-    op = doc.get("operating_point") if isinstance(doc, dict) else None
-    if not isinstance(op, dict):
-        raise ValueError(f"{path}: no operating_point; {_MISSING_HINT}")
-    if op.get("mode") not in MODES:
-        raise ValueError(
-            f"{path}: operating_point mode must be one of {MODES}, got "
-            f"{op.get('mode')!r}; {_MISSING_HINT}"
-        )
-    out = {"mode": op["mode"]}
-    for key in ("alpha", "beta", "gamma"):
-        v = op.get(key)
-        if (
-            isinstance(v, bool)
-            or not isinstance(v, (int, float))
-            or not (math.isfinite(v) and v >= 0)
-        ):
-            raise ValueError(
-                f"{path}: operating_point {key} must be a number >= 0, got {v!r}; {_MISSING_HINT}"
-            )
-        out[key] = float(v)
-    return out

@@ -542,26 +542,3 @@ def train_perception(
     }
     atomic_write_text(metadata_path, json.dumps(meta, indent=2) + "\n")
     return meta
-
-
-def run_train(args) -> int:
-    """Run ``train_perception`` from ``ado-gym train-perception`` options; print the table.
-
-    Uses ``args.command_line`` (if the CLI sets it) as the recorded command.
-    """
-    out = args.out or DEFAULT_PARAMS_PATH
-    meta = train_perception(
-        out,
-        seed=args.seed,
-        k=args.k,
-        frames_per_drive=args.frames_per_drive,
-        max_chroma_spread=args.max_chroma_spread,
-        command=getattr(args, "command_line", None),
-    )
-    print(format_table(meta["cluster_vs_class"]))
-    timing = meta["timing"]
-    print(
-        f"features + classify: {timing['features_plus_classify_ms_per_frame']:.2f} ms/frame; "
-        f"{out} ({meta['params_bytes']} bytes) written in {meta['train_seconds']} s"
-    )
-    return 0

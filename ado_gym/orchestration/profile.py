@@ -11,17 +11,24 @@ import json
 import platform
 import statistics
 
+import numpy as np
 import torch
+
+from ado_gym.dynamics.library import load_library
+from ado_gym.dynamics.terrain_map import TerrainMap
+from ado_gym.io import atomic_write_text
+from ado_gym.orchestration.counterfactual import CounterfactualReplay
+from ado_gym.orchestration.history import History
+from ado_gym.perception.pipeline import Perception
+from ado_gym.planning.closed_loop import ClosedLoop
+from ado_gym.planning.costs import PathCost
+from ado_gym.planning.mppi import MPPI, PRESETS, MPPIConfig
+from ado_gym.sim.world import World
+from ado_gym.terrain.courses import make_course
 
 
 def profile_models(preset: str = "paper", repeats: int = 20, course: str = "testbed") -> dict:
-    """Median planning time (ms) per model of the shipped library."""
-    from ado_gym.dynamics.library import load_library
-    from ado_gym.dynamics.terrain_map import TerrainMap
-    from ado_gym.planning.costs import PathCost
-    from ado_gym.planning.mppi import MPPI, PRESETS
-    from ado_gym.terrain.courses import make_course
-
+    """Median planning time (ms) per model of the shipped library, and ADO's overheads."""
     if preset not in PRESETS:
         raise ValueError(f"unknown planner preset {preset!r}; valid: {', '.join(PRESETS)}")
     c = make_course(course)
@@ -46,33 +53,27 @@ def profile_models(preset: str = "paper", repeats: int = 20, course: str = "test
 
 
 def _overheads(course, library, repeats: int) -> dict:
-    """Median ms of one perception frame and of one replay window per model."""
-    import numpy as np
+    """Median ms of one perception frame and of one replay window per model.
 
-    from ado_gym.dynamics.terrain_map import TerrainMap
-    from ado_gym.orchestration.counterfactual import CounterfactualReplay
-    from ado_gym.orchestration.history import History
-    from ado_gym.perception.pipeline import Perception
-    from ado_gym.sim.world import World
-    from ado_gym.training.explore import Explorer
-
+    The robot drives 3 s along the course's path (MPPI with M1, fast preset), taking a
+    camera frame every 10th cycle and recording the executed cycles for the replays.
+    """
     terrain = TerrainMap.from_course(course)
     replay = CounterfactualReplay(library)
-    history = History(200, 5)
     perception = Perception()
     perception.reset(course.extent)
+    history = History(200, perception.k)
+    uniform = np.full(perception.k, 1.0 / perception.k)
     frames = []
     with World(course) as world:
-        explorer = Explorer(course, np.random.default_rng(0), 0.02)
+        loop = ClosedLoop(world, library, MPPIConfig.fast(), terrain=terrain)
+        loop.reset(0)
         for i in range(150):
-            s = world.state()
-            u = explorer(s)
-            history.record(world.time, s, world.time, np.asarray(u), np.full(5, 0.2))
-            world.apply(*u)
-            world.simulate(0.02)
+            t = world.time
+            cycle = loop.cycle(0)
+            history.record(t, cycle.state, t, cycle.control, uniform)
             if i % 10 == 0:
-                frame = world.capture()
-                perception.update(frame)
+                perception.update(world.capture())
                 frames.append(perception.last_update_s)
     replays = {}
     for j, model in enumerate(library):
@@ -85,8 +86,7 @@ def _overheads(course, library, repeats: int) -> dict:
 
 
 def write_profile(path: str, **kwargs) -> dict:
-    from ado_gym.io import atomic_write_text
-
+    """``profile_models(**kwargs)``, written as JSON to ``path`` (atomic); returns it."""
     result = profile_models(**kwargs)
     atomic_write_text(path, json.dumps(result, indent=2) + "\n")
     return result
