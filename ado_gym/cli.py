@@ -1,28 +1,208 @@
 """The ``ado-gym`` command.
 
-Subcommands import what they need inside their handlers, so ``ado-gym --help``
-stays quick (no torch or pybullet import).
+Each subcommand's options are declared next to the function it calls: their defaults
+are that function's (or its config dataclass's) defaults, read when the subcommand's
+parser is built, so there is no second copy here. ``ado-gym --help`` builds no
+subcommand options (no torch or pybullet import); ``ado-gym CMD ...`` builds only
+CMD's. Counts, sizes and output paths are checked while parsing, before any work.
+Handlers are thin: they call the package and print.
+
+Errors a user can cause (``AdoGymError``, ``ValueError``, ``FileNotFoundError``) print
+one line to stderr and exit with status 2.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import inspect
 import json
+import math
+import os
+import shlex
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+
+from ado_gym.errors import AdoGymError
+
+# --------------------------------------------------------------------------- parsing
 
 
-def _cmd_courses(args: argparse.Namespace) -> int:
+class _Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors are one line: ``ado-gym CMD: error: ...``."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
+def default_of(func: Callable, name: str):
+    """The default of parameter ``name`` of ``func`` (a function or a dataclass)."""
+    if dataclasses.is_dataclass(func):
+        field = {f.name: f for f in dataclasses.fields(func)}[name]
+        if field.default_factory is not dataclasses.MISSING:
+            return field.default_factory()
+        return field.default
+    default = inspect.signature(func).parameters[name].default
+    if default is inspect.Parameter.empty:
+        raise TypeError(f"{func.__qualname__} has no default for {name}")
+    return default
+
+
+def _number(cast, low: float, high: float = math.inf, low_open: bool = False):
+    """An argparse type: a ``cast`` number in [low, high] (or (low, high])."""
+    bracket = "(" if low_open else "["
+    upper = "inf)" if high == math.inf else f"{high:g}]"
+
+    def parse(text: str):
+        try:
+            value = cast(text)
+        except ValueError:
+            kind = "an integer" if cast is int else "a number"
+            raise argparse.ArgumentTypeError(f"{text!r} is not {kind}") from None
+        ok = math.isfinite(value) and (value > low if low_open else value >= low)
+        if not (ok and value <= high):
+            raise argparse.ArgumentTypeError(f"must be in {bracket}{low:g}, {upper}, got {text}")
+        return value
+
+    parse.__name__ = cast.__name__  # argparse names the type in its messages
+    return parse
+
+
+positive_int = _number(int, 1)
+non_negative_int = _number(int, 0)
+positive_float = _number(float, 0, low_open=True)
+non_negative_float = _number(float, 0)
+#: Image scale of the top-down pictures, px/m: an 8 m course is at most 1600 px wide.
+px_per_m = _number(float, 0, 200, low_open=True)
+
+
+def _nearest_existing(path: str) -> str:
+    path = os.path.abspath(path)
+    while not os.path.exists(path):
+        path = os.path.dirname(path)
+    return path
+
+
+def _check_creatable(path: str) -> None:
+    """Raise ``ArgumentTypeError`` unless ``path`` can be created: its nearest existing
+    ancestor is a writable folder."""
+    ancestor = _nearest_existing(os.path.dirname(os.path.abspath(path)) or ".")
+    if not os.path.isdir(ancestor):
+        raise argparse.ArgumentTypeError(f"{path}: {ancestor} is a file, not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"{path}: folder {ancestor} is not writable")
+
+
+def out_file(*exts: str):
+    """An argparse type: a file to write (not a folder; parent creatable; extension)."""
+
+    def parse(text: str) -> str:
+        if os.path.isdir(text):
+            raise argparse.ArgumentTypeError(f"{text} is a folder; give a file name")
+        if exts and os.path.splitext(text)[1].lower() not in exts:
+            raise argparse.ArgumentTypeError(f"{text} must end in {' or '.join(exts)}")
+        if os.path.exists(text) and not os.access(text, os.W_OK):
+            raise argparse.ArgumentTypeError(f"{text} is not writable")
+        _check_creatable(text)
+        return text
+
+    parse.__name__ = "file"
+    return parse
+
+
+def out_dir(text: str) -> str:
+    """An argparse type: a folder to write into (not a file; creatable, writable)."""
+    if os.path.exists(text) and not os.path.isdir(text):
+        raise argparse.ArgumentTypeError(f"{text} is a file; give a folder")
+    if os.path.isdir(text) and not os.access(text, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"folder {text} is not writable")
+    _check_creatable(os.path.join(text, "x"))
+    return text
+
+
+out_dir.__name__ = "folder"
+
+
+def existing_file(text: str) -> str:
+    """An argparse type: a file that exists."""
+    if not os.path.isfile(text):
+        raise argparse.ArgumentTypeError(f"{text} does not exist or is not a file")
+    return text
+
+
+existing_file.__name__ = "file"
+
+
+def json_object(text: str) -> dict:
+    """An argparse type: a JSON object."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(
+            f"must be a JSON object, e.g. '{{\"max_seconds\": 30}}' ({exc})"
+        ) from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"must be a JSON object, got {text!r}")
+    return value
+
+
+json_object.__name__ = "JSON"
+
+
+def env_kwargs(text: str) -> dict:
+    """An argparse type: a JSON object of ``gym.make`` kwargs that ``EnvConfig`` accepts."""
+    from ado_gym.envs.config import EnvConfig
+
+    value = json_object(text)
+    try:
+        EnvConfig.from_kwargs(**value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    except TypeError as exc:  # e.g. a quoted number: "10" > 0
+        raise argparse.ArgumentTypeError(f"a value of the wrong type in {text} ({exc})") from None
+    return value
+
+
+env_kwargs.__name__ = "JSON"
+
+
+def _check_hyperparams(algo: str, hyperparams: dict) -> str | None:
+    """Why ``hyperparams`` do not fit ``algo``'s, or None: known keys, values of the
+    default's type (an int where the default is an int, a number where it is a float)."""
+    from ado_gym.training.train_selector import DEFAULT_HYPERPARAMS
+
+    defaults = DEFAULT_HYPERPARAMS[algo]
+    for key, value in hyperparams.items():
+        if key not in defaults:
+            return f"--hyperparams: unknown key {key!r} for {algo}; valid: {', '.join(defaults)}"
+        want = defaults[key]
+        ok = not isinstance(value, bool) and (
+            isinstance(value, int) if isinstance(want, int) else isinstance(value, (int, float))
+        )
+        if not ok:
+            kind = "an integer" if isinstance(want, int) else "a number"
+            return f"--hyperparams: {key} must be {kind} (like {want!r}), got {value!r}"
+    return None
+
+
+# --------------------------------------------------------------------------- commands
+# Each command: an ``_opts_NAME(p)`` that declares its options, and a ``_cmd_NAME(args)``.
+
+
+def _opts_courses(p):
+    p.add_argument("--seed", type=non_negative_int, default=None, help="procedural course seed")
+    p.add_argument("--json", action="store_true", help="print JSON summaries")
+
+
+def _cmd_courses(args) -> int:
     from ado_gym.terrain.courses import COURSE_DESCRIPTIONS, COURSE_NAMES, make_course
 
+    summaries = [make_course(n, seed=args.seed).summary() for n in COURSE_NAMES]
     if args.json:
-        print(
-            json.dumps([make_course(n, seed=args.seed).summary() for n in COURSE_NAMES], indent=2)
-        )
+        print(json.dumps(summaries, indent=2))
         return 0
     width = max(len(n) for n in COURSE_NAMES)
-    for name in COURSE_NAMES:
-        s = make_course(name, seed=args.seed).summary()
+    for name, s in zip(COURSE_NAMES, summaries, strict=True):
         print(f"{name:<{width}}  {COURSE_DESCRIPTIONS[name]}")
         classes = ", ".join(f"{k} {v:.0%}" for k, v in s["classes"].items() if v > 0)
         print(
@@ -32,7 +212,22 @@ def _cmd_courses(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_render_course(args: argparse.Namespace) -> int:
+def _opts_render_course(p):
+    from ado_gym.terrain.courses import COURSE_NAMES
+    from ado_gym.terrain.render import TopDownView
+
+    p.add_argument("name", choices=COURSE_NAMES, help="course name")
+    p.add_argument("--out", type=out_file(".png", ".jpg", ".jpeg"), default="course.png")
+    p.add_argument("--seed", type=non_negative_int, default=None, help="procedural course seed")
+    p.add_argument(
+        "--px-per-m",
+        type=px_per_m,
+        default=default_of(TopDownView, "px_per_m"),
+        help="image scale, pixels per metre, in (0, 200]",
+    )
+
+
+def _cmd_render_course(args) -> int:
     from ado_gym.terrain.courses import make_course
     from ado_gym.terrain.render import TopDownView, save_rgb
 
@@ -42,7 +237,18 @@ def _cmd_render_course(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_terrain_physics(args: argparse.Namespace) -> int:
+def _opts_terrain_physics(p):
+    from ado_gym.sim.calibration import terrain_table
+
+    p.add_argument(
+        "--seconds",
+        type=positive_float,
+        default=default_of(terrain_table, "seconds"),
+        help="duration of each test drive, s",
+    )
+
+
+def _cmd_terrain_physics(args) -> int:
     from ado_gym.sim.calibration import (
         format_step_response,
         format_table,
@@ -56,7 +262,23 @@ def _cmd_terrain_physics(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_collect(args: argparse.Namespace) -> int:
+def _opts_collect(p):
+    from ado_gym.training.collect import collect, plan_episodes
+
+    p.add_argument("--out", type=out_file(".npz"), default="data/dynamics.npz", help="(resumable)")
+    for flag, name, kind, text in (
+        ("--train-courses", "train_procedural", non_negative_int, "procedural training courses"),
+        ("--heldout-courses", "heldout_procedural", non_negative_int, "procedural held out"),
+        ("--named-repeats", "named_repeats", non_negative_int, "episodes per named course"),
+        ("--seconds", "seconds", positive_float, "length of each episode, s"),
+        ("--seed", "seed", non_negative_int, "seed of the exploration commands"),
+    ):
+        default = default_of(plan_episodes, name)
+        p.add_argument(flag, type=kind, default=default, help=text)
+    p.add_argument("--workers", type=positive_int, default=default_of(collect, "workers"))
+
+
+def _cmd_collect(args) -> int:
     from ado_gym.training.collect import collect, plan_episodes
 
     episodes = plan_episodes(
@@ -67,14 +289,29 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_train_models(args: argparse.Namespace) -> int:
-    from ado_gym.dynamics.weights import WEIGHTS_DIR
-    from ado_gym.training.accuracy import format_accuracy
+def _opts_train_models(p):
     from ado_gym.training.train_models import train_models
 
+    p.add_argument("--data", type=existing_file, default="data/dynamics.npz")
+    p.add_argument("--out", type=out_dir, default=None, help="weights folder (default: shipped)")
+    p.add_argument("--seed", type=non_negative_int, default=default_of(train_models, "seed"))
+    for flag, name, text in (
+        ("--iters", "iters", "optimiser steps for M2"),
+        ("--m3-iters", "m3_iters", "optimiser steps for M3"),
+        ("--ae-iters", "ae_iters", "autoencoder pretraining steps"),
+    ):
+        default = default_of(train_models, name)
+        p.add_argument(flag, type=positive_int, default=default, help=text)
+
+
+def _cmd_train_models(args) -> int:
+    from ado_gym.training.accuracy import format_accuracy
+    from ado_gym.training.train_models import WEIGHTS_DIR, train_models
+
+    out = args.out or WEIGHTS_DIR
     meta = train_models(
         args.data,
-        out_dir=args.out or WEIGHTS_DIR,
+        out_dir=out,
         seed=args.seed,
         iters=args.iters,
         ae_iters=args.ae_iters,
@@ -82,48 +319,74 @@ def _cmd_train_models(args: argparse.Namespace) -> int:
         command=args.command_line,
     )
     print(format_accuracy(meta["heldout_error"]))
-    print(f"weights written to {args.out or WEIGHTS_DIR} in {meta['train_seconds']} s")
+    print(f"weights written to {out} in {meta['train_seconds']} s")
     return 0
 
 
-def _cmd_eval_models(args: argparse.Namespace) -> int:
-    import numpy as np
+def _opts_eval_models(p):
+    p.add_argument("--data", type=existing_file, default="data/dynamics.npz")
+    p.add_argument("--weights", default=None, help="weights folder (default: the package's)")
+    p.add_argument("--json", type=out_file(".json"), default=None, help="also write JSON here")
 
-    from ado_gym.config import DynamicsConfig, ResidualConfig
-    from ado_gym.dynamics.library import load_library
-    from ado_gym.training.accuracy import accuracy_table, format_accuracy
-    from ado_gym.training.train_models import split_courses
-    from ado_gym.training.windows import course_maps, make_windows
 
-    rcfg = ResidualConfig()
-    with np.load(args.data, allow_pickle=False) as npz:
-        data = {k: npz[k] for k in npz.files}
-    _, held = split_courses(data)
-    windows = make_windows(data, rcfg.window, DynamicsConfig().dt, stride=5, courses=held)
-    table = accuracy_table(load_library(args.weights), windows, course_maps(data), rcfg.lam)
+def _cmd_eval_models(args) -> int:
+    from ado_gym.io import atomic_write_text
+    from ado_gym.training.accuracy import format_accuracy
+    from ado_gym.training.train_models import heldout_accuracy
+
+    table = heldout_accuracy(args.data, args.weights)
     print(format_accuracy(table))
     if args.json:
-        from ado_gym.io import atomic_write_text
-
         atomic_write_text(args.json, json.dumps(table, indent=2) + "\n")
     return 0
 
 
-def _cmd_drive(args: argparse.Namespace) -> int:
+def _env_options(p):
+    """--preset, --perception (defaults and choices of ``EnvConfig``)."""
+    from ado_gym.envs.config import PERCEPTION_MODES, EnvConfig
+    from ado_gym.planning.config import PRESETS
+
+    p.add_argument("--preset", choices=tuple(PRESETS), default=default_of(EnvConfig, "planner"))
+    p.add_argument(
+        "--perception", choices=PERCEPTION_MODES, default=default_of(EnvConfig, "perception")
+    )
+
+
+def _opts_drive(p):
+    from ado_gym.dynamics.library import MODEL_NAMES
+    from ado_gym.envs.config import EnvConfig
+    from ado_gym.terrain.courses import COURSE_NAMES
+
+    p.add_argument("--course", choices=COURSE_NAMES, default=default_of(EnvConfig, "course"))
+    p.add_argument("--model", choices=MODEL_NAMES, default=MODEL_NAMES[0], help="fixed model")
+    p.add_argument(
+        "--selector", default=None, help="selector spec instead of --model, e.g. ado-proactive"
+    )
+    _env_options(p)
+    p.add_argument("--seed", type=non_negative_int, default=0, help="episode seed")
+    p.add_argument(
+        "--out",
+        type=lambda t: t and out_file(".png", ".jpg", ".jpeg")(t),
+        default="drive.png",
+        help="top-down picture of the drive ('' = none)",
+    )
+    p.add_argument("-v", "--verbose", action="store_true", help="list the switch points")
+
+
+def _cmd_drive(args) -> int:
     import numpy as np
 
     from ado_gym.eval.drive import drive_episode, escalations, switch_points
-    from ado_gym.eval.pictures import drive_picture
+    from ado_gym.eval.plots import drive_picture
+    from ado_gym.terrain.classes import CLASS_NAMES
     from ado_gym.terrain.render import save_rgb
 
-    spec = args.selector or args.model
     record, course = drive_episode(
         args.course,
-        spec,
+        args.selector or args.model,
         seed=args.seed,
         planner=args.preset,
         perception=args.perception,
-        course_seed=None,
     )
     m = record.metrics
     share = np.bincount(record.actions, minlength=3) / max(1, len(record.actions))
@@ -135,8 +398,6 @@ def _cmd_drive(args: argparse.Namespace) -> int:
         f"model share M1/M2/M3 {share.round(2).tolist()}, {len(record.switches)} switches"
     )
     if args.verbose:
-        from ado_gym.terrain.classes import CLASS_NAMES
-
         for sw in switch_points(record, course):
             print(
                 f"  switch to {sw['model']} at {sw['progress_m']:.1f} m on "
@@ -152,8 +413,26 @@ def _cmd_drive(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_drive_table(args: argparse.Namespace) -> int:
+def _opts_drive_table(p):
+    from ado_gym.eval.drive import drive_table
+    from ado_gym.terrain.courses import COURSE_NAMES
+
+    p.add_argument(
+        "--courses", nargs="+", choices=COURSE_NAMES, default=default_of(drive_table, "courses")
+    )
+    p.add_argument("--selectors", nargs="+", default=default_of(drive_table, "selectors"))
+    p.add_argument("--seeds", type=positive_int, default=default_of(drive_table, "seeds"))
+    p.add_argument(
+        "--first-seed", type=non_negative_int, default=default_of(drive_table, "first_seed")
+    )
+    _env_options(p)
+    p.add_argument("--workers", type=positive_int, default=default_of(drive_table, "workers"))
+    p.add_argument("--json", type=out_file(".json"), default=None, help="also write JSON here")
+
+
+def _cmd_drive_table(args) -> int:
     from ado_gym.eval.drive import drive_table, format_drive_table
+    from ado_gym.io import atomic_write_text
 
     rows = drive_table(
         args.courses,
@@ -166,36 +445,98 @@ def _cmd_drive_table(args: argparse.Namespace) -> int:
     )
     print(format_drive_table(rows))
     if args.json:
-        from ado_gym.io import atomic_write_text
-
         atomic_write_text(args.json, json.dumps(rows, indent=2) + "\n")
     return 0
 
 
-def _json_object(text: str, what: str) -> dict:
-    """Parse a JSON-object command-line value, with an error that shows the form."""
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ValueError(
-            f"{what} must be a JSON object, e.g. '{{\"max_seconds\": 30}}' ({exc})"
-        ) from exc
-    if not isinstance(value, dict):
-        raise ValueError(f"{what} must be a JSON object, got {text!r}")
-    return value
+def _opts_train_perception(p):
+    from ado_gym.training.train_perception import train_perception
+
+    p.add_argument(
+        "--out", type=out_file(".npz"), default=None, help="default: the shipped parameter file"
+    )
+    p.add_argument("--seed", type=non_negative_int, default=default_of(train_perception, "seed"))
+    p.add_argument(
+        "--k",
+        type=_number(int, 1, 32),
+        default=default_of(train_perception, "k"),
+        help="number of terrain clusters K, in [1, 32]",
+    )
+    p.add_argument(
+        "--frames-per-drive",
+        type=positive_int,
+        default=default_of(train_perception, "frames_per_drive"),
+        help="frames captured per drive",
+    )
+    p.add_argument(
+        "--max-chroma-spread",
+        type=positive_float,
+        default=default_of(train_perception, "max_chroma_spread"),
+        help="fit only on patches with less colour spread, Lab units",
+    )
 
 
-def _cmd_compare(args: argparse.Namespace) -> int:
+def _cmd_train_perception(args) -> int:
+    from ado_gym.perception.classifier import DEFAULT_PARAMS_PATH
+    from ado_gym.training.train_perception import format_table, train_perception
+
+    out = args.out or DEFAULT_PARAMS_PATH
+    meta = train_perception(
+        out,
+        seed=args.seed,
+        k=args.k,
+        frames_per_drive=args.frames_per_drive,
+        max_chroma_spread=args.max_chroma_spread,
+        command=args.command_line,
+    )
+    print(format_table(meta["cluster_vs_class"]))
+    timing = meta["timing"]
+    print(
+        f"features + classify: {timing['features_plus_classify_ms_per_frame']:.2f} ms/frame; "
+        f"{out} ({meta['params_bytes']} bytes) written in {meta['train_seconds']} s"
+    )
+    return 0
+
+
+def _episode_options(p, func: Callable, out: str) -> None:
+    """--env, --episodes, --out, --workers, --env-kwargs of the batch commands."""
+    import ado_gym
+
+    p.add_argument("--env", choices=ado_gym.ENV_IDS, default=ado_gym.ENV_IDS[0])
+    p.add_argument(
+        "--episodes", type=positive_int, default=default_of(func, "episodes"), help="seeds each"
+    )
+    p.add_argument("--out", type=out_dir, default=out, help="output folder (reruns resume)")
+    p.add_argument("--workers", type=positive_int, default=default_of(func, "workers"))
+    p.add_argument(
+        "--env-kwargs", type=env_kwargs, default={}, help="JSON of extra gym.make kwargs"
+    )
+
+
+def _opts_compare(p):
     from ado_gym.eval.compare import DEFAULT_SELECTORS, compare
+
+    p.add_argument(
+        "--selectors",
+        nargs="+",
+        default=list(DEFAULT_SELECTORS),
+        help="selector specs",
+    )
+    _episode_options(p, compare, "runs/compare")
+    p.add_argument("--first-seed", type=non_negative_int, default=default_of(compare, "first_seed"))
+
+
+def _cmd_compare(args) -> int:
+    from ado_gym.eval.compare import compare
     from ado_gym.eval.metrics import format_table
 
     rows = compare(
         args.env,
-        args.selectors or DEFAULT_SELECTORS,
+        args.selectors,
         args.episodes,
         args.out,
         workers=args.workers,
-        env_kwargs=_json_object(args.env_kwargs, "--env-kwargs"),
+        env_kwargs=args.env_kwargs,
         first_seed=args.first_seed,
     )
     print(
@@ -210,7 +551,20 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_adapt(args: argparse.Namespace) -> int:
+def _opts_adapt(p):
+    from ado_gym.eval.adapt import adapt
+
+    p.add_argument("--selectors", nargs="+", default=list(default_of(adapt, "selectors")))
+    p.add_argument(
+        "--prior-selectors",
+        nargs="+",
+        default=list(default_of(adapt, "prior_selectors")),
+        help="selectors run from the previous run's competence map",
+    )
+    _episode_options(p, adapt, "runs/adapt")
+
+
+def _cmd_adapt(args) -> int:
     from ado_gym.eval.adapt import adapt, format_adapt
 
     rows = adapt(
@@ -220,75 +574,81 @@ def _cmd_adapt(args: argparse.Namespace) -> int:
         selectors=args.selectors,
         prior_selectors=args.prior_selectors,
         workers=args.workers,
-        env_kwargs=_json_object(args.env_kwargs, "--env-kwargs"),
+        env_kwargs=args.env_kwargs,
     )
     print(format_adapt(rows))
     print(f"\nwrote {args.out}/adapt.md and adapt.json")
     return 0
 
 
-def _cmd_sweep(args: argparse.Namespace) -> int:
-    import glob
-    import os
+def _opts_sweep(p):
+    from ado_gym.eval.sweep import MODES, run_sweep
 
-    import numpy as np
-
-    from ado_gym.eval.batch import read_logs
-    from ado_gym.eval.logs import with_replay_costs
-    from ado_gym.eval.report import describe_sweep
-    from ado_gym.eval.sweep import MODES, sweep, write_sweep
-
-    paths = []
-    for item in args.logs:
-        if os.path.isdir(item):
-            paths += sorted(glob.glob(os.path.join(item, "**", "*.npz"), recursive=True))
-        elif os.path.exists(item):
-            paths.append(item)
-        else:
-            raise ValueError(f"{item} is neither a log file nor a folder of logs")
-    read = read_logs(paths)
-    if not read:
-        raise ValueError(
-            f"no readable logs in {' '.join(args.logs)}; record some with `ado-gym compare`"
-        )
-    groups = sorted(
-        {
-            json.dumps([m["env_id"], m.get("env_kwargs", {}), m.get("options", {})], sort_keys=True)
-            for _, m in read
-        }
+    p.add_argument("logs", nargs="+", help="log files or folders (searched recursively)")
+    p.add_argument("--out", type=out_dir, default="runs/sweep", help="output folder")
+    p.add_argument("--mode", choices=("both", *MODES), default=default_of(run_sweep, "mode"))
+    p.add_argument(
+        "--max-inference-ms",
+        type=positive_float,
+        default=None,
+        help="pick the lowest error within this budget instead of the knee",
     )
-    if len(groups) > 1:
-        raise ValueError(
-            "the logs come from different env settings (env id, kwargs, reset "
-            f"options): {'; '.join(groups)}; sweep one setting at a time"
-        )
-    logs = [with_replay_costs(arrays, meta) for arrays, meta in read]
-    if any(not np.any(a["model_latency_ms"]) for a in logs):
-        raise ValueError(
-            "these logs record no model latencies (latency=measured or zero); "
-            "record with latency=jetson or profile:PATH to sweep them"
-        )
-    modes = MODES if args.mode == "both" else (args.mode,)
-    results = [sweep(logs, m) for m in modes]
-    written = write_sweep(results, args.out, max_inference_ms=args.max_inference_ms)
+
+
+def _cmd_sweep(args) -> int:
+    from ado_gym.eval.report import describe_sweep
+    from ado_gym.eval.sweep import run_sweep
+
+    written, n_logs = run_sweep(args.logs, args.out, args.mode, args.max_inference_ms)
     with open(written["json"]) as fh:
         print(describe_sweep(json.load(fh)))
     print(
         f"\nwrote {written['json']}, {written['csv']}, {written['png']} "
-        f"({len(logs)} logs); use it as ado-proactive:from={written['json']}"
+        f"({n_logs} logs); use it as ado-proactive:from={written['json']}"
     )
     return 0
 
 
-def _cmd_report(args: argparse.Namespace) -> int:
+def _opts_report(p):
+    p.add_argument("out", help="folder holding the outputs (searched recursively)")
+
+
+def _cmd_report(args) -> int:
     from ado_gym.eval.report import build_report
 
+    if not os.path.isdir(args.out):
+        raise AdoGymError(f"{args.out} is not a folder; pass the --out of compare/adapt/sweep")
     build_report(args.out)
     print(f"wrote {args.out}/report.md")
     return 0
 
 
-def _cmd_train_selector(args: argparse.Namespace) -> int:
+def _opts_train_selector(p):
+    import ado_gym
+    from ado_gym.training.train_selector import ALGOS, TrainConfig
+
+    def d(name):
+        return default_of(TrainConfig, name)
+
+    p.add_argument("--algo", choices=ALGOS, default=d("algo"))
+    p.add_argument("--env", choices=ado_gym.ENV_IDS, default=d("env_id"), help="env to train on")
+    p.add_argument("--timesteps", type=positive_int, default=d("timesteps"), help="decisions")
+    p.add_argument("--n-envs", type=positive_int, default=d("n_envs"), help="parallel envs")
+    p.add_argument("--seed", type=non_negative_int, default=d("seed"))
+    p.add_argument("--out", type=out_dir, default=None, help="run folder (runs/ALGO_ENV_sSEED)")
+    p.add_argument("--env-kwargs", type=env_kwargs, default=d("env_kwargs"), help="gym.make JSON")
+    p.add_argument(
+        "--hyperparams", type=json_object, default=d("hyperparams"), help="SB3 overrides, JSON"
+    )
+    p.add_argument("--eval-freq", type=non_negative_int, default=d("eval_freq"), help="0: none")
+    p.add_argument("--eval-episodes", type=positive_int, default=d("eval_episodes"))
+    p.add_argument(
+        "--checkpoint-freq", type=non_negative_int, default=d("checkpoint_freq"), help="0: none"
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _cmd_train_selector(args) -> int:
     from ado_gym.training.train_selector import TrainConfig, train_selector
 
     cfg = TrainConfig(
@@ -297,8 +657,8 @@ def _cmd_train_selector(args: argparse.Namespace) -> int:
         timesteps=args.timesteps,
         n_envs=args.n_envs,
         seed=args.seed,
-        env_kwargs=_json_object(args.env_kwargs, "--env-kwargs"),
-        hyperparams=_json_object(args.hyperparams, "--hyperparams"),
+        env_kwargs=args.env_kwargs,
+        hyperparams=args.hyperparams,
         eval_freq=args.eval_freq,
         eval_episodes=args.eval_episodes,
         checkpoint_freq=args.checkpoint_freq,
@@ -316,14 +676,17 @@ def _cmd_train_selector(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_learning_curve(args: argparse.Namespace) -> int:
-    import os
+def _opts_learning_curve(p):
+    p.add_argument("run", help="run folder of `ado-gym train-selector`")
+    p.add_argument("--out", type=out_file(".png"), default=None, help="RUN/learning_curve.png")
 
+
+def _cmd_learning_curve(args) -> int:
     from ado_gym.training.train_selector import monitor_episodes, plot_learning_curve
 
     if not monitor_episodes(args.run):
-        raise ValueError(
-            f"{args.run} has no monitor/*.monitor.csv; pass a run directory of "
+        raise AdoGymError(
+            f"{args.run} has no monitor/*.monitor.csv; pass a run folder of "
             "`ado-gym train-selector`"
         )
     out = args.out or os.path.join(args.run, "learning_curve.png")
@@ -332,13 +695,16 @@ def _cmd_learning_curve(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_train_perception(args: argparse.Namespace) -> int:
-    from ado_gym.training.train_perception import run_train
+def _opts_profile(p):
+    from ado_gym.orchestration.profile import profile_models
+    from ado_gym.planning.config import PRESETS
 
-    return run_train(args)
+    p.add_argument("--out", type=out_file(".json"), default="latency_profile.json")
+    p.add_argument("--preset", choices=tuple(PRESETS), default=default_of(profile_models, "preset"))
+    p.add_argument("--repeats", type=positive_int, default=default_of(profile_models, "repeats"))
 
 
-def _cmd_profile(args: argparse.Namespace) -> int:
+def _cmd_profile(args) -> int:
     from ado_gym.orchestration.profile import write_profile
 
     result = write_profile(args.out, preset=args.preset, repeats=args.repeats)
@@ -347,211 +713,70 @@ def _cmd_profile(args: argparse.Namespace) -> int:
     return 0
 
 
-def _episode_args(p: argparse.ArgumentParser, episodes: int, out: str) -> None:
-    """Options shared by the commands that run episodes through ``eval.batch``."""
-    p.add_argument("--episodes", type=int, default=episodes, help="seeds per selector")
-    p.add_argument("--out", default=out, help="output folder (reruns resume)")
-    p.add_argument("--workers", type=int, default=2, help="parallel processes")
-    p.add_argument("--env-kwargs", default="{}", help="JSON of extra gym.make kwargs")
+#: name -> one-line help, in the order ``ado-gym --help`` lists them.
+COMMANDS = {
+    "courses": "list the named courses",
+    "render-course": "draw a course top-down to a PNG",
+    "terrain-physics": "drive-test every terrain class and print how it behaves",
+    "collect": "drive exploratorily and record a dynamics dataset",
+    "train-models": "train M2 and M3 from a collected dataset",
+    "eval-models": "held-out accuracy of M1, M2, M3 per terrain class",
+    "drive": "drive a course start to goal with a model or selector",
+    "drive-table": "closed-loop results of selectors over seeds",
+    "train-perception": "fit the camera terrain classifier (PCA + GMM) on simulated images",
+    "compare": "the Table I analogue: every selector on one env",
+    "adapt": "the Table II analogue: the hard stretch, with and without a competence prior",
+    "sweep": "offline (alpha, beta, gamma) sweep of recorded logs: Pareto front, operating point",
+    "report": "gather compare / adapt / sweep outputs into report.md",
+    "train-selector": "train a PPO or DQN selector (stable-baselines3)",
+    "learning-curve": "plot a train-selector run's episode returns",
+    "profile": "measure each model's planning time on this machine",
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``command``, only that subcommand gets its options (the others
+    stay empty, so building is cheap); without, every subcommand gets them."""
     from ado_gym import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="ado-gym",
         description="Model selection for MPPI on a simulated off-road crawler (ADO benchmark).",
     )
     parser.add_argument("--version", action="version", version=f"ado-gym {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-
-    p = sub.add_parser("courses", help="list the named courses")
-    p.add_argument("--seed", type=int, default=None, help="seed for the procedural course")
-    p.add_argument("--json", action="store_true", help="print JSON summaries")
-    p.set_defaults(func=_cmd_courses)
-
-    p = sub.add_parser("render-course", help="draw a course top-down to a PNG")
-    p.add_argument("name", help="course name (see `ado-gym courses`)")
-    p.add_argument("--out", default="course.png", help="output image (.png or .jpg)")
-    p.add_argument("--seed", type=int, default=None, help="seed for the procedural course")
-    p.add_argument("--px-per-m", type=float, default=60.0, help="image scale, pixels per metre")
-    p.set_defaults(func=_cmd_render_course)
-
-    p = sub.add_parser(
-        "terrain-physics", help="drive-test every terrain class and print how it behaves"
-    )
-    p.add_argument("--seconds", type=float, default=3.0, help="duration of each test drive, s")
-    p.set_defaults(func=_cmd_terrain_physics)
-
-    p = sub.add_parser("collect", help="drive exploratorily and record a dynamics dataset")
-    p.add_argument("--out", default="data/dynamics.npz", help="output .npz (resumable)")
-    p.add_argument("--train-courses", type=int, default=48, help="procedural training courses")
-    p.add_argument("--heldout-courses", type=int, default=8, help="procedural held-out courses")
-    p.add_argument(
-        "--named-repeats",
-        type=int,
-        default=3,
-        help="episodes on each of flat, rocky (train) and testbed (held out)",
-    )
-    p.add_argument("--seconds", type=float, default=45.0, help="length of each episode, s")
-    p.add_argument("--seed", type=int, default=0, help="seed of the exploration commands")
-    p.add_argument("--workers", type=int, default=2, help="parallel simulator processes")
-    p.set_defaults(func=_cmd_collect)
-
-    p = sub.add_parser("train-models", help="train M2 and M3 from a collected dataset")
-    p.add_argument("--data", default="data/dynamics.npz", help="dataset from `ado-gym collect`")
-    p.add_argument("--out", default=None, help="weights folder (default: the package's)")
-    p.add_argument("--seed", type=int, default=0, help="torch seed")
-    p.add_argument("--iters", type=int, default=2500, help="optimiser steps for M2")
-    p.add_argument("--m3-iters", type=int, default=4000, help="optimiser steps for M3")
-    p.add_argument("--ae-iters", type=int, default=800, help="autoencoder pretraining steps")
-    p.set_defaults(func=_cmd_train_models)
-
-    p = sub.add_parser("eval-models", help="held-out accuracy of M1, M2, M3 per terrain class")
-    p.add_argument("--data", default="data/dynamics.npz", help="dataset from `ado-gym collect`")
-    p.add_argument("--weights", default=None, help="weights folder (default: the package's)")
-    p.add_argument("--json", default=None, help="also write the table as JSON here")
-    p.set_defaults(func=_cmd_eval_models)
-
-    p = sub.add_parser("drive", help="drive a course start to goal with a model or selector")
-    p.add_argument("--course", default="testbed", help="course name (see `ado-gym courses`)")
-    p.add_argument("--model", default="M1", help="fixed model M1, M2 or M3")
-    p.add_argument(
-        "--selector",
-        default=None,
-        help="selector spec instead of --model, e.g. ado-proactive:gamma=0.3",
-    )
-    p.add_argument("--preset", default="paper", help="planner preset: paper or fast")
-    p.add_argument("--perception", default="camera", help="camera or privileged")
-    p.add_argument("--seed", type=int, default=0, help="episode seed")
-    p.add_argument("--out", default="drive.png", help="top-down picture of the drive ('' = none)")
-    p.add_argument("-v", "--verbose", action="store_true", help="list the switch points")
-    p.set_defaults(func=_cmd_drive)
-
-    p = sub.add_parser("drive-table", help="closed-loop results of selectors over seeds")
-    p.add_argument("--courses", nargs="+", default=["flat", "testbed", "rocky"])
-    p.add_argument("--selectors", nargs="+", default=["M1", "M2", "M3"])
-    p.add_argument("--seeds", type=int, default=5, help="episode seeds per course and selector")
-    p.add_argument("--first-seed", type=int, default=0, help="first episode seed")
-    p.add_argument("--preset", default="paper", help="planner preset: paper or fast")
-    p.add_argument("--perception", default="camera", help="camera or privileged")
-    p.add_argument("--workers", type=int, default=2, help="parallel processes")
-    p.add_argument("--json", default=None, help="also write the rows as JSON here")
-    p.set_defaults(func=_cmd_drive_table)
-
-    p = sub.add_parser(
-        "train-perception", help="fit the camera terrain classifier (PCA + GMM) on simulated images"
-    )
-    p.add_argument(
-        "--out", default=None, help="parameter file (default: the package's params/terrain_gmm.npz)"
-    )
-    p.add_argument("--seed", type=int, default=0, help="seed of the capture plan and the mixture")
-    p.add_argument("--k", type=int, default=5, help="number of terrain clusters K")
-    p.add_argument(
-        "--frames-per-drive", type=int, default=12, help="frames captured per drive (28 drives)"
-    )
-    p.add_argument(
-        "--max-chroma-spread",
-        type=float,
-        default=3.0,
-        help="fit only on patches with less colour spread (Lab units)",
-    )
-    p.set_defaults(func=_cmd_train_perception)
-
-    p = sub.add_parser("compare", help="the Table I analogue: every selector on one env")
-    p.add_argument("--env", default="ADOOffroad-v0", help="env id (default: the testbed)")
-    p.add_argument(
-        "--selectors",
-        nargs="+",
-        default=None,
-        help="selector specs (default: fixed-m1 fixed-m2 fixed-m3 ado-reactive ado-proactive)",
-    )
-    _episode_args(p, episodes=2, out="runs/compare")
-    p.add_argument("--first-seed", type=int, default=0)
-    p.set_defaults(func=_cmd_compare)
-
-    p = sub.add_parser(
-        "adapt", help="the Table II analogue: the hard stretch, with and without a competence prior"
-    )
-    p.add_argument("--env", default="ADOOffroad-v0", help="env id (default: the testbed)")
-    p.add_argument(
-        "--selectors",
-        nargs="+",
-        default=["ado-reactive", "ado-proactive"],
-        help="selectors run without prior",
-    )
-    p.add_argument(
-        "--prior-selectors",
-        nargs="+",
-        default=["ado-proactive"],
-        help="selectors run from the previous run's competence map",
-    )
-    _episode_args(p, episodes=3, out="runs/adapt")
-    p.set_defaults(func=_cmd_adapt)
-
-    p = sub.add_parser(
-        "sweep",
-        help="offline (alpha, beta, gamma) sweep of recorded logs: "
-        "Pareto front and operating point",
-    )
-    p.add_argument("logs", nargs="+", help="log files or folders (searched recursively)")
-    p.add_argument("--out", default="runs/sweep", help="output folder")
-    p.add_argument("--mode", default="both", choices=["both", "reactive", "proactive"])
-    p.add_argument(
-        "--max-inference-ms",
-        type=float,
-        default=None,
-        help="pick the lowest error within this budget instead of the knee",
-    )
-    p.set_defaults(func=_cmd_sweep)
-
-    p = sub.add_parser("report", help="gather compare / adapt / sweep outputs into report.md")
-    p.add_argument("out", help="folder holding the outputs (searched recursively)")
-    p.set_defaults(func=_cmd_report)
-
-    p = sub.add_parser("train-selector", help="train a PPO or DQN selector (stable-baselines3)")
-    p.add_argument("--algo", default="ppo", help="ppo or dqn")
-    p.add_argument("--env", default="ADOOffroadFast-v0", help="env id to train on")
-    p.add_argument("--timesteps", type=int, default=20_000, help="env steps (decisions)")
-    p.add_argument("--n-envs", type=int, default=2, help="parallel training envs (processes)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default=None, help="run directory (default runs/ALGO_ENV_sSEED)")
-    p.add_argument("--env-kwargs", default="{}", help="JSON of extra gym.make kwargs")
-    p.add_argument("--hyperparams", default="{}", help="JSON overriding the SB3 defaults")
-    p.add_argument("--eval-freq", type=int, default=2000, help="env steps between evaluations")
-    p.add_argument("--eval-episodes", type=int, default=2, help="episodes per evaluation")
-    p.add_argument(
-        "--checkpoint-freq", type=int, default=5000, help="env steps between checkpoints"
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_train_selector)
-
-    p = sub.add_parser("learning-curve", help="plot a train-selector run's episode returns")
-    p.add_argument("run", help="run directory of `ado-gym train-selector`")
-    p.add_argument("--out", default=None, help="PNG (default RUN/learning_curve.png)")
-    p.set_defaults(func=_cmd_learning_curve)
-
-    p = sub.add_parser("profile", help="measure each model's planning time on this machine")
-    p.add_argument("--out", default="latency_profile.json", help="JSON for latency=profile:PATH")
-    p.add_argument("--preset", default="paper", help="planner preset: paper or fast")
-    p.add_argument("--repeats", type=int, default=20)
-    p.set_defaults(func=_cmd_profile)
+    for name, text in COMMANDS.items():
+        p = sub.add_parser(
+            name, help=text, description=text, formatter_class=argparse.ArgumentDefaultsHelpFormatter
+        )
+        attr = name.replace("-", "_")
+        if command in (None, name):
+            globals()[f"_opts_{attr}"](p)
+            for action in p._actions:  # every option shows its default in --help
+                if action.help is None:
+                    action.help = action.dest.replace("_", " ")
+        p.set_defaults(func=globals()[f"_cmd_{attr}"], check=lambda a: None)
+        if command in (None, name) and name == "train-selector":
+            p.set_defaults(check=lambda a: _check_hyperparams(a.algo, a.hyperparams))
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the process exit code (2 for bad input)."""
-    import shlex
-
-    parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
+    command = next((a for a in argv if a in COMMANDS), None)
+    parser = build_parser(command) if command else build_parser("")
     args = parser.parse_args(argv)
+    problem = args.check(args)
+    if problem:
+        parser.exit(2, f"ado-gym {args.command}: error: {problem}\n")
     args.command_line = "ado-gym " + " ".join(shlex.quote(a) for a in argv)
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"ado-gym {args.command}: error: {exc}", file=sys.stderr)
+    except (AdoGymError, ValueError, FileNotFoundError) as exc:
+        message = " ".join(str(exc).split())  # one line
+        print(f"ado-gym {args.command}: error: {message}", file=sys.stderr)
         return 2
 
 

@@ -1,6 +1,9 @@
 import json
+import os
 import subprocess
 import sys
+
+import pytest
 
 from ado_gym.cli import main
 from ado_gym.terrain.courses import COURSE_NAMES
@@ -26,19 +29,119 @@ def test_render_course_writes_a_png(tmp_path):
 
 
 def test_unknown_course_is_a_clear_error(capsys, tmp_path):
-    assert main(["render-course", "moon", "--out", str(tmp_path / "x.png")]) == 2
+    with pytest.raises(SystemExit) as exit_:
+        main(["render-course", "moon", "--out", str(tmp_path / "x.png")])
+    assert exit_.value.code == 2
     err = capsys.readouterr().err
-    assert "unknown course 'moon'" in err and "testbed" in err
+    assert "invalid choice: 'moon'" in err and "testbed" in err and len(err.splitlines()) == 1
     assert not (tmp_path / "x.png").exists()
 
 
 def test_console_script_help_is_quick_and_does_not_import_heavy_modules():
     code = (
-        "import sys; from ado_gym.cli import build_parser; build_parser(); "
+        "import sys\nfrom ado_gym.cli import main\n"
+        "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
         "print(sorted(m for m in ('torch', 'pybullet', 'cv2') if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "[]"
+    assert out.stdout.strip().splitlines()[-1] == "[]"
+    assert "train-selector" in out.stdout
+
+
+BAD_OPTIONS = [
+    (["drive", "--seed", "-1"], "--seed: must be in [0, inf)"),
+    (["drive-table", "--seeds", "0"], "--seeds: must be in [1, inf)"),
+    (["drive", "--preset", "huge"], "invalid choice: 'huge'"),
+    (["render-course", "testbed", "--px-per-m", "0"], "--px-per-m: must be in (0, 200]"),
+    (["render-course", "testbed", "--px-per-m", "-5"], "--px-per-m: must be in (0, 200]"),
+    (["render-course", "testbed", "--px-per-m", "1e6"], "--px-per-m: must be in (0, 200]"),
+    (["render-course", "testbed", "--px-per-m", "nan"], "--px-per-m: must be in (0, 200]"),
+    (["terrain-physics", "--seconds", "0"], "--seconds: must be in (0, inf)"),
+    (["collect", "--seconds", "-5"], "--seconds: must be in (0, inf)"),
+    (["collect", "--workers", "0"], "--workers: must be in [1, inf)"),
+    (["profile", "--repeats", "-5"], "--repeats: must be in [1, inf)"),
+    (["profile", "--repeats", "two"], "--repeats: 'two' is not an integer"),
+    (["train-perception", "--frames-per-drive", "0"], "--frames-per-drive: must be in [1, inf)"),
+    (["train-perception", "--k", "0"], "--k: must be in [1, 32]"),
+    (["train-perception", "--k", "100"], "--k: must be in [1, 32]"),
+    (["train-models", "--iters", "0"], "--iters: must be in [1, inf)"),
+    (["compare", "--episodes", "0"], "--episodes: must be in [1, inf)"),
+    (["compare", "--env", "CartPole-v1"], "invalid choice: 'CartPole-v1'"),
+    (["compare", "--env-kwargs", '{"max_seconds": "10"}'], "a value of the wrong type"),
+    (["compare", "--env-kwargs", '{"bogus": 1}'], "unknown EnvConfig key(s) ['bogus']"),
+    (["compare", "--env-kwargs", "[1]"], "must be a JSON object"),
+    (["adapt", "--workers", "-1"], "--workers: must be in [1, inf)"),
+    (["train-selector", "--timesteps", "0"], "--timesteps: must be in [1, inf)"),
+    (["train-selector", "--hyperparams", '{"n_steps": "x"}'], "n_steps must be an integer"),
+    (["train-selector", "--hyperparams", '{"n_steps": 2.5}'], "n_steps must be an integer"),
+    (["train-selector", "--hyperparams", '{"tau": 1}'], "unknown key 'tau' for ppo"),
+    (["train-selector", "--algo", "a2c"], "invalid choice: 'a2c'"),
+    (["sweep", "x.npz", "--max-inference-ms", "0"], "--max-inference-ms: must be in (0, inf)"),
+]
+
+
+@pytest.mark.parametrize("argv, message", BAD_OPTIONS, ids=lambda v: " ".join(v)[:40])
+def test_bad_counts_sizes_and_values_are_one_line_errors_at_parse_time(argv, message, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.splitlines()) == 1, err
+
+
+def test_output_paths_are_checked_before_any_work(tmp_path, capsys):
+    a_file = tmp_path / "file.txt"
+    a_file.write_text("x")
+    cases = [
+        (["render-course", "testbed", "--out", str(tmp_path)], "is a folder; give a file name"),
+        (["render-course", "testbed", "--out", str(tmp_path / "x.gif")], "must end in .png"),
+        (["render-course", "testbed", "--out", str(a_file / "x.png")], "is a file, not a folder"),
+        (["compare", "--out", str(a_file)], "is a file; give a folder"),
+        (["compare", "--out", str(a_file / "sub")], "is a file, not a folder"),
+        (["drive-table", "--json", str(tmp_path)], "is a folder; give a file name"),
+        (["profile", "--out", str(tmp_path / "p.txt")], "must end in .json"),
+        (["train-models", "--data", str(tmp_path / "none.npz")], "does not exist"),
+        (["learning-curve", str(tmp_path), "--out", str(tmp_path)], "is a folder"),
+    ]
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    if not os.access(locked, os.W_OK):  # root may write anywhere
+        cases.append((["compare", "--out", str(locked / "run")], "is not writable"))
+    for argv, message in cases:
+        with pytest.raises(SystemExit) as exit_:
+            main(argv)
+        err = capsys.readouterr().err
+        assert exit_.value.code == 2 and message in err and len(err.splitlines()) == 1, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file.txt", "locked"]
+
+
+def test_package_errors_are_one_line_on_stderr_with_status_2(tmp_path, capsys):
+    assert main(["sweep", str(tmp_path / "none")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("ado-gym sweep: error: ") and "neither a log file" in err
+    assert len(err.splitlines()) == 1
+    assert main(["report", str(tmp_path / "none")]) == 2
+    assert "is not a folder" in capsys.readouterr().err
+
+
+def test_options_take_their_defaults_from_the_functions_they_call():
+    from ado_gym.cli import build_parser
+    from ado_gym.envs.config import EnvConfig
+    from ado_gym.training.train_selector import TrainConfig
+
+    args = build_parser("train-selector").parse_args(["train-selector"])
+    assert (args.timesteps, args.n_envs, args.eval_freq) == (
+        TrainConfig.timesteps,
+        TrainConfig.n_envs,
+        TrainConfig.eval_freq,
+    )
+    args = build_parser("drive").parse_args(["drive"])
+    assert (args.course, args.preset, args.perception) == (
+        EnvConfig.course,
+        EnvConfig.planner,
+        EnvConfig.perception,
+    )
 
 
 def test_drive_prints_the_result_and_writes_the_picture(tmp_path, capsys):

@@ -6,6 +6,9 @@ import dataclasses
 
 from ado_gym.config import check_non_negative, from_dict
 
+#: The ``perception`` modes: the camera pipeline or the true labels.
+PERCEPTION_MODES = ("camera", "privileged")
+
 
 @dataclasses.dataclass(frozen=True)
 class RewardConfig:
@@ -47,7 +50,8 @@ class EnvConfig:
         perception: ``camera`` (RGB pipeline) or ``privileged`` (true labels).
         eta: competence learning rate. inactive_every: cycles between replays of an
             inactive model. window, lam: residual error window (model steps) and discount.
-        max_seconds: simulated time limit of an episode, s (also sets max_episode_steps).
+        max_seconds: simulated time limit of an episode, s; also the env's step limit,
+            ``ceil(max_seconds / (decision_every x control period))`` steps.
         stuck_seconds: truncate when progress stays below 0.2 m for this long, s.
         competence_prior: path of a saved competence map to start every episode from.
         save_competence: path to write the competence map to at the end of each episode.
@@ -73,7 +77,7 @@ class EnvConfig:
     reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
-        from ado_gym.planning.mppi import PRESETS
+        from ado_gym.planning.config import PRESETS
         from ado_gym.terrain.courses import COURSE_NAMES
 
         if self.course not in COURSE_NAMES:
@@ -84,7 +88,7 @@ class EnvConfig:
             raise ValueError(
                 f"planner: unknown preset {self.planner!r}; valid: {', '.join(PRESETS)}"
             )
-        if self.perception not in ("camera", "privileged"):
+        if self.perception not in PERCEPTION_MODES:
             raise ValueError(
                 f"perception: must be 'camera' or 'privileged', got {self.perception!r}"
             )

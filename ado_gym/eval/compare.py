@@ -43,9 +43,9 @@ def check_run(env_id: str, episodes: int) -> None:
 
 def compare(
     env_id: str,
-    selectors,
-    episodes: int,
-    out: str,
+    selectors=DEFAULT_SELECTORS,
+    episodes: int = 2,
+    out: str = "runs/compare",
     workers: int = 2,
     env_kwargs: dict | None = None,
     first_seed: int = 0,

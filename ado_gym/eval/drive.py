@@ -133,11 +133,11 @@ def _job(job):
 
 
 def drive_table(
-    courses,
-    selectors,
-    seeds: int,
-    planner: str,
-    perception: str,
+    courses=("flat", "testbed", "rocky"),
+    selectors=("M1", "M2", "M3"),
+    seeds: int = 5,
+    planner: str = "paper",
+    perception: str = "camera",
     workers: int = 2,
     first_seed: int = 0,
 ) -> list[dict]:

@@ -45,9 +45,9 @@ class Episode:
 
 
 def plan_episodes(
-    train_procedural: int = 32,
-    heldout_procedural: int = 6,
-    seconds: float = 40.0,
+    train_procedural: int = 48,
+    heldout_procedural: int = 8,
+    seconds: float = 45.0,
     seed: int = 0,
     named_repeats: int = 3,
 ) -> list[Episode]:

@@ -31,6 +31,8 @@ import torch
 from torch import nn
 
 from ado_gym.config import DynamicsConfig, ResidualConfig
+from ado_gym.dynamics.library import load_library
+from ado_gym.dynamics.m1_bicycle import BicycleSE3
 from ado_gym.dynamics.m2_residual import M2_WEIGHTS, BicycleResidual
 from ado_gym.dynamics.m3_terrain_net import (
     AE_PATCH,
@@ -44,6 +46,7 @@ from ado_gym.dynamics.weights import WEIGHTS_DIR, save_weights
 from ado_gym.io import atomic_write_text
 from ado_gym.orchestration.residual import discount_weights
 from ado_gym.terrain.classes import CLASS_NAMES
+from ado_gym.training.accuracy import PURITY, accuracy_table
 from ado_gym.training.windows import Windows, course_maps, make_windows
 
 METADATA = os.path.join(WEIGHTS_DIR, "metadata.json")
@@ -128,7 +131,6 @@ M2_CLASSES = ("concrete", "grass")
 
 def firm_ground(windows: Windows) -> torch.Tensor:
     """(M,) bool: windows at least ``PURITY`` on one class of ``M2_CLASSES``."""
-    from ado_gym.training.accuracy import PURITY
 
     ids = torch.tensor([CLASS_NAMES.index(c) for c in M2_CLASSES])
     return (windows.purity >= PURITY) & torch.isin(windows.majority_class, ids)
@@ -225,13 +227,24 @@ def split_courses(data) -> tuple[list[int], list[int]]:
     )
 
 
+def heldout_accuracy(data_path: str, weights_dir: str | None = None) -> dict:
+    """``accuracy_table`` of the library (weights from ``weights_dir``, default the shipped
+    ones) on the held-out courses of a dataset of ``ado-gym collect``."""
+    rcfg = ResidualConfig()
+    with np.load(data_path, allow_pickle=False) as npz:
+        data = {k: npz[k] for k in npz.files}
+    _, held = split_courses(data)
+    windows = make_windows(data, rcfg.window, DynamicsConfig().dt, stride=5, courses=held)
+    return accuracy_table(load_library(weights_dir), windows, course_maps(data), rcfg.lam)
+
+
 def train_models(
     data_path: str,
     out_dir: str = WEIGHTS_DIR,
     seed: int = 0,
     iters: int = 2500,
     ae_iters: int = 800,
-    m3_iters: int | None = None,
+    m3_iters: int | None = 4000,
     command: str = "",
     progress: bool = True,
 ) -> dict:
@@ -240,9 +253,6 @@ def train_models(
     Returns:
         The metadata written (command, seed, dataset summary, validation errors).
     """
-    from ado_gym.dynamics.m1_bicycle import BicycleSE3
-    from ado_gym.training.accuracy import accuracy_table
-
     start = time.time()
     cfg, rcfg = DynamicsConfig(), ResidualConfig()
     with np.load(data_path, allow_pickle=False) as npz:
