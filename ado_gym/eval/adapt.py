@@ -15,9 +15,13 @@ import os
 
 import numpy as np
 
+import ado_gym
 from ado_gym.eval.batch import log_path, plan_jobs, read_logs, run_jobs
+from ado_gym.eval.compare import check_run, check_selectors
+from ado_gym.eval.drive import classes_along_path
 from ado_gym.eval.metrics import format_cell, mean_ci
 from ado_gym.io import atomic_write_text
+from ado_gym.terrain.courses import make_course
 
 #: Metres of approach before the hard terrain that count: a proactive switch happens there.
 LEAD_M = 1.0
@@ -28,7 +32,6 @@ def hard_stretch(
 ) -> tuple[float, float]:
     """(start, end) arc length (m) of the longest contiguous run of ``cls`` along the path,
     starting ``lead_m`` early. On the testbed: the rocky hill (about 9.8 .. 13.4 m)."""
-    from ado_gym.eval.drive import classes_along_path
 
     s, on = classes_along_path(course, [cls], spacing)
     if not on.any():
@@ -81,9 +84,6 @@ def adapt(
     progress: bool = True,
 ) -> list[dict]:
     """Run the conditions and write ``adapt.md`` / ``adapt.json``; returns the rows."""
-    import ado_gym
-    from ado_gym.eval.compare import check_run, check_selectors
-    from ado_gym.terrain.courses import make_course
 
     check_run(env_id, episodes)
     course = {**ado_gym.ENV_SPECS[env_id], **(env_kwargs or {})}.get("course")

@@ -15,9 +15,13 @@ import os
 
 import numpy as np
 
+import ado_gym
+from ado_gym.eval import plots
 from ado_gym.eval.batch import plan_jobs, read_logs, run_jobs
 from ado_gym.eval.metrics import COLUMNS, format_table, summarize
 from ado_gym.io import atomic_write_text
+from ado_gym.policies.base import make_selector
+from ado_gym.terrain.courses import make_course
 
 #: The quick start's set: the paper's baselines and both ADO variants.
 DEFAULT_SELECTORS = ("fixed-m1", "fixed-m2", "fixed-m3", "ado-reactive", "ado-proactive")
@@ -25,7 +29,6 @@ DEFAULT_SELECTORS = ("fixed-m1", "fixed-m2", "fixed-m3", "ado-reactive", "ado-pr
 
 def check_selectors(selectors) -> None:
     """Build each selector once so a bad name fails before any episode runs."""
-    from ado_gym.policies.base import make_selector
 
     for s in selectors:
         make_selector(s)
@@ -33,7 +36,6 @@ def check_selectors(selectors) -> None:
 
 def check_run(env_id: str, episodes: int) -> None:
     """A registered env id and at least one episode, or a ValueError naming the fix."""
-    import ado_gym
 
     if env_id not in ado_gym.ENV_IDS:
         raise ValueError(f"unknown env {env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}")
@@ -89,7 +91,6 @@ def rows_to_csv(rows: list[dict]) -> str:
 
 def write_outputs(rows: list[dict], logs: list, out: str, env_id: str) -> None:
     """The table as markdown, CSV and JSON, and the three figures."""
-    from ado_gym.eval import plots
 
     os.makedirs(out, exist_ok=True)
     table = format_table(rows)
@@ -116,7 +117,6 @@ def write_outputs(rows: list[dict], logs: list, out: str, env_id: str) -> None:
 
 def _trajectories(rows, logs, path: str) -> None:
     """First seed of each selector on the course (named courses only)."""
-    from ado_gym.terrain.courses import make_course
 
     first: dict[str, tuple] = {}
     for arrays, meta in sorted(logs, key=lambda lg: lg[1]["seed"]):
@@ -124,7 +124,6 @@ def _trajectories(rows, logs, path: str) -> None:
     picked = [first[r["selector"]] for r in rows if r["selector"] in first]
     if not picked or picked[0][1]["course"] == "procedural":
         return  # a procedural course is drawn from the env's rng; not rebuilt here
-    from ado_gym.eval import plots
 
     course = make_course(picked[0][1]["course"])
     paths = []

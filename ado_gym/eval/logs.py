@@ -30,7 +30,10 @@ import os
 
 import numpy as np
 
+import ado_gym
+from ado_gym.envs.config import EnvConfig
 from ado_gym.io import atomic_write_bytes
+from ado_gym.orchestration.latency import LatencyModel
 
 #: Arrays every log has (``read_log`` checks them).
 STEP_KEYS = (
@@ -110,9 +113,6 @@ def with_replay_costs(arrays: dict, meta: dict) -> dict:
     ``meta`` for logs recorded before they were stored (same profile, same schedule)."""
     if "replay_ms" in arrays:
         return arrays
-    import ado_gym
-    from ado_gym.envs.config import EnvConfig
-    from ado_gym.orchestration.latency import LatencyModel
 
     base = ado_gym.ENV_SPECS.get(meta.get("env_id"), {})
     cfg = EnvConfig.from_kwargs(**{**base, **meta.get("env_kwargs", {})})

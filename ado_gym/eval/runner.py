@@ -10,6 +10,8 @@ import dataclasses
 
 import numpy as np
 
+from ado_gym.eval.logs import LogRecorder
+
 
 @dataclasses.dataclass
 class EpisodeRecord:
@@ -55,8 +57,6 @@ def run_episode(
     base = env.unwrapped
     recorder = None
     if record_log:
-        from ado_gym.eval.logs import LogRecorder
-
         recorder = LogRecorder(
             [1000 * base.latency.nominal(i) for i in range(base.n)],
             base.model_names,

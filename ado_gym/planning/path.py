@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from ado_gym.dynamics.terrain_map import bilinear, bilinear_channels
 from ado_gym.terrain.paths import resample_polyline
 
 
@@ -116,12 +117,10 @@ class PathField:
 
     def sample(self, xy: torch.Tensor) -> torch.Tensor:
         """(..., 2) world points -> (..., 4): distance, progress, cos and sin of the tangent."""
-        from ado_gym.dynamics.terrain_map import bilinear
 
         return bilinear(self.field, self.origin, self.resolution, xy)
 
     def sample_channels(self, xy: torch.Tensor) -> torch.Tensor:
         """``sample`` with the channels first: (4, ...), each contiguous."""
-        from ado_gym.dynamics.terrain_map import bilinear_channels
 
         return bilinear_channels(self.field, self.origin, self.resolution, xy)

@@ -15,7 +15,7 @@ import dataclasses
 
 import numpy as np
 
-from ado_gym.terrain.classes import N_CLASSES
+from ado_gym.terrain.classes import CLASS_NAMES, N_CLASSES
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -142,7 +142,6 @@ class Course:
 
     def summary(self) -> dict:
         """JSON-friendly description (used by ``ado-gym courses``)."""
-        from ado_gym.terrain.classes import CLASS_NAMES
 
         xmin, xmax, ymin, ymax = self.extent
         return {

@@ -6,10 +6,12 @@ Used by ``ado-gym render-course``, by ``ado-gym drive`` and by the env's
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 
 import numpy as np
 
+from ado_gym.io import atomic_write_bytes
 from ado_gym.terrain.course import Course
 from ado_gym.terrain.texture import paint_texture
 
@@ -185,8 +187,5 @@ def encode_image(rgb: np.ndarray, ext: str = ".png") -> bytes:
 
 def save_rgb(path: str, rgb: np.ndarray) -> None:
     """Write an RGB image atomically; the format follows the file extension."""
-    import os
-
-    from ado_gym.io import atomic_write_bytes
 
     atomic_write_bytes(path, encode_image(rgb, os.path.splitext(path)[1] or ".png"))

@@ -29,6 +29,7 @@ import time
 import numpy as np
 import torch
 from torch import nn
+from tqdm import tqdm
 
 from ado_gym.config import DynamicsConfig, ResidualConfig
 from ado_gym.dynamics.library import load_library
@@ -103,7 +104,6 @@ def _fit(
     name: str, params, step_loss, sampler: _CourseSampler, iters: int, lr: float, progress: bool
 ) -> list[float]:
     """Adam with cosine decay; ``params`` is a list of tensors or of param groups."""
-    from tqdm import tqdm
 
     opt = torch.optim.Adam(params, lr=lr)
     flat = [p for g in opt.param_groups for p in g["params"]]
@@ -157,7 +157,6 @@ def pretrain_autoencoder(
     model: TerrainNet, maps, seed: int, iters: int, progress: bool = True
 ) -> list[float]:
     """TAL-style: the embedding at a cell must reconstruct the AE_PATCH patch around it."""
-    from tqdm import tqdm
 
     gen = torch.Generator().manual_seed(seed + 1)
     torch.manual_seed(seed + 1)

@@ -28,13 +28,18 @@ import platform
 import time
 
 import numpy as np
+from tqdm import tqdm
 
+from ado_gym.config import CameraConfig
 from ado_gym.io import atomic_write_text
 from ado_gym.perception.classifier import DEFAULT_PARAMS_PATH, TerrainGMM, fit_classifier
 from ado_gym.perception.encoder import PatchEncoder, default_encoder
 from ado_gym.perception.features import chroma_spread, ground_mask
 from ado_gym.perception.projection import patch_ground_points
+from ado_gym.sim.world import World
 from ado_gym.terrain.classes import CLASS_NAMES, N_CLASSES
+from ado_gym.terrain.courses import make_course, uniform
+from ado_gym.training.explore import Explorer
 
 #: Course seeds of held-out uniform and procedural courses are offset by this.
 HELDOUT_SEED_BASE = 10_000
@@ -66,7 +71,6 @@ class Drive:
 
     def build_course(self):
         """The ``Course`` this drive runs on."""
-        from ado_gym.terrain.courses import make_course, uniform
 
         if self.course.startswith("uniform:"):
             return uniform(
@@ -252,11 +256,6 @@ def collect_images(
         The patches of all drives. A drive ends early if the vehicle rolls over
         or leaves the map.
     """
-    from tqdm import tqdm
-
-    from ado_gym.config import CameraConfig
-    from ado_gym.sim.world import World
-    from ado_gym.training.explore import Explorer
 
     drives = list(drives if drives is not None else plan_drives(seed, frames_per_drive))
     if not drives:

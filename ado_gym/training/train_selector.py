@@ -29,6 +29,8 @@ import warnings
 
 import numpy as np
 
+import ado_gym
+
 ALGOS = ("ppo", "dqn")
 
 #: Hyperparameters per algorithm, chosen for short CPU runs on the fast variant
@@ -85,8 +87,6 @@ class TrainConfig:
     progress_bar: bool = True
 
     def __post_init__(self) -> None:
-        import ado_gym
-
         if self.algo not in ALGOS:
             raise ValueError(f"algo: unknown algorithm {self.algo!r}; valid: {', '.join(ALGOS)}")
         if self.env_id not in ado_gym.ENV_IDS:
@@ -121,8 +121,6 @@ def make_env(env_id: str, env_kwargs: dict, monitor_path: str | None = None):
     import gymnasium as gym
     import torch
     from stable_baselines3.common.monitor import Monitor
-
-    import ado_gym  # noqa: F401 - registers the env ids in a fresh process
 
     torch.set_num_threads(1)
     return Monitor(gym.make(env_id, **env_kwargs), filename=monitor_path)

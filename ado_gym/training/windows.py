@@ -13,6 +13,7 @@ import dataclasses
 import numpy as np
 import torch
 
+from ado_gym.dynamics.terrain_map import TerrainMap
 from ado_gym.orchestration.windowing import interpolate_windows
 
 
@@ -107,7 +108,6 @@ def make_windows(
 
 def course_maps(data, semantic: bool = True):
     """One ``TerrainMap`` per course of a loaded dataset."""
-    from ado_gym.dynamics.terrain_map import TerrainMap
 
     return [
         TerrainMap.from_grids(
