@@ -212,7 +212,7 @@ class DynamicsConfig:
 
 @dataclasses.dataclass(frozen=True)
 class ResidualConfig:
-    """Counterfactual residual error of the paper (DESIGN.md section 8).
+    """Counterfactual residual error of the paper (``orchestration.residual``).
 
     Attributes:
         window: N, model steps per evaluation window.

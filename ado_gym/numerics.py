@@ -16,21 +16,19 @@ first planner call was the same in 40 of 40 processes. The torch-based modules
 call ``warm_up_vector_math`` when they are imported (``dynamics.terrain_map``,
 which every model, the planner and its cost import).
 
-The same import calls ``keep_freed_memory``, which makes glibc's malloc keep
-the memory torch frees instead of handing it back to the kernel. A planning
-call allocates and frees a few hundred tensors of 0.1-3 MB (K x H floats and
-the (K, H + 1, 12) states). With glibc's defaults, blocks above its mmap
-threshold (128 KB, raised on the fly up to the largest block freed so far)
-are fresh mmaps, and freed space at the top of the heap beyond twice that
-threshold is trimmed, so the next call page-faults the same memory back in.
-That cost depends on what the process allocated before: one M1 rollout at
-2000 x 30 took about 3 ms as the first work of a process, and 2.0 ms once the
-semantic map and the learned models had been built; with the memory kept, 2.0
-ms in both (``benchmarks/bench_malloc.py``: 2.97 against 2.01 ms, peak memory
-+2 %, in the run the README shows). The thresholds
-are small on purpose: a 256 MB trim threshold was as fast but kept 165 MB more
-resident in the env (``benchmarks/bench_soak.py``: 533 against 368 MB); with
-16 MB and 32 MB the env's footprint is that of glibc's defaults.
+With ``ADO_GYM_MALLOC=keep`` in the environment, the same import also calls
+``keep_freed_memory``, which makes glibc's malloc keep the memory torch frees
+instead of handing it back to the kernel. It is opt-in because it changes the
+allocator of the whole process, which is the application's business, not a
+library's. A planning call allocates and frees a few hundred tensors of
+0.1-3 MB (K x H floats and the (K, H + 1, 12) states). With glibc's defaults,
+blocks above its mmap threshold (128 KB, raised on the fly up to the largest block
+freed so far) are fresh mmaps, and freed space at the top of the heap beyond twice
+that threshold is trimmed, so the next call may page-fault the same memory back in.
+How much that costs depends on what the process allocated before
+(``benchmarks/bench_malloc.py`` measures both settings in fresh processes). The
+thresholds are small on purpose: a 256 MB trim threshold was as fast but kept far
+more memory resident in the env.
 
 ``drop_negligible`` is for the weights of weighted sums (the lag filters, MPPI's
 softmax): it zeroes the weights whose products would be subnormal floats.
@@ -55,7 +53,7 @@ _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 MMAP_THRESHOLD = 16 << 20
 #: Free space at the top of the heap is returned to the kernel only beyond this (bytes).
 TRIM_THRESHOLD = 32 << 20
-#: ``ADO_GYM_MALLOC=default`` keeps glibc's defaults (for ``bench_malloc``'s baseline).
+#: ``ADO_GYM_MALLOC=keep`` turns ``keep_freed_memory`` on when the models load.
 MALLOC_ENV = "ADO_GYM_MALLOC"
 
 
@@ -116,15 +114,15 @@ def keep_freed_memory() -> bool:
     """Raise glibc's mmap and trim thresholds (``MMAP_THRESHOLD``, ``TRIM_THRESHOLD``), once.
 
     Process-wide: the process keeps up to ``TRIM_THRESHOLD`` of freed memory for
-    reuse instead of returning it. Skipped (returns False) off glibc, when
-    ``ADO_GYM_MALLOC=default``, or when the user already tunes malloc through
-    glibc's own ``MALLOC_MMAP_THRESHOLD_`` / ``MALLOC_TRIM_THRESHOLD_`` /
-    ``MALLOC_TOP_PAD_`` variables.
+    reuse instead of returning it. Opt-in: does nothing (returns False) unless
+    ``ADO_GYM_MALLOC=keep``; also skipped off glibc, or when the user already tunes
+    malloc through glibc's own ``MALLOC_MMAP_THRESHOLD_`` / ``MALLOC_TRIM_THRESHOLD_``
+    / ``MALLOC_TOP_PAD_`` variables.
 
     Returns:
         True if both thresholds were set.
     """
-    if os.environ.get(MALLOC_ENV, "") == "default" or platform.libc_ver()[0] != "glibc":
+    if os.environ.get(MALLOC_ENV, "") != "keep" or platform.libc_ver()[0] != "glibc":
         return False
     if any(
         os.environ.get(f"MALLOC_{name}_")

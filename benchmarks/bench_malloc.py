@@ -1,8 +1,8 @@
 """What keeping freed memory (``ado_gym.numerics.keep_freed_memory``) does to rollouts and plans.
 
 Run: ``python benchmarks/bench_malloc.py [--rounds 4] [--repeats 30]``. Each round
-runs two fresh processes, one with glibc's malloc defaults (``ADO_GYM_MALLOC=default``)
-and one as the package runs (freed memory kept), in turn; the allocator cannot be
+runs two fresh processes, one with glibc's malloc defaults (the package's default) and
+one with freed memory kept (``ADO_GYM_MALLOC=keep``), in turn; the allocator cannot be
 put back in one process, so this is the one benchmark whose baseline runs in another
 process. Each process times, at the paper preset (K=2000, H=30):
 
@@ -68,8 +68,8 @@ def measure(repeats: int) -> dict:
 def child(default_malloc: bool, repeats: int) -> dict:
     env = dict(os.environ)
     env.pop(MALLOC_ENV, None)
-    if default_malloc:
-        env[MALLOC_ENV] = "default"
+    if not default_malloc:
+        env[MALLOC_ENV] = "keep"
     out = subprocess.run(
         [sys.executable, __file__, "--child", "--repeats", str(repeats)],
         env=env,

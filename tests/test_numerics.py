@@ -30,7 +30,7 @@ def test_the_first_threaded_math_call_of_a_process_agrees_with_later_ones():
     assert runs == ["1"] * 8
 
 
-# A fresh process frees a 12 MB tensor (below the package's 16 MB mmap threshold; under
+# A fresh process frees a 12 MB tensor (below the opt-in 16 MB mmap threshold; under
 # glibc's defaults here an mmap) and prints how much freed memory the heap keeps
 # (mallinfo2's fordblks, MB) and what keep_freed_memory returned.
 MALLOC_SCRIPT = """
@@ -66,14 +66,16 @@ def run_malloc_script(**env) -> tuple[str, int]:
 
 
 @pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's malloc only")
-def test_freed_tensors_stay_in_the_heap_for_reuse():
-    kept, free_mb = run_malloc_script()
+def test_freed_tensors_stay_in_the_heap_for_reuse_when_asked():
+    kept, free_mb = run_malloc_script(ADO_GYM_MALLOC="keep")
     assert kept == "True" and free_mb >= 12
 
 
 @pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's malloc only")
-@pytest.mark.parametrize("env", [{"ADO_GYM_MALLOC": "default"}, {"MALLOC_TOP_PAD_": "0"}])
-def test_malloc_defaults_on_request_or_when_the_user_tunes_malloc(env):
+@pytest.mark.parametrize(
+    "env", [{}, {"ADO_GYM_MALLOC": "default"}, {"ADO_GYM_MALLOC": "keep", "MALLOC_TOP_PAD_": "0"}]
+)
+def test_malloc_defaults_unless_asked_or_when_the_user_tunes_malloc(env):
     kept, free_mb = run_malloc_script(**env)
     # the 12 MB block was an mmap, handed back when freed
     assert kept == "False" and free_mb < 12

@@ -18,7 +18,7 @@ from ado_gym.terrain.classes import N_CLASSES
 from ado_gym.terrain.course import Course
 
 # before any threaded math in this process, and before the planner's first
-# allocations (see ado_gym/numerics.py)
+# allocations (see ado_gym/numerics.py; the malloc tuning is opt-in, ADO_GYM_MALLOC=keep)
 warm_up_vector_math()
 keep_freed_memory()
 

@@ -1,6 +1,6 @@
 """Per-episode metrics to per-selector summaries: means with 95 % confidence intervals.
 
-The metrics are the paper's Table I columns (DESIGN.md section 13): traversal
+The metrics are the paper's Table I columns: traversal
 time, error e (mean active-model counterfactual error), its variance,
 inference time per cycle (planning latency + ADO's overheads), success rate,
 and the episode return.

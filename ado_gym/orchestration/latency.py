@@ -1,4 +1,4 @@
-"""Compute cost that acts on the robot: a latency per planning call (DESIGN.md section 10).
+"""Compute cost that acts on the robot: a latency per planning call.
 
 Profiles give each model a fixed planning latency, so runs stay deterministic:
 

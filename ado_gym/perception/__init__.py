@@ -1,12 +1,14 @@
-"""Visual-semantic perception (DESIGN.md section 9; the paper's "Vision and Semantic Pipeline").
+"""Visual-semantic perception (the paper's "Vision and Semantic Pipeline").
 
 Front RGB-D frame -> per-patch OpenCV features (``features``, ``encoder``) ->
 standardise, PCA to 3 dims, Gaussian mixture -> responsibilities P(k | xi)
-(``classifier``; fitted offline by ``train``, shipped in ``params/``) ->
+(``classifier``; fitted offline by ``training.train_perception``, shipped in
+``params/``) ->
 projected through the depth image into a world-fixed ``SemanticMap``
 (``projection``, ``semantic_map``) -> ``Perception.now`` / ``Perception.ahead``
 for the orchestrator (``pipeline``). ``PrivilegedPerception`` reads the true
-labels instead: an upper bound, clearly named.
+labels instead: an upper bound, clearly named. May import layers 0-2 (``config``, ``io``,
+``terrain``, ``sim`` for the camera frame); nothing above.
 """
 
 from ado_gym.perception.classifier import (

@@ -5,8 +5,8 @@ to make the class *behave* differently (``sim/terrain_physics.py`` applies it
 per wheel) and a recipe for how it *looks* (``terrain/texture.py`` paints it),
 so camera-based perception has something real to classify.
 
-Why these levers: friction alone barely changes a driven vehicle's motion
-(DESIGN.md section 5), so soft classes also get rolling resistance, a
+Why these levers: friction alone barely changes a driven vehicle's motion,
+so soft classes also get rolling resistance, a
 velocity-dependent drag and compliant (sinking) contact, and rock gets
 geometric roughness that the course generator writes into the heightfield.
 """
