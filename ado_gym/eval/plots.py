@@ -38,20 +38,23 @@ def _save(fig, path: str) -> None:
 
 
 def bar_chart(rows: list[dict], path: str) -> None:
-    """Two panels: error e and inference ms/cycle per selector, 95 % CI whiskers."""
+    """Two panels side by side: error e and inference ms/cycle per selector (one horizontal
+    bar each, 95 % CI whiskers), sized to stay readable at 800 px for any number of rows."""
     plt = _plt()
     names = [short_label(r["selector"]) for r in rows]
-    fig, axes = plt.subplots(1, 2, figsize=(max(6, 1.0 * len(rows) + 3), 3.6))
+    fig, axes = plt.subplots(1, 2, sharey=True, figsize=(8, 1.2 + 0.3 * len(rows)))
+    y = np.arange(len(rows))
     for ax, key, title in (
         (axes[0], "error", "error e (m + rad)"),
         (axes[1], "inference_ms", "inference ms / cycle"),
     ):
         means = np.array([r[key] for r in rows], dtype=float)
         ci = np.nan_to_num(np.array([r[f"{key}_ci"] for r in rows], dtype=float))
-        ax.bar(range(len(rows)), means, yerr=ci, capsize=3, color="#5a7fb8")
-        ax.set_xticks(range(len(rows)), names, rotation=40, ha="right", fontsize=8)
+        ax.barh(y, means, xerr=ci, capsize=3, color="#5a7fb8")
         ax.set_title(title, fontsize=10)
-        ax.grid(axis="y", alpha=0.3)
+        ax.grid(axis="x", alpha=0.3)
+    axes[0].set_yticks(y, names, fontsize=9)
+    axes[0].invert_yaxis()  # first row on top, as in the table
     fig.tight_layout()
     _save(fig, path)
 

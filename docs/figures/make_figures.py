@@ -1,0 +1,42 @@
+"""Redraw the figures of the README and the docs from the commands' outputs.
+
+Run from the repository root: ``python docs/figures/make_figures.py [--sweep DIR]``.
+
+- ``testbed_bars.png``: ``eval.plots.bar_chart`` of ``results/testbed/compare.json`` (the
+  rows ``ado-gym compare`` wrote; see docs/results.md for the commands);
+- ``ppo_fast_learning_curve.png``: ``ado-gym learning-curve results/ppo_fast``;
+- ``testbed_pareto.png``: copied from ``DIR/pareto.png`` when ``--sweep DIR`` names the
+  output folder of ``ado-gym sweep`` on the testbed logs (the sweep needs the logs, which
+  the repository does not ship).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+
+from ado_gym.eval.plots import bar_chart
+from ado_gym.training.train_selector import plot_learning_curve
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--sweep", default=None, help="output folder of `ado-gym sweep`")
+    args = parser.parse_args()
+    with open("results/testbed/compare.json") as fh:
+        rows = json.load(fh)["rows"]
+    bar_chart(rows, os.path.join(HERE, "testbed_bars.png"))
+    plot_learning_curve("results/ppo_fast", os.path.join(HERE, "ppo_fast_learning_curve.png"))
+    if args.sweep:
+        shutil.copyfile(
+            os.path.join(args.sweep, "pareto.png"), os.path.join(HERE, "testbed_pareto.png")
+        )
+    print(f"wrote the figures in {HERE}")
+
+
+if __name__ == "__main__":
+    main()

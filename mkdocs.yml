@@ -1,0 +1,44 @@
+site_name: ado-gym
+site_description: A Gymnasium benchmark for model selection in MPPI (Adaptive Dynamics Orchestration)
+repo_name: ado-gym
+docs_dir: docs
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - content.code.copy
+nav:
+  - Home: index.md
+  - Architecture: architecture.md
+  - The world: world.md
+  - The models: models.md
+  - The planner: planner.md
+  - ADO: ado.md
+  - The environment: env.md
+  - Selectors: selectors.md
+  - Evaluation: evaluation.md
+  - Benchmarks: benchmarks.md
+  - Results: results.md
+  - API reference: api.md
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.superfences
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            heading_level: 3
+            members_order: source
+            filters: ["!^_"]
+            docstring_options:
+              # docstrings name related parameters together ("E, V, C: (n,) ...")
+              warn_unknown_params: false
+              warn_missing_types: false
