@@ -178,3 +178,60 @@ def test_image_observations():
         assert env.observation_space.contains(obs)
     finally:
         env.close()
+
+
+def test_max_seconds_sets_the_step_limit_and_no_time_limit_wrapper_cuts_before():
+    from ado_gym.envs.ado_offroad import max_episode_steps
+    from ado_gym.envs.config import EnvConfig
+
+    env = make("ADOOffroadFast-v0", max_seconds=0.4)  # 2 decisions of 10 cycles
+    try:
+        assert env.spec.max_episode_steps is None
+        assert env.unwrapped.max_episode_steps == 2
+        env.reset(seed=0)
+        _, _, terminated, truncated, info = env.step(0)
+        assert not (terminated or truncated) and "episode_metrics" not in info
+        _, _, terminated, truncated, info = env.step(0)
+        assert truncated and not terminated and info["outcome"] == "timeout"
+        assert info["episode_metrics"]["decisions"] == 2
+    finally:
+        env.close()
+    long = make("ADOOffroad-v0", max_seconds=300.0)
+    assert long.unwrapped.max_episode_steps == 3000  # beyond the old registered 1200
+    long.close()
+    limits = {
+        i: max_episode_steps(EnvConfig.from_kwargs(**k)) for i, k in ado_gym.ENV_SPECS.items()
+    }
+    assert limits == {
+        "ADOOffroad-v0": 1200,
+        "ADOOffroadProcedural-v0": 1200,
+        "ADOOffroadFast-v0": 450,
+    }
+
+
+def test_the_cluster_count_comes_from_the_perception(monkeypatch):
+    from ado_gym.envs import ado_offroad
+    from ado_gym.perception.classifier import TerrainGMM
+    from ado_gym.perception.pipeline import perception_clusters
+
+    assert perception_clusters("camera") == TerrainGMM.load().k
+    monkeypatch.setattr(ado_offroad, "perception_clusters", lambda mode: 4)
+    env = ado_offroad.ADOOffroadEnv(**ado_gym.ENV_SPECS["ADOOffroadFast-v0"])
+    assert env.k == 4
+    assert env.observation_space["competence_map"].shape == (2 * 3 * 4,)
+    assert env.observation_space["terrain_now"].shape == (4,)
+    env.close()
+
+
+def test_info_has_no_side_effects_and_the_competence_map_is_saved_once_at_the_end(tmp_path):
+    path = tmp_path / "competence.npz"
+    env = make("ADOOffroadFast-v0", max_seconds=0.4, save_competence=str(path))
+    try:
+        env.reset(seed=0)
+        env.unwrapped._info({}, [], outcome="success")  # reporting writes nothing
+        env.step(0)
+        assert not path.exists()
+        env.step(0)
+        assert path.exists()
+    finally:
+        env.close()

@@ -77,3 +77,67 @@ def test_registry_has_every_selector_of_the_benchmark():
 def test_shipped_ppo_selector_loads():
     sel = make_selector("ppo")
     assert sel.name == "ppo" and sel.model.observation_space["competence"].shape == (9,)
+
+
+class AlwaysLast:
+    """A selector of a user's own, built from its entry point."""
+
+    def __init__(self, n: int = 3, label: str = "last") -> None:
+        self.n, self.name = n, label
+
+    def reset(self, seed=None):
+        pass
+
+    def select(self, obs, info):
+        return self.n - 1
+
+    def update(self, obs, action, reward, next_obs, info):
+        pass
+
+
+def test_user_entry_points_build_selectors_with_parameters():
+    sel = make_selector("tests.policies.test_selectors:AlwaysLast:n=2,label=mine")
+    assert sel.select({}, {}) == 1 and sel.name == "mine"
+    assert make_selector("tests.policies.test_selectors:AlwaysLast").select({}, {}) == 2
+    with pytest.raises(ValueError, match="no parameter 'k'; valid: n, label"):
+        make_selector("tests.policies.test_selectors:AlwaysLast:k=1")
+    with pytest.raises(ValueError, match="cannot import no_such_pkg"):
+        make_selector("no_such_pkg.mod:Cls")
+    with pytest.raises(ValueError, match="has no attribute 'Nope'"):
+        make_selector("tests.policies.test_selectors:Nope")
+
+
+def test_the_registry_imports_no_selector_module_until_one_is_built():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from ado_gym.policies.base import SELECTORS, selector_names; "
+        "selector_names(); "
+        "print(sorted(m for m in sys.modules if m.startswith('ado_gym.policies.')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "['ado_gym.policies.base']"
+    from ado_gym.policies.base import SELECTORS, load_entry_point
+
+    for name, entry in SELECTORS.items():  # every entry point resolves
+        assert callable(load_entry_point(entry.entry_point)), name
+
+
+def test_ado_weights_from_a_sweep_file(tmp_path):
+    import json
+
+    doc = {
+        "operating_point": {"mode": "reactive", "alpha": 0.29, "beta": 0.0, "gamma": 0.08},
+        "modes": {"proactive": {"knee": {"alpha": 0.7, "beta": 0.0, "gamma": 0.19}}},
+    }
+    (tmp_path / "sweep.json").write_text(json.dumps(doc))
+    reactive = make_selector(f"ado-reactive:from={tmp_path}")
+    proactive = make_selector(f"ado-proactive:from={tmp_path / 'sweep.json'}")
+    assert (reactive.alpha, reactive.beta, reactive.gamma) == (0.29, 0.0, 0.08)
+    assert (proactive.alpha, proactive.gamma) == (0.7, 0.19)
+    assert reactive.name == f"ado-reactive:from={tmp_path}"
+    del doc["modes"]
+    (tmp_path / "sweep.json").write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match="has no proactive sweep"):
+        make_selector(f"ado-proactive:from={tmp_path}")
