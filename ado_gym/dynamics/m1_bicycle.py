@@ -14,7 +14,18 @@ from __future__ import annotations
 import torch
 
 from ado_gym.config import DynamicsConfig
-from ado_gym.dynamics.base import bicycle_motion, check_rollout_inputs, plane_fit_attitude
+from ado_gym.dynamics.base import (
+    PITCH,
+    ROLL,
+    VX,
+    VY,
+    WZ,
+    YAW,
+    Z,
+    bicycle_motion,
+    check_rollout_inputs,
+    plane_fit_attitude,
+)
 from ado_gym.dynamics.terrain_map import TerrainMap, wrap_angle
 from ado_gym.numerics import recorded_by_autograd
 
@@ -58,15 +69,15 @@ class BicycleSE3:
             x0,
             controls,
             cfg,  # (K, H) step means
-            out=(rows[6], rows[7], rows[11]),
+            out=(rows[VX], rows[VY], rows[WZ]),
         )
         dyaw = wz * dt
-        yaw_end = x0[:, 5:6] + torch.cumsum(dyaw, dim=1)  # heading after each step
+        yaw_end = x0[:, YAW : YAW + 1] + torch.cumsum(dyaw, dim=1)  # heading after each step
         mid = yaw_end - 0.5 * dyaw  # midpoint-rule heading
         cos, sin = torch.cos(mid), torch.sin(mid)
         x = torch.add(x0[:, 0:1], torch.cumsum((cos * vx - sin * vy) * dt, dim=1), out=rows[0])
         y = torch.add(x0[:, 1:2], torch.cumsum((sin * vx + cos * vy) * dt, dim=1), out=rows[1])
         # one batched plane fit for all K x H poses: z, roll, pitch
-        plane_fit_attitude(x, y, yaw_end, terrain, cfg, out=(rows[2], rows[3], rows[4]))
-        wrap_angle(yaw_end, out=rows[5])
+        plane_fit_attitude(x, y, yaw_end, terrain, cfg, out=(rows[Z], rows[ROLL], rows[PITCH]))
+        wrap_angle(yaw_end, out=rows[YAW])
         return out.permute(1, 2, 0)

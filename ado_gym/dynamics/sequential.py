@@ -29,7 +29,7 @@ import torch
 from torch import nn
 
 from ado_gym.config import DynamicsConfig
-from ado_gym.dynamics.base import PlaneFit, bicycle_motion, check_rollout_inputs
+from ado_gym.dynamics.base import VX, VY, WZ, YAW, PlaneFit, bicycle_motion, check_rollout_inputs
 from ado_gym.dynamics.terrain_map import TerrainMap, wrap_angle
 
 #: Rows of the step state and control every learned head starts with (see the module doc).
@@ -117,7 +117,7 @@ def sequential_rollout(
     out_scale = x0.new_tensor([[cfg.v_max], [cfg.v_max], [2.0]])
     ones = x0.new_ones(1, k)
     rows = x0.T
-    pos, att, yaw, vel = rows[0:2], rows[2:5], rows[5], rows[[6, 7, 11]]
+    pos, att, yaw, vel = rows[0:2], rows[2:5], rows[YAW], rows[[VX, VY, WZ]]
     # Without autograd each step writes its rows straight into the output (out=), which
     # saves stacking them at the end (about 1 ms per 2000 x 30 rollout); autograd does
     # not take out=, so training keeps the steps and stacks them once.

@@ -14,6 +14,7 @@ import statistics
 import numpy as np
 import torch
 
+from ado_gym.dynamics.base import YAW, X, Y
 from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.terrain_map import TerrainMap
 from ado_gym.io import atomic_write_text
@@ -35,7 +36,7 @@ def profile_models(preset: str = "paper", repeats: int = 20, course: str = "test
     terrain = TerrainMap.from_course(c)
     cost = PathCost.for_course(c, terrain)
     state = torch.zeros(12)
-    state[0], state[1], state[5] = c.start
+    state[X], state[Y], state[YAW] = c.start
     out = {}
     library = load_library()
     for model in library:

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ado_gym.dynamics.base import YAW
+
 
 def interpolate_windows(
     state_t: np.ndarray,
@@ -35,9 +37,9 @@ def interpolate_windows(
     """
     q = starts[:, None] + dt * np.arange(window + 1)  # (M, N + 1)
     s = states.astype(np.float64).copy()
-    s[:, 5] = np.unwrap(s[:, 5])
+    s[:, YAW] = np.unwrap(s[:, YAW])
     out = np.stack([np.interp(q, state_t, s[:, c]) for c in range(s.shape[1])], axis=-1)
-    out[..., 5] = (out[..., 5] + np.pi) % (2 * np.pi) - np.pi
+    out[..., YAW] = (out[..., YAW] + np.pi) % (2 * np.pi) - np.pi
     period = float(np.median(np.diff(control_t))) if len(control_t) > 1 else dt
     edges = np.concatenate([control_t, [control_t[-1] + period]])
     cum = np.concatenate(
