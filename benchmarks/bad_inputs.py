@@ -20,6 +20,7 @@ import argparse
 import base64
 import contextlib
 import dataclasses
+import functools
 import io
 import json
 import math
@@ -55,8 +56,6 @@ class Case:
         may_pass: returning is fine when ``run`` returns True (it checked the result is
             safe, e.g. an identical load); returning False counts as accepted bad input.
         marker: a file whose appearance means code from the input ran.
-        pending: why the case cannot pass yet (the command-line layer that owns it); the
-            tests expect it to fail until then.
     """
 
     group: str
@@ -64,7 +63,6 @@ class Case:
     run: Callable[[str], object]
     may_pass: bool = False
     marker: str | None = None
-    pending: str | None = None
 
 
 @dataclasses.dataclass
@@ -379,8 +377,8 @@ def crafted_cases(fixtures: str) -> list[Case]:
     from ado_gym.eval.logs import read_log
     from ado_gym.orchestration.competence import CompetenceMap
     from ado_gym.orchestration.latency import LatencyModel
+    from ado_gym.orchestration.profile import profile_models
     from ado_gym.perception.classifier import TerrainGMM
-    from ado_gym.planning.profile import profile_models
     from ado_gym.policies.base import make_selector
     from ado_gym.policies.sb3 import SHIPPED
     from ado_gym.sim.calibration import terrain_table
@@ -806,7 +804,7 @@ def _collect(folder, seconds, out=None):
 
 
 def _train_perception(folder, **kw):
-    from ado_gym.perception.train import train_perception
+    from ado_gym.training.train_perception import train_perception
 
     return train_perception(os.path.join(folder, "p", "gmm.npz"), progress=False, **kw)
 
@@ -1185,19 +1183,26 @@ def _cli(argv: list[str], work: tuple[str, ...] = ()):
     from ado_gym.cli import main
     from ado_gym.errors import AdoGymError
 
-    def started(*a, **k):
-        raise _WorkStarted()
+    def stand_in(real):
+        @functools.wraps(real)  # the CLI reads option defaults from the signature
+        def started(*a, **k):
+            raise _WorkStarted()
+
+        return started
 
     saved = []
     for target in work:
         mod, attr = target.split(":")
         module = importlib.import_module(mod)
         saved.append((module, attr, getattr(module, attr)))
-        setattr(module, attr, started)
+        setattr(module, attr, stand_in(getattr(module, attr)))
     err = io.StringIO()
     try:
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-            rc = main(argv)
+            try:
+                rc = main(argv)
+            except SystemExit as exc:  # argparse refuses an option while parsing
+                rc = exc.code
     except _WorkStarted:
         raise RuntimeError("the work started before the bad option was refused") from None
     finally:
@@ -1209,127 +1214,106 @@ def _cli(argv: list[str], work: tuple[str, ...] = ()):
     raise RuntimeError(f"exit status {rc}, stderr {err.getvalue()[-300:]!r}")
 
 
-#: Why the pending command-line cases fail on this branch: the CLI layer owns them.
-CLI_PENDING = "the CLI checks output paths before the work (issue 24, command-line layer)"
-
-
 def cli_cases(fixtures: str) -> list[Case]:
     """The same bad inputs through ``ado-gym`` itself: one line on stderr, exit status 2."""
     g = "Command line (ado-gym ...)"
     log = os.path.join(fixtures, "log.npz")
     rows = [
-        ("drive --seed -1", ["drive", "--seed", "-1", "--preset", "fast"], (), None),
-        ("drive --selector ppo:<directory>", ["drive", "--selector", "ppo:{f}"], (), None),
+        ("drive --seed -1", ["drive", "--seed", "-1", "--preset", "fast"], ()),
+        ("drive --selector ppo:<directory>", ["drive", "--selector", "ppo:{f}"], ()),
         (
             "drive --out <directory>",
             ["drive", "--out", "{f}", "--preset", "fast"],
             ("ado_gym.eval.drive:drive_episode",),
-            CLI_PENDING,
         ),
-        ("drive-table --seeds 0", ["drive-table", "--seeds", "0"], (), None),
+        ("drive-table --seeds 0", ["drive-table", "--seeds", "0"], ()),
         (
             "drive-table --json <directory>",
             ["drive-table", "--json", "{f}"],
             ("ado_gym.eval.drive:drive_table",),
-            CLI_PENDING,
         ),
         (
             "render-course testbed --px-per-m 1e6",
             ["render-course", "testbed", "--px-per-m", "1e6", "--out", "{f}/c.png"],
             (),
-            None,
         ),
-        ("terrain-physics --seconds 0", ["terrain-physics", "--seconds", "0"], (), None),
-        ("collect --seconds -5", ["collect", "--seconds", "-5", "--out", "{f}/d.npz"], (), None),
+        ("terrain-physics --seconds 0", ["terrain-physics", "--seconds", "0"], ()),
+        ("collect --seconds -5", ["collect", "--seconds", "-5", "--out", "{f}/d.npz"], ()),
         (
             "collect --out <directory>",
             ["collect", "--out", "{f}", "--seconds", "1"],
             ("ado_gym.training.collect:run_episode",),
-            None,
         ),
         (
             "train-models --data <directory>",
             ["train-models", "--data", "{f}", "--out", "{f}/w"],
             (),
-            None,
         ),
         (
             "train-models --out <a file>",
             ["train-models", "--data", "{data}", "--out", "{data}"],
             ("ado_gym.training.train_models:train_m2",),
-            None,
         ),
         (
             "eval-models --data <directory>",
             ["eval-models", "--data", "{f}"],
             (),
-            "the CLI reads --data with training.dataset.load_dataset (issue 24, command-line layer)",
         ),
         (
             "train-perception --frames-per-drive 0",
             ["train-perception", "--frames-per-drive", "0", "--out", "{f}/p/g.npz"],
-            ("ado_gym.perception.train:collect_images",),
-            None,
+            ("ado_gym.training.train_perception:collect_images",),
         ),
         (
             "train-perception --out <directory>",
             ["train-perception", "--out", "{f}"],
-            ("ado_gym.perception.train:collect_images",),
-            None,
+            ("ado_gym.training.train_perception:collect_images",),
         ),
-        ("profile --repeats -5", ["profile", "--repeats", "-5", "--out", "{f}/p.json"], (), None),
+        ("profile --repeats -5", ["profile", "--repeats", "-5", "--out", "{f}/p.json"], ()),
         (
             "profile --out <directory>",
             ["profile", "--out", "{f}"],
-            ("ado_gym.planning.profile:profile_models",),
-            CLI_PENDING,
+            ("ado_gym.orchestration.profile:profile_models",),
         ),
         (
             "compare --out <a file>",
             ["compare", "--out", "{data}"],
             ("ado_gym.eval.batch:run_jobs",),
-            None,
         ),
         (
             'compare --env-kwargs \'{"max_seconds": "10"}\'',
             ["compare", "--out", "{f}/c", "--env-kwargs", '{"max_seconds": "10"}'],
             ("ado_gym.eval.batch:run_jobs",),
-            None,
         ),
         (
             "compare --selectors ppo:evil.zip",
             ["compare", "--out", "{f}/c", "--selectors", "ppo:{evil}"],
             ("ado_gym.eval.batch:run_jobs",),
-            None,
         ),
         (
             "adapt --out <a file>",
             ["adapt", "--out", "{data}"],
             ("ado_gym.eval.batch:run_jobs",),
-            None,
         ),
         (
             "sweep LOG --out <a file>",
             ["sweep", log, "--out", "{data}"],
-            ("ado_gym.eval.sweep:sweep",),
-            CLI_PENDING,
+            ("ado_gym.eval.sweep:run_sweep",),
         ),
-        ("report <a file>", ["report", "{data}"], (), None),
+        ("report <a file>", ["report", "{data}"], ()),
         (
             'train-selector --hyperparams \'{"n_steps": "x"}\'',
             ["train-selector", "--hyperparams", '{"n_steps": "x"}', "--out", "{f}/r"],
             (),
-            None,
         ),
         (
             "train-selector --out <a file>",
             ["train-selector", "--out", "{data}"],
             ("ado_gym.training.train_selector:_vec_env",),
-            None,
         ),
     ]
     cases = []
-    for name, argv, work, pending in rows:
+    for name, argv, work in rows:
 
         def run(folder, argv=argv, work=work):
             marker = os.path.join(folder, "ran")
@@ -1342,7 +1326,7 @@ def cli_cases(fixtures: str) -> list[Case]:
                 argv = [a.replace("{" + key + "}", value) for a in argv]
             return _cli(argv, work)
 
-        cases.append(Case(g, name, run, pending=pending))
+        cases.append(Case(g, name, run))
     return cases
 
 

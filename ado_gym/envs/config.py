@@ -13,6 +13,10 @@ from ado_gym.config import (
     from_dict,
 )
 from ado_gym.errors import ConfigError
+from ado_gym.io import check_writable
+
+#: The ``perception`` modes: the camera pipeline or the true labels.
+PERCEPTION_MODES = ("camera", "privileged")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,7 +63,8 @@ class EnvConfig:
         perception: ``camera`` (RGB pipeline) or ``privileged`` (true labels).
         eta: competence learning rate. inactive_every: cycles between replays of an
             inactive model. window, lam: residual error window (model steps) and discount.
-        max_seconds: simulated time limit of an episode, s (also sets max_episode_steps).
+        max_seconds: simulated time limit of an episode, s; also the env's step limit,
+            ``ceil(max_seconds / (decision_every x control period))`` steps.
         stuck_seconds: truncate when progress stays below 0.2 m for this long, s.
         competence_prior: path of a saved competence map to start every episode from.
         save_competence: path to write the competence map to at the end of each episode.
@@ -87,7 +92,7 @@ class EnvConfig:
     def __post_init__(self) -> None:
         """Checks every key before anything is built (errors are ``ConfigError``s naming it)."""
         from ado_gym.orchestration.latency import check_latency_spec
-        from ado_gym.planning.mppi import PRESETS
+        from ado_gym.planning.config import PRESETS
         from ado_gym.terrain.courses import COURSE_NAMES
 
         if not isinstance(self.course, str) or self.course not in COURSE_NAMES:
@@ -98,7 +103,7 @@ class EnvConfig:
             raise ConfigError(
                 f"planner: unknown preset {self.planner!r}; valid: {', '.join(PRESETS)}"
             )
-        check_choice("perception", self.perception, ("camera", "privileged"))
+        check_choice("perception", self.perception, PERCEPTION_MODES)
         check_latency_spec(self.latency)
         check_number("decision_every", self.decision_every, 1, MAX_CYCLES, integer=True)
         check_number("inactive_every", self.inactive_every, 1, MAX_CYCLES, integer=True)
@@ -114,8 +119,6 @@ class EnvConfig:
             if value is not None and not (isinstance(value, str) and value):
                 raise ConfigError(f"{key} must be a file path or null, got {value!r}")
         if self.save_competence is not None:
-            from ado_gym.io import check_writable
-
             check_writable(self.save_competence, "save_competence")
         if isinstance(self.reward, dict):  # RewardConfig names a bad value as reward.KEY
             try:

@@ -17,9 +17,12 @@ import os
 import re
 import sys
 
+import ado_gym
+from ado_gym.envs.config import EnvConfig
 from ado_gym.errors import ConfigError
 from ado_gym.eval.logs import LogError, read_log, write_log
-from ado_gym.io import FolderLock, clean_stale_temps
+from ado_gym.io import FolderLock, check_writable, clean_stale_temps
+from ado_gym.workers import run_pool
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,14 +58,11 @@ def check_env_kwargs(env_id: str, env_kwargs: dict | None) -> None:
     Raises:
         ConfigError: an unknown env id, kwargs that are not a JSON object, or a bad key.
     """
-    import ado_gym
-    from ado_gym.envs.config import EnvConfig
-
     if env_id not in ado_gym.ENV_SPECS:
         raise ConfigError(f"unknown env {env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}")
     if env_kwargs is not None and not isinstance(env_kwargs, dict):
         raise ConfigError(f"env kwargs must be a JSON object, got {env_kwargs!r}")
-    EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[env_id][0], **(env_kwargs or {})})
+    EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[env_id], **(env_kwargs or {})})
 
 
 def plan_jobs(
@@ -142,9 +142,9 @@ def holds_out_lock(what: str):
 
         @functools.wraps(fn)
         def locked(*args, **kwargs):
-            out = signature.bind(*args, **kwargs).arguments["out"]
-            from ado_gym.io import check_writable
-
+            bound = signature.bind(*args, **kwargs)
+            bound.apply_defaults()  # ``out`` may be left at its default
+            out = bound.arguments["out"]
             check_writable(out, "--out", folder=True)
             with FolderLock(out, what):
                 clean_stale_temps(out, min_age_s=0, recursive=True)
@@ -174,7 +174,7 @@ def run_job(job: Job) -> dict:
         "selector_identity": selector_identity(selector),
         "seed": job.seed,
         "options": options or {},
-        "course": base._loop.loop.course.name,
+        "course": base.course.name,
         "metrics": record.metrics,
     }
     write_log(job.path, record.log, meta)
@@ -214,8 +214,6 @@ def run_jobs(jobs: list[Job], workers: int = 2, progress: bool = True) -> list[d
                 )
         todo.append(job)
     if todo:
-        from ado_gym.workers import run_pool
-
         bar = tqdm(total=len(todo), desc="episodes", disable=not progress)
 
         def done(i: int, meta: dict) -> None:

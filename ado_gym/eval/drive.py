@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ado_gym.config import check_number
 from ado_gym.dynamics.library import MODEL_NAMES
+from ado_gym.envs.config import EnvConfig
+from ado_gym.workers import interruptible, run_pool
 
 
 def selector_for(model_or_selector: str) -> str:
@@ -46,10 +49,8 @@ def drive_episode(
     Raises:
         Interrupted: SIGINT or SIGTERM arrived (``workers.interruptible``).
     """
-    from ado_gym.config import check_number
     from ado_gym.eval.runner import run_episode
     from ado_gym.policies.base import make_selector
-    from ado_gym.workers import interruptible
 
     check_number("--seed", seed, 0, 2**32 - 1, integer=True)
     selector = make_selector(selector_for(selector_spec))
@@ -57,7 +58,7 @@ def drive_episode(
         env = make_env(course, planner, perception, **env_kwargs)
         try:
             record = run_episode(env, selector, seed=seed)
-            return record, env.unwrapped._loop.loop.course
+            return record, env.unwrapped.course
         finally:
             env.close()
 
@@ -136,21 +137,18 @@ def _job(job):
 
 
 def drive_table(
-    courses,
-    selectors,
-    seeds: int,
-    planner: str,
-    perception: str,
+    courses=("flat", "testbed", "rocky"),
+    selectors=("M1", "M2", "M3"),
+    seeds: int = 5,
+    planner: str = "paper",
+    perception: str = "camera",
     workers: int = 2,
     first_seed: int = 0,
 ) -> list[dict]:
     """Every (course, selector, seed) episode's metrics, seeds first_seed .. + seeds - 1."""
     from tqdm import tqdm
 
-    from ado_gym.config import check_number
-    from ado_gym.envs.config import EnvConfig
     from ado_gym.policies.base import make_selector
-    from ado_gym.workers import run_pool
 
     check_number("--seeds", seeds, 1, integer=True)
     check_number("--first-seed", first_seed, 0, integer=True)

@@ -10,6 +10,8 @@ import dataclasses
 
 import numpy as np
 
+from ado_gym.eval.logs import LogRecorder
+
 
 @dataclasses.dataclass
 class EpisodeRecord:
@@ -55,8 +57,6 @@ def run_episode(
     base = env.unwrapped
     recorder = None
     if record_log:
-        from ado_gym.eval.logs import LogRecorder
-
         recorder = LogRecorder(
             [1000 * base.latency.nominal(i) for i in range(base.n)],
             base.model_names,
@@ -79,9 +79,7 @@ def run_episode(
         steps += 1
         if terminated or truncated or (max_steps is not None and steps >= max_steps):
             break
-    metrics = (
-        info.get("episode_metrics") or base._info({}, done=True, outcome="limit")["episode_metrics"]
-    )
+    metrics = info.get("episode_metrics") or base.episode_metrics("limit")
     acts = np.asarray(actions)
     switches = [int(i) for i in np.nonzero(np.diff(acts))[0] + 1]
     return EpisodeRecord(

@@ -16,77 +16,11 @@ import time
 
 import torch
 
-from ado_gym.config import check_number
 from ado_gym.dynamics.terrain_map import TerrainMap
-from ado_gym.errors import ConfigError
 from ado_gym.numerics import cached_constants, drop_negligible
+from ado_gym.planning.config import PRESETS, MPPIConfig
 
-#: Largest sample count K and horizon H: each plan holds K x (H + 1) x 12 floats, so
-#: larger values are typos that would exhaust memory (the paper: K = 2000, H = 30).
-MAX_SAMPLES = 100_000
-MAX_HORIZON = 1000
-
-
-@dataclasses.dataclass(frozen=True)
-class MPPIConfig:
-    """MPPI parameters.
-
-    Attributes:
-        samples: K. horizon: H model steps.
-        model_dt: model step, s (must match the models' ``DynamicsConfig.dt``).
-        control_hz: planning/actuation rate, Hz (sets the warm-start shift).
-        sigma: std of the (throttle, steer) noise.
-        temperature: lambda, in units of cost.
-        smoothing: AR(1) coefficient of the noise along the horizon, in [0, 1).
-        u_min, u_max: control bounds (throttle, steer).
-        seed: of the planner's torch generator.
-    """
-
-    samples: int = 2000
-    horizon: int = 30
-    model_dt: float = 0.15
-    control_hz: float = 50.0
-    sigma: tuple[float, float] = (0.3, 0.5)
-    temperature: float = 0.3
-    smoothing: float = 0.6
-    u_min: tuple[float, float] = (-1.0, -1.0)
-    u_max: tuple[float, float] = (1.0, 1.0)
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        check_number("MPPIConfig.samples (K)", self.samples, 1, MAX_SAMPLES, integer=True)
-        check_number("MPPIConfig.horizon (H)", self.horizon, 1, MAX_HORIZON, integer=True)
-        check_number("MPPIConfig.seed", self.seed, 0, integer=True)
-        for name in ("sigma", "u_min", "u_max"):
-            value = getattr(self, name)
-            if not (isinstance(value, (tuple, list)) and len(value) == 2):
-                raise ConfigError(
-                    f"MPPIConfig.{name} must be two numbers (throttle, steer), got {value!r}"
-                )
-            for v in value:
-                check_number(f"MPPIConfig.{name}", v, 0.0 if name == "sigma" else -math.inf)
-            object.__setattr__(self, name, tuple(float(v) for v in value))
-        check_number("MPPIConfig.temperature", self.temperature, 0.0, low_open=True)
-        check_number("MPPIConfig.smoothing", self.smoothing, 0.0, 1.0, high_open=True)
-        check_number("MPPIConfig.model_dt", self.model_dt, 0.0, low_open=True)
-        check_number("MPPIConfig.control_hz", self.control_hz, 0.0, low_open=True)
-        if any(lo >= hi for lo, hi in zip(self.u_min, self.u_max, strict=True)):
-            raise ConfigError(
-                f"MPPIConfig bounds need u_min < u_max, got {self.u_min}, {self.u_max}"
-            )
-
-    @classmethod
-    def paper(cls, **overrides) -> MPPIConfig:
-        """The paper's planner: K = 2000, H = 30 (4.5 s), 50 Hz."""
-        return cls(**overrides)
-
-    @classmethod
-    def fast(cls, **overrides) -> MPPIConfig:
-        """Small enough to train selectors on 2 CPU cores: K = 256, H = 20 (3 s), 50 Hz."""
-        return cls(**{"samples": 256, "horizon": 20, **overrides})
-
-
-PRESETS = {"paper": MPPIConfig.paper, "fast": MPPIConfig.fast}
+__all__ = ["MPPI", "PRESETS", "MPPIConfig", "PlanResult"]
 
 
 @dataclasses.dataclass

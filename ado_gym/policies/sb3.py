@@ -119,19 +119,3 @@ def _load_trusted(algo: str, path: str):
             f"{exc}); {policy_file.rebuild_hint(algo)}"
         ) from exc
     return model.policy
-
-
-def _register() -> None:
-    from ado_gym.policies.base import register
-
-    for algo in ("ppo", "dqn"):
-        register(
-            algo,
-            lambda path=None, trust=0, a=algo: SB3Selector(a, path, trust),
-            positional="path",
-            path=None,
-            trust=0,
-        )
-
-
-_register()

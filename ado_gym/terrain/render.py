@@ -6,10 +6,12 @@ Used by ``ado-gym render-course``, by ``ado-gym drive`` and by the env's
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 
 import numpy as np
 
+from ado_gym.io import atomic_write_bytes
 from ado_gym.terrain.course import Course
 from ado_gym.terrain.texture import paint_texture
 
@@ -17,6 +19,8 @@ from ado_gym.terrain.texture import paint_texture
 PATH_RGB = (255, 255, 255)
 START_RGB = (40, 200, 255)
 GOAL_RGB = (255, 60, 60)
+#: RGB per model of the library: M1 green, M2 blue, M3 red (the paper's Fig. 1 colours).
+MODEL_RGB = ((40, 200, 60), (40, 110, 255), (230, 40, 40))
 
 
 #: Longest side of a top-down picture, pixels (an 8 m course at 60 px/m is 480).
@@ -112,6 +116,16 @@ class TopDownView:
             )
         return img
 
+    def draw_models(
+        self, img: np.ndarray, xy: np.ndarray, models: Sequence[int], thickness: int = 3
+    ) -> np.ndarray:
+        """Draw a driven path coloured by the model in use: segment i (``xy[i]`` to
+        ``xy[i + 1]``, m) in ``MODEL_RGB[models[i]]``; ``xy`` may have extra points."""
+        if len(models):
+            colours = np.array([MODEL_RGB[int(m) % len(MODEL_RGB)] for m in models])
+            self.draw_segments(img, np.asarray(xy)[: len(models) + 1], colours, thickness)
+        return img
+
     def draw_pose(
         self,
         img: np.ndarray,
@@ -182,8 +196,5 @@ def encode_image(rgb: np.ndarray, ext: str = ".png") -> bytes:
 
 def save_rgb(path: str, rgb: np.ndarray) -> None:
     """Write an RGB image atomically; the format follows the file extension."""
-    import os
-
-    from ado_gym.io import atomic_write_bytes
 
     atomic_write_bytes(path, encode_image(rgb, os.path.splitext(path)[1] or ".png"))

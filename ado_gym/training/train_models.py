@@ -29,8 +29,11 @@ import time
 import numpy as np
 import torch
 from torch import nn
+from tqdm import tqdm
 
 from ado_gym.config import DynamicsConfig, ResidualConfig
+from ado_gym.dynamics.library import load_library
+from ado_gym.dynamics.m1_bicycle import BicycleSE3
 from ado_gym.dynamics.m2_residual import M2_WEIGHTS, BicycleResidual
 from ado_gym.dynamics.m3_terrain_net import (
     AE_PATCH,
@@ -45,6 +48,7 @@ from ado_gym.errors import ArtifactError
 from ado_gym.io import check_install_target, install_folder
 from ado_gym.orchestration.residual import discount_weights
 from ado_gym.terrain.classes import CLASS_NAMES
+from ado_gym.training.accuracy import PURITY, accuracy_table
 from ado_gym.training.dataset import load_dataset
 from ado_gym.training.windows import Windows, course_maps, make_windows
 
@@ -113,7 +117,6 @@ def _fit(
     name: str, params, step_loss, sampler: _CourseSampler, iters: int, lr: float, progress: bool
 ) -> list[float]:
     """Adam with cosine decay; ``params`` is a list of tensors or of param groups."""
-    from tqdm import tqdm
 
     opt = torch.optim.Adam(params, lr=lr)
     flat = [p for g in opt.param_groups for p in g["params"]]
@@ -141,7 +144,6 @@ M2_CLASSES = ("concrete", "grass")
 
 def firm_ground(windows: Windows) -> torch.Tensor:
     """(M,) bool: windows at least ``PURITY`` on one class of ``M2_CLASSES``."""
-    from ado_gym.dynamics.evaluate import PURITY
 
     ids = torch.tensor([CLASS_NAMES.index(c) for c in M2_CLASSES])
     return (windows.purity >= PURITY) & torch.isin(windows.majority_class, ids)
@@ -168,7 +170,6 @@ def pretrain_autoencoder(
     model: TerrainNet, maps, seed: int, iters: int, progress: bool = True
 ) -> list[float]:
     """TAL-style: the embedding at a cell must reconstruct the AE_PATCH patch around it."""
-    from tqdm import tqdm
 
     gen = torch.Generator().manual_seed(seed + 1)
     torch.manual_seed(seed + 1)
@@ -238,13 +239,33 @@ def split_courses(data) -> tuple[list[int], list[int]]:
     )
 
 
+def heldout_accuracy(data_path: str, weights_dir: str | None = None) -> dict:
+    """``accuracy_table`` of the library (weights from ``weights_dir``, default the shipped
+    ones) on the held-out courses of a dataset of ``ado-gym collect``.
+
+    Raises:
+        ArtifactError: the dataset is unreadable (``dataset.load_dataset``) or has no
+            held-out course.
+    """
+    rcfg = ResidualConfig()
+    data = load_dataset(data_path)
+    _, held = split_courses(data)
+    if not held:
+        raise ArtifactError(
+            f"dataset {data_path} has no held-out course to evaluate on "
+            "(see `ado-gym collect --help`)"
+        )
+    windows = make_windows(data, rcfg.window, DynamicsConfig().dt, stride=5, courses=held)
+    return accuracy_table(load_library(weights_dir), windows, course_maps(data), rcfg.lam)
+
+
 def train_models(
     data_path: str,
     out_dir: str,
     seed: int = 0,
     iters: int = 2500,
     ae_iters: int = 800,
-    m3_iters: int | None = None,
+    m3_iters: int | None = 4000,
     command: str = "",
     progress: bool = True,
 ) -> dict:
@@ -258,9 +279,6 @@ def train_models(
     Returns:
         The metadata written (command, seed, dataset summary, validation errors).
     """
-    from ado_gym.dynamics.evaluate import accuracy_table
-    from ado_gym.dynamics.m1_bicycle import BicycleSE3
-
     start = time.time()
     cfg, rcfg = DynamicsConfig(), ResidualConfig()
     names = [os.path.basename(p) for p in (M2_WEIGHTS, M3_WEIGHTS, METADATA)]

@@ -24,13 +24,19 @@ import dataclasses
 import functools
 import glob
 import json
+import math
 import os
 import time
 import warnings
 
 import numpy as np
 
+import ado_gym
+from ado_gym.envs.config import EnvConfig
 from ado_gym.errors import ConfigError
+from ado_gym.io import check_writable
+from ado_gym.policies.policy_file import add_description
+from ado_gym.workers import interruptible
 
 ALGOS = ("ppo", "dqn")
 
@@ -88,8 +94,6 @@ class TrainConfig:
     progress_bar: bool = True
 
     def __post_init__(self) -> None:
-        import ado_gym
-
         if self.algo not in ALGOS:
             raise ConfigError(f"algo: unknown algorithm {self.algo!r}; valid: {', '.join(ALGOS)}")
         if self.env_id not in ado_gym.ENV_IDS:
@@ -114,9 +118,7 @@ class TrainConfig:
             )
         if not isinstance(self.env_kwargs, dict):
             raise ConfigError(f"env_kwargs: must be an object, got {self.env_kwargs!r}")
-        from ado_gym.envs.config import EnvConfig
-
-        EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[self.env_id][0], **self.env_kwargs})
+        EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[self.env_id], **self.env_kwargs})
         if not isinstance(self.hyperparams, dict):
             raise ConfigError(f"hyperparams: must be an object, got {self.hyperparams!r}")
         unknown = sorted(set(self.hyperparams) - set(DEFAULT_HYPERPARAMS[self.algo]))
@@ -140,8 +142,6 @@ def check_hyperparam(key: str, value, default) -> None:
     Raises:
         ConfigError: naming the key.
     """
-    import math
-
     number = isinstance(value, (int, float)) and not isinstance(value, bool)
     if isinstance(default, int):
         low = 0 if key == "learning_starts" else 1
@@ -163,8 +163,6 @@ def make_env(env_id: str, env_kwargs: dict, monitor_path: str | None = None):
     import gymnasium as gym
     import torch
     from stable_baselines3.common.monitor import Monitor
-
-    import ado_gym  # noqa: F401 - registers the env ids in a fresh process
 
     torch.set_num_threads(1)
     return Monitor(gym.make(env_id, **env_kwargs), filename=monitor_path)
@@ -197,8 +195,6 @@ def _write_json(path: str, data: dict) -> None:
 def save_model(model, path: str, algo: str) -> None:
     """Save an SB3 model to ``path`` (``.zip``) atomically (SB3 writes in place), with the
     description that lets ``ppo:PATH`` load it without unpickling (``policy_file``)."""
-    from ado_gym.policies.policy_file import add_description
-
     tmp = path[: -len(".zip")] + ".tmp.zip" if path.endswith(".zip") else f"{path}.tmp.zip"
     model.save(tmp)
     add_description(tmp, algo, model)
@@ -209,8 +205,6 @@ def _describe_best(algo: str, path: str):
     """An ``EvalCallback`` hook: describe ``best_model.zip`` right after SB3 saved it (the
     live model is then the best one)."""
     from stable_baselines3.common.callbacks import BaseCallback
-
-    from ado_gym.policies.policy_file import add_description
 
     class DescribeBest(BaseCallback):
         def _on_step(self) -> bool:
@@ -226,9 +220,6 @@ def train_selector(cfg: TrainConfig, out: str, command: str | None = None) -> di
     import torch
     from stable_baselines3 import DQN, PPO
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
-
-    from ado_gym.io import check_writable
-    from ado_gym.workers import interruptible
 
     check_writable(out, "--out", folder=True)
     os.makedirs(out, exist_ok=True)

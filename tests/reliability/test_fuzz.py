@@ -17,7 +17,7 @@ from ado_gym.envs.ado_offroad import ADOOffroadEnv
 from ado_gym.envs.config import EnvConfig
 from ado_gym.errors import AdoGymError, ConfigError
 from ado_gym.eval.batch import check_env_kwargs
-from ado_gym.policies.base import _REGISTRY, make_selector, selector_names
+from ado_gym.policies.base import SELECTORS, make_selector, parameters, selector_names
 
 FAST = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -132,7 +132,7 @@ NAMES = [n for n in selector_names() if n not in ("ppo", "dqn")]  # ppo/dqn read
 @st.composite
 def specs(draw):
     name = draw(st.sampled_from(NAMES + ["nope", ""]))
-    keys = list(_REGISTRY.get(name, (None, {}, None))[1]) + ["zzz"]
+    keys = list(parameters(SELECTORS[name]) if name in SELECTORS else ()) + ["zzz"]
     items = draw(
         st.lists(
             st.tuples(

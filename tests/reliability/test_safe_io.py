@@ -98,8 +98,8 @@ def test_folder_lock_is_exclusive_across_processes_and_released_on_exit(tmp_path
 
 def test_training_commands_do_not_write_into_the_package_by_default():
     from ado_gym.dynamics.weights import WEIGHTS_DIR
-    from ado_gym.perception import train as ptrain
     from ado_gym.perception.classifier import DEFAULT_PARAMS_PATH
+    from ado_gym.training import train_perception as ptrain
     from ado_gym.training.train_models import DEFAULT_OUT, out_dir_for
 
     assert out_dir_for(None) == DEFAULT_OUT and not os.path.abspath(DEFAULT_OUT).startswith(
@@ -113,13 +113,13 @@ class _TinyEnv(gym.Env):
     """The selector observation layout without any simulation (for saving an SB3 model)."""
 
     def __init__(self):
-        from ado_gym.envs.ado_offroad import _VEHICLE_HIGH, _VEHICLE_LOW
+        from ado_gym.envs.observation import VEHICLE_HIGH, VEHICLE_LOW
 
         box = gym.spaces.Box
         self.observation_space = gym.spaces.Dict(
             {
                 "competence": box(0, 10, (9,), np.float32),
-                "vehicle": box(_VEHICLE_LOW, _VEHICLE_HIGH, dtype=np.float32),
+                "vehicle": box(VEHICLE_LOW, VEHICLE_HIGH, dtype=np.float32),
                 "terrain_ahead": box(0, 1, (5,), np.float32),
             }
         )

@@ -23,19 +23,24 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import platform
 import time
 
 import numpy as np
+from tqdm import tqdm
 
-from ado_gym.errors import ConfigError
+from ado_gym.config import CameraConfig, check_number
 from ado_gym.io import check_install_target, check_writable, install_folder
 from ado_gym.perception.classifier import DEFAULT_PARAMS_PATH, TerrainGMM, fit_classifier
 from ado_gym.perception.encoder import PatchEncoder, default_encoder
 from ado_gym.perception.features import chroma_spread, ground_mask
 from ado_gym.perception.projection import patch_ground_points
+from ado_gym.sim.world import World
 from ado_gym.terrain.classes import CLASS_NAMES, N_CLASSES
+from ado_gym.terrain.courses import make_course, uniform
+from ado_gym.training.explore import Explorer
 
 #: Where ``ado-gym train-perception`` writes unless told otherwise (``--install``: the
 #: package's shipped parameters).
@@ -70,7 +75,6 @@ class Drive:
 
     def build_course(self):
         """The ``Course`` this drive runs on."""
-        from ado_gym.terrain.courses import make_course, uniform
 
         if self.course.startswith("uniform:"):
             return uniform(
@@ -256,11 +260,6 @@ def collect_images(
         The patches of all drives. A drive ends early if the vehicle rolls over
         or leaves the map.
     """
-    from tqdm import tqdm
-
-    from ado_gym.config import CameraConfig
-    from ado_gym.sim.world import World
-    from ado_gym.training.explore import Explorer
 
     drives = list(drives if drives is not None else plan_drives(seed, frames_per_drive))
     if not drives:
@@ -559,41 +558,7 @@ def check_train_options(k, frames_per_drive, max_chroma_spread) -> None:
     Raises:
         ConfigError: naming the option.
     """
-    import math
-
-    for key, value, low in (("k", k, 1), ("frames_per_drive", frames_per_drive, 1)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise ConfigError(f"{key}: must be an int >= {low}, got {value!r}")
-    if (
-        isinstance(max_chroma_spread, bool)
-        or not isinstance(max_chroma_spread, (int, float))
-        or (math.isnan(max_chroma_spread) or max_chroma_spread <= 0)
-    ):
-        raise ConfigError(
-            f"max_chroma_spread: must be a number > 0 (inf: no filter), got {max_chroma_spread!r}"
-        )
-
-
-def run_train(args) -> int:
-    """Run ``train_perception`` from ``ado-gym train-perception`` options; print the table.
-
-    Uses ``args.command_line`` (if the CLI sets it) as the recorded command. Without
-    ``--out`` the parameters go to ``DEFAULT_OUT``, or with ``--install`` (``args.install``)
-    replace the package's shipped ones.
-    """
-    out = args.out or (DEFAULT_PARAMS_PATH if getattr(args, "install", False) else DEFAULT_OUT)
-    meta = train_perception(
-        out,
-        seed=args.seed,
-        k=args.k,
-        frames_per_drive=args.frames_per_drive,
-        max_chroma_spread=args.max_chroma_spread,
-        command=getattr(args, "command_line", None),
-    )
-    print(format_table(meta["cluster_vs_class"]))
-    timing = meta["timing"]
-    print(
-        f"features + classify: {timing['features_plus_classify_ms_per_frame']:.2f} ms/frame; "
-        f"{out} ({meta['params_bytes']} bytes) written in {meta['train_seconds']} s"
-    )
-    return 0
+    check_number("k", k, 1, integer=True)
+    check_number("frames_per_drive", frames_per_drive, 1, integer=True)
+    if max_chroma_spread != math.inf:  # inf: no filter
+        check_number("max_chroma_spread", max_chroma_spread, 0.0, low_open=True)
