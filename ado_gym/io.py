@@ -19,6 +19,8 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import errno
+import fcntl
+import glob
 import os
 import re
 import shutil
@@ -185,8 +187,6 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
 
 def _clean_own_temps(folder: str, name: str) -> None:
     """Stale temp files of this target only (cheap: no listing of unrelated files)."""
-    import glob
-
     now = time.time()
     for tmp in glob.glob(
         os.path.join(glob.escape(folder), TMP_PREFIX + "*" + glob.escape(_tmp_suffix(name)))
@@ -336,8 +336,6 @@ class FolderLock:
         self._fd: int | None = None
 
     def acquire(self) -> FolderLock:
-        import fcntl
-
         try:
             os.makedirs(self.folder, exist_ok=True)
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666 & ~_UMASK)

@@ -19,11 +19,14 @@ process alone.
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import multiprocessing as mp
 import os
 import signal
 import sys
 import threading
 from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
 
 from ado_gym.errors import AdoGymError
@@ -65,7 +68,6 @@ def interruptible(what: str = "run", resumable: bool = True):
     any other thread, and in a pool's worker process (which must die on the SIGTERM its
     parent sends), the block runs unchanged.
     """
-    import multiprocessing as mp
 
     if threading.current_thread() is not threading.main_thread() or (
         mp.parent_process() is not None
@@ -102,8 +104,6 @@ def _die_with_parent(parent_pid: int) -> None:
     """Linux: ask for SIGTERM when the parent dies; exit now if it already has."""
     if not sys.platform.startswith("linux"):
         return
-    import ctypes
-
     with contextlib.suppress(OSError, AttributeError):
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
     if os.getppid() != parent_pid:  # the parent died before prctl took effect
@@ -135,6 +135,7 @@ def one_thread() -> None:
 def _stop(pool) -> None:
     """Cancel what is queued and end every worker now (terminate, then kill)."""
     procs = list(getattr(pool, "_processes", {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)  # shutdown forgets it
     pool.shutdown(wait=False, cancel_futures=True)
     for p in procs:
         with contextlib.suppress(Exception):
@@ -145,6 +146,10 @@ def _stop(pool) -> None:
             if p.is_alive():
                 p.kill()
                 p.join(STOP_TIMEOUT_S)
+    # The pool's manager thread reaps the workers too; a worker it reaped is marked ended
+    # only once it gets there, so wait for it (the workers are gone: it ends at once).
+    if manager is not None:
+        manager.join(STOP_TIMEOUT_S)
 
 
 def run_pool(
@@ -194,8 +199,6 @@ def run_pool(
             for i, task in enumerate(tasks):
                 done(i, fn(task))
             return results
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor, as_completed
 
         pool = ProcessPoolExecutor(
             max_workers=min(workers, len(tasks)),

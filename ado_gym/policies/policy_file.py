@@ -34,6 +34,7 @@ import numpy as np
 
 from ado_gym.artifacts import require_file
 from ado_gym.errors import ArtifactError
+from ado_gym.io import atomic_write_bytes
 
 FORMAT = "ado-gym-sb3-policy"
 FORMAT_VERSION = 1
@@ -126,8 +127,6 @@ def _weights_bytes(policy) -> bytes:
 
 def export(algo: str, model, dest: str | os.PathLike) -> None:
     """Write the slim policy file (description + weights) of a live SB3 model, atomically."""
-    from ado_gym.io import atomic_write_bytes
-
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr(_entry(DESCRIPTION), json.dumps(describe(algo, model), indent=1) + "\n")
@@ -143,8 +142,6 @@ def _entry(name: str) -> zipfile.ZipInfo:
 
 def add_description(path: str | os.PathLike, algo: str, model) -> None:
     """Add the description to an SB3 zip written by ``model.save`` (atomic rewrite)."""
-    from ado_gym.io import atomic_write_bytes
-
     path = os.fspath(path)
     buf = io.BytesIO()
     with zipfile.ZipFile(path) as src, zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as dst:
