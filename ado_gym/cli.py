@@ -8,7 +8,8 @@ CMD's. Counts, sizes and output paths are checked while parsing, before any work
 Handlers are thin: they call the package and print.
 
 Errors a user can cause (``AdoGymError``, ``ValueError``, ``FileNotFoundError``) print
-one line to stderr and exit with status 2.
+one line to stderr and exit with status 2; a run stopped by Ctrl-C or SIGTERM prints one
+line and exits with 130 or 143 (128 + the signal), its workers stopped.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from ado_gym.errors import AdoGymError
+from ado_gym.workers import Interrupted
 
 # --------------------------------------------------------------------------- parsing
 
@@ -51,7 +53,7 @@ def default_of(func: Callable, name: str):
 def _number(cast, low: float, high: float = math.inf, low_open: bool = False):
     """An argparse type: a ``cast`` number in [low, high] (or (low, high])."""
     bracket = "(" if low_open else "["
-    upper = "inf)" if high == math.inf else f"{high:g}]"
+    upper = "inf)" if high == math.inf else (f"{high:d}]" if cast is int else f"{high:g}]")
 
     def parse(text: str):
         try:
@@ -74,6 +76,8 @@ positive_float = _number(float, 0, low_open=True)
 non_negative_float = _number(float, 0)
 #: Image scale of the top-down pictures, px/m: an 8 m course is at most 1600 px wide.
 px_per_m = _number(float, 0, 200, low_open=True)
+#: An episode seed (``drive_episode`` takes 32-bit seeds).
+episode_seed = _number(int, 0, 2**32 - 1)
 
 
 def _nearest_existing(path: str) -> str:
@@ -185,6 +189,13 @@ def _check_hyperparams(algo: str, hyperparams: dict) -> str | None:
     return None
 
 
+def _check_train_selector(args) -> str | None:
+    """Why train-selector's options do not fit together, or None."""
+    if args.eval_freq and args.eval_episodes < 1:
+        return "--eval-episodes must be >= 1 when --eval-freq > 0 (--eval-freq 0: no evaluations)"
+    return _check_hyperparams(args.algo, args.hyperparams)
+
+
 # --------------------------------------------------------------------------- commands
 # Each command: an ``_opts_NAME(p)`` that declares its options, and a ``_cmd_NAME(args)``.
 
@@ -242,9 +253,9 @@ def _opts_terrain_physics(p):
 
     p.add_argument(
         "--seconds",
-        type=positive_float,
+        type=_number(float, 0.5, 600),
         default=default_of(terrain_table, "seconds"),
-        help="duration of each test drive, s",
+        help="duration of each test drive, s, in [0.5, 600]",
     )
 
 
@@ -289,11 +300,22 @@ def _cmd_collect(args) -> int:
     return 0
 
 
+def _install_options(p, default: str, what: str, out_type) -> None:
+    """--out and --install of the training commands (they exclude each other)."""
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--out", type=out_type, default=None, help=f"default: {default}")
+    where.add_argument(
+        "--install",
+        action="store_true",
+        help=f"replace the package's shipped {what} (installed as one unit)",
+    )
+
+
 def _opts_train_models(p):
-    from ado_gym.training.train_models import train_models
+    from ado_gym.training.train_models import DEFAULT_OUT, train_models
 
     p.add_argument("--data", type=existing_file, default="data/dynamics.npz")
-    p.add_argument("--out", type=out_dir, default=None, help="weights folder (default: shipped)")
+    _install_options(p, DEFAULT_OUT, "weights", out_dir)
     p.add_argument("--seed", type=non_negative_int, default=default_of(train_models, "seed"))
     for flag, name, text in (
         ("--iters", "iters", "optimiser steps for M2"),
@@ -306,9 +328,9 @@ def _opts_train_models(p):
 
 def _cmd_train_models(args) -> int:
     from ado_gym.training.accuracy import format_accuracy
-    from ado_gym.training.train_models import WEIGHTS_DIR, train_models
+    from ado_gym.training.train_models import out_dir_for, train_models
 
-    out = args.out or WEIGHTS_DIR
+    out = out_dir_for(args.out, args.install)
     meta = train_models(
         args.data,
         out_dir=out,
@@ -363,7 +385,7 @@ def _opts_drive(p):
         "--selector", default=None, help="selector spec instead of --model, e.g. ado-proactive"
     )
     _env_options(p)
-    p.add_argument("--seed", type=non_negative_int, default=0, help="episode seed")
+    p.add_argument("--seed", type=episode_seed, default=0, help="episode seed")
     p.add_argument(
         "--out",
         type=lambda t: t and out_file(".png", ".jpg", ".jpeg")(t),
@@ -450,11 +472,9 @@ def _cmd_drive_table(args) -> int:
 
 
 def _opts_train_perception(p):
-    from ado_gym.training.train_perception import train_perception
+    from ado_gym.training.train_perception import DEFAULT_OUT, train_perception
 
-    p.add_argument(
-        "--out", type=out_file(".npz"), default=None, help="default: the shipped parameter file"
-    )
+    _install_options(p, DEFAULT_OUT, "parameters", out_file(".npz"))
     p.add_argument("--seed", type=non_negative_int, default=default_of(train_perception, "seed"))
     p.add_argument(
         "--k",
@@ -478,9 +498,9 @@ def _opts_train_perception(p):
 
 def _cmd_train_perception(args) -> int:
     from ado_gym.perception.classifier import DEFAULT_PARAMS_PATH
-    from ado_gym.training.train_perception import format_table, train_perception
+    from ado_gym.training.train_perception import DEFAULT_OUT, format_table, train_perception
 
-    out = args.out or DEFAULT_PARAMS_PATH
+    out = args.out or (DEFAULT_PARAMS_PATH if args.install else DEFAULT_OUT)
     meta = train_perception(
         out,
         seed=args.seed,
@@ -641,7 +661,9 @@ def _opts_train_selector(p):
         "--hyperparams", type=json_object, default=d("hyperparams"), help="SB3 overrides, JSON"
     )
     p.add_argument("--eval-freq", type=non_negative_int, default=d("eval_freq"), help="0: none")
-    p.add_argument("--eval-episodes", type=positive_int, default=d("eval_episodes"))
+    p.add_argument(
+        "--eval-episodes", type=non_negative_int, default=d("eval_episodes"), help=">= 1 with evals"
+    )
     p.add_argument(
         "--checkpoint-freq", type=non_negative_int, default=d("checkpoint_freq"), help="0: none"
     )
@@ -701,7 +723,12 @@ def _opts_profile(p):
 
     p.add_argument("--out", type=out_file(".json"), default="latency_profile.json")
     p.add_argument("--preset", choices=tuple(PRESETS), default=default_of(profile_models, "preset"))
-    p.add_argument("--repeats", type=positive_int, default=default_of(profile_models, "repeats"))
+    p.add_argument(
+        "--repeats",
+        type=_number(int, 1, 10_000),
+        default=default_of(profile_models, "repeats"),
+        help="plans timed per model, in [1, 10000]",
+    )
 
 
 def _cmd_profile(args) -> int:
@@ -761,7 +788,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                     action.help = action.dest.replace("_", " ")
         p.set_defaults(func=globals()[f"_cmd_{attr}"], check=lambda a: None)
         if command in (None, name) and name == "train-selector":
-            p.set_defaults(check=lambda a: _check_hyperparams(a.algo, a.hyperparams))
+            p.set_defaults(check=_check_train_selector)
     return parser
 
 
@@ -777,6 +804,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.command_line = "ado-gym " + " ".join(shlex.quote(a) for a in argv)
     try:
         return int(args.func(args) or 0)
+    except Interrupted as exc:  # SIGINT/SIGTERM in a worker pool: the workers are gone
+        print(f"ado-gym {args.command}: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:  # Ctrl-C anywhere else
+        print(f"ado-gym {args.command}: interrupted", file=sys.stderr)
+        return 130
     except (AdoGymError, ValueError, FileNotFoundError) as exc:
         message = " ".join(str(exc).split())  # one line
         print(f"ado-gym {args.command}: error: {message}", file=sys.stderr)

@@ -1042,14 +1042,15 @@ def _signal_case(
 
     def run(folder):
         r = signal_run(argv_of(folder), sig, group=group, settle_s=settle_s)
-        lines = [ln for ln in r["stderr"].splitlines() if "error" in ln.lower()]
+        # what the user reads, progress bars aside
+        lines = [ln for ln in r["stderr"].splitlines() if ln.strip() and "%|" not in ln]
         problems = []
         if r["workers"] < 2:
             problems.append(f"only {r['workers']} workers started")
         if r["orphans"]:
             problems.append(f"orphaned workers {r['orphans']}")
-        if r["rc"] == 0:
-            problems.append("exit status 0")
+        if sig != signal.SIGKILL and r["rc"] != 128 + sig:
+            problems.append(f"exit status {r['rc']}, not {128 + sig} (128 + the signal)")
         if sig != signal.SIGKILL and ("Traceback" in r["stderr"] or len(lines) != 1):
             problems.append(f"stderr is not one error line: {r['stderr'][-300:]!r}")
         if problems:
@@ -1310,6 +1311,53 @@ def cli_cases(fixtures: str) -> list[Case]:
             "train-selector --out <a file>",
             ["train-selector", "--out", "{data}"],
             ("ado_gym.training.train_selector:_vec_env",),
+        ),
+    ]
+    # counts, sizes and option combinations refused while parsing, before any work
+    tm, tp = "ado_gym.training.train_models:train_models", "ado_gym.training.train_perception"
+    rows += [
+        (
+            "drive --seed 2**32",
+            ["drive", "--seed", str(2**32)],
+            ("ado_gym.eval.drive:drive_episode",),
+        ),
+        ("drive-table --first-seed -1", ["drive-table", "--first-seed", "-1"], ()),
+        ("render-course testbed --px-per-m 0", ["render-course", "testbed", "--px-per-m", "0"], ()),
+        (
+            "terrain-physics --seconds 1e4",
+            ["terrain-physics", "--seconds", "1e4"],
+            ("ado_gym.sim.calibration:terrain_table",),
+        ),
+        ("collect --seconds inf", ["collect", "--seconds", "inf", "--out", "{f}/d.npz"], ()),
+        ("collect --train-courses -1", ["collect", "--train-courses", "-1"], ()),
+        (
+            "profile --repeats 20000",
+            ["profile", "--repeats", "20000", "--out", "{f}/p.json"],
+            ("ado_gym.orchestration.profile:profile_models",),
+        ),
+        ("train-perception --k 0", ["train-perception", "--k", "0"], (f"{tp}:collect_images",)),
+        ("compare --episodes 0", ["compare", "--episodes", "0", "--out", "{f}/c"], ()),
+        ("adapt --workers 0", ["adapt", "--workers", "0", "--out", "{f}/a"], ()),
+        ("train-selector --n-envs 0", ["train-selector", "--n-envs", "0", "--out", "{f}/r"], ()),
+        (
+            "train-selector --eval-episodes 0 (evaluations on)",
+            ["train-selector", "--eval-episodes", "0", "--out", "{f}/r"],
+            ("ado_gym.training.train_selector:train_selector",),
+        ),
+        (
+            "train-models --out DIR --install",
+            ["train-models", "--data", "{data}", "--out", "{f}/w", "--install"],
+            (tm,),
+        ),
+        (
+            "eval-models --json <directory>",
+            ["eval-models", "--data", "{data}", "--json", "{f}"],
+            ("ado_gym.training.train_models:heldout_accuracy",),
+        ),
+        (
+            "learning-curve RUN --out <directory>",
+            ["learning-curve", "{f}", "--out", "{f}"],
+            ("ado_gym.training.train_selector:plot_learning_curve",),
         ),
     ]
     cases = []

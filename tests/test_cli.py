@@ -49,22 +49,29 @@ def test_console_script_help_is_quick_and_does_not_import_heavy_modules():
 
 
 BAD_OPTIONS = [
-    (["drive", "--seed", "-1"], "--seed: must be in [0, inf)"),
+    (["drive", "--seed", "-1"], "--seed: must be in [0, 4294967295]"),
     (["drive-table", "--seeds", "0"], "--seeds: must be in [1, inf)"),
     (["drive", "--preset", "huge"], "invalid choice: 'huge'"),
     (["render-course", "testbed", "--px-per-m", "0"], "--px-per-m: must be in (0, 200]"),
     (["render-course", "testbed", "--px-per-m", "-5"], "--px-per-m: must be in (0, 200]"),
     (["render-course", "testbed", "--px-per-m", "1e6"], "--px-per-m: must be in (0, 200]"),
     (["render-course", "testbed", "--px-per-m", "nan"], "--px-per-m: must be in (0, 200]"),
-    (["terrain-physics", "--seconds", "0"], "--seconds: must be in (0, inf)"),
+    (["drive", "--seed", str(2**32)], "--seed: must be in [0, 4294967295]"),
+    (["terrain-physics", "--seconds", "0"], "--seconds: must be in [0.5, 600]"),
+    (["terrain-physics", "--seconds", "1e4"], "--seconds: must be in [0.5, 600]"),
     (["collect", "--seconds", "-5"], "--seconds: must be in (0, inf)"),
     (["collect", "--workers", "0"], "--workers: must be in [1, inf)"),
-    (["profile", "--repeats", "-5"], "--repeats: must be in [1, inf)"),
+    (["collect", "--train-courses", "-1"], "--train-courses: must be in [0, inf)"),
+    (["collect", "--seconds", "inf"], "--seconds: must be in (0, inf)"),
+    (["profile", "--repeats", "-5"], "--repeats: must be in [1, 10000]"),
+    (["profile", "--repeats", "20000"], "--repeats: must be in [1, 10000]"),
     (["profile", "--repeats", "two"], "--repeats: 'two' is not an integer"),
     (["train-perception", "--frames-per-drive", "0"], "--frames-per-drive: must be in [1, inf)"),
     (["train-perception", "--k", "0"], "--k: must be in [1, 32]"),
     (["train-perception", "--k", "100"], "--k: must be in [1, 32]"),
     (["train-models", "--iters", "0"], "--iters: must be in [1, inf)"),
+    (["train-models", "--out", "w", "--install"], "not allowed with argument --out"),
+    (["train-perception", "--out", "p.npz", "--install"], "not allowed with argument --out"),
     (["compare", "--episodes", "0"], "--episodes: must be in [1, inf)"),
     (["compare", "--env", "CartPole-v1"], "invalid choice: 'CartPole-v1'"),
     (
@@ -75,6 +82,10 @@ BAD_OPTIONS = [
     (["compare", "--env-kwargs", "[1]"], "must be a JSON object"),
     (["adapt", "--workers", "-1"], "--workers: must be in [1, inf)"),
     (["train-selector", "--timesteps", "0"], "--timesteps: must be in [1, inf)"),
+    (["train-selector", "--n-envs", "0"], "--n-envs: must be in [1, inf)"),
+    (["train-selector", "--eval-freq", "-1"], "--eval-freq: must be in [0, inf)"),
+    (["train-selector", "--checkpoint-freq", "-1"], "--checkpoint-freq: must be in [0, inf)"),
+    (["train-selector", "--eval-episodes", "0"], "--eval-episodes must be >= 1 when"),
     (["train-selector", "--hyperparams", '{"n_steps": "x"}'], "n_steps must be an integer"),
     (["train-selector", "--hyperparams", '{"n_steps": 2.5}'], "n_steps must be an integer"),
     (["train-selector", "--hyperparams", '{"tau": 1}'], "unknown key 'tau' for ppo"),
@@ -105,6 +116,11 @@ def test_output_paths_are_checked_before_any_work(tmp_path, capsys):
         (["profile", "--out", str(tmp_path / "p.txt")], "must end in .json"),
         (["train-models", "--data", str(tmp_path / "none.npz")], "does not exist"),
         (["learning-curve", str(tmp_path), "--out", str(tmp_path)], "is a folder"),
+        (["drive", "--out", str(tmp_path)], "is a folder; give a file name"),
+        (["eval-models", "--data", str(a_file), "--json", str(tmp_path)], "is a folder"),
+        (["sweep", str(a_file), "--out", str(a_file)], "is a file; give a folder"),
+        (["train-models", "--data", str(a_file), "--out", str(a_file)], "is a file; give"),
+        (["train-perception", "--out", str(tmp_path)], "is a folder; give a file name"),
     ]
     locked = tmp_path / "locked"
     locked.mkdir()
@@ -126,6 +142,70 @@ def test_package_errors_are_one_line_on_stderr_with_status_2(tmp_path, capsys):
     assert len(err.splitlines()) == 1
     assert main(["report", str(tmp_path / "none")]) == 2
     assert "is not a folder" in capsys.readouterr().err
+
+
+def test_interrupts_end_in_one_line_with_the_shell_status(monkeypatch, capsys):
+    import signal
+
+    from ado_gym import cli
+    from ado_gym.workers import Interrupted
+
+    def stopped_by(exc):
+        def handler(args):
+            raise exc
+
+        return handler
+
+    monkeypatch.setattr(cli, "_cmd_courses", stopped_by(KeyboardInterrupt()))
+    assert main(["courses"]) == 130
+    assert capsys.readouterr().err == "ado-gym courses: interrupted\n"
+    monkeypatch.setattr(cli, "_cmd_courses", stopped_by(Interrupted(signal.SIGTERM, "courses")))
+    assert main(["courses"]) == 143
+    err = capsys.readouterr().err
+    assert "interrupted by SIGTERM" in err and len(err.splitlines()) == 1
+
+
+def test_training_commands_write_a_user_folder_unless_told_to_install(tmp_path, monkeypatch):
+    import functools
+
+    from ado_gym.dynamics.weights import WEIGHTS_DIR
+    from ado_gym.perception.classifier import DEFAULT_PARAMS_PATH
+    from ado_gym.training import accuracy, train_models, train_perception
+
+    data = tmp_path / "d.npz"
+    data.write_bytes(b"")
+    seen = []
+
+    def recording(func, key=None):  # the CLI reads option defaults from func's signature
+        @functools.wraps(func)
+        def record(first, **kw):
+            seen.append(kw[key] if key else first)
+            return meta
+
+        return record
+
+    meta = {"heldout_error": {}, "train_seconds": 0.0}
+    monkeypatch.setattr(accuracy, "format_accuracy", lambda table: "")
+    monkeypatch.setattr(
+        train_models, "train_models", recording(train_models.train_models, "out_dir")
+    )
+    for extra in ([], ["--install"], ["--out", str(tmp_path / "w")]):
+        assert main(["train-models", "--data", str(data), *extra]) == 0
+    assert seen == [train_models.DEFAULT_OUT, WEIGHTS_DIR, str(tmp_path / "w")]
+    seen.clear()
+    meta = {
+        "cluster_vs_class": {},
+        "timing": {"features_plus_classify_ms_per_frame": 0.0},
+        "params_bytes": 0,
+        "train_seconds": 0.0,
+    }
+    monkeypatch.setattr(train_perception, "format_table", lambda table: "")
+    monkeypatch.setattr(
+        train_perception, "train_perception", recording(train_perception.train_perception)
+    )
+    for extra in ([], ["--install"]):
+        assert main(["train-perception", *extra]) == 0
+    assert seen == [train_perception.DEFAULT_OUT, DEFAULT_PARAMS_PATH]
 
 
 def test_options_take_their_defaults_from_the_functions_they_call():
