@@ -19,6 +19,7 @@ nav:
   - Evaluation: evaluation.md
   - Benchmarks: benchmarks.md
   - Results: results.md
+  - Reliability: reliability.md
   - API reference: api.md
 markdown_extensions:
   - admonition
