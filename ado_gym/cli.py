@@ -172,20 +172,17 @@ env_kwargs.__name__ = "JSON"
 
 def _check_hyperparams(algo: str, hyperparams: dict) -> str | None:
     """Why ``hyperparams`` do not fit ``algo``'s, or None: known keys, values of the
-    default's type (an int where the default is an int, a number where it is a float)."""
-    from ado_gym.training.train_selector import DEFAULT_HYPERPARAMS
+    default's kind and range (``train_selector.check_hyperparam``)."""
+    from ado_gym.training.train_selector import DEFAULT_HYPERPARAMS, check_hyperparam
 
     defaults = DEFAULT_HYPERPARAMS[algo]
     for key, value in hyperparams.items():
         if key not in defaults:
             return f"--hyperparams: unknown key {key!r} for {algo}; valid: {', '.join(defaults)}"
-        want = defaults[key]
-        ok = not isinstance(value, bool) and (
-            isinstance(value, int) if isinstance(want, int) else isinstance(value, (int, float))
-        )
-        if not ok:
-            kind = "an integer" if isinstance(want, int) else "a number"
-            return f"--hyperparams: {key} must be {kind} (like {want!r}), got {value!r}"
+        try:
+            check_hyperparam(key, value, defaults[key])
+        except AdoGymError as exc:
+            return f"--{exc}"  # "--hyperparams: n_steps must be an int >= 1, got 'x'"
     return None
 
 
