@@ -4,7 +4,19 @@ from __future__ import annotations
 
 import dataclasses
 
-from ado_gym.config import check_non_negative, from_dict
+from ado_gym.config import (
+    MAX_WINDOW,
+    check_bool,
+    check_choice,
+    check_non_negative,
+    check_number,
+    from_dict,
+)
+from ado_gym.errors import ConfigError
+from ado_gym.io import check_writable
+
+#: The ``perception`` modes: the camera pipeline or the true labels.
+PERCEPTION_MODES = ("camera", "privileged")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,6 +44,10 @@ class RewardConfig:
         check_non_negative(self, "reward.")
 
 
+#: Most control cycles per decision or between replays (an hour at 50 Hz).
+MAX_CYCLES = 180_000
+
+
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
     """What an ``ADOOffroadEnv`` simulates.
@@ -49,7 +65,8 @@ class EnvConfig:
         perception: ``camera`` (RGB pipeline) or ``privileged`` (true labels).
         eta: competence learning rate. inactive_every: cycles between replays of an
             inactive model. window, lam: residual error window (model steps) and discount.
-        max_seconds: simulated time limit of an episode, s (also sets max_episode_steps).
+        max_seconds: simulated time limit of an episode, s; also the env's step limit,
+            ``ceil(max_seconds / (decision_every x control period))`` steps.
         stuck_seconds: truncate when progress stays below 0.2 m for this long, s.
         competence_prior: path of a saved competence map to start every episode from.
         save_competence: path to write the competence map to at the end of each episode.
@@ -82,38 +99,51 @@ class EnvConfig:
     reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
-        from ado_gym.planning.mppi import PRESETS
+        """Checks every key before anything is built (errors are ``ConfigError``s naming it)."""
+        from ado_gym.orchestration.latency import check_latency_spec
+        from ado_gym.planning.config import PRESETS
         from ado_gym.terrain.courses import COURSE_NAMES
 
-        if self.course not in COURSE_NAMES:
-            raise ValueError(
+        if not isinstance(self.course, str) or self.course not in COURSE_NAMES:
+            raise ConfigError(
                 f"course: unknown course {self.course!r}; valid courses: {', '.join(COURSE_NAMES)}"
             )
-        if self.planner not in PRESETS:
-            raise ValueError(
+        if not isinstance(self.planner, str) or self.planner not in PRESETS:
+            raise ConfigError(
                 f"planner: unknown preset {self.planner!r}; valid: {', '.join(PRESETS)}"
             )
-        if self.perception not in ("camera", "privileged"):
-            raise ValueError(
-                f"perception: must be 'camera' or 'privileged', got {self.perception!r}"
-            )
-        if not (isinstance(self.decision_every, int) and self.decision_every >= 1):
-            raise ValueError(f"decision_every: must be an int >= 1, got {self.decision_every!r}")
-        if not (self.max_seconds > 0 and self.stuck_seconds > 0):
-            raise ValueError("max_seconds and stuck_seconds must be > 0")
-        if self.course_split not in ("train", "validation", "test"):
-            raise ValueError(
-                f"course_split: must be 'train', 'validation' or 'test', got {self.course_split!r}"
-            )
-        if not 0.0 <= self.start_jitter <= 0.5:
-            raise ValueError(f"start_jitter: must be in [0, 0.5], got {self.start_jitter!r}")
-        if self.speed_limit_gain < 0:
-            raise ValueError(f"speed_limit_gain: must be >= 0, got {self.speed_limit_gain!r}")
-        if isinstance(self.reward, dict):
+        check_choice("perception", self.perception, PERCEPTION_MODES)
+        check_latency_spec(self.latency)
+        check_number("decision_every", self.decision_every, 1, MAX_CYCLES, integer=True)
+        check_number("inactive_every", self.inactive_every, 1, MAX_CYCLES, integer=True)
+        check_number("window", self.window, 1, MAX_WINDOW, integer=True)
+        check_number("lam", self.lam, 0.0, 1.0, low_open=True)
+        check_number("eta", self.eta, 0.0, 1.0, low_open=True)
+        check_number("speed_limit_gain", self.speed_limit_gain, 0.0)
+        check_number("max_seconds", self.max_seconds, 0.0, low_open=True)
+        check_number("stuck_seconds", self.stuck_seconds, 0.0, low_open=True)
+        check_bool("image_obs", self.image_obs)
+        check_choice("course_split", self.course_split, ("train", "validation", "test"))
+        check_number("start_jitter", self.start_jitter, 0.0, 0.5)
+        for key in ("competence_prior", "save_competence"):
+            value = getattr(self, key)
+            if value is not None and not (isinstance(value, str) and value):
+                raise ConfigError(f"{key} must be a file path or null, got {value!r}")
+        if self.save_competence is not None:
+            check_writable(self.save_competence, "save_competence")
+        if isinstance(self.reward, dict):  # RewardConfig names a bad value as reward.KEY
             try:
                 object.__setattr__(self, "reward", from_dict(RewardConfig, self.reward))
-            except ValueError as exc:
-                raise ValueError(f"reward: {exc}") from exc
+            except ConfigError as exc:
+                if str(exc).startswith("reward."):
+                    raise
+                raise ConfigError(f"reward: {exc}") from exc
+        elif not isinstance(self.reward, RewardConfig):
+            raise ConfigError(
+                f"reward must be an object of weights (keys: "
+                f"{', '.join(f.name for f in dataclasses.fields(RewardConfig))}), "
+                f"got {self.reward!r}"
+            )
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> EnvConfig:

@@ -6,11 +6,12 @@ model, ADO and a learned selector are driven by exactly the same loop.
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
-
 import numpy as np
 
+from ado_gym.config import check_number
 from ado_gym.dynamics.library import MODEL_NAMES
+from ado_gym.envs.config import EnvConfig
+from ado_gym.workers import interruptible, run_pool
 
 
 def selector_for(model_or_selector: str) -> str:
@@ -43,17 +44,23 @@ def drive_episode(
     perception: str = "camera",
     **env_kwargs,
 ):
-    """One episode; returns (EpisodeRecord, course)."""
+    """One episode; returns (EpisodeRecord, course).
+
+    Raises:
+        Interrupted: SIGINT or SIGTERM arrived (``workers.interruptible``).
+    """
     from ado_gym.eval.runner import run_episode
     from ado_gym.policies.base import make_selector
 
+    check_number("--seed", seed, 0, 2**32 - 1, integer=True)
     selector = make_selector(selector_for(selector_spec))
-    env = make_env(course, planner, perception, **env_kwargs)
-    try:
-        record = run_episode(env, selector, seed=seed)
-        return record, env.unwrapped._loop.loop.course
-    finally:
-        env.close()
+    with interruptible("drive", resumable=False):
+        env = make_env(course, planner, perception, **env_kwargs)
+        try:
+            record = run_episode(env, selector, seed=seed)
+            return record, env.unwrapped.course
+        finally:
+            env.close()
 
 
 #: Classes where the cheap model's error is large (see the README's accuracy table).
@@ -117,9 +124,6 @@ def escalations(record, course, window_m: float = 3.0) -> list[dict]:
 
 
 def _job(job):
-    import torch
-
-    torch.set_num_threads(1)  # one process per core
     course, spec, seed, planner, perception = job
     record, _ = drive_episode(course, spec, seed, planner, perception)
     m = dict(record.metrics)
@@ -133,11 +137,11 @@ def _job(job):
 
 
 def drive_table(
-    courses,
-    selectors,
-    seeds: int,
-    planner: str,
-    perception: str,
+    courses=("flat", "testbed", "rocky"),
+    selectors=("M1", "M2", "M3"),
+    seeds: int = 5,
+    planner: str = "paper",
+    perception: str = "camera",
     workers: int = 2,
     first_seed: int = 0,
 ) -> list[dict]:
@@ -146,18 +150,28 @@ def drive_table(
 
     from ado_gym.policies.base import make_selector
 
+    check_number("--seeds", seeds, 1, integer=True)
+    check_number("--first-seed", first_seed, 0, integer=True)
+    check_number("--workers", workers, 1, integer=True)
+    for c in courses:  # fail early on bad names, before any worker starts
+        EnvConfig(course=c, planner=planner, perception=perception)
     for s in selectors:
-        make_selector(selector_for(s))  # fail early on bad names
+        make_selector(selector_for(s))
     jobs = [
         (c, s, k, planner, perception)
         for c in courses
         for s in selectors
         for k in range(first_seed, first_seed + seeds)
     ]
-    if workers <= 1:
-        return [_job(j) for j in tqdm(jobs, desc="drive")]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(tqdm(pool.map(_job, jobs), total=len(jobs), desc="drive"))
+    with tqdm(total=len(jobs), desc="drive") as bar:
+        return run_pool(
+            _job,
+            jobs,
+            workers,
+            on_result=lambda i, r: bar.update(),
+            what="drive-table",
+            resumable=False,
+        )
 
 
 def format_drive_table(rows: list[dict]) -> str:

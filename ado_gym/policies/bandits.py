@@ -20,7 +20,8 @@ import math
 
 import numpy as np
 
-from ado_gym.envs.ado_offroad import UNSCORED, unpack_competence
+from ado_gym.envs.observation import UNSCORED, unpack_competence
+from ado_gym.errors import ConfigError
 
 
 def check_param(
@@ -51,7 +52,7 @@ def check_param(
         bracket = "(" if low_open else "["
         upper = "inf)" if high == math.inf else f"{high:g}]"
         kind = "an integer" if integer else "a number"
-        raise ValueError(
+        raise ConfigError(
             f"{selector} parameter {key} must be {kind} in {bracket}{low:g}, {upper}, got {value!r}"
         )
     return float(value)

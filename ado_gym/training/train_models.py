@@ -29,8 +29,11 @@ import time
 import numpy as np
 import torch
 from torch import nn
+from tqdm import tqdm
 
 from ado_gym.config import DynamicsConfig, ResidualConfig
+from ado_gym.dynamics.library import load_library
+from ado_gym.dynamics.m1_bicycle import BicycleSE3
 from ado_gym.dynamics.m2_residual import M2_WEIGHTS, BicycleResidual
 from ado_gym.dynamics.m3_terrain_net import (
     AE_PATCH,
@@ -40,13 +43,27 @@ from ado_gym.dynamics.m3_terrain_net import (
     map_layers,
 )
 from ado_gym.dynamics.terrain_map import wrap_angle
-from ado_gym.dynamics.weights import WEIGHTS_DIR, save_weights
-from ado_gym.io import atomic_write_text
+from ado_gym.dynamics.weights import WEIGHTS_DIR, weights_bytes
+from ado_gym.errors import ArtifactError
+from ado_gym.io import check_install_target, install_folder
 from ado_gym.orchestration.residual import discount_weights
 from ado_gym.terrain.classes import CLASS_NAMES
+from ado_gym.training.accuracy import PURITY, accuracy_table
+from ado_gym.training.dataset import load_dataset
 from ado_gym.training.windows import Windows, course_maps, make_windows
 
 METADATA = os.path.join(WEIGHTS_DIR, "metadata.json")
+#: Where ``ado-gym train-models`` writes unless told otherwise (``--install``: the package).
+DEFAULT_OUT = os.path.join("runs", "models")
+
+
+def out_dir_for(out: str | None, install: bool = False) -> str:
+    """The weights folder of ``ado-gym train-models``: ``--out``, else the package's
+    shipped weights with ``--install``, else ``DEFAULT_OUT`` (never the package by default:
+    it may be read-only, and its weights are what the README's results were made with)."""
+    if out:
+        return out
+    return WEIGHTS_DIR if install else DEFAULT_OUT
 
 
 def rollout_loss(pred: torch.Tensor, true: torch.Tensor, lam: float) -> torch.Tensor:
@@ -100,7 +117,6 @@ def _fit(
     name: str, params, step_loss, sampler: _CourseSampler, iters: int, lr: float, progress: bool
 ) -> list[float]:
     """Adam with cosine decay; ``params`` is a list of tensors or of param groups."""
-    from tqdm import tqdm
 
     opt = torch.optim.Adam(params, lr=lr)
     flat = [p for g in opt.param_groups for p in g["params"]]
@@ -128,7 +144,6 @@ M2_CLASSES = ("concrete", "grass")
 
 def firm_ground(windows: Windows) -> torch.Tensor:
     """(M,) bool: windows at least ``PURITY`` on one class of ``M2_CLASSES``."""
-    from ado_gym.dynamics.evaluate import PURITY
 
     ids = torch.tensor([CLASS_NAMES.index(c) for c in M2_CLASSES])
     return (windows.purity >= PURITY) & torch.isin(windows.majority_class, ids)
@@ -155,7 +170,6 @@ def pretrain_autoencoder(
     model: TerrainNet, maps, seed: int, iters: int, progress: bool = True
 ) -> list[float]:
     """TAL-style: the embedding at a cell must reconstruct the AE_PATCH patch around it."""
-    from tqdm import tqdm
 
     gen = torch.Generator().manual_seed(seed + 1)
     torch.manual_seed(seed + 1)
@@ -225,6 +239,26 @@ def split_courses(data) -> tuple[list[int], list[int]]:
     )
 
 
+def heldout_accuracy(data_path: str, weights_dir: str | None = None) -> dict:
+    """``accuracy_table`` of the library (weights from ``weights_dir``, default the shipped
+    ones) on the held-out courses of a dataset of ``ado-gym collect``.
+
+    Raises:
+        ArtifactError: the dataset is unreadable (``dataset.load_dataset``) or has no
+            held-out course.
+    """
+    rcfg = ResidualConfig()
+    data = load_dataset(data_path)
+    _, held = split_courses(data)
+    if not held:
+        raise ArtifactError(
+            f"dataset {data_path} has no held-out course to evaluate on "
+            "(see `ado-gym collect --help`)"
+        )
+    windows = make_windows(data, rcfg.window, DynamicsConfig().dt, stride=5, courses=held)
+    return accuracy_table(load_library(weights_dir), windows, course_maps(data), rcfg.lam)
+
+
 #: Model steps of the open-loop windows M2 and M3 are trained on (3 s): longer than the
 #: paper's 10-step error window, so a model learns how its errors compound over much of the
 #: planner's 30-step horizon (a bowl of sand is crossed, and stalls at its far wall, within
@@ -234,38 +268,42 @@ TRAIN_WINDOW = 20
 
 def train_models(
     data_path: str,
-    out_dir: str = WEIGHTS_DIR,
+    out_dir: str,
     seed: int = 0,
     iters: int = 2500,
     ae_iters: int = 800,
-    m3_iters: int | None = None,
+    m3_iters: int | None = 4000,
     command: str = "",
     progress: bool = True,
     train_window: int = TRAIN_WINDOW,
 ) -> dict:
     """Train M2 and M3 from ``data_path`` and write their weights and metadata to ``out_dir``.
 
+    The three files are installed as one unit (``io.install_folder``): an interrupt leaves
+    the old set or the new one. ``out_dir`` must be new, empty or an earlier weights folder
+    (pass ``WEIGHTS_DIR`` to replace the shipped weights; ``load_library(out_dir)`` loads
+    the others).
+
     Returns:
         The metadata written (command, seed, dataset summary, validation errors).
     """
-    from ado_gym.dynamics.evaluate import accuracy_table
-    from ado_gym.dynamics.m1_bicycle import BicycleSE3
-
     start = time.time()
     cfg, rcfg = DynamicsConfig(), ResidualConfig()
-    with np.load(data_path, allow_pickle=False) as npz:
-        data = {k: npz[k] for k in npz.files}
+    names = [os.path.basename(p) for p in (M2_WEIGHTS, M3_WEIGHTS, METADATA)]
+    check_install_target(out_dir, names)  # before training, not after
+    data = load_dataset(data_path)
     train_c, held_c = split_courses(data)
     if not train_c or not held_c:
-        raise ValueError(
-            f"{data_path} needs both training and held-out courses (see `ado-gym collect --help`)"
+        raise ArtifactError(
+            f"dataset {data_path} needs both training and held-out courses "
+            "(see `ado-gym collect --help`)"
         )
     maps = course_maps(data)
     train_w = make_windows(data, train_window, cfg.dt, stride=2, courses=train_c)
     held_w = make_windows(data, rcfg.window, cfg.dt, stride=5, courses=held_c)
     m2_w = train_w.subset(firm_ground(train_w))
     if len(m2_w) == 0:
-        raise ValueError(
+        raise ArtifactError(
             f"{data_path} has no training windows on {', '.join(M2_CLASSES)} "
             "to fit M2 on; collect on courses that include them"
         )
@@ -292,19 +330,21 @@ def train_models(
         "heldout_error": table,
         "train_seconds": round(time.time() - start, 1),
     }
-    os.makedirs(out_dir, exist_ok=True)
-    provenance = {"command": command, "seed": seed, "dataset_samples": meta["dataset"]["samples"]}
-    save_weights(
-        os.path.join(out_dir, os.path.basename(M2_WEIGHTS)),
-        m2.mlp,
-        {"model": "M2", "hidden": m2.mlp.hidden, **provenance},
-    )
-    save_weights(
-        os.path.join(out_dir, os.path.basename(M3_WEIGHTS)),
-        m3,
-        {"model": "M3", "embed": m3.embed, "hidden": m3.head.hidden, **provenance},
-    )
-    atomic_write_text(
-        os.path.join(out_dir, os.path.basename(METADATA)), json.dumps(meta, indent=2) + "\n"
+    provenance = {
+        "command": command,
+        "seed": seed,
+        "dataset_samples": meta["dataset"].get("samples"),
+    }
+    install_folder(
+        out_dir,
+        {
+            os.path.basename(M2_WEIGHTS): weights_bytes(
+                m2.mlp, {"model": "M2", "hidden": m2.mlp.hidden, **provenance}
+            ),
+            os.path.basename(M3_WEIGHTS): weights_bytes(
+                m3, {"model": "M3", "embed": m3.embed, "hidden": m3.head.hidden, **provenance}
+            ),
+            os.path.basename(METADATA): (json.dumps(meta, indent=2) + "\n").encode(),
+        },
     )
     return meta

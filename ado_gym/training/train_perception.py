@@ -23,19 +23,28 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import platform
 import time
 
 import numpy as np
+from tqdm import tqdm
 
-from ado_gym.io import atomic_write_text
+from ado_gym.config import CameraConfig, check_number
+from ado_gym.io import check_install_target, check_writable, install_folder
 from ado_gym.perception.classifier import DEFAULT_PARAMS_PATH, TerrainGMM, fit_classifier
 from ado_gym.perception.encoder import PatchEncoder, default_encoder
 from ado_gym.perception.features import chroma_spread, ground_mask
 from ado_gym.perception.projection import patch_ground_points
+from ado_gym.sim.world import World
 from ado_gym.terrain.classes import CLASS_NAMES, N_CLASSES
+from ado_gym.terrain.courses import make_course, uniform
+from ado_gym.training.explore import Explorer
 
+#: Where ``ado-gym train-perception`` writes unless told otherwise (``--install``: the
+#: package's shipped parameters).
+DEFAULT_OUT = os.path.join("runs", "perception", "terrain_gmm.npz")
 #: Course seeds of held-out uniform and procedural courses are offset by this.
 HELDOUT_SEED_BASE = 10_000
 #: Default training-patch filter, Lab units (see ``train_perception``). On the
@@ -66,7 +75,6 @@ class Drive:
 
     def build_course(self):
         """The ``Course`` this drive runs on."""
-        from ado_gym.terrain.courses import make_course, uniform
 
         if self.course.startswith("uniform:"):
             return uniform(
@@ -252,11 +260,6 @@ def collect_images(
         The patches of all drives. A drive ends early if the vehicle rolls over
         or leaves the map.
     """
-    from tqdm import tqdm
-
-    from ado_gym.config import CameraConfig
-    from ado_gym.sim.world import World
-    from ado_gym.training.explore import Explorer
 
     drives = list(drives if drives is not None else plan_drives(seed, frames_per_drive))
     if not drives:
@@ -429,12 +432,11 @@ def _timing(classifier: TerrainGMM, patches: PatchSet) -> dict:
 
 
 def train_perception(
-    out_path: str | os.PathLike = DEFAULT_PARAMS_PATH,
+    out_path: str | os.PathLike,
     seed: int = 0,
     k: int = 5,
     frames_per_drive: int = 12,
     drives: list[Drive] | None = None,
-    metadata_path: str | os.PathLike | None = None,
     patches: PatchSet | None = None,
     encoder: PatchEncoder | None = None,
     max_chroma_spread: float = MAX_CHROMA_SPREAD,
@@ -444,14 +446,15 @@ def train_perception(
     """Collect images, fit the classifier on the training drives, measure it, write it.
 
     Args:
-        out_path: parameter file to write (default: the shipped
-            ``ado_gym/perception/params/terrain_gmm.npz``).
+        out_path: parameter file to write (``DEFAULT_PARAMS_PATH`` replaces the shipped
+            one). It and ``metadata.json`` next to it are installed as one unit
+            (``io.install_folder``), so its folder must be new, empty or an earlier
+            parameter folder.
         seed: seed of the capture plan and of the mixture initialisation.
         k: number of clusters K.
         frames_per_drive: frames per drive of the default plan.
         drives: capture plan (default ``plan_drives(seed, frames_per_drive)``); needs
             at least one ``train`` drive.
-        metadata_path: JSON report (default ``metadata.json`` next to ``out_path``).
         patches: already collected patches (skips the driving; they must come from
             ``encoder``).
         encoder: patch encoder (default OpenCV).
@@ -468,15 +471,15 @@ def train_perception(
         progress: show progress bars.
 
     Returns:
-        The metadata written to ``metadata_path``.
+        The metadata written to ``metadata.json``.
     """
     out_path = os.fspath(out_path)
-    encoder = encoder or default_encoder()
-    metadata_path = (
-        os.fspath(metadata_path)
-        if metadata_path is not None
-        else os.path.join(os.path.dirname(os.path.abspath(out_path)), "metadata.json")
+    check_train_options(k, frames_per_drive, max_chroma_spread)
+    check_writable(out_path, "--out")
+    check_install_target(
+        os.path.dirname(os.path.abspath(out_path)), (os.path.basename(out_path), "metadata.json")
     )
+    encoder = encoder or default_encoder()
     start = time.perf_counter()
     if patches is None:
         patches = collect_images(
@@ -488,11 +491,11 @@ def train_perception(
     fit = train.select(train.chroma_spread < max_chroma_spread)
     if len(fit) == 0:
         raise ValueError(f"no training patch has chroma spread < {max_chroma_spread}")
-    if command is None:  # the equivalent CLI call; the shipped default path is implied
-        default = os.path.abspath(out_path) == os.path.abspath(DEFAULT_PARAMS_PATH)
+    if command is None:  # the equivalent CLI call
+        shipped = os.path.abspath(out_path) == os.path.abspath(DEFAULT_PARAMS_PATH)
         command = (
             "ado-gym train-perception"
-            + ("" if default else f" --out {out_path}")
+            + (" --install" if shipped else f" --out {out_path}")
             + f" --seed {seed} --k {k} --frames-per-drive {frames_per_drive}"
         )
     header = {
@@ -511,10 +514,9 @@ def train_perception(
     # The majority class per cluster is only a display name: the orchestrator uses
     # cluster indices, and nothing guarantees one class per cluster.
     clf = dataclasses.replace(clf, header={**clf.header, "cluster_class": table["cluster_class"]})
-    clf.save(out_path)
-    size = os.path.getsize(out_path)
-    with open(out_path, "rb") as fh:
-        digest = hashlib.sha256(fh.read()).hexdigest()
+    params = clf.to_bytes()
+    size = len(params)
+    digest = hashlib.sha256(params).hexdigest()
     frames = {s: len(np.unique(patches.split(s).frame)) for s in ("train", "heldout")}
     meta = {
         "command": command,
@@ -540,28 +542,23 @@ def train_perception(
         "drives": [dataclasses.asdict(d) for d in patches.drives],
         "train_seconds": round(time.perf_counter() - start, 1),
     }
-    atomic_write_text(metadata_path, json.dumps(meta, indent=2) + "\n")
+    install_folder(
+        os.path.dirname(os.path.abspath(out_path)),
+        {
+            os.path.basename(out_path): params,
+            "metadata.json": (json.dumps(meta, indent=2) + "\n").encode(),
+        },
+    )
     return meta
 
 
-def run_train(args) -> int:
-    """Run ``train_perception`` from ``ado-gym train-perception`` options; print the table.
+def check_train_options(k, frames_per_drive, max_chroma_spread) -> None:
+    """``train-perception``'s numbers, checked before ~30 s of capture.
 
-    Uses ``args.command_line`` (if the CLI sets it) as the recorded command.
+    Raises:
+        ConfigError: naming the option.
     """
-    out = args.out or DEFAULT_PARAMS_PATH
-    meta = train_perception(
-        out,
-        seed=args.seed,
-        k=args.k,
-        frames_per_drive=args.frames_per_drive,
-        max_chroma_spread=args.max_chroma_spread,
-        command=getattr(args, "command_line", None),
-    )
-    print(format_table(meta["cluster_vs_class"]))
-    timing = meta["timing"]
-    print(
-        f"features + classify: {timing['features_plus_classify_ms_per_frame']:.2f} ms/frame; "
-        f"{out} ({meta['params_bytes']} bytes) written in {meta['train_seconds']} s"
-    )
-    return 0
+    check_number("k", k, 1, integer=True)
+    check_number("frames_per_drive", frames_per_drive, 1, integer=True)
+    if max_chroma_spread != math.inf:  # inf: no filter
+        check_number("max_chroma_spread", max_chroma_spread, 0.0, low_open=True)
