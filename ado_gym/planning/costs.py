@@ -49,8 +49,8 @@ class CostWeights:
             trajectories dear; a model that does not, cannot.
         speed_kept: share of the commanded speed below which a predicted speed counts as
             lost; the ordinary lag and slip of driving stay above it.
-        stall: per m/s by which the predicted forward speed at the end of the horizon
-            falls short of ``stall_speed`` (terminal), unless the goal is reached: the
+        stall: per m/s by which the predicted speed (forward or back) at the end of the
+            horizon falls short of ``stall_speed`` (terminal), unless the goal is reached: the
             trajectory must end in a state the crawler can go on from, not bogged down in a
             bowl of sand or hung up on a rock. Only a model that foresees the stall makes
             such an ending dear.
@@ -170,8 +170,8 @@ class PathCost:
         total = s_in.sub_(self.s0).clamp_(min=0.0, max=w.corridor_ahead).mul_(-w.progress)
         if step_major:
             running = running.T.contiguous()  # (K, H)
-        end_speed = states[:, -1, 6]
-        stalled = end_speed.neg().add_(w.stall_speed).clamp_(min=0.0).mul_(w.stall)
+        end_speed = states[:, -1, 6].abs()  # backing off a rock is not stalling
+        stalled = end_speed.neg_().add_(w.stall_speed).clamp_(min=0.0).mul_(w.stall)
         if self.length - self.s0 <= w.corridor_ahead:
             to_goal = torch.linalg.vector_norm(states[:, 1:, :2] - self.goal, dim=-1)  # (K, H)
             reached = torch.cumsum((to_goal <= w.goal_radius).float(), dim=1) > 0

@@ -12,8 +12,8 @@ foresee what they do:
   with belly-high and wheel-high boulders, a grass descent, a second bunker, a second
   rock garden and a firm finish;
 - ``hazards`` (procedural): a new course per seed: relief, an easy class mix, a route
-  from one corner through two random via points to the far corner, and one hazard every
-  4-7 m of route, at least one bunker and one rock garden.
+  from one corner through two random via points to the far corner, an easy run-up of 4 m
+  or more, then one hazard every 4-7 m of route, at least one bunker and one rock garden.
 """
 
 from __future__ import annotations
@@ -219,10 +219,10 @@ def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) 
     sx, sy = [(-1, -1), (1, -1), (1, 1), (-1, 1)][corner]
     start = (sx * inset + rng.uniform(-0.3, 0.3), sy * inset + rng.uniform(-0.3, 0.3))
     goal = (-sx * inset + rng.uniform(-0.3, 0.3), -sy * inset + rng.uniform(-0.3, 0.3))
-    # via points in the two other quadrants make the route wind (about 25-40 m)
+    # via points toward the two other corners make the route wind (about 25-35 m)
     vias = [
-        (-sx * rng.uniform(1.5, inset - 0.5), sy * rng.uniform(0.5, 2.5)),
-        (sx * rng.uniform(0.5, 2.5), -sy * rng.uniform(1.5, inset - 0.5)),
+        (-sx * rng.uniform(2.5, inset - 0.5), sy * rng.uniform(1.0, 3.0)),
+        (sx * rng.uniform(1.0, 3.0), -sy * rng.uniform(2.5, inset - 0.5)),
     ]
     if rng.random() < 0.5:
         vias = vias[::-1]
@@ -254,7 +254,8 @@ def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) 
     dense = resample_polyline(route, 0.02)
     s = _arc(dense)
     labels = _easy_labels(rng, xx.shape, cell)
-    at, kinds, hazards = 3.0 + float(rng.uniform(0.0, 2.0)), [], []
+    # an easy run-up first, as on the proving ground
+    at, kinds, hazards = 5.0 + float(rng.uniform(0.0, 1.5)), [], []
     while at < s[-1] - 4.0:  # the last hazard ends before the goal
         kinds.append(at)
         at += float(rng.uniform(4.0, 7.0))

@@ -108,7 +108,8 @@ def rock_garden(
 
     Args:
         half_width: the rock extends this far either side of the route, m.
-        density: small boulders (3-9 cm tall) per square metre of the patch.
+        density: small boulders (2-5 cm tall, under the ground clearance even where two
+            overlap) per square metre of the patch.
         belly: boulders higher than the ground clearance (12-16 cm tall, 11-15 cm
             radius) centred within 3 cm of the route: a crawler that straddles one
             high-centres on it.
@@ -139,7 +140,7 @@ def rock_garden(
 
     for _ in range(int(rng.poisson(density * area))):
         cx, cy = along((0.0, half_width), 0.0)
-        heights += boulder(xx, yy, cx, cy, rng.uniform(0.05, 0.12), rng.uniform(0.03, 0.09))
+        heights += boulder(xx, yy, cx, cy, rng.uniform(0.05, 0.12), rng.uniform(0.02, 0.05))
     for _ in range(belly):
         cx, cy = along((0.0, 0.03), 0.3)
         heights += boulder(xx, yy, cx, cy, rng.uniform(0.11, 0.15), rng.uniform(0.12, 0.16))

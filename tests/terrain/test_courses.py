@@ -72,8 +72,10 @@ def test_named_course_goal_is_reachable(courses, name):
         )
         is not None
     )
-    # and the reference path itself is drivable, starts at start and ends at the goal
-    assert check_drivable(course) <= MAX_PATH_SLOPE
+    # and the reference path itself is drivable (on the hazard courses it runs into the
+    # hazards on purpose: see terrain.hazard_courses), starts at start and ends at the goal
+    if not course.hazards:
+        assert check_drivable(course) <= MAX_PATH_SLOPE
     np.testing.assert_allclose(course.waypoints[0], course.start[:2])
     np.testing.assert_allclose(course.waypoints[-1], course.goal)
     assert course.contains(course.waypoints, margin=0.3).all()
