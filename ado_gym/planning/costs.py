@@ -159,8 +159,10 @@ class PathCost:
         running.add_((~self.terrain.contains(xy, w.map_margin)).float().mul_(w.off_map))
         running.add_(throttle.neg().clamp_(min=0.0).mul_(w.reverse))
         if w.speed_loss > 0:  # commanded minus predicted forward speed, where positive
-            shortfall = throttle.mul(self.v_max * w.speed_kept).sub_(steps[..., 6])
-            shortfall.clamp_(min=0.0)
+            wanted = throttle.mul(self.v_max * w.speed_kept)
+            shortfall = torch.sub(wanted, steps[..., 6]).clamp_(min=0.0)
+            # never more than was asked for: commanding a stop is not a loss of speed
+            shortfall = torch.minimum(shortfall, wanted.clamp_(min=0.0), out=shortfall)
             running.add_(shortfall.mul_(w.speed_loss))
         inside = (s >= self.s0 - 1.0).logical_and_(s <= self.s0 + w.corridor_ahead)
         outside = ~inside

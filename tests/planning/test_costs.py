@@ -30,13 +30,17 @@ def stacked_reference_cost(cost: PathCost, states, controls):
         + w.off_map * (~cost.terrain.contains(xy, w.map_margin)).float()
         + w.reverse * (-controls[..., 0]).clamp(min=0.0)
         + w.speed_loss
-        * (controls[..., 0] * (cost.v_max * w.speed_kept) - states[:, 1:, 6]).clamp(min=0.0)
+        * torch.minimum(
+            (controls[..., 0] * (cost.v_max * w.speed_kept) - states[:, 1:, 6]).clamp(min=0.0),
+            (controls[..., 0] * (cost.v_max * w.speed_kept)).clamp(min=0.0),
+        )
     )
     s = f[..., 1]
     inside = (s >= cost.s0 - 1.0) & (s <= cost.s0 + w.corridor_ahead)
     running = running + w.corridor * (~inside).float()
     s_in = torch.where(inside, s, torch.full_like(s, -1e9)).amax(1)
     total = -w.progress * (s_in - cost.s0).clamp(min=0.0, max=w.corridor_ahead)
+    stalled = w.stall * (w.stall_speed - states[:, -1, 6].abs()).clamp(min=0.0)
     if cost.length - cost.s0 <= w.corridor_ahead:
         to_goal = torch.linalg.vector_norm(xy - cost.goal, dim=-1)
         reached = torch.cumsum((to_goal <= w.goal_radius).float(), dim=1) > 0
@@ -46,7 +50,8 @@ def stacked_reference_cost(cost: PathCost, states, controls):
             + w.goal * to_goal[:, -1] * (~reached[:, -1]).float()
             - w.goal_reach * reached[:, -1].float()
         )
-    return running.mean(1) + total
+        stalled = stalled * (~reached[:, -1]).float()
+    return running.mean(1) + total + stalled
 
 
 def test_cost_equals_the_stacked_form_bit_for_bit_for_every_model_layout():
@@ -182,15 +187,25 @@ def test_each_cost_term_pushes_the_right_way_by_its_weight():
     )
     # bogging down: full throttle commanded, the states standing still: w.speed_loss per
     # m/s of the kept share of the commanded speed not reached (on every step)
+    no_stall = dataclasses.replace(w, stall=0.0)
     full = torch.zeros(1, h, 2)
     full[..., 0] = 1.0
     moving = clean.clone()
     moving[1:, 6] = cost.v_max
     assert torch.isclose(
-        costs(clean, controls=full) - costs(moving, controls=full),
+        costs(clean, controls=full, weights=no_stall)
+        - costs(moving, controls=full, weights=no_stall),
         torch.tensor(w.speed_loss * w.speed_kept * cost.v_max),
         atol=1e-4,
     )
+    # ending the horizon at a standstill (not at the goal): w.stall per m/s below stall_speed
+    # (moving backwards counts as moving)
+    going, backing = clean.clone(), clean.clone()
+    going[-1, 6], backing[-1, 6] = w.stall_speed, -w.stall_speed
+    assert torch.isclose(
+        costs(clean) - costs(going), torch.tensor(w.stall * w.stall_speed), atol=1e-4
+    )
+    assert costs(backing) == costs(going)
     # off the map: only the off-map weight tells the two apart, on the steps outside
     x_max = terrain.origin[0] + (terrain.shape[1] - 1) * terrain.resolution
     outside = clean.clone()

@@ -183,6 +183,7 @@ def test_update_equals_the_raw_softmax_mean_bit_for_bit():
     call with M1 on the testbed that changes neither the nominal nor the trajectory."""
     from ado_gym.dynamics.m1_bicycle import BicycleSE3
     from ado_gym.planning.costs import PathCost
+    from ado_gym.planning.mppi import softmax_weights
     from ado_gym.terrain.courses import make_course
 
     testbed_course = make_course("testbed")
@@ -198,10 +199,30 @@ def test_update_equals_the_raw_softmax_mean_bit_for_bit():
             controls = planner.sample_controls()
             states = model.rollout(planner.start_states(state), controls, terrain)
             costs = cost(states, controls)
-            raw = torch.softmax(-(costs - costs.min()) / planner.config.temperature, dim=0)
+            raw = softmax_weights(
+                costs - costs.min(),
+                planner.config.temperature,
+                planner.config.ess_target * planner.config.samples,
+            )
             dropped += int(((raw > 0) & (raw < 1e-20)).sum())
             nominal = (raw[:, None, None] * controls).sum(0)
             trajectory = (raw @ states.reshape(len(raw), -1)).view(-1, 12)
             _, got_trajectory, _ = planner.update(controls, states, costs)
             assert torch.equal(planner.nominal, nominal) and torch.equal(got_trajectory, trajectory)
     assert dropped > 0  # the case the drop is for does occur
+
+
+def test_temperature_rises_until_the_weights_reach_the_effective_sample_size():
+    from ado_gym.planning.mppi import softmax_weights
+
+    excess = torch.linspace(0.0, 500.0, 2000)
+    fixed = softmax_weights(excess, 0.3, 0.0)
+    assert torch.equal(fixed, torch.softmax(-excess / 0.3, dim=0))
+    assert 1.0 / float(fixed.square().sum()) < 20.0  # a few samples carry all the weight
+    adapted = softmax_weights(excess, 0.3, 20.0)
+    ess = 1.0 / float(adapted.square().sum())
+    assert 20.0 <= ess < 2 * 20.0 + 5  # doubling the temperature at most doubles the ESS
+    assert torch.allclose(adapted.sum(), torch.tensor(1.0))
+    # costs that already spread the weight keep the given temperature
+    flat = torch.zeros(100)
+    assert torch.equal(softmax_weights(flat, 0.3, 20.0), torch.full((100,), 0.01))

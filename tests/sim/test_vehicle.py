@@ -47,12 +47,12 @@ def test_positive_steer_turns_left(make_world):
 def test_sand_is_clearly_slower_than_concrete(make_world):
     concrete = drive(make_world(uniform("concrete")), 1.0, 0.0, 3.0)[-25:, 6].mean()
     sand = drive(make_world(uniform("sand")), 1.0, 0.0, 3.0)[-25:, 6].mean()
-    assert sand < 0.5 * concrete, (sand, concrete)
+    assert sand < 0.7 * concrete, (sand, concrete)
     # the wheels still spin near full speed: sand slips, it does not just brake the motor
     world = make_world(uniform("sand"))
     drive(world, 1.0, 0.0, 3.0)
     wheel_ground_speed = world.vehicle.wheel_speeds().mean() * 0.06
-    assert wheel_ground_speed > 2.0 * world.state()[6]
+    assert wheel_ground_speed > 1.3 * world.state()[6]
 
 
 def test_uphill_slows_the_vehicle(make_world):

@@ -29,29 +29,35 @@ def test_collect_resumes_and_train_models_writes_loadable_weights(tmp_path, caps
         "--out",
         out,
         "--train-courses",
-        "1",
+        "2",
         "--heldout-courses",
         "1",
         "--named-repeats",
         "1",
         "--seconds",
-        "3",
+        "5",
         "--workers",
         "1",
     ]
     assert main(collect_cmd) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["episodes"] == 5 and summary["courses"] == {"train": 3, "heldout": 2}
+    assert summary["episodes"] == 4 and summary["courses"] == {"train": 2, "heldout": 2}
     shards = sorted((tmp_path / "d.npz.parts").glob("*.npz"))
-    assert len(shards) == 5
+    assert len(shards) == 4
     stamps = [shard.stat().st_mtime_ns for shard in shards]
     assert main(collect_cmd) == 0  # resume: nothing is re-driven
     capsys.readouterr()
     assert [shard.stat().st_mtime_ns for shard in shards] == stamps
     with np.load(out, allow_pickle=False) as data:
-        assert data["course_heights"].shape[0] == 5
-        assert list(data["course_split"]) == ["train"] * 3 + ["heldout"] * 2
-        assert {"flat", "rocky", "testbed"} <= set(data["course_names"].tolist())
+        assert data["course_heights"].shape == (4, 241, 241)  # 12 m hazard courses at 5 cm
+        assert list(data["course_split"]) == ["train"] * 2 + ["heldout"] * 2
+        # training courses of the frozen train split; held out: validation and proving ground
+        assert list(data["course_names"]) == [
+            "hazards:0",
+            "hazards:1",
+            "hazards:10000",
+            "proving_ground",
+        ]
 
     weights = tmp_path / "w"
     assert (
@@ -76,7 +82,7 @@ def test_collect_resumes_and_train_models_writes_loadable_weights(tmp_path, caps
     meta = json.loads((weights / "metadata.json").read_text())
     assert meta["command"].startswith("ado-gym train-models") and meta["seed"] == 0
     assert set(meta["heldout_error"]["all"]) >= {"M1", "M2", "M3"}
-    # M2 is fitted on firm ground only: the flat course's concrete, not the procedural mix
+    # M2 is fitted on firm ground only: the concrete and grass of the courses' run-ups
     assert meta["m2_train_windows"]["classes"] == ["concrete", "grass"]
     assert 0 < meta["m2_train_windows"]["windows"] < meta["train_windows"]
     # same seed, same weights, bit for bit; another seed, other weights
