@@ -29,17 +29,16 @@ ENV_SPECS = {
         "decision_every": 10,
         "start_jitter": 0.05,
     },
-    "ADOOffroad-v0": {"course": "testbed", "planner": "paper", "perception": "camera"},
-    "ADOOffroadProcedural-v0": {"course": "procedural", "planner": "paper", "perception": "camera"},
-    "ADOOffroadFast-v0": {
-        "course": "testbed",
-        "planner": "fast",
-        "perception": "privileged",
-        "decision_every": 10,
-        "max_seconds": 90.0,
-    },
 }
 ENV_IDS = tuple(ENV_SPECS)
+#: Retired ids and the id that replaces each: ``gym.make`` of one raises an error naming it
+#: (v0's flat-terrain world, where every model reached the goal, is gone: see the env's
+#: Version History).
+RETIRED_IDS = {
+    "ADOOffroad-v0": "ADOOffroad-v1",
+    "ADOOffroadProcedural-v0": "ADOOffroadProcedural-v1",
+    "ADOOffroadFast-v0": "ADOOffroadFast-v1",
+}
 
 
 def register_envs() -> None:
@@ -50,6 +49,13 @@ def register_envs() -> None:
         if env_id not in gym.registry:
             gym.register(
                 env_id, entry_point="ado_gym.envs.ado_offroad:ADOOffroadEnv", kwargs=dict(kwargs)
+            )
+    for env_id, successor in RETIRED_IDS.items():
+        if env_id not in gym.registry:
+            gym.register(
+                env_id,
+                entry_point="ado_gym.envs.ado_offroad:retired_env",
+                kwargs={"env_id": env_id, "successor": successor},
             )
 
 

@@ -78,7 +78,7 @@ def measure(env, action: int, steps: int) -> tuple[float, float, float, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=30)
-    parser.add_argument("--variants", nargs="+", default=["ADOOffroadFast-v0", "ADOOffroad-v0"])
+    parser.add_argument("--variants", nargs="+", default=["ADOOffroadFast-v1", "ADOOffroad-v1"])
     args = parser.parse_args()
     print(
         "| variant | action | decisions/s | env ms/decision | planner+physics ms | "

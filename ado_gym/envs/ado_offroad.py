@@ -43,6 +43,14 @@ def max_episode_steps(config: EnvConfig, sim: SimConfig | None = None) -> int:
     return max(1, math.ceil(round(config.max_seconds / (config.decision_every * period), 9)))
 
 
+def retired_env(env_id: str, successor: str, **_kwargs) -> gym.Env:
+    """The entry point of a retired id (``ado_gym.RETIRED_IDS``): always raises."""
+    raise ConfigError(
+        f"{env_id} is retired (its rigid terrain never made the model choice matter); "
+        f"use {successor}, e.g. gym.make({successor!r})"
+    )
+
+
 class ADOOffroadEnv(gym.Env):
     """Model selection for MPPI on a simulated off-road crawler.
 
@@ -133,8 +141,20 @@ class ADOOffroadEnv(gym.Env):
 
     ## Version History
 
-    - v0: the testbed, procedural and fast variants (``ADOOffroad-v0``,
-      ``ADOOffroadProcedural-v0``, ``ADOOffroadFast-v0``).
+    - v1 (default): consequential terrain. The world has soil terramechanics (Bekker
+      sinkage, compaction and bulldozing resistance, slip-driven dig-in on sand), rock
+      gardens with boulders of the ground clearance and the wheel's size, and sand bunkers;
+      the kinematic penalty is a velocity limit under an ESC speed controller with the
+      motor's full torque below it; MPPI costs stalling and lost speed from each model's
+      prediction; M2 and M3 are trained on data that covers stranding. ``ADOOffroad-v1``
+      drives the fixed 37 m ``proving_ground``, ``ADOOffroadProcedural-v1`` a ``hazards``
+      course drawn from a frozen seed split (``course_split``: train, validation, test),
+      ``ADOOffroadFast-v1`` the proving ground with the fast planner, privileged perception
+      and a decision every 10 cycles. Every id starts within ``start_jitter`` = 5 cm of the
+      course start.
+    - v0 (retired; ``gym.make`` raises an error naming the v1 id): the testbed, procedural
+      and fast variants on rigid terrain, where every model reached the goal on every
+      course and the selectors differed only through the reward's error weight.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}

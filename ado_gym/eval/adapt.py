@@ -88,10 +88,10 @@ def adapt(
 
     check_run(env_id, episodes)
     course = {**ado_gym.ENV_SPECS[env_id], **(env_kwargs or {})}.get("course")
-    if course == "procedural":
+    if course in ("procedural", "hazards"):
         raise ValueError(
             "adapt needs a named course (each procedural episode drives its own "
-            "course, so there is no common hard stretch); use ADOOffroad-v0 or "
+            "course, so there is no common hard stretch); use ADOOffroad-v1 or "
             '--env-kwargs \'{"course": "rocky"}\''
         )
     check_selectors(list(selectors) + list(prior_selectors))

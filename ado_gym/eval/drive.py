@@ -32,7 +32,7 @@ def make_env(
 
     import ado_gym  # noqa: F401 - registers the ids
 
-    env_id = "ADOOffroadProcedural-v0" if course == "procedural" else "ADOOffroad-v0"
+    env_id = "ADOOffroadProcedural-v1" if course in ("procedural", "hazards") else "ADOOffroad-v1"
     return gym.make(env_id, course=course, planner=planner, perception=perception, **kwargs)
 
 

@@ -1,6 +1,6 @@
 """Selectors trained with stable-baselines3: ``ppo:PATH.zip`` and ``dqn:PATH.zip``.
 
-Without a path, ``ppo`` loads the PPO selector shipped for ``ADOOffroadFast-v0``
+Without a path, ``ppo`` loads the PPO selector shipped for ``ADOOffroadFast-v1``
 (``ado_gym/policies/trained/ppo_fast.zip``, made by the commands recorded in the
 JSON next to it). The policy acts deterministically (the argmax action).
 

@@ -4,6 +4,7 @@ import pytest
 
 import ado_gym
 from ado_gym import ENV_IDS
+from ado_gym.errors import ConfigError
 
 
 def make(env_id, **kw):
@@ -90,7 +91,7 @@ def test_same_seed_same_episode(env_id):
 
 
 def test_procedural_variant_differs_across_seeds():
-    a = make("ADOOffroadProcedural-v0")
+    a = make("ADOOffroadProcedural-v1")
     try:
         a.reset(seed=1)
         first = a.unwrapped.course.heights.copy()
@@ -101,7 +102,7 @@ def test_procedural_variant_differs_across_seeds():
 
 
 def test_invalid_actions_raise():
-    env = make("ADOOffroadFast-v0")
+    env = make("ADOOffroadFast-v1")
     try:
         env.reset(seed=0)
         for bad in [3, -1, 1.5, "M1", float("nan"), np.array([0, 1]), True]:
@@ -114,22 +115,22 @@ def test_invalid_actions_raise():
 
 def test_bad_config_names_the_key():
     with pytest.raises(ValueError, match="unknown EnvConfig key.*'planer'"):
-        gym.make("ADOOffroadFast-v0", planer="fast")
+        gym.make("ADOOffroadFast-v1", planer="fast")
     with pytest.raises(ValueError, match="course: unknown course 'moon'"):
-        gym.make("ADOOffroadFast-v0", course="moon")
+        gym.make("ADOOffroadFast-v1", course="moon")
     with pytest.raises(ValueError, match="reward.*'speed'"):
-        gym.make("ADOOffroadFast-v0", reward={"speed": 1.0})
+        gym.make("ADOOffroadFast-v1", reward={"speed": 1.0})
 
 
 def test_close_twice_is_safe():
-    env = make("ADOOffroadFast-v0")
+    env = make("ADOOffroadFast-v1")
     env.reset(seed=0)
     env.close()
     env.close()
 
 
 def test_info_and_render():
-    env = make("ADOOffroadFast-v0", render_mode="rgb_array")
+    env = make("ADOOffroadFast-v1", render_mode="rgb_array")
     try:
         env.reset(seed=0)
         for _ in range(3):
@@ -154,7 +155,7 @@ def test_info_and_render():
 def test_async_vector_env_steps():
     # spawn, not fork: a forked child inherits torch's OpenMP pool and can hang in it
     envs = gym.vector.AsyncVectorEnv(
-        [lambda: gym.make("ado_gym:ADOOffroadFast-v0")] * 2, context="spawn"
+        [lambda: gym.make("ado_gym:ADOOffroadFast-v1")] * 2, context="spawn"
     )
     try:
         envs.reset(seed=3)
@@ -171,7 +172,7 @@ def test_registration_is_idempotent():
 
 
 def test_image_observations():
-    env = make("ADOOffroadFast-v0", image_obs=True)
+    env = make("ADOOffroadFast-v1", image_obs=True)
     try:
         obs, _ = env.reset(seed=0)
         assert obs["image"].shape == (72, 96, 3) and obs["image"].dtype == np.uint8
@@ -184,7 +185,7 @@ def test_max_seconds_sets_the_step_limit_and_no_time_limit_wrapper_cuts_before()
     from ado_gym.envs.ado_offroad import max_episode_steps
     from ado_gym.envs.config import EnvConfig
 
-    env = make("ADOOffroadFast-v0", max_seconds=0.4)  # 2 decisions of 10 cycles
+    env = make("ADOOffroadFast-v1", max_seconds=0.4)  # 2 decisions of 10 cycles
     try:
         assert env.spec.max_episode_steps is None
         assert env.unwrapped.max_episode_steps == 2
@@ -196,16 +197,16 @@ def test_max_seconds_sets_the_step_limit_and_no_time_limit_wrapper_cuts_before()
         assert info["episode_metrics"]["decisions"] == 2
     finally:
         env.close()
-    long = make("ADOOffroad-v0", max_seconds=300.0)
+    long = make("ADOOffroad-v1", max_seconds=300.0)
     assert long.unwrapped.max_episode_steps == 3000  # beyond the old registered 1200
     long.close()
     limits = {
         i: max_episode_steps(EnvConfig.from_kwargs(**k)) for i, k in ado_gym.ENV_SPECS.items()
     }
     assert limits == {
-        "ADOOffroad-v0": 1200,
-        "ADOOffroadProcedural-v0": 1200,
-        "ADOOffroadFast-v0": 450,
+        "ADOOffroad-v1": 1200,
+        "ADOOffroadProcedural-v1": 1200,
+        "ADOOffroadFast-v1": 600,
     }
 
 
@@ -216,7 +217,7 @@ def test_the_cluster_count_comes_from_the_perception(monkeypatch):
 
     assert perception_clusters("camera") == TerrainGMM.load().k
     monkeypatch.setattr(ado_offroad, "perception_clusters", lambda mode: 4)
-    env = ado_offroad.ADOOffroadEnv(**ado_gym.ENV_SPECS["ADOOffroadFast-v0"])
+    env = ado_offroad.ADOOffroadEnv(**ado_gym.ENV_SPECS["ADOOffroadFast-v1"])
     assert env.k == 4
     assert env.observation_space["competence_map"].shape == (2 * 3 * 4,)
     assert env.observation_space["terrain_now"].shape == (4,)
@@ -225,7 +226,7 @@ def test_the_cluster_count_comes_from_the_perception(monkeypatch):
 
 def test_info_has_no_side_effects_and_the_competence_map_is_saved_once_at_the_end(tmp_path):
     path = tmp_path / "competence.npz"
-    env = make("ADOOffroadFast-v0", max_seconds=0.4, save_competence=str(path))
+    env = make("ADOOffroadFast-v1", max_seconds=0.4, save_competence=str(path))
     try:
         env.reset(seed=0)
         env.unwrapped._info({}, [], outcome="success")  # reporting writes nothing
@@ -235,3 +236,9 @@ def test_info_has_no_side_effects_and_the_competence_map_is_saved_once_at_the_en
         assert path.exists()
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("old", sorted(ado_gym.RETIRED_IDS))
+def test_a_retired_id_names_its_successor(old):
+    with pytest.raises(ConfigError, match=ado_gym.RETIRED_IDS[old]):
+        gym.make(old)
