@@ -350,11 +350,13 @@ def _opts_eval_models(p):
 
 def _cmd_eval_models(args) -> int:
     from ado_gym.io import atomic_write_text
-    from ado_gym.training.accuracy import format_accuracy
+    from ado_gym.training.accuracy import format_accuracy, format_foresight
     from ado_gym.training.train_models import heldout_accuracy
 
     table = heldout_accuracy(args.data, args.weights)
     print(format_accuracy(table))
+    print()
+    print(format_foresight(table["stall_foresight"]))
     if args.json:
         atomic_write_text(args.json, json.dumps(table, indent=2) + "\n")
     return 0

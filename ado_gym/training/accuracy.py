@@ -107,3 +107,20 @@ def stall_foresight(models, windows, maps) -> dict:
             "false_alarms": round(float(low[go].float().mean()), 3) if go.any() else None,
         }
     return table
+
+
+def format_foresight(table: dict) -> str:
+    """Markdown table of ``stall_foresight``: models as rows."""
+    models = [k for k in table if k not in ("stall_windows", "go_windows")]
+    lines = [
+        f"| model | stalls foreseen ({table['stall_windows']} stall windows) "
+        f"| false alarms ({table['go_windows']} go windows) |",
+        "|---|---:|---:|",
+    ]
+    for m in models:
+        row = table[m]
+        cells = [
+            "" if row[k] is None else f"{100 * row[k]:.0f}%" for k in ("foreseen", "false_alarms")
+        ]
+        lines.append(f"| {m} | {cells[0]} | {cells[1]} |")
+    return "\n".join(lines)

@@ -48,7 +48,7 @@ from ado_gym.errors import ArtifactError
 from ado_gym.io import check_install_target, install_folder
 from ado_gym.orchestration.residual import discount_weights
 from ado_gym.terrain.classes import CLASS_NAMES
-from ado_gym.training.accuracy import PURITY, accuracy_table
+from ado_gym.training.accuracy import PURITY, accuracy_table, stall_foresight
 from ado_gym.training.dataset import load_dataset
 from ado_gym.training.windows import Windows, course_maps, make_windows
 
@@ -241,7 +241,8 @@ def split_courses(data) -> tuple[list[int], list[int]]:
 
 def heldout_accuracy(data_path: str, weights_dir: str | None = None) -> dict:
     """``accuracy_table`` of the library (weights from ``weights_dir``, default the shipped
-    ones) on the held-out courses of a dataset of ``ado-gym collect``.
+    ones) on the held-out courses of a dataset of ``ado-gym collect``, with the
+    ``stall_foresight`` of each model on the same windows under ``"stall_foresight"``.
 
     Raises:
         ArtifactError: the dataset is unreadable (``dataset.load_dataset``) or has no
@@ -256,7 +257,10 @@ def heldout_accuracy(data_path: str, weights_dir: str | None = None) -> dict:
             "(see `ado-gym collect --help`)"
         )
     windows = make_windows(data, rcfg.window, DynamicsConfig().dt, stride=5, courses=held)
-    return accuracy_table(load_library(weights_dir), windows, course_maps(data), rcfg.lam)
+    library, maps = load_library(weights_dir), course_maps(data)
+    table = accuracy_table(library, windows, maps, rcfg.lam)
+    table["stall_foresight"] = stall_foresight(library, windows, maps)
+    return table
 
 
 #: Model steps of the open-loop windows M2 and M3 are trained on (3 s): longer than the
