@@ -12,6 +12,11 @@ The camera variants also render a frame at the camera rate (10 Hz). That render 
 the simulator's sensor, not the env's bookkeeping, so a second ratio divides by
 planner + physics + render; both are printed.
 
+``--v0-course`` (default ``testbed``) adds, for every variant, the same env on v0's course
+and start (no jitter): v1's decisions per second over that baseline's, measured in the
+same run, is the ``vs v0 course`` column (v0's own code is retired; its course is what
+changed the load: 12 x 12 m maps, hazards, soil).
+
 The last column is the median MPPI call in the loop (``PlanResult.time_s`` of each
 control cycle): the planner between physics steps, perception and replays, rather
 than called back to back as in ``bench_mppi``. The control period is 20 ms.
@@ -79,24 +84,32 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=30)
     parser.add_argument("--variants", nargs="+", default=["ADOOffroadFast-v1", "ADOOffroad-v1"])
+    parser.add_argument("--v0-course", default="testbed", help="baseline course ('' for none)")
     args = parser.parse_args()
     print(
         "| variant | action | decisions/s | env ms/decision | planner+physics ms | "
-        "camera render ms | ratio | ratio incl. render | MPPI ms per plan |"
+        "camera render ms | ratio | ratio incl. render | MPPI ms per plan | vs v0 course |"
     )
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for env_id in args.variants:
-        env = gym.make(env_id)
-        base = env.unwrapped
-        for action in range(base.n):
-            env_s, bare_s, render_s, plan_s = measure(env, action, args.steps)
-            print(
-                f"| {env_id} | {base.model_names[action]} | {1 / env_s:.2f} | "
-                f"{1000 * env_s:.1f} | {1000 * bare_s:.1f} | {1000 * render_s:.1f} | "
-                f"{env_s / bare_s:.2f} | {env_s / (bare_s + render_s):.2f} | "
-                f"{1000 * plan_s:.1f} |"
-            )
-        env.close()
+        runs = [("", {})]
+        if args.v0_course:
+            runs.append((f" on {args.v0_course}", {"course": args.v0_course, "start_jitter": 0.0}))
+        rate = {}
+        for label, kwargs in runs:
+            env = gym.make(env_id, **kwargs)
+            base = env.unwrapped
+            for action in range(base.n):
+                env_s, bare_s, render_s, plan_s = measure(env, action, args.steps)
+                rate[label, action] = 1 / env_s
+                versus = f"{rate['', action] * env_s:.2f}" if label else ""
+                print(
+                    f"| {env_id}{label} | {base.model_names[action]} | {1 / env_s:.2f} | "
+                    f"{1000 * env_s:.1f} | {1000 * bare_s:.1f} | {1000 * render_s:.1f} | "
+                    f"{env_s / bare_s:.2f} | {env_s / (bare_s + render_s):.2f} | "
+                    f"{1000 * plan_s:.1f} | {versus} |"
+                )
+            env.close()
 
 
 if __name__ == "__main__":
