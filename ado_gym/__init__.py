@@ -20,6 +20,13 @@ ENV_SPECS = {
         "max_seconds": 90.0,
     },
 }
+#: The joint-action variants, action (model, MPPI budget): each is its base id's env with
+#: the default budgets (``planning.config.DEFAULT_BUDGETS``). The bases are a switch: the
+#: ids the model-only results are reported on.
+JOINT_BASES = {"ADOOffroadJoint-v1": "ADOOffroad-v0", "ADOOffroadJointFast-v1": "ADOOffroadFast-v0"}
+ENV_SPECS.update(
+    {joint: {**ENV_SPECS[base], "budgets": "default"} for joint, base in JOINT_BASES.items()}
+)
 ENV_IDS = tuple(ENV_SPECS)
 
 

@@ -27,7 +27,24 @@ X, Y, Z, ROLL, PITCH, YAW, VX, VY, VZ, WX, WY, WZ = range(STATE_DIM)
 
 @runtime_checkable
 class KinodynamicModel(Protocol):
-    """What MPPI and counterfactual replay call."""
+    """What MPPI and counterfactual replay call: the extension point for models of your own.
+
+    Attributes:
+        name: short label, unique in a library (action names, latency tables, logs).
+        description: one line on what the model is.
+        config: its constants; ``config.dt`` (s) is the model step and must equal the
+            planner's ``MPPIConfig.model_dt`` (0.15 s).
+
+    Optional declarations (read with ``getattr``; ``dynamics.library`` checks them):
+
+    - ``latency_ms``: nominal planning time, ms, of one MPPI call at K = 2000, H = 30 on
+      the robot's computer (the ``jetson`` latency model; M1-M3 use the paper's figures);
+      without it, run with ``latency="profile:PATH"`` from ``ado-gym profile --models``;
+    - ``replay_ms``: cost of one counterfactual replay window, ms (default: a tenth of
+      ``latency_ms``, about the built-in models' ratio);
+    - ``reads_terrain``: True if the rollout reads the terrain classes
+      (``terrain.semantics``), as M3 does; every map has heights.
+    """
 
     name: str
     description: str
@@ -36,7 +53,12 @@ class KinodynamicModel(Protocol):
     def rollout(
         self, x0: torch.Tensor, controls: torch.Tensor, terrain: TerrainMap
     ) -> torch.Tensor:
-        """x0 (K, 12), controls (K, H, 2) -> states (K, H + 1, 12); states[:, 0] == x0."""
+        """x0 (K, 12), controls (K, H, 2) -> states (K, H + 1, 12); states[:, 0] == x0.
+
+        float32 in and out, finite, inputs not modified (MPPI reuses the controls), called
+        under ``torch.inference_mode()``. K and H vary from call to call (planning,
+        replay windows, the joint action's budgets).
+        """
         ...
 
 

@@ -34,6 +34,8 @@ class BicycleSE3:
     """M1. Stateless and parameter-free beyond ``DynamicsConfig``."""
 
     name = "M1"
+    #: Reads the terrain heights (the plane fit), not its classes.
+    reads_terrain = False
     description = (
         "SE(3) bicycle: horizon-parallel kinematics (lag filters as matrix products, "
         "cumulative sums) and one batched 4-point plane fit per pose; no learned "

@@ -49,6 +49,8 @@ class BicycleResidual(nn.Module):
     """M2."""
 
     name = "M2"
+    #: Reads the terrain heights (the plane fit), not its classes.
+    reads_terrain = False
     description = (
         "bicycle + residual MLP (8-48-48-3): sequential over the horizon, one MLP "
         "call and one 4-point plane fit per step"

@@ -135,6 +135,8 @@ class TerrainNet(nn.Module):
     """M3."""
 
     name = "M3"
+    #: Reads the terrain classes (the map's semantic layer) through its encoder.
+    reads_terrain = True
     description = (
         "map-conditioned network: conv terrain encoder (once per map update), then "
         "per step a bilinear read of the embedding at 6 body points and a 56-48-48-6 "

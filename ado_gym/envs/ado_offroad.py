@@ -10,9 +10,10 @@ from gymnasium import spaces
 
 from ado_gym.config import CameraConfig, ResidualConfig, SimConfig
 from ado_gym.dynamics.base import PITCH, ROLL, VX, WZ, YAW
-from ado_gym.dynamics.library import MODEL_NAMES, load_library
+from ado_gym.dynamics.library import load_library
 from ado_gym.envs.config import EnvConfig
 from ado_gym.envs.observation import (
+    OBS_CLIP,
     UNSCORED,
     observation_space,
     pack_competence,
@@ -42,6 +43,11 @@ def max_episode_steps(config: EnvConfig, sim: SimConfig | None = None) -> int:
     return max(1, math.ceil(round(config.max_seconds / (config.decision_every * period), 9)))
 
 
+def _is_scalar(action) -> bool:
+    """A bare model index: a Python or numpy number, or a one-element array."""
+    return np.ndim(action) == 0 or np.size(action) == 1
+
+
 class ADOOffroadEnv(gym.Env):
     """Model selection for MPPI on a simulated off-road crawler.
 
@@ -61,8 +67,15 @@ class ADOOffroadEnv(gym.Env):
 
     ## Action Space
 
-    ``Discrete(n)`` with n = 3: the model index, 0 = M1, 1 = M2, 2 = M3 (cheapest first).
-    A numpy scalar or a one-element array is accepted; anything else raises ``ValueError``.
+    ``Discrete(n)``: the model index into the library, by default n = 3: 0 = M1, 1 = M2,
+    2 = M3 (cheapest first; ``models`` sets another library of n >= 2). A numpy scalar
+    or a one-element array is accepted; anything else raises ``ValueError``.
+
+    With ``budgets`` (the joint action, e.g. ``ADOOffroadJoint-v1``): ``MultiDiscrete([n,
+    B])``, (model index, budget index): MPPI plans with that model at that budget's K
+    samples and H steps. A bare model index means that model at the reference budget
+    (``reference_budget``: the preset's K and H if they are a budget, else the last
+    budget), so model-only selectors run unchanged.
 
     ## Observation Space
 
@@ -80,7 +93,10 @@ class ADOOffroadEnv(gym.Env):
       (rad), yaw rate (rad/s), cross-track error (m), heading error (rad), progress
       (fraction of the path), throttle limit;
     - ``active_model`` (n,) in [0, 1]: one-hot of the last action;
-    - ``image`` (72, 96, 3) uint8: the front camera, only with ``image_obs=True``.
+    - ``image`` (72, 96, 3) uint8: the front camera, only with ``image_obs=True``;
+    - with budgets only: ``budget_cost`` (n B,) in [0, 10], C_ib, model i's nominal
+      latency at budget b over the control period (n x B, row-major), and
+      ``active_budget`` (B,) in [0, 1], one-hot of the last budget.
 
     Values beyond the bounds are clipped.
 
@@ -90,7 +106,8 @@ class ADOOffroadEnv(gym.Env):
     weighted by ``RewardConfig`` (defaults in brackets): ``progress`` [+1 per metre of
     arc length gained along the path], ``time`` [-0.1 per simulated second], ``error``
     [-0.5 x the active model's latest counterfactual error e], ``compute`` [-0.05 x its
-    latency as a fraction of the 20 ms control period], ``failure`` [-10 once on
+    latency (at the chosen budget) as a fraction of the 20 ms control period],
+    ``failure`` [-10 once on
     rollover, leaving the map or getting stuck] and ``goal`` [+10 once on reaching the
     goal].
 
@@ -115,7 +132,9 @@ class ADOOffroadEnv(gym.Env):
     ## Arguments
 
     ``gym.make(id, **kwargs)`` takes the fields of ``envs.config.EnvConfig``: ``course``,
-    ``planner`` (``paper``: K = 2000, H = 30; ``fast``: K = 256, H = 20),
+    ``planner`` (``paper``: K = 2000, H = 30; ``fast``: K = 256, H = 20), ``models`` (the
+    library: registered names or entry points of your own, docs/plugins.md),
+    ``budgets`` (the joint action's [K, H] pairs, or ``"default"``),
     ``decision_every``, ``latency`` (``jetson``, ``measured``, ``zero``,
     ``profile:PATH``), ``speed_limit_gain``, ``perception`` (``camera`` or
     ``privileged``), ``eta``, ``inactive_every``, ``window``, ``lam``, ``max_seconds``,
@@ -134,6 +153,8 @@ class ADOOffroadEnv(gym.Env):
 
     - v0: the testbed, procedural and fast variants (``ADOOffroad-v0``,
       ``ADOOffroadProcedural-v0``, ``ADOOffroadFast-v0``).
+    - ``models`` and ``budgets`` kwargs (defaults unchanged: M1-M3, model-only action);
+      the joint-action ids ``ADOOffroadJoint-v1`` and ``ADOOffroadJointFast-v1``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -144,18 +165,32 @@ class ADOOffroadEnv(gym.Env):
         self.config = EnvConfig.from_kwargs(**kwargs)
         self.render_mode = render_mode
         cfg = self.config
-        self.model_names = MODEL_NAMES
-        self.library = load_library()
-        self.latency = LatencyModel(cfg.latency, self.model_names)
+        self.library = load_library(models=cfg.models)
+        self.model_names = tuple(m.name for m in self.library)
+        #: The joint action's (K, H) budgets (None: the action is the model).
+        self.budgets = cfg.budgets
+        self.latency = LatencyModel.for_library(cfg.latency, self.library, self.budgets)
         self.n = len(self.library)
         self.k = perception_clusters(cfg.perception)
         #: The step limit that ``max_seconds`` sets.
         self.max_episode_steps = max_episode_steps(cfg)
         self._loop: OrchestratedLoop | None = None  # built at the first reset (needs the course)
-        self.action_space = spaces.Discrete(self.n)
+        n_budgets = 0 if self.budgets is None else len(self.budgets)
+        #: The budget index a bare model index runs at (None without budgets).
+        self.reference_budget = None
+        if self.budgets is None:
+            self.action_space = spaces.Discrete(self.n)
+        else:
+            preset = PRESETS[cfg.planner]()
+            own = (preset.samples, preset.horizon)
+            self.reference_budget = (
+                self.budgets.index(own) if own in self.budgets else n_budgets - 1
+            )
+            self.action_space = spaces.MultiDiscrete([self.n, n_budgets])
+        self._budget = self.reference_budget
         cam = CameraConfig()
         self.observation_space = observation_space(
-            self.n, self.k, (cam.height, cam.width) if cfg.image_obs else None
+            self.n, self.k, (cam.height, cam.width) if cfg.image_obs else None, n_budgets
         )
         self._prior = None
         if cfg.competence_prior:
@@ -168,7 +203,7 @@ class ADOOffroadEnv(gym.Env):
     def _make_loop(self, course) -> OrchestratedLoop:
         cfg = self.config
         world = World(course)
-        loop = ClosedLoop(world, self.library, PRESETS[cfg.planner]())
+        loop = ClosedLoop(world, self.library, PRESETS[cfg.planner](), budgets=self.budgets)
         perception = make_perception(cfg.perception, course)
         if perception.k != self.k:
             raise ValueError(f"perception has {perception.k} clusters, the env expects {self.k}")
@@ -213,6 +248,7 @@ class ADOOffroadEnv(gym.Env):
         else:
             self._loop.reset(int(self.np_random.integers(2**31)), course=course, prior=prior)
         self._active = 0
+        self._budget = self.reference_budget
         self._throttle_max = 1.0
         self._loop.planner.throttle_max = 1.0
         # -1 marks "not scored yet this episode" (NaN would break equality checks on info)
@@ -235,7 +271,7 @@ class ADOOffroadEnv(gym.Env):
         """Simulate one decision, then the reward terms, termination, truncation and info."""
         if self._loop is None:
             raise RuntimeError("call reset() before step()")
-        action = self._check_action(action)
+        action, self._budget = self._check_action(action)  # the model; the budget or None
         t0 = self._loop.world.time
         infos, outcome = self._simulate(action)
         progress, cross = self._loop.progress()
@@ -264,7 +300,7 @@ class ADOOffroadEnv(gym.Env):
         for _ in range(self.config.decision_every):
             # replays wait for the flush below: nothing reads the competence map within
             # a decision, and one batch per model is several times cheaper
-            infos.append(loop.control_cycle(action, defer=True))
+            infos.append(loop.control_cycle(action, defer=True, budget=self._budget))
             self._path_xy.append(loop.world.state()[:2].copy())
             self._path_models.append(action)
             outcome = self._outcome()
@@ -317,7 +353,28 @@ class ADOOffroadEnv(gym.Env):
         if self.config.save_competence:
             self._loop.competence.save(self.config.save_competence)
 
-    def _check_action(self, action) -> int:
+    def _check_action(self, action) -> tuple[int, int | None]:
+        """(model index, budget index or None) of a valid action, else ``AdoGymError``."""
+        if self.budgets is not None and not _is_scalar(action):
+            pair = np.asarray(action)
+            if pair.shape != (2,) or not np.issubdtype(pair.dtype, np.integer):
+                raise AdoGymError(
+                    f"action must be (model index, budget index), e.g. np.array([2, "
+                    f"{len(self.budgets) - 1}]), or a bare model index; got {action!r}"
+                )
+            model, budget = int(pair[0]), int(pair[1])
+            if not 0 <= budget < len(self.budgets):
+                raise AdoGymError(
+                    f"budget index {budget} out of range: valid budget indices are "
+                    f"0..{len(self.budgets) - 1} ({self._budget_names()})"
+                )
+            return self._check_model(model), budget
+        return self._check_model(action), self.reference_budget
+
+    def _budget_names(self) -> str:
+        return ", ".join(f"{k}x{h}" for k, h in self.budgets)
+
+    def _check_model(self, action) -> int:
         if isinstance(action, np.ndarray):
             if action.shape not in ((), (1,)):
                 raise AdoGymError(f"action must be a single model index, got shape {action.shape}")
@@ -339,7 +396,7 @@ class ADOOffroadEnv(gym.Env):
 
     def _set_speed_limit(self, model: int) -> None:
         period = self._loop.sim.control_period
-        ratio = self.latency.nominal(model) / period
+        ratio = self.latency.nominal(model, self._budget) / period
         self._throttle_max = 1.0 / (1.0 + self.config.speed_limit_gain * ratio)
         self._loop.planner.throttle_max = self._throttle_max
 
@@ -392,6 +449,12 @@ class ADOOffroadEnv(gym.Env):
         }
         if self.config.image_obs:
             obs["image"] = world.capture().rgb
+        if self.budgets is not None:
+            cost = np.array(self.latency.budget_s or np.zeros((len(self.budgets), self.n)))
+            period = self._loop.sim.control_period
+            obs["budget_cost"] = np.clip(cost.T.ravel() / period, 0, OBS_CLIP).astype(np.float32)
+            obs["active_budget"] = np.zeros(len(self.budgets), np.float32)
+            obs["active_budget"][self._budget] = 1.0
         return obs
 
     def _info(self, terms: dict, infos: list, outcome: str | None) -> dict:
@@ -420,6 +483,7 @@ class ADOOffroadEnv(gym.Env):
                 else np.zeros((0, 2), np.float32)
             ),
             "progress_m": float(self._last_progress),  # set by reset/step before this
+            **({} if self.budgets is None else {"active_budget": self._budget}),
         }
 
     def episode_metrics(self, outcome: str | None) -> dict:

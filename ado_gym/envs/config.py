@@ -55,6 +55,12 @@ class EnvConfig:
     Attributes:
         course: course name (``ado-gym courses``); ``procedural`` draws a new one per reset.
         planner: MPPI preset, ``paper`` (K=2000, H=30) or ``fast``.
+        models: the library, in action order: model specs, a registered name (``M1``,
+            ``M2``, ``M3``) or an entry point of your own (``my_pkg.models:MyModel``,
+            docs/plugins.md); at least 2.
+        budgets: ``null`` (the action is the model) or the joint action's MPPI budgets, a
+            list of [K, H] pairs (``"default"``: K in 250, 500, 1000, 2000 x H in 15, 30);
+            the planner's other parameters stay the preset's.
         decision_every: control cycles (50 Hz) per env step.
         latency: ``jetson`` (the paper's per-model figures), ``measured``, ``zero`` or
             ``profile:PATH`` (from ``ado-gym profile``).
@@ -74,6 +80,8 @@ class EnvConfig:
 
     course: str = "testbed"
     planner: str = "paper"
+    models: tuple = ("M1", "M2", "M3")
+    budgets: tuple | None = None
     decision_every: int = 5
     latency: str = "jetson"
     speed_limit_gain: float = 0.8
@@ -91,8 +99,9 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         """Checks every key before anything is built (errors are ``ConfigError``s naming it)."""
+        from ado_gym.dynamics.library import check_model_specs
         from ado_gym.orchestration.latency import check_latency_spec
-        from ado_gym.planning.config import PRESETS
+        from ado_gym.planning.config import PRESETS, check_budgets
         from ado_gym.terrain.courses import COURSE_NAMES
 
         if not isinstance(self.course, str) or self.course not in COURSE_NAMES:
@@ -103,6 +112,9 @@ class EnvConfig:
             raise ConfigError(
                 f"planner: unknown preset {self.planner!r}; valid: {', '.join(PRESETS)}"
             )
+        object.__setattr__(self, "models", check_model_specs(self.models))
+        if self.budgets is not None:
+            object.__setattr__(self, "budgets", check_budgets(self.budgets))
         check_choice("perception", self.perception, PERCEPTION_MODES)
         check_latency_spec(self.latency)
         check_number("decision_every", self.decision_every, 1, MAX_CYCLES, integer=True)

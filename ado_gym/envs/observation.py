@@ -8,10 +8,13 @@ them as they are), for n models and K terrain clusters:
 - ``terrain_now`` (K): P(k | xi) at the robot; ``terrain_ahead`` (K): along the plan;
 - ``vehicle`` (8): ``VEHICLE_FIELDS``, bounded by ``VEHICLE_LOW`` / ``VEHICLE_HIGH``;
 - ``active_model`` (n): one-hot of the last action;
-- ``image`` (H, W, 3) uint8, only with ``image_obs=True``.
+- ``image`` (H, W, 3) uint8, only with ``image_obs=True``;
+- with the joint action's B budgets only: ``budget_cost`` (n B): C_ib, the nominal latency
+  of model i planning at budget b over the control period (n x B, row-major), and
+  ``active_budget`` (B): one-hot of the last budget.
 
 ``pack_competence`` and ``unpack_competence`` convert between the flat vectors and the
-shaped estimates. Imports numpy and gymnasium only.
+shaped estimates, ``unpack_budget_cost`` reads C_ib. Imports numpy and gymnasium only.
 """
 
 from __future__ import annotations
@@ -41,8 +44,11 @@ for _bound in (VEHICLE_LOW, VEHICLE_HIGH):
     _bound.setflags(write=False)
 
 
-def observation_space(n: int, k: int, image_shape: tuple[int, int] | None = None) -> spaces.Dict:
-    """The ``Dict`` space for ``n`` models and ``k`` clusters (plus an (H, W, 3) image)."""
+def observation_space(
+    n: int, k: int, image_shape: tuple[int, int] | None = None, budgets: int = 0
+) -> spaces.Dict:
+    """The ``Dict`` space for ``n`` models and ``k`` clusters (plus an (H, W, 3) image, and
+    the budget keys for ``budgets`` > 0 joint-action budgets)."""
     obs = {
         "competence": spaces.Box(0.0, OBS_CLIP, (3 * n,), np.float32),
         "competence_map": spaces.Box(0.0, OBS_CLIP, (2 * n * k,), np.float32),
@@ -53,6 +59,9 @@ def observation_space(n: int, k: int, image_shape: tuple[int, int] | None = None
     }
     if image_shape is not None:
         obs["image"] = spaces.Box(0, 255, (*image_shape, 3), np.uint8)
+    if budgets:
+        obs["budget_cost"] = spaces.Box(0.0, OBS_CLIP, (n * budgets,), np.float32)
+        obs["active_budget"] = spaces.Box(0.0, 1.0, (budgets,), np.float32)
     return spaces.Dict(obs)
 
 
@@ -86,6 +95,14 @@ def unpack_competence(obs: dict) -> tuple[np.ndarray, ...]:
         cmap[: n * k].reshape(n, k),
         cmap[n * k :].reshape(n, k),
     )
+
+
+def unpack_budget_cost(obs: dict) -> np.ndarray | None:
+    """C_ib (n, B) float64 from a joint-action observation; None without budgets."""
+    if "budget_cost" not in obs:
+        return None
+    n = np.asarray(obs["active_model"]).shape[-1]
+    return np.asarray(obs["budget_cost"], dtype=np.float64).reshape(n, -1)
 
 
 def vehicle_vector(**fields: float) -> np.ndarray:

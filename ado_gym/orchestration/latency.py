@@ -9,6 +9,18 @@ Profiles give each model a fixed planning latency, so runs stay deterministic:
 - ``measured``: the wall-clock time the planning call actually took (not
   deterministic; for real-time studies).
 
+A plug-in model's ``jetson`` figure is its declared ``latency_ms`` (the planning time
+at K = 2000, H = 30 on the robot; ``dynamics.base.KinodynamicModel``); a profile must
+hold every model of the library (``ado-gym profile --models ...``).
+
+Budgets (the joint action's MPPI sample counts K and horizons H): a latency measured
+per budget (``ado-gym profile --budgets``, the profile's ``budget_ms``) is used as it
+is; otherwise the figure of the reference budget (K0, H0) is scaled,
+``ms(K, H) = ms(K0, H0) (f + (1 - f) K H / (K0 H0))``, with ``f`` the share of a plan's
+time that does not grow with K H (``FIXED_SHARE``, or the profile's own fitted
+``fixed_share``). The reference is (2000, 30) for the Jetson figures and the profile's
+preset for a profile.
+
 ADO's overheads (a camera frame through perception, the replay of one model
 on one window) are charged the same way: from the profile's measured medians
 (the shipped ``profile.json``, written by ``ado-gym profile`` on a 2-core
@@ -24,8 +36,20 @@ import os
 
 from ado_gym.artifacts import check_number, read_json
 from ado_gym.errors import ArtifactError, ConfigError
+from ado_gym.planning.config import PRESETS
 
+#: The paper's Table I inference times on a Jetson Orin NX, ms, at K = 2000, H = 30.
 JETSON_MS = {"M1": 2.70, "M2": 12.5, "M3": 17.4}
+#: The MPPI budget (K samples, H steps) the Jetson figures were measured at.
+REFERENCE_BUDGET = (2000, 30)
+#: Share of a plan's time that does not grow with K H (sampling set-up, per-call and
+#: per-step overheads), for scaling a latency to another budget. Fitted by least squares
+#: to the shipped profile's per-budget medians (``ado-gym profile --budgets default``,
+#: ``fit_fixed_share``), M1-M3 pooled; a CPU figure, assumed for the Jetson too.
+FIXED_SHARE = 0.15
+#: A plug-in model's replay cost per window without a declared ``replay_ms``, as a share of
+#: its planning latency (the shipped profile: M1 0.11, M2 0.11, M3 0.07).
+REPLAY_SHARE = 0.1
 #: Measured on this project's reference machine by ``ado-gym profile``.
 DEFAULT_PROFILE = os.path.join(os.path.dirname(__file__), "profile.json")
 
@@ -56,8 +80,45 @@ def _ms_table(value, name: str, path: str, model_names) -> dict[str, float]:
     }
 
 
-def _read_profile(path: str, model_names) -> dict:
-    """The profile's ``median_ms`` and ``overhead_ms`` for ``model_names``, validated.
+def budget_key(budget) -> str:
+    """``(2000, 30)`` -> ``"2000x30"``, the key of a budget in a profile's ``budget_ms``."""
+    return f"{int(budget[0])}x{int(budget[1])}"
+
+
+def budget_scale(budget, reference, fixed_share: float = FIXED_SHARE) -> float:
+    """Latency at ``budget`` (K, H) over the latency at ``reference`` (K0, H0):
+    ``f + (1 - f) K H / (K0 H0)``."""
+    ratio = (budget[0] * budget[1]) / (reference[0] * reference[1])
+    return fixed_share + (1.0 - fixed_share) * ratio
+
+
+def fit_fixed_share(budget_ms: dict, reference) -> float:
+    """The f of ``budget_scale`` that best fits measured times (least squares, in [0, 1]).
+
+    Args:
+        budget_ms: {"KxH": {model: ms}}, including the reference budget's key.
+        reference: (K0, H0).
+    """
+    ref = budget_ms[budget_key(reference)]
+    num = den = 0.0
+    for key, row in budget_ms.items():
+        k, h = (int(v) for v in key.split("x"))
+        x = k * h / (reference[0] * reference[1])
+        for model, ms in row.items():
+            if ref.get(model, 0) > 0:
+                # ms / ref - x = f (1 - x): one regressor, no intercept
+                num += (ms / ref[model] - x) * (1 - x)
+                den += (1 - x) ** 2
+    return min(max(num / den, 0.0), 1.0) if den > 0 else FIXED_SHARE
+
+
+def _read_profile(path: str, model_names, required: bool = True) -> dict:
+    """The profile's ``median_ms`` and ``overhead_ms`` for ``model_names``, validated, with
+    its reference budget, ``budget_ms`` and ``fixed_share`` when it has them.
+
+    Args:
+        required: every model must be in the profile; False: models it lacks are left out
+            (the shipped profile's overheads, for plug-ins under ``jetson``).
 
     Raises:
         ArtifactError: missing or unreadable file, not an object, a section or model
@@ -70,8 +131,32 @@ def _read_profile(path: str, model_names) -> dict:
             f"overhead_ms; {HOW_TO_REBUILD}"
         )
     over = data["overhead_ms"]
+    medians = data.get("median_ms")
+    if not required and isinstance(medians, dict):
+        model_names = [m for m in model_names if m in medians]
+    preset = data.get("preset", "paper")
+    if preset not in PRESETS:
+        raise ArtifactError(
+            f"latency profile {path}: preset must be one of {', '.join(PRESETS)}, "
+            f"got {preset!r}; {HOW_TO_REBUILD}"
+        )
+    planner = PRESETS[preset]()
+    budgets = data.get("budget_ms", {})
+    if not isinstance(budgets, dict):
+        raise ArtifactError(
+            f"latency profile {path}: budget_ms must be an object; {HOW_TO_REBUILD}"
+        )
+    share = data.get("fixed_share", FIXED_SHARE)
     return {
-        "median_ms": _ms_table(data.get("median_ms"), "median_ms", path, model_names),
+        "reference": (planner.samples, planner.horizon),
+        "fixed_share": check_number(
+            share, "fixed_share", path, "latency profile", HOW_TO_REBUILD, 0.0, 1.0
+        ),
+        "budget_ms": {
+            str(key): _ms_table(row, f"budget_ms.{key}", path, model_names)
+            for key, row in budgets.items()
+        },
+        "median_ms": _ms_table(medians, "median_ms", path, model_names),
         "overhead_ms": {
             "perception_frame": check_number(
                 over.get("perception_frame"),
@@ -104,43 +189,100 @@ def check_latency_spec(spec) -> str:
 
 
 class LatencyModel:
-    """Planning latency per model.
+    """Planning latency per model (and per MPPI budget for the joint action).
 
     Args:
         spec: ``"jetson"``, ``"measured"``, ``"zero"`` or ``"profile:PATH"``.
         model_names: the library's model names, in action order.
+        declared: {name: model} or {name: (latency_ms, replay_ms)} of models that declare
+            their own figures (plug-ins: ``latency_ms``, ``replay_ms``, either may be None);
+            ``for_library`` builds it from the models.
+        budgets: (K, H) per budget index of the joint action (None: model selection only).
+
+    Raises:
+        ConfigError: a model without a nominal latency (``jetson``: not M1-M3 and no
+            ``latency_ms``). ArtifactError: a profile that is unreadable or lacks a model.
     """
 
-    def __init__(self, spec: str, model_names) -> None:
+    def __init__(self, spec: str, model_names, declared=None, budgets=None) -> None:
         check_latency_spec(spec)
         self.spec = spec
         self.model_names = tuple(model_names)
+        self.budgets = None if budgets is None else tuple(tuple(map(int, b)) for b in budgets)
+        declared = {name: _declared(value) for name, value in (declared or {}).items()}
         profile_path = DEFAULT_PROFILE
-        if spec == "jetson":
-            table = JETSON_MS
-        elif spec in ("measured", "zero"):
-            table = None
-        else:
+        if spec.startswith("profile:"):
             profile_path = spec.split(":", 1)[1]
-            table = _read_profile(profile_path, self.model_names)["median_ms"]
-        if table is not None:
-            missing = [m for m in self.model_names if m not in table]
+        own = spec.startswith("profile:")
+        profile = _read_profile(profile_path, self.model_names, required=own)
+        reference, share, measured = REFERENCE_BUDGET, FIXED_SHARE, {}
+        if spec == "jetson":
+            table = {}
+            for m in self.model_names:
+                ms = declared.get(m, (None, None))[0]
+                table[m] = JETSON_MS.get(m) if ms is None else ms
+            missing = [m for m, ms in table.items() if ms is None]
             if missing:
-                raise ConfigError(f"latency: {spec!r} has no entry for {missing}")
-            self.nominal_s = tuple(table[m] / 1000.0 for m in self.model_names)
+                raise ConfigError(
+                    f"latency: model(s) {missing} declare no latency_ms (ms per plan at "
+                    "K = 2000, H = 30 on the robot): give the class a latency_ms "
+                    "attribute, or use latency='profile:PATH' written by "
+                    "`ado-gym profile --models ...`"
+                )
+        elif own:
+            table = profile["median_ms"]
+            reference, share = profile["reference"], profile["fixed_share"]
+            measured = profile["budget_ms"]
         else:
-            self.nominal_s = None
-        over = _read_profile(profile_path, self.model_names)["overhead_ms"]
+            table = None
+        #: (n,) nominal latency per model at the reference budget, s (None: measured).
+        self.nominal_s = (
+            None if table is None else tuple(table[m] / 1000.0 for m in self.model_names)
+        )
+        #: (K0, H0) the nominal figures were measured at; the share f of ``budget_scale``.
+        self.reference_budget, self.fixed_share = reference, share
+        #: (B, n) nominal latency per budget and model, s (None without budgets).
+        self.budget_s = None
+        if self.budgets is not None and self.nominal_s is not None:
+            self.budget_s = tuple(
+                tuple(
+                    measured[budget_key(b)][m] / 1000.0
+                    if budget_key(b) in measured
+                    else nominal * budget_scale(b, reference, share)
+                    for m, nominal in zip(self.model_names, self.nominal_s, strict=True)
+                )
+                for b in self.budgets
+            )
+        over = profile["overhead_ms"]
         self.perception_frame_s = over["perception_frame"] / 1000.0
-        self.replay_s = tuple(over["replay"][m] / 1000.0 for m in self.model_names)
+        replay = []
+        for i, m in enumerate(self.model_names):
+            if m in over["replay"]:
+                replay.append(over["replay"][m] / 1000.0)
+            elif declared.get(m, (None, None))[1] is not None:
+                replay.append(declared[m][1] / 1000.0)
+            else:  # a plug-in under jetson: a share of its planning time
+                nominal = 0.0 if self.nominal_s is None else self.nominal_s[i]
+                replay.append(REPLAY_SHARE * nominal)
+        self.replay_s = tuple(replay)
 
-    def of(self, model_index: int, measured_s: float) -> float:
-        """Latency (s) of a planning call with model ``model_index`` that took ``measured_s``."""
+    @classmethod
+    def for_library(cls, spec: str, library, budgets=None) -> LatencyModel:
+        """The latency model of a built library (its models' declarations included)."""
+        return cls(spec, [m.name for m in library], {m.name: m for m in library}, budgets)
+
+    def _check_budget(self, budget: int | None) -> None:
+        if budget is not None and (self.budgets is None or not 0 <= budget < len(self.budgets)):
+            raise ValueError(f"budget index {budget!r} out of range for budgets {self.budgets}")
+
+    def of(self, model_index: int, measured_s: float, budget: int | None = None) -> float:
+        """Latency (s) of a planning call with model ``model_index`` that took ``measured_s``,
+        at budget index ``budget`` (None: the reference budget)."""
         if self.spec == "zero":
             return 0.0
         if self.nominal_s is None:
             return float(measured_s)
-        return self.nominal_s[model_index]
+        return self.nominal(model_index, budget)
 
     def overhead(self, frames: int, replayed: list[int], measured_s: float) -> float:
         """ADO's overhead (s) for ``frames`` camera frames and one replay per ``replayed``."""
@@ -150,6 +292,19 @@ class LatencyModel:
             return 0.0
         return frames * self.perception_frame_s + sum(self.replay_s[i] for i in replayed)
 
-    def nominal(self, model_index: int) -> float:
-        """Expected latency (s) of model ``model_index`` (the profile's; 0 when measured)."""
-        return 0.0 if self.nominal_s is None else self.nominal_s[model_index]
+    def nominal(self, model_index: int, budget: int | None = None) -> float:
+        """Expected latency (s) of model ``model_index`` at budget index ``budget`` (None: the
+        reference budget); 0 when measured."""
+        self._check_budget(budget)
+        if self.nominal_s is None:
+            return 0.0
+        if budget is None:
+            return self.nominal_s[model_index]
+        return self.budget_s[budget][model_index]
+
+
+def _declared(value) -> tuple[float | None, float | None]:
+    """(latency_ms, replay_ms) of a model object or of a pair."""
+    if isinstance(value, tuple):
+        return value
+    return getattr(value, "latency_ms", None), getattr(value, "replay_ms", None)

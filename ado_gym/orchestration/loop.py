@@ -167,12 +167,16 @@ class OrchestratedLoop:
         self.p_future = self.perception.ahead(state[None, :2])
         return state
 
-    def control_cycle(self, model: int, defer: bool = False) -> CycleInfo:
+    def control_cycle(
+        self, model: int, defer: bool = False, budget: int | None = None
+    ) -> CycleInfo:
         """Run one control cycle with model index ``model``.
 
         Args:
             defer: leave this cycle's counterfactual replays for ``flush()`` (its
                 ``errors`` stay empty until then); False replays now.
+            budget: MPPI budget index (the joint action; the loop's planner must have
+                budgets); its latency is the latency model's for (model, budget).
         """
         world = self.loop.world
         perception_s = 0.0
@@ -184,7 +188,11 @@ class OrchestratedLoop:
             frames = 1
         state = world.state()
         p_now = self.perception.now(state[:2])
-        cycle = self.loop.cycle(model, latency=self.latency.of)
+        cycle = self.loop.cycle(
+            model,
+            latency=lambda i, measured: self.latency.of(i, measured, budget),
+            budget=budget,
+        )
         latency = cycle.latency_s
         t_start = world.time - cycle.duration_s
         self.history.record(t_start, cycle.state, t_start + latency, cycle.control, p_now)

@@ -20,6 +20,7 @@ import torch
 
 from ado_gym.config import SimConfig
 from ado_gym.dynamics.terrain_map import TerrainMap
+from ado_gym.planning.budgets import BudgetedMPPI
 from ado_gym.planning.costs import CostWeights, PathCost
 from ado_gym.planning.mppi import MPPI, MPPIConfig, PlanResult
 from ado_gym.planning.path import PathField, ReferencePath
@@ -52,6 +53,8 @@ class ClosedLoop:
         mppi: planner config (``MPPIConfig.paper()`` or ``.fast()``).
         weights: cost weights.
         terrain: the map the models read (default: the privileged course map).
+        budgets: (K, H) pairs: plan at the budget ``cycle`` names (``BudgetedMPPI``,
+            the joint action) instead of at ``mppi``'s own K and H.
     """
 
     def __init__(
@@ -61,10 +64,12 @@ class ClosedLoop:
         mppi: MPPIConfig | None = None,
         weights: CostWeights | None = None,
         terrain: TerrainMap | None = None,
+        budgets=None,
     ) -> None:
         self.world = world
         self.library = list(library)
-        self.planner = MPPI(mppi or MPPIConfig.paper())
+        mppi = mppi or MPPIConfig.paper()
+        self.planner = MPPI(mppi) if budgets is None else BudgetedMPPI(mppi, budgets)
         # the warm-start shift and the replay windows assume the planner's step is the models'
         for model in self.library:
             if model.config.dt != self.planner.config.model_dt:
@@ -101,17 +106,22 @@ class ClosedLoop:
         self._s = self.progress()[0]
         return self.world.state()
 
-    def cycle(self, model_index: int, latency=0.0) -> Cycle:
+    def cycle(self, model_index: int, latency=0.0, budget: int | None = None) -> Cycle:
         """Plan with model ``model_index`` and advance the world by one control cycle.
 
         Args:
             latency: time (s) between reading the state and the command taking effect,
                 or a callable ``(model_index, plan_time_s) -> s`` (a ``LatencyModel.of``).
+            budget: index of the (K, H) budget to plan at (with ``budgets`` only).
         """
         if not 0 <= model_index < len(self.library):
             raise ValueError(
                 f"model index must be in [0, {len(self.library) - 1}], got {model_index!r}"
             )
+        if budget is not None:
+            if not isinstance(self.planner, BudgetedMPPI):
+                raise ValueError("a budget needs a ClosedLoop built with budgets")
+            self.planner.budget = budget
         state = self.world.state()
         self.cost.s0 = self.progress()[0]
         plan = self.planner.plan(

@@ -74,3 +74,36 @@ class MPPIConfig:
 
 
 PRESETS = {"paper": MPPIConfig.paper, "fast": MPPIConfig.fast}
+
+
+#: The joint action's default budgets, (K, H), cheapest K first within each horizon; the
+#: last is the paper's planner (K = 2000, H = 30).
+DEFAULT_BUDGETS = tuple((k, h) for h in (15, 30) for k in (250, 500, 1000, 2000))
+#: Most budgets in one env (each keeps a planner).
+MAX_BUDGETS = 64
+
+
+def check_budgets(budgets) -> tuple[tuple[int, int], ...]:
+    """``budgets`` as a tuple of distinct (K, H) int pairs, 1 <= K <= ``MAX_SAMPLES``,
+    1 <= H <= ``MAX_HORIZON``; ``"default"`` is ``DEFAULT_BUDGETS``.
+
+    Raises:
+        ConfigError: naming the bad entry.
+    """
+    if budgets == "default":
+        return DEFAULT_BUDGETS
+    example = 'e.g. [[250, 15], [2000, 30]] or "default"'
+    if isinstance(budgets, str) or not isinstance(budgets, (list, tuple)):
+        raise ConfigError(f"budgets must be a list of [K, H] pairs, {example}; got {budgets!r}")
+    if not 1 <= len(budgets) <= MAX_BUDGETS:
+        raise ConfigError(f"budgets: give 1 to {MAX_BUDGETS} [K, H] pairs, got {len(budgets)}")
+    out = []
+    for b in budgets:
+        if isinstance(b, str) or not isinstance(b, (list, tuple)) or len(b) != 2:
+            raise ConfigError(f"budgets: each entry is a [K, H] pair, {example}; got {b!r}")
+        k = check_number("budgets K (samples)", b[0], 1, MAX_SAMPLES, integer=True)
+        h = check_number("budgets H (horizon)", b[1], 1, MAX_HORIZON, integer=True)
+        out.append((int(k), int(h)))
+    if len(set(out)) != len(out):
+        raise ConfigError(f"budgets: each [K, H] pair once, got {out}")
+    return tuple(out)

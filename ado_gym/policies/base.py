@@ -15,12 +15,15 @@ parameters (minus those the name binds).
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import inspect
+import re
 from collections.abc import Mapping
 from typing import Protocol, runtime_checkable
 
+from ado_gym.entry_points import load_entry_point, parse_params, split_entry_point
 from ado_gym.errors import ConfigError
+
+__all__ = ["SELECTORS", "Selector", "SelectorEntry", "load_entry_point", "make_selector"]
 
 
 @runtime_checkable
@@ -100,44 +103,6 @@ def selector_names() -> list[str]:
     return sorted(SELECTORS)
 
 
-def load_entry_point(entry_point: str):
-    """The object ``"package.module:attribute[.attribute]"`` names (imports the module).
-
-    Raises:
-        ConfigError: a malformed string, a module that does not import, or a missing
-            attribute.
-    """
-    module_name, sep, attr = entry_point.partition(":")
-    if not sep or not module_name or not attr:
-        raise ConfigError(
-            f"entry point {entry_point!r} must be 'package.module:attribute', "
-            "e.g. 'my_pkg.selectors:MySelector'"
-        )
-    try:
-        obj = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise ConfigError(
-            f"entry point {entry_point!r}: cannot import {module_name} ({exc})"
-        ) from exc
-    for part in attr.split("."):
-        try:
-            obj = getattr(obj, part)
-        except AttributeError:
-            raise ConfigError(
-                f"entry point {entry_point!r}: {module_name} has no attribute {attr!r}"
-            ) from None
-    return obj
-
-
-def _parse_value(text: str):
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            pass
-    return text
-
-
 def parameters(entry: SelectorEntry) -> dict:
     """{spec key: default} of the parameters a selector takes (its factory's keyword
     parameters, less the bound ones, under their spec keys). Imports the factory."""
@@ -150,21 +115,24 @@ def parameters(entry: SelectorEntry) -> dict:
     return out
 
 
+#: ``fixed-mN`` for any N >= 1: always model N - 1 (a plug-in fourth model is ``fixed-m4``).
+_FIXED = re.compile(r"fixed-m([1-9][0-9]*)")
+
+
 def _split_spec(spec: str) -> tuple[str, SelectorEntry, str]:
     """(name, entry, parameter text) of a spec: a registered name or an entry point."""
     name, _, params = spec.partition(":")
     if name in SELECTORS:
         return name, SELECTORS[name], params
-    attr, _, params = params.partition(":")
-    if (
-        name.replace(".", "_").isidentifier()
-        and attr
-        and all(part.isidentifier() for part in attr.split("."))
-    ):
-        return f"{name}:{attr}", SelectorEntry(f"{name}:{attr}"), params
+    fixed = _FIXED.fullmatch(name)
+    if fixed:
+        return name, _fixed(int(fixed[1]) - 1), params
+    split = split_entry_point(spec)
+    if split is not None:
+        return split[0], SelectorEntry(split[0]), split[1]
     raise ConfigError(
         f"unknown selector {name!r}; valid selectors: {', '.join(selector_names())}, "
-        "or an entry point 'package.module:Class[:key=value,...]'"
+        "fixed-mN for model N, or an entry point 'package.module:Class[:key=value,...]'"
     )
 
 
@@ -183,16 +151,8 @@ def make_selector(spec: str) -> Selector:
     name, entry, params = _split_spec(spec)
     accepted = parameters(entry)
     factory = load_entry_point(entry.entry_point)
-    kwargs = {}
     if entry.positional and params and "=" not in params:
-        kwargs[entry.positional] = params
+        kwargs = {entry.positional: params}
     else:
-        for item in filter(None, params.split(",")):
-            key, eq, value = item.partition("=")
-            if not eq:
-                raise ConfigError(f"selector parameter {item!r} must be key=value")
-            if key not in accepted:
-                valid = ", ".join(accepted) or "(none)"
-                raise ConfigError(f"selector {name!r} has no parameter {key!r}; valid: {valid}")
-            kwargs[entry.aliases.get(key, key)] = _parse_value(value)
+        kwargs = parse_params(f"selector {name!r}", params, accepted, entry.aliases)
     return factory(**entry.bound, **kwargs)
