@@ -714,6 +714,75 @@ def _cmd_learning_curve(args) -> int:
     return 0
 
 
+def budget_pair(text: str):
+    """An argparse type: ``KxH`` (e.g. ``250x15``) -> (K, H), or ``default``."""
+    from ado_gym.planning.config import check_budgets
+
+    if text == "default":
+        return text
+    k, sep, h = text.partition("x")
+    try:
+        return check_budgets([[int(k), int(h)]])[0]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"a budget is KxH (samples x horizon, e.g. 250x15) or 'default', got {text!r}"
+        ) from None
+
+
+budget_pair.__name__ = "KxH"
+
+
+def _model_options(p, func: Callable) -> None:
+    """--models of the commands that build a library (specs: names or entry points)."""
+    p.add_argument(
+        "--models",
+        nargs="+",
+        default=list(default_of(func, "models")),
+        help="model specs: M1, M2, M3 or package.module:ModelClass[:key=value,...]",
+    )
+
+
+def _opts_models(p):
+    from ado_gym.dynamics.library import load_library
+
+    _model_options(p, load_library)
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+
+def _cmd_models(args) -> int:
+    from ado_gym.dynamics.library import load_library, reads_terrain
+    from ado_gym.orchestration.latency import LatencyModel
+
+    library = load_library(models=args.models)  # every model built, checked and probed
+    try:
+        latency = LatencyModel.for_library("jetson", library).nominal_s
+    except AdoGymError:
+        latency = [getattr(m, "latency_ms", None) for m in library]
+        latency = [None if ms is None else ms / 1000 for ms in latency]
+    rows = [
+        {
+            "index": i,
+            "name": m.name,
+            "spec": spec,
+            "latency_ms": None if s is None else round(1000 * s, 3),
+            "reads_terrain": reads_terrain(m),
+            "description": getattr(m, "description", ""),
+        }
+        for i, (spec, m, s) in enumerate(zip(args.models, library, latency, strict=True))
+    ]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    for r in rows:
+        ms = "no latency_ms" if r["latency_ms"] is None else f"{r['latency_ms']:g} ms"
+        terrain = "reads the terrain classes" if r["reads_terrain"] else "heights only"
+        print(f"{r['index']}  {r['name']:<8} {r['spec']}  ({ms} nominal, {terrain})")
+        if r["description"]:
+            print(f"   {r['description']}")
+    print(f"{len(rows)} models: each passed the rollout protocol probe")
+    return 0
+
+
 def _opts_profile(p):
     from ado_gym.orchestration.profile import profile_models
     from ado_gym.planning.config import PRESETS
@@ -726,13 +795,32 @@ def _opts_profile(p):
         default=default_of(profile_models, "repeats"),
         help="plans timed per model, in [1, 10000]",
     )
+    _model_options(p, profile_models)
+    p.add_argument(
+        "--budgets",
+        nargs="+",
+        type=budget_pair,
+        default=None,
+        help="also time these MPPI budgets, KxH (e.g. 250x15 2000x30) or 'default' (the "
+        "joint action's eight)",
+    )
 
 
 def _cmd_profile(args) -> int:
     from ado_gym.orchestration.profile import write_profile
 
-    result = write_profile(args.out, preset=args.preset, repeats=args.repeats)
+    budgets = args.budgets
+    if budgets is not None and "default" in budgets:
+        from ado_gym.planning.config import DEFAULT_BUDGETS
+
+        budgets = [*DEFAULT_BUDGETS, *(b for b in budgets if b != "default")]
+    result = write_profile(
+        args.out, preset=args.preset, repeats=args.repeats, models=args.models, budgets=budgets
+    )
     print(json.dumps(result["median_ms"]))
+    if "budget_ms" in result:
+        print(json.dumps(result["budget_ms"]))
+        print(f"fixed share of a plan's time (budget_scale): {result['fixed_share']}")
     print(f"wrote {args.out}; use it with latency='profile:{args.out}'")
     return 0
 
@@ -745,6 +833,7 @@ COMMANDS = {
     "collect": "drive exploratorily and record a dynamics dataset",
     "train-models": "train M2 and M3 from a collected dataset",
     "eval-models": "held-out accuracy of M1, M2, M3 per terrain class",
+    "models": "list a model library and check plug-ins (protocol probe, latency, terrain use)",
     "drive": "drive a course start to goal with a model or selector",
     "drive-table": "closed-loop results of selectors over seeds",
     "train-perception": "fit the camera terrain classifier (PCA + GMM) on simulated images",

@@ -18,6 +18,7 @@ import re
 import sys
 
 import ado_gym
+from ado_gym.dynamics.library import DEFAULT_MODELS, load_library
 from ado_gym.envs.config import EnvConfig
 from ado_gym.errors import ConfigError
 from ado_gym.eval.logs import LogError, read_log, write_log
@@ -56,13 +57,16 @@ def check_env_kwargs(env_id: str, env_kwargs: dict | None) -> None:
     """The env's settings, checked in this process before any worker builds a world.
 
     Raises:
-        ConfigError: an unknown env id, kwargs that are not a JSON object, or a bad key.
+        ConfigError: an unknown env id, kwargs that are not a JSON object, a bad key, or
+            a plug-in model that does not build or breaks the rollout protocol.
     """
     if env_id not in ado_gym.ENV_SPECS:
         raise ConfigError(f"unknown env {env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}")
     if env_kwargs is not None and not isinstance(env_kwargs, dict):
         raise ConfigError(f"env kwargs must be a JSON object, got {env_kwargs!r}")
-    EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[env_id], **(env_kwargs or {})})
+    cfg = EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[env_id], **(env_kwargs or {})})
+    if cfg.models != DEFAULT_MODELS:  # plug-ins: built and probed here, not in every worker
+        load_library(models=cfg.models)
 
 
 def plan_jobs(

@@ -72,21 +72,47 @@ def compare(
     for s in selectors:
         mine = [logs[j.path] for j in jobs if j.selector == s and logs[j.path] is not None]
         row = summarize(s, [meta for _, meta in mine])
-        actions = np.concatenate([a["action"] for a, _ in mine]) if mine else np.zeros(0, int)
-        n = len(mine[0][0]["model_latency_ms"]) if mine else 3
-        row["model_share"] = (np.bincount(actions, minlength=n) / max(len(actions), 1)).tolist()
+        row.update(shares([arrays for arrays, _ in mine]))
         rows.append(row)
     write_outputs(rows, [lg for lg in logs.values() if lg is not None], out, env_id)
     return rows
 
 
+def shares(logs: list[dict]) -> dict:
+    """The share of decisions per model (``model_share``, with ``model_names``) and, for
+    joint-action logs, per budget (``budget_share``, with ``budget_names`` "KxH")."""
+    if not logs:
+        return {"model_share": [], "model_names": []}
+    names = [str(n) for n in logs[0]["model_names"]]
+    actions = np.concatenate([a["action"] for a in logs]).astype(np.int64)
+    total = max(len(actions), 1)
+    out = {
+        "model_share": (np.bincount(actions, minlength=len(names)) / total).tolist(),
+        "model_names": names,
+    }
+    if all("budget" in a for a in logs):
+        pairs = np.asarray(logs[0]["budgets"]).reshape(-1, 2)
+        budget = np.concatenate([a["budget"] for a in logs]).astype(np.int64)
+        out["budget_share"] = (np.bincount(budget, minlength=len(pairs)) / total).tolist()
+        out["budget_names"] = [f"{k}x{h}" for k, h in pairs]
+    return out
+
+
 def rows_to_csv(rows: list[dict]) -> str:
+    """The summary rows as CSV; shares as space-separated fractions in the order of the
+    ``model_names`` (and ``budget_names``) columns."""
     keys = ["selector", "episodes"] + [x for k, _, _ in COLUMNS for x in (k, f"{k}_ci")]
+    joint = any("budget_share" in r for r in rows)
+    shares_ = ["model_share", "model_names"] + (["budget_share", "budget_names"] if joint else [])
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(keys + ["model_share"])
+    w.writerow(keys + shares_)
     for r in rows:
-        w.writerow([r[k] for k in keys] + [" ".join(f"{v:.4f}" for v in r["model_share"])])
+        cells = []
+        for key in shares_:
+            values = r.get(key, [])
+            cells.append(" ".join(f"{v:.4f}" if key.endswith("share") else v for v in values))
+        w.writerow([r[k] for k in keys] + cells)
     return buf.getvalue()
 
 

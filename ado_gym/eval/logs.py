@@ -18,6 +18,10 @@ cost of replaying each model on one window and ``inactive_every`` (the replay sc
 with them the sweep charges each choice its own overhead). ``meta`` is a JSON string:
 env id, env kwargs, selector, seed, episode metrics.
 
+Joint-action logs add ``budget`` (T,) the budget index of each decision, ``budgets``
+(B, 2) the (K, H) pairs and ``budget_latency_ms`` (B, n) each pair's nominal latency
+(``model_latency_ms`` is then the reference budget's).
+
 Files are written atomically and read without pickle; a file that cannot be read
 raises ``LogError`` naming it.
 """
@@ -67,9 +71,23 @@ class LogRecorder:
     """Collects one episode's arrays step by step (used by ``runner.run_episode``)."""
 
     def __init__(
-        self, model_latency_ms, model_names, replay_ms=None, inactive_every: int = 5
+        self,
+        model_latency_ms,
+        model_names,
+        replay_ms=None,
+        inactive_every: int = 5,
+        budgets=None,
+        budget_latency_ms=None,
     ) -> None:
         self.rows: dict[str, list] = {k: [] for k in STEP_KEYS + CYCLE_KEYS}
+        self.budgets = None if budgets is None else np.asarray(budgets, np.int64).reshape(-1, 2)
+        if self.budgets is not None:
+            self.rows["budget"] = []
+            self.budget_latency_ms = (
+                np.zeros((len(self.budgets), len(model_names)))
+                if budget_latency_ms is None
+                else np.asarray(budget_latency_ms, np.float64)
+            )
         self.model_latency_ms = np.asarray(model_latency_ms, np.float64)
         self.model_names = np.asarray(model_names, dtype=str)
         self.replay_ms = (
@@ -85,6 +103,8 @@ class LogRecorder:
         for key in ("competence", "competence_map", "terrain_now", "terrain_ahead", "vehicle"):
             r[key].append(np.asarray(obs[key], np.float32))
         r["action"].append(int(action))
+        if self.budgets is not None:
+            r["budget"].append(int(info["active_budget"]))
         r["errors"].append(np.asarray(info["errors"], np.float64))
         r["reward"].append(float(reward))
         r["latency_ms"].append(float(info["latency_ms"]))
@@ -109,6 +129,9 @@ class LogRecorder:
         out["model_names"] = self.model_names
         out["replay_ms"] = self.replay_ms
         out["inactive_every"] = np.asarray(self.inactive_every)
+        if self.budgets is not None:
+            out["budgets"] = self.budgets
+            out["budget_latency_ms"] = self.budget_latency_ms
         return out
 
 
@@ -153,13 +176,14 @@ def read_log(path: str) -> tuple[dict[str, np.ndarray], dict]:
             f"log {path} is incomplete (missing {missing or ['meta.metrics']}); "
             "delete it and rerun the command"
         )
-    lengths = {k: len(arrays[k]) if arrays[k].ndim else -1 for k in STEP_KEYS}
+    step_keys = STEP_KEYS + (("budget",) if "budget" in arrays else ())
+    lengths = {k: len(arrays[k]) if arrays[k].ndim else -1 for k in step_keys}
     if len(set(lengths.values())) != 1:
         raise LogError(
             f"log {path} has step arrays of different lengths {lengths}; {HOW_TO_REBUILD}"
         )
     cycles = len(arrays["states"]) if arrays["states"].ndim else -1
-    for key in STEP_KEYS + CYCLE_KEYS:
+    for key in step_keys + CYCLE_KEYS:
         width = {"states": 12, "controls": 2}.get(key)
         shape = (cycles, width) if width else None
         if key in CYCLE_KEYS and not width:

@@ -72,7 +72,9 @@ def format_cell(mean: float, ci: float, digits: int) -> str:
 
 
 def format_table(rows: list[dict]) -> str:
-    """Markdown table of summary rows (mean ± 95 % CI over episodes)."""
+    """Markdown table of summary rows (mean ± 95 % CI over episodes), with the model share
+    (the models named in the header when the rows share a library) and, for rows of a
+    joint-action env, the budgets used."""
     digits = {
         "traversal_s": 1,
         "error": 3,
@@ -81,12 +83,26 @@ def format_table(rows: list[dict]) -> str:
         "success": 2,
         "return": 1,
     }
-    head = "| selector | episodes | " + " | ".join(t for _, _, t in COLUMNS) + " | model share |"
-    lines = [head, "|---|---:|" + "---:|" * len(COLUMNS) + "---|"]
+    names = {tuple(r.get("model_names", ())) for r in rows}
+    share_title = "model share"
+    if len(names) == 1 and next(iter(names)):
+        share_title += " " + " / ".join(next(iter(names)))
+    joint = any("budget_share" in r for r in rows)
+    head = "| selector | episodes | " + " | ".join(t for _, _, t in COLUMNS) + f" | {share_title} |"
+    head += " budget share |" if joint else ""
+    lines = [head, "|---|---:|" + "---:|" * len(COLUMNS) + "---|" + ("---|" if joint else "")]
     for r in rows:
         cells = [format_cell(r[k], r[f"{k}_ci"], digits[k]) for k, _, _ in COLUMNS]
         share = " / ".join(f"{v:.0%}" for v in r.get("model_share", []))
-        lines.append(
-            f"| {r['selector']} | {r['episodes']} | " + " | ".join(cells) + f" | {share} |"
-        )
+        line = f"| {r['selector']} | {r['episodes']} | " + " | ".join(cells) + f" | {share} |"
+        if joint:
+            line += f" {format_budget_share(r)} |"
+        lines.append(line)
     return "\n".join(lines)
+
+
+def format_budget_share(row: dict) -> str:
+    """``"250x15 62%, 2000x30 38%"``: the budgets a row used, in budget order (1 % or more)."""
+    pairs = zip(row.get("budget_names", []), row.get("budget_share", []), strict=True)
+    used = [f"{name} {share:.0%}" for name, share in pairs if share >= 0.005]
+    return ", ".join(used) or "-"

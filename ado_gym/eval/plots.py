@@ -12,7 +12,7 @@ import re
 
 import numpy as np
 
-from ado_gym.terrain.render import MODEL_RGB, TopDownView, save_rgb
+from ado_gym.terrain.render import TopDownView, model_rgb, save_rgb
 
 
 def short_label(spec: str) -> str:
@@ -181,7 +181,7 @@ def plot_pareto(by_mode, operating: dict | None = None, max_points: int = 20000,
         )
     first = next(iter(by_mode.values()))
     for i, (name, ep) in enumerate(first.endpoints.items()):
-        rgb = np.array(MODEL_RGB[i % len(MODEL_RGB)]) / 255
+        rgb = np.array(model_rgb(i)) / 255
         ax.plot(ep.inference_ms, ep.error, "s", ms=9, color=rgb, mec="black", label=f"{name} alone")
     ax.plot(
         first.oracle.inference_ms,

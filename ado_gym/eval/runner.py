@@ -21,6 +21,7 @@ class EpisodeRecord:
         selector, seed: what ran. metrics: the env's ``episode_metrics``.
         xy: (T, 2) driven positions at the control rate. models: (T - 1,) model per segment.
         actions: (steps,) model chosen per decision. errors: (steps, n) latest e_i per model.
+        budgets: (steps,) budget index per decision on a joint-action env, else None.
         terrain: (steps,) class under the robot. progress_m: (steps,) arc length reached.
         log: the per-step arrays of ``eval.logs`` when recorded, else None.
     """
@@ -36,6 +37,7 @@ class EpisodeRecord:
     progress_m: np.ndarray
     switches: list = dataclasses.field(default_factory=list)
     log: dict | None = None
+    budgets: np.ndarray | None = None
 
 
 def run_episode(
@@ -62,16 +64,22 @@ def run_episode(
             base.model_names,
             [1000 * r for r in base.latency.replay_s],
             base.config.inactive_every,
+            budgets=base.budgets,
+            budget_latency_ms=(
+                None if base.latency.budget_s is None else 1000 * np.asarray(base.latency.budget_s)
+            ),
         )
-    actions, errors, terrain, progress = [], [], [], []
+    actions, errors, terrain, progress, budgets = [], [], [], [], []
     steps = 0
     while True:
-        action = int(selector.select(obs, info))
+        action = selector.select(obs, info)  # a model index, or (model, budget)
+        action = int(action) if np.ndim(action) == 0 else np.asarray(action)
         next_obs, reward, terminated, truncated, info = env.step(action)
         selector.update(obs, action, reward, next_obs, info)
         if recorder is not None:
-            recorder.add(obs, action, reward, info)
-        actions.append(action)
+            recorder.add(obs, info["active_model"], reward, info)
+        actions.append(info["active_model"])
+        budgets.append(info.get("active_budget"))
         errors.append(info["errors"])
         terrain.append(info["terrain_class"])
         progress.append(info["progress_m"])
@@ -94,4 +102,5 @@ def run_episode(
         progress_m=np.asarray(progress),
         switches=switches,
         log=recorder.arrays() if recorder is not None else None,
+        budgets=None if base.budgets is None else np.asarray(budgets),
     )

@@ -2,11 +2,15 @@
 
 Writes ``{"median_ms": {"M1": ..., ...}, "preset": ..., ...}``, the format
 ``LatencyModel("profile:PATH")`` reads, so a run can charge the robot the
-latencies this CPU really has instead of the paper's Jetson figures.
+latencies this CPU really has instead of the paper's Jetson figures. ``models`` profiles
+another library (plug-ins included); ``budgets`` adds the median per (K, H) budget
+(``budget_ms``, keys ``"KxH"``) and the fixed share of ``latency.budget_scale`` fitted to
+them (``fixed_share``), for the joint action.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import platform
 import statistics
@@ -16,40 +20,73 @@ import torch
 
 from ado_gym.config import check_choice, check_number
 from ado_gym.dynamics.base import YAW, X, Y
-from ado_gym.dynamics.library import load_library
+from ado_gym.dynamics.library import DEFAULT_MODELS, load_library
 from ado_gym.dynamics.terrain_map import TerrainMap
 from ado_gym.io import atomic_write_text
 from ado_gym.orchestration.counterfactual import CounterfactualReplay
 from ado_gym.orchestration.history import History
+from ado_gym.orchestration.latency import budget_key, fit_fixed_share
 from ado_gym.perception.pipeline import Perception
 from ado_gym.planning.closed_loop import ClosedLoop
+from ado_gym.planning.config import check_budgets
 from ado_gym.planning.costs import PathCost
 from ado_gym.planning.mppi import MPPI, PRESETS, MPPIConfig
 from ado_gym.sim.world import World
 from ado_gym.terrain.courses import make_course
 
 
-def profile_models(preset: str = "paper", repeats: int = 20, course: str = "testbed") -> dict:
-    """Median planning time (ms) per model of the shipped library, and ADO's overheads.
+def profile_models(
+    preset: str = "paper",
+    repeats: int = 20,
+    course: str = "testbed",
+    models=DEFAULT_MODELS,
+    budgets=None,
+) -> dict:
+    """Median planning time (ms) per model of a library, and ADO's overheads.
+
+    Args:
+        models: model specs (``dynamics.library``), default M1, M2, M3.
+        budgets: (K, H) pairs or ``"default"`` (the joint action's) to time as well; the
+            preset's own budget is always among them.
 
     Raises:
-        ConfigError: an unknown preset or ``repeats`` outside 1 .. 10000 (before any work).
+        ConfigError: an unknown preset, ``repeats`` outside 1 .. 10000, bad budgets or a
+            bad model (before any timing).
     """
     check_choice("--preset", preset, tuple(PRESETS))
     check_number("--repeats", repeats, 1, 10_000, integer=True)
+    config = PRESETS[preset]()
+    reference = (config.samples, config.horizon)
+    if budgets is not None:
+        budgets = tuple(dict.fromkeys((*check_budgets(budgets), reference)))
+    library = load_library(models=models)
     c = make_course(course)
     terrain = TerrainMap.from_course(c)
     cost = PathCost.for_course(c, terrain)
     state = torch.zeros(12)
     state[X], state[Y], state[YAW] = c.start
-    out = {}
-    library = load_library()
-    for model in library:
-        mppi = MPPI(PRESETS[preset]())
+
+    def median_ms(model, mppi_config) -> float:
+        mppi = MPPI(mppi_config)
         times = [mppi.plan(state, model, terrain, cost).time_s for _ in range(repeats + 3)][3:]
-        out[model.name] = round(1000 * statistics.median(times), 3)
+        return round(1000 * statistics.median(times), 3)
+
+    out = {"median_ms": {model.name: median_ms(model, config) for model in library}}
+    if budgets is not None:
+        out["budget_ms"] = {
+            budget_key(b): {
+                m.name: (
+                    out["median_ms"][m.name]
+                    if b == reference
+                    else median_ms(m, dataclasses.replace(config, samples=b[0], horizon=b[1]))
+                )
+                for m in library
+            }
+            for b in budgets
+        }
+        out["fixed_share"] = round(fit_fixed_share(out["budget_ms"], reference), 4)
     return {
-        "median_ms": out,
+        **out,
         "overhead_ms": _overheads(c, library, repeats),
         "preset": preset,
         "repeats": repeats,

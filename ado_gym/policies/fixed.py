@@ -25,7 +25,7 @@ class FixedSelector:
         pass
 
     def select(self, obs: dict, info: dict) -> int:
-        n = int(np.asarray(obs["active_model"]).shape[-1])
+        n = int(np.asarray(obs.get("active_model", ())).shape[-1] or self.index + 1)
         if self.index >= n:
             raise ConfigError(
                 f"{self.name}: the env has {n} models, so the fixed selectors are "

@@ -6,7 +6,8 @@ whatever code they put in it. This module reads only two entries of the zip:
 
 - ``ado_gym_policy.json``: a plain JSON description (``describe``): format and
   version, algorithm, SB3 policy class name, observation space (per key: shape,
-  dtype, bounds), number of actions, policy keyword arguments (JSON values only);
+  dtype, bounds), number of actions (``n``; ``nvec`` for the joint action's
+  ``MultiDiscrete``), policy keyword arguments (JSON values only);
 - ``policy.pth``: the policy's ``state_dict``, read with ``torch.load(weights_only=True)``
   (tensors and plain containers only, no code).
 
@@ -85,8 +86,11 @@ def describe(algo: str, model) -> dict:
 
     policy = model.policy
     obs = policy.observation_space
-    if not isinstance(obs, spaces.Dict) or not isinstance(policy.action_space, spaces.Discrete):
-        raise ValueError("only Dict observations and Discrete actions are described")
+    act = policy.action_space
+    if not isinstance(obs, spaces.Dict) or not isinstance(
+        act, (spaces.Discrete, spaces.MultiDiscrete)
+    ):
+        raise ValueError("only Dict observations and Discrete or MultiDiscrete actions")
     _policy_class(algo, type(policy).__name__)  # raises unless it is a class load_policy builds
     plain = {}
     for key, value in (model.policy_kwargs or {}).items():
@@ -112,7 +116,11 @@ def describe(algo: str, model) -> dict:
             }
             for k, s in obs.spaces.items()
         },
-        "action_space": {"n": int(policy.action_space.n)},
+        "action_space": (
+            {"n": int(act.n)}
+            if isinstance(act, spaces.Discrete)
+            else {"nvec": [int(v) for v in act.nvec]}
+        ),
         "policy_kwargs": plain,
     }
 
@@ -200,14 +208,20 @@ def _space(desc: dict):
         boxes[key] = spaces.Box(
             bounds[0].astype(dtype), bounds[1].astype(dtype), tuple(shape), dtype
         )
-    n = (
-        desc.get("action_space", {}).get("n")
-        if isinstance(desc.get("action_space"), dict)
-        else None
-    )
-    if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 64):
+    act = desc.get("action_space")
+    act = act if isinstance(act, dict) else {}
+
+    def count(v) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 64
+
+    if "nvec" in act:  # the joint action: MultiDiscrete([models, budgets])
+        nvec = act["nvec"]
+        if not (isinstance(nvec, list) and 1 <= len(nvec) <= 4 and all(map(count, nvec))):
+            raise ValueError("action_space.nvec must be a list of 1 to 4 ints in 1..64")
+        return spaces.Dict(boxes), spaces.MultiDiscrete(nvec)
+    if not count(act.get("n")):
         raise ValueError("action_space.n must be an int in 1..64")
-    return spaces.Dict(boxes), spaces.Discrete(n)
+    return spaces.Dict(boxes), spaces.Discrete(act["n"])
 
 
 def _kwargs(desc: dict) -> dict:

@@ -86,9 +86,11 @@ class SB3Selector:
         pass
 
     def check_space(self, observation_space) -> None:
-        """Raise ConfigError if the policy was trained on a different observation layout."""
+        """Raise ConfigError unless the env gives every observation the policy was trained
+        on, in the same shape (extra keys, e.g. a joint-action env's budget keys, are
+        ignored: a model-only policy then runs at the env's reference budget)."""
         want, have = self.observation_space, observation_space
-        if set(want.spaces) != set(have.spaces) or any(
+        if not set(want.spaces) <= set(have.spaces) or any(
             want[k].shape != have[k].shape for k in want.spaces
         ):
             raise ConfigError(
@@ -97,11 +99,13 @@ class SB3Selector:
                 f"gives { {k: s.shape for k, s in have.spaces.items()} }"
             )
 
-    def select(self, obs: dict, info: dict) -> int:
+    def select(self, obs: dict, info: dict):
+        """The model index, or (model, budget) for a policy trained on the joint action."""
         action, _ = self.policy.predict(
             {k: np.asarray(obs[k]) for k in self.observation_space.spaces}, deterministic=True
         )
-        return int(np.asarray(action).reshape(-1)[0])
+        action = np.asarray(action).reshape(-1)
+        return action.astype(np.int64) if action.size > 1 else int(action[0])
 
     def update(self, obs, action, reward, next_obs, info) -> None:
         pass

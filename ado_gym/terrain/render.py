@@ -19,8 +19,26 @@ from ado_gym.terrain.texture import paint_texture
 PATH_RGB = (255, 255, 255)
 START_RGB = (40, 200, 255)
 GOAL_RGB = (255, 60, 60)
-#: RGB per model of the library: M1 green, M2 blue, M3 red (the paper's Fig. 1 colours).
-MODEL_RGB = ((40, 200, 60), (40, 110, 255), (230, 40, 40))
+#: RGB per model of the library: M1 green, M2 blue, M3 red (the paper's Fig. 1 colours),
+#: then, for larger libraries, orange, purple, cyan, magenta, brown, olive and grey
+#: (``model_rgb`` cycles through them beyond ten models).
+MODEL_RGB = (
+    (40, 200, 60),
+    (40, 110, 255),
+    (230, 40, 40),
+    (255, 150, 0),
+    (150, 60, 200),
+    (0, 200, 210),
+    (230, 60, 180),
+    (140, 90, 40),
+    (150, 150, 40),
+    (128, 128, 128),
+)
+
+
+def model_rgb(index: int) -> tuple[int, int, int]:
+    """The colour of model ``index`` of the library (``MODEL_RGB``, cycled)."""
+    return MODEL_RGB[int(index) % len(MODEL_RGB)]
 
 
 #: Longest side of a top-down picture, pixels (an 8 m course at 60 px/m is 480).
@@ -122,7 +140,7 @@ class TopDownView:
         """Draw a driven path coloured by the model in use: segment i (``xy[i]`` to
         ``xy[i + 1]``, m) in ``MODEL_RGB[models[i]]``; ``xy`` may have extra points."""
         if len(models):
-            colours = np.array([MODEL_RGB[int(m) % len(MODEL_RGB)] for m in models])
+            colours = np.array([model_rgb(m) for m in models])
             self.draw_segments(img, np.asarray(xy)[: len(models) + 1], colours, thickness)
         return img
 

@@ -149,6 +149,11 @@ def load_sweep_logs(items) -> list[dict]:
             "the logs come from different env settings (env id, kwargs, reset "
             f"options): {'; '.join(groups)}; sweep one setting at a time"
         )
+    if any("budget" in arrays for arrays, _ in read):
+        raise ArtifactError(
+            "these logs come from a joint-action env (model, MPPI budget); the sweep "
+            "replays ADO's choice of model at one budget: sweep logs of a model-only env"
+        )
     logs = [with_replay_costs(arrays, meta) for arrays, meta in read]
     if any(not np.any(a["model_latency_ms"]) for a in logs):
         raise ArtifactError(
@@ -175,7 +180,10 @@ def run_sweep(
         raise ConfigError(f"mode must be 'both' or one of {MODES}, got {mode!r}")
     logs = load_sweep_logs(items)
     modes = MODES if mode == "both" else (mode,)
+    names = [str(n) for n in logs[0]["model_names"]]
     written = write_sweep(
-        [sweep(logs, m) for m in modes], out_dir, max_inference_ms=max_inference_ms
+        [sweep(logs, m, model_names=names) for m in modes],
+        out_dir,
+        max_inference_ms=max_inference_ms,
     )
     return written, len(logs)
