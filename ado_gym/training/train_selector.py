@@ -118,7 +118,13 @@ class TrainConfig:
             )
         if not isinstance(self.env_kwargs, dict):
             raise ConfigError(f"env_kwargs: must be an object, got {self.env_kwargs!r}")
-        EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[self.env_id], **self.env_kwargs})
+        env_cfg = EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[self.env_id], **self.env_kwargs})
+        if self.algo == "dqn" and env_cfg.budgets is not None:
+            # SB3's DQN takes Discrete actions only; the joint action is MultiDiscrete
+            raise ConfigError(
+                f"algo: dqn needs a Discrete action, and {self.env_id} with budgets has the "
+                "joint action MultiDiscrete([models, budgets]); use --algo ppo"
+            )
         if not isinstance(self.hyperparams, dict):
             raise ConfigError(f"hyperparams: must be an object, got {self.hyperparams!r}")
         unknown = sorted(set(self.hyperparams) - set(DEFAULT_HYPERPARAMS[self.algo]))

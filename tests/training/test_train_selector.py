@@ -103,3 +103,42 @@ def test_a_policy_for_other_observations_is_refused(ppo_run):
             sel.check_space(env.observation_space)
     finally:
         env.close()
+
+
+#: The joint action (model, budget) on the fast variant, with two cheap budgets.
+JOINT = "ADOOffroadJointFast-v1"
+JOINT_KWARGS = {"max_seconds": 2.0, "budgets": [[64, 10], [128, 15]]}
+
+
+def test_ppo_trains_on_the_joint_action_from_the_command_line(tmp_path, capsys):
+    from ado_gym.cli import main
+
+    out = str(tmp_path / "joint")
+    args = ["train-selector", "--env", JOINT, "--timesteps", "32", "--n-envs", "1"]
+    args += ["--env-kwargs", json.dumps(JOINT_KWARGS), "--eval-freq", "0"]
+    args += ["--hyperparams", json.dumps({"n_steps": 16, "batch_size": 8, "n_epochs": 1})]
+    args += ["--checkpoint-freq", "0", "--no-progress", "--out", out]
+    assert main(args) == 0
+    assert f"ppo on {JOINT}: 32 steps" in capsys.readouterr().out
+    env = gym.make(JOINT, **JOINT_KWARGS)
+    try:
+        assert env.action_space == gym.spaces.MultiDiscrete([3, 2])
+        sel = make_selector(f"ppo:{out}/model.zip")
+        sel.check_space(env.observation_space)
+        obs, info = env.reset(seed=0)
+        action = sel.select(obs, info)
+        assert action.shape == (2,) and env.action_space.contains(action)
+        rec = run_episode(env, sel, seed=0)
+        assert set(rec.actions) <= {0, 1, 2} and set(rec.budgets) <= {0, 1}
+        assert len(rec.budgets) == len(rec.actions) > 0
+    finally:
+        env.close()
+
+
+def test_dqn_refuses_the_joint_action_in_one_line(capsys):
+    from ado_gym.cli import main
+
+    args = ["train-selector", "--algo", "dqn", "--env", JOINT, "--timesteps", "8"]
+    assert main([*args, "--env-kwargs", json.dumps(JOINT_KWARGS), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "dqn needs a Discrete action" in err and "ppo" in err
