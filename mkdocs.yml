@@ -16,6 +16,8 @@ nav:
   - ADO: ado.md
   - The environment: env.md
   - Selectors: selectors.md
+  - Models and selectors of your own: plugins.md
+  - "The joint action: model and budget": joint.md
   - Evaluation: evaluation.md
   - Benchmarks: benchmarks.md
   - Results: results.md

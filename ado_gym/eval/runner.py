@@ -10,6 +10,7 @@ import dataclasses
 
 import numpy as np
 
+from ado_gym.errors import AdoGymError
 from ado_gym.eval.logs import LogRecorder
 
 
@@ -73,8 +74,11 @@ def run_episode(
     steps = 0
     while True:
         action = selector.select(obs, info)  # a model index, or (model, budget)
-        action = int(action) if np.ndim(action) == 0 else np.asarray(action)
-        next_obs, reward, terminated, truncated, info = env.step(action)
+        action = np.asarray(action) if np.ndim(action) else action  # the env checks it
+        try:
+            next_obs, reward, terminated, truncated, info = env.step(action)
+        except AdoGymError as exc:  # a bad action: name the selector that chose it
+            raise AdoGymError(f"selector {selector.name!r} chose {action!r}: {exc}") from exc
         selector.update(obs, action, reward, next_obs, info)
         if recorder is not None:
             recorder.add(obs, info["active_model"], reward, info)

@@ -43,9 +43,10 @@ JETSON_MS = {"M1": 2.70, "M2": 12.5, "M3": 17.4}
 #: The MPPI budget (K samples, H steps) the Jetson figures were measured at.
 REFERENCE_BUDGET = (2000, 30)
 #: Share of a plan's time that does not grow with K H (sampling set-up, per-call and
-#: per-step overheads), for scaling a latency to another budget. Fitted by least squares
-#: to the shipped profile's per-budget medians (``ado-gym profile --budgets default``,
-#: ``fit_fixed_share``), M1-M3 pooled; a CPU figure, assumed for the Jetson too.
+#: per-step overheads), for scaling a latency to another budget. An assumed value: the
+#: shipped profile has no per-budget times. ``ado-gym profile --budgets default`` measures
+#: them and fits f by least squares (``fit_fixed_share``, M1-M3 pooled); a profile's
+#: fitted ``fixed_share`` replaces this one.
 FIXED_SHARE = 0.15
 #: A plug-in model's replay cost per window without a declared ``replay_ms``, as a share of
 #: its planning latency (the shipped profile: M1 0.11, M2 0.11, M3 0.07).

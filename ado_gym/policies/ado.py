@@ -26,7 +26,7 @@ class ADOSelector:
     budgets: counterfactual replay scores the model on the executed controls, which says
     nothing about how well a K x H plan would steer. So the score sees what a budget
     costs but not what it buys, and with gamma > 0 it always takes each model's cheapest
-    budget (docs/ado.md); ``budget=INDEX`` fixes the budget and selects the model only.
+    budget (docs/joint.md); ``budget=INDEX`` fixes the budget and selects the model only.
 
     Args:
         proactive: use the competence map and ``terrain_ahead``.

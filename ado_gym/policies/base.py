@@ -115,6 +115,9 @@ def parameters(entry: SelectorEntry) -> dict:
     return out
 
 
+#: What ``make_selector`` checks a built selector has (the ``Selector`` protocol).
+_PROTOCOL = ("name", "reset", "select", "update")
+
 #: ``fixed-mN`` for any N >= 1: always model N - 1 (a plug-in fourth model is ``fixed-m4``).
 _FIXED = re.compile(r"fixed-m([1-9][0-9]*)")
 
@@ -155,4 +158,12 @@ def make_selector(spec: str) -> Selector:
         kwargs = {entry.positional: params}
     else:
         kwargs = parse_params(f"selector {name!r}", params, accepted, entry.aliases)
-    return factory(**entry.bound, **kwargs)
+    selector = factory(**entry.bound, **kwargs)
+    missing = [m for m in _PROTOCOL if not hasattr(selector, m)]
+    if missing:
+        raise ConfigError(
+            f"selector {spec!r} built a {type(selector).__name__} without "
+            f"{', '.join(missing)}; a selector needs name, reset(seed), select(obs, info) "
+            "and update(obs, action, reward, next_obs, info) (docs/plugins.md)"
+        )
+    return selector

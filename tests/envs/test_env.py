@@ -202,6 +202,8 @@ def test_max_seconds_sets_the_step_limit_and_no_time_limit_wrapper_cuts_before()
     limits = {
         i: max_episode_steps(EnvConfig.from_kwargs(**k)) for i, k in ado_gym.ENV_SPECS.items()
     }
+    joint = ado_gym.JOINT_BASES  # the joint-action ids keep their base's limit
+    assert all(limits.pop(j) == limits[base] for j, base in joint.items())
     assert limits == {
         "ADOOffroad-v0": 1200,
         "ADOOffroadProcedural-v0": 1200,

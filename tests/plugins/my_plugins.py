@@ -119,3 +119,22 @@ class CycleSelector:
 
     def update(self, obs, action, reward, next_obs, info) -> None:
         pass
+
+
+class NoSelect:
+    """Breaks the ``Selector`` protocol: no ``select``."""
+
+    name = "no-select"
+
+    def reset(self, seed=None) -> None:
+        pass
+
+    def update(self, obs, action, reward, next_obs, info) -> None:
+        pass
+
+
+class OutOfRange(CycleSelector):
+    """Chooses a model index the library does not have."""
+
+    def select(self, obs: dict, info: dict):
+        return len(obs["active_model"])

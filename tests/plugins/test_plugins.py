@@ -108,12 +108,19 @@ def test_the_env_follows_the_number_of_models(n):
         env.close()
 
 
-@pytest.mark.parametrize("n", [2, 4])  # n = 3: every registered id (tests/envs/test_env.py)
-def test_both_env_checkers_pass_for_n_models(n):
+#: Two cheap budgets for the joint action in tests (the default eight reach K = 2000).
+BUDGETS = [[64, 10], [128, 15]]
+
+
+# n = 3 and the joint ids with their default budgets: every registered id (tests/envs/test_env.py)
+@pytest.mark.parametrize("n, budgets", [(2, None), (4, None), (2, BUDGETS), (4, BUDGETS)])
+def test_both_env_checkers_pass_for_n_models(n, budgets):
     from gymnasium.utils.env_checker import check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-    env = gym.make(FAST, models=LIBRARIES[n], max_seconds=1.0)
+    env = gym.make(FAST, models=LIBRARIES[n], budgets=budgets, max_seconds=1.0)
+    if budgets is not None:
+        assert env.action_space == gym.spaces.MultiDiscrete([n, len(budgets)])
     try:
         with _no_warnings():
             check_env(env.unwrapped, skip_render_check=True)
@@ -128,6 +135,26 @@ def test_fixed_selectors_name_any_model_and_refuse_a_missing_one():
     with pytest.raises(ConfigError, match="fixed-m1 .. fixed-m4"):
         make_selector("fixed-m5").select(obs, {})
     assert make_selector(f"{P}:CycleSelector:every=1").select(obs, {}) == 0
+
+
+def test_a_selector_that_breaks_the_protocol_is_refused_in_one_line():
+    with pytest.raises(ConfigError) as err:
+        make_selector(f"{P}:NoSelect")
+    text = str(err.value)
+    assert "built a NoSelect without select" in text and "\n" not in text
+
+
+def test_a_selector_choosing_a_missing_model_fails_compare_in_one_line(tmp_path, capsys):
+    from ado_gym.cli import main
+
+    args = ["compare", "--env", FAST, "--episodes", "1", "--workers", "1"]
+    args += ["--selectors", f"{P}:OutOfRange", "--out", str(tmp_path)]
+    args += ["--env-kwargs", json.dumps({"models": ["M1", "M3"], "max_seconds": 1.0})]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]  # after the progress bar
+    assert err.startswith("ado-gym compare: error: ")
+    assert "selector 'cycle:every=2' chose 2: action 2 out of range" in err
+    assert "valid model indices are 0..1 (M1, M3)" in err
 
 
 def test_compare_runs_a_plugin_model_and_a_plugin_selector(tmp_path):
@@ -157,3 +184,20 @@ def test_ado_gym_compare_command_with_plugins_on_pythonpath(tmp_path):
     done = subprocess.run(bad, capture_output=True, text=True, cwd=tmp_path, env=env)
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1
     assert "did not return x0 as states[:, 0]" in done.stderr
+
+
+def test_compare_on_the_joint_action_reports_budget_shares(tmp_path):
+    """ADO scores (model, budget) pairs: with gamma > 0 the cheapest budget of its model
+    wins (competence is shared by a model's budgets); ``budget=1`` fixes the budget; a
+    model-only selector runs at the reference budget (the last here)."""
+    kwargs = {"models": LIBRARIES[2], "budgets": BUDGETS, "max_seconds": 2.0}
+    specs = ["ado-proactive", "ado-proactive:budget=1", "fixed-m2", f"{P}:CycleSelector:budget=0"]
+    rows = compare(FAST, specs, 1, str(tmp_path), workers=1, env_kwargs=kwargs, progress=False)
+    shares = {r["selector"]: r["budget_share"] for r in rows}
+    assert rows[0]["budget_names"] == ["64x10", "128x15"]
+    assert shares["ado-proactive"] == [1.0, 0.0]
+    assert shares["ado-proactive:budget=1"] == [0.0, 1.0]
+    assert shares["fixed-m2"] == [0.0, 1.0]
+    assert shares[specs[3]] == [1.0, 0.0]
+    table = (tmp_path / "compare.md").read_text()
+    assert "budget share" in table and "64x10 100%" in table and "128x15 100%" in table
