@@ -9,7 +9,7 @@ M1 pass, so a rollout is two M1 rollouts and one read of the semantic layer: abo
 M1's cost, no learned parameters, and it reads the terrain classes.
 
 Use it as ``ado_plugins.models:SlipBicycle`` (this folder's parent on ``PYTHONPATH``),
-e.g. ``gym.make("ADOOffroadFast-v0", models=["M1", "M2", "M3",
+e.g. ``gym.make(ado_gym.ENV_IDS[0], models=["M1", "M2", "M3",
 "ado_plugins.models:SlipBicycle"])``. Its coefficients are measured in the simulator by
 ``python -m ado_plugins.calibrate --out slip.json`` and given as
 ``ado_plugins.models:SlipBicycle:calibration=slip.json``; the defaults below are that
