@@ -765,12 +765,12 @@ def _object_npz() -> bytes:
 
 
 def _check_action(action):
-    import types
-
     from ado_gym.envs.ado_offroad import ADOOffroadEnv
 
-    stub = types.SimpleNamespace(n=3, model_names=("M1", "M2", "M3"))
-    return ADOOffroadEnv._check_action(stub, action)
+    stub = ADOOffroadEnv.__new__(ADOOffroadEnv)  # the action check needs no world
+    stub.n, stub.model_names = 3, ("M1", "M2", "M3")
+    stub.budgets = stub.reference_budget = None
+    return stub._check_action(action)
 
 
 def _drive_seed(seed):

@@ -43,6 +43,9 @@ VEHICLE_HIGH = np.array([3.0, np.pi, np.pi, 10.0, 8.0, np.pi, 1.0, 1.0], np.floa
 for _bound in (VEHICLE_LOW, VEHICLE_HIGH):
     _bound.setflags(write=False)
 
+#: The keys only a joint-action observation has (``observation_space`` with budgets).
+BUDGET_KEYS = ("budget_cost", "active_budget")
+
 
 def observation_space(
     n: int, k: int, image_shape: tuple[int, int] | None = None, budgets: int = 0

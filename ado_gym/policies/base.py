@@ -28,15 +28,28 @@ __all__ = ["SELECTORS", "Selector", "SelectorEntry", "load_entry_point", "make_s
 
 @runtime_checkable
 class Selector(Protocol):
-    """What ``eval.runner.run_episode`` and the evaluation commands call."""
+    """What ``eval.runner.run_episode`` and the evaluation commands call: the extension
+    point for selectors of your own (docs/plugins.md).
+
+    Attributes:
+        name: label in tables and logs.
+    """
 
     name: str
 
-    def reset(self, seed: int | None = None) -> None: ...
+    def reset(self, seed: int | None = None) -> None:
+        """Start an episode: forget the last one; seed any randomness from ``seed``."""
+        ...
 
-    def select(self, obs: dict, info: dict) -> int: ...
+    def select(self, obs: dict, info: dict) -> int:
+        """The model index for the next env step, in 0..n-1 (n = ``len(obs["active_model"])``);
+        on a joint-action env, (model, budget) as an int array of shape (2,) may be returned
+        instead. ``info`` is the last step's (``reset``'s before the first step)."""
+        ...
 
-    def update(self, obs: dict, action: int, reward: float, next_obs: dict, info: dict) -> None: ...
+    def update(self, obs: dict, action: int, reward: float, next_obs: dict, info: dict) -> None:
+        """Learn from the transition just taken (or do nothing)."""
+        ...
 
 
 @dataclasses.dataclass(frozen=True)

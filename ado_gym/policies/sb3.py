@@ -86,12 +86,17 @@ class SB3Selector:
         pass
 
     def check_space(self, observation_space) -> None:
-        """Raise ConfigError unless the env gives every observation the policy was trained
-        on, in the same shape (extra keys, e.g. a joint-action env's budget keys, are
-        ignored: a model-only policy then runs at the env's reference budget)."""
+        """Raise ConfigError unless the env gives the observations the policy was trained
+        on, in the same shapes. A joint-action env's budget keys (``BUDGET_KEYS``) may be
+        extra: a model-only policy ignores them and runs at the env's reference budget."""
+        from ado_gym.envs.observation import BUDGET_KEYS
+
         want, have = self.observation_space, observation_space
-        if not set(want.spaces) <= set(have.spaces) or any(
-            want[k].shape != have[k].shape for k in want.spaces
+        extra = set(have.spaces) - set(want.spaces) - set(BUDGET_KEYS)
+        if (
+            extra
+            or not set(want.spaces) <= set(have.spaces)
+            or any(want[k].shape != have[k].shape for k in want.spaces)
         ):
             raise ConfigError(
                 f"{self.path} was trained on observations "

@@ -7,7 +7,6 @@ env-kwargs check of the batch commands, the action check of ``env.step``, select
 
 import json
 import math
-import types
 
 import numpy as np
 from hypothesis import HealthCheck, given, settings
@@ -105,7 +104,17 @@ def test_env_kwargs_json_of_the_batch_commands(value, env_id):
         _one_line(exc)
 
 
-_STUB = types.SimpleNamespace(n=3, model_names=("M1", "M2", "M3"))
+def _stub(budgets=None, reference_budget=None) -> ADOOffroadEnv:
+    """An env with M1-M3 and ``budgets``, built without a world: enough to check actions."""
+    env = ADOOffroadEnv.__new__(ADOOffroadEnv)
+    env.n, env.model_names = 3, ("M1", "M2", "M3")
+    env.budgets, env.reference_budget = budgets, reference_budget
+    return env
+
+
+_STUB = _stub()
+#: The joint action (model, budget) over two budgets; a bare model index plays budget 1.
+_JOINT = _stub(((64, 10), (128, 15)), 1)
 ACTIONS = st.one_of(
     ANY,
     st.integers(-5, 8).map(np.int64),
@@ -119,11 +128,26 @@ ACTIONS = st.one_of(
 @given(ACTIONS)
 def test_actions_are_a_model_index_or_an_error(action):
     try:
-        a = ADOOffroadEnv._check_action(_STUB, action)
+        a, budget = _STUB._check_action(action)
     except AdoGymError as exc:
         _one_line(exc)
     else:
-        assert isinstance(a, int) and 0 <= a < 3
+        assert isinstance(a, int) and 0 <= a < 3 and budget is None
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.one_of(ACTIONS, st.lists(st.integers(-2, 4), min_size=2, max_size=2).map(np.array)))
+def test_joint_actions_are_a_model_and_budget_or_an_error(action):
+    try:
+        a, budget = _JOINT._check_action(action)
+    except AdoGymError as exc:
+        _one_line(exc)
+    else:
+        assert isinstance(a, int) and 0 <= a < 3 and budget in (0, 1)
+        if np.size(action) == 2:
+            assert (a, budget) == tuple(int(v) for v in np.asarray(action))
+        else:
+            assert budget == 1  # a bare model index: the reference budget
 
 
 NAMES = [n for n in selector_names() if n not in ("ppo", "dqn")]  # ppo/dqn read files

@@ -12,6 +12,9 @@ from ado_gym.policies.base import make_selector
 from ado_gym.training.train_selector import TrainConfig, train_selector
 
 SHORT = {"max_seconds": 2.0}
+#: The joint action (model, budget) on the fast variant, with two cheap budgets.
+JOINT = "ADOOffroadJointFast-v1"
+JOINT_KWARGS = {"max_seconds": 2.0, "budgets": [[64, 10], [128, 15]]}
 
 
 @pytest.fixture(scope="module")
@@ -103,11 +106,14 @@ def test_a_policy_for_other_observations_is_refused(ppo_run):
             sel.check_space(env.observation_space)
     finally:
         env.close()
-
-
-#: The joint action (model, budget) on the fast variant, with two cheap budgets.
-JOINT = "ADOOffroadJointFast-v1"
-JOINT_KWARGS = {"max_seconds": 2.0, "budgets": [[64, 10], [128, 15]]}
+    # the joint action's budget keys are the extra keys a model-only policy may ignore
+    env = gym.make(JOINT, **JOINT_KWARGS)
+    try:
+        sel.check_space(env.observation_space)
+        obs, info = env.reset(seed=0)
+        assert sel.select(obs, info) in (0, 1, 2)
+    finally:
+        env.close()
 
 
 def test_ppo_trains_on_the_joint_action_from_the_command_line(tmp_path, capsys):
