@@ -201,3 +201,39 @@ def test_compare_on_the_joint_action_reports_budget_shares(tmp_path):
     assert shares[specs[3]] == [1.0, 0.0]
     table = (tmp_path / "compare.md").read_text()
     assert "budget share" in table and "64x10 100%" in table and "128x15 100%" in table
+
+
+def test_ado_gym_models_lists_a_library_with_plugins_and_refuses_a_broken_one(capsys):
+    from ado_gym.cli import main
+
+    assert main(["models", "--models", "M1", T4, "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [(r["name"], r["spec"], r["latency_ms"]) for r in rows] == [
+        ("M1", "M1", 2.7),
+        ("T4", T4, 3.5),
+    ]
+    assert rows[1]["reads_terrain"] is False and "scaled" in rows[1]["description"]
+    assert main(["models", "--models", "M1", f"{P}:Float64"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "expected torch.float32" in err
+
+
+def test_a_profile_per_budget_sets_the_joint_action_latencies(tmp_path, capsys):
+    """``ado-gym profile --models --budgets``: a measured time per (model, budget), used
+    as it is by an env with those budgets."""
+    from ado_gym.cli import main
+
+    out = str(tmp_path / "profile.json")
+    args = ["profile", "--preset", "fast", "--repeats", "1", "--models", "M1", T4]
+    assert main([*args, "--budgets", "32x5", "64x10", "--out", out]) == 0
+    profile = json.loads(pathlib.Path(out).read_text())
+    assert set(profile["budget_ms"]) == {"32x5", "64x10", "256x20"}  # + the preset's own
+    assert 0.0 <= profile["fixed_share"] <= 1.0
+    env = gym.make(FAST, models=["M1", T4], budgets=[[32, 5], [64, 10]], latency=f"profile:{out}")
+    try:
+        for b, key in enumerate(("32x5", "64x10")):
+            for i, name in enumerate(("M1", "T4")):
+                ms = profile["budget_ms"][key][name]
+                assert env.unwrapped.latency.nominal(i, b) == pytest.approx(ms / 1000)
+    finally:
+        env.close()
