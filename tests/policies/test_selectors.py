@@ -141,3 +141,34 @@ def test_ado_weights_from_a_sweep_file(tmp_path):
     (tmp_path / "sweep.json").write_text(json.dumps(doc))
     with pytest.raises(ValueError, match="has no proactive sweep"):
         make_selector(f"ado-proactive:from={tmp_path}")
+
+
+def test_ado_on_the_joint_action_scores_model_budget_pairs():
+    """J_ib = alpha E_i + beta V_i + gamma C_ib: the pair argmin; competence is shared by a
+    model's budgets, so with gamma > 0 each model's cheapest budget wins."""
+    rng = np.random.default_rng(1)
+    cm = CompetenceMap(("M1", "M2", "M3"), 5, eta=0.3)
+    for _ in range(50):
+        cm.update_error(
+            int(rng.integers(3)), float(rng.uniform(0.05, 0.8)), rng.dirichlet(np.ones(5))
+        )
+    cm.C[:] = [0.135, 0.625, 0.87]
+    # C_ib for two budgets: half and the full reference latency
+    cost = np.stack([0.5 * cm.C, cm.C], axis=1)  # (n, B)
+    for mode in ("reactive", "proactive"):
+        obs = obs_from(cm, rng.dirichlet(np.ones(5)))
+        obs["active_model"] = np.zeros(3, np.float32)
+        obs["budget_cost"] = cost.ravel().astype(np.float32)
+        sel = make_selector(f"ado-{mode}:alpha=1,beta=0,gamma=0.5")
+        J = sel.scores(obs, cost)
+        assert J.shape == (3, 2)
+        i, b = sel.select(obs, {})
+        assert (i, b) == np.unravel_index(np.argmin(J), J.shape) and b == 0
+        # the model ADO picks at the cheap budget is the model-only argmin at those costs
+        cheap = {**obs, "competence": np.concatenate([cm.E, cm.V, 0.5 * cm.C]).astype(np.float32)}
+        cheap.pop("budget_cost")
+        assert i == sel.select(cheap, {})
+        fixed = make_selector(f"ado-{mode}:alpha=1,beta=0,gamma=0.5,budget=1")
+        assert fixed.select(obs, {})[1] == 1
+        with pytest.raises(ValueError, match="the env has 2 budgets"):
+            make_selector(f"ado-{mode}:budget=2").select(obs, {})
