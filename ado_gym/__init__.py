@@ -30,6 +30,13 @@ ENV_SPECS = {
         "start_jitter": 0.05,
     },
 }
+#: The joint-action variants, action (model, MPPI budget): each is its base id's env with
+#: the default budgets (``planning.config.DEFAULT_BUDGETS``). The bases are a switch: the
+#: ids the model-only results are reported on.
+JOINT_BASES = {"ADOOffroadJoint-v1": "ADOOffroad-v1", "ADOOffroadJointFast-v1": "ADOOffroadFast-v1"}
+ENV_SPECS.update(
+    {joint: {**ENV_SPECS[base], "budgets": "default"} for joint, base in JOINT_BASES.items()}
+)
 ENV_IDS = tuple(ENV_SPECS)
 #: Retired ids and the id that replaces each: ``gym.make`` of one raises an error naming it
 #: (v0's flat-terrain world, where every model reached the goal, is gone: see the env's
