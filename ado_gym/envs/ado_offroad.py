@@ -11,7 +11,7 @@ from gymnasium import spaces
 from ado_gym.config import CameraConfig, ResidualConfig, SimConfig
 from ado_gym.dynamics.base import PITCH, ROLL, VX, WZ, YAW
 from ado_gym.dynamics.library import MODEL_NAMES, load_library
-from ado_gym.envs.config import EnvConfig
+from ado_gym.envs.config import EnvConfig, speed_limit
 from ado_gym.envs.observation import (
     UNSCORED,
     observation_space,
@@ -21,7 +21,7 @@ from ado_gym.envs.observation import (
 from ado_gym.errors import AdoGymError, ConfigError
 from ado_gym.orchestration.competence import CompetenceMap
 from ado_gym.orchestration.latency import LatencyModel
-from ado_gym.orchestration.loop import OrchestratedLoop
+from ado_gym.orchestration.loop import OrchestratedLoop, cycle_arrays
 from ado_gym.perception.pipeline import make_perception, perception_clusters
 from ado_gym.planning.closed_loop import ClosedLoop
 from ado_gym.planning.mppi import PRESETS
@@ -180,6 +180,7 @@ class ADOOffroadEnv(gym.Env):
             cfg.eta,
             cfg.inactive_every,
             use_camera=cfg.perception == "camera",
+            counterfactuals=cfg.counterfactuals,
         )
 
     def _course(self):
@@ -339,8 +340,9 @@ class ADOOffroadEnv(gym.Env):
 
     def _set_speed_limit(self, model: int) -> None:
         period = self._loop.sim.control_period
-        ratio = self.latency.nominal(model) / period
-        self._throttle_max = 1.0 / (1.0 + self.config.speed_limit_gain * ratio)
+        self._throttle_max = speed_limit(
+            self.config.speed_limit_gain, self.latency.nominal(model), period
+        )
         self._loop.planner.throttle_max = self._throttle_max
 
     def _outcome(self) -> str | None:
@@ -420,6 +422,9 @@ class ADOOffroadEnv(gym.Env):
                 else np.zeros((0, 2), np.float32)
             ),
             "progress_m": float(self._last_progress),  # set by reset/step before this
+            # per control cycle: every model's error on its window, the schedule, the
+            # overhead (``orchestration.loop.cycle_arrays``)
+            **cycle_arrays(infos, self.n, self.k, UNSCORED),
         }
 
     def episode_metrics(self, outcome: str | None) -> dict:

@@ -44,6 +44,12 @@ class RewardConfig:
         check_non_negative(self, "reward.")
 
 
+def speed_limit(gain: float, latency_s: float, period_s: float) -> float:
+    """The latency-scaled speed limit ``1 / (1 + gain * latency / period)`` (a fraction of
+    full throttle) of a model whose planning takes ``latency_s``."""
+    return 1.0 / (1.0 + gain * (latency_s / period_s))
+
+
 #: Most control cycles per decision or between replays (an hour at 50 Hz).
 MAX_CYCLES = 180_000
 
@@ -69,6 +75,10 @@ class EnvConfig:
         competence_prior: path of a saved competence map to start every episode from.
         save_competence: path to write the competence map to at the end of each episode.
         image_obs: add the front camera image (H, W, 3) uint8 as observation ``image``.
+        counterfactuals: replay every model on every window, not only the scheduled ones,
+            and report them per control cycle in ``info["cycle_errors"]`` (what a dataset
+            for the log-replay env needs; the episode is the same, the replays cost more
+            wall time).
         reward: reward weights (``RewardConfig`` fields as a dict).
     """
 
@@ -87,6 +97,7 @@ class EnvConfig:
     competence_prior: str | None = None
     save_competence: str | None = None
     image_obs: bool = False
+    counterfactuals: bool = False
     reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
@@ -114,6 +125,7 @@ class EnvConfig:
         check_number("max_seconds", self.max_seconds, 0.0, low_open=True)
         check_number("stuck_seconds", self.stuck_seconds, 0.0, low_open=True)
         check_bool("image_obs", self.image_obs)
+        check_bool("counterfactuals", self.counterfactuals)
         for key in ("competence_prior", "save_competence"):
             value = getattr(self, key)
             if value is not None and not (isinstance(value, str) and value):

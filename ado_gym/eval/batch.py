@@ -120,7 +120,9 @@ def _env_for(env_id: str, kwargs_json: str):
 
         import ado_gym  # noqa: F401 - registers the ids in a fresh process
 
-        _ENVS[key] = gym.make(env_id, **json.loads(kwargs_json))
+        # every model replayed on every window: the logs then hold what a dataset for the
+        # log-replay env needs (``ado-gym dataset``); the episodes are the same
+        _ENVS[key] = gym.make(env_id, **{"counterfactuals": True, **json.loads(kwargs_json)})
     return _ENVS[key]
 
 

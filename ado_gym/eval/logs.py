@@ -18,6 +18,18 @@ cost of replaying each model on one window and ``inactive_every`` (the replay sc
 with them the sweep charges each choice its own overhead). ``meta`` is a JSON string:
 env id, env kwargs, selector, seed, episode metrics.
 
+Format 2 (``format_version``; files without it are format 1) adds what the log-replay
+env (``envs.replay``) needs to recompute the competence for another choice of models:
+per control cycle ``cycle_errors`` (C, n) every model's residual error on the cycle's
+window (-1, the env's ``UNSCORED``, where not replayed or before the first full window;
+every model where the env ran with ``counterfactuals=True``, as the batch runs do),
+``cycle_replayed`` (C, n) bool the models the schedule replayed, ``cycle_p_start``
+(C, K) P(k | xi) at the window start (all 0 without a window) and
+``cycle_overhead_ms`` (C,); ``start_progress_m``,
+``start_time_s`` and ``start_terrain_class`` at the reset; and the observation after the
+last decision, ``final_competence``, ``final_competence_map``, ``final_terrain_now``,
+``final_terrain_ahead``, ``final_vehicle``. Readers of format 1 logs are unaffected.
+
 Files are written atomically and read without pickle; a file that cannot be read
 raises ``LogError`` naming it.
 """
@@ -54,6 +66,17 @@ STEP_KEYS = (
 )
 CYCLE_KEYS = ("states", "controls", "cycle_model")
 CONST_KEYS = ("model_latency_ms", "model_names")
+#: The format ``LogRecorder`` writes (``format_version``; logs without it are format 1).
+LOG_FORMAT = 2
+#: Per-cycle arrays of format 2: (width, None: one value per cycle; least value).
+CYCLE_KEYS_V2 = {
+    "cycle_errors": ("n", -1.0),  # -1: not replayed (the env's UNSCORED)
+    "cycle_replayed": ("n", None),
+    "cycle_p_start": ("k", 0.0),
+    "cycle_overhead_ms": (None, 0.0),
+}
+#: Observation keys of the log (``final_<key>``: the one after the last decision).
+OBS_KEYS = ("competence", "competence_map", "terrain_now", "terrain_ahead", "vehicle")
 
 
 #: A log file is missing, corrupt or incomplete (the name is kept for callers; it is the
@@ -69,7 +92,9 @@ class LogRecorder:
     def __init__(
         self, model_latency_ms, model_names, replay_ms=None, inactive_every: int = 5
     ) -> None:
-        self.rows: dict[str, list] = {k: [] for k in STEP_KEYS + CYCLE_KEYS}
+        self.rows: dict[str, list] = {k: [] for k in STEP_KEYS + CYCLE_KEYS + tuple(CYCLE_KEYS_V2)}
+        self.start = {"start_progress_m": 0.0, "start_time_s": 0.0, "start_terrain_class": -1}
+        self.final: dict[str, np.ndarray] = {}
         self.model_latency_ms = np.asarray(model_latency_ms, np.float64)
         self.model_names = np.asarray(model_names, dtype=str)
         self.replay_ms = (
@@ -79,11 +104,23 @@ class LogRecorder:
         )
         self.inactive_every = int(inactive_every)
 
-    def add(self, obs: dict, action: int, reward: float, info: dict) -> None:
-        """One decision: ``obs`` before it, ``info`` after it."""
+    def begin(self, info: dict) -> None:
+        """The reset's ``info``: where the episode starts (progress, time, terrain)."""
+        self.start = {
+            "start_progress_m": float(info["progress_m"]),
+            "start_time_s": float(info["time_s"]),
+            "start_terrain_class": int(info["terrain_class"]),
+        }
+
+    def add(
+        self, obs: dict, action: int, reward: float, info: dict, next_obs: dict | None = None
+    ) -> None:
+        """One decision: ``obs`` before it, ``info`` and ``next_obs`` after it."""
         r = self.rows
-        for key in ("competence", "competence_map", "terrain_now", "terrain_ahead", "vehicle"):
+        for key in OBS_KEYS:
             r[key].append(np.asarray(obs[key], np.float32))
+        if next_obs is not None:
+            self.final = {f"final_{k}": np.asarray(next_obs[k], np.float32) for k in OBS_KEYS}
         r["action"].append(int(action))
         r["errors"].append(np.asarray(info["errors"], np.float64))
         r["reward"].append(float(reward))
@@ -96,6 +133,9 @@ class LogRecorder:
         r["states"].extend(states)
         r["controls"].extend(np.asarray(info["cycle_controls"], np.float32))
         r["cycle_model"].extend([int(action)] * len(states))
+        for key in CYCLE_KEYS_V2:
+            if key in info:
+                r[key].extend(np.asarray(info[key]))
 
     def arrays(self) -> dict[str, np.ndarray]:
         out = {}
@@ -103,12 +143,18 @@ class LogRecorder:
             if key in ("states", "controls"):
                 width = 12 if key == "states" else 2
                 out[key] = np.stack(rows) if rows else np.zeros((0, width), np.float32)
+            elif key in CYCLE_KEYS_V2:
+                if len(rows) == len(self.rows["states"]) and rows:  # an env that reports them
+                    out[key] = np.stack(rows)
             else:
                 out[key] = np.asarray(rows)
         out["model_latency_ms"] = self.model_latency_ms
         out["model_names"] = self.model_names
         out["replay_ms"] = self.replay_ms
         out["inactive_every"] = np.asarray(self.inactive_every)
+        out["format_version"] = np.asarray(LOG_FORMAT)
+        out.update({k: np.asarray(v) for k, v in self.start.items()})
+        out.update(self.final)
         return out
 
 
@@ -165,4 +211,29 @@ def read_log(path: str) -> tuple[dict[str, np.ndarray], dict]:
         if key in CYCLE_KEYS and not width:
             shape = (cycles,)
         check_array(arrays[key], key, path, what, HOW_TO_REBUILD, shape, kind="fiub")
+    if log_format(arrays) >= 2:
+        _check_format_2(arrays, path, cycles)
     return arrays, meta
+
+
+def log_format(arrays: dict) -> int:
+    """The format of a log's arrays: ``format_version``, 1 for logs without it."""
+    return int(arrays["format_version"]) if "format_version" in arrays else 1
+
+
+def _check_format_2(arrays: dict, path: str, cycles: int) -> None:
+    """The per-cycle arrays of format 2, where present, and the final observation."""
+    what = "log"
+    n = len(arrays["model_names"])
+    k = arrays["terrain_now"].shape[-1] if arrays["terrain_now"].ndim == 2 else None
+    for key, (width, low) in CYCLE_KEYS_V2.items():
+        if key not in arrays:
+            continue
+        shape = (cycles,) if width is None else (cycles, n if width == "n" else k)
+        check_array(arrays[key], key, path, what, HOW_TO_REBUILD, shape, kind="fb", low=low)
+    for key in OBS_KEYS:
+        if f"final_{key}" in arrays:
+            width = arrays[key].shape[-1] if arrays[key].ndim == 2 else None
+            check_array(
+                arrays[f"final_{key}"], f"final_{key}", path, what, HOW_TO_REBUILD, (width,)
+            )

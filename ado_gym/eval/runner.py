@@ -63,6 +63,7 @@ def run_episode(
             [1000 * r for r in base.latency.replay_s],
             base.config.inactive_every,
         )
+        recorder.begin(info)
     actions, errors, terrain, progress = [], [], [], []
     steps = 0
     while True:
@@ -70,7 +71,7 @@ def run_episode(
         next_obs, reward, terminated, truncated, info = env.step(action)
         selector.update(obs, action, reward, next_obs, info)
         if recorder is not None:
-            recorder.add(obs, action, reward, info)
+            recorder.add(obs, action, reward, info, next_obs)
         actions.append(action)
         errors.append(info["errors"])
         terrain.append(info["terrain_class"])

@@ -91,38 +91,21 @@ class CompetenceMap:
         p = np.asarray(p, dtype=np.float64)
         if p.shape != (self.k,):
             raise ValueError(f"responsibilities must have shape ({self.k},), got {p.shape}")
-        eta = self.eta
-        if self.count[i] == 0:
-            self.E[i], self.V[i] = e, 0.0
-        else:
-            self.E[i] = (1 - eta) * self.E[i] + eta * e
-            self.V[i] = (1 - eta) * self.V[i] + eta * (e - self.E[i]) ** 2
+        # the global entry is a cluster of responsibility 1 whose weight counts its updates
+        E, V, _ = fold_error(self.E[i], self.V[i], float(self.count[i]), e, 1.0, self.eta)
+        self.E[i], self.V[i] = E, V
         self.count[i] += 1
-        # A cluster's first value comes only from a window that is mostly that cluster:
-        # P(k | xi) is uniform before the semantic map has seen the ground, and soft
-        # responsibilities never reach 0, so "p > 0" imprinted the start-up transient of
-        # the first window on every cluster (measured: M2's E_k off by 0.09 on average).
-        seen = self.W_k[i] > 0
-        first = ~seen & (p >= FIRST_RESPONSIBILITY)
-        a = eta * p
-        e_k = np.where(first, e, np.where(seen, (1 - a) * self.E_k[i] + a * e, self.E_k[i]))
-        v_k = np.where(
-            first, 0.0, np.where(seen, (1 - a) * self.V_k[i] + a * (e - e_k) ** 2, self.V_k[i])
+        self.E_k[i], self.V_k[i], self.W_k[i] = fold_error(
+            self.E_k[i], self.V_k[i], self.W_k[i], e, p, self.eta
         )
-        self.E_k[i], self.V_k[i] = e_k, v_k
-        self.W_k[i] += np.where(seen | first, p, 0.0)
 
     def update_cost(self, i: int, cost: float) -> None:
         """Fold in model ``i``'s inference cost (fraction of the control period)."""
-        self.C[i] = cost if self.C[i] == 0 else (1 - self.eta) * self.C[i] + self.eta * cost
+        self.C[i] = fold_cost(self.C[i], cost, self.eta)
 
     def estimates(self) -> tuple[np.ndarray, np.ndarray]:
         """(E_k, V_k) with unknown entries replaced by the model's global E_i, V_i."""
-        known = self.W_k >= self.min_weight
-        return (
-            np.where(known, self.E_k, self.E[:, None]),
-            np.where(known, self.V_k, self.V[:, None]),
-        )
+        return fallback_estimates(self.E, self.V, self.E_k, self.V_k, self.W_k, self.min_weight)
 
     # -- persistence ----------------------------------------------------------------------
 
@@ -197,3 +180,46 @@ class CompetenceMap:
         for k in ("E", "V", "C", "count", "E_k", "V_k", "W_k"):
             setattr(out, k, getattr(self, k).copy())
         return out
+
+
+def fold_error(E, V, W, e, p, eta: float):
+    """One update of competence entries by a new residual error: the paper's EMAs.
+
+    Elementwise over broadcastable arrays (scalars too), so ``CompetenceMap`` (one model's
+    row) and the log-replay env (many entries and what-if starting states at once) run
+    the same arithmetic. An entry with cumulative weight ``W`` = 0 has no estimate yet:
+    it takes ``e`` as is (E = e, V = 0) from an update with ``p >= FIRST_RESPONSIBILITY``
+    and is left alone by the others. A known entry moves with weight ``a = eta p``:
+    ``E <- (1 - a) E + a e``, ``V <- (1 - a) V + a (e - E)^2`` (the new E).
+
+    Args:
+        E, V, W: estimates, variances and cumulative responsibilities of the entries.
+        e: the residual error. p: responsibility of each entry (1 for a global entry).
+        eta: learning rate in (0, 1].
+
+    Returns:
+        (E, V, W) after the update, float64 arrays of the broadcast shape.
+    """
+    seen = np.asarray(W) > 0
+    # A cluster's first value comes only from a window that is mostly that cluster:
+    # P(k | xi) is uniform before the semantic map has seen the ground, and soft
+    # responsibilities never reach 0, so "p > 0" imprinted the start-up transient of
+    # the first window on every cluster (measured: M2's E_k off by 0.09 on average).
+    first = ~seen & (p >= FIRST_RESPONSIBILITY)
+    a = eta * p
+    E_new = np.where(first, e, np.where(seen, (1 - a) * E + a * e, E))
+    V_new = np.where(first, 0.0, np.where(seen, (1 - a) * V + a * (e - E_new) ** 2, V))
+    return E_new, V_new, W + np.where(seen | first, p, 0.0)
+
+
+def fold_cost(C, cost, eta: float):
+    """One update of inference costs C by a new ``cost`` (fraction of the control period):
+    the first (C = 0) is taken as is, later ones averaged with ``eta``. Elementwise."""
+    return np.where(C == 0, cost, (1 - eta) * C + eta * cost)
+
+
+def fallback_estimates(E, V, E_k, V_k, W_k, min_weight: float):
+    """(E_k, V_k) with the entries of weight below ``min_weight`` replaced by the model's
+    global E, V: (n,) and (n, K) arrays (leading batch dimensions allowed)."""
+    known = W_k >= min_weight
+    return np.where(known, E_k, E[..., None]), np.where(known, V_k, V[..., None])

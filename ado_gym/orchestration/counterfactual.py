@@ -19,6 +19,7 @@ import torch
 from ado_gym.config import ResidualConfig
 from ado_gym.orchestration.history import History
 from ado_gym.orchestration.residual import discounted_residual_error
+from ado_gym.orchestration.schedule import due_models
 from ado_gym.orchestration.windowing import interpolate_windows
 
 
@@ -54,8 +55,7 @@ class CounterfactualReplay:
 
     def due(self, active: int, cycle: int) -> list[int]:
         """Models to score at control cycle ``cycle``: the active one and the inactive due."""
-        n = len(self.library)
-        return [i for i in range(n) if i == active or (cycle + i) % self.inactive_every == 0]
+        return due_models(active, cycle, len(self.library), self.inactive_every)
 
     def ready(self, history: History) -> bool:
         """Whether the newest recorded state ends a complete window (the first command must

@@ -12,6 +12,9 @@ model; ``ado-gym drive`` calls it with a selector's model. One cycle:
    several cycles wait for ``flush()`` and run as one batch per model; the
    competence map then receives the same updates in the same order, only later
    (the env flushes at the end of each decision, before anyone reads the map);
+   with ``counterfactuals=True`` every other model is replayed on the same windows
+   too, for the logs only (the competence map and the charged overhead still follow
+   the schedule, so the episode is the same);
 5. P(k | xi_future) is sampled along the plan's predicted trajectory over the
    span of one error window (N model steps): the stretch the next scores are about.
 """
@@ -47,6 +50,10 @@ class CycleInfo:
             share of its batch's replay time).
         replayed: model indices replayed for this cycle's window (empty before the
             history holds a full window). frames: camera frames processed (0 or 1).
+        counterfactual: {model index: e_i} of every model on this cycle's window with
+            ``counterfactuals=True`` (else the replayed ones), after ``flush``.
+        p_start: (K,) P(k | xi) at the window start, the weights of the competence
+            update (None while the cycle has no window).
     """
 
     cycle: Cycle
@@ -59,6 +66,42 @@ class CycleInfo:
     overhead_wall_s: float
     replayed: tuple = ()
     frames: int = 0
+    counterfactual: dict = dataclasses.field(default_factory=dict)
+    p_start: np.ndarray | None = None
+
+
+def cycle_arrays(
+    infos: list[CycleInfo], n: int, k: int, unscored: float
+) -> dict[str, np.ndarray]:
+    """Per control cycle of ``infos`` (d cycles, flushed), for logs and datasets.
+
+    Missing values are sentinels, not NaN, so that equal episodes give equal infos
+    (Gymnasium's determinism check compares them; NaN != NaN).
+
+    Returns:
+        ``cycle_errors`` (d, n) float64: each model's residual error e on the cycle's
+        window (``CycleInfo.counterfactual``; ``unscored`` where not replayed or no
+        window yet; errors are >= 0),
+        ``cycle_replayed`` (d, n) bool: the models the schedule replayed (what the
+        competence map and the overhead count), ``cycle_p_start`` (d, K) float64:
+        P(k | xi) at the window start (all 0 without a window), ``cycle_overhead_ms``
+        (d,): the charged overhead.
+    """
+    errors = np.full((len(infos), n), float(unscored))
+    replayed = np.zeros((len(infos), n), bool)
+    p_start = np.zeros((len(infos), k))
+    for j, info in enumerate(infos):
+        for i, e in info.counterfactual.items():
+            errors[j, i] = e
+        replayed[j, list(info.replayed)] = True
+        if info.p_start is not None:
+            p_start[j] = info.p_start
+    return {
+        "cycle_errors": errors,
+        "cycle_replayed": replayed,
+        "cycle_p_start": p_start,
+        "cycle_overhead_ms": np.array([1000 * i.overhead_s for i in infos], np.float64),
+    }
 
 
 class OrchestratedLoop:
@@ -74,6 +117,9 @@ class OrchestratedLoop:
         camera_hz: perception rate, Hz.
         use_camera: capture frames for perception (False for the privileged reader, which
             ignores them: a render costs several ms).
+        counterfactuals: also replay every model that is not due on each window, for
+            ``CycleInfo.counterfactual`` (what a log-replay of another choice needs); it
+            changes neither the competence map nor the charged overhead.
     """
 
     #: Deferred cycles at most; more flush first (the history keeps their windows).
@@ -89,8 +135,10 @@ class OrchestratedLoop:
         inactive_every: int = 5,
         camera_hz: float = 10.0,
         use_camera: bool = True,
+        counterfactuals: bool = False,
     ) -> None:
         self.loop = loop
+        self.counterfactuals = bool(counterfactuals)
         self.perception = perception
         self.latency = latency
         self.model_names = tuple(m.name for m in loop.library)
@@ -228,9 +276,29 @@ class OrchestratedLoop:
         share = self.replay.last_time_s / len(pending)  # wall time, split evenly
         for (info, _), (errors, p_start) in zip(pending, results, strict=True):
             info.errors = errors
+            info.counterfactual = dict(errors)
+            info.p_start = p_start
             for i, e in errors.items():
                 self.competence.update_error(i, e, p_start)
             info.overhead_wall_s += share
             info.overhead_s = self.latency.overhead(
                 info.frames, list(info.replayed), info.overhead_wall_s
             )
+        if self.counterfactuals:
+            self._replay_the_rest(pending)
+
+    def _replay_the_rest(self, pending: list) -> None:
+        """Every model not replayed on a pending window, into ``CycleInfo.counterfactual``.
+
+        A batch of its own after the scheduled one, so the scheduled errors (and with
+        them the episode) are bit for bit those of a run without it.
+        """
+        n = len(self.model_names)
+        requests = [
+            (t_end, [i for i in range(n) if i not in info.replayed]) for info, t_end in pending
+        ]
+        if not any(models for _, models in requests):
+            return
+        results = self.replay.evaluate_many(self.history, requests, self.loop.terrain)
+        for (info, _), (errors, _) in zip(pending, results, strict=True):
+            info.counterfactual.update(errors)
