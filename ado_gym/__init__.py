@@ -21,6 +21,9 @@ ENV_SPECS = {
     },
 }
 ENV_IDS = tuple(ENV_SPECS)
+#: The log-replay env (``envs.replay``): recorded episodes of the envs above, replayed
+#: for offline RL; its kwargs are ``ReplayConfig``'s (``dataset``, ``reward``).
+REPLAY_ENV_IDS = ("ADOOffroadReplay-v0",)
 
 
 def register_envs() -> None:
@@ -32,6 +35,9 @@ def register_envs() -> None:
             gym.register(
                 env_id, entry_point="ado_gym.envs.ado_offroad:ADOOffroadEnv", kwargs=dict(kwargs)
             )
+    for env_id in REPLAY_ENV_IDS:
+        if env_id not in gym.registry:
+            gym.register(env_id, entry_point="ado_gym.envs.replay:ADOOffroadReplayEnv")
 
 
 try:  # registering needs only gymnasium, which is a dependency

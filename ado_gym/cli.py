@@ -190,7 +190,27 @@ def _check_train_selector(args) -> str | None:
     """Why train-selector's options do not fit together, or None."""
     if args.eval_freq and args.eval_episodes < 1:
         return "--eval-episodes must be >= 1 when --eval-freq > 0 (--eval-freq 0: no evaluations)"
-    return _check_hyperparams(args.algo, args.hyperparams)
+    problem = _check_env_kwargs(args.env, args.env_kwargs)
+    return problem or _check_hyperparams(args.algo, args.hyperparams)
+
+
+def _check_env_kwargs(env_id: str, kwargs: dict) -> str | None:
+    """Why ``kwargs`` do not fit env ``env_id`` (an online or a replay env), or None."""
+    from ado_gym.config import from_dict
+    from ado_gym.envs.replay import ReplayConfig
+    from ado_gym.training.train_selector import is_replay
+
+    if not is_replay(env_id):
+        try:
+            env_kwargs(json.dumps(kwargs))
+        except argparse.ArgumentTypeError as exc:
+            return f"argument --env-kwargs: {exc}"
+        return None
+    try:
+        from_dict(ReplayConfig, kwargs)
+    except (ValueError, TypeError) as exc:
+        return f"argument --env-kwargs: {exc}"
+    return None
 
 
 # --------------------------------------------------------------------------- commands
@@ -626,6 +646,59 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
+def _opts_dataset(p):
+    p.add_argument("logs", nargs="+", help="log files or folders (searched recursively)")
+    p.add_argument(
+        "--out", type=out_dir, default="runs/datasets", help="Minari datasets root to write into"
+    )
+    p.add_argument(
+        "--id", required=True, help="dataset id, namespace/name-vN (e.g. ado-gym/testbed/mixed-v0)"
+    )
+    p.add_argument("--description", default=None, help="the dataset's description")
+
+
+def _cmd_dataset(args) -> int:
+    import ado_gym
+    from ado_gym.eval.dataset import check_dataset_id, write_dataset
+
+    check_dataset_id(args.id)
+    dest = write_dataset(
+        args.logs, args.out, args.id, description=args.description, command=args.command_line
+    )
+    print(
+        f"wrote {dest}; read it with minari.load_dataset({args.id!r}) under "
+        f"MINARI_DATASETS_PATH={args.out}, replay it with "
+        f"gym.make({ado_gym.REPLAY_ENV_IDS[0]!r}, dataset={dest!r})"
+    )
+    return 0
+
+
+def _opts_ope(p):
+    import ado_gym
+
+    p.add_argument("logs", nargs="+", help="online logs: files or folders (compare's --out)")
+    p.add_argument(
+        "--dataset", default=None, help="dataset id or folder (default: the replay env's)"
+    )
+    p.add_argument("--selectors", nargs="+", default=None, help="default: every logged one")
+    p.add_argument(
+        "--env",
+        choices=ado_gym.REPLAY_ENV_IDS,
+        default=ado_gym.REPLAY_ENV_IDS[0],
+        help="replay env",
+    )
+    p.add_argument("--out", type=out_dir, default="runs/ope", help="output folder")
+
+
+def _cmd_ope(args) -> int:
+    from ado_gym.eval.ope import format_ope, ope
+
+    result = ope(args.logs, args.dataset, args.out, args.selectors, args.env)
+    print(format_ope(result))
+    print(f"\nwrote {args.out}/ope.md and ope.json")
+    return 0
+
+
 def _opts_report(p):
     p.add_argument("out", help="folder holding the outputs (searched recursively)")
 
@@ -648,12 +721,17 @@ def _opts_train_selector(p):
         return default_of(TrainConfig, name)
 
     p.add_argument("--algo", choices=ALGOS, default=d("algo"))
-    p.add_argument("--env", choices=ado_gym.ENV_IDS, default=d("env_id"), help="env to train on")
+    p.add_argument(
+        "--env",
+        choices=ado_gym.ENV_IDS + ado_gym.REPLAY_ENV_IDS,
+        default=d("env_id"),
+        help="env to train on (a replay env: offline, on a dataset)",
+    )
     p.add_argument("--timesteps", type=positive_int, default=d("timesteps"), help="decisions")
     p.add_argument("--n-envs", type=positive_int, default=d("n_envs"), help="parallel envs")
     p.add_argument("--seed", type=non_negative_int, default=d("seed"))
     p.add_argument("--out", type=out_dir, default=None, help="run folder (runs/ALGO_ENV_sSEED)")
-    p.add_argument("--env-kwargs", type=env_kwargs, default=d("env_kwargs"), help="gym.make JSON")
+    p.add_argument("--env-kwargs", type=json_object, default=d("env_kwargs"), help="gym.make JSON")
     p.add_argument(
         "--hyperparams", type=json_object, default=d("hyperparams"), help="SB3 overrides, JSON"
     )
@@ -751,6 +829,8 @@ COMMANDS = {
     "compare": "the Table I analogue: every selector on one env",
     "adapt": "the Table II analogue: the hard stretch, with and without a competence prior",
     "sweep": "offline (alpha, beta, gamma) sweep of recorded logs: Pareto front, operating point",
+    "dataset": "recorded logs -> a Minari dataset for offline RL and the replay env",
+    "ope": "off-policy evaluation: each selector's replay return against its online return",
     "report": "gather compare / adapt / sweep outputs into report.md",
     "train-selector": "train a PPO or DQN selector (stable-baselines3)",
     "learning-curve": "plot a train-selector run's episode returns",

@@ -284,18 +284,15 @@ class ADOOffroadEnv(gym.Env):
         self, action: int, infos: list, outcome: str | None, progress: float, dt: float
     ) -> dict[str, float]:
         """The named reward terms of one step (``RewardConfig``), each signed."""
-        error = self._latest_errors[action]
-        error = 0.0 if error == UNSCORED else float(error)
         compute = float(np.mean([i.latency_s for i in infos])) / self._loop.sim.control_period
-        w = self.config.reward
-        return {
-            "progress": w.progress * (progress - self._last_progress),
-            "time": -w.time * dt,
-            "error": -w.error * error,
-            "compute": -w.compute * compute,
-            "failure": -w.failure if outcome in FAILURES else 0.0,
-            "goal": w.goal if outcome == "success" else 0.0,
-        }
+        return self.config.reward.terms(
+            progress - self._last_progress,
+            dt,
+            self._latest_errors[action],
+            compute,
+            failed=outcome in FAILURES,
+            reached=outcome == "success",
+        )
 
     def _is_terminated(self, outcome: str | None) -> bool:
         return outcome in TERMINAL_OUTCOMES

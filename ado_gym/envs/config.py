@@ -12,6 +12,7 @@ from ado_gym.config import (
     check_number,
     from_dict,
 )
+from ado_gym.envs.observation import UNSCORED
 from ado_gym.errors import ConfigError
 from ado_gym.io import check_writable
 
@@ -42,6 +43,36 @@ class RewardConfig:
 
     def __post_init__(self) -> None:
         check_non_negative(self, "reward.")
+
+    def terms(
+        self,
+        progress_m: float,
+        dt_s: float,
+        error: float,
+        compute: float,
+        failed: bool,
+        reached: bool,
+    ) -> dict[str, float]:
+        """The named reward terms of one step, each signed (the online and the log-replay
+        env both call this).
+
+        Args:
+            progress_m: arc-length progress along the path during the step, m.
+            dt_s: simulated time of the step, s.
+            error: the active model's latest counterfactual error e (``UNSCORED``: none
+                yet, not charged).
+            compute: the active model's mean latency over the step / control period.
+            failed: the step ended the episode by a failure (rollover, off the map, stuck).
+            reached: the step reached the goal.
+        """
+        return {
+            "progress": self.progress * float(progress_m),
+            "time": -self.time * float(dt_s),
+            "error": -self.error * (0.0 if error == UNSCORED else float(error)),
+            "compute": -self.compute * float(compute),
+            "failure": -self.failure if failed else 0.0,
+            "goal": self.goal if reached else 0.0,
+        }
 
 
 def speed_limit(gain: float, latency_s: float, period_s: float) -> float:

@@ -65,11 +65,13 @@ def pack_competence(
         E, V, C: (n,) global competence, its variance, latency / control period.
         E_k, V_k: (n, K) per cluster.
     """
+    # minimum(maximum()) is np.clip without its dispatch overhead (a third of a replay
+    # env step); NaN propagates in both
+    comp = np.concatenate([E, V, C]).astype(np.float32)
+    cmap = np.concatenate([E_k, V_k], axis=None).astype(np.float32)  # both flattened
     return {
-        "competence": np.clip(np.concatenate([E, V, C]), 0, OBS_CLIP).astype(np.float32),
-        "competence_map": np.clip(
-            np.concatenate([np.ravel(E_k), np.ravel(V_k)]), 0, OBS_CLIP
-        ).astype(np.float32),
+        "competence": np.minimum(np.maximum(comp, 0, out=comp), OBS_CLIP, out=comp),
+        "competence_map": np.minimum(np.maximum(cmap, 0, out=cmap), OBS_CLIP, out=cmap),
     }
 
 

@@ -46,7 +46,8 @@ def run_episode(
     options: dict | None = None,
     record_log: bool = False,
 ) -> EpisodeRecord:
-    """One episode of ``selector`` on ``env`` (a plain or wrapped ``ADOOffroadEnv``).
+    """One episode of ``selector`` on ``env`` (a plain or wrapped ``ADOOffroadEnv``, or a
+    log-replay env without ``record_log``).
 
     Args:
         options: ``env.reset`` options (e.g. ``competence_prior``).
@@ -87,8 +88,9 @@ def run_episode(
         selector=selector.name,
         seed=seed,
         metrics=metrics,
-        xy=np.asarray(base._path_xy),
-        models=np.asarray(base._path_models),
+        # the log-replay env has no driven path of its own
+        xy=np.asarray(getattr(base, "_path_xy", np.zeros((0, 2)))),
+        models=np.asarray(getattr(base, "_path_models", [])),
         actions=acts,
         errors=np.asarray(errors),
         terrain=np.asarray(terrain),

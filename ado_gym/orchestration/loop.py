@@ -70,9 +70,7 @@ class CycleInfo:
     p_start: np.ndarray | None = None
 
 
-def cycle_arrays(
-    infos: list[CycleInfo], n: int, k: int, unscored: float
-) -> dict[str, np.ndarray]:
+def cycle_arrays(infos: list[CycleInfo], n: int, k: int, unscored: float) -> dict[str, np.ndarray]:
     """Per control cycle of ``infos`` (d cycles, flushed), for logs and datasets.
 
     Missing values are sentinels, not NaN, so that equal episodes give equal infos

@@ -14,7 +14,9 @@ One run directory holds everything a run produces::
 
 Each training env lives in its own process (``SubprocVecEnv``, spawn start method:
 torch and pybullet must not be forked) and uses one torch thread, so two envs fill
-two cores without oversubscribing them.
+two cores without oversubscribing them. Log-replay envs (``ado_gym.REPLAY_ENV_IDS``,
+offline training on a dataset) run in this process (``DummyVecEnv``): a step takes
+microseconds, less than a pipe round trip.
 """
 
 from __future__ import annotations
@@ -32,7 +34,9 @@ import warnings
 import numpy as np
 
 import ado_gym
+from ado_gym.config import from_dict
 from ado_gym.envs.config import EnvConfig
+from ado_gym.envs.replay import ReplayConfig
 from ado_gym.errors import ConfigError
 from ado_gym.io import check_writable
 from ado_gym.policies.policy_file import add_description
@@ -96,10 +100,9 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:
             raise ConfigError(f"algo: unknown algorithm {self.algo!r}; valid: {', '.join(ALGOS)}")
-        if self.env_id not in ado_gym.ENV_IDS:
-            raise ConfigError(
-                f"env: unknown env id {self.env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}"
-            )
+        valid = ado_gym.ENV_IDS + ado_gym.REPLAY_ENV_IDS
+        if self.env_id not in valid:
+            raise ConfigError(f"env: unknown env id {self.env_id!r}; valid: {', '.join(valid)}")
         for key, low in (
             ("timesteps", 1),
             ("n_envs", 1),
@@ -118,7 +121,10 @@ class TrainConfig:
             )
         if not isinstance(self.env_kwargs, dict):
             raise ConfigError(f"env_kwargs: must be an object, got {self.env_kwargs!r}")
-        EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[self.env_id], **self.env_kwargs})
+        if is_replay(self.env_id):
+            from_dict(ReplayConfig, self.env_kwargs)
+        else:
+            EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[self.env_id], **self.env_kwargs})
         if not isinstance(self.hyperparams, dict):
             raise ConfigError(f"hyperparams: must be an object, got {self.hyperparams!r}")
         unknown = sorted(set(self.hyperparams) - set(DEFAULT_HYPERPARAMS[self.algo]))
@@ -155,6 +161,11 @@ def check_hyperparam(key: str, value, default) -> None:
         raise ConfigError(f"hyperparams: {key} must be {kind}, got {value!r}")
 
 
+def is_replay(env_id: str) -> bool:
+    """Whether ``env_id`` is a log-replay env (offline training: no physics, in-process)."""
+    return env_id in ado_gym.REPLAY_ENV_IDS
+
+
 def make_env(env_id: str, env_kwargs: dict, monitor_path: str | None = None):
     """One env for training or evaluation: one torch thread, wrapped in ``Monitor``.
 
@@ -180,7 +191,9 @@ def _vec_env(cfg: TrainConfig, n: int, seed: int, monitor_dir: str | None):
         )
         for i in range(n)
     ]
-    vec = SubprocVecEnv(fns, start_method="spawn") if n > 1 else DummyVecEnv(fns)
+    # a replay env steps in microseconds: in-process, a subprocess's pipe would cost more
+    parallel = n > 1 and not is_replay(cfg.env_id)
+    vec = SubprocVecEnv(fns, start_method="spawn") if parallel else DummyVecEnv(fns)
     vec.seed(seed)
     return vec
 

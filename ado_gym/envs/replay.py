@@ -1,0 +1,307 @@
+"""``ADOOffroadReplayEnv``: model selection on recorded episodes (spec in the class)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ado_gym.config import from_dict
+from ado_gym.envs.config import RewardConfig
+from ado_gym.envs.observation import UNSCORED, observation_space, pack_competence
+from ado_gym.envs.replay_data import ReplayData, load_replay_data
+from ado_gym.errors import AdoGymError, ConfigError
+from ado_gym.orchestration.competence import fallback_estimates
+
+
+@dataclasses.dataclass(frozen=True)
+class ReplayConfig:
+    """What an ``ADOOffroadReplayEnv`` replays.
+
+    Attributes:
+        dataset: a dataset id (``namespace/name-vN``, under ``MINARI_DATASETS_PATH`` or
+            shipped) or folder; None: the shipped ``envs.replay_data.DEFAULT_DATASET``.
+        reward: reward weights (``RewardConfig`` fields as a dict); None: those of the
+            env that recorded the dataset.
+    """
+
+    dataset: str | None = None
+    reward: dict | None = None
+
+    def __post_init__(self) -> None:
+        if self.dataset is not None and not (isinstance(self.dataset, str) and self.dataset):
+            raise ConfigError(f"dataset must be a dataset id or folder, got {self.dataset!r}")
+        if self.reward is not None:
+            if not isinstance(self.reward, dict):
+                raise ConfigError(f"reward must be an object of weights, got {self.reward!r}")
+            try:
+                from_dict(RewardConfig, self.reward)
+            except ConfigError as exc:
+                raise ConfigError(f"reward: {exc}") from exc
+
+
+#: Action types taken without conversion (bool is not among them).
+_INTS = (int, np.int64, np.int32, np.intp)
+
+
+class ADOOffroadReplayEnv(gym.Env):
+    """Model selection for MPPI, replayed from recorded episodes (offline RL).
+
+    ## Description
+
+    Each episode is one recorded episode of ``ADOOffroad*`` (a Minari dataset made by
+    ``ado-gym dataset``; ``envs.replay_data``). The logs hold, for every control cycle,
+    every model's counterfactual error on the window of executed controls ending there.
+    The agent's action picks the model whose error and latency are charged, and the
+    competence observations are recomputed as the online env computes them for that
+    choice: the chosen model's error folded into the competence map on every cycle's
+    window, each other model's on its inactive schedule (every ``inactive_every``
+    cycles), with the online env's own update rule (``orchestration.competence``). No
+    physics, no planner, no torch: a step is a few numpy operations (tens of thousands
+    of steps per second), so selectors can be trained and evaluated on a million
+    decisions in minutes.
+
+    **Blind spot.** The trajectory is the logged one, as in the paper's offline sweep:
+    the action cannot change where the robot goes, how fast, whether it gets stuck or
+    rolls over, what the terrain ahead is, or when the episode ends. A model that would
+    have driven differently (a slower, latency-limited M3; an M1 that slides off a
+    slope) is scored on windows it did not drive. The replay return of a selector is
+    an off-policy estimate of its online return; ``ado-gym ope`` measures how well the
+    two agree.
+
+    ## Action Space
+
+    ``Discrete(n)``: the model index, 0 = M1 ... as in ``ADOOffroadEnv``.
+
+    ## Observation Space
+
+    The ``Dict`` of ``ADOOffroadEnv`` (``envs.observation``) without ``image``:
+    ``competence`` and ``competence_map`` recomputed for the agent's choices,
+    ``terrain_now`` and ``terrain_ahead`` as logged, ``vehicle`` as logged but its
+    throttle limit that of the agent's last choice, ``active_model`` its one-hot.
+
+    ## Rewards
+
+    The named terms of ``RewardConfig`` (those of the recording env unless ``reward``
+    is given), each in ``info["reward_terms"]``: ``progress`` and ``time`` from the
+    log; ``error`` from the chosen model's latest counterfactual error, ``compute``
+    from its latency; ``failure`` and ``goal`` from the logged outcome on the last step.
+
+    ## Starting State
+
+    A recorded episode drawn uniformly from ``np_random`` (same seed, same episode),
+    or the one ``options={"episode": i}`` names; the competence map starts empty with
+    each model's cost C from its latency, as online.
+
+    ## Episode End
+
+    After the logged number of decisions: terminated if the recorded episode was
+    (success, rollover, off the map), truncated otherwise (stuck, timeout).
+    ``info["episode_metrics"]`` holds the online env's metrics for the replayed choices
+    (error, inference ms per cycle, return) and the logged ones (traversal, outcome).
+
+    ## Arguments
+
+    ``gym.make("ADOOffroadReplay-v0", dataset=None, reward=None)``: ``ReplayConfig``.
+
+    ## Reset Arguments
+
+    ``seed``; ``options={"episode": i}`` replays episode i of the dataset.
+
+    ## Version History
+
+    - v0: replays format 1 datasets; the default is the shipped
+      ``ado-gym/testbed/mixed-v0``, recorded on ``ADOOffroadFast-v0``.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, render_mode: str | None = None, **kwargs) -> None:
+        if render_mode is not None:
+            raise ConfigError("the replay env renders nothing; render_mode must be None")
+        self.config = from_dict(ReplayConfig, kwargs)
+        self.data: ReplayData = load_replay_data(self.config.dataset)
+        d = self.data
+        self.model_names = d.model_names
+        self.n, self.k = d.n, d.k
+        self.reward_config = (
+            d.reward if self.config.reward is None else from_dict(RewardConfig, self.config.reward)
+        )
+        self.action_space = spaces.Discrete(self.n)
+        self.observation_space = observation_space(self.n, self.k)
+        k1 = self.k + 1
+        # flat index into a step's coefficients of (model i, regime, known, entry): the
+        # entries of the unknown regime-r rows, per chosen model a (n, n, K + 1)
+        regime = np.eye(self.n, dtype=np.intp)
+        self._base = (np.arange(self.n)[:, None] * 4 + 2 * regime[:, :, None]) * k1 + np.arange(k1)
+        self._k1 = k1
+        self._rows = np.arange(self.n)
+        self._regime = regime
+        self._onehot = np.eye(self.n, dtype=np.float32)
+        self._episode: int | None = None
+
+    # -- gymnasium API --------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if options is not None and not isinstance(options, dict):
+            raise ConfigError(f"reset options must be a dict, got {options!r}")
+        options = dict(options or {})
+        unknown = sorted(set(options) - {"episode"}, key=str)
+        if unknown:
+            raise ConfigError(f"unknown reset option(s) {unknown}; valid: episode")
+        d = self.data
+        if "episode" in options:
+            e = options["episode"]
+            if (
+                isinstance(e, bool)
+                or not isinstance(e, (int, np.integer))
+                or not (0 <= e < d.episodes)
+            ):
+                raise ConfigError(f"episode must be an int in [0, {d.episodes - 1}], got {e!r}")
+        else:
+            e = self.np_random.integers(d.episodes)
+        self._episode = int(e)
+        self._s = int(d.step_start[e])  # the next step's row
+        self._o = int(d.obs_start[e])  # the observation's row
+        self._end = int(d.step_start[e + 1])
+        shape = (self.n, self.k + 1)  # entries: global, then the K clusters
+        self._E, self._V, self._W = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+        self._known = np.zeros(shape, np.intp)  # k1 where the entry has an estimate, else 0
+        self._C = d.c_init.copy()
+        self._latest = np.full(self.n, UNSCORED)
+        self._active = 0
+        self._throttle = 1.0  # the online env's limit before the first decision
+        self._actions: list[int] = []
+        self._chosen_errors: list[float] = []
+        self._return = 0.0
+        return self._observation(), self._info(None, None, {}, {})
+
+    def step(self, action):
+        if self._episode is None:
+            raise RuntimeError("call reset() before step()")
+        if self._s >= self._end:
+            raise RuntimeError("the episode has ended; call reset()")
+        a = self._check_action(action)
+        d, s = self.data, self._s
+        # the competence update of this step for the choice: one gather, then the affine
+        # (E) and quadratic (V) maps of envs.replay_data
+        c = d.coef[s][:, self._base[a] + self._known]  # (7, n, K + 1)
+        E = self._E
+        self._E = c[0] * E + c[1]
+        self._V = c[2] * self._V + c[3] + (c[4] + c[5] * E) * E
+        self._W = W = self._W + c[6]
+        self._known = (W > 0) * self._k1
+        P, Q = d.cost[s, a]
+        self._C[a] = P * self._C[a] + Q
+        np.copyto(self._latest, d.last_error[s, a], where=d.has_last[s, a])
+        self._active = a
+        self._throttle = float(d.throttle[a])
+        self._s += 1
+        self._o += 1
+        end = self._s == self._end
+        e = self._episode
+        terms = self._reward_terms(a, s, end)
+        reward = float(sum(terms.values()))
+        self._record(a, reward)
+        terminated = bool(end and d.terminated[e])
+        truncated = bool(end and not d.terminated[e])
+        info = self._info(a, s, terms, {"logged_action": int(d.logged_action[s])})
+        if end:
+            info["episode_metrics"] = self.episode_metrics()
+        return self._observation(), reward, terminated, truncated, info
+
+    # -- step hooks -----------------------------------------------------------------------
+
+    def _reward_terms(self, a: int, s: int, end: bool) -> dict[str, float]:
+        d, e = self.data, self._episode
+        return self.reward_config.terms(
+            d.progress_delta[s],
+            d.dt[s],
+            self._latest[a],
+            d.compute[s, a],
+            failed=bool(end and d.failure[e]),
+            reached=bool(end and d.goal[e]),
+        )
+
+    def _record(self, a: int, reward: float) -> None:
+        """One step into the episode's metrics (summed up by ``episode_metrics``)."""
+        self._actions.append(a)
+        self._chosen_errors.append(self._latest[a])
+        self._return += reward
+
+    def _check_action(self, action) -> int:
+        if type(action) in _INTS and 0 <= action < self.n:  # the common case, fast
+            return int(action)
+        a = np.asarray(action)
+        if a.shape not in ((), (1,)):
+            raise AdoGymError(f"action must be a single model index, got shape {a.shape}")
+        a = a.reshape(())
+        if a.dtype.kind == "f" and float(a).is_integer():
+            a = a.astype(np.int64)
+        if a.dtype.kind not in "iu" or not 0 <= int(a) < self.n:
+            raise AdoGymError(
+                f"action must be an int model index in [0, {self.n - 1}] "
+                f"({', '.join(self.model_names)}), got {action!r}"
+            )
+        return int(a)
+
+    def _observation(self) -> dict:
+        d, o = self.data, self._o
+        E, V, W = self._E, self._V, self._W
+        e_k, v_k = fallback_estimates(E[:, 0], V[:, 0], E[:, 1:], V[:, 1:], W[:, 1:], d.min_weight)
+        vehicle = d.vehicle[o].copy()
+        vehicle[7] = self._throttle
+        return {
+            **pack_competence(E[:, 0], V[:, 0], self._C, e_k, v_k),
+            "terrain_now": d.terrain_now[o].copy(),  # new arrays: callers may keep them
+            "terrain_ahead": d.terrain_ahead[o].copy(),
+            "vehicle": vehicle,
+            "active_model": self._onehot[self._active].copy(),
+        }
+
+    def _info(self, a: int | None, s: int | None, terms: dict, extra: dict) -> dict:
+        d, e = self.data, self._episode
+        end = s is not None and self._s == self._end
+        return {
+            "errors": self._latest.copy(),
+            "active_model": self._active,
+            "latency_ms": 0.0 if a is None else float(d.latency_ms[a]),
+            "overhead_ms": 0.0 if a is None else float(d.overhead_ms[s, a]),
+            "terrain_class": int(d.start_terrain_class[e] if s is None else d.terrain_class[s]),
+            "success": bool(end and d.goal[e]),
+            "outcome": d.outcome[e] if end else None,
+            "reward_terms": terms,
+            "time_s": float(d.start_time_s[e] if s is None else d.time_s[s]),
+            "progress_m": float(d.start_progress_m[e] if s is None else d.progress_m[s]),
+            "episode": e,
+            **extra,
+        }
+
+    def episode_metrics(self, outcome: str | None = None) -> dict:
+        """The online env's episode metrics (``ADOOffroadEnv.episode_metrics``) for the
+        replayed choices so far: the error, inference time and return of the choices,
+        the traversal time, cross-track error and outcome of the logged trajectory
+        (``outcome`` before the episode's end, e.g. ``"limit"``; else the logged one)."""
+        d, e = self.data, self._episode
+        first, steps = int(d.step_start[e]), len(self._actions)
+        rows, acts = np.arange(first, first + steps), np.asarray(self._actions, np.intp)
+        errors = [float(v) for v in self._chosen_errors if v != UNSCORED]
+        cycles = d.cycles[rows]
+        cycle_ms = (cycles * (d.latency_ms[acts] + d.overhead_ms[rows, acts])).sum()
+        # the vehicle observation after each step holds its cross-track error (m)
+        cross = np.abs(d.vehicle[int(d.obs_start[e]) + 1 : self._o + 1, 4])
+        done = self._s == self._end
+        return {
+            "traversal_s": float(d.time_s[self._s - 1]) if steps else 0.0,
+            "error_mean": float(np.mean(errors)) if errors else UNSCORED,
+            "error_var": float(np.var(errors)) if errors else UNSCORED,
+            "inference_ms": float(cycle_ms / cycles.sum()) if steps else 0.0,
+            "cross_track_m": float(np.mean(cross)) if steps else 0.0,
+            "success": bool(done and d.goal[e]),
+            "outcome": d.outcome[e] if done else outcome,
+            "return": self._return,
+            "decisions": steps,
+        }
