@@ -65,14 +65,11 @@ def pack_competence(
         E, V, C: (n,) global competence, its variance, latency / control period.
         E_k, V_k: (n, K) per cluster.
     """
-    # minimum(maximum()) is np.clip without its dispatch overhead (a third of a replay
-    # env step); NaN propagates in both
-    comp = np.concatenate([E, V, C]).astype(np.float32)
-    cmap = np.concatenate([E_k, V_k], axis=None).astype(np.float32)  # both flattened
-    return {
-        "competence": np.minimum(np.maximum(comp, 0, out=comp), OBS_CLIP, out=comp),
-        "competence_map": np.minimum(np.maximum(cmap, 0, out=cmap), OBS_CLIP, out=cmap),
-    }
+    # one array, split: few numpy calls, which are most of a log-replay env step;
+    # minimum(maximum()) is np.clip without its dispatch overhead (NaN propagates in both)
+    flat = np.concatenate([E, V, C, E_k, V_k], axis=None).astype(np.float32)
+    np.minimum(np.maximum(flat, 0, out=flat), OBS_CLIP, out=flat)
+    return {"competence": flat[: 3 * len(E)], "competence_map": flat[3 * len(E) :]}
 
 
 def unpack_competence(obs: dict) -> tuple[np.ndarray, ...]:

@@ -13,7 +13,7 @@ from ado_gym.envs.config import RewardConfig
 from ado_gym.envs.observation import UNSCORED, observation_space, pack_competence
 from ado_gym.envs.replay_data import ReplayData, load_replay_data
 from ado_gym.errors import AdoGymError, ConfigError
-from ado_gym.orchestration.competence import fallback_estimates
+from ado_gym.orchestration.competence import with_fallback
 
 
 @dataclasses.dataclass(frozen=True)
@@ -168,7 +168,7 @@ class ADOOffroadReplayEnv(gym.Env):
         self._o = int(d.obs_start[e])  # the observation's row
         self._end = int(d.step_start[e + 1])
         shape = (self.n, self.k + 1)  # entries: global, then the K clusters
-        self._E, self._V, self._W = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+        self._X = np.zeros((3, *shape))  # E, V, W of every entry
         self._known = np.zeros(shape, np.intp)  # k1 where the entry has an estimate, else 0
         self._C = d.c_init.copy()
         self._latest = np.full(self.n, UNSCORED)
@@ -188,12 +188,12 @@ class ADOOffroadReplayEnv(gym.Env):
         d, s = self.data, self._s
         # the competence update of this step for the choice: one gather, then the affine
         # (E) and quadratic (V) maps of envs.replay_data
-        c = d.coef[s][:, self._base[a] + self._known]  # (7, n, K + 1)
-        E = self._E
-        self._E = c[0] * E + c[1]
-        self._V = c[2] * self._V + c[3] + (c[4] + c[5] * E) * E
-        self._W = W = self._W + c[6]
-        self._known = (W > 0) * self._k1
+        c = d.coef[s][:, self._base[a] + self._known]  # (8, n, K + 1)
+        X = self._X  # (E, V, W), each (n, K + 1)
+        new = c[0:3] * X + c[3:6]
+        new[1] += (c[6] + c[7] * X[0]) * X[0]
+        self._X = new
+        self._known = (new[2] > 0) * self._k1
         P, Q = d.cost[s, a]
         self._C[a] = P * self._C[a] + Q
         np.copyto(self._latest, d.last_error[s, a], where=d.has_last[s, a])
@@ -250,12 +250,13 @@ class ADOOffroadReplayEnv(gym.Env):
 
     def _observation(self) -> dict:
         d, o = self.data, self._o
-        E, V, W = self._E, self._V, self._W
-        e_k, v_k = fallback_estimates(E[:, 0], V[:, 0], E[:, 1:], V[:, 1:], W[:, 1:], d.min_weight)
+        X = self._X
+        # E_k and V_k at once: (2, n, K)
+        k = with_fallback(X[:2, :, 1:], X[:2, :, 0], X[2, :, 1:], d.min_weight)
         vehicle = d.vehicle[o].copy()
         vehicle[7] = self._throttle
         return {
-            **pack_competence(E[:, 0], V[:, 0], self._C, e_k, v_k),
+            **pack_competence(X[0, :, 0], X[1, :, 0], self._C, k[0], k[1]),
             "terrain_now": d.terrain_now[o].copy(),  # new arrays: callers may keep them
             "terrain_ahead": d.terrain_ahead[o].copy(),
             "vehicle": vehicle,

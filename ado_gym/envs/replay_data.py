@@ -75,7 +75,9 @@ INFO_FIELDS = {
     "cycle_overhead_ms": "(D,) the charged overhead of each cycle, ms",
 }
 #: Coefficients of the competence update per (step, model, regime, known, entry).
-COEFFICIENTS = ("P", "Q", "PV", "A", "B", "D", "dW")
+#: With X = (E, V, W) of an entry: ``X' = (P, PV, 1) X + (Q, A, dW)``, then
+#: ``V' += (B + D E) E`` (E before the update): two multiply-adds over the whole map.
+COEFFICIENTS = ("P", "PV", "one", "Q", "A", "dW", "B", "D")
 _PROBES = np.array([[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0], [0.0, 1.0]])  # (E0, V0)
 #: Steps per chunk of the precomputation (bounds its temporary memory to ~100 MB).
 _CHUNK = 2048
@@ -166,7 +168,7 @@ class ReplayData:
         reward: the recording env's ``RewardConfig``.
         terrain_now, terrain_ahead (S + E, K), vehicle (S + E, 8): logged observations.
         logged_action (S,), logged_reward (S,): what the recorded selector did and got.
-        coef (S, 7, n * 2 * 2 * (K + 1)): the ``COEFFICIENTS`` per step, over (model,
+        coef (S, 8, n * 2 * 2 * (K + 1)): the ``COEFFICIENTS`` per step, over (model,
             regime: 0 inactive / 1 chosen, entry known: 0 / 1, entry: global then the K
             clusters) flattened in that order (one gather per step).
         cost (S, n, 2): (P, Q) of C when the model is chosen. last_error (S, a, n): the
@@ -526,7 +528,7 @@ def _episode_steps(
 def _competence_coefficients(
     cf: np.ndarray, p_ext: np.ndarray, mask: np.ndarray, eta: float
 ) -> dict[str, np.ndarray]:
-    """``coef`` (S, 7, n * 2 * 2 * (K + 1)) and ``last_error`` (S, a, n) by folding each
+    """``coef`` (S, 8, n * 2 * 2 * (K + 1)) and ``last_error`` (S, a, n) by folding each
     step's update sequences from the probe states with ``fold_error`` (module docstring)."""
     S, D, n = cf.shape
     k1 = p_ext.shape[-1]
@@ -550,13 +552,14 @@ def _competence_coefficients(
             E, V, W = fold_error(E, V, W, e, p, eta)
             last[sl] = np.where(m, cf[sl, j][:, :, None], last[sl])
         q, a = E[..., 0, :], V[..., 0, :]
-        coef[sl, 0] = E[..., 1, :] - q
-        coef[sl, 1] = q
-        coef[sl, 2] = V[..., 3, :] - a
-        coef[sl, 3] = a
-        coef[sl, 4] = (V[..., 1, :] - V[..., 2, :]) / 2
-        coef[sl, 5] = (V[..., 1, :] + V[..., 2, :]) / 2 - a
-        coef[sl, 6] = W[..., 0, :] - W0[:, 0]
+        coef[sl, 0] = E[..., 1, :] - q  # P
+        coef[sl, 1] = V[..., 3, :] - a  # PV
+        coef[sl, 2] = 1.0
+        coef[sl, 3] = q  # Q
+        coef[sl, 4] = a  # A
+        coef[sl, 5] = W[..., 0, :] - W0[:, 0]  # dW
+        coef[sl, 6] = (V[..., 1, :] - V[..., 2, :]) / 2  # B
+        coef[sl, 7] = (V[..., 1, :] + V[..., 2, :]) / 2 - a  # D
     # per choice a: model i's last error in regime (i == a), (S, a, n)
     by_choice = np.where(np.eye(n, dtype=bool)[None], last[:, None, :, 1], last[:, None, :, 0])
     return {"coef": coef.reshape(S, len(COEFFICIENTS), -1), "last_error": by_choice}

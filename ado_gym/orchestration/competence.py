@@ -221,5 +221,11 @@ def fold_cost(C, cost, eta: float):
 def fallback_estimates(E, V, E_k, V_k, W_k, min_weight: float):
     """(E_k, V_k) with the entries of weight below ``min_weight`` replaced by the model's
     global E, V: (n,) and (n, K) arrays (leading batch dimensions allowed)."""
-    known = W_k >= min_weight
-    return np.where(known, E_k, E[..., None]), np.where(known, V_k, V[..., None])
+    both = with_fallback(np.stack([E_k, V_k]), np.stack([E, V]), W_k, min_weight)
+    return both[0], both[1]
+
+
+def with_fallback(values_k, values, W_k, min_weight: float):
+    """Per-cluster ``values_k`` (..., n, K) with the entries whose weight ``W_k`` (n, K)
+    is below ``min_weight`` replaced by the model's global ``values`` (..., n)."""
+    return np.where(W_k >= min_weight, values_k, values[..., None])
