@@ -102,6 +102,14 @@ class ADOOffroadReplayEnv(gym.Env):
     ``info["episode_metrics"]`` holds the online env's metrics for the replayed choices
     (error, inference ms per cycle, return) and the logged ones (traversal, outcome).
 
+    ## Info
+
+    The online env's keys that a log can give: ``errors`` (each model's latest
+    counterfactual error, -1 unscored), ``active_model``, ``latency_ms``, ``overhead_ms``
+    (for the choice), ``terrain_class``, ``time_s``, ``progress_m`` (logged),
+    ``success``, ``outcome``, ``reward_terms``; and ``dataset_episode`` (the replayed
+    episode's index) and ``logged_action`` (what the recorded selector chose).
+
     ## Arguments
 
     ``gym.make("ADOOffroadReplay-v0", dataset=None, reward=None)``: ``ReplayConfig``.
@@ -277,7 +285,7 @@ class ADOOffroadReplayEnv(gym.Env):
             "reward_terms": terms,
             "time_s": float(d.start_time_s[e] if s is None else d.time_s[s]),
             "progress_m": float(d.start_progress_m[e] if s is None else d.progress_m[s]),
-            "episode": e,
+            "dataset_episode": e,  # not "episode": Monitor and SB3 use that key
             **extra,
         }
 

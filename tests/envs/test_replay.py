@@ -101,8 +101,8 @@ def test_other_choices_recompute_the_competence_as_the_online_map_would(shipped)
 
 def test_same_seed_same_episode_and_seeds_cover_the_dataset():
     env = gym.make(REPLAY)
-    first = [env.reset(seed=s)[1]["episode"] for s in range(40)]
-    again = [env.reset(seed=s)[1]["episode"] for s in range(40)]
+    first = [env.reset(seed=s)[1]["dataset_episode"] for s in range(40)]
+    again = [env.reset(seed=s)[1]["dataset_episode"] for s in range(40)]
     assert first == again
     assert len(set(first)) == env.unwrapped.data.episodes  # 40 draws hit all 10
     a = [env.reset(seed=3)[0]] + [env.step(1)[0] for _ in range(5)]
