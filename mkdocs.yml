@@ -17,6 +17,7 @@ nav:
   - The environment: env.md
   - Selectors: selectors.md
   - Evaluation: evaluation.md
+  - Offline RL: offline.md
   - Benchmarks: benchmarks.md
   - Results: results.md
   - Reliability: reliability.md

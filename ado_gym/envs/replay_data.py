@@ -175,12 +175,12 @@ class ReplayData:
             last error of model i folded in when model a is chosen (NaN: none),
             has_last (S, a, n) where it is not NaN. overhead_ms (S, n): overhead
             per cycle for each choice. compute (S, n): latency / control period.
-        progress_delta (S,) m, dt (S,) s, cycles (S,), terrain_class (S,),
-        progress_m (S,) m, time_s (S,) s: from the log, after each step;
-        start_progress_m, start_time_s, start_terrain_class (E,): at each reset.
-        outcome (E,) the online env's ``info["outcome"]``; failure, goal (E,) whether
-            the last step earns those reward terms; terminated, truncated (E,) how the
-            episode ended; selectors, seeds (E,): who recorded it.
+        progress_delta, dt, cycles, terrain_class, progress_m, time_s: (S,) from the
+            log, after each step (m, s, count, class index, m, s).
+        start_progress_m, start_time_s, start_terrain_class: (E,) at each reset.
+        outcome: (E,) the online env's ``info["outcome"]``. failure, goal: (E,) whether
+            the last step earns those reward terms. terminated, truncated: (E,) how the
+            episode ended. selectors, seeds: (E,) who recorded it.
         latency_ms (n,), throttle (n,): each model's latency and speed limit;
         c_init (n,): C at the reset.
     """

@@ -191,3 +191,30 @@ def test_a_dataset_by_id_under_minari_datasets_path(tmp_path, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(root))
     env = gym.make(REPLAY, dataset=DEFAULT_DATASET)
     assert env.unwrapped.data.path.startswith(str(root))
+
+
+def test_counterfactuals_change_nothing_but_the_infos():
+    """``counterfactuals=True`` (what the batch runs record) replays the other models for
+    the logs only: the same episode, and every model's error on every window."""
+    online = next(e for e in ado_gym.ENV_IDS if "Fast" in e)
+    runs = []
+    for cf in (False, True):
+        env = gym.make(online, max_seconds=3.0, counterfactuals=cf)
+        env.reset(seed=5)
+        runs.append([env.step(t % 3) for t in range(9)])  # windows from about 1.5 s
+        env.close()
+    seen = 0
+    for (o0, r0, _, _, i0), (o1, r1, _, _, i1) in zip(*runs, strict=True):
+        assert r0 == r1
+        for key in o0:
+            np.testing.assert_array_equal(o0[key], o1[key])
+        windows = i1["cycle_p_start"].sum(axis=1) > 0
+        seen += windows.sum()
+        np.testing.assert_array_equal(i0["cycle_replayed"], i1["cycle_replayed"])
+        assert (i1["cycle_errors"][windows] >= 0).all()
+        # without: only the scheduled models have an error
+        np.testing.assert_array_equal(i0["cycle_errors"] >= 0, i0["cycle_replayed"])
+        np.testing.assert_array_equal(
+            i1["cycle_errors"][i0["cycle_replayed"]], i0["cycle_errors"][i0["cycle_replayed"]]
+        )
+    assert seen > 0
