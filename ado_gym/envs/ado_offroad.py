@@ -11,7 +11,7 @@ from gymnasium import spaces
 from ado_gym.config import CameraConfig, ResidualConfig, SimConfig
 from ado_gym.dynamics.base import PITCH, ROLL, VX, WZ, YAW
 from ado_gym.dynamics.library import MODEL_NAMES, load_library
-from ado_gym.envs.config import EnvConfig, speed_limit
+from ado_gym.envs.config import EnvConfig, reset_options, speed_limit
 from ado_gym.envs.observation import (
     UNSCORED,
     observation_space,
@@ -198,12 +198,7 @@ class ADOOffroadEnv(gym.Env):
         super().reset(seed=seed)
         if self._closed:
             raise RuntimeError("this env is closed; make a new one")
-        if options is not None and not isinstance(options, dict):
-            raise ConfigError(f"reset options must be a dict, got {options!r}")
-        options = dict(options or {})
-        unknown = sorted(set(options) - {"competence_prior"}, key=str)
-        if unknown:
-            raise ConfigError(f"unknown reset option(s) {unknown}; valid: competence_prior")
+        options = reset_options(options, ("competence_prior",))
         prior = self._prior
         if options.get("competence_prior"):
             prior = CompetenceMap.load(options["competence_prior"], self.model_names, self.k)

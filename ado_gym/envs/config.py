@@ -75,6 +75,22 @@ class RewardConfig:
         }
 
 
+def reset_options(options, valid: tuple[str, ...]) -> dict:
+    """``reset``'s ``options`` as a new dict (None: empty), refusing a non-dict and keys
+    not in ``valid``.
+
+    Raises:
+        ConfigError: naming the valid keys.
+    """
+    if options is not None and not isinstance(options, dict):
+        raise ConfigError(f"reset options must be a dict, got {options!r}")
+    options = dict(options or {})
+    unknown = sorted(set(options) - set(valid), key=str)
+    if unknown:
+        raise ConfigError(f"unknown reset option(s) {unknown}; valid: {', '.join(valid)}")
+    return options
+
+
 def speed_limit(gain: float, latency_s: float, period_s: float) -> float:
     """The latency-scaled speed limit ``1 / (1 + gain * latency / period)`` (a fraction of
     full throttle) of a model whose planning takes ``latency_s``."""

@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ado_gym.config import from_dict
-from ado_gym.envs.config import RewardConfig
+from ado_gym.envs.config import RewardConfig, reset_options
 from ado_gym.envs.observation import UNSCORED, observation_space, pack_competence
 from ado_gym.envs.replay_data import ReplayData, load_replay_data
 from ado_gym.errors import AdoGymError, ConfigError
@@ -154,12 +154,7 @@ class ADOOffroadReplayEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        if options is not None and not isinstance(options, dict):
-            raise ConfigError(f"reset options must be a dict, got {options!r}")
-        options = dict(options or {})
-        unknown = sorted(set(options) - {"episode"}, key=str)
-        if unknown:
-            raise ConfigError(f"unknown reset option(s) {unknown}; valid: episode")
+        options = reset_options(options, ("episode",))
         d = self.data
         if "episode" in options:
             e = options["episode"]
