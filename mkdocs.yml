@@ -19,6 +19,7 @@ nav:
   - Models and selectors of your own: plugins.md
   - "The joint action: model and budget": joint.md
   - Evaluation: evaluation.md
+  - Offline RL: offline.md
   - Benchmarks: benchmarks.md
   - Results: results.md
   - Reliability: reliability.md

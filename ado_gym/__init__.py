@@ -46,6 +46,9 @@ RETIRED_IDS = {
     "ADOOffroadProcedural-v0": "ADOOffroadProcedural-v1",
     "ADOOffroadFast-v0": "ADOOffroadFast-v1",
 }
+#: The log-replay env (``envs.replay``): recorded episodes of the envs above, replayed
+#: for offline RL; its kwargs are ``ReplayConfig``'s (``dataset``, ``reward``).
+REPLAY_ENV_IDS = ("ADOOffroadReplay-v0",)
 
 
 def register_envs() -> None:
@@ -64,6 +67,9 @@ def register_envs() -> None:
                 entry_point="ado_gym.envs.ado_offroad:retired_env",
                 kwargs={"env_id": env_id, "successor": successor},
             )
+    for env_id in REPLAY_ENV_IDS:
+        if env_id not in gym.registry:
+            gym.register(env_id, entry_point="ado_gym.envs.replay:ADOOffroadReplayEnv")
 
 
 try:  # registering needs only gymnasium, which is a dependency

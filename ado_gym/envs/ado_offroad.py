@@ -11,7 +11,7 @@ from gymnasium import spaces
 from ado_gym.config import CameraConfig, ResidualConfig, SimConfig
 from ado_gym.dynamics.base import PITCH, ROLL, VX, WZ, YAW
 from ado_gym.dynamics.library import load_library
-from ado_gym.envs.config import EnvConfig
+from ado_gym.envs.config import EnvConfig, reset_options, speed_limit
 from ado_gym.envs.observation import (
     OBS_CLIP,
     UNSCORED,
@@ -22,7 +22,7 @@ from ado_gym.envs.observation import (
 from ado_gym.errors import AdoGymError, ConfigError
 from ado_gym.orchestration.competence import CompetenceMap
 from ado_gym.orchestration.latency import LatencyModel
-from ado_gym.orchestration.loop import OrchestratedLoop
+from ado_gym.orchestration.loop import OrchestratedLoop, cycle_arrays
 from ado_gym.perception.pipeline import make_perception, perception_clusters
 from ado_gym.planning.closed_loop import ClosedLoop
 from ado_gym.planning.mppi import PRESETS
@@ -237,6 +237,7 @@ class ADOOffroadEnv(gym.Env):
             cfg.eta,
             cfg.inactive_every,
             use_camera=cfg.perception == "camera",
+            counterfactuals=cfg.counterfactuals,
         )
 
     def _course(self):
@@ -269,12 +270,7 @@ class ADOOffroadEnv(gym.Env):
         super().reset(seed=seed)
         if self._closed:
             raise RuntimeError("this env is closed; make a new one")
-        if options is not None and not isinstance(options, dict):
-            raise ConfigError(f"reset options must be a dict, got {options!r}")
-        options = dict(options or {})
-        unknown = sorted(set(options) - {"competence_prior"}, key=str)
-        if unknown:
-            raise ConfigError(f"unknown reset option(s) {unknown}; valid: competence_prior")
+        options = reset_options(options, ("competence_prior",))
         prior = self._prior
         if options.get("competence_prior"):
             prior = CompetenceMap.load(options["competence_prior"], self.model_names, self.k)
@@ -357,18 +353,15 @@ class ADOOffroadEnv(gym.Env):
         self, action: int, infos: list, outcome: str | None, progress: float, dt: float
     ) -> dict[str, float]:
         """The named reward terms of one step (``RewardConfig``), each signed."""
-        error = self._latest_errors[action]
-        error = 0.0 if error == UNSCORED else float(error)
         compute = float(np.mean([i.latency_s for i in infos])) / self._loop.sim.control_period
-        w = self.config.reward
-        return {
-            "progress": w.progress * (progress - self._last_progress),
-            "time": -w.time * dt,
-            "error": -w.error * error,
-            "compute": -w.compute * compute,
-            "failure": -w.failure if outcome in FAILURES else 0.0,
-            "goal": w.goal if outcome == "success" else 0.0,
-        }
+        return self.config.reward.terms(
+            progress - self._last_progress,
+            dt,
+            self._latest_errors[action],
+            compute,
+            failed=outcome in FAILURES,
+            reached=outcome == "success",
+        )
 
     def _is_terminated(self, outcome: str | None) -> bool:
         return outcome in TERMINAL_OUTCOMES
@@ -434,8 +427,9 @@ class ADOOffroadEnv(gym.Env):
 
     def _set_speed_limit(self, model: int) -> None:
         period = self._loop.sim.control_period
-        ratio = self.latency.nominal(model, self._budget) / period
-        self._throttle_max = 1.0 / (1.0 + self.config.speed_limit_gain * ratio)
+        self._throttle_max = speed_limit(
+            self.config.speed_limit_gain, self.latency.nominal(model, self._budget), period
+        )
         self._loop.planner.throttle_max = self._throttle_max
 
     def _outcome(self) -> str | None:
@@ -522,6 +516,9 @@ class ADOOffroadEnv(gym.Env):
             ),
             "progress_m": float(self._last_progress),  # set by reset/step before this
             **({} if self.budgets is None else {"active_budget": self._budget}),
+            # per control cycle: every model's error on its window, the schedule, the
+            # overhead (``orchestration.loop.cycle_arrays``)
+            **cycle_arrays(infos, self.n, self.k, UNSCORED),
         }
 
     def episode_metrics(self, outcome: str | None) -> dict:

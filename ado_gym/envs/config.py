@@ -12,6 +12,7 @@ from ado_gym.config import (
     check_number,
     from_dict,
 )
+from ado_gym.envs.observation import UNSCORED
 from ado_gym.errors import ConfigError
 from ado_gym.io import check_writable
 
@@ -42,6 +43,58 @@ class RewardConfig:
 
     def __post_init__(self) -> None:
         check_non_negative(self, "reward.")
+
+    def terms(
+        self,
+        progress_m: float,
+        dt_s: float,
+        error: float,
+        compute: float,
+        failed: bool,
+        reached: bool,
+    ) -> dict[str, float]:
+        """The named reward terms of one step, each signed (the online and the log-replay
+        env both call this).
+
+        Args:
+            progress_m: arc-length progress along the path during the step, m.
+            dt_s: simulated time of the step, s.
+            error: the active model's latest counterfactual error e (``UNSCORED``: none
+                yet, not charged).
+            compute: the active model's mean latency over the step / control period.
+            failed: the step ended the episode by a failure (rollover, off the map, stuck).
+            reached: the step reached the goal.
+        """
+        return {
+            "progress": self.progress * float(progress_m),
+            "time": -self.time * float(dt_s),
+            "error": -self.error * (0.0 if error == UNSCORED else float(error)),
+            "compute": -self.compute * float(compute),
+            "failure": -self.failure if failed else 0.0,
+            "goal": self.goal if reached else 0.0,
+        }
+
+
+def reset_options(options, valid: tuple[str, ...]) -> dict:
+    """``reset``'s ``options`` as a new dict (None: empty), refusing a non-dict and keys
+    not in ``valid``.
+
+    Raises:
+        ConfigError: naming the valid keys.
+    """
+    if options is not None and not isinstance(options, dict):
+        raise ConfigError(f"reset options must be a dict, got {options!r}")
+    options = dict(options or {})
+    unknown = sorted(set(options) - set(valid), key=str)
+    if unknown:
+        raise ConfigError(f"unknown reset option(s) {unknown}; valid: {', '.join(valid)}")
+    return options
+
+
+def speed_limit(gain: float, latency_s: float, period_s: float) -> float:
+    """The latency-scaled speed limit ``1 / (1 + gain * latency / period)`` (a fraction of
+    full throttle) of a model whose planning takes ``latency_s``."""
+    return 1.0 / (1.0 + gain * (latency_s / period_s))
 
 
 #: Most control cycles per decision or between replays (an hour at 50 Hz).
@@ -82,6 +135,10 @@ class EnvConfig:
             ``terrain.hazard_courses``). Other courses ignore it.
         start_jitter: the start pose is shifted by up to this much in x and y (m) and in
             yaw (rad), drawn from the env's generator (0: the course's start exactly).
+        counterfactuals: replay every model on every window, not only the scheduled ones,
+            and report them per control cycle in ``info["cycle_errors"]`` (what a dataset
+            for the log-replay env needs; the episode is the same, the replays cost more
+            wall time).
         reward: reward weights (``RewardConfig`` fields as a dict).
     """
 
@@ -104,6 +161,7 @@ class EnvConfig:
     image_obs: bool = False
     course_split: str = "train"
     start_jitter: float = 0.0
+    counterfactuals: bool = False
     reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
@@ -137,6 +195,7 @@ class EnvConfig:
         check_bool("image_obs", self.image_obs)
         check_choice("course_split", self.course_split, ("train", "validation", "test"))
         check_number("start_jitter", self.start_jitter, 0.0, 0.5)
+        check_bool("counterfactuals", self.counterfactuals)
         for key in ("competence_prior", "save_competence"):
             value = getattr(self, key)
             if value is not None and not (isinstance(value, str) and value):

@@ -77,12 +77,11 @@ def pack_competence(
         E, V, C: (n,) global competence, its variance, latency / control period.
         E_k, V_k: (n, K) per cluster.
     """
-    return {
-        "competence": np.clip(np.concatenate([E, V, C]), 0, OBS_CLIP).astype(np.float32),
-        "competence_map": np.clip(
-            np.concatenate([np.ravel(E_k), np.ravel(V_k)]), 0, OBS_CLIP
-        ).astype(np.float32),
-    }
+    # one array, split: few numpy calls, which are most of a log-replay env step;
+    # minimum(maximum()) is np.clip without its dispatch overhead (NaN propagates in both)
+    flat = np.concatenate([E, V, C, E_k, V_k], axis=None).astype(np.float32)
+    np.minimum(np.maximum(flat, 0, out=flat), OBS_CLIP, out=flat)
+    return {"competence": flat[: 3 * len(E)], "competence_map": flat[3 * len(E) :]}
 
 
 def unpack_competence(obs: dict) -> tuple[np.ndarray, ...]:

@@ -49,7 +49,8 @@ def run_episode(
     options: dict | None = None,
     record_log: bool = False,
 ) -> EpisodeRecord:
-    """One episode of ``selector`` on ``env`` (a plain or wrapped ``ADOOffroadEnv``).
+    """One episode of ``selector`` on ``env`` (a plain or wrapped ``ADOOffroadEnv``, or a
+    log-replay env without ``record_log``).
 
     Args:
         options: ``env.reset`` options (e.g. ``competence_prior``).
@@ -70,6 +71,7 @@ def run_episode(
                 None if base.latency.budget_s is None else 1000 * np.asarray(base.latency.budget_s)
             ),
         )
+        recorder.begin(info)
     actions, errors, terrain, progress, budgets = [], [], [], [], []
     steps = 0
     while True:
@@ -81,7 +83,7 @@ def run_episode(
             raise AdoGymError(f"selector {selector.name!r} chose {action!r}: {exc}") from exc
         selector.update(obs, action, reward, next_obs, info)
         if recorder is not None:
-            recorder.add(obs, info["active_model"], reward, info)
+            recorder.add(obs, info["active_model"], reward, info, next_obs)
         actions.append(info["active_model"])
         budgets.append(info.get("active_budget"))
         errors.append(info["errors"])
@@ -98,8 +100,9 @@ def run_episode(
         selector=selector.name,
         seed=seed,
         metrics=metrics,
-        xy=np.asarray(base._path_xy),
-        models=np.asarray(base._path_models),
+        # the log-replay env has no driven path of its own
+        xy=np.asarray(getattr(base, "_path_xy", np.zeros((0, 2)))),
+        models=np.asarray(getattr(base, "_path_models", [])),
         actions=acts,
         errors=np.asarray(errors),
         terrain=np.asarray(terrain),
