@@ -654,7 +654,9 @@ def _opts_dataset(p):
         "--out", type=out_dir, default="runs/datasets", help="Minari datasets root to write into"
     )
     p.add_argument(
-        "--id", required=True, help="dataset id, namespace/name-vN (e.g. ado-gym/testbed/mixed-v0)"
+        "--id",
+        required=True,
+        help="dataset id, namespace/name-vN (e.g. ado-gym/proving_ground/mixed-v1)",
     )
     p.add_argument("--description", default=None, help="the dataset's description")
 

@@ -3,7 +3,7 @@
 A dataset is a Minari dataset (``minari.load_dataset`` reads it) written by
 ``ado-gym dataset`` from per-episode logs (``eval.logs``, format 2). Its id follows
 Minari's ``namespace/name-vN`` scheme, ``ado-gym/<course>/<selectors>-v<N>``, e.g.
-``ado-gym/testbed/mixed-v0``; the version goes up when the recording env or the fields
+``ado-gym/proving_ground/mixed-v1``; the version goes up when the recording env or the fields
 change. Besides Minari's own fields (observations, actions, rewards, terminations,
 truncations, infos; ``env_spec`` is the online env that recorded it) the dataset's
 metadata holds an ``ado_gym`` block (``DATASET_FORMAT``, the recording env's settings,
@@ -52,7 +52,7 @@ METADATA_KEY = "ado_gym"
 #: The folder of the datasets that ship with the package (a Minari datasets root).
 SHIPPED_ROOT = os.path.join(os.path.dirname(__file__), "datasets")
 #: The dataset ``gym.make("ADOOffroadReplay-v0")`` replays (shipped).
-DEFAULT_DATASET = "ado-gym/testbed/mixed-v0"
+DEFAULT_DATASET = "ado-gym/proving_ground/mixed-v1"
 #: Told to the user when a dataset cannot be used (and no recorded command is known).
 HOW_TO_REBUILD = "rebuild it with `ado-gym dataset LOGS... --out DIR --id NAME`"
 

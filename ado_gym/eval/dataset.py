@@ -68,7 +68,7 @@ def check_dataset_id(dataset_id: str) -> str:
     except (ValueError, TypeError):
         raise ConfigError(
             f"--id {dataset_id!r} is not a Minari dataset id: use namespace/name-vN, "
-            "e.g. ado-gym/testbed/mixed-v0"
+            "e.g. ado-gym/proving_ground/mixed-v1"
         ) from None
     return dataset_id
 
@@ -239,7 +239,7 @@ def write_dataset(
     Args:
         logs: log files or folders of logs (searched recursively).
         out: a Minari datasets root (``MINARI_DATASETS_PATH=out`` then finds the id).
-        dataset_id: ``namespace/name-vN``, e.g. ``ado-gym/testbed/mixed-v0``.
+        dataset_id: ``namespace/name-vN``, e.g. ``ado-gym/proving_ground/mixed-v1``.
         description: the dataset's description (default: says what recorded it).
         command: the command line that made it, kept in the metadata.
 

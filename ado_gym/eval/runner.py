@@ -109,5 +109,6 @@ def run_episode(
         progress_m=np.asarray(progress),
         switches=switches,
         log=recorder.arrays() if recorder is not None else None,
-        budgets=None if base.budgets is None else np.asarray(budgets),
+        # the log-replay env has no budget action
+        budgets=None if getattr(base, "budgets", None) is None else np.asarray(budgets),
     )
