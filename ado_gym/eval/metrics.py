@@ -15,6 +15,7 @@ import numpy as np
 #: (key in a summary row, key in the env's episode_metrics, column title)
 COLUMNS = (
     ("traversal_s", "traversal_s", "traversal s"),
+    ("success_traversal_s", "traversal_s", "traversal s (successes)"),
     ("error", "error_mean", "error e"),
     ("error_var", "error_var", "variance"),
     ("inference_ms", "inference_ms", "inference ms/cycle"),
@@ -44,6 +45,8 @@ def episode_values(metrics: dict) -> dict[str, float]:
         v = float(metrics[src])
         if key in ("error", "error_var") and v < 0:
             v = math.nan
+        if key == "success_traversal_s" and not metrics["success"]:
+            v = math.nan  # the time of a traversal: only episodes that reached the goal
         out[key] = v
     return out
 
@@ -75,18 +78,25 @@ def format_table(rows: list[dict]) -> str:
     """Markdown table of summary rows (mean ± 95 % CI over episodes)."""
     digits = {
         "traversal_s": 1,
+        "success_traversal_s": 1,
         "error": 3,
         "error_var": 4,
         "inference_ms": 1,
         "success": 2,
         "return": 1,
     }
-    head = "| selector | episodes | " + " | ".join(t for _, _, t in COLUMNS) + " | model share |"
-    lines = [head, "|---|---:|" + "---:|" * len(COLUMNS) + "---|"]
+    head = "| selector | episodes | " + " | ".join(t for _, _, t in COLUMNS)
+    lines = [
+        head + " | outcomes | model share |",
+        "|---|---:|" + "---:|" * len(COLUMNS) + "---|---|",
+    ]
     for r in rows:
         cells = [format_cell(r[k], r[f"{k}_ci"], digits[k]) for k, _, _ in COLUMNS]
         share = " / ".join(f"{v:.0%}" for v in r.get("model_share", []))
+        outcomes = ", ".join(f"{n} {o}" for o, n in sorted(r.get("outcomes", {}).items()))
         lines.append(
-            f"| {r['selector']} | {r['episodes']} | " + " | ".join(cells) + f" | {share} |"
+            f"| {r['selector']} | {r['episodes']} | "
+            + " | ".join(cells)
+            + f" | {outcomes} | {share} |"
         )
     return "\n".join(lines)

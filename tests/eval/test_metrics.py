@@ -75,15 +75,24 @@ def test_summary_and_table():
     _, meta = hand_log()
     meta2 = {
         **meta,
-        "metrics": {**meta["metrics"], "error_mean": 0.35, "success": False, "outcome": "rollover"},
+        "metrics": {
+            **meta["metrics"],
+            "error_mean": 0.35,
+            "success": False,
+            "outcome": "rollover",
+            "traversal_s": 1.0,
+        },
     }
     row = summarize("x", [meta, meta2])
     assert row["error"] == pytest.approx(0.30)
+    assert row["traversal_s"] == pytest.approx(2.0)  # every episode
+    assert row["success_traversal_s"] == pytest.approx(3.0)  # only the one that got there
     assert row["success"] == pytest.approx(0.5)
     assert row["outcomes"] == {"success": 1, "rollover": 1}
     row["model_share"] = [0.5, 0.0, 0.5]
     table = format_table([row])
     assert "| x | 2 |" in table and "0.300 ±" in table and "50% / 0% / 50%" in table
+    assert "| 1 rollover, 1 success |" in table
 
 
 def test_log_round_trip_and_corruption(tmp_path):
