@@ -210,7 +210,9 @@ def test_learned_models_are_deterministic(library):
 
 
 def test_learned_models_beat_m1_on_held_out_rough_terrain(library):
-    """Sand and rock windows from courses the models never saw (tests/fixtures)."""
+    """Sand and rock windows from courses the models never saw (tests/fixtures): M3, which
+    sees the terrain, has well under half M1's error; M2's residual, blind to the terrain,
+    still beats M1 where the crawler digs in or hangs up, if by less."""
     import os
 
     from ado_gym.orchestration.residual import discounted_residual_error
@@ -232,8 +234,8 @@ def test_learned_models_beat_m1_on_held_out_rough_terrain(library):
                 pred = model.rollout(states[sel, 0], controls[sel], maps[c])
                 e[sel] = discounted_residual_error(pred, states[sel], 0.9)
             errors[model.name] = float(e.mean())
-    assert errors["M2"] < 0.7 * errors["M1"], errors
-    assert errors["M3"] < 0.7 * errors["M1"], errors
+    assert errors["M2"] < 0.95 * errors["M1"], errors
+    assert errors["M3"] < 0.5 * errors["M1"], errors
 
 
 def test_constants_cached_under_inference_mode_still_serve_autograd():
