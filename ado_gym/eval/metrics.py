@@ -15,6 +15,7 @@ import numpy as np
 #: (key in a summary row, key in the env's episode_metrics, column title)
 COLUMNS = (
     ("traversal_s", "traversal_s", "traversal s"),
+    ("success_traversal_s", "traversal_s", "traversal s (successes)"),
     ("error", "error_mean", "error e"),
     ("error_var", "error_var", "variance"),
     ("inference_ms", "inference_ms", "inference ms/cycle"),
@@ -44,6 +45,8 @@ def episode_values(metrics: dict) -> dict[str, float]:
         v = float(metrics[src])
         if key in ("error", "error_var") and v < 0:
             v = math.nan
+        if key == "success_traversal_s" and not metrics["success"]:
+            v = math.nan  # the time of a traversal: only episodes that reached the goal
         out[key] = v
     return out
 
@@ -77,6 +80,7 @@ def format_table(rows: list[dict]) -> str:
     joint-action env, the budgets used."""
     digits = {
         "traversal_s": 1,
+        "success_traversal_s": 1,
         "error": 3,
         "error_var": 4,
         "inference_ms": 1,
@@ -88,13 +92,15 @@ def format_table(rows: list[dict]) -> str:
     if len(names) == 1 and next(iter(names)):
         share_title += " " + " / ".join(next(iter(names)))
     joint = any("budget_share" in r for r in rows)
-    head = "| selector | episodes | " + " | ".join(t for _, _, t in COLUMNS) + f" | {share_title} |"
-    head += " budget share |" if joint else ""
-    lines = [head, "|---|---:|" + "---:|" * len(COLUMNS) + "---|" + ("---|" if joint else "")]
+    head = "| selector | episodes | " + " | ".join(t for _, _, t in COLUMNS)
+    head += f" | outcomes | {share_title} |" + (" budget share |" if joint else "")
+    lines = [head, "|---|---:|" + "---:|" * len(COLUMNS) + "---|---|" + ("---|" if joint else "")]
     for r in rows:
         cells = [format_cell(r[k], r[f"{k}_ci"], digits[k]) for k, _, _ in COLUMNS]
         share = " / ".join(f"{v:.0%}" for v in r.get("model_share", []))
-        line = f"| {r['selector']} | {r['episodes']} | " + " | ".join(cells) + f" | {share} |"
+        outcomes = ", ".join(f"{n} {o}" for o, n in sorted(r.get("outcomes", {}).items()))
+        line = f"| {r['selector']} | {r['episodes']} | " + " | ".join(cells)
+        line += f" | {outcomes} | {share} |"
         if joint:
             line += f" {format_budget_share(r)} |"
         lines.append(line)
