@@ -48,7 +48,7 @@ def check_run(env_id: str, episodes: int) -> None:
 def compare(
     env_id: str,
     selectors=DEFAULT_SELECTORS,
-    episodes: int = 2,
+    episodes: int = 1,
     out: str = "runs/compare",
     workers: int = 2,
     env_kwargs: dict | None = None,
