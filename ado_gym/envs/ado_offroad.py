@@ -201,6 +201,7 @@ class ADOOffroadEnv(gym.Env):
             cfg.eta,
             cfg.inactive_every,
             use_camera=cfg.perception == "camera",
+            lookahead=cfg.lookahead,
         )
 
     def _course(self):

@@ -74,6 +74,9 @@ class EnvConfig:
         course_split: for ``hazards`` courses, the frozen seed split the course seed of each
             reset is drawn from (``train``, ``validation`` or ``test``; see
             ``terrain.hazard_courses``). Other courses ignore it.
+        lookahead: model steps of the plan whose terrain forms P(k | xi_future), the
+            terrain ahead that proactive scores read (None: the residual window N; at most
+            the planner's horizon).
         start_jitter: the start pose is shifted by up to this much in x and y (m) and in
             yaw (rad), drawn from the env's generator (0: the course's start exactly).
         reward: reward weights (``RewardConfig`` fields as a dict).
@@ -96,6 +99,7 @@ class EnvConfig:
     image_obs: bool = False
     course_split: str = "train"
     start_jitter: float = 0.0
+    lookahead: int | None = None
     reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
@@ -125,6 +129,10 @@ class EnvConfig:
         check_bool("image_obs", self.image_obs)
         check_choice("course_split", self.course_split, ("train", "validation", "test"))
         check_number("start_jitter", self.start_jitter, 0.0, 0.5)
+        if self.lookahead is not None:
+            check_number(
+                "lookahead", self.lookahead, 1, PRESETS[self.planner]().horizon, integer=True
+            )
         for key in ("competence_prior", "save_competence"):
             value = getattr(self, key)
             if value is not None and not (isinstance(value, str) and value):

@@ -89,6 +89,7 @@ class OrchestratedLoop:
         inactive_every: int = 5,
         camera_hz: float = 10.0,
         use_camera: bool = True,
+        lookahead: int | None = None,
     ) -> None:
         self.loop = loop
         self.perception = perception
@@ -98,7 +99,8 @@ class OrchestratedLoop:
         self.replay = CounterfactualReplay(
             loop.library, residual, loop.planner.config.model_dt, inactive_every
         )
-        self.lookahead = (residual or ResidualConfig()).window
+        #: Model steps of the plan whose terrain is P(k | xi_future); default the window N.
+        self.lookahead = (residual or ResidualConfig()).window if lookahead is None else lookahead
         period = loop.sim.control_period
         span = self.replay.span_s
         # one window plus margin, plus the cycles whose replays may wait for flush()
@@ -199,8 +201,8 @@ class OrchestratedLoop:
         replayed = (
             tuple(self.replay.due(model, self.cycles)) if self.replay.ready(self.history) else ()
         )
-        # the next N model steps of the plan, not all H: E_k is learned on N-step windows,
-        # and the far end of the plan is where the model in use matters least
+        # by default the next N model steps of the plan, not all H: E_k is learned on N-step
+        # windows, and the far end of the plan is where the model in use matters least
         self.p_future = self.perception.ahead(
             cycle.plan.trajectory[: self.lookahead + 1, :2].numpy()
         )

@@ -242,3 +242,15 @@ def test_info_has_no_side_effects_and_the_competence_map_is_saved_once_at_the_en
 def test_a_retired_id_names_its_successor(old):
     with pytest.raises(ConfigError, match=ado_gym.RETIRED_IDS[old]):
         gym.make(old)
+
+
+def test_lookahead_sets_the_terrain_ahead_span_and_is_checked():
+    env = gym.make("ADOOffroadFast-v1", lookahead=20, max_seconds=0.4)
+    try:
+        env.reset(seed=0)
+        env.step(0)
+        assert env.unwrapped._loop.lookahead == 20  # the fast preset's whole horizon
+    finally:
+        env.close()
+    with pytest.raises(ConfigError, match="lookahead"):
+        gym.make("ADOOffroadFast-v1", lookahead=21)  # beyond the horizon H = 20
