@@ -238,6 +238,7 @@ class ADOOffroadEnv(gym.Env):
             cfg.inactive_every,
             use_camera=cfg.perception == "camera",
             counterfactuals=cfg.counterfactuals,
+            lookahead=cfg.lookahead,
         )
 
     def _course(self):
