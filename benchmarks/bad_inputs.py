@@ -1098,7 +1098,7 @@ def signal_cases() -> list[Case]:
             "--out",
             os.path.join(folder, "d.npz"),
             "--train-courses",
-            "4",
+            "8",
             "--heldout-courses",
             "0",
             "--named-repeats",

@@ -118,7 +118,7 @@ def test_both_env_checkers_pass_for_n_models(n, budgets):
     from gymnasium.utils.env_checker import check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-    env = gym.make(FAST, models=LIBRARIES[n], budgets=budgets, max_seconds=1.0)
+    env = gym.make(FAST, models=LIBRARIES[n], budgets=budgets, max_seconds=1.0, course="flat")
     if budgets is not None:
         assert env.action_space == gym.spaces.MultiDiscrete([n, len(budgets)])
     try:
