@@ -976,6 +976,12 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _fresh_sigint() -> None:
+    """In the child before exec: SIGINT unblocked and handled by default (both inherited)."""
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def signal_run(
     argv: list[str],
     sig: int,
@@ -1000,6 +1006,9 @@ def signal_run(
         start_new_session=True,
         env=env,
         cwd=ROOT,
+        # as from a terminal: SIGINT unblocked and at its default, whatever the calling
+        # process (a test runner, a pool's parent) has done to its own mask and handlers
+        preexec_fn=_fresh_sigint,
     )
     deadline = time.time() + timeout_s
     pool = []
