@@ -11,6 +11,7 @@ import numpy as np
 from ado_gym.config import check_number
 from ado_gym.dynamics.library import MODEL_NAMES
 from ado_gym.envs.config import EnvConfig
+from ado_gym.terrain.courses import DRAWN_PER_RESET
 from ado_gym.workers import interruptible, run_pool
 
 
@@ -32,7 +33,7 @@ def make_env(
 
     import ado_gym  # noqa: F401 - registers the ids
 
-    env_id = "ADOOffroadProcedural-v1" if course in ("procedural", "hazards") else "ADOOffroad-v1"
+    env_id = "ADOOffroadProcedural-v1" if course in DRAWN_PER_RESET else "ADOOffroad-v1"
     return gym.make(env_id, course=course, planner=planner, perception=perception, **kwargs)
 
 

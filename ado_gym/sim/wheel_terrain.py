@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ado_gym.sim.vehicle import WHEEL_RADIUS
 from ado_gym.terrain.classes import TERRAIN_CLASSES
 from ado_gym.terrain.course import Course
 from ado_gym.terrain.soil import resistance, sinkage_step, static_sinkage
@@ -35,7 +36,7 @@ from ado_gym.terrain.soil import resistance, sinkage_step, static_sinkage
 RIGID_STIFFNESS = 3.0e4
 #: Below this speed (m/s) the resistance direction is faded out to avoid chatter.
 V_EPS = 0.05
-#: Tyre width and wheel radius of the URDF, m (the contact patch of the soil model).
+#: Tyre width of the URDF, m (the contact patch's width b in the soil model).
 TYRE_WIDTH = 0.045
 #: Resistance cap as a multiple of the wheel's normal load: a sunk wheel pushes soil, but
 #: past this the chassis, resting on the surface, carries the load (belly contact).
@@ -61,8 +62,6 @@ class WheelTerrain:
     def __init__(
         self, client, vehicle, terrain_body: int, course: Course, wheel_load: float, dt: float
     ) -> None:
-        from ado_gym.sim.vehicle import WHEEL_RADIUS
-
         self.client = client
         self.vehicle = vehicle
         self.terrain_body = terrain_body
@@ -129,7 +128,7 @@ class WheelTerrain:
             on = under == class_id
             rest = self.rest[class_id]
             self.sinkage[on] = sinkage_step(
-                soil, self.sinkage[on], np.full(on.sum(), rest), rim[on], along[on], self.dt
+                soil, self.sinkage[on], rest, rim[on], along[on], self.dt
             )
             soil_resistance[on] = np.minimum(
                 resistance(soil, self.sinkage[on], rest, TYRE_WIDTH),

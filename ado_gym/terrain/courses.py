@@ -290,6 +290,8 @@ _BUILDERS: dict[str, Callable[..., Course]] = {
 }
 #: Names accepted by ``make_course``.
 COURSE_NAMES: tuple[str, ...] = tuple(_BUILDERS)
+#: The courses that are a new layout per course seed (the env draws one per reset).
+DRAWN_PER_RESET: tuple[str, ...] = ("procedural", "hazards")
 #: One line per course for ``ado-gym courses``.
 COURSE_DESCRIPTIONS: dict[str, str] = {
     name: (fn.__doc__ or "").strip().splitlines()[0] for name, fn in _BUILDERS.items()

@@ -182,7 +182,6 @@ def proving_ground(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None)
     )
     dense = resample_polyline(route, 0.02)
     s = _arc(dense)
-    hazards = []
     plan = (
         ("sand_flat", 6.0),
         ("bunker", 12.8),
@@ -190,21 +189,8 @@ def proving_ground(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None)
         ("bunker", 27.5),
         ("rock_garden", 32.5),
     )
-    for kind, at in plan:
-        heights, labels, record = place_hazard(rng, kind, heights, labels, xx, yy, dense, s, at)
-        hazards.append(record)
-    heights = add_roughness(rng, heights, labels, cfg)
-    heights = flatten_pads(heights, xx, yy, [tuple(route[0]), tuple(route[-1])])
-    return assemble(
-        "proving_ground",
-        cfg,
-        None,
-        heights - heights.min(),
-        labels,
-        route,
-        origin,
-        hazards=tuple(hazards),
-    )
+    grids = (xx, yy, origin)
+    return _finish("proving_ground", cfg, None, rng, heights, labels, grids, route, dense, s, plan)
 
 
 def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) -> Course:
@@ -255,23 +241,32 @@ def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) 
     s = _arc(dense)
     labels = _easy_labels(rng, xx.shape, cell)
     # an easy run-up first, as on the proving ground
-    at, kinds, hazards = 5.0 + float(rng.uniform(0.0, 1.5)), [], []
+    at, positions = 5.0 + float(rng.uniform(0.0, 1.5)), []
     while at < s[-1] - 4.0:  # the last hazard ends before the goal
-        kinds.append(at)
+        positions.append(at)
         at += float(rng.uniform(4.0, 7.0))
-    picks = list(rng.choice(HAZARD_KINDS, size=len(kinds), p=_KIND_P))
+    picks = list(rng.choice(HAZARD_KINDS, size=len(positions), p=_KIND_P))
     # every course tests both traps: a bunker and a rock garden, wherever the draw put them
     for need in ("bunker", "rock_garden"):
         if need not in picks and picks:
             spare = [i for i, k in enumerate(picks) if picks.count(k) > 1 or k == "sand_flat"]
             picks[spare[int(rng.integers(len(spare)))] if spare else 0] = need
-    for kind, where in zip(picks, kinds, strict=True):
-        heights, labels, record = place_hazard(
-            rng, str(kind), heights, labels, xx, yy, dense, s, where
-        )
+    plan = [(str(kind), where) for kind, where in zip(picks, positions, strict=True)]
+    grids = (xx, yy, origin)
+    return _finish("hazards", cfg, seed, rng, heights, labels, grids, route, dense, s, plan)
+
+
+def _finish(name, cfg, seed, rng, heights, labels, grids, route, dense, s, plan) -> Course:
+    """Place the ``plan``'s hazards ((kind, arc length m) pairs) along the ``dense`` route
+    (arc lengths ``s``), roughen the classes, flatten the start and goal pads and assemble
+    the course; ``grids`` is ``grid(cfg)``."""
+    xx, yy, origin = grids
+    hazards = []
+    for kind, at in plan:
+        heights, labels, record = place_hazard(rng, kind, heights, labels, xx, yy, dense, s, at)
         hazards.append(record)
     heights = add_roughness(rng, heights, labels, cfg)
     heights = flatten_pads(heights, xx, yy, [tuple(route[0]), tuple(route[-1])])
     return assemble(
-        "hazards", cfg, seed, heights - heights.min(), labels, route, origin, hazards=tuple(hazards)
+        name, cfg, seed, heights - heights.min(), labels, route, origin, hazards=tuple(hazards)
     )

@@ -39,6 +39,8 @@ import dataclasses
 
 import numpy as np
 
+from ado_gym.config import check_number
+
 
 @dataclasses.dataclass(frozen=True)
 class Soil:
@@ -69,12 +71,10 @@ class Soil:
 
     def __post_init__(self) -> None:
         for name in ("n", "k_c", "k_phi", "friction_deg", "unit_weight", "relax_m", "max_m"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"Soil.{name} must be > 0, got {getattr(self, name)!r}")
-        if not (self.dig_rate >= 0 and self.cohesion >= 0):
-            raise ValueError("Soil.dig_rate and Soil.cohesion must be >= 0")
-        if not 0.0 <= self.slip_onset < 1.0:
-            raise ValueError(f"Soil.slip_onset must be in [0, 1), got {self.slip_onset!r}")
+            check_number(f"Soil.{name}", getattr(self, name), 0.0, low_open=True)
+        for name in ("dig_rate", "cohesion"):
+            check_number(f"Soil.{name}", getattr(self, name), 0.0)
+        check_number("Soil.slip_onset", self.slip_onset, 0.0, 1.0, high_open=True)
 
 
 #: Dry sand (Land Locomotion Laboratory; Wong Table 2.3: n 1.1, k_c 0.99 kN/m^(n+1),
