@@ -468,6 +468,7 @@ def _opts_drive_table(p):
     )
     _env_options(p)
     p.add_argument("--workers", type=positive_int, default=default_of(drive_table, "workers"))
+    _backend_options(p)
     p.add_argument("--json", type=out_file(".json"), default=None, help="also write JSON here")
 
 
@@ -483,6 +484,8 @@ def _cmd_drive_table(args) -> int:
         args.perception,
         workers=args.workers,
         first_seed=args.first_seed,
+        backend=args.backend,
+        address=args.address,
     )
     print(format_drive_table(rows))
     if args.json:
@@ -537,8 +540,27 @@ def _cmd_train_perception(args) -> int:
     return 0
 
 
+def _backend_options(p) -> None:
+    """--backend and --address of the batch commands (``backends.run_tasks``)."""
+    from ado_gym.backends import BACKENDS, run_tasks
+
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default=default_of(run_tasks, "backend"),
+        help="where the work runs: local processes, or Ray (pip install -e '.[ray]')",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster to join: 'auto' (this machine's) or HOST:PORT; default: a new "
+        "Ray instance on this machine with --workers CPUs",
+    )
+
+
 def _episode_options(p, func: Callable, out: str) -> None:
-    """--env, --episodes, --out, --workers, --env-kwargs of the batch commands."""
+    """--env, --episodes, --out, --workers, --env-kwargs, --backend, --address of the
+    batch commands."""
     import ado_gym
 
     p.add_argument("--env", choices=ado_gym.ENV_IDS, default=ado_gym.ENV_IDS[0])
@@ -550,6 +572,7 @@ def _episode_options(p, func: Callable, out: str) -> None:
     p.add_argument(
         "--env-kwargs", type=env_kwargs, default={}, help="JSON of extra gym.make kwargs"
     )
+    _backend_options(p)
 
 
 def _opts_compare(p):
@@ -577,6 +600,8 @@ def _cmd_compare(args) -> int:
         workers=args.workers,
         env_kwargs=args.env_kwargs,
         first_seed=args.first_seed,
+        backend=args.backend,
+        address=args.address,
     )
     print(
         f"Table I analogue on {args.env}, {args.episodes} episode(s) per selector "
@@ -614,6 +639,8 @@ def _cmd_adapt(args) -> int:
         prior_selectors=args.prior_selectors,
         workers=args.workers,
         env_kwargs=args.env_kwargs,
+        backend=args.backend,
+        address=args.address,
     )
     print(format_adapt(rows))
     print(f"\nwrote {args.out}/adapt.md and adapt.json")
@@ -632,13 +659,29 @@ def _opts_sweep(p):
         default=None,
         help="pick the lowest error within this budget instead of the knee",
     )
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        default=default_of(run_sweep, "workers"),
+        help="CPUs of a new Ray instance (--backend ray without --address); the local "
+        "sweep is one vectorised process",
+    )
+    _backend_options(p)
 
 
 def _cmd_sweep(args) -> int:
     from ado_gym.eval.report import describe_sweep
     from ado_gym.eval.sweep import run_sweep
 
-    written, n_logs = run_sweep(args.logs, args.out, args.mode, args.max_inference_ms)
+    written, n_logs = run_sweep(
+        args.logs,
+        args.out,
+        args.mode,
+        args.max_inference_ms,
+        backend=args.backend,
+        address=args.address,
+        workers=args.workers,
+    )
     with open(written["json"]) as fh:
         print(describe_sweep(json.load(fh)))
     print(

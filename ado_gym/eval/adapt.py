@@ -16,6 +16,7 @@ import os
 import numpy as np
 
 import ado_gym
+from ado_gym.backends import check_backend
 from ado_gym.eval.batch import holds_out_lock, log_path, plan_jobs, read_logs, run_jobs
 from ado_gym.eval.compare import check_run, check_selectors
 from ado_gym.eval.drive import classes_along_path
@@ -83,10 +84,19 @@ def adapt(
     prior_seed: int = 1000,
     env_kwargs: dict | None = None,
     progress: bool = True,
+    backend: str = "local",
+    address: str | None = None,
 ) -> list[dict]:
-    """Run the conditions and write ``adapt.md`` / ``adapt.json``; returns the rows."""
+    """Run the conditions and write ``adapt.md`` / ``adapt.json``; returns the rows.
+
+    ``backend``, ``address``: where the episodes run (``backends.run_tasks``). The prior
+    run is one episode in this process; the episodes that start from its competence map
+    read it from ``OUT/prior_competence.npz``, so on a cluster of several machines OUT
+    must be on a file system every node sees.
+    """
 
     check_run(env_id, episodes)
+    check_backend(backend, address)
     course = {**ado_gym.ENV_SPECS[env_id], **(env_kwargs or {})}.get("course")
     if course in DRAWN_PER_RESET:
         raise ValueError(
@@ -122,7 +132,7 @@ def adapt(
             env_kwargs,
             {"competence_prior": prior_path} if prior else None,
         )
-    run_jobs(jobs, workers=workers, progress=progress)
+    run_jobs(jobs, workers=workers, progress=progress, backend=backend, address=address)
     rows = []
     stretch = None
     for sel, prior in conditions:

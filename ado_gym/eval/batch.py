@@ -1,10 +1,13 @@
-"""Many episodes of many selectors, in worker processes, resumable.
+"""Many episodes of many selectors, in worker processes or on a Ray cluster, resumable.
 
 Each (selector, seed) episode writes one log (``eval.logs``) under
-``OUT/logs/<selector>/seed_<n>.npz``. A rerun with the same output folder
-skips episodes whose log is already there and readable, so an interrupted run
-loses at most the episodes in flight; a corrupt log is reported by name and
-recorded again.
+``OUT/logs/<selector>/seed_<n>.npz``. A worker runs the episode and returns the log's
+bytes; this process (the driver) writes them atomically, so a worker on another node
+needs no shared file system and a worker killed mid-episode leaves nothing behind. A
+rerun with the same output folder skips episodes whose log is already there and
+readable, so an interrupted run loses at most the episodes in flight; a corrupt log is
+reported by name and recorded again. Where the episodes run is ``backends.run_tasks``'s
+``backend`` (local processes or Ray).
 """
 
 from __future__ import annotations
@@ -18,12 +21,12 @@ import re
 import sys
 
 import ado_gym
+from ado_gym.backends import check_backend, run_tasks
 from ado_gym.dynamics.library import DEFAULT_MODELS, load_library
 from ado_gym.envs.config import EnvConfig
 from ado_gym.errors import ConfigError
-from ado_gym.eval.logs import LogError, read_log, write_log
-from ado_gym.io import FolderLock, check_writable, clean_stale_temps
-from ado_gym.workers import run_pool
+from ado_gym.eval.logs import LogError, encode_log, read_log
+from ado_gym.io import FolderLock, atomic_write_bytes, check_writable, clean_stale_temps
 
 
 @dataclasses.dataclass(frozen=True)
@@ -161,8 +164,9 @@ def holds_out_lock(what: str):
     return decorate
 
 
-def run_job(job: Job) -> dict:
-    """Run one episode, write its log; returns the log's meta (with ``metrics``)."""
+def run_job(job: Job) -> tuple[dict, bytes]:
+    """Run one episode; returns the log's meta (with ``metrics``) and the log file's bytes
+    (``logs.encode_log``), which the driver writes to ``job.path``."""
     from ado_gym.eval.runner import run_episode
     from ado_gym.policies.base import make_selector
 
@@ -183,20 +187,27 @@ def run_job(job: Job) -> dict:
         "course": base.course.name,
         "metrics": record.metrics,
     }
-    write_log(job.path, record.log, meta)
-    return meta
+    return meta, encode_log(record.log, meta)
 
 
-def run_jobs(jobs: list[Job], workers: int = 2, progress: bool = True) -> list[dict]:
+def run_jobs(
+    jobs: list[Job],
+    workers: int = 2,
+    progress: bool = True,
+    backend: str = "local",
+    address: str | None = None,
+) -> list[dict]:
     """Run the jobs whose logs are missing or corrupt; returns every job's meta, in order.
 
-    SIGINT or SIGTERM stops every worker (``workers.run_pool``) and raises ``Interrupted``;
-    logs already written stay and are reused next time.
+    Each finished episode's log is written here as it arrives. SIGINT or SIGTERM stops
+    every worker (``backends.run_tasks``) and raises ``Interrupted``; logs already
+    written stay and are reused next time. ``backend``, ``address``: see ``run_tasks``.
     """
     from tqdm import tqdm
 
     from ado_gym.policies.base import make_selector
 
+    check_backend(backend, address)
     metas: dict[str, dict] = {}
     todo = []
     identity: dict[str, str] = {}
@@ -222,13 +233,22 @@ def run_jobs(jobs: list[Job], workers: int = 2, progress: bool = True) -> list[d
     if todo:
         bar = tqdm(total=len(todo), desc="episodes", disable=not progress)
 
-        def done(i: int, meta: dict) -> None:
+        def done(i: int, result: tuple[dict, bytes]) -> None:
+            meta, data = result
+            atomic_write_bytes(todo[i].path, data)
             metas[todo[i].path] = meta
             bar.update()
 
         try:
-            run_pool(
-                run_job, todo, workers, on_result=done, what="episodes", initializer=_init_worker
+            run_tasks(
+                run_job,
+                todo,
+                workers,
+                backend=backend,
+                address=address,
+                on_result=done,
+                what="episodes",
+                initializer=_init_worker,
             )
         finally:
             bar.close()

@@ -16,6 +16,7 @@ import os
 import numpy as np
 
 import ado_gym
+from ado_gym.backends import check_backend
 from ado_gym.config import check_number
 from ado_gym.errors import ConfigError
 from ado_gym.eval import plots
@@ -54,18 +55,24 @@ def compare(
     env_kwargs: dict | None = None,
     first_seed: int = 0,
     progress: bool = True,
+    backend: str = "local",
+    address: str | None = None,
 ) -> list[dict]:
     """Run (or reuse) ``episodes`` seeds of each selector and write the table and figures.
+
+    ``backend``, ``address``: where the episodes run (``backends.run_tasks``); the logs
+    and tables are the same on every backend.
 
     Returns the summary rows (``eval.metrics.summarize`` plus ``model_share``).
     """
     check_run(env_id, episodes)
+    check_backend(backend, address)
     check_number("--first-seed", first_seed, 0, integer=True)
     selectors = list(dict.fromkeys(selectors))
     check_selectors(selectors)
     seeds = range(first_seed, first_seed + episodes)
     jobs = plan_jobs(env_id, selectors, seeds, out, env_kwargs)
-    run_jobs(jobs, workers=workers, progress=progress)
+    run_jobs(jobs, workers=workers, progress=progress, backend=backend, address=address)
     # one read per log: None where unreadable (read_logs reports it)
     logs = {j.path: next(iter(read_logs([j.path])), None) for j in jobs}
     rows = []

@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ado_gym.backends import check_backend, run_tasks
 from ado_gym.config import check_number
 from ado_gym.dynamics.library import MODEL_NAMES
 from ado_gym.envs.config import EnvConfig
 from ado_gym.terrain.courses import DRAWN_PER_RESET
-from ado_gym.workers import interruptible, run_pool
+from ado_gym.workers import interruptible
 
 
 def selector_for(model_or_selector: str) -> str:
@@ -145,8 +146,13 @@ def drive_table(
     perception: str = "camera",
     workers: int = 2,
     first_seed: int = 0,
+    backend: str = "local",
+    address: str | None = None,
 ) -> list[dict]:
-    """Every (course, selector, seed) episode's metrics, seeds first_seed .. + seeds - 1."""
+    """Every (course, selector, seed) episode's metrics, seeds first_seed .. + seeds - 1.
+
+    ``backend``, ``address``: where the episodes run (``backends.run_tasks``).
+    """
     from tqdm import tqdm
 
     from ado_gym.policies.base import make_selector
@@ -154,6 +160,7 @@ def drive_table(
     check_number("--seeds", seeds, 1, integer=True)
     check_number("--first-seed", first_seed, 0, integer=True)
     check_number("--workers", workers, 1, integer=True)
+    check_backend(backend, address)
     for c in courses:  # fail early on bad names, before any worker starts
         EnvConfig(course=c, planner=planner, perception=perception)
     for s in selectors:
@@ -165,10 +172,12 @@ def drive_table(
         for k in range(first_seed, first_seed + seeds)
     ]
     with tqdm(total=len(jobs), desc="drive") as bar:
-        return run_pool(
+        return run_tasks(
             _job,
             jobs,
             workers,
+            backend=backend,
+            address=address,
             on_result=lambda i, r: bar.update(),
             what="drive-table",
             resumable=False,

@@ -198,11 +198,19 @@ def with_replay_costs(arrays: dict, meta: dict) -> dict:
     }
 
 
-def write_log(path: str, arrays: dict, meta: dict) -> None:
-    """Write ``arrays`` and ``meta`` (JSON-able) to ``path`` atomically."""
+def encode_log(arrays: dict, meta: dict) -> bytes:
+    """The bytes of a log file: ``arrays`` and ``meta`` (JSON-able) as a compressed ``.npz``.
+
+    Workers encode, the batch driver writes: the bytes travel to it from any node.
+    """
     buf = io.BytesIO()
     np.savez_compressed(buf, meta=np.asarray(json.dumps(meta)), **arrays)
-    atomic_write_bytes(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def write_log(path: str, arrays: dict, meta: dict) -> None:
+    """Write ``arrays`` and ``meta`` (JSON-able) to ``path`` atomically."""
+    atomic_write_bytes(path, encode_log(arrays, meta))
 
 
 def read_log(path: str) -> tuple[dict[str, np.ndarray], dict]:

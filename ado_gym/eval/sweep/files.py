@@ -13,12 +13,13 @@ import os
 
 import numpy as np
 
+from ado_gym.backends import check_backend, run_tasks
 from ado_gym.errors import ArtifactError, ConfigError
 from ado_gym.eval.batch import read_logs
 from ado_gym.eval.logs import with_replay_costs
 from ado_gym.eval.plots import plot_pareto
 from ado_gym.eval.sweep.front import knee, operating_point, results_by_mode
-from ado_gym.eval.sweep.grid import MODES
+from ado_gym.eval.sweep.grid import MODES, TABLE3_GRID, as_configs
 from ado_gym.eval.sweep.replay import SweepResult, sweep
 from ado_gym.io import atomic_write_bytes, atomic_write_text
 from ado_gym.policies.operating_point import SWEEP_FILE
@@ -163,8 +164,62 @@ def load_sweep_logs(items) -> list[dict]:
     return logs
 
 
+#: Configurations per task of a sweep on Ray: the Table III grid is 8 tasks per mode, each
+#: a few seconds on a 600-step log, so a cluster's start-up is worth it and chunks balance.
+RAY_CHUNK = 40_000
+
+
+def _sweep_chunk(shared: tuple, task: tuple) -> SweepResult:
+    logs, names = shared
+    mode, configs = task
+    return sweep(logs, mode, configs, model_names=names)
+
+
+def sweep_modes(
+    logs,
+    modes,
+    names,
+    backend: str = "local",
+    address: str | None = None,
+    workers: int = 2,
+    grid=TABLE3_GRID,
+    chunk: int = RAY_CHUNK,
+) -> list[SweepResult]:
+    """One ``SweepResult`` of ``grid`` (default the Table III grid) per mode.
+
+    Locally the sweep runs in this process (it is vectorised; ``workers`` is unused). On
+    Ray the grid goes out in chunks of ``chunk`` configurations, the logs once to
+    the object store, and the chunks are joined in grid order (``SweepResult.concat``):
+    the same result as the local sweep.
+    """
+    if backend == "local":
+        return [sweep(logs, m, grid, model_names=names) for m in modes]
+    grid = as_configs(grid)
+    tasks = [(m, grid[s : s + chunk]) for m in modes for s in range(0, len(grid), chunk)]
+    parts = run_tasks(
+        _sweep_chunk,
+        tasks,
+        workers,
+        backend=backend,
+        address=address,
+        what="sweep",
+        resumable=False,
+        shared=(logs, names),
+    )
+    return [
+        SweepResult.concat([p for (m, _), p in zip(tasks, parts, strict=True) if m == mode])
+        for mode in modes
+    ]
+
+
 def run_sweep(
-    items, out_dir: str | os.PathLike, mode: str = "both", max_inference_ms: float | None = None
+    items,
+    out_dir: str | os.PathLike,
+    mode: str = "both",
+    max_inference_ms: float | None = None,
+    backend: str = "local",
+    address: str | None = None,
+    workers: int = 2,
 ) -> tuple[dict, int]:
     """``ado-gym sweep``: sweep the logs under ``items`` over the Table III grid, write the files.
 
@@ -172,17 +227,19 @@ def run_sweep(
         items: log files or folders of logs. out_dir: output folder.
         mode: "both", "reactive" or "proactive".
         max_inference_ms: budget for the operating point (default: the knee).
+        backend, address, workers: where the sweep runs (``sweep_modes``).
 
     Returns:
         (the paths of ``write_sweep``, the number of logs swept).
     """
     if mode not in ("both", *MODES):
         raise ConfigError(f"mode must be 'both' or one of {MODES}, got {mode!r}")
+    check_backend(backend, address)
     logs = load_sweep_logs(items)
     modes = MODES if mode == "both" else (mode,)
     names = [str(n) for n in logs[0]["model_names"]]
     written = write_sweep(
-        [sweep(logs, m, model_names=names) for m in modes],
+        sweep_modes(logs, modes, names, backend, address, workers),
         out_dir,
         max_inference_ms=max_inference_ms,
     )

@@ -400,6 +400,25 @@ class SweepResult:
         """Index of the lowest error with ``inference_ms <= max_inference_ms``."""
         return best_under(self.error, self.inference_ms, max_inference_ms, self.front())
 
+    @classmethod
+    def concat(cls, parts: Sequence[SweepResult]) -> SweepResult:
+        """One result from the sweeps of consecutive chunks of a grid (same logs, mode):
+        each configuration's outcome depends on that configuration alone."""
+        first = parts[0]
+        arrays = {
+            k: np.concatenate([getattr(p, k) for p in parts])
+            for k in ("alpha", "beta", "gamma", "error", "inference_ms", "switch_rate")
+        }
+        return cls(
+            mode=first.mode,
+            endpoints=first.endpoints,
+            oracle=first.oracle,
+            steps=first.steps,
+            logs=first.logs,
+            exact_checks=sum(p.exact_checks for p in parts),
+            **arrays,
+        )
+
     def point(self, i: int) -> dict:
         """Configuration ``i`` and its outcome as plain floats."""
         return {
