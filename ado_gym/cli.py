@@ -608,9 +608,15 @@ def _cmd_compare(args) -> int:
         "(mean ± 95 % CI)\n"
     )
     print(format_table(rows))
+    stats = os.path.join(args.out, "stats.json")
+    if os.path.exists(stats):
+        from ado_gym.eval.stats import format_stats
+
+        with open(stats) as fh:
+            print("\n" + format_stats(json.load(fh)))
     print(
         f"\nwrote {args.out}/compare.md, compare.csv, compare.json, bars.png, scatter.png, "
-        "trajectories.jpg"
+        "trajectories.jpg, stats.md, stats.json, performance_profile.png"
     )
     return 0
 
@@ -743,6 +749,34 @@ def _cmd_ope(args) -> int:
     result = ope(args.logs, args.dataset, args.out, args.selectors, args.env)
     print(format_ope(result))
     print(f"\nwrote {args.out}/ope.md and ope.json")
+    return 0
+
+
+def _opts_stats(p):
+    from ado_gym.eval.stats import REPS, write_stats
+
+    p.add_argument("run", help="a compare output folder (its logs/ are read) or a folder of logs")
+    p.add_argument("--out", type=out_dir, default=None, help="where to write (default: RUN)")
+    p.add_argument(
+        "--reference",
+        default=None,
+        help="selector the probabilities of improvement compare with (default: "
+        "ado-reactive if it ran, else the first selector)",
+    )
+    p.add_argument("--reps", type=positive_int, default=REPS, help="bootstrap resamples")
+    p.add_argument("--seed", type=non_negative_int, default=default_of(write_stats, "seed"))
+
+
+def _cmd_stats(args) -> int:
+    from ado_gym.eval.stats import format_stats, metas_of_run, write_stats
+
+    if not os.path.isdir(args.run):
+        raise AdoGymError(f"{args.run} is not a folder; pass the --out of compare")
+    metas, env_id = metas_of_run(args.run)
+    out = args.out or args.run
+    doc = write_stats(metas, out, env_id, args.reference, args.reps, args.seed)
+    print(format_stats(doc))
+    print(f"\nwrote {out}/stats.md, stats.json, performance_profile.png")
     return 0
 
 
@@ -967,7 +1001,8 @@ COMMANDS = {
     "sweep": "offline (alpha, beta, gamma) sweep of recorded logs: Pareto front, operating point",
     "dataset": "recorded logs -> a Minari dataset for offline RL and the replay env",
     "ope": "off-policy evaluation: each selector's replay return against its online return",
-    "report": "gather compare / adapt / sweep outputs into report.md",
+    "stats": "rliable statistics of a compare run: IQM, probability of improvement, profiles",
+    "report": "gather compare / adapt / sweep outputs (and statistics) into report.md",
     "train-selector": "train a PPO or DQN selector (stable-baselines3)",
     "learning-curve": "plot a train-selector run's episode returns",
     "profile": "measure each model's planning time on this machine",

@@ -16,7 +16,17 @@ ROOT = pathlib.Path(ado_gym.__file__).parent
 #: Bottom to top. A unit is ``ado_gym`` (the package's __init__), a top-level module or a
 #: subpackage.
 LAYERS = (
-    ("ado_gym", "errors", "config", "io", "numerics", "artifacts", "workers", "entry_points"),
+    (
+        "ado_gym",
+        "errors",
+        "config",
+        "io",
+        "numerics",
+        "artifacts",
+        "workers",
+        "backends",
+        "entry_points",
+    ),
     ("terrain",),
     ("sim",),
     ("dynamics", "perception"),

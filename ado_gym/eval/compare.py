@@ -1,9 +1,11 @@
 """``ado-gym compare``: the paper's Table I for every selector, on one env.
 
 Writes into OUT: ``logs/`` (one log per episode, reused by reruns),
-``compare.md`` / ``compare.csv`` / ``compare.json`` (the table), ``bars.png``,
+``compare.md`` / ``compare.csv`` / ``compare.json`` (the table of means), ``bars.png``,
 ``scatter.png`` and ``trajectories.jpg`` (first seed of each selector; JPEG because
-textured terrain makes a PNG of many tiles several MB).
+textured terrain makes a PNG of many tiles several MB), and the rliable statistics of
+``eval.stats``: ``stats.md`` / ``stats.json`` (IQM and probability of improvement with
+bootstrap intervals) and ``performance_profile.png``.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from ado_gym.errors import ConfigError
 from ado_gym.eval import plots
 from ado_gym.eval.batch import holds_out_lock, plan_jobs, read_logs, run_jobs
 from ado_gym.eval.metrics import COLUMNS, format_table, summarize
+from ado_gym.eval.stats import write_stats
 from ado_gym.io import atomic_write_text
 from ado_gym.policies.base import make_selector
 from ado_gym.terrain.courses import make_course
@@ -75,13 +78,17 @@ def compare(
     run_jobs(jobs, workers=workers, progress=progress, backend=backend, address=address)
     # one read per log: None where unreadable (read_logs reports it)
     logs = {j.path: next(iter(read_logs([j.path])), None) for j in jobs}
-    rows = []
+    rows, metas = [], {}
     for s in selectors:
         mine = [logs[j.path] for j in jobs if j.selector == s and logs[j.path] is not None]
         row = summarize(s, [meta for _, meta in mine])
         row.update(shares([arrays for arrays, _ in mine]))
         rows.append(row)
+        if mine:
+            metas[s] = [meta for _, meta in mine]
     write_outputs(rows, [lg for lg in logs.values() if lg is not None], out, env_id)
+    if metas:
+        write_stats(metas, out, env_id)
     return rows
 
 

@@ -2,7 +2,9 @@
 
 ``ado-gym compare``: bars of error and inference time, the error/latency scatter and
 trajectories coloured by the active model (the paper's Fig. 3); ``ado-gym drive``: one
-drive's picture; ``ado-gym sweep``: the Pareto plot (the paper's Fig. 4a).
+drive's picture; ``ado-gym sweep``: the Pareto plot (the paper's Fig. 4a); the
+statistics of ``eval.stats``: performance profiles; ``train-selector --seeds``: the
+learning curves over seeds.
 """
 
 from __future__ import annotations
@@ -211,3 +213,37 @@ def plot_pareto(by_mode, operating: dict | None = None, max_points: int = 20000,
     fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=8)
     fig.tight_layout(rect=(0, 0.2, 1, 1))
     return fig
+
+
+def performance_profiles(doc: dict, path: str) -> None:
+    """One panel per metric of ``stats.statistics``'s ``doc``: the share of each selector's
+    episodes better than tau against tau, with the 95 % bootstrap band (rliable's
+    performance profile)."""
+    from ado_gym.eval.metrics import COLUMNS
+
+    plt = _plt()
+    titles = {key: title for key, _, title in COLUMNS}
+    metrics = [(k, h) for k, h in doc["metrics"] if doc["profiles"].get(k, {}).get("tau")]
+    if not metrics:
+        return
+    cols = min(3, len(metrics))
+    rows = -(-len(metrics) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 2.9 * rows), squeeze=False)
+    for ax, (key, higher) in zip(axes.flat, metrics, strict=False):
+        prof = doc["profiles"][key]
+        tau = np.asarray(prof["tau"], float)
+        for selector, curve in prof.items():
+            if selector == "tau":
+                continue
+            (line,) = ax.plot(tau, curve["share"], label=short_label(selector))
+            ax.fill_between(tau, curve["low"], curve["high"], color=line.get_color(), alpha=0.2)
+        ax.set_title(titles.get(key, key), fontsize=10)
+        ax.set_xlabel("tau")
+        ax.set_ylabel(f"share of episodes {'>' if higher else '<'} tau", fontsize=8)
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(metrics) :]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize=7)
+    fig.tight_layout()
+    _save(fig, path)

@@ -2,7 +2,11 @@
 
 It looks under OUT (recursively) for ``compare.md``, ``adapt.md`` and
 ``sweep.json`` and links every figure next to them, so the page can be read on
-GitHub or in any markdown viewer beside the files. Nothing is recomputed.
+GitHub or in any markdown viewer beside the files. Beside each compare table go its
+statistics (``eval.stats``: IQM, probability of improvement, performance profiles): read
+from ``stats.md`` when compare wrote it, else computed from the folder's episode logs
+and written there (runs recorded before compare wrote statistics). Nothing else is
+recomputed.
 """
 
 from __future__ import annotations
@@ -62,6 +66,23 @@ def _sweep_section(path: str) -> str:
         raise ValueError(f"{path} is not a sweep.json of `ado-gym sweep` ({exc})") from exc
 
 
+def _stats_section(folder: str, rel: str) -> list[str]:
+    """The markdown lines of a compare folder's statistics (computed from its logs when
+    ``stats.md`` is missing); none when it has neither."""
+    from ado_gym.eval.stats import metas_of_run, write_stats
+
+    path = os.path.join(folder, "stats.md")
+    if not os.path.exists(path):
+        if not os.path.isdir(os.path.join(folder, "logs")):
+            return []
+        metas, env_id = metas_of_run(folder)
+        write_stats(metas, folder, env_id)
+    with open(path) as fh:
+        body = fh.read().split("\n", 1)[1].strip()  # its title line is the section's
+    link = "performance_profile.png" if rel == "." else f"{rel}/performance_profile.png"
+    return ["", "### Statistics (rliable)", "", body, "", f"![performance profiles]({link})"]
+
+
 def build_report(out: str) -> str:
     """The report's markdown (also written to ``OUT/report.md``)."""
     if not os.path.isdir(out):
@@ -79,6 +100,8 @@ def build_report(out: str) -> str:
             if name.endswith(".md"):
                 with open(path) as fh:
                     parts.append(fh.read().strip())
+                if name == "compare.md":
+                    parts += _stats_section(folder, rel)
             else:
                 parts.append(_sweep_section(path))
             parts.append("")
