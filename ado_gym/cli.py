@@ -190,7 +190,12 @@ def _check_train_selector(args) -> str | None:
     """Why train-selector's options do not fit together, or None."""
     if args.eval_freq and args.eval_episodes < 1:
         return "--eval-episodes must be >= 1 when --eval-freq > 0 (--eval-freq 0: no evaluations)"
+    if args.seeds is not None and not args.eval_freq:
+        return "--seeds chooses the shipped seed by its evaluations: give --eval-freq > 0"
     problem = _check_env_kwargs(args.env, args.env_kwargs)
+    if problem is None and args.eval_env_kwargs is not None:
+        problem = _check_env_kwargs(args.env, args.eval_env_kwargs)
+        problem = problem and problem.replace("--env-kwargs", "--eval-env-kwargs")
     return problem or _check_hyperparams(args.algo, args.hyperparams)
 
 
@@ -824,6 +829,20 @@ def _opts_train_selector(p):
         "--checkpoint-freq", type=non_negative_int, default=d("checkpoint_freq"), help="0: none"
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--eval-env-kwargs",
+        type=json_object,
+        default=d("eval_env_kwargs"),
+        help="gym.make JSON of the evaluation (validation) env; default: --env-kwargs",
+    )
+    p.add_argument(
+        "--seeds",
+        type=positive_int,
+        default=None,
+        help="train this many seeds from --seed (OUT/seed_<k>/), ship the best on validation",
+    )
+    p.add_argument("--workers", type=positive_int, default=1, help="seeds at once (local)")
+    _backend_options(p)
 
 
 def _cmd_train_selector(args) -> int:
@@ -841,7 +860,10 @@ def _cmd_train_selector(args) -> int:
         eval_episodes=args.eval_episodes,
         checkpoint_freq=args.checkpoint_freq,
         progress_bar=not args.no_progress,
+        eval_env_kwargs=args.eval_env_kwargs,
     )
+    if args.seeds is not None:
+        return _train_seeds(args, cfg)
     out = args.out or f"runs/{args.algo}_{args.env}_s{args.seed}"
     meta = train_selector(cfg, out, command=args.command_line)
     print(
@@ -854,14 +876,56 @@ def _cmd_train_selector(args) -> int:
     return 0
 
 
+def _train_seeds(args, cfg) -> int:
+    """train-selector --seeds: the runs, the shipped seed and the IQM learning curve."""
+    from ado_gym.eval.curves import format_curves, plot_curves, summarize_curves
+    from ado_gym.training.seeds import train_seeds
+
+    out = args.out or f"runs/{args.algo}_{args.env}_seeds"
+    doc = train_seeds(
+        cfg,
+        args.seeds,
+        out,
+        workers=args.workers,
+        backend=args.backend,
+        address=args.address,
+        command=args.command_line,
+    )
+    curves = summarize_curves([out])
+    plot_curves(curves, os.path.join(out, "learning_curves.png"))
+    print(format_curves(curves))
+    print(
+        f"shipped seed {doc['selected_seed']} ({doc['rule']}); wrote {out}/seeds.json, "
+        f"learning_curves.png and model.zip (use it as --selectors {cfg.algo}:{out}/model.zip)"
+    )
+    return 0
+
+
 def _opts_learning_curve(p):
-    p.add_argument("run", help="run folder of `ado-gym train-selector`")
+    p.add_argument(
+        "run",
+        nargs="+",
+        help="run folder of `ado-gym train-selector`, or folders of `train-selector --seeds` "
+        "(one IQM band each, on one figure)",
+    )
     p.add_argument("--out", type=out_file(".png"), default=None, help="RUN/learning_curve.png")
 
 
 def _cmd_learning_curve(args) -> int:
     from ado_gym.training.train_selector import monitor_episodes, plot_learning_curve
 
+    if any(os.path.exists(os.path.join(r, "seeds.json")) for r in args.run):
+        from ado_gym.eval.curves import format_curves, plot_curves, summarize_curves
+
+        curves = summarize_curves(args.run)
+        out = args.out or os.path.join(args.run[0], "learning_curves.png")
+        plot_curves(curves, out)
+        print(format_curves(curves))
+        print(f"wrote {out}")
+        return 0
+    if len(args.run) > 1:
+        raise AdoGymError("several runs are plotted together only as `train-selector --seeds` runs")
+    args.run = args.run[0]
     if not monitor_episodes(args.run):
         raise AdoGymError(
             f"{args.run} has no monitor/*.monitor.csv; pass a run folder of "
@@ -1004,7 +1068,7 @@ COMMANDS = {
     "stats": "rliable statistics of a compare run: IQM, probability of improvement, profiles",
     "report": "gather compare / adapt / sweep outputs (and statistics) into report.md",
     "train-selector": "train a PPO or DQN selector (stable-baselines3)",
-    "learning-curve": "plot a train-selector run's episode returns",
+    "learning-curve": "plot a train-selector run's returns, or the IQM band of --seeds runs",
     "profile": "measure each model's planning time on this machine",
 }
 

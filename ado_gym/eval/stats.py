@@ -346,3 +346,35 @@ def metas_of_run(folder: str) -> tuple[dict[str, list[dict]], str]:
     for meta in metas:
         by_selector.setdefault(meta["selector"], []).append(meta)
     return {s: v for s, v in by_selector.items() if v}, metas[0]["env_id"]
+
+
+def curve_iqm(returns, reps: int = REPS, seed: int = 0, name: str = "") -> dict:
+    """The IQM over seeds at each evaluation point of learning curves, with its 95 %
+    stratified bootstrap band (resampling seeds).
+
+    Args:
+        returns: (S seeds, P points) validation returns, every seed at the same points.
+
+    Returns:
+        {"iqm", "low", "high"}: lists of P floats (the band is the IQM itself for S < 2).
+    """
+    from rliable import library
+
+    x = np.asarray(returns, np.float64)
+    if x.ndim != 2 or x.size == 0:
+        raise ValueError(f"learning curves must be (seeds, points), got shape {x.shape}")
+
+    def per_point(scores):  # (S, 1, P) -> (P,)
+        return np.array([_iqm(scores[:, :, p])[0] for p in range(scores.shape[2])])
+
+    point = per_point(x[:, None, :])
+    low = high = point
+    if x.shape[0] >= 2:
+        with seeded(seed, "curve", name):
+            _, ci = library.get_interval_estimates({"c": x[:, None, :]}, per_point, reps=reps)
+        low, high = ci["c"][0], ci["c"][1]
+    return {
+        "iqm": point.tolist(),
+        "low": np.asarray(low).tolist(),
+        "high": np.asarray(high).tolist(),
+    }

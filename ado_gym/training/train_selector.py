@@ -81,6 +81,8 @@ class TrainConfig:
         n_envs: parallel training envs (processes when > 1). seed: seeds envs and networks.
         env_kwargs: extra ``gym.make`` kwargs (JSON-friendly). hyperparams: overrides of
             ``DEFAULT_HYPERPARAMS[algo]``. eval_freq: env steps between evaluations (0: off).
+        eval_env_kwargs: ``gym.make`` kwargs of the evaluation env (None: ``env_kwargs``),
+            e.g. a replay env on held-out episodes: the validation env of ``--seeds``.
         eval_episodes: episodes per evaluation. checkpoint_freq: env steps between
             checkpoints (0: off). progress_bar: show SB3's progress bar.
     """
@@ -96,6 +98,7 @@ class TrainConfig:
     eval_episodes: int = 2
     checkpoint_freq: int = 5_000
     progress_bar: bool = True
+    eval_env_kwargs: dict | None = None
 
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:
@@ -119,11 +122,17 @@ class TrainConfig:
                 "eval_episodes: must be >= 1 when eval_freq > 0 (use "
                 "--eval-freq 0 to train without evaluations)"
             )
-        if not isinstance(self.env_kwargs, dict):
-            raise ConfigError(f"env_kwargs: must be an object, got {self.env_kwargs!r}")
+        for key in ("env_kwargs", "eval_env_kwargs"):
+            value = getattr(self, key)
+            if not isinstance(value, dict) and not (key == "eval_env_kwargs" and value is None):
+                raise ConfigError(f"{key}: must be an object, got {value!r}")
         if is_replay(self.env_id):
             from_dict(ReplayConfig, self.env_kwargs)
+            if self.eval_env_kwargs is not None:
+                from_dict(ReplayConfig, self.eval_env_kwargs)
         else:
+            if self.eval_env_kwargs is not None:
+                EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[self.env_id], **self.eval_env_kwargs})
             env_cfg = EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[self.env_id], **self.env_kwargs})
             if self.algo == "dqn" and env_cfg.budgets is not None:
                 # SB3's DQN takes Discrete actions only; the joint action is MultiDiscrete
@@ -185,14 +194,16 @@ def make_env(env_id: str, env_kwargs: dict, monitor_path: str | None = None):
     return Monitor(gym.make(env_id, **env_kwargs), filename=monitor_path)
 
 
-def _vec_env(cfg: TrainConfig, n: int, seed: int, monitor_dir: str | None):
+def _vec_env(
+    cfg: TrainConfig, n: int, seed: int, monitor_dir: str | None, env_kwargs: dict | None = None
+):
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     fns = [
         functools.partial(
             make_env,
             cfg.env_id,
-            cfg.env_kwargs,
+            cfg.env_kwargs if env_kwargs is None else env_kwargs,
             os.path.join(monitor_dir, str(i)) if monitor_dir else None,
         )
         for i in range(n)
@@ -250,7 +261,7 @@ def train_selector(cfg: TrainConfig, out: str, command: str | None = None) -> di
     callbacks = []
     eval_env = None
     if cfg.eval_freq:
-        eval_env = _vec_env(cfg, 1, cfg.seed + 10_000, None)
+        eval_env = _vec_env(cfg, 1, cfg.seed + 10_000, None, cfg.eval_env_kwargs)
         callbacks.append(
             EvalCallback(
                 eval_env,
@@ -308,6 +319,7 @@ def train_selector(cfg: TrainConfig, out: str, command: str | None = None) -> di
         "algo": cfg.algo,
         "env_id": cfg.env_id,
         "env_kwargs": cfg.env_kwargs,
+        "eval_env_kwargs": cfg.eval_env_kwargs,
         "timesteps": int(model.num_timesteps),
         "n_envs": cfg.n_envs,
         "seed": cfg.seed,

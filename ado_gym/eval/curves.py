@@ -1,0 +1,109 @@
+"""Learning curves over seeds: the IQM band of ``train-selector --seeds`` runs.
+
+Reads each run's ``seeds.json`` (``training.seeds``): every seed's validation return at
+every evaluation. Writes one figure with, per run (algorithm), the IQM over seeds at each
+evaluation and its 95 % stratified bootstrap band (``stats.curve_iqm``), the seeds as
+thin lines and the shipped seed marked, and returns the numbers it drew.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+from ado_gym.errors import ArtifactError
+from ado_gym.eval.stats import REPS, curve_iqm
+
+
+def read_seeds(run: str) -> dict:
+    """A multi-seed run's ``seeds.json``.
+
+    Raises:
+        ArtifactError: no ``seeds.json`` (not a ``train-selector --seeds`` folder), or
+            seeds evaluated at different timesteps.
+    """
+    path = os.path.join(run, "seeds.json")
+    if not os.path.exists(path):
+        raise ArtifactError(f"{run} has no seeds.json; pass the --out of `train-selector --seeds`")
+    with open(path) as fh:
+        doc = json.load(fh)
+    steps = {tuple(s["timesteps"]) for s in doc["seeds"].values()}
+    if len(steps) != 1:
+        raise ArtifactError(f"{path}: the seeds were evaluated at different timesteps")
+    return doc
+
+
+def summarize_curves(runs, reps: int = REPS, seed: int = 0) -> list[dict]:
+    """Per run: {"run", "algo", "timesteps", "returns" (S, P), "seeds", "selected_seed",
+    "iqm", "low", "high"} (the band of ``stats.curve_iqm``)."""
+    out = []
+    for run in runs:
+        doc = read_seeds(run)
+        seeds = sorted(doc["seeds"], key=int)
+        returns = [doc["seeds"][s]["validation_return"] for s in seeds]
+        band = curve_iqm(returns, reps, seed, run)
+        out.append(
+            {
+                "run": run,
+                "algo": doc["algo"],
+                "timesteps": doc["seeds"][seeds[0]]["timesteps"],
+                "returns": returns,
+                "seeds": [int(s) for s in seeds],
+                "selected_seed": doc["selected_seed"],
+                **band,
+            }
+        )
+    return out
+
+
+def plot_curves(curves: list[dict], path: str) -> None:
+    """IQM band per run against env steps; thin lines the seeds, dashed the shipped one."""
+    from ado_gym.eval.plots import _plt, _save
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    for c in curves:
+        t = np.asarray(c["timesteps"], float)
+        label = f"{c['algo'].upper()} IQM of {len(c['seeds'])} seeds"
+        (line,) = ax.plot(t, c["iqm"], lw=2, label=label)
+        ax.fill_between(t, c["low"], c["high"], color=line.get_color(), alpha=0.2)
+        for s, r in zip(c["seeds"], c["returns"], strict=True):
+            shipped = s == c["selected_seed"]
+            ax.plot(
+                t,
+                r,
+                "--" if shipped else "-",
+                color=line.get_color(),
+                lw=1.2 if shipped else 0.5,
+                alpha=0.9 if shipped else 0.35,
+                label=f"{c['algo'].upper()} seed {s} (shipped)" if shipped else None,
+            )
+    ax.set_xlabel("env steps (decisions)")
+    ax.set_ylabel("validation return")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def format_curves(curves: list[dict]) -> str:
+    """Markdown: per run, the IQM [CI] at the first and last evaluation and the shipped seed."""
+    lines = [
+        "| run | algo | seeds | first eval: steps, IQM [95 % CI] | last eval: steps, IQM "
+        "[95 % CI] | shipped seed (its last return) |",
+        "|---|---|---:|---|---|---|",
+    ]
+    for c in curves:
+        cells = []
+        for i in (0, -1):
+            cells.append(
+                f"{c['timesteps'][i]:,}: {c['iqm'][i]:.2f} [{c['low'][i]:.2f}, {c['high'][i]:.2f}]"
+            )
+        k = c["seeds"].index(c["selected_seed"])
+        lines.append(
+            f"| {c['run']} | {c['algo']} | {len(c['seeds'])} | {cells[0]} | {cells[1]} | "
+            f"{c['selected_seed']} ({c['returns'][k][-1]:.2f}) |"
+        )
+    return "\n".join(lines)
