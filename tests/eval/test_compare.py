@@ -31,6 +31,9 @@ def test_compare_writes_the_table_and_figures(first_run):
         "bars.png",
         "scatter.png",
         "trajectories.jpg",
+        "stats.md",
+        "stats.json",
+        "performance_profile.png",
     ):
         assert os.path.getsize(os.path.join(out, name)) > 0, name
     data = json.load(open(os.path.join(out, "compare.json")))
@@ -92,6 +95,10 @@ def test_sweep_report_and_from_sweep_selector(first_run, capsys):
     assert (sel.alpha, sel.beta, sel.gamma) == (op["alpha"], op["beta"], op["gamma"])
     text = build_report(out)
     assert "Table I analogue" in text and "offline parameter sweep" in text
+    assert "### Statistics (rliable)" in text and "![performance profiles]" in text
+    assert main(["stats", out, "--reps", "50", "--out", os.path.join(out, "st")]) == 0
+    assert "Probability of improvement over fixed-m1" in capsys.readouterr().out
+    assert os.path.exists(os.path.join(out, "st", "performance_profile.png"))
     assert "![pareto.png](sweep/pareto.png)" in text
     assert os.path.exists(os.path.join(out, "report.md"))
     assert main(["sweep", os.path.join(out, "nothing-here.npz")]) == 2
