@@ -1115,6 +1115,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.exit(2, f"ado-gym {args.command}: error: {problem}\n")
     args.command_line = "ado-gym " + " ".join(shlex.quote(a) for a in argv)
     try:
+        if getattr(args, "backend", None) is not None:  # refused before any work or output
+            from ado_gym.backends import check_backend
+
+            check_backend(args.backend, args.address)
         return int(args.func(args) or 0)
     except Interrupted as exc:  # SIGINT/SIGTERM in a worker pool: the workers are gone
         print(f"ado-gym {args.command}: {exc}", file=sys.stderr)

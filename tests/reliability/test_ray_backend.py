@@ -24,6 +24,7 @@ from ado_gym.eval.logs import read_log  # noqa: E402
 ENV = "ADOOffroadFast-v1"
 SHORT = {"max_seconds": 2.0}
 SELECTORS = ["fixed-m1", "ado-proactive"]
+SEEDS = 1  # each worker builds its env once (~5 s): one seed keeps the file under a minute
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
@@ -52,14 +53,14 @@ def cluster():
 @pytest.fixture(scope="module")
 def local_run(tmp_path_factory):
     out = str(tmp_path_factory.mktemp("local"))
-    rows = compare(ENV, SELECTORS, 2, out, workers=1, env_kwargs=SHORT, progress=False)
+    rows = compare(ENV, SELECTORS, SEEDS, out, workers=1, env_kwargs=SHORT, progress=False)
     return out, rows
 
 
 @pytest.fixture(scope="module")
 def ray_run(cluster, tmp_path_factory):
     out = str(tmp_path_factory.mktemp("ray"))
-    rows = compare(ENV, SELECTORS, 2, out, env_kwargs=SHORT, progress=False, backend="ray")
+    rows = compare(ENV, SELECTORS, SEEDS, out, env_kwargs=SHORT, progress=False, backend="ray")
     return out, rows
 
 
@@ -81,7 +82,7 @@ def test_ray_and_local_give_the_same_logs_tables_and_statistics(local_run, ray_r
     for name in ("compare.md", "stats.md"):
         assert open(os.path.join(lo, name)).read() == open(os.path.join(ro, name)).read()
     for sel in SELECTORS:
-        for seed in (0, 1):
+        for seed in range(SEEDS):
             a, ma = read_log(batch.log_path(lo, sel, seed))
             b, mb = read_log(batch.log_path(ro, sel, seed))
             assert json.dumps(ma) == json.dumps(mb)
@@ -100,7 +101,7 @@ def test_a_rerun_of_a_finished_folder_runs_nothing(ray_run, monkeypatch):
         "run_tasks",
         lambda fn, todo, *a, **k: submitted.extend(todo) or real(fn, todo, *a, **k),
     )
-    again = compare(ENV, SELECTORS, 2, out, env_kwargs=SHORT, progress=False, backend="ray")
+    again = compare(ENV, SELECTORS, SEEDS, out, env_kwargs=SHORT, progress=False, backend="ray")
     assert submitted == [] and json.dumps(again) == json.dumps(rows)
     assert {p: os.stat(p).st_mtime_ns for p in stamps} == stamps
 

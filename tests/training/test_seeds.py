@@ -97,7 +97,11 @@ def test_the_command_line_and_its_one_line_errors(two_seeds, tmp_path, capsys):
         "--out",
         str(tmp_path),
     ]
-    assert main(base + ["--eval-freq", "0"]) == 2
-    assert "--eval-freq > 0" in capsys.readouterr().err
-    assert main(base + ["--eval-env-kwargs", '{"nope": 1}']) == 2
-    assert "--eval-env-kwargs" in capsys.readouterr().err
+    for extra, says in (
+        (["--eval-freq", "0"], "--eval-freq > 0"),
+        (["--eval-env-kwargs", '{"nope": 1}'], "--eval-env-kwargs"),
+    ):
+        with pytest.raises(SystemExit) as exc:  # refused while parsing
+            main(base + extra)
+        assert exc.value.code == 2
+        assert says in capsys.readouterr().err
