@@ -29,10 +29,12 @@ import numpy as np
 
 from ado_gym.eval.metrics import COLUMNS, episode_values
 
-#: (summary key, higher is better) of the metrics the statistics cover. Success is
-#: left to the table's mean: the IQM of 0/1 outcomes is not a rate.
+#: (summary key, higher is better) of the metrics the statistics cover. The traversal
+#: time counts the episodes that reached the goal only (a stuck robot's episode ends
+#: early, and "faster" would reward it); success is left to the table's mean (the IQM of
+#: 0/1 outcomes is not a rate).
 STAT_METRICS = (
-    ("traversal_s", False),
+    ("success_traversal_s", False),
     ("error", False),
     ("error_var", False),
     ("inference_ms", False),
@@ -46,7 +48,7 @@ REPS = 2000
 TITLES = {key: title for key, _, title in COLUMNS}
 HIGHER_IS_BETTER = dict(STAT_METRICS)
 #: Digits per metric in the markdown tables (as ``metrics.format_table``).
-DIGITS = {"traversal_s": 1, "error": 3, "error_var": 4, "inference_ms": 1, "return": 1}
+DIGITS = {"success_traversal_s": 1, "error": 3, "error_var": 4, "inference_ms": 1, "return": 1}
 #: Thresholds per performance profile.
 PROFILE_POINTS = 101
 
@@ -144,9 +146,10 @@ def profile(
     it, or below for a lower-is-better metric) and its 95 % bootstrap band."""
     from rliable import library
 
-    pooled = np.concatenate([v for v in scores.values() if v.size]) if scores else np.zeros(0)
-    if pooled.size == 0:
+    present = [v for v in scores.values() if v.size]
+    if not present:  # e.g. the traversal time where no episode reached the goal
         return {"tau": []}
+    pooled = np.concatenate(present)
     tau = np.linspace(pooled.min(), pooled.max(), PROFILE_POINTS)
     sign = 1.0 if higher_is_better else -1.0
     out: dict = {"tau": tau.tolist()}

@@ -10,7 +10,7 @@ from rliable import library, metrics
 from ado_gym.eval import stats
 
 
-def _meta(seed, traversal, error, inference, ret, success=False):
+def _meta(seed, traversal, error, inference, ret, success=True):
     return {
         "seed": seed,
         "metrics": {
@@ -83,14 +83,23 @@ def test_reference_fallback_unscored_episodes_and_bad_reference():
     runs = _runs(np.random.default_rng(2))
     runs.pop("ado-reactive")
     runs["good"][0]["metrics"]["error_mean"] = -1.0  # unscored: left out
+    runs["good"][1]["metrics"]["success"] = False  # stuck: no traversal time
     doc = stats.statistics(runs, reps=50)
     assert doc["reference"] == "good"  # the first selector
     assert doc["iqm"]["good"]["error"]["episodes"] == 9
-    assert doc["iqm"]["good"]["traversal_s"]["episodes"] == 10
+    assert doc["iqm"]["good"]["success_traversal_s"]["episodes"] == 9
+    assert doc["iqm"]["good"]["return"]["episodes"] == 10
     with pytest.raises(ValueError, match="did not run"):
         stats.statistics(runs, reference="nope", reps=50)
     one = stats.statistics({"a": [_meta(0, 1.0, 0.1, 1.0, 1.0)]}, reps=50)
     assert one["iqm"]["a"]["error"]["low"] is None  # no interval from one episode
+    stuck = {k: [_meta(s, 9.0, 0.2, 1.0, -1.0, success=False) for s in range(3)] for k in "ab"}
+    none = stats.statistics(stuck, reps=50)  # no episode reached the goal
+    assert none["iqm"]["a"]["success_traversal_s"] == {
+        "iqm": None, "low": None, "high": None, "episodes": 0
+    }  # fmt: skip
+    assert none["improvement"]["b"]["success_traversal_s"]["p"] is None
+    assert none["profiles"]["success_traversal_s"] == {"tau": []}
 
 
 def test_curve_band_brackets_the_iqm():
