@@ -20,6 +20,7 @@ nav:
   - "The joint action: model and budget": joint.md
   - Evaluation: evaluation.md
   - Offline RL: offline.md
+  - Running on a cluster: cluster.md
   - Benchmarks: benchmarks.md
   - Results: results.md
   - Reliability: reliability.md

@@ -153,3 +153,23 @@ def test_sweep_in_chunks_on_ray_equals_the_local_sweep(cluster, local_run):
         for key in ("alpha", "beta", "gamma", "error", "inference_ms", "switch_rate"):
             np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
         assert (a.steps, a.logs, a.exact_checks) == (b.steps, b.logs, b.exact_checks)
+
+
+def test_train_seeds_on_ray_equals_the_local_runs(cluster, tmp_path):
+    from ado_gym.training.seeds import train_seeds
+    from ado_gym.training.train_selector import TrainConfig
+    from tests.training.test_seeds import CFG
+
+    cfg = TrainConfig(seed=0, **{**CFG, "timesteps": 256, "eval_freq": 128})
+    here = train_seeds(cfg, 2, str(tmp_path / "local"))
+    there = train_seeds(cfg, 2, str(tmp_path / "ray"), backend="ray")
+    for s in ("0", "1"):  # the same training, whoever ran it (wall times aside)
+        for key in ("timesteps", "validation_return"):
+            assert here["seeds"][s][key] == there["seeds"][s][key]
+    assert here["selected_seed"] == there["selected_seed"]
+    assert sorted(os.listdir(tmp_path / "ray")) == [
+        "model.zip",
+        "seed_000",
+        "seed_001",
+        "seeds.json",
+    ]
