@@ -25,6 +25,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import logging
+import socket
 from collections.abc import Callable, Iterable
 from typing import Any
 
@@ -39,7 +40,8 @@ RAY_INSTALL = "pip install -e '.[ray]'"
 
 
 def check_backend(backend: str, address: str | None = None) -> None:
-    """A known backend, and ``address`` only with Ray; Ray importable when asked for.
+    """A known backend, and ``address`` only with Ray; Ray importable and the address
+    answering (``check_reachable``) when asked for.
 
     Raises:
         ConfigError: naming the bad value, or the install command when Ray is missing.
@@ -50,6 +52,7 @@ def check_backend(backend: str, address: str | None = None) -> None:
         raise ConfigError("--address is the Ray cluster's: use it with --backend ray")
     if backend == "ray":
         import_ray()
+        check_reachable(address)
 
 
 def import_ray():
@@ -148,6 +151,31 @@ def _call(fn, task, initializer, initargs, *shared):
     return fn(*shared, task)
 
 
+#: Seconds to wait for a cluster's head to answer before giving up on ``--address``.
+CONNECT_TIMEOUT_S = 5.0
+
+
+def check_reachable(address: str | None) -> None:
+    """A ``HOST:PORT`` address answers on TCP, checked before ``ray.init``, which would
+    otherwise retry for minutes; ``None``, ``auto`` and ``ray://`` addresses are Ray's.
+
+    Raises:
+        ConfigError: naming the address and what to do.
+    """
+    if address is None or address in ("auto", "local") or "://" in address:
+        return
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit():
+        raise ConfigError(f"--address must be 'auto' or HOST:PORT, got {address!r}")
+    try:
+        socket.create_connection((host or "127.0.0.1", int(port)), CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        raise ConfigError(
+            f"--address {address}: no Ray cluster answers there ({exc.strerror or exc}); "
+            "start one with `ray start --head` or check the address"
+        ) from None
+
+
 @contextlib.contextmanager
 def ray_session(address: str | None, workers: int):
     """Ray connected for the block: a new instance of this machine (``address=None``,
@@ -158,6 +186,7 @@ def ray_session(address: str | None, workers: int):
         yield ray
         return
     kwargs = {"num_cpus": workers} if address is None else {}
+    check_reachable(address)
     try:
         ray.init(
             address="local" if address is None else address,
@@ -165,7 +194,7 @@ def ray_session(address: str | None, workers: int):
             logging_level=logging.WARNING,
             **kwargs,
         )
-    except (ConnectionError, ValueError, RuntimeError) as exc:
+    except (ConnectionError, ValueError, RuntimeError, ray.exceptions.RayError) as exc:
         raise ConfigError(
             f"--address {address}: cannot connect to a Ray cluster ({' '.join(str(exc).split())})"
         ) from None

@@ -38,3 +38,18 @@ def test_missing_ray_is_one_line_naming_the_extra(monkeypatch, tmp_path, capsys)
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and RAY_INSTALL in err, err
     assert not (tmp_path / "c").exists()  # refused before any work
+
+
+def test_an_address_where_no_cluster_answers_is_one_line(capsys):
+    import socket
+
+    from ado_gym.backends import check_reachable
+
+    with socket.socket() as s:  # a port nobody listens on once closed
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(ConfigError, match="no Ray cluster answers there"):
+        check_reachable(f"127.0.0.1:{port}")
+    with pytest.raises(ConfigError, match="HOST:PORT"):
+        check_reachable("nowhere")
+    check_reachable("auto")  # Ray's to resolve
