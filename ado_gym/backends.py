@@ -105,9 +105,9 @@ def run_tasks(
         Exception: the first failing task's own exception (or ``on_result``'s).
     """
     check_backend(backend, address)
-    if shared is not None:
-        fn = functools.partial(_with_shared, fn, shared) if backend == "local" else fn
     if backend == "local":
+        if shared is not None:
+            fn = functools.partial(_with_shared, fn, shared)
         return run_pool(
             fn,
             tasks,
