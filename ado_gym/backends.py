@@ -25,12 +25,14 @@ from __future__ import annotations
 import contextlib
 import functools
 import logging
+import signal
 import socket
+import threading
 from collections.abc import Callable, Iterable
 from typing import Any
 
 from ado_gym.errors import AdoGymError, ConfigError
-from ado_gym.workers import interruptible, one_thread, run_pool
+from ado_gym.workers import Interrupted, interruptible, one_thread, run_pool
 
 BACKENDS = ("local", "ray")
 #: Retries of a task whose Ray worker died (not of a task that raised).
@@ -194,9 +196,10 @@ def ray_session(address: str | None, workers: int):
             logging_level=logging.WARNING,
             **kwargs,
         )
-    except (ConnectionError, ValueError, RuntimeError, ray.exceptions.RayError) as exc:
+    except (OSError, ValueError, RuntimeError, ray.exceptions.RayError) as exc:
+        where = "a new local instance" if address is None else f"the cluster at {address}"
         raise ConfigError(
-            f"--address {address}: cannot connect to a Ray cluster ({' '.join(str(exc).split())})"
+            f"--backend ray: cannot start or join {where} ({' '.join(str(exc).split())})"
         ) from None
     try:
         yield ray
@@ -212,7 +215,11 @@ def _run_ray(fn, tasks, workers, address, on_result, naming, init, max_retries, 
         return results
     # Ray first: ``ray.init`` installs signal handlers of its own, which ``interruptible``
     # must override for Ctrl-C and SIGTERM to stop the run with one line
-    with ray_session(address, workers) as ray, interruptible(what, resumable):
+    with (
+        ray_session(address, workers) as ray,
+        interruptible(what, resumable),
+        _sigterm_as_keyboard_interrupt(what, resumable),
+    ):
         remote = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(_call)
         extra = () if shared is None else (ray.put(shared),)
         refs = [remote.remote(fn, task, initializer, initargs, *extra) for task in tasks]
@@ -231,6 +238,34 @@ def _run_ray(fn, tasks, workers, address, on_result, naming, init, max_retries, 
                     ray.cancel(ref, force=True)
             raise
     return results
+
+
+@contextlib.contextmanager
+def _sigterm_as_keyboard_interrupt(what: str, resumable: bool):
+    """SIGTERM raised as ``KeyboardInterrupt`` for the block, then reported as SIGTERM.
+
+    Ray's ``ray.wait`` (Cython) passes a ``KeyboardInterrupt`` from a signal handler on, but
+    turns any other exception raised there into a ``SystemError``; so the handler raises
+    the one it knows, and this block names the signal that came.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    came: list[int] = []
+
+    def on_sigterm(signum, frame):
+        came.append(signum)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        yield
+    except KeyboardInterrupt:
+        if came:
+            raise Interrupted(signal.SIGTERM, what, resumable) from None
+        raise
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _get(ray, ref, what: str, max_retries: int):
