@@ -175,8 +175,11 @@ class CompetenceMap:
             setattr(out, key, a.astype(np.int64 if key == "count" else np.float64))
         return out
 
-    def copy(self) -> CompetenceMap:
-        out = CompetenceMap(self.model_names, self.k, self.eta, self.min_weight)
+    def copy(self, eta: float | None = None) -> CompetenceMap:
+        """A copy of the map; ``eta`` replaces its learning rate (None: keep it)."""
+        out = CompetenceMap(
+            self.model_names, self.k, self.eta if eta is None else eta, self.min_weight
+        )
         for k in ("E", "V", "C", "count", "E_k", "V_k", "W_k"):
             setattr(out, k, getattr(self, k).copy())
         return out

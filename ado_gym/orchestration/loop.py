@@ -207,14 +207,17 @@ class OrchestratedLoop:
         prior: CompetenceMap | None = None,
         pose: tuple[float, float, float] | None = None,
     ) -> np.ndarray:
-        """New episode; ``prior`` starts the competence map from a saved one (Table II);
-        ``pose`` (x, y, yaw) replaces the course's start pose."""
+        """New episode; ``prior`` starts the competence map from a saved one (Table II): its
+        estimates, learned on from here at this loop's eta; ``pose`` (x, y, yaw) replaces
+        the course's start pose."""
         state = self.loop.reset(seed, course=course, pose=pose)
         self.perception.reset(self.loop.course.extent, course=self.loop.course)
         self.history.clear()
         self._pending.clear()
         self.competence = (
-            prior.copy() if prior is not None else CompetenceMap(self.model_names, self.k, self.eta)
+            prior.copy(eta=self.eta)
+            if prior is not None
+            else CompetenceMap(self.model_names, self.k, self.eta)
         )
         for i in range(len(self.model_names)):  # what each model is expected to cost
             self.competence.update_cost(i, self.latency.nominal(i) / self.loop.sim.control_period)

@@ -108,8 +108,8 @@ def rock_garden(
 
     Args:
         half_width: the rock extends this far either side of the route, m.
-        density: small boulders (2-5 cm tall, under the ground clearance even where two
-            overlap) per square metre of the patch.
+        density: small boulders (2-5 cm tall, under the wheel radius; where two overlap
+            the taller one counts) per square metre of the patch.
         belly: boulders higher than the ground clearance (12-16 cm tall, 11-15 cm
             radius) centred within 3 cm of the route: a crawler that straddles one
             high-centres on it.
@@ -138,9 +138,14 @@ def rock_garden(
         p = route[i] + t * seg[i] + off * normal
         return float(p[0]), float(p[1])
 
+    # The scatter is the highest small boulder at each point, not their sum: two stacked
+    # ones made steps of 8-10 cm, taller than the wheel radius (6 cm): no wheel climbs those.
+    scatter = np.zeros_like(heights)
     for _ in range(int(rng.poisson(density * area))):
         cx, cy = along((0.0, half_width), 0.0)
-        heights += boulder(xx, yy, cx, cy, rng.uniform(0.05, 0.12), rng.uniform(0.02, 0.05))
+        small = boulder(xx, yy, cx, cy, rng.uniform(0.05, 0.12), rng.uniform(0.02, 0.05))
+        np.maximum(scatter, small, out=scatter)
+    heights += scatter
     for _ in range(belly):
         cx, cy = along((0.0, 0.03), 0.3)
         heights += boulder(xx, yy, cx, cy, rng.uniform(0.11, 0.15), rng.uniform(0.12, 0.16))

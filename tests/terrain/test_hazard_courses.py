@@ -12,7 +12,7 @@ from ado_gym.terrain.hazard_courses import (
     VALIDATION_SEEDS,
     place_hazard,
 )
-from ado_gym.terrain.hazards import GROUND_CLEARANCE
+from ado_gym.terrain.hazards import GROUND_CLEARANCE, rock_garden
 
 
 def test_splits_are_disjoint_and_frozen():
@@ -64,3 +64,16 @@ def test_bunkers_are_sand_bowls_and_rock_gardens_have_belly_high_boulders():
     assert (lab[on_route & (np.abs(xx) < 0.8)] == ROCK.id).all()
     with pytest.raises(ValueError, match="unknown hazard kind"):
         place_hazard(rng, "lava", flat, labels, xx, yy, route, s, 2.5)
+
+
+def test_rock_garden_scatter_never_stacks_above_the_tallest_small_boulder():
+    # dense enough that many of the 2-5 cm boulders overlap; without belly or tall ones
+    # no point may exceed 5 cm (the taller of two overlapping counts, not their sum)
+    rng = np.random.default_rng(0)
+    xs = np.linspace(-2, 2, 161)
+    xx, yy = np.meshgrid(xs, xs)
+    route = np.stack([np.linspace(-1.5, 1.5, 151), np.zeros(151)], axis=1)
+    flat = np.zeros_like(xx)
+    labels = np.zeros(xx.shape, np.uint8)
+    h, _ = rock_garden(rng, flat, labels, xx, yy, route, 0.8, density=60.0, belly=0, tall=0)
+    assert 0.03 < h.max() <= 0.05
