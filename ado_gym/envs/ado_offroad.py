@@ -20,7 +20,7 @@ from ado_gym.envs.observation import (
     vehicle_vector,
 )
 from ado_gym.errors import AdoGymError, ConfigError
-from ado_gym.orchestration.competence import CompetenceMap
+from ado_gym.orchestration.competence import CompetenceMap, prior_path
 from ado_gym.orchestration.latency import LatencyModel
 from ado_gym.orchestration.loop import OrchestratedLoop, cycle_arrays
 from ado_gym.perception.pipeline import make_perception, perception_clusters
@@ -154,7 +154,7 @@ class ADOOffroadEnv(gym.Env):
 
     ## Reset Arguments
 
-    ``seed``; ``options={"competence_prior": PATH}`` starts this episode's competence
+    ``seed``; ``options={"competence_prior": PATH or NAME}`` starts this episode's competence
     map from a saved one (``CompetenceMap.save``, or ``save_competence=PATH``), as the
     paper's Table II does.
 
@@ -249,6 +249,15 @@ class ADOOffroadEnv(gym.Env):
         elif name == "hazards":  # a course of the frozen split (train / validation / test)
             split = SPLITS[self.config.course_split]
             seed = int(split[int(self.np_random.integers(len(split)))])
+        if (
+            self._loop is not None
+            and self._loop.course.name == name
+            and self._loop.course.seed == seed
+        ):
+            # the same course again (a fixed course, or a redrawn seed): keeping the object
+            # keeps the planner's path field, terrain map and the texture, which are
+            # functions of the course alone (the simulation itself is rebuilt every reset)
+            return self._loop.course
         return make_course(name, seed=seed)
 
     def _start_pose(self, course) -> tuple[float, float, float] | None:
@@ -274,7 +283,8 @@ class ADOOffroadEnv(gym.Env):
         options = reset_options(options, ("competence_prior",))
         prior = self._prior
         if options.get("competence_prior"):
-            prior = CompetenceMap.load(options["competence_prior"], self.model_names, self.k)
+            path = prior_path(options["competence_prior"])
+            prior = CompetenceMap.load(path, self.model_names, self.k)
         course = self._course()
         if self._loop is None:
             self._loop = self._make_loop(course)

@@ -127,7 +127,10 @@ class EnvConfig:
         max_seconds: simulated time limit of an episode, s; also the env's step limit,
             ``ceil(max_seconds / (decision_every x control period))`` steps.
         stuck_seconds: truncate when progress stays below 0.2 m for this long, s.
-        competence_prior: path of a saved competence map to start every episode from.
+        competence_prior: a saved competence map to start every episode from: a path, or
+            the name of one the package ships (``hazards-train``: what a fixed-M1 run on
+            a training-split hazard course left behind, stranded in a bunker; see
+            docs/ado.md).
         save_competence: path to write the competence map to at the end of each episode.
         image_obs: add the front camera image (H, W, 3) uint8 as observation ``image``.
         course_split: for ``hazards`` courses, the frozen seed split the course seed of each
@@ -171,6 +174,7 @@ class EnvConfig:
     def __post_init__(self) -> None:
         """Checks every key before anything is built (errors are ``ConfigError``s naming it)."""
         from ado_gym.dynamics.library import check_model_specs
+        from ado_gym.orchestration.competence import prior_path
         from ado_gym.orchestration.latency import check_latency_spec
         from ado_gym.planning.config import PRESETS, check_budgets
         from ado_gym.terrain.courses import COURSE_NAMES
@@ -208,6 +212,8 @@ class EnvConfig:
             value = getattr(self, key)
             if value is not None and not (isinstance(value, str) and value):
                 raise ConfigError(f"{key} must be a file path or null, got {value!r}")
+        if self.competence_prior is not None:
+            object.__setattr__(self, "competence_prior", prior_path(self.competence_prior))
         if self.save_competence is not None:
             check_writable(self.save_competence, "save_competence")
         if isinstance(self.reward, dict):  # RewardConfig names a bad value as reward.KEY

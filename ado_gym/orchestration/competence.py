@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 
 import numpy as np
 
@@ -44,6 +45,17 @@ FIRST_RESPONSIBILITY = 0.5
 #: Told to the user whenever a saved map cannot be used.
 HOW_TO_REBUILD = "save a new one with the env option save_competence=PATH (or CompetenceMap.save)"
 _ARRAYS = ("E", "V", "C", "count", "E_k", "V_k", "W_k")
+#: Competence maps shipped with the package, by name (``competence_prior=NAME``); each
+#: file's making is recorded in priors/metadata.json.
+SHIPPED_PRIORS = {"hazards-train": "hazards-train.npz"}
+
+
+def prior_path(spec: str) -> str:
+    """The file of a competence prior: a shipped prior's name (``SHIPPED_PRIORS``) or a
+    path, returned as given."""
+    if spec in SHIPPED_PRIORS:
+        return os.path.join(os.path.dirname(__file__), "priors", SHIPPED_PRIORS[spec])
+    return spec
 
 
 class CompetenceMap:

@@ -256,3 +256,22 @@ def test_lookahead_sets_the_terrain_ahead_span_and_is_checked():
         env.close()
     with pytest.raises(ConfigError, match="lookahead"):
         gym.make("ADOOffroadFast-v1", lookahead=21)  # beyond the horizon H = 20
+
+
+def test_a_reset_on_the_same_course_keeps_it_and_replays_the_same_episode():
+    env = make("ADOOffroadFast-v1", max_seconds=2.0)
+    try:
+        env.reset(seed=3)
+        course = env.unwrapped.course
+        env.step(0)
+        env.reset(seed=7)  # the fixed course is kept, not rebuilt
+        assert env.unwrapped.course is course
+        first = [env.step(a)[1] for a in (0, 2, 1, 2)]
+    finally:
+        env.close()
+    fresh = make("ADOOffroadFast-v1", max_seconds=2.0)
+    try:
+        fresh.reset(seed=7)
+        assert [fresh.step(a)[1] for a in (0, 2, 1, 2)] == first
+    finally:
+        fresh.close()

@@ -4,7 +4,7 @@ import pytest
 
 import ado_gym  # noqa: F401
 from ado_gym.eval.runner import run_episode
-from ado_gym.orchestration.competence import CompetenceMap
+from ado_gym.orchestration.competence import CompetenceMap, prior_path
 from ado_gym.policies.base import make_selector
 
 
@@ -35,3 +35,23 @@ def test_ado_episode_scores_every_model_and_saves_the_competence_map(tmp_path):
 def test_bad_prior_is_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match="none.npz is missing"):
         gym.make("ADOOffroadFast-v1", competence_prior=str(tmp_path / "none.npz"))
+
+
+def test_shipped_prior_by_name_starts_the_map_and_is_learned_on_at_the_envs_eta():
+    shipped = CompetenceMap.load(prior_path("hazards-train"), ("M1", "M2", "M3"), 5)
+    # what makes it a prior worth having: M1 far worse than M3 on the cluster of sand
+    assert shipped.E_k[0].max() > 2 * shipped.E_k[2].max()
+    env = gym.make("ADOOffroadFast-v1", competence_prior="hazards-train", eta=0.002)
+    try:
+        obs, _ = env.reset(seed=0)
+        np.testing.assert_allclose(obs["competence"][:3], shipped.E, rtol=1e-6)
+        loop = env.unwrapped._loop
+        assert loop.competence.eta == 0.002  # the run's rate, not the one it was saved at
+        for _ in range(5):
+            env.step(2)
+        # a fifth of a percent per update: the prior is still almost all of the estimate
+        assert np.abs(loop.competence.E_k - shipped.E_k).max() < 0.05
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="hazards-tran is missing"):
+        gym.make("ADOOffroadFast-v1", competence_prior="hazards-tran")
