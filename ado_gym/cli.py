@@ -717,6 +717,22 @@ def _cmd_report(args) -> int:
     return 0
 
 
+def _opts_switch_points(p):
+    p.add_argument("logs", nargs="+", help="episode logs or folders of them (compare's --out)")
+    p.add_argument("--selector", default=None, help="only this selector's episodes")
+    p.add_argument("--out", default="runs/switches", help="output folder")
+
+
+def _cmd_switch_points(args) -> int:
+    from ado_gym.eval.switches import format_switch_points, switch_points, write_switch_points
+
+    result = switch_points(args.logs, args.selector)
+    write_switch_points(result, args.out)
+    print(format_switch_points(result))
+    print(f"\nwrote {args.out}/switches.md, switches.json and switches.png")
+    return 0
+
+
 def _opts_train_selector(p):
     import ado_gym
     from ado_gym.training.train_selector import ALGOS, TrainConfig
@@ -925,6 +941,7 @@ COMMANDS = {
     "dataset": "recorded logs -> a Minari dataset for offline RL and the replay env",
     "ope": "off-policy evaluation: each selector's replay return against its online return",
     "report": "gather compare / adapt / sweep outputs into report.md",
+    "switch-points": "where a selector switched model, against the hazards' onsets",
     "train-selector": "train a PPO or DQN selector (stable-baselines3)",
     "learning-curve": "plot a train-selector run's episode returns",
     "profile": "measure each model's planning time on this machine",

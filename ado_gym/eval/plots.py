@@ -211,3 +211,33 @@ def plot_pareto(by_mode, operating: dict | None = None, max_points: int = 20000,
     fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=8)
     fig.tight_layout(rect=(0, 0.2, 1, 1))
     return fig
+
+
+def switch_figure(progress, action, hazards, names, title: str, path: str) -> None:
+    """The model driven (step line, one row per model) against the progress along the path
+    (m), with each hazard's span shaded and named: how far ahead of an onset it switched."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 2.6))
+    shade = {"bunker": "#e8c77a", "sand_flat": "#f3e2b5", "rock_garden": "#b9b9b9"}
+    for h in hazards:
+        ax.axvspan(h.s_start, h.s_end, color=shade.get(h.kind, "#dddddd"), alpha=0.6, lw=0)
+        ax.text(
+            (h.s_start + h.s_end) / 2,
+            len(names) - 0.45,
+            h.kind.replace("_", " "),
+            ha="center",
+            va="top",
+            fontsize=7,
+        )
+    ax.step(progress, action, where="post", color="#333333", lw=1.2)
+    for i in range(len(names)):  # the model's colour where it drove
+        on = np.where(np.asarray(action) == i, 1.0, np.nan)
+        rgb = np.asarray(model_rgb(i), dtype=float) / 255.0
+        ax.scatter(progress, on * i, s=4, color=rgb, zorder=3)
+    ax.set_yticks(range(len(names)), names)
+    ax.set_ylim(-0.5, len(names) - 0.3)
+    ax.set_xlabel("progress along the path (m)")
+    ax.set_title(title, fontsize=9)
+    ax.grid(axis="x", alpha=0.3)
+    fig.tight_layout()
+    _save(fig, path)
