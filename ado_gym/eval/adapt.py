@@ -5,7 +5,9 @@ Conditions (each over the same seeds): every selector in ``selectors`` with no
 prior, and every selector in ``prior_selectors`` starting from the competence map
 that one earlier episode (the "previous run", seed ``prior_seed``) of
 ``ado-proactive`` left behind. Metrics are computed on the hard stretch only: the
-steps whose arc-length progress lies in ``hard_stretch(course)``.
+steps whose arc-length progress lies in ``hard_stretch(course)``; an episode stranded
+before it adds nothing to them, and the share that got through the stretch and to the
+goal is reported beside them.
 """
 
 from __future__ import annotations
@@ -135,6 +137,8 @@ def adapt(
         for key in ("error", "error_var", "inference_ms", "stretch_s", "switches"):
             row[key], row[f"{key}_ci"] = mean_ci([p[key] for p in per])
         row["success"] = float(np.mean([p["success"] for p in per])) if per else np.nan
+        # on a world where a wrong model strands the crawler, not every run gets there
+        row["reached"] = float(np.mean([p["reached_end"] for p in per])) if per else np.nan
         rows.append(row)
     if stretch is None:
         raise ValueError(f"no readable logs under {out}; delete the folder and rerun adapt")
@@ -154,8 +158,8 @@ def adapt(
 def format_adapt(rows: list[dict]) -> str:
     lines = [
         "| selector | prior | episodes | error e | variance | inference ms/cycle | "
-        "time on stretch s | switches | success |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+        "time on stretch s | switches | got through the stretch | success |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
@@ -164,6 +168,7 @@ def format_adapt(rows: list[dict]) -> str:
             f"{format_cell(r['error_var'], r['error_var_ci'], 4)} | "
             f"{format_cell(r['inference_ms'], r['inference_ms_ci'], 1)} | "
             f"{format_cell(r['stretch_s'], r['stretch_s_ci'], 1)} | "
-            f"{format_cell(r['switches'], r['switches_ci'], 1)} | {r['success']:.2f} |"
+            f"{format_cell(r['switches'], r['switches_ci'], 1)} | {r['reached']:.2f} | "
+            f"{r['success']:.2f} |"
         )
     return "\n".join(lines)

@@ -113,6 +113,8 @@ def test_adapt_runs_the_three_conditions(tmp_path):
     ]
     assert os.path.exists(os.path.join(out, "prior_competence.npz"))
     assert "hard stretch" in open(os.path.join(out, "adapt.md")).read()
+    assert all(0.0 <= r["reached"] <= 1.0 for r in rows)
+    assert "got through the stretch" in open(os.path.join(out, "adapt.md")).read()
     fresh, _ = read_log(batch.log_path(os.path.join(out, "no_prior"), "ado-proactive", 0))
     primed, _ = read_log(batch.log_path(os.path.join(out, "prior"), "ado-proactive", 0))
     # the primed run starts from the previous run's map, not from the initial one
