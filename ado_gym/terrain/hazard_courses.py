@@ -242,10 +242,7 @@ def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) 
     labels = _easy_labels(rng, xx.shape, cell)
     # an easy run-up first, as on the proving ground
     at, positions = 5.0 + float(rng.uniform(0.0, 1.5)), []
-    while True:
-        at = straight_at(dense, s, at)  # not on a corner of the route (see straight_at)
-        if at >= s[-1] - 4.0:  # the last hazard ends before the goal
-            break
+    while at < s[-1] - 4.0:  # the last hazard ends before the goal
         positions.append(at)
         at += float(rng.uniform(4.0, 7.0))
     picks = list(rng.choice(HAZARD_KINDS, size=len(positions), p=_KIND_P))
@@ -257,26 +254,6 @@ def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) 
     plan = [(str(kind), where) for kind, where in zip(picks, positions, strict=True)]
     grids = (xx, yy, origin)
     return _finish("hazards", cfg, seed, rng, heights, labels, grids, route, dense, s, plan)
-
-
-def straight_at(
-    dense: np.ndarray, s: np.ndarray, at: float, half: float = 1.0, max_turn: float = 0.45
-) -> float:
-    """The first arc length >= ``at`` (m) where the route's heading stays within
-    ``max_turn`` rad of its mean over ``at +- half`` m (``dense`` (M, 2), arc lengths
-    ``s`` (M,)); ``s[-1]`` if there is none.
-
-    A hazard is placed on a fairly straight stretch: where the planned route turns a
-    corner at a bunker or a rock garden, the firm line around it is a hairpin that no
-    model's plan takes, and every model stops in front of it."""
-    heading = np.unwrap(np.arctan2(np.diff(dense[:, 1]), np.diff(dense[:, 0])))
-    mid = s[:-1] + np.diff(s) / 2
-    for a in np.arange(at, s[-1], 0.1):
-        near = np.abs(mid - a) <= half
-        h = heading[near]
-        if len(h) and np.abs(h - h.mean()).max() <= max_turn:
-            return float(a)
-    return float(s[-1])
 
 
 def _finish(name, cfg, seed, rng, heights, labels, grids, route, dense, s, plan) -> Course:
