@@ -245,6 +245,8 @@ def performance_profiles(doc: dict, path: str) -> None:
     for ax in list(axes.flat)[len(metrics) :]:
         ax.axis("off")
     axes.flat[0].legend(fontsize=7)
+    fig.tight_layout()
+    _save(fig, path)
 
 
 def switch_figure(progress, action, hazards, names, title: str, path: str) -> None:
