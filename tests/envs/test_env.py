@@ -11,11 +11,25 @@ def make(env_id, **kw):
     return gym.make(env_id, **kw)
 
 
+#: Checked on their own courses. The other ids (the same env class with another planner
+#: preset or action) are checked on the small flat course: the course changes neither the
+#: spaces nor the API the checkers test, and it builds in a third of the time. ``-m slow``
+#: checks every id on its own course too.
+OWN_COURSE = ("ADOOffroad-v1", "ADOOffroadProcedural-v1")
+
+
+def checked(env_id, own_course: bool = False):
+    """The env the checkers get: ``env_id`` on the flat course unless in OWN_COURSE."""
+    if own_course or env_id in OWN_COURSE:
+        return make(env_id)
+    return make(env_id, course="flat")
+
+
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_gymnasium_env_checker(env_id):
+def test_gymnasium_env_checker(env_id, own_course=False):
     from gymnasium.utils.env_checker import check_env
 
-    env = make(env_id)
+    env = checked(env_id, own_course)
     try:
         with _no_warnings():
             check_env(env.unwrapped, skip_render_check=False)
@@ -47,10 +61,10 @@ class _no_warnings:
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_sb3_env_checker(env_id):
+def test_sb3_env_checker(env_id, own_course=False):
     from stable_baselines3.common.env_checker import check_env
 
-    env = make(env_id)
+    env = checked(env_id, own_course)
     try:
         with _no_warnings():
             check_env(env.unwrapped, warn=True)
@@ -58,8 +72,15 @@ def test_sb3_env_checker(env_id):
         env.close()
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", [i for i in ENV_IDS if i not in OWN_COURSE])
+def test_both_checkers_on_each_ids_own_course(env_id):
+    test_gymnasium_env_checker(env_id, own_course=True)
+    test_sb3_env_checker(env_id, own_course=True)
+
+
 def _rollout(env_id, seed, steps=20):
-    env = make(env_id)
+    env = checked(env_id)
     out = []
     try:
         obs, info = env.reset(seed=seed)
