@@ -7,7 +7,12 @@ Run from the repository root: ``python docs/figures/make_figures.py [--sweep DIR
 - ``ppo_fast_learning_curve.png``: ``ado-gym learning-curve results/ppo_fast``;
 - ``testbed_pareto.png``: copied from ``DIR/pareto.png`` when ``--sweep DIR`` names the
   output folder of ``ado-gym sweep`` on the testbed logs (the sweep needs the logs, which
-  the repository does not ship).
+  the repository does not ship);
+- ``v1_bars.png``: ``eval.plots.bar_chart`` of ``results/v1/main/compare.json``;
+- ``v1_switches.png``: copied from ``results/v1/switches/switches.png`` (``ado-gym
+  switch-points``);
+- ``v1_trajectories.jpg`` and ``v1_pareto.png``: copied from ``--v1-run DIR`` (the compare
+  folder of the v1 Table I) and ``--v1-sweep DIR`` when given.
 """
 
 from __future__ import annotations
@@ -26,6 +31,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--sweep", default=None, help="output folder of `ado-gym sweep`")
+    parser.add_argument("--v1-run", default=None, help="compare folder of the v1 Table I")
+    parser.add_argument("--v1-sweep", default=None, help="`ado-gym sweep` folder of its logs")
     args = parser.parse_args()
     with open("results/testbed/compare.json") as fh:
         rows = json.load(fh)["rows"]
@@ -35,6 +42,15 @@ def main() -> None:
         shutil.copyfile(
             os.path.join(args.sweep, "pareto.png"), os.path.join(HERE, "testbed_pareto.png")
         )
+    with open("results/v1/main/compare.json") as fh:
+        bar_chart(json.load(fh)["rows"], os.path.join(HERE, "v1_bars.png"))
+    shutil.copyfile("results/v1/switches/switches.png", os.path.join(HERE, "v1_switches.png"))
+    for folder, name, target in (
+        (args.v1_run, "trajectories.jpg", "v1_trajectories.jpg"),
+        (args.v1_sweep, "pareto.png", "v1_pareto.png"),
+    ):
+        if folder:
+            shutil.copyfile(os.path.join(folder, name), os.path.join(HERE, target))
     print(f"wrote the figures in {HERE}")
 
 

@@ -11,10 +11,12 @@ from ado_gym.eval.runner import run_episode
 from ado_gym.policies.base import make_selector
 from ado_gym.training.train_selector import TrainConfig, train_selector
 
-SHORT = {"max_seconds": 2.0}
+#: Short episodes on the small flat course: these tests are about the SB3 plumbing, and
+#: the proving ground's 12 x 12 m world costs seconds per reset to build.
+SHORT = {"max_seconds": 2.0, "course": "flat"}
 #: The joint action (model, budget) on the fast variant, with two cheap budgets.
 JOINT = "ADOOffroadJointFast-v1"
-JOINT_KWARGS = {"max_seconds": 2.0, "budgets": [[64, 10], [128, 15]]}
+JOINT_KWARGS = {**SHORT, "budgets": [[64, 10], [128, 15]]}
 
 
 @pytest.fixture(scope="module")
