@@ -297,7 +297,7 @@ def _artefacts(fixtures: str) -> dict[str, tuple[str, Callable[[str], object]]]:
             lambda p: arrays(CompetenceMap.load(p), ("E", "V", "E_k")),
         ),
         "latency profile (profile.json)": (DEFAULT_PROFILE, latency),
-        "PPO selector (ppo_fast.zip)": (
+        "PPO selector (the shipped file)": (
             SHIPPED["ppo"],
             lambda p: state(SB3Selector("ppo", p).policy),
         ),

@@ -14,7 +14,7 @@ whatever code they put in it. This module reads only two entries of the zip:
 From them it rebuilds the policy object itself (``load_policy``). Files written by
 ``ado-gym train-selector`` are SB3 zips with the description added (``add_description``),
 so SB3 can still resume training from them; ``export`` writes the slim file (description
-plus weights) shipped as ``ado_gym/policies/trained/ppo_fast.zip``. A zip without the
+plus weights) shipped as ``ado_gym/policies/trained/ppo_replay.zip``. A zip without the
 description can be loaded only through SB3 with an explicit trust flag (see
 ``policies.sb3``).
 

@@ -1,8 +1,9 @@
 """Selectors trained with stable-baselines3: ``ppo:PATH.zip`` and ``dqn:PATH.zip``.
 
-Without a path, ``ppo`` loads the PPO selector shipped for ``ADOOffroadFast-v1``
-(``ado_gym/policies/trained/ppo_fast.zip``, made by the commands recorded in the
-JSON next to it). The policy acts deterministically (the argmax action).
+Without a path, ``ppo`` loads the shipped PPO selector
+(``ado_gym/policies/trained/ppo_replay.zip``: of five seeds trained on the v1 log-replay
+env, the one with the highest validation return, by the commands and the rule recorded
+in the JSON next to it). The policy acts deterministically (the argmax action).
 
 Policy files are read without unpickling (``policies.policy_file``): a file made by
 ``ado-gym train-selector`` or ``policy_file.export`` carries a JSON description and
@@ -25,7 +26,7 @@ from ado_gym.errors import ArtifactError, ConfigError
 from ado_gym.policies import policy_file
 
 TRAINED_DIR = os.path.join(os.path.dirname(__file__), "trained")
-SHIPPED = {"ppo": os.path.join(TRAINED_DIR, "ppo_fast.zip"), "dqn": None}
+SHIPPED = {"ppo": os.path.join(TRAINED_DIR, "ppo_replay.zip"), "dqn": None}
 #: Environment variable that trusts every policy file (lets SB3 unpickle them).
 TRUST_ENV = "ADO_GYM_TRUST_PICKLE"
 
