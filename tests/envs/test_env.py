@@ -80,7 +80,10 @@ def test_both_checkers_on_each_ids_own_course(env_id):
 
 
 def _rollout(env_id, seed, steps=20):
-    env = checked(env_id)
+    # the joint ids with two small budgets: their default ones plan up to K = 2000, H = 30,
+    # which costs most of the test's time and none of what determinism depends on
+    small = {"budgets": [[64, 10], [128, 15]]} if "Joint" in env_id else {}
+    env = make(env_id, **small) if env_id in OWN_COURSE else make(env_id, course="flat", **small)
     out = []
     try:
         obs, info = env.reset(seed=seed)
