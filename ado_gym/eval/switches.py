@@ -15,6 +15,7 @@ course is rebuilt per episode, so it has no common hazards to line up.
 
 from __future__ import annotations
 
+import functools
 import glob
 import json
 import os
@@ -25,6 +26,12 @@ from ado_gym.errors import ConfigError
 from ado_gym.eval.logs import read_log
 from ado_gym.io import atomic_write_text
 from ado_gym.terrain.courses import DRAWN_PER_RESET, make_course
+
+
+@functools.lru_cache(maxsize=4)
+def course_hazards(name: str) -> tuple:
+    """The hazard records of named course ``name``, built once (a course takes ~1.5 s)."""
+    return tuple(make_course(name).hazards)
 
 
 def log_files(paths) -> list[str]:
@@ -117,7 +124,7 @@ def switch_points(paths, selector: str | None = None) -> dict:
                 "switches": [
                     (round(float(prog[i - 1]), 2), int(act[i - 1]), int(act[i])) for i in change
                 ],
-                "hazards": hazard_leads(arrays, make_course(course_name).hazards),
+                "hazards": hazard_leads(arrays, course_hazards(course_name)),
                 "_trace": (prog, act),
             }
         )
@@ -170,7 +177,7 @@ def write_switch_points(result: dict, out: str) -> None:
     first = eps[0]
     switch_figure(
         *first["_trace"],
-        make_course(result["course"]).hazards,
+        course_hazards(result["course"]),
         result["model_names"],
         f"{first['selector']} seed {first['seed']} on {result['course']} ({first['outcome']})",
         os.path.join(out, "switches.png"),
