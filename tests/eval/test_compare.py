@@ -9,7 +9,8 @@ from ado_gym.eval import batch
 from ado_gym.eval.compare import compare
 
 ENV = "ADOOffroadFast-v1"
-SHORT = {"max_seconds": 2.0}
+#: Short episodes on the small flat course (cheap resets); adapt needs the proving ground.
+SHORT = {"max_seconds": 2.0, "course": "flat"}
 
 
 @pytest.fixture(scope="module")
@@ -112,7 +113,7 @@ def test_adapt_runs_the_three_conditions(tmp_path):
     from ado_gym.eval.logs import read_log
 
     out = str(tmp_path)
-    rows = adapt(ENV, out, episodes=1, workers=1, env_kwargs=SHORT, progress=False)
+    rows = adapt(ENV, out, episodes=1, workers=1, env_kwargs={"max_seconds": 2.0}, progress=False)
     assert [(r["selector"], r["prior"]) for r in rows] == [
         ("ado-reactive", False),
         ("ado-proactive", False),

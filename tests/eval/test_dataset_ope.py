@@ -29,7 +29,8 @@ DATASET_ID = "ado-gym/test/short-v0"
 def recorded(tmp_path_factory):
     """Logs of two selectors, one 3 s episode each, and the dataset made of them."""
     out = str(tmp_path_factory.mktemp("rec"))
-    compare(ONLINE, SELECTORS, 1, out, workers=1, env_kwargs={"max_seconds": 3.0}, progress=False)
+    kwargs = {"max_seconds": 3.0, "course": "flat"}
+    compare(ONLINE, SELECTORS, 1, out, workers=1, env_kwargs=kwargs, progress=False)
     root = os.path.join(out, "datasets")
     assert main(["dataset", os.path.join(out, "logs"), "--out", root, "--id", DATASET_ID]) == 0
     return out, root

@@ -24,14 +24,16 @@ def ppo_run(tmp_path_factory):
     out = str(tmp_path_factory.mktemp("ppo"))
     cfg = TrainConfig(
         algo="ppo",
-        timesteps=96,
+        timesteps=48,
         n_envs=1,
         seed=0,
         env_kwargs=SHORT,
-        hyperparams={"n_steps": 48, "batch_size": 16, "n_epochs": 2},
-        eval_freq=48,
+        # two rollouts of 24 steps, each followed by an update, an evaluation and a
+        # checkpoint: every artefact of a run, at the fewest real env steps
+        hyperparams={"n_steps": 24, "batch_size": 8, "n_epochs": 2},
+        eval_freq=24,
         eval_episodes=1,
-        checkpoint_freq=48,
+        checkpoint_freq=24,
         progress_bar=False,
     )
     meta = train_selector(cfg, out, command="test")
@@ -40,7 +42,7 @@ def ppo_run(tmp_path_factory):
 
 def test_ppo_trains_saves_and_loads_as_a_selector(ppo_run):
     out, meta = ppo_run
-    assert meta["timesteps"] >= 96 and meta["steps_per_second"] > 0
+    assert meta["timesteps"] >= 48 and meta["steps_per_second"] > 0
     for name in (
         "model.zip",
         "config.json",
@@ -67,10 +69,10 @@ def test_ppo_trains_saves_and_loads_as_a_selector(ppo_run):
 def test_dqn_trains_a_few_steps(tmp_path):
     cfg = TrainConfig(
         algo="dqn",
-        timesteps=64,
+        timesteps=32,
         n_envs=1,
         env_kwargs=SHORT,
-        hyperparams={"learning_starts": 16, "buffer_size": 1000},
+        hyperparams={"learning_starts": 8, "buffer_size": 1000},
         eval_freq=0,
         checkpoint_freq=0,
         progress_bar=False,
