@@ -12,8 +12,10 @@ foresee what they do:
   with belly-high and wheel-high boulders, a grass descent, a second bunker, a second
   rock garden and a firm finish;
 - ``hazards`` (procedural): a new course per seed: relief, an easy class mix, a route
-  from one corner through two random via points to the far corner, an easy run-up of 4 m
-  or more, then one hazard every 4-7 m of route, at least one bunker and one rock garden.
+  around three sides of the map (from one corner past the next two to the fourth), an
+  easy run-up of 4 m or more, then one hazard every 4-7 m of route, each on a stretch
+  that turns by less than ``MAX_TURN_DEG`` (a crawler meets a hazard driving, not while
+  it turns), at least one bunker and one rock garden.
 """
 
 from __future__ import annotations
@@ -41,6 +43,13 @@ SPLITS = {"train": TRAIN_SEEDS, "validation": VALIDATION_SEEDS, "test": TEST_SEE
 #: Hazard kinds the procedural generator draws from, with their probabilities.
 HAZARD_KINDS = ("bunker", "rock_garden", "sand_flat")
 _KIND_P = (0.4, 0.4, 0.2)
+#: Largest turn of the route, degrees, between its headings ``TURN_SPAN_M`` before and
+#: after a procedural hazard's centre; a hazard due on a sharper bend moves on along
+#: the route until the bend is behind it.
+MAX_TURN_DEG = 35.0
+TURN_SPAN_M = 1.5
+#: Arc length, m, before which no procedural hazard is centred (plus 0-1.5 m drawn).
+RUN_UP_M = 5.0
 
 
 def _arc(route: np.ndarray) -> np.ndarray:
@@ -54,6 +63,13 @@ def _point_at(route: np.ndarray, s: np.ndarray, at: float) -> tuple[np.ndarray, 
     tangent = tangent / max(np.linalg.norm(tangent), 1e-9)
     t = (at - s[i - 1]) / max(s[i] - s[i - 1], 1e-9)
     return route[i - 1] + t * (route[i] - route[i - 1]), np.array([-tangent[1], tangent[0]])
+
+
+def _turn_deg(route: np.ndarray, s: np.ndarray, at: float, span: float = TURN_SPAN_M) -> float:
+    """Angle, degrees, between the dense ``route``'s headings at ``at - span`` and ``at + span``."""
+    _, n0 = _point_at(route, s, at - span)
+    _, n1 = _point_at(route, s, at + span)
+    return float(np.degrees(np.arccos(np.clip(n0 @ n1, -1.0, 1.0))))
 
 
 def _stretch(route: np.ndarray, s: np.ndarray, a: float, b: float) -> np.ndarray:
@@ -201,17 +217,18 @@ def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) 
     cell = cfg.resolution_m
     half = cfg.size_m / 2.0
     inset = half - 1.0
-    corner = int(rng.integers(4))
-    sx, sy = [(-1, -1), (1, -1), (1, 1), (-1, 1)][corner]
+    # around three sides of the map: from a corner past the next two corners (either way
+    # round) to the fourth, about 22-28 m, turning at each via point by about a right
+    # angle and never back on itself
+    corners = [(-1, -1), (1, -1), (1, 1), (-1, 1)]
+    first, way = int(rng.integers(4)), int(rng.choice([-1, 1]))
+    (sx, sy), (gx, gy) = corners[first], corners[(first + 3 * way) % 4]
     start = (sx * inset + rng.uniform(-0.3, 0.3), sy * inset + rng.uniform(-0.3, 0.3))
-    goal = (-sx * inset + rng.uniform(-0.3, 0.3), -sy * inset + rng.uniform(-0.3, 0.3))
-    # via points toward the two other corners make the route wind (about 25-35 m)
+    goal = (gx * inset + rng.uniform(-0.3, 0.3), gy * inset + rng.uniform(-0.3, 0.3))
     vias = [
-        (-sx * rng.uniform(2.5, inset - 0.5), sy * rng.uniform(1.0, 3.0)),
-        (sx * rng.uniform(1.0, 3.0), -sy * rng.uniform(2.5, inset - 0.5)),
+        (cx * rng.uniform(2.8, 4.0), cy * rng.uniform(2.8, 4.0))
+        for cx, cy in (corners[(first + way) % 4], corners[(first + 2 * way) % 4])
     ]
-    if rng.random() < 0.5:
-        vias = vias[::-1]
     for attempt in range(8):
         scale = 0.8**attempt
         heights = (
@@ -241,10 +258,13 @@ def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) 
     s = _arc(dense)
     labels = _easy_labels(rng, xx.shape, cell)
     # an easy run-up first, as on the proving ground
-    at, positions = 5.0 + float(rng.uniform(0.0, 1.5)), []
+    at, positions = RUN_UP_M + float(rng.uniform(0.0, 1.5)), []
     while at < s[-1] - 4.0:  # the last hazard ends before the goal
-        positions.append(at)
-        at += float(rng.uniform(4.0, 7.0))
+        if _turn_deg(dense, s, at) <= MAX_TURN_DEG:
+            positions.append(at)
+            at += float(rng.uniform(4.0, 7.0))
+        else:
+            at += 0.25  # on a bend: on along the route
     picks = list(rng.choice(HAZARD_KINDS, size=len(positions), p=_KIND_P))
     # every course tests both traps: a bunker and a rock garden, wherever the draw put them
     for need in ("bunker", "rock_garden"):

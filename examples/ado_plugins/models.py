@@ -13,7 +13,7 @@ e.g. ``gym.make(ado_gym.ENV_IDS[0], models=["M1", "M2", "M3",
 "ado_plugins.models:SlipBicycle"])``. Its coefficients are measured in the simulator by
 ``python -m ado_plugins.calibrate --out slip.json`` and given as
 ``ado_plugins.models:SlipBicycle:calibration=slip.json``; the defaults below are that
-command's output on the v0 terrain physics.
+command's output on the v1 terrain physics (soil model).
 """
 
 from __future__ import annotations
@@ -29,16 +29,16 @@ from ado_gym.dynamics.terrain_map import TerrainMap, bilinear_channels
 from ado_gym.terrain.classes import CLASS_NAMES
 
 #: Steady speed at full throttle per class over the concrete one, and the grade
-#: coefficient (``python -m ado_plugins.calibrate`` on the v0 physics, 3 s drives).
+#: coefficient (``python -m ado_plugins.calibrate`` on the v1 physics, 3 s drives).
 DEFAULT_CALIBRATION = {
     "speed_factor": {
         "concrete": 1.0,
-        "grass": 0.943,
-        "sand": 0.397,
-        "stone_dust": 0.84,
-        "rock": 0.818,
+        "grass": 0.936,
+        "sand": 0.613,
+        "stone_dust": 0.892,
+        "rock": 0.835,
     },
-    "grade": 0.706,
+    "grade": 0.694,
 }
 
 

@@ -6,13 +6,17 @@ import pytest
 from ado_gym.terrain.classes import ROCK, SAND
 from ado_gym.terrain.courses import make_course
 from ado_gym.terrain.hazard_courses import (
+    MAX_TURN_DEG,
     SPLITS,
     TEST_SEEDS,
     TRAIN_SEEDS,
     VALIDATION_SEEDS,
+    _arc,
+    _turn_deg,
     place_hazard,
 )
 from ado_gym.terrain.hazards import GROUND_CLEARANCE, rock_garden
+from ado_gym.terrain.paths import resample_polyline
 
 
 def test_splits_are_disjoint_and_frozen():
@@ -34,6 +38,14 @@ def test_procedural_hazard_courses(seed):
     assert "bunker" in kinds and "rock_garden" in kinds
     starts = [h.s_start for h in course.hazards]
     assert starts == sorted(starts) and starts[0] > 1.0  # the start pad is clear
+    # every hazard lies on a stretch the route does not bend on (the generator's dense route)
+    dense = resample_polyline(np.asarray(course.waypoints), 0.02)
+    s = _arc(dense)
+    for h in course.hazards:
+        assert _turn_deg(dense, s, (h.s_start + h.s_end) / 2) <= MAX_TURN_DEG
+    # around three sides of the map: start and goal in adjacent corners
+    (x0, y0), (x1, y1) = course.waypoints[0], course.waypoints[-1]
+    assert min(abs(x1 - x0), abs(y1 - y0)) < 1.5 < max(abs(x1 - x0), abs(y1 - y0))
     assert not np.array_equal(course.heights, make_course("hazards", seed=seed + 1).heights)
 
 
