@@ -87,8 +87,14 @@ def place_hazard(
     route: np.ndarray,
     s: np.ndarray,
     at: float,
+    outward: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, Hazard]:
     """Write one hazard of ``kind`` centred at arc length ``at`` (m) of the dense ``route``.
+
+    Args:
+        outward: a bunker lies off the route on the side away from the map's centre, so
+            the firm line past it runs on the inner side; otherwise on a side drawn at
+            random (a route along the map's edge could then leave no room past it).
 
     Returns:
         New (heights, labels) and the hazard's record.
@@ -98,7 +104,11 @@ def place_hazard(
         # off the route's centre: the route crosses one side of the bowl, and the firm
         # line past it lies about half a metre to the other side
         radius = float(rng.uniform(0.7, 1.0))
-        offset = float(rng.uniform(0.3, 0.55)) * radius * float(rng.choice([-1.0, 1.0]))
+        offset = float(rng.uniform(0.3, 0.55)) * radius
+        side = float(rng.choice([-1.0, 1.0]))
+        if outward:
+            side = 1.0 if float(normal @ centre) >= 0.0 else -1.0
+        offset *= side
         cx, cy = centre + offset * normal
         heights, labels = bunker(
             heights,
@@ -273,17 +283,23 @@ def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) 
             picks[spare[int(rng.integers(len(spare)))] if spare else 0] = need
     plan = [(str(kind), where) for kind, where in zip(picks, positions, strict=True)]
     grids = (xx, yy, origin)
-    return _finish("hazards", cfg, seed, rng, heights, labels, grids, route, dense, s, plan)
+    return _finish(
+        "hazards", cfg, seed, rng, heights, labels, grids, route, dense, s, plan, outward=True
+    )
 
 
-def _finish(name, cfg, seed, rng, heights, labels, grids, route, dense, s, plan) -> Course:
+def _finish(
+    name, cfg, seed, rng, heights, labels, grids, route, dense, s, plan, outward=False
+) -> Course:
     """Place the ``plan``'s hazards ((kind, arc length m) pairs) along the ``dense`` route
-    (arc lengths ``s``), roughen the classes, flatten the start and goal pads and assemble
-    the course; ``grids`` is ``grid(cfg)``."""
+    (arc lengths ``s``; ``outward`` as in ``place_hazard``), roughen the classes, flatten
+    the start and goal pads and assemble the course; ``grids`` is ``grid(cfg)``."""
     xx, yy, origin = grids
     hazards = []
     for kind, at in plan:
-        heights, labels, record = place_hazard(rng, kind, heights, labels, xx, yy, dense, s, at)
+        heights, labels, record = place_hazard(
+            rng, kind, heights, labels, xx, yy, dense, s, at, outward=outward
+        )
         hazards.append(record)
     heights = add_roughness(rng, heights, labels, cfg)
     heights = flatten_pads(heights, xx, yy, [tuple(route[0]), tuple(route[-1])])

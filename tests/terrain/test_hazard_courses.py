@@ -42,7 +42,11 @@ def test_procedural_hazard_courses(seed):
     dense = resample_polyline(np.asarray(course.waypoints), 0.02)
     s = _arc(dense)
     for h in course.hazards:
-        assert _turn_deg(dense, s, (h.s_start + h.s_end) / 2) <= MAX_TURN_DEG
+        at = (h.s_start + h.s_end) / 2
+        assert _turn_deg(dense, s, at) <= MAX_TURN_DEG
+        if h.kind == "bunker":  # off the route toward the map's edge: the free line is inside
+            on_route = dense[np.searchsorted(s, at)]
+            assert np.linalg.norm(h.centre) > np.linalg.norm(on_route)
     # around three sides of the map: start and goal in adjacent corners
     (x0, y0), (x1, y1) = course.waypoints[0], course.waypoints[-1]
     assert min(abs(x1 - x0), abs(y1 - y0)) < 1.5 < max(abs(x1 - x0), abs(y1 - y0))
