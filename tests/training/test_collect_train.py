@@ -23,13 +23,14 @@ def test_episode_recording_is_deterministic():
 
 def test_collect_resumes_and_train_models_writes_loadable_weights(tmp_path, capsys):
     out = str(tmp_path / "d.npz")
-    # the command as a user runs it: one episode per kind of course of the default plan
+    # the command as a user runs it: episodes on each kind of course of the default plan
+    # (three training courses: 5 s from random poses must meet some firm ground for M2)
     collect_cmd = [
         "collect",
         "--out",
         out,
         "--train-courses",
-        "2",
+        "3",
         "--heldout-courses",
         "1",
         "--named-repeats",
@@ -41,20 +42,21 @@ def test_collect_resumes_and_train_models_writes_loadable_weights(tmp_path, caps
     ]
     assert main(collect_cmd) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["episodes"] == 4 and summary["courses"] == {"train": 2, "heldout": 2}
+    assert summary["episodes"] == 5 and summary["courses"] == {"train": 3, "heldout": 2}
     shards = sorted((tmp_path / "d.npz.parts").glob("*.npz"))
-    assert len(shards) == 4
+    assert len(shards) == 5
     stamps = [shard.stat().st_mtime_ns for shard in shards]
     assert main(collect_cmd) == 0  # resume: nothing is re-driven
     capsys.readouterr()
     assert [shard.stat().st_mtime_ns for shard in shards] == stamps
     with np.load(out, allow_pickle=False) as data:
-        assert data["course_heights"].shape == (4, 241, 241)  # 12 m hazard courses at 5 cm
-        assert list(data["course_split"]) == ["train"] * 2 + ["heldout"] * 2
+        assert data["course_heights"].shape == (5, 241, 241)  # 12 m hazard courses at 5 cm
+        assert list(data["course_split"]) == ["train"] * 3 + ["heldout"] * 2
         # training courses of the frozen train split; held out: validation and proving ground
         assert list(data["course_names"]) == [
             "hazards:0",
             "hazards:1",
+            "hazards:2",
             "hazards:10000",
             "proving_ground",
         ]
