@@ -12,7 +12,9 @@ Run from the repository root: ``python docs/figures/make_figures.py [--sweep DIR
 - ``v1_switches.png``: copied from ``results/v1/switches/switches.png`` (``ado-gym
   switch-points``);
 - ``v1_trajectories.jpg`` and ``v1_pareto.png``: copied from ``--v1-run DIR`` (the compare
-  folder of the v1 Table I) and ``--v1-sweep DIR`` when given.
+  folder of the v1 Table I) and ``--v1-sweep DIR`` when given;
+- ``plugins_v1_pareto.png``: copied from ``--plugins-sweep DIR``, the ``ado-gym sweep``
+  folder of docs/plugins.md's worked example.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ def main() -> None:
     parser.add_argument("--sweep", default=None, help="output folder of `ado-gym sweep`")
     parser.add_argument("--v1-run", default=None, help="compare folder of the v1 Table I")
     parser.add_argument("--v1-sweep", default=None, help="`ado-gym sweep` folder of its logs")
+    parser.add_argument("--plugins-sweep", default=None, help="sweep of the plug-in example")
     args = parser.parse_args()
     with open("results/testbed/compare.json") as fh:
         rows = json.load(fh)["rows"]
@@ -48,6 +51,7 @@ def main() -> None:
     for folder, name, target in (
         (args.v1_run, "trajectories.jpg", "v1_trajectories.jpg"),
         (args.v1_sweep, "pareto.png", "v1_pareto.png"),
+        (args.plugins_sweep, "pareto.png", "plugins_v1_pareto.png"),
     ):
         if folder:
             shutil.copyfile(os.path.join(folder, name), os.path.join(HERE, target))
