@@ -14,7 +14,7 @@ foresee what they do:
 - ``hazards`` (procedural): a new course per seed: relief, an easy class mix, a route
   around three sides of the map (from one corner past the next two to the fourth), an
   easy run-up of 4 m or more, then one hazard every 4-7 m of route, each on a stretch
-  that turns by less than ``MAX_TURN_DEG`` (a crawler meets a hazard driving, not while
+  that turns by at most ``MAX_TURN_DEG`` (a crawler meets a hazard driving, not while
   it turns), at least one bunker and one rock garden.
 """
 
@@ -66,7 +66,8 @@ def _point_at(route: np.ndarray, s: np.ndarray, at: float) -> tuple[np.ndarray, 
 
 
 def _turn_deg(route: np.ndarray, s: np.ndarray, at: float, span: float = TURN_SPAN_M) -> float:
-    """Angle, degrees, between the dense ``route``'s headings at ``at - span`` and ``at + span``."""
+    """Angle, degrees, between the dense ``route``'s headings at arc lengths ``at - span``
+    and ``at + span`` (m): the angle between the unit normals ``_point_at`` returns."""
     _, n0 = _point_at(route, s, at - span)
     _, n1 = _point_at(route, s, at + span)
     return float(np.degrees(np.arccos(np.clip(n0 @ n1, -1.0, 1.0))))
@@ -105,7 +106,7 @@ def place_hazard(
         # line past it lies about half a metre to the other side
         radius = float(rng.uniform(0.7, 1.0))
         offset = float(rng.uniform(0.3, 0.55)) * radius
-        side = float(rng.choice([-1.0, 1.0]))
+        side = float(rng.choice([-1.0, 1.0]))  # drawn either way: the same stream after it
         if outward:
             side = 1.0 if float(normal @ centre) >= 0.0 else -1.0
         offset *= side

@@ -18,11 +18,12 @@ def make(env_id, **kw):
 OWN_COURSE = ("ADOOffroad-v1", "ADOOffroadProcedural-v1")
 
 
-def checked(env_id, own_course: bool = False):
-    """The env the checkers get: ``env_id`` on the flat course unless in OWN_COURSE."""
+def checked(env_id, own_course: bool = False, **kwargs):
+    """The env the checkers get: ``env_id`` (with ``kwargs``) on the flat course unless in
+    OWN_COURSE."""
     if own_course or env_id in OWN_COURSE:
-        return make(env_id)
-    return make(env_id, course="flat")
+        return make(env_id, **kwargs)
+    return make(env_id, course="flat", **kwargs)
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -83,7 +84,7 @@ def _rollout(env_id, seed, steps=20):
     # the joint ids with two small budgets: their default ones plan up to K = 2000, H = 30,
     # which costs most of the test's time and none of what determinism depends on
     small = {"budgets": [[64, 10], [128, 15]]} if "Joint" in env_id else {}
-    env = make(env_id, **small) if env_id in OWN_COURSE else make(env_id, course="flat", **small)
+    env = checked(env_id, **small)
     out = []
     try:
         obs, info = env.reset(seed=seed)
