@@ -42,12 +42,15 @@ from ado_gym.io import atomic_write_bytes
 
 #: Responsibility a window needs to give a cluster its first estimate.
 FIRST_RESPONSIBILITY = 0.5
-#: Told to the user whenever a saved map cannot be used.
-HOW_TO_REBUILD = "save a new one with the env option save_competence=PATH (or CompetenceMap.save)"
-_ARRAYS = ("E", "V", "C", "count", "E_k", "V_k", "W_k")
 #: Competence maps shipped with the package, by name (``competence_prior=NAME``); each
 #: file's making is recorded in priors/metadata.json.
 SHIPPED_PRIORS = {"hazards-train": "hazards-train.npz"}
+#: Told to the user whenever a saved map cannot be used.
+HOW_TO_REBUILD = (
+    f"name a shipped prior ({', '.join(SHIPPED_PRIORS)}) or save a new map with the env "
+    "option save_competence=PATH (or CompetenceMap.save)"
+)
+_ARRAYS = ("E", "V", "C", "count", "E_k", "V_k", "W_k")
 
 
 def prior_path(spec: str) -> str:

@@ -37,6 +37,14 @@ def main() -> None:
     parser.add_argument("--v1-sweep", default=None, help="`ado-gym sweep` folder of its logs")
     parser.add_argument("--plugins-sweep", default=None, help="sweep of the plug-in example")
     args = parser.parse_args()
+    for flag, folder, name in (
+        ("--sweep", args.sweep, "pareto.png"),
+        ("--v1-run", args.v1_run, "trajectories.jpg"),
+        ("--v1-sweep", args.v1_sweep, "pareto.png"),
+        ("--plugins-sweep", args.plugins_sweep, "pareto.png"),
+    ):
+        if folder and not os.path.isfile(os.path.join(folder, name)):
+            parser.error(f"{flag} {folder} has no {name}: name the output folder of that command")
     with open("results/testbed/compare.json") as fh:
         rows = json.load(fh)["rows"]
     bar_chart(rows, os.path.join(HERE, "testbed_bars.png"))

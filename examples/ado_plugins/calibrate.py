@@ -36,6 +36,8 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=None, help="write the JSON here (default: print it)")
     p.add_argument("--seconds", type=float, default=3.0, help="length of each test drive, s")
     args = p.parse_args(argv)
+    if not args.seconds > 0:
+        p.error(f"--seconds must be > 0, got {args.seconds}")
     text = json.dumps(calibrate(args.seconds), indent=2) + "\n"
     if args.out:
         atomic_write_text(args.out, text)
