@@ -12,10 +12,12 @@ foresee what they do:
   with belly-high and wheel-high boulders, a grass descent, a second bunker, a second
   rock garden and a firm finish;
 - ``hazards`` (procedural): a new course per seed: relief, an easy class mix, a route
-  around three sides of the map (from one corner past the next two to the fourth), an
-  easy run-up of 4 m or more, then one hazard every 4-7 m of route, each on a stretch
-  that turns by at most ``MAX_TURN_DEG`` (a crawler meets a hazard driving, not while
-  it turns), at least one bunker and one rock garden.
+  around three sides of the map (from one corner past the next two to the fourth,
+  straight where the relief allows), an easy run-up of 4 m or more, then one hazard
+  every 4-7 m of route, each at the end of a straight approach (the route turns by at
+  most ``MAX_TURN_DEG`` in all over the ``APPROACH_M`` before the hazard's centre and
+  the ``TURN_SPAN_M`` after it: a crawler meets a hazard driving, not while it turns),
+  at least one bunker and one rock garden.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from ado_gym.terrain.classes import CONCRETE, GRASS, STONE_DUST
 from ado_gym.terrain.course import Course
 from ado_gym.terrain.hazards import Hazard, bunker, rock_garden, sand_flat
 from ado_gym.terrain.noise import fractal_noise, gaussian_bump, smooth_noise
-from ado_gym.terrain.paths import plan_reference_path, resample_polyline
+from ado_gym.terrain.paths import plan_reference_path, resample_polyline, straighten_polyline
 
 #: Grid of the v1 courses: 12 x 12 m at 5 cm.
 HAZARD_TERRAIN = TerrainConfig(size_m=12.0, resolution_m=0.05)
@@ -43,13 +45,23 @@ SPLITS = {"train": TRAIN_SEEDS, "validation": VALIDATION_SEEDS, "test": TEST_SEE
 #: Hazard kinds the procedural generator draws from, with their probabilities.
 HAZARD_KINDS = ("bunker", "rock_garden", "sand_flat")
 _KIND_P = (0.4, 0.4, 0.2)
-#: Largest turn of the route, degrees, between its headings ``TURN_SPAN_M`` before and
-#: after a procedural hazard's centre; a hazard due on a sharper bend moves on along
-#: the route until the bend is behind it.
+#: Largest turning of the route, degrees in all (left and right turns both count), from
+#: ``APPROACH_M`` before a procedural hazard's centre to ``TURN_SPAN_M`` after it; a hazard
+#: due on a bend, or just after one, moves on along the route until the bend is behind it.
 MAX_TURN_DEG = 35.0
+APPROACH_M = 2.5
 TURN_SPAN_M = 1.5
+#: Share by which a straightened stretch of a procedural route may cost more than the
+#: grid search's path it replaces (``paths.straighten_polyline``).
+STRAIGHTEN_TOLERANCE = 0.1
 #: Arc length, m, before which no procedural hazard is centred (plus 0-1.5 m drawn).
 RUN_UP_M = 5.0
+#: Distance of a bunker's centre from the route, as a share of its radius (drawn
+#: uniformly). On the proving ground the route crosses the bowl's floor; on procedural
+#: courses it crosses the wall near the rim, so the firm line past the bowl is a sidestep
+#: of 0.3-0.6 m: calibrated with fixed M3 on the validation split (docs/world.md).
+BUNKER_OFFSET = (0.3, 0.55)
+PROCEDURAL_BUNKER_OFFSET = (0.6, 0.85)
 
 
 def _arc(route: np.ndarray) -> np.ndarray:
@@ -65,12 +77,19 @@ def _point_at(route: np.ndarray, s: np.ndarray, at: float) -> tuple[np.ndarray, 
     return route[i - 1] + t * (route[i] - route[i - 1]), np.array([-tangent[1], tangent[0]])
 
 
-def _turn_deg(route: np.ndarray, s: np.ndarray, at: float, span: float = TURN_SPAN_M) -> float:
-    """Angle, degrees, between the dense ``route``'s headings at arc lengths ``at - span``
-    and ``at + span`` (m): the angle between the unit normals ``_point_at`` returns."""
-    _, n0 = _point_at(route, s, at - span)
-    _, n1 = _point_at(route, s, at + span)
-    return float(np.degrees(np.arccos(np.clip(n0 @ n1, -1.0, 1.0))))
+def _turning_deg(route: np.ndarray, s: np.ndarray, a: float, b: float, step: float = 0.2) -> float:
+    """Total turning, degrees, of the dense ``route`` between arc lengths ``a`` and ``b``
+    (m): the sum of absolute heading changes sampled every ``step`` m, so a jog (a turn
+    one way, then back) counts both of its turns."""
+    at = np.arange(max(a, 0.0), max(b, a) + 1e-9, step)
+    normals = np.array([_point_at(route, s, x)[1] for x in at])
+    heading = np.unwrap(np.arctan2(normals[:, 1], normals[:, 0]))
+    return float(np.degrees(np.abs(np.diff(heading)).sum()))
+
+
+def _approach_turning_deg(route: np.ndarray, s: np.ndarray, at: float) -> float:
+    """``_turning_deg`` over a hazard centred at ``at`` m: its approach and its first part."""
+    return _turning_deg(route, s, at - APPROACH_M, at + TURN_SPAN_M)
 
 
 def _stretch(route: np.ndarray, s: np.ndarray, a: float, b: float) -> np.ndarray:
@@ -89,6 +108,7 @@ def place_hazard(
     s: np.ndarray,
     at: float,
     outward: bool = False,
+    bunker_offset: tuple[float, float] = BUNKER_OFFSET,
 ) -> tuple[np.ndarray, np.ndarray, Hazard]:
     """Write one hazard of ``kind`` centred at arc length ``at`` (m) of the dense ``route``.
 
@@ -96,6 +116,8 @@ def place_hazard(
         outward: a bunker lies off the route on the side away from the map's centre, so
             the firm line past it runs on the inner side; otherwise on a side drawn at
             random (a route along the map's edge could then leave no room past it).
+        bunker_offset: (low, high) distance of a bunker's centre from the route, as a
+            share of its radius.
 
     Returns:
         New (heights, labels) and the hazard's record.
@@ -103,9 +125,9 @@ def place_hazard(
     centre, normal = _point_at(route, s, at)
     if kind == "bunker":
         # off the route's centre: the route crosses one side of the bowl, and the firm
-        # line past it lies about half a metre to the other side
+        # line past it lies to the other side
         radius = float(rng.uniform(0.7, 1.0))
-        offset = float(rng.uniform(0.3, 0.55)) * radius
+        offset = float(rng.uniform(*bunker_offset)) * radius
         side = float(rng.choice([-1.0, 1.0]))  # drawn either way: the same stream after it
         if outward:
             side = 1.0 if float(normal @ centre) >= 0.0 else -1.0
@@ -261,6 +283,10 @@ def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) 
             for a, b in zip([start, *vias], [*vias, goal], strict=True)
         ]
         if all(leg is not None for leg in legs):
+            legs = [
+                straighten_polyline(leg, heights, cell, origin, STRAIGHTEN_TOLERANCE)
+                for leg in legs
+            ]
             break
     else:
         raise RuntimeError(f"hazard course seed {seed}: no drivable route after 8 attempts")
@@ -271,7 +297,7 @@ def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) 
     # an easy run-up first, as on the proving ground
     at, positions = RUN_UP_M + float(rng.uniform(0.0, 1.5)), []
     while at < s[-1] - 4.0:  # the last hazard ends before the goal
-        if _turn_deg(dense, s, at) <= MAX_TURN_DEG:
+        if _approach_turning_deg(dense, s, at) <= MAX_TURN_DEG:
             positions.append(at)
             at += float(rng.uniform(4.0, 7.0))
         else:
@@ -284,22 +310,22 @@ def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) 
             picks[spare[int(rng.integers(len(spare)))] if spare else 0] = need
     plan = [(str(kind), where) for kind, where in zip(picks, positions, strict=True)]
     grids = (xx, yy, origin)
+    placement = {"outward": True, "bunker_offset": PROCEDURAL_BUNKER_OFFSET}
     return _finish(
-        "hazards", cfg, seed, rng, heights, labels, grids, route, dense, s, plan, outward=True
+        "hazards", cfg, seed, rng, heights, labels, grids, route, dense, s, plan, **placement
     )
 
 
-def _finish(
-    name, cfg, seed, rng, heights, labels, grids, route, dense, s, plan, outward=False
-) -> Course:
+def _finish(name, cfg, seed, rng, heights, labels, grids, route, dense, s, plan, **placement):
     """Place the ``plan``'s hazards ((kind, arc length m) pairs) along the ``dense`` route
-    (arc lengths ``s``; ``outward`` as in ``place_hazard``), roughen the classes, flatten
-    the start and goal pads and assemble the course; ``grids`` is ``grid(cfg)``."""
+    (arc lengths ``s``; ``placement``: ``outward`` and ``bunker_offset`` of
+    ``place_hazard``), roughen the classes, flatten the start and goal pads and assemble
+    the course; ``grids`` is ``grid(cfg)``."""
     xx, yy, origin = grids
     hazards = []
     for kind, at in plan:
         heights, labels, record = place_hazard(
-            rng, kind, heights, labels, xx, yy, dense, s, at, outward=outward
+            rng, kind, heights, labels, xx, yy, dense, s, at, **placement
         )
         hazards.append(record)
     heights = add_roughness(rng, heights, labels, cfg)

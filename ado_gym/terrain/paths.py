@@ -105,6 +105,58 @@ def smooth_polyline(points: np.ndarray, window: int = 5) -> np.ndarray:
     return out
 
 
+def traversal_cost(heights: np.ndarray, resolution: float) -> np.ndarray:
+    """(ny, nx) cost per metre of the reference path: ``1 + 2 slope / MAX_PATH_SLOPE`` on
+    drivable cells (``drivable_mask``), ``inf`` elsewhere."""
+    slope = footprint_slope(heights, resolution)
+    return np.where(drivable_mask(heights, resolution), 1.0 + 2.0 * slope / MAX_PATH_SLOPE, np.inf)
+
+
+def straighten_polyline(
+    points: np.ndarray,
+    heights: np.ndarray,
+    resolution: float,
+    origin: tuple[float, float],
+    tolerance: float = 0.1,
+) -> np.ndarray:
+    """Line-of-sight shortcuts of an (N, 2) path (m) over the ``traversal_cost`` field.
+
+    A grid search zigzags: A* on an 8-connected grid, even smoothed, leaves jogs of a
+    metre across open ground, which a crawler's planner must follow or cut. From each
+    kept point this jumps to the farthest later point whose straight segment crosses
+    only drivable cells and costs at most ``1 + tolerance`` times the path it replaces
+    (the post-smoothing of any-angle planners), so the route runs straight where the
+    relief allows and bends only where the slopes make it.
+
+    Returns:
+        (M, 2) kept points, M <= N, the same first and last point.
+    """
+    cost = traversal_cost(heights, resolution)
+    ny, nx = cost.shape
+
+    def segment_cost(a: np.ndarray, b: np.ndarray) -> float:
+        length = float(np.linalg.norm(b - a))
+        t = np.linspace(0.0, 1.0, max(2, int(np.ceil(length / resolution)) + 1))[:, None]
+        p = a + t * (b - a)
+        ix = np.clip(np.rint((p[:, 0] - origin[0]) / resolution).astype(int), 0, nx - 1)
+        iy = np.clip(np.rint((p[:, 1] - origin[1]) / resolution).astype(int), 0, ny - 1)
+        return float(cost[iy, ix].mean()) * length
+
+    points = np.asarray(points, dtype=np.float64)
+    steps = [segment_cost(points[i], points[i + 1]) for i in range(len(points) - 1)]
+    along = np.concatenate([[0.0], np.cumsum(steps)])
+    kept, i = [points[0]], 0
+    while i < len(points) - 1:
+        j = i + 1
+        for k in range(i + 2, len(points)):
+            c = segment_cost(points[i], points[k])
+            if np.isfinite(c) and c <= (1.0 + tolerance) * (along[k] - along[i]):
+                j = k
+        kept.append(points[j])
+        i = j
+    return np.array(kept)
+
+
 def plan_reference_path(
     heights: np.ndarray,
     resolution: float,
@@ -123,12 +175,10 @@ def plan_reference_path(
     Returns:
         (N, 2) waypoints in world coordinates, about ``spacing`` m apart.
     """
-    slope = footprint_slope(heights, resolution)
-    mask = drivable_mask(heights, resolution)
-    cost = 1.0 + 2.0 * slope / MAX_PATH_SLOPE
+    cost = traversal_cost(heights, resolution)
     if extra_cost is not None:
         cost = cost + extra_cost
-    cost = np.where(mask, cost, np.inf)[::stride, ::stride]
+    cost = cost[::stride, ::stride]
     res = resolution * stride
 
     def to_cell(xy: tuple[float, float]) -> tuple[int, int]:

@@ -4,7 +4,15 @@ import pytest
 from ado_gym.config import TerrainConfig
 from ado_gym.terrain.classes import CLASS_NAMES, GRASS, ROCK, SAND, terrain_class
 from ado_gym.terrain.courses import COURSE_NAMES, check_drivable, make_course, uniform
-from ado_gym.terrain.paths import MAX_PATH_SLOPE, astar, drivable_mask, resample_polyline
+from ado_gym.terrain.noise import gaussian_bump
+from ado_gym.terrain.paths import (
+    MAX_PATH_SLOPE,
+    astar,
+    drivable_mask,
+    footprint_slope,
+    resample_polyline,
+    straighten_polyline,
+)
 
 
 @pytest.fixture(scope="module")
@@ -79,6 +87,31 @@ def test_named_course_goal_is_reachable(courses, name):
     np.testing.assert_allclose(course.waypoints[0], course.start[:2])
     np.testing.assert_allclose(course.waypoints[-1], course.goal)
     assert course.contains(course.waypoints, margin=0.3).all()
+
+
+def test_straighten_polyline_cuts_jogs_on_level_ground_and_keeps_around_a_steep_hill():
+    cfg = TerrainConfig(size_m=6.0, resolution_m=0.05)
+    n = round(cfg.size_m / cfg.resolution_m)
+    xs = -3.0 + cfg.resolution_m * np.arange(n)
+    xx, yy = np.meshgrid(xs, xs)
+    origin = (xs[0], xs[0])
+    level = np.zeros((n, n))
+    zigzag = np.array([(-2.0 + 0.4 * i, 0.3 * (i % 2)) for i in range(11)])
+    out = straighten_polyline(zigzag, level, cfg.resolution_m, origin)
+    np.testing.assert_array_equal(out[[0, -1]], zigzag[[0, -1]])
+    assert len(out) == 2  # one straight segment: nothing on level ground to go around
+    # a hill too steep to drive (footprint slope > MAX_PATH_SLOPE) between two points
+    hill = gaussian_bump(xx, yy, 0.0, 0.0, radius=0.5, height=1.0)
+    assert footprint_slope(hill, cfg.resolution_m).max() > MAX_PATH_SLOPE
+    around = np.array([(-2.0, 0.0), (-1.0, 1.5), (0.0, 2.0), (1.0, 1.5), (2.0, 0.0)])
+    out = straighten_polyline(around, hill, cfg.resolution_m, origin)
+    np.testing.assert_array_equal(out[[0, -1]], around[[0, -1]])
+    dense = resample_polyline(out, 0.05)
+    on_hill = footprint_slope(hill, cfg.resolution_m)[
+        np.rint((dense[:, 1] - origin[1]) / cfg.resolution_m).astype(int),
+        np.rint((dense[:, 0] - origin[0]) / cfg.resolution_m).astype(int),
+    ]
+    assert len(out) > 2 and on_hill.max() <= MAX_PATH_SLOPE  # no shortcut over the hill
 
 
 @pytest.mark.parametrize("seed", range(6))

@@ -6,13 +6,17 @@ import pytest
 from ado_gym.terrain.classes import ROCK, SAND
 from ado_gym.terrain.courses import make_course
 from ado_gym.terrain.hazard_courses import (
+    APPROACH_M,
     MAX_TURN_DEG,
+    PROCEDURAL_BUNKER_OFFSET,
     SPLITS,
     TEST_SEEDS,
     TRAIN_SEEDS,
+    TURN_SPAN_M,
     VALIDATION_SEEDS,
+    _approach_turning_deg,
     _arc,
-    _turn_deg,
+    _turning_deg,
     place_hazard,
 )
 from ado_gym.terrain.hazards import GROUND_CLEARANCE, rock_garden
@@ -38,19 +42,48 @@ def test_procedural_hazard_courses(seed):
     assert "bunker" in kinds and "rock_garden" in kinds
     starts = [h.s_start for h in course.hazards]
     assert starts == sorted(starts) and starts[0] > 1.0  # the start pad is clear
-    # every hazard lies on a stretch the route does not bend on (the generator's dense route)
+    # every hazard lies at the end of a straight approach (the generator's dense route)
     dense = resample_polyline(np.asarray(course.waypoints), 0.02)
     s = _arc(dense)
     for h in course.hazards:
         at = (h.s_start + h.s_end) / 2
-        assert _turn_deg(dense, s, at) <= MAX_TURN_DEG
+        assert _approach_turning_deg(dense, s, at) <= MAX_TURN_DEG
         if h.kind == "bunker":  # off the route toward the map's edge: the free line is inside
             on_route = dense[np.searchsorted(s, at)]
             assert np.linalg.norm(h.centre) > np.linalg.norm(on_route)
+            # the route crosses the wall near the rim: the centre 0.6-0.85 radii off it
+            radius = (h.s_end - h.s_start) / 2 - 0.25
+            off = np.linalg.norm(np.subtract(h.centre, on_route)) / radius
+            low, high = PROCEDURAL_BUNKER_OFFSET
+            assert low - 0.02 <= off <= high + 0.02
     # around three sides of the map: start and goal in adjacent corners
     (x0, y0), (x1, y1) = course.waypoints[0], course.waypoints[-1]
     assert min(abs(x1 - x0), abs(y1 - y0)) < 1.5 < max(abs(x1 - x0), abs(y1 - y0))
     assert not np.array_equal(course.heights, make_course("hazards", seed=seed + 1).heights)
+
+
+def test_turning_counts_both_turns_of_a_jog():
+    # straight east, a 1 m jog to the north over 2 m and back, straight east again
+    route = resample_polyline(
+        np.array([(0.0, 0.0), (6.0, 0.0), (7.0, 1.0), (8.0, 0.0), (12.0, 0.0)]), 0.02
+    )
+    s = _arc(route)
+    assert _turning_deg(route, s, 0.5, 5.5) == pytest.approx(0.0, abs=1e-6)
+    # the end headings agree, but the jog turns 45 + 90 + 45 degrees
+    assert _turning_deg(route, s, 5.0, 10.5) == pytest.approx(180.0, abs=1.0)
+    # a hazard may end its first TURN_SPAN_M just before the jog, not overlap it
+    assert _approach_turning_deg(route, s, 6.0 - TURN_SPAN_M - 0.2) < MAX_TURN_DEG
+    assert _approach_turning_deg(route, s, 6.0 - TURN_SPAN_M + 0.2) > MAX_TURN_DEG
+    assert APPROACH_M > TURN_SPAN_M  # the straight run-in is the longer part
+
+
+def test_procedural_routes_run_straight_between_their_corners():
+    # three sides of the map: three legs, each straightened (paths.straighten_polyline)
+    for seed in (0, 10_000, 20_000):
+        route = resample_polyline(np.asarray(make_course("hazards", seed=seed).waypoints), 0.02)
+        s = _arc(route)
+        # about a right angle at each of the two via points, little turning anywhere else
+        assert _turning_deg(route, s, 0.0, s[-1]) < 2 * 90.0 + 90.0
 
 
 def test_proving_ground_is_fixed_and_runs_through_both_traps():
