@@ -105,6 +105,16 @@ def smooth_polyline(points: np.ndarray, window: int = 5) -> np.ndarray:
     return out
 
 
+def grid_cells(
+    points: np.ndarray, origin: tuple[float, float], resolution: float, shape: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(iy, ix) index arrays of the grid cells nearest (N, 2) world ``points`` (m), clipped
+    to a grid of ``shape`` whose first cell's centre is at ``origin``."""
+    ix = np.clip(np.rint((points[:, 0] - origin[0]) / resolution).astype(int), 0, shape[1] - 1)
+    iy = np.clip(np.rint((points[:, 1] - origin[1]) / resolution).astype(int), 0, shape[0] - 1)
+    return iy, ix
+
+
 def traversal_cost(heights: np.ndarray, resolution: float) -> np.ndarray:
     """(ny, nx) cost per metre of the reference path: ``1 + 2 slope / MAX_PATH_SLOPE`` on
     drivable cells (``drivable_mask``), ``inf`` elsewhere."""
@@ -132,15 +142,13 @@ def straighten_polyline(
         (M, 2) kept points, M <= N, the same first and last point.
     """
     cost = traversal_cost(heights, resolution)
-    ny, nx = cost.shape
 
     def segment_cost(a: np.ndarray, b: np.ndarray) -> float:
         length = float(np.linalg.norm(b - a))
         t = np.linspace(0.0, 1.0, max(2, int(np.ceil(length / resolution)) + 1))[:, None]
-        p = a + t * (b - a)
-        ix = np.clip(np.rint((p[:, 0] - origin[0]) / resolution).astype(int), 0, nx - 1)
-        iy = np.clip(np.rint((p[:, 1] - origin[1]) / resolution).astype(int), 0, ny - 1)
-        return float(cost[iy, ix].mean()) * length
+        return (
+            float(cost[grid_cells(a + t * (b - a), origin, resolution, cost.shape)].mean()) * length
+        )
 
     points = np.asarray(points, dtype=np.float64)
     steps = [segment_cost(points[i], points[i + 1]) for i in range(len(points) - 1)]
@@ -205,9 +213,7 @@ def path_max_slope(
     """Steepest footprint slope (rad) met along a polyline, sampled every 5 cm."""
     slope = footprint_slope(heights, resolution)
     pts = resample_polyline(waypoints, 0.05)
-    ix = np.clip(np.rint((pts[:, 0] - origin[0]) / resolution).astype(int), 0, heights.shape[1] - 1)
-    iy = np.clip(np.rint((pts[:, 1] - origin[1]) / resolution).astype(int), 0, heights.shape[0] - 1)
-    return float(slope[iy, ix].max())
+    return float(slope[grid_cells(pts, origin, resolution, heights.shape)].max())
 
 
 def distance_to_polyline(xx: np.ndarray, yy: np.ndarray, line: np.ndarray) -> np.ndarray:

@@ -10,6 +10,7 @@ from ado_gym.terrain.paths import (
     astar,
     drivable_mask,
     footprint_slope,
+    grid_cells,
     resample_polyline,
     straighten_polyline,
 )
@@ -108,8 +109,7 @@ def test_straighten_polyline_cuts_jogs_on_level_ground_and_keeps_around_a_steep_
     np.testing.assert_array_equal(out[[0, -1]], around[[0, -1]])
     dense = resample_polyline(out, 0.05)
     on_hill = footprint_slope(hill, cfg.resolution_m)[
-        np.rint((dense[:, 1] - origin[1]) / cfg.resolution_m).astype(int),
-        np.rint((dense[:, 0] - origin[0]) / cfg.resolution_m).astype(int),
+        grid_cells(dense, origin, cfg.resolution_m, hill.shape)
     ]
     assert len(out) > 2 and on_hill.max() <= MAX_PATH_SLOPE  # no shortcut over the hill
 
