@@ -30,7 +30,13 @@ from ado_gym.terrain.classes import CONCRETE, GRASS, STONE_DUST
 from ado_gym.terrain.course import Course
 from ado_gym.terrain.hazards import Hazard, bunker, rock_garden, sand_flat
 from ado_gym.terrain.noise import fractal_noise, gaussian_bump, smooth_noise
-from ado_gym.terrain.paths import plan_reference_path, resample_polyline, straighten_polyline
+from ado_gym.terrain.paths import (
+    footprint_slope,
+    grid_cells,
+    plan_reference_path,
+    resample_polyline,
+    straighten_polyline,
+)
 
 #: Grid of the v1 courses: 12 x 12 m at 5 cm.
 HAZARD_TERRAIN = TerrainConfig(size_m=12.0, resolution_m=0.05)
@@ -62,6 +68,10 @@ RUN_UP_M = 5.0
 #: of 0.3-0.6 m: calibrated with fixed M3 on the validation split (docs/world.md).
 BUNKER_OFFSET = (0.3, 0.55)
 PROCEDURAL_BUNKER_OFFSET = (0.6, 0.85)
+#: Steepest footprint slope, degrees, of the relief under a procedural sand flat
+#: (within 1.5 m of its centre along the route), below the 10 deg on which dry sand
+#: strands the crawler whatever model drives it.
+SAND_FLAT_MAX_SLOPE_DEG = 8.0
 
 
 def _arc(route: np.ndarray) -> np.ndarray:
@@ -308,6 +318,16 @@ def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) 
         if need not in picks and picks:
             spare = [i for i, k in enumerate(picks) if picks.count(k) > 1 or k == "sand_flat"]
             picks[spare[int(rng.integers(len(spare)))] if spare else 0] = need
+    # dry sand on a slope strands every crawler (ado-gym terrain-physics: 0 m/s on 10 deg),
+    # so it would test no model: a sand flat due on sloping ground is a rock garden instead
+    slope = np.degrees(footprint_slope(heights, cell))
+    for i, at in enumerate(positions):
+        span = dense[(s >= at - 1.5) & (s <= at + 1.5)]
+        if (
+            picks[i] == "sand_flat"
+            and slope[grid_cells(span, origin, cell, slope.shape)].max() > SAND_FLAT_MAX_SLOPE_DEG
+        ):
+            picks[i] = "rock_garden"
     plan = [(str(kind), where) for kind, where in zip(picks, positions, strict=True)]
     grids = (xx, yy, origin)
     placement = {"outward": True, "bunker_offset": PROCEDURAL_BUNKER_OFFSET}

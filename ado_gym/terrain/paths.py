@@ -134,31 +134,36 @@ def straighten_polyline(
     A grid search zigzags: A* on an 8-connected grid, even smoothed, leaves jogs of a
     metre across open ground, which a crawler's planner must follow or cut. From each
     kept point this jumps to the farthest later point whose straight segment crosses
-    only drivable cells and costs at most ``1 + tolerance`` times the path it replaces
-    (the post-smoothing of any-angle planners), so the route runs straight where the
-    relief allows and bends only where the slopes make it.
+    only drivable cells, costs at most ``1 + tolerance`` times the path it replaces (the
+    post-smoothing of any-angle planners) and meets no steeper cell than that path does,
+    so the route runs straight where the relief allows, bends where the slopes make it
+    and never trades a detour for a climb.
 
     Returns:
         (M, 2) kept points, M <= N, the same first and last point.
     """
     cost = traversal_cost(heights, resolution)
 
-    def segment_cost(a: np.ndarray, b: np.ndarray) -> float:
+    def segment(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+        """(cost, steepest cell's cost per metre) of the straight segment a -> b."""
         length = float(np.linalg.norm(b - a))
         t = np.linspace(0.0, 1.0, max(2, int(np.ceil(length / resolution)) + 1))[:, None]
-        return (
-            float(cost[grid_cells(a + t * (b - a), origin, resolution, cost.shape)].mean()) * length
-        )
+        c = cost[grid_cells(a + t * (b - a), origin, resolution, cost.shape)]
+        return float(c.mean()) * length, float(c.max())
 
     points = np.asarray(points, dtype=np.float64)
-    steps = [segment_cost(points[i], points[i + 1]) for i in range(len(points) - 1)]
-    along = np.concatenate([[0.0], np.cumsum(steps)])
+    steps = np.array([segment(points[i], points[i + 1]) for i in range(len(points) - 1)])
+    along = np.concatenate([[0.0], np.cumsum(steps[:, 0])])
     kept, i = [points[0]], 0
     while i < len(points) - 1:
         j = i + 1
         for k in range(i + 2, len(points)):
-            c = segment_cost(points[i], points[k])
-            if np.isfinite(c) and c <= (1.0 + tolerance) * (along[k] - along[i]):
+            c, steepest = segment(points[i], points[k])
+            if (
+                np.isfinite(c)
+                and c <= (1.0 + tolerance) * (along[k] - along[i])
+                and steepest <= steps[i:k, 1].max()
+            ):
                 j = k
         kept.append(points[j])
         i = j

@@ -114,6 +114,29 @@ def test_straighten_polyline_cuts_jogs_on_level_ground_and_keeps_around_a_steep_
     assert len(out) > 2 and on_hill.max() <= MAX_PATH_SLOPE  # no shortcut over the hill
 
 
+def test_straighten_polyline_does_not_trade_a_detour_for_a_climb():
+    cfg = TerrainConfig(size_m=6.0, resolution_m=0.05)
+    n = round(cfg.size_m / cfg.resolution_m)
+    xs = -3.0 + cfg.resolution_m * np.arange(n)
+    xx, yy = np.meshgrid(xs, xs)
+    origin = (xs[0], xs[0])
+    # a small drivable hump: crossing it is shorter and, per metre, cheaper in all than
+    # the way round, but steeper than anything the way round meets
+    hump = gaussian_bump(xx, yy, 0.0, 0.0, radius=0.35, height=0.1)
+    slope = footprint_slope(hump, cfg.resolution_m)
+    assert 0.1 < slope.max() < MAX_PATH_SLOPE
+    around = resample_polyline(np.array([(-2.0, 0.0), (-0.8, 1.0), (0.8, 1.0), (2.0, 0.0)]), 0.4)
+    out = straighten_polyline(around, hump, cfg.resolution_m, origin)
+    steepest = slope[
+        grid_cells(resample_polyline(out, 0.05), origin, cfg.resolution_m, slope.shape)
+    ]
+    before = slope[
+        grid_cells(resample_polyline(around, 0.05), origin, cfg.resolution_m, slope.shape)
+    ]
+    assert steepest.max() <= before.max() + 1e-12
+    assert len(out) > 2  # it still bends round the hump
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_procedural_paths_are_drivable(seed):
     course = make_course("procedural", seed=seed)

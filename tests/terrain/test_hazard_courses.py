@@ -9,6 +9,7 @@ from ado_gym.terrain.hazard_courses import (
     APPROACH_M,
     MAX_TURN_DEG,
     PROCEDURAL_BUNKER_OFFSET,
+    SAND_FLAT_MAX_SLOPE_DEG,
     SPLITS,
     TEST_SEEDS,
     TRAIN_SEEDS,
@@ -20,7 +21,7 @@ from ado_gym.terrain.hazard_courses import (
     place_hazard,
 )
 from ado_gym.terrain.hazards import GROUND_CLEARANCE, rock_garden
-from ado_gym.terrain.paths import resample_polyline
+from ado_gym.terrain.paths import footprint_slope, grid_cells, resample_polyline
 
 
 def test_splits_are_disjoint_and_frozen():
@@ -30,7 +31,7 @@ def test_splits_are_disjoint_and_frozen():
     assert (TRAIN_SEEDS.start, VALIDATION_SEEDS.start, TEST_SEEDS.start) == (0, 10_000, 20_000)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 10_000, 20_000, 20_007])
+@pytest.mark.parametrize("seed", [0, 3, 10_000, 20_000, 20_007])
 def test_procedural_hazard_courses(seed):
     course = make_course("hazards", seed=seed)
     again = make_course("hazards", seed=seed)
@@ -40,6 +41,7 @@ def test_procedural_hazard_courses(seed):
     assert 15.0 < course.path_length() < 45.0
     kinds = [h.kind for h in course.hazards]
     assert "bunker" in kinds and "rock_garden" in kinds
+    assert seed != 3 or "sand_flat" in kinds  # a course whose sand flat is checked below
     starts = [h.s_start for h in course.hazards]
     assert starts == sorted(starts) and starts[0] > 1.0  # the start pad is clear
     # every hazard lies at the end of a straight approach (the generator's dense route)
@@ -48,6 +50,11 @@ def test_procedural_hazard_courses(seed):
     for h in course.hazards:
         at = (h.s_start + h.s_end) / 2
         assert _approach_turning_deg(dense, s, at) <= MAX_TURN_DEG
+        if h.kind == "sand_flat":  # on level ground (the relief plus the sand's roughness)
+            span = dense[(s >= at - 1.5) & (s <= at + 1.5)]
+            slope = np.degrees(footprint_slope(course.heights, course.resolution))
+            cells = grid_cells(span, course.origin, course.resolution, slope.shape)
+            assert slope[cells].max() <= SAND_FLAT_MAX_SLOPE_DEG + 1.0
         if h.kind == "bunker":  # off the route toward the map's edge: the free line is inside
             on_route = dense[np.searchsorted(s, at)]
             assert np.linalg.norm(h.centre) > np.linalg.norm(on_route)
