@@ -17,7 +17,7 @@ foresee what they do:
   every 4-7 m of route, each at the end of a straight approach (the route turns by at
   most ``MAX_TURN_DEG`` in all over the ``APPROACH_M`` before the hazard's centre and
   the ``TURN_SPAN_M`` after it: a crawler meets a hazard driving, not while it turns),
-  at least one bunker and one rock garden.
+  at least one bunker and one rock garden, sand flats only on level relief.
 """
 
 from __future__ import annotations
@@ -253,7 +253,8 @@ def proving_ground(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None)
 
 
 def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) -> Course:
-    """A new hazard course per seed: relief, a winding route, a hazard every 4-7 m."""
+    """A new hazard course per seed: relief, a route around three sides of the map, a hazard
+    every 4-7 m of it."""
     seed = 0 if seed is None else int(seed)
     rng = np.random.default_rng(seed)
     xx, yy, origin = grid(cfg)
