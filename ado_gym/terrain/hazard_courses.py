@@ -36,6 +36,7 @@ from ado_gym.terrain.paths import (
     plan_reference_path,
     resample_polyline,
     straighten_polyline,
+    traversal_cost,
 )
 
 #: Grid of the v1 courses: 12 x 12 m at 5 cm.
@@ -294,9 +295,9 @@ def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) 
             for a, b in zip([start, *vias], [*vias, goal], strict=True)
         ]
         if all(leg is not None for leg in legs):
+            cost = traversal_cost(heights, cell)
             legs = [
-                straighten_polyline(leg, heights, cell, origin, STRAIGHTEN_TOLERANCE)
-                for leg in legs
+                straighten_polyline(leg, cost, cell, origin, STRAIGHTEN_TOLERANCE) for leg in legs
             ]
             break
     else:

@@ -124,12 +124,13 @@ def traversal_cost(heights: np.ndarray, resolution: float) -> np.ndarray:
 
 def straighten_polyline(
     points: np.ndarray,
-    heights: np.ndarray,
+    cost: np.ndarray,
     resolution: float,
     origin: tuple[float, float],
     tolerance: float = 0.1,
 ) -> np.ndarray:
-    """Line-of-sight shortcuts of an (N, 2) path (m) over the ``traversal_cost`` field.
+    """Line-of-sight shortcuts of an (N, 2) path (m) over ``cost``, a (ny, nx)
+    ``traversal_cost`` field (computed once by the caller for all legs of a route).
 
     A grid search zigzags: A* on an 8-connected grid, even smoothed, leaves jogs of a
     metre across open ground, which a crawler's planner must follow or cut. From each
@@ -142,7 +143,6 @@ def straighten_polyline(
     Returns:
         (M, 2) kept points, M <= N, the same first and last point.
     """
-    cost = traversal_cost(heights, resolution)
 
     def segment(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
         """(cost, steepest cell's cost per metre) of the straight segment a -> b."""

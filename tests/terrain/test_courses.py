@@ -10,9 +10,10 @@ from ado_gym.terrain.paths import (
     astar,
     drivable_mask,
     footprint_slope,
-    grid_cells,
+    path_max_slope,
     resample_polyline,
     straighten_polyline,
+    traversal_cost,
 )
 
 
@@ -90,50 +91,41 @@ def test_named_course_goal_is_reachable(courses, name):
     assert course.contains(course.waypoints, margin=0.3).all()
 
 
+#: A 6 x 6 m grid at 5 cm for the straightening tests: (xx, yy) sample positions, origin.
+RES = 0.05
+_XS = -3.0 + RES * np.arange(120)
+XX, YY = np.meshgrid(_XS, _XS)
+ORIGIN = (_XS[0], _XS[0])
+
+
+def straightened(points: np.ndarray, heights: np.ndarray) -> np.ndarray:
+    return straighten_polyline(points, traversal_cost(heights, RES), RES, ORIGIN)
+
+
 def test_straighten_polyline_cuts_jogs_on_level_ground_and_keeps_around_a_steep_hill():
-    cfg = TerrainConfig(size_m=6.0, resolution_m=0.05)
-    n = round(cfg.size_m / cfg.resolution_m)
-    xs = -3.0 + cfg.resolution_m * np.arange(n)
-    xx, yy = np.meshgrid(xs, xs)
-    origin = (xs[0], xs[0])
-    level = np.zeros((n, n))
     zigzag = np.array([(-2.0 + 0.4 * i, 0.3 * (i % 2)) for i in range(11)])
-    out = straighten_polyline(zigzag, level, cfg.resolution_m, origin)
+    out = straightened(zigzag, np.zeros(XX.shape))
     np.testing.assert_array_equal(out[[0, -1]], zigzag[[0, -1]])
     assert len(out) == 2  # one straight segment: nothing on level ground to go around
     # a hill too steep to drive (footprint slope > MAX_PATH_SLOPE) between two points
-    hill = gaussian_bump(xx, yy, 0.0, 0.0, radius=0.5, height=1.0)
-    assert footprint_slope(hill, cfg.resolution_m).max() > MAX_PATH_SLOPE
+    hill = gaussian_bump(XX, YY, 0.0, 0.0, radius=0.5, height=1.0)
+    assert footprint_slope(hill, RES).max() > MAX_PATH_SLOPE
     around = np.array([(-2.0, 0.0), (-1.0, 1.5), (0.0, 2.0), (1.0, 1.5), (2.0, 0.0)])
-    out = straighten_polyline(around, hill, cfg.resolution_m, origin)
+    out = straightened(around, hill)
     np.testing.assert_array_equal(out[[0, -1]], around[[0, -1]])
-    dense = resample_polyline(out, 0.05)
-    on_hill = footprint_slope(hill, cfg.resolution_m)[
-        grid_cells(dense, origin, cfg.resolution_m, hill.shape)
-    ]
-    assert len(out) > 2 and on_hill.max() <= MAX_PATH_SLOPE  # no shortcut over the hill
+    on_hill = path_max_slope(hill, RES, ORIGIN, out)
+    assert len(out) > 2 and on_hill <= MAX_PATH_SLOPE  # no shortcut over the hill
 
 
 def test_straighten_polyline_does_not_trade_a_detour_for_a_climb():
-    cfg = TerrainConfig(size_m=6.0, resolution_m=0.05)
-    n = round(cfg.size_m / cfg.resolution_m)
-    xs = -3.0 + cfg.resolution_m * np.arange(n)
-    xx, yy = np.meshgrid(xs, xs)
-    origin = (xs[0], xs[0])
     # a small drivable hump: crossing it is shorter and, per metre, cheaper in all than
     # the way round, but steeper than anything the way round meets
-    hump = gaussian_bump(xx, yy, 0.0, 0.0, radius=0.35, height=0.1)
-    slope = footprint_slope(hump, cfg.resolution_m)
-    assert 0.1 < slope.max() < MAX_PATH_SLOPE
+    hump = gaussian_bump(XX, YY, 0.0, 0.0, radius=0.35, height=0.1)
+    assert 0.1 < footprint_slope(hump, RES).max() < MAX_PATH_SLOPE
     around = resample_polyline(np.array([(-2.0, 0.0), (-0.8, 1.0), (0.8, 1.0), (2.0, 0.0)]), 0.4)
-    out = straighten_polyline(around, hump, cfg.resolution_m, origin)
-    steepest = slope[
-        grid_cells(resample_polyline(out, 0.05), origin, cfg.resolution_m, slope.shape)
-    ]
-    before = slope[
-        grid_cells(resample_polyline(around, 0.05), origin, cfg.resolution_m, slope.shape)
-    ]
-    assert steepest.max() <= before.max() + 1e-12
+    out = straightened(around, hump)
+    steepest = path_max_slope(hump, RES, ORIGIN, out)
+    assert steepest <= path_max_slope(hump, RES, ORIGIN, around) + 1e-12
     assert len(out) > 2  # it still bends round the hump
 
 
