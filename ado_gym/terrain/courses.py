@@ -308,10 +308,15 @@ def make_course(name: str, seed: int | None = None, config: TerrainConfig | None
             the v0 courses, 12 x 12 m for ``proving_ground`` and ``hazards``).
 
     Raises:
-        ValueError: unknown name (the message lists the valid ones).
+        ValueError: unknown name (the message lists the valid ones), or a seed that is
+            not an integer >= 0.
     """
     if name not in _BUILDERS:
         raise ValueError(f"unknown course {name!r}; valid courses: {', '.join(COURSE_NAMES)}")
+    if seed is not None and (
+        isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0
+    ):
+        raise ValueError(f"course seed must be an integer >= 0, got {seed!r}")
     builder = _BUILDERS[name]
     # each builder has its own default grid (8 m for the v0 courses, 12 m for the hazard ones)
     return builder(seed=seed) if config is None else builder(config, seed)

@@ -42,6 +42,12 @@ def test_unknown_course_lists_valid_names():
         make_course("moon")
 
 
+@pytest.mark.parametrize("seed", [-1, 1.5, "3", True])
+def test_a_bad_course_seed_is_one_line(seed):
+    with pytest.raises(ValueError, match="course seed must be an integer >= 0"):
+        make_course("hazards", seed=seed)
+
+
 @pytest.mark.parametrize(
     "kwargs",
     [
