@@ -15,6 +15,12 @@ from ado_gym.orchestration.score import (
 )
 from ado_gym.policies.operating_point import mode_weights
 
+#: The default compute weight, chosen on tuning data (docs/results.md, results/v1/gamma):
+#: on the proving ground's seeds 100-102 0.35 gets 3 of 3 through at 72 % of M3's
+#: inference (0.3: 76 %, 0.4: 66 %); on the procedural validation split 8 of 10, as 0.3
+#: does, at 13.6 ms per cycle against 0.3's 14.7.
+DEFAULT_GAMMA = 0.35
+
 
 class ADOSelector:
     """Reactive (global E, V, C) or proactive (per cluster, weighted by P(k | xi_future)).
@@ -42,7 +48,7 @@ class ADOSelector:
         proactive: bool,
         alpha: float = 1.0,
         beta: float = 1.0,
-        gamma: float = 0.3,
+        gamma: float = DEFAULT_GAMMA,
         source: str | None = None,
         budget: int | None = None,
     ) -> None:

@@ -11,6 +11,8 @@ Run from the repository root: ``python docs/figures/make_figures.py [--sweep DIR
 - ``v1_bars.png``: ``eval.plots.bar_chart`` of ``results/v1/main/compare.json``;
 - ``v1_switches.png``: copied from ``results/v1/switches/switches.png`` (``ado-gym
   switch-points``);
+- ``v1_performance_profile.png``: copied from ``results/v1/main/performance_profile.png``
+  (``ado-gym stats``);
 - ``v1_trajectories.jpg`` and ``v1_pareto.png``: copied from ``--v1-run DIR`` (the compare
   folder of the v1 Table I) and ``--v1-sweep DIR`` when given;
 - ``plugins_v1_pareto.png``: copied from ``--plugins-sweep DIR``, the ``ado-gym sweep``
@@ -56,6 +58,9 @@ def main() -> None:
     with open("results/v1/main/compare.json") as fh:
         bar_chart(json.load(fh)["rows"], os.path.join(HERE, "v1_bars.png"))
     shutil.copyfile("results/v1/switches/switches.png", os.path.join(HERE, "v1_switches.png"))
+    shutil.copyfile(
+        "results/v1/main/performance_profile.png", os.path.join(HERE, "v1_performance_profile.png")
+    )
     for folder, name, target in (
         (args.v1_run, "trajectories.jpg", "v1_trajectories.jpg"),
         (args.v1_sweep, "pareto.png", "v1_pareto.png"),

@@ -13,7 +13,7 @@ protocol of ``ado_gym.policies.base``: ``name``, ``reset``, ``select``, ``update
 from __future__ import annotations
 
 from ado_gym.errors import ConfigError
-from ado_gym.policies.ado import ADOSelector
+from ado_gym.policies.ado import DEFAULT_GAMMA, ADOSelector
 
 
 class StickySelector:
@@ -21,11 +21,15 @@ class StickySelector:
 
     Args:
         margin: relative score gain a switch needs, >= 0 (0 is ADO itself).
-        alpha, beta, gamma: ADO's score weights.
+        alpha, beta, gamma: ADO's score weights (ADO's defaults).
     """
 
     def __init__(
-        self, margin: float = 0.2, alpha: float = 1.0, beta: float = 1.0, gamma: float = 0.3
+        self,
+        margin: float = 0.2,
+        alpha: float = 1.0,
+        beta: float = 1.0,
+        gamma: float = DEFAULT_GAMMA,
     ) -> None:
         if not isinstance(margin, (int, float)) or not 0 <= margin < 10:
             raise ConfigError(f"sticky: margin must be a number in [0, 10), got {margin!r}")
