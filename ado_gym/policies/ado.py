@@ -15,10 +15,9 @@ from ado_gym.orchestration.score import (
 )
 from ado_gym.policies.operating_point import mode_weights
 
-#: The default compute weight, chosen on tuning data (docs/results.md, results/v1/gamma):
-#: on the proving ground's seeds 100-102 0.35 gets 3 of 3 through at 72 % of M3's
-#: inference (0.3: 76 %, 0.4: 66 %); on the procedural validation split 8 of 10, as 0.3
-#: does, at 13.6 ms per cycle against 0.3's 14.7.
+#: The default compute weight, chosen on tuning data (proving-ground seeds 100-102 and the
+#: procedural validation split); the measurements and the trade-off it makes are in
+#: docs/results.md ("How the compute weight was chosen") and results/v1/gamma.
 DEFAULT_GAMMA = 0.35
 
 

@@ -322,13 +322,11 @@ def hazard_course(cfg: TerrainConfig = HAZARD_TERRAIN, seed: int | None = None) 
             picks[spare[int(rng.integers(len(spare)))] if spare else 0] = need
     # dry sand on a slope strands every crawler (ado-gym terrain-physics: 0 m/s on 10 deg),
     # so it would test no model: a sand flat due on sloping ground is a rock garden instead
-    slope = np.degrees(footprint_slope(heights, cell))
-    for i, at in enumerate(positions):
-        span = dense[(s >= at - 1.5) & (s <= at + 1.5)]
-        if (
-            picks[i] == "sand_flat"
-            and slope[grid_cells(span, origin, cell, slope.shape)].max() > SAND_FLAT_MAX_SLOPE_DEG
-        ):
+    sands = [i for i, kind in enumerate(picks) if kind == "sand_flat"]
+    slope = np.degrees(footprint_slope(heights, cell)) if sands else None
+    for i in sands:
+        span = dense[(s >= positions[i] - 1.5) & (s <= positions[i] + 1.5)]
+        if slope[grid_cells(span, origin, cell, slope.shape)].max() > SAND_FLAT_MAX_SLOPE_DEG:
             picks[i] = "rock_garden"
     plan = [(str(kind), where) for kind, where in zip(picks, positions, strict=True)]
     grids = (xx, yy, origin)
