@@ -815,6 +815,29 @@ def _cmd_switch_points(args) -> int:
     return 0
 
 
+def _opts_fit_prior(p):
+    p.add_argument("logs", nargs="+", help="episode logs or folders of them (compare's --out)")
+    p.add_argument("--out", required=True, help="competence map to write (.npz)")
+    p.add_argument(
+        "--held-out",
+        action="store_true",
+        help="also accept logs of validation, test or named courses (tunes on reported courses)",
+    )
+
+
+def _cmd_fit_prior(args) -> int:
+    from ado_gym.eval.prior import cluster_names, fit_prior, format_prior
+
+    prior, summary = fit_prior(args.logs, held_out=args.held_out)
+    prior.save(args.out)
+    print(format_prior(prior, cluster_names(prior.k)))
+    print(
+        f"\nfrom {json.dumps(summary['episodes'])} episodes; wrote {args.out}; use it with "
+        f"competence_prior={args.out!r}"
+    )
+    return 0
+
+
 def _opts_train_selector(p):
     import ado_gym
     from ado_gym.training.train_selector import ALGOS, TrainConfig
@@ -1084,6 +1107,7 @@ COMMANDS = {
     "stats": "rliable statistics of a compare run: IQM, probability of improvement, profiles",
     "report": "gather compare / adapt / sweep outputs (and statistics) into report.md",
     "switch-points": "where a selector switched model, against the hazards' onsets",
+    "fit-prior": "a competence prior from recorded training episodes (ADO's starting map)",
     "train-selector": "train a PPO or DQN selector (stable-baselines3)",
     "learning-curve": "plot a train-selector run's returns, or the IQM band of --seeds runs",
     "profile": "measure each model's planning time on this machine",
