@@ -33,7 +33,6 @@ from ado_gym.eval.sweep.files import log_paths
 from ado_gym.orchestration.competence import CompetenceMap
 
 
-
 def is_training_log(meta: dict) -> bool:
     """True for an episode on a procedural hazard course of the training split."""
     kwargs = meta.get("env_kwargs", {})
