@@ -128,8 +128,8 @@ class EnvConfig:
             ``ceil(max_seconds / (decision_every x control period))`` steps.
         stuck_seconds: truncate when progress stays below 0.2 m for this long, s.
         competence_prior: a saved competence map to start every episode from: a path, or
-            the name of one the package ships (``hazards-train``: what a fixed-M1 run on
-            a training-split hazard course left behind, stranded in a bunker; see
+            the name of one the package ships (``hazards-train``: fitted by ``ado-gym
+            fit-prior`` to 24 fixed-model episodes on training-split hazard courses; see
             docs/ado.md).
         save_competence: path to write the competence map to at the end of each episode.
         image_obs: add the front camera image (H, W, 3) uint8 as observation ``image``.

@@ -39,8 +39,10 @@ def test_bad_prior_is_a_clear_error(tmp_path):
 
 def test_shipped_prior_by_name_starts_the_map_and_is_learned_on_at_the_envs_eta():
     shipped = CompetenceMap.load(prior_path("hazards-train"), ("M1", "M2", "M3"), 5)
-    # what makes it a prior worth having: M1 far worse than M3 on the cluster of sand
-    assert shipped.E_k[0].max() > 2 * shipped.E_k[2].max()
+    # what makes it a prior worth having: M1 and M2 far worse than M3 on the clusters of
+    # sand (0) and rock (4), about as good on firm ground (concrete, 3)
+    assert np.all(shipped.E_k[:2, [0, 4]] > 1.5 * shipped.E_k[2, [0, 4]])
+    assert shipped.E_k[0, 3] < 2 * shipped.E_k[2, 3] + 0.05
     env = gym.make("ADOOffroadFast-v1", competence_prior="hazards-train", eta=0.002)
     try:
         obs, _ = env.reset(seed=0)
