@@ -100,7 +100,8 @@ def fit_prior(items, held_out: bool = False, eta: float = 0.05) -> tuple[Compete
             sums["wee"][i] += pi.T @ ei**2
             glob_e[i].append(ei)
         latency_ms = np.maximum(latency_ms, arrays["model_latency_ms"])
-        episodes[meta["selector"]] = episodes.get(meta["selector"], 0) + 1
+        name = str(meta.get("selector", "?"))
+        episodes[name] = episodes.get(name, 0) + 1
     out = CompetenceMap(model_names, k, eta)
     w = sums["w"]
     safe = np.where(w > 0, w, 1.0)
@@ -112,13 +113,13 @@ def fit_prior(items, held_out: bool = False, eta: float = 0.05) -> tuple[Compete
         out.count[i] = len(ei)
         out.E[i] = float(ei.mean()) if len(ei) else 0.0
         out.V[i] = float(ei.var()) if len(ei) else 0.0
-    # the env's C: latency as a fraction of the control period (it resets C from the
-    # latency profile at every episode anyway; this keeps the file self-consistent)
+    # C as the env keeps it: the latency as a fraction of the control period (at every
+    # reset the env folds each model's nominal latency into it at its eta)
     out.C = latency_ms / (1000 * SimConfig().control_period)
     summary = {
         "episodes": dict(sorted(episodes.items())),
         "windows": {m: int(c) for m, c in zip(model_names, out.count, strict=True)},
-        "env_ids": sorted({m["env_id"] for _, m in read}),
+        "env_ids": sorted({str(m.get("env_id", "?")) for _, m in read}),
     }
     return out, summary
 
