@@ -86,33 +86,30 @@ def fit_prior(items, held_out: bool = False, eta: float = 0.05) -> tuple[Compete
     (model_names,) = names
     (k,) = ks
     n = len(model_names)
-    sums = {key: np.zeros((n, k)) for key in ("w", "we", "wee")}
-    glob_e = [[] for _ in range(n)]
+    # weighted sums per model and column: the K clusters, then the global entry as a
+    # column of responsibility 1 on every scored window
+    w, we, wee = (np.zeros((n, k + 1)) for _ in range(3))
     latency_ms = np.zeros(n)
     episodes: dict[str, int] = {}
     for arrays, meta in read:
         e, p = arrays["cycle_errors"], arrays["cycle_p_start"]  # (C, n), (C, K)
         scored = (e >= 0) & (p.sum(1, keepdims=True) > 0)  # (C, n)
+        p = np.hstack([p, np.ones((len(p), 1))])  # (C, K + 1)
+        e = np.where(scored, e, 0.0)
         for i in range(n):
-            ei, pi = e[scored[:, i], i], p[scored[:, i]]
-            sums["w"][i] += pi.sum(0)
-            sums["we"][i] += pi.T @ ei
-            sums["wee"][i] += pi.T @ ei**2
-            glob_e[i].append(ei)
+            pi = p * scored[:, i : i + 1]  # unscored windows weigh nothing
+            w[i] += pi.sum(0)
+            we[i] += pi.T @ e[:, i]
+            wee[i] += pi.T @ e[:, i] ** 2
         latency_ms = np.maximum(latency_ms, arrays["model_latency_ms"])
         name = str(meta.get("selector", "?"))
         episodes[name] = episodes.get(name, 0) + 1
-    out = CompetenceMap(model_names, k, eta)
-    w = sums["w"]
     safe = np.where(w > 0, w, 1.0)
-    out.E_k = np.where(w > 0, sums["we"] / safe, 0.0)
-    out.V_k = np.where(w > 0, np.maximum(sums["wee"] / safe - out.E_k**2, 0.0), 0.0)
-    out.W_k = w
-    for i in range(n):
-        ei = np.concatenate(glob_e[i]) if glob_e[i] else np.zeros(0)
-        out.count[i] = len(ei)
-        out.E[i] = float(ei.mean()) if len(ei) else 0.0
-        out.V[i] = float(ei.var()) if len(ei) else 0.0
+    mean = np.where(w > 0, we / safe, 0.0)
+    var = np.where(w > 0, np.maximum(wee / safe - mean**2, 0.0), 0.0)
+    out = CompetenceMap(model_names, k, eta)
+    out.E_k, out.V_k, out.W_k = mean[:, :k], var[:, :k], w[:, :k]
+    out.E, out.V, out.count = mean[:, k], var[:, k], w[:, k].round().astype(np.int64)
     # C as the env keeps it: the latency as a fraction of the control period (at every
     # reset the env folds each model's nominal latency into it at its eta)
     out.C = latency_ms / (1000 * SimConfig().control_period)
@@ -141,9 +138,10 @@ def cluster_names(k: int) -> list[str]:
     return [f"cluster {j}" for j in range(k)]
 
 
-def format_prior(m: CompetenceMap, cluster_names=None) -> str:
-    """A markdown table of E_ik (V_ik) per model and cluster, and each model's weights."""
-    names = cluster_names or [f"cluster {j}" for j in range(m.k)]
+def format_prior(m: CompetenceMap, names=None) -> str:
+    """A markdown table of E_ik (V_ik) per model and cluster (``names``, default
+    ``cluster j``), and each model's weights."""
+    names = names or [f"cluster {j}" for j in range(m.k)]
     lines = [
         "| model | " + " | ".join(names) + " | all |",
         "|---|" + "---:|" * (m.k + 1),
