@@ -208,7 +208,7 @@ def small_log(path: str, steps: int = 12, nan: bool = False) -> str:
         path,
         arrays,
         {
-            "env_id": "ADOOffroadFast-v1",
+            "env_id": "ADOOffroadFast-v0",
             "env_kwargs": {},
             "options": {},
             "selector": "fixed-m1",
@@ -681,7 +681,7 @@ def crafted_cases(fixtures: str) -> list[Case]:
     add(
         g,
         "adapt --out a file",
-        lambda f: adapt("ADOOffroadFast-v1", _write(f, "x", ""), episodes=1),
+        lambda f: adapt("ADOOffroadFast-v0", _write(f, "x", ""), episodes=1),
     )
     add(g, "collect --out a folder", lambda f: _collect(f, 1.0, out=f))
     add(
@@ -825,7 +825,7 @@ def _compare(folder, out=None, episodes=1, env_kwargs=None):
     from ado_gym.eval.compare import compare
 
     return compare(
-        "ADOOffroadFast-v1",
+        "ADOOffroadFast-v0",
         ["fixed-m1"],
         episodes,
         out or os.path.join(folder, "o"),
@@ -840,7 +840,7 @@ def _resume_with_evil(folder, marker):
 
     evil = evil_sb3_zip(os.path.join(folder, "evil.zip"), marker)
     spec = f"ppo:{evil}"
-    job = batch.plan_jobs("ADOOffroadFast-v1", [spec], [0], os.path.join(folder, "out"))[0]
+    job = batch.plan_jobs("ADOOffroadFast-v0", [spec], [0], os.path.join(folder, "out"))[0]
     os.makedirs(os.path.dirname(job.path))
     small_log(job.path)
     arrays = dict(np.load(job.path))
@@ -1084,7 +1084,7 @@ def signal_cases() -> list[Case]:
             "ado_gym.cli",
             "compare",
             "--env",
-            "ADOOffroadFast-v1",
+            "ADOOffroadFast-v0",
             "--selectors",
             "fixed-m1",
             "fixed-m2",

@@ -2,7 +2,7 @@
 
 Run: ``OMP_NUM_THREADS=1 python benchmarks/bench_backends.py [--rounds 2] [--out FILE.md]``
 (needs ``pip install -e '.[ray]'``). Each round runs ``ado-gym compare`` (``--episodes``
-seeds of ``--selectors`` on ``ADOOffroadFast-v1``, ``max_seconds`` ``--seconds``) into a
+seeds of ``--selectors`` on ``ADOOffroadFast-v0``, ``max_seconds`` ``--seconds``) into a
 fresh folder three times, in turn:
 
 - ``local``: the local backend, ``--workers`` spawned processes (the default);
@@ -30,7 +30,7 @@ import time
 from ado_gym.eval.compare import compare
 from ado_gym.io import atomic_write_text
 
-ENV = "ADOOffroadFast-v1"
+ENV = "ADOOffroadFast-v0"
 
 
 def timed_compare(args, out: str, **backend) -> tuple[float, str]:

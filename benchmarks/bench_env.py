@@ -12,10 +12,10 @@ The camera variants also render a frame at the camera rate (10 Hz). That render 
 the simulator's sensor, not the env's bookkeeping, so a second ratio divides by
 planner + physics + render; both are printed.
 
-``--v0-course`` (default ``testbed``) adds, for every variant, the same env on v0's course
-and start (no jitter): v1's decisions per second over that baseline's, measured in the
-same run, is the ``vs v0 course`` column (v0's own code is retired; its course is what
-changed the load: 12 x 12 m maps, hazards, soil).
+``--baseline-course`` (default ``testbed``) adds, for every variant, the same env on that
+smaller course and its start (no jitter): the id's decisions per second over that
+baseline's, measured in the same run, is the ``vs baseline course`` column (what the
+12 x 12 m maps, hazards and soil cost against an 8 x 8 m mostly rigid course).
 
 The last column is the median MPPI call in the loop (``PlanResult.time_s`` of each
 control cycle): the planner between physics steps, perception and replays, rather
@@ -83,18 +83,25 @@ def measure(env, action: int, steps: int) -> tuple[float, float, float, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=30)
-    parser.add_argument("--variants", nargs="+", default=["ADOOffroadFast-v1", "ADOOffroad-v1"])
-    parser.add_argument("--v0-course", default="testbed", help="baseline course ('' for none)")
+    parser.add_argument("--variants", nargs="+", default=["ADOOffroadFast-v0", "ADOOffroad-v0"])
+    parser.add_argument(
+        "--baseline-course", default="testbed", help="baseline course ('' for none)"
+    )
     args = parser.parse_args()
     print(
         "| variant | action | decisions/s | env ms/decision | planner+physics ms | "
-        "camera render ms | ratio | ratio incl. render | MPPI ms per plan | vs v0 course |"
+        "camera render ms | ratio | ratio incl. render | MPPI ms per plan | vs baseline course |"
     )
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for env_id in args.variants:
         runs = [("", {})]
-        if args.v0_course:
-            runs.append((f" on {args.v0_course}", {"course": args.v0_course, "start_jitter": 0.0}))
+        if args.baseline_course:
+            runs.append(
+                (
+                    f" on {args.baseline_course}",
+                    {"course": args.baseline_course, "start_jitter": 0.0},
+                )
+            )
         rate = {}
         for label, kwargs in runs:
             env = gym.make(env_id, **kwargs)

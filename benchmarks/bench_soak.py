@@ -25,7 +25,7 @@ def rss_mb() -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=2000)
-    parser.add_argument("--env", default="ADOOffroadFast-v1")
+    parser.add_argument("--env", default="ADOOffroadFast-v0")
     args = parser.parse_args()
     env = gym.make(args.env)
     rng = np.random.default_rng(0)

@@ -19,7 +19,7 @@ from ado_gym.training.train_selector import TrainConfig, train_selector
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--timesteps", type=int, default=1024)
-    parser.add_argument("--env", default="ADOOffroadFast-v1")
+    parser.add_argument("--env", default="ADOOffroadFast-v0")
     args = parser.parse_args()
     rows = []
     for n_envs in (1, 2):

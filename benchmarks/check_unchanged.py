@@ -3,8 +3,8 @@
 It records, in one text file, one line per item:
 
 - every line of ``benchmarks/hash_outputs.py`` (model rollouts, path costs, MPPI plans);
-- ``ado-gym compare`` on ``ADOOffroadFast-v1`` (fixed-m1, ado-reactive, ado-proactive,
-  hedge; 2 episodes) and on ``ADOOffroad-v1`` (camera perception, paper planner; fixed-m1
+- ``ado-gym compare`` on ``ADOOffroadFast-v0`` (fixed-m1, ado-reactive, ado-proactive,
+  hedge; 2 episodes) and on ``ADOOffroad-v0`` (camera perception, paper planner; fixed-m1
   and ado-proactive, 1 episode): the printed table, every row of ``compare.json``, and the
   SHA-256 of every array and of the metadata of every per-episode log.
 
@@ -30,8 +30,8 @@ import sys
 import numpy as np
 
 RUNS = (
-    ("fast", "ADOOffroadFast-v1", ("fixed-m1", "ado-reactive", "ado-proactive", "hedge"), 2),
-    ("paper", "ADOOffroad-v1", ("fixed-m1", "ado-proactive"), 1),
+    ("fast", "ADOOffroadFast-v0", ("fixed-m1", "ado-reactive", "ado-proactive", "hedge"), 2),
+    ("paper", "ADOOffroad-v0", ("fixed-m1", "ado-proactive"), 1),
 )
 
 

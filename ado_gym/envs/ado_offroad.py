@@ -44,14 +44,6 @@ def max_episode_steps(config: EnvConfig, sim: SimConfig | None = None) -> int:
     return max(1, math.ceil(round(config.max_seconds / (config.decision_every * period), 9)))
 
 
-def retired_env(env_id: str, successor: str, **_kwargs) -> gym.Env:
-    """The entry point of a retired id (``ado_gym.RETIRED_IDS``): always raises."""
-    raise ConfigError(
-        f"{env_id} is retired (its rigid terrain never made the model choice matter); "
-        f"use {successor}, e.g. gym.make({successor!r})"
-    )
-
-
 def _is_scalar(action) -> bool:
     """A bare model index: a Python or numpy number, or a one-element array."""
     return np.ndim(action) == 0 or np.size(action) == 1
@@ -80,7 +72,7 @@ class ADOOffroadEnv(gym.Env):
     2 = M3 (cheapest first; ``models`` sets another library of n >= 2). A numpy scalar
     or a one-element array is accepted; anything else raises ``ValueError``.
 
-    With ``budgets`` (the joint action, e.g. ``ADOOffroadJoint-v1``): ``MultiDiscrete([n,
+    With ``budgets`` (the joint action, e.g. ``ADOOffroadJoint-v0``): ``MultiDiscrete([n,
     B])``, (model index, budget index): MPPI plans with that model at that budget's K
     samples and H steps. A bare model index means that model at the reference budget
     (``reference_budget``: the preset's K and H if they are a budget, else the last
@@ -160,23 +152,20 @@ class ADOOffroadEnv(gym.Env):
 
     ## Version History
 
-    - v1 (default): consequential terrain. The world has soil terramechanics (Bekker
-      sinkage, compaction and bulldozing resistance, slip-driven dig-in on sand), rock
-      gardens with boulders of the ground clearance and the wheel's size, and sand bunkers;
-      the kinematic penalty is a velocity limit under an ESC speed controller with the
-      motor's full torque below it; MPPI costs stalling and lost speed from each model's
-      prediction; M2 and M3 are trained on data that covers stranding. ``ADOOffroad-v1``
-      drives the fixed 37 m ``proving_ground``, ``ADOOffroadProcedural-v1`` a ``hazards``
-      course drawn from a frozen seed split (``course_split``: train, validation, test),
-      ``ADOOffroadFast-v1`` the proving ground with the fast planner, privileged perception
-      and a decision every 10 cycles. Every id starts within ``start_jitter`` = 5 cm of the
-      course start.
-    - v0 (retired; ``gym.make`` raises an error naming the v1 id): the testbed, procedural
-      and fast variants on rigid terrain, where every model reached the goal on every
-      course and the selectors differed only through the reward's error weight.
-    - v1 also takes the ``models`` and ``budgets`` kwargs (defaults: M1-M3, the model-only
-      action) and has the joint-action ids ``ADOOffroadJoint-v1`` and
-      ``ADOOffroadJointFast-v1``.
+    - v0 (0.1.0, the first release): consequential terrain. The world has soil
+      terramechanics (Bekker sinkage, compaction and bulldozing resistance, slip-driven
+      dig-in on sand), rock gardens with boulders of the ground clearance and the wheel's
+      size, and sand bunkers; the kinematic penalty is a velocity limit under an ESC speed
+      controller with the motor's full torque below it; MPPI costs stalling and lost speed
+      from each model's prediction; M2 and M3 are trained on data that covers stranding.
+      ``ADOOffroad-v0`` drives the fixed 37 m ``proving_ground``,
+      ``ADOOffroadProcedural-v0`` a ``hazards`` course drawn from a frozen seed split
+      (``course_split``: train, validation, test); both start ADO from the shipped
+      competence prior ``hazards-train`` at ``eta`` = 0.002 (``competence_prior=None``:
+      zero-shot). ``ADOOffroadFast-v0`` is the proving ground with the fast planner,
+      privileged perception and a decision every 10 cycles, for training selectors;
+      ``ADOOffroadJoint-v0`` and ``ADOOffroadJointFast-v0`` make the action (model, MPPI
+      budget). Every id starts within ``start_jitter`` = 5 cm of the course start.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}

@@ -121,7 +121,7 @@ class ADOOffroadReplayEnv(gym.Env):
     ## Version History
 
     - v0: replays format 1 datasets; the default is the shipped
-      ``ado-gym/proving_ground/mixed-v1``, recorded on ``ADOOffroadFast-v1`` (the proving ground).
+      ``ado-gym/proving_ground/mixed-v1``, recorded on ``ADOOffroadFast-v0`` (the proving ground).
     """
 
     metadata = {"render_modes": []}

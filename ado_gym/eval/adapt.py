@@ -103,7 +103,7 @@ def adapt(
     if course in DRAWN_PER_RESET:
         raise ValueError(
             "adapt needs a named course (each procedural episode drives its own "
-            "course, so there is no common hard stretch); use ADOOffroad-v1 or "
+            "course, so there is no common hard stretch); use ADOOffroad-v0 or "
             '--env-kwargs \'{"course": "rocky"}\''
         )
     check_selectors(list(selectors) + list(prior_selectors))

@@ -34,7 +34,7 @@ def make_env(
 
     import ado_gym  # noqa: F401 - registers the ids
 
-    env_id = "ADOOffroadProcedural-v1" if course in DRAWN_PER_RESET else "ADOOffroad-v1"
+    env_id = "ADOOffroadProcedural-v0" if course in DRAWN_PER_RESET else "ADOOffroad-v0"
     return gym.make(env_id, course=course, planner=planner, perception=perception, **kwargs)
 
 

@@ -60,7 +60,7 @@ def fit_prior(items, held_out: bool = False, eta: float = 0.05) -> tuple[Compete
     if not read:
         raise ConfigError(
             f"no readable logs in {' '.join(map(str, items))}; record some with "
-            "`ado-gym compare --env ADOOffroadProcedural-v1 --env-kwargs "
+            "`ado-gym compare --env ADOOffroadProcedural-v0 --env-kwargs "
             '\'{"course_split": "train"}\'`'
         )
     if any("cycle_errors" not in a or "cycle_p_start" not in a for a, _ in read):

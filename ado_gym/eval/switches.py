@@ -104,7 +104,7 @@ def switch_points(paths, selector: str | None = None) -> dict:
         if meta["course"] in DRAWN_PER_RESET:
             raise ConfigError(
                 f"{f} drove a drawn {meta['course']!r} course: switch-points needs a named "
-                "course (e.g. the logs of compare on ADOOffroad-v1)"
+                "course (e.g. the logs of compare on ADOOffroad-v0)"
             )
         if course_name not in (None, meta["course"]):
             raise ConfigError(

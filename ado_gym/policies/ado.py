@@ -17,7 +17,7 @@ from ado_gym.policies.operating_point import mode_weights
 
 #: The default compute weight, chosen on tuning data (proving-ground seeds 100-102 and the
 #: procedural validation split); the measurements and the trade-off it makes are in
-#: docs/results.md ("How the compute weight was chosen") and results/v1/gamma.
+#: docs/results.md ("How the compute weight was chosen") and results/gamma.
 DEFAULT_GAMMA = 0.375
 
 

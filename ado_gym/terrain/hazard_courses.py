@@ -1,4 +1,4 @@
-"""The consequential courses of ``ADOOffroad-v1``: routes through hazards that strand or roll a
+"""The consequential courses of ``ADOOffroad-v0``: routes through hazards that strand or roll a
 crawler whose planner mispredicts them.
 
 Both courses are 12 x 12 m at 5 cm. The reference route is planned (or drawn) on the base

@@ -88,7 +88,7 @@ class TrainConfig:
     """
 
     algo: str = "ppo"
-    env_id: str = "ADOOffroadFast-v1"
+    env_id: str = "ADOOffroadFast-v0"
     timesteps: int = 20_000
     n_envs: int = 2
     seed: int = 0

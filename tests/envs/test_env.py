@@ -15,7 +15,7 @@ def make(env_id, **kw):
 #: preset or action) are checked on the small flat course: the course changes neither the
 #: spaces nor the API the checkers test, and it builds in a third of the time. ``-m slow``
 #: checks every id on its own course too.
-OWN_COURSE = ("ADOOffroad-v1", "ADOOffroadProcedural-v1")
+OWN_COURSE = ("ADOOffroad-v0", "ADOOffroadProcedural-v0")
 
 
 def checked(env_id, own_course: bool = False, **kwargs):
@@ -116,7 +116,7 @@ def test_same_seed_same_episode(env_id):
 
 
 def test_procedural_variant_differs_across_seeds():
-    a = make("ADOOffroadProcedural-v1")
+    a = make("ADOOffroadProcedural-v0")
     try:
         a.reset(seed=1)
         first = a.unwrapped.course.heights.copy()
@@ -127,7 +127,7 @@ def test_procedural_variant_differs_across_seeds():
 
 
 def test_invalid_actions_raise():
-    env = make("ADOOffroadFast-v1")
+    env = make("ADOOffroadFast-v0")
     try:
         env.reset(seed=0)
         for bad in [3, -1, 1.5, "M1", float("nan"), np.array([0, 1]), True]:
@@ -140,22 +140,22 @@ def test_invalid_actions_raise():
 
 def test_bad_config_names_the_key():
     with pytest.raises(ValueError, match="unknown EnvConfig key.*'planer'"):
-        gym.make("ADOOffroadFast-v1", planer="fast")
+        gym.make("ADOOffroadFast-v0", planer="fast")
     with pytest.raises(ValueError, match="course: unknown course 'moon'"):
-        gym.make("ADOOffroadFast-v1", course="moon")
+        gym.make("ADOOffroadFast-v0", course="moon")
     with pytest.raises(ValueError, match="reward.*'speed'"):
-        gym.make("ADOOffroadFast-v1", reward={"speed": 1.0})
+        gym.make("ADOOffroadFast-v0", reward={"speed": 1.0})
 
 
 def test_close_twice_is_safe():
-    env = make("ADOOffroadFast-v1")
+    env = make("ADOOffroadFast-v0")
     env.reset(seed=0)
     env.close()
     env.close()
 
 
 def test_info_and_render():
-    env = make("ADOOffroadFast-v1", render_mode="rgb_array")
+    env = make("ADOOffroadFast-v0", render_mode="rgb_array")
     try:
         env.reset(seed=0)
         for _ in range(3):
@@ -180,7 +180,7 @@ def test_info_and_render():
 def test_async_vector_env_steps():
     # spawn, not fork: a forked child inherits torch's OpenMP pool and can hang in it
     envs = gym.vector.AsyncVectorEnv(
-        [lambda: gym.make("ado_gym:ADOOffroadFast-v1")] * 2, context="spawn"
+        [lambda: gym.make("ado_gym:ADOOffroadFast-v0")] * 2, context="spawn"
     )
     try:
         envs.reset(seed=3)
@@ -197,7 +197,7 @@ def test_registration_is_idempotent():
 
 
 def test_image_observations():
-    env = make("ADOOffroadFast-v1", image_obs=True)
+    env = make("ADOOffroadFast-v0", image_obs=True)
     try:
         obs, _ = env.reset(seed=0)
         assert obs["image"].shape == (72, 96, 3) and obs["image"].dtype == np.uint8
@@ -210,7 +210,7 @@ def test_max_seconds_sets_the_step_limit_and_no_time_limit_wrapper_cuts_before()
     from ado_gym.envs.ado_offroad import max_episode_steps
     from ado_gym.envs.config import EnvConfig
 
-    env = make("ADOOffroadFast-v1", max_seconds=0.4)  # 2 decisions of 10 cycles
+    env = make("ADOOffroadFast-v0", max_seconds=0.4)  # 2 decisions of 10 cycles
     try:
         assert env.spec.max_episode_steps is None
         assert env.unwrapped.max_episode_steps == 2
@@ -222,7 +222,7 @@ def test_max_seconds_sets_the_step_limit_and_no_time_limit_wrapper_cuts_before()
         assert info["episode_metrics"]["decisions"] == 2
     finally:
         env.close()
-    long = make("ADOOffroad-v1", max_seconds=300.0)
+    long = make("ADOOffroad-v0", max_seconds=300.0)
     assert long.unwrapped.max_episode_steps == 3000  # beyond the old registered 1200
     long.close()
     limits = {
@@ -231,9 +231,9 @@ def test_max_seconds_sets_the_step_limit_and_no_time_limit_wrapper_cuts_before()
     joint = ado_gym.JOINT_BASES  # the joint-action ids keep their base's limit
     assert all(limits.pop(j) == limits[base] for j, base in joint.items())
     assert limits == {
-        "ADOOffroad-v1": 1200,
-        "ADOOffroadProcedural-v1": 1200,
-        "ADOOffroadFast-v1": 600,
+        "ADOOffroad-v0": 1200,
+        "ADOOffroadProcedural-v0": 1200,
+        "ADOOffroadFast-v0": 600,
     }
 
 
@@ -244,7 +244,7 @@ def test_the_cluster_count_comes_from_the_perception(monkeypatch):
 
     assert perception_clusters("camera") == TerrainGMM.load().k
     monkeypatch.setattr(ado_offroad, "perception_clusters", lambda mode: 4)
-    env = ado_offroad.ADOOffroadEnv(**ado_gym.ENV_SPECS["ADOOffroadFast-v1"])
+    env = ado_offroad.ADOOffroadEnv(**ado_gym.ENV_SPECS["ADOOffroadFast-v0"])
     assert env.k == 4
     assert env.observation_space["competence_map"].shape == (2 * 3 * 4,)
     assert env.observation_space["terrain_now"].shape == (4,)
@@ -253,7 +253,7 @@ def test_the_cluster_count_comes_from_the_perception(monkeypatch):
 
 def test_info_has_no_side_effects_and_the_competence_map_is_saved_once_at_the_end(tmp_path):
     path = tmp_path / "competence.npz"
-    env = make("ADOOffroadFast-v1", max_seconds=0.4, save_competence=str(path))
+    env = make("ADOOffroadFast-v0", max_seconds=0.4, save_competence=str(path))
     try:
         env.reset(seed=0)
         env.unwrapped._info({}, [], outcome="success")  # reporting writes nothing
@@ -265,14 +265,8 @@ def test_info_has_no_side_effects_and_the_competence_map_is_saved_once_at_the_en
         env.close()
 
 
-@pytest.mark.parametrize("old", sorted(ado_gym.RETIRED_IDS))
-def test_a_retired_id_names_its_successor(old):
-    with pytest.raises(ConfigError, match=ado_gym.RETIRED_IDS[old]):
-        gym.make(old)
-
-
 def test_lookahead_sets_the_terrain_ahead_span_and_is_checked():
-    env = gym.make("ADOOffroadFast-v1", lookahead=20, max_seconds=0.4)
+    env = gym.make("ADOOffroadFast-v0", lookahead=20, max_seconds=0.4)
     try:
         env.reset(seed=0)
         env.step(0)
@@ -280,11 +274,11 @@ def test_lookahead_sets_the_terrain_ahead_span_and_is_checked():
     finally:
         env.close()
     with pytest.raises(ConfigError, match="lookahead"):
-        gym.make("ADOOffroadFast-v1", lookahead=21)  # beyond the horizon H = 20
+        gym.make("ADOOffroadFast-v0", lookahead=21)  # beyond the horizon H = 20
 
 
 def test_a_reset_on_the_same_course_keeps_it_and_replays_the_same_episode():
-    env = make("ADOOffroadFast-v1", max_seconds=2.0)
+    env = make("ADOOffroadFast-v0", max_seconds=2.0)
     try:
         env.reset(seed=3)
         course = env.unwrapped.course
@@ -294,7 +288,7 @@ def test_a_reset_on_the_same_course_keeps_it_and_replays_the_same_episode():
         first = [env.step(a)[1] for a in (0, 2, 1, 2)]
     finally:
         env.close()
-    fresh = make("ADOOffroadFast-v1", max_seconds=2.0)
+    fresh = make("ADOOffroadFast-v0", max_seconds=2.0)
     try:
         fresh.reset(seed=7)
         assert [fresh.step(a)[1] for a in (0, 2, 1, 2)] == first

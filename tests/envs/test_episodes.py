@@ -10,7 +10,7 @@ from ado_gym.policies.base import make_selector
 
 def test_ado_episode_scores_every_model_and_saves_the_competence_map(tmp_path):
     path = str(tmp_path / "cm.npz")
-    env = gym.make("ADOOffroadFast-v1", save_competence=path, max_seconds=6.0)
+    env = gym.make("ADOOffroadFast-v0", save_competence=path, max_seconds=6.0)
     try:
         record = run_episode(env, make_selector("ado-proactive"), seed=0)
     finally:
@@ -22,7 +22,7 @@ def test_ado_episode_scores_every_model_and_saves_the_competence_map(tmp_path):
     cm = CompetenceMap.load(path, ("M1", "M2", "M3"), 5)
     assert (cm.count > 0).all()
     # a run started from that map sees it in the first observation
-    env = gym.make("ADOOffroadFast-v1")
+    env = gym.make("ADOOffroadFast-v0")
     try:
         obs, _ = env.reset(seed=0, options={"competence_prior": path})
         np.testing.assert_allclose(obs["competence"][:3], np.clip(cm.E, 0, 10), rtol=1e-6)
@@ -34,7 +34,7 @@ def test_ado_episode_scores_every_model_and_saves_the_competence_map(tmp_path):
 
 def test_bad_prior_is_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match="none.npz is missing"):
-        gym.make("ADOOffroadFast-v1", competence_prior=str(tmp_path / "none.npz"))
+        gym.make("ADOOffroadFast-v0", competence_prior=str(tmp_path / "none.npz"))
 
 
 def test_shipped_prior_by_name_starts_the_map_and_is_learned_on_at_the_envs_eta():
@@ -43,7 +43,7 @@ def test_shipped_prior_by_name_starts_the_map_and_is_learned_on_at_the_envs_eta(
     # sand (0) and rock (4), about as good on firm ground (concrete, 3)
     assert np.all(shipped.E_k[:2, [0, 4]] > 1.5 * shipped.E_k[2, [0, 4]])
     assert shipped.E_k[0, 3] < 2 * shipped.E_k[2, 3] + 0.05
-    env = gym.make("ADOOffroadFast-v1", competence_prior="hazards-train", eta=0.002)
+    env = gym.make("ADOOffroadFast-v0", competence_prior="hazards-train", eta=0.002)
     try:
         obs, _ = env.reset(seed=0)
         np.testing.assert_allclose(obs["competence"][:3], shipped.E, rtol=1e-6)
@@ -56,4 +56,4 @@ def test_shipped_prior_by_name_starts_the_map_and_is_learned_on_at_the_envs_eta(
     finally:
         env.close()
     with pytest.raises(ValueError, match="hazards-tran is missing"):
-        gym.make("ADOOffroadFast-v1", competence_prior="hazards-tran")
+        gym.make("ADOOffroadFast-v0", competence_prior="hazards-tran")

@@ -46,7 +46,7 @@ def test_the_env_uses_this_layout():
 
     import ado_gym  # noqa: F401
 
-    env = gym.make("ADOOffroadFast-v1")
+    env = gym.make("ADOOffroadFast-v0")
     try:
         assert env.observation_space == observation_space(3, env.unwrapped.k)
     finally:

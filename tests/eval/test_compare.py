@@ -8,7 +8,7 @@ import pytest
 from ado_gym.eval import batch
 from ado_gym.eval.compare import compare
 
-ENV = "ADOOffroadFast-v1"
+ENV = "ADOOffroadFast-v0"
 #: Short episodes on the small flat course (cheap resets); adapt needs the proving ground.
 SHORT = {"max_seconds": 2.0, "course": "flat"}
 
@@ -161,7 +161,7 @@ def test_bad_inputs_of_adapt_and_compare(tmp_path):
     with pytest.raises(ValueError, match="unknown env"):
         adapt("Foo-v0", str(tmp_path))
     with pytest.raises(ValueError, match="named course"):
-        adapt("ADOOffroadProcedural-v1", str(tmp_path))
+        adapt("ADOOffroadProcedural-v0", str(tmp_path))
     with pytest.raises(ValueError, match="first-seed"):
         compare(ENV, ["fixed-m1"], 1, str(tmp_path), first_seed=-1)
     with pytest.raises(ValueError, match="share the log folder"):

@@ -31,7 +31,7 @@ def training_log(
         cycle_overhead_ms=np.zeros(cycles),
         format_version=np.array(2),
     )
-    meta = {**meta, "selector": selector, "course": course, "env_id": "ADOOffroadProcedural-v1"}
+    meta = {**meta, "selector": selector, "course": course, "env_id": "ADOOffroadProcedural-v0"}
     meta["env_kwargs"] = {"course_split": split}
     path.parent.mkdir(parents=True, exist_ok=True)
     write_log(str(path), arrays, meta)

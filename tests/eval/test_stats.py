@@ -114,7 +114,7 @@ def test_curve_band_brackets_the_iqm():
 
 def test_write_stats_writes_its_files(tmp_path):
     runs = _runs(np.random.default_rng(4))
-    doc = stats.write_stats(runs, str(tmp_path), "ADOOffroad-v1", reps=100)
+    doc = stats.write_stats(runs, str(tmp_path), "ADOOffroad-v0", reps=100)
     for name in stats.STATS_FILES:
         assert os.path.getsize(tmp_path / name) > 0, name
     text = (tmp_path / "stats.md").read_text()

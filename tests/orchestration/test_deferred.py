@@ -8,7 +8,7 @@ from ado_gym.envs.ado_offroad import ADOOffroadEnv
 
 
 def _run(defer: bool, cycles: int = 96, flush_every: int = 12):
-    env = ADOOffroadEnv(**ENV_SPECS["ADOOffroadFast-v1"])
+    env = ADOOffroadEnv(**ENV_SPECS["ADOOffroadFast-v0"])
     env.reset(seed=2)
     loop = env._loop
     infos = []

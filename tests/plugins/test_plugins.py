@@ -19,7 +19,7 @@ from ado_gym.policies.base import make_selector
 from tests.envs.test_env import _no_warnings
 
 #: The fast env the joint fast variant is built on (switches with ``JOINT_BASES``).
-FAST = ado_gym.JOINT_BASES["ADOOffroadJointFast-v1"]
+FAST = ado_gym.JOINT_BASES["ADOOffroadJointFast-v0"]
 P = "tests.plugins.my_plugins"
 T4 = f"{P}:ScaledBicycle"
 ROOT = pathlib.Path(__file__).resolve().parents[2]

@@ -190,7 +190,7 @@ def fast_env():
 
     # 2 s of driving (10 decisions): the first counterfactual scores arrive after about
     # 1.6 s, so hedge and the oracle see a few; longer only costs time
-    env = gym.make("ADOOffroadFast-v1", max_seconds=2.0)
+    env = gym.make("ADOOffroadFast-v0", max_seconds=2.0)
     yield env
     env.close()
 

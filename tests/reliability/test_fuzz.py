@@ -95,7 +95,7 @@ JSON = st.recursive(
 
 
 @FAST
-@given(JSON, st.sampled_from(["ADOOffroadFast-v1", "ADOOffroad-v1", "CartPole-v1"]))
+@given(JSON, st.sampled_from(["ADOOffroadFast-v0", "ADOOffroad-v0", "CartPole-v1"]))
 def test_env_kwargs_json_of_the_batch_commands(value, env_id):
     text = json.dumps(value)  # what --env-kwargs holds once parsed
     try:

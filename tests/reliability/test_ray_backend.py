@@ -21,7 +21,7 @@ from ado_gym.eval import batch  # noqa: E402
 from ado_gym.eval.compare import compare  # noqa: E402
 from ado_gym.eval.logs import read_log  # noqa: E402
 
-ENV = "ADOOffroadFast-v1"
+ENV = "ADOOffroadFast-v0"
 SHORT = {"max_seconds": 2.0, "course": "flat"}  # the small course: resets are cheap
 SELECTORS = ["fixed-m1", "ado-proactive"]
 SEEDS = 1  # each worker builds its env once (~5 s): one seed keeps the file under a minute

@@ -37,7 +37,7 @@ def test_a_signal_stops_a_ray_run_cleanly_and_keeps_finished_episodes(signum, tm
     # must fit in 107 bytes
     ray_tmp = tempfile.mkdtemp(prefix="rs", dir="/tmp")
     env = {**os.environ, "OMP_NUM_THREADS": "1", "RAY_TMPDIR": str(ray_tmp)}
-    cmd = [sys.executable, "-m", "ado_gym.cli", "compare", "--env", "ADOOffroadFast-v1"]
+    cmd = [sys.executable, "-m", "ado_gym.cli", "compare", "--env", "ADOOffroadFast-v0"]
     cmd += ["--selectors", "fixed-m1", "ado-proactive", "--episodes", "3"]
     cmd += ["--env-kwargs", '{"max_seconds": 3.0}', "--backend", "ray", "--workers", "2"]
     cmd += ["--out", str(out)]

@@ -1,4 +1,4 @@
-"""The hazards of ``ADOOffroad-v1`` have physical consequences, produced by the simulation:
+"""The hazards of ``ADOOffroad-v0`` have physical consequences, produced by the simulation:
 loose sand strands the crawler on a slope it climbs on firm ground, a belly-high boulder
 between the wheels hangs it up while the same boulder under one wheel does not, and a rock
 taller than the wheel tips it over."""

@@ -15,7 +15,7 @@ from ado_gym.training.train_selector import TrainConfig, train_selector
 #: the proving ground's 12 x 12 m world costs seconds per reset to build.
 SHORT = {"max_seconds": 2.0, "course": "flat"}
 #: The joint action (model, budget) on the fast variant, with two cheap budgets.
-JOINT = "ADOOffroadJointFast-v1"
+JOINT = "ADOOffroadJointFast-v0"
 JOINT_KWARGS = {**SHORT, "budgets": [[64, 10], [128, 15]]}
 
 
@@ -54,7 +54,7 @@ def test_ppo_trains_saves_and_loads_as_a_selector(ppo_run):
     assert os.listdir(os.path.join(out, "checkpoints"))
     assert os.listdir(os.path.join(out, "tb"))
     assert json.load(open(os.path.join(out, "config.json")))["evaluations"]
-    env = gym.make("ADOOffroadFast-v1", **SHORT)
+    env = gym.make("ADOOffroadFast-v0", **SHORT)
     try:
         sel = make_selector(f"ppo:{out}/model.zip")
         sel.check_space(env.observation_space)
@@ -104,7 +104,7 @@ def test_bad_configs_and_files_are_reported(tmp_path):
 def test_a_policy_for_other_observations_is_refused(ppo_run):
     out, _ = ppo_run
     sel = make_selector(f"ppo:{out}/model.zip")
-    env = gym.make("ADOOffroadFast-v1", image_obs=True, **SHORT)
+    env = gym.make("ADOOffroadFast-v0", image_obs=True, **SHORT)
     try:
         with pytest.raises(ValueError, match="trained on observations"):
             sel.check_space(env.observation_space)
