@@ -1,13 +1,19 @@
 """``ado-gym adapt``: the paper's Table II — adapting on the hard stretch, with and without
 prior knowledge.
 
-Conditions (each over the same seeds): every selector in ``selectors`` with no
-prior, and every selector in ``prior_selectors`` starting from the competence map
-that one earlier episode (the "previous run", seed ``prior_seed``) of
-``ado-proactive`` left behind. Metrics are computed on the hard stretch only: the
-steps whose arc-length progress lies in ``hard_stretch(course)``; an episode stranded
-before it adds nothing to them, and the share that got through the stretch and to the
-goal is reported beside them.
+Conditions (each over the same seeds), named in the table's ``prior`` column:
+
+- ``none``: every selector in ``selectors``, zero-shot (``competence_prior=None``);
+- ``previous run``: every selector in ``prior_selectors``, starting from the competence
+  map that one earlier zero-shot episode (the "previous run", seed ``prior_seed``) of
+  ``ado-proactive`` left behind, as the paper's second run over the same route;
+- ``shipped``: every selector in ``shipped_selectors`` with the env's own competence prior
+  (the id's default, ``hazards-train`` on ``ADOOffroad-v0``, or the ``competence_prior`` of
+  ``env_kwargs``); left out when the env has none.
+
+Metrics are computed on the hard stretch only: the steps whose arc-length progress lies in
+``hard_stretch(course)``; an episode stranded before it adds nothing to them, and the share
+that got through the stretch and to the goal is reported beside them.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import numpy as np
 
 import ado_gym
 from ado_gym.backends import check_backend
+from ado_gym.envs.config import EnvConfig
 from ado_gym.eval.batch import holds_out_lock, log_path, plan_jobs, read_logs, run_jobs
 from ado_gym.eval.compare import check_run, check_selectors
 from ado_gym.eval.drive import classes_along_path
@@ -88,6 +95,7 @@ def adapt(
     progress: bool = True,
     backend: str = "local",
     address: str | None = None,
+    shipped_selectors=("ado-proactive",),
 ) -> list[dict]:
     """Run the conditions and write ``adapt.md`` / ``adapt.json``; returns the rows.
 
@@ -106,8 +114,12 @@ def adapt(
             "course, so there is no common hard stretch); use ADOOffroad-v0 or "
             '--env-kwargs \'{"course": "rocky"}\''
         )
-    check_selectors(list(selectors) + list(prior_selectors))
+    check_selectors(list(selectors) + list(prior_selectors) + list(shipped_selectors))
     env_kwargs = dict(env_kwargs or {})
+    own_prior = EnvConfig.from_kwargs(
+        **{**ado_gym.ENV_SPECS[env_id], **env_kwargs}
+    ).competence_prior
+    zero_shot = {**env_kwargs, "competence_prior": None}
     prior_path = os.path.abspath(os.path.join(out, "prior_competence.npz"))
     prior_dir = os.path.join(out, "prior_run")
     seeds = range(episodes)
@@ -117,28 +129,29 @@ def adapt(
         ["ado-proactive"],
         [prior_seed],
         prior_dir,
-        {**env_kwargs, "save_competence": prior_path},
+        {**zero_shot, "save_competence": prior_path},
     )
     if not os.path.exists(prior_path) and os.path.exists(prior_job[0].path):
         os.unlink(prior_job[0].path)  # its map is gone: record the run again
     run_jobs(prior_job, workers=1, progress=False)
-    conditions = [(s, False) for s in selectors] + [(s, True) for s in prior_selectors]
+    conditions = [(s, "none") for s in selectors] + [(s, "previous run") for s in prior_selectors]
+    if own_prior:
+        conditions += [(s, "shipped") for s in shipped_selectors]
+    # condition -> (log folder, env kwargs, reset options)
+    setups = {
+        "none": ("no_prior", zero_shot, None),
+        "previous run": ("prior", zero_shot, {"competence_prior": prior_path}),
+        "shipped": ("shipped_prior", env_kwargs, None),
+    }
     jobs = []
     for sel, prior in conditions:
-        sub = os.path.join(out, "prior" if prior else "no_prior")
-        jobs += plan_jobs(
-            env_id,
-            [sel],
-            seeds,
-            sub,
-            env_kwargs,
-            {"competence_prior": prior_path} if prior else None,
-        )
+        folder, kwargs, options = setups[prior]
+        jobs += plan_jobs(env_id, [sel], seeds, os.path.join(out, folder), kwargs, options)
     run_jobs(jobs, workers=workers, progress=progress, backend=backend, address=address)
     rows = []
     stretch = None
     for sel, prior in conditions:
-        sub = os.path.join(out, "prior" if prior else "no_prior")
+        sub = os.path.join(out, setups[prior][0])
         logs = read_logs([log_path(sub, sel, s) for s in seeds])
         if stretch is None and logs:
             stretch = hard_stretch(make_course(logs[0][1]["course"]))
@@ -173,7 +186,7 @@ def format_adapt(rows: list[dict]) -> str:
     ]
     for r in rows:
         lines.append(
-            f"| {r['selector']} | {'yes' if r['prior'] else 'no'} | {r['episodes']} | "
+            f"| {r['selector']} | {r['prior']} | {r['episodes']} | "
             f"{format_cell(r['error'], r['error_ci'], 3)} | "
             f"{format_cell(r['error_var'], r['error_var_ci'], 4)} | "
             f"{format_cell(r['inference_ms'], r['inference_ms_ci'], 1)} | "

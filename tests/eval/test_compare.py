@@ -113,11 +113,14 @@ def test_adapt_runs_the_three_conditions(tmp_path):
     from ado_gym.eval.logs import read_log
 
     out = str(tmp_path)
-    rows = adapt(ENV, out, episodes=1, workers=1, env_kwargs={"max_seconds": 2.0}, progress=False)
+    # the fast id has no prior of its own: name one, for the "shipped" condition
+    kwargs = {"max_seconds": 2.0, "competence_prior": "hazards-train"}
+    rows = adapt(ENV, out, episodes=1, workers=1, env_kwargs=kwargs, progress=False)
     assert [(r["selector"], r["prior"]) for r in rows] == [
-        ("ado-reactive", False),
-        ("ado-proactive", False),
-        ("ado-proactive", True),
+        ("ado-reactive", "none"),
+        ("ado-proactive", "none"),
+        ("ado-proactive", "previous run"),
+        ("ado-proactive", "shipped"),
     ]
     assert os.path.exists(os.path.join(out, "prior_competence.npz"))
     assert "hard stretch" in open(os.path.join(out, "adapt.md")).read()
@@ -125,8 +128,12 @@ def test_adapt_runs_the_three_conditions(tmp_path):
     assert "got through the stretch" in open(os.path.join(out, "adapt.md")).read()
     fresh, _ = read_log(batch.log_path(os.path.join(out, "no_prior"), "ado-proactive", 0))
     primed, _ = read_log(batch.log_path(os.path.join(out, "prior"), "ado-proactive", 0))
-    # the primed run starts from the previous run's map, not from the initial one
+    shipped, _ = read_log(batch.log_path(os.path.join(out, "shipped_prior"), "ado-proactive", 0))
+    # the primed runs start from the previous run's map and from the shipped prior, not
+    # from the empty one, nor from each other's
     assert not np.array_equal(fresh["competence_map"][0], primed["competence_map"][0])
+    assert not np.array_equal(fresh["competence_map"][0], shipped["competence_map"][0])
+    assert not np.array_equal(primed["competence_map"][0], shipped["competence_map"][0])
 
 
 @pytest.mark.slow
