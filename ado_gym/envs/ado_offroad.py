@@ -114,10 +114,14 @@ class ADOOffroadEnv(gym.Env):
 
     ## Starting State
 
-    The robot rests at the course's start pose; the competence map starts empty (or from
-    ``competence_prior``) with each model's cost C set from its nominal latency. On the
-    ``procedural`` course a new course is drawn from ``np_random`` at every reset. The
-    reset seed also seeds the planner's noise, so the same seed gives the same episode.
+    The robot rests at the course's start pose, shifted by up to ``start_jitter`` in x, y
+    (m) and yaw (rad), drawn from ``np_random`` (5 cm on every registered id). The
+    competence map starts from ``competence_prior`` (the shipped ``hazards-train`` on
+    ``ADOOffroad-v0``, ``ADOOffroadProcedural-v0`` and ``ADOOffroadJoint-v0``; empty where it
+    is None, e.g. the fast ids), learned on at ``eta``, with each model's cost C set from
+    its nominal latency. On the ``hazards`` course a course of ``course_split`` is drawn
+    from ``np_random`` at every reset (or ``course_seed``'s), on ``procedural`` any seed.
+    The reset seed also seeds the planner's noise, so the same seed gives the same episode.
 
     ## Episode End
 
@@ -132,17 +136,20 @@ class ADOOffroadEnv(gym.Env):
 
     ## Arguments
 
-    ``gym.make(id, **kwargs)`` takes the fields of ``envs.config.EnvConfig``: ``course``,
-    ``planner`` (``paper``: K = 2000, H = 30; ``fast``: K = 256, H = 20), ``models`` (the
-    library: registered names or entry points of your own, docs/plugins.md),
-    ``budgets`` (the joint action's [K, H] pairs, or ``"default"``),
-    ``decision_every``, ``latency`` (``jetson``, ``measured``, ``zero``,
-    ``profile:PATH``), ``speed_limit_gain``, ``perception`` (``camera`` or
-    ``privileged``), ``eta``, ``inactive_every``, ``window``, ``lam``, ``max_seconds``,
-    ``stuck_seconds``, ``competence_prior``, ``save_competence``, ``image_obs`` and
-    ``reward`` (a dict of ``RewardConfig`` weights). Unknown keys and bad values raise
-    an error naming the key. ``render_mode="rgb_array"`` draws the course top-down
-    with the driven path coloured by model and the current plan.
+    ``gym.make(id, **kwargs)`` takes the fields of ``envs.config.EnvConfig`` (each
+    documented there): ``course``, ``course_split``, ``course_seed``, ``planner``
+    (``paper``: K = 2000, H = 30; ``fast``), ``models`` (the library: registered names or
+    entry points of your own, docs/plugins.md), ``budgets`` (the joint action's [K, H]
+    pairs, or ``"default"``), ``decision_every``, ``latency`` (``jetson``, ``measured``,
+    ``zero``, ``profile:PATH``), ``speed_limit_gain``, ``perception`` (``camera`` or
+    ``privileged``), ``eta``, ``inactive_every``, ``window``, ``lam``, ``lookahead``,
+    ``max_seconds``, ``stuck_seconds``, ``start_jitter``, ``competence_prior`` (a path, a
+    shipped prior's name, or None for zero-shot ADO), ``save_competence``,
+    ``counterfactuals``, ``image_obs`` and ``reward`` (a dict of ``RewardConfig``
+    weights). A registered id fixes some of them (``ado_gym.ENV_SPECS``); kwargs override
+    those. Unknown keys and bad values raise an error naming the key.
+    ``render_mode="rgb_array"`` draws the course top-down with the driven path coloured by
+    model and the current plan.
 
     ## Reset Arguments
 
@@ -238,6 +245,8 @@ class ADOOffroadEnv(gym.Env):
         elif name == "hazards":  # a course of the frozen split (train / validation / test)
             split = SPLITS[self.config.course_split]
             seed = int(split[int(self.np_random.integers(len(split)))])
+            if self.config.course_seed is not None:  # named: the draw above still happens,
+                seed = self.config.course_seed  # so the rest of the episode's draws agree
         if (
             self._loop is not None
             and self._loop.course.name == name

@@ -136,6 +136,9 @@ class EnvConfig:
         course_split: for ``hazards`` courses, the frozen seed split the course seed of each
             reset is drawn from (``train``, ``validation`` or ``test``; see
             ``terrain.hazard_courses``). Other courses ignore it.
+        course_seed: for ``hazards`` courses, drive this course of ``course_split`` at every
+            reset instead of drawing one (it must lie in that split: a test course cannot
+            be named under the training split); None draws. Other courses refuse it.
         lookahead: model steps of the plan whose terrain forms P(k | xi_future), the
             terrain ahead that proactive scores read (None: the residual window N; at most
             the planner's horizon).
@@ -166,6 +169,7 @@ class EnvConfig:
     save_competence: str | None = None
     image_obs: bool = False
     course_split: str = "train"
+    course_seed: int | None = None
     start_jitter: float = 0.0
     counterfactuals: bool = False
     lookahead: int | None = None
@@ -202,6 +206,21 @@ class EnvConfig:
         check_number("stuck_seconds", self.stuck_seconds, 0.0, low_open=True)
         check_bool("image_obs", self.image_obs)
         check_choice("course_split", self.course_split, ("train", "validation", "test"))
+        if self.course_seed is not None:
+            from ado_gym.terrain.hazard_courses import SPLITS
+
+            check_number("course_seed", self.course_seed, 0, integer=True)
+            split = SPLITS[self.course_split]
+            if self.course != "hazards":
+                raise ConfigError(
+                    f"course_seed names a hazards course; course {self.course!r} has no "
+                    "seeds to choose from (use course='hazards' or drop course_seed)"
+                )
+            if self.course_seed not in split:
+                raise ConfigError(
+                    f"course_seed {self.course_seed} is not in the {self.course_split!r} split "
+                    f"({split.start}..{split.stop - 1}); set course_split to its split"
+                )
         check_number("start_jitter", self.start_jitter, 0.0, 0.5)
         check_bool("counterfactuals", self.counterfactuals)
         if self.lookahead is not None:
