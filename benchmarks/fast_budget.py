@@ -1,0 +1,95 @@
+"""The fast ids' planner budget: the cheapest MPPI size at which M3 still gets through.
+
+Run: ``python benchmarks/fast_budget.py [--budgets 256x20 500x20 500x30 1000x30]
+[--seeds 100 101 102 103 104] [--out runs/fast_budget.json]``.
+
+For each budget K x H, drives fixed M1 and fixed M3 on ``ADOOffroadFast-v0`` (the
+proving ground, privileged perception) with the ``fast`` preset set to that budget, one
+episode per seed, and prints each model's successes, outcomes and wall seconds per
+episode. The fast ids serve selector training only if the model decides the outcome
+there as on ``ADOOffroad-v0``: M3 through and M1 stranded. The default seeds (100-104)
+are tuning seeds, not the seeds of any reported table (Table I uses 0-9).
+
+``MPPIConfig.fast`` is the cheapest budget of this sweep where M3 gets through on at
+least 4 of 5 seeds and M1 on none (docs/environments.md, "The fast ids").
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import gymnasium as gym
+import torch
+
+import ado_gym  # noqa: F401 - registers the ids
+from ado_gym.eval.runner import run_episode
+from ado_gym.io import atomic_write_text
+from ado_gym.planning import config as planning_config
+from ado_gym.policies.base import make_selector
+
+
+def budget(text: str) -> tuple[int, int]:
+    k, _, h = text.partition("x")
+    return int(k), int(h)
+
+
+def run(k: int, h: int, spec: str, seeds) -> dict:
+    """Episodes of ``spec`` on the fast id with the fast preset at K x H."""
+    fast = planning_config.MPPIConfig.fast
+    planning_config.PRESETS["fast"] = lambda **o: fast(**{"samples": k, "horizon": h, **o})
+    try:
+        env = gym.make("ADOOffroadFast-v0")
+        outcomes, walls, times = [], [], []
+        for seed in seeds:
+            t0 = time.perf_counter()
+            record = run_episode(env, make_selector(spec), seed=seed)
+            walls.append(time.perf_counter() - t0)
+            outcomes.append(record.metrics["outcome"])
+            times.append(record.metrics["traversal_s"])
+        env.close()
+    finally:
+        planning_config.PRESETS["fast"] = fast
+    return {
+        "budget": f"{k}x{h}",
+        "selector": spec,
+        "seeds": list(seeds),
+        "outcomes": outcomes,
+        "successes": outcomes.count("success"),
+        "sim_s": times,
+        "wall_s_per_episode": sum(walls) / len(walls),
+    }
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--budgets", nargs="+", default=["256x20", "500x20", "500x30", "1000x30"])
+    parser.add_argument("--selectors", nargs="+", default=["fixed-m3", "fixed-m1"])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[100, 101, 102, 103, 104])
+    parser.add_argument("--out", default=None, help="JSON file of the rows")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    rows = []
+    print("| budget | selector | successes | outcomes | wall s / episode |")
+    print("|---|---|---:|---|---:|")
+    for text in args.budgets:
+        k, h = budget(text)
+        for spec in args.selectors:
+            row = run(k, h, spec, args.seeds)
+            rows.append(row)
+            print(
+                f"| {row['budget']} | {spec} | {row['successes']}/{len(args.seeds)} | "
+                f"{' '.join(row['outcomes'])} | {row['wall_s_per_episode']:.1f} |",
+                flush=True,
+            )
+            if args.out:
+                os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+                atomic_write_text(args.out, json.dumps(rows, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
