@@ -19,6 +19,7 @@ import json
 import os
 import re
 import sys
+import time
 
 import ado_gym
 from ado_gym.backends import check_backend, run_tasks
@@ -175,7 +176,9 @@ def run_job(job: Job) -> tuple[dict, bytes]:
     if hasattr(selector, "check_space"):
         selector.check_space(env.observation_space)
     options = json.loads(job.options_json) or None
+    t0 = time.perf_counter()
     record = run_episode(env, selector, seed=job.seed, options=options, record_log=True)
+    wall_s = time.perf_counter() - t0
     base = env.unwrapped
     meta = {
         "env_id": job.env_id,
@@ -186,6 +189,7 @@ def run_job(job: Job) -> tuple[dict, bytes]:
         "options": options or {},
         "course": base.course.name,
         "metrics": record.metrics,
+        "wall_s": wall_s,  # the episode's wall time in its worker (what training budgets add)
     }
     return meta, encode_log(record.log, meta)
 

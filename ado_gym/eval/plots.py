@@ -277,3 +277,30 @@ def switch_figure(progress, action, hazards, names, title: str, path: str) -> No
     ax.grid(axis="x", alpha=0.3)
     fig.tight_layout()
     _save(fig, path)
+
+
+def success_inference(points: list[dict], path: str) -> None:
+    """The leaderboard's figure: success rate against inference per cycle, one point per
+    row with its 95 % intervals (Wilson on success, Student-t on inference).
+
+    ``points``: dicts with ``label``, ``success``, ``success_low``, ``success_high``,
+    ``inference_ms`` and ``inference_ms_ci``.
+    """
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.8))
+    cmap = plt.get_cmap("tab20")
+    for i, p in enumerate(points):
+        y = p["success"]
+        yerr = [[y - p["success_low"]], [p["success_high"] - y]]
+        xerr = [[np.nan_to_num(p["inference_ms_ci"])]] * 2
+        ax.errorbar(
+            [p["inference_ms"]], [y], xerr=xerr, yerr=yerr, fmt="o", capsize=3,
+            color=cmap(i % 20), label=p["label"],
+        )
+    ax.set_xlabel("inference time per cycle, ms")
+    ax.set_ylabel("success rate on the test courses")
+    ax.set_ylim(-0.05, 1.05)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    fig.tight_layout()
+    _save(fig, path)

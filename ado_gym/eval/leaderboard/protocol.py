@@ -1,0 +1,126 @@
+"""The leaderboard's protocol: which courses each phase drives, and the board's rows.
+
+Every selector meets the same three phases (``eval.leaderboard.run``):
+
+- **train** on training-split hazard courses only: fixed M1, M2 and M3 drive each
+  training course once (the *recorded training episodes*, shared by every selector that
+  learns from data: ADO's prior is fitted to them, the supervised selector learns from
+  them); the bandits with carried state learn online, one episode per training course.
+- **tune** on validation-split courses: a selector with a grid of hyperparameters runs
+  each candidate there; the board keeps the best (most successes, then least inference).
+- **test** on ``TEST_COURSES``, one episode per course per row, with the episode seed
+  equal to the course seed.
+
+A ``Protocol`` names the env and the course lists; ``PROTOCOLS`` holds ``standard`` (the
+published board) and ``smoke`` (the same code on a few courses with the fast planner, for
+tests and a first look). A ``Row`` is one line of the table: a label, a selector spec and
+the env settings it runs with.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from ado_gym.errors import ConfigError
+from ado_gym.terrain.hazard_courses import TEST_SEEDS, TRAIN_SEEDS, VALIDATION_SEEDS
+
+#: The frozen test list: the first 40 course seeds of the test split. Results are
+#: reported on these and nothing is chosen by looking at them.
+TEST_COURSES = tuple(TEST_SEEDS[:40])
+#: Training and validation courses of the standard protocol (the first of each split;
+#: the training courses are those of the shipped prior ``hazards-train``).
+TRAIN_COURSES = tuple(TRAIN_SEEDS[:8])
+VALIDATION_COURSES = tuple(VALIDATION_SEEDS[:8])
+#: The fixed models whose episodes on the training courses are the recorded training data.
+RECORDED = ("fixed-m1", "fixed-m2", "fixed-m3")
+#: Bandits that learn online on the training courses with their state carried across
+#: episodes (``policies.carried``), then play the test courses with what they learned.
+CARRIED = ("ucb1", "thompson", "linucb", "linucb-ahead")
+
+
+@dataclasses.dataclass(frozen=True)
+class Protocol:
+    """Where each phase drives.
+
+    Attributes:
+        name: the protocol's name. env_id: the env every phase uses (a hazards-course id).
+        env_kwargs: settings on top of the id's, for every phase (e.g. a faster planner).
+        train, validation, test: course seeds of each split.
+        carried: bandits trained online with carried state. thresholds: the supervised
+            selector's candidate thresholds, tuned on validation.
+        eta: ADO's learning rate with the board's prior (the shipped prior's).
+    """
+
+    name: str
+    env_id: str
+    env_kwargs: dict
+    train: tuple
+    validation: tuple
+    test: tuple
+    carried: tuple = CARRIED
+    thresholds: tuple = (0.1, 0.2, 0.4)
+    eta: float = 0.002
+
+    def __post_init__(self) -> None:
+        for split, seeds, valid in (
+            ("train", self.train, TRAIN_SEEDS),
+            ("validation", self.validation, VALIDATION_SEEDS),
+            ("test", self.test, TEST_SEEDS),
+        ):
+            if not seeds or any(s not in valid for s in seeds):
+                raise ConfigError(
+                    f"protocol {self.name!r}: its {split} courses must be seeds of the "
+                    f"{split} split ({valid.start}..{valid.stop - 1})"
+                )
+
+    def course_kwargs(self, split: str, seed: int) -> dict:
+        """The env kwargs that drive course ``seed`` of ``split`` at every reset."""
+        return {**self.env_kwargs, "course_split": split, "course_seed": int(seed)}
+
+
+PROTOCOLS = {
+    "standard": Protocol(
+        "standard",
+        "ADOOffroadProcedural-v0",
+        {},
+        TRAIN_COURSES,
+        VALIDATION_COURSES,
+        TEST_COURSES,
+    ),
+    # The same phases on a few courses with the fast planner and privileged perception,
+    # 40 s at most per episode: minutes, not hours.
+    "smoke": Protocol(
+        "smoke",
+        "ADOOffroadProcedural-v0",
+        {"planner": "fast", "perception": "privileged", "max_seconds": 40.0},
+        TRAIN_SEEDS[:1],
+        VALIDATION_SEEDS[:1],
+        TEST_COURSES[:2],
+        carried=("ucb1",),
+        thresholds=(0.2, 0.4),
+    ),
+}
+
+
+def get_protocol(name: str) -> Protocol:
+    if name not in PROTOCOLS:
+        raise ConfigError(f"unknown protocol {name!r}; valid: {', '.join(PROTOCOLS)}")
+    return PROTOCOLS[name]
+
+
+@dataclasses.dataclass(frozen=True)
+class Row:
+    """One line of the board.
+
+    Attributes:
+        label: the row's name in the table (its log folder). spec: selector spec.
+        env_kwargs: settings on top of the protocol's for this row (ADO zero-shot runs
+            with ``competence_prior=None``; every other row sees the board's prior).
+        training: what the row learned from: ``none``, ``recorded`` (the shared recorded
+            training episodes) or ``online`` (its own training episodes).
+    """
+
+    label: str
+    spec: str
+    env_kwargs: dict = dataclasses.field(default_factory=dict)
+    training: str = "none"

@@ -1,0 +1,298 @@
+"""``ado-gym leaderboard``: the protocol's three phases, then the table.
+
+Folder layout under OUT (every phase resumes: an episode whose log is there is reused,
+a learned file that is there is kept):
+
+- ``train/logs/<selector>/seed_<course>.npz``: the recorded training episodes (fixed
+  M1, M2, M3 on every training course, without a prior);
+- ``train/prior.npz``: ADO's competence prior fitted to them (``eval.prior.fit_prior``);
+- ``train/supervised.npz``: the supervised selector fitted to them;
+- ``train/carried/<bandit>.npz`` and ``.json``: each carried bandit's state after its
+  online training episodes, and what those episodes cost;
+- ``tune/logs/...`` and ``tune/choices.json``: the candidates on the validation courses
+  and the chosen hyperparameters;
+- ``test/logs/<row>/seed_<course>.npz``: one episode per row and test course;
+- ``leaderboard.md/csv/json`` and ``leaderboard.png`` (``eval.leaderboard.table``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+from ado_gym.backends import check_backend, run_tasks
+from ado_gym.errors import ConfigError
+from ado_gym.eval.batch import Job, holds_out_lock, read_logs, run_jobs, selector_slug
+from ado_gym.eval.leaderboard.protocol import RECORDED, Protocol, Row, get_protocol
+from ado_gym.io import atomic_write_bytes, atomic_write_text
+from ado_gym.policies.base import make_selector
+
+#: The reference row: proactive ADO with the prior fitted on the protocol's training
+#: episodes (probabilities of improvement are against it).
+REFERENCE = "ado-proactive"
+
+
+def _jobs(p: Protocol, out: str, split: str, courses, rows) -> list[Job]:
+    """One job per row x course, course-major (an interrupted phase covers every row on
+    the first courses). The episode seed is the course seed."""
+    jobs = []
+    for c in courses:
+        for row in rows:
+            kwargs = {**p.course_kwargs(split, c), **row.env_kwargs}
+            path = os.path.join(out, "logs", selector_slug(row.label), f"seed_{int(c):03d}.npz")
+            jobs.append(Job(p.env_id, json.dumps(kwargs, sort_keys=True), row.spec, int(c), path))
+    return jobs
+
+
+def _run(jobs, label_of, workers, backend, address, progress) -> dict[str, list[dict]]:
+    """Run (or reuse) the jobs; returns {row label: metas}."""
+    metas = run_jobs(jobs, workers=workers, progress=progress, backend=backend, address=address)
+    out: dict[str, list[dict]] = {}
+    for job, meta in zip(jobs, metas, strict=True):
+        out.setdefault(label_of[job.path], []).append(meta)
+    return out
+
+
+def _labels(jobs, rows) -> dict[str, str]:
+    per_folder = {selector_slug(r.label): r.label for r in rows}
+    return {j.path: per_folder[os.path.basename(os.path.dirname(j.path))] for j in jobs}
+
+
+def cost(metas: list[dict]) -> dict:
+    """Episodes, env steps and CPU seconds (each episode's wall time on one core)."""
+    return {
+        "episodes": len(metas),
+        "env_steps": int(sum(m["metrics"].get("decisions", 0) for m in metas)),
+        "cpu_s": float(sum(m.get("wall_s", 0.0) for m in metas)),
+    }
+
+
+# --- train -------------------------------------------------------------------------------
+
+
+def record_training(p: Protocol, out: str, **run) -> list[dict]:
+    """Fixed M1, M2 and M3 on every training course, without a prior; returns the metas."""
+    rows = [Row(s, s, {"competence_prior": None}) for s in RECORDED]
+    folder = os.path.join(out, "train")
+    jobs = _jobs(p, folder, "train", p.train, rows)
+    return [m for ms in _run(jobs, _labels(jobs, rows), **run).values() for m in ms]
+
+
+def fit_board_prior(out: str) -> str:
+    """ADO's prior from the recorded training episodes; returns its path."""
+    from ado_gym.eval.prior import fit_prior
+
+    path = os.path.join(out, "train", "prior.npz")
+    prior, _ = fit_prior([os.path.join(out, "train", "logs")])
+    prior.save(path)
+    return os.path.abspath(path)
+
+
+def fit_board_supervised(out: str) -> str:
+    """The supervised selector from the recorded training episodes; returns its path."""
+    from ado_gym.eval.sweep.files import log_paths
+    from ado_gym.policies.supervised import fit_supervised, save_supervised
+
+    path = os.path.join(out, "train", "supervised.npz")
+    logs = read_logs(log_paths([os.path.join(out, "train", "logs")]))
+    save_supervised(path, fit_supervised(logs))
+    return os.path.abspath(path)
+
+
+def _train_carried(task: tuple) -> tuple[bytes, list[dict]]:
+    """One carried bandit over the training courses in order, in one process: returns its
+    state file's bytes and each episode's metrics with wall time."""
+    import tempfile
+
+    import gymnasium as gym
+
+    import ado_gym  # noqa: F401 - registers the ids in a fresh process
+    from ado_gym.eval.runner import run_episode
+
+    env_id, kwargs_by_course, bandit = task
+    selector = make_selector(f"carried:inner={bandit}")
+    episodes = []
+    for course, kwargs in kwargs_by_course:
+        env = gym.make(env_id, **kwargs)
+        t0 = time.perf_counter()
+        record = run_episode(env, selector, seed=course)
+        episodes.append({"metrics": record.metrics, "wall_s": time.perf_counter() - t0})
+        env.close()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "state.npz")
+        selector.save_state(path)
+        with open(path, "rb") as fh:
+            return fh.read(), episodes
+
+
+def train_carried(p: Protocol, out: str, prior: str, workers, backend, address) -> dict:
+    """Each of ``p.carried`` learns online, one episode per training course with the
+    board's prior in its observation; returns {bandit: state path}. A bandit whose state
+    file exists is not trained again."""
+    folder = os.path.join(out, "train", "carried")
+    env = {"competence_prior": prior, "eta": p.eta}
+    kwargs = tuple((c, {**p.course_kwargs("train", c), **env}) for c in p.train)
+    paths = {b: os.path.abspath(os.path.join(folder, f"{b}.npz")) for b in p.carried}
+    todo = [b for b in p.carried if not os.path.exists(paths[b])]
+
+    def done(i: int, result) -> None:
+        state, episodes = result
+        atomic_write_text(
+            os.path.join(folder, f"{todo[i]}.json"), json.dumps(episodes, indent=1) + "\n"
+        )
+        atomic_write_bytes(paths[todo[i]], state)  # last: its presence means finished
+
+    if todo:
+        os.makedirs(folder, exist_ok=True)
+        run_tasks(
+            _train_carried,
+            [(p.env_id, kwargs, b) for b in todo],
+            workers,
+            backend=backend,
+            address=address,
+            on_result=done,
+            what="carried bandits",
+        )
+    return paths
+
+
+# --- tune --------------------------------------------------------------------------------
+
+
+def best(candidates: dict[str, list[dict]]) -> str:
+    """The candidate with most successes, then least inference per cycle (then first)."""
+
+    def key(label):
+        ms = candidates[label]
+        success = sum(bool(m["metrics"]["success"]) for m in ms)
+        inference = sum(m["metrics"]["inference_ms"] for m in ms) / max(len(ms), 1)
+        return (-success, inference)
+
+    return min(candidates, key=key)
+
+
+def tune_supervised(p: Protocol, out: str, path: str, prior: str, **run) -> tuple[str, dict]:
+    """The supervised selector's threshold chosen on the validation courses; returns the
+    chosen spec and the candidates' tuning cost."""
+    env = {"competence_prior": prior, "eta": p.eta}
+    rows = [
+        Row(f"supervised-t{t:g}", f"supervised:path={path},threshold={t:g}", env)
+        for t in p.thresholds
+    ]
+    jobs = _jobs(p, os.path.join(out, "tune"), "validation", p.validation, rows)
+    by_label = _run(jobs, _labels(jobs, rows), **run)
+    chosen = best(by_label)
+    spec = next(r.spec for r in rows if r.label == chosen)
+    choices = {
+        "supervised": {
+            "chosen": spec,
+            "validation_successes": {
+                label: sum(bool(m["metrics"]["success"]) for m in ms)
+                for label, ms in by_label.items()
+            },
+        }
+    }
+    atomic_write_text(os.path.join(out, "tune", "choices.json"), json.dumps(choices, indent=1))
+    return spec, cost([m for ms in by_label.values() for m in ms])
+
+
+# --- the board ---------------------------------------------------------------------------
+
+
+def board_rows(p: Protocol, prior: str, supervised: str, carried: dict) -> list[Row]:
+    """Every row of the board. All rows but zero-shot ADO see the board's prior in their
+    observation (the competence ADO computes), so they differ in the selector only."""
+    zero = {"competence_prior": None}
+    rows = [Row(s, s) for s in ("fixed-m1", "fixed-m2", "fixed-m3", "random", "oracle")]
+    rows += [
+        Row("ado-reactive-zero-shot", "ado-reactive", zero),
+        Row("ado-proactive-zero-shot", "ado-proactive", zero),
+        Row("ado-reactive", "ado-reactive", training="recorded"),
+        Row(REFERENCE, "ado-proactive", training="recorded"),
+        Row("hedge", "hedge"),
+    ]
+    rows += [
+        Row(f"{b}-carried", f"carried:inner={b},state={path}", training="online")
+        for b, path in carried.items()
+    ]
+    rows.append(Row("supervised", supervised, training="recorded"))
+    env = {"competence_prior": prior, "eta": p.eta}
+    return [Row(r.label, r.spec, {**env, **r.env_kwargs}, r.training) for r in rows]
+
+
+def select_rows(rows: list[Row], selectors, env: dict) -> list[Row]:
+    """The board rows named in ``selectors`` (labels), and a row for every other spec
+    (a user's selector: no training, the board's prior in its observation); the
+    reference row always runs."""
+    if not selectors:
+        return rows
+    by_label = {r.label: r for r in rows}
+    chosen = [by_label[REFERENCE]]
+    for s in dict.fromkeys(selectors):
+        if s == REFERENCE:
+            continue
+        if s in by_label:
+            chosen.append(by_label[s])
+        else:
+            make_selector(s)  # a bad spec fails here, before any episode
+            chosen.append(Row(s, s, dict(env)))
+    return chosen
+
+
+@holds_out_lock("ado-gym leaderboard")
+def leaderboard(
+    protocol: str = "standard",
+    selectors=None,
+    out: str = "runs/leaderboard",
+    workers: int = 2,
+    backend: str = "local",
+    address: str | None = None,
+    progress: bool = True,
+) -> dict:
+    """Run (or resume) the protocol's phases and write the table; returns its JSON doc.
+
+    Args:
+        protocol: a name of ``PROTOCOLS`` (or a ``Protocol``).
+        selectors: the rows to run: board labels (``board_rows``) or any selector spec,
+            plug-ins included; None runs every board row.
+        backend, address: where the episodes run (``backends.run_tasks``).
+    """
+    from ado_gym.eval.leaderboard.table import write_board
+
+    p = protocol if isinstance(protocol, Protocol) else get_protocol(protocol)
+    check_backend(backend, address)
+    if selectors is not None and not list(selectors):
+        raise ConfigError("--selectors needs at least one selector (or leave it out)")
+    run = {"workers": workers, "backend": backend, "address": address, "progress": progress}
+    recorded = record_training(p, out, **run)
+    prior = fit_board_prior(out)
+    env = {"competence_prior": prior, "eta": p.eta}
+    supervised_path = fit_board_supervised(out)
+    carried = train_carried(p, out, prior, workers, backend, address)
+    supervised, tuning = tune_supervised(p, out, supervised_path, prior, **run)
+    rows = select_rows(board_rows(p, prior, supervised, carried), selectors, env)
+    jobs = _jobs(p, os.path.join(out, "test"), "test", p.test, rows)
+    metas = _run(jobs, _labels(jobs, rows), **run)
+    budgets = training_budgets(rows, out, recorded, tuning)
+    return write_board(p, rows, metas, budgets, out, REFERENCE)
+
+
+def training_budgets(rows, out: str, recorded: list[dict], tuning: dict) -> dict[str, dict]:
+    """Per row: what its training cost (episodes, env steps, CPU seconds), by source."""
+    shared = cost(recorded)
+    budgets = {}
+    for r in rows:
+        if r.training == "recorded":
+            b = dict(shared)
+            if r.label == "supervised":
+                b["tuning"] = tuning
+        elif r.training == "online":
+            bandit = r.label.removesuffix("-carried")
+            path = os.path.join(out, "train", "carried", f"{bandit}.json")
+            with open(path) as fh:
+                b = cost(json.load(fh))
+        else:
+            b = cost([])
+        budgets[r.label] = b
+    return budgets

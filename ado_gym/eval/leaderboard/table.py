@@ -1,0 +1,167 @@
+"""The leaderboard table: one row per selector over the protocol's test courses.
+
+Columns: success (successes / episodes and the 95 % Wilson interval), traversal time of
+the successes, error e, inference per cycle and return (mean ± 95 % Student-t
+half-width, ``eval.metrics``), the IQM of the return with its stratified-bootstrap
+interval and the probability of improvement of the return over the reference row
+(rliable, ``eval.stats``), and what the row's training cost. Rows are ranked by success,
+then by inference per cycle (cheaper first at equal success).
+
+Written to OUT: ``leaderboard.md``, ``leaderboard.csv``, ``leaderboard.json`` and
+``leaderboard.png`` (success against inference).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+
+from ado_gym.eval import plots
+from ado_gym.eval.metrics import format_cell, summarize
+from ado_gym.eval.stats import statistics
+from ado_gym.io import atomic_write_text
+
+#: z of a two-sided 95 % interval.
+Z95 = 1.959963984540054
+
+
+def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """(low, high) of the Wilson score interval of a binomial proportion; (0, 1) for n = 0.
+
+    Unlike the normal interval it stays inside [0, 1] and is not zero-width at 0 or n
+    successes, which is where the board's rows mostly are.
+    """
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def board_doc(protocol, rows, metas: dict, budgets: dict, reference: str) -> dict:
+    """The table as JSON-able data: protocol, reference and ranked rows."""
+    ran = {r.label: metas[r.label] for r in rows if metas.get(r.label)}
+    stats = statistics(ran, reference=reference if reference in ran else None)
+    entries = []
+    for r in rows:
+        ms = ran.get(r.label)
+        if not ms:
+            continue
+        summary = summarize(r.label, ms)
+        k = sum(bool(m["metrics"]["success"]) for m in ms)
+        low, high = wilson(k, len(ms))
+        iqm = stats["iqm"][r.label]["return"]
+        poi = stats["improvement"].get(r.label, {}).get("return")
+        entries.append(
+            {
+                "label": r.label,
+                "spec": r.spec,
+                "env_kwargs": r.env_kwargs,
+                "training": r.training,
+                "budget": budgets.get(r.label, {}),
+                "episodes": len(ms),
+                "successes": k,
+                "success": k / len(ms),
+                "success_low": low,
+                "success_high": high,
+                **{
+                    key: summary[key]
+                    for key in summary
+                    if key.split("_ci")[0]
+                    in ("success_traversal_s", "error", "inference_ms", "return")
+                },
+                "outcomes": summary["outcomes"],
+                "return_iqm": iqm,
+                "return_poi": poi,
+            }
+        )
+    entries.sort(key=lambda e: (-e["success"], e["inference_ms"]))
+    for rank, e in enumerate(entries, 1):
+        e["rank"] = rank
+    return {
+        "protocol": protocol.name,
+        "env_id": protocol.env_id,
+        "env_kwargs": protocol.env_kwargs,
+        "courses": {"train": list(protocol.train), "validation": list(protocol.validation),
+                    "test": list(protocol.test)},
+        "reference": stats["reference"],
+        "rows": entries,
+    }
+
+
+def _interval(d: dict | None, digits: int) -> str:
+    if not d or d.get("low") is None:
+        return "-"
+    point = d.get("iqm", d.get("p"))
+    return f"{point:.{digits}f} [{d['low']:.{digits}f}, {d['high']:.{digits}f}]"
+
+
+def _budget(b: dict) -> str:
+    if not b.get("episodes"):
+        return "none"
+    return f"{b['episodes']} ep, {b['env_steps']} steps, {b['cpu_s'] / 3600:.2f} CPU-h"
+
+
+HEADER = (
+    "| # | selector | trained on | success | traversal s (successes) | error e | "
+    "inference ms/cycle | return | IQM return | P(return > ref) |"
+)
+
+
+def format_board(doc: dict) -> str:
+    lines = [HEADER, "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for e in doc["rows"]:
+        lines.append(
+            f"| {e['rank']} | {e['label']} | {_budget(e['budget'])} | "
+            f"{e['successes']}/{e['episodes']} [{e['success_low']:.2f}, "
+            f"{e['success_high']:.2f}] | "
+            f"{format_cell(e['success_traversal_s'], e['success_traversal_s_ci'], 1)} | "
+            f"{format_cell(e['error'], e['error_ci'], 3)} | "
+            f"{format_cell(e['inference_ms'], e['inference_ms_ci'], 1)} | "
+            f"{format_cell(e['return'], e['return_ci'], 1)} | "
+            f"{_interval(e['return_iqm'], 1)} | {_interval(e['return_poi'], 2)} |"
+        )
+    return "\n".join(lines)
+
+
+CSV_KEYS = (
+    "rank", "label", "spec", "training", "episodes", "successes", "success", "success_low",
+    "success_high", "success_traversal_s", "success_traversal_s_ci", "error", "error_ci",
+    "inference_ms", "inference_ms_ci", "return", "return_ci",
+)
+
+
+def to_csv(doc: dict) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow([*CSV_KEYS, "train_episodes", "train_env_steps", "train_cpu_s", "return_poi"])
+    for e in doc["rows"]:
+        b, poi = e["budget"], e["return_poi"] or {}
+        w.writerow(
+            [e[k] for k in CSV_KEYS]
+            + [b.get("episodes", 0), b.get("env_steps", 0), b.get("cpu_s", 0.0), poi.get("p")]
+        )
+    return buf.getvalue()
+
+
+def write_board(protocol, rows, metas: dict, budgets: dict, out: str, reference: str) -> dict:
+    """``board_doc`` written to OUT as markdown, CSV, JSON and the figure; returns it."""
+    doc = board_doc(protocol, rows, metas, budgets, reference)
+    os.makedirs(out, exist_ok=True)
+    n = len(protocol.test)
+    title = (
+        f"Selector leaderboard, protocol {protocol.name!r}: {protocol.env_id}, {n} test "
+        f"courses (seeds {protocol.test[0]}-{protocol.test[-1]}), one episode each; "
+        f"probability of improvement against {doc['reference']}"
+    )
+    atomic_write_text(os.path.join(out, "leaderboard.md"), f"{title}\n\n{format_board(doc)}\n")
+    atomic_write_text(os.path.join(out, "leaderboard.csv"), to_csv(doc))
+    atomic_write_text(
+        os.path.join(out, "leaderboard.json"), json.dumps(doc, indent=1, default=float) + "\n"
+    )
+    plots.success_inference(doc["rows"], os.path.join(out, "leaderboard.png"))
+    return doc
