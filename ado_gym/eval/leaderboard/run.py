@@ -80,21 +80,27 @@ def record_training(p: Protocol, out: str, **run) -> list[dict]:
 
 
 def fit_board_prior(out: str) -> str:
-    """ADO's prior from the recorded training episodes; returns its path."""
+    """ADO's prior from the recorded training episodes (once: a prior on disk is kept);
+    returns its path."""
     from ado_gym.eval.prior import fit_prior
 
     path = os.path.join(out, "train", "prior.npz")
+    if os.path.exists(path):  # kept: its path and bytes are what the logs were run with
+        return os.path.abspath(path)
     prior, _ = fit_prior([os.path.join(out, "train", "logs")])
     prior.save(path)
     return os.path.abspath(path)
 
 
 def fit_board_supervised(out: str) -> str:
-    """The supervised selector from the recorded training episodes; returns its path."""
+    """The supervised selector from the recorded training episodes (once, as the prior);
+    returns its path."""
     from ado_gym.eval.sweep.files import log_paths
     from ado_gym.policies.supervised import fit_supervised, save_supervised
 
     path = os.path.join(out, "train", "supervised.npz")
+    if os.path.exists(path):  # kept: test logs are reused only for the same file's hash
+        return os.path.abspath(path)
     logs = read_logs(log_paths([os.path.join(out, "train", "logs")]))
     save_supervised(path, fit_supervised(logs))
     return os.path.abspath(path)
