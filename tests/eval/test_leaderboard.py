@@ -106,9 +106,10 @@ def test_tiny_board_end_to_end(tmp_path):
         TEST_SEEDS[:1],
         carried=("ucb1",),
         thresholds=(0.3,),
+        replay_timesteps=300,
     )
     out = str(tmp_path / "board")
-    picks = ["fixed-m1", "supervised", "ucb1-carried"]
+    picks = ["fixed-m1", "supervised", "ucb1-carried", "ppo"]
     doc = leaderboard(tiny, selectors=picks, out=out, workers=1, progress=False)
     for name in ("leaderboard.md", "leaderboard.csv", "leaderboard.json", "leaderboard.png"):
         assert os.path.getsize(os.path.join(out, name)) > 0
@@ -117,7 +118,8 @@ def test_tiny_board_end_to_end(tmp_path):
     assert rows[REFERENCE]["budget"]["episodes"] == 3  # M1, M2, M3 on the one training course
     assert rows["ucb1-carried"]["budget"]["episodes"] == 1
     assert rows["fixed-m1"]["budget"]["episodes"] == 0
-    assert [e["rank"] for e in doc["rows"]] == [1, 2, 3, 4]
+    assert [e["rank"] for e in doc["rows"]] == [1, 2, 3, 4, 5]
+    assert rows["ppo"]["budget"]["replay_steps"] >= 300
     with open(os.path.join(out, "leaderboard.json")) as fh:
         assert json.load(fh)["rows"] == json.loads(json.dumps(doc["rows"], default=float))
     logs = sorted(

@@ -49,6 +49,7 @@ class Protocol:
         carried: bandits trained online with carried state. thresholds: the supervised
             selector's candidate thresholds, tuned on validation.
         eta: ADO's learning rate with the board's prior (the shipped prior's).
+        replay_timesteps: log-replay env steps PPO and DQN train for.
     """
 
     name: str
@@ -60,6 +61,7 @@ class Protocol:
     carried: tuple = CARRIED
     thresholds: tuple = (0.1, 0.2, 0.4)
     eta: float = 0.002
+    replay_timesteps: int = 50_000
 
     def __post_init__(self) -> None:
         for split, seeds, valid in (
@@ -98,6 +100,7 @@ PROTOCOLS = {
         TEST_COURSES[:2],
         carried=("ucb1",),
         thresholds=(0.2, 0.4),
+        replay_timesteps=2_000,
     ),
 }
 
@@ -117,7 +120,8 @@ class Row:
         env_kwargs: settings on top of the protocol's for this row (ADO zero-shot runs
             with ``competence_prior=None``; every other row sees the board's prior).
         training: what the row learned from: ``none``, ``recorded`` (the shared recorded
-            training episodes) or ``online`` (its own training episodes).
+            training episodes), ``replay`` (the log-replay env of those episodes) or
+            ``online`` (its own training episodes).
     """
 
     label: str

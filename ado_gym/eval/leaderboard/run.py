@@ -28,6 +28,8 @@ from ado_gym.eval.leaderboard.protocol import RECORDED, Protocol, Row, get_proto
 from ado_gym.io import atomic_write_bytes, atomic_write_text
 from ado_gym.policies.base import make_selector
 
+#: The Minari id of the recorded training episodes' dataset (under ``train/dataset``).
+DATASET_ID = "ado-gym/leaderboard/train-v0"
 #: The reference row: proactive ADO with the prior fitted on the protocol's training
 #: episodes (probabilities of improvement are against it).
 REFERENCE = "ado-proactive"
@@ -163,6 +165,37 @@ def train_carried(p: Protocol, out: str, prior: str, workers, backend, address) 
     return paths
 
 
+def train_offline(p: Protocol, out: str) -> dict[str, str]:
+    """PPO and DQN (stable-baselines3) trained on the log-replay env of the recorded
+    training episodes (a Minari dataset made from them, ``eval.dataset``); returns
+    {algo: model path}. A model on disk is kept."""
+    from ado_gym.eval.dataset import write_dataset
+    from ado_gym.training.train_selector import TrainConfig, train_selector
+
+    root = os.path.join(out, "train", "dataset")
+    dataset = os.path.join(root, DATASET_ID)
+    if not os.path.exists(dataset):
+        write_dataset([os.path.join(out, "train", "logs")], root, DATASET_ID)
+    paths = {}
+    for algo in ("ppo", "dqn"):
+        folder = os.path.join(out, "train", algo)
+        paths[algo] = os.path.abspath(os.path.join(folder, "model.zip"))
+        if not os.path.exists(paths[algo]):
+            cfg = TrainConfig(
+                algo=algo,
+                env_id="ADOOffroadReplay-v0",
+                env_kwargs={"dataset": os.path.abspath(dataset)},
+                timesteps=p.replay_timesteps,
+                n_envs=1,
+                seed=0,
+                eval_freq=0,  # checkpoints are not chosen on the training data
+                checkpoint_freq=0,
+                progress_bar=False,
+            )
+            train_selector(cfg, folder)
+    return paths
+
+
 # --- tune --------------------------------------------------------------------------------
 
 
@@ -206,7 +239,9 @@ def tune_supervised(p: Protocol, out: str, path: str, prior: str, **run) -> tupl
 # --- the board ---------------------------------------------------------------------------
 
 
-def board_rows(p: Protocol, prior: str, supervised: str, carried: dict) -> list[Row]:
+def board_rows(
+    p: Protocol, prior: str, supervised: str, carried: dict, offline: dict | None = None
+) -> list[Row]:
     """Every row of the board. All rows but zero-shot ADO see the board's prior in their
     observation (the competence ADO computes), so they differ in the selector only."""
     zero = {"competence_prior": None}
@@ -223,6 +258,9 @@ def board_rows(p: Protocol, prior: str, supervised: str, carried: dict) -> list[
         for b, path in carried.items()
     ]
     rows.append(Row("supervised", supervised, training="recorded"))
+    rows += [
+        Row(algo, f"{algo}:{path}", training="replay") for algo, path in (offline or {}).items()
+    ]
     env = {"competence_prior": prior, "eta": p.eta}
     return [Row(r.label, r.spec, {**env, **r.env_kwargs}, r.training) for r in rows]
 
@@ -276,12 +314,19 @@ def leaderboard(
     env = {"competence_prior": prior, "eta": p.eta}
     supervised_path = fit_board_supervised(out)
     carried = train_carried(p, out, prior, workers, backend, address)
+    offline = train_offline(p, out)
     supervised, tuning = tune_supervised(p, out, supervised_path, prior, **run)
-    rows = select_rows(board_rows(p, prior, supervised, carried), selectors, env)
+    rows = select_rows(board_rows(p, prior, supervised, carried, offline), selectors, env)
     jobs = _jobs(p, os.path.join(out, "test"), "test", p.test, rows)
     metas = _run(jobs, _labels(jobs, rows), **run)
     budgets = training_budgets(rows, out, recorded, tuning)
     return write_board(p, rows, metas, budgets, out, REFERENCE)
+
+
+def replay_steps(out: str, algo: str) -> int:
+    """Log-replay env steps an offline selector trained for (its ``config.json``)."""
+    with open(os.path.join(out, "train", algo, "config.json")) as fh:
+        return int(json.load(fh)["timesteps"])
 
 
 def training_budgets(rows, out: str, recorded: list[dict], tuning: dict) -> dict[str, dict]:
@@ -289,8 +334,10 @@ def training_budgets(rows, out: str, recorded: list[dict], tuning: dict) -> dict
     shared = cost(recorded)
     budgets = {}
     for r in rows:
-        if r.training == "recorded":
+        if r.training in ("recorded", "replay"):
             b = dict(shared)
+            if r.training == "replay":
+                b["replay_steps"] = replay_steps(out, r.label)
             if r.label == "supervised":
                 b["tuning"] = tuning
         elif r.training == "online":
