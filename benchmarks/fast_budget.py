@@ -1,6 +1,6 @@
 """The fast ids' planner budget: the cheapest MPPI size at which M3 still gets through.
 
-Run: ``python benchmarks/fast_budget.py [--budgets 256x20 500x20 500x30 1000x30]
+Run: ``python benchmarks/fast_budget.py [--budgets 256x30 500x20 500x30]
 [--seeds 100 101 102 103 104] [--out runs/fast_budget.json]``.
 
 For each budget K x H, drives fixed M1 and fixed M3 on ``ADOOffroadFast-v0`` (the
@@ -11,7 +11,7 @@ there as on ``ADOOffroad-v0``: M3 through and M1 stranded. The default seeds (10
 are tuning seeds, not the seeds of any reported table (Table I uses 0-9).
 
 ``MPPIConfig.fast`` is the cheapest budget of this sweep where M3 gets through on at
-least 4 of 5 seeds and M1 on none (docs/environments.md, "The fast ids").
+least 4 of 5 seeds and M1 on none (docs/env.md, "The fast ids' planner").
 """
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ def run(k: int, h: int, spec: str, seeds) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--budgets", nargs="+", default=["256x20", "500x20", "500x30", "1000x30"])
+    parser.add_argument("--budgets", nargs="+", default=["256x30", "500x20", "500x30"])
     parser.add_argument("--selectors", nargs="+", default=["fixed-m3", "fixed-m1"])
     parser.add_argument("--seeds", nargs="+", type=int, default=[100, 101, 102, 103, 104])
     parser.add_argument("--out", default=None, help="JSON file of the rows")

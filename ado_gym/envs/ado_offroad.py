@@ -138,8 +138,8 @@ class ADOOffroadEnv(gym.Env):
 
     ``gym.make(id, **kwargs)`` takes the fields of ``envs.config.EnvConfig`` (each
     documented there): ``course``, ``course_split``, ``course_seed``, ``planner``
-    (``paper``: K = 2000, H = 30; ``fast``), ``models`` (the library: registered names or
-    entry points of your own, docs/plugins.md), ``budgets`` (the joint action's [K, H]
+    (``paper``: K = 2000, H = 30; ``fast``: K = 500, H = 30; ``lite``: K = 256, H = 20),
+    ``models`` (the library: registered names or entry points of your own, docs/plugins.md), ``budgets`` (the joint action's [K, H]
     pairs, or ``"default"``), ``decision_every``, ``latency`` (``jetson``, ``measured``,
     ``zero``, ``profile:PATH``), ``speed_limit_gain``, ``perception`` (``camera`` or
     ``privileged``), ``eta``, ``inactive_every``, ``window``, ``lam``, ``lookahead``,
@@ -169,8 +169,11 @@ class ADOOffroadEnv(gym.Env):
       ``ADOOffroadProcedural-v0`` a ``hazards`` course drawn from a frozen seed split
       (``course_split``: train, validation, test); both start ADO from the shipped
       competence prior ``hazards-train`` at ``eta`` = 0.002 (``competence_prior=None``:
-      zero-shot). ``ADOOffroadFast-v0`` is the proving ground with the fast planner,
-      privileged perception and a decision every 10 cycles, for training selectors;
+      zero-shot). ``ADOOffroadFast-v0`` is the proving ground with the fast planner
+      (K = 500, H = 30: the cheapest budget at which M3 still gets through and M1 is
+      still stranded), privileged perception and a decision every 10 cycles, for
+      training selectors (it has no competence prior: the shipped one is fitted on the
+      camera's terrain clusters);
       ``ADOOffroadJoint-v0`` and ``ADOOffroadJointFast-v0`` make the action (model, MPPI
       budget). Every id starts within ``start_jitter`` = 5 cm of the course start.
     """

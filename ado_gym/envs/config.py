@@ -107,7 +107,8 @@ class EnvConfig:
 
     Attributes:
         course: course name (``ado-gym courses``); ``procedural`` draws a new one per reset.
-        planner: MPPI preset, ``paper`` (K=2000, H=30) or ``fast``.
+        planner: MPPI preset, ``paper`` (K=2000, H=30), ``fast`` (K=500, H=30, the fast ids')
+            or ``lite`` (K=256, H=20, plumbing only: every model strands on the proving ground).
         models: the library, in action order: model specs, a registered name (``M1``,
             ``M2``, ``M3``) or an entry point of your own (``my_pkg.models:MyModel``,
             docs/plugins.md); at least 2.

@@ -76,11 +76,21 @@ class MPPIConfig:
 
     @classmethod
     def fast(cls, **overrides) -> MPPIConfig:
-        """Small enough to train selectors on 2 CPU cores: K = 256, H = 20 (3 s), 50 Hz."""
+        """The fast ids' planner: K = 500, H = 30 (4.5 s), 50 Hz. The cheapest budget of
+        ``benchmarks/fast_budget.py`` at which M3 still gets through the proving ground
+        (5 of 5 tuning seeds; at K = 500, H = 20 and at K = 256, H = 30 it is stranded), so a
+        selector trained there meets the same consequences as on the paper's planner."""
+        return cls(**{"samples": 500, "horizon": 30, **overrides})
+
+    @classmethod
+    def lite(cls, **overrides) -> MPPIConfig:
+        """Plumbing only: K = 256, H = 20 (3 s). Too short a horizon for M3 to foresee the
+        stall in a bunker, so every model is stranded on the proving ground; for tests and
+        smoke runs that exercise the code, not the benchmark."""
         return cls(**{"samples": 256, "horizon": 20, **overrides})
 
 
-PRESETS = {"paper": MPPIConfig.paper, "fast": MPPIConfig.fast}
+PRESETS = {"paper": MPPIConfig.paper, "fast": MPPIConfig.fast, "lite": MPPIConfig.lite}
 
 
 #: The joint action's default budgets, (K, H), cheapest K first within each horizon; the
