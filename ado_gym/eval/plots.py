@@ -294,8 +294,14 @@ def success_inference(points: list[dict], path: str) -> None:
         yerr = [[y - p["success_low"]], [p["success_high"] - y]]
         xerr = [[np.nan_to_num(p["inference_ms_ci"])]] * 2
         ax.errorbar(
-            [p["inference_ms"]], [y], xerr=xerr, yerr=yerr, fmt="o", capsize=3,
-            color=cmap(i % 20), label=p["label"],
+            [p["inference_ms"]],
+            [y],
+            xerr=xerr,
+            yerr=yerr,
+            fmt="o",
+            capsize=3,
+            color=cmap(i % 20),
+            label=p["label"],
         )
     ax.set_xlabel("inference time per cycle, ms")
     ax.set_ylabel("success rate on the test courses")

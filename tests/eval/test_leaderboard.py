@@ -122,9 +122,7 @@ def test_tiny_board_end_to_end(tmp_path):
     assert rows["ppo"]["budget"]["replay_steps"] >= 300
     with open(os.path.join(out, "leaderboard.json")) as fh:
         assert json.load(fh)["rows"] == json.loads(json.dumps(doc["rows"], default=float))
-    logs = sorted(
-        os.path.join(d, f) for d, _, fs in os.walk(out) for f in fs if f.endswith(".npz")
-    )
+    logs = sorted(os.path.join(d, f) for d, _, fs in os.walk(out) for f in fs if f.endswith(".npz"))
     stamps = {p: os.stat(p).st_mtime_ns for p in logs if "/logs/" in p}
     again = leaderboard(tiny, selectors=picks, out=out, workers=1, progress=False)
     assert {p: os.stat(p).st_mtime_ns for p in stamps} == stamps

@@ -50,6 +50,8 @@ class Protocol:
             selector's candidate thresholds, tuned on validation.
         eta: ADO's learning rate with the board's prior (the shipped prior's).
         replay_timesteps: log-replay env steps PPO and DQN train for.
+        curve_sizes: recorded training episodes the learning curves fit to
+            (``eval.leaderboard.curves``).
     """
 
     name: str
@@ -62,6 +64,7 @@ class Protocol:
     thresholds: tuple = (0.1, 0.2, 0.4)
     eta: float = 0.002
     replay_timesteps: int = 50_000
+    curve_sizes: tuple = (1, 3, 8, 24)
 
     def __post_init__(self) -> None:
         for split, seeds, valid in (
@@ -101,6 +104,7 @@ PROTOCOLS = {
         carried=("ucb1",),
         thresholds=(0.2, 0.4),
         replay_timesteps=2_000,
+        curve_sizes=(1, 3),
     ),
 }
 

@@ -23,7 +23,8 @@ import time
 
 from ado_gym.backends import check_backend, run_tasks
 from ado_gym.errors import ConfigError
-from ado_gym.eval.batch import Job, holds_out_lock, read_logs, run_jobs, selector_slug
+from ado_gym.eval.batch import holds_out_lock, read_logs
+from ado_gym.eval.leaderboard.jobs import cost, phase_jobs, row_labels, run_phase
 from ado_gym.eval.leaderboard.protocol import RECORDED, Protocol, Row, get_protocol
 from ado_gym.io import atomic_write_bytes, atomic_write_text
 from ado_gym.policies.base import make_selector
@@ -35,41 +36,6 @@ DATASET_ID = "ado-gym/leaderboard/train-v0"
 REFERENCE = "ado-proactive"
 
 
-def _jobs(p: Protocol, out: str, split: str, courses, rows) -> list[Job]:
-    """One job per row x course, course-major (an interrupted phase covers every row on
-    the first courses). The episode seed is the course seed."""
-    jobs = []
-    for c in courses:
-        for row in rows:
-            kwargs = {**p.course_kwargs(split, c), **row.env_kwargs}
-            path = os.path.join(out, "logs", selector_slug(row.label), f"seed_{int(c):03d}.npz")
-            jobs.append(Job(p.env_id, json.dumps(kwargs, sort_keys=True), row.spec, int(c), path))
-    return jobs
-
-
-def _run(jobs, label_of, workers, backend, address, progress) -> dict[str, list[dict]]:
-    """Run (or reuse) the jobs; returns {row label: metas}."""
-    metas = run_jobs(jobs, workers=workers, progress=progress, backend=backend, address=address)
-    out: dict[str, list[dict]] = {}
-    for job, meta in zip(jobs, metas, strict=True):
-        out.setdefault(label_of[job.path], []).append(meta)
-    return out
-
-
-def _labels(jobs, rows) -> dict[str, str]:
-    per_folder = {selector_slug(r.label): r.label for r in rows}
-    return {j.path: per_folder[os.path.basename(os.path.dirname(j.path))] for j in jobs}
-
-
-def cost(metas: list[dict]) -> dict:
-    """Episodes, env steps and CPU seconds (each episode's wall time on one core)."""
-    return {
-        "episodes": len(metas),
-        "env_steps": int(sum(m["metrics"].get("decisions", 0) for m in metas)),
-        "cpu_s": float(sum(m.get("wall_s", 0.0) for m in metas)),
-    }
-
-
 # --- train -------------------------------------------------------------------------------
 
 
@@ -77,8 +43,8 @@ def record_training(p: Protocol, out: str, **run) -> list[dict]:
     """Fixed M1, M2 and M3 on every training course, without a prior; returns the metas."""
     rows = [Row(s, s, {"competence_prior": None}) for s in RECORDED]
     folder = os.path.join(out, "train")
-    jobs = _jobs(p, folder, "train", p.train, rows)
-    return [m for ms in _run(jobs, _labels(jobs, rows), **run).values() for m in ms]
+    jobs = phase_jobs(p, folder, "train", p.train, rows)
+    return [m for ms in run_phase(jobs, row_labels(jobs, rows), **run).values() for m in ms]
 
 
 def fit_board_prior(out: str) -> str:
@@ -211,21 +177,23 @@ def best(candidates: dict[str, list[dict]]) -> str:
     return min(candidates, key=key)
 
 
-def tune_supervised(p: Protocol, out: str, path: str, prior: str, **run) -> tuple[str, dict]:
+def tune_supervised(p: Protocol, out: str, path: str, prior: str, **run) -> tuple[str, float, dict]:
     """The supervised selector's threshold chosen on the validation courses; returns the
-    chosen spec and the candidates' tuning cost."""
+    chosen spec, its threshold and the candidates' tuning cost."""
     env = {"competence_prior": prior, "eta": p.eta}
     rows = [
         Row(f"supervised-t{t:g}", f"supervised:path={path},threshold={t:g}", env)
         for t in p.thresholds
     ]
-    jobs = _jobs(p, os.path.join(out, "tune"), "validation", p.validation, rows)
-    by_label = _run(jobs, _labels(jobs, rows), **run)
+    jobs = phase_jobs(p, os.path.join(out, "tune"), "validation", p.validation, rows)
+    by_label = run_phase(jobs, row_labels(jobs, rows), **run)
     chosen = best(by_label)
-    spec = next(r.spec for r in rows if r.label == chosen)
+    threshold = p.thresholds[[r.label for r in rows].index(chosen)]
+    spec = rows[p.thresholds.index(threshold)].spec
     choices = {
         "supervised": {
             "chosen": spec,
+            "threshold": threshold,
             "validation_successes": {
                 label: sum(bool(m["metrics"]["success"]) for m in ms)
                 for label, ms in by_label.items()
@@ -233,7 +201,7 @@ def tune_supervised(p: Protocol, out: str, path: str, prior: str, **run) -> tupl
         }
     }
     atomic_write_text(os.path.join(out, "tune", "choices.json"), json.dumps(choices, indent=1))
-    return spec, cost([m for ms in by_label.values() for m in ms])
+    return spec, threshold, cost([m for ms in by_label.values() for m in ms])
 
 
 # --- the board ---------------------------------------------------------------------------
@@ -293,6 +261,7 @@ def leaderboard(
     backend: str = "local",
     address: str | None = None,
     progress: bool = True,
+    curves: bool = False,
 ) -> dict:
     """Run (or resume) the protocol's phases and write the table; returns its JSON doc.
 
@@ -301,6 +270,8 @@ def leaderboard(
         selectors: the rows to run: board labels (``board_rows``) or any selector spec,
             plug-ins included; None runs every board row.
         backend, address: where the episodes run (``backends.run_tasks``).
+        curves: also the learning curves on the validation courses
+            (``eval.leaderboard.curves``, written to ``OUT/curves/``).
     """
     from ado_gym.eval.leaderboard.table import write_board
 
@@ -315,10 +286,14 @@ def leaderboard(
     supervised_path = fit_board_supervised(out)
     carried = train_carried(p, out, prior, workers, backend, address)
     offline = train_offline(p, out)
-    supervised, tuning = tune_supervised(p, out, supervised_path, prior, **run)
+    supervised, threshold, tuning = tune_supervised(p, out, supervised_path, prior, **run)
+    if curves:
+        from ado_gym.eval.leaderboard.curves import learning_curves
+
+        learning_curves(p, out, threshold, **run)
     rows = select_rows(board_rows(p, prior, supervised, carried, offline), selectors, env)
-    jobs = _jobs(p, os.path.join(out, "test"), "test", p.test, rows)
-    metas = _run(jobs, _labels(jobs, rows), **run)
+    jobs = phase_jobs(p, os.path.join(out, "test"), "test", p.test, rows)
+    metas = run_phase(jobs, row_labels(jobs, rows), **run)
     budgets = training_budgets(rows, out, recorded, tuning)
     return write_board(p, rows, metas, budgets, out, REFERENCE)
 

@@ -86,8 +86,11 @@ def board_doc(protocol, rows, metas: dict, budgets: dict, reference: str) -> dic
         "protocol": protocol.name,
         "env_id": protocol.env_id,
         "env_kwargs": protocol.env_kwargs,
-        "courses": {"train": list(protocol.train), "validation": list(protocol.validation),
-                    "test": list(protocol.test)},
+        "courses": {
+            "train": list(protocol.train),
+            "validation": list(protocol.validation),
+            "test": list(protocol.test),
+        },
         "reference": stats["reference"],
         "rows": entries,
     }
@@ -129,9 +132,23 @@ def format_board(doc: dict) -> str:
 
 
 CSV_KEYS = (
-    "rank", "label", "spec", "training", "episodes", "successes", "success", "success_low",
-    "success_high", "success_traversal_s", "success_traversal_s_ci", "error", "error_ci",
-    "inference_ms", "inference_ms_ci", "return", "return_ci",
+    "rank",
+    "label",
+    "spec",
+    "training",
+    "episodes",
+    "successes",
+    "success",
+    "success_low",
+    "success_high",
+    "success_traversal_s",
+    "success_traversal_s_ci",
+    "error",
+    "error_ci",
+    "inference_ms",
+    "inference_ms_ci",
+    "return",
+    "return_ci",
 )
 
 
