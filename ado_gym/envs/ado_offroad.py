@@ -142,8 +142,8 @@ class ADOOffroadEnv(gym.Env):
     ``models`` (the library: registered names or entry points of your own, docs/plugins.md),
     ``budgets`` (the joint action's [K, H] pairs, or ``"default"``), ``decision_every``,
     ``latency`` (``jetson``, ``measured``, ``zero``, ``profile:PATH``), ``speed_limit_gain``,
-    ``perception`` (``camera`` or ``privileged``), ``eta``, ``inactive_every``, ``window``, ``lam``, ``lookahead``,
-    ``max_seconds``, ``stuck_seconds``, ``start_jitter``, ``competence_prior`` (a path, a
+    ``perception`` (``camera`` or ``privileged``), ``eta``, ``inactive_every``, ``window``,
+    ``lam``, ``lookahead``, ``max_seconds``, ``stuck_seconds``, ``start_jitter``, ``competence_prior`` (a path, a
     shipped prior's name, or None for zero-shot ADO), ``save_competence``,
     ``counterfactuals``, ``image_obs`` and ``reward`` (a dict of ``RewardConfig``
     weights). A registered id fixes some of them (``ado_gym.ENV_SPECS``); kwargs override
