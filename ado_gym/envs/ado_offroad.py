@@ -136,18 +136,18 @@ class ADOOffroadEnv(gym.Env):
 
     ## Arguments
 
-    ``gym.make(id, **kwargs)`` takes the fields of ``envs.config.EnvConfig`` (each
-    documented there): ``course``, ``course_split``, ``course_seed``, ``planner``
-    (``paper``: K = 2000, H = 30; ``fast``: K = 500, H = 30; ``lite``: K = 256, H = 20),
-    ``models`` (the library: registered names or entry points of your own, docs/plugins.md),
-    ``budgets`` (the joint action's [K, H] pairs, or ``"default"``), ``decision_every``,
-    ``latency`` (``jetson``, ``measured``, ``zero``, ``profile:PATH``), ``speed_limit_gain``,
-    ``perception`` (``camera`` or ``privileged``), ``eta``, ``inactive_every``, ``window``,
-    ``lam``, ``lookahead``, ``max_seconds``, ``stuck_seconds``, ``start_jitter``, ``competence_prior`` (a path, a
-    shipped prior's name, or None for zero-shot ADO), ``save_competence``,
-    ``counterfactuals``, ``image_obs`` and ``reward`` (a dict of ``RewardConfig``
-    weights). A registered id fixes some of them (``ado_gym.ENV_SPECS``); kwargs override
-    those. Unknown keys and bad values raise an error naming the key.
+    ``gym.make(id, **kwargs)`` takes the fields of ``envs.config.EnvConfig`` (each documented
+    there): ``course``, ``course_split``, ``course_seed``, ``planner`` (``paper``: K = 2000, H =
+    30; ``fast``: K = 500, H = 30; ``lite``: K = 256, H = 20), ``models`` (the library:
+    registered names or entry points of your own, docs/plugins.md), ``budgets`` (the joint
+    action's [K, H] pairs, or ``"default"``), ``decision_every``, ``latency`` (``jetson``,
+    ``measured``, ``zero``, ``profile:PATH``), ``speed_limit_gain``, ``perception`` (``camera``
+    or ``privileged``), ``eta``, ``inactive_every``, ``window``, ``lam``, ``lookahead``,
+    ``max_seconds``, ``stuck_seconds``, ``start_jitter``, ``competence_prior`` (a path, a
+    shipped prior's name, or None for zero-shot ADO), ``save_competence``, ``counterfactuals``,
+    ``image_obs`` and ``reward`` (a dict of ``RewardConfig`` weights). A registered id fixes
+    some of them (``ado_gym.ENV_SPECS``); kwargs override those. Unknown keys and bad values
+    raise an error naming the key.
     ``render_mode="rgb_array"`` draws the course top-down with the driven path coloured by
     model and the current plan.
 
