@@ -41,7 +41,7 @@ def test_course_kwargs_name_split_and_seed():
     p = PROTOCOLS["smoke"]
     kw = p.course_kwargs("test", p.test[0])
     assert kw["course_split"] == "test" and kw["course_seed"] == p.test[0]
-    assert kw["planner"] == "fast"
+    assert kw["planner"] == "lite"
 
 
 def test_wilson_interval_matches_hand_values():
@@ -100,7 +100,7 @@ def test_tiny_board_end_to_end(tmp_path):
     tiny = Protocol(
         "tiny",
         "ADOOffroadProcedural-v0",
-        {"planner": "fast", "perception": "privileged", "max_seconds": 6.0},
+        {"planner": "lite", "perception": "privileged", "max_seconds": 6.0},
         TRAIN_SEEDS[:1],
         VALIDATION_SEEDS[:1],
         TEST_SEEDS[:1],

@@ -92,15 +92,16 @@ PROTOCOLS = {
         VALIDATION_COURSES,
         TEST_COURSES,
     ),
-    # The same phases on a few courses with the fast planner and privileged perception,
-    # 40 s at most per episode: minutes, not hours.
+    # The same code on one course per phase with the lite planner and privileged
+    # perception, 20 s at most per episode: it checks a set-up in minutes, and its
+    # numbers say nothing about the selectors (the lite planner strands every model).
     "smoke": Protocol(
         "smoke",
         "ADOOffroadProcedural-v0",
-        {"planner": "fast", "perception": "privileged", "max_seconds": 40.0},
+        {"planner": "lite", "perception": "privileged", "max_seconds": 20.0},
         TRAIN_SEEDS[:1],
         VALIDATION_SEEDS[:1],
-        TEST_COURSES[:2],
+        TEST_COURSES[:1],
         carried=("ucb1",),
         thresholds=(0.2, 0.4),
         replay_timesteps=2_000,
