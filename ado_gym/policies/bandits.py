@@ -9,7 +9,8 @@ episode). The number of models n is taken from ``obs["active_model"]`` on the fi
 - ``RandomSelector``: uniform over the models.
 - ``EpsilonGreedySelector``, ``UCB1Selector``, ``ThompsonSelector``: classic bandits on
   the env reward of the chosen model (bandit feedback: one arm per step).
-- ``LinUCBSelector``: disjoint LinUCB with the terrain responsibilities as context.
+- ``LinUCBSelector``: disjoint LinUCB with the terrain responsibilities as context;
+  ``LinUCBAheadSelector`` adds the terrain ahead to it.
 - ``HedgeSelector``: full information, learns from every model's counterfactual error.
 - ``WindowOracleSelector``: the closed-loop "hindsight of the last window" oracle.
 """
@@ -285,6 +286,23 @@ class LinUCBSelector(_ArmSelector):
         Ax = A_inv @ x
         self.A_inv[action] = A_inv - np.outer(Ax, Ax) / (1.0 + x @ Ax)
         self.b[action] += float(reward) * x
+
+
+class LinUCBAheadSelector(LinUCBSelector):
+    """LinUCB on the terrain ahead: context x = [terrain_ahead, terrain_now, 1].
+
+    ``terrain_ahead`` is P(k | xi) along the plan, so each arm's linear reward model can
+    tell the terrain the robot is about to meet from the one under it and switch before
+    the hazard rather than on it. Same parameters as ``LinUCBSelector``.
+    """
+
+    name = "linucb-ahead"
+
+    @staticmethod
+    def context(obs: dict) -> np.ndarray:
+        """x = [P(k | xi) ahead..., P(k | xi) at the robot..., 1]."""
+        ahead = np.asarray(obs["terrain_ahead"], dtype=np.float64).ravel()
+        return np.concatenate([ahead, LinUCBSelector.context(obs)])
 
 
 class HedgeSelector(_ArmSelector):

@@ -104,8 +104,13 @@ SELECTORS: dict[str, SelectorEntry] = {
     "ucb1": SelectorEntry(f"{_BANDITS}:UCB1Selector"),
     "thompson": SelectorEntry(f"{_BANDITS}:ThompsonSelector"),
     "linucb": SelectorEntry(f"{_BANDITS}:LinUCBSelector"),
+    "linucb-ahead": SelectorEntry(f"{_BANDITS}:LinUCBAheadSelector"),
     "hedge": SelectorEntry(f"{_BANDITS}:HedgeSelector"),
     "oracle": SelectorEntry(f"{_BANDITS}:WindowOracleSelector"),
+    "carried": SelectorEntry("ado_gym.policies.carried:CarriedSelector"),
+    "supervised": SelectorEntry(
+        "ado_gym.policies.supervised:SupervisedSelector", positional="path"
+    ),
     "ppo": _sb3("ppo"),
     "dqn": _sb3("dqn"),
 }
