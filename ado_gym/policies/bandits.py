@@ -301,6 +301,8 @@ class LinUCBAheadSelector(LinUCBSelector):
     @staticmethod
     def context(obs: dict) -> np.ndarray:
         """x = [P(k | xi) ahead..., P(k | xi) at the robot..., 1]."""
+        if "terrain_ahead" not in obs:
+            raise ConfigError("linucb-ahead: the observation has no 'terrain_ahead'")
         ahead = np.asarray(obs["terrain_ahead"], dtype=np.float64).ravel()
         return np.concatenate([ahead, LinUCBSelector.context(obs)])
 
