@@ -81,7 +81,13 @@ def stranding_labels(arrays: dict, meta: dict, horizon_s: float) -> np.ndarray:
     from ado_gym.envs.ado_offroad import FAILURES  # the env module is heavy; only here
 
     time_s = np.asarray(arrays["time_s"], np.float64)
-    if meta["metrics"]["outcome"] not in FAILURES or len(time_s) == 0:
+    outcome = (meta.get("metrics") or {}).get("outcome")
+    if not isinstance(outcome, str):
+        raise ConfigError(
+            f"fit_supervised: the log of {meta.get('selector')!r} seed {meta.get('seed')} "
+            "has no metrics.outcome; give logs of eval.batch.read_logs"
+        )
+    if outcome not in FAILURES or len(time_s) == 0:
         return np.zeros(len(time_s), np.int64)
     start = float(np.asarray(arrays.get("start_time_s", 0.0)))
     decided = np.concatenate([[start], time_s[:-1]])

@@ -169,6 +169,8 @@ def test_bad_fits_are_refused():
     other[0]["terrain_now"] = other[0]["terrain_now"][:, :4]
     with pytest.raises(ConfigError, match="K = 4, the first log"):
         fit_supervised(logs + [other])
+    with pytest.raises(ConfigError, match="has no metrics.outcome"):
+        fit_supervised(logs + [(fake_log(0, [0] * 5, "stuck", 0)[0], {"selector": "x"})])
     with pytest.raises(ConfigError, match="no logs"):
         fit_supervised([])
     with pytest.raises(ConfigError, match="horizon_s must be a number in \\(0, inf\\)"):
