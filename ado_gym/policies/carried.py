@@ -66,9 +66,10 @@ class CarriedSelector:
     resets only reseed its rng, so counts, sums and weights accumulate over episodes.
 
     Args:
-        inner: spec of the wrapped bandit, one of ``CARRIABLE`` with its parameters in
-            Python (``"ucb1:c=2"``); a spec string names only the bare bandit
-            (``carried:inner=thompson``), as its commas separate the carried parameters.
+        inner: spec of the wrapped bandit, one of ``CARRIABLE`` and its parameters
+            (``"thompson:prior_var=2,noise_var=3"``). Within a ``carried:`` spec the inner
+            takes at most one (``carried:inner=ucb1:c=2,learn=0``): commas separate the
+            carried selector's own parameters.
         state: a file written by ``save_state`` to start from; refused if it was saved
             for another inner bandit or other parameters.
         learn: 1 to keep learning in ``update``, 0 to freeze the statistics.

@@ -206,5 +206,9 @@ def test_name_passes_through_and_spec_parameters_reach_the_inner():
     sel = CarriedSelector("ucb1:c=2", name="mine")
     assert sel.name == "mine" and sel.inner.c == 2.0
     assert make_selector("carried:inner=thompson").name == "carried-thompson"
+    one = make_selector("carried:inner=ucb1:c=3,learn=0")
+    assert one.inner.c == 3.0 and not one.learn
+    two = CarriedSelector("thompson:prior_var=2,noise_var=3")
+    assert (two.inner.prior_var, two.inner.noise_var) == (2.0, 3.0)
     assert isinstance(make_selector("carried"), CarriedSelector)
     assert issubclass(ConfigError, AdoGymError)
