@@ -3,8 +3,9 @@
 ``fit_supervised`` reads fixed-model episodes (each drove one model from start to end) and
 labels every decision step of model k's episode 1, "strands", when the episode ended in a
 failure (stuck, rollover, off the map) and the decision lies within ``horizon_s`` of the
-end, else 0. One logistic regression per model then gives P(model k strands within
-``horizon_s`` | features), with features
+failure, else 0; a stuck episode's failure is the onset of its stall, whose decisions are
+left out (``stranding_labels`` says why). One logistic regression per model then gives
+P(model k strands within ``horizon_s`` | features), with features
 
     x = [terrain_ahead (K), terrain_now (K), speed (m/s)]   (d = 2K + 1)
 
@@ -43,6 +44,9 @@ __all__ = [
 
 #: The layout ``save_supervised`` writes (``format``).
 SUPERVISED_FORMAT = 1
+#: Progress (m) below which the env counts a stretch of driving as no progress (its
+#: ``stuck`` rule: less than 0.2 m in ``stuck_seconds``).
+STALL_M = 0.2
 #: Column of the speed (m/s) in the ``vehicle`` observation.
 SPEED = VEHICLE_FIELDS.index("speed_mps")
 #: Arrays of a fitted selector: coef (n, d), intercept (n,), features (d,), models (n,),
@@ -70,13 +74,21 @@ def features(terrain_ahead, terrain_now, vehicle) -> np.ndarray:
     return np.concatenate([ahead, now, speed], axis=1)
 
 
-def stranding_labels(arrays: dict, meta: dict, horizon_s: float) -> np.ndarray:
-    """(T,) int labels of one episode's decisions: 1 where the episode ended in a failure
-    and the decision was taken within ``horizon_s`` (s) of the end, else 0.
+def stranding_labels(arrays: dict, meta: dict, horizon_s: float, onset: bool = True) -> np.ndarray:
+    """(T,) labels of one episode's decisions: 1 where the episode ended in a failure and
+    the decision was taken within ``horizon_s`` (s) of the failure, 0 where not, and -1
+    (not a training row) for the decisions of a stall.
 
     A decision is taken at the start of its step: at ``start_time_s`` for the first, at the
-    previous step's ``time_s`` for the others (``time_s`` is recorded after each step); the
-    end is the last ``time_s``.
+    previous step's ``time_s`` for the others (``time_s`` is recorded after each step).
+    The failure is at the last ``time_s`` (``onset=False``, and always for rollover and
+    off the map). With ``onset``, a ``stuck`` episode's failure is the stall's onset
+    instead: the end of the first step after which the robot gains less than
+    ``STALL_M`` more progress. The env declares stuck only after ``stuck_seconds``
+    (10 s by default) without progress, longer than a usual horizon, so measured from the
+    end every positive label would be a decision of the robot already at rest, and the
+    fit would learn "slow strands" rather than where each model strands. The stall's
+    decisions are labelled -1 then: they show no choice that could still get through.
     """
     from ado_gym.envs.ado_offroad import FAILURES  # the env module is heavy; only here
 
@@ -91,7 +103,13 @@ def stranding_labels(arrays: dict, meta: dict, horizon_s: float) -> np.ndarray:
         return np.zeros(len(time_s), np.int64)
     start = float(np.asarray(arrays.get("start_time_s", 0.0)))
     decided = np.concatenate([[start], time_s[:-1]])
-    return (time_s[-1] - decided <= horizon_s).astype(np.int64)
+    last = len(time_s) - 1  # the step the failure ends
+    if onset and outcome == "stuck":
+        progress = np.asarray(arrays["progress_m"], np.float64)
+        last = int(np.argmax(progress >= progress[-1] - STALL_M))
+    labels = (time_s[last] - decided <= horizon_s).astype(np.int64)
+    labels[last + 1 :] = -1
+    return labels
 
 
 def _episode_model(arrays: dict, meta: dict) -> int:
@@ -106,21 +124,24 @@ def _episode_model(arrays: dict, meta: dict) -> int:
 
 
 def fit_supervised(
-    logs, horizon_s: float = 5.0, seed: int = 0, C: float = 1.0
+    logs, horizon_s: float = 5.0, seed: int = 0, C: float = 1.0, onset: bool = True
 ) -> dict[str, np.ndarray]:
     """Fit one logistic regression of P(strands within ``horizon_s``) per model.
 
     Args:
         logs: (arrays, meta) pairs of ``eval.batch.read_logs``, each a fixed-model
             episode; every model of the library needs at least one.
-        horizon_s: how close to a failure's end (s) a decision counts as stranding, > 0.
+        horizon_s: how close to a failure (s) a decision counts as stranding, > 0.
         seed: ``random_state`` of each regression.
         C: inverse L2 regularisation of scikit-learn's ``LogisticRegression``, > 0.
+        onset: measure a stuck episode's horizon back from the stall's onset and leave
+            the stall out (``stranding_labels``); False: from the episode's end, every
+            decision a row.
 
     Returns:
         ``coef`` (n, d), ``intercept`` (n,), ``features`` (d,) names, ``models`` (n,)
-        names, ``positives`` / ``negatives`` / ``episodes`` (n,) counts, ``horizon_s`` and
-        ``seed`` (0-d): plain arrays, as ``save_supervised`` writes them.
+        names, ``positives`` / ``negatives`` / ``episodes`` (n,) counts, ``horizon_s``,
+        ``seed`` and ``onset`` (0-d): plain arrays, as ``save_supervised`` writes them.
 
     Raises:
         ConfigError: no logs, a log that switched models, logs of different libraries or
@@ -148,10 +169,10 @@ def fit_supervised(
         if len(arrays["action"]) == 0:
             continue
         model = _episode_model(arrays, meta)
-        rows[model].append(
-            features(arrays["terrain_ahead"], arrays["terrain_now"], arrays["vehicle"])
-        )
-        labels[model].append(stranding_labels(arrays, meta, horizon_s))
+        y = stranding_labels(arrays, meta, horizon_s, onset)
+        x = features(arrays["terrain_ahead"], arrays["terrain_now"], arrays["vehicle"])
+        rows[model].append(x[y >= 0])
+        labels[model].append(y[y >= 0])
     unseen = [m for m, r in zip(models, rows, strict=True) if not r]
     if unseen:
         raise ConfigError(
@@ -181,6 +202,7 @@ def fit_supervised(
         "episodes": np.asarray([len(r) for r in rows], np.int64),
         "horizon_s": np.asarray(horizon_s),
         "seed": np.asarray(seed, np.int64),
+        "onset": np.asarray(bool(onset)),
     }
 
 

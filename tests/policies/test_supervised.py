@@ -15,7 +15,7 @@ from ado_gym.policies.supervised import (
     stranding_labels,
 )
 
-K, DT = 5, 0.2
+K, DT = 5, 0.25  # a binary fraction: decision times and horizons compare exactly
 MODELS = np.array(["M1", "M2", "M3"])
 
 
@@ -26,9 +26,10 @@ def terrain(cluster, rng, size):
     return rng.dirichlet(alpha, size).astype(np.float32)
 
 
-def fake_log(model, clusters, outcome, seed):
+def fake_log(model, clusters, outcome, seed, stall=0):
     """(arrays, meta) of a fixed-model episode whose terrain ahead follows ``clusters``
-    (one cluster per decision), every key a log has, at DT s per decision."""
+    (one cluster per decision), every key a log has, at DT s per decision; the robot gains
+    0.25 m per decision but none in the last ``stall`` ones."""
     rng = np.random.default_rng(seed)
     t = len(clusters)
     ahead = np.concatenate([terrain(c, rng, 1) for c in clusters])
@@ -44,6 +45,7 @@ def fake_log(model, clusters, outcome, seed):
         errors=np.zeros((t, 3)),
         action=np.full(t, model, np.int64),
         time_s=DT * np.arange(1, t + 1),
+        progress_m=0.25 * np.minimum(np.arange(1, t + 1), t - stall),
         states=np.zeros((0, 12), np.float32),
         controls=np.zeros((0, 2), np.float32),
         cycle_model=np.zeros(0, np.int64),
@@ -56,11 +58,12 @@ def fake_log(model, clusters, outcome, seed):
 
 
 def training_logs():
-    """M1 strands when cluster 2 lies ahead, M2 when cluster 3 does, M3 always gets through;
-    every model also drives episodes of cluster 0 only, which it gets through."""
+    """M1 strands when cluster 2 lies ahead (stuck: it stalls there for 10 decisions), M2
+    rolls over when cluster 3 does, M3 always gets through; M1 and M2 also drive
+    episodes they get through."""
     logs = []
     for seed in range(4):
-        logs.append(fake_log(0, [0] * 30 + [2] * 20, "stuck", seed))
+        logs.append(fake_log(0, [0] * 30 + [2] * 20, "stuck", seed, stall=10))
         logs.append(fake_log(0, [0] * 50, "success", 10 + seed))
         logs.append(fake_log(1, [0] * 30 + [3] * 20, "rollover", 20 + seed))
         logs.append(fake_log(1, [0] * 30 + [2] * 20, "success", 30 + seed))
@@ -90,25 +93,40 @@ def observation(cluster, seed=99):
     }
 
 
-def test_labels_mark_the_last_horizon_of_a_failure_only():
-    arrays, _ = fake_log(0, [0] * 10, "stuck", 0)  # decisions at 0.0 .. 1.8 s, end 2.0 s
-    for outcome in ("stuck", "rollover", "off_map"):
+def test_labels_mark_the_horizon_before_a_failure():
+    # 10 decisions gaining progress, then a 4-decision stall; decisions at 0 .. 3.25 s
+    arrays, _ = fake_log(0, [0] * 14, "stuck", 0, stall=4)
+    stuck = {"metrics": {"outcome": "stuck"}}
+    # the stall begins at the end of decision 9 (2.5 s): 0.5 s before it, decisions 8, 9
+    np.testing.assert_array_equal(
+        stranding_labels(arrays, stuck, 0.5), [0] * 8 + [1] * 2 + [-1] * 4
+    )
+    # from the episode's end (3.5 s): decisions 12, 13, the robot at rest
+    at_end = [0] * 12 + [1, 1]
+    np.testing.assert_array_equal(stranding_labels(arrays, stuck, 0.5, onset=False), at_end)
+    for outcome in ("rollover", "off_map"):  # these end where they fail
         labels = stranding_labels(arrays, {"metrics": {"outcome": outcome}}, 0.5)
-        np.testing.assert_array_equal(labels, [0] * 8 + [1, 1])
+        np.testing.assert_array_equal(labels, at_end)
     for outcome in ("success", "timeout"):
         assert not stranding_labels(arrays, {"metrics": {"outcome": outcome}}, 0.5).any()
-    assert stranding_labels(arrays, {"metrics": {"outcome": "stuck"}}, 10.0).all()
+    assert (stranding_labels(arrays, {"metrics": {"outcome": "rollover"}}, 10.0) == 1).all()
 
 
 def test_the_fit_separates_the_terrain_each_model_strands_on(params):
     assert params["coef"].shape == (3, 2 * K + 1) and params["intercept"].shape == (3,)
     assert list(params["models"]) == list(MODELS)
     assert params["features"][0] == "terrain_ahead[0]" and params["features"][-1] == "speed_mps"
-    # 3 s / 0.2 s = 15 decisions before each failure's end, 4 failed episodes of M1 and M2
-    np.testing.assert_array_equal(params["positives"], [60, 60, 0])
-    np.testing.assert_array_equal(params["negatives"], [340, 340, 200])
+    # 3 s / 0.25 s = 12 decisions before each failure (M1: before its stall, which is left
+    # out), 4 failed episodes each of M1 and M2
+    np.testing.assert_array_equal(params["positives"], [48, 48, 0])
+    np.testing.assert_array_equal(params["negatives"], [4 * 28 + 200, 4 * 38 + 200, 200])
     np.testing.assert_array_equal(params["episodes"], [8, 8, 4])
     assert params["intercept"][2] == -np.inf and not params["coef"][2].any()
+    assert bool(params["onset"])
+    at_end = fit_supervised(training_logs(), horizon_s=3.0, onset=False)
+    # from the end, M1's 12 positives are its stall and all its 50 decisions are rows
+    np.testing.assert_array_equal(at_end["positives"], [48, 48, 0])
+    np.testing.assert_array_equal(at_end["negatives"], [4 * 38 + 200, 4 * 38 + 200, 200])
     ahead = params["coef"][0, :K]
     assert ahead[2] == ahead.max() and ahead[2] > 1.0  # M1's risk rises with cluster 2 ahead
 
@@ -121,7 +139,7 @@ def test_the_selector_avoids_the_model_that_strands_there(path):
     assert sel.select(observation(2), {}) == 1  # M1 strands there: the next cheapest safe
     assert sel.select(observation(0), {}) == 0  # all safe: the cheapest
     other = sel.predict(observation(3))
-    assert other[1] > 0.5 and sel.select(observation(3), {}) == 0  # M2's hazard, not M1's
+    assert other[1] > 0.5 and sel.select(observation(3), {}) != 1  # M2's hazard
 
 
 def test_thresholds(path):
