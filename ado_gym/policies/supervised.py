@@ -115,6 +115,11 @@ def stranding_labels(arrays: dict, meta: dict, horizon_s: float, onset: bool = T
 def _episode_model(arrays: dict, meta: dict) -> int:
     """The one model an episode drove, else a ConfigError naming the log."""
     used = np.unique(np.asarray(arrays["action"]))
+    if len(used) == 1 and not 0 <= used[0] < len(arrays["model_names"]):
+        raise ConfigError(
+            f"fit_supervised: the log of {meta.get('selector')!r} seed {meta.get('seed')} "
+            f"used model {int(used[0])} of a library of {len(arrays['model_names'])}"
+        )
     if len(used) != 1:
         raise ConfigError(
             f"fit_supervised: the log of {meta.get('selector')!r} seed {meta.get('seed')} "

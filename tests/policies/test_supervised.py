@@ -181,6 +181,8 @@ def test_bad_fits_are_refused():
     mixed[0]["action"][2] = 1
     with pytest.raises(ConfigError, match="used models \\[0, 1\\]; it learns from fixed-model"):
         fit_supervised(logs + [mixed])
+    with pytest.raises(ConfigError, match="used model 5 of a library of 3"):
+        fit_supervised(logs + [fake_log(5, [0] * 5, "success", 0)])
     with pytest.raises(ConfigError, match="no episodes of M3"):
         fit_supervised([log for log in logs if log[1]["selector"] != "fixed-m3"])
     other = fake_log(2, [0] * 5, "success", 0)
