@@ -102,6 +102,8 @@ class CarriedSelector:
         self.learn = learn
         self.name = name or f"carried-{self.inner.name}"
         self._started = False
+        #: The state file loaded (``eval.batch.selector_identity`` hashes it), or None.
+        self.path: str | None = None
         if state is not None:
             self.load_state(state)
 
@@ -169,6 +171,7 @@ class CarriedSelector:
             )
         self.inner = self._restored(path, arrays)
         self._started = True
+        self.path = path
 
     def _restored(self, path: str, arrays: dict[str, np.ndarray]):
         """A new inner bandit holding the statistics of ``arrays``, each checked against what

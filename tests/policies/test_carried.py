@@ -212,3 +212,16 @@ def test_name_passes_through_and_spec_parameters_reach_the_inner():
     assert (two.inner.prior_var, two.inner.noise_var) == (2.0, 3.0)
     assert isinstance(make_selector("carried"), CarriedSelector)
     assert issubclass(ConfigError, AdoGymError)
+
+
+def test_a_batch_run_tells_state_files_apart(tmp_path):
+    from ado_gym.eval.batch import selector_identity
+
+    sel = CarriedSelector("ucb1")
+    assert sel.path is None and selector_identity(sel) == "carried-ucb1"
+    sel.save_state(tmp_path / "a.npz")
+    episode(sel, 0)
+    sel.save_state(tmp_path / "b.npz")
+    a = selector_identity(CarriedSelector("ucb1", state=str(tmp_path / "a.npz")))
+    b = selector_identity(CarriedSelector("ucb1", state=str(tmp_path / "b.npz")))
+    assert a.startswith("carried-ucb1 sha256:") and a != b
