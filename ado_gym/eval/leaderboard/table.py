@@ -106,7 +106,10 @@ def _interval(d: dict | None, digits: int) -> str:
 def _budget(b: dict) -> str:
     if not b.get("episodes"):
         return "none"
-    return f"{b['episodes']} ep, {b['env_steps']} steps, {b['cpu_s'] / 3600:.2f} CPU-h"
+    text = f"{b['episodes']} ep, {b['env_steps']} steps, {b['cpu_s'] / 3600:.2f} CPU-h"
+    if b.get("replay_steps"):
+        text += f", {b['replay_steps']} replay steps"
+    return text
 
 
 HEADER = (
