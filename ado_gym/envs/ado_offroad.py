@@ -2,27 +2,28 @@
 
 from __future__ import annotations
 
+import copy
 import math
+import os
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from ado_gym.config import CameraConfig, ResidualConfig, SimConfig
-from ado_gym.dynamics.base import PITCH, ROLL, VX, WZ, YAW
 from ado_gym.dynamics.library import load_library
+from ado_gym.envs.actions import check_action, check_model
 from ado_gym.envs.config import EnvConfig, reset_options, speed_limit
 from ado_gym.envs.observation import (
-    OBS_CLIP,
     UNSCORED,
     observation_space,
-    pack_competence,
-    vehicle_vector,
 )
+from ado_gym.envs.reports import EnvReports
+from ado_gym.envs.snapshot import Snapshots
 from ado_gym.errors import AdoGymError, ConfigError
 from ado_gym.orchestration.competence import CompetenceMap, prior_path
 from ado_gym.orchestration.latency import LatencyModel
-from ado_gym.orchestration.loop import OrchestratedLoop, cycle_arrays
+from ado_gym.orchestration.loop import OrchestratedLoop
 from ado_gym.perception.pipeline import make_perception, perception_clusters
 from ado_gym.planning.closed_loop import ClosedLoop
 from ado_gym.planning.mppi import PRESETS
@@ -44,12 +45,7 @@ def max_episode_steps(config: EnvConfig, sim: SimConfig | None = None) -> int:
     return max(1, math.ceil(round(config.max_seconds / (config.decision_every * period), 9)))
 
 
-def _is_scalar(action) -> bool:
-    """A bare model index: a Python or numpy number, or a one-element array."""
-    return np.ndim(action) == 0 or np.size(action) == 1
-
-
-class ADOOffroadEnv(gym.Env):
+class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
     """Model selection for MPPI on a simulated off-road crawler.
 
     ## Description
@@ -218,6 +214,14 @@ class ADOOffroadEnv(gym.Env):
             self._prior = CompetenceMap.load(cfg.competence_prior, self.model_names, self.k)
         self._view: TopDownView | None = None
         self._closed = False
+        self._kwargs = copy.deepcopy(kwargs)  # what a deep copy is built from
+        self._episodes = 0  # resets so far
+        # the recipe of this episode (np_random at the reset, options, actions) and whether
+        # it reproduces the episode (not after a fast restore): envs/snapshot.py
+        self._reset_rng: dict = {}
+        self._reset_options: dict = {}
+        self._actions: list[tuple[int, int | None]] = []
+        self._exact_line = True
 
     # -- construction ---------------------------------------------------------------------
 
@@ -279,9 +283,24 @@ class ADOOffroadEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        if self._closed:
-            raise RuntimeError("this env is closed; make a new one")
+        self._check_open()
         options = reset_options(options, ("competence_prior",))
+        spec = options.get("competence_prior")
+        if spec is not None and not isinstance(spec, (str, os.PathLike)):
+            raise ConfigError(
+                f"reset option competence_prior must be a path or a shipped prior's name "
+                f"(a str), got {spec!r}"
+            )
+        self._reset_rng = copy.deepcopy(self.np_random.bit_generator.state)
+        return self._reset_episode(options)
+
+    def _reset_episode(self, options: dict):
+        """The episode's start from checked ``options``, drawing from ``np_random`` (an
+        exact restore replays it from the state ``np_random`` had at the reset)."""
+        self._reset_options = dict(options)
+        self._actions = []
+        self._exact_line = True
+        self._episodes += 1
         prior = self._prior
         if options.get("competence_prior"):
             path = prior_path(options["competence_prior"])
@@ -315,9 +334,15 @@ class ADOOffroadEnv(gym.Env):
 
     def step(self, action):
         """Simulate one decision, then the reward terms, termination, truncation and info."""
+        self._check_open()
         if self._loop is None:
-            raise RuntimeError("call reset() before step()")
-        action, self._budget = self._check_action(action)  # the model; the budget or None
+            raise AdoGymError("call reset() before step()")
+        return self._step_checked(*self._check_action(action))
+
+    def _step_checked(self, action: int, budget: int | None):
+        """``step`` of a checked action: the model index and the budget index (or None)."""
+        self._budget = budget
+        self._actions.append((action, budget))
         t0 = self._loop.world.time
         infos, outcome = self._simulate(action)
         progress, cross = self._loop.progress()
@@ -398,44 +423,10 @@ class ADOOffroadEnv(gym.Env):
 
     def _check_action(self, action) -> tuple[int, int | None]:
         """(model index, budget index or None) of a valid action, else ``AdoGymError``."""
-        if self.budgets is not None and not _is_scalar(action):
-            pair = np.asarray(action)
-            if pair.shape != (2,) or not np.issubdtype(pair.dtype, np.integer):
-                raise AdoGymError(
-                    f"action must be (model index, budget index), e.g. np.array([2, "
-                    f"{len(self.budgets) - 1}]), or a bare model index; got {action!r}"
-                )
-            model, budget = int(pair[0]), int(pair[1])
-            if not 0 <= budget < len(self.budgets):
-                raise AdoGymError(
-                    f"budget index {budget} out of range: valid budget indices are "
-                    f"0..{len(self.budgets) - 1} ({self._budget_names()})"
-                )
-            return self._check_model(model), budget
-        return self._check_model(action), self.reference_budget
-
-    def _budget_names(self) -> str:
-        return ", ".join(f"{k}x{h}" for k, h in self.budgets)
+        return check_action(action, self.model_names, self.budgets, self.reference_budget)
 
     def _check_model(self, action) -> int:
-        if isinstance(action, np.ndarray):
-            if action.shape not in ((), (1,)):
-                raise AdoGymError(f"action must be a single model index, got shape {action.shape}")
-            action = action.reshape(-1)[0]
-        if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
-            if isinstance(action, (float, np.floating)) and float(action).is_integer():
-                action = int(action)
-            else:
-                raise AdoGymError(
-                    f"action must be an int model index in [0, {self.n - 1}] "
-                    f"({', '.join(self.model_names)}), got {action!r}"
-                )
-        if not 0 <= int(action) < self.n:
-            raise AdoGymError(
-                f"action {int(action)} out of range: valid model indices are "
-                f"0..{self.n - 1} ({', '.join(self.model_names)})"
-            )
-        return int(action)
+        return check_model(action, self.model_names)
 
     def _set_speed_limit(self, model: int) -> None:
         period = self._loop.sim.control_period
@@ -463,95 +454,13 @@ class ADOOffroadEnv(gym.Env):
             return "timeout"
         return None
 
-    # -- observation / info ---------------------------------------------------------------
-
-    def _observation(self) -> dict:
-        loop = self._loop
-        comp = loop.competence
-        e_k, v_k = comp.estimates()
-        world = loop.world
-        s = world.state()
-        progress, cross, tangent = loop.track()
-        heading_err = float(np.arctan2(np.sin(s[YAW] - tangent), np.cos(s[YAW] - tangent)))
-        active = np.zeros(self.n, np.float32)
-        active[self._active] = 1.0
-        obs = {
-            **pack_competence(comp.E, comp.V, comp.C, e_k, v_k),
-            "terrain_now": np.clip(loop.perception.now(s[:2]), 0, 1).astype(np.float32),
-            "terrain_ahead": np.clip(loop.p_future, 0, 1).astype(np.float32),
-            "vehicle": vehicle_vector(
-                speed_mps=s[VX],
-                roll=s[ROLL],
-                pitch=s[PITCH],
-                yaw_rate=s[WZ],
-                cross_track_m=cross,
-                heading_error=heading_err,
-                progress_frac=float(progress) / loop.path.length,
-                throttle_max=self._throttle_max,
-            ),
-            "active_model": active,
-        }
-        if self.config.image_obs:
-            obs["image"] = world.capture().rgb
-        if self.budgets is not None:
-            cost = np.array(self.latency.budget_s or np.zeros((len(self.budgets), self.n)))
-            period = self._loop.sim.control_period
-            obs["budget_cost"] = np.clip(cost.T.ravel() / period, 0, OBS_CLIP).astype(np.float32)
-            obs["active_budget"] = np.zeros(len(self.budgets), np.float32)
-            obs["active_budget"][self._budget] = 1.0
-        return obs
-
-    def _info(self, terms: dict, infos: list, outcome: str | None) -> dict:
-        """What a step reports (no side effects)."""
-        world = self._loop.world
-        return {
-            "errors": self._latest_errors.copy(),
-            "active_model": self._active,
-            "latency_ms": 1000 * (infos[-1].latency_s if infos else 0.0),
-            "overhead_ms": 1000 * (float(np.mean([i.overhead_s for i in infos])) if infos else 0.0),
-            "terrain_class": world.class_under_vehicle(),
-            "success": outcome == "success",
-            "outcome": outcome,
-            "reward_terms": terms,
-            "time_s": world.time,
-            # per control cycle of this step, for logs: (d, 12) states at cycle start, (d, 2)
-            # executed [throttle, steer]
-            "cycle_states": (
-                np.stack([i.cycle.state for i in infos]).astype(np.float32)
-                if infos
-                else np.zeros((0, 12), np.float32)
-            ),
-            "cycle_controls": (
-                np.stack([i.cycle.control for i in infos]).astype(np.float32)
-                if infos
-                else np.zeros((0, 2), np.float32)
-            ),
-            "progress_m": float(self._last_progress),  # set by reset/step before this
-            **({} if self.budgets is None else {"active_budget": self._budget}),
-            # per control cycle: every model's error on its window, the schedule, the
-            # overhead (``orchestration.loop.cycle_arrays``)
-            **cycle_arrays(infos, self.n, self.k, UNSCORED),
-        }
-
-    def episode_metrics(self, outcome: str | None) -> dict:
-        """The episode's Table I metrics so far, as ``info["episode_metrics"]`` reports them
-        at the end (``outcome``: why it ended)."""
-        ep = self._episode
-        return {
-            "traversal_s": self._loop.world.time,
-            "error_mean": float(np.mean(ep["errors"])) if ep["errors"] else UNSCORED,
-            "error_var": float(np.var(ep["errors"])) if ep["errors"] else UNSCORED,
-            "inference_ms": float(np.mean(ep["inference_ms"])) if ep["inference_ms"] else 0.0,
-            "cross_track_m": (float(np.mean(ep["cross_track"])) if ep["cross_track"] else 0.0),
-            "success": outcome == "success",
-            "outcome": outcome,
-            "return": ep["return"],
-            "decisions": ep["steps"],
-        }
-
     def competence_map(self) -> CompetenceMap:
         """The live ``CompetenceMap`` (save it with ``.save(path)``)."""
         return self._loop.competence
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise AdoGymError("this env is closed; make a new one with gym.make")
 
     # -- rendering / closing --------------------------------------------------------------
 

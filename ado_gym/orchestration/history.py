@@ -28,6 +28,17 @@ class History:
         self.size = 0
         self._head = 0
 
+    def get_state(self) -> dict:
+        """The ring buffer's arrays (copies), size and head."""
+        arrays = {k: getattr(self, k).copy() for k in ("t", "t_control", "states", "controls")}
+        return {**arrays, "resp": self.resp.copy(), "size": self.size, "head": self._head}
+
+    def set_state(self, state: dict) -> None:
+        """Back to a ``get_state`` reading of a buffer of the same capacity and K."""
+        for k in ("t", "t_control", "states", "controls", "resp"):
+            getattr(self, k)[...] = state[k]
+        self.size, self._head = state["size"], state["head"]
+
     def record(
         self, t: float, state: np.ndarray, t_control: float, control: np.ndarray, resp: np.ndarray
     ) -> None:

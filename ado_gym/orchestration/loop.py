@@ -27,6 +27,7 @@ import time
 import numpy as np
 
 from ado_gym.config import ResidualConfig
+from ado_gym.errors import AdoGymError
 from ado_gym.orchestration.competence import CompetenceMap
 from ado_gym.orchestration.counterfactual import CounterfactualReplay
 from ado_gym.orchestration.history import History
@@ -224,6 +225,39 @@ class OrchestratedLoop:
         self.cycles = 0
         self.p_future = self.perception.ahead(state[None, :2])
         return state
+
+    def get_state(self) -> dict:
+        """Everything the next cycles depend on, world included (``World.get_state``):
+        the closed loop, perception, history, competence map, cycle count and
+        P(k | xi_future). Taken between decisions: no replay may be pending.
+
+        Raises:
+            AdoGymError: replays are pending (call ``flush()`` first).
+        """
+        if self._pending:
+            raise AdoGymError("replays are pending: call flush() before taking the state")
+        return {
+            "world": self.loop.world.get_state(),
+            "loop": self.loop.get_state(),
+            "perception": self.perception.get_state(),
+            "history": self.history.get_state(),
+            "competence": self.competence.copy(),
+            "cycles": self.cycles,
+            "p_future": self.p_future.copy(),
+        }
+
+    def set_state(self, state: dict, world: bool = True) -> None:
+        """Back to a ``get_state`` reading of this episode; ``world=False`` leaves the
+        world alone (it was restored another way)."""
+        if world:
+            self.loop.world.set_state(state["world"])
+        self.loop.set_state(state["loop"])
+        self.perception.set_state(state["perception"])
+        self.history.set_state(state["history"])
+        self.competence = state["competence"].copy()
+        self.cycles = state["cycles"]
+        self.p_future = state["p_future"].copy()
+        self._pending.clear()
 
     def control_cycle(
         self, model: int, defer: bool = False, budget: int | None = None

@@ -170,6 +170,20 @@ class Perception:
         self.n_updates = 0
         self.last_patches = 0
 
+    def get_state(self) -> dict:
+        """The semantic map's state and the update counters (the map must exist)."""
+        return {
+            "map": self._require_map().get_state(),
+            "counters": (self.last_update_s, self.total_update_s, self.n_updates),
+            "last_patches": self.last_patches,
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Back to a ``get_state`` reading taken in this episode (same map grid)."""
+        self._require_map().set_state(state["map"])
+        self.last_update_s, self.total_update_s, self.n_updates = state["counters"]
+        self.last_patches = state["last_patches"]
+
     def _require_map(self) -> SemanticMap:
         if self.map is None:
             raise RuntimeError("Perception has no map yet; call reset(course.extent) first")
@@ -270,6 +284,14 @@ class PrivilegedPerception:
         self.last_update_s = 0.0
         self.total_update_s = 0.0
         self.n_updates = 0
+
+    def get_state(self) -> dict:
+        """The update counters (the labels are the course's)."""
+        return {"counters": (self.last_update_s, self.total_update_s, self.n_updates)}
+
+    def set_state(self, state: dict) -> None:
+        """Back to a ``get_state`` reading."""
+        self.last_update_s, self.total_update_s, self.n_updates = state["counters"]
 
     def update(self, frame: Frame) -> None:
         """Count the frame (nothing to compute: the labels are known)."""

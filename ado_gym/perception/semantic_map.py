@@ -83,6 +83,15 @@ class SemanticMap:
         self.probs.fill(1.0 / self.k)
         self.count.fill(0.0)
 
+    def get_state(self) -> dict:
+        """Copies of ``probs`` (ny, nx, K) and ``count`` (ny, nx)."""
+        return {"probs": self.probs.copy(), "count": self.count.copy()}
+
+    def set_state(self, state: dict) -> None:
+        """Back to a ``get_state`` reading of a map of the same grid and K."""
+        self.probs[...] = state["probs"]
+        self.count[...] = state["count"]
+
     def cell_index(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Cell of world points (..., 2) -> ``(iy, ix, inside)``, indices clipped to the grid."""
         xy = np.asarray(xy, dtype=np.float64)

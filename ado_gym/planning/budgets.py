@@ -76,6 +76,22 @@ class BudgetedMPPI:
             p.reset(seed)
         self._last = None
 
+    def get_state(self) -> dict:
+        """Every budget's planner state (``MPPI.get_state``), the budget and the last one."""
+        return {
+            "planners": [p.get_state() for p in self.planners],
+            "budget": self.budget,
+            "last": self._last,
+            "throttle_max": self._throttle_max,
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Back to a ``get_state`` reading."""
+        for p, s in zip(self.planners, state["planners"], strict=True):
+            p.set_state(s)
+        self.budget, self._last = state["budget"], state["last"]
+        self._throttle_max = state["throttle_max"]
+
     def plan(self, state: torch.Tensor, model, terrain, cost) -> PlanResult:
         """One MPPI iteration at budget ``self.budget``, warm-started from the last plan."""
         if not 0 <= self.budget < len(self.planners):

@@ -111,6 +111,16 @@ class ClosedLoop:
         self._s = self.progress()[0]
         return self.world.state()
 
+    def get_state(self) -> dict:
+        """What the next cycle depends on besides the world: the planner's state, the
+        tracked progress (m) and the cost's progress origin (m)."""
+        return {"planner": self.planner.get_state(), "s": self._s, "s0": self.cost.s0}
+
+    def set_state(self, state: dict) -> None:
+        """Back to a ``get_state`` reading (the world is restored on its own)."""
+        self.planner.set_state(state["planner"])
+        self._s, self.cost.s0 = state["s"], state["s0"]
+
     def cycle(self, model_index: int, latency=0.0, budget: int | None = None) -> Cycle:
         """Plan with model ``model_index`` and advance the world by one control cycle.
 

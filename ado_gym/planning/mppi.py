@@ -64,6 +64,21 @@ class MPPI:
         self.generator = torch.Generator().manual_seed(c.seed if seed is None else int(seed))
         self.nominal = torch.zeros(c.horizon, 2)
 
+    def get_state(self) -> dict:
+        """The warm start and the noise stream (copies): ``nominal`` (H, 2), the
+        generator's state (a uint8 tensor) and ``throttle_max``."""
+        return {
+            "nominal": self.nominal.clone(),
+            "generator": self.generator.get_state(),
+            "throttle_max": self.throttle_max,
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Back to a ``get_state`` reading: the next ``plan`` draws the same noise."""
+        self.nominal = state["nominal"].clone()
+        self.generator.set_state(state["generator"])
+        self.throttle_max = state["throttle_max"]
+
     def shift(self) -> None:
         """Advance the nominal by one control period (fractional steps, linear interpolation)."""
         lo, hi, frac, keep = _shift_weights(

@@ -180,6 +180,38 @@ class Vehicle:
             self._stop_offset[slot] = offset[slot]
         self.sinkage_offset = offset
 
+    # -- snapshot -------------------------------------------------------------------------
+
+    def get_state(self) -> dict:
+        """What this object keeps between substeps that Bullet's ``saveState`` does not:
+        the held command, the last wheel speeds (4,) rad/s and the rut offsets (4,) m of
+        the rest points and bump stops (copies)."""
+        return {
+            "throttle": self.throttle,
+            "steer": self.steer,
+            "wheel_omega": self.wheel_omega.copy(),
+            "sinkage_offset": self.sinkage_offset.copy(),
+            "stop_offset": self._stop_offset.copy(),
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Back to a ``get_state`` reading, after the Bullet state was restored.
+
+        Bullet's state holds positions and velocities but not motor targets or changed
+        joint limits, so the steering targets and every corner's bump stop are set again.
+        """
+        self.wheel_omega = state["wheel_omega"].copy()
+        self.sinkage_offset = state["sinkage_offset"].copy()
+        self._stop_offset = state["stop_offset"].copy()
+        for slot, (droop, bump) in enumerate(self._travel):
+            self.client.changeDynamics(
+                self.body,
+                self.susp_joints[slot],
+                jointLowerLimit=droop + self._stop_offset[slot],
+                jointUpperLimit=bump + self._stop_offset[slot],
+            )
+        self.apply(state["throttle"], state["steer"])
+
     # -- readings -------------------------------------------------------------------------
 
     def pose(self) -> tuple[np.ndarray, np.ndarray]:

@@ -87,6 +87,24 @@ class WheelTerrain:
         )
         self.soil_of = np.array([-1 if s is None else i for i, s in enumerate(self.soils)])
 
+    def get_state(self) -> dict:
+        """The per-wheel state carried between substeps (copies): class ids (4,), contact
+        normal forces (4,) N and sinkages (4,) m."""
+        return {
+            "classes": self.classes.copy(),
+            "normal_force": self.normal_force.copy(),
+            "sinkage": self.sinkage.copy(),
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Back to a ``get_state`` reading, after the Bullet state was restored: the wheel
+        materials of those classes are set again (Bullet's state does not hold them)."""
+        self.normal_force = state["normal_force"].copy()
+        self.sinkage = state["sinkage"].copy()
+        self.classes = state["classes"].copy()
+        for slot in np.nonzero(self.classes >= 0)[0]:
+            self._set_class(int(slot), int(self.classes[slot]))
+
     def _set_class(self, slot: int, class_id: int) -> None:
         cls = TERRAIN_CLASSES[class_id]
         mass_per_wheel = self.wheel_load / 9.81

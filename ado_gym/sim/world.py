@@ -19,6 +19,7 @@ import tempfile
 import numpy as np
 
 from ado_gym.config import CameraConfig, SimConfig, VehicleConfig
+from ado_gym.errors import AdoGymError
 from ado_gym.sim.camera import Camera, Frame
 from ado_gym.sim.terrain_body import create_terrain_body, write_texture
 from ado_gym.sim.vehicle import RIDE_HEIGHT, TRACK, WHEELBASE, Vehicle
@@ -92,6 +93,9 @@ class World:
         self.course = course
         self.time = 0.0
         self._sim_time = 0.0
+        #: Counts ``reset`` calls: a Bullet state saved before a reset names bodies that are
+        #: gone, so ``set_state`` refuses it.
+        self.generation = 0
         self.reset()
 
     # -- lifecycle ------------------------------------------------------------------------
@@ -115,6 +119,7 @@ class World:
             self.course = course
         c = self.client
         cfg = self.sim_config
+        self.generation += 1
         c.resetSimulation()
         c.setGravity(0, 0, -cfg.gravity)
         c.setTimeStep(cfg.physics_dt)
@@ -201,7 +206,48 @@ class World:
 
     def _check_open(self) -> None:
         if self._closed:
-            raise RuntimeError("this World is closed; create a new one")
+            raise AdoGymError("this World is closed; create a new one")
+
+    # -- snapshot -------------------------------------------------------------------------
+
+    def get_state(self) -> dict:
+        """Everything the next substeps depend on, in memory: Bullet's own state
+        (``saveState`` of this world's client: every body's pose, velocity and joint
+        state), the clocks (s), the vehicle's and the soil's state. Valid until the next
+        ``reset``; ``release_state`` frees its Bullet copy."""
+        self._check_open()
+        return {
+            "bullet": self.client.saveState(),
+            "generation": self.generation,
+            "time": self.time,
+            "sim_time": self._sim_time,
+            "vehicle": self.vehicle.get_state(),
+            "wheel_terrain": self.wheel_terrain.get_state(),
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Back to a ``get_state`` of this world in this episode.
+
+        Raises:
+            AdoGymError: the world was reset (or closed) since, or the state was released.
+        """
+        self._check_open()
+        if state.get("generation") != self.generation or state.get("bullet") is None:
+            raise AdoGymError(
+                "this world state was taken before the last reset (or was released); "
+                "take a new snapshot in the current episode"
+            )
+        self.client.restoreState(stateId=state["bullet"])
+        self.time, self._sim_time = state["time"], state["sim_time"]
+        self.vehicle.set_state(state["vehicle"])
+        self.wheel_terrain.set_state(state["wheel_terrain"])
+
+    def release_state(self, state: dict) -> None:
+        """Free a ``get_state``'s Bullet copy (it cannot be restored afterwards)."""
+        if state.get("bullet") is not None and not self._closed:
+            if state.get("generation") == self.generation:
+                self.client.removeState(state["bullet"])
+        state["bullet"] = None
 
     # -- stepping -------------------------------------------------------------------------
 

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from ado_gym.errors import AdoGymError
 from ado_gym.terrain.courses import make_course, uniform
 
 from .conftest import drive
@@ -106,7 +107,7 @@ def test_close_is_safe_twice_and_use_after_close_raises(make_world):
     world = make_world()
     world.close()
     world.close()
-    with pytest.raises(RuntimeError, match="closed"):
+    with pytest.raises(AdoGymError, match="closed"):
         world.state()
 
 
