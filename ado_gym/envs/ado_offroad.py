@@ -220,6 +220,7 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
         # it reproduces the episode (not after a fast restore): envs/snapshot.py
         self._reset_rng: dict = {}
         self._reset_options: dict = {}
+        self._reset_prior: CompetenceMap | None = None
         self._actions: list[tuple[int, int | None]] = []
         self._exact_line = True
 
@@ -285,26 +286,27 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
         super().reset(seed=seed)
         self._check_open()
         options = reset_options(options, ("competence_prior",))
+        prior = self._prior
         spec = options.get("competence_prior")
-        if spec is not None and not isinstance(spec, (str, os.PathLike)):
-            raise ConfigError(
-                f"reset option competence_prior must be a path or a shipped prior's name "
-                f"(a str), got {spec!r}"
-            )
+        if spec is not None:
+            if not isinstance(spec, (str, os.PathLike)) or not os.fspath(spec):
+                raise ConfigError(
+                    "reset option competence_prior must be a path or a shipped prior's name "
+                    f"(a non-empty str), got {spec!r}"
+                )
+            prior = CompetenceMap.load(prior_path(spec), self.model_names, self.k)
         self._reset_rng = copy.deepcopy(self.np_random.bit_generator.state)
-        return self._reset_episode(options)
+        return self._reset_episode(options, prior)
 
-    def _reset_episode(self, options: dict):
-        """The episode's start from checked ``options``, drawing from ``np_random`` (an
-        exact restore replays it from the state ``np_random`` had at the reset)."""
+    def _reset_episode(self, options: dict, prior: CompetenceMap | None):
+        """The episode's start from checked ``options`` and the competence map it starts
+        from (``prior``, None: empty), drawing from ``np_random`` (an exact restore replays
+        it from the state ``np_random`` had at the reset, with the same ``prior``)."""
         self._reset_options = dict(options)
+        self._reset_prior = prior
         self._actions = []
         self._exact_line = True
         self._episodes += 1
-        prior = self._prior
-        if options.get("competence_prior"):
-            path = prior_path(options["competence_prior"])
-            prior = CompetenceMap.load(path, self.model_names, self.k)
         course = self._course()
         if self._loop is None:
             self._loop = self._make_loop(course)

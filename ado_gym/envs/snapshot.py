@@ -61,6 +61,7 @@ class EnvSnapshot:
         bookkeeping: the env's episode bookkeeping (``BOOKKEEPING``).
         rng: ``np_random``'s bit-generator state.
         reset_rng: ``np_random``'s state at the reset. options: the reset options.
+        prior: the ``CompetenceMap`` the episode started from (None: empty).
         actions: (model, budget) of every step since the reset.
         exact: whether the recipe reproduces this state (False after a fast restore).
         vehicle: (12,) vehicle state, the check of an exact restore.
@@ -75,6 +76,7 @@ class EnvSnapshot:
     rng: dict
     reset_rng: dict
     options: dict
+    prior: object
     actions: tuple
     exact: bool
     vehicle: np.ndarray
@@ -112,7 +114,7 @@ class Snapshots:
         memo[id(self)] = other
         if self._loop is not None:
             other.np_random.bit_generator.state = copy.deepcopy(self._reset_rng)
-            other._reset_episode(dict(self._reset_options))
+            other._reset_episode(dict(self._reset_options), self._reset_prior)
             for action in self._actions:
                 other._step_checked(*action)
         other.np_random.bit_generator.state = copy.deepcopy(self.np_random.bit_generator.state)
@@ -138,6 +140,7 @@ def take(env) -> EnvSnapshot:
         rng=copy.deepcopy(env.np_random.bit_generator.state),
         reset_rng=copy.deepcopy(env._reset_rng),
         options=dict(env._reset_options),
+        prior=env._reset_prior,
         actions=tuple(env._actions),
         exact=env._exact_line,
         vehicle=loop.world.state(),
@@ -179,6 +182,7 @@ def _set_env_state(env, snap: EnvSnapshot) -> None:
     env._actions = list(snap.actions)
     env._reset_rng = copy.deepcopy(snap.reset_rng)
     env._reset_options = dict(snap.options)
+    env._reset_prior = snap.prior
 
 
 def _resimulate(env, snap: EnvSnapshot) -> None:
@@ -198,7 +202,7 @@ def _resimulate(env, snap: EnvSnapshot) -> None:
             "exact=False"
         )
     env.np_random.bit_generator.state = copy.deepcopy(snap.reset_rng)
-    env._reset_episode(dict(snap.options))
+    env._reset_episode(dict(snap.options), snap.prior)
     for action in snap.actions:
         env._step_checked(*action)
     if not (
