@@ -66,7 +66,8 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
 
     ``Discrete(n)``: the model index into the library, by default n = 3: 0 = M1, 1 = M2,
     2 = M3 (cheapest first; ``models`` sets another library of n >= 2). A numpy scalar
-    or a one-element array is accepted; anything else raises ``ValueError``.
+    or a one-element array is accepted; anything else raises ``AdoGymError`` (a
+    ``ValueError``).
 
     With ``budgets`` (the joint action, e.g. ``ADOOffroadJoint-v0``): ``MultiDiscrete([n,
     B])``, (model index, budget index): MPPI plans with that model at that budget's K
@@ -152,6 +153,17 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
     ``seed``; ``options={"competence_prior": PATH or NAME}`` starts this episode's competence
     map from a saved one (``CompetenceMap.save``, or ``save_competence=PATH``), as the
     paper's Table II does.
+
+    ## Snapshots, copies and misuse
+
+    ``snap = env.snapshot()`` holds the whole state between steps (Bullet's, the soil's
+    sinkage and ruts, the planner's warm start and noise, perception, the history, the
+    competence map, ``np_random``) and the episode's recipe; ``env.restore(snap)``
+    re-simulates the recipe and lands on it bit for bit, ``env.restore(snap,
+    exact=False)`` restores in milliseconds, deterministically, but not as the saved
+    world's continuation (``envs.snapshot``). ``copy.deepcopy(env)`` is a new env with its
+    own simulation at the same state; pickling is refused. Misuse (a step before a reset
+    or after ``close``, a reset option of the wrong type) raises ``AdoGymError``.
 
     ## Version History
 

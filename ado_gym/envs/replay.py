@@ -9,6 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ado_gym.config import from_dict
+from ado_gym.envs.branch_data import BranchConsequences, load_branches
 from ado_gym.envs.config import RewardConfig, reset_options
 from ado_gym.envs.observation import UNSCORED, observation_space, pack_competence
 from ado_gym.envs.replay_data import ReplayData, load_replay_data
@@ -25,10 +26,13 @@ class ReplayConfig:
             shipped) or folder; None: the shipped ``envs.replay_data.DEFAULT_DATASET``.
         reward: reward weights (``RewardConfig`` fields as a dict); None: those of the
             env that recorded the dataset.
+        branches: a branch dataset of this dataset's episodes (``envs.branch_data``, made
+            by ``eval.branches.branches_for_dataset``); None: the log's consequences only.
     """
 
     dataset: str | None = None
     reward: dict | None = None
+    branches: str | None = None
 
     def __post_init__(self) -> None:
         if self.dataset is not None and not (isinstance(self.dataset, str) and self.dataset):
@@ -40,6 +44,8 @@ class ReplayConfig:
                 from_dict(RewardConfig, self.reward)
             except ConfigError as exc:
                 raise ConfigError(f"reward: {exc}") from exc
+        if self.branches is not None and not (isinstance(self.branches, str) and self.branches):
+            raise ConfigError(f"branches must be a branch dataset folder, got {self.branches!r}")
 
 
 #: Action types taken without conversion (bool is not among them).
@@ -89,6 +95,14 @@ class ADOOffroadReplayEnv(gym.Env):
     log; ``error`` from the chosen model's latest counterfactual error, ``compute``
     from its latency; ``failure`` and ``goal`` from the logged outcome on the last step.
 
+    **Branch consequences** (``branches=FOLDER``, a branch dataset of this dataset's
+    episodes made by ``eval.branches.branches_for_dataset``): at a step that has a branch
+    point, the chosen model's branch outcome is charged. A branch that ``stranded`` or
+    ``rolled`` adds the ``failure`` term and ends the episode as the online env would
+    (rolled: terminated with outcome ``rollover``; stranded: truncated with ``stuck``);
+    ``through`` and ``none`` go on. This closes the blind spot above at the branch
+    points only: between them the trajectory is still the logged one.
+
     ## Starting State
 
     A recorded episode drawn uniformly from ``np_random`` (same seed, same episode),
@@ -98,7 +112,8 @@ class ADOOffroadReplayEnv(gym.Env):
     ## Episode End
 
     After the logged number of decisions: terminated if the recorded episode was
-    (success, rollover, off the map), truncated otherwise (stuck, timeout).
+    (success, rollover, off the map), truncated otherwise (stuck, timeout); with
+    ``branches``, also at a branch point where the chosen model's branch failed.
     ``info["episode_metrics"]`` holds the online env's metrics for the replayed choices
     (error, inference ms per cycle, return) and the logged ones (traversal, outcome).
 
@@ -108,11 +123,15 @@ class ADOOffroadReplayEnv(gym.Env):
     counterfactual error, -1 unscored), ``active_model``, ``latency_ms``, ``overhead_ms``
     (for the choice), ``terrain_class``, ``time_s``, ``progress_m`` (logged),
     ``success``, ``outcome``, ``reward_terms``; and ``dataset_episode`` (the replayed
-    episode's index) and ``logged_action`` (what the recorded selector chose).
+    episode's index) and ``logged_action`` (what the recorded selector chose); with
+    ``branches``, ``branch_outcome``: the chosen model's branch outcome at this step
+    (``through``, ``stranded``, ``rolled``, ``none``; None without a branch point).
 
     ## Arguments
 
-    ``gym.make("ADOOffroadReplay-v0", dataset=None, reward=None)``: ``ReplayConfig``.
+    ``gym.make("ADOOffroadReplay-v0", dataset=None, reward=None, branches=None)``:
+    ``ReplayConfig``. A branch dataset of another dataset (or of live episodes) is
+    refused with an ``ArtifactError``.
 
     ## Reset Arguments
 
@@ -122,6 +141,9 @@ class ADOOffroadReplayEnv(gym.Env):
 
     - v0: replays format 1 datasets; the default is the shipped
       ``ado-gym/proving_ground/mixed-v1``, recorded on ``ADOOffroadFast-v0`` (the proving ground).
+      The ``branches`` option charges counterfactual branch consequences; without it the
+      env is unchanged. Misuse (a step before a reset or after the end) raises
+      ``AdoGymError``.
     """
 
     metadata = {"render_modes": []}
@@ -149,6 +171,12 @@ class ADOOffroadReplayEnv(gym.Env):
         self._regime = regime
         self._onehot = np.eye(self.n, dtype=np.float32)
         self._episode: int | None = None
+        self._branches = None if self.config.branches is None else self._load_branches()
+        # (outcome, terminated) of a failed branch that ended the episode, else None
+        self._consequence: tuple[str, bool] | None = None
+
+    def _load_branches(self) -> BranchConsequences:
+        return BranchConsequences(load_branches(self.config.branches), self.data)
 
     # -- gymnasium API --------------------------------------------------------------------
 
@@ -180,13 +208,14 @@ class ADOOffroadReplayEnv(gym.Env):
         self._actions: list[int] = []
         self._chosen_errors: list[float] = []
         self._return = 0.0
+        self._consequence = None
         return self._observation(), self._info(None, None, {}, {})
 
     def step(self, action):
         if self._episode is None:
-            raise RuntimeError("call reset() before step()")
-        if self._s >= self._end:
-            raise RuntimeError("the episode has ended; call reset()")
+            raise AdoGymError("call reset() before step()")
+        if self._s >= self._end or self._consequence is not None:
+            raise AdoGymError("the episode has ended; call reset()")
         a = self._check_action(action)
         d, s = self.data, self._s
         # the competence update of this step for the choice: one gather, then the affine
@@ -204,29 +233,50 @@ class ADOOffroadReplayEnv(gym.Env):
         self._throttle = float(d.throttle[a])
         self._s += 1
         self._o += 1
-        end = self._s == self._end
         e = self._episode
+        extra = {"logged_action": int(d.logged_action[s])}
+        if self._branches is not None:
+            branch = self._branches.outcome(e, s - int(d.step_start[e]), a)
+            self._consequence = self._branches.ends(branch)
+            extra["branch_outcome"] = branch
+        end = self._ended()
         terms = self._reward_terms(a, s, end)
         reward = float(sum(terms.values()))
         self._record(a, reward)
-        terminated = bool(end and d.terminated[e])
-        truncated = bool(end and not d.terminated[e])
-        info = self._info(a, s, terms, {"logged_action": int(d.logged_action[s])})
+        if self._consequence is not None:
+            terminated = self._consequence[1]
+        else:
+            terminated = bool(end and d.terminated[e])
+        truncated = bool(end and not terminated)
+        info = self._info(a, s, terms, extra)
         if end:
             info["episode_metrics"] = self.episode_metrics()
         return self._observation(), reward, terminated, truncated, info
 
     # -- step hooks -----------------------------------------------------------------------
 
+    def _ended(self) -> bool:
+        """Whether the episode is over: the log's end, or a failed branch's."""
+        return self._s == self._end or self._consequence is not None
+
+    def _outcome(self) -> str | None:
+        """The episode's outcome once it is over (the branch's, else the log's)."""
+        if not self._ended():
+            return None
+        if self._consequence is not None:
+            return self._consequence[0]
+        return self.data.outcome[self._episode]
+
     def _reward_terms(self, a: int, s: int, end: bool) -> dict[str, float]:
         d, e = self.data, self._episode
+        logged_end = end and self._consequence is None
         return self.reward_config.terms(
             d.progress_delta[s],
             d.dt[s],
             self._latest[a],
             d.compute[s, a],
-            failed=bool(end and d.failure[e]),
-            reached=bool(end and d.goal[e]),
+            failed=bool(self._consequence is not None or (logged_end and d.failure[e])),
+            reached=bool(logged_end and d.goal[e]),
         )
 
     def _record(self, a: int, reward: float) -> None:
@@ -268,15 +318,15 @@ class ADOOffroadReplayEnv(gym.Env):
 
     def _info(self, a: int | None, s: int | None, terms: dict, extra: dict) -> dict:
         d, e = self.data, self._episode
-        end = s is not None and self._s == self._end
+        end = s is not None and self._ended()
         return {
             "errors": self._latest.copy(),
             "active_model": self._active,
             "latency_ms": 0.0 if a is None else float(d.latency_ms[a]),
             "overhead_ms": 0.0 if a is None else float(d.overhead_ms[s, a]),
             "terrain_class": int(d.start_terrain_class[e] if s is None else d.terrain_class[s]),
-            "success": bool(end and d.goal[e]),
-            "outcome": d.outcome[e] if end else None,
+            "success": bool(end and self._outcome() == "success"),
+            "outcome": self._outcome() if end else None,
             "reward_terms": terms,
             "time_s": float(d.start_time_s[e] if s is None else d.time_s[s]),
             "progress_m": float(d.start_progress_m[e] if s is None else d.progress_m[s]),
@@ -297,15 +347,15 @@ class ADOOffroadReplayEnv(gym.Env):
         cycle_ms = (cycles * (d.latency_ms[acts] + d.overhead_ms[rows, acts])).sum()
         # the vehicle observation after each step holds its cross-track error (m)
         cross = np.abs(d.vehicle[int(d.obs_start[e]) + 1 : self._o + 1, 4])
-        done = self._s == self._end
+        done = self._ended()
         return {
             "traversal_s": float(d.time_s[self._s - 1]) if steps else 0.0,
             "error_mean": float(np.mean(errors)) if errors else UNSCORED,
             "error_var": float(np.var(errors)) if errors else UNSCORED,
             "inference_ms": float(cycle_ms / cycles.sum()) if steps else 0.0,
             "cross_track_m": float(np.mean(cross)) if steps else 0.0,
-            "success": bool(done and d.goal[e]),
-            "outcome": d.outcome[e] if done else outcome,
+            "success": bool(done and self._outcome() == "success"),
+            "outcome": self._outcome() if done else outcome,
             "return": self._return,
             "decisions": steps,
         }

@@ -112,6 +112,7 @@ class Snapshots:
             )
         other = type(self)(render_mode=self.render_mode, **copy.deepcopy(self._kwargs))
         memo[id(self)] = other
+        other.spec = self.spec  # gym.make's record of the id and kwargs
         if self._loop is not None:
             other.np_random.bit_generator.state = copy.deepcopy(self._reset_rng)
             other._reset_episode(dict(self._reset_options), self._reset_prior)

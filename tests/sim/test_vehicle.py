@@ -124,3 +124,26 @@ def test_wheel_classes_follow_the_ground(make_world):
     drive(world, 0.0, 0.0, 0.1)
     assert (world.wheel_classes() == world.course.label_at(world.state()[:2])).sum() >= 2
     assert world.class_under_vehicle() == 0  # the testbed starts on concrete
+
+
+def test_a_world_state_restores_the_soil_and_is_refused_after_a_reset(make_world):
+    world = make_world(uniform("sand"))
+    drive(world, 1.0, 0.2, 0.5)
+    state = world.get_state()
+    sinkage = world.wheel_terrain.sinkage.copy()
+    assert (sinkage > 0).any()  # sand: the wheels have dug in
+    first = drive(world, 1.0, -0.3, 0.3)
+    world.set_state(state)
+    assert world.time == state["time"]
+    np.testing.assert_array_equal(world.wheel_terrain.sinkage, sinkage)
+    second = drive(world, 1.0, -0.3, 0.3)
+    world.set_state(state)
+    np.testing.assert_array_equal(drive(world, 1.0, -0.3, 0.3), second)  # deterministic
+    assert np.abs(first[:, :2] - second[:, :2]).max() < 0.01  # and close to the original
+    world.reset()
+    with pytest.raises(AdoGymError, match="before the last reset"):
+        world.set_state(state)
+    fresh = world.get_state()
+    world.release_state(fresh)
+    with pytest.raises(AdoGymError, match="released"):
+        world.set_state(fresh)
