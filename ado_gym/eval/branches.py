@@ -34,6 +34,7 @@ import time
 import gymnasium as gym
 import numpy as np
 
+import ado_gym
 from ado_gym.config import SimConfig
 from ado_gym.envs.branch_data import (
     OUTCOMES,
@@ -42,6 +43,7 @@ from ado_gym.envs.branch_data import (
     load_branches,
     write_branches,
 )
+from ado_gym.envs.config import EnvConfig
 from ado_gym.envs.observation import UNSCORED
 from ado_gym.errors import ConfigError
 
@@ -106,13 +108,14 @@ def make_env(env_id: str = BRANCH_ENV_ID, env_kwargs: dict | None = None):
             for reporting only), ``save_competence`` (branches would write it), or
             measured latency (not reproducible), besides the env's own checks.
     """
-    import ado_gym  # noqa: F401 - registers the ids
-
+    if env_id not in ado_gym.ENV_SPECS:
+        raise ConfigError(f"unknown env id {env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}")
     defaults = BRANCH_ENV_KWARGS if env_id == BRANCH_ENV_ID else {}
-    env = gym.make(env_id, **{**defaults, **(env_kwargs or {})}).unwrapped
-    cfg = env.config
+    kwargs = {**defaults, **(env_kwargs or {})}
+    # checked on the config first: refused before the library and the world are built
+    cfg = EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[env_id], **kwargs})
     problem = None
-    if env.budgets is not None:
+    if cfg.budgets is not None:
         problem = "branches drive one model each; a joint-action env (budgets) is not supported"
     elif cfg.course == "hazards" and cfg.course_split == "test":
         problem = "branches are training data; the test split is for reporting only"
@@ -121,9 +124,8 @@ def make_env(env_id: str = BRANCH_ENV_ID, env_kwargs: dict | None = None):
     elif cfg.latency == "measured":
         problem = "latency='measured' (wall clock) does not reproduce; use 'jetson' or 'zero'"
     if problem:
-        env.close()
         raise ConfigError(problem)
-    return env
+    return gym.make(env_id, **kwargs).unwrapped
 
 
 def branch_episode(env, seed: int, settings: BranchSettings, selector=None, actions=None) -> dict:

@@ -38,6 +38,15 @@ def _drive(env, actions):
     return out
 
 
+def _assert_same_line(a, b):
+    """Two ``_drive`` results are equal: rewards, cycle states and observations."""
+    for (oa, ra, sa), (ob, rb, sb) in zip(a, b, strict=True):
+        assert ra == rb
+        np.testing.assert_array_equal(sa, sb)
+        for key in oa:
+            np.testing.assert_array_equal(oa[key], ob[key])
+
+
 def _max_deviation_m(a, b) -> float:
     return max(
         float(np.abs(sa[2][:, :2] - sb[2][:, :2]).max()) for sa, sb in zip(a, b, strict=True)
@@ -57,12 +66,7 @@ def test_exact_restore_replays_the_recorded_trajectory_bit_for_bit(env, recorded
     snap, line = recorded
     env.restore(snap)
     assert env._loop.world.time == snap.time_s
-    again = _drive(env, AFTER)
-    for (oa, ra, sa), (ob, rb, sb) in zip(line, again, strict=True):
-        assert ra == rb
-        np.testing.assert_array_equal(sa, sb)
-        for key in oa:
-            np.testing.assert_array_equal(oa[key], ob[key])
+    _assert_same_line(line, _drive(env, AFTER))
 
 
 def test_fast_restore_is_deterministic_and_close_to_the_recorded_line(env, recorded):
@@ -71,12 +75,7 @@ def test_fast_restore_is_deterministic_and_close_to_the_recorded_line(env, recor
     env.restore(snap, exact=False)
     first = _drive(env, AFTER)
     env.restore(snap, exact=False)
-    second = _drive(env, AFTER)
-    for (oa, ra, sa), (ob, rb, sb) in zip(first, second, strict=True):
-        assert ra == rb
-        np.testing.assert_array_equal(sa, sb)
-        for key in oa:
-            np.testing.assert_array_equal(oa[key], ob[key])
+    _assert_same_line(first, _drive(env, AFTER))
     deviation = _max_deviation_m(line, first)
     assert 0 < deviation < FAST_DEVIATION_M  # not the saved world's continuation, but close
     # a line restored fast cannot be re-simulated, so it is refused an exact restore
