@@ -5,10 +5,11 @@ On one training-split hazard course with the branch env (``eval.branches``: fast
 privileged perception, a decision every 0.2 s), M3 drives the main line and every
 ``--every`` decisions each model drives a ``--seconds`` branch. Printed: wall and CPU
 time per branch and per simulated second of branch (the ratio of the two clocks is the
-machine's share of a core), the outcomes, and the fast restore's drift: from a snapshot
-at the main line's end, M3's continuation over ``--seconds`` from an exact restore and from a
-fast restore (``restore(snap, exact=False)``), as the largest gap in position (m) and
-the gap at the end, with the wall time of both restores.
+machine's share of a core), the outcomes, and the fast restore's drift: on a fresh line
+of M3 to the last point, M3's continuation over ``--seconds`` against its continuation
+after a fast restore (``restore(snap, exact=False)``), as the largest gap in position
+and the gap at the end, whether an exact restore gives the continuation back bit for
+bit, and the wall time of both restores.
 """
 
 from __future__ import annotations
@@ -68,22 +69,26 @@ def main() -> None:
             f"{walls.mean() / sim_s:.2f} s per simulated s; this run's share of a core "
             f"{share:.2f}, so about {walls.mean() * share:.2f} s of CPU per branch"
         )
-        # the drift of a fast restore, from a snapshot at the main line's end
+        # the drift of a fast restore, on an exact line: M3 from the reset to the last point
+        env.reset(seed=args.seed)
+        _drive(env, n - 1, points[-1]["step"])
         snap = env.snapshot()
-        t0 = time.perf_counter()
-        env.restore(snap)
-        exact_s = time.perf_counter() - t0
         line = _drive(env, n - 1, branch_decisions)
         t0 = time.perf_counter()
         env.restore(snap, exact=False)
         fast_s = time.perf_counter() - t0
         fast = _drive(env, n - 1, branch_decisions)
+        t0 = time.perf_counter()
+        env.restore(snap)
+        exact_s = time.perf_counter() - t0
+        again = _drive(env, n - 1, branch_decisions)
         m = min(len(line), len(fast))
         gap = np.linalg.norm(line[:m] - fast[:m], axis=1)
         print(
-            f"fast restore drift over {sim_s} s at t = {snap.time_s:.1f} s: max "
-            f"{gap.max() * 1000:.2f} mm, at the end {gap[-1] * 1000:.2f} mm; restore wall: "
-            f"exact {exact_s:.2f} s (re-simulates {snap.time_s:.1f} s), fast {fast_s:.3f} s"
+            f"fast restore drift over {sim_s} s from t = {snap.time_s:.1f} s: max "
+            f"{gap.max() * 1000:.2f} mm, at the end {gap[-1] * 1000:.2f} mm; exact restore "
+            f"identical: {np.array_equal(line, again)}; restore wall: exact "
+            f"{exact_s:.2f} s (re-simulates {snap.time_s:.1f} s), fast {fast_s:.3f} s"
         )
     finally:
         env.close()

@@ -37,6 +37,8 @@ import numpy as np
 import ado_gym
 from ado_gym.config import SimConfig
 from ado_gym.envs.branch_data import (
+    JSON_NAME,
+    NPZ_NAME,
     OUTCOMES,
     STRANDED_PROGRESS_M,
     BranchData,
@@ -46,6 +48,7 @@ from ado_gym.envs.branch_data import (
 from ado_gym.envs.config import EnvConfig
 from ado_gym.envs.observation import UNSCORED
 from ado_gym.errors import ConfigError
+from ado_gym.io import check_install_target
 
 #: What branches run on unless told otherwise: training-split hazard courses with the
 #: fast planner and privileged perception, a decision every 10 cycles (0.2 s), zero-shot
@@ -281,6 +284,7 @@ def make_branches(
 
     settings = settings or BranchSettings()
     seeds = _check_seeds(seeds)
+    check_install_target(out, (NPZ_NAME, JSON_NAME))  # refused before any work
     env = make_env(env_id, env_kwargs)
     try:
         episodes = []
@@ -310,6 +314,7 @@ def branches_for_dataset(
     from ado_gym.envs.replay_data import load_replay_data
 
     settings = settings or BranchSettings()
+    check_install_target(out, (NPZ_NAME, JSON_NAME))  # refused before any work
     data = load_replay_data(dataset)
     chosen = list(range(data.episodes)) if episodes is None else list(episodes)
     for e in chosen:

@@ -33,7 +33,7 @@ def test_outcomes_follow_the_env_outcome_then_the_progress():
     assert classify(None, 0.5) == classify("timeout", 0.5) == "none"
 
 
-def test_settings_and_envs_are_checked():
+def test_settings_and_envs_are_checked(tmp_path):
     for bad in ({"branch_seconds": 0}, {"every": 0}, {"max_decisions": 1.5}):
         with pytest.raises(ConfigError):
             BranchSettings(**bad)
@@ -41,6 +41,9 @@ def test_settings_and_envs_are_checked():
         make_branches("unused", [0], env_kwargs={"course_split": "test"})
     with pytest.raises(ConfigError, match="seeds"):
         make_branches("unused", [])
+    (tmp_path / "other.txt").write_text("kept")
+    with pytest.raises(ConfigError, match="holds other files"):
+        make_branches(tmp_path, [0])  # refused before any episode is driven
 
 
 @pytest.fixture(scope="module")
