@@ -53,6 +53,7 @@ def main() -> None:
         wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
         points = result["points"]
         walls = np.array([[b["wall_s"] for b in p["branches"]] for p in points])
+        cpus = np.array([[b["cpu_s"] for b in p["branches"]] for p in points])
         sim_s = branch_decisions * env.config.decision_every * SimConfig().control_period
         print(f"course seed {env.course.seed}, {len(points)} points x {n} models of {sim_s} s")
         print("| point | t s | " + " | ".join(env.model_names) + " |")
@@ -63,11 +64,10 @@ def main() -> None:
                 for b in p["branches"]
             ]
             print(f"| {p['step']} | {p['time_s']:.1f} | " + " | ".join(cells) + " |")
-        share = cpu / wall
         print(
-            f"wall per branch {walls.mean():.2f} s (max {walls.max():.2f}), "
-            f"{walls.mean() / sim_s:.2f} s per simulated s; this run's share of a core "
-            f"{share:.2f}, so about {walls.mean() * share:.2f} s of CPU per branch"
+            f"per branch: wall {walls.mean():.2f} s (max {walls.max():.2f}), CPU "
+            f"{cpus.mean():.2f} s (max {cpus.max():.2f}), {cpus.mean() / sim_s:.2f} CPU s per "
+            f"simulated s; this run's share of a core {cpu / wall:.2f}"
         )
         # the drift of a fast restore, on an exact line: M3 from the reset to the last point
         env.reset(seed=args.seed)

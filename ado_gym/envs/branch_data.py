@@ -19,8 +19,9 @@ files, written as one unit (``io.install_folder``), read without pickle:
     ``error`` (P, n): the mean of the model's latest counterfactual error over the
     branch's decisions (``UNSCORED``, -1, where it was never scored);
     ``inference_ms`` (P, n): charged planning latency plus overhead per control cycle
-    (ms, as ``episode_metrics``); ``wall_s`` (P, n): wall time of the branch on the
-    machine that made it, restore included (s).
+    (ms, as ``episode_metrics``); ``wall_s`` (P, n) and ``cpu_s`` (P, n): wall and
+    CPU time of the branch in the process that made it, restore included (s; on a
+    shared machine the CPU time is the cost, the wall time also holds the waiting).
 
 - ``branches.json``: ``format``, ``env_id``, ``env_kwargs``, ``model_names``,
   ``outcomes``, ``branch_seconds``, ``branch_decisions``, ``every``, ``restore`` (how
@@ -64,6 +65,7 @@ BRANCH_ARRAYS = {
     "error": "f",
     "inference_ms": "f",
     "wall_s": "f",
+    "cpu_s": "f",
 }
 _REBUILD = "rebuild it with ado_gym.eval.branches (make_branches or branches_for_dataset)"
 _WHAT = "branch dataset"

@@ -5,7 +5,7 @@ recorded episodes, for learners that should see consequences (the file format is
 At every ``every``-th decision of an episode the env is snapshotted (``env.snapshot()``);
 each library model then drives from the restored state for ``branch_seconds``, and its
 outcome (``through``, ``stranded``, ``rolled``, ``none``), progress, mean prediction error,
-inference per cycle and wall time are recorded, with the observation at the point. The
+inference per cycle and wall and CPU time are recorded, with the observation at the point. The
 episode then continues from the restored point with its own next action.
 
 Restores are the fast kind (``restore(snap, exact=False)``: Bullet's ``restoreState``
@@ -194,7 +194,7 @@ def _point(env, obs: dict, info: dict, t: int, action: int, branches: list) -> d
 
 def _branch(env, snap, model: int, decisions: int, progress0: float) -> dict:
     """Model ``model`` driving ``decisions`` decisions from ``snap`` (fast restore)."""
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     env.restore(snap, exact=False)
     errors, cycle_ms, cycles, info = [], 0.0, 0, None
     for _ in range(decisions):
@@ -214,6 +214,7 @@ def _branch(env, snap, model: int, decisions: int, progress0: float) -> dict:
         "error": float(np.mean(errors)) if errors else UNSCORED,
         "inference_ms": cycle_ms / max(cycles, 1),
         "wall_s": time.perf_counter() - start,
+        "cpu_s": time.process_time() - cpu,
     }
 
 
@@ -235,6 +236,7 @@ def _assemble(env, env_id: str, env_kwargs: dict, settings, episodes: list, sour
         ("error", np.float64),
         ("inference_ms", np.float64),
         ("wall_s", np.float64),
+        ("cpu_s", np.float64),
     ):
         rows = [[b[key] for b in p["branches"]] for _, p in pts]
         arrays[key] = np.array(rows, dtype).reshape(len(pts), env.n)
@@ -243,7 +245,7 @@ def _assemble(env, env_id: str, env_kwargs: dict, settings, episodes: list, sour
         size = gym.spaces.flatdim(space)
         layout[key] = [start, start + size]
         start += size
-    walls = arrays["wall_s"]
+    walls, cpus = arrays["wall_s"], arrays["cpu_s"]
     meta = {
         "env_id": env_id,
         "env_kwargs": env_kwargs,
@@ -260,6 +262,7 @@ def _assemble(env, env_id: str, env_kwargs: dict, settings, episodes: list, sour
             "branches": int(walls.size),
             "wall_s_per_branch_mean": float(walls.mean()) if walls.size else 0.0,
             "wall_s_per_branch_max": float(walls.max()) if walls.size else 0.0,
+            "cpu_s_per_branch_mean": float(cpus.mean()) if cpus.size else 0.0,
         },
     }
     return meta, arrays

@@ -75,7 +75,8 @@ def test_live_branches_record_every_model_at_every_point(live):
     # each branch charges its own model's planning latency: cheapest first, as the library
     assert (np.diff(a["inference_ms"], axis=1) > 0).all()
     assert np.argsort(latency).tolist() == [0, 1, 2]
-    assert (a["wall_s"] > 0).all() and meta["timing"]["branches"] == 6
+    assert (a["wall_s"] > 0).all() and (a["cpu_s"] > 0).all()
+    assert meta["timing"]["branches"] == 6
     assert set(data.outcome_names().ravel()) <= set(OUTCOMES)
     # the robot starts at rest: the later point has more progress behind it
     assert a["progress_m"][1] > a["progress_m"][0]
@@ -111,6 +112,7 @@ def _synthetic(folder, replay, outcomes):
         "outcome": np.array([[OUTCOMES.index(o) for o in row] for row in outcomes], np.int8),
         **{k: np.zeros((2, n)) for k in ("branch_progress_m", "error", "inference_ms")},
         "wall_s": np.zeros((2, n)),
+        "cpu_s": np.zeros((2, n)),
     }
     meta = {
         "model_names": list(replay.model_names),
