@@ -138,7 +138,7 @@ def branch_episode(env, seed: int, settings: BranchSettings, selector=None, acti
     Returns:
         ``{"points": [...], "episode": {...}}``: per point the observation vector, the
         decision index, time, progress, the episode's own action and per model the
-        branch's outcome code, progress, error, inference ms and wall s; the episode's
+        branch's outcome code, progress, error, inference ms, wall and CPU s; the episode's
         seed, decisions, outcome and the progress it reached after each decision.
     """
     if (selector is None) == (actions is None):
