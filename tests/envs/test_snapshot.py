@@ -17,8 +17,8 @@ from ado_gym.errors import AdoGymError, ConfigError
 BEFORE = (2, 1, 2)
 AFTER = (0, 2, 1, 1, 2)
 #: Bound on a fast restore's deviation from the recorded continuation over the five
-#: decisions after the snapshot (1.0 s at 50 Hz), m of position: measured 0.9 mm on the
-#: flat course (docs/env.md, "Snapshots and restore").
+#: decisions after the snapshot (1.0 s), m of position: a fast restore drifts by about a
+#: millimetre over 1-2 s (docs/env.md, "Snapshots and restore").
 FAST_DEVIATION_M = 0.01
 
 
