@@ -12,7 +12,7 @@ from gymnasium import spaces
 
 from ado_gym.config import CameraConfig, ResidualConfig, SimConfig
 from ado_gym.dynamics.library import load_library
-from ado_gym.envs.actions import check_action, check_model
+from ado_gym.envs.actions import check_action
 from ado_gym.envs.config import EnvConfig, reset_options, speed_limit
 from ado_gym.envs.observation import (
     UNSCORED,
@@ -438,9 +438,6 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
     def _check_action(self, action) -> tuple[int, int | None]:
         """(model index, budget index or None) of a valid action, else ``AdoGymError``."""
         return check_action(action, self.model_names, self.budgets, self.reference_budget)
-
-    def _check_model(self, action) -> int:
-        return check_model(action, self.model_names)
 
     def _set_speed_limit(self, model: int) -> None:
         period = self._loop.sim.control_period
