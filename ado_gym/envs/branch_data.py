@@ -90,6 +90,12 @@ class BranchData:
     def model_names(self) -> tuple[str, ...]:
         return tuple(self.meta["model_names"])
 
+    def observation(self, point: int) -> dict[str, np.ndarray]:
+        """The observation ``Dict`` at ``point``, unflattened by ``obs_layout`` (every key
+        of the branch env's observation is a vector), as a selector's ``select`` takes it."""
+        row = self.arrays["obs"][point]
+        return {k: row[lo:hi].copy() for k, (lo, hi) in self.meta["obs_layout"].items()}
+
     def outcome_names(self) -> np.ndarray:
         """(P, n) the outcome names of every branch."""
         return np.asarray(OUTCOMES)[self.arrays["outcome"]]
@@ -150,6 +156,19 @@ def _check(data: BranchData, where: str) -> None:
     if not (isinstance(episodes, list) and all(isinstance(e, dict) for e in episodes)):
         raise ArtifactError(f"{_WHAT} {where}: episodes must be a list of objects; {_REBUILD}")
     obs = check_array(a.get("obs"), "obs", where, _WHAT, _REBUILD, (None, None))
+    layout = meta.get("obs_layout")
+    spans = list(layout.values()) if isinstance(layout, dict) else None
+    if not spans or not all(
+        isinstance(v, list)
+        and len(v) == 2
+        and all(isinstance(i, int) and not isinstance(i, bool) for i in v)
+        and 0 <= v[0] < v[1] <= obs.shape[1]
+        for v in spans
+    ):
+        raise ArtifactError(
+            f"{_WHAT} {where}: obs_layout must map each observation key to [start, stop] "
+            f"within the {obs.shape[1]} columns of obs; {_REBUILD}"
+        )
     p, n = obs.shape[0], len(names)
     for key, kind in POINT_ARRAYS.items():
         check_array(a.get(key), key, where, _WHAT, _REBUILD, (p,), kind)

@@ -70,6 +70,9 @@ def test_live_branches_record_every_model_at_every_point(live):
     np.testing.assert_array_equal(a["action"], [2, 2])  # fixed-m3's own choice
     # the first point is the reset: its observation is the env's, flattened
     np.testing.assert_allclose(a["obs"][0], first, rtol=0, atol=1e-6)
+    assert data.observation(0).keys() == obs.keys()
+    for key, value in data.observation(0).items():
+        np.testing.assert_allclose(value, obs[key], rtol=0, atol=1e-6)
     assert a["obs"].shape[1] == sum(hi - lo for lo, hi in meta["obs_layout"].values())
     assert meta["branch_decisions"] == 2 and meta["episodes"][0]["decisions"] == 4
     # each branch charges its own model's planning latency: cheapest first, as the library
@@ -87,6 +90,10 @@ def test_a_branch_file_is_checked_when_read(live, tmp_path):
     broken = dict(data.arrays, outcome=np.full_like(data.arrays["outcome"], 9))
     with pytest.raises(ArtifactError, match="outcome out of"):
         write_branches(tmp_path / "bad", data.meta, broken)
+    with pytest.raises(ArtifactError, match="obs_layout"):
+        write_branches(
+            tmp_path / "bad", {**data.meta, "obs_layout": {"vehicle": [0, 999]}}, data.arrays
+        )
     target = tmp_path / "copy"
     write_branches(target, data.meta, data.arrays)
     meta = json.loads((target / JSON_NAME).read_text())
@@ -116,6 +123,7 @@ def _synthetic(folder, replay, outcomes):
     }
     meta = {
         "model_names": list(replay.model_names),
+        "obs_layout": {"vehicle": [0, 4]},
         "episodes": [{"seed": 0, "dataset_episode": 0}],
         "source": {
             "dataset": replay.dataset_id,
