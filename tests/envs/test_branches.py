@@ -20,8 +20,9 @@ from ado_gym.envs.replay_data import load_replay_data
 from ado_gym.errors import AdoGymError, ArtifactError, ConfigError
 from ado_gym.eval.branches import BranchSettings, branches_for_dataset, classify, make_branches
 
-#: Two points of two decisions (0.4 s) each on the flat course: cheap, and enough to see
-#: every model's latency.
+#: Two points of two decisions (0.4 s) each on the flat course with the lite planner:
+#: cheap, and enough to see every model's latency.
+SMALL_ENV = {"course": "flat", "planner": "lite"}
 SMALL = BranchSettings(branch_seconds=0.4, every=2, max_decisions=4)
 
 
@@ -49,9 +50,7 @@ def test_settings_and_envs_are_checked(tmp_path):
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
     out = tmp_path_factory.mktemp("branches") / "flat"
-    data = make_branches(
-        out, [3], env_id="ADOOffroadFast-v0", env_kwargs={"course": "flat"}, settings=SMALL
-    )
+    data = make_branches(out, [3], env_id="ADOOffroadFast-v0", env_kwargs=SMALL_ENV, settings=SMALL)
     return out, data
 
 
@@ -59,7 +58,7 @@ def test_live_branches_record_every_model_at_every_point(live):
     out, data = live
     assert sorted(os.listdir(out)) == [JSON_NAME, NPZ_NAME]
     a, meta = data.arrays, data.meta
-    env = gym.make("ADOOffroadFast-v0", course="flat").unwrapped
+    env = gym.make("ADOOffroadFast-v0", **SMALL_ENV).unwrapped
     try:
         obs, _ = env.reset(seed=3)
         first = gym.spaces.flatten(env.observation_space, obs)

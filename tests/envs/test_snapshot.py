@@ -1,6 +1,7 @@
 """``env.snapshot()`` / ``env.restore(snap)``, deep copies and the env's misuse errors.
 
-One env on the small flat course serves the module (a reset is the expensive part).
+One env on the small flat course, with the lite planner, serves the module (a reset is
+the expensive part).
 """
 
 import copy
@@ -13,6 +14,9 @@ import pytest
 import ado_gym  # noqa: F401 - registers the ids
 from ado_gym.errors import AdoGymError, ConfigError
 
+#: The small flat course with the lite planner: the API under test is the same, at a
+#: fraction of the fast preset's cost.
+SMALL_ENV = {"course": "flat", "planner": "lite"}
 #: A recorded line of actions: three decisions before the snapshot, five after.
 BEFORE = (2, 1, 2)
 AFTER = (0, 2, 1, 1, 2)
@@ -24,7 +28,7 @@ FAST_DEVIATION_M = 0.01
 
 @pytest.fixture(scope="module")
 def env():
-    env = gym.make("ADOOffroadFast-v0", course="flat").unwrapped
+    env = gym.make("ADOOffroadFast-v0", **SMALL_ENV).unwrapped
     yield env
     env.close()
 
@@ -118,7 +122,7 @@ def test_misuse_raises_the_packages_error(env):
     for bad in (5, "", ["hazards-train"]):
         with pytest.raises(ConfigError, match="competence_prior"):
             env.reset(seed=0, options={"competence_prior": bad})
-    fresh = gym.make("ADOOffroadFast-v0", course="flat").unwrapped
+    fresh = gym.make("ADOOffroadFast-v0", **SMALL_ENV).unwrapped
     with pytest.raises(AdoGymError, match="reset"):
         fresh.snapshot()
     with pytest.raises(AdoGymError, match="reset"):
