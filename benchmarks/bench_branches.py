@@ -6,7 +6,7 @@ privileged perception, a decision every 0.2 s), M3 drives the main line and ever
 ``--every`` decisions each model drives a ``--seconds`` branch. Printed: wall and CPU
 time per branch and per simulated second of branch (the ratio of the two clocks is the
 machine's share of a core), the outcomes, and the fast restore's drift: on a fresh line
-of M3 to the last point, M3's continuation over ``--seconds`` against its continuation
+of M3 to the main line's end, M3's continuation over ``--seconds`` against its continuation
 after a fast restore (``restore(snap, exact=False)``), as the largest gap in position
 and the gap at the end, whether an exact restore gives the continuation back bit for
 bit, and the wall time of both restores.
@@ -33,7 +33,7 @@ def _drive(env, model: int, decisions: int) -> np.ndarray:
         xy.append(info["cycle_states"][:, :2])
         if term or trunc:
             break
-    return np.concatenate(xy)
+    return np.concatenate(xy) if xy else np.zeros((0, 2))
 
 
 def main() -> None:
@@ -69,9 +69,10 @@ def main() -> None:
             f"{cpus.mean():.2f} s (max {cpus.max():.2f}), {cpus.mean() / sim_s:.2f} CPU s per "
             f"simulated s; this run's share of a core {cpu / wall:.2f}"
         )
-        # the drift of a fast restore, on an exact line: M3 from the reset to the last point
+        # the drift of a fast restore, on an exact line: M3 from the reset to the main
+        # line's end
         env.reset(seed=args.seed)
-        _drive(env, n - 1, points[-1]["step"])
+        _drive(env, n - 1, settings.max_decisions)
         snap = env.snapshot()
         line = _drive(env, n - 1, branch_decisions)
         t0 = time.perf_counter()
