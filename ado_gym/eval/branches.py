@@ -304,12 +304,20 @@ def make_branches(
 
 
 def branches_for_dataset(
-    out, dataset=None, episodes=None, settings: BranchSettings | None = None
+    out,
+    dataset=None,
+    episodes=None,
+    settings: BranchSettings | None = None,
+    env_kwargs: dict | None = None,
 ) -> BranchData:
     """Branches along the episodes of a replay dataset (id or folder; None: the shipped
     one), re-driven on the env that recorded them from their seeds and logged actions.
     Each episode's ``progress_drift_m`` is the largest gap between the re-driven and the
-    logged progress (m). ``episodes``: the dataset episodes to use (None: all).
+    logged progress (m): a few centimetres or more means the env is not the one that
+    recorded the dataset. ``episodes``: the dataset episodes to use (None: all).
+    ``env_kwargs``: over the recorded ones, for what the log does not name but the id's
+    defaults have changed since (e.g. ``{"planner": "lite"}`` for a recording made when
+    the fast preset was K = 256, H = 20).
 
     Raises:
         ArtifactError: the dataset cannot be read. ConfigError: bad settings or episodes.
@@ -325,7 +333,8 @@ def branches_for_dataset(
             raise ConfigError(f"episodes must be dataset episode indices, got {e!r}")
         if not 0 <= e < data.episodes:
             raise ConfigError(f"episode {e} out of range: the dataset has {data.episodes}")
-    env_id, kwargs = data.block["env_id"], dict(data.block["env_kwargs"])
+    env_id = data.block["env_id"]
+    kwargs = {**data.block["env_kwargs"], **(env_kwargs or {})}
     env = make_env(env_id, kwargs)
     try:
         results = []

@@ -168,13 +168,17 @@ def test_the_replay_env_refuses_branches_of_another_dataset(tmp_path, live):
 
 def test_branches_of_a_dataset_are_keyed_by_its_episodes_and_steps(tmp_path):
     settings = BranchSettings(branch_seconds=0.2, every=2, max_decisions=3)
-    data = branches_for_dataset(tmp_path / "ds", episodes=[1], settings=settings)
+    # the shipped dataset was recorded when the fast preset was K = 256, H = 20: the lite one
+    data = branches_for_dataset(
+        tmp_path / "ds", episodes=[1], settings=settings, env_kwargs={"planner": "lite"}
+    )
     replay = load_replay_data()
     lo = int(replay.step_start[1])
     assert data.lookup() == {(1, 0): 0, (1, 2): 1}
     np.testing.assert_array_equal(data.arrays["action"], replay.logged_action[[lo, lo + 2]])
     ep = data.meta["episodes"][0]
     assert ep["dataset_episode"] == 1 and ep["seed"] == int(replay.seeds[1])
+    assert data.meta["env_kwargs"] == {**replay.block["env_kwargs"], "planner": "lite"}
     # the re-driven line (continued from fast restores) stays close to the recording
     assert 0 <= ep["progress_drift_m"] < 0.05
     env = gym.make("ADOOffroadReplay-v0", branches=str(tmp_path / "ds")).unwrapped
