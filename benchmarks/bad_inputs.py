@@ -640,7 +640,7 @@ def crafted_cases(fixtures: str) -> list[Case]:
     # 4. numbers and sizes the commands pass on
     g = "Counts and sizes (library checks)"
     add(g, "drive --seed -1", lambda f: _drive_seed(-1))
-    add(g, "drive-table --seeds 0", lambda f: _drive_table(0))
+    add(g, "drive-table --episodes 0", lambda f: _drive_table(0))
     for px in (0, -5, 1e6):
         add(g, f"render-course --px-per-m {px:g}", lambda f, px=px: _render(px))
     add(g, "terrain-physics --seconds 0", lambda f: terrain_table(0))
@@ -1129,14 +1129,12 @@ def signal_cases() -> list[Case]:
             "--selectors",
             "M1",
             "M2",
-            "--seeds",
+            "--episodes",
             "2",
             "--workers",
             "2",
-            "--preset",
-            "fast",
-            "--perception",
-            "privileged",
+            "--env",
+            "ADOOffroadFast-v0",
         ]
 
     return [
@@ -1229,17 +1227,17 @@ def cli_cases(fixtures: str) -> list[Case]:
     g = "Command line (ado-gym ...)"
     log = os.path.join(fixtures, "log.npz")
     rows = [
-        ("drive --seed -1", ["drive", "--seed", "-1", "--preset", "fast"], ()),
+        ("drive --seed -1", ["drive", "--seed", "-1", "--planner", "fast"], ()),
         ("drive --selector ppo:<directory>", ["drive", "--selector", "ppo:{f}"], ()),
         (
             "drive --out <directory>",
-            ["drive", "--out", "{f}", "--preset", "fast"],
+            ["drive", "--out", "{f}", "--planner", "fast"],
             ("ado_gym.eval.drive:drive_episode",),
         ),
-        ("drive-table --seeds 0", ["drive-table", "--seeds", "0"], ()),
+        ("drive-table --episodes 0", ["drive-table", "--episodes", "0"], ()),
         (
-            "drive-table --json <directory>",
-            ["drive-table", "--json", "{f}"],
+            "drive-table --out <directory>",
+            ["drive-table", "--out", "{f}"],
             ("ado_gym.eval.drive:drive_table",),
         ),
         (
@@ -1359,8 +1357,8 @@ def cli_cases(fixtures: str) -> list[Case]:
             (tm,),
         ),
         (
-            "eval-models --json <directory>",
-            ["eval-models", "--data", "{data}", "--json", "{f}"],
+            "eval-models --out <directory>",
+            ["eval-models", "--data", "{data}", "--out", "{f}"],
             ("ado_gym.training.train_models:heldout_accuracy",),
         ),
         (

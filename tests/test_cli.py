@@ -1,3 +1,5 @@
+import dataclasses
+import inspect
 import json
 import os
 import subprocess
@@ -50,8 +52,10 @@ def test_console_script_help_is_quick_and_does_not_import_heavy_modules():
 
 BAD_OPTIONS = [
     (["drive", "--seed", "-1"], "--seed: must be in [0, 4294967295]"),
-    (["drive-table", "--seeds", "0"], "--seeds: must be in [1, inf)"),
-    (["drive", "--preset", "huge"], "invalid choice: 'huge'"),
+    (["drive-table", "--episodes", "0"], "--episodes: must be in [1, inf)"),
+    (["drive", "--planner", "huge"], "invalid choice: 'huge'"),
+    (["drive", "--env-kwargs", '{"bogus": 1}'], "unknown EnvConfig key(s) ['bogus']"),
+    (["drive-table", "--env", "CartPole-v1"], "invalid choice: 'CartPole-v1'"),
     (["render-course", "testbed", "--px-per-m", "0"], "--px-per-m: must be in (0, 200]"),
     (["render-course", "testbed", "--px-per-m", "-5"], "--px-per-m: must be in (0, 200]"),
     (["render-course", "testbed", "--px-per-m", "1e6"], "--px-per-m: must be in (0, 200]"),
@@ -113,12 +117,14 @@ def test_output_paths_are_checked_before_any_work(tmp_path, capsys):
         (["render-course", "testbed", "--out", str(a_file / "x.png")], "is a file, not a folder"),
         (["compare", "--out", str(a_file)], "is a file; give a folder"),
         (["compare", "--out", str(a_file / "sub")], "is a file, not a folder"),
-        (["drive-table", "--json", str(tmp_path)], "is a folder; give a file name"),
+        (["drive-table", "--out", str(tmp_path)], "is a folder; give a file name"),
         (["profile", "--out", str(tmp_path / "p.txt")], "must end in .json"),
         (["train-models", "--data", str(tmp_path / "none.npz")], "does not exist"),
         (["learning-curve", str(tmp_path), "--out", str(tmp_path)], "is a folder"),
         (["drive", "--out", str(tmp_path)], "is a folder; give a file name"),
-        (["eval-models", "--data", str(a_file), "--json", str(tmp_path)], "is a folder"),
+        (["eval-models", "--data", str(a_file), "--out", str(tmp_path)], "is a folder"),
+        (["fit-prior", str(a_file), "--out", str(tmp_path / "p.txt")], "must end in .npz"),
+        (["switch-points", str(a_file), "--out", str(a_file)], "is a file; give a folder"),
         (["sweep", str(a_file), "--out", str(a_file)], "is a file; give a folder"),
         (["train-models", "--data", str(a_file), "--out", str(a_file)], "is a file; give"),
         (["train-perception", "--out", str(tmp_path)], "is a folder; give a file name"),
@@ -157,10 +163,14 @@ def test_interrupts_end_in_one_line_with_the_shell_status(monkeypatch, capsys):
 
         return handler
 
-    monkeypatch.setattr(cli, "_cmd_courses", stopped_by(KeyboardInterrupt()))
+    def courses_raising(exc):
+        return dataclasses.replace(cli.COMMANDS["courses"], run=stopped_by(exc))
+
+    monkeypatch.setitem(cli.COMMANDS, "courses", courses_raising(KeyboardInterrupt()))
     assert main(["courses"]) == 130
     assert capsys.readouterr().err == "ado-gym courses: interrupted\n"
-    monkeypatch.setattr(cli, "_cmd_courses", stopped_by(Interrupted(signal.SIGTERM, "courses")))
+    stop = courses_raising(Interrupted(signal.SIGTERM, "courses"))
+    monkeypatch.setitem(cli.COMMANDS, "courses", stop)
     assert main(["courses"]) == 143
     err = capsys.readouterr().err
     assert "interrupted by SIGTERM" in err and len(err.splitlines()) == 1
@@ -221,11 +231,65 @@ def test_options_take_their_defaults_from_the_functions_they_call():
         TrainConfig.eval_freq,
     )
     args = build_parser("drive").parse_args(["drive"])
-    assert (args.course, args.preset, args.perception) == (
-        EnvConfig.course,
-        EnvConfig.planner,
-        EnvConfig.perception,
+    # the shortcuts default to None: the env's own course, planner and perception
+    assert (args.env, args.course, args.planner, args.perception) == (
+        "ADOOffroad-v0",
+        None,
+        None,
+        None,
     )
+    assert EnvConfig.perception == "camera"
+
+
+def test_drive_and_drive_table_take_env_kwargs_and_shortcuts_on_top():
+    from ado_gym.cli import build_parser
+    from ado_gym.cli.options import shortcut_kwargs
+
+    argv = ["--env", "ADOOffroadFast-v0", "--env-kwargs", '{"max_seconds": 2, "course": "rocky"}']
+    args = build_parser("drive").parse_args(["drive", *argv, "--course", "flat"])
+    assert args.env == "ADOOffroadFast-v0"
+    assert shortcut_kwargs(args, course=args.course) == {"max_seconds": 2, "course": "flat"}
+    args = build_parser("drive-table").parse_args(
+        ["drive-table", *argv, "--planner", "paper", "--episodes", "3", "--first-seed", "7"]
+    )
+    assert (args.episodes, args.first_seed, args.planner) == (3, 7, "paper")
+    assert shortcut_kwargs(args)["planner"] == "paper"
+
+
+def test_the_command_table_names_every_handler_of_the_command_modules():
+    from ado_gym import cli
+
+    modules = (cli.world, cli.models, cli.evaluate, cli.offline, cli.selectors)
+    public = {
+        (m.__name__, name)
+        for m in modules
+        for name, f in vars(m).items()
+        if inspect.isfunction(f) and f.__module__ == m.__name__ and not name.startswith("_")
+    }
+    named = set()
+    for command, entry in cli.COMMANDS.items():
+        attr = command.replace("-", "_")
+        assert entry.run.__name__ == attr and entry.options.__name__ == f"{attr}_options"
+        assert entry.run.__module__ == entry.options.__module__, command
+        named |= {(entry.run.__module__, attr), (entry.run.__module__, f"{attr}_options")}
+        if entry.check is not None:
+            named.add((entry.check.__module__, entry.check.__name__))
+    assert public == named  # no handler left out of the table, none listed twice
+    assert cli.build_parser(None) is not None  # every command's options declare cleanly
+
+
+def test_every_option_has_its_own_help_and_no_none_default_is_printed():
+    from ado_gym.cli import COMMANDS, build_parser
+
+    parser = build_parser(None)
+    sub = next(a for a in parser._actions if a.dest == "command")
+    for name in COMMANDS:
+        p = sub.choices[name]
+        text = p.format_help()
+        assert "(default: None)" not in text and "(default: False)" not in text, name
+        for action in p._actions:
+            assert action.help, (name, action.dest)
+            assert action.help.strip().lower() != action.dest.replace("_", " "), (name, action)
 
 
 def test_drive_prints_the_result_and_writes_the_picture(tmp_path, capsys):
@@ -242,10 +306,8 @@ def test_drive_prints_the_result_and_writes_the_picture(tmp_path, capsys):
                 "flat",
                 "--model",
                 "M1",
-                "--preset",
-                "fast",
-                "--perception",
-                "privileged",
+                "--env",
+                "ADOOffroadFast-v0",
                 "--out",
                 str(out),
             ]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+import ado_gym
 from ado_gym.backends import check_backend, run_tasks
 from ado_gym.config import check_number
 from ado_gym.dynamics.library import MODEL_NAMES
@@ -23,30 +24,52 @@ def selector_for(model_or_selector: str) -> str:
     return model_or_selector
 
 
+def env_id_for(course: str | None, env_id: str | None = None) -> str:
+    """``env_id``, or without one the id whose course is ``course``'s kind: the procedural
+    id for a course drawn per reset, ``ADOOffroad-v0`` otherwise."""
+    if env_id is not None:
+        return env_id
+    return "ADOOffroadProcedural-v0" if course in DRAWN_PER_RESET else "ADOOffroad-v0"
+
+
+def env_kwargs_for(
+    course: str | None, planner: str | None, perception: str | None, env_kwargs: dict | None
+) -> dict:
+    """``env_kwargs`` with the shortcuts that are not None set on top (None: the env's)."""
+    shortcuts = {"course": course, "planner": planner, "perception": perception}
+    return {**(env_kwargs or {}), **{k: v for k, v in shortcuts.items() if v is not None}}
+
+
 def make_env(
-    course: str,
-    planner: str = "paper",
-    perception: str = "camera",
-    course_seed: int | None = None,
+    course: str | None = None,
+    planner: str | None = None,
+    perception: str | None = None,
+    env_id: str | None = None,
     **kwargs,
 ):
+    """``gym.make(env_id_for(course, env_id), **kwargs)`` with the shortcuts that are given
+    (``course``, ``planner``, ``perception``; None keeps the env's value)."""
     import gymnasium as gym
 
-    import ado_gym  # noqa: F401 - registers the ids
-
-    env_id = "ADOOffroadProcedural-v0" if course in DRAWN_PER_RESET else "ADOOffroad-v0"
-    return gym.make(env_id, course=course, planner=planner, perception=perception, **kwargs)
+    return gym.make(
+        env_id_for(course, env_id), **env_kwargs_for(course, planner, perception, kwargs)
+    )
 
 
 def drive_episode(
-    course: str,
+    course: str | None,
     selector_spec: str,
     seed: int = 0,
-    planner: str = "paper",
-    perception: str = "camera",
+    planner: str | None = None,
+    perception: str | None = None,
+    env_id: str | None = None,
     **env_kwargs,
 ):
     """One episode; returns (EpisodeRecord, course).
+
+    ``course``, ``planner``, ``perception``: shortcuts for those env kwargs (None: the
+    env's); ``env_id``: the registered id (default ``env_id_for(course)``); ``env_kwargs``:
+    more ``gym.make`` kwargs.
 
     Raises:
         Interrupted: SIGINT or SIGTERM arrived (``workers.interruptible``).
@@ -57,7 +80,7 @@ def drive_episode(
     check_number("--seed", seed, 0, 2**32 - 1, integer=True)
     selector = make_selector(selector_for(selector_spec))
     with interruptible("drive", resumable=False):
-        env = make_env(course, planner, perception, **env_kwargs)
+        env = make_env(course, planner, perception, env_id, **env_kwargs)
         try:
             record = run_episode(env, selector, seed=seed)
             return record, env.unwrapped.course
@@ -126,8 +149,8 @@ def escalations(record, course, window_m: float = 3.0) -> list[dict]:
 
 
 def _job(job):
-    course, spec, seed, planner, perception = job
-    record, _ = drive_episode(course, spec, seed, planner, perception)
+    course, spec, seed, planner, perception, env_id, env_kwargs = job
+    record, _ = drive_episode(course, spec, seed, planner, perception, env_id, **env_kwargs)
     m = dict(record.metrics)
     m.update(
         course=course,
@@ -141,35 +164,45 @@ def _job(job):
 def drive_table(
     courses=("flat", "testbed", "rocky"),
     selectors=("M1", "M2", "M3"),
-    seeds: int = 5,
-    planner: str = "paper",
-    perception: str = "camera",
+    episodes: int = 5,
+    planner: str | None = None,
+    perception: str | None = None,
     workers: int = 2,
     first_seed: int = 0,
     backend: str = "local",
     address: str | None = None,
+    env_id: str | None = None,
+    env_kwargs: dict | None = None,
 ) -> list[dict]:
-    """Every (course, selector, seed) episode's metrics, seeds first_seed .. + seeds - 1.
+    """Every (course, selector, seed) episode's metrics, seeds first_seed .. + episodes - 1.
 
-    ``backend``, ``address``: where the episodes run (``backends.run_tasks``).
+    Nothing is written: the rows are returned (``ado-gym drive-table --out`` writes them
+    as JSON); episodes are not logged (``ado-gym compare`` logs its episodes).
+
+    ``planner``, ``perception``: shortcuts for those env kwargs (None: the env's);
+    ``env_id``: the registered id (default ``env_id_for(course)`` per course);
+    ``env_kwargs``: more ``gym.make`` kwargs; ``backend``, ``address``: where the episodes
+    run (``backends.run_tasks``).
     """
     from tqdm import tqdm
 
     from ado_gym.policies.base import make_selector
 
-    check_number("--seeds", seeds, 1, integer=True)
+    check_number("--episodes", episodes, 1, integer=True)
     check_number("--first-seed", first_seed, 0, integer=True)
     check_number("--workers", workers, 1, integer=True)
     check_backend(backend, address)
+    env_kwargs = dict(env_kwargs or {})
     for c in courses:  # fail early on bad names, before any worker starts
-        EnvConfig(course=c, planner=planner, perception=perception)
+        spec = ado_gym.ENV_SPECS[env_id_for(c, env_id)]
+        EnvConfig.from_kwargs(**{**spec, **env_kwargs_for(c, planner, perception, env_kwargs)})
     for s in selectors:
         make_selector(selector_for(s))
     jobs = [
-        (c, s, k, planner, perception)
+        (c, s, k, planner, perception, env_id, env_kwargs)
         for c in courses
         for s in selectors
-        for k in range(first_seed, first_seed + seeds)
+        for k in range(first_seed, first_seed + episodes)
     ]
     with tqdm(total=len(jobs), desc="drive") as bar:
         return run_tasks(
