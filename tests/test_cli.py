@@ -26,7 +26,7 @@ def test_courses_json_is_parseable(capsys):
 
 def test_render_course_writes_a_png(tmp_path):
     out = tmp_path / "sub" / "tb.png"
-    assert main(["render-course", "testbed", "--out", str(out), "--px-per-m", "20"]) == 0
+    assert main(["render-course", "testbed", "--picture", str(out), "--px-per-m", "20"]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -75,6 +75,7 @@ BAD_OPTIONS = [
     (["train-perception", "--k", "100"], "--k: must be in [1, 32]"),
     (["train-models", "--iters", "0"], "--iters: must be in [1, inf)"),
     (["train-models", "--out", "w", "--install"], "not allowed with argument --out"),
+    (["train-perception", "--params", "p.npz", "--install"], "not allowed with argument --params"),
     (["train-perception", "--out", "p.npz", "--install"], "not allowed with argument --out"),
     (["compare", "--episodes", "0"], "--episodes: must be in [1, inf)"),
     (["compare", "--env", "CartPole-v1"], "invalid choice: 'CartPole-v1'"),
@@ -112,22 +113,24 @@ def test_output_paths_are_checked_before_any_work(tmp_path, capsys):
     a_file = tmp_path / "file.txt"
     a_file.write_text("x")
     cases = [
-        (["render-course", "testbed", "--out", str(tmp_path)], "is a folder; give a file name"),
-        (["render-course", "testbed", "--out", str(tmp_path / "x.gif")], "must end in .png"),
+        (["render-course", "testbed", "--picture", str(tmp_path)], "is a folder; give a file name"),
+        (["render-course", "testbed", "--picture", str(tmp_path / "x.gif")], "must end in .png"),
         (["render-course", "testbed", "--out", str(a_file / "x.png")], "is a file, not a folder"),
         (["compare", "--out", str(a_file)], "is a file; give a folder"),
         (["compare", "--out", str(a_file / "sub")], "is a file, not a folder"),
-        (["drive-table", "--out", str(tmp_path)], "is a folder; give a file name"),
-        (["profile", "--out", str(tmp_path / "p.txt")], "must end in .json"),
+        (["drive-table", "--json-file", str(tmp_path)], "is a folder; give a file name"),
+        (["profile", "--json-file", str(tmp_path / "p.txt")], "must end in .json"),
         (["train-models", "--data", str(tmp_path / "none.npz")], "does not exist"),
-        (["learning-curve", str(tmp_path), "--out", str(tmp_path)], "is a folder"),
-        (["drive", "--out", str(tmp_path)], "is a folder; give a file name"),
-        (["eval-models", "--data", str(a_file), "--out", str(tmp_path)], "is a folder"),
-        (["fit-prior", str(a_file), "--out", str(tmp_path / "p.txt")], "must end in .npz"),
+        (["learning-curve", str(tmp_path), "--picture", str(tmp_path)], "is a folder"),
+        (["drive", "--picture", str(tmp_path)], "is a folder; give a file name"),
+        (["eval-models", "--data", str(a_file), "--json-file", str(tmp_path)], "is a folder"),
+        (["fit-prior", str(a_file), "--prior", str(tmp_path / "p.txt")], "must end in .npz"),
         (["switch-points", str(a_file), "--out", str(a_file)], "is a file; give a folder"),
         (["sweep", str(a_file), "--out", str(a_file)], "is a file; give a folder"),
         (["train-models", "--data", str(a_file), "--out", str(a_file)], "is a file; give"),
-        (["train-perception", "--out", str(tmp_path)], "is a folder; give a file name"),
+        (["collect", "--data", str(tmp_path)], "is a folder; give a file name"),
+        (["fit-prior", str(a_file)], "the following arguments are required: --prior"),
+        (["train-perception", "--params", str(tmp_path)], "is a folder; give a file name"),
     ]
     locked = tmp_path / "locked"
     locked.mkdir()
@@ -231,10 +234,10 @@ def test_options_take_their_defaults_from_the_functions_they_call():
         TrainConfig.eval_freq,
     )
     args = build_parser("drive").parse_args(["drive"])
-    # the shortcuts default to None: the env's own course, planner and perception
+    # the env follows the course's kind; planner and perception default to the env's
     assert (args.env, args.course, args.planner, args.perception) == (
-        "ADOOffroad-v0",
         None,
+        EnvConfig.course,
         None,
         None,
     )
@@ -278,6 +281,70 @@ def test_the_command_table_names_every_handler_of_the_command_modules():
     assert cli.build_parser(None) is not None  # every command's options declare cleanly
 
 
+def _subparsers():
+    from ado_gym.cli import COMMANDS, build_parser
+
+    sub = next(a for a in build_parser(None)._actions if a.dest == "command")
+    return {name: sub.choices[name] for name in COMMANDS}
+
+
+def _options(parser) -> dict:
+    """option string -> action, hidden aliases included."""
+    return {s: a for a in parser._actions for s in a.option_strings}
+
+
+def test_one_vocabulary_across_commands():
+    import argparse
+
+    from ado_gym.cli.options import out_dir
+
+    for name, p in _subparsers().items():
+        opts = _options(p)
+        if "--out" in opts and opts["--out"].help != argparse.SUPPRESS:
+            assert opts["--out"].type is out_dir, f"{name} --out is not a folder"
+        if "--json" in opts:
+            assert isinstance(opts["--json"], argparse._StoreTrueAction), name
+        if "--seeds" in opts and opts["--seeds"].help != argparse.SUPPRESS:
+            assert name == "train-selector", f"{name} --seeds: episodes are --episodes"
+    for name in ("compare", "adapt", "drive", "drive-table"):
+        assert {"--env", "--env-kwargs", "--planner", "--perception"} <= set(
+            _options(_subparsers()[name])
+        ), name
+
+
+def test_renamed_options_keep_their_old_spelling_hidden(tmp_path):
+    import argparse
+
+    from ado_gym.cli import build_parser
+
+    pairs = [
+        (["drive", "--out", "d.png"], "picture", "d.png"),
+        (["drive", "--preset", "fast"], "planner", "fast"),
+        (["drive-table", "--seeds", "3"], "episodes", 3),
+        (["drive-table", "--preset", "fast"], "planner", "fast"),
+        (["render-course", "flat", "--out", "c.png"], "picture", "c.png"),
+        (["collect", "--out", "d.npz"], "data", "d.npz"),
+        (["eval-models", "--out", "a.json"], "json_file", "a.json"),
+        (["profile", "--out", "p.json"], "json_file", "p.json"),
+        (["profile", "--preset", "fast"], "planner", "fast"),
+        (["train-perception", "--out", "g.npz"], "out", "g.npz"),
+        (["fit-prior", "logs", "--out", "p.npz"], "prior", "p.npz"),
+        (["learning-curve", "run", "--out", "c.png"], "picture", "c.png"),
+    ]
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "dynamics.npz").write_bytes(b"")  # eval-models' default --data
+    for argv, dest, value in pairs:
+        cwd = os.getcwd()
+        os.chdir(tmp_path)
+        try:
+            args = build_parser(argv[0]).parse_args(argv)
+        finally:
+            os.chdir(cwd)
+        assert getattr(args, dest) == value, argv
+        alias = _options(_subparsers()[argv[0]])[argv[-2]]
+        assert alias.help == argparse.SUPPRESS and alias.dest == dest, argv  # hidden from --help
+
+
 def test_every_option_has_its_own_help_and_no_none_default_is_printed():
     from ado_gym.cli import COMMANDS, build_parser
 
@@ -308,7 +375,7 @@ def test_drive_prints_the_result_and_writes_the_picture(tmp_path, capsys):
                 "M1",
                 "--env",
                 "ADOOffroadFast-v0",
-                "--out",
+                "--picture",
                 str(out),
             ]
         )

@@ -141,6 +141,7 @@ COMMANDS = {
         "a competence prior from recorded training episodes (ADO's starting map)",
         offline.fit_prior_options,
         offline.fit_prior,
+        offline.check_fit_prior,
     ),
     # learned selectors (cli/selectors.py)
     "train-selector": Command(

@@ -12,11 +12,14 @@ from ado_gym.cli.options import (
     env_options,
     episode_options,
     episode_seed,
+    json_options,
     non_negative_int,
     out_dir,
     out_file,
     positive_int,
+    renamed,
     shortcut_kwargs,
+    write_json,
 )
 from ado_gym.errors import AdoGymError
 
@@ -32,58 +35,64 @@ def _course_option(p, many: bool) -> None:
             nargs="+",
             choices=COURSE_NAMES,
             default=list(default_of(drive_table, "courses")),
-            help="courses to drive, each set as the env kwarg course",
+            help="courses to drive, each set as the env kwarg course (over --env-kwargs)",
         )
     else:
+        from ado_gym.envs.config import EnvConfig
+
         p.add_argument(
             "--course",
             choices=COURSE_NAMES,
-            default=None,
-            help="shortcut for the env kwarg course; default: the env's",
+            default=default_of(EnvConfig, "course"),
+            help="course to drive (sets the env kwarg course, over --env-kwargs)",
         )
+
+
+def _picture(text: str) -> str:
+    """An argparse type: a picture file to write, or '' for none."""
+    return text and out_file(".png", ".jpg", ".jpeg")(text)
+
+
+_picture.__name__ = "file"
 
 
 def drive_options(p):
     from ado_gym.dynamics.library import MODEL_NAMES
 
-    env_options(p, shortcuts=True)
+    env_options(p, by_course=True)
     _course_option(p, many=False)
     p.add_argument("--model", choices=MODEL_NAMES, default=MODEL_NAMES[0], help="fixed model")
     p.add_argument(
         "--selector", default=None, help="selector spec instead of --model, e.g. ado-proactive"
     )
     p.add_argument("--seed", type=episode_seed, default=0, help="episode seed")
-    p.add_argument(
-        "--out",
-        type=lambda t: t and out_file(".png", ".jpg", ".jpeg")(t),
+    picture = p.add_argument(
+        "--picture",
+        type=_picture,
         default="drive.png",
         metavar="FILE.png",
         help="top-down picture of the drive to write ('' = none)",
     )
+    renamed(p, picture, "--out")
     p.add_argument("-v", "--verbose", action="store_true", help="list the switch points")
 
 
 def drive(args) -> int:
     import numpy as np
 
-    from ado_gym.eval.drive import drive_episode, escalations, switch_points
+    from ado_gym.eval.drive import drive_episode, env_id_for, escalations, switch_points
     from ado_gym.eval.plots import drive_picture
     from ado_gym.terrain.classes import CLASS_NAMES
     from ado_gym.terrain.render import save_rgb
 
     kwargs = shortcut_kwargs(args, course=args.course)
+    env_id = env_id_for(args.course, args.env)
     record, course = drive_episode(
-        args.course,
-        args.selector or args.model,
-        seed=args.seed,
-        planner=args.planner,
-        perception=args.perception,
-        env_id=args.env,
-        **args.env_kwargs,
+        kwargs.pop("course"), args.selector or args.model, seed=args.seed, env_id=env_id, **kwargs
     )
     m = record.metrics
     share = np.bincount(record.actions, minlength=3) / max(1, len(record.actions))
-    planner = kwargs.get("planner", _env_default(args.env, "planner"))
+    planner = kwargs.get("planner", _env_default(env_id, "planner"))
     print(
         f"{course.name} with {record.selector} ({planner} planner, seed {args.seed}): "
         f"{m['outcome']}, traversal {m['traversal_s']:.1f} s, mean cross-track "
@@ -101,9 +110,9 @@ def drive(args) -> int:
         for esc in escalations(record, course):
             lead = "no escalation" if esc["lead_m"] is None else f"{esc['lead_m']:+.2f} m"
             print(f"  terrain change at {esc['change_m']:.1f} m: first move up from M1 {lead}")
-    if args.out:
-        save_rgb(args.out, drive_picture(course, [record]))
-        print(f"wrote {args.out}")
+    if args.picture:
+        save_rgb(args.picture, drive_picture(course, [record]))
+        print(f"wrote {args.picture}")
     return 0
 
 
@@ -118,7 +127,7 @@ def _env_default(env_id: str, name: str):
 def drive_table_options(p):
     from ado_gym.eval.drive import drive_table
 
-    env_options(p, shortcuts=True)
+    env_options(p, by_course=True)
     _course_option(p, many=True)
     p.add_argument(
         "--selectors",
@@ -126,12 +135,13 @@ def drive_table_options(p):
         default=list(default_of(drive_table, "selectors")),
         help="models (M1, M2, M3) or selector specs",
     )
-    p.add_argument(
+    episodes = p.add_argument(
         "--episodes",
         type=positive_int,
         default=default_of(drive_table, "episodes"),
         help="episodes (seeds) per course and selector",
     )
+    renamed(p, episodes, "--seeds")
     p.add_argument(
         "--first-seed",
         type=non_negative_int,
@@ -145,18 +155,11 @@ def drive_table_options(p):
         help="episodes run at once (local processes, or Ray CPUs)",
     )
     backend_options(p)
-    p.add_argument(
-        "--out",
-        type=out_file(".json"),
-        default=None,
-        help="also write the per-episode rows as JSON here (no episode logs are written)",
-    )
-    p.add_argument("--json", action="store_true", help="print the rows as JSON, not the table")
+    json_options(p, "the per-episode rows")
 
 
 def drive_table(args) -> int:
     from ado_gym.eval.drive import drive_table, format_drive_table
-    from ado_gym.io import atomic_write_text
 
     rows = drive_table(
         args.courses,
@@ -172,8 +175,7 @@ def drive_table(args) -> int:
         env_kwargs=args.env_kwargs,
     )
     print(json.dumps(rows, indent=2) if args.json else format_drive_table(rows))
-    if args.out:
-        atomic_write_text(args.out, json.dumps(rows, indent=2) + "\n")
+    write_json(args.json_file, rows)
     return 0
 
 
@@ -205,7 +207,7 @@ def compare(args) -> int:
         args.episodes,
         args.out,
         workers=args.workers,
-        env_kwargs=args.env_kwargs,
+        env_kwargs=shortcut_kwargs(args),
         first_seed=args.first_seed,
         backend=args.backend,
         address=args.address,
@@ -256,7 +258,7 @@ def adapt(args) -> int:
         selectors=args.selectors,
         prior_selectors=args.prior_selectors,
         workers=args.workers,
-        env_kwargs=args.env_kwargs,
+        env_kwargs=shortcut_kwargs(args),
         backend=args.backend,
         address=args.address,
     )

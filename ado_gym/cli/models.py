@@ -10,6 +10,7 @@ from ado_gym.cli.options import (
     default_of,
     existing_file,
     install_options,
+    json_options,
     model_options,
     non_negative_int,
     number,
@@ -17,6 +18,8 @@ from ado_gym.cli.options import (
     out_file,
     positive_float,
     positive_int,
+    renamed,
+    write_json,
 )
 from ado_gym.errors import AdoGymError
 
@@ -24,12 +27,14 @@ from ado_gym.errors import AdoGymError
 def collect_options(p):
     from ado_gym.training.collect import collect, plan_episodes
 
-    p.add_argument(
-        "--out",
+    data = p.add_argument(
+        "--data",
         type=out_file(".npz"),
         default="data/dynamics.npz",
-        help="dataset file to write (a rerun resumes from its shards, OUT.parts/)",
+        help="dataset file to write (a rerun resumes from its shards, FILE.parts/); "
+        "train-models and eval-models read it with --data",
     )
+    renamed(p, data, "--out")
     for flag, name, kind, text in (
         ("--train-courses", "train_procedural", non_negative_int, "hazards courses, train split"),
         ("--heldout-courses", "heldout_procedural", non_negative_int, "held-out hazards courses"),
@@ -53,7 +58,7 @@ def collect(args) -> int:
     episodes = plan_episodes(
         args.train_courses, args.heldout_courses, args.seconds, args.seed, args.named_repeats
     )
-    summary = collect(args.out, episodes, workers=args.workers, command=args.command_line)
+    summary = collect(args.data, episodes, workers=args.workers, command=args.command_line)
     print(json.dumps(summary, indent=2))
     return 0
 
@@ -67,7 +72,7 @@ def train_models_options(p):
         default="data/dynamics.npz",
         help="dataset of ado-gym collect",
     )
-    install_options(p, DEFAULT_OUT, "weights", out_dir)
+    install_options(p, "--out", DEFAULT_OUT, "weights", out_dir)
     p.add_argument(
         "--seed",
         type=non_negative_int,
@@ -114,14 +119,10 @@ def eval_models_options(p):
         default=None,
         help="weights folder of train-models --out; default: the package's shipped weights",
     )
-    p.add_argument(
-        "--out", type=out_file(".json"), default=None, help="also write the table as JSON here"
-    )
-    p.add_argument("--json", action="store_true", help="print JSON instead of the tables")
+    json_options(p, "the accuracy table", old_file=("--out",))
 
 
 def eval_models(args) -> int:
-    from ado_gym.io import atomic_write_text
     from ado_gym.training.accuracy import format_accuracy, format_foresight
     from ado_gym.training.train_models import heldout_accuracy
 
@@ -132,15 +133,14 @@ def eval_models(args) -> int:
         print(format_accuracy(table))
         print()
         print(format_foresight(table["stall_foresight"]))
-    if args.out:
-        atomic_write_text(args.out, json.dumps(table, indent=2) + "\n")
+    write_json(args.json_file, table)
     return 0
 
 
 def train_perception_options(p):
     from ado_gym.training.train_perception import DEFAULT_OUT, train_perception
 
-    install_options(p, DEFAULT_OUT, "parameters", out_file(".npz"))
+    install_options(p, "--params", DEFAULT_OUT, "parameters", out_file(".npz"))
     p.add_argument(
         "--seed",
         type=non_negative_int,
@@ -193,7 +193,7 @@ def models_options(p):
     from ado_gym.dynamics.library import load_library
 
     model_options(p, load_library)
-    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    json_options(p, "the library", file=False)
 
 
 def models(args) -> int:
@@ -234,18 +234,20 @@ def profile_options(p):
     from ado_gym.orchestration.profile import profile_models
     from ado_gym.planning.config import PRESETS
 
-    p.add_argument(
-        "--out",
+    json_file = p.add_argument(
+        "--json-file",
         type=out_file(".json"),
         default="latency_profile.json",
-        help="profile file to write (use it with latency='profile:FILE.json')",
+        help="profile file to write (use it with the env kwarg latency='profile:FILE.json')",
     )
-    p.add_argument(
+    renamed(p, json_file, "--out")
+    planner = p.add_argument(
         "--planner",
         choices=tuple(PRESETS),
         default=default_of(profile_models, "preset"),
-        help="MPPI preset to time (the env kwarg planner)",
+        help="MPPI preset to time (as the env kwarg planner)",
     )
+    renamed(p, planner, "--preset")
     p.add_argument(
         "--repeats",
         type=number(int, 1, 10_000),
@@ -272,11 +274,15 @@ def profile(args) -> int:
 
         budgets = [*DEFAULT_BUDGETS, *(b for b in budgets if b != "default")]
     result = write_profile(
-        args.out, preset=args.planner, repeats=args.repeats, models=args.models, budgets=budgets
+        args.json_file,
+        preset=args.planner,
+        repeats=args.repeats,
+        models=args.models,
+        budgets=budgets,
     )
     print(json.dumps(result["median_ms"]))
     if "budget_ms" in result:
         print(json.dumps(result["budget_ms"]))
         print(f"fixed share of a plan's time (budget_scale): {result['fixed_share']}")
-    print(f"wrote {args.out}; use it with latency='profile:{args.out}'")
+    print(f"wrote {args.json_file}; use it with latency='profile:{args.json_file}'")
     return 0

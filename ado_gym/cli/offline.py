@@ -11,6 +11,7 @@ from ado_gym.cli.options import (
     out_file,
     positive_float,
     positive_int,
+    renamed,
 )
 
 
@@ -129,9 +130,13 @@ def ope(args) -> int:
 
 def fit_prior_options(p):
     p.add_argument("logs", nargs="+", help="episode logs or folders of them (compare's --out)")
-    p.add_argument(
-        "--out", type=out_file(".npz"), required=True, help="competence map file to write"
+    prior = p.add_argument(
+        "--prior",
+        type=out_file(".npz"),
+        default=None,
+        help="competence map file to write (required; use it as competence_prior=FILE.npz)",
     )
+    renamed(p, prior, "--out")
     p.add_argument(
         "--held-out",
         action="store_true",
@@ -139,14 +144,20 @@ def fit_prior_options(p):
     )
 
 
+def check_fit_prior(args) -> str | None:
+    """Why fit-prior's options do not do, or None (--prior is required, under either
+    spelling, so argparse's ``required`` cannot say it)."""
+    return None if args.prior else "the following arguments are required: --prior"
+
+
 def fit_prior(args) -> int:
     from ado_gym.eval.prior import cluster_names, fit_prior, format_prior
 
     prior, summary = fit_prior(args.logs, held_out=args.held_out)
-    prior.save(args.out)
+    prior.save(args.prior)
     print(format_prior(prior, cluster_names(prior.k)))
     print(
-        f"\nfrom {json.dumps(summary['episodes'])} episodes; wrote {args.out}; use it with "
-        f"competence_prior={args.out!r}"
+        f"\nfrom {json.dumps(summary['episodes'])} episodes; wrote {args.prior}; use it with "
+        f"competence_prior={args.prior!r}"
     )
     return 0

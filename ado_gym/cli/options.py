@@ -3,12 +3,23 @@ formatter, argparse types (counts, sizes, output paths, JSON) and the option gro
 several commands declare alike (``--env``/``--env-kwargs``, ``--backend``/``--address``,
 ``--out``/``--install``, ``--models``).
 
-One vocabulary across commands: ``--json`` prints JSON to stdout; ``--out`` writes, a
-folder (metavar ``DIR``) for the batch commands and a file (``FILE.ext``) for the
-single-output ones; ``--episodes`` and ``--first-seed`` are episode seeds; ``--seeds`` is
-a count of training seeds (``train-selector``); ``--env`` and ``--env-kwargs`` are a
-registered id and its ``gym.make`` kwargs; ``--planner``/``--perception``/``--course``
-are shortcuts for the kwargs of those names.
+One vocabulary across commands:
+
+- ``--json`` is a flag: print JSON to stdout instead of text. ``--json-file FILE.json``
+  writes the same JSON to a file.
+- ``--out DIR`` is always a folder the command writes into. A command that writes one
+  file names it by what it holds: ``--picture FILE.png``, ``--data FILE.npz`` (a dynamics
+  dataset: written by ``collect``, read by ``train-models`` and ``eval-models``),
+  ``--prior FILE.npz``, ``--params FILE.npz``, ``--json-file FILE.json``.
+- ``--episodes N`` is a count of episodes (seeds ``--first-seed`` .. + N - 1) per
+  selector; ``--seeds N`` is a count of training seeds (``train-selector``); ``--seed S``
+  is one seed.
+- ``--env`` and ``--env-kwargs`` are a registered id and its ``gym.make`` kwargs on every
+  command that drives the env; ``--planner``, ``--perception`` and ``--course`` are
+  shortcuts for the kwargs of those names, set over ``--env-kwargs``.
+
+Renamed options keep their old spelling as a hidden alias (``renamed``), listed in
+CHANGELOG.md.
 
 Nothing here imports torch or pybullet at module level: ``ado-gym --help`` stays quick.
 """
@@ -216,12 +227,35 @@ def budget_pair(text: str):
 budget_pair.__name__ = "KxH"
 
 
-def install_options(p, default: str, what: str, out_type) -> None:
-    """--out and --install of the training commands (they exclude each other)."""
-    where = p.add_mutually_exclusive_group()
-    where.add_argument(
-        "--out", type=out_type, default=None, help=f"where to write the {what}; default: {default}"
+def renamed(p, action: argparse.Action, *old: str) -> argparse.Action:
+    """Accept the old spellings ``old`` of ``action`` (same destination and type), hidden
+    from ``--help``; returns ``action``. ``p`` may be a mutually exclusive group, so an
+    alias excludes what the option excludes."""
+    p.add_argument(
+        *old,
+        dest=action.dest,
+        type=action.type,
+        choices=action.choices,
+        nargs=action.nargs,
+        default=argparse.SUPPRESS,  # the new spelling's default stands
+        help=argparse.SUPPRESS,
     )
+    return action
+
+
+def install_options(p, flag: str, default: str, what: str, out_type) -> None:
+    """``flag`` (where to write; e.g. --out DIR) and --install of the training commands
+    (they exclude each other)."""
+    where = p.add_mutually_exclusive_group()
+    out = where.add_argument(
+        flag,
+        dest="out",
+        type=out_type,
+        default=None,
+        help=f"where to write the {what}; default: {default}",
+    )
+    if flag != "--out":
+        renamed(where, out, "--out")
     where.add_argument(
         "--install",
         action="store_true",
@@ -247,35 +281,45 @@ def backend_options(p) -> None:
     )
 
 
-def env_options(p, shortcuts: bool = False) -> None:
-    """--env and --env-kwargs (default: the first id, no extra kwargs); with ``shortcuts``
-    also --planner and --perception, which set the kwargs of those names."""
+def env_options(p, by_course: bool = False) -> None:
+    """--env and --env-kwargs (default: the first id, no extra kwargs), --planner and
+    --perception (shortcuts for the kwargs of those names). ``by_course``: --env defaults to
+    None, the id of the course's kind (``eval.drive.env_id_for``)."""
     import ado_gym
     from ado_gym.envs.config import PERCEPTION_MODES
     from ado_gym.planning.config import PRESETS
 
-    p.add_argument(
-        "--env", choices=ado_gym.ENV_IDS, default=ado_gym.ENV_IDS[0], help="registered env id"
-    )
+    if by_course:
+        p.add_argument(
+            "--env",
+            choices=ado_gym.ENV_IDS,
+            default=None,
+            help="registered env id; default: ADOOffroadProcedural-v0 for a course drawn per "
+            "reset (hazards, procedural), else ADOOffroad-v0",
+        )
+    else:
+        p.add_argument(
+            "--env", choices=ado_gym.ENV_IDS, default=ado_gym.ENV_IDS[0], help="registered env id"
+        )
     p.add_argument(
         "--env-kwargs",
         type=env_kwargs,
         default={},
         help="JSON of extra gym.make kwargs, e.g. '{\"max_seconds\": 30}'",
     )
-    if shortcuts:
-        p.add_argument(
-            "--planner",
-            choices=tuple(PRESETS),
-            default=None,
-            help="MPPI preset (the env kwarg planner); default: the env's",
-        )
-        p.add_argument(
-            "--perception",
-            choices=PERCEPTION_MODES,
-            default=None,
-            help="terrain perception (the env kwarg perception); default: the env's",
-        )
+    planner = p.add_argument(
+        "--planner",
+        choices=tuple(PRESETS),
+        default=None,
+        help="MPPI preset (sets the env kwarg planner); default: the env's",
+    )
+    renamed(p, planner, "--preset")
+    p.add_argument(
+        "--perception",
+        choices=PERCEPTION_MODES,
+        default=None,
+        help="terrain perception (sets the env kwarg perception); default: the env's",
+    )
 
 
 def shortcut_kwargs(args, **more) -> dict:
@@ -290,8 +334,8 @@ def shortcut_kwargs(args, **more) -> dict:
 
 
 def episode_options(p, func: Callable, out: str) -> None:
-    """--env, --env-kwargs, --episodes, --out, --workers, --backend, --address of the batch
-    commands (defaults: ``func``'s)."""
+    """--env, --env-kwargs, --planner, --perception, --episodes, --out, --workers,
+    --backend, --address of the batch commands (defaults: ``func``'s)."""
     env_options(p)
     p.add_argument(
         "--episodes",
@@ -319,3 +363,26 @@ def model_options(p, func: Callable) -> None:
         default=list(default_of(func, "models")),
         help="model specs: M1, M2, M3 or package.module:ModelClass[:key=value,...]",
     )
+
+
+def json_options(p, what: str, file: bool = True, old_file: tuple[str, ...] = ()) -> None:
+    """--json (print ``what`` as JSON instead of text) and, with ``file``, --json-file
+    (also write it to FILE.json); ``old_file``: earlier spellings of --json-file."""
+    p.add_argument("--json", action="store_true", help=f"print {what} as JSON instead of text")
+    if file:
+        action = p.add_argument(
+            "--json-file",
+            type=out_file(".json"),
+            default=None,
+            help=f"also write {what} as JSON to this file",
+        )
+        if old_file:
+            renamed(p, action, *old_file)
+
+
+def write_json(path: str | None, doc) -> None:
+    """Write ``doc`` as indented JSON to ``path`` atomically (None: nothing)."""
+    if path:
+        from ado_gym.io import atomic_write_text
+
+        atomic_write_text(path, json.dumps(doc, indent=2) + "\n")

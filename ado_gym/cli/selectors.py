@@ -13,6 +13,7 @@ from ado_gym.cli.options import (
     out_dir,
     out_file,
     positive_int,
+    renamed,
 )
 from ado_gym.errors import AdoGymError
 
@@ -189,13 +190,14 @@ def learning_curve_options(p):
         help="run folder of `ado-gym train-selector`, or folders of `train-selector --seeds` "
         "(one IQM band each, on one figure)",
     )
-    p.add_argument(
-        "--out",
+    picture = p.add_argument(
+        "--picture",
         type=out_file(".png"),
         default=None,
         help="picture file to write; default: RUN/learning_curve.png "
         "(--seeds runs: RUN/learning_curves.png)",
     )
+    renamed(p, picture, "--out")
 
 
 def learning_curve(args) -> int:
@@ -205,7 +207,7 @@ def learning_curve(args) -> int:
         from ado_gym.eval.curves import format_curves, plot_curves, summarize_curves
 
         curves = summarize_curves(args.run)
-        out = args.out or os.path.join(args.run[0], "learning_curves.png")
+        out = args.picture or os.path.join(args.run[0], "learning_curves.png")
         plot_curves(curves, out)
         print(format_curves(curves))
         print(f"wrote {out}")
@@ -217,7 +219,7 @@ def learning_curve(args) -> int:
         raise AdoGymError(
             f"{run} has no monitor/*.monitor.csv; pass a run folder of `ado-gym train-selector`"
         )
-    out = args.out or os.path.join(run, "learning_curve.png")
+    out = args.picture or os.path.join(run, "learning_curve.png")
     plot_learning_curve(run, out)
     print(f"wrote {out}")
     return 0

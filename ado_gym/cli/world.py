@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import json
 
-from ado_gym.cli.options import default_of, non_negative_int, number, out_file, px_per_m
+from ado_gym.cli.options import (
+    default_of,
+    json_options,
+    non_negative_int,
+    number,
+    out_file,
+    px_per_m,
+    renamed,
+)
 
 
 def courses_options(p):
@@ -14,7 +22,7 @@ def courses_options(p):
         default=None,
         help="seed of the procedural courses; default: each course's own",
     )
-    p.add_argument("--json", action="store_true", help="print JSON summaries instead of text")
+    json_options(p, "the course summaries", file=False)
 
 
 def courses(args) -> int:
@@ -40,12 +48,13 @@ def render_course_options(p):
     from ado_gym.terrain.render import TopDownView
 
     p.add_argument("name", choices=COURSE_NAMES, help="course name (ado-gym courses)")
-    p.add_argument(
-        "--out",
+    picture = p.add_argument(
+        "--picture",
         type=out_file(".png", ".jpg", ".jpeg"),
         default="course.png",
         help="picture file to write",
     )
+    renamed(p, picture, "--out")
     p.add_argument(
         "--seed",
         type=non_negative_int,
@@ -65,8 +74,8 @@ def render_course(args) -> int:
     from ado_gym.terrain.render import TopDownView, save_rgb
 
     course = make_course(args.name, seed=args.seed)
-    save_rgb(args.out, TopDownView(course, px_per_m=args.px_per_m).course_image())
-    print(f"wrote {args.out} ({course.name}, path {course.path_length():.1f} m)")
+    save_rgb(args.picture, TopDownView(course, px_per_m=args.px_per_m).course_image())
+    print(f"wrote {args.picture} ({course.name}, path {course.path_length():.1f} m)")
     return 0
 
 
