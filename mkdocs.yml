@@ -17,6 +17,7 @@ nav:
   - The environment: env.md
   - Selectors: selectors.md
   - Models and selectors of your own: plugins.md
+  - Your own selector on the benchmark: own-selector.md
   - "The joint action: model and budget": joint.md
   - Evaluation: evaluation.md
   - Offline RL: offline.md
