@@ -262,7 +262,9 @@ def test_drive_and_drive_table_take_env_kwargs_and_shortcuts_on_top():
 def test_the_command_table_names_every_handler_of_the_command_modules():
     from ado_gym import cli
 
-    modules = (cli.world, cli.models, cli.evaluate, cli.offline, cli.selectors)
+    # every module a command's handler lives in: a new command module is covered as well
+    modules = {sys.modules[e.run.__module__] for e in cli.COMMANDS.values()}
+    assert {m.__name__.rsplit(".", 1)[1] for m in modules} >= {"world", "models", "offline"}
     public = {
         (m.__name__, name)
         for m in modules

@@ -7,7 +7,6 @@ import json
 import os
 
 from ado_gym.cli.options import (
-    backend_options,
     default_of,
     env_options,
     episode_options,
@@ -127,34 +126,16 @@ def _env_default(env_id: str, name: str):
 def drive_table_options(p):
     from ado_gym.eval.drive import drive_table
 
-    env_options(p, by_course=True)
-    _course_option(p, many=True)
     p.add_argument(
         "--selectors",
         nargs="+",
         default=list(default_of(drive_table, "selectors")),
         help="models (M1, M2, M3) or selector specs",
     )
-    episodes = p.add_argument(
-        "--episodes",
-        type=positive_int,
-        default=default_of(drive_table, "episodes"),
-        help="episodes (seeds) per course and selector",
+    _course_option(p, many=True)
+    episode_options(
+        p, drive_table, None, first_seed=True, by_course=True, old_episodes=("--seeds",)
     )
-    renamed(p, episodes, "--seeds")
-    p.add_argument(
-        "--first-seed",
-        type=non_negative_int,
-        default=default_of(drive_table, "first_seed"),
-        help="seed of the first episode",
-    )
-    p.add_argument(
-        "--workers",
-        type=positive_int,
-        default=default_of(drive_table, "workers"),
-        help="episodes run at once (local processes, or Ray CPUs)",
-    )
-    backend_options(p)
     json_options(p, "the per-episode rows")
 
 
@@ -188,13 +169,7 @@ def compare_options(p):
         default=list(DEFAULT_SELECTORS),
         help="selector specs (names, name:key=value, or package.module:Class)",
     )
-    episode_options(p, compare, "runs/compare")
-    p.add_argument(
-        "--first-seed",
-        type=non_negative_int,
-        default=default_of(compare, "first_seed"),
-        help="seed of the first episode",
-    )
+    episode_options(p, compare, "runs/compare", first_seed=True)
 
 
 def compare(args) -> int:

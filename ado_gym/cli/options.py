@@ -333,19 +333,39 @@ def shortcut_kwargs(args, **more) -> dict:
     return kwargs
 
 
-def episode_options(p, func: Callable, out: str) -> None:
-    """--env, --env-kwargs, --planner, --perception, --episodes, --out, --workers,
-    --backend, --address of the batch commands (defaults: ``func``'s)."""
-    env_options(p)
-    p.add_argument(
+def episode_options(
+    p,
+    func: Callable,
+    out: str | None,
+    first_seed: bool = False,
+    by_course: bool = False,
+    old_episodes: tuple[str, ...] = (),
+) -> None:
+    """The options of the commands that run episodes in batches, defaults ``func``'s:
+    ``env_options`` (``by_course`` as there), --episodes (``old_episodes``: its earlier
+    spellings), --out
+    (default ``out``; None: the command writes no folder), --first-seed (with
+    ``first_seed``), --workers, --backend, --address."""
+    env_options(p, by_course=by_course)
+    episodes = p.add_argument(
         "--episodes",
         type=positive_int,
         default=default_of(func, "episodes"),
-        help="episodes (seeds) per selector",
+        help="episodes (seeds) per selector" + (" and course" if by_course else ""),
     )
-    p.add_argument(
-        "--out", type=out_dir, default=out, help="output folder (a rerun resumes its episodes)"
-    )
+    if old_episodes:
+        renamed(p, episodes, *old_episodes)
+    if out is not None:
+        p.add_argument(
+            "--out", type=out_dir, default=out, help="output folder (a rerun resumes its episodes)"
+        )
+    if first_seed:
+        p.add_argument(
+            "--first-seed",
+            type=non_negative_int,
+            default=default_of(func, "first_seed"),
+            help="seed of the first episode",
+        )
     p.add_argument(
         "--workers",
         type=positive_int,
