@@ -11,7 +11,9 @@ path is, in a scratch folder.
 
 Which commands run: ``CHEAP`` (seconds each, run here as written). Every other command is
 listed in ``NOT_RUN`` with the reason (what it costs); a documented command of a name in
-neither fails the test, so a new page cannot add a command nobody looked at.
+neither fails the test, so a new page cannot add a command nobody looked at. Python blocks
+likewise: every one compiles and resets an env before stepping it; those of
+``PYTHON_RUN`` run, the others are listed in ``PYTHON_NOT_RUN`` with the reason.
 """
 
 from __future__ import annotations
@@ -182,12 +184,40 @@ def test_the_cheap_commands_include_one_of_each_kind():
     assert ran == CHEAP, CHEAP - ran
 
 
+#: Pages whose python blocks run here (seconds each).
+PYTHON_RUN = {"offline.md", "own-selector.md"}
+#: Pages whose python blocks are compiled, not run, and why.
+PYTHON_NOT_RUN = {
+    "README.md": "run by tests/test_readme.py",
+    "selectors.md": "builds my_pkg.selectors:MySelector, a module of the reader's",
+    "plugins.md": "builds my_pkg.models:MyModel, a module of the reader's",
+    "joint.md": "plans with the paper planner (the joint ids: tests/envs/test_env.py)",
+}
+
+
+def _python_blocks() -> list[tuple[str, str]]:
+    return [
+        (page.name, textwrap.dedent(block))
+        for page in PAGES
+        for lang, block in FENCE.findall(page.read_text())
+        if lang == "python"
+    ]
+
+
 def test_python_blocks_compile_and_reset_before_they_step():
-    for page in PAGES:
-        for lang, block in FENCE.findall(page.read_text()):
-            if lang != "python":
-                continue
-            code = textwrap.dedent(block)
-            compile(code, str(page), "exec")
-            step, reset = code.find(".step("), code.find(".reset(")
-            assert step < 0 or 0 <= reset < step, f"{page.name}: a block steps before reset"
+    blocks = _python_blocks()
+    assert {p for p, _ in blocks} == PYTHON_RUN | set(PYTHON_NOT_RUN)  # each page looked at
+    for page, code in blocks:
+        compile(code, page, "exec")
+        step, reset = code.find(".step("), code.find(".reset(")
+        assert step < 0 or 0 <= reset < step, f"{page}: a block steps before reset"
+
+
+@pytest.mark.parametrize("page", sorted(PYTHON_RUN))
+def test_the_cheap_python_blocks_run(page, tmp_path, monkeypatch):
+    # the offline page reads the shipped dataset (MINARI_DATASETS_PATH=ROOT in its text)
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(ROOT / "ado_gym" / "envs" / "datasets"))
+    monkeypatch.chdir(tmp_path)
+    for name, code in _python_blocks():
+        if name == page:
+            exec(compile(code, page, "exec"), {})
