@@ -234,14 +234,22 @@ def test_options_take_their_defaults_from_the_functions_they_call():
         TrainConfig.eval_freq,
     )
     args = build_parser("drive").parse_args(["drive"])
-    # the env follows the course's kind; planner and perception default to the env's
-    assert (args.env, args.course, args.planner, args.perception) == (
-        None,
-        EnvConfig.course,
-        None,
-        None,
-    )
+    # the env follows the course's kind; course, planner and perception default to the env's
+    assert (args.env, args.course, args.planner, args.perception) == (None, None, None, None)
     assert EnvConfig.perception == "camera"
+
+
+def test_drive_drives_the_course_of_its_options_else_the_testbed():
+    from ado_gym.cli import build_parser
+    from ado_gym.cli.evaluate import _course_to_drive
+
+    def course(*argv):
+        return _course_to_drive(build_parser("drive").parse_args(["drive", *argv]))
+
+    assert course() == "testbed"  # as before --env existed
+    assert course("--env", "ADOOffroadProcedural-v0") == "hazards"
+    assert course("--env", "ADOOffroad-v0", "--env-kwargs", '{"course": "rocky"}') == "rocky"
+    assert course("--env-kwargs", '{"course": "rocky"}', "--course", "flat") == "flat"
 
 
 def test_drive_and_drive_table_take_env_kwargs_and_shortcuts_on_top():

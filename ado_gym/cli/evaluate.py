@@ -42,8 +42,9 @@ def _course_option(p, many: bool) -> None:
         p.add_argument(
             "--course",
             choices=COURSE_NAMES,
-            default=default_of(EnvConfig, "course"),
-            help="course to drive (sets the env kwarg course, over --env-kwargs)",
+            default=None,
+            help="course to drive (sets the env kwarg course); default: the course of "
+            f"--env-kwargs, else of --env, else {default_of(EnvConfig, 'course')}",
         )
 
 
@@ -84,8 +85,8 @@ def drive(args) -> int:
     from ado_gym.terrain.classes import CLASS_NAMES
     from ado_gym.terrain.render import save_rgb
 
-    kwargs = shortcut_kwargs(args, course=args.course)
-    env_id = env_id_for(args.course, args.env)
+    kwargs = shortcut_kwargs(args, course=_course_to_drive(args))
+    env_id = env_id_for(kwargs["course"], args.env)
     record, course = drive_episode(
         kwargs.pop("course"), args.selector or args.model, seed=args.seed, env_id=env_id, **kwargs
     )
@@ -113,6 +114,18 @@ def drive(args) -> int:
         save_rgb(args.picture, drive_picture(course, [record]))
         print(f"wrote {args.picture}")
     return 0
+
+
+def _course_to_drive(args) -> str:
+    """--course, else the course of --env-kwargs, else of --env, else EnvConfig's (testbed:
+    ``drive`` without options drives the testbed, whatever the default id's course)."""
+    from ado_gym.envs.config import EnvConfig
+
+    if args.course is not None:
+        return args.course
+    if "course" in args.env_kwargs:
+        return args.env_kwargs["course"]
+    return _env_default(args.env, "course") if args.env else default_of(EnvConfig, "course")
 
 
 def _env_default(env_id: str, name: str):
