@@ -55,8 +55,12 @@ NOT_RUN = {
     "learning-curve": "needs a train-selector run",
 }
 
+#: What makes a command a template: an optional part ``[--x ...]`` or ``[NAME]``, a choice
+#: ``a|b``, a repetition ``...``, or a placeholder word: ``NAME``, ``FILE.png``, ``KxH``,
+#: ``NS/NAME-vN`` (alone or after ``=``, ``/`` or ``:``).
 _PLACEHOLDER = re.compile(
-    r"\[(--|[A-Z])|\||\.\.\.|(^|[\s=/:])([A-Z][A-Z_]*(\.[a-z]+)?|[A-Z]x[A-Z]|[A-Z]+/[A-Z]+-v[A-Z])(?=$|[\s/,])"
+    r"\[(--|[A-Z])|\||\.\.\."
+    r"|(^|[\s=/:])([A-Z][A-Z_]*(\.[a-z]+)?|[A-Z]x[A-Z]|[A-Z]+/[A-Z]+-v[A-Z])(?=$|[\s/,])"
 )
 
 

@@ -290,7 +290,9 @@ def stats(args) -> int:
 
 def report_options(p):
     p.add_argument(
-        "out", help="folder holding the outputs (searched recursively); report.md goes here"
+        "out",
+        metavar="DIR",
+        help="folder holding the outputs (searched recursively); report.md goes here",
     )
 
 

@@ -145,8 +145,8 @@ def fit_prior_options(p):
 
 
 def check_fit_prior(args) -> str | None:
-    """Why fit-prior's options do not do, or None (--prior is required, under either
-    spelling, so argparse's ``required`` cannot say it)."""
+    """The missing --prior, or None. It is required under either spelling (--prior or the
+    old --out), which argparse's ``required`` cannot express for two option strings."""
     return None if args.prior else "the following arguments are required: --prior"
 
 

@@ -176,7 +176,7 @@ def drive_table(
 ) -> list[dict]:
     """Every (course, selector, seed) episode's metrics, seeds first_seed .. + episodes - 1.
 
-    Nothing is written: the rows are returned (``ado-gym drive-table --out`` writes them
+    Nothing is written: the rows are returned (``ado-gym drive-table --json-file`` writes them
     as JSON); episodes are not logged (``ado-gym compare`` logs its episodes).
 
     ``planner``, ``perception``: shortcuts for those env kwargs (None: the env's);
