@@ -355,6 +355,22 @@ def test_renamed_options_keep_their_old_spelling_hidden(tmp_path):
         assert alias.help == argparse.SUPPRESS and alias.dest == dest, argv  # hidden from --help
 
 
+def test_a_new_command_is_one_table_entry(monkeypatch, capsys):
+    from ado_gym import cli
+
+    def hello_options(p):
+        p.add_argument("--name", default="world", help="who to greet")
+
+    def hello(args):
+        print(f"hello {args.name}")
+        return 0
+
+    monkeypatch.setitem(cli.COMMANDS, "hello", cli.Command("greet", hello_options, hello))
+    assert main(["hello", "--name", "crawler"]) == 0
+    assert capsys.readouterr().out == "hello crawler\n"
+    assert "hello" in cli.build_parser("").format_help()  # listed by ado-gym --help
+
+
 def test_every_option_has_its_own_help_and_no_none_default_is_printed():
     from ado_gym.cli import COMMANDS, build_parser
 
