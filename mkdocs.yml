@@ -24,6 +24,7 @@ nav:
   - Running on a cluster: cluster.md
   - Benchmarks: benchmarks.md
   - Results: results.md
+  - The selector leaderboard: leaderboard.md
   - Reliability: reliability.md
   - API reference: api.md
 markdown_extensions:

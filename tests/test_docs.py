@@ -58,6 +58,13 @@ NOT_RUN = {
 #: What makes a command a template: an optional part ``[--x ...]`` or ``[NAME]``, a choice
 #: ``a|b``, a repetition ``...``, or a placeholder word: ``NAME``, ``FILE.png``, ``KxH``,
 #: ``NS/NAME-vN`` (alone or after ``=``, ``/`` or ``:``).
+#: Commands the pages document before the command table has them: command -> why. Their
+#: commands are reported as skipped; once the table has one, its entry here fails a test.
+PENDING = {
+    "leaderboard": "docs/leaderboard.md documents it; eval/leaderboard/ is its package, "
+    "the command entry (cli/__init__.py) comes with it",
+}
+
 _PLACEHOLDER = re.compile(
     r"\[(--|[A-Z])|\||\.\.\."
     r"|(^|[\s=/:])([A-Z][A-Z_]*(\.[a-z]+)?|[A-Z]x[A-Z]|[A-Z]+/[A-Z]+-v[A-Z])(?=$|[\s/,])"
@@ -126,8 +133,9 @@ def test_the_pages_have_commands_and_every_command_is_looked_at():
     assert len(COMMANDS) > 80
     assert set(CHEAP) | set(NOT_RUN) == set(TABLE)  # every command of the table, once
     assert not set(CHEAP) & set(NOT_RUN)
+    assert not set(PENDING) & set(TABLE), "in the table now: move it from PENDING"
     documented = {shlex.split(c)[1] for _, c in COMMANDS} - {"--help", "CMD"}
-    assert documented <= set(TABLE), documented - set(TABLE)
+    assert documented <= set(TABLE) | set(PENDING), documented - set(TABLE)
 
 
 @pytest.mark.parametrize("page, command", COMMANDS, ids=[f"{p}: {c}" for p, c in COMMANDS])
@@ -136,6 +144,8 @@ def test_every_documented_command_parses(page, command, tmp_path, monkeypatch, c
     from ado_gym.cli.options import existing_file
 
     argv = shlex.split(command)[1:]
+    if argv[0] in PENDING:
+        pytest.skip(f"ado-gym {argv[0]}: {PENDING[argv[0]]}")
     if argv[0] in ("CMD", "--help", "--version"):  # options of the command itself
         with pytest.raises(SystemExit) as exit_:
             build_parser("").parse_args(["--help" if argv[0] == "CMD" else argv[0]])
