@@ -105,7 +105,7 @@ def documented_commands() -> list[tuple[str, str]]:
             if lang in ("", "bash", "sh", "shell"):
                 found += [(page.name, c) for c in _shell_commands(textwrap.dedent(block))]
         prose = FENCE.sub("", text)
-        for span in re.findall(r"`(ado-gym [^`]+)`", prose):
+        for span in re.findall(r"`(?:[A-Z_]+=\S+\s+)*(ado-gym\s[^`]+)`", prose):
             if not span.split()[1].endswith(":"):  # not a message ado-gym prints
                 found.append((page.name, " ".join(span.split())))
                 _INLINE.add(found[-1])
