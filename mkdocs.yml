@@ -17,12 +17,14 @@ nav:
   - The environment: env.md
   - Selectors: selectors.md
   - Models and selectors of your own: plugins.md
+  - Your own selector on the benchmark: own-selector.md
   - "The joint action: model and budget": joint.md
   - Evaluation: evaluation.md
   - Offline RL: offline.md
   - Running on a cluster: cluster.md
   - Benchmarks: benchmarks.md
   - Results: results.md
+  - The selector leaderboard: leaderboard.md
   - Reliability: reliability.md
   - API reference: api.md
 markdown_extensions:

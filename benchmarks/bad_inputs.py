@@ -640,7 +640,7 @@ def crafted_cases(fixtures: str) -> list[Case]:
     # 4. numbers and sizes the commands pass on
     g = "Counts and sizes (library checks)"
     add(g, "drive --seed -1", lambda f: _drive_seed(-1))
-    add(g, "drive-table --seeds 0", lambda f: _drive_table(0))
+    add(g, "drive-table --episodes 0", lambda f: _drive_table(0))
     for px in (0, -5, 1e6):
         add(g, f"render-course --px-per-m {px:g}", lambda f, px=px: _render(px))
     add(g, "terrain-physics --seconds 0", lambda f: terrain_table(0))
@@ -1104,7 +1104,7 @@ def signal_cases() -> list[Case]:
             "-m",
             "ado_gym.cli",
             "collect",
-            "--out",
+            "--data",
             os.path.join(folder, "d.npz"),
             "--train-courses",
             "8",
@@ -1129,14 +1129,12 @@ def signal_cases() -> list[Case]:
             "--selectors",
             "M1",
             "M2",
-            "--seeds",
+            "--episodes",
             "2",
             "--workers",
             "2",
-            "--preset",
-            "fast",
-            "--perception",
-            "privileged",
+            "--env",
+            "ADOOffroadFast-v0",
         ]
 
     return [
@@ -1229,29 +1227,29 @@ def cli_cases(fixtures: str) -> list[Case]:
     g = "Command line (ado-gym ...)"
     log = os.path.join(fixtures, "log.npz")
     rows = [
-        ("drive --seed -1", ["drive", "--seed", "-1", "--preset", "fast"], ()),
+        ("drive --seed -1", ["drive", "--seed", "-1", "--planner", "fast"], ()),
         ("drive --selector ppo:<directory>", ["drive", "--selector", "ppo:{f}"], ()),
         (
-            "drive --out <directory>",
-            ["drive", "--out", "{f}", "--preset", "fast"],
+            "drive --picture <directory>",
+            ["drive", "--picture", "{f}", "--planner", "fast"],
             ("ado_gym.eval.drive:drive_episode",),
         ),
-        ("drive-table --seeds 0", ["drive-table", "--seeds", "0"], ()),
+        ("drive-table --episodes 0", ["drive-table", "--episodes", "0"], ()),
         (
-            "drive-table --json <directory>",
-            ["drive-table", "--json", "{f}"],
+            "drive-table --json-file <directory>",
+            ["drive-table", "--json-file", "{f}"],
             ("ado_gym.eval.drive:drive_table",),
         ),
         (
             "render-course testbed --px-per-m 1e6",
-            ["render-course", "testbed", "--px-per-m", "1e6", "--out", "{f}/c.png"],
+            ["render-course", "testbed", "--px-per-m", "1e6", "--picture", "{f}/c.png"],
             (),
         ),
         ("terrain-physics --seconds 0", ["terrain-physics", "--seconds", "0"], ()),
-        ("collect --seconds -5", ["collect", "--seconds", "-5", "--out", "{f}/d.npz"], ()),
+        ("collect --seconds -5", ["collect", "--seconds", "-5", "--data", "{f}/d.npz"], ()),
         (
-            "collect --out <directory>",
-            ["collect", "--out", "{f}", "--seconds", "1"],
+            "collect --data <directory>",
+            ["collect", "--data", "{f}", "--seconds", "1"],
             ("ado_gym.training.collect:run_episode",),
         ),
         (
@@ -1271,18 +1269,18 @@ def cli_cases(fixtures: str) -> list[Case]:
         ),
         (
             "train-perception --frames-per-drive 0",
-            ["train-perception", "--frames-per-drive", "0", "--out", "{f}/p/g.npz"],
+            ["train-perception", "--frames-per-drive", "0", "--params", "{f}/p/g.npz"],
             ("ado_gym.training.train_perception:collect_images",),
         ),
         (
-            "train-perception --out <directory>",
-            ["train-perception", "--out", "{f}"],
+            "train-perception --params <directory>",
+            ["train-perception", "--params", "{f}"],
             ("ado_gym.training.train_perception:collect_images",),
         ),
-        ("profile --repeats -5", ["profile", "--repeats", "-5", "--out", "{f}/p.json"], ()),
+        ("profile --repeats -5", ["profile", "--repeats", "-5", "--json-file", "{f}/p.json"], ()),
         (
-            "profile --out <directory>",
-            ["profile", "--out", "{f}"],
+            "profile --json-file <directory>",
+            ["profile", "--json-file", "{f}"],
             ("ado_gym.orchestration.profile:profile_models",),
         ),
         (
@@ -1337,11 +1335,11 @@ def cli_cases(fixtures: str) -> list[Case]:
             ["terrain-physics", "--seconds", "1e4"],
             ("ado_gym.sim.calibration:terrain_table",),
         ),
-        ("collect --seconds inf", ["collect", "--seconds", "inf", "--out", "{f}/d.npz"], ()),
+        ("collect --seconds inf", ["collect", "--seconds", "inf", "--data", "{f}/d.npz"], ()),
         ("collect --train-courses -1", ["collect", "--train-courses", "-1"], ()),
         (
             "profile --repeats 20000",
-            ["profile", "--repeats", "20000", "--out", "{f}/p.json"],
+            ["profile", "--repeats", "20000", "--json-file", "{f}/p.json"],
             ("ado_gym.orchestration.profile:profile_models",),
         ),
         ("train-perception --k 0", ["train-perception", "--k", "0"], (f"{tp}:collect_images",)),
@@ -1359,13 +1357,13 @@ def cli_cases(fixtures: str) -> list[Case]:
             (tm,),
         ),
         (
-            "eval-models --json <directory>",
-            ["eval-models", "--data", "{data}", "--json", "{f}"],
+            "eval-models --json-file <directory>",
+            ["eval-models", "--data", "{data}", "--json-file", "{f}"],
             ("ado_gym.training.train_models:heldout_accuracy",),
         ),
         (
-            "learning-curve RUN --out <directory>",
-            ["learning-curve", "{f}", "--out", "{f}"],
+            "learning-curve RUN --picture <directory>",
+            ["learning-curve", "{f}", "--picture", "{f}"],
             ("ado_gym.training.train_selector:plot_learning_curve",),
         ),
     ]

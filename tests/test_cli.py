@@ -1,3 +1,5 @@
+import dataclasses
+import inspect
 import json
 import os
 import subprocess
@@ -24,7 +26,7 @@ def test_courses_json_is_parseable(capsys):
 
 def test_render_course_writes_a_png(tmp_path):
     out = tmp_path / "sub" / "tb.png"
-    assert main(["render-course", "testbed", "--out", str(out), "--px-per-m", "20"]) == 0
+    assert main(["render-course", "testbed", "--picture", str(out), "--px-per-m", "20"]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -50,8 +52,10 @@ def test_console_script_help_is_quick_and_does_not_import_heavy_modules():
 
 BAD_OPTIONS = [
     (["drive", "--seed", "-1"], "--seed: must be in [0, 4294967295]"),
-    (["drive-table", "--seeds", "0"], "--seeds: must be in [1, inf)"),
-    (["drive", "--preset", "huge"], "invalid choice: 'huge'"),
+    (["drive-table", "--episodes", "0"], "--episodes: must be in [1, inf)"),
+    (["drive", "--planner", "huge"], "invalid choice: 'huge'"),
+    (["drive", "--env-kwargs", '{"bogus": 1}'], "unknown EnvConfig key(s) ['bogus']"),
+    (["drive-table", "--env", "CartPole-v1"], "invalid choice: 'CartPole-v1'"),
     (["render-course", "testbed", "--px-per-m", "0"], "--px-per-m: must be in (0, 200]"),
     (["render-course", "testbed", "--px-per-m", "-5"], "--px-per-m: must be in (0, 200]"),
     (["render-course", "testbed", "--px-per-m", "1e6"], "--px-per-m: must be in (0, 200]"),
@@ -71,6 +75,7 @@ BAD_OPTIONS = [
     (["train-perception", "--k", "100"], "--k: must be in [1, 32]"),
     (["train-models", "--iters", "0"], "--iters: must be in [1, inf)"),
     (["train-models", "--out", "w", "--install"], "not allowed with argument --out"),
+    (["train-perception", "--params", "p.npz", "--install"], "not allowed with argument --params"),
     (["train-perception", "--out", "p.npz", "--install"], "not allowed with argument --out"),
     (["compare", "--episodes", "0"], "--episodes: must be in [1, inf)"),
     (["compare", "--env", "CartPole-v1"], "invalid choice: 'CartPole-v1'"),
@@ -108,20 +113,24 @@ def test_output_paths_are_checked_before_any_work(tmp_path, capsys):
     a_file = tmp_path / "file.txt"
     a_file.write_text("x")
     cases = [
-        (["render-course", "testbed", "--out", str(tmp_path)], "is a folder; give a file name"),
-        (["render-course", "testbed", "--out", str(tmp_path / "x.gif")], "must end in .png"),
+        (["render-course", "testbed", "--picture", str(tmp_path)], "is a folder; give a file name"),
+        (["render-course", "testbed", "--picture", str(tmp_path / "x.gif")], "must end in .png"),
         (["render-course", "testbed", "--out", str(a_file / "x.png")], "is a file, not a folder"),
         (["compare", "--out", str(a_file)], "is a file; give a folder"),
         (["compare", "--out", str(a_file / "sub")], "is a file, not a folder"),
-        (["drive-table", "--json", str(tmp_path)], "is a folder; give a file name"),
-        (["profile", "--out", str(tmp_path / "p.txt")], "must end in .json"),
+        (["drive-table", "--json-file", str(tmp_path)], "is a folder; give a file name"),
+        (["profile", "--json-file", str(tmp_path / "p.txt")], "must end in .json"),
         (["train-models", "--data", str(tmp_path / "none.npz")], "does not exist"),
-        (["learning-curve", str(tmp_path), "--out", str(tmp_path)], "is a folder"),
-        (["drive", "--out", str(tmp_path)], "is a folder; give a file name"),
-        (["eval-models", "--data", str(a_file), "--json", str(tmp_path)], "is a folder"),
+        (["learning-curve", str(tmp_path), "--picture", str(tmp_path)], "is a folder"),
+        (["drive", "--picture", str(tmp_path)], "is a folder; give a file name"),
+        (["eval-models", "--data", str(a_file), "--json-file", str(tmp_path)], "is a folder"),
+        (["fit-prior", str(a_file), "--prior", str(tmp_path / "p.txt")], "must end in .npz"),
+        (["switch-points", str(a_file), "--out", str(a_file)], "is a file; give a folder"),
         (["sweep", str(a_file), "--out", str(a_file)], "is a file; give a folder"),
         (["train-models", "--data", str(a_file), "--out", str(a_file)], "is a file; give"),
-        (["train-perception", "--out", str(tmp_path)], "is a folder; give a file name"),
+        (["collect", "--data", str(tmp_path)], "is a folder; give a file name"),
+        (["fit-prior", str(a_file)], "the following arguments are required: --prior"),
+        (["train-perception", "--params", str(tmp_path)], "is a folder; give a file name"),
     ]
     locked = tmp_path / "locked"
     locked.mkdir()
@@ -157,10 +166,14 @@ def test_interrupts_end_in_one_line_with_the_shell_status(monkeypatch, capsys):
 
         return handler
 
-    monkeypatch.setattr(cli, "_cmd_courses", stopped_by(KeyboardInterrupt()))
+    def courses_raising(exc):
+        return dataclasses.replace(cli.COMMANDS["courses"], run=stopped_by(exc))
+
+    monkeypatch.setitem(cli.COMMANDS, "courses", courses_raising(KeyboardInterrupt()))
     assert main(["courses"]) == 130
     assert capsys.readouterr().err == "ado-gym courses: interrupted\n"
-    monkeypatch.setattr(cli, "_cmd_courses", stopped_by(Interrupted(signal.SIGTERM, "courses")))
+    stop = courses_raising(Interrupted(signal.SIGTERM, "courses"))
+    monkeypatch.setitem(cli.COMMANDS, "courses", stop)
     assert main(["courses"]) == 143
     err = capsys.readouterr().err
     assert "interrupted by SIGTERM" in err and len(err.splitlines()) == 1
@@ -221,11 +234,155 @@ def test_options_take_their_defaults_from_the_functions_they_call():
         TrainConfig.eval_freq,
     )
     args = build_parser("drive").parse_args(["drive"])
-    assert (args.course, args.preset, args.perception) == (
-        EnvConfig.course,
-        EnvConfig.planner,
-        EnvConfig.perception,
+    # the env follows the course's kind; course, planner and perception default to the env's
+    assert (args.env, args.course, args.planner, args.perception) == (None, None, None, None)
+    assert EnvConfig.perception == "camera"
+
+
+def test_drive_drives_the_course_of_its_options_else_the_testbed():
+    from ado_gym.cli import build_parser
+    from ado_gym.cli.evaluate import _course_to_drive
+
+    def course(*argv):
+        return _course_to_drive(build_parser("drive").parse_args(["drive", *argv]))
+
+    assert course() == "testbed"  # as before --env existed
+    assert course("--env", "ADOOffroadProcedural-v0") == "hazards"
+    assert course("--env", "ADOOffroad-v0", "--env-kwargs", '{"course": "rocky"}') == "rocky"
+    assert course("--env-kwargs", '{"course": "rocky"}', "--course", "flat") == "flat"
+
+
+def test_drive_and_drive_table_take_env_kwargs_and_shortcuts_on_top():
+    from ado_gym.cli import build_parser
+    from ado_gym.cli.options import shortcut_kwargs
+
+    argv = ["--env", "ADOOffroadFast-v0", "--env-kwargs", '{"max_seconds": 2, "course": "rocky"}']
+    args = build_parser("drive").parse_args(["drive", *argv, "--course", "flat"])
+    assert args.env == "ADOOffroadFast-v0"
+    assert shortcut_kwargs(args, course=args.course) == {"max_seconds": 2, "course": "flat"}
+    args = build_parser("drive-table").parse_args(
+        ["drive-table", *argv, "--planner", "paper", "--episodes", "3", "--first-seed", "7"]
     )
+    assert (args.episodes, args.first_seed, args.planner) == (3, 7, "paper")
+    assert shortcut_kwargs(args)["planner"] == "paper"
+
+
+def test_the_command_table_names_every_handler_of_the_command_modules():
+    from ado_gym import cli
+
+    # every module a command's handler lives in: a new command module is covered as well
+    modules = {sys.modules[e.run.__module__] for e in cli.COMMANDS.values()}
+    assert {m.__name__.rsplit(".", 1)[1] for m in modules} >= {"world", "models", "offline"}
+    public = {
+        (m.__name__, name)
+        for m in modules
+        for name, f in vars(m).items()
+        if inspect.isfunction(f) and f.__module__ == m.__name__ and not name.startswith("_")
+    }
+    named = set()
+    for command, entry in cli.COMMANDS.items():
+        attr = command.replace("-", "_")
+        assert entry.run.__name__ == attr and entry.options.__name__ == f"{attr}_options"
+        assert entry.run.__module__ == entry.options.__module__, command
+        named |= {(entry.run.__module__, attr), (entry.run.__module__, f"{attr}_options")}
+        if entry.check is not None:
+            named.add((entry.check.__module__, entry.check.__name__))
+    assert public == named  # no handler left out of the table, none listed twice
+    assert cli.build_parser(None) is not None  # every command's options declare cleanly
+
+
+def _subparsers():
+    from ado_gym.cli import COMMANDS, build_parser
+
+    sub = next(a for a in build_parser(None)._actions if a.dest == "command")
+    return {name: sub.choices[name] for name in COMMANDS}
+
+
+def _options(parser) -> dict:
+    """option string -> action, hidden aliases included."""
+    return {s: a for a in parser._actions for s in a.option_strings}
+
+
+def test_one_vocabulary_across_commands():
+    import argparse
+
+    from ado_gym.cli.options import out_dir
+
+    for name, p in _subparsers().items():
+        opts = _options(p)
+        if "--out" in opts and opts["--out"].help != argparse.SUPPRESS:
+            assert opts["--out"].type is out_dir, f"{name} --out is not a folder"
+        if "--json" in opts:
+            assert isinstance(opts["--json"], argparse._StoreTrueAction), name
+        if "--seeds" in opts and opts["--seeds"].help != argparse.SUPPRESS:
+            assert name == "train-selector", f"{name} --seeds: episodes are --episodes"
+    for name in ("compare", "adapt", "drive", "drive-table"):
+        assert {"--env", "--env-kwargs", "--planner", "--perception"} <= set(
+            _options(_subparsers()[name])
+        ), name
+
+
+def test_renamed_options_keep_their_old_spelling_hidden(tmp_path):
+    import argparse
+
+    from ado_gym.cli import build_parser
+
+    pairs = [
+        (["drive", "--out", "d.png"], "picture", "d.png"),
+        (["drive", "--preset", "fast"], "planner", "fast"),
+        (["drive-table", "--seeds", "3"], "episodes", 3),
+        (["drive-table", "--preset", "fast"], "planner", "fast"),
+        (["render-course", "flat", "--out", "c.png"], "picture", "c.png"),
+        (["collect", "--out", "d.npz"], "data", "d.npz"),
+        (["eval-models", "--out", "a.json"], "json_file", "a.json"),
+        (["profile", "--out", "p.json"], "json_file", "p.json"),
+        (["profile", "--preset", "fast"], "planner", "fast"),
+        (["train-perception", "--out", "g.npz"], "out", "g.npz"),
+        (["fit-prior", "logs", "--out", "p.npz"], "prior", "p.npz"),
+        (["learning-curve", "run", "--out", "c.png"], "picture", "c.png"),
+    ]
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "dynamics.npz").write_bytes(b"")  # eval-models' default --data
+    for argv, dest, value in pairs:
+        cwd = os.getcwd()
+        os.chdir(tmp_path)
+        try:
+            args = build_parser(argv[0]).parse_args(argv)
+        finally:
+            os.chdir(cwd)
+        assert getattr(args, dest) == value, argv
+        alias = _options(_subparsers()[argv[0]])[argv[-2]]
+        assert alias.help == argparse.SUPPRESS and alias.dest == dest, argv  # hidden from --help
+
+
+def test_a_new_command_is_one_table_entry(monkeypatch, capsys):
+    from ado_gym import cli
+
+    def hello_options(p):
+        p.add_argument("--name", default="world", help="who to greet")
+
+    def hello(args):
+        print(f"hello {args.name}")
+        return 0
+
+    monkeypatch.setitem(cli.COMMANDS, "hello", cli.Command("greet", hello_options, hello))
+    assert main(["hello", "--name", "crawler"]) == 0
+    assert capsys.readouterr().out == "hello crawler\n"
+    assert "hello" in cli.build_parser("").format_help()  # listed by ado-gym --help
+
+
+def test_every_option_has_its_own_help_and_no_none_default_is_printed():
+    from ado_gym.cli import COMMANDS, build_parser
+
+    parser = build_parser(None)
+    sub = next(a for a in parser._actions if a.dest == "command")
+    for name in COMMANDS:
+        p = sub.choices[name]
+        text = p.format_help()
+        assert "(default: None)" not in text and "(default: False)" not in text, name
+        for action in p._actions:
+            assert action.help, (name, action.dest)
+            assert action.help.strip().lower() != action.dest.replace("_", " "), (name, action)
 
 
 def test_drive_prints_the_result_and_writes_the_picture(tmp_path, capsys):
@@ -242,11 +399,9 @@ def test_drive_prints_the_result_and_writes_the_picture(tmp_path, capsys):
                 "flat",
                 "--model",
                 "M1",
-                "--preset",
-                "fast",
-                "--perception",
-                "privileged",
-                "--out",
+                "--env",
+                "ADOOffroadFast-v0",
+                "--picture",
                 str(out),
             ]
         )
