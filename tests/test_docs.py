@@ -60,10 +60,7 @@ NOT_RUN = {
 #: ``NS/NAME-vN`` (alone or after ``=``, ``/`` or ``:``).
 #: Commands the pages document before the command table has them: command -> why. Their
 #: commands are reported as skipped; once the table has one, its entry here fails a test.
-PENDING = {
-    "leaderboard": "docs/leaderboard.md documents it; eval/leaderboard/ is its package, "
-    "the command entry (cli/__init__.py) comes with it",
-}
+PENDING: dict[str, str] = {}
 
 _PLACEHOLDER = re.compile(
     r"\[(--|[A-Z])|\||\.\.\."

@@ -26,7 +26,7 @@ import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from ado_gym.cli import evaluate, models, offline, selectors, world
+from ado_gym.cli import evaluate, leaderboard, models, offline, selectors, world
 from ado_gym.cli.options import HelpFormatter, Parser
 from ado_gym.errors import AdoGymError
 from ado_gym.workers import Interrupted
@@ -120,6 +120,12 @@ COMMANDS = {
         "where a selector switched model, against the hazards' onsets",
         evaluate.switch_points_options,
         evaluate.switch_points,
+    ),
+    # the selector leaderboard (cli/leaderboard.py)
+    "leaderboard": Command(
+        "every selector trained on the training split, ranked on 40 held-out test courses",
+        leaderboard.leaderboard_options,
+        leaderboard.leaderboard,
     ),
     # recorded logs (cli/offline.py)
     "sweep": Command(
