@@ -19,6 +19,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
+import stat
 import zipfile
 from typing import Any
 
@@ -29,6 +31,14 @@ from ado_gym.errors import ArtifactError
 #: Largest array a package file may hold, bytes (the largest shipped one is ~0.1 MB,
 #: a full dataset ~50 MB); larger declared sizes are corrupt headers.
 MAX_ARRAY_BYTES = 1 << 30
+#: Largest JSON document read, bytes: the package's JSON files (log meta, sweep.json,
+#: dataset metadata, policy descriptions) are a few kB to a few MB.
+MAX_JSON_BYTES = 64 << 20
+#: Deepest nesting of a JSON document: the package writes at most ~6 levels; deeper
+#: documents are crafted and would exhaust the recursion of the parser or of its readers.
+MAX_JSON_DEPTH = 32
+_STRINGS = re.compile(r'"(?:[^"\\]|\\.)*"')
+_BRACKETS = re.compile(r"[\[\]{}]")
 
 
 def require_file(path: str | os.PathLike, what: str, rebuild: str) -> str:
@@ -43,7 +53,20 @@ def require_file(path: str | os.PathLike, what: str, rebuild: str) -> str:
         raise ArtifactError(f"{what} {path} is a folder, not a file; {rebuild}")
     if not os.path.exists(path):
         raise ArtifactError(f"{what} {path} is missing; {rebuild}")
+    check_regular(path, what)
     return path
+
+
+def check_regular(path: str, what: str) -> None:
+    """Refuse a FIFO, socket or device where a file is expected, from its ``stat`` alone:
+    opening a FIFO for reading blocks until a writer comes, and a device never ends."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError as exc:
+        raise ArtifactError(f"cannot read {what} {path}: {exc.strerror}") from exc
+    if not stat.S_ISREG(mode):
+        kind = "a FIFO" if stat.S_ISFIFO(mode) else "a device or socket"
+        raise ArtifactError(f"{what} {path} is {kind}, not a regular file; give the path of a file")
 
 
 def corrupt(path: str, what: str, rebuild: str, reason: str) -> ArtifactError:
@@ -122,21 +145,70 @@ def json_field(arrays: dict[str, np.ndarray], key: str, path: str, what: str, re
     if a is None or a.dtype.kind != "U" or a.ndim != 0:
         raise ArtifactError(f"{what} {path}: {key!r} must be a JSON string; {rebuild}")
     try:
-        return json.loads(str(a))
+        return parse_json(str(a))
     except ValueError as exc:
         raise corrupt(path, what, rebuild, f"{key}: {_reason(exc)}") from exc
 
 
-def read_json(path: str | os.PathLike, what: str, rebuild: str) -> Any:
-    """A JSON file's content (at most ``MAX_ARRAY_BYTES``), or an ``ArtifactError``."""
+def _depth_ok(text: str, limit: int) -> bool:
+    """True if no bracket of ``text`` nests deeper than ``limit`` (counted outside strings,
+    without recursion, so a crafted document never reaches the recursive parser)."""
+    depth = 0
+    for m in _BRACKETS.finditer(_STRINGS.sub("", text)):
+        depth += 1 if m.group() in "[{" else -1
+        if depth > limit:
+            return False
+    return True
+
+
+def parse_json(text: str | bytes, max_bytes: int = MAX_JSON_BYTES) -> Any:
+    """A JSON document of at most ``max_bytes`` and ``MAX_JSON_DEPTH`` levels.
+
+    Raises:
+        ValueError: too large, too deep or not JSON (callers name the file).
+    """
+    if isinstance(text, bytes):
+        if len(text) > max_bytes:
+            raise ValueError(f"{len(text)} bytes of JSON, more than the limit {max_bytes}")
+        text = text.decode("utf-8")
+    if len(text) > max_bytes:
+        raise ValueError(f"{len(text)} characters of JSON, more than the limit {max_bytes}")
+    if ("[" in text or "{" in text) and not _depth_ok(text, MAX_JSON_DEPTH):
+        raise ValueError(f"JSON nested deeper than {MAX_JSON_DEPTH} levels")
+    try:
+        return json.loads(text)
+    except RecursionError:  # only if MAX_JSON_DEPTH were raised past the parser's own
+        raise ValueError("JSON nested too deep") from None
+
+
+def read_json(
+    path: str | os.PathLike, what: str, rebuild: str, max_bytes: int = MAX_JSON_BYTES
+) -> Any:
+    """A JSON file's content (at most ``max_bytes`` and ``MAX_JSON_DEPTH`` levels deep),
+    read only if it is a regular file, or an ``ArtifactError``."""
     path = require_file(path, what, rebuild)
     try:
-        if os.path.getsize(path) > MAX_ARRAY_BYTES:
-            raise ValueError(f"{os.path.getsize(path)} bytes is too large")
-        with open(path, encoding="utf-8") as fh:
-            return json.load(fh)
+        size = os.path.getsize(path)
+        if size > max_bytes:
+            raise ValueError(f"{size} bytes, more than the limit {max_bytes}")
+        with open(path, "rb") as fh:
+            return parse_json(fh.read(max_bytes + 1), max_bytes)
     except Exception as exc:  # noqa: BLE001 - OSError, UnicodeDecodeError, JSONDecodeError
         raise corrupt(path, what, rebuild, _reason(exc)) from exc
+
+
+def json_type(value: Any, name: str, kind: type | tuple, path: str, what: str, rebuild: str):
+    """``value`` if it is of JSON type ``kind`` (``dict``, ``list``, ``str``), else an
+    ``ArtifactError`` naming the key, the type found and the file."""
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    names = {dict: "an object", list: "a list", str: "a string", bool: "true or false"}
+    if not isinstance(value, kinds) or (bool not in kinds and isinstance(value, bool)):
+        want = " or ".join(names.get(k, k.__name__) for k in kinds)
+        raise ArtifactError(
+            f"{what} {path}: {name} must be {want}, got {type(value).__name__} "
+            f"{str(value)[:40]!r}; {rebuild}"
+        )
+    return value
 
 
 def check_array(

@@ -11,22 +11,84 @@ an entry point, then optional keyword parameters::
 
 The registries (``dynamics.registry.MODELS``, ``policies.base.SELECTORS``) are tables of
 entry-point strings; this module resolves them and parses the parameters, for both.
+
+An entry point builds only what can be a model or a selector: a class (which, given a
+``protocol``, defines its methods) or a factory function written in Python outside the
+standard library. A builtin (``os:system``), a module, a constant or a standard-library
+function (``subprocess:run``) is refused before anything is called. Entry points are
+resolved only for specs the user typed: a spec read from a file (a log, a dataset, a
+sweep file) is matched against the registered names instead (``policies.base``).
 Standard library only.
 """
 
 from __future__ import annotations
 
 import importlib
+import inspect
+import sys
+import types
 
 from ado_gym.errors import ConfigError
 
 
-def load_entry_point(entry_point: str):
-    """The object ``"package.module:attribute[.attribute]"`` names (imports the module).
+def _stdlib(module: str | None) -> bool:
+    """True for a module of the standard library (or builtins): nothing there is a plug-in."""
+    top = (module or "builtins").partition(".")[0]
+    return top in sys.stdlib_module_names or top == "builtins"
+
+
+def check_factory(obj, entry_point: str, protocol: tuple[str, ...] = ()) -> None:
+    """Refuse anything ``entry_point`` names that is not a plug-in class or factory.
+
+    Args:
+        obj: what the entry point resolved to.
+        protocol: method names a class must define (``("reset", "select", "update")``);
+            a factory's result is checked by its caller after it is built.
 
     Raises:
-        ConfigError: a malformed string, a module that does not import, or a missing
-            attribute.
+        ConfigError: a builtin, module, constant or standard-library object, or a class
+            without the protocol's methods.
+    """
+    kind = type(obj).__name__
+    if inspect.isclass(obj):
+        if _stdlib(obj.__module__):
+            raise ConfigError(
+                f"entry point {entry_point!r} names the standard-library class {kind}: it is "
+                "not a class or factory of a model or selector; name your own class"
+            )
+        missing = [m for m in protocol if not callable(getattr(obj, m, None))]
+        if missing:
+            raise ConfigError(
+                f"entry point {entry_point!r}: class {obj.__name__} has no "
+                f"{', '.join(missing)} method; it must implement {', '.join(protocol)} "
+                "(docs/plugins.md)"
+            )
+        return
+    func = obj.__func__ if isinstance(obj, types.MethodType) else obj
+    if not isinstance(func, types.FunctionType):
+        raise ConfigError(
+            f"entry point {entry_point!r} names a {kind}, which is not a class or factory: "
+            "an entry point must name a class or a Python function that returns a "
+            "model or selector"
+        )
+    if _stdlib(func.__module__):
+        raise ConfigError(
+            f"entry point {entry_point!r} names the standard-library function "
+            f"{func.__module__}.{func.__qualname__}, which is not a class or factory of a "
+            "model or selector; name your own class or factory"
+        )
+
+
+def load_entry_point(entry_point: str, protocol: tuple[str, ...] = ()):
+    """The class or factory ``"package.module:attribute[.attribute]"`` names (imports the
+    module), checked by ``check_factory`` before anything calls it.
+
+    Args:
+        protocol: method names a class must define (see ``check_factory``).
+
+    Raises:
+        ConfigError: a malformed string, a module that does not import, a missing
+            attribute, or an object that is not a plug-in class or factory.
     """
     module_name, sep, attr = entry_point.partition(":")
     if not sep or not module_name or not attr:
@@ -48,6 +110,7 @@ def load_entry_point(entry_point: str):
             raise ConfigError(
                 f"entry point {entry_point!r}: {module_name} has no attribute {attr!r}"
             ) from None
+    check_factory(obj, entry_point, protocol)
     return obj
 
 

@@ -46,7 +46,7 @@ import json
 import numpy as np
 
 import ado_gym
-from ado_gym.artifacts import check_array, json_field, read_npz
+from ado_gym.artifacts import check_array, json_field, json_type, read_npz
 from ado_gym.envs.config import EnvConfig
 from ado_gym.errors import ArtifactError
 from ado_gym.io import atomic_write_bytes
@@ -78,6 +78,19 @@ CYCLE_KEYS_V2 = {
     "cycle_replayed": ("n", None),
     "cycle_p_start": ("k", 0.0),
     "cycle_overhead_ms": (None, 0.0),
+}
+#: JSON types of the meta keys readers use, checked where present (``metrics`` always):
+#: a log's meta is data from a file, so a list where an object belongs ends in a
+#: ``LogError``, not a ``TypeError`` deep in a command.
+META_TYPES = {
+    "env_id": str,
+    "selector": str,
+    "selector_identity": str,
+    "course": str,
+    "seed": int,
+    "env_kwargs": dict,
+    "options": dict,
+    "metrics": dict,
 }
 #: Observation keys of the log (``final_<key>``: the one after the last decision).
 OBS_KEYS = ("competence", "competence_map", "terrain_now", "terrain_ahead", "vehicle")
@@ -230,6 +243,7 @@ def read_log(path: str) -> tuple[dict[str, np.ndarray], dict]:
             f"log {path} is incomplete (missing {missing or ['meta.metrics']}); "
             "delete it and rerun the command"
         )
+    check_meta(meta, path)
     step_keys = STEP_KEYS + (("budget",) if "budget" in arrays else ())
     lengths = {k: len(arrays[k]) if arrays[k].ndim else -1 for k in step_keys}
     if len(set(lengths.values())) != 1:
@@ -246,6 +260,29 @@ def read_log(path: str) -> tuple[dict[str, np.ndarray], dict]:
     if log_format(arrays) >= 2:
         _check_format_2(arrays, path, cycles)
     return arrays, meta
+
+
+def check_meta(meta: dict, path: str) -> dict:
+    """``meta`` if each key of ``META_TYPES`` it has is of its JSON type and every metric
+    is a scalar (number, bool, string or null), else a ``LogError`` naming the key."""
+    for key, kind in META_TYPES.items():
+        if key in meta:
+            json_type(meta[key], f"meta.{key}", kind, path, "log", HOW_TO_REBUILD)
+    for key, value in meta["metrics"].items():
+        if value is not None:
+            json_type(
+                value, f"meta.metrics.{key}", (int, float, bool, str), path, "log", HOW_TO_REBUILD
+            )
+    return meta
+
+
+def require_meta(meta: dict, path: str, *keys: str) -> dict:
+    """``meta`` if it has ``keys`` (a command that needs a log's selector or course checks
+    it here), else a ``LogError`` naming the first missing one."""
+    for key in keys:
+        if key not in meta:
+            raise LogError(f"log {path} has no meta.{key}; {HOW_TO_REBUILD}")
+    return meta
 
 
 def log_format(arrays: dict) -> int:

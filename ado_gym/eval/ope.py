@@ -29,15 +29,18 @@ from ado_gym.eval.batch import read_logs
 from ado_gym.eval.metrics import mean_ci
 from ado_gym.eval.runner import run_episode
 from ado_gym.eval.sweep.files import log_paths
-from ado_gym.io import atomic_write_text
-from ado_gym.policies.base import make_selector
+from ado_gym.io import FolderLock, atomic_write_text, check_writable
+from ado_gym.policies.base import file_spec, make_selector
 
 
 def online_returns(logs) -> tuple[str, dict[str, list[float]]]:
     """(env id, {selector spec: episode returns}) of recorded logs.
 
+    The specs are keys only here; ``ope`` builds them (``file_spec`` first).
+
     Raises:
-        ArtifactError: no readable logs, or logs of several envs.
+        ArtifactError: no readable logs, logs of several envs, or a log whose meta lacks
+            a selector string or a finite ``metrics.return``.
     """
     read = read_logs(log_paths(logs))
     if not read:
@@ -50,14 +53,26 @@ def online_returns(logs) -> tuple[str, dict[str, list[float]]]:
         raise ArtifactError(f"the logs come from several envs ({', '.join(envs)}); pass one's")
     returns: dict[str, list[float]] = {}
     for _, meta in read:
-        returns.setdefault(meta["selector"], []).append(float(meta["metrics"]["return"]))
+        selector, ret = meta.get("selector"), meta["metrics"].get("return")
+        if not isinstance(selector, str) or not selector:
+            raise ArtifactError(
+                f"a log in {' '.join(map(str, logs))} has no selector in its meta "
+                f"(got {str(selector)[:40]!r}); record the logs again with `ado-gym compare`"
+            )
+        if isinstance(ret, bool) or not isinstance(ret, (int, float)) or not math.isfinite(ret):
+            raise ArtifactError(
+                f"a log of {selector[:60]!r} has metrics.return {str(ret)[:40]!r}, not a "
+                "finite number; record the logs again with `ado-gym compare`"
+            )
+        returns.setdefault(selector, []).append(float(ret))
     return envs[0], returns
 
 
-def replay_returns(env, spec: str) -> list[float]:
-    """Returns of selector ``spec`` in replay env ``env``, one per dataset episode (episode
-    i replayed with seed i, so a stochastic selector is reproducible)."""
-    selector = make_selector(spec)
+def replay_returns(env, spec) -> list[float]:
+    """Returns of selector ``spec`` (a spec, or a selector built from one) in replay env
+    ``env``, one per dataset episode (episode i replayed with seed i, so a stochastic
+    selector is reproducible)."""
+    selector = make_selector(spec) if isinstance(spec, str) else spec
     return [
         float(run_episode(env, selector, seed=i, options={"episode": i}).metrics["return"])
         for i in range(env.unwrapped.data.episodes)
@@ -84,7 +99,9 @@ def ope(
         logs: log files or folders of the online runs (``ado-gym compare``'s ``--out``).
         dataset: the replay env's dataset (id, folder or None: its default).
         out: folder for ``ope.md`` and ``ope.json``.
-        selectors: selector specs to compare (default: every selector in the logs).
+        selectors: selector specs to compare, as the user typed them (default: every
+            registered selector in the logs; a plug-in or a ``trust`` flag found in a log
+            is built only when named here).
         env_id: the replay env (default: ``ado_gym.REPLAY_ENV_IDS[0]``).
 
     Returns:
@@ -95,6 +112,14 @@ def ope(
         ConfigError, ArtifactError: unknown selectors, a dataset of another env than
             the logs, unreadable logs or dataset.
     """
+    check_writable(out, "--out", folder=True)
+    # one run per --out: a second one is refused at once, not after its episodes
+    with FolderLock(out, "ado-gym ope"):
+        return _ope(logs, dataset, out, selectors, env_id)
+
+
+def _ope(logs, dataset, out, selectors, env_id) -> dict:
+    """``ope`` with ``out`` checked and locked."""
     import gymnasium as gym
 
     env_id = env_id or ado_gym.REPLAY_ENV_IDS[0]
@@ -103,12 +128,16 @@ def ope(
             f"--env {env_id!r} is not a replay env: {', '.join(ado_gym.REPLAY_ENV_IDS)}"
         )
     online_env, online = online_returns(logs)
-    selectors = list(dict.fromkeys(selectors or sorted(online)))
+    named = tuple(selectors or ())
+    selectors = list(dict.fromkeys(named or sorted(online)))
     missing = [s for s in selectors if s not in online]
     if missing:
         raise ConfigError(
             f"no online logs of {', '.join(missing)}; logged selectors: {', '.join(sorted(online))}"
         )
+    # every selector built before the env and the first episode: a spec from a log is data
+    # (``file_spec``), so only a spec the user typed can import a plug-in or trust a file
+    built = {s: make_selector(file_spec(s, "a log's meta.selector", named)) for s in selectors}
     env = gym.make(env_id, **({} if dataset is None else {"dataset": dataset}))
     data = env.unwrapped.data
     recorded_on = data.block.get("env_id")
@@ -120,7 +149,7 @@ def ope(
     rows = []
     for spec in selectors:
         on, on_ci = mean_ci(online[spec])
-        off, off_ci = mean_ci(replay_returns(env, spec))
+        off, off_ci = mean_ci(replay_returns(env, built[spec]))
         rows.append(
             {
                 "selector": spec,
@@ -157,7 +186,6 @@ def ope(
         "spearman": rho,
         "disagreements": disagreements,
     }
-    os.makedirs(out, exist_ok=True)
     atomic_write_text(os.path.join(out, "ope.md"), format_ope(result) + "\n")
     atomic_write_text(
         os.path.join(out, "ope.json"), json.dumps(result, indent=2, default=float) + "\n"

@@ -10,6 +10,12 @@ parameters. Registered names are entry-point strings in ``SELECTORS``, resolved 
 when a selector is built, so nothing registers itself by being imported. The
 parameters a selector accepts, and their defaults, are its factory's keyword
 parameters (minus those the name binds).
+
+A spec read from a file (a log's ``meta.selector``, a dataset's episode list) is data,
+not a command: ``file_spec`` matches it against the registered names and refuses an
+entry point or a ``trust`` flag in it, unless the user named that same spec on the
+command line (``named``). So no log, dataset or sweep file can import a module or make
+SB3 unpickle a policy file.
 """
 
 from __future__ import annotations
@@ -23,7 +29,14 @@ from typing import Protocol, runtime_checkable
 from ado_gym.entry_points import load_entry_point, parse_params, split_entry_point
 from ado_gym.errors import ConfigError
 
-__all__ = ["SELECTORS", "Selector", "SelectorEntry", "load_entry_point", "make_selector"]
+__all__ = [
+    "SELECTORS",
+    "Selector",
+    "SelectorEntry",
+    "file_spec",
+    "load_entry_point",
+    "make_selector",
+]
 
 
 @runtime_checkable
@@ -119,7 +132,7 @@ def selector_names() -> list[str]:
 def parameters(entry: SelectorEntry) -> dict:
     """{spec key: default} of the parameters a selector takes (its factory's keyword
     parameters, less the bound ones, under their spec keys). Imports the factory."""
-    factory = load_entry_point(entry.entry_point)
+    factory = load_entry_point(entry.entry_point, _METHODS)
     keys = {v: k for k, v in entry.aliases.items()}
     out = {}
     for p in inspect.signature(factory).parameters.values():
@@ -130,6 +143,12 @@ def parameters(entry: SelectorEntry) -> dict:
 
 #: What ``make_selector`` checks a built selector has (the ``Selector`` protocol).
 _PROTOCOL = ("name", "reset", "select", "update")
+#: The methods a selector class must define before it is built (``name`` may be set in
+#: ``__init__``, so it is checked on the built object only).
+_METHODS = ("reset", "select", "update")
+#: Spec keys that a file may not set: they widen what loading does (``trust=1`` lets SB3
+#: unpickle a policy file, which runs code from it).
+_USER_ONLY_KEYS = ("trust",)
 
 #: ``fixed-mN`` for any N >= 1: always model N - 1 (a plug-in fourth model is ``fixed-m4``).
 _FIXED = re.compile(r"fixed-m([1-9][0-9]*)")
@@ -166,7 +185,7 @@ def make_selector(spec: str) -> Selector:
         )
     name, entry, params = _split_spec(spec)
     accepted = parameters(entry)
-    factory = load_entry_point(entry.entry_point)
+    factory = load_entry_point(entry.entry_point, _METHODS)
     if entry.positional and params and "=" not in params:
         kwargs = {entry.positional: params}
     else:
@@ -180,3 +199,46 @@ def make_selector(spec: str) -> Selector:
             "and update(obs, action, reward, next_obs, info) (docs/plugins.md)"
         )
     return selector
+
+
+def file_spec(spec, source: str, named=()) -> str:
+    """A selector spec read from a file, checked to be data before anything is built.
+
+    Args:
+        spec: the spec as found (any JSON value).
+        source: where it was read, for the message (``"log runs/a.npz"``).
+        named: specs the user gave on the command line; those are built as given.
+
+    Returns:
+        ``spec``, a registered name (or ``fixed-mN``) with parameters and no
+        ``trust`` key, or one of ``named``.
+
+    Raises:
+        ConfigError: not a string, an entry point or unknown name (a plug-in is rebuilt
+            only when the user names it), or a ``trust`` flag.
+    """
+    if not isinstance(spec, str) or not spec.strip():
+        raise ConfigError(
+            f"{source}: the selector must be a spec string like 'ado-proactive', got "
+            f"{str(spec)[:40]!r}; rerun the command that recorded it"
+        )
+    if spec in named:
+        return spec
+    name, _, params = spec.partition(":")
+    if name not in SELECTORS and not _FIXED.fullmatch(name):
+        raise ConfigError(
+            f"{source} names selector {spec[:80]!r}, which is not registered; a spec read "
+            "from a file is never imported: to rebuild a plug-in selector, name it "
+            "yourself with --selectors"
+        )
+    entry = SELECTORS.get(name)
+    if entry is None or not (entry.positional and params and "=" not in params):
+        keys = {item.partition("=")[0] for item in params.split(",") if item}
+        bad = sorted(keys & set(_USER_ONLY_KEYS))
+        if bad:
+            raise ConfigError(
+                f"{source}: selector {spec[:80]!r} sets {', '.join(bad)}, which is taken "
+                "only from the command line, never from a file; name the selector yourself "
+                "with --selectors if you trust the policy file"
+            )
+    return spec
