@@ -11,7 +11,10 @@
 - ``clean_stale_temps``: removes the ``.tmp-*`` files a killed writer left behind.
 
 A write that the OS refuses (read-only folder, disk full, name too long) raises an
-``AdoGymError`` naming the path.
+``AdoGymError`` naming the path (and, for a full disk, the file system and its free
+space); the partial temp file or folder is removed first. A target that exists and is
+not a regular file (a device, a FIFO, a socket) is never replaced: ``os.replace`` would
+swap the device node for a file.
 """
 
 from __future__ import annotations
@@ -20,11 +23,14 @@ import contextlib
 import ctypes
 import errno
 import fcntl
+import functools
 import glob
+import inspect
 import os
 import re
 import shutil
 import signal
+import stat
 import tempfile
 import time
 
@@ -62,13 +68,62 @@ def fsync_dir(folder: str | os.PathLike) -> None:
         os.close(fd)
 
 
+def mount_point(path: str | os.PathLike) -> str:
+    """The mount point of the file system ``path`` (or its nearest existing folder) is on."""
+    probe = os.path.abspath(os.fspath(path))
+    while not os.path.exists(probe):
+        probe = os.path.dirname(probe)
+    while not os.path.ismount(probe):
+        probe = os.path.dirname(probe)
+    return probe
+
+
+#: The errors of a full disk or an exhausted quota.
+DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
+
+
+class DiskFullError(AdoGymError):
+    """A write failed for lack of space; the message names the disk and its free space."""
+
+
 def _write_error(path: str, exc: OSError) -> AdoGymError:
+    """The one-line error of a write the OS refused (``DiskFullError`` for a full disk)."""
     reason = exc.strerror or type(exc).__name__
+    if exc.errno in DISK_FULL:
+        disk = mount_point(path)
+        try:
+            free = shutil.disk_usage(disk).free / 1e6
+            where = f"the disk mounted at {disk} ({free:.0f} MB free)"
+        except OSError:
+            where = f"the disk mounted at {disk}"
+        return DiskFullError(
+            f"cannot write {path}: {reason} on {where}; the partial output was removed: "
+            "free space there or give an --out on another disk"
+        )
     if exc.errno == errno.ENAMETOOLONG:
         reason += f" (a file name may have at most {NAME_MAX} characters)"
     return AdoGymError(
         f"cannot write {path}: {reason}; choose a writable folder and a shorter name"
     )
+
+
+def check_not_special(path: str | os.PathLike, what: str = "output") -> None:
+    """Refuse a ``path`` that exists as a device, FIFO or socket (from ``lstat``, without
+    opening it): a write would replace the node, or block on the FIFO.
+
+    Raises:
+        ConfigError: naming ``what`` and ``path``.
+    """
+    try:
+        mode = os.lstat(os.fspath(path)).st_mode
+    except OSError:
+        return  # missing (or unreadable: the write reports it)
+    if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode) or stat.S_ISLNK(mode)):
+        kind = "a FIFO" if stat.S_ISFIFO(mode) else "a device or socket"
+        raise ConfigError(
+            f"{what}: {os.fspath(path)} is {kind}, not a file; it is never replaced: "
+            "give the path of a regular file or a new name"
+        )
 
 
 def check_writable(path: str | os.PathLike, what: str = "output", folder: bool = False) -> str:
@@ -84,6 +139,7 @@ def check_writable(path: str | os.PathLike, what: str = "output", folder: bool =
     path = os.fspath(path)
     if not path:
         raise ConfigError(f"{what}: empty path")
+    check_not_special(path, what)
     full = os.path.abspath(path)
     if folder and os.path.exists(full) and not os.path.isdir(full):
         raise ConfigError(f"{what}: {path} is a file; give a folder")
@@ -158,9 +214,12 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     A crash or Ctrl-C leaves either the old file or the new one, never a torn one.
 
     Raises:
-        AdoGymError: the OS refused the write (the message names ``path``).
+        ConfigError: ``path`` is a device, FIFO or socket (never replaced).
+        AdoGymError: the OS refused the write (the message names ``path``; for a full
+            disk, the disk, after the temp file is removed).
     """
     path = os.fspath(path)
+    check_not_special(path)
     folder = os.path.dirname(os.path.abspath(path))
     name = os.path.basename(path)
     try:
@@ -370,3 +429,42 @@ class FolderLock:
 
     def __exit__(self, *exc) -> None:
         self.release()
+
+
+def holds_out_lock(what: str):
+    """Decorator: the function runs holding the ``FolderLock`` of its ``out`` argument, after
+    removing the temp files a killed run left there (no other writer can be mid-write).
+
+    A second run on the same folder fails at once with a one-line ``AdoGymError``. A full
+    disk during the run removes what the run wrote (the whole folder if the run made it,
+    else its temp files) and ends in a ``DiskFullError`` naming the disk.
+    """
+
+    def decorate(fn):
+        signature = inspect.signature(fn)
+
+        @functools.wraps(fn)
+        def locked(*args, **kwargs):
+            bound = signature.bind(*args, **kwargs)
+            bound.apply_defaults()  # ``out`` may be left at its default
+            out = bound.arguments["out"]
+            check_writable(out, "--out", folder=True)
+            existed = os.path.isdir(out)
+            with FolderLock(out, what):
+                clean_stale_temps(out, min_age_s=0, recursive=True)
+                try:
+                    return fn(*args, **kwargs)
+                except (DiskFullError, OSError) as exc:
+                    if isinstance(exc, OSError) and exc.errno not in DISK_FULL:
+                        raise
+                    if existed:
+                        clean_stale_temps(out, min_age_s=0, recursive=True)
+                    else:  # everything in it is this run's partial output
+                        shutil.rmtree(out, ignore_errors=True)
+                    if isinstance(exc, DiskFullError):
+                        raise
+                    raise _write_error(out, exc) from exc
+
+        return locked
+
+    return decorate

@@ -174,8 +174,9 @@ def evil_described_zip(path: str, marker: str) -> str:
     return path
 
 
-def small_log(path: str, steps: int = 12, nan: bool = False) -> str:
-    """A log with every array ``read_log`` checks (the shapes an episode writes)."""
+def small_log(path: str, steps: int = 12, nan: bool = False, meta: dict | None = None) -> str:
+    """A log with every array ``read_log`` checks (the shapes an episode writes); ``meta``
+    replaces keys of its meta (``{"selector": ...}``; a value ``...`` removes the key)."""
     from ado_gym.eval.logs import write_log
 
     n, k, c = 3, 5, steps * 5
@@ -204,18 +205,21 @@ def small_log(path: str, steps: int = 12, nan: bool = False) -> str:
     }
     if nan:
         arrays["reward"][3] = np.nan
-    write_log(
-        path,
-        arrays,
-        {
-            "env_id": "ADOOffroadFast-v0",
-            "env_kwargs": {},
-            "options": {},
-            "selector": "fixed-m1",
-            "seed": 0,
-            "metrics": {"success": True},
-        },
-    )
+    doc = {
+        "env_id": "ADOOffroadFast-v0",
+        "env_kwargs": {},
+        "options": {},
+        "selector": "fixed-m1",
+        "seed": 0,
+        "course": "testbed",
+        "metrics": {"success": True, "return": 1.0, "outcome": "success"},
+    }
+    for key, value in (meta or {}).items():
+        if value is ...:
+            doc.pop(key, None)
+        else:
+            doc[key] = value
+    write_log(path, arrays, doc)
     return path
 
 

@@ -13,8 +13,6 @@ reported by name and recorded again. Where the episodes run is ``backends.run_ta
 from __future__ import annotations
 
 import dataclasses
-import functools
-import inspect
 import json
 import os
 import re
@@ -26,7 +24,7 @@ from ado_gym.dynamics.library import DEFAULT_MODELS, load_library
 from ado_gym.envs.config import EnvConfig
 from ado_gym.errors import ConfigError
 from ado_gym.eval.logs import LogError, encode_log, read_log
-from ado_gym.io import FolderLock, atomic_write_bytes, check_writable, clean_stale_temps
+from ado_gym.io import atomic_write_bytes, holds_out_lock  # noqa: F401 - compare, adapt use it
 
 
 @dataclasses.dataclass(frozen=True)
@@ -137,31 +135,6 @@ def _init_worker() -> None:
     import torch
 
     torch.set_num_threads(1)  # one process per core; more threads thrash on 2 cores
-
-
-def holds_out_lock(what: str):
-    """Decorator: the function runs holding the ``FolderLock`` of its ``out`` argument, after
-    removing the temp files a killed run left there (no other writer can be mid-write).
-
-    A second run on the same folder fails at once with a one-line ``AdoGymError``.
-    """
-
-    def decorate(fn):
-        signature = inspect.signature(fn)
-
-        @functools.wraps(fn)
-        def locked(*args, **kwargs):
-            bound = signature.bind(*args, **kwargs)
-            bound.apply_defaults()  # ``out`` may be left at its default
-            out = bound.arguments["out"]
-            check_writable(out, "--out", folder=True)
-            with FolderLock(out, what):
-                clean_stale_temps(out, min_age_s=0, recursive=True)
-                return fn(*args, **kwargs)
-
-        return locked
-
-    return decorate
 
 
 def run_job(job: Job) -> tuple[dict, bytes]:

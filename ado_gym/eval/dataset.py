@@ -44,7 +44,7 @@ from ado_gym.envs.replay_data import DATASET_FORMAT, METADATA_KEY
 from ado_gym.errors import ArtifactError, ConfigError
 from ado_gym.eval.logs import CYCLE_KEYS_V2, OBS_KEYS, LogError, log_format, read_log
 from ado_gym.eval.sweep.files import log_paths
-from ado_gym.io import TMP_PREFIX, check_writable
+from ado_gym.io import TMP_PREFIX, holds_out_lock
 
 #: How to record logs that a dataset can be made of.
 HOW_TO_RECORD = (
@@ -226,6 +226,7 @@ def _minari_root(root: str):
             os.environ["MINARI_DATASETS_PATH"] = old
 
 
+@holds_out_lock("another ado-gym dataset")
 def write_dataset(
     logs,
     out: str,
@@ -253,7 +254,6 @@ def write_dataset(
     import minari
 
     check_dataset_id(dataset_id)
-    check_writable(out, "--out", folder=True)
     out = os.path.abspath(out)  # minari resolves paths under its root
     dest = os.path.join(out, dataset_id)
     if os.path.exists(dest):

@@ -29,7 +29,7 @@ from ado_gym.eval.batch import read_logs
 from ado_gym.eval.metrics import mean_ci
 from ado_gym.eval.runner import run_episode
 from ado_gym.eval.sweep.files import log_paths
-from ado_gym.io import FolderLock, atomic_write_text, check_writable
+from ado_gym.io import atomic_write_text, holds_out_lock
 from ado_gym.policies.base import file_spec, make_selector
 
 
@@ -86,6 +86,7 @@ def rank(values) -> np.ndarray:
     return rankdata(-np.asarray(values, dtype=np.float64))
 
 
+@holds_out_lock("another ado-gym ope")
 def ope(
     logs,
     dataset: str | None,
@@ -112,14 +113,6 @@ def ope(
         ConfigError, ArtifactError: unknown selectors, a dataset of another env than
             the logs, unreadable logs or dataset.
     """
-    check_writable(out, "--out", folder=True)
-    # one run per --out: a second one is refused at once, not after its episodes
-    with FolderLock(out, "ado-gym ope"):
-        return _ope(logs, dataset, out, selectors, env_id)
-
-
-def _ope(logs, dataset, out, selectors, env_id) -> dict:
-    """``ope`` with ``out`` checked and locked."""
     import gymnasium as gym
 
     env_id = env_id or ado_gym.REPLAY_ENV_IDS[0]

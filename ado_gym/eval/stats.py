@@ -45,6 +45,9 @@ REFERENCE = "ado-reactive"
 #: Bootstrap resamples per interval: the interval ends move by < 1 % of their width
 #: beyond this on 10 seeds, and 50,000 (rliable's default) takes minutes per table.
 REPS = 2000
+#: Most resamples accepted: twice rliable's default of 50,000, which already takes
+#: minutes per table; more would run for hours without moving the interval ends.
+MAX_REPS = 100_000
 TITLES = {key: title for key, _, title in COLUMNS}
 HIGHER_IS_BETTER = dict(STAT_METRICS)
 #: Digits per metric in the markdown tables (as ``metrics.format_table``).
@@ -195,6 +198,7 @@ def statistics(
         "improvement": {selector: {metric: {"p", "low", "high"}}} (the reference itself
         left out), "profiles": {metric: ``profile``}}.
     """
+    check_reps(reps, seed)
     scores = episode_scores(metas_by_selector)
     if not scores:
         raise ValueError("no episodes to compute statistics of")
@@ -232,6 +236,18 @@ def statistics(
     for key, higher in STAT_METRICS:
         doc["profiles"][key] = profile({s: v[key] for s, v in scores.items()}, higher, reps, seed)
     return _no_nan(doc)
+
+
+def check_reps(reps, seed) -> None:
+    """Refuse ``reps`` outside [1, ``MAX_REPS``] and a seed that is not an int >= 0.
+
+    Raises:
+        ConfigError: naming ``--reps`` or ``--seed`` and the bound (with why).
+    """
+    from ado_gym.config import check_number
+
+    check_number("--reps", reps, 1, MAX_REPS, integer=True)
+    check_number("--seed", seed, 0, 2**32 - 1, integer=True)
 
 
 def _no_nan(value):
@@ -305,8 +321,10 @@ def write_stats(
     import os
 
     from ado_gym.eval.plots import performance_profiles
-    from ado_gym.io import atomic_write_text
+    from ado_gym.io import atomic_write_text, check_writable
 
+    check_reps(reps, seed)
+    check_writable(out, "--out", folder=True)
     doc = statistics(metas_by_selector, reference, reps, seed)
     doc["env_id"] = env_id
     os.makedirs(out, exist_ok=True)
@@ -327,11 +345,16 @@ def metas_of_run(folder: str) -> tuple[dict[str, list[dict]], str]:
     import json
     import os
 
+    from ado_gym.artifacts import json_type, read_json
     from ado_gym.errors import ArtifactError
     from ado_gym.eval.batch import read_logs
+    from ado_gym.eval.logs import require_meta
     from ado_gym.eval.sweep.files import log_paths
 
-    metas = [meta for _, meta in read_logs(log_paths([folder]))]
+    read = read_logs(log_paths([folder]))
+    for _, meta in read:
+        require_meta(meta, folder, "env_id", "selector")
+    metas = [meta for _, meta in read]
     if not metas:
         raise ArtifactError(f"no readable episode logs under {folder}; run `ado-gym compare`")
     settings = {json.dumps([m["env_id"], m.get("env_kwargs", {})], sort_keys=True) for m in metas}
@@ -343,8 +366,13 @@ def metas_of_run(folder: str) -> tuple[dict[str, list[dict]], str]:
     order = []
     table = os.path.join(folder, "compare.json")
     if os.path.exists(table):
-        with open(table) as fh:
-            order = [r["selector"] for r in json.load(fh).get("rows", [])]
+        fix = "rerun `ado-gym compare` or delete it"
+        doc = json_type(read_json(table, "table", fix), "the document", dict, table, "table", fix)
+        rows = json_type(doc.get("rows", []), "rows", list, table, "table", fix)
+        order = [
+            json_type(r, "rows[]", dict, table, "table", fix).get("selector", "") for r in rows
+        ]
+        order = [s for s in order if isinstance(s, str) and s]
     by_selector: dict[str, list[dict]] = {s: [] for s in order}
     for meta in metas:
         by_selector.setdefault(meta["selector"], []).append(meta)

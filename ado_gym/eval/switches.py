@@ -23,8 +23,8 @@ import os
 import numpy as np
 
 from ado_gym.errors import ConfigError
-from ado_gym.eval.logs import read_log
-from ado_gym.io import atomic_write_text
+from ado_gym.eval.logs import read_log, require_meta
+from ado_gym.io import atomic_write_text, check_writable
 from ado_gym.terrain.courses import DRAWN_PER_RESET, make_course
 
 
@@ -86,19 +86,28 @@ def hazard_leads(arrays: dict, hazards) -> list[dict]:
     return rows
 
 
-def switch_points(paths, selector: str | None = None) -> dict:
+def switch_points(paths, selector: str | None = None, out: str | None = None) -> dict:
     """Hazard leads of every episode under ``paths`` (of ``selector`` only, if given).
+
+    Args:
+        out: the output folder ``write_switch_points`` will use, checked before any log
+            is read (a file there is refused up front, not after the work).
 
     Returns:
         ``{"course", "model_names", "episodes": [{"selector", "seed", "outcome",
         "switches": [(progress m, from, to), ...], "hazards": [hazard_leads rows]}]}``.
 
     Raises:
-        ConfigError: no logs, logs of a drawn course, or of several courses.
+        ConfigError: no logs, logs of a drawn course, or of several courses, or an
+            ``out`` that cannot be a folder.
+        ArtifactError: a log without a selector, course or seed in its meta.
     """
+    if out is not None:
+        check_writable(out, "--out", folder=True)
     episodes, course_name, names = [], None, None
     for f in log_files(paths):
         arrays, meta = read_log(f)
+        require_meta(meta, f, "selector", "course", "seed")
         if selector is not None and meta["selector"] != selector:
             continue
         if meta["course"] in DRAWN_PER_RESET:
@@ -120,7 +129,7 @@ def switch_points(paths, selector: str | None = None) -> dict:
             {
                 "selector": meta["selector"],
                 "seed": int(meta["seed"]),
-                "outcome": meta["metrics"]["outcome"],
+                "outcome": str(meta["metrics"].get("outcome", "?")),
                 "switches": [
                     (round(float(prog[i - 1]), 2), int(act[i - 1]), int(act[i])) for i in change
                 ],
@@ -162,6 +171,7 @@ def write_switch_points(result: dict, out: str) -> None:
     """switches.md, switches.json and switches.png (the first episode) into ``out``."""
     from ado_gym.eval.plots import switch_figure
 
+    check_writable(out, "--out", folder=True)
     os.makedirs(out, exist_ok=True)
     eps = result["episodes"]
     selectors = sorted({e["selector"] for e in eps})

@@ -31,7 +31,7 @@ import tempfile
 
 from ado_gym.backends import check_backend, run_tasks
 from ado_gym.errors import ConfigError
-from ado_gym.io import TMP_PREFIX, atomic_write_bytes, atomic_write_text, check_writable
+from ado_gym.io import TMP_PREFIX, atomic_write_bytes, atomic_write_text, holds_out_lock
 
 SELECTION_RULE = (
     "highest mean validation return at the last evaluation (ties: the lower seed); "
@@ -99,6 +99,7 @@ def select_seed(metas: dict[int, dict]) -> int:
     return max(sorted(finals), key=lambda s: finals[s])  # max keeps the first of ties
 
 
+@holds_out_lock("another ado-gym train-selector --seeds")
 def train_seeds(
     cfg,
     seeds: int,
@@ -126,8 +127,6 @@ def train_seeds(
     if not cfg.eval_freq:
         raise ConfigError("--seeds chooses a seed by its evaluations: give --eval-freq > 0")
     check_backend(backend, address)
-    check_writable(out, "--out", folder=True)
-    os.makedirs(out, exist_ok=True)
     wanted = list(range(cfg.seed, cfg.seed + seeds))
     todo = [s for s in wanted if finished(out, s) is None]
     fields = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}

@@ -38,7 +38,7 @@ from ado_gym.config import from_dict
 from ado_gym.envs.config import EnvConfig
 from ado_gym.envs.replay import ReplayConfig
 from ado_gym.errors import ConfigError
-from ado_gym.io import check_writable
+from ado_gym.io import atomic_write_text, holds_out_lock
 from ado_gym.policies.policy_file import add_description
 from ado_gym.workers import interruptible
 
@@ -216,10 +216,7 @@ def _vec_env(
 
 
 def _write_json(path: str, data: dict) -> None:
-    tmp = f"{path}.tmp"
-    with open(tmp, "w") as fh:
-        json.dump(data, fh, indent=2)
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(data, indent=2))
 
 
 def save_model(model, path: str, algo: str) -> None:
@@ -245,14 +242,17 @@ def _describe_best(algo: str, path: str):
     return DescribeBest()
 
 
+@holds_out_lock("another ado-gym train-selector")
 def train_selector(cfg: TrainConfig, out: str, command: str | None = None) -> dict:
-    """Train, evaluate and save a selector; returns the run's ``config.json`` content."""
+    """Train, evaluate and save a selector; returns the run's ``config.json`` content.
+
+    One run per ``out`` (``holds_out_lock``): a second run on it is refused before it
+    starts, so two runs never write one monitor file; a full disk removes a new ``out``.
+    """
     import torch
     from stable_baselines3 import DQN, PPO
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 
-    check_writable(out, "--out", folder=True)
-    os.makedirs(out, exist_ok=True)
     torch.set_num_threads(1)
     torch.manual_seed(cfg.seed)
     monitor_dir = os.path.join(out, "monitor")
