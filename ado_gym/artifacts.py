@@ -201,7 +201,14 @@ def json_type(value: Any, name: str, kind: type | tuple, path: str, what: str, r
     """``value`` if it is of JSON type ``kind`` (``dict``, ``list``, ``str``), else an
     ``ArtifactError`` naming the key, the type found and the file."""
     kinds = kind if isinstance(kind, tuple) else (kind,)
-    names = {dict: "an object", list: "a list", str: "a string", bool: "true or false"}
+    names = {
+        dict: "an object",
+        list: "a list",
+        str: "a string",
+        bool: "true or false",
+        int: "an int",
+        float: "a number",
+    }
     if not isinstance(value, kinds) or (bool not in kinds and isinstance(value, bool)):
         want = " or ".join(names.get(k, k.__name__) for k in kinds)
         raise ArtifactError(
@@ -248,25 +255,3 @@ def check_array(
     if problem:
         raise ArtifactError(f"{what} {path}: {name} {problem}; {rebuild}")
     return a
-
-
-def check_number(
-    value: Any,
-    name: str,
-    path: str,
-    what: str,
-    rebuild: str,
-    low: float = -math.inf,
-    high: float = math.inf,
-    integer: bool = False,
-) -> float:
-    """A finite JSON number in ``[low, high]`` (an integer when asked), else an error."""
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-    ok = ok and math.isfinite(value) and low <= value <= high
-    ok = ok and (not integer or float(value).is_integer())
-    if not ok:
-        kind = "an integer" if integer else "a finite number"
-        raise ArtifactError(
-            f"{what} {path}: {name} must be {kind} in [{low:g}, {high:g}], got {value!r}; {rebuild}"
-        )
-    return int(value) if integer else float(value)

@@ -14,7 +14,7 @@ import numbers
 from collections.abc import Mapping
 from typing import Any, TypeVar
 
-from ado_gym.errors import ConfigError
+from ado_gym.errors import AdoGymError, ConfigError
 
 T = TypeVar("T")
 
@@ -49,15 +49,26 @@ def check_number(
     low_open: bool = False,
     high_open: bool = False,
     integer: bool = False,
+    error: type[AdoGymError] = ConfigError,
+    where: str = "",
+    fix: str = "",
 ) -> float | int:
-    """``value`` if it is a finite number in the range, else a ``ConfigError`` naming it.
+    """``value`` (a Python ``int`` with ``integer``, else a ``float``) if it is a finite
+    number in the range, else an ``error`` naming it: the package's one range check, for
+    options, spec parameters and numbers read from files alike.
 
-    Booleans are not numbers here (``True`` would pass as 1), nor are strings ("10").
+    Booleans are not numbers here (``True`` would pass as 1), nor are strings ("10");
+    numpy scalars are.
 
     Args:
-        name: the key, as the user spells it (``"max_seconds"``, ``"reward.time"``).
+        name: the key, as the user spells it (``"max_seconds"``, ``"reward.time"``,
+            ``"--reps"``, ``"ucb1 parameter c"``, ``"header n_clusters"``).
         low, high: the range; each end included unless ``low_open`` / ``high_open``.
-        integer: require an ``int`` (``1.5`` and ``2.0`` are refused).
+        integer: require an integral number (``1.5`` and ``2.0`` are refused).
+        error: the ``AdoGymError`` subclass raised (``ArtifactError`` for a number read
+            from a file).
+        where: put before the message, e.g. ``"competence map m.npz: "``.
+        fix: put after it, e.g. ``"rebuild it with ..."``.
     """
     if integer:
         ok = isinstance(value, numbers.Integral) and not isinstance(value, bool)
@@ -80,10 +91,47 @@ def check_number(
             rng.append(f"{'>' if low_open else '>='} {fmt(low)}")
         if high < math.inf:
             rng.append(f"{'<' if high_open else '<='} {fmt(high)}")
-        raise ConfigError(
-            f"{name} must be {kind}{' ' if rng else ''}{' and '.join(rng)}, got {value!r}"
+        shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:40] + "..."
+        raise error(
+            f"{where}{name} must be {kind}{' ' if rng else ''}{' and '.join(rng)}, got {shown}"
+            + (f"; {fix}" if fix else "")
         )
-    return value
+    return int(value) if integer else float(value)
+
+
+def number_option(
+    low: float = -math.inf,
+    high: float = math.inf,
+    *,
+    integer: bool = False,
+    low_open: bool = False,
+    high_open: bool = False,
+):
+    """An argparse ``type=``: the option's text as a number checked by ``check_number``
+    (the CLI's counts and sizes; argparse names the option in its message)."""
+    import argparse
+
+    def parse(text: str):
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            kind = "an integer" if integer else "a number"
+            raise argparse.ArgumentTypeError(f"{text!r} is not {kind}") from None
+        try:
+            return check_number(
+                "the value",
+                value,
+                low,
+                high,
+                low_open=low_open,
+                high_open=high_open,
+                integer=integer,
+            )
+        except ConfigError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    parse.__name__ = "int" if integer else "float"  # argparse names the type in its messages
+    return parse
 
 
 def check_choice(name: str, value: Any, choices) -> str:

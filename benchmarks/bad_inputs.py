@@ -29,6 +29,7 @@ import pickle
 import re
 import shutil
 import signal
+import stat
 import subprocess
 import sys
 import tempfile
@@ -174,12 +175,16 @@ def evil_described_zip(path: str, marker: str) -> str:
     return path
 
 
-def small_log(path: str, steps: int = 12, nan: bool = False, meta: dict | None = None) -> str:
+def small_log(
+    path: str, steps: int = 12, nan: bool = False, meta: dict | None = None, v2: bool = True
+) -> str:
     """A log with every array ``read_log`` checks (the shapes an episode writes); ``meta``
-    replaces keys of its meta (``{"selector": ...}``; a value ``...`` removes the key)."""
-    from ado_gym.eval.logs import write_log
+    replaces keys of its meta (``{"selector": ...}``; a value ``...`` removes the key);
+    ``v2``: with the per-cycle arrays of log format 2 (what ``dataset`` and ``fit-prior``
+    need)."""
+    from ado_gym.eval.logs import OBS_KEYS, write_log
 
-    n, k, c = 3, 5, steps * 5
+    n, k, c = 3, 5, steps * 10  # the fast variant decides every 10 control cycles
     rng = np.random.default_rng(0)
     arrays = {
         "competence": rng.random((steps, 3 * n)).astype(np.float32),
@@ -203,6 +208,20 @@ def small_log(path: str, steps: int = 12, nan: bool = False, meta: dict | None =
         "replay_ms": np.array([0.6, 1.9, 2.3]),
         "inactive_every": np.asarray(5),
     }
+    if v2:
+        arrays.update(
+            {
+                "format_version": np.asarray(2),
+                "cycle_errors": rng.random((c, n)),
+                "cycle_replayed": np.ones((c, n), bool),
+                "cycle_p_start": np.full((c, k), 0.2),
+                "cycle_overhead_ms": np.full(c, 0.2),
+                "start_terrain_class": np.asarray(0),
+                "start_progress_m": np.asarray(0.0),
+                "start_time_s": np.asarray(0.0),
+                **{f"final_{key}": arrays[key][-1] for key in OBS_KEYS},
+            }
+        )
     if nan:
         arrays["reward"][3] = np.nan
     doc = {
@@ -1391,10 +1410,497 @@ def cli_cases(fixtures: str) -> list[Case]:
     return cases
 
 
+#: Nesting of the deep-JSON cases: far beyond ``artifacts.MAX_JSON_DEPTH`` and Python's
+#: recursion limit (``json.loads`` of it raises RecursionError).
+DEEP = 100_000
+#: Longest a case may take before it counts as a hang (a FIFO opened for reading blocks).
+HANG_S = 20
+
+
+def _deep_json() -> str:
+    return "[" * DEEP + "]" * DEEP
+
+
+def _logs(folder: str, meta: dict | None = None, deep: bool = False) -> str:
+    """A folder ``logs/`` holding one small log whose meta has ``meta`` replaced (or, with
+    ``deep``, a meta JSON text nested ``DEEP`` levels)."""
+    logs = os.path.join(folder, "logs")
+    os.makedirs(logs, exist_ok=True)
+    path = small_log(os.path.join(logs, "seed_000.npz"), meta=meta)
+    if deep:
+        with np.load(path) as d:
+            arrays = {k: d[k] for k in d.files if k != "meta"}
+        np.savez(path, meta=np.asarray('{"metrics": {}, "x": ' + _deep_json() + "}"), **arrays)
+    return logs
+
+
+def _copy_dataset(folder: str, change=None, deep: bool = False) -> str:
+    """A copy of the shipped dataset's folder with its metadata's ado-gym block changed."""
+    from ado_gym.envs.replay_data import METADATA_KEY, resolve_dataset
+
+    src = os.path.dirname(resolve_dataset(None))
+    dest = os.path.join(folder, "dataset")
+    shutil.copytree(src, dest)
+    meta_path = os.path.join(dest, "data", "metadata.json")
+    if deep:
+        text = _deep_json()
+    else:
+        with open(meta_path) as fh:
+            doc = json.load(fh)
+        doc[METADATA_KEY].update(change or {})
+        text = json.dumps(doc)  # allow_nan: Infinity is what a crafted file would hold
+    with open(meta_path, "w") as fh:
+        fh.write(text)
+    return dest
+
+
+@contextlib.contextmanager
+def _hang_limit(seconds: float = HANG_S):
+    """SIGALRM after ``seconds``: a call that blocks (a FIFO read) ends as a traceback."""
+
+    def expire(*_):
+        raise TimeoutError(f"hung for more than {seconds:g} s")
+
+    old = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
+def _special_file(folder: str, name: str) -> str:
+    """A character device (a copy of /dev/null's node, as root) or else a FIFO: a path that
+    exists and is not a regular file."""
+    path = os.path.join(folder, name)
+    try:
+        os.mknod(path, 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+    except (PermissionError, OSError):
+        os.mkfifo(path)
+    return path
+
+
+def _still_special(path: str) -> None:
+    """Raise unless ``path`` is still the device or FIFO ``_special_file`` made."""
+    if stat.S_ISREG(os.lstat(path).st_mode):
+        raise RuntimeError(f"{path} was replaced by a regular file")
+
+
+@contextlib.contextmanager
+def _disk_full_after(budget: int):
+    """Every file Python opens for writing (``open``, ``os.fdopen``, ``os.write``) fails with
+    ENOSPC once ``budget`` bytes were written in all: a full disk, without one. The files
+    are real ``io`` buffers (torch and zipfile check the type); writes from C libraries
+    (HDF5) are not counted."""
+    import builtins
+    import errno
+
+    real_open, real_fdopen, real_write = builtins.open, os.fdopen, os.write
+    used = [0]
+
+    def spend(n: int) -> None:
+        used[0] += n
+        if used[0] > budget:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    class FullWriter(io.BufferedWriter):
+        def write(self, data):
+            spend(len(data))
+            return super().write(data)
+
+    class FullRandom(io.BufferedRandom):
+        def write(self, data):
+            spend(len(data))
+            return super().write(data)
+
+    def wrap(raw, mode, encoding=None, errors=None, newline=None):
+        buf = (FullRandom if "+" in mode or "r" in mode else FullWriter)(raw)
+        if "b" in mode:
+            return buf
+        return io.TextIOWrapper(buf, encoding=encoding, errors=errors, newline=newline)
+
+    def writing(mode) -> bool:
+        return any(c in str(mode) for c in "wax+")
+
+    def raw_mode(mode: str) -> str:
+        return mode.replace("t", "").replace("b", "") + "b"
+
+    def full_open(file, mode="r", buffering=-1, encoding=None, errors=None, newline=None, **kw):
+        if not writing(mode) or buffering == 0:
+            return real_open(file, mode, buffering, encoding, errors, newline, **kw)
+        raw = real_open(file, raw_mode(mode), 0, **kw)
+        return wrap(raw, mode, encoding, errors, newline)
+
+    def full_fdopen(fd, mode="r", buffering=-1, encoding=None, errors=None, newline=None, **kw):
+        if not writing(mode) or buffering == 0:
+            return real_fdopen(fd, mode, buffering, encoding, errors, newline, **kw)
+        raw = real_fdopen(fd, raw_mode(mode), 0, **kw)
+        return wrap(raw, mode, encoding, errors, newline)
+
+    def full_write(fd, data):
+        spend(len(data))
+        return real_write(fd, data)
+
+    builtins.open, os.fdopen, os.write, io.open = full_open, full_fdopen, full_write, full_open
+    try:
+        yield
+    finally:
+        builtins.open, os.fdopen, os.write, io.open = real_open, real_fdopen, real_write, real_open
+
+
+def _nothing_half_written(out: str, before: set[str]) -> None:
+    """Raise if ``out`` holds files a failed run left (anything not in ``before``)."""
+    from ado_gym.io import LOCK_NAME
+
+    if not os.path.exists(out):
+        return
+    left = []
+    for root, _, files in os.walk(out):
+        for name in files:
+            path = os.path.relpath(os.path.join(root, name), out)
+            if name != LOCK_NAME and path not in before:
+                left.append(path)
+    if left:
+        raise RuntimeError(f"the failed run left {sorted(left)[:5]} in {out}")
+
+
+def _full_disk(prepare: Callable[[str], object], run: Callable, budget: int):
+    """A case: ``run(folder, prepare(folder))`` with the disk full after ``budget`` bytes
+    must end in one ``AdoGymError`` naming the disk and leave nothing in ``folder/out``."""
+
+    def case(folder):
+        from ado_gym.errors import AdoGymError
+
+        given = prepare(folder)
+        out = os.path.join(folder, "out")
+        try:
+            with _disk_full_after(budget):
+                run(folder, given)
+        except AdoGymError as exc:
+            if "No space left" not in str(exc) or "disk" not in str(exc):
+                raise RuntimeError(f"the error does not name the full disk: {exc}") from None
+            _nothing_half_written(out, set())
+            raise
+        raise RuntimeError("the run ended normally on a full disk")
+
+    return case
+
+
+def _bomb_zip(path: str, net_arch=None, description_bytes: int = 0) -> str:
+    """A described PPO zip whose description declares ``net_arch`` (before any weights are
+    read, building it would allocate them), or whose description entry is
+    ``description_bytes`` of padding, written in chunks (the file stays small)."""
+    from ado_gym.policies.policy_file import DESCRIPTION, WEIGHTS
+    from ado_gym.policies.sb3 import SHIPPED
+
+    with zipfile.ZipFile(SHIPPED["ppo"]) as zf:
+        desc = json.loads(zf.read(DESCRIPTION))
+        weights = zf.read(WEIGHTS)
+    if net_arch is not None:
+        desc["policy_kwargs"] = {"net_arch": net_arch}
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        if description_bytes:
+            with zf.open(DESCRIPTION, "w", force_zip64=True) as fh:
+                text = json.dumps(desc).encode()
+                fh.write(text[:-1] + b', "pad": "')
+                chunk = b" " * (1 << 20)
+                for _ in range(description_bytes >> 20):
+                    fh.write(chunk)
+                fh.write(b'"}')
+        else:
+            zf.writestr(DESCRIPTION, json.dumps(desc))
+        zf.writestr(WEIGHTS, weights)
+    return path
+
+
+def _fit_prior(folder: str, logs: str):
+    from ado_gym.eval.prior import fit_prior
+
+    prior, _ = fit_prior([logs])
+    prior.save(os.path.join(folder, "p.npz"))
+
+
+def issue_cases(fixtures: str) -> list[Case]:
+    """The bad inputs of issue 37: log metadata of the wrong JSON type or depth in every
+    command reading logs, absurd counts, FIFOs and devices where files are expected or
+    written, full disks, two runs on one output folder, resource bombs in selector zips."""
+    from ado_gym.eval.switches import switch_points
+    from ado_gym.io import FolderLock, atomic_write_bytes
+    from ado_gym.orchestration.competence import CompetenceMap
+    from ado_gym.policies.base import make_selector
+
+    cases: list[Case] = []
+
+    def add(group, name, run, **kw):
+        cases.append(Case(group, name, run, **kw))
+
+    # 1. log metadata of the wrong type or depth, in every command that reads logs
+    g = "Log metadata (ope, stats, switch-points, fit-prior, dataset)"
+    commands = {
+        "ope": lambda logs, f: ["ope", logs, "--out", f"{f}/o"],
+        "stats": lambda logs, f: ["stats", logs, "--out", f"{f}/s"],
+        "switch-points": lambda logs, f: ["switch-points", logs, "--out", f"{f}/w"],
+        "fit-prior": lambda logs, f: ["fit-prior", logs, "--out", f"{f}/p.npz"],
+        "dataset": lambda logs, f: ["dataset", logs, "--out", f"{f}/d", "--id", "ado-gym/t/x-v0"],
+    }
+    variants = {
+        "meta.metrics a list": ({"metrics": [1, 2]}, False),
+        "meta.env_kwargs a list": ({"env_kwargs": [1]}, False),
+        "no meta.selector": ({"selector": ...}, False),
+        f"meta nested {DEEP} deep": (None, True),
+    }
+    for variant, (meta, deep) in variants.items():
+        for command, argv in commands.items():
+
+            def run(f, meta=meta, deep=deep, argv=argv):
+                return _cli(argv(_logs(f, meta, deep), f))
+
+            add(g, f"{command} LOGS: {variant}", run)
+
+    # 2. other files: nesting and numbers
+    g = "JSON depth and numbers in files"
+
+    def deep_sweep(f):
+        path = _write(f, "sweep.json", _deep_json())
+        return make_selector(f"ado-proactive:from={path}")
+
+    add(g, f"sweep.json nested {DEEP} deep (ado-proactive:from=)", deep_sweep)
+    add(
+        g,
+        f"Minari metadata.json nested {DEEP} deep (ope --dataset)",
+        lambda f: _cli(
+            ["ope", _logs(f), "--dataset", _copy_dataset(f, deep=True), "--out", f"{f}/o"]
+        ),
+    )
+    for value in (float("inf"), 10**9):
+        add(
+            g,
+            f"dataset ado_gym block n_clusters={value:g} (ope --dataset)",
+            lambda f, v=value: _cli(
+                [
+                    "ope",
+                    _logs(f),
+                    "--dataset",
+                    _copy_dataset(f, {"n_clusters": v}),
+                    "--out",
+                    f"{f}/o",
+                ]
+            ),
+        )
+
+    # 3. absurd counts, refused before any work
+    g = "Huge and infinite counts"
+    add(
+        g,
+        "compare --episodes 1000000000",
+        lambda f: _cli(
+            ["compare", "--episodes", "1000000000", "--out", f"{f}/c"],
+            ("ado_gym.eval.batch:run_jobs",),
+        ),
+    )
+    add(
+        g,
+        "stats --reps 1000000000",
+        lambda f: _cli(["stats", _logs(f), "--reps", "1000000000", "--out", f"{f}/s"]),
+    )
+    add(
+        g,
+        "collect --seconds 1e308",
+        lambda f: _cli(
+            ["collect", "--seconds", "1e308", "--out", f"{f}/d.npz"],
+            ("ado_gym.training.collect:run_episode",),
+        ),
+    )
+    add(g, "compare(episodes=10**9) (library)", lambda f: _compare(f, episodes=10**9))
+    add(g, "collect(seconds=1e308) (library)", lambda f: _collect(f, 1e308))
+
+    def stats_reps(f):
+        from ado_gym.eval.stats import metas_of_run, write_stats
+
+        metas, env_id = metas_of_run(_logs(f))
+        return write_stats(metas, f"{f}/s", env_id, None, 10**9, 0)
+
+    add(g, "write_stats(reps=10**9) (library)", stats_reps)
+    add(g, "train-selector --timesteps 10**12", lambda f: _train_config(timesteps=10**12))
+    add(
+        g,
+        "train-selector --hyperparams '{\"n_steps\": 10**12}'",
+        lambda f: _train_config(hyperparams={"n_steps": 10**12}),
+    )
+
+    # 4. FIFOs where a file is read: refused from lstat, never opened (no hang)
+    g = "FIFOs where a file is read (no hang)"
+
+    def fifo_log(f):
+        logs = os.path.join(f, "logs")
+        os.makedirs(logs)
+        os.mkfifo(os.path.join(logs, "seed_000.npz"))
+        with _hang_limit():
+            return _cli(["stats", logs, "--out", f"{f}/s"])
+
+    def fifo_monitor(f):
+        from ado_gym.training.train_selector import monitor_episodes
+
+        os.makedirs(os.path.join(f, "monitor"))
+        os.mkfifo(os.path.join(f, "monitor", "0.monitor.csv"))
+        with _hang_limit():
+            return monitor_episodes(f)
+
+    def fifo_prior(f):
+        from ado_gym.orchestration.competence import CompetenceMap
+
+        path = os.path.join(f, "prior.npz")
+        os.mkfifo(path)
+        with _hang_limit():
+            return CompetenceMap.load(path)
+
+    def fifo_selector(f):
+        path = os.path.join(f, "p.zip")
+        os.mkfifo(path)
+        with _hang_limit():
+            return make_selector(f"ppo:{path}")
+
+    add(g, "a log (stats LOGS)", fifo_log)
+    add(g, "a monitor file (learning-curve RUN)", fifo_monitor)
+    add(g, "a competence prior", fifo_prior)
+    add(g, "a selector file (ppo:FIFO)", fifo_selector)
+
+    # 5. outputs that are not files: refused before the work, never replaced
+    g = "Outputs that are devices, FIFOs or files"
+
+    def device_write(f):
+        dev = _special_file(f, "out.bin")
+        try:
+            return atomic_write_bytes(dev, b"x")
+        finally:
+            _still_special(dev)
+
+    def device_prior(f):
+        dev = _special_file(f, "p.npz")
+        try:
+            return CompetenceMap(("M1", "M2", "M3"), 5).save(dev)
+        finally:
+            _still_special(dev)
+
+    def device_stats(f):
+        dev = _special_file(f, "s")
+        try:
+            return _cli(["stats", _logs(f), "--out", dev])
+        finally:
+            _still_special(dev)
+
+    add(g, "atomic write onto a character device", device_write)
+    add(g, "a competence map (fit-prior --out) saved onto a device", device_prior)
+    add(g, "stats --out <a character device>", device_stats)
+
+    def switches_out_file(f):
+        out = _write(f, "taken", "mine")
+
+        def no_logs(*a, **k):
+            raise _WorkStarted()
+
+        import ado_gym.eval.switches as sw
+
+        real, sw.read_log = sw.read_log, no_logs
+        try:
+            return switch_points([_logs(f)], out=out)
+        except _WorkStarted:
+            raise RuntimeError("the logs were read before --out was refused") from None
+        finally:
+            sw.read_log = real
+
+    add(g, "switch-points --out <a file> (checked before any log is read)", switches_out_file)
+
+    # 6. one run per output folder
+    g = "One run per output folder"
+
+    def second_train(f):
+        from ado_gym.training import train_selector as ts
+
+        out = os.path.join(f, "run")
+        cfg = ts.TrainConfig(env_id="ADOOffroadReplay-v0", timesteps=64, eval_freq=0)
+        real, ts._vec_env = ts._vec_env, lambda *a, **k: (_ for _ in ()).throw(_WorkStarted())
+        try:
+            with FolderLock(out, "the first train-selector"):
+                return ts.train_selector(cfg, out)
+        except _WorkStarted:
+            raise RuntimeError("the second run started training") from None
+        finally:
+            ts._vec_env = real
+
+    def second_dataset(f):
+        from ado_gym.eval.dataset import write_dataset
+
+        out = os.path.join(f, "d")
+        with FolderLock(out, "the first dataset"):
+            return write_dataset([_logs(f)], out, "ado-gym/t/x-v0")
+
+    add(g, "a second train-selector on one --out", second_train)
+    add(g, "a second dataset on one --out", second_dataset)
+
+    # 7. full disks: one line naming the disk, nothing half-written
+    g = "Full disk (ENOSPC)"
+
+    def collect_run(f, _):
+        return _collect(f, 1.0, out=os.path.join(f, "out", "d.npz"))
+
+    def dataset_run(f, logs):
+        from ado_gym.eval.dataset import write_dataset
+
+        return write_dataset([logs], os.path.join(f, "out"), "ado-gym/t/x-v0")
+
+    def train_run(f, _):
+        from ado_gym.training.train_selector import TrainConfig, train_selector
+
+        cfg = TrainConfig(
+            env_id="ADOOffroadReplay-v0",
+            timesteps=64,
+            n_envs=1,
+            eval_freq=0,
+            checkpoint_freq=0,
+            progress_bar=False,
+            hyperparams={"n_steps": 32, "batch_size": 32, "n_epochs": 1},
+        )
+        return train_selector(cfg, os.path.join(f, "out"))
+
+    def nothing(f):
+        return None
+
+    def a_log(f):
+        return _logs(f)
+
+    add(g, "collect", _full_disk(nothing, collect_run, 1000))
+    add(g, "dataset", _full_disk(a_log, dataset_run, 1000))
+    add(g, "train-selector", _full_disk(nothing, train_run, 1000))
+
+    # 8. resource bombs in selector zips: sizes checked before anything is allocated
+    g = "Resource bombs in selector zips"
+    add(
+        g,
+        "description declaring a 40000 x 40000 network",
+        lambda f: make_selector("ppo:" + _bomb_zip(os.path.join(f, "b.zip"), [40000, 40000])),
+    )
+    add(
+        g,
+        "description declaring 1000 layers",
+        lambda f: make_selector("ppo:" + _bomb_zip(os.path.join(f, "b.zip"), [8] * 1000)),
+    )
+    add(
+        g,
+        "a 400 MB description entry",
+        lambda f: make_selector(
+            "ppo:" + _bomb_zip(os.path.join(f, "b.zip"), description_bytes=400 << 20)
+        ),
+    )
+    return cases
+
+
 def all_cases(fixtures: str, signals: bool = True) -> list[Case]:
     """Every case; ``fixtures`` must hold ``make_fixtures``' files."""
     return (
         crafted_cases(fixtures)
+        + issue_cases(fixtures)
         + corruption_cases(fixtures)
         + cli_cases(fixtures)
         + (signal_cases() if signals else [])
@@ -1443,7 +1949,10 @@ def main(argv=None) -> int:
     p.add_argument("--write", action="store_true", help=f"put the table into {DOC}")
     p.add_argument("--list", action="store_true", help="print every case and its outcome")
     p.add_argument("--no-signals", action="store_true", help="skip the signal cases (~30 s)")
+    p.add_argument("--only", default=None, help="run only the groups whose name holds this")
     args = p.parse_args(argv)
+    if args.write and args.only:
+        p.error("--write puts the whole table into the docs: run it without --only")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
 
@@ -1452,6 +1961,8 @@ def main(argv=None) -> int:
         fixtures = os.path.join(scratch, "fixtures")
         make_fixtures(fixtures)
         cases = all_cases(fixtures, signals=not args.no_signals)
+        if args.only:
+            cases = [c for c in cases if args.only.lower() in c.group.lower()]
         start = time.perf_counter()
         outcomes = [run_case(c, scratch) for c in cases]
         seconds = time.perf_counter() - start

@@ -88,7 +88,10 @@ BAD_OPTIONS = [
     (["train-selector", "--eval-episodes", "0"], "--eval-episodes must be >= 1 when"),
     (["train-selector", "--hyperparams", '{"n_steps": "x"}'], "n_steps must be an int >= 1"),
     (["train-selector", "--hyperparams", '{"n_steps": 2.5}'], "n_steps must be an int >= 1"),
-    (["train-selector", "--hyperparams", '{"gamma": 1.5}'], "gamma must be a number in [0, 1]"),
+    (
+        ["train-selector", "--hyperparams", '{"gamma": 1.5}'],
+        "gamma must be a finite number >= 0 and <= 1",
+    ),
     (["train-selector", "--hyperparams", '{"tau": 1}'], "unknown key 'tau' for ppo"),
     (["train-selector", "--algo", "a2c"], "invalid choice: 'a2c'"),
     (["sweep", "x.npz", "--max-inference-ms", "0"], "--max-inference-ms: must be in (0, inf)"),

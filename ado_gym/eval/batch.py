@@ -247,13 +247,28 @@ def _check_same_run(job: Job, meta: dict) -> None:
         )
 
 
-def read_logs(paths, warn=True) -> list[tuple[dict, dict]]:
-    """(arrays, meta) of every readable log; unreadable ones are reported by name, skipped."""
-    out = []
+def read_logs(paths, warn=True, required=False) -> list[tuple[dict, dict]]:
+    """(arrays, meta) of every readable log; unreadable ones are reported by name, skipped.
+
+    Args:
+        required: the caller needs at least one log: if none is readable, the first
+            unreadable one's error is raised (one line, with the count) instead of a
+            warning per log followed by the caller's own "no logs" error.
+
+    Raises:
+        LogError: with ``required``, ``paths`` held logs and none was readable.
+    """
+    paths = list(paths)
+    out, errors = [], []
     for p in paths:
         try:
             out.append(read_log(p))
         except LogError as exc:
-            if warn:
-                print(f"warning: skipping {exc}", file=sys.stderr)
+            errors.append(exc)
+    if required and errors and not out:
+        more = f" (and {len(errors) - 1} more unreadable logs)" if len(errors) > 1 else ""
+        raise LogError(f"no readable log: {errors[0]}{more}") from errors[0]
+    if warn:
+        for exc in errors:
+            print(f"warning: skipping {exc}", file=sys.stderr)
     return out

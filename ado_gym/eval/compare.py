@@ -40,12 +40,20 @@ def check_selectors(selectors) -> None:
         make_selector(s)
 
 
+#: Most episodes per selector: one is 5-60 s of CPU, so 100,000 are days on every core;
+#: the run plans one job (and one log) per episode before the first one starts.
+MAX_EPISODES = 100_000
+#: Largest episode seed (32-bit, as ``drive_episode`` and numpy's seeding take).
+MAX_SEED = 2**32 - 1
+
+
 def check_run(env_id: str, episodes: int) -> None:
-    """A registered env id and at least one episode, or a ConfigError naming the fix."""
+    """A registered env id and 1 to ``MAX_EPISODES`` episodes, or a ConfigError naming the
+    fix."""
 
     if env_id not in ado_gym.ENV_IDS:
         raise ConfigError(f"unknown env {env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}")
-    check_number("--episodes", episodes, 1, integer=True)
+    check_number("--episodes", episodes, 1, MAX_EPISODES, integer=True)
 
 
 @holds_out_lock("ado-gym compare")
@@ -70,7 +78,7 @@ def compare(
     """
     check_run(env_id, episodes)
     check_backend(backend, address)
-    check_number("--first-seed", first_seed, 0, integer=True)
+    check_number("--first-seed", first_seed, 0, MAX_SEED - episodes + 1, integer=True)
     selectors = list(dict.fromkeys(selectors))
     check_selectors(selectors)
     seeds = range(first_seed, first_seed + episodes)

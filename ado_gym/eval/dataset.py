@@ -95,6 +95,10 @@ def _pad(rows: np.ndarray, cycles: np.ndarray, D: int, fill) -> np.ndarray:
     return out
 
 
+#: The state at the reset, which every format 2 log holds (``logs.LogRecorder``).
+START_KEYS = ("start_terrain_class", "start_progress_m", "start_time_s")
+
+
 def episode_buffer(arrays: dict, meta: dict, decision_every: int, path: str):
     """One log as a Minari ``EpisodeBuffer`` and its episode metadata.
 
@@ -103,7 +107,8 @@ def episode_buffer(arrays: dict, meta: dict, decision_every: int, path: str):
     """
     from minari.data_collector import EpisodeBuffer
 
-    missing = [k for k in (*CYCLE_KEYS_V2, *(f"final_{k}" for k in OBS_KEYS)) if k not in arrays]
+    needed = (*CYCLE_KEYS_V2, *(f"final_{k}" for k in OBS_KEYS), *START_KEYS)
+    missing = [k for k in needed if k not in arrays]
     if log_format(arrays) < 2 or missing:
         raise LogError(
             f"log {path} has format {log_format(arrays)} without {missing or 'counterfactuals'}"

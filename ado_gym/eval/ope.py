@@ -42,7 +42,7 @@ def online_returns(logs) -> tuple[str, dict[str, list[float]]]:
         ArtifactError: no readable logs, logs of several envs, or a log whose meta lacks
             a selector string or a finite ``metrics.return``.
     """
-    read = read_logs(log_paths(logs))
+    read = read_logs(log_paths(logs), required=True)
     if not read:
         raise ArtifactError(
             f"no readable logs in {' '.join(map(str, logs))}; record them with "

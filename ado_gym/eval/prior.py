@@ -56,7 +56,7 @@ def fit_prior(items, held_out: bool = False, eta: float = 0.05) -> tuple[Compete
         ConfigError: no readable log, logs of different model libraries or K, logs
             without per-cycle errors (format 1), or held-out logs without ``held_out``.
     """
-    read = read_logs(log_paths(items))
+    read = read_logs(log_paths(items), required=True)
     if not read:
         raise ConfigError(
             f"no readable logs in {' '.join(map(str, items))}; record some with "

@@ -351,7 +351,7 @@ def metas_of_run(folder: str) -> tuple[dict[str, list[dict]], str]:
     from ado_gym.eval.logs import require_meta
     from ado_gym.eval.sweep.files import log_paths
 
-    read = read_logs(log_paths([folder]))
+    read = read_logs(log_paths([folder]), required=True)
     for _, meta in read:
         require_meta(meta, folder, "env_id", "selector")
     metas = [meta for _, meta in read]

@@ -36,8 +36,9 @@ import os
 
 import numpy as np
 
-from ado_gym.artifacts import check_array, check_number, json_field, read_npz
-from ado_gym.errors import ArtifactError, ConfigError
+from ado_gym.artifacts import check_array, json_field, read_npz
+from ado_gym.config import check_number
+from ado_gym.errors import ArtifactError
 from ado_gym.io import atomic_write_bytes
 
 #: Responsibility a window needs to give a cluster its first estimate.
@@ -61,6 +62,11 @@ def prior_path(spec: str) -> str:
     return spec
 
 
+#: Most terrain clusters a map may have: the perception pipelines make 5; the per-cluster
+#: arrays are allocated up front, so a crafted count (10**9) would take gigabytes.
+MAX_CLUSTERS = 1024
+
+
 class CompetenceMap:
     """E, V (n_models), C (n_models), E_k, V_k (n_models, K).
 
@@ -74,20 +80,9 @@ class CompetenceMap:
     def __init__(
         self, model_names, n_clusters: int, eta: float = 0.05, min_weight: float = 0.5
     ) -> None:
-        if isinstance(eta, bool) or not isinstance(eta, (int, float)) or not 0 < eta <= 1:
-            raise ConfigError(f"eta must be a number in (0, 1], got {eta!r}")
-        if (
-            isinstance(n_clusters, bool)
-            or not isinstance(n_clusters, (int, np.integer))
-            or (n_clusters < 1)
-        ):
-            raise ConfigError(f"n_clusters must be an int >= 1, got {n_clusters!r}")
-        if (
-            isinstance(min_weight, bool)
-            or not isinstance(min_weight, (int, float))
-            or not (min_weight >= 0)
-        ):
-            raise ConfigError(f"min_weight must be a number >= 0, got {min_weight!r}")
+        eta = check_number("eta", eta, 0.0, 1.0, low_open=True)
+        n_clusters = check_number("n_clusters", n_clusters, 1, MAX_CLUSTERS, integer=True)
+        min_weight = check_number("min_weight", min_weight, 0.0)
         self.model_names = tuple(model_names)
         self.n = len(self.model_names)
         self.k = int(n_clusters)
@@ -164,11 +159,12 @@ class CompetenceMap:
         ):
             raise ArtifactError(f"{what} {path}: header needs model_names (a list of names); {fix}")
         names = tuple(header["model_names"])
+        in_file = {"error": ArtifactError, "where": f"{what} {path}: ", "fix": fix}
         k = check_number(
-            header.get("n_clusters"), "header n_clusters", path, what, fix, 1, 1024, integer=True
+            "header n_clusters", header.get("n_clusters"), 1, MAX_CLUSTERS, integer=True, **in_file
         )
-        eta = check_number(header.get("eta"), "header eta", path, what, fix, 0, 1)
-        min_weight = check_number(header.get("min_weight"), "header min_weight", path, what, fix, 0)
+        eta = check_number("header eta", header.get("eta"), 0, 1, **in_file)
+        min_weight = check_number("header min_weight", header.get("min_weight"), 0, **in_file)
         if eta == 0:
             raise ArtifactError(f"{what} {path}: header eta must be > 0; {fix}")
         if model_names is not None and tuple(model_names) != names:

@@ -34,7 +34,8 @@ from __future__ import annotations
 
 import os
 
-from ado_gym.artifacts import check_number, read_json
+from ado_gym.artifacts import read_json
+from ado_gym.config import check_number
 from ado_gym.errors import ArtifactError, ConfigError
 from ado_gym.planning.config import PRESETS
 
@@ -61,6 +62,11 @@ HOW_TO_REBUILD = "rewrite it with `ado-gym profile --out PATH`"
 MAX_MS = 60_000.0
 
 
+def _in_profile(path: str) -> dict:
+    """The ``check_number`` keywords of a number read from the profile at ``path``."""
+    return {"error": ArtifactError, "where": f"latency profile {path}: ", "fix": HOW_TO_REBUILD}
+
+
 def _ms_table(value, name: str, path: str, model_names) -> dict[str, float]:
     """``{model: ms}`` for every model of the library: finite numbers in [0, ``MAX_MS``]."""
     if not isinstance(value, dict):
@@ -74,9 +80,7 @@ def _ms_table(value, name: str, path: str, model_names) -> dict[str, float]:
             f"latency profile {path}: {name} has no entry for {missing}; {HOW_TO_REBUILD}"
         )
     return {
-        m: check_number(
-            value[m], f"{name}.{m}", path, "latency profile", HOW_TO_REBUILD, 0.0, MAX_MS
-        )
+        m: check_number(f"{name}.{m}", value[m], 0.0, MAX_MS, **_in_profile(path))
         for m in model_names
     }
 
@@ -150,9 +154,7 @@ def _read_profile(path: str, model_names, required: bool = True) -> dict:
     share = data.get("fixed_share", FIXED_SHARE)
     return {
         "reference": (planner.samples, planner.horizon),
-        "fixed_share": check_number(
-            share, "fixed_share", path, "latency profile", HOW_TO_REBUILD, 0.0, 1.0
-        ),
+        "fixed_share": check_number("fixed_share", share, 0.0, 1.0, **_in_profile(path)),
         "budget_ms": {
             str(key): _ms_table(row, f"budget_ms.{key}", path, model_names)
             for key, row in budgets.items()
@@ -160,13 +162,11 @@ def _read_profile(path: str, model_names, required: bool = True) -> dict:
         "median_ms": _ms_table(medians, "median_ms", path, model_names),
         "overhead_ms": {
             "perception_frame": check_number(
-                over.get("perception_frame"),
                 "overhead_ms.perception_frame",
-                path,
-                "latency profile",
-                HOW_TO_REBUILD,
+                over.get("perception_frame"),
                 0.0,
                 MAX_MS,
+                **_in_profile(path),
             ),
             "replay": _ms_table(over.get("replay"), "overhead_ms.replay", path, model_names),
         },

@@ -20,42 +20,8 @@ import math
 
 import numpy as np
 
+from ado_gym.config import check_number
 from ado_gym.envs.observation import UNSCORED, unpack_competence
-from ado_gym.errors import ConfigError
-
-
-def check_param(
-    selector: str,
-    key: str,
-    value,
-    low: float,
-    high: float = math.inf,
-    low_open: bool = False,
-    integer: bool = False,
-) -> float:
-    """``value`` as a float if it is a number in the range, else ValueError naming it.
-
-    Args:
-        selector, key: named in the message.
-        low, high: the valid range (``high`` included; ``low`` excluded when ``low_open``).
-        integer: require an integer value.
-    """
-    is_number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
-        value, (bool, np.bool_)
-    )
-    ok = is_number and math.isfinite(float(value))
-    if ok:
-        v = float(value)
-        ok = (v > low if low_open else v >= low) and v <= high
-        ok = ok and (not integer or v.is_integer())
-    if not ok:
-        bracket = "(" if low_open else "["
-        upper = "inf)" if high == math.inf else f"{high:g}]"
-        kind = "an integer" if integer else "a number"
-        raise ConfigError(
-            f"{selector} parameter {key} must be {kind} in {bracket}{low:g}, {upper}, got {value!r}"
-        )
-    return float(value)
 
 
 def argmax_random_ties(values: np.ndarray, rng: np.random.Generator) -> int:
@@ -78,7 +44,7 @@ class _ArmSelector:
 
     def __init__(self, n: int | None = None) -> None:
         if n is not None:
-            n = int(check_param(self.name, "n", n, 1, integer=True))
+            n = int(check_number(f"{self.name} parameter n", n, 1, integer=True))
         self._n_given = n
         self.reset()
 
@@ -143,7 +109,7 @@ class EpsilonGreedySelector(_MeanRewardBandit):
     name = "egreedy"
 
     def __init__(self, epsilon: float = 0.1, n: int | None = None) -> None:
-        self.epsilon = check_param(self.name, "epsilon", epsilon, 0.0, 1.0)
+        self.epsilon = check_number(f"{self.name} parameter epsilon", epsilon, 0.0, 1.0)
         super().__init__(n)
 
     def select(self, obs: dict, info: dict) -> int:
@@ -171,7 +137,7 @@ class UCB1Selector(_MeanRewardBandit):
     name = "ucb1"
 
     def __init__(self, c: float = 1.0, n: int | None = None) -> None:
-        self.c = check_param(self.name, "c", c, 0.0)
+        self.c = check_number(f"{self.name} parameter c", c, 0.0)
         super().__init__(n)
 
     def select(self, obs: dict, info: dict) -> int:
@@ -202,8 +168,12 @@ class ThompsonSelector(_ArmSelector):
     def __init__(
         self, prior_var: float = 1.0, noise_var: float = 1.0, n: int | None = None
     ) -> None:
-        self.prior_var = check_param(self.name, "prior_var", prior_var, 0.0, low_open=True)
-        self.noise_var = check_param(self.name, "noise_var", noise_var, 0.0, low_open=True)
+        self.prior_var = check_number(
+            f"{self.name} parameter prior_var", prior_var, 0.0, low_open=True
+        )
+        self.noise_var = check_number(
+            f"{self.name} parameter noise_var", noise_var, 0.0, low_open=True
+        )
         super().__init__(n)
 
     def _allocate(self) -> None:
@@ -247,8 +217,8 @@ class LinUCBSelector(_ArmSelector):
     name = "linucb"
 
     def __init__(self, alpha: float = 1.0, reg: float = 1.0, n: int | None = None) -> None:
-        self.alpha = check_param(self.name, "alpha", alpha, 0.0)
-        self.reg = check_param(self.name, "reg", reg, 0.0, low_open=True)
+        self.alpha = check_number(f"{self.name} parameter alpha", alpha, 0.0)
+        self.reg = check_number(f"{self.name} parameter reg", reg, 0.0, low_open=True)
         super().__init__(n)
 
     def reset(self, seed: int | None = None) -> None:
@@ -320,10 +290,14 @@ class HedgeSelector(_ArmSelector):
         greedy: int = 0,
         n: int | None = None,
     ) -> None:
-        self.eta = check_param(self.name, "eta", eta, 0.0, low_open=True)
-        self.error_weight = check_param(self.name, "error_weight", error_weight, 0.0)
-        self.compute_weight = check_param(self.name, "compute_weight", compute_weight, 0.0)
-        self.greedy = bool(check_param(self.name, "greedy", greedy, 0, 1, integer=True))
+        self.eta = check_number(f"{self.name} parameter eta", eta, 0.0, low_open=True)
+        self.error_weight = check_number(f"{self.name} parameter error_weight", error_weight, 0.0)
+        self.compute_weight = check_number(
+            f"{self.name} parameter compute_weight", compute_weight, 0.0
+        )
+        self.greedy = bool(
+            check_number(f"{self.name} parameter greedy", greedy, 0, 1, integer=True)
+        )
         super().__init__(n)
 
     def _allocate(self) -> None:
@@ -385,7 +359,9 @@ class WindowOracleSelector(_ArmSelector):
     name = "oracle"
 
     def __init__(self, compute_weight: float = 0.0, n: int | None = None) -> None:
-        self.compute_weight = check_param(self.name, "compute_weight", compute_weight, 0.0)
+        self.compute_weight = check_number(
+            f"{self.name} parameter compute_weight", compute_weight, 0.0
+        )
         super().__init__(n)
 
     def select(self, obs: dict, info: dict) -> int:

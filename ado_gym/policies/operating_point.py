@@ -10,10 +10,10 @@ configuration to run) and, per mode, a ``knee`` of the same form.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 
+from ado_gym.artifacts import read_json
 from ado_gym.errors import ArtifactError
 
 #: The two ADO modes, in the order the sweep reports them.
@@ -28,13 +28,10 @@ def _read(path: str | os.PathLike) -> tuple[str, dict]:
     path = os.fspath(path)
     if os.path.isdir(path):
         path = os.path.join(path, SWEEP_FILE)
-    try:
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
-    except FileNotFoundError:
-        raise ArtifactError(f"{path}: no such sweep file; {_MISSING_HINT}") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ArtifactError(f"{path}: unreadable sweep file ({exc}); {_MISSING_HINT}") from None
+    if not os.path.lexists(path):
+        raise ArtifactError(f"{path}: no such sweep file; {_MISSING_HINT}")
+    # regular files only, size and nesting bounded (a FIFO would block, deep JSON recurse)
+    doc = read_json(path, "sweep file", _MISSING_HINT)
     if not isinstance(doc, dict):
         raise ArtifactError(f"{path}: not a sweep file (no JSON object); {_MISSING_HINT}")
     return path, doc

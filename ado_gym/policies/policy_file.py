@@ -33,7 +33,7 @@ import zipfile
 
 import numpy as np
 
-from ado_gym.artifacts import require_file
+from ado_gym.artifacts import parse_json, require_file
 from ado_gym.errors import ArtifactError
 from ado_gym.io import atomic_write_bytes
 
@@ -49,6 +49,20 @@ ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "SiLU", "GELU")
 MAX_WEIGHTS_BYTES = 64 << 20
 #: Largest observation accepted, elements (the camera image is 20,736).
 MAX_OBS_ELEMENTS = 1 << 20
+#: Largest ``ado_gym_policy.json`` accepted, bytes (the shipped one is ~1 kB); checked from
+#: the zip's directory before the entry is read.
+MAX_DESCRIPTION_BYTES = 1 << 20
+#: Hidden layers per network of ``net_arch`` and units per layer accepted (SB3's default is
+#: two layers of 64): checked before the policy is built, which allocates its weights.
+MAX_LAYERS = 16
+MAX_LAYER_WIDTH = 4096
+#: Most parameters a described network may declare: as many float32 as ``MAX_WEIGHTS_BYTES``
+#: holds, since weights for more could not be in the file anyway.
+MAX_PARAMETERS = MAX_WEIGHTS_BYTES // 4
+#: The ``policy_kwargs`` a description may hold (the ones ``ado-gym train-selector`` can set).
+POLICY_KWARGS = ("net_arch", "activation_fn", "ortho_init", "share_features_extractor")
+#: Features of an image observation after SB3's ``NatureCNN`` (its ``features_dim``).
+_CNN_FEATURES = 512
 
 
 def rebuild_hint(algo: str) -> str:
@@ -224,13 +238,67 @@ def _space(desc: dict):
     return spaces.Dict(boxes), spaces.Discrete(act["n"])
 
 
-def _kwargs(desc: dict) -> dict:
+def _layers(value, name: str) -> list[int]:
+    """``value`` if it is a list of at most ``MAX_LAYERS`` widths in 1..``MAX_LAYER_WIDTH``."""
+    ok = isinstance(value, list) and len(value) <= MAX_LAYERS
+    ok = ok and all(
+        isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= MAX_LAYER_WIDTH for n in value
+    )
+    if not ok:
+        raise ValueError(
+            f"{name} must be a list of at most {MAX_LAYERS} layer widths in 1..{MAX_LAYER_WIDTH}"
+        )
+    return value
+
+
+def declared_parameters(net_arch, obs_space, n_actions: int) -> int:
+    """An upper estimate of the parameters of the MLPs ``net_arch`` declares on top of the
+    features of ``obs_space`` (flattened boxes; ``_CNN_FEATURES`` per image), counted
+    before anything is built. ``net_arch`` is a list (shared by the networks) or
+    ``{"pi": [...], "vf": [...]}``; both heads are counted, each ``n_actions`` wide."""
+    from stable_baselines3.common.preprocessing import is_image_space
+
+    features = sum(
+        _CNN_FEATURES if is_image_space(box) else math.prod(box.shape)
+        for box in obs_space.spaces.values()
+    )
+    if isinstance(net_arch, dict):
+        chains = [_layers(net_arch.get(k, []), f"net_arch.{k}") for k in ("pi", "vf")]
+    else:
+        chains = [_layers(net_arch, "net_arch")] * 2
+    total = 0
+    for chain in chains:
+        widths = [features, *chain, n_actions]
+        total += sum((a + 1) * b for a, b in zip(widths, widths[1:], strict=False))
+    return total
+
+
+def _kwargs(desc: dict, obs_space, act_space) -> dict:
+    """The policy keyword arguments of ``desc``, with the network size checked (a crafted
+    ``net_arch`` of 40000 x 40000 would allocate 6 GB while the policy is built)."""
+    from gymnasium import spaces
     from torch import nn
 
     kwargs = desc.get("policy_kwargs", {})
     if not isinstance(kwargs, dict):
         raise ValueError("policy_kwargs must be an object")
     kwargs = dict(kwargs)
+    unknown = sorted(set(kwargs) - set(POLICY_KWARGS))
+    if unknown:
+        raise ValueError(f"policy_kwargs {unknown} (this loader builds {', '.join(POLICY_KWARGS)})")
+    if "net_arch" in kwargs:
+        if isinstance(kwargs["net_arch"], dict) and set(kwargs["net_arch"]) - {"pi", "vf"}:
+            raise ValueError("net_arch as an object may hold only pi and vf")
+        n = act_space.n if isinstance(act_space, spaces.Discrete) else int(sum(act_space.nvec))
+        declared = declared_parameters(kwargs["net_arch"], obs_space, int(n))
+        if declared > MAX_PARAMETERS:
+            raise ValueError(
+                f"net_arch declares about {declared:.3g} parameters, more than the "
+                f"{MAX_PARAMETERS:.3g} a {MAX_WEIGHTS_BYTES >> 20} MB weights entry can hold"
+            )
+    for key in ("ortho_init", "share_features_extractor"):
+        if key in kwargs and not isinstance(kwargs[key], bool):
+            raise ValueError(f"{key} must be true or false")
     if "activation_fn" in kwargs:
         if kwargs["activation_fn"] not in ACTIVATIONS:
             raise ValueError(f"activation_fn must be one of {', '.join(ACTIVATIONS)}")
@@ -262,9 +330,14 @@ def load_policy(path: str | os.PathLike, algo: str):
             names = zf.namelist()
             if DESCRIPTION not in names or WEIGHTS not in names:
                 raise ArtifactError(f"{what} {path} has no {DESCRIPTION} and {WEIGHTS}; {fix}")
-            if zf.getinfo(WEIGHTS).file_size > MAX_WEIGHTS_BYTES:
-                raise ValueError(f"{WEIGHTS} is larger than {MAX_WEIGHTS_BYTES} bytes")
-            desc = json.loads(zf.read(DESCRIPTION).decode("utf-8"))
+            # sizes from the zip's directory, before any entry is read into memory
+            for entry, limit in (
+                (WEIGHTS, MAX_WEIGHTS_BYTES),
+                (DESCRIPTION, MAX_DESCRIPTION_BYTES),
+            ):
+                if zf.getinfo(entry).file_size > limit:
+                    raise ValueError(f"{entry} is larger than {limit} bytes")
+            desc = parse_json(zf.read(DESCRIPTION).decode("utf-8"), MAX_DESCRIPTION_BYTES)
             raw = zf.read(WEIGHTS)  # read() checks the CRC
     except ArtifactError:
         raise
@@ -289,7 +362,7 @@ def load_policy(path: str | os.PathLike, algo: str):
     try:
         cls = _policy_class(algo, desc.get("policy_class"))
         obs_space, act_space = _space(desc)
-        kwargs = _kwargs(desc)
+        kwargs = _kwargs(desc, obs_space, act_space)
     except ValueError as exc:
         raise ArtifactError(f"{what} {path}: {DESCRIPTION} is invalid ({exc}); {fix}") from exc
     try:

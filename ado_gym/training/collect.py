@@ -24,12 +24,12 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
-import math
 import os
 import sys
 
 import numpy as np
 
+from ado_gym.config import check_number
 from ado_gym.errors import AdoGymError, ArtifactError, ConfigError
 from ado_gym.io import FolderLock, atomic_write_bytes, check_writable, clean_stale_temps
 from ado_gym.terrain.hazard_courses import TRAIN_SEEDS, VALIDATION_SEEDS
@@ -53,6 +53,15 @@ class Episode:
         return f"{self.course}-{self.course_seed}-{self.seed}"
 
 
+#: Longest episode, s: its samples are held in memory until the shard is written (an hour
+#: at the 50 Hz control rate is 180,000 rows), and the crawler rarely stays up that long.
+MAX_EPISODE_SECONDS = 3600.0
+#: Most episodes per named course.
+MAX_REPEATS = 100
+#: Largest plan seed: episode seeds are seed * 1000 + i (i < 1000), and must be 32-bit.
+MAX_PLAN_SEED = (2**32 - 1) // 1000 - 1
+
+
 def plan_episodes(
     train_procedural: int = 60,
     heldout_procedural: int = 8,
@@ -66,7 +75,17 @@ def plan_episodes(
         train_procedural: ``hazards`` courses of the training split (its first seeds).
         heldout_procedural: ``hazards`` courses of the validation split.
         named_repeats: held-out episodes on the ``proving_ground``.
+
+    Raises:
+        ConfigError: a count beyond its course split (or ``MAX_REPEATS``), a duration
+            outside (0, ``MAX_EPISODE_SECONDS``] or a seed whose episode seeds (seed * 1000
+            + i) would not be 32-bit.
     """
+    check_number("--train-courses", train_procedural, 0, len(TRAIN_SEEDS), integer=True)
+    check_number("--heldout-courses", heldout_procedural, 0, len(VALIDATION_SEEDS), integer=True)
+    check_number("--named-repeats", named_repeats, 0, MAX_REPEATS, integer=True)
+    check_number("--seed", seed, 0, MAX_PLAN_SEED, integer=True)
+    _check_seconds(seconds)
     eps = [
         Episode("hazards", TRAIN_SEEDS[i], "train", seed * 1000 + i, seconds)
         for i in range(train_procedural)
@@ -155,17 +174,17 @@ def _collect_one(args: tuple[Episode, str]) -> str:
     return path
 
 
+def _check_seconds(seconds) -> None:
+    """Refuse a duration outside (0, ``MAX_EPISODE_SECONDS``] (``ConfigError``)."""
+    check_number("--seconds", seconds, 0.0, MAX_EPISODE_SECONDS, low_open=True)
+
+
 def _check_plan(episodes: list[Episode]) -> None:
     """At least one episode, each with a finite positive duration and a known split."""
     if not episodes:
         raise ConfigError("the collection plan has no episodes; ask for at least one course")
     for ep in episodes:
-        if (
-            isinstance(ep.seconds, bool)
-            or not isinstance(ep.seconds, (int, float))
-            or not (math.isfinite(ep.seconds) and ep.seconds > 0)
-        ):
-            raise ConfigError(f"--seconds must be a finite number > 0, got {ep.seconds!r}")
+        _check_seconds(ep.seconds)
         if ep.split not in ("train", "heldout"):
             raise ConfigError(f"episode {ep.key}: split must be train or heldout, got {ep.split!r}")
 

@@ -25,6 +25,7 @@ import contextlib
 import dataclasses
 import functools
 import glob
+import io
 import json
 import math
 import os
@@ -34,11 +35,12 @@ import warnings
 import numpy as np
 
 import ado_gym
-from ado_gym.config import from_dict
+from ado_gym.artifacts import check_array, corrupt, read_npz, require_file
+from ado_gym.config import check_number, from_dict
 from ado_gym.envs.config import EnvConfig
 from ado_gym.envs.replay import ReplayConfig
 from ado_gym.errors import ConfigError
-from ado_gym.io import atomic_write_text, holds_out_lock
+from ado_gym.io import atomic_write_bytes, atomic_write_text, holds_out_lock
 from ado_gym.policies.policy_file import add_description
 from ado_gym.workers import interruptible
 
@@ -106,17 +108,8 @@ class TrainConfig:
         valid = ado_gym.ENV_IDS + ado_gym.REPLAY_ENV_IDS
         if self.env_id not in valid:
             raise ConfigError(f"env: unknown env id {self.env_id!r}; valid: {', '.join(valid)}")
-        for key, low in (
-            ("timesteps", 1),
-            ("n_envs", 1),
-            ("seed", 0),
-            ("eval_freq", 0),
-            ("eval_episodes", 0),
-            ("checkpoint_freq", 0),
-        ):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ConfigError(f"{key}: must be an int >= {low}, got {value!r}")
+        for key, (low, high) in _COUNTS.items():
+            check_number(key, getattr(self, key), low, high, integer=True)
         if self.eval_freq and self.eval_episodes < 1:
             raise ConfigError(
                 "eval_episodes: must be >= 1 when eval_freq > 0 (use "
@@ -152,28 +145,43 @@ class TrainConfig:
             check_hyperparam(key, value, DEFAULT_HYPERPARAMS[self.algo][key])
 
 
+#: Range of each count of ``TrainConfig``: a run longer than 10**9 decisions is weeks of
+#: CPU, each env is a process (``SubprocVecEnv``), seeds are 32-bit (numpy, SB3).
+_COUNTS = {
+    "timesteps": (1, 10**9),
+    "n_envs": (1, 256),
+    "seed": (0, 2**32 - 1),
+    "eval_freq": (0, 10**9),
+    "eval_episodes": (0, 10_000),
+    "checkpoint_freq": (0, 10**9),
+}
+
 #: Hyperparameters that are fractions in (0, 1] ([0, 1] for the final epsilon).
 _FRACTIONS = ("gamma", "gae_lambda", "exploration_fraction", "exploration_final_eps")
 
 
+#: Largest integer hyperparameter: SB3 allocates its rollout and replay buffers at their
+#: full size up front (a 10**7-step DQN buffer of the 60-float observation is ~5 GB).
+MAX_HYPERPARAM_INT = 1_000_000
+#: Largest learning rate, entropy coefficient or clip range: beyond it training diverges.
+MAX_HYPERPARAM_FLOAT = 100.0
+
+
 def check_hyperparam(key: str, value, default) -> None:
-    """A hyperparameter of the same kind as its default: an int >= 1 (``learning_starts``
-    >= 0) or a finite number >= 0 (fractions at most 1).
+    """A hyperparameter of the same kind as its default: an int in [1, ``MAX_HYPERPARAM_INT``]
+    (``learning_starts`` from 0) or a finite number in [0, ``MAX_HYPERPARAM_FLOAT``]
+    (fractions at most 1).
 
     Raises:
         ConfigError: naming the key.
     """
-    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    name = f"hyperparams: {key}"
     if isinstance(default, int):
         low = 0 if key == "learning_starts" else 1
-        ok = number and isinstance(value, int) and value >= low
-        kind = f"an int >= {low}"
+        check_number(name, value, low, MAX_HYPERPARAM_INT, integer=True)
     else:
-        high = 1.0 if key in _FRACTIONS else math.inf
-        ok = number and math.isfinite(value) and 0 <= value <= high
-        kind = "a number in [0, 1]" if key in _FRACTIONS else "a finite number >= 0"
-    if not ok:
-        raise ConfigError(f"hyperparams: {key} must be {kind}, got {value!r}")
+        high = 1.0 if key in _FRACTIONS else MAX_HYPERPARAM_FLOAT
+        check_number(name, value, 0.0, high)
 
 
 def is_replay(env_id: str) -> bool:
@@ -335,33 +343,63 @@ def train_selector(cfg: TrainConfig, out: str, command: str | None = None) -> di
     return meta
 
 
+#: Told when a file of a training run cannot be used.
+RUN_REBUILD = "it is written by `ado-gym train-selector`: rerun the training"
+#: Largest monitor file read, bytes (a line per episode: ~30 bytes; a run of 10**6
+#: episodes is ~30 MB).
+MAX_MONITOR_BYTES = 256 << 20
+
+
 def _evaluations(out: str) -> list[dict]:
+    """The ``EvalCallback`` evaluations of a run (none if it kept no ``evaluations.npz``).
+
+    Raises:
+        ArtifactError: the file is not a regular file (a FIFO is never opened) or corrupt.
+    """
     path = os.path.join(out, "eval", "evaluations.npz")
-    if not os.path.exists(path):
+    if not os.path.lexists(path):
         return []
-    data = np.load(path)
+    what = "evaluations file"
+    data = read_npz(path, what, RUN_REBUILD, required=("timesteps", "results"))
+    steps = check_array(data["timesteps"], "timesteps", path, what, RUN_REBUILD, (None,), "iu")
+    results = check_array(data["results"], "results", path, what, RUN_REBUILD, (len(steps), None))
     return [
         {"timesteps": int(t), "mean_return": float(np.mean(r)), "std_return": float(np.std(r))}
-        for t, r in zip(data["timesteps"], data["results"], strict=True)
+        for t, r in zip(steps, results, strict=True)
     ]
 
 
 def monitor_episodes(run_dir: str) -> list[tuple[float, float, int]]:
-    """(wall time s, return, length) of every training episode in ``run_dir/monitor``."""
+    """(wall time s, return, length) of every training episode in ``run_dir/monitor``.
+
+    Raises:
+        ArtifactError: a monitor file that is not a regular file (a FIFO is refused from
+            ``lstat``, never opened), larger than ``MAX_MONITOR_BYTES`` or not SB3's CSV.
+    """
+    what = "monitor file"
     rows = []
     for path in sorted(glob.glob(os.path.join(run_dir, "monitor", "*.monitor.csv"))):
-        with open(path) as fh:
-            lines = [ln for ln in fh.read().splitlines()[2:] if ln]  # JSON line + header
-        for ln in lines:
-            r, length, t = ln.split(",")[:3]
-            rows.append((float(t), float(r), int(length)))
+        path = require_file(path, what, RUN_REBUILD)
+        if os.path.getsize(path) > MAX_MONITOR_BYTES:
+            raise corrupt(path, what, RUN_REBUILD, f"larger than {MAX_MONITOR_BYTES} bytes")
+        try:
+            with open(path, encoding="utf-8") as fh:
+                lines = [ln for ln in fh.read().splitlines()[2:] if ln]  # JSON line + header
+            for ln in lines:
+                r, length, t = ln.split(",")[:3]
+                row = (float(t), float(r), int(length))
+                if not all(math.isfinite(v) for v in row) or row[2] < 0:
+                    raise ValueError(f"row {ln[:40]!r}")
+                rows.append(row)
+        except (OSError, UnicodeDecodeError, ValueError) as exc:
+            raise corrupt(path, what, RUN_REBUILD, f"{type(exc).__name__}: {exc}") from exc
     rows.sort()
     return rows
 
 
 def plot_learning_curve(run_dir: str, out_png: str) -> None:
     """Episode return against cumulative env steps, with a running mean and evaluations."""
-    root, ext = os.path.splitext(out_png)
+    _, ext = os.path.splitext(out_png)
     if ext.lower() != ".png":
         raise ValueError(f"learning curve file must end in .png, got {out_png!r}")
     import matplotlib
@@ -393,7 +431,7 @@ def plot_learning_curve(run_dir: str, out_png: str) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    tmp = f"{root}.tmp.png"
-    fig.savefig(tmp, dpi=120)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120)
     plt.close(fig)
-    os.replace(tmp, out_png)
+    atomic_write_bytes(out_png, buf.getvalue())  # never over a device or FIFO

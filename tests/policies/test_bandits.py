@@ -170,15 +170,15 @@ def test_make_selector_parameters_and_errors():
         make_selector("ucb1:alpha=1")
     with pytest.raises(ValueError, match="valid: eta, error_weight, compute_weight, greedy"):
         make_selector("hedge:lr=1")
-    with pytest.raises(ValueError, match=r"epsilon must be a number in \[0, 1\], got 1.5"):
+    with pytest.raises(ValueError, match=r"epsilon must be a finite number >= 0 and <= 1, got 1.5"):
         make_selector("egreedy:epsilon=1.5")
-    with pytest.raises(ValueError, match=r"noise_var must be a number in \(0, inf\)"):
+    with pytest.raises(ValueError, match=r"noise_var must be a finite number > 0, got 0"):
         make_selector("thompson:noise_var=0")
-    with pytest.raises(ValueError, match=r"c must be a number in \[0, inf\), got 'x'"):
+    with pytest.raises(ValueError, match=r"c must be a finite number >= 0, got 'x'"):
         make_selector("ucb1:c=x")
-    with pytest.raises(ValueError, match=r"greedy must be an integer in \[0, 1\]"):
+    with pytest.raises(ValueError, match=r"greedy must be an int >= 0 and <= 1, got 0.5"):
         make_selector("hedge:greedy=0.5")
-    with pytest.raises(ValueError, match=r"reg must be a number in \(0, inf\)"):
+    with pytest.raises(ValueError, match=r"reg must be a finite number > 0, got -1.0"):
         LinUCBSelector(reg=-1.0)
 
 

@@ -221,7 +221,7 @@ def test_a_second_train_selector_on_one_out_is_refused_before_it_starts(tmp_path
     out = str(tmp_path / "run")
     cfg = ts.TrainConfig(env_id="ADOOffroadReplay-v0", timesteps=64, eval_freq=0)
     with safe_io.FolderLock(out, "the first run"):
-        with pytest.raises(AdoGymError, match="is in use by the first run"):
+        with pytest.raises(AdoGymError, match="is in use by another ado-gym train-selector"):
             ts.train_selector(cfg, out)
 
 

@@ -9,6 +9,7 @@ import pytest
 
 from ado_gym.cli import main
 from ado_gym.errors import ConfigError
+from ado_gym.io import LOCK_NAME
 from ado_gym.training import seeds as seeds_mod
 from ado_gym.training.seeds import select_seed, train_seeds
 from ado_gym.training.train_selector import TrainConfig
@@ -49,7 +50,9 @@ def two_seeds(tmp_path_factory):
 
 def test_each_seed_is_a_full_run_and_the_chosen_one_ships(two_seeds):
     out, doc = two_seeds
-    assert sorted(os.listdir(out)) == ["model.zip", "seed_003", "seed_004", "seeds.json"]
+    # the run's lock file stays (an flock on it is what refuses a second run)
+    listing = sorted(n for n in os.listdir(out) if n != LOCK_NAME)
+    assert listing == ["model.zip", "seed_003", "seed_004", "seeds.json"]
     finals = {int(s): v["final_validation_return"] for s, v in doc["seeds"].items()}
     assert doc["selected_seed"] == max(sorted(finals), key=finals.get)
     chosen = os.path.join(out, f"seed_{doc['selected_seed']:03d}", "model.zip")

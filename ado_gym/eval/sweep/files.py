@@ -134,7 +134,7 @@ def load_sweep_logs(items) -> list[dict]:
         ArtifactError: no readable log, logs of different env settings, or logs without
             model latencies.
     """
-    read = read_logs(log_paths(items))
+    read = read_logs(log_paths(items), required=True)
     if not read:
         raise ArtifactError(
             f"no readable logs in {' '.join(map(str, items))}; record some with `ado-gym compare`"
