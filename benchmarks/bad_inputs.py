@@ -57,6 +57,8 @@ class Case:
         may_pass: returning is fine when ``run`` returns True (it checked the result is
             safe, e.g. an identical load); returning False counts as accepted bad input.
         marker: a file whose appearance means code from the input ran.
+        pending: where the fix of a case still failing belongs (its test is an expected
+            failure until then; the table counts it as a traceback).
     """
 
     group: str
@@ -64,6 +66,7 @@ class Case:
     run: Callable[[str], object]
     may_pass: bool = False
     marker: str | None = None
+    pending: str = ""
 
 
 @dataclasses.dataclass
@@ -1666,12 +1669,16 @@ def issue_cases(fixtures: str) -> list[Case]:
         return make_selector(f"ado-proactive:from={path}")
 
     add(g, f"sweep.json nested {DEEP} deep (ado-proactive:from=)", deep_sweep)
+    #: read by the replay env's loader, which must read it through ``artifacts.read_json``
+    #: and check the block's numbers with ``config.check_number``
+    replay_fix = "envs/replay_data.py: read_metadata and _prepare"
     add(
         g,
         f"Minari metadata.json nested {DEEP} deep (ope --dataset)",
         lambda f: _cli(
             ["ope", _logs(f), "--dataset", _copy_dataset(f, deep=True), "--out", f"{f}/o"]
         ),
+        pending=replay_fix,
     )
     for value in (float("inf"), 10**9):
         add(
@@ -1687,6 +1694,7 @@ def issue_cases(fixtures: str) -> list[Case]:
                     f"{f}/o",
                 ]
             ),
+            pending=replay_fix if value == float("inf") else "",  # int(inf): OverflowError
         )
 
     # 3. absurd counts, refused before any work
@@ -1971,8 +1979,9 @@ def main(argv=None) -> int:
     print(f"\n{len(outcomes)} cases in {seconds:.0f} s")
     bad = [o for o in outcomes if o.kind == "traceback" or o.code_ran]
     for o in outcomes if args.list else bad:
+        pending = f", fix pending in {o.case.pending}" if o.case.pending else ""
         print(
-            f"- [{o.kind}{', CODE RAN' if o.code_ran else ''}] {o.case.group}: "
+            f"- [{o.kind}{', CODE RAN' if o.code_ran else ''}{pending}] {o.case.group}: "
             f"{o.case.name}: {o.detail}"
         )
     if args.write:

@@ -42,7 +42,14 @@ from ado_gym.envs.config import EnvConfig
 from ado_gym.envs.observation import UNSCORED, observation_space
 from ado_gym.envs.replay_data import DATASET_FORMAT, METADATA_KEY
 from ado_gym.errors import ArtifactError, ConfigError
-from ado_gym.eval.logs import CYCLE_KEYS_V2, OBS_KEYS, LogError, log_format, read_log
+from ado_gym.eval.logs import (
+    CYCLE_KEYS_V2,
+    OBS_KEYS,
+    LogError,
+    log_format,
+    read_log,
+    require_meta,
+)
 from ado_gym.eval.sweep.files import log_paths
 from ado_gym.io import TMP_PREFIX, holds_out_lock
 
@@ -269,7 +276,10 @@ def write_dataset(
     paths = log_paths(logs)
     if not paths:
         raise ArtifactError(f"no logs in {' '.join(map(str, logs))}; {HOW_TO_RECORD}")
+    # every episode is labelled by its selector and seed in the dataset's metadata
     read = [read_log(p) for p in paths]
+    for (_, meta), path in zip(read, paths, strict=True):
+        require_meta(meta, path, "selector", "seed")
     env_id, kwargs, cfg = _env_settings(read, paths)
     buffers, episode_meta = [], []
     for (arrays, meta), path in zip(read, paths, strict=True):

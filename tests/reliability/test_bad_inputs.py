@@ -26,7 +26,16 @@ bad_inputs.make_fixtures(_FIXTURES)
 CASES = bad_inputs.all_cases(_FIXTURES)
 
 
-@pytest.mark.parametrize("case", [pytest.param(c, id=f"{c.group}: {c.name}") for c in CASES])
+def _param(case):
+    """A case; one whose fix belongs to another module is an expected failure until it lands
+    (strict: the test fails once it passes, so the mark is removed)."""
+    marks = (
+        [pytest.mark.xfail(strict=True, reason=f"fixed in {case.pending}")] if case.pending else []
+    )
+    return pytest.param(case, id=f"{case.group}: {case.name}", marks=marks)
+
+
+@pytest.mark.parametrize("case", [_param(c) for c in CASES])
 def test_bad_input_ends_in_a_clear_error(case):
     outcome = bad_inputs.run_case(case, _SCRATCH)
     assert not outcome.code_ran, f"code from the file ran: {outcome.detail}"

@@ -233,3 +233,152 @@ def test_switch_points_refuses_a_file_as_out_before_reading_logs(tmp_path):
     with pytest.raises(ConfigError, match="is a file; give a folder"):
         switch_points([str(tmp_path / "no-such-logs")], out=str(out))
     assert json.dumps(out.read_text()) == '"a file"'
+
+
+# -- one range checker ----------------------------------------------------------------------------
+
+
+def test_check_number_is_the_one_range_check_and_takes_the_error_type():
+    from ado_gym.config import check_number
+
+    assert check_number("n", np.int64(3), 1, 5, integer=True) == 3
+    assert isinstance(check_number("x", np.float32(0.5), 0, 1), float)
+    for bad in (True, "1", float("nan"), float("inf"), 2.0):
+        with pytest.raises(ConfigError, match="n must be an int >= 1 and <= 5"):
+            check_number("n", bad, 1, 5, integer=True)
+    with pytest.raises(ArtifactError) as info:
+        check_number(
+            "eta", 2.0, 0, 1, low_open=True, error=ArtifactError, where="map m.npz: ", fix="redo it"
+        )
+    assert (
+        str(info.value) == "map m.npz: eta must be a finite number > 0 and <= 1, got 2.0; redo it"
+    )
+
+
+def test_number_option_parses_and_bounds_a_command_line_value():
+    import argparse
+
+    from ado_gym.config import number_option
+
+    parse = number_option(1, 100, integer=True)
+    assert parse("7") == 7
+    for text, why in (("x", "is not an integer"), ("0", ">= 1"), ("1000", "<= 100")):
+        with pytest.raises(argparse.ArgumentTypeError, match=why):
+            parse(text)
+    with pytest.raises(argparse.ArgumentTypeError, match="finite"):
+        number_option(0, low_open=True)("inf")
+
+
+def test_the_old_checkers_are_gone():
+    import ado_gym.artifacts as artifacts
+    import ado_gym.policies.bandits as bandits
+
+    assert not hasattr(artifacts, "check_number") and not hasattr(bandits, "check_param")
+    with pytest.raises(ConfigError, match="ucb1 parameter c must be a finite number >= 0"):
+        make_selector("ucb1:c=-1")
+
+
+# -- absurd numbers ---------------------------------------------------------------------------
+
+
+def test_counts_have_upper_bounds_that_refuse_before_any_work(tmp_path):
+    from ado_gym.eval.compare import MAX_EPISODES, check_run
+    from ado_gym.eval.stats import MAX_REPS, check_reps
+    from ado_gym.orchestration.competence import MAX_CLUSTERS, CompetenceMap
+    from ado_gym.training.collect import MAX_EPISODE_SECONDS, plan_episodes
+    from ado_gym.training.train_selector import TrainConfig
+
+    check_run("ADOOffroadFast-v0", MAX_EPISODES)
+    with pytest.raises(ConfigError, match=f"<= {MAX_EPISODES}"):
+        check_run("ADOOffroadFast-v0", MAX_EPISODES + 1)
+    with pytest.raises(ConfigError, match=f"--reps must be an int >= 1 and <= {MAX_REPS}"):
+        check_reps(10**9, 0)
+    assert len(plan_episodes(1, 0, MAX_EPISODE_SECONDS, 0, 0)) == 1
+    for kw, key in (
+        ({"seconds": 1e308}, "--seconds"),
+        ({"train_procedural": 10**6}, "--train-courses"),
+        ({"seed": 2**40}, "--seed"),
+    ):
+        with pytest.raises(ConfigError, match=key):
+            plan_episodes(**kw)
+    with pytest.raises(ConfigError, match="n_clusters must be an int >= 1 and <= 1024"):
+        CompetenceMap(("M1",), MAX_CLUSTERS + 1)
+    with pytest.raises(ConfigError, match="hyperparams: n_steps must be an int >= 1 and <= "):
+        TrainConfig(hyperparams={"n_steps": 10**12})
+    with pytest.raises(ConfigError, match="n_envs must be an int >= 1 and <= 256"):
+        TrainConfig(n_envs=10**6)
+
+
+# -- resource bombs ---------------------------------------------------------------------------
+
+
+def test_a_declared_network_is_sized_before_it_is_built(tmp_path, monkeypatch):
+    import torch
+
+    from ado_gym.policies import policy_file
+
+    def built(*a, **k):
+        raise AssertionError("the policy was built before its size was checked")
+
+    monkeypatch.setattr(torch.nn.Linear, "__init__", built)
+    for arch, why in (
+        ([40000, 40000], "layer widths in 1..4096"),
+        ([8] * 1000, "at most 16 layer widths"),
+        ([4096] * 16, "declares about"),
+        ({"pi": [64], "qf": [64]}, "only pi and vf"),
+    ):
+        bomb = bad_inputs._bomb_zip(str(tmp_path / "b.zip"), arch)
+        with pytest.raises(ArtifactError, match=why):
+            policy_file.load_policy(bomb, "ppo")
+
+
+def test_a_large_description_is_refused_from_the_zip_directory(tmp_path, monkeypatch):
+    from ado_gym.policies import policy_file
+
+    monkeypatch.setattr(policy_file, "MAX_DESCRIPTION_BYTES", 1 << 20)
+    bomb = bad_inputs._bomb_zip(str(tmp_path / "b.zip"), description_bytes=2 << 20)
+    assert os.path.getsize(bomb) < 1 << 20  # small on disk, large once inflated
+    with pytest.raises(ArtifactError, match="ado_gym_policy.json is larger than 1048576 bytes"):
+        policy_file.load_policy(bomb, "ppo")
+
+
+# -- files of a training run and logs -----------------------------------------------------------
+
+
+def test_monitor_files_are_checked_and_never_opened_when_special(tmp_path):
+    from ado_gym.training.train_selector import monitor_episodes
+
+    monitor = tmp_path / "monitor"
+    monitor.mkdir()
+    (monitor / "0.monitor.csv").write_text('#{"t_start": 0}\nr,l,t\n1.5,10,0.2\n')
+    assert monitor_episodes(str(tmp_path)) == [(0.2, 1.5, 10)]
+    (monitor / "1.monitor.csv").write_text("#{}\nr,l,t\nnan,x\n")
+    with pytest.raises(ArtifactError, match="monitor file .*1.monitor.csv is corrupt"):
+        monitor_episodes(str(tmp_path))
+    os.unlink(monitor / "1.monitor.csv")
+    os.mkfifo(monitor / "2.monitor.csv")
+    with pytest.raises(ArtifactError, match="is a FIFO"):
+        monitor_episodes(str(tmp_path))
+
+
+def test_a_command_needing_logs_reports_the_first_unreadable_one_in_one_line(tmp_path, capsys):
+    from ado_gym.eval.batch import read_logs
+
+    bad = [_log(tmp_path, f"seed_00{i}.npz", metrics=[i]) for i in range(3)]
+    with pytest.raises(ArtifactError) as info:
+        read_logs(bad, required=True)
+    assert "meta.metrics must be an object" in str(info.value)
+    assert "and 2 more unreadable logs" in str(info.value)
+    assert capsys.readouterr().err == ""  # no warnings before the error
+    good = _log(tmp_path, "seed_009.npz")
+    assert len(read_logs([*bad, good], required=True)) == 1
+    assert capsys.readouterr().err.count("warning: skipping") == 3
+
+
+def test_a_dataset_refuses_logs_without_a_selector_before_writing(tmp_path):
+    from ado_gym.eval.dataset import write_dataset
+
+    _log(tmp_path, selector=...)
+    with pytest.raises(ArtifactError, match="has no meta.selector"):
+        write_dataset([str(tmp_path / "logs")], str(tmp_path / "out"), "ado-gym/t/x-v0")
+    assert not (tmp_path / "out" / "ado-gym").exists()
