@@ -86,6 +86,25 @@ class DiskFullError(AdoGymError):
     """A write failed for lack of space; the message names the disk and its free space."""
 
 
+#: How C libraries that do not raise ``OSError`` report ENOSPC (HDF5 through h5py:
+#: ``RuntimeError(... errno = 28, error message = 'No space left on device' ...)``).
+_DISK_FULL_TEXT = re.compile(r"errno = (28|122)\b|No space left on device|Disk quota exceeded")
+
+
+def disk_full_error(exc: BaseException) -> OSError | None:
+    """The ENOSPC (or EDQUOT) behind ``exc``, if a full disk is its cause: an ``OSError``
+    with that errno in its chain of causes, or a library error whose message quotes it."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, OSError) and exc.errno in DISK_FULL:
+            return exc
+        if not isinstance(exc, DiskFullError) and _DISK_FULL_TEXT.search(str(exc)):
+            return OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 def _write_error(path: str, exc: OSError) -> AdoGymError:
     """The one-line error of a write the OS refused (``DiskFullError`` for a full disk)."""
     reason = exc.strerror or type(exc).__name__
@@ -414,8 +433,12 @@ class FolderLock:
                 f"{self.folder} is in use by {self.what}{holder}; wait for it "
                 "to finish or give another --out folder"
             ) from None
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()} {time.strftime('%Y-%m-%dT%H:%M:%S')}\n".encode())
+        try:  # the holder's pid, for the message of a second run (a full disk fails here)
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()} {time.strftime('%Y-%m-%dT%H:%M:%S')}\n".encode())
+        except OSError as exc:
+            os.close(fd)
+            raise _write_error(self.path, exc) from exc
         self._fd = fd
         return self
 
@@ -454,16 +477,17 @@ def holds_out_lock(what: str):
                 clean_stale_temps(out, min_age_s=0, recursive=True)
                 try:
                     return fn(*args, **kwargs)
-                except (DiskFullError, OSError) as exc:
-                    if isinstance(exc, OSError) and exc.errno not in DISK_FULL:
+                except Exception as exc:
+                    full = None if isinstance(exc, DiskFullError) else disk_full_error(exc)
+                    if full is None and not isinstance(exc, DiskFullError):
                         raise
                     if existed:
                         clean_stale_temps(out, min_age_s=0, recursive=True)
                     else:  # everything in it is this run's partial output
                         shutil.rmtree(out, ignore_errors=True)
-                    if isinstance(exc, DiskFullError):
+                    if full is None:
                         raise
-                    raise _write_error(out, exc) from exc
+                    raise _write_error(out, full) from exc
 
         return locked
 

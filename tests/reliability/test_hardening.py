@@ -382,3 +382,25 @@ def test_a_dataset_refuses_logs_without_a_selector_before_writing(tmp_path):
     with pytest.raises(ArtifactError, match="has no meta.selector"):
         write_dataset([str(tmp_path / "logs")], str(tmp_path / "out"), "ado-gym/t/x-v0")
     assert not (tmp_path / "out" / "ado-gym").exists()
+
+
+def test_a_full_disk_reported_by_a_c_library_is_a_full_disk(tmp_path):
+    """HDF5 (the dataset's writer) reports ENOSPC as a RuntimeError quoting the errno."""
+    hdf5 = RuntimeError(
+        "Disable slist on flush dest failure failed (file write failed: errno = 28, "
+        "error message = 'No space left on device')"
+    )
+    assert safe_io.disk_full_error(hdf5).errno == errno.ENOSPC
+    wrapped = ValueError("save failed")
+    wrapped.__cause__ = OSError(errno.EDQUOT, "Disk quota exceeded")
+    assert safe_io.disk_full_error(wrapped).errno == errno.EDQUOT
+    assert safe_io.disk_full_error(RuntimeError("errno = 2")) is None
+
+    @safe_io.holds_out_lock("test run")
+    def run(out):
+        os.makedirs(os.path.join(out, "data"))
+        raise hdf5
+
+    with pytest.raises(safe_io.DiskFullError, match="No space left on device on the disk"):
+        run(str(tmp_path / "new"))
+    assert not (tmp_path / "new").exists()
