@@ -26,11 +26,11 @@ import numpy as np
 import ado_gym
 from ado_gym.backends import check_backend
 from ado_gym.envs.config import EnvConfig
-from ado_gym.eval.batch import holds_out_lock, log_path, plan_jobs, read_logs, run_jobs
+from ado_gym.eval.batch import log_path, plan_jobs, read_logs, run_jobs
 from ado_gym.eval.compare import check_run, check_selectors
 from ado_gym.eval.drive import classes_along_path
 from ado_gym.eval.metrics import format_cell, mean_ci
-from ado_gym.io import atomic_write_text
+from ado_gym.io import atomic_write_text, holds_out_lock
 from ado_gym.terrain.courses import DRAWN_PER_RESET, make_course
 
 #: Metres of approach before the hard terrain that count: a proactive switch happens there.

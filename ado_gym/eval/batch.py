@@ -24,7 +24,7 @@ from ado_gym.dynamics.library import DEFAULT_MODELS, load_library
 from ado_gym.envs.config import EnvConfig
 from ado_gym.errors import ConfigError
 from ado_gym.eval.logs import LogError, encode_log, read_log
-from ado_gym.io import atomic_write_bytes, holds_out_lock  # noqa: F401 - compare, adapt use it
+from ado_gym.io import atomic_write_bytes
 
 
 @dataclasses.dataclass(frozen=True)

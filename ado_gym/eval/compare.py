@@ -22,10 +22,10 @@ from ado_gym.backends import check_backend
 from ado_gym.config import check_number
 from ado_gym.errors import ConfigError
 from ado_gym.eval import plots
-from ado_gym.eval.batch import holds_out_lock, plan_jobs, read_logs, run_jobs
+from ado_gym.eval.batch import plan_jobs, read_logs, run_jobs
 from ado_gym.eval.metrics import COLUMNS, format_table, summarize
 from ado_gym.eval.stats import write_stats
-from ado_gym.io import atomic_write_text
+from ado_gym.io import atomic_write_text, holds_out_lock
 from ado_gym.policies.base import make_selector
 from ado_gym.terrain.courses import make_course
 
