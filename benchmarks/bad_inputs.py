@@ -1697,6 +1697,50 @@ def issue_cases(fixtures: str) -> list[Case]:
             pending=replay_fix if value == float("inf") else "",  # int(inf): OverflowError
         )
 
+    def report_deep_sweep(f):
+        from ado_gym.eval.report import build_report
+
+        _write(f, "sweep.json", _deep_json())
+        return build_report(f)
+
+    def seeds_file(f, text):
+        from ado_gym.eval.curves import read_seeds
+
+        _write(f, "seeds.json", text)
+        return read_seeds(f)
+
+    def seed_config(f, text):
+        from ado_gym.training.seeds import finished, seed_dir
+
+        os.makedirs(seed_dir(f, 0))
+        _write(seed_dir(f, 0), "config.json", text)
+        return finished(f, 0)
+
+    def monitor_row(f):
+        from ado_gym.training.train_selector import monitor_episodes
+
+        os.makedirs(os.path.join(f, "monitor"))
+        _write(f, "monitor/0.monitor.csv", "#{}\nr,l,t\n1.0,x,2\n")
+        return monitor_episodes(f)
+
+    def evaluations(f):
+        from ado_gym.training.train_selector import _evaluations
+
+        os.makedirs(os.path.join(f, "eval"))
+        _write(f, "eval/evaluations.npz", _npz({"timesteps": np.arange(3)})[:-30])
+        return _evaluations(f)
+
+    add(g, f"report: a sweep.json nested {DEEP} deep", report_deep_sweep)
+    add(g, "learning-curve: seeds.json with seeds a list", lambda f: seeds_file(f, '{"seeds": []}'))
+    add(g, f"learning-curve: seeds.json nested {DEEP} deep", lambda f: seeds_file(f, _deep_json()))
+    add(
+        g,
+        "train-selector --seeds resume: a seed's config.json a list",
+        lambda f: seed_config(f, "[1]"),
+    )
+    add(g, "learning-curve: a monitor row that is not numbers", monitor_row)
+    add(g, "learning-curve: evaluations.npz truncated", evaluations)
+
     # 3. absurd counts, refused before any work
     g = "Huge and infinite counts"
     add(

@@ -8,11 +8,11 @@ thin lines and the shipped seed marked, and returns the numbers it drew.
 
 from __future__ import annotations
 
-import json
 import os
 
 import numpy as np
 
+from ado_gym.artifacts import json_type, read_json
 from ado_gym.errors import ArtifactError
 from ado_gym.eval.stats import REPS, curve_iqm
 
@@ -27,9 +27,16 @@ def read_seeds(run: str) -> dict:
     path = os.path.join(run, "seeds.json")
     if not os.path.exists(path):
         raise ArtifactError(f"{run} has no seeds.json; pass the --out of `train-selector --seeds`")
-    with open(path) as fh:
-        doc = json.load(fh)
-    steps = {tuple(s["timesteps"]) for s in doc["seeds"].values()}
+    fix = "rerun `ado-gym train-selector --seeds`"
+    doc = json_type(
+        read_json(path, "seeds file", fix), "the document", dict, path, "seeds file", fix
+    )
+    seeds = json_type(doc.get("seeds"), "seeds", dict, path, "seeds file", fix)
+    for key, entry in seeds.items():
+        entry = json_type(entry, f"seeds.{key}", dict, path, "seeds file", fix)
+        for field in ("timesteps", "validation_return"):
+            json_type(entry.get(field), f"seeds.{key}.{field}", list, path, "seeds file", fix)
+    steps = {tuple(s["timesteps"]) for s in seeds.values()}
     if len(steps) != 1:
         raise ArtifactError(f"{path}: the seeds were evaluated at different timesteps")
     return doc

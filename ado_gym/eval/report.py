@@ -12,7 +12,6 @@ recomputed.
 from __future__ import annotations
 
 import glob
-import json
 import os
 
 from ado_gym.io import atomic_write_text
@@ -58,11 +57,12 @@ def describe_sweep(doc: dict) -> str:
 
 
 def _sweep_section(path: str) -> str:
-    with open(path) as fh:
-        data = json.load(fh)
+    from ado_gym.artifacts import read_json
+
+    data = read_json(path, "sweep file", "rerun `ado-gym sweep`")  # bounded size and depth
     try:
         return describe_sweep(data)
-    except (KeyError, TypeError, StopIteration) as exc:
+    except (KeyError, TypeError, StopIteration, AttributeError, IndexError) as exc:
         raise ValueError(f"{path} is not a sweep.json of `ado-gym sweep` ({exc})") from exc
 
 

@@ -29,6 +29,7 @@ import shutil
 import tarfile
 import tempfile
 
+from ado_gym.artifacts import json_type, read_json
 from ado_gym.backends import check_backend, run_tasks
 from ado_gym.errors import ConfigError
 from ado_gym.io import TMP_PREFIX, atomic_write_bytes, atomic_write_text, holds_out_lock
@@ -79,8 +80,9 @@ def finished(out: str, seed: int) -> dict | None:
     path = os.path.join(seed_dir(out, seed), "config.json")
     if not os.path.exists(path):
         return None
-    with open(path) as fh:
-        return json.load(fh)
+    fix = f"delete {seed_dir(out, seed)} to train that seed again"
+    doc = read_json(path, "run config", fix)  # regular file, bounded size and depth
+    return json_type(doc, "the document", dict, path, "run config", fix)
 
 
 def select_seed(metas: dict[int, dict]) -> int:
