@@ -42,9 +42,16 @@ from ado_gym.envs.config import EnvConfig
 from ado_gym.envs.observation import UNSCORED, observation_space
 from ado_gym.envs.replay_data import DATASET_FORMAT, METADATA_KEY
 from ado_gym.errors import ArtifactError, ConfigError
-from ado_gym.eval.logs import CYCLE_KEYS_V2, OBS_KEYS, LogError, log_format, read_log
+from ado_gym.eval.logs import (
+    CYCLE_KEYS_V2,
+    OBS_KEYS,
+    LogError,
+    log_format,
+    read_log,
+    require_meta,
+)
 from ado_gym.eval.sweep.files import log_paths
-from ado_gym.io import TMP_PREFIX, check_writable
+from ado_gym.io import TMP_PREFIX, holds_out_lock
 
 #: How to record logs that a dataset can be made of.
 HOW_TO_RECORD = (
@@ -95,6 +102,10 @@ def _pad(rows: np.ndarray, cycles: np.ndarray, D: int, fill) -> np.ndarray:
     return out
 
 
+#: The state at the reset, which every format 2 log holds (``logs.LogRecorder``).
+START_KEYS = ("start_terrain_class", "start_progress_m", "start_time_s")
+
+
 def episode_buffer(arrays: dict, meta: dict, decision_every: int, path: str):
     """One log as a Minari ``EpisodeBuffer`` and its episode metadata.
 
@@ -103,7 +114,8 @@ def episode_buffer(arrays: dict, meta: dict, decision_every: int, path: str):
     """
     from minari.data_collector import EpisodeBuffer
 
-    missing = [k for k in (*CYCLE_KEYS_V2, *(f"final_{k}" for k in OBS_KEYS)) if k not in arrays]
+    needed = (*CYCLE_KEYS_V2, *(f"final_{k}" for k in OBS_KEYS), *START_KEYS)
+    missing = [k for k in needed if k not in arrays]
     if log_format(arrays) < 2 or missing:
         raise LogError(
             f"log {path} has format {log_format(arrays)} without {missing or 'counterfactuals'}"
@@ -226,6 +238,7 @@ def _minari_root(root: str):
             os.environ["MINARI_DATASETS_PATH"] = old
 
 
+@holds_out_lock("another ado-gym dataset")
 def write_dataset(
     logs,
     out: str,
@@ -253,7 +266,6 @@ def write_dataset(
     import minari
 
     check_dataset_id(dataset_id)
-    check_writable(out, "--out", folder=True)
     out = os.path.abspath(out)  # minari resolves paths under its root
     dest = os.path.join(out, dataset_id)
     if os.path.exists(dest):
@@ -264,7 +276,10 @@ def write_dataset(
     paths = log_paths(logs)
     if not paths:
         raise ArtifactError(f"no logs in {' '.join(map(str, logs))}; {HOW_TO_RECORD}")
+    # every episode is labelled by its selector and seed in the dataset's metadata
     read = [read_log(p) for p in paths]
+    for (_, meta), path in zip(read, paths, strict=True):
+        require_meta(meta, path, "selector", "seed")
     env_id, kwargs, cfg = _env_settings(read, paths)
     buffers, episode_meta = [], []
     for (arrays, meta), path in zip(read, paths, strict=True):

@@ -29,9 +29,10 @@ import shutil
 import tarfile
 import tempfile
 
+from ado_gym.artifacts import json_type, read_json
 from ado_gym.backends import check_backend, run_tasks
 from ado_gym.errors import ConfigError
-from ado_gym.io import TMP_PREFIX, atomic_write_bytes, atomic_write_text, check_writable
+from ado_gym.io import TMP_PREFIX, atomic_write_bytes, atomic_write_text, holds_out_lock
 
 SELECTION_RULE = (
     "highest mean validation return at the last evaluation (ties: the lower seed); "
@@ -79,8 +80,9 @@ def finished(out: str, seed: int) -> dict | None:
     path = os.path.join(seed_dir(out, seed), "config.json")
     if not os.path.exists(path):
         return None
-    with open(path) as fh:
-        return json.load(fh)
+    fix = f"delete {seed_dir(out, seed)} to train that seed again"
+    doc = read_json(path, "run config", fix)  # regular file, bounded size and depth
+    return json_type(doc, "the document", dict, path, "run config", fix)
 
 
 def select_seed(metas: dict[int, dict]) -> int:
@@ -99,6 +101,7 @@ def select_seed(metas: dict[int, dict]) -> int:
     return max(sorted(finals), key=lambda s: finals[s])  # max keeps the first of ties
 
 
+@holds_out_lock("another ado-gym train-selector --seeds")
 def train_seeds(
     cfg,
     seeds: int,
@@ -126,8 +129,6 @@ def train_seeds(
     if not cfg.eval_freq:
         raise ConfigError("--seeds chooses a seed by its evaluations: give --eval-freq > 0")
     check_backend(backend, address)
-    check_writable(out, "--out", folder=True)
-    os.makedirs(out, exist_ok=True)
     wanted = list(range(cfg.seed, cfg.seed + seeds))
     todo = [s for s in wanted if finished(out, s) is None]
     fields = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}
