@@ -23,6 +23,7 @@ import numpy as np
 
 from ado_gym.config import check_number
 from ado_gym.envs.observation import UNSCORED, unpack_competence
+from ado_gym.errors import ConfigError
 
 
 def argmax_random_ties(values: np.ndarray, rng: np.random.Generator) -> int:

@@ -23,9 +23,9 @@ import os
 import numpy as np
 
 from ado_gym.artifacts import check_array, json_field, read_npz
+from ado_gym.config import check_number
 from ado_gym.errors import ArtifactError, ConfigError
 from ado_gym.io import atomic_write_bytes
-from ado_gym.policies.bandits import check_param
 from ado_gym.policies.base import make_selector
 
 __all__ = ["CARRIABLE", "CarriedSelector"]
@@ -96,7 +96,7 @@ class CarriedSelector:
         if state is not None and not isinstance(state, (str, os.PathLike)):
             raise ConfigError(f"carried parameter state must be a file path, got {state!r}")
         if not isinstance(learn, bool):
-            learn = bool(check_param("carried", "learn", learn, 0, 1, integer=True))
+            learn = bool(check_number("carried parameter learn", learn, 0, 1, integer=True))
         self.inner_spec = inner
         self.inner = make_selector(inner)
         self.learn = learn

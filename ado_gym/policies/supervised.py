@@ -29,10 +29,10 @@ import os
 import numpy as np
 
 from ado_gym.artifacts import check_array, read_npz
+from ado_gym.config import check_number
 from ado_gym.envs.observation import VEHICLE_FIELDS
 from ado_gym.errors import ArtifactError, ConfigError
 from ado_gym.io import atomic_write_bytes
-from ado_gym.policies.bandits import check_param
 
 __all__ = [
     "SupervisedSelector",
@@ -154,9 +154,9 @@ def fit_supervised(
     """
     from sklearn.linear_model import LogisticRegression
 
-    horizon_s = check_param("fit_supervised", "horizon_s", horizon_s, 0.0, low_open=True)
-    C = check_param("fit_supervised", "C", C, 0.0, low_open=True)
-    seed = int(check_param("fit_supervised", "seed", seed, 0, 2**32 - 1, integer=True))
+    horizon_s = check_number("fit_supervised parameter horizon_s", horizon_s, 0.0, low_open=True)
+    C = check_number("fit_supervised parameter C", C, 0.0, low_open=True)
+    seed = int(check_number("fit_supervised parameter seed", seed, 0, 2**32 - 1, integer=True))
     if not logs:
         raise ConfigError("fit_supervised: no logs; give fixed-model episodes of every model")
     models = [str(m) for m in logs[0][0]["model_names"]]
@@ -294,7 +294,7 @@ class SupervisedSelector:
             raise ConfigError(
                 f"supervised needs path=FILE.npz (written by save_supervised), got {path!r}"
             )
-        self.threshold = check_param("supervised", "threshold", threshold, 0.0, 1.0)
+        self.threshold = check_number("supervised parameter threshold", threshold, 0.0, 1.0)
         self.name = str(name)
         self.path = os.fspath(path)
         params = load_supervised(self.path)
