@@ -1,0 +1,378 @@
+"""Fused rollouts: the per-step glue of M1, M2 and M3 as one compiled loop over the samples.
+
+At the planner's size (K = 2000, H = 30) the eager rollouts spend most of their time
+outside their matrix products: dozens of small tensor ops per step, a batched matmul
+that computes the terrain read points, and ``grid_sample`` calls (issue 36). Here each
+step is the head's GEMMs in torch (MKL) plus one call of a numba kernel that does all
+the rest for every sample in one pass: integrate the step, read the heights under the
+four wheels, fit the plane, read the terrain features at the body points, and write the
+next step's MLP input. M1 (no learned part) is one kernel call for the whole horizon.
+
+The kernels compute in float64 and store float32, so their values differ from the eager
+rollouts in the last bits (the same equations, rounded differently). They are used only
+where ``numerics.fast_rollouts()`` allows it: numba importable, CPU float32 tensors, no
+autograd recording. Compiled code is cached on disk by numba (``cache=True``, beside this
+module's ``__pycache__``), so only the first process after an install compiles (about
+10 s); later processes load it in well under a second.
+
+Bilinear reads follow ``grid_sample(..., align_corners=True, padding_mode="border")``:
+the point in cell units is clamped to the grid, then interpolated between its four
+neighbours.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from ado_gym import numerics
+from ado_gym.config import DynamicsConfig
+from ado_gym.dynamics.terrain_map import TerrainMap
+from ado_gym.numerics import recorded_by_autograd
+
+try:  # optional: without numba the eager rollouts run (numerics.fast_rollouts)
+    import numba
+
+    njit = numba.njit(cache=True, nogil=True)
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised only where numba is missing
+    HAVE_NUMBA = False
+
+    def njit(fn):
+        return fn
+
+
+@njit
+def _bilinear(field, iy_max, ix_max, px, py, c):
+    """Channel ``c`` of ``field`` (ny, nx, C) at cell coordinates (px, py), border-clamped."""
+    px = min(max(px, 0.0), ix_max)
+    py = min(max(py, 0.0), iy_max)
+    x0 = int(math.floor(px))
+    y0 = int(math.floor(py))
+    x1 = min(x0 + 1, int(ix_max))
+    y1 = min(y0 + 1, int(iy_max))
+    fx = px - x0
+    fy = py - y0
+    top = field[y0, x0, c] * (1.0 - fx) + field[y0, x1, c] * fx
+    bottom = field[y1, x0, c] * (1.0 - fx) + field[y1, x1, c] * fx
+    return top * (1.0 - fy) + bottom * fy
+
+
+@njit
+def _wheel_height(heights, grid, x, y, cy, sy, f, left):
+    """Height (m) under the body point (forward f, left; m) of pose (x, y, cos yaw, sin yaw)."""
+    px = (x + cy * f - sy * left - grid[0]) * grid[2]
+    py = (y + sy * f + cy * left - grid[1]) * grid[2]
+    return _bilinear(heights, grid[3], grid[4], px, py, 0)
+
+
+@njit
+def _plane(heights, grid, wheels, ride, x, y, cy, sy):
+    """z (m), roll, pitch (rad) of the chassis at pose (x, y, cos yaw, sin yaw) (``PlaneFit``).
+
+    grid: (origin x, origin y, 1 / resolution, ny - 1, nx - 1). wheels: (4, 2) body points
+    fl, fr, rl, rr (forward, left), m; their half wheelbase and half track give the fit.
+    """
+    f, left = wheels[0, 0], wheels[0, 1]  # the wheels are symmetric: (+-f, +-left)
+    h0 = _wheel_height(heights, grid, x, y, cy, sy, f, left)
+    h1 = _wheel_height(heights, grid, x, y, cy, sy, f, -left)
+    h2 = _wheel_height(heights, grid, x, y, cy, sy, -f, left)
+    h3 = _wheel_height(heights, grid, x, y, cy, sy, -f, -left)
+    a = 0.25 * (h0 + h1 + h2 + h3)
+    b = (h0 + h1 - h2 - h3) / (4.0 * f)  # slope along forward
+    c = (h0 - h1 + h2 - h3) / (4.0 * left)  # slope along left
+    z = a + ride / math.sqrt(1.0 + b * b + c * c)
+    roll = math.atan(c / math.sqrt(1.0 + b * b))
+    return z, roll, -math.atan(b)
+
+
+@njit
+def _features(states, step, k, control, feat, field, fgrid, points):
+    """Write sample k's head input for step ``step`` into ``feat`` (F + 1, K).
+
+    Rows: vx, vy (/ v_max, folded into the weights), wz, roll, pitch, the step's three
+    control rows, the field's channels at ``points`` (row 8 + c * P + p), then a row of
+    ones (the bias). Velocity rows are written unscaled: ``fused_head`` scales the
+    weights' columns instead.
+    """
+    feat[0, k] = states[step, 6, k]
+    feat[1, k] = states[step, 7, k]
+    feat[2, k] = states[step, 11, k]
+    feat[3, k] = states[step, 3, k]
+    feat[4, k] = states[step, 4, k]
+    for r in range(3):
+        feat[5 + r, k] = control[step, r, k]
+    n_points = points.shape[0]
+    if n_points > 0:
+        x, y, yaw = states[step, 0, k], states[step, 1, k], states[step, 5, k]
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        n_channels = field.shape[2]
+        for p in range(n_points):
+            f, left = points[p, 0], points[p, 1]
+            px = (x + cy * f - sy * left - fgrid[0]) * fgrid[2]
+            py = (y + sy * f + cy * left - fgrid[1]) * fgrid[2]
+            px = min(max(px, 0.0), fgrid[4])
+            py = min(max(py, 0.0), fgrid[3])
+            x0, y0 = int(math.floor(px)), int(math.floor(py))
+            x1, y1 = min(x0 + 1, int(fgrid[4])), min(y0 + 1, int(fgrid[3]))
+            fx, fy = px - x0, py - y0
+            w00, w01 = (1.0 - fx) * (1.0 - fy), fx * (1.0 - fy)
+            w10, w11 = (1.0 - fx) * fy, fx * fy
+            for c in range(n_channels):
+                feat[8 + c * n_points + p, k] = (
+                    field[y0, x0, c] * w00
+                    + field[y0, x1, c] * w01
+                    + field[y1, x0, c] * w10
+                    + field[y1, x1, c] * w11
+                )
+
+
+@njit
+def _start(states, control, feat, field, fgrid, points):
+    """Step 0's head input for every sample (``_features`` at the start states)."""
+    for k in range(states.shape[2]):
+        _features(states, 0, k, control, feat, field, fgrid, points)
+
+
+@njit
+def _advance(
+    out, step, bicycle, control, states, feat, heights, hgrid, wheels, field, fgrid, points,
+    params, att_scale,
+):  # fmt: skip
+    """Integrate step ``step`` for every sample from the head's output ``out`` (3 or 6, K).
+
+    Writes states[step + 1] (12, K), yaw unwrapped, and, unless it is the last step, the
+    next step's head input ``feat``. params: (dt, ride height, v_max).
+    """
+    dt, ride, v_max = params[0], params[1], params[2]
+    horizon = bicycle.shape[0]
+    corrects_attitude = out.shape[0] == 6
+    for k in range(states.shape[2]):
+        vx = bicycle[step, 0, k] + out[0, k] * v_max
+        vy = bicycle[step, 1, k] + out[1, k] * v_max
+        wz = bicycle[step, 2, k] + out[2, k] * 2.0
+        yaw = states[step, 5, k]
+        mid = yaw + 0.5 * dt * wz  # midpoint-rule heading
+        cm, sm = math.cos(mid), math.sin(mid)
+        x = states[step, 0, k] + dt * (cm * vx - sm * vy)
+        y = states[step, 1, k] + dt * (sm * vx + cm * vy)
+        yaw = yaw + dt * wz
+        z, roll, pitch = _plane(heights, hgrid, wheels, ride, x, y, math.cos(yaw), math.sin(yaw))
+        if corrects_attitude:
+            z += out[3, k] * att_scale[0]
+            roll += out[4, k] * att_scale[1]
+            pitch += out[5, k] * att_scale[2]
+        nxt = step + 1
+        states[nxt, 0, k], states[nxt, 1, k], states[nxt, 2, k] = x, y, z
+        states[nxt, 3, k], states[nxt, 4, k], states[nxt, 5, k] = roll, pitch, yaw
+        states[nxt, 6, k], states[nxt, 7, k], states[nxt, 11, k] = vx, vy, wz
+        states[nxt, 8, k] = 0.0
+        states[nxt, 9, k] = 0.0
+        states[nxt, 10, k] = 0.0
+        if nxt < horizon:
+            _features(states, nxt, k, control, feat, field, fgrid, points)
+
+
+@njit
+def _wrap_yaw(states):
+    """Wrap states[1:, 5] to [-pi, pi) in place (``terrain_map.wrap_angle``)."""
+    for s in range(1, states.shape[0]):
+        for k in range(states.shape[2]):
+            states[s, 5, k] = (states[s, 5, k] + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit
+def _bicycle(x0, controls, out, heights, hgrid, wheels, params):
+    """M1 for every sample: lagged bicycle, midpoint integration, plane fit (``m1_bicycle``).
+
+    x0 (K, 12), controls (K, H, 2), out (12, K, H + 1). params: (dt, ride height, v_max,
+    max steer, wheelbase, speed lag a, speed lag m, steer lag a, steer lag m, stopped
+    speed); a lag with a = 0 has no memory (tau = 0). Each lag is the exact discretisation
+    of ``base.first_order_lag``: with y the value at step ends, step j's mean is
+    ``target_j + m (y_(j-1) - target_j)`` and ``y_j = a y_(j-1) + (1 - a) target_j``.
+    """
+    dt, ride, v_max, max_steer, base = params[0], params[1], params[2], params[3], params[4]
+    sa, sm, ka, km, stopped = params[5], params[6], params[7], params[8], params[9]
+    half = 0.5 * base
+    for k in range(x0.shape[0]):
+        for c in range(12):
+            out[c, k, 0] = x0[k, c]
+        vx0, vy0, wz0 = x0[k, 6], x0[k, 7], x0[k, 11]
+        speed = math.copysign(math.hypot(vx0, vy0), vx0)
+        slip = wz0 * vx0 * half / (vx0 * vx0 + stopped * stopped)
+        x, y, yaw = x0[k, 0], x0[k, 1], x0[k, 5]
+        for j in range(controls.shape[1]):
+            speed_target = controls[k, j, 0] * v_max
+            slip_target = 0.5 * math.tan(controls[k, j, 1] * max_steer)
+            speed_mean = speed_target + sm * (speed - speed_target)
+            slip_mean = slip_target + km * (slip - slip_target)
+            speed = sa * speed + (1.0 - sa) * speed_target
+            slip = ka * slip + (1.0 - ka) * slip_target
+            vx = speed_mean / math.sqrt(1.0 + slip_mean * slip_mean)
+            vy = vx * slip_mean
+            wz = vy / half
+            mid = yaw + 0.5 * wz * dt
+            yaw = yaw + wz * dt
+            cm, sn = math.cos(mid), math.sin(mid)
+            x += (cm * vx - sn * vy) * dt
+            y += (sn * vx + cm * vy) * dt
+            z, roll, pitch = _plane(heights, hgrid, wheels, ride, x, y, math.cos(yaw), math.sin(yaw))
+            s = j + 1
+            out[0, k, s], out[1, k, s], out[2, k, s] = x, y, z
+            out[3, k, s], out[4, k, s] = roll, pitch
+            out[5, k, s] = (yaw + math.pi) % (2.0 * math.pi) - math.pi
+            out[6, k, s], out[7, k, s], out[11, k, s] = vx, vy, wz
+            out[8, k, s] = 0.0
+            out[9, k, s] = 0.0
+            out[10, k, s] = 0.0
+
+
+def available(*tensors: torch.Tensor) -> bool:
+    """Whether the fused rollouts apply to ``tensors`` (the inputs and the head's weights).
+
+    The one place that reads the switch ``numerics.FAST_ROLLOUTS``; also needs numba, CPU
+    float32 tensors, and no autograd recording (training differentiates the eager path).
+    """
+    return (
+        numerics.FAST_ROLLOUTS
+        and HAVE_NUMBA
+        and all(t.device.type == "cpu" and t.dtype == torch.float32 for t in tensors)
+        and not recorded_by_autograd(*tensors)
+    )
+
+
+def _lag_constants(tau: float, dt: float) -> tuple[float, float]:
+    """(a, m) of ``base._lag_filter`` for a lag of time constant tau (s); (0, 0) for tau = 0."""
+    if tau == 0:
+        return 0.0, 0.0
+    a = math.exp(-dt / tau)
+    return a, tau / dt * (1 - a)
+
+
+def _grid(terrain: TerrainMap, resolution: float, shape: tuple[int, int]) -> np.ndarray:
+    """(origin x, origin y, 1 / resolution, ny - 1, nx - 1) of a grid over the map's origin."""
+    return np.array(
+        [terrain.origin[0], terrain.origin[1], 1.0 / resolution, shape[0] - 1, shape[1] - 1]
+    )
+
+
+def _wheels(cfg: DynamicsConfig) -> np.ndarray:
+    """(4, 2) fl, fr, rl, rr body points (forward, left), m (``base.wheel_offsets``)."""
+    a, b = cfg.wheelbase / 2, cfg.track / 2
+    return np.array([[a, b], [a, -b], [-a, b], [-a, -b]])
+
+
+def _heights(terrain: TerrainMap) -> np.ndarray:
+    """The map's heights as a (ny, nx, 1) float32 array (a view of the tensor)."""
+    return terrain.heights.detach().numpy()[:, :, None]
+
+
+def bicycle_rollout(
+    x0: torch.Tensor, controls: torch.Tensor, terrain: TerrainMap, cfg: DynamicsConfig
+) -> torch.Tensor:
+    """M1's rollout, fused: x0 (K, 12), controls (K, H, 2) -> (K, H + 1, 12), a permuted view
+    of a (12, K, H + 1) buffer (the eager path's layout)."""
+    k, h = controls.shape[:2]
+    out = torch.empty(12, k, h + 1)
+    sa, sm = _lag_constants(cfg.speed_lag, cfg.dt)
+    ka, km = _lag_constants(cfg.steer_lag, cfg.dt)
+    params = np.array(
+        [cfg.dt, cfg.ride_height, cfg.v_max, cfg.max_steer, cfg.wheelbase, sa, sm, ka, km, 0.1]
+    )
+    _bicycle(
+        x0.detach().contiguous().numpy(),
+        controls.detach().contiguous().numpy(),
+        out.numpy(),
+        _heights(terrain),
+        _grid(terrain, terrain.resolution, terrain.shape),
+        _wheels(cfg),
+        params,
+    )
+    return out.permute(1, 2, 0)
+
+
+def fused_head(layers, in_scale: tuple[float, float, float]) -> list[torch.Tensor]:
+    """The head's layers as bias-augmented weights for row inputs with a trailing ones row.
+
+    Layer i maps (in + 1, K) to (out, K); every layer but the last gets an extra output
+    row that is always 1 (weight 0, bias 1), so the next layer's bias rides on it and each
+    layer is one ``mm`` (a ReLU keeps the 1). The first layer's velocity columns take the
+    input scaling ``in_scale`` (1 / v_max, 1 / v_max, 1 / 2), as ``_features`` writes the
+    velocities unscaled.
+    """
+    out = []
+    last = len(layers) - 1
+    for i, (weight, bias) in enumerate(layers):
+        w = torch.cat([weight.detach(), bias.detach()], dim=1)
+        if i == 0:
+            w[:, :3] *= torch.tensor(in_scale)
+        if i < last:
+            ones = torch.zeros(1, w.shape[1])
+            ones[0, -1] = 1.0
+            w = torch.cat([w, ones])
+        out.append(w.contiguous())
+    return out
+
+
+def sequential_rollout(
+    x0: torch.Tensor,
+    controls: torch.Tensor,
+    terrain: TerrainMap,
+    cfg: DynamicsConfig,
+    weights: list[torch.Tensor],
+    bicycle_rows: torch.Tensor,
+    control_rows: torch.Tensor,
+    field: torch.Tensor | None = None,
+    field_resolution: float = 0.0,
+    points: torch.Tensor | None = None,
+    attitude_scale: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """M2's and M3's rollout, fused (``sequential.sequential_rollout`` decides when).
+
+    Args:
+        weights: ``fused_head`` of the head, velocity columns already scaled.
+        bicycle_rows, control_rows: (H, 3, K) per-step bicycle velocities and control rows.
+        field: (C, ny, nx) terrain features read at ``points`` (P, 2) body points (m) on a
+            grid of ``field_resolution`` m over the map's origin, or None.
+        attitude_scale: (3,) scale of the head's z, roll, pitch rows, or None.
+
+    Returns:
+        (K, H + 1, 12), a permuted view of a step-major (H + 1, 12, K) buffer.
+    """
+    k, horizon = controls.shape[:2]
+    states = torch.empty(horizon + 1, 12, k)
+    states[0] = x0.T
+    if field is None:
+        field_np = np.zeros((1, 1, 1), np.float32)
+        fgrid, points_np = np.zeros(5), np.zeros((0, 2))
+    else:
+        field_np = field.detach().permute(1, 2, 0).contiguous().numpy()  # (ny, nx, C)
+        fgrid = _grid(terrain, field_resolution, tuple(field.shape[1:]))
+        points_np = points.detach().double().numpy()
+    n_in = weights[0].shape[1]
+    feat = torch.empty(n_in, k)
+    feat[-1] = 1.0
+    hidden = [torch.empty(w.shape[0], k) for w in weights]
+    states_np, feat_np = states.numpy(), feat.numpy()
+    bicycle_np = bicycle_rows.detach().contiguous().numpy()
+    control_np = control_rows.detach().contiguous().numpy()
+    heights, hgrid = _heights(terrain), _grid(terrain, terrain.resolution, terrain.shape)
+    wheels = _wheels(cfg)
+    params = np.array([cfg.dt, cfg.ride_height, cfg.v_max])
+    att = np.zeros(3) if attitude_scale is None else attitude_scale.detach().double().numpy()
+    _start(states_np, control_np, feat_np, field_np, fgrid, points_np)
+    last = len(weights) - 1
+    for step in range(horizon):
+        x = feat
+        for i, w in enumerate(weights):
+            x = torch.mm(w, x, out=hidden[i])
+            if i < last:
+                x.relu_()
+        _advance(
+            hidden[last].numpy(), step, bicycle_np, control_np, states_np, feat_np,
+            heights, hgrid, wheels, field_np, fgrid, points_np, params, att,
+        )  # fmt: skip
+    _wrap_yaw(states_np)
+    return states.permute(2, 0, 1)
