@@ -30,9 +30,13 @@ import torch.nn.functional as F
 from torch import nn
 
 from ado_gym.config import DynamicsConfig
-from ado_gym.dynamics.base import body_projections, project_points
-from ado_gym.dynamics.sequential import N_STEP_FEATURES, linear_layers, sequential_rollout
-from ado_gym.dynamics.terrain_map import TerrainMap, grid_sample_points
+from ado_gym.dynamics.sequential import (
+    N_STEP_FEATURES,
+    FieldReader,
+    linear_layers,
+    sequential_rollout,
+)
+from ado_gym.dynamics.terrain_map import TerrainMap
 from ado_gym.dynamics.weights import WEIGHTS_DIR, header_int, load_into, read_weights
 from ado_gym.terrain.classes import N_CLASSES
 
@@ -181,25 +185,13 @@ class TerrainNet(nn.Module):
             self._cache = (weakref.ref(terrain), terrain.version, emb)
         return emb
 
-    def terrain_reader(self, terrain: TerrainMap, emb: torch.Tensor):
-        """A function pose rows (K, 5) -> (embed * P, K) embedding rows at SAMPLE_POINTS.
+    def terrain_reader(self, terrain: TerrainMap, emb: torch.Tensor) -> FieldReader:
+        """Pose rows (K, 5) -> (embed * P, K) embedding rows at SAMPLE_POINTS.
 
-        Row ``c * P + p`` is channel c at point p: the reads are point-major, so the
-        ``grid_sample`` output is already in rows (see ``base.point_projection``).
+        Row ``c * P + p`` is channel c at point p (``sequential.FieldReader``); the
+        embedding grid has cells of twice the map's resolution over the map's origin.
         """
-        _, projection = body_projections(
-            tuple(map(tuple, self.points.tolist())),
-            terrain.origin,
-            2 * terrain.resolution,
-            tuple(emb.shape[1:]),
-        )
-
-        def read(basis: torch.Tensor) -> torch.Tensor:
-            coords = project_points(basis, projection)  # (P, K, 2)
-            # a view, except for split reads that were padded (see grid_sample_points)
-            return grid_sample_points(emb, coords).reshape(-1, basis.shape[0])
-
-        return read
+        return FieldReader(emb, terrain.origin, 2 * terrain.resolution, self.points)
 
     def rollout(
         self, x0: torch.Tensor, controls: torch.Tensor, terrain: TerrainMap

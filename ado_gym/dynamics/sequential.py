@@ -29,8 +29,19 @@ import torch
 from torch import nn
 
 from ado_gym.config import DynamicsConfig
-from ado_gym.dynamics.base import VX, VY, WZ, YAW, PlaneFit, bicycle_motion, check_rollout_inputs
-from ado_gym.dynamics.terrain_map import TerrainMap, wrap_angle
+from ado_gym.dynamics import fused
+from ado_gym.dynamics.base import (
+    VX,
+    VY,
+    WZ,
+    YAW,
+    PlaneFit,
+    bicycle_motion,
+    body_projections,
+    check_rollout_inputs,
+    project_points,
+)
+from ado_gym.dynamics.terrain_map import TerrainMap, grid_sample_points, wrap_angle
 
 #: Rows of the step state and control every learned head starts with (see the module doc).
 N_STEP_FEATURES = 8
@@ -77,6 +88,41 @@ def pose_rows(pos: torch.Tensor, yaw: torch.Tensor, ones: torch.Tensor) -> torch
     return torch.cat([pos, torch.cos(yaw + _SIN), ones]).T  # sin a = cos(a - pi / 2)
 
 
+class FieldReader:
+    """A ``read`` for ``sequential_rollout``: a field bilinearly read at fixed body points.
+
+    Calling it maps pose rows (K, 5) (``pose_rows``) to (C * P, K) rows, row ``c * P + p``
+    being channel c at point p (point-major reads, so the ``grid_sample`` output is
+    already in rows; see ``base.point_projection``). Passing one, rather than a plain
+    function, opts the rollout into the fused path (``dynamics.fused``), which reads the
+    same field at the same points.
+
+    Args:
+        field: (C, ny, nx) values on a grid whose cell [0, 0] is at ``origin`` (world x, y;
+            m) with cells of ``resolution`` m.
+        points: (P, 2) body-frame (forward, left) read points, m.
+    """
+
+    def __init__(
+        self,
+        field: torch.Tensor,
+        origin: tuple[float, float],
+        resolution: float,
+        points: torch.Tensor,
+    ) -> None:
+        self.field = field
+        self.resolution = float(resolution)
+        self.points = points
+        _, self.projection = body_projections(
+            tuple(map(tuple, points.tolist())), origin, self.resolution, tuple(field.shape[1:])
+        )
+
+    def __call__(self, basis: torch.Tensor) -> torch.Tensor:
+        coords = project_points(basis, self.projection)  # (P, K, 2)
+        # a view, except for split reads that were padded (see grid_sample_points)
+        return grid_sample_points(self.field, coords).reshape(-1, basis.shape[0])
+
+
 def sequential_rollout(
     x0: torch.Tensor,
     controls: torch.Tensor,
@@ -91,11 +137,16 @@ def sequential_rollout(
     ``states[:, 0]`` is x0 as given; later steps have yaw wrapped and the unmodelled
     vz, wx, wy zero.
 
+    Where ``fused.available`` allows it (the switch on, numba, CPU float32, no autograd)
+    and ``read`` is None or a ``FieldReader``, the steps run fused (``fused``: the same
+    equations in float64, stored float32); otherwise, e.g. for a plug-in's own ``read``
+    function or in training, eagerly in torch.
+
     Args:
         layers: the head (``linear_layers``): (N_STEP_FEATURES + R) rows in, 3 rows out
             (6 with ``attitude_scale``).
-        read: pose rows (K, 5) (``pose_rows``) -> (R, K) terrain features at those poses,
-            or None for a head without terrain input.
+        read: pose rows (K, 5) (``pose_rows``) -> (R, K) terrain features at those poses
+            (a ``FieldReader`` or any function), or None for a head without terrain input.
         attitude_scale: (3, 1) scale of the head's z, roll, pitch rows, or None.
     """
     check_rollout_inputs(x0, controls)
@@ -113,6 +164,21 @@ def sequential_rollout(
     vx, vy, wz = bicycle_motion(x0, steps, cfg, lagged=False)  # (H, K) each
     bicycle_rows = torch.stack([vx, vy, wz], dim=1)
     control_rows = torch.stack([steps[..., 0], steps[..., 1], 0.5 * wz], dim=1)
+    weights = [t for layer in layers for t in layer]
+    if (read is None or isinstance(read, FieldReader)) and fused.available(
+        x0, controls, *weights, *(() if read is None else (read.field,))
+    ):
+        return fused.sequential_rollout(
+            x0,
+            controls,
+            terrain,
+            cfg,
+            fused.fused_head(layers, (1.0 / cfg.v_max, 1.0 / cfg.v_max, 0.5)),
+            bicycle_rows,
+            control_rows,
+            *(() if read is None else (read.field, read.resolution, read.points)),
+            attitude_scale=None if attitude_scale is None else attitude_scale.reshape(3),
+        )
     in_scale = x0.new_tensor([[1.0 / cfg.v_max], [1.0 / cfg.v_max], [0.5]])
     out_scale = x0.new_tensor([[cfg.v_max], [cfg.v_max], [2.0]])
     ones = x0.new_ones(1, k)
