@@ -23,6 +23,8 @@ neighbours.
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
@@ -35,7 +37,7 @@ from ado_gym.numerics import recorded_by_autograd
 try:  # optional: without numba the eager rollouts run (numerics.fast_rollouts)
     import numba
 
-    njit = numba.njit(cache=True, nogil=True)
+    njit = numba.njit(cache=True, nogil=True, error_model="numpy")
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - exercised only where numba is missing
     HAVE_NUMBA = False
@@ -89,8 +91,9 @@ def _plane(heights, grid, wheels, ride, x, y, cy, sy):
 
 
 @njit
-def _features(states, step, k, control, feat, field, fgrid, points):
-    """Write sample k's head input for step ``step`` into ``feat`` (F + 1, K).
+def _features(states, step, k, control, feat, field, fgrid, points, cy, sy):
+    """Write sample k's head input for step ``step`` into ``feat`` (F + 1, K); cy, sy: the
+    cosine and sine of the step's start yaw (already at hand where this is called).
 
     Rows: vx, vy (/ v_max, folded into the weights), wz, roll, pitch, the step's three
     control rows, the field's channels at ``points`` (row 8 + c * P + p), then a row of
@@ -106,8 +109,7 @@ def _features(states, step, k, control, feat, field, fgrid, points):
         feat[5 + r, k] = control[step, r, k]
     n_points = points.shape[0]
     if n_points > 0:
-        x, y, yaw = states[step, 0, k], states[step, 1, k], states[step, 5, k]
-        cy, sy = math.cos(yaw), math.sin(yaw)
+        x, y = states[step, 0, k], states[step, 1, k]
         n_channels = field.shape[2]
         for p in range(n_points):
             f, left = points[p, 0], points[p, 1]
@@ -130,18 +132,19 @@ def _features(states, step, k, control, feat, field, fgrid, points):
 
 
 @njit
-def _start(states, control, feat, field, fgrid, points):
-    """Step 0's head input for every sample (``_features`` at the start states)."""
-    for k in range(states.shape[2]):
-        _features(states, 0, k, control, feat, field, fgrid, points)
+def _start(states, control, feat, field, fgrid, points, k0, k1):
+    """Step 0's head input for samples k0..k1 - 1 (``_features`` at the start states)."""
+    for k in range(k0, k1):
+        yaw = states[0, 5, k]
+        _features(states, 0, k, control, feat, field, fgrid, points, math.cos(yaw), math.sin(yaw))
 
 
 @njit
 def _advance(
     out, step, bicycle, control, states, feat, heights, hgrid, wheels, field, fgrid, points,
-    params, att_scale,
+    params, att_scale, k0, k1,
 ):  # fmt: skip
-    """Integrate step ``step`` for every sample from the head's output ``out`` (3 or 6, K).
+    """Integrate step ``step`` for samples k0..k1 - 1 from the head's output ``out`` (3 or 6, K).
 
     Writes states[step + 1] (12, K), yaw unwrapped, and, unless it is the last step, the
     next step's head input ``feat``. params: (dt, ride height, v_max).
@@ -149,7 +152,7 @@ def _advance(
     dt, ride, v_max = params[0], params[1], params[2]
     horizon = bicycle.shape[0]
     corrects_attitude = out.shape[0] == 6
-    for k in range(states.shape[2]):
+    for k in range(k0, k1):
         vx = bicycle[step, 0, k] + out[0, k] * v_max
         vy = bicycle[step, 1, k] + out[1, k] * v_max
         wz = bicycle[step, 2, k] + out[2, k] * 2.0
@@ -159,7 +162,8 @@ def _advance(
         x = states[step, 0, k] + dt * (cm * vx - sm * vy)
         y = states[step, 1, k] + dt * (sm * vx + cm * vy)
         yaw = yaw + dt * wz
-        z, roll, pitch = _plane(heights, hgrid, wheels, ride, x, y, math.cos(yaw), math.sin(yaw))
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        z, roll, pitch = _plane(heights, hgrid, wheels, ride, x, y, cy, sy)
         if corrects_attitude:
             z += out[3, k] * att_scale[0]
             roll += out[4, k] * att_scale[1]
@@ -172,20 +176,20 @@ def _advance(
         states[nxt, 9, k] = 0.0
         states[nxt, 10, k] = 0.0
         if nxt < horizon:
-            _features(states, nxt, k, control, feat, field, fgrid, points)
+            _features(states, nxt, k, control, feat, field, fgrid, points, cy, sy)
 
 
 @njit
-def _wrap_yaw(states):
-    """Wrap states[1:, 5] to [-pi, pi) in place (``terrain_map.wrap_angle``)."""
+def _wrap_yaw(states, k0, k1):
+    """Wrap states[1:, 5, k0:k1] to [-pi, pi) in place (``terrain_map.wrap_angle``)."""
     for s in range(1, states.shape[0]):
-        for k in range(states.shape[2]):
+        for k in range(k0, k1):
             states[s, 5, k] = (states[s, 5, k] + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @njit
-def _bicycle(x0, controls, out, heights, hgrid, wheels, params):
-    """M1 for every sample: lagged bicycle, midpoint integration, plane fit (``m1_bicycle``).
+def _bicycle(x0, controls, out, heights, hgrid, wheels, params, k0, k1):
+    """M1 for samples k0..k1 - 1: lagged bicycle, midpoint integration, plane fit (``m1_bicycle``).
 
     x0 (K, 12), controls (K, H, 2), out (12, K, H + 1). params: (dt, ride height, v_max,
     max steer, wheelbase, speed lag a, speed lag m, steer lag a, steer lag m, stopped
@@ -196,7 +200,7 @@ def _bicycle(x0, controls, out, heights, hgrid, wheels, params):
     dt, ride, v_max, max_steer, base = params[0], params[1], params[2], params[3], params[4]
     sa, sm, ka, km, stopped = params[5], params[6], params[7], params[8], params[9]
     half = 0.5 * base
-    for k in range(x0.shape[0]):
+    for k in range(k0, k1):
         for c in range(12):
             out[c, k, 0] = x0[k, c]
         vx0, vy0, wz0 = x0[k, 6], x0[k, 7], x0[k, 11]
@@ -218,7 +222,9 @@ def _bicycle(x0, controls, out, heights, hgrid, wheels, params):
             cm, sn = math.cos(mid), math.sin(mid)
             x += (cm * vx - sn * vy) * dt
             y += (sn * vx + cm * vy) * dt
-            z, roll, pitch = _plane(heights, hgrid, wheels, ride, x, y, math.cos(yaw), math.sin(yaw))
+            z, roll, pitch = _plane(
+                heights, hgrid, wheels, ride, x, y, math.cos(yaw), math.sin(yaw)
+            )
             s = j + 1
             out[0, k, s], out[1, k, s], out[2, k, s] = x, y, z
             out[3, k, s], out[4, k, s] = roll, pitch
@@ -227,6 +233,38 @@ def _bicycle(x0, controls, out, heights, hgrid, wheels, params):
             out[8, k, s] = 0.0
             out[9, k, s] = 0.0
             out[10, k, s] = 0.0
+
+
+#: Rollouts of at least this many samples run their kernels in two halves, one on a helper
+#: thread, when torch has two or more intra-op threads (the kernels release the GIL); below
+#: it the hand-off (tens of us per kernel call) costs more than the half saves.
+SPLIT_SAMPLES = 512
+_pool: ThreadPoolExecutor | None = None
+
+
+def _forget_pool() -> None:
+    """After a fork the child has no helper thread: drop the pool, the child makes its own."""
+    global _pool
+    _pool = None
+
+
+os.register_at_fork(after_in_child=_forget_pool)
+
+
+def _run_split(kernel, n_samples: int, *args) -> None:
+    """``kernel(*args, k0, k1)`` over samples 0..n_samples - 1, in two halves on two threads
+    where ``SPLIT_SAMPLES`` and torch's thread count allow it, else in one call. Each sample
+    is computed alone, so the result is the same bit for bit either way."""
+    global _pool
+    if n_samples < SPLIT_SAMPLES or torch.get_num_threads() < 2:
+        kernel(*args, 0, n_samples)
+        return
+    if _pool is None:
+        _pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ado-gym-fused")
+    half = n_samples // 2
+    other = _pool.submit(kernel, *args, half, n_samples)
+    kernel(*args, 0, half)
+    other.result()
 
 
 def available(*tensors: torch.Tensor) -> bool:
@@ -281,7 +319,9 @@ def bicycle_rollout(
     params = np.array(
         [cfg.dt, cfg.ride_height, cfg.v_max, cfg.max_steer, cfg.wheelbase, sa, sm, ka, km, 0.1]
     )
-    _bicycle(
+    _run_split(
+        _bicycle,
+        k,
         x0.detach().contiguous().numpy(),
         controls.detach().contiguous().numpy(),
         out.numpy(),
@@ -362,7 +402,7 @@ def sequential_rollout(
     wheels = _wheels(cfg)
     params = np.array([cfg.dt, cfg.ride_height, cfg.v_max])
     att = np.zeros(3) if attitude_scale is None else attitude_scale.detach().double().numpy()
-    _start(states_np, control_np, feat_np, field_np, fgrid, points_np)
+    _run_split(_start, k, states_np, control_np, feat_np, field_np, fgrid, points_np)
     last = len(weights) - 1
     for step in range(horizon):
         x = feat
@@ -370,9 +410,9 @@ def sequential_rollout(
             x = torch.mm(w, x, out=hidden[i])
             if i < last:
                 x.relu_()
-        _advance(
-            hidden[last].numpy(), step, bicycle_np, control_np, states_np, feat_np,
+        _run_split(
+            _advance, k, hidden[last].numpy(), step, bicycle_np, control_np, states_np, feat_np,
             heights, hgrid, wheels, field_np, fgrid, points_np, params, att,
         )  # fmt: skip
-    _wrap_yaw(states_np)
+    _run_split(_wrap_yaw, k, states_np)
     return states.permute(2, 0, 1)
