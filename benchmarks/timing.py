@@ -25,10 +25,12 @@ import torch
 
 
 def interleaved_bursts_ms(
-    fns: dict, repeats: int, *, burst: int = 3, warmup: int = 3
+    fns: dict, repeats: int, *, burst: int = 3, warmup: int = 3, clock=time.perf_counter
 ) -> dict[str, list[list[float]]]:
     """ms per call of each function, in turns of ``burst`` calls each, ``repeats`` rounds:
-    {name: [[ms of call 1, ..., call burst] for each round]}."""
+    {name: [[ms of call 1, ..., call burst] for each round]}. ``clock``: seconds, e.g.
+    ``time.process_time`` for the CPU time of the process (on a machine whose cores other
+    jobs share, wall time also counts the waits for a core)."""
     if burst < 1:
         raise ValueError(f"burst must be >= 1, got {burst}")
     with torch.inference_mode():
@@ -40,9 +42,9 @@ def interleaved_bursts_ms(
             for name, fn in fns.items():
                 turn = []
                 for _ in range(burst):
-                    start = time.perf_counter()
+                    start = clock()
                     fn()
-                    turn.append(1000 * (time.perf_counter() - start))
+                    turn.append(1000 * (clock() - start))
                 times[name].append(turn)
     return times
 
