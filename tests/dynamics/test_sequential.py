@@ -8,6 +8,7 @@ import pytest
 import torch
 from torch import nn
 
+from ado_gym import numerics
 from ado_gym.dynamics.base import PlaneFit, plane_fit_attitude, pose_basis
 from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.sequential import linear_layers, mlp_rows
@@ -112,7 +113,10 @@ def assert_states_close(ours, ref, name):
     torch.testing.assert_close(ours, ref, atol=1e-4, rtol=1e-4, msg=name)
 
 
-def test_m2_and_m3_equal_the_plain_reference(library, testbed):
+@pytest.mark.parametrize("fast", [True, False])
+def test_m2_and_m3_equal_the_plain_reference(library, testbed, monkeypatch, fast):
+    """Both the fused (``dynamics.fused``) and the eager steps."""
+    monkeypatch.setattr(numerics, "FAST_ROLLOUTS", fast)
     gen = torch.Generator().manual_seed(3)
     k, h = 64, 12
     x0 = random_start(k, gen)
@@ -137,6 +141,7 @@ def test_direct_writes_equal_the_stacked_steps_bit_for_bit(library, testbed, mon
     """
     import ado_gym.dynamics.sequential as sequential
 
+    monkeypatch.setattr(numerics, "FAST_ROLLOUTS", False)  # the eager path's two layouts
     stacked_calls = []
     stack_rows = sequential._stack_rows
 
