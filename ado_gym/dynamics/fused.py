@@ -180,18 +180,26 @@ def _advance(
 
 
 @njit
+def _wrapped(a):
+    """a wrapped to [-pi, pi) (``terrain_map.wrap_angle``), by floor rather than ``%``:
+    Python's float modulo compiles to ``fmod`` plus sign fix-ups, which cost more."""
+    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
+
+
+@njit
 def _wrap_yaw(states, k0, k1):
     """Wrap states[1:, 5, k0:k1] to [-pi, pi) in place (``terrain_map.wrap_angle``)."""
     for s in range(1, states.shape[0]):
         for k in range(k0, k1):
-            states[s, 5, k] = (states[s, 5, k] + math.pi) % (2.0 * math.pi) - math.pi
+            states[s, 5, k] = _wrapped(states[s, 5, k])
 
 
 @njit
-def _bicycle(x0, controls, out, heights, hgrid, wheels, params, k0, k1):
+def _bicycle(x0, controls, slip_targets, out, heights, hgrid, wheels, params, k0, k1):
     """M1 for samples k0..k1 - 1: lagged bicycle, midpoint integration, plane fit (``m1_bicycle``).
 
-    x0 (K, 12), controls (K, H, 2), out (12, K, H + 1). params: (dt, ride height, v_max,
+    x0 (K, 12), controls (K, H, 2), slip_targets (K, H) tan(steer angle) / 2 (vectorised
+    by torch beforehand: a scalar tan per step costs more), out (12, K, H + 1). params: (dt, ride height, v_max,
     max steer, wheelbase, speed lag a, speed lag m, steer lag a, steer lag m, stopped
     speed); a lag with a = 0 has no memory (tau = 0). Each lag is the exact discretisation
     of ``base.first_order_lag``: with y the value at step ends, step j's mean is
@@ -209,7 +217,7 @@ def _bicycle(x0, controls, out, heights, hgrid, wheels, params, k0, k1):
         x, y, yaw = x0[k, 0], x0[k, 1], x0[k, 5]
         for j in range(controls.shape[1]):
             speed_target = controls[k, j, 0] * v_max
-            slip_target = 0.5 * math.tan(controls[k, j, 1] * max_steer)
+            slip_target = slip_targets[k, j]
             speed_mean = speed_target + sm * (speed - speed_target)
             slip_mean = slip_target + km * (slip - slip_target)
             speed = sa * speed + (1.0 - sa) * speed_target
@@ -228,7 +236,7 @@ def _bicycle(x0, controls, out, heights, hgrid, wheels, params, k0, k1):
             s = j + 1
             out[0, k, s], out[1, k, s], out[2, k, s] = x, y, z
             out[3, k, s], out[4, k, s] = roll, pitch
-            out[5, k, s] = (yaw + math.pi) % (2.0 * math.pi) - math.pi
+            out[5, k, s] = _wrapped(yaw)
             out[6, k, s], out[7, k, s], out[11, k, s] = vx, vy, wz
             out[8, k, s] = 0.0
             out[9, k, s] = 0.0
@@ -324,6 +332,7 @@ def bicycle_rollout(
         k,
         x0.detach().contiguous().numpy(),
         controls.detach().contiguous().numpy(),
+        torch.tan(controls[..., 1] * cfg.max_steer).mul_(0.5).numpy(),  # as base.bicycle_motion
         out.numpy(),
         _heights(terrain),
         _grid(terrain, terrain.resolution, terrain.shape),
