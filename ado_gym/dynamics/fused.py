@@ -31,6 +31,7 @@ import torch
 
 from ado_gym import numerics
 from ado_gym.config import DynamicsConfig
+from ado_gym.dynamics.base import _STOPPED_SPEED
 from ado_gym.dynamics.terrain_map import TerrainMap
 from ado_gym.numerics import recorded_by_autograd
 
@@ -198,15 +199,15 @@ def _wrap_yaw(states, k0, k1):
 def _bicycle(x0, controls, slip_targets, out, heights, hgrid, wheels, params, k0, k1):
     """M1 for samples k0..k1 - 1: lagged bicycle, midpoint integration, plane fit (``m1_bicycle``).
 
-    x0 (K, 12), controls (K, H, 2), slip_targets (K, H) tan(steer angle) / 2 (vectorised
-    by torch beforehand: a scalar tan per step costs more), out (12, K, H + 1). params: (dt, ride height, v_max,
-    max steer, wheelbase, speed lag a, speed lag m, steer lag a, steer lag m, stopped
-    speed); a lag with a = 0 has no memory (tau = 0). Each lag is the exact discretisation
-    of ``base.first_order_lag``: with y the value at step ends, step j's mean is
-    ``target_j + m (y_(j-1) - target_j)`` and ``y_j = a y_(j-1) + (1 - a) target_j``.
+    x0 (K, 12), controls (K, H, 2), slip_targets (K, H): tan(steer angle) / 2 (vectorised by
+    torch beforehand: a scalar tan per step costs more), out (12, K, H + 1). params: (dt,
+    ride height, v_max, wheelbase, speed lag a, speed lag m, steer lag a, steer lag m,
+    stopped speed); a lag with a = 0 has no memory (tau = 0). Each lag is the exact
+    discretisation of ``base.first_order_lag``: with y the value at step ends, step j's
+    mean is ``target_j + m (y_(j-1) - target_j)`` and ``y_j = a y_(j-1) + (1 - a) target_j``.
     """
-    dt, ride, v_max, max_steer, base = params[0], params[1], params[2], params[3], params[4]
-    sa, sm, ka, km, stopped = params[5], params[6], params[7], params[8], params[9]
+    dt, ride, v_max, base = params[0], params[1], params[2], params[3]
+    sa, sm, ka, km, stopped = params[4], params[5], params[6], params[7], params[8]
     half = 0.5 * base
     for k in range(k0, k1):
         for c in range(12):
@@ -297,11 +298,10 @@ def _lag_constants(tau: float, dt: float) -> tuple[float, float]:
     return a, tau / dt * (1 - a)
 
 
-def _grid(terrain: TerrainMap, resolution: float, shape: tuple[int, int]) -> np.ndarray:
-    """(origin x, origin y, 1 / resolution, ny - 1, nx - 1) of a grid over the map's origin."""
-    return np.array(
-        [terrain.origin[0], terrain.origin[1], 1.0 / resolution, shape[0] - 1, shape[1] - 1]
-    )
+def _grid(origin: tuple[float, float], resolution: float, shape: tuple[int, int]) -> np.ndarray:
+    """(origin x, origin y, 1 / resolution, ny - 1, nx - 1) of a grid: world (x, y) of cell
+    [0, 0] (m), cell size (m), (ny, nx)."""
+    return np.array([origin[0], origin[1], 1.0 / resolution, shape[0] - 1, shape[1] - 1])
 
 
 def _wheels(cfg: DynamicsConfig) -> np.ndarray:
@@ -325,7 +325,7 @@ def bicycle_rollout(
     sa, sm = _lag_constants(cfg.speed_lag, cfg.dt)
     ka, km = _lag_constants(cfg.steer_lag, cfg.dt)
     params = np.array(
-        [cfg.dt, cfg.ride_height, cfg.v_max, cfg.max_steer, cfg.wheelbase, sa, sm, ka, km, 0.1]
+        [cfg.dt, cfg.ride_height, cfg.v_max, cfg.wheelbase, sa, sm, ka, km, _STOPPED_SPEED]
     )
     _run_split(
         _bicycle,
@@ -335,7 +335,7 @@ def bicycle_rollout(
         torch.tan(controls[..., 1] * cfg.max_steer).mul_(0.5).numpy(),  # as base.bicycle_motion
         out.numpy(),
         _heights(terrain),
-        _grid(terrain, terrain.resolution, terrain.shape),
+        _grid(terrain.origin, terrain.resolution, terrain.shape),
         _wheels(cfg),
         params,
     )
@@ -374,6 +374,7 @@ def sequential_rollout(
     bicycle_rows: torch.Tensor,
     control_rows: torch.Tensor,
     field: torch.Tensor | None = None,
+    field_origin: tuple[float, float] = (0.0, 0.0),
     field_resolution: float = 0.0,
     points: torch.Tensor | None = None,
     attitude_scale: torch.Tensor | None = None,
@@ -383,8 +384,9 @@ def sequential_rollout(
     Args:
         weights: ``fused_head`` of the head, velocity columns already scaled.
         bicycle_rows, control_rows: (H, 3, K) per-step bicycle velocities and control rows.
-        field: (C, ny, nx) terrain features read at ``points`` (P, 2) body points (m) on a
-            grid of ``field_resolution`` m over the map's origin, or None.
+        field: (C, ny, nx) terrain features read at ``points`` (P, 2) body points (m), on a
+            grid of ``field_resolution`` m cells with cell [0, 0] at ``field_origin`` (world
+            x, y; m), or None (``sequential.FieldReader`` holds them).
         attitude_scale: (3,) scale of the head's z, roll, pitch rows, or None.
 
     Returns:
@@ -398,7 +400,7 @@ def sequential_rollout(
         fgrid, points_np = np.zeros(5), np.zeros((0, 2))
     else:
         field_np = field.detach().permute(1, 2, 0).contiguous().numpy()  # (ny, nx, C)
-        fgrid = _grid(terrain, field_resolution, tuple(field.shape[1:]))
+        fgrid = _grid(field_origin, field_resolution, tuple(field.shape[1:]))
         points_np = points.detach().double().numpy()
     n_in = weights[0].shape[1]
     feat = torch.empty(n_in, k)
@@ -407,7 +409,7 @@ def sequential_rollout(
     states_np, feat_np = states.numpy(), feat.numpy()
     bicycle_np = bicycle_rows.detach().contiguous().numpy()
     control_np = control_rows.detach().contiguous().numpy()
-    heights, hgrid = _heights(terrain), _grid(terrain, terrain.resolution, terrain.shape)
+    heights, hgrid = _heights(terrain), _grid(terrain.origin, terrain.resolution, terrain.shape)
     wheels = _wheels(cfg)
     params = np.array([cfg.dt, cfg.ride_height, cfg.v_max])
     att = np.zeros(3) if attitude_scale is None else attitude_scale.detach().double().numpy()

@@ -111,6 +111,7 @@ class FieldReader:
         points: torch.Tensor,
     ) -> None:
         self.field = field
+        self.origin = (float(origin[0]), float(origin[1]))
         self.resolution = float(resolution)
         self.points = points
         _, self.projection = body_projections(
@@ -165,7 +166,8 @@ def sequential_rollout(
     bicycle_rows = torch.stack([vx, vy, wz], dim=1)
     control_rows = torch.stack([steps[..., 0], steps[..., 1], 0.5 * wz], dim=1)
     weights = [t for layer in layers for t in layer]
-    if (read is None or isinstance(read, FieldReader)) and fused.available(
+    # exactly a FieldReader: a subclass may read differently from what the kernels do
+    if (read is None or type(read) is FieldReader) and fused.available(
         x0, controls, *weights, *(() if read is None else (read.field,))
     ):
         return fused.sequential_rollout(
@@ -176,7 +178,7 @@ def sequential_rollout(
             fused.fused_head(layers, (1.0 / cfg.v_max, 1.0 / cfg.v_max, 0.5)),
             bicycle_rows,
             control_rows,
-            *(() if read is None else (read.field, read.resolution, read.points)),
+            *(() if read is None else (read.field, read.origin, read.resolution, read.points)),
             attitude_scale=None if attitude_scale is None else attitude_scale.reshape(3),
         )
     in_scale = x0.new_tensor([[1.0 / cfg.v_max], [1.0 / cfg.v_max], [0.5]])
