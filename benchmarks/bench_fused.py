@@ -7,8 +7,8 @@ measurements taken in the same run (``numerics.FAST_ROLLOUTS`` switched at run t
 
 1. Rollouts at the paper size (K = 2000, H = 30): eager and fused warm medians, the fused
    speed-up (median of the per-round ratios), and for M2 and M3 a *GEMM chain*: the head's
-   own layer products (``torch.mm`` of each layer's weight, bias folded in, on (in, K)
-   rows, ReLU in place) 30 times, the arithmetic a rollout cannot avoid. "/ GEMMs" is the
+   own layer products (``torch.mm`` of each layer's weight on (in, K) rows, ReLU in place)
+   30 times, the arithmetic a rollout cannot avoid. "/ GEMMs" is the
    rollout over that chain (median of per-round ratios).
 2. One MPPI call at the paper preset, fused and eager, against pytorch_mppi driving the
    same model one step per call (fused; ``bench_mppi`` has the method).
@@ -57,25 +57,23 @@ def _switched(fast: bool, fn):
 
 
 def gemm_chain(model, k: int, h: int):
-    """A function running the head's layer products h times on (in + 1, k) rows (the fused
-    rollout's own bias-augmented weights), or None for a model without a head."""
+    """A function running the head's layer products h times: each layer's weight (out, in)
+    times (in, k) rows, ReLU in place between them (the arithmetic a rollout cannot avoid),
+    or None for a model without a head."""
     net = getattr(getattr(model, "head", None), "net", None)
     if net is None:
         net = getattr(getattr(model, "mlp", None), "net", None)
     if net is None:
         return None
-    weights = fused.fused_head(linear_layers(net), (1.0, 1.0, 1.0))
+    weights = [w.detach().contiguous() for w, _ in linear_layers(net)]
     rows = torch.rand(weights[0].shape[1], k, generator=torch.Generator().manual_seed(0))
     hidden = [torch.empty(w.shape[0], k) for w in weights]
-    last = len(weights) - 1
 
     def run():
         for _ in range(h):
-            x = rows
-            for i, w in enumerate(weights):
-                x = torch.mm(w, x, out=hidden[i])
-                if i < last:
-                    x.relu_()
+            x = torch.mm(weights[0], rows, out=hidden[0])
+            for w, out in zip(weights[1:], hidden[1:], strict=True):
+                x = torch.mm(w, x.relu_(), out=out)
 
     return run
 

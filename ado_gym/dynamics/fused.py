@@ -93,21 +93,21 @@ def _plane(heights, grid, wheels, ride, x, y, cy, sy):
 
 @njit
 def _features(states, step, k, control, feat, field, fgrid, points, cy, sy):
-    """Write sample k's head input for step ``step`` into ``feat`` (F + 1, K); cy, sy: the
-    cosine and sine of the step's start yaw (already at hand where this is called).
+    """Write sample k's head input for step ``step`` into row k of ``feat`` (K, F + 1); cy,
+    sy: the cosine and sine of the step's start yaw (already at hand where this is called).
 
     Rows: vx, vy (/ v_max, folded into the weights), wz, roll, pitch, the step's three
     control rows, the field's channels at ``points`` (row 8 + c * P + p), then a row of
     ones (the bias). Velocity rows are written unscaled: ``fused_head`` scales the
     weights' columns instead.
     """
-    feat[0, k] = states[step, 6, k]
-    feat[1, k] = states[step, 7, k]
-    feat[2, k] = states[step, 11, k]
-    feat[3, k] = states[step, 3, k]
-    feat[4, k] = states[step, 4, k]
+    feat[k, 0] = states[step, 6, k]
+    feat[k, 1] = states[step, 7, k]
+    feat[k, 2] = states[step, 11, k]
+    feat[k, 3] = states[step, 3, k]
+    feat[k, 4] = states[step, 4, k]
     for r in range(3):
-        feat[5 + r, k] = control[step, r, k]
+        feat[k, 5 + r] = control[step, r, k]
     n_points = points.shape[0]
     if n_points > 0:
         x, y = states[step, 0, k], states[step, 1, k]
@@ -123,13 +123,16 @@ def _features(states, step, k, control, feat, field, fgrid, points, cy, sy):
             fx, fy = px - x0, py - y0
             w00, w01 = (1.0 - fx) * (1.0 - fy), fx * (1.0 - fy)
             w10, w11 = (1.0 - fx) * fy, fx * fy
+            # point-major columns (the weights' columns are permuted to match): the
+            # channels of a point are contiguous in both the field and the row, so this
+            # loop compiles to vector loads, multiply-adds and stores
+            base = 8 + p * n_channels
+            f00, f01, f10, f11 = field[y0, x0], field[y0, x1], field[y1, x0], field[y1, x1]
+            w00, w01 = np.float32(w00), np.float32(w01)
+            w10, w11 = np.float32(w10), np.float32(w11)
+            row = feat[k]
             for c in range(n_channels):
-                feat[8 + c * n_points + p, k] = (
-                    field[y0, x0, c] * w00
-                    + field[y0, x1, c] * w01
-                    + field[y1, x0, c] * w10
-                    + field[y1, x1, c] * w11
-                )
+                row[base + c] = f00[c] * w00 + f01[c] * w01 + f10[c] * w10 + f11[c] * w11
 
 
 @njit
@@ -342,14 +345,21 @@ def bicycle_rollout(
     return out.permute(1, 2, 0)
 
 
-def fused_head(layers, in_scale: tuple[float, float, float]) -> list[torch.Tensor]:
-    """The head's layers as bias-augmented weights for row inputs with a trailing ones row.
+def fused_head(
+    layers, in_scale: tuple[float, float, float], n_points: int = 0, n_channels: int = 0
+) -> list[torch.Tensor]:
+    """The head's layers as bias-augmented weights: the first for sample-major inputs, the
+    others for row inputs (``sequential_rollout`` says why).
 
-    Layer i maps (in + 1, K) to (out, K); every layer but the last gets an extra output
-    row that is always 1 (weight 0, bias 1), so the next layer's bias rides on it and each
-    layer is one ``mm`` (a ReLU keeps the 1). The first layer's velocity columns take the
-    input scaling ``in_scale`` (1 / v_max, 1 / v_max, 1 / 2), as ``_features`` writes the
-    velocities unscaled.
+    The first layer is a contiguous (in + 1, out + 1) matrix, ``x (K, in + 1) @ it`` on
+    inputs whose last column is 1; each later layer i is a contiguous (out + 1, in + 1)
+    matrix (out for the last), ``it @ h`` on (in + 1, K) rows. Every layer but the last
+    gets an extra output that is always 1 (weight 0, bias 1), so the next layer's bias
+    rides on it and each layer is one ``mm`` (a ReLU keeps the 1).
+    The first layer's velocity rows take the input scaling ``in_scale`` (1 / v_max,
+    1 / v_max, 1 / 2), as ``_features`` writes the velocities unscaled, and its terrain rows
+    are reordered from channel-major (``8 + c * P + p``, the eager order) to the point-major
+    order ``_features`` writes (``8 + p * C + c``).
     """
     out = []
     last = len(layers) - 1
@@ -357,11 +367,24 @@ def fused_head(layers, in_scale: tuple[float, float, float]) -> list[torch.Tenso
         w = torch.cat([weight.detach(), bias.detach()], dim=1)
         if i == 0:
             w[:, :3] *= torch.tensor(in_scale)
+            if n_points:
+                p, c = torch.meshgrid(
+                    torch.arange(n_points), torch.arange(n_channels), indexing="ij"
+                )
+                terrain_cols = (8 + c * n_points + p).reshape(-1)  # new column j <- old one
+                order = torch.cat(
+                    [
+                        torch.arange(8),
+                        terrain_cols,
+                        torch.arange(8 + terrain_cols.numel(), w.shape[1]),
+                    ]
+                )
+                w = w[:, order]
         if i < last:
             ones = torch.zeros(1, w.shape[1])
             ones[0, -1] = 1.0
             w = torch.cat([w, ones])
-        out.append(w.contiguous())
+        out.append((w.T if i == 0 else w).contiguous())
     return out
 
 
@@ -402,10 +425,16 @@ def sequential_rollout(
         field_np = field.detach().permute(1, 2, 0).contiguous().numpy()  # (ny, nx, C)
         fgrid = _grid(field_origin, field_resolution, tuple(field.shape[1:]))
         points_np = points.detach().double().numpy()
-    n_in = weights[0].shape[1]
-    feat = torch.empty(n_in, k)
-    feat[-1] = 1.0
-    hidden = [torch.empty(w.shape[0], k) for w in weights]
+    n_in = weights[0].shape[0]
+    feat = torch.empty(k, n_in)  # sample-major: each sample's features contiguous
+    feat[:, -1] = 1.0
+    # The kernels write each sample's features contiguously (their terrain reads become
+    # vector ops), so the first product takes (K, F + 1) inputs; the later ones run on
+    # (n, K) rows, the faster layout for MKL at these shapes (a narrow last layer on
+    # sample-major inputs took about twice as long), and their output rows are what
+    # _advance reads.
+    hidden = [torch.empty(k, weights[0].shape[1])]
+    hidden += [torch.empty(w.shape[0], k) for w in weights[1:]]
     states_np, feat_np = states.numpy(), feat.numpy()
     bicycle_np = bicycle_rows.detach().contiguous().numpy()
     control_np = control_rows.detach().contiguous().numpy()
@@ -414,15 +443,12 @@ def sequential_rollout(
     params = np.array([cfg.dt, cfg.ride_height, cfg.v_max])
     att = np.zeros(3) if attitude_scale is None else attitude_scale.detach().double().numpy()
     _run_split(_start, k, states_np, control_np, feat_np, field_np, fgrid, points_np)
-    last = len(weights) - 1
     for step in range(horizon):
-        x = feat
-        for i, w in enumerate(weights):
-            x = torch.mm(w, x, out=hidden[i])
-            if i < last:
-                x.relu_()
+        x = torch.mm(feat, weights[0], out=hidden[0]).T  # a view mm reads without a copy
+        for w, h in zip(weights[1:], hidden[1:], strict=True):
+            x = torch.mm(w, x.relu_(), out=h)  # the ReLU of the layer before
         _run_split(
-            _advance, k, hidden[last].numpy(), step, bicycle_np, control_np, states_np, feat_np,
+            _advance, k, x.numpy(), step, bicycle_np, control_np, states_np, feat_np,
             heights, hgrid, wheels, field_np, fgrid, points_np, params, att,
         )  # fmt: skip
     _run_split(_wrap_yaw, k, states_np)

@@ -175,7 +175,11 @@ def sequential_rollout(
             controls,
             terrain,
             cfg,
-            fused.fused_head(layers, (1.0 / cfg.v_max, 1.0 / cfg.v_max, 0.5)),
+            fused.fused_head(
+                layers,
+                (1.0 / cfg.v_max, 1.0 / cfg.v_max, 0.5),
+                *(() if read is None else (len(read.points), read.field.shape[0])),
+            ),
             bicycle_rows,
             control_rows,
             *(() if read is None else (read.field, read.origin, read.resolution, read.points)),
