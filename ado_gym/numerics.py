@@ -57,11 +57,10 @@ TRIM_THRESHOLD = 32 << 20
 MALLOC_ENV = "ADO_GYM_MALLOC"
 
 
-#: Issue 36's fused rollouts (``dynamics/fused.py``), read only by ``fused.available``: on by
-#: default; False gives the eager rollouts, bit for bit those of before the switch (the
-#: benchmarks' "before" column, and the results computed before it). The fused values
-#: differ in the last bits. ``ADO_GYM_FAST_ROLLOUTS=0`` in the environment sets it False at
-#: import; code may also assign it at run time.
+#: The fused rollouts of M2 and M3 (``dynamics/fused.py``), read only by ``fused.available``:
+#: on by default; False gives the eager rollouts, bit for bit those computed without the
+#: fused path (the fused values differ in the last bits). ``ADO_GYM_FAST_ROLLOUTS=0`` in the
+#: environment sets it False at import; code may also assign it at run time.
 FAST_ROLLOUTS = os.environ.get("ADO_GYM_FAST_ROLLOUTS", "1") != "0"
 
 #: Weights below this are dropped by ``drop_negligible``.

@@ -1,19 +1,24 @@
-"""Fused rollouts: the per-step glue of M1, M2 and M3 as one compiled loop over the samples.
+"""Fused rollouts of M2 and M3: the per-step glue of the sequential rollout as compiled loops.
 
-At the planner's size (K = 2000, H = 30) the eager rollouts spend most of their time
-outside their matrix products: dozens of small tensor ops per step, a batched matmul
-that computes the terrain read points, and ``grid_sample`` calls (issue 36). Here each
-step is the head's GEMMs in torch (MKL) plus one call of a numba kernel that does all
-the rest for every sample in one pass: integrate the step, read the heights under the
-four wheels, fit the plane, read the terrain features at the body points, and write the
-next step's MLP input. M1 (no learned part) is one kernel call for the whole horizon.
+At the planner's size (K = 2000, H = 30) the eager sequential rollout
+(``sequential.sequential_rollout``) spends most of its time outside its matrix products:
+dozens of small tensor ops per step, batched matmuls that compute the terrain read
+points, and ``grid_sample`` calls (issue 36). Here each step is the head's GEMMs in torch
+(MKL) plus one call of a numba kernel that does all the rest for every sample in one
+pass: integrate the step, read the heights under the four wheels, fit the plane, read the
+terrain features at the body points, and write the next step's MLP input. Above
+``SPLIT_SAMPLES`` samples, with two or more torch threads, each kernel call runs in two
+halves on two threads. M1 stays eager: its horizon-parallel torch formulation runs its
+transcendentals vectorised, and a scalar loop measured slower (``docs/models.md``).
 
-The kernels compute in float64 and store float32, so their values differ from the eager
-rollouts in the last bits (the same equations, rounded differently). They are used only
-where ``numerics.fast_rollouts()`` allows it: numba importable, CPU float32 tensors, no
-autograd recording. Compiled code is cached on disk by numba (``cache=True``, beside this
-module's ``__pycache__``), so only the first process after an install compiles (about
-10 s); later processes load it in well under a second.
+The kernels compute in float64 (the terrain features' interpolation in float32, as
+``grid_sample`` does) and store float32, so their values differ from the eager rollouts in
+the last bits (the same equations, rounded differently; below 2e-6 over 2000 x 30). They
+are used only where ``available`` allows it: the switch ``numerics.FAST_ROLLOUTS``, numba
+importable, CPU float32 tensors, no autograd recording. Compiled code is cached on disk by
+numba (``cache=True``, in this module's ``__pycache__``, or numba's user cache directory
+where that is read-only), so only the first process after an install or a change of this
+file compiles (a few seconds); later processes load the cached kernels.
 
 Bilinear reads follow ``grid_sample(..., align_corners=True, padding_mode="border")``:
 the point in cell units is clamped to the grid, then interpolated between its four
@@ -31,7 +36,6 @@ import torch
 
 from ado_gym import numerics
 from ado_gym.config import DynamicsConfig
-from ado_gym.dynamics.base import _STOPPED_SPEED
 from ado_gym.dynamics.terrain_map import TerrainMap
 from ado_gym.numerics import recorded_by_autograd
 
@@ -198,55 +202,6 @@ def _wrap_yaw(states, k0, k1):
             states[s, 5, k] = _wrapped(states[s, 5, k])
 
 
-@njit
-def _bicycle(x0, controls, slip_targets, out, heights, hgrid, wheels, params, k0, k1):
-    """M1 for samples k0..k1 - 1: lagged bicycle, midpoint integration, plane fit (``m1_bicycle``).
-
-    x0 (K, 12), controls (K, H, 2), slip_targets (K, H): tan(steer angle) / 2 (vectorised by
-    torch beforehand: a scalar tan per step costs more), out (12, K, H + 1). params: (dt,
-    ride height, v_max, wheelbase, speed lag a, speed lag m, steer lag a, steer lag m,
-    stopped speed); a lag with a = 0 has no memory (tau = 0). Each lag is the exact
-    discretisation of ``base.first_order_lag``: with y the value at step ends, step j's
-    mean is ``target_j + m (y_(j-1) - target_j)`` and ``y_j = a y_(j-1) + (1 - a) target_j``.
-    """
-    dt, ride, v_max, base = params[0], params[1], params[2], params[3]
-    sa, sm, ka, km, stopped = params[4], params[5], params[6], params[7], params[8]
-    half = 0.5 * base
-    for k in range(k0, k1):
-        for c in range(12):
-            out[c, k, 0] = x0[k, c]
-        vx0, vy0, wz0 = x0[k, 6], x0[k, 7], x0[k, 11]
-        speed = math.copysign(math.hypot(vx0, vy0), vx0)
-        slip = wz0 * vx0 * half / (vx0 * vx0 + stopped * stopped)
-        x, y, yaw = x0[k, 0], x0[k, 1], x0[k, 5]
-        for j in range(controls.shape[1]):
-            speed_target = controls[k, j, 0] * v_max
-            slip_target = slip_targets[k, j]
-            speed_mean = speed_target + sm * (speed - speed_target)
-            slip_mean = slip_target + km * (slip - slip_target)
-            speed = sa * speed + (1.0 - sa) * speed_target
-            slip = ka * slip + (1.0 - ka) * slip_target
-            vx = speed_mean / math.sqrt(1.0 + slip_mean * slip_mean)
-            vy = vx * slip_mean
-            wz = vy / half
-            mid = yaw + 0.5 * wz * dt
-            yaw = yaw + wz * dt
-            cm, sn = math.cos(mid), math.sin(mid)
-            x += (cm * vx - sn * vy) * dt
-            y += (sn * vx + cm * vy) * dt
-            z, roll, pitch = _plane(
-                heights, hgrid, wheels, ride, x, y, math.cos(yaw), math.sin(yaw)
-            )
-            s = j + 1
-            out[0, k, s], out[1, k, s], out[2, k, s] = x, y, z
-            out[3, k, s], out[4, k, s] = roll, pitch
-            out[5, k, s] = _wrapped(yaw)
-            out[6, k, s], out[7, k, s], out[11, k, s] = vx, vy, wz
-            out[8, k, s] = 0.0
-            out[9, k, s] = 0.0
-            out[10, k, s] = 0.0
-
-
 #: Rollouts of at least this many samples run their kernels in two halves, one on a helper
 #: thread, when torch has two or more intra-op threads (the kernels release the GIL); below
 #: it the hand-off (tens of us per kernel call) costs more than the half saves.
@@ -293,14 +248,6 @@ def available(*tensors: torch.Tensor) -> bool:
     )
 
 
-def _lag_constants(tau: float, dt: float) -> tuple[float, float]:
-    """(a, m) of ``base._lag_filter`` for a lag of time constant tau (s); (0, 0) for tau = 0."""
-    if tau == 0:
-        return 0.0, 0.0
-    a = math.exp(-dt / tau)
-    return a, tau / dt * (1 - a)
-
-
 def _grid(origin: tuple[float, float], resolution: float, shape: tuple[int, int]) -> np.ndarray:
     """(origin x, origin y, 1 / resolution, ny - 1, nx - 1) of a grid: world (x, y) of cell
     [0, 0] (m), cell size (m), (ny, nx)."""
@@ -316,33 +263,6 @@ def _wheels(cfg: DynamicsConfig) -> np.ndarray:
 def _heights(terrain: TerrainMap) -> np.ndarray:
     """The map's heights as a (ny, nx, 1) float32 array (a view of the tensor)."""
     return terrain.heights.detach().numpy()[:, :, None]
-
-
-def bicycle_rollout(
-    x0: torch.Tensor, controls: torch.Tensor, terrain: TerrainMap, cfg: DynamicsConfig
-) -> torch.Tensor:
-    """M1's rollout, fused: x0 (K, 12), controls (K, H, 2) -> (K, H + 1, 12), a permuted view
-    of a (12, K, H + 1) buffer (the eager path's layout)."""
-    k, h = controls.shape[:2]
-    out = torch.empty(12, k, h + 1)
-    sa, sm = _lag_constants(cfg.speed_lag, cfg.dt)
-    ka, km = _lag_constants(cfg.steer_lag, cfg.dt)
-    params = np.array(
-        [cfg.dt, cfg.ride_height, cfg.v_max, cfg.wheelbase, sa, sm, ka, km, _STOPPED_SPEED]
-    )
-    _run_split(
-        _bicycle,
-        k,
-        x0.detach().contiguous().numpy(),
-        controls.detach().contiguous().numpy(),
-        torch.tan(controls[..., 1] * cfg.max_steer).mul_(0.5).numpy(),  # as base.bicycle_motion
-        out.numpy(),
-        _heights(terrain),
-        _grid(terrain.origin, terrain.resolution, terrain.shape),
-        _wheels(cfg),
-        params,
-    )
-    return out.permute(1, 2, 0)
 
 
 def fused_head(

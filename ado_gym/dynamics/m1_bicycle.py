@@ -1,9 +1,5 @@
 """M1, the SE(3) bicycle: planar kinematics for the whole horizon at once + plane fit.
 
-Where ``fused.available`` allows it, the same model runs as one compiled loop over the
-samples and steps (``fused.bicycle_rollout``, the lags as recursions); below is the eager
-formulation, used otherwise (``numerics.FAST_ROLLOUTS`` off, no numba, other dtypes).
-
 x, y, yaw follow the kinematic bicycle at the chassis centre (sideslip
 included), with speed and curvature lagging throttle and steer
 (``base.bicycle_motion``). Nothing depends on the previous step's *predicted*
@@ -18,7 +14,6 @@ from __future__ import annotations
 import torch
 
 from ado_gym.config import DynamicsConfig
-from ado_gym.dynamics import fused
 from ado_gym.dynamics.base import (
     PITCH,
     ROLL,
@@ -62,8 +57,6 @@ class BicycleSE3:
                 "under torch.no_grad()"
             )
         cfg = self.config
-        if fused.available(x0, controls):  # one kernel call for the whole horizon
-            return fused.bicycle_rollout(x0, controls, terrain, cfg)
         dt = cfg.dt
         k, h = controls.shape[:2]
         # The output is a (12, K, H + 1) buffer, returned as a permuted view: each channel's

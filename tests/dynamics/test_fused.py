@@ -52,10 +52,14 @@ def _rollout(model, x0, controls, terrain, fast: bool, monkeypatch) -> torch.Ten
 
 @pytest.mark.parametrize(("k", "h"), SIZES)
 def test_fused_rollouts_match_the_eager_ones(library, terrain, monkeypatch, k, h):
-    """Every model: same shape, dtype and start states bit for bit, every later value within
-    float tolerance of the eager rollout, yaw wrapped to [-pi, pi)."""
+    """M2 and M3: same shape, dtype and start states bit for bit, every later value within
+    float tolerance of the eager rollout, yaw wrapped to [-pi, pi). M1 is eager either way."""
     x0, u = _inputs(k, h, seed=k + h)
-    for model in library:
+    assert torch.equal(
+        _rollout(library[0], x0, u, terrain, True, monkeypatch),
+        _rollout(library[0], x0, u, terrain, False, monkeypatch),
+    )
+    for model in library[1:]:
         ours = _rollout(model, x0, u, terrain, True, monkeypatch)
         eager = _rollout(model, x0, u, terrain, False, monkeypatch)
         assert ours.shape == eager.shape == (k, h + 1, 12) and ours.dtype == torch.float32
@@ -74,7 +78,7 @@ def test_the_two_halves_give_the_same_bits_as_one_call(library, terrain, monkeyp
     threads = torch.get_num_threads()
     torch.set_num_threads(2)
     try:
-        for model in library:
+        for model in library[1:]:
             split = _rollout(model, x0, u, terrain, True, monkeypatch)
             monkeypatch.setattr(fused, "SPLIT_SAMPLES", 10**9)
             whole = _rollout(model, x0, u, terrain, True, monkeypatch)
@@ -127,7 +131,7 @@ def test_the_switch_and_the_inputs_decide(monkeypatch):
     assert not fused.available(t)
 
 
-@pytest.mark.parametrize("name", ["M1", "M2", "M3"])
+@pytest.mark.parametrize("name", ["M2", "M3"])
 def test_a_planning_call_picks_the_same_sample_and_plan(library, monkeypatch, name):
     """On fixed seeds the fused and the eager rollouts give MPPI the same best sample, and
     plans whose first control and trajectory agree to float tolerance, call after call."""

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 import torch
 
-from ado_gym import numerics
 from ado_gym.config import DynamicsConfig
 from ado_gym.dynamics.base import KinodynamicModel, bicycle_motion, plane_fit_attitude
 from ado_gym.dynamics.library import load_library
@@ -95,11 +94,10 @@ def _m1_assembled(x0, controls, terrain):
     return torch.cat([x0[:, None], steps], dim=1)
 
 
-def test_m1_direct_writes_match_fresh_results(monkeypatch):
-    """M1's eager path writes each channel into its strided (K, H) view of the output: the
-    same values, bit for bit, as computed fresh and stacked; the plane fit's and the
-    bicycle's ``out=`` likewise; bad ``out`` and autograd get clear errors."""
-    monkeypatch.setattr(numerics, "FAST_ROLLOUTS", False)
+def test_m1_direct_writes_match_fresh_results():
+    """M1 writes each channel into its strided (K, H) view of the output: the same values,
+    bit for bit, as computed fresh and stacked; the plane fit's and the bicycle's ``out=``
+    likewise; bad ``out`` and autograd get clear errors."""
     tm = TerrainMap.from_course(make_course("testbed"))
     g = torch.Generator().manual_seed(1)
     with torch.inference_mode():
