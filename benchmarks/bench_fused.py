@@ -183,6 +183,12 @@ def main() -> None:
     parser.add_argument("--clock", choices=("wall", "cpu"), default="wall")
     parser.add_argument("--skip-episode", action="store_true", help="no episode table")
     parser.add_argument("--episode-only", action="store_true", help="only the episode table")
+    parser.add_argument(
+        "--paths",
+        choices=("both", "eager", "fused"),
+        default="both",
+        help="the episode's paths (one each: for two processes side by side, with --clock cpu)",
+    )
     parser.add_argument("--episode-id", default="ADOOffroad-v0")
     parser.add_argument("--action", type=int, default=2, help="fixed model index (2 = M3)")
     parser.add_argument("--seed", type=int, default=0)
@@ -249,14 +255,15 @@ def episodes(args, clock) -> None:
     )
     print("|---|---:|---:|---|---:|---:|")
     results = {}
-    for fast in (False, True):
+    for fast in {"both": (False, True), "eager": (False,), "fused": (True,)}[args.paths]:
         e = results[fast] = episode(args.episode_id, args.action, args.seed, fast, clock)
         print(
             f"| {'fused' if fast else 'eager'} | {e['seconds']:.1f} | {e['decisions']} | "
             f"{e['outcome']} | {e['progress_m']:.2f} | {e['traversal_s']:.2f} |"
         )
-    ratio = results[False]["seconds"] / results[True]["seconds"]
-    print(f"\nEpisode {args.clock} seconds, eager / fused: {ratio:.2f}x")
+    if len(results) == 2:
+        ratio = results[False]["seconds"] / results[True]["seconds"]
+        print(f"\nEpisode {args.clock} seconds, eager / fused: {ratio:.2f}x")
 
 
 if __name__ == "__main__":
