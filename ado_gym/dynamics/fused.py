@@ -100,10 +100,10 @@ def _features(states, step, k, control, feat, field, fgrid, points, cy, sy):
     """Write sample k's head input for step ``step`` into row k of ``feat`` (K, F + 1); cy,
     sy: the cosine and sine of the step's start yaw (already at hand where this is called).
 
-    Rows: vx, vy (/ v_max, folded into the weights), wz, roll, pitch, the step's three
-    control rows, the field's channels at ``points`` (row 8 + c * P + p), then a row of
-    ones (the bias). Velocity rows are written unscaled: ``fused_head`` scales the
-    weights' columns instead.
+    Columns: vx, vy, wz, roll, pitch, the step's three control rows, the field's channels
+    at ``points`` (column 8 + p * C + c, point-major), then the bias column of ones (set
+    once by the caller). The velocities are written unscaled: ``fused_head`` scales the
+    first layer's weights instead.
     """
     feat[k, 0] = states[step, 6, k]
     feat[k, 1] = states[step, 7, k]
@@ -325,7 +325,8 @@ def sequential_rollout(
     """M2's and M3's rollout, fused (``sequential.sequential_rollout`` decides when).
 
     Args:
-        weights: ``fused_head`` of the head, velocity columns already scaled.
+        weights: ``fused_head`` of the head (for ``len(points)`` points and the field's
+            channels), the velocity inputs' scaling folded in.
         bicycle_rows, control_rows: (H, 3, K) per-step bicycle velocities and control rows.
         field: (C, ny, nx) terrain features read at ``points`` (P, 2) body points (m), on a
             grid of ``field_resolution`` m cells with cell [0, 0] at ``field_origin`` (world
