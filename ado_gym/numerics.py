@@ -58,10 +58,11 @@ MALLOC_ENV = "ADO_GYM_MALLOC"
 
 
 #: The fused rollouts of M2 and M3 (``dynamics/fused.py``), read only by ``fused.available``:
-#: on by default; False gives the eager rollouts, bit for bit those computed without the
-#: fused path (the fused values differ in the last bits). ``ADO_GYM_FAST_ROLLOUTS=0`` in the
-#: environment sets it False at import; code may also assign it at run time.
-FAST_ROLLOUTS = os.environ.get("ADO_GYM_FAST_ROLLOUTS", "1") != "0"
+#: off by default, because the published results were computed with the eager rollouts and
+#: the fused values differ from them in the last bits (an episode's trajectory then differs
+#: slightly). ``ADO_GYM_FAST_ROLLOUTS=1`` in the environment sets it True at import; code
+#: may also assign it at run time.
+FAST_ROLLOUTS = os.environ.get("ADO_GYM_FAST_ROLLOUTS", "0") == "1"
 
 #: Weights below this are dropped by ``drop_negligible``.
 NEGLIGIBLE_WEIGHT = 1e-20
