@@ -7,14 +7,16 @@ reaches the hazard costs a few seconds of wall time on the fast planner.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ado_gym.config import TerrainConfig
 from ado_gym.envs.ado_offroad import ADOOffroadEnv
 from ado_gym.terrain.build import assemble, grid
-from ado_gym.terrain.classes import CONCRETE, ROCK
+from ado_gym.terrain.classes import CONCRETE
 from ado_gym.terrain.course import Course
-from ado_gym.terrain.hazards import Hazard, boulder, bunker
+from ado_gym.terrain.hazards import Hazard, bunker
 from ado_gym.terrain.paths import resample_polyline
 
 #: 6 x 6 m at 5 cm: big enough for a 4.5 m run, small enough to build in milliseconds.
@@ -53,13 +55,24 @@ class CourseEnv(ADOOffroadEnv):
         return self._fixed_course
 
 
-def tall_rock_course(height=0.22, radius=0.15, offset=0.125) -> Course:
-    """Rock with one boulder taller than the wheel ``offset`` m left of the route at x = 0,
-    under the crawler's left wheels (``tests/sim/test_consequences``: it tips the crawler)."""
+def side_slope_course(slope_deg=50.0, half_width=1.0) -> Course:
+    """Concrete tilted about the route at ``slope_deg`` (the height rises with y, clipped
+    ``half_width`` m either side): the crawler rests on it at about 0.9 rad of roll, and
+    driving on tips it beyond the env's 1.2 rad rollover limit within a second."""
     xx, yy, _ = grid(SMALL)
-    labels = np.full(xx.shape, ROCK.id, np.uint8)
-    hazard = Hazard("rock_garden", -radius, radius, (0.0, offset))
-    return straight("tall_rock", boulder(xx, yy, 0.0, offset, radius, height), labels, hazards=(hazard,))
+    labels = np.full(xx.shape, CONCRETE.id, np.uint8)
+    heights = np.tan(np.radians(slope_deg)) * np.clip(yy, -half_width, half_width)
+    return straight("side_slope", heights, labels)
+
+
+def turned_start_course(yaw=0.6) -> Course:
+    """Flat concrete with the crawler started ``yaw`` rad to the left of the route: the
+    first plans must steer right (negative steering) to come back to the path."""
+    xx, _, _ = grid(SMALL)
+    labels = np.full(xx.shape, CONCRETE.id, np.uint8)
+    course = straight("turned_start", np.zeros(xx.shape), labels)
+    x, y, heading = course.start
+    return dataclasses.replace(course, start=(x, y, heading + yaw))
 
 
 def edge_course() -> Course:

@@ -138,3 +138,33 @@ class OutOfRange(CycleSelector):
 
     def select(self, obs: dict, info: dict):
         return len(obs["active_model"])
+
+
+class MirroredBicycle(ScaledBicycle):
+    """M1 that believes the steering is wired backwards: a plan made with it steers the
+    other way from M1's, so the executed controls show which of the two planned."""
+
+    description = "M1 with the steering command negated"
+
+    def __init__(self, name: str = "T6") -> None:
+        super().__init__(1.0, name)
+
+    def rollout(self, x0, controls, terrain):
+        mirrored = controls.clone()
+        mirrored[..., 1] *= -1.0
+        return self.bicycle.rollout(x0, mirrored, terrain)
+
+
+class RecordingBicycle(ScaledBicycle):
+    """M1 that records the (K, H) of every batch of control sequences it is asked to roll
+    out (``shapes``): MPPI's plans come as (samples, horizon)."""
+
+    description = "M1 that records the size of every rollout"
+
+    def __init__(self, name: str = "T7") -> None:
+        super().__init__(1.0, name)
+        self.shapes: list[tuple[int, int]] = []
+
+    def rollout(self, x0, controls, terrain):
+        self.shapes.append((int(controls.shape[0]), int(controls.shape[1])))
+        return super().rollout(x0, controls, terrain)
