@@ -21,9 +21,13 @@ from ado_gym.terrain.paths import resample_polyline
 
 #: 6 x 6 m at 5 cm: big enough for a 4.5 m run, small enough to build in milliseconds.
 SMALL = TerrainConfig(size_m=6.0, resolution_m=0.05)
+#: Where the straight routes start and end by default (x, m; y = 0).
+START_X, GOAL_X = -2.5, 2.2
 
 
-def straight(name, heights, labels, start_x=-2.5, goal_x=2.2, hazards=(), cfg=SMALL) -> Course:
+def straight(
+    name, heights, labels, start_x=START_X, goal_x=GOAL_X, hazards=(), cfg=SMALL
+) -> Course:
     """A course whose reference path runs along y = 0 from ``start_x`` to ``goal_x`` (m)."""
     _, _, origin = grid(cfg)
     route = resample_polyline(np.array([[start_x, 0.0], [goal_x, 0.0]]), 0.4)
@@ -38,7 +42,9 @@ def bunker_course(cx=0.2, offset=0.35, radius=0.85, depth=0.2, wall=0.5) -> Cour
     labels = np.full(xx.shape, CONCRETE.id, np.uint8)
     cy = offset * radius
     heights, labels = bunker(heights, labels, xx, yy, cx, cy, radius, depth, wall)
-    hazard = Hazard("bunker", cx - radius - 0.25, cx + radius + 0.25, (cx, cy))
+    # the span in arc length along the route, which starts at START_X
+    span = (cx - radius - 0.25 - START_X, cx + radius + 0.25 - START_X)
+    hazard = Hazard("bunker", *span, (cx, cy))
     return straight("bunker", heights, labels, hazards=(hazard,))
 
 
