@@ -1,7 +1,5 @@
 """Per-patch OpenCV features: shapes, sky handling, class separation, speed."""
 
-import time
-
 import numpy as np
 import pytest
 
@@ -110,17 +108,3 @@ def test_encoder_protocol():
     np.testing.assert_array_equal(enc.encode(rgb)[0], patch_features(rgb)[0])
     with pytest.raises(ValueError, match="min_valid"):
         OpenCVEncoder(min_valid=0.0)
-
-
-def test_features_are_fast(class_frames):
-    """Well under 2 ms per 96 x 72 frame (about 0.4-0.8 ms measured on 2 loaded cores)."""
-    frame = class_frames["rock"][0]
-    valid = ground_mask(frame.depth, FAR)
-    for _ in range(20):
-        patch_features(frame.rgb, valid)
-    times = []
-    for _ in range(200):
-        start = time.perf_counter()
-        patch_features(frame.rgb, valid)
-        times.append(time.perf_counter() - start)
-    assert np.median(times) < 2e-3, f"median {np.median(times) * 1e3:.2f} ms"

@@ -55,7 +55,7 @@ def test_now_ahead_bookkeeping_and_unseen_ground(class_frames, shipped):
     frame = class_frames["sand"][0]
     perception.update(frame)
     assert perception.n_updates == 1
-    assert 0 < perception.last_update_s < 0.05
+    assert perception.last_update_s > 0  # recorded (its size: benchmarks/bench_perception.py)
     behind = frame.pose[:2, 3] - 1.0 * frame.pose[:3, 2][:2]
     np.testing.assert_allclose(perception.now(behind), 0.2)  # never seen: no knowledge
     seen = ahead_points(frame)[3]
@@ -71,17 +71,6 @@ def test_now_ahead_bookkeeping_and_unseen_ground(class_frames, shipped):
     assert perception.n_updates == 3 and perception.total_update_s > perception.last_update_s
     perception.reset(EXTENT)
     assert perception.map.observed_fraction() == 0.0 and perception.n_updates == 0
-
-
-def test_update_cost_is_small(class_frames, shipped):
-    """Encoder + GMM + projection per 96 x 72 frame: about 1.5 ms measured on 2 cores."""
-    perception = Perception(classifier=shipped, extent=EXTENT)
-    frames = [f for name in CLASS_NAMES for f in class_frames[name]]
-    times = []
-    for frame in frames * 3:
-        perception.update(frame)
-        times.append(perception.last_update_s)
-    assert np.median(times) < 0.01, f"median {np.median(times) * 1e3:.2f} ms"
 
 
 def test_mismatched_or_missing_parameters_are_refused(shipped, tmp_path):

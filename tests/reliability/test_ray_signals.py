@@ -3,12 +3,12 @@ finished episodes kept, and no Ray process of the run left behind. Slow (a Ray i
 and its env builds per case): ``pytest -m slow``."""
 
 import os
+import select
 import shutil
 import signal
 import subprocess
 import sys
 import tempfile
-import time
 
 import pytest
 
@@ -27,6 +27,40 @@ def _processes_mentioning(text: str) -> list[int]:
         except OSError:
             continue
     return found
+
+
+def _read_until(stream, text: str) -> str:
+    """What ``stream`` gives up to and including ``text`` (blocking reads; all of it if the
+    stream ends first). The progress bar of ``compare`` writes ``k/6`` as episodes end."""
+    seen = ""
+    while text not in seen:
+        char = stream.read(1)
+        if not char:
+            break
+        seen += char
+    return seen
+
+
+def _wait_for_exit(pids: list[int], timeout_s: float) -> list[int]:
+    """Wait until each of ``pids`` (not our children) has exited, on a pidfd each; returns
+    those still running after ``timeout_s``."""
+    fds = {}
+    for pid in pids:
+        try:
+            fds[os.pidfd_open(pid)] = pid
+        except ProcessLookupError:
+            continue  # already gone
+    try:
+        waiting = list(fds)
+        while waiting:
+            ready, _, _ = select.select(waiting, [], [], timeout_s)
+            if not ready:
+                break
+            waiting = [fd for fd in waiting if fd not in ready]
+        return sorted(fds[fd] for fd in waiting)
+    finally:
+        for fd in fds:
+            os.close(fd)
 
 
 @pytest.mark.slow
@@ -54,22 +88,19 @@ def test_a_signal_stops_a_ray_run_cleanly_and_keeps_finished_episodes(signum, tm
             or signal.signal(signal.SIGINT, signal.SIG_DFL)
         ),
     )
-    deadline = time.monotonic() + 120
-    while not list(out.glob("logs/*/*.npz")) and time.monotonic() < deadline:
-        if proc.poll() is not None:
-            break
-        time.sleep(0.5)  # until the first episode is in: others are mid-run
-    assert proc.poll() is None, proc.communicate()[1]
+    head = _read_until(proc.stderr, " 1/6 ")  # the first episode is in: others are mid-run
+    assert proc.poll() is None, head + proc.communicate()[1]
     proc.send_signal(signum)
-    _, err = proc.communicate(timeout=60)
+    _, rest = proc.communicate(timeout=60)
+    err = head + rest
     assert proc.returncode == 128 + signum, err
     last = err.strip().splitlines()[-1]
     assert last.startswith("ado-gym compare: episodes interrupted by SIG"), err
     assert "rerun the same command to resume" in last
     assert list(out.glob("logs/*/*.npz"))  # finished episodes stay
     assert not list(out.glob("**/.tmp-*"))
-    time.sleep(2)
     try:
-        assert not _processes_mentioning(ray_tmp), "Ray processes of the run outlived it"
+        left = _wait_for_exit(_processes_mentioning(ray_tmp), timeout_s=30)
+        assert not left, f"Ray processes of the run outlived it: {left}"
     finally:
         shutil.rmtree(ray_tmp, ignore_errors=True)
