@@ -7,16 +7,23 @@ cores.
 
 Hypothesis runs the ``ado-gym`` profile: derandomised (the examples are a function of
 each test, the same on every run and machine, so a failure reproduces and CI does not
-flake) and without an example database (nothing is written into the repository).
+flake) and without an example database; its other files (caches) go to the temporary
+folder, one per xdist worker, so nothing is written into the repository.
 ``HYPOTHESIS_PROFILE=explore`` draws fresh random examples, with the failing one printed
 for ``@reproduce_failure``.
 """
 
 import os
+import tempfile
 
 from ado_gym.workers import one_thread
 
 one_thread()  # before torch loads: it reads OMP_NUM_THREADS then
+# hypothesis reads it at its first cache access, after this file is loaded
+_STORAGE = os.path.join(
+    tempfile.gettempdir(), f"ado-gym-hypothesis-{os.environ.get('PYTEST_XDIST_WORKER', 'main')}"
+)
+os.environ["HYPOTHESIS_STORAGE_DIRECTORY"] = _STORAGE
 
 import torch  # noqa: E402
 from hypothesis import settings  # noqa: E402
