@@ -1,8 +1,10 @@
 """Small courses built for tests, and an env that drives one of them.
 
 The registered courses are 12 x 12 m loops that take 30-60 s of simulation; the courses
-here are short straight runs through one hazard each, so a closed-loop episode that
-reaches the hazard costs a few seconds of wall time on the fast planner.
+here are 6 x 6 m with a short straight route, each made to produce one thing (a bunker
+that strands the wrong model, a side slope that rolls the crawler over, a route that
+ends beyond the map, a start turned away from the route), so a closed-loop episode that
+reaches it costs a few seconds of simulation on the fast planner.
 """
 
 from __future__ import annotations
