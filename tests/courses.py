@@ -4,7 +4,7 @@ The registered courses are 12 x 12 m loops that take 30-60 s of simulation; the 
 here are 6 x 6 m with a short straight route, each made to produce one thing (a bunker
 that strands the wrong model, a side slope that rolls the crawler over, a route that
 ends beyond the map, a start turned away from the route), so a closed-loop episode that
-reaches it costs a few seconds of simulation on the fast planner.
+reaches it costs a few seconds of simulation on the lite planner (K = 256, H = 20).
 """
 
 from __future__ import annotations

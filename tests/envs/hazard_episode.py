@@ -17,10 +17,10 @@ from ado_gym.policies.ado import ADOSelector
 from ado_gym.workers import one_thread
 from tests.courses import CourseEnv, bunker_course
 
-#: Proactive ADO from an empty competence map on the fast planner, camera perception (its
+#: Proactive ADO from an empty competence map on the lite planner (K = 256, H = 20), camera perception (its
 #: classifier and map are part of what must repeat), no start jitter.
 KW = dict(
-    planner="fast",
+    planner="lite",
     perception="camera",
     decision_every=10,
     competence_prior=None,

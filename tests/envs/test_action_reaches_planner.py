@@ -22,7 +22,7 @@ RECORDING = f"{P}:RecordingBicycle"
 MODELS = ("M1", "M2", "M3", MIRRORED)
 #: Privileged perception, no latency and no jitter: only the model and budget differ.
 KW = dict(
-    planner="fast",
+    planner="lite",
     perception="privileged",
     decision_every=10,
     latency="zero",
@@ -101,7 +101,7 @@ def test_the_joint_action_plans_at_the_budget_it_names():
         for b, budget in enumerate(BUDGETS):
             assert planned_sizes(env, np.array([1, b])) == {budget}
             assert planned_sizes(env, np.array([0, b])) == set()  # M1 planned
-        # a bare model index plans at the reference budget (the last: the fast preset's
+        # a bare model index plans at the reference budget (the last: the lite preset's
         # 256 x 20 is not a budget)
         assert env.reference_budget == 1
         assert planned_sizes(env, 1) == {BUDGETS[1]}

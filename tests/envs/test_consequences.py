@@ -19,7 +19,7 @@ from tests.courses import CourseEnv, bunker_course, edge_course, side_slope_cour
 
 REWARD = RewardConfig(failure=7.0, goal=3.0)
 KW = dict(
-    planner="fast",
+    planner="lite",
     perception="privileged",
     decision_every=10,
     latency="zero",

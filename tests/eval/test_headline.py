@@ -5,9 +5,10 @@ fixed M3 gets through. Proactive ADO from the shipped prior starts on M3, takes 
 the apron and, in the bowl, alternates between M3 and M1 decision by decision and
 strands: recorded as it is (on the proving ground it gets through, docs/results.md).
 
-The env is ``ADOOffroadFast-v0``'s (fast planner, privileged perception, a decision every
-10 cycles, jetson latency, 5 cm start jitter) with ``ado_gym.SHIPPED_ADO`` (the
-``hazards-train`` prior at eta 0.002), seed 0. ``EXPECTED`` pins each selector's outcome,
+The env is ``ADOOffroadFast-v0``'s (privileged perception, a decision every 10 cycles,
+jetson latency, 5 cm start jitter) with the lite planner (K = 256, H = 20: a CI-sized
+episode; on this short course M3 still foresees the bowl with it) and
+``ado_gym.SHIPPED_ADO`` (the ``hazards-train`` prior at eta 0.002), seed 0. ``EXPECTED`` pins each selector's outcome,
 success, decisions per model (M1, M2, M3) and simulated traversal time; a change of
 dynamics, planner, selector or reward that changes one of them fails here, and the
 values are then remade, after checking the change is meant, with
@@ -33,6 +34,7 @@ from tests.courses import CourseEnv, bunker_course
 KW = dict(
     ado_gym.ENV_SPECS["ADOOffroadFast-v0"],
     **ado_gym.SHIPPED_ADO,
+    planner="lite",
     stuck_seconds=3.0,
     max_seconds=20.0,
 )
