@@ -17,8 +17,8 @@ from ado_gym.policies.ado import ADOSelector
 from ado_gym.workers import one_thread
 from tests.courses import CourseEnv, bunker_course
 
-#: Proactive ADO from an empty competence map on the lite planner (K = 256, H = 20), camera perception (its
-#: classifier and map are part of what must repeat), no start jitter.
+#: Proactive ADO from an empty competence map on the lite planner (K = 256, H = 20), camera
+#: perception (its classifier and map are part of what must repeat), no start jitter.
 KW = dict(
     planner="lite",
     perception="camera",

@@ -8,9 +8,10 @@ strands: recorded as it is (on the proving ground it gets through, docs/results.
 The env is ``ADOOffroadFast-v0``'s (privileged perception, a decision every 10 cycles,
 jetson latency, 5 cm start jitter) with the lite planner (K = 256, H = 20: a CI-sized
 episode; on this short course M3 still foresees the bowl with it) and
-``ado_gym.SHIPPED_ADO`` (the ``hazards-train`` prior at eta 0.002), seed 0. ``EXPECTED`` pins each selector's outcome,
-success, decisions per model (M1, M2, M3) and simulated traversal time; a change of
-dynamics, planner, selector or reward that changes one of them fails here, and the
+``ado_gym.SHIPPED_ADO`` (the ``hazards-train`` prior at eta 0.002), seed 0. ``EXPECTED``
+pins each selector's outcome, success, decisions per model (M1, M2, M3) and simulated
+traversal time; a change of dynamics, planner, selector or reward that changes one of
+them fails here, and the
 values are then remade, after checking the change is meant, with
 
     PYTHONPATH=. OMP_NUM_THREADS=1 python -m tests.eval.test_headline
