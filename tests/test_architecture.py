@@ -9,6 +9,7 @@ docs/architecture.md (a test compares the two): a module may import its own unit
 same top-level module or subpackage) and the units of the layers its row allows,
 nothing else. The one exception is the root package's registration, which names the env
 classes by entry point so that ``import ado_gym`` loads none of them (``REGISTRATION``).
+Cycles are looked for among the imports alone: a string is resolved when it is used.
 """
 
 import ast
@@ -76,8 +77,9 @@ def _absolute(node: ast.ImportFrom, name: str, is_package: bool) -> str:
     return f"{base}.{node.module}" if node.module else base
 
 
-def named_modules(path: pathlib.Path, name: str) -> tuple[set[str], set[str]]:
-    """(dotted names ``path`` imports or names in strings, top-level names it imports)."""
+def named_modules(path: pathlib.Path, name: str, strings: bool = True) -> tuple[set[str], set[str]]:
+    """(dotted names ``path`` imports, or names in strings unless ``strings`` is False;
+    top-level names it imports)."""
     found, top = set(), set()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
@@ -85,7 +87,7 @@ def named_modules(path: pathlib.Path, name: str) -> tuple[set[str], set[str]]:
         elif isinstance(node, ast.ImportFrom):
             module = _absolute(node, name, path.name == "__init__.py")
             names = [module] + [f"{module}.{a.name}" for a in node.names]
-        elif isinstance(node, ast.Constant) and isinstance(node.value, str):
+        elif strings and isinstance(node, ast.Constant) and isinstance(node.value, str):
             names = [node.value.partition(":")[0]] if _NAMED.fullmatch(node.value) else []
         else:
             continue
@@ -95,14 +97,14 @@ def named_modules(path: pathlib.Path, name: str) -> tuple[set[str], set[str]]:
     return found, top
 
 
-def imports() -> dict[str, set[str]]:
-    """{module: the package modules it imports or names} (``from pkg import mod`` names
-    mod)."""
+def imports(strings: bool = True) -> dict[str, set[str]]:
+    """{module: the package modules it imports, or names in strings unless ``strings`` is
+    False} (``from pkg import mod`` names mod)."""
     paths = {module_name(p): p for p in ROOT.rglob("*.py")}
     graph = {}
     for name, path in paths.items():
         targets = set()
-        for target in named_modules(path, name)[0]:
+        for target in named_modules(path, name, strings)[0]:
             while target and target not in paths:
                 target = target.rpartition(".")[0]
             if target and target.startswith("ado_gym") and target != name:
@@ -170,7 +172,9 @@ def test_the_layer_table_is_the_one_in_the_docs():
 
 
 def test_no_import_cycles():
-    graph = imports()
+    # imports only: an entry-point string is resolved when used, so a registry may name a
+    # module that imports the registry (policies.base and its selectors)
+    graph = imports(strings=False)
     # a package's __init__ that re-exports its modules is not a cycle with them
     edges = {
         m: {t for t in ts if not (graph.get(t) is not None and m.startswith(t + "."))}
