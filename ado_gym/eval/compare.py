@@ -29,8 +29,9 @@ from ado_gym.io import atomic_write_text, holds_out_lock
 from ado_gym.policies.base import make_selector
 from ado_gym.terrain.courses import make_course
 
-#: The quick start's set: the paper's baselines and both ADO variants.
-DEFAULT_SELECTORS = ("fixed-m1", "fixed-m2", "fixed-m3", "ado-reactive", "ado-proactive")
+#: The quick start's set: Table I's rows, the paper's baselines and proactive ADO (reactive
+#: ADO has its own comparison, docs/results.md).
+DEFAULT_SELECTORS = ("fixed-m3", "ado-proactive", "fixed-m1", "fixed-m2")
 
 
 def check_selectors(selectors) -> None:

@@ -23,10 +23,10 @@ import time
 
 from ado_gym.backends import check_backend, run_tasks
 from ado_gym.errors import ConfigError
-from ado_gym.eval.batch import holds_out_lock, read_logs
+from ado_gym.eval.batch import read_logs
 from ado_gym.eval.leaderboard.jobs import cost, phase_jobs, row_labels, run_phase
 from ado_gym.eval.leaderboard.protocol import RECORDED, Protocol, Row, get_protocol
-from ado_gym.io import atomic_write_bytes, atomic_write_text
+from ado_gym.io import atomic_write_bytes, atomic_write_text, holds_out_lock
 from ado_gym.policies.base import make_selector
 
 #: The Minari id of the recorded training episodes' dataset (under ``train/dataset``).
