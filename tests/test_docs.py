@@ -34,7 +34,7 @@ FENCE = re.compile(r"^[ \t]*```(\w*)[^\n]*\n(.*?)^[ \t]*```", flags=re.S | re.M)
 CHEAP = {"courses", "render-course", "models"}
 #: Why the other commands are parsed but not run here: what one documented run costs.
 NOT_RUN = {
-    "leaderboard": "drives hundreds of episodes (the smoke protocol: minutes; tests/eval/test_leaderboard.py runs a tiny one)",
+    "leaderboard": "drives hundreds of episodes (tests/eval/test_leaderboard.py runs a tiny board)",
     "terrain-physics": "drives every terrain class in the simulator (about a minute)",
     "collect": "records hours of exploratory driving",
     "train-models": "trains M2 and M3 (about an hour) and needs a collected dataset",
