@@ -266,15 +266,17 @@ def test_info_has_no_side_effects_and_the_competence_map_is_saved_once_at_the_en
 
 
 def test_lookahead_sets_the_terrain_ahead_span_and_is_checked():
-    env = gym.make("ADOOffroadFast-v0", lookahead=20, max_seconds=0.4)
+    env = gym.make("ADOOffroadFast-v0", planner="lite", lookahead=20, max_seconds=0.4)
     try:
         env.reset(seed=0)
         env.step(0)
-        assert env.unwrapped._loop.lookahead == 20  # the fast preset's whole horizon
+        assert env.unwrapped._loop.lookahead == 20  # the lite preset's whole horizon
     finally:
         env.close()
     with pytest.raises(ConfigError, match="lookahead"):
-        gym.make("ADOOffroadFast-v0", lookahead=21)  # beyond the horizon H = 20
+        gym.make("ADOOffroadFast-v0", planner="lite", lookahead=21)  # beyond H = 20
+    with pytest.raises(ConfigError, match="lookahead"):
+        gym.make("ADOOffroadFast-v0", lookahead=31)  # beyond the fast preset's H = 30
 
 
 def test_a_reset_on_the_same_course_keeps_it_and_replays_the_same_episode():

@@ -224,7 +224,7 @@ def test_a_profile_per_budget_sets_the_joint_action_latencies(tmp_path, capsys):
     from ado_gym.cli import main
 
     out = str(tmp_path / "profile.json")
-    args = ["profile", "--preset", "fast", "--repeats", "1", "--models", "M1", T4]
+    args = ["profile", "--planner", "lite", "--repeats", "1", "--models", "M1", T4]
     assert main([*args, "--budgets", "32x5", "64x10", "--out", out]) == 0
     profile = json.loads(pathlib.Path(out).read_text())
     assert set(profile["budget_ms"]) == {"32x5", "64x10", "256x20"}  # + the preset's own
