@@ -141,7 +141,7 @@ def test_a_selector_that_breaks_the_protocol_is_refused_in_one_line():
     with pytest.raises(ConfigError) as err:
         make_selector(f"{P}:NoSelect")
     text = str(err.value)
-    assert "built a NoSelect without select" in text and "\n" not in text
+    assert "NoSelect has no select method" in text and "\n" not in text
 
 
 def test_a_selector_choosing_a_missing_model_fails_compare_in_one_line(tmp_path, capsys):
