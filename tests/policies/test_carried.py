@@ -192,7 +192,7 @@ def test_a_refused_load_leaves_the_selector_as_it_was(tmp_path):
         ("carried:inner=oracle", "inner must be one of random, egreedy"),
         ("carried:inner=carried", "inner must be one of"),
         ("carried:inner=0", "inner must be one of"),
-        ("carried:learn=2", r"learn must be an integer in \[0, 1\]"),
+        ("carried:learn=2", "learn must be an int >= 0 and <= 1"),
         ("carried:state=3", "state must be a file path"),
         ("carried:name=1", "name must be a string"),
     ],

@@ -193,7 +193,7 @@ def test_bad_fits_are_refused():
         fit_supervised(logs + [(fake_log(0, [0] * 5, "stuck", 0)[0], {"selector": "x"})])
     with pytest.raises(ConfigError, match="no logs"):
         fit_supervised([])
-    with pytest.raises(ConfigError, match="horizon_s must be a number in \\(0, inf\\)"):
+    with pytest.raises(ConfigError, match="horizon_s must be a finite number > 0"):
         fit_supervised(logs, horizon_s=0)
 
 
@@ -241,5 +241,5 @@ def test_bad_files_and_observations_are_refused_in_one_line(path, tmp_path):
         sel.predict({**observation(2), "active_model": np.eye(4)[0]})
     with pytest.raises(ConfigError, match="supervised needs path=FILE.npz"):
         make_selector("supervised")
-    with pytest.raises(ConfigError, match=r"threshold must be a number in \[0, 1\]"):
+    with pytest.raises(ConfigError, match="threshold must be a finite number >= 0 and <= 1"):
         make_selector(f"supervised:path={path},threshold=2")
