@@ -85,6 +85,7 @@ def test_ray_and_local_give_the_same_logs_tables_and_statistics(local_run, ray_r
         for seed in range(SEEDS):
             a, ma = read_log(batch.log_path(lo, sel, seed))
             b, mb = read_log(batch.log_path(ro, sel, seed))
+            assert ma.pop("wall_s") > 0 and mb.pop("wall_s") > 0  # measured, so it differs
             assert json.dumps(ma) == json.dumps(mb)
             assert a.keys() == b.keys()
             for key in a:
@@ -167,7 +168,7 @@ def test_train_seeds_on_ray_equals_the_local_runs(cluster, tmp_path):
         for key in ("timesteps", "validation_return"):
             assert here["seeds"][s][key] == there["seeds"][s][key]
     assert here["selected_seed"] == there["selected_seed"]
-    assert sorted(os.listdir(tmp_path / "ray")) == [
+    assert sorted(f for f in os.listdir(tmp_path / "ray") if f != ".ado-gym.lock") == [
         "model.zip",
         "seed_000",
         "seed_001",
