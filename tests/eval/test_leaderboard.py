@@ -127,3 +127,9 @@ def test_tiny_board_end_to_end(tmp_path):
     again = leaderboard(tiny, selectors=picks, out=out, workers=1, progress=False)
     assert {p: os.stat(p).st_mtime_ns for p in stamps} == stamps
     assert again["rows"] == doc["rows"]
+
+
+def test_a_bad_spec_fails_before_any_episode(tmp_path):
+    with pytest.raises(AdoGymError, match="unknown selector"):
+        leaderboard("smoke", selectors=["no-such-selector"], out=str(tmp_path / "b"))
+    assert not (tmp_path / "b" / "train").exists()

@@ -31,6 +31,8 @@ from ado_gym.policies.base import make_selector
 
 #: The Minari id of the recorded training episodes' dataset (under ``train/dataset``).
 DATASET_ID = "ado-gym/leaderboard/train-v0"
+#: The offline rows' labels (``train_offline``'s algorithms), for checks before training.
+OFFLINE = {"ppo": "", "dqn": ""}
 #: The reference row: proactive ADO with the prior fitted on the protocol's training
 #: episodes (probabilities of improvement are against it).
 REFERENCE = "ado-proactive"
@@ -143,7 +145,7 @@ def train_offline(p: Protocol, out: str) -> dict[str, str]:
     if not os.path.exists(dataset):
         write_dataset([os.path.join(out, "train", "logs")], root, DATASET_ID)
     paths = {}
-    for algo in ("ppo", "dqn"):
+    for algo in OFFLINE:
         folder = os.path.join(out, "train", algo)
         paths[algo] = os.path.abspath(os.path.join(folder, "model.zip"))
         if not os.path.exists(paths[algo]):
@@ -279,6 +281,11 @@ def leaderboard(
     check_backend(backend, address)
     if selectors is not None and not list(selectors):
         raise ConfigError("--selectors needs at least one selector (or leave it out)")
+    # a bad spec fails here, before the training phase's episodes
+    labels = {r.label for r in board_rows(p, "", "", dict.fromkeys(p.carried, ""), OFFLINE)}
+    for s in selectors or ():
+        if s not in labels:
+            make_selector(s)
     run = {"workers": workers, "backend": backend, "address": address, "progress": progress}
     recorded = record_training(p, out, **run)
     prior = fit_board_prior(out)
