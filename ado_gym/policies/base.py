@@ -124,6 +124,8 @@ SELECTORS: dict[str, SelectorEntry] = {
     "supervised": SelectorEntry(
         "ado_gym.policies.supervised:SupervisedSelector", positional="path"
     ),
+    # the shipped learned selector: the leaderboard's supervised selector (policies.learned)
+    "learned": SelectorEntry("ado_gym.policies.learned:LearnedSelector"),
     "ppo": _sb3("ppo"),
     "dqn": _sb3("dqn"),
 }

@@ -11,6 +11,8 @@ a learned file that is there is kept):
   online training episodes, and what those episodes cost;
 - ``tune/logs/...`` and ``tune/choices.json``: the candidates on the validation courses
   and the chosen hyperparameters;
+- ``learned/learned.npz`` and ``.json``: the supervised selector with its tuned threshold
+  and card, the files the package ships as ``learned`` (``eval.leaderboard.ship``);
 - ``test/logs/<row>/seed_<course>.npz``: one episode per row and test course;
 - ``leaderboard.md/csv/json`` and ``leaderboard.png`` (``eval.leaderboard.table``).
 """
@@ -26,6 +28,7 @@ from ado_gym.errors import ConfigError
 from ado_gym.eval.batch import read_logs
 from ado_gym.eval.leaderboard.jobs import cost, phase_jobs, row_labels, run_phase
 from ado_gym.eval.leaderboard.protocol import RECORDED, Protocol, Row, get_protocol
+from ado_gym.eval.leaderboard.ship import export_learned
 from ado_gym.io import atomic_write_bytes, atomic_write_text, holds_out_lock
 from ado_gym.policies.base import make_selector
 
@@ -294,6 +297,8 @@ def leaderboard(
     carried = train_carried(p, out, prior, workers, backend, address)
     offline = train_offline(p, out)
     supervised, threshold, tuning = tune_supervised(p, out, supervised_path, prior, **run)
+    with open(os.path.join(out, "tune", "choices.json")) as fh:
+        export_learned(p, out, supervised_path, threshold, json.load(fh)["supervised"])
     if curves:
         from ado_gym.eval.leaderboard.curves import learning_curves
 
