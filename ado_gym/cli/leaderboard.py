@@ -41,6 +41,12 @@ def leaderboard_options(p):
         help="also the learning curves of ADO's prior and the supervised selector on the "
         "validation courses (OUT/curves/)",
     )
+    p.add_argument(
+        "--report",
+        action="store_true",
+        help="run nothing: write the table of the test courses every row has driven so "
+        "far to OUT/partial/ (it may read a board that is still running)",
+    )
     backend_options(p)
 
 
@@ -48,6 +54,15 @@ def leaderboard(args) -> int:
     from ado_gym.eval.leaderboard import leaderboard
     from ado_gym.eval.leaderboard.table import format_board
 
+    if args.report:
+        from ado_gym.eval.leaderboard.report import report
+
+        doc = report(args.protocol, args.selectors, args.out)
+        n, planned = len(doc["courses"]["test"]), doc["planned_test_courses"]
+        print(f"Selector leaderboard so far ({doc['protocol']}, {n} of {planned} test courses)\n")
+        print(format_board(doc))
+        print(f"\nwritten to {os.path.join(args.out, 'partial', 'leaderboard.md')}")
+        return 0
     doc = leaderboard(
         args.protocol,
         args.selectors,

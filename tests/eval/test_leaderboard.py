@@ -9,6 +9,7 @@ import pytest
 
 from ado_gym.errors import AdoGymError, ConfigError
 from ado_gym.eval.leaderboard import PROTOCOLS, TEST_COURSES, Protocol, Row, leaderboard
+from ado_gym.eval.leaderboard.report import report
 from ado_gym.eval.leaderboard.run import REFERENCE, best, board_rows, select_rows
 from ado_gym.eval.leaderboard.table import wilson
 from ado_gym.terrain.hazard_courses import TEST_SEEDS, TRAIN_SEEDS, VALIDATION_SEEDS
@@ -127,6 +128,20 @@ def test_tiny_board_end_to_end(tmp_path):
     again = leaderboard(tiny, selectors=picks, out=out, workers=1, progress=False)
     assert {p: os.stat(p).st_mtime_ns for p in stamps} == stamps
     assert again["rows"] == doc["rows"]
+    # the shipped-selector export: the supervised weights and a card with the tuned threshold
+    with open(os.path.join(out, "learned", "learned.json")) as fh:
+        assert json.load(fh)["threshold"] == 0.3
+    # --report reads the same logs (its one course is finished) and runs nothing
+    part = report(tiny, picks, out)
+    assert part["planned_test_courses"] == 1 and part["rows"] == doc["rows"]
+    with open(os.path.join(out, "partial", "leaderboard.md")) as fh:
+        assert fh.read().startswith("PARTIAL (1 of 1 test courses)")
+    assert {p: os.stat(p).st_mtime_ns for p in stamps} == stamps
+    os.remove(os.path.join(out, "test", "logs", "ppo", f"seed_{TEST_SEEDS[0]:03d}.npz"))
+    with pytest.raises(ConfigError, match="no test course .* has every row's episode"):
+        report(tiny, picks, out)
+    with pytest.raises(ConfigError, match="has not finished its training phase"):
+        report(tiny, picks, str(tmp_path / "empty"))
 
 
 def test_a_bad_spec_fails_before_any_episode(tmp_path):

@@ -168,16 +168,26 @@ def to_csv(doc: dict) -> str:
     return buf.getvalue()
 
 
-def write_board(protocol, rows, metas: dict, budgets: dict, out: str, reference: str) -> dict:
-    """``board_doc`` written to OUT as markdown, CSV, JSON and the figure; returns it."""
+def write_board(
+    protocol, rows, metas: dict, budgets: dict, out: str, reference: str, planned=None
+) -> dict:
+    """``board_doc`` written to OUT as markdown, CSV, JSON and the figure; returns it.
+
+    ``planned``: the protocol's number of test courses when ``protocol.test`` holds only
+    those finished so far (``eval.leaderboard.report``); the title says it is partial.
+    """
     doc = board_doc(protocol, rows, metas, budgets, reference)
     os.makedirs(out, exist_ok=True)
     n = len(protocol.test)
+    courses = f"{n} test courses" if planned is None else f"{n} of {planned} test courses"
     title = (
-        f"Selector leaderboard, protocol {protocol.name!r}: {protocol.env_id}, {n} test "
-        f"courses (seeds {protocol.test[0]}-{protocol.test[-1]}), one episode each; "
+        f"Selector leaderboard, protocol {protocol.name!r}: {protocol.env_id}, {courses} "
+        f"(seeds {protocol.test[0]}-{protocol.test[-1]}), one episode each; "
         f"probability of improvement against {doc['reference']}"
     )
+    if planned is not None:
+        doc["planned_test_courses"] = int(planned)
+        title = f"PARTIAL ({n} of {planned} test courses). {title}"
     atomic_write_text(os.path.join(out, "leaderboard.md"), f"{title}\n\n{format_board(doc)}\n")
     atomic_write_text(os.path.join(out, "leaderboard.csv"), to_csv(doc))
     atomic_write_text(

@@ -1,0 +1,92 @@
+"""``ado-gym leaderboard --report``: the table so far, from the logs a board has written.
+
+A standard board runs for hours; its test phase is course-major (``jobs.phase_jobs``), so
+an unfinished run has every row's episode on its first courses. ``report`` reads the
+finished training phase and the test courses that every row has driven, runs nothing,
+takes no lock (it may read a board that is still running) and writes the table under
+``OUT/partial/``, its title saying how many of the protocol's test courses it covers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+
+from ado_gym.errors import ConfigError
+from ado_gym.eval.batch import read_logs
+from ado_gym.eval.leaderboard.jobs import cost, phase_jobs, row_labels
+from ado_gym.eval.leaderboard.protocol import RECORDED, Protocol, Row, get_protocol
+
+
+def _need(path: str, out: str) -> str:
+    if not os.path.isfile(path):
+        raise ConfigError(
+            f"--report: {out} has not finished its training phase ({path} is missing); "
+            "run `ado-gym leaderboard` without --report on it first"
+        )
+    return os.path.abspath(path)
+
+
+def _metas(paths) -> list[dict]:
+    return [meta for _, meta in read_logs(paths)]
+
+
+def report(
+    protocol: str | Protocol = "standard", selectors=None, out: str = "runs/leaderboard"
+) -> dict:
+    """Write ``OUT/partial/leaderboard.*`` from the test courses every row has driven;
+    returns the table's JSON doc.
+
+    Args:
+        selectors: the rows the board runs (``leaderboard``'s argument of the same name).
+
+    Raises:
+        ConfigError: the training phase has not finished, or no test course has every
+            row's episode yet.
+    """
+    from ado_gym.eval.leaderboard.run import (
+        OFFLINE,
+        REFERENCE,
+        board_rows,
+        select_rows,
+        training_budgets,
+    )
+    from ado_gym.eval.leaderboard.table import write_board
+
+    p = protocol if isinstance(protocol, Protocol) else get_protocol(protocol)
+    train = os.path.join(out, "train")
+    recorded_rows = [Row(s, s) for s in RECORDED]
+    recorded = phase_jobs(p, train, "train", p.train, recorded_rows)
+    for job in recorded:
+        _need(job.path, out)
+    prior = _need(os.path.join(train, "prior.npz"), out)
+    carried = {b: _need(os.path.join(train, "carried", f"{b}.npz"), out) for b in p.carried}
+    offline = {a: _need(os.path.join(train, a, "model.zip"), out) for a in OFFLINE}
+    with open(_need(os.path.join(out, "tune", "choices.json"), out)) as fh:
+        supervised = json.load(fh)["supervised"]["chosen"]
+    tuning = _metas(
+        os.path.join(root, name)
+        for root, _, names in os.walk(os.path.join(out, "tune", "logs"))
+        for name in sorted(names)
+        if name.endswith(".npz")
+    )
+    env = {"competence_prior": prior, "eta": p.eta}
+    rows = select_rows(board_rows(p, prior, supervised, carried, offline), selectors, env)
+    jobs = phase_jobs(p, os.path.join(out, "test"), "test", p.test, rows)
+    done = tuple(c for c in p.test if all(os.path.isfile(j.path) for j in jobs if j.seed == c))
+    if not done:
+        raise ConfigError(
+            f"--report: no test course of {out} has every row's episode yet; "
+            "wait for the test phase, or read the logs under OUT/test/logs"
+        )
+    part = dataclasses.replace(p, test=done)
+    label_of = row_labels(jobs, rows)
+    metas: dict[str, list[dict]] = {r.label: [] for r in rows}
+    for job in jobs:
+        if job.seed in done:
+            metas[label_of[job.path]] += _metas([job.path])
+    budgets = training_budgets(rows, out, _metas(j.path for j in recorded), cost(tuning))
+    return write_board(
+        part, rows, metas, budgets, os.path.join(out, "partial"), REFERENCE, planned=len(p.test)
+    )
