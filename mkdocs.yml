@@ -15,6 +15,7 @@ nav:
   - The planner: planner.md
   - ADO: ado.md
   - The environment: env.md
+  - Commands: commands.md
   - Selectors: selectors.md
   - Models and selectors of your own: plugins.md
   - Your own selector on the benchmark: own-selector.md

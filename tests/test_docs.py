@@ -233,3 +233,15 @@ def test_the_cheap_python_blocks_run(page, tmp_path, monkeypatch):
     for name, code in _python_blocks():
         if name == page:
             exec(compile(code, page, "exec"), {})
+
+
+def test_every_command_has_a_row_on_the_commands_page_and_a_name_in_the_readme():
+    from ado_gym.cli import COMMANDS
+
+    page = (ROOT / "docs" / "commands.md").read_text()
+    listed = set(re.findall(r"^\| `ado-gym ([a-z-]+)", page, flags=re.M))
+    assert listed == set(COMMANDS), set(COMMANDS) ^ listed
+    readme = (ROOT / "README.md").read_text()
+    section = readme.split("## Commands\n", 1)[1].split("\n## ", 1)[0]
+    named = set(re.findall(r"`([a-z-]+)`", section))
+    assert set(COMMANDS) <= named, set(COMMANDS) - named
