@@ -1667,16 +1667,12 @@ def issue_cases(fixtures: str) -> list[Case]:
         return make_selector(f"ado-proactive:from={path}")
 
     add(g, f"sweep.json nested {DEEP} deep (ado-proactive:from=)", deep_sweep)
-    #: read by the replay env's loader, which must read it through ``artifacts.read_json``
-    #: and check the block's numbers with ``config.check_number``
-    replay_fix = "envs/replay_data.py: read_metadata and _prepare"
     add(
         g,
         f"Minari metadata.json nested {DEEP} deep (ope --dataset)",
         lambda f: _cli(
             ["ope", _logs(f), "--dataset", _copy_dataset(f, deep=True), "--out", f"{f}/o"]
         ),
-        pending=replay_fix,
     )
     for value in (float("inf"), 10**9):
         add(
@@ -1692,7 +1688,6 @@ def issue_cases(fixtures: str) -> list[Case]:
                     f"{f}/o",
                 ]
             ),
-            pending=replay_fix if value == float("inf") else "",  # int(inf): OverflowError
         )
 
     def report_deep_sweep(f):

@@ -32,17 +32,19 @@ and the command that rebuilds it.
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import threading
 
 import numpy as np
 
-from ado_gym.config import from_dict
-from ado_gym.envs.config import RewardConfig, speed_limit
+from ado_gym.artifacts import json_type, read_json
+from ado_gym.config import check_number, from_dict
+from ado_gym.dynamics.library import MAX_MODELS
+from ado_gym.envs.config import MAX_CYCLES, RewardConfig, speed_limit
 from ado_gym.envs.observation import UNSCORED
-from ado_gym.errors import ArtifactError
-from ado_gym.orchestration.competence import CompetenceMap, fold_cost, fold_error
+from ado_gym.errors import ArtifactError, ConfigError
+from ado_gym.orchestration.competence import MAX_CLUSTERS, CompetenceMap, fold_cost, fold_error
+from ado_gym.orchestration.latency import MAX_MS
 from ado_gym.orchestration.schedule import inactive_due
 
 #: Version of the ``ado_gym`` metadata block and of ``INFO_FIELDS``.
@@ -103,7 +105,8 @@ def resolve_dataset(spec: str | os.PathLike | None) -> str:
         roots = [os.environ.get("MINARI_DATASETS_PATH"), SHIPPED_ROOT]
         candidates += [os.path.join(r, spec, "data") for r in roots if r]
     for path in candidates:
-        if os.path.isfile(os.path.join(path, "metadata.json")):
+        # exists, not isfile: a FIFO or a folder there is refused by name when it is read
+        if os.path.exists(os.path.join(path, "metadata.json")):
             return path
     if os.path.isfile(spec):
         raise ArtifactError(
@@ -118,18 +121,13 @@ def resolve_dataset(spec: str | os.PathLike | None) -> str:
 def read_metadata(path: str) -> dict:
     """The Minari metadata of the dataset in data folder ``path``, with its ado-gym block.
 
+    Read through ``artifacts.read_json``: a regular file of bounded size and nesting.
+
     Raises:
         ArtifactError: unreadable JSON, no ado-gym block, or a newer format.
     """
     meta_path = os.path.join(path, "metadata.json")
-    try:
-        with open(meta_path, encoding="utf-8") as fh:
-            meta = json.load(fh)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ArtifactError(
-            f"dataset metadata {meta_path} is corrupt or unreadable "
-            f"({type(exc).__name__}); {HOW_TO_REBUILD}"
-        ) from exc
+    meta = read_json(meta_path, "dataset metadata", HOW_TO_REBUILD)
     block = meta.get(METADATA_KEY) if isinstance(meta, dict) else None
     if not isinstance(block, dict):
         raise ArtifactError(
@@ -143,6 +141,86 @@ def read_metadata(path: str) -> dict:
             f"{DATASET_FORMAT}; {rebuild_hint(block)}"
         )
     return meta
+
+
+@dataclasses.dataclass(frozen=True)
+class RecordingSettings:
+    """The recording env's settings, from a dataset's ado-gym block (``read_settings``).
+
+    Attributes:
+        model_names: the n models, in action order. n_clusters: K terrain clusters.
+        decision_every: D control cycles per step. inactive_every: control cycles between
+            replays of an inactive model. control_period_s: one control cycle, s.
+        eta: the competence learning rate. speed_limit_gain: c of ``envs.config.speed_limit``.
+        model_latency_ms, charged_replay_ms: (n,) float64, each model's planning latency and
+            charged replay time per cycle, ms. reward: the recording env's reward weights.
+    """
+
+    model_names: tuple
+    n_clusters: int
+    decision_every: int
+    inactive_every: int
+    control_period_s: float
+    eta: float
+    speed_limit_gain: float
+    model_latency_ms: np.ndarray
+    charged_replay_ms: np.ndarray
+    reward: RewardConfig
+
+
+def read_settings(path: str, block: dict) -> RecordingSettings:
+    """The recording env's settings in the ado-gym ``block`` of the dataset at ``path``,
+    each checked with ``config.check_number`` before anything is sized by it.
+
+    Raises:
+        ArtifactError: a missing key, a value of the wrong JSON type, or a number out of
+            range (one line naming the key, the file and the command that rebuilds it).
+    """
+    fix = rebuild_hint(block)
+    what = f"dataset {path}:"
+    in_file = {"error": ArtifactError, "where": f"{what} {METADATA_KEY} ", "fix": fix}
+    names = json_type(
+        block.get("model_names"), f"{METADATA_KEY} model_names", list, path, "dataset", fix
+    )
+    if not 1 <= len(names) <= MAX_MODELS or not all(isinstance(m, str) for m in names):
+        raise ArtifactError(
+            f"{what} {METADATA_KEY} model_names must be 1 to {MAX_MODELS} names; {fix}"
+        )
+    n = len(names)
+
+    def per_model(key: str) -> np.ndarray:
+        values = json_type(block.get(key), f"{METADATA_KEY} {key}", list, path, "dataset", fix)
+        if len(values) != n:
+            raise ArtifactError(
+                f"{what} {METADATA_KEY} {key} has {len(values)} values for {n} models; {fix}"
+            )
+        return np.array(
+            [check_number(f"{key}[{i}]", v, 0.0, MAX_MS, **in_file) for i, v in enumerate(values)]
+        )
+
+    try:
+        reward = from_dict(RewardConfig, block.get("reward"))
+    except ConfigError as exc:
+        raise ArtifactError(f"{what} {METADATA_KEY} reward: {exc}; {fix}") from None
+    cycles = {"low": 1, "high": MAX_CYCLES, "integer": True, **in_file}
+    return RecordingSettings(
+        model_names=tuple(names),
+        n_clusters=check_number(
+            "n_clusters", block.get("n_clusters"), 1, MAX_CLUSTERS, integer=True, **in_file
+        ),
+        decision_every=check_number("decision_every", block.get("decision_every"), **cycles),
+        inactive_every=check_number("inactive_every", block.get("inactive_every"), **cycles),
+        control_period_s=check_number(
+            "control_period_s", block.get("control_period_s"), 0.0, low_open=True, **in_file
+        ),
+        eta=check_number("eta", block.get("eta"), 0.0, 1.0, low_open=True, **in_file),
+        speed_limit_gain=check_number(
+            "speed_limit_gain", block.get("speed_limit_gain"), 0.0, **in_file
+        ),
+        model_latency_ms=per_model("model_latency_ms"),
+        charged_replay_ms=per_model("charged_replay_ms"),
+        reward=reward,
+    )
 
 
 def rebuild_hint(block: dict) -> str:
@@ -321,26 +399,13 @@ def _field(ep: dict, group: str, key: str, shape: tuple, where: str, fix: str, k
 def _prepare(path: str, meta: dict) -> ReplayData:
     block = meta[METADATA_KEY]
     fix = rebuild_hint(block)
-    try:
-        names = tuple(str(m) for m in block["model_names"])
-        n, k, D = len(names), int(block["n_clusters"]), int(block["decision_every"])
-        latency_ms = np.asarray(block["model_latency_ms"], np.float64)
-        replay_ms = np.asarray(block["charged_replay_ms"], np.float64)
-        every = int(block["inactive_every"])
-        period = float(block["control_period_s"])
-        eta = float(block["eta"])
-        gain = float(block["speed_limit_gain"])
-        reward = from_dict(RewardConfig, block["reward"])
-        min_weight = CompetenceMap(names, k, eta).min_weight
-        ok = latency_ms.shape == replay_ms.shape == (n,) and n >= 1 and k >= 1 and D >= 1
-        ok = ok and every >= 1 and period > 0 and np.isfinite(latency_ms).all()
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ArtifactError(
-            f"dataset {path}: its {METADATA_KEY} metadata is incomplete or invalid "
-            f"({type(exc).__name__}: {exc}); {fix}"
-        ) from None
-    if not ok:
-        raise ArtifactError(f"dataset {path}: its {METADATA_KEY} metadata is inconsistent; {fix}")
+    settings = read_settings(path, block)
+    names = settings.model_names
+    n, k, D = len(names), settings.n_clusters, settings.decision_every
+    latency_ms, replay_ms = settings.model_latency_ms, settings.charged_replay_ms
+    every, period = settings.inactive_every, settings.control_period_s
+    eta, gain, reward = settings.eta, settings.speed_limit_gain, settings.reward
+    min_weight = CompetenceMap(names, k, eta).min_weight
     episodes, episode_meta = _read_episodes(path, meta)
 
     parts: dict[str, list] = {key: [] for key in _STEP_PARTS + _OBS_PARTS}

@@ -174,6 +174,53 @@ def test_corrupt_datasets_raise_one_clear_line(tmp_path, damage):
     assert "rebuild" in message or "ado-gym dataset" in message
 
 
+#: A dataset's ado-gym block damaged key by key: (key, value, words of the message).
+BAD_BLOCKS = [
+    ("n_clusters", float("inf"), "n_clusters must be an int >= 1 and <= 1024, got inf"),
+    ("n_clusters", 10**9, "n_clusters must be an int >= 1 and <= 1024, got 1000000000"),
+    ("n_clusters", "5", "n_clusters must be an int"),
+    ("decision_every", 0, "decision_every must be an int >= 1"),
+    ("control_period_s", float("nan"), "control_period_s must be a finite number > 0"),
+    ("eta", 2.0, "eta must be a finite number > 0 and <= 1"),
+    ("model_names", {"M1": 1}, "model_names must be a list"),
+    ("model_names", [], "model_names must be 1 to 127 names"),
+    ("model_latency_ms", [1.0], "model_latency_ms has 1 values for 3 models"),
+    ("charged_replay_ms", [0.5, 1e300, 1.0], "charged_replay_ms[1] must be a finite number"),
+    ("reward", {"speed": 1.0}, "reward: unknown RewardConfig key"),
+]
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "words"), BAD_BLOCKS, ids=[f"{k}={v!r}" for k, v, _ in BAD_BLOCKS]
+)
+def test_a_bad_number_or_type_in_the_ado_gym_block_is_one_clear_line(tmp_path, key, value, words):
+    path = _copy_shipped(tmp_path)
+    meta_path = os.path.join(path, "data", "metadata.json")
+    with open(meta_path) as fh:
+        meta = json.load(fh)
+    meta["ado_gym"][key] = value
+    with open(meta_path, "w") as fh:
+        json.dump(meta, fh)  # allow_nan: Infinity and NaN are what a crafted file holds
+    with pytest.raises(ArtifactError) as exc:
+        gym.make(REPLAY, dataset=path)
+    message = str(exc.value)
+    assert "\n" not in message and path in message and "rebuild it with" in message
+    assert words in message
+
+
+def test_metadata_nested_deep_or_not_a_regular_file_is_refused_unparsed(tmp_path):
+    path = _copy_shipped(tmp_path)
+    meta_path = os.path.join(path, "data", "metadata.json")
+    with open(meta_path, "w") as fh:
+        fh.write("[" * 100_000 + "]" * 100_000)  # the stdlib parser's recursion limit
+    with pytest.raises(ArtifactError, match="nested deeper than 32 levels"):
+        gym.make(REPLAY, dataset=path)
+    os.remove(meta_path)
+    os.mkfifo(meta_path)  # opening it for reading would block until a writer comes
+    with pytest.raises(ArtifactError, match="is a FIFO, not a regular file"):
+        gym.make(REPLAY, dataset=path)
+
+
 def test_bad_dataset_paths(tmp_path):
     with pytest.raises(ArtifactError, match="not found"):
         gym.make(REPLAY, dataset=str(tmp_path / "nope"))

@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 
 import gymnasium as gym
 import minari
@@ -104,6 +105,25 @@ def test_dataset_refuses_bad_input(recorded, tmp_path):
     with pytest.raises(ValueError, match="format 2"):
         write_dataset([str(bad)], str(tmp_path / "o"), "ado-gym/test/bad-v0")
     assert not os.path.exists(tmp_path / "o" / "ado-gym")
+
+
+@pytest.mark.parametrize("n_clusters", [float("inf"), 10**9])
+def test_ope_on_a_dataset_with_absurd_n_clusters_exits_2_in_one_line(
+    recorded, tmp_path, capsys, n_clusters
+):
+    out, root = recorded
+    dataset = os.path.join(root, DATASET_ID)
+    bad = tmp_path / "bad"
+    shutil.copytree(dataset, bad)
+    meta_path = bad / "data" / "metadata.json"
+    meta = json.loads(meta_path.read_text())
+    meta["ado_gym"]["n_clusters"] = n_clusters
+    meta_path.write_text(json.dumps(meta))
+    argv = ["ope", os.path.join(out, "logs"), "--dataset", str(bad), "--out", str(tmp_path / "o")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "n_clusters must be an int >= 1 and <= 1024" in err
+    assert not os.path.exists(tmp_path / "o" / "ope.json")
 
 
 def test_ope_table_ranks_and_spearman(recorded, capsys):
