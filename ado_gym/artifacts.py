@@ -208,6 +208,7 @@ def json_type(value: Any, name: str, kind: type | tuple, path: str, what: str, r
         bool: "true or false",
         int: "an int",
         float: "a number",
+        type(None): "null",
     }
     if not isinstance(value, kinds) or (bool not in kinds and isinstance(value, bool)):
         want = " or ".join(names.get(k, k.__name__) for k in kinds)

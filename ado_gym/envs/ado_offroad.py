@@ -28,8 +28,7 @@ from ado_gym.perception.pipeline import make_perception, perception_clusters
 from ado_gym.planning.closed_loop import ClosedLoop
 from ado_gym.planning.mppi import PRESETS
 from ado_gym.sim.world import World
-from ado_gym.terrain.courses import make_course
-from ado_gym.terrain.hazard_courses import SPLITS
+from ado_gym.terrain.courses import course_spec, make_course
 from ado_gym.terrain.render import TopDownView
 
 #: Outcomes that end an episode as ``terminated`` (the MDP's end) and as ``truncated``.
@@ -259,14 +258,10 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
 
     def _course(self):
         name = self.config.course
-        seed = None
-        if name == "procedural":
-            seed = int(self.np_random.integers(2**31))
-        elif name == "hazards":  # a course of the frozen split (train / validation / test)
-            split = SPLITS[self.config.course_split]
-            seed = int(split[int(self.np_random.integers(len(split)))])
-            if self.config.course_seed is not None:  # named: the draw above still happens,
-                seed = self.config.course_seed  # so the rest of the episode's draws agree
+        # the registry says how the course is drawn (nothing is drawn for a fixed one)
+        seed = course_spec(name).draw_seed(self.np_random, self.config.course_split)
+        if self.config.course_seed is not None:  # named: the draw above still happens,
+            seed = self.config.course_seed  # so the rest of the episode's draws agree
         if (
             self._loop is not None
             and self._loop.course.name == name

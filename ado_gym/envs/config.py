@@ -182,12 +182,12 @@ class EnvConfig:
         from ado_gym.orchestration.competence import prior_path
         from ado_gym.orchestration.latency import check_latency_spec
         from ado_gym.planning.config import PRESETS, check_budgets
-        from ado_gym.terrain.courses import COURSE_NAMES
+        from ado_gym.terrain.courses import course_spec
 
-        if not isinstance(self.course, str) or self.course not in COURSE_NAMES:
-            raise ConfigError(
-                f"course: unknown course {self.course!r}; valid courses: {', '.join(COURSE_NAMES)}"
-            )
+        try:
+            course_spec(self.course)
+        except ConfigError as exc:
+            raise ConfigError(f"course: {exc}") from None
         if not isinstance(self.planner, str) or self.planner not in PRESETS:
             raise ConfigError(
                 f"planner: unknown preset {self.planner!r}; valid: {', '.join(PRESETS)}"
@@ -212,10 +212,10 @@ class EnvConfig:
 
             check_number("course_seed", self.course_seed, 0, integer=True)
             split = SPLITS[self.course_split]
-            if self.course != "hazards":
+            if course_spec(self.course).draw != "split":
                 raise ConfigError(
-                    f"course_seed names a hazards course; course {self.course!r} has no "
-                    "seeds to choose from (use course='hazards' or drop course_seed)"
+                    f"course_seed names a course of a frozen split; course {self.course!r} has "
+                    "no seeds to choose from (use course='hazards' or drop course_seed)"
                 )
             if self.course_seed not in split:
                 raise ConfigError(

@@ -31,7 +31,7 @@ from ado_gym.eval.compare import check_run, check_selectors
 from ado_gym.eval.drive import classes_along_path
 from ado_gym.eval.metrics import format_cell, mean_ci
 from ado_gym.io import atomic_write_text, holds_out_lock
-from ado_gym.terrain.courses import DRAWN_PER_RESET, make_course
+from ado_gym.terrain.courses import course_spec, make_course
 
 #: Metres of approach before the hard terrain that count: a proactive switch happens there.
 LEAD_M = 1.0
@@ -108,7 +108,7 @@ def adapt(
     check_run(env_id, episodes)
     check_backend(backend, address)
     course = {**ado_gym.ENV_SPECS[env_id], **(env_kwargs or {})}.get("course")
-    if course in DRAWN_PER_RESET:
+    if course_spec(course).drawn_per_reset:
         raise ValueError(
             "adapt needs a named course (each procedural episode drives its own "
             "course, so there is no common hard stretch); use ADOOffroad-v0 or "

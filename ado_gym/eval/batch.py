@@ -161,6 +161,7 @@ def run_job(job: Job) -> tuple[dict, bytes]:
         "seed": job.seed,
         "options": options or {},
         "course": base.course.name,
+        "course_seed": base.course.seed,  # None on a fixed course
         "metrics": record.metrics,
         "wall_s": wall_s,  # the episode's wall time in its worker (what training budgets add)
     }

@@ -49,6 +49,7 @@ from ado_gym.envs.config import EnvConfig
 from ado_gym.envs.observation import UNSCORED
 from ado_gym.errors import ConfigError
 from ado_gym.io import check_install_target
+from ado_gym.terrain.courses import course_spec
 
 #: What branches run on unless told otherwise: training-split hazard courses with the
 #: fast planner and privileged perception, a decision every 10 cycles (0.2 s), zero-shot
@@ -120,7 +121,7 @@ def make_env(env_id: str = BRANCH_ENV_ID, env_kwargs: dict | None = None):
     problem = None
     if cfg.budgets is not None:
         problem = "branches drive one model each; a joint-action env (budgets) is not supported"
-    elif cfg.course == "hazards" and cfg.course_split == "test":
+    elif course_spec(cfg.course).draw == "split" and cfg.course_split == "test":
         problem = "branches are training data; the test split is for reporting only"
     elif cfg.save_competence:
         problem = "save_competence would be written by every branch that ends the episode"

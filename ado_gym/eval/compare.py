@@ -2,10 +2,10 @@
 
 Writes into OUT: ``logs/`` (one log per episode, reused by reruns),
 ``compare.md`` / ``compare.csv`` / ``compare.json`` (the table of means), ``bars.png``,
-``scatter.png`` and ``trajectories.jpg`` (first seed of each selector; JPEG because
-textured terrain makes a PNG of many tiles several MB), and the rliable statistics of
-``eval.stats``: ``stats.md`` / ``stats.json`` (IQM and probability of improvement with
-bootstrap intervals) and ``performance_profile.png``.
+``scatter.png`` and ``trajectories.jpg`` (first seed of each selector, on the course it
+drove; JPEG because textured terrain makes a PNG of many tiles several MB), and the
+rliable statistics of ``eval.stats``: ``stats.md`` / ``stats.json`` (IQM and probability
+of improvement with bootstrap intervals) and ``performance_profile.png``.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import csv
 import io
 import json
 import os
+import sys
 
 import numpy as np
 
@@ -27,7 +28,7 @@ from ado_gym.eval.metrics import COLUMNS, format_table, summarize
 from ado_gym.eval.stats import write_stats
 from ado_gym.io import atomic_write_text, holds_out_lock
 from ado_gym.policies.base import make_selector
-from ado_gym.terrain.courses import make_course
+from ado_gym.terrain.courses import course_spec, make_course
 
 #: The quick start's set: Table I's rows, the paper's baselines and proactive ADO (reactive
 #: ADO has its own comparison, docs/results.md).
@@ -166,18 +167,44 @@ def write_outputs(rows: list[dict], logs: list, out: str, env_id: str) -> None:
 
 
 def _trajectories(rows, logs, path: str) -> None:
-    """First seed of each selector on the course (named courses only)."""
+    """The first seed of each selector, each on the course it drove: the log's ``course``
+    and, for a course drawn per reset, its ``course_seed``. A log that cannot name its
+    course (a drawn course's log without ``course_seed``, or an unknown course) is left
+    out of the picture with a note on stderr saying why."""
 
     first: dict[str, tuple] = {}
     for arrays, meta in sorted(logs, key=lambda lg: lg[1]["seed"]):
         first.setdefault(meta["selector"], (arrays, meta))
     picked = [first[r["selector"]] for r in rows if r["selector"] in first]
-    if not picked or picked[0][1]["course"] == "procedural":
-        return  # a procedural course is drawn from the env's rng; not rebuilt here
-
-    course = make_course(picked[0][1]["course"])
-    paths = []
+    courses: dict[tuple, object] = {}  # (name, seed) -> Course: selectors share a seed's
+    paths, left_out = [], []
     for arrays, meta in picked:
-        xy = arrays["states"][:, :2]
-        paths.append((plots.short_label(meta["selector"]), xy, arrays["cycle_model"][:-1]))
-    plots.trajectories(course, paths, path)
+        key = _course_driven(meta)
+        if isinstance(key, str):
+            left_out.append(f"{meta['selector']} seed {meta['seed']}: {key}")
+            continue
+        if key not in courses:
+            courses[key] = make_course(*key)
+        label = plots.short_label(meta["selector"])
+        paths.append((label, courses[key], arrays["states"][:, :2], arrays["cycle_model"][:-1]))
+    if left_out:
+        print(f"note: {path} leaves out {'; '.join(left_out)}", file=sys.stderr)
+    plots.trajectories(paths, path)
+
+
+def _course_driven(meta: dict) -> tuple[str, int | None] | str:
+    """(course name, course seed) of a log's episode, for ``make_course``, or why the
+    course cannot be rebuilt."""
+    name, seed = meta.get("course"), meta.get("course_seed")
+    try:
+        spec = course_spec(name)
+    except ConfigError as exc:
+        return str(exc)
+    if not spec.drawn_per_reset:
+        return name, None
+    if seed is None or seed < 0:  # META_TYPES checked it is an int or null
+        return (
+            f"its {name!r} course is drawn per reset and the log has no course_seed "
+            "(recorded before logs held it; record it again to draw it)"
+        )
+    return name, seed

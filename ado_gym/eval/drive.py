@@ -13,7 +13,7 @@ from ado_gym.backends import check_backend, run_tasks
 from ado_gym.config import check_number
 from ado_gym.dynamics.library import MODEL_NAMES
 from ado_gym.envs.config import EnvConfig
-from ado_gym.terrain.courses import DRAWN_PER_RESET
+from ado_gym.terrain.courses import course_spec
 from ado_gym.workers import interruptible
 
 
@@ -29,7 +29,8 @@ def env_id_for(course: str | None, env_id: str | None = None) -> str:
     id for a course drawn per reset, ``ADOOffroad-v0`` otherwise."""
     if env_id is not None:
         return env_id
-    return "ADOOffroadProcedural-v0" if course in DRAWN_PER_RESET else "ADOOffroad-v0"
+    drawn = course is not None and course_spec(course).drawn_per_reset
+    return "ADOOffroadProcedural-v0" if drawn else "ADOOffroad-v0"
 
 
 def env_kwargs_for(

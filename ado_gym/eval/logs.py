@@ -16,7 +16,9 @@ executed, ``cycle_model`` (C,) model used. Constants: ``model_latency_ms`` (n,) 
 model's nominal latency per cycle, ``model_names`` (n,), ``replay_ms`` (n,) the charged
 cost of replaying each model on one window and ``inactive_every`` (the replay schedule;
 with them the sweep charges each choice its own overhead). ``meta`` is a JSON string:
-env id, env kwargs, selector, seed, episode metrics.
+env id, env kwargs, selector, seed, the course driven (``course``, its name, and
+``course_seed``, the seed of a course drawn per reset, null for a fixed one: with
+``terrain.courses.make_course`` they rebuild it), episode metrics.
 
 Joint-action logs add ``budget`` (T,) the budget index of each decision, ``budgets``
 (B, 2) the (K, H) pairs and ``budget_latency_ms`` (B, n) each pair's nominal latency
@@ -87,6 +89,7 @@ META_TYPES = {
     "selector": str,
     "selector_identity": str,
     "course": str,
+    "course_seed": (int, type(None)),
     "seed": int,
     "env_kwargs": dict,
     "options": dict,

@@ -87,15 +87,17 @@ def scatter(rows: list[dict], per_episode: dict[str, list[tuple[float, float]]],
     _save(fig, path)
 
 
-def trajectories(
-    course, labelled_paths: list[tuple[str, np.ndarray, np.ndarray]], path: str, columns: int = 3
-) -> None:
-    """A grid of top-down views, one per (label, xy (C+1, 2), models (C,)), like Fig. 3."""
+def trajectories(labelled_paths: list[tuple], path: str, columns: int = 3) -> None:
+    """A grid of top-down views, like Fig. 3: one per (label, course, xy (C+1, 2) world
+    frame m, models (C,)), each path drawn on its own course (the one it drove)."""
     import cv2
 
-    view = TopDownView(course, px_per_m=30)  # 240 px tiles: a grid of 15 stays < 0.5 MB
+    views: dict[int, TopDownView] = {}  # one per course object: a path shares its course's
     tiles = []
-    for label, xy, models in labelled_paths:
+    for label, course, xy, models in labelled_paths:
+        if id(course) not in views:  # 30 px/m: 240 px tiles, a grid of 15 stays < 0.5 MB
+            views[id(course)] = TopDownView(course, px_per_m=30)
+        view = views[id(course)]
         img = view.course_image()
         view.draw_models(img, xy, models, thickness=3)
         for colour, width in (((0, 0, 0), 3), ((255, 255, 255), 1)):  # outlined text

@@ -25,7 +25,7 @@ import numpy as np
 from ado_gym.errors import ConfigError
 from ado_gym.eval.logs import read_log, require_meta
 from ado_gym.io import atomic_write_text, check_writable
-from ado_gym.terrain.courses import DRAWN_PER_RESET, make_course
+from ado_gym.terrain.courses import course_spec, make_course
 
 
 @functools.lru_cache(maxsize=4)
@@ -110,7 +110,7 @@ def switch_points(paths, selector: str | None = None, out: str | None = None) ->
         require_meta(meta, f, "selector", "course", "seed")
         if selector is not None and meta["selector"] != selector:
             continue
-        if meta["course"] in DRAWN_PER_RESET:
+        if course_spec(meta["course"]).drawn_per_reset:
             raise ConfigError(
                 f"{f} drove a drawn {meta['course']!r} course: switch-points needs a named "
                 "course (e.g. the logs of compare on ADOOffroad-v0)"

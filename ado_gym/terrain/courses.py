@@ -1,7 +1,11 @@
-"""Named courses: ``testbed``, ``flat``, ``rocky``, ``causeway`` and the seeded ``procedural``
-generator.
+"""Named courses and their registry, ``COURSES``: per name, how the course is built and
+how a reset draws it (``course_spec``).
 
-Every course is built the same way (``_assemble``): a smooth base height field,
+The v0 courses are ``testbed``, ``flat``, ``rocky``, ``causeway`` and the seeded
+``procedural`` generator; ``proving_ground`` and the seeded ``hazards`` generator
+(``terrain.hazard_courses``) are the consequential courses of ``ADOOffroad-v0``.
+
+The v0 courses are built the same way (``build.assemble``): a smooth base height field,
 class regions from competing score fields (argmax, with smooth noise so borders
 are irregular), per-class small-scale roughness, boulders on rock, and a
 reference path. The fixed courses use fixed internal seeds, so they are the same
@@ -10,11 +14,13 @@ on every machine; ``procedural`` draws everything from its ``seed``.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import numpy as np
 
 from ado_gym.config import TerrainConfig
+from ado_gym.errors import ConfigError
 from ado_gym.terrain.build import (
     add_boulders,
     add_roughness,
@@ -34,7 +40,7 @@ from ado_gym.terrain.classes import (
     STONE_DUST,
 )
 from ado_gym.terrain.course import Course
-from ado_gym.terrain.hazard_courses import hazard_course, proving_ground
+from ado_gym.terrain.hazard_courses import SPLITS, hazard_course, proving_ground
 from ado_gym.terrain.noise import fractal_noise, gaussian_bump, smooth_noise
 from ado_gym.terrain.paths import (
     distance_to_polyline,
@@ -279,23 +285,90 @@ def causeway(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> C
     return assemble("causeway", cfg, None, heights - heights.min(), labels, waypoints, origin)
 
 
-_BUILDERS: dict[str, Callable[..., Course]] = {
-    "testbed": testbed,
-    "flat": flat,
-    "rocky": rocky,
-    "procedural": procedural,
-    "causeway": causeway,
-    "proving_ground": proving_ground,
-    "hazards": hazard_course,
+#: How a reset takes a course's seed: ``"fixed"`` one layout (the seed is None and
+#: ignored), ``"any"`` any seed in [0, 2**31), ``"split"`` a seed of the frozen
+#: ``course_split`` (``hazard_courses.SPLITS``).
+SEED_DRAWS = ("fixed", "any", "split")
+
+
+@dataclasses.dataclass(frozen=True)
+class CourseSpec:
+    """One entry of the course registry: how the course is built and how a reset draws it.
+
+    Attributes:
+        name: the course's name (``make_course``, the env's ``course``).
+        build: ``build(cfg: TerrainConfig, seed: int | None) -> Course``; its default
+            ``cfg`` is the course's own grid.
+        draw: one of ``SEED_DRAWS``: where the env's reset takes the course seed from
+            (``draw_seed``); every draw but ``"fixed"`` is a new layout per reset.
+    """
+
+    name: str
+    build: Callable[..., Course]
+    draw: str
+
+    def __post_init__(self) -> None:
+        if self.draw not in SEED_DRAWS:
+            raise ValueError(f"course {self.name}: draw must be one of {SEED_DRAWS}")
+
+    @property
+    def drawn_per_reset(self) -> bool:
+        """True if every reset drives a new layout (the course seed is drawn)."""
+        return self.draw != "fixed"
+
+    @property
+    def description(self) -> str:
+        """One line for ``ado-gym courses``: the first line of the builder's docstring."""
+        return (self.build.__doc__ or "").strip().splitlines()[0]
+
+    def draw_seed(self, rng: np.random.Generator, split: str = "train") -> int | None:
+        """The course seed of one reset, drawn from ``rng`` (the env's ``np_random``).
+
+        Args:
+            split: the frozen split a ``"split"`` course draws from (``"train"``,
+                ``"validation"``, ``"test"``); ignored by the other draws.
+
+        Returns:
+            None for a fixed course (nothing is drawn from ``rng``), else the seed.
+        """
+        if self.draw == "any":
+            return int(rng.integers(2**31))
+        if self.draw == "split":
+            seeds = SPLITS[split]
+            return int(seeds[int(rng.integers(len(seeds)))])
+        return None
+
+
+#: The course registry: every named course, in the order ``ado-gym courses`` lists them.
+#: A new course is one entry here.
+COURSES: dict[str, CourseSpec] = {
+    spec.name: spec
+    for spec in (
+        CourseSpec("testbed", testbed, "fixed"),
+        CourseSpec("flat", flat, "fixed"),
+        CourseSpec("rocky", rocky, "fixed"),
+        CourseSpec("procedural", procedural, "any"),
+        CourseSpec("causeway", causeway, "fixed"),
+        CourseSpec("proving_ground", proving_ground, "fixed"),
+        CourseSpec("hazards", hazard_course, "split"),
+    )
 }
 #: Names accepted by ``make_course``.
-COURSE_NAMES: tuple[str, ...] = tuple(_BUILDERS)
-#: The courses that are a new layout per course seed (the env draws one per reset).
-DRAWN_PER_RESET: tuple[str, ...] = ("procedural", "hazards")
+COURSE_NAMES: tuple[str, ...] = tuple(COURSES)
 #: One line per course for ``ado-gym courses``.
-COURSE_DESCRIPTIONS: dict[str, str] = {
-    name: (fn.__doc__ or "").strip().splitlines()[0] for name, fn in _BUILDERS.items()
-}
+COURSE_DESCRIPTIONS: dict[str, str] = {name: c.description for name, c in COURSES.items()}
+
+
+def course_spec(name: str) -> CourseSpec:
+    """The registry's entry of course ``name``: how it is built and drawn.
+
+    Raises:
+        ConfigError: not a course name (the message lists the valid ones).
+    """
+    spec = COURSES.get(name) if isinstance(name, str) else None
+    if spec is None:
+        raise ConfigError(f"unknown course {name!r}; valid courses: {', '.join(COURSE_NAMES)}")
+    return spec
 
 
 def make_course(name: str, seed: int | None = None, config: TerrainConfig | None = None) -> Course:
@@ -308,16 +381,14 @@ def make_course(name: str, seed: int | None = None, config: TerrainConfig | None
             the v0 courses, 12 x 12 m for ``proving_ground`` and ``hazards``).
 
     Raises:
-        ValueError: unknown name (the message lists the valid ones), or a seed that is
-            not an integer >= 0.
+        ConfigError: unknown name (the message lists the valid ones).
+        ValueError: a seed that is not an integer >= 0.
     """
-    if name not in _BUILDERS:
-        raise ValueError(f"unknown course {name!r}; valid courses: {', '.join(COURSE_NAMES)}")
+    builder = course_spec(name).build
     if seed is not None and (
         isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0
     ):
         raise ValueError(f"course seed must be an integer >= 0, got {seed!r}")
-    builder = _BUILDERS[name]
     # each builder has its own default grid (8 m for the v0 courses, 12 m for the hazard ones)
     return builder(seed=seed) if config is None else builder(config, seed)
 

@@ -31,7 +31,7 @@ def test_a_named_course_seed_is_driven_at_every_reset():
             {"course": "hazards", "course_split": "train", "course_seed": 20005},
             "not in the 'train'",
         ),
-        ({"course": "proving_ground", "course_seed": 3}, "names a hazards course"),
+        ({"course": "proving_ground", "course_seed": 3}, "names a course of a frozen split"),
         ({"course": "hazards", "course_seed": -1}, "course_seed"),
         ({"course": "hazards", "course_seed": "3"}, "course_seed"),
     ],

@@ -186,3 +186,84 @@ def test_changed_selector_weights_invalidate_its_logs(first_run, tmp_path, capsy
     sweep_file.write_text(json.dumps({"operating_point": {**point, "gamma": 0.9}}))
     compare(ENV, [spec], 1, out, workers=1, env_kwargs=SHORT, progress=False)
     assert "recording it again" in capsys.readouterr().err
+
+
+#: Short episodes on the procedural id: each seed drives its own hazards course.
+PROCEDURAL = "ADOOffroadProcedural-v0"
+PROCEDURAL_SHORT = {"planner": "lite", "perception": "privileged", "max_seconds": 0.5}
+
+
+def test_compare_on_the_procedural_id_draws_each_path_on_the_course_it_drove(tmp_path, monkeypatch):
+    """The logs name the course each seed drew (``course_seed``) and ``trajectories.jpg``
+    draws every path on that course, also when the selectors' first seeds differ."""
+    import gymnasium as gym
+    import numpy as np
+
+    from ado_gym.eval import compare as compare_module
+    from ado_gym.eval import plots
+
+    drawn = []
+    real = plots.trajectories
+    monkeypatch.setattr(
+        plots, "trajectories", lambda paths, *a: drawn.append(paths) or real(paths, *a)
+    )
+    env = gym.make(PROCEDURAL, **PROCEDURAL_SHORT)
+    driven = {}
+    for seed in (1, 2):
+        env.reset(seed=seed)
+        driven[seed] = env.unwrapped.course
+    env.close()
+    assert driven[1].seed != driven[2].seed
+
+    out = str(tmp_path / "a")
+    compare(
+        PROCEDURAL,
+        ["fixed-m1", "fixed-m2"],
+        1,
+        out,
+        workers=1,
+        env_kwargs=PROCEDURAL_SHORT,
+        first_seed=1,
+        progress=False,
+    )
+    assert os.path.getsize(os.path.join(out, "trajectories.jpg")) > 0
+    logs = batch.read_logs(batch.log_path(out, s, 1) for s in ("fixed-m1", "fixed-m2"))
+    assert [m["course_seed"] for _, m in logs] == [driven[1].seed] * 2
+    (tiles,) = drawn
+    assert [label for label, *_ in tiles] == [
+        plots.short_label(s) for s in ("fixed-m1", "fixed-m2")
+    ]
+    for _, course, xy, _ in tiles:
+        assert (course.name, course.seed) == ("hazards", driven[1].seed)
+        # the path starts at the course's start pose (jittered by at most 5 cm)
+        assert np.hypot(*(xy[0] - np.asarray(driven[1].start[:2]))) < 0.1
+
+    # fixed-m2's first seed is 2: its path is drawn on seed 2's course, not on fixed-m1's
+    other = str(tmp_path / "b")
+    compare(
+        PROCEDURAL,
+        ["fixed-m2"],
+        1,
+        other,
+        workers=1,
+        env_kwargs=PROCEDURAL_SHORT,
+        first_seed=2,
+        progress=False,
+    )
+    mixed = [logs[0], *batch.read_logs([batch.log_path(other, "fixed-m2", 2)])]
+    rows = [{"selector": "fixed-m1"}, {"selector": "fixed-m2"}]
+    drawn.clear()
+    compare_module._trajectories(rows, mixed, str(tmp_path / "mixed.jpg"))
+    (tiles,) = drawn
+    assert [c.seed for _, c, _, _ in tiles] == [driven[1].seed, driven[2].seed]
+    for (*_, xy, _), seed in zip(tiles, (1, 2), strict=True):
+        assert np.hypot(*(xy[0] - np.asarray(driven[seed].start[:2]))) < 0.1
+
+
+def test_a_drawn_course_without_its_seed_is_left_out_of_the_picture_with_a_reason(capsys):
+    from ado_gym.eval.compare import _course_driven
+
+    assert _course_driven({"course": "flat"}) == ("flat", None)
+    assert _course_driven({"course": "hazards", "course_seed": 7}) == ("hazards", 7)
+    assert "has no course_seed" in _course_driven({"course": "hazards", "course_seed": None})
+    assert "unknown course 'moon'" in _course_driven({"course": "moon"})
