@@ -145,7 +145,8 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
     some of them (``ado_gym.ENV_SPECS``); kwargs override those. Unknown keys and bad values
     raise an error naming the key.
     ``render_mode="rgb_array"`` draws the course top-down with the driven path coloured by
-    model and the current plan.
+    model and the current plan; ``env.unwrapped.course`` is the episode's course and
+    ``env.unwrapped.driven_path`` its path so far (read-only ``(xy, models)``).
 
     ## Reset Arguments
 
@@ -203,6 +204,8 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
         #: The step limit that ``max_seconds`` sets.
         self.max_episode_steps = max_episode_steps(cfg)
         self._loop: OrchestratedLoop | None = None  # built at the first reset (needs the course)
+        self._path_xy: list[np.ndarray] = []  # the driven path (driven_path), from each reset
+        self._path_models: list[int] = []
         n_budgets = 0 if self.budgets is None else len(self.budgets)
         #: The budget index a bare model index runs at (None without budgets).
         self.reference_budget = None

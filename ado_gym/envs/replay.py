@@ -178,6 +178,14 @@ class ADOOffroadReplayEnv(gym.Env):
     def _load_branches(self) -> BranchConsequences:
         return BranchConsequences(load_branches(self.config.branches), self.data)
 
+    @property
+    def driven_path(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(xy (0, 2), models (0,))``, read-only: the replay env drives no path of its own
+        (the online env's ``driven_path`` has the same layout)."""
+        xy, models = np.zeros((0, 2)), np.zeros(0, np.int64)
+        xy.flags.writeable = models.flags.writeable = False
+        return xy, models
+
     # -- gymnasium API --------------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):

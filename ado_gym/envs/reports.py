@@ -1,5 +1,5 @@
-"""What ``ADOOffroadEnv`` reports: the observation, the step info and the episode's
-Table I metrics (a mixin of the env; the layout is ``envs.observation``'s)."""
+"""What ``ADOOffroadEnv`` reports: the observation, the step info, the episode's
+Table I metrics and its driven path (a mixin of the env; the layout is ``envs.observation``'s)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,21 @@ from ado_gym.orchestration.loop import cycle_arrays
 
 
 class EnvReports:
-    """``ADOOffroadEnv``'s ``_observation``, ``_info`` and ``episode_metrics``."""
+    """``ADOOffroadEnv``'s ``_observation``, ``_info``, ``episode_metrics`` and
+    ``driven_path``."""
+
+    @property
+    def driven_path(self) -> tuple[np.ndarray, np.ndarray]:
+        """The path driven in this episode so far, as read-only copies ``(xy, models)``.
+
+        ``xy`` (C + 1, 2) float64: the robot's x, y (m, world frame) at the reset and at
+        the end of each of the C control cycles since; ``models`` (C,) int64: the model
+        that acted in each cycle. (0, 2) and (0,) before the first reset.
+        """
+        xy = np.array(self._path_xy, dtype=np.float64).reshape(-1, 2)
+        models = np.array(self._path_models, dtype=np.int64)
+        xy.flags.writeable = models.flags.writeable = False
+        return xy, models
 
     def _observation(self) -> dict:
         loop = self._loop

@@ -20,7 +20,8 @@ class EpisodeRecord:
 
     Attributes:
         selector, seed: what ran. metrics: the env's ``episode_metrics``.
-        xy: (T, 2) driven positions at the control rate. models: (T - 1,) model per segment.
+        xy: (T, 2) driven positions at the control rate, m, world frame, and models: (T - 1,)
+            model per segment: the env's ``driven_path`` (empty on the log-replay env).
         actions: (steps,) model chosen per decision. errors: (steps, n) latest e_i per model.
         budgets: (steps,) budget index per decision on a joint-action env, else None.
         terrain: (steps,) class under the robot. progress_m: (steps,) arc length reached.
@@ -94,15 +95,15 @@ def run_episode(
         if terminated or truncated or (max_steps is not None and steps >= max_steps):
             break
     metrics = info.get("episode_metrics") or base.episode_metrics("limit")
+    path_xy, path_models = base.driven_path  # empty on the log-replay env
     acts = np.asarray(actions)
     switches = [int(i) for i in np.nonzero(np.diff(acts))[0] + 1]
     return EpisodeRecord(
         selector=selector.name,
         seed=seed,
         metrics=metrics,
-        # the log-replay env has no driven path of its own
-        xy=np.asarray(getattr(base, "_path_xy", np.zeros((0, 2)))),
-        models=np.asarray(getattr(base, "_path_models", [])),
+        xy=path_xy,
+        models=path_models,
         actions=acts,
         errors=np.asarray(errors),
         terrain=np.asarray(terrain),

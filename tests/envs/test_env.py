@@ -5,6 +5,8 @@ import pytest
 import ado_gym
 from ado_gym import ENV_IDS
 from ado_gym.errors import ConfigError
+from ado_gym.eval.runner import run_episode
+from ado_gym.policies.base import make_selector
 
 
 def make(env_id, **kw):
@@ -296,3 +298,42 @@ def test_a_reset_on_the_same_course_keeps_it_and_replays_the_same_episode():
         assert [fresh.step(a)[1] for a in (0, 2, 1, 2)] == first
     finally:
         fresh.close()
+
+
+def test_driven_path_is_the_read_only_path_of_the_episode_so_far():
+    env = make("ADOOffroadFast-v0", course="flat", planner="lite")
+    base = env.unwrapped
+    try:
+        xy, models = base.driven_path
+        assert xy.shape == (0, 2) and models.shape == (0,)  # before the first reset
+        env.reset(seed=0)
+        xy, models = base.driven_path
+        assert xy.shape == (1, 2)
+        assert np.hypot(*(xy[0] - np.asarray(base.course.start[:2]))) < 0.1  # start, jittered
+        for action in (0, 2):
+            env.step(action)
+        xy, models = base.driven_path
+        every = base.config.decision_every
+        assert xy.shape == (2 * every + 1, 2) and xy.dtype == np.float64
+        np.testing.assert_array_equal(models, [0] * every + [2] * every)
+        assert np.hypot(*np.diff(xy, axis=0).T).sum() > 0  # it moved
+        with pytest.raises(ValueError, match="read-only"):
+            xy[0, 0] = 99.0
+        with pytest.raises(ValueError, match="read-only"):
+            models[0] = 1
+        env.reset(seed=1)
+        assert base.driven_path[0].shape == (1, 2) and base.driven_path[1].shape == (0,)
+        # the episode runner's record is the env's driven path
+        record = run_episode(env, make_selector("fixed-m1"), seed=0, max_steps=2)
+        np.testing.assert_array_equal(record.xy, base.driven_path[0])
+        np.testing.assert_array_equal(record.models, [0] * (2 * every))
+    finally:
+        env.close()
+
+
+def test_the_replay_env_drives_no_path():
+    env = make(ado_gym.REPLAY_ENV_IDS[0])
+    env.reset(seed=0)
+    xy, models = env.unwrapped.driven_path
+    assert xy.shape == (0, 2) and models.shape == (0,) and not xy.flags.writeable
+    env.close()
