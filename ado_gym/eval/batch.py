@@ -12,6 +12,7 @@ reported by name and recorded again. Where the episodes run is ``backends.run_ta
 
 from __future__ import annotations
 
+import atexit
 import dataclasses
 import json
 import os
@@ -24,6 +25,7 @@ from ado_gym.backends import check_backend, run_tasks
 from ado_gym.dynamics.library import DEFAULT_MODELS, load_library
 from ado_gym.envs.config import EnvConfig
 from ado_gym.errors import ConfigError
+from ado_gym.eval.env_pool import EnvPool
 from ado_gym.eval.logs import LogError, encode_log, read_log
 from ado_gym.io import atomic_write_bytes
 
@@ -115,27 +117,38 @@ def selector_identity(selector) -> str:
     return f"{selector.name} {weights}" if weights else selector.name
 
 
-_ENVS: dict = {}
+#: The envs of the episodes this process runs (``run_job``): opened by the first episode
+#: (after ``_init_worker``), closed by ``_close_pool`` when the process is done with them.
+_POOL: EnvPool | None = None
+_closed_at_exit = False  # whether ``_close_pool`` is registered with atexit
 
 
-def _env_for(env_id: str, kwargs_json: str):
-    """One env per (id, kwargs) per process: building the library and the world is slow."""
-    key = (env_id, kwargs_json)
-    if key not in _ENVS:
-        import gymnasium as gym
+def _open_pool() -> EnvPool:
+    """This process's env pool, opened if there is none (or it was closed)."""
+    global _POOL, _closed_at_exit
+    if _POOL is None or _POOL.closed:
+        _POOL = EnvPool()
+        if not _closed_at_exit:
+            # a worker process ends through sys.exit (the process pool's and Ray's do):
+            # its envs are closed then; the driver closes its own after the run
+            atexit.register(_close_pool)
+            _closed_at_exit = True
+    return _POOL
 
-        import ado_gym  # noqa: F401 - registers the ids in a fresh process
 
-        # every model replayed on every window: the logs then hold what a dataset for the
-        # log-replay env needs (``ado-gym dataset``); the episodes are the same
-        _ENVS[key] = gym.make(env_id, **{"counterfactuals": True, **json.loads(kwargs_json)})
-    return _ENVS[key]
+def _close_pool() -> None:
+    """Close this process's envs, if it has any."""
+    global _POOL
+    pool, _POOL = _POOL, None
+    if pool is not None:
+        pool.close()
 
 
 def _init_worker() -> None:
     import torch
 
     torch.set_num_threads(1)  # one process per core; more threads thrash on 2 cores
+    _open_pool()
 
 
 def run_job(job: Job) -> tuple[dict, bytes]:
@@ -144,7 +157,7 @@ def run_job(job: Job) -> tuple[dict, bytes]:
     from ado_gym.eval.runner import run_episode
     from ado_gym.policies.base import make_selector
 
-    env = _env_for(job.env_id, job.env_kwargs_json)
+    env = _open_pool().get(job.env_id, job.env_kwargs_json)
     selector = make_selector(job.selector)
     if hasattr(selector, "check_space"):
         selector.check_space(env.observation_space)
@@ -230,6 +243,7 @@ def run_jobs(
             )
         finally:
             bar.close()
+            _close_pool()  # the envs of episodes run in this process (one worker or one job)
     return [metas[j.path] for j in jobs]
 
 
