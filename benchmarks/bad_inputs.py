@@ -1437,7 +1437,7 @@ def _logs(folder: str, meta: dict | None = None, deep: bool = False) -> str:
 
 def _copy_dataset(folder: str, change=None, deep: bool = False) -> str:
     """A copy of the shipped dataset's folder with its metadata's ado-gym block changed."""
-    from ado_gym.envs.replay_data import METADATA_KEY, resolve_dataset
+    from ado_gym.envs.dataset_reader import METADATA_KEY, resolve_dataset
 
     src = os.path.dirname(resolve_dataset(None))
     dest = os.path.join(folder, "dataset")

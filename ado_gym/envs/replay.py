@@ -23,7 +23,7 @@ class ReplayConfig:
 
     Attributes:
         dataset: a dataset id (``namespace/name-vN``, under ``MINARI_DATASETS_PATH`` or
-            shipped) or folder; None: the shipped ``envs.replay_data.DEFAULT_DATASET``.
+            shipped) or folder; None: the shipped ``envs.dataset_reader.DEFAULT_DATASET``.
         reward: reward weights (``RewardConfig`` fields as a dict); None: those of the
             env that recorded the dataset.
         branches: a branch dataset of this dataset's episodes (``envs.branch_data``, made
@@ -227,7 +227,7 @@ class ADOOffroadReplayEnv(gym.Env):
         a = self._check_action(action)
         d, s = self.data, self._s
         # the competence update of this step for the choice: one gather, then the affine
-        # (E) and quadratic (V) maps of envs.replay_data
+        # (E) and quadratic (V) maps of envs.replay_coefficients
         c = d.coef[s][:, self._base[a] + self._known]  # (8, n, K + 1)
         X = self._X  # (E, V, W), each (n, K + 1)
         new = c[0:3] * X + c[3:6]

@@ -6,7 +6,7 @@ window, as ``ado-gym compare`` records them). Per episode of T decisions:
 - ``observations``: the env's ``Dict`` observation, T + 1 of them (the last after the
   final decision); ``actions`` (T,) the model the recorded selector chose; ``rewards``,
   ``terminations``, ``truncations`` (T,) as the online env returned them;
-- ``infos``: ``envs.replay_data.INFO_FIELDS``, T + 1 rows (row 0 is the reset): every
+- ``infos``: ``envs.dataset_reader.INFO_FIELDS``, T + 1 rows (row 0 is the reset): every
   model's counterfactual error on every control cycle's window, the window's terrain
   responsibilities, the replay schedule, latency, overhead, terrain class, progress and
   time (the per-cycle states and controls stay in the logs);
@@ -39,8 +39,8 @@ import ado_gym
 from ado_gym.config import SimConfig
 from ado_gym.envs.ado_offroad import FAILURES, TERMINAL_OUTCOMES
 from ado_gym.envs.config import EnvConfig
+from ado_gym.envs.dataset_reader import DATASET_FORMAT, METADATA_KEY
 from ado_gym.envs.observation import UNSCORED, observation_space
-from ado_gym.envs.replay_data import DATASET_FORMAT, METADATA_KEY
 from ado_gym.errors import ArtifactError, ConfigError
 from ado_gym.eval.logs import (
     CYCLE_KEYS_V2,

@@ -14,8 +14,8 @@ import pytest
 
 import ado_gym
 from ado_gym.envs.config import RewardConfig
+from ado_gym.envs.dataset_reader import DEFAULT_DATASET, SHIPPED_ROOT, resolve_dataset
 from ado_gym.envs.observation import pack_competence
-from ado_gym.envs.replay_data import DEFAULT_DATASET, SHIPPED_ROOT, resolve_dataset
 from ado_gym.errors import AdoGymError, ArtifactError, ConfigError
 from ado_gym.orchestration.competence import CompetenceMap
 from ado_gym.orchestration.schedule import due_models
