@@ -130,6 +130,8 @@ def _log_with_meta_text(tmp_path, text: str) -> str:
         ({"selector": {"a": 1}}, "meta.selector must be a string"),
         ({"seed": "0"}, "meta.seed must be an int"),
         ({"course": 3}, "meta.course must be a string"),
+        ({"course_seed": "7"}, "meta.course_seed must be an int or null"),
+        ({"course_seed": True}, "meta.course_seed must be an int or null"),
         ({"metrics": {"return": [1.0]}}, "meta.metrics.return must be"),
     ],
 )
