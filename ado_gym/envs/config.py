@@ -106,7 +106,8 @@ class EnvConfig:
     """What an ``ADOOffroadEnv`` simulates.
 
     Attributes:
-        course: course name (``ado-gym courses``); ``procedural`` draws a new one per reset.
+        course: course name (``ado-gym courses``); ``hazards`` and ``procedural`` are a new
+            layout per reset (``terrain.courses.COURSES`` says how each course is drawn).
         planner: MPPI preset, ``paper`` (K=2000, H=30), ``fast`` (K=500, H=30, the fast ids')
             or ``lite`` (K=256, H=20, plumbing only: every model strands on the proving ground).
         models: the library, in action order: model specs, a registered name (``M1``,
