@@ -28,8 +28,7 @@ from ado_gym.perception.pipeline import make_perception, perception_clusters
 from ado_gym.planning.closed_loop import ClosedLoop
 from ado_gym.planning.mppi import PRESETS
 from ado_gym.sim.world import World
-from ado_gym.terrain.courses import make_course
-from ado_gym.terrain.hazard_courses import SPLITS
+from ado_gym.terrain.courses import course_spec, make_course
 from ado_gym.terrain.render import TopDownView
 
 #: Outcomes that end an episode as ``terminated`` (the MDP's end) and as ``truncated``.
@@ -146,7 +145,8 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
     some of them (``ado_gym.ENV_SPECS``); kwargs override those. Unknown keys and bad values
     raise an error naming the key.
     ``render_mode="rgb_array"`` draws the course top-down with the driven path coloured by
-    model and the current plan.
+    model and the current plan; ``env.unwrapped.course`` is the episode's course and
+    ``env.unwrapped.driven_path`` its path so far (read-only ``(xy, models)``).
 
     ## Reset Arguments
 
@@ -204,6 +204,8 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
         #: The step limit that ``max_seconds`` sets.
         self.max_episode_steps = max_episode_steps(cfg)
         self._loop: OrchestratedLoop | None = None  # built at the first reset (needs the course)
+        self._path_xy: list[np.ndarray] = []  # the driven path (driven_path), from each reset
+        self._path_models: list[int] = []
         n_budgets = 0 if self.budgets is None else len(self.budgets)
         #: The budget index a bare model index runs at (None without budgets).
         self.reference_budget = None
@@ -259,14 +261,10 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
 
     def _course(self):
         name = self.config.course
-        seed = None
-        if name == "procedural":
-            seed = int(self.np_random.integers(2**31))
-        elif name == "hazards":  # a course of the frozen split (train / validation / test)
-            split = SPLITS[self.config.course_split]
-            seed = int(split[int(self.np_random.integers(len(split)))])
-            if self.config.course_seed is not None:  # named: the draw above still happens,
-                seed = self.config.course_seed  # so the rest of the episode's draws agree
+        # the registry says how the course is drawn (nothing is drawn for a fixed one)
+        seed = course_spec(name).draw_seed(self.np_random, self.config.course_split)
+        if self.config.course_seed is not None:  # named: the draw above still happens,
+            seed = self.config.course_seed  # so the rest of the episode's draws agree
         if (
             self._loop is not None
             and self._loop.course.name == name

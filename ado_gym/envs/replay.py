@@ -23,7 +23,7 @@ class ReplayConfig:
 
     Attributes:
         dataset: a dataset id (``namespace/name-vN``, under ``MINARI_DATASETS_PATH`` or
-            shipped) or folder; None: the shipped ``envs.replay_data.DEFAULT_DATASET``.
+            shipped) or folder; None: the shipped ``envs.dataset_reader.DEFAULT_DATASET``.
         reward: reward weights (``RewardConfig`` fields as a dict); None: those of the
             env that recorded the dataset.
         branches: a branch dataset of this dataset's episodes (``envs.branch_data``, made
@@ -178,6 +178,14 @@ class ADOOffroadReplayEnv(gym.Env):
     def _load_branches(self) -> BranchConsequences:
         return BranchConsequences(load_branches(self.config.branches), self.data)
 
+    @property
+    def driven_path(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(xy (0, 2), models (0,))``, read-only: the replay env drives no path of its own
+        (the online env's ``driven_path`` has the same layout)."""
+        xy, models = np.zeros((0, 2)), np.zeros(0, np.int64)
+        xy.flags.writeable = models.flags.writeable = False
+        return xy, models
+
     # -- gymnasium API --------------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -219,7 +227,7 @@ class ADOOffroadReplayEnv(gym.Env):
         a = self._check_action(action)
         d, s = self.data, self._s
         # the competence update of this step for the choice: one gather, then the affine
-        # (E) and quadratic (V) maps of envs.replay_data
+        # (E) and quadratic (V) maps of envs.replay_coefficients
         c = d.coef[s][:, self._base[a] + self._known]  # (8, n, K + 1)
         X = self._X  # (E, V, W), each (n, K + 1)
         new = c[0:3] * X + c[3:6]
