@@ -19,6 +19,7 @@ import os
 
 import numpy as np
 
+from ado_gym import numerics
 from ado_gym.eval.leaderboard.protocol import RECORDED, Protocol
 from ado_gym.io import atomic_write_bytes, atomic_write_text
 from ado_gym.policies.supervised import load_supervised
@@ -41,11 +42,13 @@ def export_learned(p: Protocol, out: str, weights: str, threshold: float, tuning
     with open(weights, "rb") as fh:
         data = fh.read()
     folder = os.path.join(out, "learned")
+    # the fused rollouts change floating-point bits, so the command says if they were on
+    fused = "ADO_GYM_FAST_ROLLOUTS=1 " if numerics.FAST_ROLLOUTS else ""
     os.makedirs(folder, exist_ok=True)
     card = {
         "selector": "learned",
         "kind": "supervised",
-        "command": f"ado-gym leaderboard --protocol {p.name} --out {out}",
+        "command": f"{fused}ado-gym leaderboard --protocol {p.name} --out {out}",
         "install": f"cp {folder}/{WEIGHTS} {folder}/{CARD} ado_gym/policies/trained/",
         "protocol": p.name,
         "env_id": p.env_id,
