@@ -181,8 +181,14 @@ def episode_buffer(arrays: dict, meta: dict, decision_every: int, path: str):
     return buffer, episode_meta
 
 
+#: Env kwargs that say which course an episode drove rather than how the env is set up:
+#: episodes of one split's courses (a board's training courses) are one setting.
+PER_EPISODE_KWARGS = ("course_seed",)
+
+
 def _env_settings(read: list, paths: list) -> tuple[str, dict, EnvConfig]:
-    """The one env setting of all logs: (env id, kwargs, resolved config).
+    """The one env setting of all logs: (env id, kwargs, resolved config); the kwargs
+    leave out ``PER_EPISODE_KWARGS``.
 
     Raises:
         ArtifactError: logs of different settings, from a competence prior, or with
@@ -190,7 +196,10 @@ def _env_settings(read: list, paths: list) -> tuple[str, dict, EnvConfig]:
     """
     groups = {}
     for (_, meta), path in zip(read, paths, strict=True):
-        key = json.dumps([meta.get("env_id"), meta.get("env_kwargs", {})], sort_keys=True)
+        kwargs = meta.get("env_kwargs", {})
+        if isinstance(kwargs, dict):
+            kwargs = {k: v for k, v in kwargs.items() if k not in PER_EPISODE_KWARGS}
+        key = json.dumps([meta.get("env_id"), kwargs], sort_keys=True)
         groups.setdefault(key, path)
         if meta.get("options", {}).get("competence_prior"):
             raise ArtifactError(

@@ -151,3 +151,26 @@ def test_ope_table_ranks_and_spearman(recorded, capsys):
     assert "Spearman" in capsys.readouterr().out
     with pytest.raises(ConfigError, match="no online logs"):
         ope([os.path.join(out, "logs")], dataset, out, selectors=["fixed-m3"])
+
+
+def test_logs_of_different_courses_of_one_split_are_one_setting(recorded, tmp_path):
+    """A board's training courses differ in ``course_seed`` only: one dataset; any other
+    kwarg difference is refused."""
+    out, _ = recorded
+    paths = log_paths([os.path.join(out, "logs")])
+    for i, extra in enumerate(({"course_seed": 3}, {"course_seed": 5})):
+        path = paths[i]
+        arrays, meta = read_log(path)
+        meta = dict(meta, env_kwargs={**meta["env_kwargs"], **extra})
+        folder = tmp_path / "courses" / f"s{i}"
+        folder.mkdir(parents=True)
+        np.savez(folder / "seed_000.npz", meta=json.dumps(meta), **arrays)
+    root = tmp_path / "ds"
+    write_dataset([str(tmp_path / "courses")], str(root), "ado-gym/test/courses-v0")
+    with open(root / "ado-gym" / "test" / "courses-v0" / "data" / "metadata.json") as fh:
+        assert "course_seed" not in json.dumps(json.load(fh).get("env_spec", ""))
+    arrays, meta = read_log(paths[0])
+    meta = dict(meta, env_kwargs={**meta["env_kwargs"], "max_seconds": 4.0})
+    np.savez(tmp_path / "courses" / "s0" / "seed_000.npz", meta=json.dumps(meta), **arrays)
+    with pytest.raises(ArtifactError, match="different env settings"):
+        write_dataset([str(tmp_path / "courses")], str(tmp_path / "o"), "ado-gym/test/c-v0")
