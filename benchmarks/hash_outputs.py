@@ -62,10 +62,9 @@ def main() -> None:
                     x0 = random_start(k, gen)
                     u = torch.rand(k, h, 2, generator=gen) * 2 - 1
                     outs = [m.rollout(x0, u, terrain) for m in library]
-                    cost.s0 = float(k % 7)
-                    far = [digest(cost(o, u)) for o in outs]
-                    cost.s0 = cost.length - 1.0 - (k % 5)  # the goal in reach
-                    near = [digest(cost(o, u)) for o in outs]
+                    far = [digest(cost(o, u, float(k % 7))) for o in outs]
+                    in_reach = cost.length - 1.0 - (k % 5)  # the goal in reach
+                    near = [digest(cost(o, u, in_reach)) for o in outs]
                     print(name, k, h, *[digest(o) for o in outs], *far, *near)
         for k in (1, 5, 64, 300):  # autograd enabled
             gen = torch.Generator().manual_seed(k)
@@ -75,16 +74,16 @@ def main() -> None:
             u = torch.rand(k, 10, 2, generator=gen) * 2 - 1
             outs = [m.rollout(x0, u, terrain) for m in library]
             print("grad", name, k, *[digest(o) for o in outs])
+        near_goal = cost.at(cost.length - 1.0)  # plans with the goal within the corridor
         for preset in ("paper", "fast"):
             for model in library:
                 for cap in (1.0, 0.5):
                     planner = MPPI(getattr(MPPIConfig, preset)())
-                    planner.throttle_max = cap
                     state = torch.zeros(12)
                     state[:2] = torch.tensor(course.waypoints[0])
                     parts = []
                     for _ in range(4):
-                        plan = planner.plan(state, model, terrain, cost)
+                        plan = planner.plan(state, model, terrain, near_goal, throttle_max=cap)
                         parts += [
                             plan.u0,
                             plan.trajectory.flatten(),
@@ -93,7 +92,7 @@ def main() -> None:
                         ]
                         state = plan.trajectory[1].clone()
                     planner.reset(3)
-                    parts.append(planner.sample_controls().flatten())
+                    parts.append(planner.sample_controls(cap).flatten())
                     print(name, preset, model.name, cap, digest(torch.cat(parts)))
 
 

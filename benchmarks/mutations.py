@@ -60,7 +60,7 @@ MUTATIONS = {
     ),
     "ignore-budget": Mutation(
         "ado_gym/planning/closed_loop.py",
-        "            self.planner.budget = budget\n",
+        '            at_budget = {"budget": budget}\n',
         "            pass\n",
         (f"{ACTION}::test_the_joint_action_plans_at_the_budget_it_names",),
     ),

@@ -329,7 +329,6 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
         self._active = 0
         self._budget = self.reference_budget
         self._throttle_max = 1.0
-        self._loop.planner.throttle_max = 1.0
         # -1 marks "not scored yet this episode" (NaN would break equality checks on info)
         self._latest_errors = np.full(self.n, UNSCORED)
         self._path_xy = [self._loop.world.state()[:2].copy()]
@@ -342,7 +341,7 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
             "steps": 0,
             "return": 0.0,
         }
-        self._last_progress = self._loop.progress()[0]
+        self._last_progress = self._loop.update_track().progress
         self._best_progress, self._best_progress_t = self._last_progress, 0.0
         return self._observation(), self._info({}, [], outcome=None)
 
@@ -359,7 +358,7 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
         self._actions.append((action, budget))
         t0 = self._loop.world.time
         infos, outcome = self._simulate(action)
-        progress, cross = self._loop.progress()
+        progress, cross, _ = self._loop.update_track()
         terms = self._reward_terms(action, infos, outcome, progress, self._loop.world.time - t0)
         reward = float(sum(terms.values()))
         self._last_progress = progress
@@ -385,7 +384,11 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
         for _ in range(self.config.decision_every):
             # replays wait for the flush below: nothing reads the competence map within
             # a decision, and one batch per model is several times cheaper
-            infos.append(loop.control_cycle(action, defer=True, budget=self._budget))
+            infos.append(
+                loop.control_cycle(
+                    action, defer=True, budget=self._budget, throttle_max=self._throttle_max
+                )
+            )
             self._path_xy.append(loop.world.state()[:2].copy())
             self._path_models.append(action)
             outcome = self._outcome()
@@ -440,11 +443,11 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
         return check_action(action, self.model_names, self.budgets, self.reference_budget)
 
     def _set_speed_limit(self, model: int) -> None:
+        """The throttle cap of this decision's cycles, from ``model``'s nominal latency."""
         period = self._loop.sim.control_period
         self._throttle_max = speed_limit(
             self.config.speed_limit_gain, self.latency.nominal(model, self._budget), period
         )
-        self._loop.planner.throttle_max = self._throttle_max
 
     def _outcome(self) -> str | None:
         loop = self._loop
@@ -456,7 +459,7 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
             return "rollover"
         if world.out_of_map(margin=0.05, state=state):
             return "off_map"
-        progress = loop.progress()[0]
+        progress = loop.update_track().progress
         if progress > self._best_progress + 0.2:
             self._best_progress, self._best_progress_t = progress, world.time
         if world.time - self._best_progress_t > self.config.stuck_seconds:

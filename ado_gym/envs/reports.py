@@ -19,7 +19,7 @@ class EnvReports:
         e_k, v_k = comp.estimates()
         world = loop.world
         s = world.state()
-        progress, cross, tangent = loop.track()
+        progress, cross, tangent = loop.update_track()
         heading_err = float(np.arctan2(np.sin(s[YAW] - tangent), np.cos(s[YAW] - tangent)))
         active = np.zeros(self.n, np.float32)
         active[self._active] = 1.0

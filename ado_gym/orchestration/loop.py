@@ -32,7 +32,7 @@ from ado_gym.orchestration.competence import CompetenceMap
 from ado_gym.orchestration.counterfactual import CounterfactualReplay
 from ado_gym.orchestration.history import History
 from ado_gym.orchestration.latency import LatencyModel
-from ado_gym.planning.closed_loop import ClosedLoop, Cycle
+from ado_gym.planning.closed_loop import ClosedLoop, Cycle, Track
 
 
 @dataclasses.dataclass
@@ -169,7 +169,7 @@ class OrchestratedLoop:
 
     @property
     def planner(self):
-        """The ``planning.MPPI`` planner (its ``throttle_max`` is the speed limit)."""
+        """The ``planning.MPPI`` (or ``BudgetedMPPI``) planner."""
         return self.loop.planner
 
     @property
@@ -187,13 +187,10 @@ class OrchestratedLoop:
         """The course's ``ReferencePath`` (``length``, m)."""
         return self.loop.path
 
-    def track(self) -> tuple[float, float, float]:
-        """(progress m, cross-track m, path tangent rad) now: ``ClosedLoop.track``."""
-        return self.loop.track()
-
-    def progress(self) -> tuple[float, float]:
-        """(progress m, cross-track m) now: ``ClosedLoop.progress``."""
-        return self.loop.progress()
+    def update_track(self) -> Track:
+        """Move the tracked progress to the vehicle and return where it is along the path
+        (``ClosedLoop.update_track``)."""
+        return self.loop.update_track()
 
     def reached_goal(self, state: np.ndarray | None = None) -> bool:
         """Whether the robot is within the goal radius: ``ClosedLoop.reached_goal``."""
@@ -260,7 +257,11 @@ class OrchestratedLoop:
         self._pending.clear()
 
     def control_cycle(
-        self, model: int, defer: bool = False, budget: int | None = None
+        self,
+        model: int,
+        defer: bool = False,
+        budget: int | None = None,
+        throttle_max: float = 1.0,
     ) -> CycleInfo:
         """Run one control cycle with model index ``model``.
 
@@ -269,6 +270,8 @@ class OrchestratedLoop:
                 ``errors`` stay empty until then); False replays now.
             budget: MPPI budget index (the joint action; the loop's planner must have
                 budgets); its latency is the latency model's for (model, budget).
+            throttle_max: cap on the planned throttle (the env's latency-scaled speed
+                limit; ``ClosedLoop.cycle``).
         """
         world = self.loop.world
         perception_s = 0.0
@@ -284,6 +287,7 @@ class OrchestratedLoop:
             model,
             latency=lambda i, measured: self.latency.of(i, measured, budget),
             budget=budget,
+            throttle_max=throttle_max,
         )
         latency = cycle.latency_s
         t_start = world.time - cycle.duration_s

@@ -36,8 +36,8 @@ class BudgetedMPPI:
     Args:
         config: the planner's other parameters (noise, temperature, bounds, seed); its
             ``samples`` and ``horizon`` are replaced per budget.
-        budgets: (K, H) pairs; ``budget`` (the index used by the next ``plan``) starts
-            at the last one.
+        budgets: (K, H) pairs; ``plan`` takes the index of the one to plan at (default the
+            last).
     """
 
     def __init__(self, config: MPPIConfig, budgets) -> None:
@@ -45,30 +45,22 @@ class BudgetedMPPI:
         self.planners = [
             MPPI(dataclasses.replace(config, samples=k, horizon=h)) for k, h in self.budgets
         ]
-        self.budget = len(self.budgets) - 1
         self._last: int | None = None  # the budget whose nominal is the current one
-        self._throttle_max = 1.0
+
+    @property
+    def default_budget(self) -> int:
+        """The budget index ``plan`` uses when given none: the last."""
+        return len(self.budgets) - 1
 
     @property
     def config(self) -> MPPIConfig:
-        """The config of the current budget's planner."""
-        return self.planners[self.budget].config
+        """The config of the budget that planned last (before any plan: the default's)."""
+        return self.planners[self.default_budget if self._last is None else self._last].config
 
     @property
     def nominal(self) -> torch.Tensor:
         """The current nominal sequence (H of the budget that planned last, 2)."""
-        return self.planners[self.budget if self._last is None else self._last].nominal
-
-    @property
-    def throttle_max(self) -> float:
-        """The throttle cap (latency-scaled speed limit), shared by every budget."""
-        return self._throttle_max
-
-    @throttle_max.setter
-    def throttle_max(self, value: float) -> None:
-        self._throttle_max = value
-        for p in self.planners:
-            p.throttle_max = value
+        return self.planners[self.default_budget if self._last is None else self._last].nominal
 
     def reset(self, seed: int | None = None) -> None:
         """Zero every nominal sequence and reseed every planner's noise alike."""
@@ -77,29 +69,39 @@ class BudgetedMPPI:
         self._last = None
 
     def get_state(self) -> dict:
-        """Every budget's planner state (``MPPI.get_state``), the budget and the last one."""
-        return {
-            "planners": [p.get_state() for p in self.planners],
-            "budget": self.budget,
-            "last": self._last,
-            "throttle_max": self._throttle_max,
-        }
+        """Every budget's planner state (``MPPI.get_state``) and the budget that planned
+        last."""
+        return {"planners": [p.get_state() for p in self.planners], "last": self._last}
 
     def set_state(self, state: dict) -> None:
         """Back to a ``get_state`` reading."""
         for p, s in zip(self.planners, state["planners"], strict=True):
             p.set_state(s)
-        self.budget, self._last = state["budget"], state["last"]
-        self._throttle_max = state["throttle_max"]
+        self._last = state["last"]
 
-    def plan(self, state: torch.Tensor, model, terrain, cost) -> PlanResult:
-        """One MPPI iteration at budget ``self.budget``, warm-started from the last plan."""
-        if not 0 <= self.budget < len(self.planners):
+    def plan(
+        self,
+        state: torch.Tensor,
+        model,
+        terrain,
+        cost,
+        *,
+        budget: int | None = None,
+        throttle_max: float = 1.0,
+    ) -> PlanResult:
+        """One MPPI iteration at budget index ``budget`` (None: ``default_budget``),
+        warm-started from the last plan, whatever its budget (``MPPI.plan`` for the rest).
+
+        Raises:
+            ValueError: ``budget`` is not an index of ``budgets``.
+        """
+        budget = self.default_budget if budget is None else budget
+        if not 0 <= budget < len(self.planners):
             raise ValueError(f"budget index must be in [0, {len(self.planners) - 1}]")
-        planner = self.planners[self.budget]
-        if self._last is not None and self._last != self.budget:
+        planner = self.planners[budget]
+        if self._last is not None and self._last != budget:
             planner.nominal = resize_nominal(
                 self.planners[self._last].nominal, planner.config.horizon
             )
-        self._last = self.budget
-        return planner.plan(state, model, terrain, cost)
+        self._last = budget
+        return planner.plan(state, model, terrain, cost, throttle_max=throttle_max)

@@ -14,6 +14,7 @@ the same loop and lets the agent pick the model. One cycle:
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -25,6 +26,19 @@ from ado_gym.planning.costs import CostWeights, PathCost
 from ado_gym.planning.mppi import MPPI, MPPIConfig, PlanResult
 from ado_gym.planning.path import PathField, ReferencePath
 from ado_gym.terrain.course import Course
+
+
+class Track(NamedTuple):
+    """Where the vehicle is along the reference path.
+
+    Attributes:
+        progress: arc-length progress, m. cross_track: distance to the path, m.
+        tangent: the path's direction there, rad (world frame).
+    """
+
+    progress: float
+    cross_track: float
+    tangent: float
 
 
 @dataclasses.dataclass
@@ -55,6 +69,9 @@ class ClosedLoop:
         terrain: the map the models read (default: the privileged course map).
         budgets: (K, H) pairs: plan at the budget ``cycle`` names (``BudgetedMPPI``,
             the joint action) instead of at ``mppi``'s own K and H.
+
+    The loop tracks the vehicle's progress along the path between calls
+    (``update_track``), so a path that folds back on itself cannot make it jump.
     """
 
     def __init__(
@@ -108,39 +125,54 @@ class ClosedLoop:
             self.world.reset(pose=pose)
         self.planner.reset(seed)
         self._s = 0.0
-        self._s = self.progress()[0]
+        self.update_track()
         return self.world.state()
 
     def get_state(self) -> dict:
-        """What the next cycle depends on besides the world: the planner's state, the
-        tracked progress (m) and the cost's progress origin (m)."""
-        return {"planner": self.planner.get_state(), "s": self._s, "s0": self.cost.s0}
+        """What the next cycle depends on besides the world: the planner's state and the
+        tracked progress (m)."""
+        return {"planner": self.planner.get_state(), "s": self._s}
 
     def set_state(self, state: dict) -> None:
         """Back to a ``get_state`` reading (the world is restored on its own)."""
         self.planner.set_state(state["planner"])
-        self._s, self.cost.s0 = state["s"], state["s0"]
+        self._s = state["s"]
 
-    def cycle(self, model_index: int, latency=0.0, budget: int | None = None) -> Cycle:
-        """Plan with model ``model_index`` and advance the world by one control cycle.
+    def cycle(
+        self,
+        model_index: int,
+        latency=0.0,
+        budget: int | None = None,
+        throttle_max: float = 1.0,
+    ) -> Cycle:
+        """Plan with model ``model_index`` and advance the world by one control cycle (the
+        tracked progress moves along, ``update_track``).
 
         Args:
             latency: time (s) between reading the state and the command taking effect,
                 or a callable ``(model_index, plan_time_s) -> s`` (a ``LatencyModel.of``).
-            budget: index of the (K, H) budget to plan at (with ``budgets`` only).
+            budget: index of the (K, H) budget to plan at (with ``budgets`` only; None:
+                ``BudgetedMPPI.default_budget``).
+            throttle_max: cap on the planned throttle this cycle (the latency-scaled speed
+                limit; ``MPPI.plan``).
         """
         if not 0 <= model_index < len(self.library):
             raise ValueError(
                 f"model index must be in [0, {len(self.library) - 1}], got {model_index!r}"
             )
+        at_budget = {}
         if budget is not None:
             if not isinstance(self.planner, BudgetedMPPI):
                 raise ValueError("a budget needs a ClosedLoop built with budgets")
-            self.planner.budget = budget
+            at_budget = {"budget": budget}
         state = self.world.state()
-        self.cost.s0 = self.progress()[0]
         plan = self.planner.plan(
-            torch.from_numpy(state).float(), self.library[model_index], self.terrain, self.cost
+            torch.from_numpy(state).float(),
+            self.library[model_index],
+            self.terrain,
+            self.cost.at(self.update_track().progress),
+            throttle_max=throttle_max,
+            **at_budget,
         )
         period = self.sim.control_period
         if callable(latency):
@@ -168,16 +200,13 @@ class ClosedLoop:
         xy = (self.world.state() if state is None else state)[:2]
         return bool(np.hypot(*(xy - np.asarray(self.course.goal))) <= self.course.goal_radius)
 
-    def track(self) -> tuple[float, float, float]:
-        """(arc-length progress m, cross-track error m, path tangent rad) now.
+    def update_track(self) -> Track:
+        """Move the tracked progress to the vehicle's place on the path now and return it.
 
-        Tracked: the projection searches only near the previous progress (1 m back, 3 m
-        ahead), so a path that folds back on itself cannot make progress jump.
+        The projection searches only near the tracked progress (1 m back, 3 m ahead), so
+        a path that folds back on itself cannot make progress jump; every call moves the
+        tracked progress, so the next call searches from here.
         """
         s, d, t = self.path.project(self.world.state()[:2], self._s - 1.0, self._s + 3.0)
         self._s = float(s)
-        return float(s), float(d), float(t)
-
-    def progress(self) -> tuple[float, float]:
-        """(arc-length progress along the path in m, cross-track error in m) now."""
-        return self.track()[:2]
+        return Track(float(s), float(d), float(t))

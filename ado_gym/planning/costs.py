@@ -9,6 +9,8 @@ batched over (K, H + 1, 12) predicted states.
 from __future__ import annotations
 
 import dataclasses
+import functools
+from collections.abc import Callable
 
 import torch
 
@@ -106,8 +108,6 @@ class PathCost:
         self.v_max = DynamicsConfig().v_max if v_max is None else float(v_max)
         self.goal = torch.tensor(field.path.goal, dtype=torch.float32)
         self.length = field.path.length
-        #: the robot's current arc-length progress, m; set by the closed loop each cycle
-        self.s0 = 0.0
 
     @classmethod
     def for_course(
@@ -116,8 +116,19 @@ class PathCost:
         """The cost of following ``course``'s waypoints (a ``terrain.course.Course``)."""
         return cls(PathField(ReferencePath(course.waypoints), course.extent), terrain, weights)
 
-    def __call__(self, states: torch.Tensor, controls: torch.Tensor) -> torch.Tensor:
+    def at(self, progress: float) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
+        """The cost with the robot at arc-length ``progress`` (m), as a planner calls it:
+        ``(states, controls) -> (K,)``."""
+        return functools.partial(self, progress=progress)
+
+    def __call__(
+        self, states: torch.Tensor, controls: torch.Tensor, progress: float = 0.0
+    ) -> torch.Tensor:
         """states (K, H + 1, 12), controls (K, H, 2) -> (K,) total cost.
+
+        Args:
+            progress: the robot's arc-length progress now, m: where the corridor and the
+                progress term start.
 
         Raises:
             ValueError: autograd would record the call: the terms are summed in place,
@@ -164,17 +175,17 @@ class PathCost:
             # never more than was asked for: commanding a stop is not a loss of speed
             shortfall = torch.minimum(shortfall, wanted.clamp_(min=0.0), out=shortfall)
             running.add_(shortfall.mul_(w.speed_loss))
-        inside = (s >= self.s0 - 1.0).logical_and_(s <= self.s0 + w.corridor_ahead)
+        inside = (s >= progress - 1.0).logical_and_(s <= progress + w.corridor_ahead)
         outside = ~inside
         running.add_(outside.float().mul_(w.corridor))
         # progress counts only along the corridor: the last in-corridor point of each sample
         s_in = s.masked_fill(outside, -1e9).amax(0 if step_major else 1)
-        total = s_in.sub_(self.s0).clamp_(min=0.0, max=w.corridor_ahead).mul_(-w.progress)
+        total = s_in.sub_(progress).clamp_(min=0.0, max=w.corridor_ahead).mul_(-w.progress)
         if step_major:
             running = running.T.contiguous()  # (K, H)
         end_speed = states[:, -1, 6].abs()  # backing off a rock is not stalling
         stalled = end_speed.neg_().add_(w.stall_speed).clamp_(min=0.0).mul_(w.stall)
-        if self.length - self.s0 <= w.corridor_ahead:
+        if self.length - progress <= w.corridor_ahead:
             to_goal = torch.linalg.vector_norm(states[:, 1:, :2] - self.goal, dim=-1)  # (K, H)
             reached = torch.cumsum((to_goal <= w.goal_radius).float(), dim=1) > 0
             running.mul_((~reached).float())  # episode over

@@ -54,8 +54,6 @@ class MPPI:
         self.sigma = torch.tensor(c.sigma)
         self.u_min = torch.tensor(c.u_min)
         self.u_max = torch.tensor(c.u_max)
-        #: Extra cap on throttle (the latency-scaled speed limit), set by the env per model.
-        self.throttle_max = 1.0
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
@@ -65,19 +63,14 @@ class MPPI:
         self.nominal = torch.zeros(c.horizon, 2)
 
     def get_state(self) -> dict:
-        """The warm start and the noise stream (copies): ``nominal`` (H, 2), the
-        generator's state (a uint8 tensor) and ``throttle_max``."""
-        return {
-            "nominal": self.nominal.clone(),
-            "generator": self.generator.get_state(),
-            "throttle_max": self.throttle_max,
-        }
+        """The warm start and the noise stream (copies): ``nominal`` (H, 2) and the
+        generator's state (a uint8 tensor)."""
+        return {"nominal": self.nominal.clone(), "generator": self.generator.get_state()}
 
     def set_state(self, state: dict) -> None:
         """Back to a ``get_state`` reading: the next ``plan`` draws the same noise."""
         self.nominal = state["nominal"].clone()
         self.generator.set_state(state["generator"])
-        self.throttle_max = state["throttle_max"]
 
     def shift(self) -> None:
         """Advance the nominal by one control period (fractional steps, linear interpolation)."""
@@ -106,15 +99,17 @@ class MPPI:
         noise[0] = 0.0
         return noise
 
-    def sample_controls(self) -> torch.Tensor:
-        """Shift the nominal one control period, then (K, H, 2) perturbed, clamped sequences."""
+    def sample_controls(self, throttle_max: float = 1.0) -> torch.Tensor:
+        """Shift the nominal one control period, then (K, H, 2) perturbed sequences clamped
+        to the bounds, throttle also to ``throttle_max`` (the latency-scaled speed limit;
+        a cap below ``u_min`` is ``u_min``, a NaN cap is no cap)."""
         self.shift()
         controls = self.sample_noise().add_(self.nominal)  # (K, H, 2), in place
         # per channel with float bounds: a (2,) bound tensor broadcast over the last
         # axis would run element by element (3x slower, same values)
         lo, hi = float(self.u_min[0]), float(self.u_max[0])
-        if self.throttle_max < hi:  # (a NaN cap is no cap)
-            hi = max(lo, self.throttle_max)  # below the lower bound: the lower bound
+        if throttle_max < hi:  # (a NaN cap is no cap)
+            hi = max(lo, throttle_max)  # below the lower bound: the lower bound
         controls[..., 0].clamp_(lo, hi)
         controls[..., 1].clamp_(float(self.u_min[1]), float(self.u_max[1]))
         return controls
@@ -150,14 +145,19 @@ class MPPI:
         return u0, trajectory, float(best)
 
     @torch.inference_mode()
-    def plan(self, state: torch.Tensor, model, terrain: TerrainMap, cost) -> PlanResult:
+    def plan(
+        self, state: torch.Tensor, model, terrain: TerrainMap, cost, *, throttle_max: float = 1.0
+    ) -> PlanResult:
         """One MPPI iteration from ``state`` (12,) with ``model`` and ``cost``.
 
         Args:
-            cost: callable (states (K, H + 1, 12), controls (K, H, 2)) -> (K,).
+            cost: callable (states (K, H + 1, 12), controls (K, H, 2)) -> (K,), e.g.
+                ``PathCost.at(progress)``.
+            throttle_max: cap on the sampled throttle for this call (the env's
+                latency-scaled speed limit), in [u_min, u_max] to have an effect.
         """
         start = time.perf_counter()
-        controls = self.sample_controls()
+        controls = self.sample_controls(throttle_max)
         states = model.rollout(self.start_states(state), controls, terrain)
         u0, trajectory, best = self.update(controls, states, cost(states, controls))
         return PlanResult(

@@ -27,14 +27,12 @@ def test_resize_nominal_cuts_or_repeats_the_last_control():
 def test_budgeted_mppi_keeps_one_planner_per_budget_and_hands_the_warm_start_over():
     planner = BudgetedMPPI(MPPIConfig.fast(), [[16, 4], [32, 6]])
     assert [(p.config.samples, p.config.horizon) for p in planner.planners] == [(16, 4), (32, 6)]
-    assert planner.budget == 1 and planner.config.horizon == 6  # starts at the last budget
-    planner.throttle_max = 0.5
-    assert all(p.throttle_max == 0.5 for p in planner.planners)
+    assert planner.default_budget == 1 and planner.config.horizon == 6  # the last budget
     seen = {}
 
     def fake_plan(index, new_nominal=None):
-        def plan(state, model, terrain, cost):
-            seen[index] = planner.planners[index].nominal.clone()
+        def plan(state, model, terrain, cost, *, throttle_max):
+            seen[index] = (planner.planners[index].nominal.clone(), throttle_max)
             if new_nominal is not None:
                 planner.planners[index].nominal = new_nominal
             return index
@@ -44,15 +42,15 @@ def test_budgeted_mppi_keeps_one_planner_per_budget_and_hands_the_warm_start_ove
     planned = torch.arange(8.0).reshape(4, 2)
     planner.planners[0].plan = fake_plan(0, planned)
     planner.planners[1].plan = fake_plan(1)
-    planner.budget = 0
-    assert planner.plan(None, None, None, None) == 0
-    assert torch.equal(planner.nominal, planned)
-    planner.budget = 1  # the next plan starts from budget 0's plan, extended to H = 6
+    assert planner.plan(None, None, None, None, budget=0, throttle_max=0.5) == 0
+    assert torch.equal(planner.nominal, planned) and seen[0][1] == 0.5
+    assert planner.config.horizon == 4  # the budget that planned last
+    # no budget: the default one, which starts from budget 0's plan, extended to H = 6;
+    # the cap is the call's, not the last call's
     assert planner.plan(None, None, None, None) == 1
-    assert torch.equal(seen[1], resize_nominal(planned, 6))
-    planner.budget = 2
+    assert torch.equal(seen[1][0], resize_nominal(planned, 6)) and seen[1][1] == 1.0
     with pytest.raises(ValueError, match=r"budget index must be in \[0, 1\]"):
-        planner.plan(None, None, None, None)
+        planner.plan(None, None, None, None, budget=2)
 
 
 def test_budgets_are_checked_and_default_ends_with_the_papers_planner():

@@ -17,7 +17,7 @@ def test_m1_drives_the_flat_course_to_the_goal():
         while world.time < 40.0 and not loop.reached_goal():
             loop.cycle(0)
             assert not world.rolled_over() and not world.out_of_map()
-        assert loop.reached_goal(), f"stopped at {loop.progress()} after {world.time:.1f} s"
+        assert loop.reached_goal(), f"stopped at {loop.update_track()} after {world.time:.1f} s"
         assert world.time < 30.0
 
 
@@ -36,6 +36,25 @@ def test_latency_delays_the_command_and_stretches_long_cycles():
         # a planner stepping the horizon at another rate than the models is refused
         with pytest.raises(ValueError, match=r"model M1 steps 0.15 s but MPPIConfig.model_dt"):
             ClosedLoop(world, load_library(), MPPIConfig.fast(model_dt=0.1))
+
+
+def test_the_throttle_cap_is_the_cycles_and_the_track_moves_only_when_updated():
+    course = make_course("flat")
+    with World(course) as world:
+        loop = ClosedLoop(world, load_library(), MPPIConfig.fast())
+        loop.reset(0)
+        capped = [loop.cycle(0, throttle_max=0.3).control[0] for _ in range(25)]
+        assert max(capped) <= 0.3 + 1e-6
+        # a cap is one call's argument: the next cycle without one plans at full throttle
+        free = [loop.cycle(0).control[0] for _ in range(25)]
+        assert max(free) > 0.5
+        tracked = loop.get_state()["s"]
+        for _ in range(10):
+            loop.world.simulate(loop.sim.control_period)
+        assert loop.get_state()["s"] == tracked  # driving alone does not move the track
+        track = loop.update_track()
+        assert track.progress > tracked and loop.get_state()["s"] == track.progress
+        assert abs(track.cross_track) < 0.5
 
 
 def test_reference_path_projection():

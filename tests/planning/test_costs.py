@@ -12,8 +12,8 @@ from ado_gym.planning.path import PathField, ReferencePath
 from ado_gym.terrain.courses import make_course
 
 
-def stacked_reference_cost(cost: PathCost, states, controls):
-    """The cost written over stacked trailing axes, as first implemented."""
+def stacked_reference_cost(cost: PathCost, states, controls, s0: float):
+    """The cost written over stacked trailing axes, as first implemented, at progress s0."""
     w = cost.weights
     xy = states[:, 1:, :2]
     f = cost.field.sample(xy)  # (K, H, 4)
@@ -36,12 +36,12 @@ def stacked_reference_cost(cost: PathCost, states, controls):
         )
     )
     s = f[..., 1]
-    inside = (s >= cost.s0 - 1.0) & (s <= cost.s0 + w.corridor_ahead)
+    inside = (s >= s0 - 1.0) & (s <= s0 + w.corridor_ahead)
     running = running + w.corridor * (~inside).float()
     s_in = torch.where(inside, s, torch.full_like(s, -1e9)).amax(1)
-    total = -w.progress * (s_in - cost.s0).clamp(min=0.0, max=w.corridor_ahead)
+    total = -w.progress * (s_in - s0).clamp(min=0.0, max=w.corridor_ahead)
     stalled = w.stall * (w.stall_speed - states[:, -1, 6].abs()).clamp(min=0.0)
-    if cost.length - cost.s0 <= w.corridor_ahead:
+    if cost.length - s0 <= w.corridor_ahead:
         to_goal = torch.linalg.vector_norm(xy - cost.goal, dim=-1)
         reached = torch.cumsum((to_goal <= w.goal_radius).float(), dim=1) > 0
         running = running * (~reached).float()
@@ -73,22 +73,22 @@ def test_cost_equals_the_stacked_form_bit_for_bit_for_every_model_layout():
             # the rollouts stay nearly level here: spread roll and pitch over [-1, 1] rad in
             # half of the samples so the attitude and rollover terms are not all zero
             states[: k // 2, :, 3:5] = torch.rand(k // 2, h + 1, 2, generator=g) * 2 - 1
-            cost.s0 = s0
-            ours, ref = cost(states, controls), stacked_reference_cost(cost, states, controls)
+            at_s0 = cost.at(s0)
+            ours, ref = at_s0(states, controls), stacked_reference_cost(cost, states, controls, s0)
             assert torch.equal(ours, ref), (model.name, s0)
             # and the terms respond: tipping a level sample past the limit, in roll or in
             # pitch alone, costs the rollover penalty on each tipped step
             for angle in (3, 4):
                 tipped = states.clone()
                 tipped[-1, 3:, angle] = 1.0
-                assert cost(tipped, controls)[-1] > ours[-1] + cost.weights.rollover / 2
+                assert at_s0(tipped, controls)[-1] > ours[-1] + cost.weights.rollover / 2
             # a NaN attitude makes the sample's cost NaN in both forms (MPPI drops it)
             broken = states.clone()
             broken[-2, 4, 3] = float("nan")
             broken[-2, 4, 4] = 1.0
             assert (
-                cost(broken, controls)[-2].isnan()
-                and stacked_reference_cost(cost, broken, controls)[-2].isnan()
+                at_s0(broken, controls)[-2].isnan()
+                and stacked_reference_cost(cost, broken, controls, s0)[-2].isnan()
             )
 
 
@@ -160,10 +160,9 @@ def test_each_cost_term_pushes_the_right_way_by_its_weight():
 
     def costs(*trajectories, controls=None, s0=2.0, weights=w):
         c = PathCost(cost.field, terrain, weights)
-        c.s0 = s0
         states = torch.stack(trajectories)
         u = torch.zeros(len(trajectories), h, 2) if controls is None else controls
-        return c(states, u)
+        return c(states, u, progress=s0)
 
     clean = along(2.0, 4.0)
     base, off, turned, short = costs(

@@ -142,8 +142,7 @@ def test_sampled_controls_are_nominal_plus_noise_clamped_with_the_throttle_cap()
     cfg = MPPIConfig(samples=200, horizon=6, sigma=(0.8, 0.8), seed=3)
     planner, reference = MPPI(cfg), MPPI(cfg)
     planner.nominal = reference.nominal = torch.linspace(-0.5, 0.9, 12).view(6, 2)
-    planner.throttle_max = 0.4
-    controls = planner.sample_controls()
+    controls = planner.sample_controls(throttle_max=0.4)
     reference.shift()
     raw = reference.nominal + reference.sample_noise()
     cap = torch.tensor([0.4, 1.0])
@@ -165,8 +164,7 @@ def test_throttle_cap_edge_cases_clamp_as_max_of_min(cap, u_min, expected_low):
     """The per-channel clamp equals max(min(x, cap), u_min) with the cap taken if below u_max."""
     cfg = MPPIConfig(samples=200, horizon=6, sigma=(0.8, 0.8), seed=3, u_min=(u_min, -1.0))
     planner, reference = MPPI(cfg), MPPI(cfg)
-    planner.throttle_max = cap
-    controls = planner.sample_controls()
+    controls = planner.sample_controls(throttle_max=cap)
     reference.shift()
     raw = reference.nominal + reference.sample_noise()
     upper = torch.tensor([cap if cap < 1.0 else 1.0, 1.0])
