@@ -33,6 +33,7 @@ import dataclasses
 import numpy as np
 
 from ado_gym.errors import AdoGymError
+from ado_gym.orchestration.latency import latency_mode
 
 #: The env's episode bookkeeping, restored with a fast restore (deep copies).
 BOOKKEEPING = (
@@ -196,10 +197,10 @@ def _resimulate(env, snap: EnvSnapshot) -> None:
             "cannot reproduce; restore it with exact=False, or take snapshots on a line "
             "that was only ever restored exactly"
         )
-    if env.config.latency == "measured":
+    if not latency_mode(env.config.latency).reproducible:
         raise AdoGymError(
-            "an exact restore re-simulates the episode, which latency='measured' (wall "
-            "clock) does not reproduce; use a deterministic latency (e.g. 'jetson') or "
+            f"an exact restore re-simulates the episode, which latency={env.config.latency!r} "
+            "(wall clock) does not reproduce; use a deterministic latency (e.g. 'jetson') or "
             "exact=False"
         )
     env.np_random.bit_generator.state = copy.deepcopy(snap.reset_rng)

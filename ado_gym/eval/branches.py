@@ -49,6 +49,7 @@ from ado_gym.envs.config import EnvConfig
 from ado_gym.envs.observation import UNSCORED
 from ado_gym.errors import ConfigError
 from ado_gym.io import check_install_target
+from ado_gym.orchestration.latency import latency_mode
 
 #: What branches run on unless told otherwise: training-split hazard courses with the
 #: fast planner and privileged perception, a decision every 10 cycles (0.2 s), zero-shot
@@ -124,8 +125,8 @@ def make_env(env_id: str = BRANCH_ENV_ID, env_kwargs: dict | None = None):
         problem = "branches are training data; the test split is for reporting only"
     elif cfg.save_competence:
         problem = "save_competence would be written by every branch that ends the episode"
-    elif cfg.latency == "measured":
-        problem = "latency='measured' (wall clock) does not reproduce; use 'jetson' or 'zero'"
+    elif not latency_mode(cfg.latency).reproducible:
+        problem = f"latency={cfg.latency!r} (wall clock) does not reproduce; use 'jetson' or 'zero'"
     if problem:
         raise ConfigError(problem)
     return gym.make(env_id, **kwargs).unwrapped

@@ -52,6 +52,7 @@ from ado_gym.eval.logs import (
 )
 from ado_gym.eval.sweep.files import log_paths
 from ado_gym.io import TMP_PREFIX, holds_out_lock
+from ado_gym.orchestration.latency import latency_mode
 
 #: How to record logs that a dataset can be made of.
 HOW_TO_RECORD = (
@@ -207,7 +208,7 @@ def _env_settings(read: list, paths: list) -> tuple[str, dict, EnvConfig]:
     if env_id not in ado_gym.ENV_SPECS:
         raise ArtifactError(f"log {paths[0]} was recorded on unknown env {env_id!r}")
     cfg = EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[env_id], **kwargs})
-    if cfg.latency == "measured" or cfg.competence_prior:
+    if not latency_mode(cfg.latency).reproducible or cfg.competence_prior:
         raise ArtifactError(
             f"logs such as {paths[0]} use latency=measured or a competence_prior: the "
             "replay needs every model's latency and an empty start (record with "
@@ -289,7 +290,11 @@ def write_dataset(
     arrays0 = read[0][0]
     n = len(arrays0["model_names"])
     k = arrays0["terrain_now"].shape[1]
-    charged = np.zeros(n) if cfg.latency == "zero" else np.asarray(arrays0["replay_ms"])
+    charged = (
+        np.zeros(n)
+        if not latency_mode(cfg.latency).charges_overhead
+        else np.asarray(arrays0["replay_ms"])
+    )
     selectors = sorted({em["selector"] for em in episode_meta})
     block = {
         "format": DATASET_FORMAT,

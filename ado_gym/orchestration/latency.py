@@ -7,7 +7,10 @@ Profiles give each model a fixed planning latency, so runs stay deterministic:
 - ``profile:PATH``: a JSON written by ``ado-gym profile`` (median planning time
   per model measured on this machine);
 - ``measured``: the wall-clock time the planning call actually took (not
-  deterministic; for real-time studies).
+  deterministic; for real-time studies);
+- ``zero``: no latency and no overhead.
+
+Each is a ``LatencyMode`` class in ``LATENCY_MODES``, the one place a mode is added.
 
 A plug-in model's ``jetson`` figure is its declared ``latency_ms`` (the planning time
 at K = 2000, H = 30 on the robot; ``dynamics.base.KinodynamicModel``); a profile must
@@ -32,6 +35,7 @@ they run beside the planner.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 from ado_gym.artifacts import read_json
@@ -173,19 +177,162 @@ def _read_profile(path: str, model_names, required: bool = True) -> dict:
     }
 
 
-def check_latency_spec(spec) -> str:
-    """``spec`` if it names a latency model (the file of ``profile:PATH`` is read later).
+@dataclasses.dataclass(frozen=True)
+class Nominal:
+    """A latency mode's nominal planning times.
+
+    Attributes:
+        ms: {model: ms} per plan at the ``reference`` budget.
+        reference: the (K0, H0) budget ``ms`` was measured at.
+        fixed_share: f of ``budget_scale``, for budgets not in ``budget_ms``.
+        budget_ms: {"KxH": {model: ms}} measured per budget (used as they are).
+    """
+
+    ms: dict
+    reference: tuple = REFERENCE_BUDGET
+    fixed_share: float = FIXED_SHARE
+    budget_ms: dict = dataclasses.field(default_factory=dict)
+
+
+class LatencyMode:
+    """One way of charging compute time to the robot; a ``LatencyModel`` delegates to it.
+
+    A mode is a subclass registered in ``LATENCY_MODES`` under its spec name; with
+    ``argument`` set (e.g. ``"PATH"``) its spec is ``name:ARGUMENT`` and the instance gets
+    the text after the colon. The defaults: overheads from the shipped profile, no nominal
+    figures, each plan charged its nominal latency and the overhead its profiled cost.
+
+    Attributes:
+        argument: what the spec's text after ``name:`` is (None: the spec is the name).
+        reproducible: the same episode charges the same latencies (False: wall clock).
+        charges_overhead: ADO's perception and replays are charged to the reported
+            inference time.
+    """
+
+    argument: str | None = None
+    reproducible = True
+    charges_overhead = True
+
+    def __init__(self, argument: str | None = None) -> None:
+        #: the spec's text after ``name:`` (None without an ``argument``)
+        self.value = argument
+
+    def read_profile(self, model_names) -> dict:
+        """The profile the overheads come from (``_read_profile``): the shipped one, with
+        the models it lacks left out."""
+        return _read_profile(DEFAULT_PROFILE, model_names, required=False)
+
+    def nominal(self, model_names, declared: dict, profile: dict) -> Nominal | None:
+        """The nominal planning times of ``model_names`` (None: the mode has none).
+
+        Args:
+            declared: {name: (latency_ms, replay_ms)} the models declare themselves.
+            profile: ``read_profile``'s reading.
+        """
+        return None
+
+    def plan_s(self, nominal_s: float, measured_s: float) -> float:
+        """The latency (s) charged to a plan whose nominal is ``nominal_s`` (0 without
+        nominal figures) and which took ``measured_s`` of wall time."""
+        return nominal_s
+
+    def overhead_s(self, charged_s: float, measured_s: float) -> float:
+        """ADO's overhead (s) charged for a cycle whose profiled cost is ``charged_s`` and
+        which took ``measured_s`` of wall time."""
+        return charged_s
+
+
+class JetsonLatency(LatencyMode):
+    """The paper's Jetson Orin NX figures (``JETSON_MS``) or a plug-in's ``latency_ms``."""
+
+    def nominal(self, model_names, declared: dict, profile: dict) -> Nominal:
+        table = {}
+        for m in model_names:
+            ms = declared.get(m, (None, None))[0]
+            table[m] = JETSON_MS.get(m) if ms is None else ms
+        missing = [m for m, ms in table.items() if ms is None]
+        if missing:
+            raise ConfigError(
+                f"latency: model(s) {missing} declare no latency_ms (ms per plan at "
+                "K = 2000, H = 30 on the robot): give the class a latency_ms "
+                "attribute, or use latency='profile:PATH' written by "
+                "`ado-gym profile --models ...`"
+            )
+        return Nominal(table)
+
+
+class MeasuredLatency(LatencyMode):
+    """The wall time each plan and each overhead took (not reproducible)."""
+
+    reproducible = False
+
+    def plan_s(self, nominal_s: float, measured_s: float) -> float:
+        return float(measured_s)
+
+    def overhead_s(self, charged_s: float, measured_s: float) -> float:
+        return float(measured_s)
+
+
+class ZeroLatency(LatencyMode):
+    """No latency and no overhead: the command acts at once."""
+
+    charges_overhead = False
+
+    def plan_s(self, nominal_s: float, measured_s: float) -> float:
+        return 0.0
+
+    def overhead_s(self, charged_s: float, measured_s: float) -> float:
+        return 0.0
+
+
+class ProfileLatency(LatencyMode):
+    """A profile written by ``ado-gym profile`` (``profile:PATH``): its medians, its
+    per-budget times and fitted share, and its overheads; it must hold every model."""
+
+    argument = "PATH"
+
+    def read_profile(self, model_names) -> dict:
+        return _read_profile(self.value, model_names, required=True)
+
+    def nominal(self, model_names, declared: dict, profile: dict) -> Nominal:
+        return Nominal(
+            profile["median_ms"], profile["reference"], profile["fixed_share"], profile["budget_ms"]
+        )
+
+
+#: The latency modes by spec name, in the order errors list them: the one place a new
+#: mode (a ``LatencyMode`` subclass) is added.
+LATENCY_MODES: dict[str, type[LatencyMode]] = {
+    "jetson": JetsonLatency,
+    "measured": MeasuredLatency,
+    "zero": ZeroLatency,
+    "profile": ProfileLatency,
+}
+
+
+def latency_mode(spec) -> LatencyMode:
+    """The ``LatencyMode`` that ``spec`` (``name`` or ``name:ARGUMENT``) names.
 
     Raises:
-        ConfigError: not a string, or not one of jetson, measured, zero, profile:PATH.
+        ConfigError: not a string, or not a spec of a mode of ``LATENCY_MODES``.
     """
-    if not isinstance(spec, str) or not (
-        spec in ("jetson", "measured", "zero")
-        or (spec.startswith("profile:") and len(spec) > len("profile:"))
-    ):
-        raise ConfigError(
-            f"latency: unknown latency model {spec!r}; valid: jetson, measured, zero, profile:PATH"
+    name, colon, value = spec.partition(":") if isinstance(spec, str) else ("", "", "")
+    mode = LATENCY_MODES.get(name)
+    if mode is None or bool(colon) != (mode.argument is not None) or (colon and not value):
+        valid = ", ".join(
+            n if m.argument is None else f"{n}:{m.argument}" for n, m in LATENCY_MODES.items()
         )
+        raise ConfigError(f"latency: unknown latency model {spec!r}; valid: {valid}")
+    return mode(value if colon else None)
+
+
+def check_latency_spec(spec) -> str:
+    """``spec`` if it names a latency mode (the file of ``profile:PATH`` is read later).
+
+    Raises:
+        ConfigError: not a string, or not one of ``LATENCY_MODES``' specs.
+    """
+    latency_mode(spec)
     return spec
 
 
@@ -193,7 +340,8 @@ class LatencyModel:
     """Planning latency per model (and per MPPI budget for the joint action).
 
     Args:
-        spec: ``"jetson"``, ``"measured"``, ``"zero"`` or ``"profile:PATH"``.
+        spec: a latency mode of ``LATENCY_MODES``: ``"jetson"``, ``"measured"``, ``"zero"``
+            or ``"profile:PATH"``.
         model_names: the library's model names, in action order.
         declared: {name: model} or {name: (latency_ms, replay_ms)} of models that declare
             their own figures (plug-ins: ``latency_ms``, ``replay_ms``, either may be None);
@@ -201,45 +349,26 @@ class LatencyModel:
         budgets: (K, H) per budget index of the joint action (None: model selection only).
 
     Raises:
-        ConfigError: a model without a nominal latency (``jetson``: not M1-M3 and no
-            ``latency_ms``). ArtifactError: a profile that is unreadable or lacks a model.
+        ConfigError: an unknown mode, or a model without a nominal latency (``jetson``: not
+            M1-M3 and no ``latency_ms``). ArtifactError: a profile that is unreadable or
+            lacks a model.
     """
 
     def __init__(self, spec: str, model_names, declared=None, budgets=None) -> None:
-        check_latency_spec(spec)
+        #: the ``LatencyMode`` that charges the time
+        self.mode = latency_mode(spec)
         self.spec = spec
         self.model_names = tuple(model_names)
         self.budgets = None if budgets is None else tuple(tuple(map(int, b)) for b in budgets)
         declared = {name: _declared(value) for name, value in (declared or {}).items()}
-        profile_path = DEFAULT_PROFILE
-        if spec.startswith("profile:"):
-            profile_path = spec.split(":", 1)[1]
-        own = spec.startswith("profile:")
-        profile = _read_profile(profile_path, self.model_names, required=own)
-        reference, share, measured = REFERENCE_BUDGET, FIXED_SHARE, {}
-        if spec == "jetson":
-            table = {}
-            for m in self.model_names:
-                ms = declared.get(m, (None, None))[0]
-                table[m] = JETSON_MS.get(m) if ms is None else ms
-            missing = [m for m, ms in table.items() if ms is None]
-            if missing:
-                raise ConfigError(
-                    f"latency: model(s) {missing} declare no latency_ms (ms per plan at "
-                    "K = 2000, H = 30 on the robot): give the class a latency_ms "
-                    "attribute, or use latency='profile:PATH' written by "
-                    "`ado-gym profile --models ...`"
-                )
-        elif own:
-            table = profile["median_ms"]
-            reference, share = profile["reference"], profile["fixed_share"]
-            measured = profile["budget_ms"]
-        else:
-            table = None
-        #: (n,) nominal latency per model at the reference budget, s (None: measured).
+        profile = self.mode.read_profile(self.model_names)
+        figures = self.mode.nominal(self.model_names, declared, profile)
+        #: (n,) nominal latency per model at the reference budget, s (None: the mode has none).
         self.nominal_s = (
-            None if table is None else tuple(table[m] / 1000.0 for m in self.model_names)
+            None if figures is None else tuple(figures.ms[m] / 1000.0 for m in self.model_names)
         )
+        figures = figures or Nominal({})
+        reference, share, measured = figures.reference, figures.fixed_share, figures.budget_ms
         #: (K0, H0) the nominal figures were measured at; the share f of ``budget_scale``.
         self.reference_budget, self.fixed_share = reference, share
         #: (B, n) nominal latency per budget and model, s (None without budgets).
@@ -278,24 +407,18 @@ class LatencyModel:
 
     def of(self, model_index: int, measured_s: float, budget: int | None = None) -> float:
         """Latency (s) of a planning call with model ``model_index`` that took ``measured_s``,
-        at budget index ``budget`` (None: the reference budget)."""
-        if self.spec == "zero":
-            return 0.0
-        if self.nominal_s is None:
-            return float(measured_s)
-        return self.nominal(model_index, budget)
+        at budget index ``budget`` (None: the reference budget): ``LatencyMode.plan_s``."""
+        return self.mode.plan_s(self.nominal(model_index, budget), measured_s)
 
     def overhead(self, frames: int, replayed: list[int], measured_s: float) -> float:
-        """ADO's overhead (s) for ``frames`` camera frames and one replay per ``replayed``."""
-        if self.spec == "measured":
-            return float(measured_s)
-        if self.spec == "zero":
-            return 0.0
-        return frames * self.perception_frame_s + sum(self.replay_s[i] for i in replayed)
+        """ADO's overhead (s) for ``frames`` camera frames and one replay per ``replayed``
+        that took ``measured_s``: ``LatencyMode.overhead_s`` of their profiled cost."""
+        charged = frames * self.perception_frame_s + sum(self.replay_s[i] for i in replayed)
+        return self.mode.overhead_s(charged, measured_s)
 
     def nominal(self, model_index: int, budget: int | None = None) -> float:
         """Expected latency (s) of model ``model_index`` at budget index ``budget`` (None: the
-        reference budget); 0 when measured."""
+        reference budget); 0 for a mode without nominal figures."""
         self._check_budget(budget)
         if self.nominal_s is None:
             return 0.0
