@@ -11,6 +11,7 @@ from gymnasium import spaces
 from ado_gym.config import from_dict
 from ado_gym.envs.branch_data import BranchConsequences, load_branches
 from ado_gym.envs.config import RewardConfig, reset_options
+from ado_gym.envs.episode_metrics import EpisodeRecord
 from ado_gym.envs.observation import UNSCORED, observation_space, pack_competence
 from ado_gym.envs.replay_data import ReplayData, load_replay_data
 from ado_gym.errors import AdoGymError, ConfigError
@@ -347,15 +348,13 @@ class ADOOffroadReplayEnv(gym.Env):
         cycle_ms = (cycles * (d.latency_ms[acts] + d.overhead_ms[rows, acts])).sum()
         # the vehicle observation after each step holds its cross-track error (m)
         cross = np.abs(d.vehicle[int(d.obs_start[e]) + 1 : self._o + 1, 4])
-        done = self._ended()
-        return {
-            "traversal_s": float(d.time_s[self._s - 1]) if steps else 0.0,
-            "error_mean": float(np.mean(errors)) if errors else UNSCORED,
-            "error_var": float(np.var(errors)) if errors else UNSCORED,
-            "inference_ms": float(cycle_ms / cycles.sum()) if steps else 0.0,
-            "cross_track_m": float(np.mean(cross)) if steps else 0.0,
-            "success": bool(done and self._outcome() == "success"),
-            "outcome": self._outcome() if done else outcome,
-            "return": self._return,
-            "decisions": steps,
-        }
+        return EpisodeRecord(
+            time_s=float(d.time_s[self._s - 1]) if steps else 0.0,
+            errors=errors,
+            cross_track_m=cross,
+            outcome=self._outcome() if self._ended() else outcome,
+            episode_return=self._return,
+            decisions=steps,
+            inference_total_ms=cycle_ms,
+            cycles=cycles.sum(),
+        ).metrics()

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ado_gym.dynamics.base import PITCH, ROLL, VX, WZ, YAW
+from ado_gym.envs.episode_metrics import EpisodeRecord
 from ado_gym.envs.observation import OBS_CLIP, UNSCORED, pack_competence, vehicle_vector
 from ado_gym.orchestration.loop import cycle_arrays
 
@@ -85,14 +86,12 @@ class EnvReports:
         """The episode's Table I metrics so far, as ``info["episode_metrics"]`` reports them
         at the end (``outcome``: why it ended)."""
         ep = self._episode
-        return {
-            "traversal_s": self._loop.world.time,
-            "error_mean": float(np.mean(ep["errors"])) if ep["errors"] else UNSCORED,
-            "error_var": float(np.var(ep["errors"])) if ep["errors"] else UNSCORED,
-            "inference_ms": float(np.mean(ep["inference_ms"])) if ep["inference_ms"] else 0.0,
-            "cross_track_m": (float(np.mean(ep["cross_track"])) if ep["cross_track"] else 0.0),
-            "success": outcome == "success",
-            "outcome": outcome,
-            "return": ep["return"],
-            "decisions": ep["steps"],
-        }
+        return EpisodeRecord(
+            time_s=self._loop.world.time,
+            errors=ep["errors"],
+            cross_track_m=ep["cross_track"],
+            outcome=outcome,
+            episode_return=ep["return"],
+            decisions=ep["steps"],
+            inference_ms=ep["inference_ms"],
+        ).metrics()

@@ -3,7 +3,8 @@
 The metrics are the paper's Table I columns: traversal
 time, error e (mean active-model counterfactual error), its variance,
 inference time per cycle (planning latency + ADO's overheads), success rate,
-and the episode return.
+and the episode return: the rows of ``envs.episode_metrics.METRICS``, which say how each
+is read from an episode, its title, decimals and direction.
 """
 
 from __future__ import annotations
@@ -12,16 +13,11 @@ import math
 
 import numpy as np
 
-#: (key in a summary row, key in the env's episode_metrics, column title)
-COLUMNS = (
-    ("traversal_s", "traversal_s", "traversal s"),
-    ("success_traversal_s", "traversal_s", "traversal s (successes)"),
-    ("error", "error_mean", "error e"),
-    ("error_var", "error_var", "variance"),
-    ("inference_ms", "inference_ms", "inference ms/cycle"),
-    ("success", "success", "success"),
-    ("return", "return", "return"),
-)
+from ado_gym.envs import episode_metrics as table
+
+#: (key in a summary row, key in the env's episode_metrics, column title) of
+#: ``envs.episode_metrics.METRICS``: the CSV columns of ``compare``
+COLUMNS = tuple((m.key, m.source, m.title) for m in table.METRICS)
 
 
 def mean_ci(values, confidence: float = 0.95) -> tuple[float, float]:
@@ -39,16 +35,9 @@ def mean_ci(values, confidence: float = 0.95) -> tuple[float, float]:
 
 
 def episode_values(metrics: dict) -> dict[str, float]:
-    """One episode's metrics in summary keys; unscored errors (-1) become NaN."""
-    out = {}
-    for key, src, _ in COLUMNS:
-        v = float(metrics[src])
-        if key in ("error", "error_var") and v < 0:
-            v = math.nan
-        if key == "success_traversal_s" and not metrics["success"]:
-            v = math.nan  # the time of a traversal: only episodes that reached the goal
-        out[key] = v
-    return out
+    """One episode's metrics in summary keys (``Metric.value``): unscored errors (-1) and
+    the traversal time of an episode that did not reach the goal become NaN."""
+    return {m.key: m.value(metrics) for m in table.METRICS}
 
 
 def summarize(selector: str, metas: list[dict]) -> dict:
@@ -56,7 +45,7 @@ def summarize(selector: str, metas: list[dict]) -> dict:
     plus ``episodes``, the model share and the outcomes."""
     rows = [episode_values(m["metrics"]) for m in metas]
     out: dict = {"selector": selector, "episodes": len(metas)}
-    for key, _, _ in COLUMNS:
+    for key in table.by_key():
         out[key], out[f"{key}_ci"] = mean_ci([r[key] for r in rows])
     outcomes: dict[str, int] = {}
     for m in metas:
@@ -78,25 +67,17 @@ def format_table(rows: list[dict]) -> str:
     """Markdown table of summary rows (mean ± 95 % CI over episodes), with the model share
     (the models named in the header when the rows share a library) and, for rows of a
     joint-action env, the budgets used."""
-    digits = {
-        "traversal_s": 1,
-        "success_traversal_s": 1,
-        "error": 3,
-        "error_var": 4,
-        "inference_ms": 1,
-        "success": 2,
-        "return": 1,
-    }
     names = {tuple(r.get("model_names", ())) for r in rows}
     share_title = "model share"
     if len(names) == 1 and next(iter(names)):
         share_title += " " + " / ".join(next(iter(names)))
     joint = any("budget_share" in r for r in rows)
-    head = "| selector | episodes | " + " | ".join(t for _, _, t in COLUMNS)
+    metrics = table.METRICS
+    head = "| selector | episodes | " + " | ".join(m.title for m in metrics)
     head += f" | outcomes | {share_title} |" + (" budget share |" if joint else "")
-    lines = [head, "|---|---:|" + "---:|" * len(COLUMNS) + "---|---|" + ("---|" if joint else "")]
+    lines = [head, "|---|---:|" + "---:|" * len(metrics) + "---|---|" + ("---|" if joint else "")]
     for r in rows:
-        cells = [format_cell(r[k], r[f"{k}_ci"], digits[k]) for k, _, _ in COLUMNS]
+        cells = [format_cell(r[m.key], r[f"{m.key}_ci"], m.digits) for m in metrics]
         share = " / ".join(f"{v:.0%}" for v in r.get("model_share", []))
         outcomes = ", ".join(f"{n} {o}" for o, n in sorted(r.get("outcomes", {}).items()))
         line = f"| {r['selector']} | {r['episodes']} | " + " | ".join(cells)

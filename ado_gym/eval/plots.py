@@ -219,10 +219,10 @@ def performance_profiles(doc: dict, path: str) -> None:
     """One panel per metric of ``stats.statistics``'s ``doc``: the share of each selector's
     episodes better than tau against tau, with the 95 % bootstrap band (rliable's
     performance profile)."""
-    from ado_gym.eval.metrics import COLUMNS
+    from ado_gym.envs.episode_metrics import by_key
 
     plt = _plt()
-    titles = {key: title for key, _, title in COLUMNS}
+    titles = {key: m.title for key, m in by_key().items()}
     metrics = [(k, h) for k, h in doc["metrics"] if doc["profiles"].get(k, {}).get("tau")]
     if not metrics:
         return

@@ -1,15 +1,15 @@
 """Statistics that survive few seeds (Agarwal et al. 2021, the ``rliable`` library).
 
 Beside the means with Student-t intervals of ``eval.metrics`` (the paper's tables), for
-each selector and metric of ``STAT_METRICS``, over its episodes (one score per seed;
-one env is one task):
+each selector and metric of ``envs.episode_metrics.stat_metrics()``, over its episodes
+(one score per seed; one env is one task):
 
 - the interquartile mean (IQM: the mean of the middle 50 % of the episodes, robust to a
   few outlying seeds) with a 95 % stratified bootstrap confidence interval;
 - the probability of improvement over a reference selector (``ado-reactive`` when it
   ran, else the first selector): P(X better than Y) for an episode X of the selector and
   Y of the reference, ties counted half (the Mann-Whitney U statistic over all pairs),
-  with its bootstrap interval; "better" is the metric's direction (``STAT_METRICS``);
+  with its bootstrap interval; "better" is the metric's direction (``Metric.higher_is_better``);
 - performance profiles: per metric, the share of episodes better than a threshold tau,
   as tau sweeps the observed range, with bootstrap bands (``plots.performance_profiles``).
 
@@ -27,19 +27,9 @@ import zlib
 
 import numpy as np
 
-from ado_gym.eval.metrics import COLUMNS, episode_values
+from ado_gym.envs.episode_metrics import by_key, stat_metrics
+from ado_gym.eval.metrics import episode_values
 
-#: (summary key, higher is better) of the metrics the statistics cover. The traversal
-#: time counts the episodes that reached the goal only (a stuck robot's episode ends
-#: early, and "faster" would reward it); success is left to the table's mean (the IQM of
-#: 0/1 outcomes is not a rate).
-STAT_METRICS = (
-    ("success_traversal_s", False),
-    ("error", False),
-    ("error_var", False),
-    ("inference_ms", False),
-    ("return", True),
-)
 #: The selector improvements are measured against, when it ran.
 REFERENCE = "ado-reactive"
 #: Bootstrap resamples per interval: the interval ends move by < 1 % of their width
@@ -48,10 +38,6 @@ REPS = 2000
 #: Most resamples accepted: twice rliable's default of 50,000, which already takes
 #: minutes per table; more would run for hours without moving the interval ends.
 MAX_REPS = 100_000
-TITLES = {key: title for key, _, title in COLUMNS}
-HIGHER_IS_BETTER = dict(STAT_METRICS)
-#: Digits per metric in the markdown tables (as ``metrics.format_table``).
-DIGITS = {"success_traversal_s": 1, "error": 3, "error_var": 4, "inference_ms": 1, "return": 1}
 #: Thresholds per performance profile.
 PROFILE_POINTS = 101
 
@@ -70,13 +56,13 @@ def seeded(seed: int, *names: str):
 
 def episode_scores(metas_by_selector: dict[str, list[dict]]) -> dict[str, dict[str, np.ndarray]]:
     """{selector: {metric: (n,) float64}}: each episode's value (``episode_values``) of every
-    ``STAT_METRICS`` metric, in seed order, unscored episodes (NaN) left out."""
+    ``stat_metrics()`` metric, in seed order, unscored episodes (NaN) left out."""
     out = {}
     for selector, metas in metas_by_selector.items():
         metas = sorted(metas, key=lambda m: m.get("seed", 0))
         rows = [episode_values(m["metrics"]) for m in metas]
         out[selector] = {}
-        for key, _ in STAT_METRICS:
+        for key, _ in stat_metrics():
             x = np.asarray([r[key] for r in rows], np.float64)
             out[selector][key] = x[np.isfinite(x)]
     return out
@@ -210,14 +196,14 @@ def statistics(
         "reference": reference,
         "reps": reps,
         "seed": seed,
-        "metrics": [list(m) for m in STAT_METRICS],
+        "metrics": [list(m) for m in stat_metrics()],
         "iqm": {},
         "improvement": {},
         "profiles": {},
     }
     for selector, by_metric in scores.items():
         doc["iqm"][selector] = {}
-        for key, _ in STAT_METRICS:
+        for key, _ in stat_metrics():
             point, low, high = iqm_ci(by_metric[key], reps, seed, f"{selector}|{key}")
             doc["iqm"][selector][key] = {
                 "iqm": point,
@@ -228,12 +214,12 @@ def statistics(
         if selector == reference:
             continue
         doc["improvement"][selector] = {}
-        for key, higher in STAT_METRICS:
+        for key, higher in stat_metrics():
             p, low, high = improvement_ci(
                 by_metric[key], scores[reference][key], higher, reps, seed, f"{selector}|{key}"
             )
             doc["improvement"][selector][key] = {"p": p, "low": low, "high": high}
-    for key, higher in STAT_METRICS:
+    for key, higher in stat_metrics():
         doc["profiles"][key] = profile({s: v[key] for s, v in scores.items()}, higher, reps, seed)
     return _no_nan(doc)
 
@@ -272,8 +258,9 @@ def _interval(point, low, high, digits: int) -> str:
 def format_stats(doc: dict) -> str:
     """Markdown: the IQM table and the probability-of-improvement table of ``statistics``."""
     keys = [k for k, _ in doc["metrics"]]
+    metrics = by_key()
     arrow = {k: "↑" if h else "↓" for k, h in doc["metrics"]}
-    head = " | ".join(f"{TITLES[k]} {arrow[k]}" for k in keys)
+    head = " | ".join(f"{metrics[k].title} {arrow[k]}" for k in keys)
     lines = [
         f"IQM [95 % stratified bootstrap CI] over episodes ({doc['reps']} resamples, "
         f"seed {doc['seed']}; ↑ higher is better, ↓ lower):",
@@ -284,7 +271,7 @@ def format_stats(doc: dict) -> str:
     for selector, row in doc["iqm"].items():
         n = max(v["episodes"] for v in row.values())
         cells = [
-            _interval(row[k]["iqm"], row[k]["low"], row[k]["high"], DIGITS.get(k, 3)) for k in keys
+            _interval(row[k]["iqm"], row[k]["low"], row[k]["high"], metrics[k].digits) for k in keys
         ]
         lines.append(f"| {selector} | {n} | " + " | ".join(cells) + " |")
     if doc["improvement"]:
@@ -294,7 +281,7 @@ def format_stats(doc: dict) -> str:
             "of the selector is better than one of the reference), ties half; 0.5 = no "
             "difference:",
             "",
-            "| selector | " + " | ".join(TITLES[k] for k in keys) + " |",
+            "| selector | " + " | ".join(metrics[k].title for k in keys) + " |",
             "|---|" + "---:|" * len(keys),
         ]
         for selector, row in doc["improvement"].items():

@@ -19,11 +19,14 @@ import json
 import math
 import os
 
+from ado_gym.envs.episode_metrics import by_key
 from ado_gym.eval import plots
 from ado_gym.eval.metrics import format_cell, summarize
 from ado_gym.eval.stats import statistics
 from ado_gym.io import atomic_write_text
 
+#: The summary metrics the board shows, in column order (titles and decimals: ``METRICS``).
+BOARD_METRICS = ("success_traversal_s", "error", "inference_ms", "return")
 #: z of a two-sided 95 % interval.
 Z95 = 1.959963984540054
 
@@ -68,12 +71,7 @@ def board_doc(protocol, rows, metas: dict, budgets: dict, reference: str) -> dic
                 "success": k / len(ms),
                 "success_low": low,
                 "success_high": high,
-                **{
-                    key: summary[key]
-                    for key in summary
-                    if key.split("_ci")[0]
-                    in ("success_traversal_s", "error", "inference_ms", "return")
-                },
+                **{key: summary[key] for key in summary if key.split("_ci")[0] in BOARD_METRICS},
                 "outcomes": summary["outcomes"],
                 "return_iqm": iqm,
                 "return_poi": poi,
@@ -113,23 +111,22 @@ def _budget(b: dict) -> str:
 
 
 HEADER = (
-    "| # | selector | trained on | success | traversal s (successes) | error e | "
-    "inference ms/cycle | return | IQM return | P(return > ref) |"
+    "| # | selector | trained on | success | "
+    + " | ".join(by_key()[k].title for k in BOARD_METRICS)
+    + " | IQM return | P(return > ref) |"
 )
 
 
 def format_board(doc: dict) -> str:
-    lines = [HEADER, "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    digits = {k: m.digits for k, m in by_key().items()}
+    lines = [HEADER, "|---:|---|---|---:|" + "---:|" * len(BOARD_METRICS) + "---:|---:|"]
     for e in doc["rows"]:
         lines.append(
             f"| {e['rank']} | {e['label']} | {_budget(e['budget'])} | "
             f"{e['successes']}/{e['episodes']} [{e['success_low']:.2f}, "
             f"{e['success_high']:.2f}] | "
-            f"{format_cell(e['success_traversal_s'], e['success_traversal_s_ci'], 1)} | "
-            f"{format_cell(e['error'], e['error_ci'], 3)} | "
-            f"{format_cell(e['inference_ms'], e['inference_ms_ci'], 1)} | "
-            f"{format_cell(e['return'], e['return_ci'], 1)} | "
-            f"{_interval(e['return_iqm'], 1)} | {_interval(e['return_poi'], 2)} |"
+            + "".join(f"{format_cell(e[k], e[f'{k}_ci'], digits[k])} | " for k in BOARD_METRICS)
+            + f"{_interval(e['return_iqm'], 1)} | {_interval(e['return_poi'], 2)} |"
         )
     return "\n".join(lines)
 
@@ -144,14 +141,7 @@ CSV_KEYS = (
     "success",
     "success_low",
     "success_high",
-    "success_traversal_s",
-    "success_traversal_s_ci",
-    "error",
-    "error_ci",
-    "inference_ms",
-    "inference_ms_ci",
-    "return",
-    "return_ci",
+    *(x for k in BOARD_METRICS for x in (k, f"{k}_ci")),
 )
 
 
