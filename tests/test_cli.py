@@ -187,7 +187,7 @@ def test_training_commands_write_a_user_folder_unless_told_to_install(tmp_path, 
 
     from ado_gym.dynamics.weights import WEIGHTS_DIR
     from ado_gym.perception.classifier import DEFAULT_PARAMS_PATH
-    from ado_gym.training import accuracy, train_models, train_perception
+    from ado_gym.training import accuracy, perception_quality, train_models, train_perception
 
     data = tmp_path / "d.npz"
     data.write_bytes(b"")
@@ -216,7 +216,7 @@ def test_training_commands_write_a_user_folder_unless_told_to_install(tmp_path, 
         "params_bytes": 0,
         "train_seconds": 0.0,
     }
-    monkeypatch.setattr(train_perception, "format_table", lambda table: "")
+    monkeypatch.setattr(perception_quality, "format_table", lambda table: "")
     monkeypatch.setattr(
         train_perception, "train_perception", recording(train_perception.train_perception)
     )

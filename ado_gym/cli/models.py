@@ -169,7 +169,8 @@ def train_perception_options(p):
 
 def train_perception(args) -> int:
     from ado_gym.perception.classifier import DEFAULT_PARAMS_PATH
-    from ado_gym.training.train_perception import DEFAULT_OUT, format_table, train_perception
+    from ado_gym.training.perception_quality import format_table
+    from ado_gym.training.train_perception import DEFAULT_OUT, train_perception
 
     out = args.out or (DEFAULT_PARAMS_PATH if args.install else DEFAULT_OUT)
     meta = train_perception(

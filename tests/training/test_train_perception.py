@@ -10,15 +10,9 @@ import pytest
 from ado_gym.perception.classifier import DEFAULT_PARAMS_PATH, TerrainGMM, fit_classifier
 from ado_gym.perception.features import FEATURE_NAMES
 from ado_gym.terrain.classes import CLASS_NAMES
-from ado_gym.training.train_perception import (
-    Drive,
-    PatchSet,
-    cluster_class_table,
-    collect_images,
-    format_table,
-    plan_drives,
-    train_perception,
-)
+from ado_gym.training.perception_capture import Drive, PatchSet, collect_images, plan_drives
+from ado_gym.training.perception_quality import cluster_class_table, format_table
+from ado_gym.training.train_perception import train_perception
 
 #: Held-out purity the shipped classifier must reach on frames it never saw.
 #: Measured: 0.964 on the 108 held-out frames of the training plan (metadata.json)
@@ -161,12 +155,13 @@ def test_shipped_metadata_describes_the_shipped_file():
 
 def test_cli_parses_and_runs(monkeypatch, capsys, tmp_path):
     from ado_gym.cli import build_parser, main
+    from ado_gym.training import perception_capture
     from ado_gym.training import train_perception as train
 
     args = build_parser().parse_args(["train-perception"])
     assert args.frames_per_drive == 12 and args.max_chroma_spread == train.MAX_CHROMA_SPREAD
     # Run on the tiny plan: the CLI path is exercised without 40 s of driving.
-    monkeypatch.setattr(train, "plan_drives", lambda seed, frames: TINY)
+    monkeypatch.setattr(perception_capture, "plan_drives", lambda seed, frames: TINY)
     assert (
         main(["train-perception", "--seed", "2", "--k", "2", "--out", str(tmp_path / "g.npz")]) == 0
     )
