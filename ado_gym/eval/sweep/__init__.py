@@ -8,23 +8,20 @@ the error and inference time each configuration would have reached, and the Pare
 front of those two. The log's observations are taken as they were recorded (the
 offline assumption of the paper: switching does not change the competence estimates).
 
-Modules: ``grid`` (the configurations), ``replay`` (the vectorised and the reference
-replay of the decision rule), ``front`` (Pareto front, knee, operating point) and
-``files`` (what ``ado-gym sweep`` writes, and the command itself). The plot is
+Modules: ``grid`` (the configurations), ``steps`` (the logs' decisions, checked and
+pooled), ``choices`` (the rule's vectorised choices, exact at near ties), ``replay``
+(each configuration's outcome, and the reference loop it must equal), ``front`` (Pareto
+front, knee, operating point) and ``files`` (what ``ado-gym sweep`` writes, and the
+command itself). The plot is
 ``eval.plots.plot_pareto``; ``policies.operating_point`` reads ``sweep.json`` back.
 """
 
+from ado_gym.eval.sweep.choices import select_many
 from ado_gym.eval.sweep.files import run_sweep, write_sweep
 from ado_gym.eval.sweep.front import best_under, knee, operating_point, pareto_front
 from ado_gym.eval.sweep.grid import MODES, TABLE3_GRID, Grid, as_configs
-from ado_gym.eval.sweep.replay import (
-    Endpoint,
-    SweepResult,
-    choice_latency_ms,
-    select_many,
-    sweep,
-    sweep_loop,
-)
+from ado_gym.eval.sweep.replay import Endpoint, SweepResult, sweep, sweep_loop
+from ado_gym.eval.sweep.steps import choice_latency_ms
 
 __all__ = [
     "MODES",
