@@ -200,8 +200,8 @@ def _resimulate(env, snap: EnvSnapshot) -> None:
     if not latency_mode(env.config.latency).reproducible:
         raise AdoGymError(
             f"an exact restore re-simulates the episode, which latency={env.config.latency!r} "
-            "(wall clock) does not reproduce; use a deterministic latency (e.g. 'jetson') or "
-            "exact=False"
+            "does not reproduce (its charges vary from run to run); use a deterministic "
+            "latency (e.g. 'jetson') or exact=False"
         )
     env.np_random.bit_generator.state = copy.deepcopy(snap.reset_rng)
     env._reset_episode(dict(snap.options), snap.prior)

@@ -126,7 +126,10 @@ def make_env(env_id: str = BRANCH_ENV_ID, env_kwargs: dict | None = None):
     elif cfg.save_competence:
         problem = "save_competence would be written by every branch that ends the episode"
     elif not latency_mode(cfg.latency).reproducible:
-        problem = f"latency={cfg.latency!r} (wall clock) does not reproduce; use 'jetson' or 'zero'"
+        problem = (
+            f"latency={cfg.latency!r} does not reproduce (its charges vary from run to "
+            "run); use 'jetson' or 'zero'"
+        )
     if problem:
         raise ConfigError(problem)
     return gym.make(env_id, **kwargs).unwrapped

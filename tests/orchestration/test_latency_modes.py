@@ -78,3 +78,19 @@ def test_unregistered_modes_are_refused_and_the_shipped_ones_keep_their_charges(
     charged = jetson.perception_frame_s + jetson.replay_s[0] + jetson.replay_s[2]
     assert jetson.overhead(1, [0, 2], 5.0) == charged > 0
     assert not zero.mode.charges_overhead and jetson.mode.charges_overhead
+
+
+class Jittered(JetsonLatency):
+    """A mode that is not reproducible (as ``measured``)."""
+
+    reproducible = False
+
+
+def test_a_registered_modes_reproducibility_is_what_branches_check(monkeypatch):
+    from ado_gym.eval.branches import make_env
+
+    monkeypatch.setitem(LATENCY_MODES, "jittered", Jittered)
+    with pytest.raises(ConfigError, match="latency='jittered' does not reproduce"):
+        make_env(env_kwargs={"latency": "jittered"})  # refused before the world is built
+    with pytest.raises(ConfigError, match="latency='measured'"):
+        make_env(env_kwargs={"latency": "measured"})
