@@ -54,8 +54,8 @@ MUTATIONS = {
     ),
     "loop-first-model": Mutation(
         "ado_gym/planning/closed_loop.py",
-        "torch.from_numpy(state).float(), self.library[model_index],",
-        "torch.from_numpy(state).float(), self.library[0],",
+        "            self.library[model_index],\n            self.terrain,",
+        "            self.library[0],\n            self.terrain,",
         (ACTION,),
     ),
     "ignore-budget": Mutation(
