@@ -54,13 +54,13 @@ MUTATIONS = {
     ),
     "loop-first-model": Mutation(
         "ado_gym/planning/closed_loop.py",
-        "torch.from_numpy(state).float(), self.library[model_index],",
-        "torch.from_numpy(state).float(), self.library[0],",
+        "            self.library[model_index],\n            self.terrain,",
+        "            self.library[0],\n            self.terrain,",
         (ACTION,),
     ),
     "ignore-budget": Mutation(
         "ado_gym/planning/closed_loop.py",
-        "            self.planner.budget = budget\n",
+        '            at_budget = {"budget": budget}\n',
         "            pass\n",
         (f"{ACTION}::test_the_joint_action_plans_at_the_budget_it_names",),
     ),
