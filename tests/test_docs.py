@@ -225,14 +225,35 @@ def test_python_blocks_compile_and_reset_before_they_step():
         assert step < 0 or 0 <= reset < step, f"{page}: a block steps before reset"
 
 
+#: How a run block is shrunk to seconds: page -> (text as documented, text run). The
+#: offline page's branches drive 8 whole hazard courses and re-drive a dataset's episodes
+#: (CPU-minutes); here one course and one dataset episode, 10 decisions, 0.5 s branches.
+SHRINK = {
+    "offline.md": (
+        ("seeds=range(8))", "seeds=range(1), settings=SMALL)"),
+        ("settings=BranchSettings(branch_seconds=2.0, every=5),", "settings=SMALL, episodes=[0],"),
+    ),
+}
+#: What a shrunk page's blocks run after (the names its SHRINK texts use).
+SHRINK_PRELUDE = {
+    "offline.md": "from ado_gym.eval.branches import BranchSettings\n"
+    "SMALL = BranchSettings(branch_seconds=0.5, every=5, max_decisions=10)\n",
+}
+
+
 @pytest.mark.parametrize("page", sorted(PYTHON_RUN))
 def test_the_cheap_python_blocks_run(page, tmp_path, monkeypatch):
     # the offline page reads the shipped dataset (MINARI_DATASETS_PATH=ROOT in its text)
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(ROOT / "ado_gym" / "envs" / "datasets"))
     monkeypatch.chdir(tmp_path)
+    text = "\n".join(code for name, code in _python_blocks() if name == page)
+    for documented, _ in SHRINK.get(page, ()):
+        assert documented in text, f"{page} no longer has {documented!r}: update SHRINK"
     for name, code in _python_blocks():
         if name == page:
-            exec(compile(code, page, "exec"), {})
+            for documented, run in SHRINK.get(page, ()):
+                code = code.replace(documented, run)
+            exec(compile(SHRINK_PRELUDE.get(page, "") + code, page, "exec"), {})
 
 
 def test_every_command_has_a_row_on_the_commands_page_and_a_name_in_the_readme():
