@@ -1205,17 +1205,17 @@ class _WorkStarted(BaseException):
     """Raised by a command's work function: the bad option was not refused first."""
 
 
-def _cli(argv: list[str], work: tuple[str, ...] = ()):
-    """Run ``ado-gym ARGV`` in this process; a one-line error with status 2 is a clear error.
+def run_cli(argv: list[str], work: tuple[str, ...] = ()) -> tuple[int, str]:
+    """Run ``ado-gym ARGV`` in this process; returns (exit status, stderr).
 
     Args:
         work: ``module:function`` the command would run; if it is called, the option was
-            checked after the work started (a failure even if an error follows).
+            checked after the work started (``RuntimeError``, a failure even if an error
+            follows).
     """
     import importlib
 
     from ado_gym.cli import main
-    from ado_gym.errors import AdoGymError
 
     def stand_in(real):
         @functools.wraps(real)  # the CLI reads option defaults from the signature
@@ -1242,10 +1242,19 @@ def _cli(argv: list[str], work: tuple[str, ...] = ()):
     finally:
         for module, attr, real in saved:
             setattr(module, attr, real)
-    lines = [ln for ln in err.getvalue().splitlines() if ln.strip()]
+    return rc, err.getvalue()
+
+
+def _cli(argv: list[str], work: tuple[str, ...] = ()):
+    """Run ``ado-gym ARGV`` in this process (``run_cli``); a one-line error with status 2
+    is a clear error (raised as ``AdoGymError``), anything else a ``RuntimeError``."""
+    from ado_gym.errors import AdoGymError
+
+    rc, err = run_cli(argv, work)
+    lines = [ln for ln in err.splitlines() if ln.strip()]
     if rc == 2 and len(lines) == 1:
         raise AdoGymError(lines[0])
-    raise RuntimeError(f"exit status {rc}, stderr {err.getvalue()[-300:]!r}")
+    raise RuntimeError(f"exit status {rc}, stderr {err[-300:]!r}")
 
 
 def cli_cases(fixtures: str) -> list[Case]:

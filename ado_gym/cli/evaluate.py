@@ -276,11 +276,13 @@ def stats_options(p):
 
 
 def stats(args) -> int:
+    from ado_gym.eval.logs import require_metrics
     from ado_gym.eval.stats import format_stats, metas_of_run, write_stats
 
     if not os.path.isdir(args.run):
         raise AdoGymError(f"{args.run} is not a folder; pass the --out of compare")
     metas, env_id = metas_of_run(args.run)
+    require_metrics((m for group in metas.values() for m in group), args.run)
     out = args.out or args.run
     doc = write_stats(metas, out, env_id, args.reference, args.reps, args.seed)
     print(format_stats(doc))

@@ -21,21 +21,41 @@ def read_seeds(run: str) -> dict:
     """A multi-seed run's ``seeds.json``.
 
     Raises:
-        ArtifactError: no ``seeds.json`` (not a ``train-selector --seeds`` folder), or
-            seeds evaluated at different timesteps.
+        ArtifactError: no ``seeds.json`` (not a ``train-selector --seeds`` folder), a key
+            missing or of the wrong JSON type (``algo`` a string, ``selected_seed`` an int,
+            ``seeds`` an object of int keys, each with int ``timesteps`` and numeric
+            ``validation_return`` lists of one length), or seeds evaluated at different
+            timesteps.
     """
     path = os.path.join(run, "seeds.json")
     if not os.path.exists(path):
         raise ArtifactError(f"{run} has no seeds.json; pass the --out of `train-selector --seeds`")
     fix = "rerun `ado-gym train-selector --seeds`"
-    doc = json_type(
-        read_json(path, "seeds file", fix), "the document", dict, path, "seeds file", fix
-    )
-    seeds = json_type(doc.get("seeds"), "seeds", dict, path, "seeds file", fix)
+
+    def typed(value, name, kind):
+        return json_type(value, name, kind, path, "seeds file", fix)
+
+    doc = typed(read_json(path, "seeds file", fix), "the document", dict)
+    typed(doc.get("algo"), "algo", str)
+    typed(doc.get("selected_seed"), "selected_seed", int)
+    seeds = typed(doc.get("seeds"), "seeds", dict)
+    if not seeds:
+        raise ArtifactError(f"seeds file {path} lists no seeds; {fix}")
     for key, entry in seeds.items():
-        entry = json_type(entry, f"seeds.{key}", dict, path, "seeds file", fix)
-        for field in ("timesteps", "validation_return"):
-            json_type(entry.get(field), f"seeds.{key}.{field}", list, path, "seeds file", fix)
+        if not key.isdigit():
+            raise ArtifactError(f"seeds file {path}: seed {key[:40]!r} is not an int; {fix}")
+        entry = typed(entry, f"seeds.{key}", dict)
+        steps = typed(entry.get("timesteps"), f"seeds.{key}.timesteps", list)
+        returns = typed(entry.get("validation_return"), f"seeds.{key}.validation_return", list)
+        for i, t in enumerate(steps):
+            typed(t, f"seeds.{key}.timesteps[{i}]", int)
+        for i, r in enumerate(returns):
+            typed(r, f"seeds.{key}.validation_return[{i}]", (int, float))
+        if len(returns) != len(steps):
+            raise ArtifactError(
+                f"seeds file {path}: seed {key} has {len(returns)} returns for "
+                f"{len(steps)} timesteps; {fix}"
+            )
     steps = {tuple(s["timesteps"]) for s in seeds.values()}
     if len(steps) != 1:
         raise ArtifactError(f"{path}: the seeds were evaluated at different timesteps")

@@ -288,6 +288,29 @@ def require_meta(meta: dict, path: str, *keys: str) -> dict:
     return meta
 
 
+def require_metrics(metas, where: str, keys=None) -> None:
+    """Check that every meta of ``metas`` has ``metrics`` holding each key of ``keys`` as a
+    number or a bool (what a command that averages them needs); else a ``LogError`` naming
+    the log by ``where`` (its file or folder), selector and seed, and the key.
+
+    ``keys`` defaults to the metrics the summary tables and statistics average (the
+    sources of ``eval.metrics.COLUMNS``)."""
+    if keys is None:
+        from ado_gym.eval.metrics import COLUMNS
+
+        keys = sorted({src for _, src, _ in COLUMNS})
+    for meta in metas:
+        for key in keys:
+            value = meta["metrics"].get(key)
+            if value is None or isinstance(value, str):
+                found = "missing" if key not in meta["metrics"] else f"{value!r}"[:40]
+                raise LogError(
+                    f"a log under {where} (selector {str(meta.get('selector'))[:60]!r}, seed "
+                    f"{meta.get('seed')!r}) has meta.metrics.{key} {found}, not a number; "
+                    f"{HOW_TO_REBUILD}"
+                )
+
+
 def log_format(arrays: dict) -> int:
     """The format of a log's arrays: ``format_version``, 1 for logs without it."""
     return int(arrays["format_version"]) if "format_version" in arrays else 1

@@ -69,6 +69,7 @@ def _sweep_section(path: str) -> str:
 def _stats_section(folder: str, rel: str) -> list[str]:
     """The markdown lines of a compare folder's statistics (computed from its logs when
     ``stats.md`` is missing); none when it has neither."""
+    from ado_gym.eval.logs import require_metrics
     from ado_gym.eval.stats import metas_of_run, write_stats
 
     path = os.path.join(folder, "stats.md")
@@ -76,6 +77,7 @@ def _stats_section(folder: str, rel: str) -> list[str]:
         if not os.path.isdir(os.path.join(folder, "logs")):
             return []
         metas, env_id = metas_of_run(folder)
+        require_metrics((m for group in metas.values() for m in group), folder)
         write_stats(metas, folder, env_id)
     with open(path) as fh:
         body = fh.read().split("\n", 1)[1].strip()  # its title line is the section's
