@@ -141,10 +141,6 @@ SEEDS_DOC = {
         "1": {"timesteps": [0, 100, 200], "validation_return": [0.2, 0.4, 0.6]},
     },
 }
-SWEEP_DOC = {
-    "operating_point": {"mode": "proactive", "alpha": 1.0, "beta": 0.5, "gamma": 0.1},
-    "modes": {"reactive": {"knee": {"alpha": 1.0, "beta": 0.0, "gamma": 0.2}}},
-}
 
 
 def _minari(fixtures: str) -> str:
@@ -156,6 +152,17 @@ def make_fixtures(fixtures: str) -> None:
     bad_inputs.make_fixtures(fixtures)
     bad_inputs.small_log(os.path.join(fixtures, LOG), meta={"metrics": LOG_METRICS})
     bad_inputs._copy_dataset(fixtures)
+    logs = os.path.join(fixtures, "logs")
+    os.makedirs(logs)
+    shutil.copy(os.path.join(fixtures, LOG), os.path.join(logs, "seed_000.npz"))
+    rc, err = bad_inputs.run_cli(["sweep", logs, "--out", os.path.join(fixtures, "sweep")])
+    if rc != 0:
+        raise RuntimeError(f"the sweep of the valid log failed: {err[-300:]}")
+
+
+def _sweep_doc(fixtures: str) -> dict:
+    """The ``sweep.json`` of the valid log (``make_fixtures``)."""
+    return _json_file(os.path.join(fixtures, "sweep", "sweep.json"))
 
 
 def _place(name: str):
@@ -336,6 +343,24 @@ def _run_folder(folder, sample, fixtures) -> str:
     return run
 
 
+def _weights_folder(folder, sample, fixtures) -> str:
+    """A copy of the shipped weights folder whose M2 weights are the sample (and the valid
+    dataset beside it, ``d.npz``)."""
+    shutil.copy(os.path.join(fixtures, "data.npz"), os.path.join(folder, "d.npz"))
+    weights = os.path.join(folder, "weights")
+    shutil.copytree(os.path.dirname(_weights("m2_residual.npz")(fixtures)), weights)
+    malformed.write(sample, weights, "m2_residual.npz")
+    return weights
+
+
+def _report_folder(folder, sample, fixtures) -> str:
+    """A folder holding a sweep output whose ``sweep.json`` is the sample."""
+    report = os.path.join(folder, "report")
+    shutil.copytree(os.path.join(fixtures, "sweep"), os.path.join(report, "sweep"))
+    malformed.write(sample, os.path.join(report, "sweep"), "sweep.json")
+    return report
+
+
 def _seeds_folder(folder, sample, fixtures) -> str:
     run = os.path.join(folder, "seeds")
     os.makedirs(run)
@@ -376,7 +401,7 @@ def targets() -> list[Target]:
         ("selector zip (SB3Selector)", _zip_samples, "model.zip", _load_selector),
         (
             "operating point (sweep.json)",
-            _json_of(lambda f: SWEEP_DOC),
+            _json_of(_sweep_doc),
             "sweep.json",
             _operating_point,
         ),
@@ -414,6 +439,7 @@ def targets() -> list[Target]:
             lambda p, o: ["fit-prior", p, "--prior", os.path.join(o, "prior.npz"), "--held-out"],
         ),
         ("dataset", lambda p, o: ["dataset", p, "--out", o, "--id", "ado-gym/fuzz/case-v0"]),
+        ("ope", lambda p, o: ["ope", p, "--out", o]),
     ]
     out += [
         Target(f"command: {name} (a malformed log)", _log_samples, _log_folder, argv, True)
@@ -425,6 +451,34 @@ def targets() -> list[Target]:
             _csv_samples,
             _run_folder,
             lambda p, o: ["learning-curve", p, "--picture", os.path.join(o, "curve.png")],
+            True,
+        ),
+        Target(
+            "command: train-models (a malformed dataset)",
+            _npz_of(_fixture("data.npz")),
+            _place("data.npz"),
+            # a folder of its own under OUT: train-models writes its weights as one set
+            lambda p, o: (
+                ["train-models", "--data", p, "--out", os.path.join(o, "w"), "--iters", "2"]
+                + ["--m3-iters", "2", "--ae-iters", "2"]
+            ),
+            True,
+        ),
+        Target(
+            "command: eval-models (malformed M2 weights)",
+            _npz_of(_weights("m2_residual.npz")),
+            _weights_folder,
+            lambda p, o: (
+                ["eval-models", "--data", os.path.join(os.path.dirname(o), "d.npz")]
+                + ["--weights", p, "--json-file", os.path.join(o, "accuracy.json")]
+            ),
+            True,
+        ),
+        Target(
+            "command: report (a malformed sweep.json)",
+            _json_of(_sweep_doc),
+            _report_folder,
+            lambda p, o: ["report", p],
             True,
         ),
         Target(
