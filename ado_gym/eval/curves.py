@@ -16,6 +16,10 @@ from ado_gym.artifacts import json_type, read_json
 from ado_gym.errors import ArtifactError
 from ado_gym.eval.stats import REPS, curve_iqm
 
+#: Largest validation return read: the IQM band sums and squares returns over seeds and
+#: resamples, which overflows float64 near 1e154; an episode return is nowhere near this.
+MAX_RETURN = 1e100
+
 
 def read_seeds(run: str) -> dict:
     """A multi-seed run's ``seeds.json``.
@@ -24,8 +28,9 @@ def read_seeds(run: str) -> dict:
         ArtifactError: no ``seeds.json`` (not a ``train-selector --seeds`` folder), a key
             missing or of the wrong JSON type (``algo`` a string, ``selected_seed`` an int,
             ``seeds`` an object of int keys, each with int ``timesteps`` and numeric
-            ``validation_return`` lists of one length), or seeds evaluated at different
-            timesteps.
+            ``validation_return`` lists of one length, returns finite and at most
+            ``MAX_RETURN`` in size, ``selected_seed`` one of them), or seeds evaluated at
+            different timesteps.
     """
     path = os.path.join(run, "seeds.json")
     if not os.path.exists(path):
@@ -51,11 +56,21 @@ def read_seeds(run: str) -> dict:
             typed(t, f"seeds.{key}.timesteps[{i}]", int)
         for i, r in enumerate(returns):
             typed(r, f"seeds.{key}.validation_return[{i}]", (int, float))
+            if not abs(r) <= MAX_RETURN:  # NaN fails too
+                raise ArtifactError(
+                    f"seeds file {path}: seeds.{key}.validation_return[{i}] is {r!r}, not a "
+                    f"finite return of at most {MAX_RETURN:g} in size; {fix}"
+                )
         if len(returns) != len(steps):
             raise ArtifactError(
                 f"seeds file {path}: seed {key} has {len(returns)} returns for "
                 f"{len(steps)} timesteps; {fix}"
             )
+    if str(doc["selected_seed"]) not in seeds:
+        raise ArtifactError(
+            f"seeds file {path}: selected_seed {doc['selected_seed']} is not one of the seeds; "
+            f"{fix}"
+        )
     steps = {tuple(s["timesteps"]) for s in seeds.values()}
     if len(steps) != 1:
         raise ArtifactError(f"{path}: the seeds were evaluated at different timesteps")

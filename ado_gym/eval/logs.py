@@ -260,9 +260,36 @@ def read_log(path: str) -> tuple[dict[str, np.ndarray], dict]:
         if key in CYCLE_KEYS and not width:
             shape = (cycles,)
         check_array(arrays[key], key, path, what, HOW_TO_REBUILD, shape, kind="fiub")
+    _check_constants(arrays, path)
     if log_format(arrays) >= 2:
         _check_format_2(arrays, path, cycles)
     return arrays, meta
+
+
+#: Scalars a log may hold: (dtype kinds allowed, least value).
+SCALAR_KEYS = {
+    "format_version": ("iu", 1),
+    "inactive_every": ("iu", 1),
+    "start_terrain_class": ("iu", None),
+    "start_progress_m": ("fiu", None),
+    "start_time_s": ("fiu", None),
+}
+
+
+def _check_constants(arrays: dict, path: str) -> None:
+    """The per-model constants (one entry per ``model_names`` entry) and the scalars of
+    ``SCALAR_KEYS`` where present: a file's shapes, checked before ``len`` or ``float``."""
+    what = "log"
+    names = check_array(
+        arrays["model_names"], "model_names", path, what, HOW_TO_REBUILD, (None,), kind="US"
+    )
+    n = len(names)
+    for key in ("model_latency_ms", "replay_ms"):
+        if key in arrays:
+            check_array(arrays[key], key, path, what, HOW_TO_REBUILD, (n,), kind="fiu", low=0.0)
+    for key, (kind, low) in SCALAR_KEYS.items():
+        if key in arrays:
+            check_array(arrays[key], key, path, what, HOW_TO_REBUILD, (), kind=kind, low=low)
 
 
 def check_meta(meta: dict, path: str) -> dict:

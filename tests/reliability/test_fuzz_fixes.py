@@ -57,6 +57,9 @@ def test_a_valid_seeds_file_reads(tmp_path):
         (("algo",), 3, "algo must be a string"),
         (("seeds", "0", "validation_return"), [0.1], "1 returns for 2 timesteps"),
         (("seeds",), {}, "lists no seeds"),
+        (("seeds", "0", "validation_return", 1), -1e308, "not a finite return"),
+        (("seeds", "0", "validation_return", 1), float("nan"), "not a finite return"),
+        (("selected_seed",), 7, "selected_seed 7 is not one of the seeds"),
         (("seeds",), {"x": {"timesteps": [], "validation_return": []}}, "'x' is not an int"),
     ],
 )
@@ -107,3 +110,60 @@ def test_report_refuses_a_log_without_a_metric_it_averages(logs_without_traversa
     with pytest.raises(LogError, match="meta.metrics.error_var missing"):
         build_report(str(logs_without_traversal))
     assert not (logs_without_traversal / "report.md").exists()
+
+
+def _log_with(tmp_path, **changes) -> str:
+    """A valid log (``bad_inputs.small_log``) with arrays replaced by ``changes``."""
+    import numpy as np
+
+    from ado_gym.eval.logs import read_log, write_log
+
+    path = bad_inputs.small_log(str(tmp_path / "log.npz"))
+    arrays, meta = read_log(path)
+    arrays.update({k: np.asarray(v) for k, v in changes.items()})
+    write_log(path, arrays, meta)
+    return path
+
+
+@pytest.mark.parametrize(
+    "changes, words",
+    [
+        ({"format_version": [2]}, "format_version has shape (1,), expected ()"),
+        ({"model_names": "M1"}, "model_names has shape (), expected ('*',)"),
+        ({"model_names": [1, 2, 3]}, "model_names has dtype int64"),
+        ({"start_time_s": 1j}, "start_time_s has dtype complex128"),
+        ({"start_terrain_class": 0.5}, "start_terrain_class has dtype float64"),
+        ({"replay_ms": [0.6, 1.9]}, "replay_ms has shape (2,), expected (3,)"),
+        ({"model_latency_ms": [2.7, -1.0, 17.4]}, "model_latency_ms has values below 0"),
+        ({"inactive_every": 0}, "inactive_every has values below 1"),
+    ],
+)
+def test_log_constants_of_the_wrong_shape_or_dtype_are_one_error(tmp_path, changes, words):
+    """ope and dataset raised TypeError (``int()`` of a (1,) array, ``len()`` of a 0-d
+    array, ``float()`` of a complex) on these logs."""
+    from ado_gym.eval.logs import read_log
+
+    path = _log_with(tmp_path, **changes)
+    with pytest.raises(LogError, match="log ") as err:
+        read_log(path)
+    assert words in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_valid_log_still_reads(tmp_path):
+    from ado_gym.eval.logs import read_log
+
+    arrays, meta = read_log(_log_with(tmp_path))
+    assert list(arrays["model_names"]) == ["M1", "M2", "M3"] and meta["selector"] == "fixed-m1"
+
+
+@pytest.mark.xfail(strict=True, reason="fixed in eval/sweep/files.py (load_sweep_logs)")
+def test_sweep_of_a_log_without_env_id_is_one_error(tmp_path):
+    """``load_sweep_logs`` indexes ``m["env_id"]``: KeyError. The fix, in a module owned
+    elsewhere: ``require_meta(meta, path, "env_id")`` on each log it reads."""
+    from ado_gym.eval.sweep.files import load_sweep_logs
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    bad_inputs.small_log(str(logs / "seed_000.npz"), meta={"env_id": ...})
+    with pytest.raises(LogError, match="env_id"):
+        load_sweep_logs([str(logs)])
