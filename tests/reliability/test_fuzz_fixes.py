@@ -156,10 +156,8 @@ def test_a_valid_log_still_reads(tmp_path):
     assert list(arrays["model_names"]) == ["M1", "M2", "M3"] and meta["selector"] == "fixed-m1"
 
 
-@pytest.mark.xfail(strict=True, reason="fixed in eval/sweep/files.py (load_sweep_logs)")
 def test_sweep_of_a_log_without_env_id_is_one_error(tmp_path):
-    """``load_sweep_logs`` indexes ``m["env_id"]``: KeyError. The fix, in a module owned
-    elsewhere: ``require_meta(meta, path, "env_id")`` on each log it reads."""
+    """``load_sweep_logs`` indexed ``m["env_id"]``: a KeyError traceback."""
     from ado_gym.eval.sweep.files import load_sweep_logs
 
     logs = tmp_path / "logs"

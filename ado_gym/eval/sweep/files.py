@@ -16,7 +16,7 @@ import numpy as np
 from ado_gym.backends import check_backend, run_tasks
 from ado_gym.errors import ArtifactError, ConfigError
 from ado_gym.eval.batch import read_logs
-from ado_gym.eval.logs import with_replay_costs
+from ado_gym.eval.logs import require_meta, with_replay_costs
 from ado_gym.eval.plots import plot_pareto
 from ado_gym.eval.sweep.front import knee, operating_point, results_by_mode
 from ado_gym.eval.sweep.grid import MODES, TABLE3_GRID, as_configs
@@ -139,6 +139,9 @@ def load_sweep_logs(items) -> list[dict]:
         raise ArtifactError(
             f"no readable logs in {' '.join(map(str, items))}; record some with `ado-gym compare`"
         )
+    for _, m in read:  # the settings below are keyed by env id: a log without one is refused
+        where = f"of {m.get('selector', '?')!r} seed {m.get('seed', '?')} in {items[0]}"
+        require_meta(m, where, "env_id")
     groups = sorted(
         {
             json.dumps([m["env_id"], m.get("env_kwargs", {}), m.get("options", {})], sort_keys=True)
