@@ -420,3 +420,33 @@ def test_drive_prints_the_result_and_writes_the_picture(tmp_path, capsys):
     assert m.group(1) == "success" and 0 < float(m.group(2)) < 30 and float(m.group(3)) < 0.2
     picture = cv2.imread(str(out))
     assert picture is not None and picture.shape[2] == 3 and picture.std() > 10
+
+
+def test_a_command_is_added_in_one_place(monkeypatch, capsys):
+    """One ``COMMANDS`` entry is a command: parsed with its own options, checked, run, and
+    listed by ``--help``."""
+    from ado_gym import cli
+    from ado_gym.cli.options import positive_int
+
+    ran = []
+
+    def options(p):
+        p.add_argument("--times", type=positive_int, default=1, help="how often")
+
+    def run(args):
+        ran.append(args.times)
+        return 0
+
+    def check(args):
+        return "--times 3 is not allowed here" if args.times == 3 else None
+
+    monkeypatch.setitem(cli.COMMANDS, "echo-times", cli.Command("say it", options, run, check))
+    assert main(["echo-times", "--times", "2"]) == 0 and ran == [2]
+    for value, why in (("3", "not allowed here"), ("0", "--times")):  # check, then type
+        with pytest.raises(SystemExit) as bad:
+            main(["echo-times", "--times", value])
+        assert bad.value.code == 2 and ran == [2]
+        assert why in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    assert "echo-times" in capsys.readouterr().out
