@@ -16,7 +16,7 @@ import os
 from ado_gym.errors import ConfigError
 from ado_gym.eval.batch import read_logs
 from ado_gym.eval.leaderboard.jobs import cost, phase_jobs, row_labels
-from ado_gym.eval.leaderboard.protocol import RECORDED, Protocol, Row, get_protocol
+from ado_gym.eval.leaderboard.protocol import Protocol, get_protocol
 
 
 def _need(path: str, out: str) -> str:
@@ -49,6 +49,7 @@ def report(
         OFFLINE,
         REFERENCE,
         board_rows,
+        recorded_rows,
         select_rows,
         training_budgets,
     )
@@ -56,8 +57,7 @@ def report(
 
     p = protocol if isinstance(protocol, Protocol) else get_protocol(protocol)
     train = os.path.join(out, "train")
-    recorded_rows = [Row(s, s) for s in RECORDED]
-    recorded = phase_jobs(p, train, "train", p.train, recorded_rows)
+    recorded = phase_jobs(p, train, "train", p.train, recorded_rows())
     for job in recorded:
         _need(job.path, out)
     prior = _need(os.path.join(train, "prior.npz"), out)

@@ -44,9 +44,14 @@ REFERENCE = "ado-proactive"
 # --- train -------------------------------------------------------------------------------
 
 
+def recorded_rows() -> list[Row]:
+    """The rows whose training-course episodes are the recorded training data."""
+    return [Row(s, s, {"competence_prior": None}) for s in RECORDED]
+
+
 def record_training(p: Protocol, out: str, **run) -> list[dict]:
     """Fixed M1, M2 and M3 on every training course, without a prior; returns the metas."""
-    rows = [Row(s, s, {"competence_prior": None}) for s in RECORDED]
+    rows = recorded_rows()
     folder = os.path.join(out, "train")
     jobs = phase_jobs(p, folder, "train", p.train, rows)
     return [m for ms in run_phase(jobs, row_labels(jobs, rows), **run).values() for m in ms]
@@ -182,9 +187,12 @@ def best(candidates: dict[str, list[dict]]) -> str:
     return min(candidates, key=key)
 
 
-def tune_supervised(p: Protocol, out: str, path: str, prior: str, **run) -> tuple[str, float, dict]:
+def tune_supervised(
+    p: Protocol, out: str, path: str, prior: str, **run
+) -> tuple[str, float, dict, dict]:
     """The supervised selector's threshold chosen on the validation courses; returns the
-    chosen spec, its threshold and the candidates' tuning cost."""
+    chosen spec, its threshold, the candidates' tuning cost and the choice as written to
+    ``tune/choices.json``."""
     env = {"competence_prior": prior, "eta": p.eta}
     rows = [
         Row(f"supervised-t{t:g}", f"supervised:path={path},threshold={t:g}", env)
@@ -206,7 +214,7 @@ def tune_supervised(p: Protocol, out: str, path: str, prior: str, **run) -> tupl
         }
     }
     atomic_write_text(os.path.join(out, "tune", "choices.json"), json.dumps(choices, indent=1))
-    return spec, threshold, cost([m for ms in by_label.values() for m in ms])
+    return spec, threshold, cost([m for ms in by_label.values() for m in ms]), choices["supervised"]
 
 
 # --- the board ---------------------------------------------------------------------------
@@ -296,9 +304,8 @@ def leaderboard(
     supervised_path = fit_board_supervised(out)
     carried = train_carried(p, out, prior, workers, backend, address)
     offline = train_offline(p, out)
-    supervised, threshold, tuning = tune_supervised(p, out, supervised_path, prior, **run)
-    with open(os.path.join(out, "tune", "choices.json")) as fh:
-        export_learned(p, out, supervised_path, threshold, json.load(fh)["supervised"])
+    supervised, threshold, tuning, choice = tune_supervised(p, out, supervised_path, prior, **run)
+    export_learned(p, out, supervised_path, threshold, choice)
     if curves:
         from ado_gym.eval.leaderboard.curves import learning_curves
 
