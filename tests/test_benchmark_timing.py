@@ -51,3 +51,34 @@ def test_run_options_runs_and_spread(monkeypatch):
     assert list(spaced_runs(lambda: next(count), runs=3, interval=0.0)) == [0, 1, 2]
     assert spread([3.0, 1.0, 2.5]) == "1.00 / 2.50 / 3.00"
     assert spread([3.0, 1.0], digits=1) == "1.0 / 2.0 / 3.0"
+
+
+def test_episode_timers_charge_each_part_its_own_time():
+    from bench_episode import Timers
+
+    timers = Timers()
+
+    def busy(seconds):
+        import time
+
+        end = time.process_time() + seconds
+        while time.process_time() < end:
+            pass
+
+    inner = timers.wrap(lambda args, stack: "inner", lambda: busy(0.03))
+
+    def outer_fn():
+        busy(0.02)
+        inner()
+        inner()
+
+    outer = timers.wrap(lambda args, stack: "outer", outer_fn)
+    outer()  # the timers are off: nothing is charged
+    assert not timers.own and not timers.calls
+    timers.on = True
+    outer()
+    assert timers.calls == {"outer": 1, "inner": 2}
+    assert timers.own["inner"] >= 0.06
+    # the outer part is charged its own 20 ms, not the 60 ms of the inner calls
+    assert 0.02 <= timers.own["outer"] < 0.05
+    assert not timers.stack
