@@ -13,7 +13,7 @@ from gymnasium import spaces
 from ado_gym.config import CameraConfig, ResidualConfig, SimConfig
 from ado_gym.dynamics.library import load_library
 from ado_gym.envs.actions import check_action
-from ado_gym.envs.config import EnvConfig, reset_options, speed_limit
+from ado_gym.envs.config import EnvConfig, check_course_seed, reset_options, speed_limit
 from ado_gym.envs.observation import (
     UNSCORED,
     observation_space,
@@ -152,7 +152,9 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
 
     ``seed``; ``options={"competence_prior": PATH or NAME}`` starts this episode's competence
     map from a saved one (``CompetenceMap.save``, or ``save_competence=PATH``), as the
-    paper's Table II does.
+    paper's Table II does. ``options={"course_seed": SEED}`` drives that course of
+    ``course_split`` in this episode (``hazards`` courses; as the ``course_seed`` kwarg,
+    which it overrides for one reset), so a wrapper can cycle through a list of courses.
 
     ## Snapshots, copies and misuse
 
@@ -259,12 +261,16 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
             lookahead=cfg.lookahead,
         )
 
-    def _course(self):
+    def _course(self, named: int | None = None):
+        """The episode's course: ``named`` (a checked reset option), else the config's
+        ``course_seed``, else drawn from ``np_random``."""
         name = self.config.course
         # the registry says how the course is drawn (nothing is drawn for a fixed one)
         seed = course_spec(name).draw_seed(self.np_random, self.config.course_split)
-        if self.config.course_seed is not None:  # named: the draw above still happens,
-            seed = self.config.course_seed  # so the rest of the episode's draws agree
+        if named is None:
+            named = self.config.course_seed
+        if named is not None:  # named: the draw above still happens,
+            seed = int(named)  # so the rest of the episode's draws agree
         if (
             self._loop is not None
             and self._loop.course.name == name
@@ -295,7 +301,10 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self._check_open()
-        options = reset_options(options, ("competence_prior",))
+        options = reset_options(options, ("competence_prior", "course_seed"))
+        if options.get("course_seed") is not None:
+            cfg = self.config
+            check_course_seed(cfg.course, cfg.course_split, options["course_seed"])
         prior = self._prior
         spec = options.get("competence_prior")
         if spec is not None:
@@ -317,7 +326,7 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
         self._actions = []
         self._exact_line = True
         self._episodes += 1
-        course = self._course()
+        course = self._course(options.get("course_seed"))
         if self._loop is None:
             self._loop = self._make_loop(course)
             course = None  # the loop was built on it

@@ -91,6 +91,31 @@ def reset_options(options, valid: tuple[str, ...]) -> dict:
     return options
 
 
+def check_course_seed(course: str, split: str, seed) -> None:
+    """``seed`` names a course of ``split`` of the frozen-split course ``course`` (the
+    ``course_seed`` kwarg and reset option).
+
+    Raises:
+        ConfigError: a seed that is not a non-negative int, a course without frozen
+            splits, or a seed of another split.
+    """
+    from ado_gym.terrain.courses import course_spec
+    from ado_gym.terrain.hazard_courses import SPLITS
+
+    check_number("course_seed", seed, 0, integer=True)
+    seeds = SPLITS[split]
+    if course_spec(course).draw != "split":
+        raise ConfigError(
+            f"course_seed names a course of a frozen split; course {course!r} has "
+            "no seeds to choose from (use course='hazards' or drop course_seed)"
+        )
+    if seed not in seeds:
+        raise ConfigError(
+            f"course_seed {seed} is not in the {split!r} split "
+            f"({seeds.start}..{seeds.stop - 1}); set course_split to its split"
+        )
+
+
 def speed_limit(gain: float, latency_s: float, period_s: float) -> float:
     """The latency-scaled speed limit ``1 / (1 + gain * latency / period)`` (a fraction of
     full throttle) of a model whose planning takes ``latency_s``."""
@@ -209,20 +234,7 @@ class EnvConfig:
         check_bool("image_obs", self.image_obs)
         check_choice("course_split", self.course_split, ("train", "validation", "test"))
         if self.course_seed is not None:
-            from ado_gym.terrain.hazard_courses import SPLITS
-
-            check_number("course_seed", self.course_seed, 0, integer=True)
-            split = SPLITS[self.course_split]
-            if course_spec(self.course).draw != "split":
-                raise ConfigError(
-                    f"course_seed names a course of a frozen split; course {self.course!r} has "
-                    "no seeds to choose from (use course='hazards' or drop course_seed)"
-                )
-            if self.course_seed not in split:
-                raise ConfigError(
-                    f"course_seed {self.course_seed} is not in the {self.course_split!r} split "
-                    f"({split.start}..{split.stop - 1}); set course_split to its split"
-                )
+            check_course_seed(self.course, self.course_split, self.course_seed)
         check_number("start_jitter", self.start_jitter, 0.0, 0.5)
         check_bool("counterfactuals", self.counterfactuals)
         if self.lookahead is not None:

@@ -87,6 +87,9 @@ class TrainConfig:
             e.g. a replay env on held-out episodes: the validation env of ``--seeds``.
         eval_episodes: episodes per evaluation. checkpoint_freq: env steps between
             checkpoints (0: off). progress_bar: show SB3's progress bar.
+        courses: hazard course seeds (of ``env_kwargs``' ``course_split``) the training
+            envs drive in turn, one per reset, env i starting at the i-th
+            (``training.course_cycle``); empty: the env draws its courses.
     """
 
     algo: str = "ppo"
@@ -101,6 +104,7 @@ class TrainConfig:
     checkpoint_freq: int = 5_000
     progress_bar: bool = True
     eval_env_kwargs: dict | None = None
+    courses: tuple = ()
 
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:
@@ -127,12 +131,20 @@ class TrainConfig:
             if self.eval_env_kwargs is not None:
                 EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[self.env_id], **self.eval_env_kwargs})
             env_cfg = EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[self.env_id], **self.env_kwargs})
+            if self.courses:
+                from ado_gym.envs.config import check_course_seed
+
+                self.courses = tuple(self.courses)
+                for c in self.courses:
+                    check_course_seed(env_cfg.course, env_cfg.course_split, c)
             if self.algo == "dqn" and env_cfg.budgets is not None:
                 # SB3's DQN takes Discrete actions only; the joint action is MultiDiscrete
                 raise ConfigError(
                     f"algo: dqn needs a Discrete action, and {self.env_id} with budgets "
                     "has the joint action MultiDiscrete([models, budgets]); use --algo ppo"
                 )
+        if self.courses and is_replay(self.env_id):
+            raise ConfigError("courses: a log-replay env has no courses to cycle through")
         if not isinstance(self.hyperparams, dict):
             raise ConfigError(f"hyperparams: must be an object, got {self.hyperparams!r}")
         unknown = sorted(set(self.hyperparams) - set(DEFAULT_HYPERPARAMS[self.algo]))
@@ -189,8 +201,15 @@ def is_replay(env_id: str) -> bool:
     return env_id in ado_gym.REPLAY_ENV_IDS
 
 
-def make_env(env_id: str, env_kwargs: dict, monitor_path: str | None = None):
-    """One env for training or evaluation: one torch thread, wrapped in ``Monitor``.
+def make_env(
+    env_id: str,
+    env_kwargs: dict,
+    monitor_path: str | None = None,
+    courses: tuple = (),
+    offset: int = 0,
+):
+    """One env for training or evaluation: one torch thread, wrapped in ``Monitor``, and
+    in ``CourseCycle`` when ``courses`` are given (starting at index ``offset``).
 
     Module-level so ``SubprocVecEnv`` can pickle it under the spawn start method.
     """
@@ -198,21 +217,31 @@ def make_env(env_id: str, env_kwargs: dict, monitor_path: str | None = None):
     import torch
     from stable_baselines3.common.monitor import Monitor
 
+    from ado_gym.training.course_cycle import CourseCycle
+
     torch.set_num_threads(1)
-    return Monitor(gym.make(env_id, **env_kwargs), filename=monitor_path)
+    env = gym.make(env_id, **env_kwargs)
+    if courses:
+        env = CourseCycle(env, courses, offset)
+    return Monitor(env, filename=monitor_path)
 
 
 def _vec_env(
     cfg: TrainConfig, n: int, seed: int, monitor_dir: str | None, env_kwargs: dict | None = None
 ):
+    """The training envs (``env_kwargs`` None: ``cfg``'s, cycling ``cfg.courses``), or
+    an evaluation env on ``env_kwargs`` (drawing its courses)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+    courses = cfg.courses if env_kwargs is None else ()
     fns = [
         functools.partial(
             make_env,
             cfg.env_id,
             cfg.env_kwargs if env_kwargs is None else env_kwargs,
             os.path.join(monitor_dir, str(i)) if monitor_dir else None,
+            courses,
+            i,
         )
         for i in range(n)
     ]
@@ -328,6 +357,7 @@ def train_selector(cfg: TrainConfig, out: str, command: str | None = None) -> di
         "env_id": cfg.env_id,
         "env_kwargs": cfg.env_kwargs,
         "eval_env_kwargs": cfg.eval_env_kwargs,
+        "courses": [int(c) for c in cfg.courses],
         "timesteps": int(model.num_timesteps),
         "n_envs": cfg.n_envs,
         "seed": cfg.seed,

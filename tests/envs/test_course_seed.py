@@ -39,3 +39,38 @@ def test_a_named_course_seed_is_driven_at_every_reset():
 def test_course_seed_is_checked(kwargs, message):
     with pytest.raises(ConfigError, match=message):
         EnvConfig.from_kwargs(**kwargs)
+
+
+def test_the_course_seed_reset_option_names_one_episode_course_and_is_checked():
+    env = gym.make("ADOOffroadFast-v0", course="hazards", course_split="train", max_seconds=0.2)
+    try:
+        env.reset(seed=0, options={"course_seed": 3})
+        assert env.unwrapped.course.seed == 3
+        env.reset(seed=0, options={"course_seed": 5})
+        assert env.unwrapped.course.seed == 5
+        with pytest.raises(ConfigError, match="not in the 'train'"):
+            env.reset(seed=0, options={"course_seed": 20005})
+    finally:
+        env.close()
+
+
+def test_course_cycle_drives_its_courses_in_turn_from_its_offset():
+    from ado_gym.training.course_cycle import CourseCycle
+
+    env = CourseCycle(
+        gym.make("ADOOffroadFast-v0", course="hazards", course_split="train", max_seconds=0.2),
+        (4, 1, 7),
+        offset=1,
+    )
+    try:
+        seen = []
+        for _ in range(4):
+            env.reset()
+            seen.append(env.unwrapped.course.seed)
+        assert seen == [1, 7, 4, 1]
+        with pytest.raises(ConfigError, match="CourseCycle chooses the course"):
+            env.reset(options={"course_seed": 4})
+    finally:
+        env.close()
+    with pytest.raises(ConfigError, match="at least one course"):
+        CourseCycle(env, ())

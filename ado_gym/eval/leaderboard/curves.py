@@ -1,25 +1,60 @@
-"""Learning curves of the board's learners: validation success against training data.
+"""Learning curves of the board's learners: validation success against training budget.
 
-ADO's prior and the supervised selector are fitted to the first n recorded training
-episodes (course-major: M1, M2, M3 on the first training course, then the next course),
-for each n of ``Protocol.curve_sizes`` up to the number recorded, and each fit drives the
-validation courses. The supervised selector needs episodes of every model, so it skips
-the sizes that do not hold one of each. Nothing here looks at the test courses.
+Each learner's budget has its own unit (``UNITS``):
 
-Written to ``OUT/curves/``: ``logs/``, the fitted files, ``curves.json``, ``curves.md``
-and ``curves.png``.
+- ``recorded episodes``: ADO's prior and the supervised selector are fitted to the first
+  n recorded training episodes (course-major: M1, M2, M3 on the first training course,
+  then the next course), for each n of ``Protocol.curve_sizes`` up to the number
+  recorded, and drive with the prior of those n episodes in their observation. The
+  supervised selector needs episodes of every model, so it skips the sizes that do not
+  hold one of each.
+- ``online episodes``: each carried bandit with its state after its first n online
+  training episodes, n in ``Protocol.carried_curve_sizes`` (``carried.carried_prefix``:
+  the training's files, or a re-training of the prefix).
+- ``replay steps``: PPO and DQN trained on the log replay of the recorded episodes by a
+  run of their own (seed 0, the board's hyperparameters) that keeps a checkpoint at each
+  n of ``Protocol.replay_curve_steps``.
+
+Every point drives the validation courses; the carried bandits and the replay learners
+with the board's prior in their observation, as they trained. Nothing here looks at the
+test courses.
+
+Written to ``OUT/curves/``: ``logs/``, the fitted files, the carried prefixes
+(``carried/``), the replay runs (``<algo>/``), and ``curves.json``, ``curves.md`` and
+``curves.png`` (``curves_table``).
 """
 
 from __future__ import annotations
 
-import json
+import math
 import os
 
+from ado_gym.errors import ConfigError
 from ado_gym.eval.batch import read_logs
+from ado_gym.eval.leaderboard.curves_table import write_curves
 from ado_gym.eval.leaderboard.jobs import phase_jobs, row_labels, run_phase
-from ado_gym.eval.leaderboard.protocol import Protocol, Row
-from ado_gym.eval.leaderboard.table import wilson
-from ado_gym.io import atomic_write_text
+from ado_gym.eval.leaderboard.protocol import DATASET_ID, RECORDED, Protocol, Row
+
+#: Each learner kind's budget unit, in the order the table and the plot show them.
+RECORDED_UNIT, ONLINE_UNIT, REPLAY_UNIT = "recorded episodes", "online episodes", "replay steps"
+UNITS = (RECORDED_UNIT, ONLINE_UNIT, REPLAY_UNIT)
+#: The replay learners with a curve (``run.OFFLINE``'s algorithms).
+REPLAY_ALGOS = ("ppo", "dqn")
+
+
+def check_curves(p: Protocol) -> None:
+    """The curve sizes fit the protocol (before any episode runs).
+
+    Raises:
+        ConfigError: a carried bandit's curve asks for more online episodes than the
+            protocol has training courses (one episode per course).
+    """
+    if p.carried and max(p.carried_curve_sizes) > len(p.train):
+        raise ConfigError(
+            f"--curves: protocol {p.name!r} asks for carried-bandit states after "
+            f"{max(p.carried_curve_sizes)} online episodes, but it has {len(p.train)} "
+            f"training courses (one episode each); lower carried_curve_sizes"
+        )
 
 
 def recorded_order(out: str) -> list[str]:
@@ -32,8 +67,9 @@ def recorded_order(out: str) -> list[str]:
     return sorted(paths, key=lambda p: (os.path.basename(p), p))
 
 
-def _fitted_rows(p: Protocol, out: str, threshold: float) -> list[tuple[str, int, Row]]:
-    """(learner, n, row) for every curve point, fitting what is not on disk yet."""
+def recorded_points(p: Protocol, out: str, threshold: float, env: dict) -> list[tuple]:
+    """(learner, unit, n, row) of ADO's prior and the supervised selector, fitting what is
+    not on disk yet."""
     from ado_gym.eval.prior import fit_prior
     from ado_gym.policies.supervised import fit_supervised, save_supervised
 
@@ -46,70 +82,119 @@ def _fitted_rows(p: Protocol, out: str, threshold: float) -> list[tuple[str, int
         prior = os.path.abspath(os.path.join(folder, f"prior_{n}.npz"))
         if not os.path.exists(prior):
             fit_prior(first)[0].save(prior)
-        env = {"competence_prior": prior, "eta": p.eta}
-        points.append(("ado-proactive", n, Row(f"ado-proactive-{n}", "ado-proactive", env)))
+        fitted = {**env, "competence_prior": prior}
+        row = Row(f"ado-proactive-{n}", "ado-proactive", fitted)
+        points.append(("ado-proactive", RECORDED_UNIT, n, row))
         models = {os.path.basename(os.path.dirname(f)) for f in first}
-        if len(models) < 3:  # the supervised selector needs an episode of every model
+        if len(models) < len(RECORDED):  # the supervised selector needs every model
             continue
         path = os.path.abspath(os.path.join(folder, f"supervised_{n}.npz"))
         if not os.path.exists(path):
             save_supervised(path, fit_supervised(read_logs(first)))
         spec = f"supervised:path={path},threshold={threshold:g}"
-        points.append(("supervised", n, Row(f"supervised-{n}", spec, env)))
+        points.append(("supervised", RECORDED_UNIT, n, Row(f"supervised-{n}", spec, fitted)))
     return points
 
 
-def learning_curves(p: Protocol, out: str, threshold: float, **run) -> dict:
-    """Run every curve point on the validation courses; returns and writes the curves."""
-    points = _fitted_rows(p, out, threshold)
-    rows = [row for _, _, row in points]
+def carried_points(p: Protocol, out: str, env: dict, **run) -> list[tuple]:
+    """(learner, unit, n, row) of each carried bandit after n online training episodes."""
+    from ado_gym.eval.leaderboard.carried import carried_prefix
+
+    sizes = sorted(set(p.carried_curve_sizes))
+    paths = carried_prefix(p, out, env["competence_prior"], sizes, **_tasks(run))
+    return [
+        (
+            f"{b}-carried",
+            ONLINE_UNIT,
+            k,
+            Row(f"{b}-carried-{k}", f"carried:inner={b},state={paths[b, k]}", env),
+        )
+        for b in p.carried
+        for k in sizes
+    ]
+
+
+def replay_config(p: Protocol, out: str, algo: str):
+    """The ``TrainConfig`` of ``algo``'s curve run: the board's replay training (seed 0,
+    one env) to the largest of ``p.replay_curve_steps``, a checkpoint every gcd of them."""
+    from ado_gym.training.train_selector import TrainConfig
+
+    dataset = os.path.abspath(os.path.join(out, "train", "dataset", DATASET_ID))
+    return TrainConfig(
+        algo=algo,
+        env_id="ADOOffroadReplay-v0",
+        env_kwargs={"dataset": dataset},
+        timesteps=max(p.replay_curve_steps),
+        n_envs=1,
+        seed=0,
+        eval_freq=0,
+        checkpoint_freq=math.gcd(*p.replay_curve_steps),
+        progress_bar=False,
+    )
+
+
+def checkpoint_path(run: str, algo: str, steps: int) -> str:
+    """The slim policy file (``policy_file.export``) of ``algo``'s checkpoint at ``steps``."""
+    return os.path.abspath(os.path.join(run, f"{algo}_{steps}_steps.zip"))
+
+
+def _export_checkpoints(algo: str, steps):
+    """A ``train_run`` hook: the wanted SB3 checkpoints of a finished run as slim,
+    pickle-free policy files beside them (the run's own files, just written)."""
+
+    def export(folder: str) -> None:
+        from stable_baselines3 import DQN, PPO
+
+        from ado_gym.policies.policy_file import export as export_policy
+
+        cls = PPO if algo == "ppo" else DQN
+        for n in steps:
+            raw = os.path.join(folder, "checkpoints", f"{algo}_{n}_steps.zip")
+            export_policy(algo, cls.load(raw, device="cpu"), checkpoint_path(folder, algo, n))
+
+    return export
+
+
+def replay_points(p: Protocol, out: str, env: dict) -> list[tuple]:
+    """(learner, unit, n, row) of PPO and DQN at each checkpoint of their curve runs,
+    training a run that is not on disk yet."""
+    from ado_gym.eval.leaderboard.sb3_runs import train_run
+
+    steps = sorted(set(p.replay_curve_steps))
+    points = []
+    for algo in REPLAY_ALGOS:
+        run = os.path.join(out, "curves", algo)
+        train_run(replay_config(p, out, algo), run, _export_checkpoints(algo, steps))
+        points += [
+            (
+                algo,
+                REPLAY_UNIT,
+                n,
+                Row(f"{algo}-{n}", f"{algo}:{checkpoint_path(run, algo, n)}", env),
+            )
+            for n in steps
+        ]
+    return points
+
+
+def _tasks(run: dict) -> dict:
+    """The episode-running settings ``carried_prefix`` takes (no progress bar)."""
+    return {k: run[k] for k in ("workers", "backend", "address")}
+
+
+def learning_curves(p: Protocol, out: str, threshold: float, prior: str, **run) -> dict:
+    """Run every curve point on the validation courses; returns and writes the curves.
+
+    Args:
+        threshold: the supervised selector's tuned threshold. prior: the board's prior.
+        run: ``workers``, ``backend``, ``address``, ``progress`` (``jobs.run_phase``).
+    """
+    check_curves(p)
+    env = {"competence_prior": prior, "eta": p.eta}
+    points = recorded_points(p, out, threshold, env)
+    points += carried_points(p, out, env, **run)
+    points += replay_points(p, out, env)
+    rows = [row for *_, row in points]
     jobs = phase_jobs(p, os.path.join(out, "curves"), "validation", p.validation, rows)
     metas = run_phase(jobs, row_labels(jobs, rows), **run)
-    curves: dict[str, list[dict]] = {}
-    for learner, n, row in points:
-        ms = metas[row.label]
-        k = sum(bool(m["metrics"]["success"]) for m in ms)
-        low, high = wilson(k, len(ms))
-        curves.setdefault(learner, []).append(
-            {"episodes": n, "successes": k, "courses": len(ms), "low": low, "high": high}
-        )
-    doc = {"protocol": p.name, "validation": list(p.validation), "curves": curves}
-    folder = os.path.join(out, "curves")
-    atomic_write_text(os.path.join(folder, "curves.json"), json.dumps(doc, indent=1) + "\n")
-    lines = [
-        f"Validation success against recorded training episodes ({len(p.validation)} "
-        "validation courses; 95 % Wilson intervals)",
-        "",
-        "| learner | training episodes | successes | interval |",
-        "|---|---:|---:|---|",
-    ]
-    for learner, pts in curves.items():
-        for c in pts:
-            lines.append(
-                f"| {learner} | {c['episodes']} | {c['successes']}/{c['courses']} | "
-                f"[{c['low']:.2f}, {c['high']:.2f}] |"
-            )
-    atomic_write_text(os.path.join(folder, "curves.md"), "\n".join(lines) + "\n")
-    _plot(curves, os.path.join(folder, "curves.png"))
-    return doc
-
-
-def _plot(curves: dict, path: str) -> None:
-    from ado_gym.eval.plots import _plt, _save
-
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(5.5, 3.8))
-    for learner, pts in curves.items():
-        n = [c["episodes"] for c in pts]
-        y = [c["successes"] / c["courses"] for c in pts]
-        low = [v - c["low"] for v, c in zip(y, pts, strict=True)]
-        high = [c["high"] - v for v, c in zip(y, pts, strict=True)]
-        ax.errorbar(n, y, yerr=[low, high], marker="o", capsize=3, label=learner)
-    ax.set_xscale("log")
-    ax.set_xlabel("recorded training episodes")
-    ax.set_ylabel("validation success rate")
-    ax.set_ylim(-0.05, 1.05)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    _save(fig, path)
+    return write_curves(p, points, metas, os.path.join(out, "curves"))

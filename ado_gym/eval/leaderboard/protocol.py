@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from ado_gym.config import check_number
 from ado_gym.errors import ConfigError
 from ado_gym.terrain.hazard_courses import TEST_SEEDS, TRAIN_SEEDS, VALIDATION_SEEDS
 
@@ -33,6 +34,11 @@ TRAIN_COURSES = tuple(TRAIN_SEEDS[:8])
 VALIDATION_COURSES = tuple(VALIDATION_SEEDS[:8])
 #: The fixed models whose episodes on the training courses are the recorded training data.
 RECORDED = ("fixed-m1", "fixed-m2", "fixed-m3")
+#: The Minari id of the recorded training episodes' dataset (under ``OUT/train/dataset``).
+DATASET_ID = "ado-gym/leaderboard/train-v0"
+#: Online env steps of the standard board's ``ppo-joint`` row: about one CPU-hour of the
+#: paper planner's joint env on this project's 2-core machine (docs/leaderboard.md).
+JOINT_TIMESTEPS = 8_192
 #: Bandits that learn online on the training courses with their state carried across
 #: episodes (``policies.carried``), then play the test courses with what they learned.
 CARRIED = ("ucb1", "thompson", "linucb", "linucb-ahead")
@@ -52,6 +58,12 @@ class Protocol:
         replay_timesteps: log-replay env steps PPO and DQN train for.
         curve_sizes: recorded training episodes the learning curves fit to
             (``eval.leaderboard.curves``).
+        carried_curve_sizes: online training episodes after which the carried bandits'
+            learning curves take their state (at most the training courses).
+        replay_curve_steps: log-replay env steps at which the PPO and DQN learning
+            curves take a checkpoint (their curve run trains to the largest).
+        joint_timesteps: online env steps (decisions) the ``ppo-joint`` row trains for on
+            the training courses, with the joint (model, MPPI budget) action.
     """
 
     name: str
@@ -65,6 +77,9 @@ class Protocol:
     eta: float = 0.002
     replay_timesteps: int = 50_000
     curve_sizes: tuple = (1, 3, 8, 24)
+    carried_curve_sizes: tuple = (1, 3, 8)
+    replay_curve_steps: tuple = (5_000, 20_000, 50_000)
+    joint_timesteps: int = JOINT_TIMESTEPS
 
     def __post_init__(self) -> None:
         for split, seeds, valid in (
@@ -77,6 +92,17 @@ class Protocol:
                     f"protocol {self.name!r}: its {split} courses must be seeds of the "
                     f"{split} split ({valid.start}..{valid.stop - 1})"
                 )
+        for key in ("curve_sizes", "carried_curve_sizes", "replay_curve_steps"):
+            sizes = getattr(self, key)
+            if not sizes or any(
+                isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in sizes
+            ):
+                raise ConfigError(
+                    f"protocol {self.name!r}: {key} must be positive integers, got {sizes!r}"
+                )
+        check_number(
+            f"protocol {self.name!r}: joint_timesteps", self.joint_timesteps, 1, 10**9, integer=True
+        )
 
     def course_kwargs(self, split: str, seed: int) -> dict:
         """The env kwargs that drive course ``seed`` of ``split`` at every reset."""
@@ -106,6 +132,9 @@ PROTOCOLS = {
         thresholds=(0.2, 0.4),
         replay_timesteps=2_000,
         curve_sizes=(1, 3),
+        carried_curve_sizes=(1,),
+        replay_curve_steps=(500, 1_000),
+        joint_timesteps=256,
     ),
 }
 

@@ -17,6 +17,7 @@ from ado_gym.errors import ConfigError
 from ado_gym.eval.batch import read_logs
 from ado_gym.eval.leaderboard.jobs import cost, phase_jobs, row_labels
 from ado_gym.eval.leaderboard.protocol import Protocol, get_protocol
+from ado_gym.eval.leaderboard.sb3_runs import JOINT
 
 
 def _need(path: str, out: str) -> str:
@@ -63,6 +64,13 @@ def report(
     prior = _need(os.path.join(train, "prior.npz"), out)
     carried = {b: _need(os.path.join(train, "carried", f"{b}.npz"), out) for b in p.carried}
     offline = {a: _need(os.path.join(train, a, "model.zip"), out) for a in OFFLINE}
+    # a board whose training predates the ppo-joint row is reported without it, unless
+    # the row is asked for
+    joint = os.path.join(train, JOINT, "model.zip")
+    if JOINT in (selectors or ()) or os.path.isfile(joint):
+        joint = _need(joint, out)
+    else:
+        joint = None
     with open(_need(os.path.join(out, "tune", "choices.json"), out)) as fh:
         supervised = json.load(fh)["supervised"]["chosen"]
     tuning = _metas(
@@ -72,7 +80,7 @@ def report(
         if name.endswith(".npz")
     )
     env = {"competence_prior": prior, "eta": p.eta}
-    rows = select_rows(board_rows(p, prior, supervised, carried, offline), selectors, env)
+    rows = select_rows(board_rows(p, prior, supervised, carried, offline, joint), selectors, env)
     jobs = phase_jobs(p, os.path.join(out, "test"), "test", p.test, rows)
     done = tuple(c for c in p.test if all(os.path.isfile(j.path) for j in jobs if j.seed == c))
     if not done:

@@ -8,7 +8,10 @@ a learned file that is there is kept):
 - ``train/prior.npz``: ADO's competence prior fitted to them (``eval.prior.fit_prior``);
 - ``train/supervised.npz``: the supervised selector fitted to them;
 - ``train/carried/<bandit>.npz`` and ``.json``: each carried bandit's state after its
-  online training episodes, and what those episodes cost;
+  online training episodes, and what those episodes cost; ``train/carried/<bandit>/
+  after_<k>.npz``: its state after the first k (``eval.leaderboard.carried``);
+- ``train/ppo-joint/``: PPO on the joint (model, MPPI budget) action, trained online on
+  the training courses (``eval.leaderboard.joint``);
 - ``tune/logs/...`` and ``tune/choices.json``: the candidates on the validation courses
   and the chosen hyperparameters;
 - ``learned/learned.npz`` and ``.json``: the supervised selector with its tuned threshold
@@ -21,19 +24,24 @@ from __future__ import annotations
 
 import json
 import os
-import time
 
-from ado_gym.backends import check_backend, run_tasks
+from ado_gym.backends import check_backend
 from ado_gym.errors import ConfigError
 from ado_gym.eval.batch import read_logs
+from ado_gym.eval.leaderboard.carried import train_carried
 from ado_gym.eval.leaderboard.jobs import cost, phase_jobs, row_labels, run_phase
-from ado_gym.eval.leaderboard.protocol import RECORDED, Protocol, Row, get_protocol
+from ado_gym.eval.leaderboard.protocol import (
+    DATASET_ID,
+    RECORDED,
+    Protocol,
+    Row,
+    get_protocol,
+)
+from ado_gym.eval.leaderboard.sb3_runs import JOINT, JOINT_ENV, run_budget, train_joint
 from ado_gym.eval.leaderboard.ship import export_learned
-from ado_gym.io import atomic_write_bytes, atomic_write_text, holds_out_lock
+from ado_gym.io import atomic_write_text, holds_out_lock
 from ado_gym.policies.base import make_selector
 
-#: The Minari id of the recorded training episodes' dataset (under ``train/dataset``).
-DATASET_ID = "ado-gym/leaderboard/train-v0"
 #: The offline rows' labels (``train_offline``'s algorithms), for checks before training.
 OFFLINE = {"ppo": "", "dqn": ""}
 #: The reference row: proactive ADO with the prior fitted on the protocol's training
@@ -82,63 +90,6 @@ def fit_board_supervised(out: str) -> str:
     logs = read_logs(log_paths([os.path.join(out, "train", "logs")]))
     save_supervised(path, fit_supervised(logs))
     return os.path.abspath(path)
-
-
-def _train_carried(task: tuple) -> tuple[bytes, list[dict]]:
-    """One carried bandit over the training courses in order, in one process: returns its
-    state file's bytes and each episode's metrics with wall time."""
-    import tempfile
-
-    import gymnasium as gym
-
-    import ado_gym  # noqa: F401 - registers the ids in a fresh process
-    from ado_gym.eval.runner import run_episode
-
-    env_id, kwargs_by_course, bandit = task
-    selector = make_selector(f"carried:inner={bandit}")
-    episodes = []
-    for course, kwargs in kwargs_by_course:
-        env = gym.make(env_id, **kwargs)
-        t0 = time.perf_counter()
-        record = run_episode(env, selector, seed=course)
-        episodes.append({"metrics": record.metrics, "wall_s": time.perf_counter() - t0})
-        env.close()
-    with tempfile.TemporaryDirectory() as tmp:
-        path = os.path.join(tmp, "state.npz")
-        selector.save_state(path)
-        with open(path, "rb") as fh:
-            return fh.read(), episodes
-
-
-def train_carried(p: Protocol, out: str, prior: str, workers, backend, address) -> dict:
-    """Each of ``p.carried`` learns online, one episode per training course with the
-    board's prior in its observation; returns {bandit: state path}. A bandit whose state
-    file exists is not trained again."""
-    folder = os.path.join(out, "train", "carried")
-    env = {"competence_prior": prior, "eta": p.eta}
-    kwargs = tuple((c, {**p.course_kwargs("train", c), **env}) for c in p.train)
-    paths = {b: os.path.abspath(os.path.join(folder, f"{b}.npz")) for b in p.carried}
-    todo = [b for b in p.carried if not os.path.exists(paths[b])]
-
-    def done(i: int, result) -> None:
-        state, episodes = result
-        atomic_write_text(
-            os.path.join(folder, f"{todo[i]}.json"), json.dumps(episodes, indent=1) + "\n"
-        )
-        atomic_write_bytes(paths[todo[i]], state)  # last: its presence means finished
-
-    if todo:
-        os.makedirs(folder, exist_ok=True)
-        run_tasks(
-            _train_carried,
-            [(p.env_id, kwargs, b) for b in todo],
-            workers,
-            backend=backend,
-            address=address,
-            on_result=done,
-            what="carried bandits",
-        )
-    return paths
 
 
 def train_offline(p: Protocol, out: str) -> dict[str, str]:
@@ -221,10 +172,20 @@ def tune_supervised(
 
 
 def board_rows(
-    p: Protocol, prior: str, supervised: str, carried: dict, offline: dict | None = None
+    p: Protocol,
+    prior: str,
+    supervised: str,
+    carried: dict,
+    offline: dict | None = None,
+    joint: str | None = None,
 ) -> list[Row]:
     """Every row of the board. All rows but zero-shot ADO see the board's prior in their
-    observation (the competence ADO computes), so they differ in the selector only."""
+    observation (the competence ADO computes), so they differ in the selector only.
+
+    Args:
+        carried: {bandit: state path}. offline: {algo: model path} of the replay rows.
+        joint: the ``ppo-joint`` policy (``eval.leaderboard.sb3_runs``); None: no row.
+    """
     zero = {"competence_prior": None}
     rows = [Row(s, s) for s in ("fixed-m1", "fixed-m2", "fixed-m3", "random", "oracle")]
     rows += [
@@ -242,6 +203,8 @@ def board_rows(
     rows += [
         Row(algo, f"{algo}:{path}", training="replay") for algo, path in (offline or {}).items()
     ]
+    if joint is not None:
+        rows.append(Row(JOINT, f"ppo:{joint}", dict(JOINT_ENV), training="online"))
     env = {"competence_prior": prior, "eta": p.eta}
     return [Row(r.label, r.spec, {**env, **r.env_kwargs}, r.training) for r in rows]
 
@@ -293,10 +256,14 @@ def leaderboard(
     if selectors is not None and not list(selectors):
         raise ConfigError("--selectors needs at least one selector (or leave it out)")
     # a bad spec fails here, before the training phase's episodes
-    labels = {r.label for r in board_rows(p, "", "", dict.fromkeys(p.carried, ""), OFFLINE)}
+    labels = {r.label for r in board_rows(p, "", "", dict.fromkeys(p.carried, ""), OFFLINE, "")}
     for s in selectors or ():
         if s not in labels:
             make_selector(s)
+    if curves:
+        from ado_gym.eval.leaderboard.curves import check_curves
+
+        check_curves(p)
     run = {"workers": workers, "backend": backend, "address": address, "progress": progress}
     recorded = record_training(p, out, **run)
     prior = fit_board_prior(out)
@@ -304,13 +271,14 @@ def leaderboard(
     supervised_path = fit_board_supervised(out)
     carried = train_carried(p, out, prior, workers, backend, address)
     offline = train_offline(p, out)
+    joint = train_joint(p, out, prior)
     supervised, threshold, tuning, choice = tune_supervised(p, out, supervised_path, prior, **run)
     export_learned(p, out, supervised_path, threshold, choice)
     if curves:
         from ado_gym.eval.leaderboard.curves import learning_curves
 
-        learning_curves(p, out, threshold, **run)
-    rows = select_rows(board_rows(p, prior, supervised, carried, offline), selectors, env)
+        learning_curves(p, out, threshold, prior, **run)
+    rows = select_rows(board_rows(p, prior, supervised, carried, offline, joint), selectors, env)
     jobs = phase_jobs(p, os.path.join(out, "test"), "test", p.test, rows)
     metas = run_phase(jobs, row_labels(jobs, rows), **run)
     budgets = training_budgets(rows, out, recorded, tuning)
@@ -334,6 +302,9 @@ def training_budgets(rows, out: str, recorded: list[dict], tuning: dict) -> dict
                 b["replay_steps"] = replay_steps(out, r.label)
             if r.label == "supervised":
                 b["tuning"] = tuning
+        elif r.label == JOINT:
+            run = run_budget(os.path.join(out, "train", JOINT))
+            b = {k: run[k] for k in ("episodes", "env_steps", "cpu_s")}
         elif r.training == "online":
             bandit = r.label.removesuffix("-carried")
             path = os.path.join(out, "train", "carried", f"{bandit}.json")
