@@ -38,8 +38,8 @@ def leaderboard_options(p):
     p.add_argument(
         "--curves",
         action="store_true",
-        help="also the learning curves of ADO's prior and the supervised selector on the "
-        "validation courses (OUT/curves/)",
+        help="also the learning curves of every learned selector: validation success "
+        "against recorded episodes, online episodes or replay steps (OUT/curves/)",
     )
     p.add_argument(
         "--report",

@@ -2,17 +2,36 @@
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
 import os
+import pathlib
+import shutil
 
+import numpy as np
 import pytest
 
 from ado_gym.errors import AdoGymError, ConfigError
+from ado_gym.eval.batch import read_logs
 from ado_gym.eval.leaderboard import PROTOCOLS, TEST_COURSES, Protocol, Row, leaderboard
+from ado_gym.eval.leaderboard.carried import carried_prefix
+from ado_gym.eval.leaderboard.curves import check_curves, curve_episodes
+from ado_gym.eval.leaderboard.jobs import phase_jobs
 from ado_gym.eval.leaderboard.report import report
-from ado_gym.eval.leaderboard.run import REFERENCE, best, board_rows, select_rows
+from ado_gym.eval.leaderboard.run import (
+    OFFLINE,
+    REFERENCE,
+    best,
+    board_rows,
+    planned_episodes,
+    recorded_rows,
+    select_rows,
+)
 from ado_gym.eval.leaderboard.table import wilson
 from ado_gym.terrain.hazard_courses import TEST_SEEDS, TRAIN_SEEDS, VALIDATION_SEEDS
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
 def test_test_list_is_forty_distinct_test_courses():
@@ -86,6 +105,91 @@ def test_board_rows_share_the_prior_except_zero_shot():
     assert next(r for r in rows if r.label == "ucb1-carried").training == "online"
 
 
+def _job_digest(jobs) -> str:
+    data = [[j.env_id, j.env_kwargs_json, j.selector, j.seed, j.path] for j in jobs]
+    return hashlib.sha256(json.dumps(data).encode()).hexdigest()
+
+
+#: The standard board's jobs before the ppo-joint row existed (commit 36a340b, for OUT =
+#: /fake/board): a resume must find the same env id, env kwargs, spec, seed and log path
+#: for every episode already on disk.
+TEST_JOBS_36A340B = "95037d8563ed1681c40952154b03855c2a77a64f6cf84eaa2345f9a7a4827d30"
+TRAIN_TUNE_JOBS_36A340B = "c0cc989396dd1f4bc00d4552a861a10fd83f3335d878ff9d9b76fb81ae49204a"
+
+
+def test_the_standard_boards_existing_rows_make_the_same_jobs():
+    p = PROTOCOLS["standard"]
+    out = "/fake/board"
+    prior = f"{out}/train/prior.npz"
+    carried = {b: f"{out}/train/carried/{b}.npz" for b in p.carried}
+    offline = {a: f"{out}/train/{a}/model.zip" for a in OFFLINE}
+    supervised = f"supervised:path={out}/train/supervised.npz,threshold=0.4"
+    joint = f"{out}/train/ppo-joint/model.zip"
+    rows = board_rows(p, prior, supervised, carried, offline, joint)
+    assert [r.label for r in rows][-1] == "ppo-joint"
+    old = [r for r in rows if r.label != "ppo-joint"]
+    assert len(old) == 17
+    jobs = phase_jobs(p, os.path.join(out, "test"), "test", p.test, old)
+    assert len(jobs) == 680 and _job_digest(jobs) == TEST_JOBS_36A340B
+    assert jobs[0].env_kwargs_json == (
+        '{"competence_prior": "/fake/board/train/prior.npz", "course_seed": 20000, '
+        '"course_split": "test", "eta": 0.002}'
+    )
+    assert jobs[16].selector == "dqn:/fake/board/train/dqn/model.zip"
+    env = {"competence_prior": prior, "eta": p.eta}
+    path = f"{out}/train/supervised.npz"
+    tune = [
+        Row(f"supervised-t{t:g}", f"supervised:path={path},threshold={t:g}", env)
+        for t in p.thresholds
+    ]
+    train = phase_jobs(p, os.path.join(out, "train"), "train", p.train, recorded_rows())
+    train += phase_jobs(p, os.path.join(out, "tune"), "validation", p.validation, tune)
+    assert _job_digest(train) == TRAIN_TUNE_JOBS_36A340B
+    # the new row: the joint action, the board's prior, its own log folder
+    new = phase_jobs(p, os.path.join(out, "test"), "test", p.test, rows[-1:])
+    kwargs = json.loads(new[0].env_kwargs_json)
+    assert kwargs["budgets"] == "default" and kwargs["competence_prior"] == prior
+    assert new[0].selector == f"ppo:{joint}"
+    assert new[0].path == "/fake/board/test/logs/ppo-joint/seed_20000.npz"
+
+
+def test_the_docs_state_the_standard_boards_episode_counts():
+    p = PROTOCOLS["standard"]
+    n = planned_episodes(p)
+    assert n == {"rows": 18, "recorded": 24, "carried": 32, "tuning": 24, "test": 720,
+                 "total": 800}  # fmt: skip
+    c = curve_episodes(p, prefixes_on_disk=False)
+    assert (c["recorded episodes"], c["online episodes"], c["replay steps"]) == (56, 96, 48)
+    assert c["prefix re-training"] == 12 and curve_episodes(p)["prefix re-training"] == 0
+    page = " ".join((ROOT / "docs" / "leaderboard.md").read_text().split())
+    assert (
+        f"drives {n['total']} episodes ({n['recorded']} recorded, {n['carried']} "
+        f"carried-bandit training episodes, {n['tuning']} tuning episodes, {n['test']} test "
+        f"episodes: {n['rows']} rows on {len(p.test)} courses) and `ppo-joint`'s "
+        f"{p.joint_timesteps:,} online training steps" in page
+    )
+    total = c["total"] - c["prefix re-training"]
+    assert (
+        f"the curves drive {total} validation episodes ({c['recorded episodes']} for the "
+        f"recorded episodes' fits, {c['online episodes']} for the carried bandits, "
+        f"{c['replay steps']} for the replay checkpoints" in page
+    )
+    assert f"plus {c['prefix re-training']} re-trained prefix episodes" in page
+
+
+def test_a_carried_curve_longer_than_the_training_courses_is_refused(tmp_path):
+    p = dataclasses.replace(PROTOCOLS["smoke"], carried_curve_sizes=(1, 2))
+    with pytest.raises(ConfigError, match=r"after 2 online episodes, but it has 1 training"):
+        check_curves(p)
+    with pytest.raises(ConfigError, match="carried_curve_sizes"):
+        leaderboard(p, out=str(tmp_path / "b"), curves=True, progress=False)
+    assert not (tmp_path / "b" / "train").exists()
+    with pytest.raises(ConfigError, match="replay_curve_steps must be positive integers"):
+        dataclasses.replace(PROTOCOLS["smoke"], replay_curve_steps=(0, 100))
+    with pytest.raises(ConfigError, match="joint_timesteps"):
+        dataclasses.replace(PROTOCOLS["smoke"], joint_timesteps=0)
+
+
 def test_select_rows_keeps_the_reference_and_adds_user_specs():
     rows = [Row(REFERENCE, "ado-proactive"), Row("fixed-m1", "fixed-m1")]
     chosen = select_rows(rows, ["fixed-m1", "egreedy:epsilon=0.2"], {"eta": 0.002})
@@ -96,22 +200,27 @@ def test_select_rows_keeps_the_reference_and_adds_user_specs():
 
 
 def test_tiny_board_end_to_end(tmp_path):
-    """Every phase on one course each, fast planner, 6 s episodes: the files, the
-    budgets and a resume that runs nothing again."""
+    """Every phase on one course each, fast planner, 4 s episodes: the files, the
+    budgets, the learning curves of every learner kind, the ppo-joint row, a resume that
+    runs nothing again and the carried prefix re-trained bit for bit."""
     tiny = Protocol(
         "tiny",
         "ADOOffroadProcedural-v0",
-        {"planner": "lite", "perception": "privileged", "max_seconds": 6.0},
+        {"planner": "lite", "perception": "privileged", "max_seconds": 4.0},
         TRAIN_SEEDS[:1],
         VALIDATION_SEEDS[:1],
         TEST_SEEDS[:1],
         carried=("ucb1",),
         thresholds=(0.3,),
         replay_timesteps=300,
+        curve_sizes=(3,),
+        carried_curve_sizes=(1,),
+        replay_curve_steps=(100,),
+        joint_timesteps=64,
     )
     out = str(tmp_path / "board")
-    picks = ["fixed-m1", "supervised", "ucb1-carried", "ppo"]
-    doc = leaderboard(tiny, selectors=picks, out=out, workers=1, progress=False)
+    picks = ["fixed-m1", "supervised", "ucb1-carried", "ppo", "ppo-joint"]
+    doc = leaderboard(tiny, selectors=picks, out=out, workers=1, progress=False, curves=True)
     for name in ("leaderboard.md", "leaderboard.csv", "leaderboard.json", "leaderboard.png"):
         assert os.path.getsize(os.path.join(out, name)) > 0
     rows = {e["label"]: e for e in doc["rows"]}
@@ -119,13 +228,44 @@ def test_tiny_board_end_to_end(tmp_path):
     assert rows[REFERENCE]["budget"]["episodes"] == 3  # M1, M2, M3 on the one training course
     assert rows["ucb1-carried"]["budget"]["episodes"] == 1
     assert rows["fixed-m1"]["budget"]["episodes"] == 0
-    assert [e["rank"] for e in doc["rows"]] == [1, 2, 3, 4, 5]
+    assert [e["rank"] for e in doc["rows"]] == [1, 2, 3, 4, 5, 6]
     assert rows["ppo"]["budget"]["replay_steps"] >= 300
+    # ppo-joint: trained online for its 64 steps (one rollout of that length) on the
+    # training course only, tested with the joint action
+    joint = rows["ppo-joint"]
+    assert joint["training"] == "online" and joint["env_kwargs"]["budgets"] == "default"
+    assert joint["budget"]["env_steps"] == 64 and joint["budget"]["episodes"] >= 1
+    assert joint["budget"]["cpu_s"] > 0
+    with open(os.path.join(out, "train", "ppo-joint", "config.json")) as fh:
+        cfg = json.load(fh)
+    assert cfg["courses"] == list(TRAIN_SEEDS[:1]) and cfg["env_kwargs"]["budgets"] == "default"
+    assert cfg["env_kwargs"]["course_split"] == "train" and cfg["seed"] == 0
+    test_log = os.path.join(out, "test", "logs", "ppo-joint", f"seed_{TEST_SEEDS[0]:03d}.npz")
+    _, meta = read_logs([test_log])[0]
+    assert meta["env_kwargs"]["budgets"] == "default"
     with open(os.path.join(out, "leaderboard.json")) as fh:
         assert json.load(fh)["rows"] == json.loads(json.dumps(doc["rows"], default=float))
+    # the curves: each learner with its unit and its budgets, one validation course each
+    with open(os.path.join(out, "curves", "curves.json")) as fh:
+        curves = json.load(fh)["curves"]
+    want = {
+        "ado-proactive": ("recorded episodes", [3]),
+        "supervised": ("recorded episodes", [3]),
+        "ucb1-carried": ("online episodes", [1]),
+        "ppo": ("replay steps", [100]),
+        "dqn": ("replay steps", [100]),
+    }
+    assert {k: (c["unit"], [x["budget"] for x in c["points"]]) for k, c in curves.items()} == want
+    assert all(x["courses"] == 1 for c in curves.values() for x in c["points"])
+    with open(os.path.join(out, "curves", "curves.md")) as fh:
+        assert "| ppo | 100 | replay steps |" in fh.read()
+    assert os.path.getsize(os.path.join(out, "curves", "curves.png")) > 0
+    # the carried training kept the state after each episode, beside the final one
+    after_1 = os.path.join(out, "train", "carried", "ucb1", "after_1.npz")
+    assert _arrays(after_1) == _arrays(os.path.join(out, "train", "carried", "ucb1.npz"))
     logs = sorted(os.path.join(d, f) for d, _, fs in os.walk(out) for f in fs if f.endswith(".npz"))
     stamps = {p: os.stat(p).st_mtime_ns for p in logs if "/logs/" in p}
-    again = leaderboard(tiny, selectors=picks, out=out, workers=1, progress=False)
+    again = leaderboard(tiny, selectors=picks, out=out, workers=1, progress=False, curves=True)
     assert {p: os.stat(p).st_mtime_ns for p in stamps} == stamps
     assert again["rows"] == doc["rows"]
     # the shipped-selector export: the supervised weights and a card with the tuned threshold
@@ -137,11 +277,37 @@ def test_tiny_board_end_to_end(tmp_path):
     with open(os.path.join(out, "partial", "leaderboard.md")) as fh:
         assert fh.read().startswith("PARTIAL (1 of 1 test courses)")
     assert {p: os.stat(p).st_mtime_ns for p in stamps} == stamps
+    # a board whose training predates the ppo-joint row: reported without it
+    shutil.move(os.path.join(out, "train", "ppo-joint"), str(tmp_path / "joint"))
+    older = report(tiny, None, out)
+    assert "ppo-joint" not in {e["label"] for e in older["rows"]}
+    with pytest.raises(ConfigError, match="ppo-joint"):
+        report(tiny, picks, out)
+    shutil.move(str(tmp_path / "joint"), os.path.join(out, "train", "ppo-joint"))
+    # a board with final carried states only: the curve re-trains the prefix to the same
+    # state, bit for bit (a protocol of two training courses makes state 1 a prefix)
+    two = dataclasses.replace(tiny, train=TRAIN_SEEDS[:2])
+    saved = _arrays(after_1)
+    shutil.rmtree(os.path.join(out, "train", "carried", "ucb1"))
+    prior = os.path.join(out, "train", "prior.npz")
+    paths = carried_prefix(two, out, prior, (1,), workers=1, backend="local", address=None)
+    again_1 = os.path.join(out, "curves", "carried", "ucb1", "after_1.npz")
+    assert paths == {("ucb1", 1): os.path.abspath(again_1)}
+    assert _arrays(again_1) == saved
+    stamp = os.stat(again_1).st_mtime_ns
+    carried_prefix(two, out, prior, (1,), workers=1, backend="local", address=None)
+    assert os.stat(again_1).st_mtime_ns == stamp  # resumed: nothing re-trained
     os.remove(os.path.join(out, "test", "logs", "ppo", f"seed_{TEST_SEEDS[0]:03d}.npz"))
     with pytest.raises(ConfigError, match="no test course .* has every row's episode"):
         report(tiny, picks, out)
     with pytest.raises(ConfigError, match="has not finished its training phase"):
         report(tiny, picks, str(tmp_path / "empty"))
+
+
+def _arrays(path: str) -> dict:
+    """An npz file's arrays as (dtype, shape, bytes): equal only if equal bit for bit."""
+    with np.load(path) as data:
+        return {k: (data[k].dtype.str, data[k].shape, data[k].tobytes()) for k in data.files}
 
 
 def test_a_bad_spec_fails_before_any_episode(tmp_path):

@@ -57,6 +57,24 @@ def check_curves(p: Protocol) -> None:
         )
 
 
+def curve_episodes(p: Protocol, prefixes_on_disk: bool = True) -> dict[str, int]:
+    """The episodes ``--curves`` drives for a board of ``p``: the curve rows' validation
+    episodes by unit, and the carried prefixes re-trained when the board's training did
+    not keep them (``prefixes_on_disk`` False; the full prefix is the final state)."""
+    recorded = len(RECORDED) * len(p.train)
+    sizes = {min(n, recorded) for n in p.curve_sizes}
+    fits = len(sizes) + sum(n >= len(RECORDED) for n in sizes)  # ADO's, supervised
+    carried = len(p.carried) * len(set(p.carried_curve_sizes))
+    shorter = [n for n in p.carried_curve_sizes if n < len(p.train)]
+    counts = {
+        RECORDED_UNIT: fits * len(p.validation),
+        ONLINE_UNIT: carried * len(p.validation),
+        REPLAY_UNIT: len(REPLAY_ALGOS) * len(set(p.replay_curve_steps)) * len(p.validation),
+        "prefix re-training": 0 if prefixes_on_disk else len(p.carried) * max(shorter, default=0),
+    }
+    return {**counts, "total": sum(counts.values())}
+
+
 def recorded_order(out: str) -> list[str]:
     """The recorded training logs, course-major (course seed, then model)."""
     root = os.path.join(out, "train", "logs")

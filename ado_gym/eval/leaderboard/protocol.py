@@ -63,7 +63,7 @@ class Protocol:
         replay_curve_steps: log-replay env steps at which the PPO and DQN learning
             curves take a checkpoint (their curve run trains to the largest).
         joint_timesteps: online env steps (decisions) the ``ppo-joint`` row trains for on
-            the training courses, with the joint (model, MPPI budget) action.
+            the training courses, with the joint (model, MPPI budget) action (>= 64).
     """
 
     name: str
@@ -100,8 +100,13 @@ class Protocol:
                 raise ConfigError(
                     f"protocol {self.name!r}: {key} must be positive integers, got {sizes!r}"
                 )
+        # at least one PPO minibatch (64 steps)
         check_number(
-            f"protocol {self.name!r}: joint_timesteps", self.joint_timesteps, 1, 10**9, integer=True
+            f"protocol {self.name!r}: joint_timesteps",
+            self.joint_timesteps,
+            64,
+            10**9,
+            integer=True,
         )
 
     def course_kwargs(self, split: str, seed: int) -> dict:

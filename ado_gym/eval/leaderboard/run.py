@@ -209,6 +209,19 @@ def board_rows(
     return [Row(r.label, r.spec, {**env, **r.env_kwargs}, r.training) for r in rows]
 
 
+def planned_episodes(p: Protocol) -> dict[str, int]:
+    """The episodes a full board of ``p`` drives, by phase (the ``ppo-joint`` row's
+    online training is counted in env steps, ``p.joint_timesteps``, not here)."""
+    rows = board_rows(p, "", "", dict.fromkeys(p.carried, ""), OFFLINE, "")
+    counts = {
+        "recorded": len(RECORDED) * len(p.train),
+        "carried": len(p.carried) * len(p.train),
+        "tuning": len(p.thresholds) * len(p.validation),
+        "test": len(rows) * len(p.test),
+    }
+    return {"rows": len(rows), **counts, "total": sum(counts.values())}
+
+
 def select_rows(rows: list[Row], selectors, env: dict) -> list[Row]:
     """The board rows named in ``selectors`` (labels), and a row for every other spec
     (a user's selector: no training, the board's prior in its observation); the

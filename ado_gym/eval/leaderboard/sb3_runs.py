@@ -60,6 +60,9 @@ def train_run(cfg, dest: str, finish=None) -> str:
         atomic_write_text(os.path.join(tmp, BUDGET), json.dumps(budget, indent=1) + "\n")
         if finish is not None:
             finish(tmp)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o777 & ~mask)  # mkdtemp makes 0700; give the usual permissions
         os.rename(tmp, dest)
     finally:
         if os.path.isdir(tmp):
@@ -68,10 +71,10 @@ def train_run(cfg, dest: str, finish=None) -> str:
 
 
 def joint_config(p: Protocol, prior: str):
-    """The ``TrainConfig`` of the ``ppo-joint`` row: PPO, seed 0, one env cycling the
-    training courses, ``p.joint_timesteps`` env steps, no evaluation or checkpoints (the
-    row is chosen on nothing)."""
-    from ado_gym.training.train_selector import TrainConfig
+    """The ``TrainConfig`` of the ``ppo-joint`` row: PPO with the default hyperparameters,
+    seed 0, one env cycling the training courses, ``p.joint_timesteps`` env steps, no
+    evaluation or checkpoints (the row is chosen on nothing)."""
+    from ado_gym.training.train_selector import DEFAULT_HYPERPARAMS, TrainConfig
 
     env = {
         **p.course_kwargs("train", p.train[0]),
@@ -80,12 +83,20 @@ def joint_config(p: Protocol, prior: str):
         **JOINT_ENV,
     }
     del env["course_seed"]  # the cycle names each reset's course
+    # PPO's rollout is n_steps long: a budget shorter than the default rollout (a smoke
+    # protocol) gets a rollout of its length, so it trains for what it asks
+    default = DEFAULT_HYPERPARAMS["ppo"]
+    hyper = {}
+    if p.joint_timesteps < default["n_steps"]:
+        n = p.joint_timesteps
+        hyper = {"n_steps": n, "batch_size": min(default["batch_size"], n)}
     return TrainConfig(
         algo="ppo",
         env_id=p.env_id,
         env_kwargs=env,
         courses=tuple(p.train),
         timesteps=p.joint_timesteps,
+        hyperparams=hyper,
         n_envs=1,
         seed=0,
         eval_freq=0,
