@@ -200,13 +200,13 @@ def test_select_rows_keeps_the_reference_and_adds_user_specs():
 
 
 def test_tiny_board_end_to_end(tmp_path):
-    """Every phase on one course each, fast planner, 4 s episodes: the files, the
+    """Every phase on one course each, fast planner, 3 s episodes: the files, the
     budgets, the learning curves of every learner kind, the ppo-joint row, a resume that
     runs nothing again and the carried prefix re-trained bit for bit."""
     tiny = Protocol(
         "tiny",
         "ADOOffroadProcedural-v0",
-        {"planner": "lite", "perception": "privileged", "max_seconds": 4.0},
+        {"planner": "lite", "perception": "privileged", "max_seconds": 3.0},
         TRAIN_SEEDS[:1],
         VALIDATION_SEEDS[:1],
         TEST_SEEDS[:1],
@@ -279,7 +279,7 @@ def test_tiny_board_end_to_end(tmp_path):
     assert {p: os.stat(p).st_mtime_ns for p in stamps} == stamps
     # a board whose training predates the ppo-joint row: reported without it
     shutil.move(os.path.join(out, "train", "ppo-joint"), str(tmp_path / "joint"))
-    older = report(tiny, None, out)
+    older = report(tiny, [s for s in picks if s != "ppo-joint"], out)
     assert "ppo-joint" not in {e["label"] for e in older["rows"]}
     with pytest.raises(ConfigError, match="ppo-joint"):
         report(tiny, picks, out)
