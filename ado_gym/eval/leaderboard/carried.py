@@ -58,7 +58,7 @@ def _train_carried(task: tuple) -> tuple[list[bytes], list[dict]]:
         return states, episodes
 
 
-def course_kwargs(p: Protocol, prior: str) -> tuple[tuple[int, dict], ...]:
+def training_kwargs(p: Protocol, prior: str) -> tuple[tuple[int, dict], ...]:
     """(course, env kwargs) of each training course, in order: the board's prior in the
     observation."""
     env = {"competence_prior": prior, "eta": p.eta}
@@ -75,7 +75,7 @@ def train_carried(p: Protocol, out: str, prior: str, workers, backend, address) 
     board's prior in its observation; returns {bandit: final state path}. A bandit whose
     final state file exists is not trained again."""
     folder = os.path.join(out, "train", "carried")
-    kwargs = course_kwargs(p, prior)
+    kwargs = training_kwargs(p, prior)
     paths = {b: os.path.abspath(os.path.join(folder, f"{b}.npz")) for b in p.carried}
     todo = [b for b in p.carried if not os.path.exists(paths[b])]
 
@@ -103,19 +103,19 @@ def train_carried(p: Protocol, out: str, prior: str, workers, backend, address) 
     return paths
 
 
-def carried_prefix(
-    p: Protocol, out: str, prior: str, sizes, workers, backend, address
-) -> dict[tuple[str, int], str]:
-    """{(bandit, k): state path} after the first k training episodes, for each k of
-    ``sizes``: the training's own files if it wrote them, the final state for k = all
-    training courses, else a re-training of the prefix under ``OUT/curves/carried/`` (the
-    same env kwargs and seeds, so the same states), one episode per round for every
-    bandit that needs it, each state written as it arrives (a rerun resumes there)."""
+def prefix_plan(p: Protocol, out: str, sizes) -> tuple[dict[tuple[str, int], str], dict]:
+    """Where each carried bandit's state after k training episodes is, for each k of
+    ``sizes``, and what must be re-trained for it; reads nothing but file names.
+
+    Returns:
+        ({(bandit, k): state path}, {bandit: episodes to re-train up to}): the training's
+        own files if it wrote them, the final state for k = all training courses, else
+        a file under ``OUT/curves/carried/`` (``carried_prefix`` makes it).
+    """
     train = os.path.join(out, "train", "carried")
     retrain = os.path.join(out, "curves", "carried")
-    kwargs = course_kwargs(p, prior)
     paths: dict[tuple[str, int], str] = {}
-    need: dict[str, int] = {}  # bandit: episodes to re-train up to
+    need: dict[str, int] = {}
     for b in p.carried:
         for k in sizes:
             own = prefix_path(train, b, k)
@@ -126,6 +126,20 @@ def carried_prefix(
             else:
                 paths[b, k] = prefix_path(retrain, b, k)
                 need[b] = max(need.get(b, 0), k)
+    return paths, need
+
+
+def carried_prefix(
+    p: Protocol, out: str, prior: str, sizes, workers, backend, address
+) -> dict[tuple[str, int], str]:
+    """{(bandit, k): state path} after the first k training episodes, for each k of
+    ``sizes`` (``prefix_plan``), re-training what is missing under
+    ``OUT/curves/carried/`` with the same env kwargs and seeds as the training (so the
+    same states): one episode per round for every bandit that needs it, each state
+    written as it arrives (a rerun resumes there)."""
+    retrain = os.path.join(out, "curves", "carried")
+    kwargs = training_kwargs(p, prior)
+    paths, need = prefix_plan(p, out, sizes)
     for k in range(1, max(need.values(), default=0) + 1):
         todo = [
             b for b, n in need.items() if n >= k and not os.path.exists(prefix_path(retrain, b, k))

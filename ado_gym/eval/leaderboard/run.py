@@ -11,7 +11,7 @@ a learned file that is there is kept):
   online training episodes, and what those episodes cost; ``train/carried/<bandit>/
   after_<k>.npz``: its state after the first k (``eval.leaderboard.carried``);
 - ``train/ppo-joint/``: PPO on the joint (model, MPPI budget) action, trained online on
-  the training courses (``eval.leaderboard.joint``);
+  the training courses (``eval.leaderboard.sb3_runs``), when that row runs;
 - ``tune/logs/...`` and ``tune/choices.json``: the candidates on the validation courses
   and the chosen hyperparameters;
 - ``learned/learned.npz`` and ``.json``: the supervised selector with its tuned threshold
@@ -284,7 +284,9 @@ def leaderboard(
     supervised_path = fit_board_supervised(out)
     carried = train_carried(p, out, prior, workers, backend, address)
     offline = train_offline(p, out)
-    joint = train_joint(p, out, prior)
+    # the one row that trains for an hour online: only when it is to run (a user's row
+    # on a board that ran before drives that row alone)
+    joint = train_joint(p, out, prior) if not selectors or JOINT in selectors else None
     supervised, threshold, tuning, choice = tune_supervised(p, out, supervised_path, prior, **run)
     export_learned(p, out, supervised_path, threshold, choice)
     if curves:
