@@ -1,6 +1,7 @@
 """``course_seed`` names one hazards course of a split; bad values are refused."""
 
 import gymnasium as gym
+import numpy as np
 import pytest
 
 import ado_gym  # noqa: F401  (registers the ids)
@@ -48,6 +49,20 @@ def test_the_course_seed_reset_option_names_one_episode_course_and_is_checked():
         assert env.unwrapped.course.seed == 3
         env.reset(seed=0, options={"course_seed": 5})
         assert env.unwrapped.course.seed == 5
+        # the option drives the episode the kwarg drives: the same draws, the same start
+        obs, _ = env.reset(seed=0, options={"course_seed": 3})
+        named = gym.make(
+            "ADOOffroadFast-v0", course="hazards", course_split="train", course_seed=3,
+            max_seconds=0.2,
+        )  # fmt: skip
+        try:
+            want, _ = named.reset(seed=0)
+            assert obs.keys() == want.keys()
+            assert all(np.array_equal(obs[k], want[k]) for k in obs)
+            after, again = env.step(2)[0], named.step(2)[0]
+            assert all(np.array_equal(after[k], again[k]) for k in after)
+        finally:
+            named.close()
         with pytest.raises(ConfigError, match="not in the 'train'"):
             env.reset(seed=0, options={"course_seed": 20005})
     finally:
