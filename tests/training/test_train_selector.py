@@ -91,6 +91,15 @@ def test_bad_configs_and_files_are_reported(tmp_path):
         TrainConfig(hyperparams={"n_stepz": 3})
     with pytest.raises(ValueError, match="timesteps"):
         TrainConfig(timesteps=0)
+    # courses to cycle through: of the env's split, and only on a simulated env
+    hazards = {"course": "hazards", "course_split": "train"}
+    assert TrainConfig(env_kwargs=hazards, courses=[3, 1]).courses == (3, 1)
+    with pytest.raises(ValueError, match="course_seed 20005 is not in the 'train' split"):
+        TrainConfig(env_kwargs=hazards, courses=(3, 20005))
+    with pytest.raises(ValueError, match="names a course of a frozen split"):
+        TrainConfig(env_kwargs=SHORT, courses=(3,))
+    with pytest.raises(ValueError, match="a log-replay env has no courses"):
+        TrainConfig(env_id="ADOOffroadReplay-v0", env_kwargs={"dataset": "x"}, courses=(3,))
     bad = tmp_path / "model.zip"
     bad.write_bytes(b"garbage")
     with pytest.raises(ValueError, match="model.zip"):
