@@ -159,7 +159,8 @@ def test_the_docs_state_the_standard_boards_episode_counts():
     assert n == {"rows": 18, "recorded": 24, "carried": 32, "tuning": 24, "test": 720,
                  "total": 800}  # fmt: skip
     c = curve_episodes(p, prefixes_on_disk=False)
-    assert (c["recorded episodes"], c["online episodes"], c["replay steps"]) == (56, 96, 48)
+    units = ("recorded episodes", "online episodes", "replay steps", "online env steps")
+    assert tuple(c[u] for u in units) == (56, 96, 48, 24)
     assert c["prefix re-training"] == 12 and curve_episodes(p)["prefix re-training"] == 0
     page = " ".join((ROOT / "docs" / "leaderboard.md").read_text().split())
     assert (
@@ -172,7 +173,8 @@ def test_the_docs_state_the_standard_boards_episode_counts():
     assert (
         f"the curves drive {total} validation episodes ({c['recorded episodes']} for the "
         f"recorded episodes' fits, {c['online episodes']} for the carried bandits, "
-        f"{c['replay steps']} for the replay checkpoints" in page
+        f"{c['replay steps']} for the replay checkpoints, {c['online env steps']} for "
+        "`ppo-joint`'s" in page
     )
     assert f"plus {c['prefix re-training']} re-trained prefix episodes" in page
 
@@ -188,6 +190,9 @@ def test_a_carried_curve_longer_than_the_training_courses_is_refused(tmp_path):
         dataclasses.replace(PROTOCOLS["smoke"], replay_curve_steps=(0, 100))
     with pytest.raises(ConfigError, match="joint_timesteps"):
         dataclasses.replace(PROTOCOLS["smoke"], joint_timesteps=0)
+    late = dataclasses.replace(PROTOCOLS["smoke"], joint_curve_steps=(128, 512))
+    with pytest.raises(ConfigError, match="checkpoint at 512 steps, but it trains for 256"):
+        check_curves(late)
 
 
 def test_select_rows_keeps_the_reference_and_adds_user_specs():
@@ -217,6 +222,7 @@ def test_tiny_board_end_to_end(tmp_path):
         carried_curve_sizes=(1,),
         replay_curve_steps=(100,),
         joint_timesteps=64,
+        joint_curve_steps=(64,),
     )
     out = str(tmp_path / "board")
     picks = ["fixed-m1", "supervised", "ucb1-carried", "ppo", "ppo-joint"]
@@ -254,6 +260,7 @@ def test_tiny_board_end_to_end(tmp_path):
         "ucb1-carried": ("online episodes", [1]),
         "ppo": ("replay steps", [100]),
         "dqn": ("replay steps", [100]),
+        "ppo-joint": ("online env steps", [64]),
     }
     assert {k: (c["unit"], [x["budget"] for x in c["points"]]) for k, c in curves.items()} == want
     assert all(x["courses"] == 1 for c in curves.values() for x in c["points"])

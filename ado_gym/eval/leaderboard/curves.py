@@ -14,13 +14,16 @@ Each learner's budget has its own unit (``UNITS``):
 - ``replay steps``: PPO and DQN trained on the log replay of the recorded episodes by a
   run of their own (seed 0, the board's hyperparameters) that keeps a checkpoint at each
   n of ``Protocol.replay_curve_steps``.
+- ``online env steps``: ``ppo-joint`` at the checkpoints its training keeps, each n of
+  ``Protocol.joint_curve_steps``, driving with the joint action.
 
-Every point drives the validation courses; the carried bandits and the replay learners
-with the board's prior in their observation, as they trained. Nothing here looks at the
-test courses.
+Every point drives the validation courses; the carried bandits, the replay learners and
+``ppo-joint`` with the board's prior in their observation, as they trained. Nothing here
+looks at the test courses.
 
 Written to ``OUT/curves/``: ``logs/``, the fitted files, the carried prefixes
-(``carried/``), the replay runs (``<algo>/``), and ``curves.json``, ``curves.md`` and
+(``carried/``), the replay runs (``<algo>/``; ``ppo-joint``'s checkpoints are in its
+row's run, ``OUT/train/ppo-joint/``), and ``curves.json``, ``curves.md`` and
 ``curves.png`` (``curves_table``).
 """
 
@@ -34,10 +37,19 @@ from ado_gym.eval.batch import read_logs
 from ado_gym.eval.leaderboard.curves_table import write_curves
 from ado_gym.eval.leaderboard.jobs import phase_jobs, row_labels, run_phase
 from ado_gym.eval.leaderboard.protocol import DATASET_ID, RECORDED, Protocol, Row
+from ado_gym.eval.leaderboard.sb3_runs import (
+    JOINT,
+    JOINT_ENV,
+    checkpoint_path,
+    export_checkpoints,
+    train_joint,
+    train_run,
+)
 
 #: Each learner kind's budget unit, in the order the table and the plot show them.
 RECORDED_UNIT, ONLINE_UNIT, REPLAY_UNIT = "recorded episodes", "online episodes", "replay steps"
-UNITS = (RECORDED_UNIT, ONLINE_UNIT, REPLAY_UNIT)
+JOINT_UNIT = "online env steps"
+UNITS = (RECORDED_UNIT, ONLINE_UNIT, REPLAY_UNIT, JOINT_UNIT)
 #: The replay learners with a curve (``run.OFFLINE``'s algorithms).
 REPLAY_ALGOS = ("ppo", "dqn")
 
@@ -47,13 +59,20 @@ def check_curves(p: Protocol) -> None:
 
     Raises:
         ConfigError: a carried bandit's curve asks for more online episodes than the
-            protocol has training courses (one episode per course).
+            protocol has training courses (one episode per course), or ``ppo-joint``'s
+            for a checkpoint after its training's end.
     """
     if p.carried and max(p.carried_curve_sizes) > len(p.train):
         raise ConfigError(
             f"--curves: protocol {p.name!r} asks for carried-bandit states after "
             f"{max(p.carried_curve_sizes)} online episodes, but it has {len(p.train)} "
             f"training courses (one episode each); lower carried_curve_sizes"
+        )
+    if max(p.joint_curve_steps) > p.joint_timesteps:
+        raise ConfigError(
+            f"--curves: protocol {p.name!r} asks for a ppo-joint checkpoint at "
+            f"{max(p.joint_curve_steps)} steps, but it trains for {p.joint_timesteps}; "
+            "lower joint_curve_steps"
         )
 
 
@@ -70,6 +89,7 @@ def curve_episodes(p: Protocol, prefixes_on_disk: bool = True) -> dict[str, int]
         RECORDED_UNIT: fits * len(p.validation),
         ONLINE_UNIT: carried * len(p.validation),
         REPLAY_UNIT: len(REPLAY_ALGOS) * len(set(p.replay_curve_steps)) * len(p.validation),
+        JOINT_UNIT: len(set(p.joint_curve_steps)) * len(p.validation),
         "prefix re-training": 0 if prefixes_on_disk else len(p.carried) * max(shorter, default=0),
     }
     return {**counts, "total": sum(counts.values())}
@@ -151,38 +171,14 @@ def replay_config(p: Protocol, out: str, algo: str):
     )
 
 
-def checkpoint_path(run: str, algo: str, steps: int) -> str:
-    """The slim policy file (``policy_file.export``) of ``algo``'s checkpoint at ``steps``."""
-    return os.path.abspath(os.path.join(run, f"{algo}_{steps}_steps.zip"))
-
-
-def _export_checkpoints(algo: str, steps):
-    """A ``train_run`` hook: the wanted SB3 checkpoints of a finished run as slim,
-    pickle-free policy files beside them (the run's own files, just written)."""
-
-    def export(folder: str) -> None:
-        from stable_baselines3 import DQN, PPO
-
-        from ado_gym.policies.policy_file import export as export_policy
-
-        cls = PPO if algo == "ppo" else DQN
-        for n in steps:
-            raw = os.path.join(folder, "checkpoints", f"{algo}_{n}_steps.zip")
-            export_policy(algo, cls.load(raw, device="cpu"), checkpoint_path(folder, algo, n))
-
-    return export
-
-
 def replay_points(p: Protocol, out: str, env: dict) -> list[tuple]:
     """(learner, unit, n, row) of PPO and DQN at each checkpoint of their curve runs,
     training a run that is not on disk yet."""
-    from ado_gym.eval.leaderboard.sb3_runs import train_run
-
     steps = sorted(set(p.replay_curve_steps))
     points = []
     for algo in REPLAY_ALGOS:
         run = os.path.join(out, "curves", algo)
-        train_run(replay_config(p, out, algo), run, _export_checkpoints(algo, steps))
+        train_run(replay_config(p, out, algo), run, export_checkpoints(algo, steps))
         points += [
             (
                 algo,
@@ -192,6 +188,24 @@ def replay_points(p: Protocol, out: str, env: dict) -> list[tuple]:
             )
             for n in steps
         ]
+    return points
+
+
+def joint_points(p: Protocol, out: str, env: dict) -> list[tuple]:
+    """(learner, unit, n, row) of ``ppo-joint`` at each checkpoint its training keeps,
+    with the joint action (training the row's run if it is not on disk yet)."""
+    model = train_joint(p, out, env["competence_prior"])
+    run = os.path.dirname(model)
+    points = []
+    for n in sorted(set(p.joint_curve_steps)):
+        path = checkpoint_path(run, "ppo", n)
+        if not os.path.isfile(path):
+            raise ConfigError(
+                f"--curves: {run} has no checkpoint at {n} steps (it was trained with "
+                f"other joint_curve_steps); delete {run} to train it again"
+            )
+        row = Row(f"{JOINT}-{n}", f"ppo:{path}", {**env, **JOINT_ENV})
+        points.append((JOINT, JOINT_UNIT, n, row))
     return points
 
 
@@ -212,6 +226,7 @@ def learning_curves(p: Protocol, out: str, threshold: float, prior: str, **run) 
     points = recorded_points(p, out, threshold, env)
     points += carried_points(p, out, env, **run)
     points += replay_points(p, out, env)
+    points += joint_points(p, out, env)
     rows = [row for *_, row in points]
     jobs = phase_jobs(p, os.path.join(out, "curves"), "validation", p.validation, rows)
     metas = run_phase(jobs, row_labels(jobs, rows), **run)

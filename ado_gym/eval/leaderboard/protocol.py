@@ -64,6 +64,8 @@ class Protocol:
             curves take a checkpoint (their curve run trains to the largest).
         joint_timesteps: online env steps (decisions) the ``ppo-joint`` row trains for on
             the training courses, with the joint (model, MPPI budget) action (>= 64).
+        joint_curve_steps: online env steps at which the ``ppo-joint`` training keeps a
+            checkpoint, the points of its learning curve (at most ``joint_timesteps``).
     """
 
     name: str
@@ -80,6 +82,7 @@ class Protocol:
     carried_curve_sizes: tuple = (1, 3, 8)
     replay_curve_steps: tuple = (5_000, 20_000, 50_000)
     joint_timesteps: int = JOINT_TIMESTEPS
+    joint_curve_steps: tuple = (2_048, 4_096, JOINT_TIMESTEPS)
 
     def __post_init__(self) -> None:
         for split, seeds, valid in (
@@ -92,7 +95,12 @@ class Protocol:
                     f"protocol {self.name!r}: its {split} courses must be seeds of the "
                     f"{split} split ({valid.start}..{valid.stop - 1})"
                 )
-        for key in ("curve_sizes", "carried_curve_sizes", "replay_curve_steps"):
+        for key in (
+            "curve_sizes",
+            "carried_curve_sizes",
+            "replay_curve_steps",
+            "joint_curve_steps",
+        ):
             sizes = getattr(self, key)
             if not sizes or any(
                 isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in sizes
@@ -140,6 +148,7 @@ PROTOCOLS = {
         carried_curve_sizes=(1,),
         replay_curve_steps=(500, 1_000),
         joint_timesteps=256,
+        joint_curve_steps=(128, 256),
     ),
 }
 

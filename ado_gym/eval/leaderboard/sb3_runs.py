@@ -18,6 +18,7 @@ have done: this row trains online.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -70,10 +71,35 @@ def train_run(cfg, dest: str, finish=None) -> str:
     return model
 
 
+def checkpoint_path(run: str, algo: str, steps: int) -> str:
+    """The slim policy file (``policy_file.export``) of ``algo``'s checkpoint at ``steps``
+    in run folder ``run`` (``export_checkpoints``)."""
+    return os.path.abspath(os.path.join(run, f"{algo}_{steps}_steps.zip"))
+
+
+def export_checkpoints(algo: str, steps):
+    """A ``train_run`` hook: the SB3 checkpoints at ``steps`` of a finished run as slim,
+    pickle-free policy files beside them (``checkpoint_path``; the run's own files, just
+    written, are the only ones unpickled)."""
+
+    def export(folder: str) -> None:
+        from stable_baselines3 import DQN, PPO
+
+        from ado_gym.policies.policy_file import export as export_policy
+
+        cls = PPO if algo == "ppo" else DQN
+        for n in steps:
+            raw = os.path.join(folder, "checkpoints", f"{algo}_{n}_steps.zip")
+            export_policy(algo, cls.load(raw, device="cpu"), checkpoint_path(folder, algo, n))
+
+    return export
+
+
 def joint_config(p: Protocol, prior: str):
     """The ``TrainConfig`` of the ``ppo-joint`` row: PPO with the default hyperparameters,
     seed 0, one env cycling the training courses, ``p.joint_timesteps`` env steps, no
-    evaluation or checkpoints (the row is chosen on nothing)."""
+    evaluation (the row is chosen on nothing), a checkpoint every gcd of
+    ``p.joint_curve_steps`` (its learning curve's points)."""
     from ado_gym.training.train_selector import DEFAULT_HYPERPARAMS, TrainConfig
 
     env = {
@@ -100,7 +126,7 @@ def joint_config(p: Protocol, prior: str):
         n_envs=1,
         seed=0,
         eval_freq=0,
-        checkpoint_freq=0,
+        checkpoint_freq=math.gcd(*p.joint_curve_steps),
         progress_bar=False,
     )
 
@@ -108,7 +134,9 @@ def joint_config(p: Protocol, prior: str):
 def train_joint(p: Protocol, out: str, prior: str) -> str:
     """The ``ppo-joint`` row's policy, trained into ``OUT/train/ppo-joint/`` unless it is
     there; returns its ``model.zip``."""
-    return train_run(joint_config(p, prior), os.path.join(out, "train", JOINT))
+    steps = [n for n in sorted(set(p.joint_curve_steps)) if n <= p.joint_timesteps]
+    hook = export_checkpoints("ppo", steps)
+    return train_run(joint_config(p, prior), os.path.join(out, "train", JOINT), hook)
 
 
 def run_budget(folder: str) -> dict:
