@@ -5,7 +5,9 @@ Every selector meets the same three phases (``eval.leaderboard.run``):
 - **train** on training-split hazard courses only: fixed M1, M2 and M3 drive each
   training course once (the *recorded training episodes*, shared by every selector that
   learns from data: ADO's prior is fitted to them, the supervised selector learns from
-  them); the bandits with carried state learn online, one episode per training course.
+  them); the bandits with carried state learn online, one episode per training course;
+  PPO on the joint (model, MPPI budget) action learns online on the training courses in
+  turn (``joint_timesteps`` env steps).
 - **tune** on validation-split courses: a selector with a grid of hyperparameters runs
   each candidate there; the board keeps the best (most successes, then least inference).
 - **test** on ``TEST_COURSES``, one episode per course per row, with the episode seed
