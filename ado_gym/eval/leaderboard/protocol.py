@@ -171,7 +171,8 @@ class Row:
             with ``competence_prior=None``; every other row sees the board's prior).
         training: what the row learned from: ``none``, ``recorded`` (the shared recorded
             training episodes), ``replay`` (the log-replay env of those episodes) or
-            ``online`` (its own training episodes).
+            ``online`` (its own training episodes: a carried bandit's, or ``ppo-joint``'s
+            env steps).
     """
 
     label: str
