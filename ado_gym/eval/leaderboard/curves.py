@@ -1,25 +1,98 @@
-"""Learning curves of the board's learners: validation success against training data.
+"""Learning curves of the board's learners: validation success against training budget.
 
-ADO's prior and the supervised selector are fitted to the first n recorded training
-episodes (course-major: M1, M2, M3 on the first training course, then the next course),
-for each n of ``Protocol.curve_sizes`` up to the number recorded, and each fit drives the
-validation courses. The supervised selector needs episodes of every model, so it skips
-the sizes that do not hold one of each. Nothing here looks at the test courses.
+Each learner's budget has its own unit (``UNITS``):
 
-Written to ``OUT/curves/``: ``logs/``, the fitted files, ``curves.json``, ``curves.md``
-and ``curves.png``.
+- ``recorded episodes``: ADO's prior and the supervised selector are fitted to the first
+  n recorded training episodes (course-major: M1, M2, M3 on the first training course,
+  then the next course), for each n of ``Protocol.curve_sizes`` up to the number
+  recorded, and drive with the prior of those n episodes in their observation. The
+  supervised selector needs episodes of every model, so it skips the sizes that do not
+  hold one of each.
+- ``online episodes``: each carried bandit with its state after its first n online
+  training episodes, n in ``Protocol.carried_curve_sizes`` (``carried.carried_prefix``:
+  the training's files, or a re-training of the prefix).
+- ``replay steps``: PPO and DQN trained on the log replay of the recorded episodes by a
+  run of their own (seed 0, the board's hyperparameters) that keeps a checkpoint at each
+  n of ``Protocol.replay_curve_steps``.
+- ``online env steps``: ``ppo-joint`` at the checkpoints its training keeps, each n of
+  ``Protocol.joint_curve_steps``, driving with the joint action.
+
+Every point drives the validation courses; the carried bandits, the replay learners and
+``ppo-joint`` with the board's prior in their observation, as they trained. Nothing here
+looks at the test courses.
+
+Written to ``OUT/curves/``: ``logs/``, the fitted files, the carried prefixes
+(``carried/``), the replay runs (``<algo>/``; ``ppo-joint``'s checkpoints are in its
+row's run, ``OUT/train/ppo-joint/``), and ``curves.json``, ``curves.md`` and
+``curves.png`` (``curves_table``).
 """
 
 from __future__ import annotations
 
-import json
+import math
 import os
 
+from ado_gym.errors import ConfigError
 from ado_gym.eval.batch import read_logs
+from ado_gym.eval.leaderboard.curves_table import write_curves
 from ado_gym.eval.leaderboard.jobs import phase_jobs, row_labels, run_phase
-from ado_gym.eval.leaderboard.protocol import Protocol, Row
-from ado_gym.eval.leaderboard.table import wilson
-from ado_gym.io import atomic_write_text
+from ado_gym.eval.leaderboard.protocol import DATASET_ID, RECORDED, Protocol, Row
+from ado_gym.eval.leaderboard.sb3_runs import (
+    JOINT,
+    JOINT_ENV,
+    checkpoint_path,
+    export_checkpoints,
+    train_joint,
+    train_run,
+)
+
+#: Each learner kind's budget unit, in the order the table and the plot show them.
+RECORDED_UNIT, ONLINE_UNIT, REPLAY_UNIT = "recorded episodes", "online episodes", "replay steps"
+JOINT_UNIT = "online env steps"
+UNITS = (RECORDED_UNIT, ONLINE_UNIT, REPLAY_UNIT, JOINT_UNIT)
+#: The replay learners with a curve (``run.OFFLINE``'s algorithms).
+REPLAY_ALGOS = ("ppo", "dqn")
+
+
+def check_curves(p: Protocol) -> None:
+    """The curve sizes fit the protocol (before any episode runs).
+
+    Raises:
+        ConfigError: a carried bandit's curve asks for more online episodes than the
+            protocol has training courses (one episode per course), or ``ppo-joint``'s
+            for a checkpoint after its training's end.
+    """
+    if p.carried and max(p.carried_curve_sizes) > len(p.train):
+        raise ConfigError(
+            f"--curves: protocol {p.name!r} asks for carried-bandit states after "
+            f"{max(p.carried_curve_sizes)} online episodes, but it has {len(p.train)} "
+            f"training courses (one episode each); lower carried_curve_sizes"
+        )
+    if max(p.joint_curve_steps) > p.joint_timesteps:
+        raise ConfigError(
+            f"--curves: protocol {p.name!r} asks for a ppo-joint checkpoint at "
+            f"{max(p.joint_curve_steps)} steps, but it trains for {p.joint_timesteps}; "
+            "lower joint_curve_steps"
+        )
+
+
+def curve_episodes(p: Protocol, prefixes_on_disk: bool = True) -> dict[str, int]:
+    """The episodes ``--curves`` drives for a board of ``p``: the curve rows' validation
+    episodes by unit, and the carried prefixes re-trained when the board's training did
+    not keep them (``prefixes_on_disk`` False; the full prefix is the final state)."""
+    recorded = len(RECORDED) * len(p.train)
+    sizes = {min(n, recorded) for n in p.curve_sizes}
+    fits = len(sizes) + sum(n >= len(RECORDED) for n in sizes)  # ADO's, supervised
+    carried = len(p.carried) * len(set(p.carried_curve_sizes))
+    shorter = [n for n in p.carried_curve_sizes if n < len(p.train)]
+    counts = {
+        RECORDED_UNIT: fits * len(p.validation),
+        ONLINE_UNIT: carried * len(p.validation),
+        REPLAY_UNIT: len(REPLAY_ALGOS) * len(set(p.replay_curve_steps)) * len(p.validation),
+        JOINT_UNIT: len(set(p.joint_curve_steps)) * len(p.validation),
+        "prefix re-training": 0 if prefixes_on_disk else len(p.carried) * max(shorter, default=0),
+    }
+    return {**counts, "total": sum(counts.values())}
 
 
 def recorded_order(out: str) -> list[str]:
@@ -32,8 +105,9 @@ def recorded_order(out: str) -> list[str]:
     return sorted(paths, key=lambda p: (os.path.basename(p), p))
 
 
-def _fitted_rows(p: Protocol, out: str, threshold: float) -> list[tuple[str, int, Row]]:
-    """(learner, n, row) for every curve point, fitting what is not on disk yet."""
+def recorded_points(p: Protocol, out: str, threshold: float, env: dict) -> list[tuple]:
+    """(learner, unit, n, row) of ADO's prior and the supervised selector, fitting what is
+    not on disk yet."""
     from ado_gym.eval.prior import fit_prior
     from ado_gym.policies.supervised import fit_supervised, save_supervised
 
@@ -46,70 +120,114 @@ def _fitted_rows(p: Protocol, out: str, threshold: float) -> list[tuple[str, int
         prior = os.path.abspath(os.path.join(folder, f"prior_{n}.npz"))
         if not os.path.exists(prior):
             fit_prior(first)[0].save(prior)
-        env = {"competence_prior": prior, "eta": p.eta}
-        points.append(("ado-proactive", n, Row(f"ado-proactive-{n}", "ado-proactive", env)))
+        fitted = {**env, "competence_prior": prior}
+        row = Row(f"ado-proactive-{n}", "ado-proactive", fitted)
+        points.append(("ado-proactive", RECORDED_UNIT, n, row))
         models = {os.path.basename(os.path.dirname(f)) for f in first}
-        if len(models) < 3:  # the supervised selector needs an episode of every model
+        if len(models) < len(RECORDED):  # the supervised selector needs every model
             continue
         path = os.path.abspath(os.path.join(folder, f"supervised_{n}.npz"))
         if not os.path.exists(path):
             save_supervised(path, fit_supervised(read_logs(first)))
         spec = f"supervised:path={path},threshold={threshold:g}"
-        points.append(("supervised", n, Row(f"supervised-{n}", spec, env)))
+        points.append(("supervised", RECORDED_UNIT, n, Row(f"supervised-{n}", spec, fitted)))
     return points
 
 
-def learning_curves(p: Protocol, out: str, threshold: float, **run) -> dict:
-    """Run every curve point on the validation courses; returns and writes the curves."""
-    points = _fitted_rows(p, out, threshold)
-    rows = [row for _, _, row in points]
+def carried_points(p: Protocol, out: str, env: dict, **run) -> list[tuple]:
+    """(learner, unit, n, row) of each carried bandit after n online training episodes."""
+    from ado_gym.eval.leaderboard.carried import carried_prefix
+
+    sizes = sorted(set(p.carried_curve_sizes))
+    paths = carried_prefix(p, out, env["competence_prior"], sizes, **_tasks(run))
+    return [
+        (
+            f"{b}-carried",
+            ONLINE_UNIT,
+            k,
+            Row(f"{b}-carried-{k}", f"carried:inner={b},state={paths[b, k]}", env),
+        )
+        for b in p.carried
+        for k in sizes
+    ]
+
+
+def replay_config(p: Protocol, out: str, algo: str):
+    """The ``TrainConfig`` of ``algo``'s curve run: the board's replay training (seed 0,
+    one env) to the largest of ``p.replay_curve_steps``, a checkpoint every gcd of them."""
+    from ado_gym.training.train_selector import TrainConfig
+
+    dataset = os.path.abspath(os.path.join(out, "train", "dataset", DATASET_ID))
+    return TrainConfig(
+        algo=algo,
+        env_id="ADOOffroadReplay-v0",
+        env_kwargs={"dataset": dataset},
+        timesteps=max(p.replay_curve_steps),
+        n_envs=1,
+        seed=0,
+        eval_freq=0,
+        checkpoint_freq=math.gcd(*p.replay_curve_steps),
+        progress_bar=False,
+    )
+
+
+def replay_points(p: Protocol, out: str, env: dict) -> list[tuple]:
+    """(learner, unit, n, row) of PPO and DQN at each checkpoint of their curve runs,
+    training a run that is not on disk yet."""
+    steps = sorted(set(p.replay_curve_steps))
+    points = []
+    for algo in REPLAY_ALGOS:
+        run = os.path.join(out, "curves", algo)
+        train_run(replay_config(p, out, algo), run, export_checkpoints(algo, steps))
+        points += [
+            (
+                algo,
+                REPLAY_UNIT,
+                n,
+                Row(f"{algo}-{n}", f"{algo}:{checkpoint_path(run, algo, n)}", env),
+            )
+            for n in steps
+        ]
+    return points
+
+
+def joint_points(p: Protocol, out: str, env: dict) -> list[tuple]:
+    """(learner, unit, n, row) of ``ppo-joint`` at each checkpoint its training keeps,
+    with the joint action (training the row's run if it is not on disk yet)."""
+    model = train_joint(p, out, env["competence_prior"])
+    run = os.path.dirname(model)
+    points = []
+    for n in sorted(set(p.joint_curve_steps)):
+        path = checkpoint_path(run, "ppo", n)
+        if not os.path.isfile(path):
+            raise ConfigError(
+                f"--curves: {run} has no checkpoint at {n} steps (it was trained with "
+                f"other joint_curve_steps); delete {run} to train it again"
+            )
+        row = Row(f"{JOINT}-{n}", f"ppo:{path}", {**env, **JOINT_ENV})
+        points.append((JOINT, JOINT_UNIT, n, row))
+    return points
+
+
+def _tasks(run: dict) -> dict:
+    """The episode-running settings ``carried_prefix`` takes (no progress bar)."""
+    return {k: run[k] for k in ("workers", "backend", "address")}
+
+
+def learning_curves(p: Protocol, out: str, threshold: float, prior: str, **run) -> dict:
+    """Run every curve point on the validation courses; returns and writes the curves.
+
+    Args:
+        threshold: the supervised selector's tuned threshold. prior: the board's prior.
+        run: ``workers``, ``backend``, ``address``, ``progress`` (``jobs.run_phase``).
+    """
+    check_curves(p)
+    env = {"competence_prior": prior, "eta": p.eta}
+    points = recorded_points(p, out, threshold, env)
+    points += carried_points(p, out, env, **run)
+    points += replay_points(p, out, env)
+    points += joint_points(p, out, env)
+    rows = [row for *_, row in points]
     jobs = phase_jobs(p, os.path.join(out, "curves"), "validation", p.validation, rows)
     metas = run_phase(jobs, row_labels(jobs, rows), **run)
-    curves: dict[str, list[dict]] = {}
-    for learner, n, row in points:
-        ms = metas[row.label]
-        k = sum(bool(m["metrics"]["success"]) for m in ms)
-        low, high = wilson(k, len(ms))
-        curves.setdefault(learner, []).append(
-            {"episodes": n, "successes": k, "courses": len(ms), "low": low, "high": high}
-        )
-    doc = {"protocol": p.name, "validation": list(p.validation), "curves": curves}
-    folder = os.path.join(out, "curves")
-    atomic_write_text(os.path.join(folder, "curves.json"), json.dumps(doc, indent=1) + "\n")
-    lines = [
-        f"Validation success against recorded training episodes ({len(p.validation)} "
-        "validation courses; 95 % Wilson intervals)",
-        "",
-        "| learner | training episodes | successes | interval |",
-        "|---|---:|---:|---|",
-    ]
-    for learner, pts in curves.items():
-        for c in pts:
-            lines.append(
-                f"| {learner} | {c['episodes']} | {c['successes']}/{c['courses']} | "
-                f"[{c['low']:.2f}, {c['high']:.2f}] |"
-            )
-    atomic_write_text(os.path.join(folder, "curves.md"), "\n".join(lines) + "\n")
-    _plot(curves, os.path.join(folder, "curves.png"))
-    return doc
-
-
-def _plot(curves: dict, path: str) -> None:
-    from ado_gym.eval.plots import _plt, _save
-
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(5.5, 3.8))
-    for learner, pts in curves.items():
-        n = [c["episodes"] for c in pts]
-        y = [c["successes"] / c["courses"] for c in pts]
-        low = [v - c["low"] for v, c in zip(y, pts, strict=True)]
-        high = [c["high"] - v for v, c in zip(y, pts, strict=True)]
-        ax.errorbar(n, y, yerr=[low, high], marker="o", capsize=3, label=learner)
-    ax.set_xscale("log")
-    ax.set_xlabel("recorded training episodes")
-    ax.set_ylabel("validation success rate")
-    ax.set_ylim(-0.05, 1.05)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    _save(fig, path)
+    return write_curves(p, points, metas, os.path.join(out, "curves"))

@@ -5,7 +5,9 @@ Every selector meets the same three phases (``eval.leaderboard.run``):
 - **train** on training-split hazard courses only: fixed M1, M2 and M3 drive each
   training course once (the *recorded training episodes*, shared by every selector that
   learns from data: ADO's prior is fitted to them, the supervised selector learns from
-  them); the bandits with carried state learn online, one episode per training course.
+  them); the bandits with carried state learn online, one episode per training course;
+  PPO on the joint (model, MPPI budget) action learns online on the training courses in
+  turn (``joint_timesteps`` env steps).
 - **tune** on validation-split courses: a selector with a grid of hyperparameters runs
   each candidate there; the board keeps the best (most successes, then least inference).
 - **test** on ``TEST_COURSES``, one episode per course per row, with the episode seed
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from ado_gym.config import check_number
 from ado_gym.errors import ConfigError
 from ado_gym.terrain.hazard_courses import TEST_SEEDS, TRAIN_SEEDS, VALIDATION_SEEDS
 
@@ -33,6 +36,11 @@ TRAIN_COURSES = tuple(TRAIN_SEEDS[:8])
 VALIDATION_COURSES = tuple(VALIDATION_SEEDS[:8])
 #: The fixed models whose episodes on the training courses are the recorded training data.
 RECORDED = ("fixed-m1", "fixed-m2", "fixed-m3")
+#: The Minari id of the recorded training episodes' dataset (under ``OUT/train/dataset``).
+DATASET_ID = "ado-gym/leaderboard/train-v0"
+#: Online env steps of the standard board's ``ppo-joint`` row: about one CPU-hour of the
+#: paper planner's joint env on this project's 2-core machine (docs/leaderboard.md).
+JOINT_TIMESTEPS = 8_192
 #: Bandits that learn online on the training courses with their state carried across
 #: episodes (``policies.carried``), then play the test courses with what they learned.
 CARRIED = ("ucb1", "thompson", "linucb", "linucb-ahead")
@@ -52,6 +60,14 @@ class Protocol:
         replay_timesteps: log-replay env steps PPO and DQN train for.
         curve_sizes: recorded training episodes the learning curves fit to
             (``eval.leaderboard.curves``).
+        carried_curve_sizes: online training episodes after which the carried bandits'
+            learning curves take their state (at most the training courses).
+        replay_curve_steps: log-replay env steps at which the PPO and DQN learning
+            curves take a checkpoint (their curve run trains to the largest).
+        joint_timesteps: online env steps (decisions) the ``ppo-joint`` row trains for on
+            the training courses, with the joint (model, MPPI budget) action (>= 64).
+        joint_curve_steps: online env steps at which the ``ppo-joint`` training keeps a
+            checkpoint, the points of its learning curve (at most ``joint_timesteps``).
     """
 
     name: str
@@ -65,6 +81,10 @@ class Protocol:
     eta: float = 0.002
     replay_timesteps: int = 50_000
     curve_sizes: tuple = (1, 3, 8, 24)
+    carried_curve_sizes: tuple = (1, 3, 8)
+    replay_curve_steps: tuple = (5_000, 20_000, 50_000)
+    joint_timesteps: int = JOINT_TIMESTEPS
+    joint_curve_steps: tuple = (2_048, 4_096, JOINT_TIMESTEPS)
 
     def __post_init__(self) -> None:
         for split, seeds, valid in (
@@ -77,6 +97,27 @@ class Protocol:
                     f"protocol {self.name!r}: its {split} courses must be seeds of the "
                     f"{split} split ({valid.start}..{valid.stop - 1})"
                 )
+        for key in (
+            "curve_sizes",
+            "carried_curve_sizes",
+            "replay_curve_steps",
+            "joint_curve_steps",
+        ):
+            sizes = getattr(self, key)
+            if not sizes or any(
+                isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in sizes
+            ):
+                raise ConfigError(
+                    f"protocol {self.name!r}: {key} must be positive integers, got {sizes!r}"
+                )
+        # at least one PPO minibatch (64 steps)
+        check_number(
+            f"protocol {self.name!r}: joint_timesteps",
+            self.joint_timesteps,
+            64,
+            10**9,
+            integer=True,
+        )
 
     def course_kwargs(self, split: str, seed: int) -> dict:
         """The env kwargs that drive course ``seed`` of ``split`` at every reset."""
@@ -106,6 +147,10 @@ PROTOCOLS = {
         thresholds=(0.2, 0.4),
         replay_timesteps=2_000,
         curve_sizes=(1, 3),
+        carried_curve_sizes=(1,),
+        replay_curve_steps=(500, 1_000),
+        joint_timesteps=256,
+        joint_curve_steps=(128, 256),
     ),
 }
 
@@ -126,7 +171,8 @@ class Row:
             with ``competence_prior=None``; every other row sees the board's prior).
         training: what the row learned from: ``none``, ``recorded`` (the shared recorded
             training episodes), ``replay`` (the log-replay env of those episodes) or
-            ``online`` (its own training episodes).
+            ``online`` (its own training episodes: a carried bandit's, or ``ppo-joint``'s
+            env steps).
     """
 
     label: str
