@@ -148,6 +148,52 @@ def check_bool(name: str, value: Any) -> bool:
     return value
 
 
+#: The torch device types the planner runs on (``check_device``).
+DEVICE_TYPES = ("cpu", "cuda")
+
+
+def check_device(name: str, value: Any) -> str:
+    """``value`` as a canonical torch device name (``"cpu"``, ``"cuda"``, ``"cuda:1"``) if
+    this process can run the planner there, else a ``ConfigError`` naming ``name`` and what
+    to do.
+
+    ``"cpu"`` is accepted without importing torch. A CUDA device needs a CUDA build of
+    torch that sees a GPU of that index; other device types (``mps``, ``xpu``, ...) are
+    refused: the planner is checked on the CPU and on CUDA only.
+    """
+    if not isinstance(value, str) or not value.strip():
+        raise ConfigError(f"{name} must be a torch device name like 'cpu' or 'cuda', got {value!r}")
+    if value == "cpu":
+        return value
+    import torch  # only for a device other than the CPU
+
+    try:
+        device = torch.device(value)
+    except RuntimeError:
+        raise ConfigError(
+            f"{name}: {value!r} is not a torch device name; use 'cpu', 'cuda' or 'cuda:N'"
+        ) from None
+    if device.type not in DEVICE_TYPES:
+        raise ConfigError(
+            f"{name}: {value!r} is not supported; the planner runs on 'cpu' or 'cuda' ('cuda:N')"
+        )
+    if device.type == "cpu":
+        return "cpu"
+    if not torch.cuda.is_available():
+        raise ConfigError(
+            f"{name}: {value!r} needs a CUDA GPU, and this torch ({torch.__version__}) sees "
+            "none; install a CUDA build of torch on a machine with an NVIDIA GPU "
+            "(docs/planner.md, a GPU run) or use device='cpu'"
+        )
+    count = torch.cuda.device_count()
+    if device.index is not None and device.index >= count:
+        raise ConfigError(
+            f"{name}: {value!r} names a GPU this machine lacks (it has {count}: "
+            f"cuda:0 to cuda:{count - 1})"
+        )
+    return str(device)
+
+
 def check_non_negative(owner: object, prefix: str = "", names: tuple[str, ...] = ()) -> None:
     """Fields of the dataclass ``owner`` must be finite numbers >= 0 (weights, costs, lags).
 

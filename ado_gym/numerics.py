@@ -85,24 +85,57 @@ def drop_negligible(weights: torch.Tensor) -> torch.Tensor:
 
 
 def cached_constants(maxsize: int):
-    """``functools.lru_cache`` for functions that build constant tensors.
+    """``functools.lru_cache`` for functions that build constant tensors, per device.
 
-    The tensors are built outside inference mode whatever the caller's mode: one
-    built first under the planner's ``inference_mode`` would otherwise be an
-    inference tensor, which autograd (training) refuses to save for backward.
-    Callers must not modify the returned tensors.
+    The decorated function takes a keyword ``device`` (default ``"cpu"``) besides its own
+    arguments. Its tensors are always built on the CPU (whatever torch's default device),
+    so they are the same numbers on every device, and a copy is moved once to each other
+    device it is asked for and cached there too. They are built outside inference mode
+    whatever the caller's mode: one built first under the planner's ``inference_mode``
+    would otherwise be an inference tensor, which autograd (training) refuses to save for
+    backward. Callers must not modify the returned tensors. ``cache_clear()`` empties both
+    caches.
     """
 
     def wrap(build):
         @functools.lru_cache(maxsize=maxsize)
-        @functools.wraps(build)
-        def cached(*args):
-            with torch.inference_mode(False):
+        def on_cpu(*args):
+            with torch.inference_mode(False), torch.device("cpu"):
                 return build(*args)
 
+        @functools.lru_cache(maxsize=maxsize)
+        def on_device(device: torch.device, *args):
+            with torch.inference_mode(False):
+                return _moved(on_cpu(*args), device)
+
+        @functools.wraps(build)
+        def cached(*args, device="cpu"):
+            device = torch.device(device)
+            return on_cpu(*args) if device.type == "cpu" else on_device(device, *args)
+
+        def cache_clear() -> None:
+            on_cpu.cache_clear()
+            on_device.cache_clear()
+
+        cached.cache_clear = cache_clear
         return cached
 
     return wrap
+
+
+def is_on(tensor: torch.Tensor, device) -> bool:
+    """Whether ``tensor`` is on ``device`` (a torch device or its name; ``"cuda"`` without an
+    index matches every GPU)."""
+    device = torch.device(device)
+    here = tensor.device
+    return here.type == device.type and (device.index is None or here.index == device.index)
+
+
+def _moved(value, device: torch.device):
+    """A tensor, or a tuple of them, copied to ``device``."""
+    if isinstance(value, tuple):
+        return tuple(_moved(v, device) for v in value)
+    return value.to(device)
 
 
 def recorded_by_autograd(*tensors: torch.Tensor) -> bool:

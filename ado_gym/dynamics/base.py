@@ -84,7 +84,7 @@ def _lag_filter(horizon: int, tau: float, dt: float) -> tuple[torch.Tensor, torc
     over each step: ``y_k = a y_(k-1) + (1 - a) target_k`` at step ends with
     ``a = exp(-dt / tau)``, and step k's mean is ``target_k + m (y_(k-1) - target_k)``
     with ``m = tau / dt (1 - a)``. Both are linear in (targets, start), so the
-    whole horizon's means are one matrix product (built in float64, cached). The steer
+    whole horizon's means are one matrix product (built in float64, cached per device). The steer
     lag's far weights (a ** gap with a = 0.024) reach 1e-45 and are dropped: see
     ``numerics.drop_negligible``.
     """
@@ -112,7 +112,7 @@ def first_order_lag(
     """
     if tau == 0:
         return target
-    means_t, q = _lag_filter(target.shape[1], float(tau), float(dt))
+    means_t, q = _lag_filter(target.shape[1], float(tau), float(dt), device=target.device)
     return torch.addmm(start * q.to(target.dtype), target, means_t.to(target.dtype))
 
 
@@ -164,9 +164,10 @@ def bicycle_motion(
     return vx, vy, torch.mul(vy, 1.0 / half_base, out=wz_out)  # wz = vx * kappa
 
 
-def wheel_offsets(wheelbase: float, track: float) -> torch.Tensor:
-    """(4, 2) body-frame (forward, left) wheel contact points: fl, fr, rl, rr (m)."""
-    return torch.tensor(_wheel_points(wheelbase, track), dtype=torch.float32)
+def wheel_offsets(wheelbase: float, track: float, device="cpu") -> torch.Tensor:
+    """(4, 2) body-frame (forward, left) wheel contact points: fl, fr, rl, rr (m), on
+    ``device``."""
+    return torch.tensor(_wheel_points(wheelbase, track), dtype=torch.float32, device=device)
 
 
 def _wheel_points(wheelbase: float, track: float) -> tuple[tuple[float, float], ...]:
@@ -266,14 +267,16 @@ class PlaneFit:
     def __init__(self, terrain: TerrainMap, cfg: DynamicsConfig) -> None:
         self.terrain = terrain
         self.cfg = cfg
+        device = terrain.heights.device  # the constants live where the map does
         # heights -> (a, b, c): (4, 3) for from_basis, (3, 4) for rows
-        self.fit, self.fit_rows = _wheel_fit(cfg.wheelbase, cfg.track)
+        self.fit, self.fit_rows = _wheel_fit(cfg.wheelbase, cfg.track, device=device)
         # the wheels' (5, 8) grid_projection (from_basis), (4, 5, 2) point_projection (rows)
         self.projection, self.point_projection = body_projections(
             _wheel_points(cfg.wheelbase, cfg.track),
             terrain.origin,
             terrain.resolution,
             terrain.shape,
+            device=device,
         )
 
     def from_basis(
@@ -367,7 +370,7 @@ def body_projections(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """``grid_projection`` (5, 2P) and ``point_projection`` (P, 5, 2) of fixed body points
     (forward, left; m) on a grid, cached per points and grid (the plane fit's wheels, M3's
-    read points); shared, read-only."""
+    read points), per device; shared, read-only."""
     offsets = torch.tensor(points, dtype=torch.float32)
     return (
         grid_projection(offsets, origin, resolution, shape),

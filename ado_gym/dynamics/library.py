@@ -17,6 +17,7 @@ Every model is checked when it is built: its declarations (``name``, ``config.dt
 
 from __future__ import annotations
 
+import copy
 import inspect
 import math
 import os
@@ -205,6 +206,20 @@ def reads_terrain(model) -> bool:
 def _first_line(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     return text[0][:300] if text else "(no message)"
+
+
+def on_device(model, device: str):
+    """``model`` for rollouts on ``device``, a name ``config.check_device`` returned.
+
+    On the CPU the model itself (the planner and the counterfactual replays share it).
+    Elsewhere a copy moved by its own ``to(device)`` (an ``nn.Module``'s parameters and
+    buffers), so the library's CPU models stay as they are; a model without ``to`` (M1, a
+    plug-in without tensors of its own) is used as it is, and its rollout creates its
+    tensors on its inputs' device.
+    """
+    if device == "cpu" or not callable(getattr(model, "to", None)):
+        return model
+    return copy.deepcopy(model).to(device)
 
 
 def load_library(weights_dir: str | None = None, models=DEFAULT_MODELS, probe: bool = True) -> list:

@@ -34,6 +34,7 @@ from ado_gym.dynamics.sequential import (
     N_STEP_FEATURES,
     FieldReader,
     linear_layers,
+    point_key,
     sequential_rollout,
 )
 from ado_gym.dynamics.terrain_map import TerrainMap
@@ -69,7 +70,7 @@ def map_layers(terrain: TerrainMap) -> torch.Tensor:
         )
     sigma = LOCAL_MEAN_SIGMA / terrain.resolution
     radius = int(3 * sigma)
-    t = torch.arange(-radius, radius + 1, dtype=torch.float32)
+    t = torch.arange(-radius, radius + 1, dtype=torch.float32, device=terrain.device)
     kernel = torch.exp(-0.5 * (t / sigma) ** 2)
     kernel = kernel / kernel.sum()
     h = terrain.heights[None, None]
@@ -158,6 +159,9 @@ class TerrainNet(nn.Module):
         self.register_buffer("points", torch.tensor(SAMPLE_POINTS, dtype=torch.float32))
         self.register_buffer("attitude_scale", torch.tensor(ATTITUDE_SCALE))
         self._cache: tuple[weakref.ref, int, torch.Tensor] | None = None
+        # ``points`` as Python floats (the key of their cached projections), read here and
+        # at ``load``: reading a device buffer at every rollout would wait for the device
+        self._point_key = point_key(self.points)
 
     @classmethod
     def load(cls, path: str = M3_WEIGHTS) -> TerrainNet:
@@ -167,6 +171,7 @@ class TerrainNet(nn.Module):
             embed=header_int(header, "embed", path), hidden=header_int(header, "hidden", path)
         )
         load_into(model, tensors, path)
+        model._point_key = point_key(model.points)
         model.header = header
         return model.eval()
 
@@ -191,7 +196,9 @@ class TerrainNet(nn.Module):
         Row ``c * P + p`` is channel c at point p (``sequential.FieldReader``); the
         embedding grid has cells of twice the map's resolution over the map's origin.
         """
-        return FieldReader(emb, terrain.origin, 2 * terrain.resolution, self.points)
+        return FieldReader(
+            emb, terrain.origin, 2 * terrain.resolution, self.points, self._point_key
+        )
 
     def rollout(
         self, x0: torch.Tensor, controls: torch.Tensor, terrain: TerrainMap

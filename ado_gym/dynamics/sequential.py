@@ -42,12 +42,21 @@ from ado_gym.dynamics.base import (
     project_points,
 )
 from ado_gym.dynamics.terrain_map import TerrainMap, grid_sample_points, wrap_angle
+from ado_gym.numerics import cached_constants
 
 #: Rows of the step state and control every learned head starts with (see the module doc).
 N_STEP_FEATURES = 8
-#: Phase shifts that turn one cos call into (cos a, sin a) and (cos a, sin a, -sin a, cos a).
-_SIN = torch.tensor([[0.0], [-math.pi / 2]])
-_ROTATION = torch.tensor([[0.0], [-math.pi / 2], [math.pi / 2], [0.0]])
+
+
+@cached_constants(maxsize=8)
+def _phases() -> tuple[torch.Tensor, torch.Tensor]:
+    """Phase shifts (rad) that turn one cos call into (cos a, sin a), (2, 1), and into
+    (cos a, sin a, -sin a, cos a), (4, 1); per device (``device=``, that of the rows)."""
+    return (
+        torch.tensor([[0.0], [-math.pi / 2]]),
+        torch.tensor([[0.0], [-math.pi / 2], [math.pi / 2], [0.0]]),
+    )
+
 
 #: An MLP as [(weight (out, in), bias (out, 1)), ...]: Linear layers with a ReLU between each two.
 Layers = list[tuple[torch.Tensor, torch.Tensor]]
@@ -83,9 +92,12 @@ def mlp_rows(layers: Layers, x: torch.Tensor) -> torch.Tensor:
     return x
 
 
-def pose_rows(pos: torch.Tensor, yaw: torch.Tensor, ones: torch.Tensor) -> torch.Tensor:
-    """``base.pose_basis`` rows (K, 5) = [x, y, cos yaw, sin yaw, 1] from pos (2, K), yaw (K,)."""
-    return torch.cat([pos, torch.cos(yaw + _SIN), ones]).T  # sin a = cos(a - pi / 2)
+def pose_rows(
+    pos: torch.Tensor, yaw: torch.Tensor, ones: torch.Tensor, sin_shift: torch.Tensor
+) -> torch.Tensor:
+    """``base.pose_basis`` rows (K, 5) = [x, y, cos yaw, sin yaw, 1] from pos (2, K), yaw (K,),
+    ones (1, K) and ``_phases()[0]`` on their device."""
+    return torch.cat([pos, torch.cos(yaw + sin_shift), ones]).T  # sin a = cos(a - pi / 2)
 
 
 class FieldReader:
@@ -100,7 +112,9 @@ class FieldReader:
     Args:
         field: (C, ny, nx) values on a grid whose cell [0, 0] is at ``origin`` (world x, y;
             m) with cells of ``resolution`` m.
-        points: (P, 2) body-frame (forward, left) read points, m.
+        points: (P, 2) body-frame (forward, left) read points, m, on the field's device.
+        key: ``point_key(points)``, if the caller keeps it (else it is read from ``points``,
+            which off the CPU waits for the device).
     """
 
     def __init__(
@@ -109,19 +123,30 @@ class FieldReader:
         origin: tuple[float, float],
         resolution: float,
         points: torch.Tensor,
+        key: tuple[tuple[float, float], ...] | None = None,
     ) -> None:
         self.field = field
         self.origin = (float(origin[0]), float(origin[1]))
         self.resolution = float(resolution)
         self.points = points
         _, self.projection = body_projections(
-            tuple(map(tuple, points.tolist())), origin, self.resolution, tuple(field.shape[1:])
+            point_key(points) if key is None else key,
+            origin,
+            self.resolution,
+            tuple(field.shape[1:]),
+            device=field.device,
         )
 
     def __call__(self, basis: torch.Tensor) -> torch.Tensor:
         coords = project_points(basis, self.projection)  # (P, K, 2)
         # a view, except for split reads that were padded (see grid_sample_points)
         return grid_sample_points(self.field, coords).reshape(-1, basis.shape[0])
+
+
+def point_key(points: torch.Tensor) -> tuple[tuple[float, float], ...]:
+    """(P, 2) read points as a tuple of (forward, left) floats, m: their projections' cache
+    key (``base.body_projections``)."""
+    return tuple(map(tuple, points.tolist()))
 
 
 def sequential_rollout(
@@ -188,6 +213,7 @@ def sequential_rollout(
     in_scale = x0.new_tensor([[1.0 / cfg.v_max], [1.0 / cfg.v_max], [0.5]])
     out_scale = x0.new_tensor([[cfg.v_max], [cfg.v_max], [2.0]])
     ones = x0.new_ones(1, k)
+    sin_shift, rotation = _phases(device=x0.device)
     rows = x0.T
     pos, att, yaw, vel = rows[0:2], rows[2:5], rows[YAW], rows[[VX, VY, WZ]]
     # Without autograd each step writes its rows straight into the output (out=), which
@@ -196,17 +222,17 @@ def sequential_rollout(
     states = x0.new_empty(horizon + 1, 12, k) if not torch.is_grad_enabled() else None
     vels = x0.new_empty(horizon, 3, k) if states is not None else None  # vx, vy, wz
     history = []  # steps 1..H, with autograd
-    seen = read(pose_rows(pos, yaw, ones)) if read is not None else None
+    seen = read(pose_rows(pos, yaw, ones, sin_shift)) if read is not None else None
     for step in range(horizon):
         to_pos, to_att, to_yaw, to_vel = _step_outputs(states, vels, step)
         features = [vel * in_scale, att[1:3], control_rows[step]]
         out = mlp_rows(layers, torch.cat(features if seen is None else [*features, seen]))
         vel = torch.addcmul(bicycle_rows[step], out[:3], out_scale, **to_vel)  # mean vx, vy, wz
         mid = torch.add(yaw, vel[2], alpha=0.5 * dt)  # midpoint-rule heading
-        rot = torch.cos(mid + _ROTATION)  # cos, sin, -sin, cos of mid
+        rot = torch.cos(mid + rotation)  # cos, sin, -sin, cos of mid
         pos = torch.add(pos, torch.addcmul(rot[0:2] * vel[0], rot[2:4], vel[1]), alpha=dt, **to_pos)
         yaw = torch.add(yaw, vel[2], alpha=dt, **to_yaw)  # unwrapped; wrapped at the end
-        basis = pose_rows(pos, yaw, ones)  # the new pose, shared by both terrain reads
+        basis = pose_rows(pos, yaw, ones, sin_shift)  # the new pose, shared by both terrain reads
         att = plane.rows(basis, **to_att)
         if attitude_scale is not None:
             att = torch.addcmul(att, out[3:6], attitude_scale, **to_att)

@@ -13,7 +13,12 @@ import math
 import torch
 import torch.nn.functional as F
 
-from ado_gym.numerics import keep_freed_memory, recorded_by_autograd, warm_up_vector_math
+from ado_gym.numerics import (
+    is_on,
+    keep_freed_memory,
+    recorded_by_autograd,
+    warm_up_vector_math,
+)
 from ado_gym.terrain.classes import N_CLASSES
 from ado_gym.terrain.course import Course
 
@@ -134,11 +139,11 @@ class TerrainMap:
         resolution: float,
         semantics: torch.Tensor | None = None,
     ) -> None:
-        heights = torch.as_tensor(heights, dtype=torch.float32)
+        heights = _float32(heights)
         if heights.ndim != 2 or min(heights.shape) < 2:
             raise ValueError(f"heights must be (ny >= 2, nx >= 2), got {tuple(heights.shape)}")
         if semantics is not None:
-            semantics = torch.as_tensor(semantics, dtype=torch.float32)
+            semantics = _float32(semantics)
             if semantics.ndim != 3 or semantics.shape[1:] != heights.shape:
                 raise ValueError(
                     f"semantics must be (C, {heights.shape[0]}, "
@@ -166,12 +171,13 @@ class TerrainMap:
         The labels become the one-hot semantic layer; ``noise_std`` (m) adds Gaussian
         height noise like a depth sensor's, drawn from ``generator``.
         """
-        h = torch.tensor(heights, dtype=torch.float32)
+        # numpy grids become CPU tensors (``to`` moves the map)
+        h = torch.tensor(heights, dtype=torch.float32, device="cpu")
         if noise_std > 0:
-            h = h + noise_std * torch.randn(h.shape, generator=generator)
+            h = h + noise_std * torch.randn(h.shape, generator=generator, device="cpu")
         semantics = None
         if labels is not None:
-            lab = torch.tensor(labels, dtype=torch.int64)
+            lab = torch.tensor(labels, dtype=torch.int64, device="cpu")
             semantics = F.one_hot(lab, N_CLASSES).permute(2, 0, 1).float()
         return cls(h, origin, resolution, semantics)
 
@@ -192,6 +198,20 @@ class TerrainMap:
             noise_std,
             generator,
         )
+
+    @property
+    def device(self) -> torch.device:
+        """Where the map's tensors are (and the tensors the models read from it)."""
+        return self.heights.device
+
+    def to(self, device) -> TerrainMap:
+        """The map on ``device`` (a torch device or its name): itself if it is there, else
+        a copy whose version starts at 0 (a map the planner reads is moved once per course;
+        models key their caches per map object)."""
+        if is_on(self.heights, device):
+            return self
+        semantics = None if self.semantics is None else self.semantics.to(device)
+        return TerrainMap(self.heights.to(device), self.origin, self.resolution, semantics)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -223,7 +243,7 @@ class TerrainMap:
         """
         res = self.resolution if resolution is None else float(resolution)
         b = xy.shape[0]
-        offs = (torch.arange(size, dtype=torch.float32) - (size - 1) / 2) * res
+        offs = (torch.arange(size, dtype=torch.float32, device=xy.device) - (size - 1) / 2) * res
         fwd, left = torch.meshgrid(offs, offs, indexing="ij")  # (S, S)
         c, s = torch.cos(yaw)[:, None, None], torch.sin(yaw)[:, None, None]
         wx = xy[:, 0, None, None] + c * fwd - s * left
@@ -252,6 +272,14 @@ class TerrainMap:
             & (xy[..., 1] >= y0 + margin)
             & (xy[..., 1] <= y1 - margin)
         )
+
+
+def _float32(values) -> torch.Tensor:
+    """A float32 tensor of ``values``: a tensor stays on its device, anything else (numpy
+    grids, lists) becomes a CPU tensor whatever torch's default device."""
+    if isinstance(values, torch.Tensor):
+        return values.float()
+    return torch.as_tensor(values, dtype=torch.float32, device="cpu")
 
 
 def wrap_angle(a: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:

@@ -141,7 +141,8 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
     or ``privileged``), ``eta``, ``inactive_every``, ``window``, ``lam``, ``lookahead``,
     ``max_seconds``, ``stuck_seconds``, ``start_jitter``, ``competence_prior`` (a path, a
     shipped prior's name, or None for zero-shot ADO), ``save_competence``, ``counterfactuals``,
-    ``image_obs`` and ``reward`` (a dict of ``RewardConfig`` weights). A registered id fixes
+    ``image_obs``, ``device`` (where the planner runs: ``cpu``, the default, or ``cuda``) and
+    ``reward`` (a dict of ``RewardConfig`` weights). A registered id fixes
     some of them (``ado_gym.ENV_SPECS``); kwargs override those. Unknown keys and bad values
     raise an error naming the key.
     ``render_mode="rgb_array"`` draws the course top-down with the driven path coloured by
@@ -243,7 +244,8 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
     def _make_loop(self, course) -> OrchestratedLoop:
         cfg = self.config
         world = World(course)
-        loop = ClosedLoop(world, self.library, PRESETS[cfg.planner](), budgets=self.budgets)
+        planner = PRESETS[cfg.planner](device=cfg.device)
+        loop = ClosedLoop(world, self.library, planner, budgets=self.budgets)
         perception = make_perception(cfg.perception, course)
         if perception.k != self.k:
             raise ValueError(f"perception has {perception.k} clusters, the env expects {self.k}")

@@ -150,6 +150,11 @@ class EnvConfig:
             and report them per control cycle in ``info["cycle_errors"]`` (what a dataset
             for the log-replay env needs; the episode is the same, the replays cost more
             wall time).
+        device: the torch device the planner runs on, ``cpu`` or ``cuda`` (``cuda:N``), refused
+            here if this process cannot use it. MPPI's sampling, rollouts and cost run there;
+            the physics, the camera, perception and the counterfactual replays stay on the
+            CPU. CUDA's random stream differs from the CPU's: a seed gives the same episode
+            on one device type (docs/planner.md).
         reward: reward weights (``RewardConfig`` fields as a dict).
     """
 
@@ -175,10 +180,12 @@ class EnvConfig:
     start_jitter: float = 0.0
     counterfactuals: bool = False
     lookahead: int | None = None
+    device: str = "cpu"
     reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
         """Checks every key before anything is built (errors are ``ConfigError``s naming it)."""
+        from ado_gym.config import check_device
         from ado_gym.dynamics.library import check_model_specs
         from ado_gym.orchestration.competence import prior_path
         from ado_gym.orchestration.latency import check_latency_spec
@@ -197,6 +204,7 @@ class EnvConfig:
         if self.budgets is not None:
             object.__setattr__(self, "budgets", check_budgets(self.budgets))
         check_choice("perception", self.perception, PERCEPTION_MODES)
+        object.__setattr__(self, "device", check_device("device", self.device))
         check_latency_spec(self.latency)
         check_number("decision_every", self.decision_every, 1, MAX_CYCLES, integer=True)
         check_number("inactive_every", self.inactive_every, 1, MAX_CYCLES, integer=True)

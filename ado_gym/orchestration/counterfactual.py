@@ -7,6 +7,14 @@ paper's discounted residual error. The active model is scored every cycle,
 each inactive one every ``inactive_every`` cycles (staggered, so the cost per
 cycle stays flat). Because the error depends only on what was executed, it is
 the same whichever model was driving.
+
+The replays run on the CPU, with the library's CPU models and the CPU map, whatever the
+planner's device. A batch is a few windows of N = 10 steps: its cost is per-op overhead,
+not arithmetic (M3 on one window about 1.7 ms on a CPU core, 0.36 ms per cycle batched per
+decision; docs/ado.md). On a GPU the same batch would be about 400 kernel launches (some
+40 ops per step) of 5-10 us each, 2-4 ms by that estimate, plus the copies of the windows
+in and the errors out: no cheaper than the CPU (not measured: no GPU was at hand). On the
+CPU the errors, and with them the competence map, are also the same whichever device plans.
 """
 
 from __future__ import annotations
@@ -112,7 +120,7 @@ class CounterfactualReplay:
                 rows = [j for j, (_, models) in enumerate(requests) if i in models]
                 if not rows:
                     continue
-                idx = torch.tensor(rows)
+                idx = torch.tensor(rows, device="cpu")
                 pred = model.rollout(states[idx, 0], controls[idx], terrain)
                 e = discounted_residual_error(pred, states[idx], self.residual.lam)
                 for j, ej in zip(rows, e.tolist(), strict=True):

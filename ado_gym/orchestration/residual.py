@@ -32,11 +32,12 @@ def pose_errors(pred: torch.Tensor, true: torch.Tensor) -> tuple[torch.Tensor, t
     return e_pos, e_rot
 
 
-def discount_weights(n: int, lam: float, dtype=torch.float32) -> torch.Tensor:
-    """(n,) weights ``(1 - lam) / (1 - lam^n) * lam^(j-1)``, j = 1..n (sum to 1)."""
-    j = torch.arange(n, dtype=torch.float64)
+def discount_weights(n: int, lam: float, dtype=torch.float32, device="cpu") -> torch.Tensor:
+    """(n,) weights ``(1 - lam) / (1 - lam^n) * lam^(j-1)``, j = 1..n (sum to 1), on
+    ``device`` (computed in float64 on the CPU)."""
+    j = torch.arange(n, dtype=torch.float64, device="cpu")
     w = lam**j
-    return (w / w.sum()).to(dtype)
+    return (w / w.sum()).to(device, dtype)
 
 
 def discounted_residual_error(pred: torch.Tensor, true: torch.Tensor, lam: float) -> torch.Tensor:
@@ -45,4 +46,5 @@ def discounted_residual_error(pred: torch.Tensor, true: torch.Tensor, lam: float
     Step 0 (the shared initial state) is excluded; steps 1..N are weighted.
     """
     e_pos, e_rot = pose_errors(pred[..., 1:, :], true[..., 1:, :])
-    return ((e_pos + e_rot) * discount_weights(pred.shape[-2] - 1, lam, pred.dtype)).sum(-1)
+    weights = discount_weights(pred.shape[-2] - 1, lam, pred.dtype, pred.device)
+    return ((e_pos + e_rot) * weights).sum(-1)

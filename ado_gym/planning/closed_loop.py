@@ -9,6 +9,10 @@ the same loop and lets the agent pick the model. One cycle:
    then the previous command keeps acting; a latency above the control period
    stretches the cycle;
 4. simulate to the end of the cycle.
+
+The planner runs on ``MPPIConfig.device``: the loop keeps a copy of the map, the path
+field and the library's models there for it (on the CPU, the same objects), while the
+world, the camera and the counterfactual replays stay on the CPU.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import numpy as np
 import torch
 
 from ado_gym.config import SimConfig
+from ado_gym.dynamics.library import on_device
 from ado_gym.dynamics.terrain_map import TerrainMap
 from ado_gym.planning.budgets import BudgetedMPPI
 from ado_gym.planning.costs import CostWeights, PathCost
@@ -63,10 +68,12 @@ class ClosedLoop:
 
     Args:
         world: a ``sim.World`` on the course.
-        library: sequence of ``KinodynamicModel``.
-        mppi: planner config (``MPPIConfig.paper()`` or ``.fast()``).
+        library: sequence of ``KinodynamicModel`` on the CPU (``library`` keeps them for
+            the replays; the planner gets them on its device, ``planner_library``).
+        mppi: planner config (``MPPIConfig.paper()`` or ``.fast()``); its ``device`` is
+            where the planner, the cost and ``planner_terrain`` live.
         weights: cost weights.
-        terrain: the map the models read (default: the privileged course map).
+        terrain: the map the models read (default: the privileged course map), on the CPU.
         budgets: (K, H) pairs: plan at the budget ``cycle`` names (``BudgetedMPPI``,
             the joint action) instead of at ``mppi``'s own K and H.
 
@@ -86,6 +93,8 @@ class ClosedLoop:
         self.world = world
         self.library = list(library)
         mppi = mppi or MPPIConfig.paper()
+        self.device = mppi.device
+        self.planner_library = [on_device(m, self.device) for m in self.library]
         self.planner = MPPI(mppi) if budgets is None else BudgetedMPPI(mppi, budgets)
         # the warm-start shift and the replay windows assume the planner's step is the models'
         for model in self.library:
@@ -103,7 +112,10 @@ class ClosedLoop:
         self.course = course
         self.path = ReferencePath(course.waypoints)
         self.terrain = terrain or TerrainMap.from_course(course)
-        self.cost = PathCost(PathField(self.path, course.extent), self.terrain, self.weights)
+        # moved once per course: the map does not change during an episode
+        self.planner_terrain = self.terrain.to(self.device)
+        field = PathField(self.path, course.extent).to(self.device)
+        self.cost = PathCost(field, self.planner_terrain, self.weights)
 
     @property
     def sim(self) -> SimConfig:
@@ -168,8 +180,8 @@ class ClosedLoop:
         state = self.world.state()
         plan = self.planner.plan(
             torch.from_numpy(state).float(),
-            self.library[model_index],
-            self.terrain,
+            self.planner_library[model_index],
+            self.planner_terrain,
             self.cost.at(self.update_track().progress),
             throttle_max=throttle_max,
             **at_budget,

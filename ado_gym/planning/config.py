@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from ado_gym.config import check_number
+from ado_gym.config import check_device, check_number
 from ado_gym.errors import ConfigError
 
 #: Largest sample count K and horizon H: each plan holds K x (H + 1) x 12 floats, so
@@ -32,6 +32,10 @@ class MPPIConfig:
         smoothing: AR(1) coefficient of the noise along the horizon, in [0, 1).
         u_min, u_max: control bounds (throttle, steer).
         seed: of the planner's torch generator.
+        device: the torch device the planner samples, rolls out and costs on (``"cpu"``,
+            ``"cuda"``, ``"cuda:N"``; ``config.check_device``). Its generator lives there
+            too, and CUDA's random stream is not the CPU's: a seed gives the same plans on
+            one device type, not across them.
     """
 
     samples: int = 2000
@@ -45,11 +49,13 @@ class MPPIConfig:
     u_min: tuple[float, float] = (-1.0, -1.0)
     u_max: tuple[float, float] = (1.0, 1.0)
     seed: int = 0
+    device: str = "cpu"
 
     def __post_init__(self) -> None:
         check_number("MPPIConfig.samples (K)", self.samples, 1, MAX_SAMPLES, integer=True)
         check_number("MPPIConfig.horizon (H)", self.horizon, 1, MAX_HORIZON, integer=True)
         check_number("MPPIConfig.seed", self.seed, 0, integer=True)
+        object.__setattr__(self, "device", check_device("MPPIConfig.device", self.device))
         for name in ("sigma", "u_min", "u_max"):
             value = getattr(self, name)
             if not (isinstance(value, (tuple, list)) and len(value) == 2):

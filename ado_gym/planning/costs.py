@@ -87,6 +87,9 @@ class CostWeights:
 class PathCost:
     """Evaluates the cost of sampled trajectories for one course.
 
+    The cost runs where its inputs are: ``field`` and ``terrain`` on the planner's device
+    (``PathField.to``, ``TerrainMap.to``).
+
     Args:
         field: the course's ``PathField``.
         terrain: the map (for the off-map test).
@@ -106,7 +109,7 @@ class PathCost:
         self.terrain = terrain
         self.weights = weights or CostWeights()
         self.v_max = DynamicsConfig().v_max if v_max is None else float(v_max)
-        self.goal = torch.tensor(field.path.goal, dtype=torch.float32)
+        self.goal = torch.tensor(field.path.goal, dtype=torch.float32, device=field.device)
         self.length = field.path.length
 
     @classmethod

@@ -7,10 +7,13 @@ quantities on a grid once per course so a cost evaluation is one bilinear read.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import torch
 
 from ado_gym.dynamics.terrain_map import bilinear, bilinear_channels
+from ado_gym.numerics import is_on
 from ado_gym.terrain.paths import resample_polyline
 
 
@@ -91,7 +94,8 @@ class PathField:
     """``ReferencePath.project`` sampled on a grid, for batched costs in torch.
 
     Channels: distance to the path (m, unsigned), progress (m), cos and sin of
-    the path tangent. Grid cell size ``resolution`` (m) over ``extent``.
+    the path tangent. Grid cell size ``resolution`` (m) over ``extent``. Built on the CPU;
+    ``to`` gives the field on another device.
     """
 
     def __init__(
@@ -114,6 +118,20 @@ class PathField:
         self.field = torch.from_numpy(
             np.stack([np.abs(cross), progress, np.cos(tangent), np.sin(tangent)]).astype(np.float32)
         )
+
+    @property
+    def device(self) -> torch.device:
+        """Where the field's tensor is (and the samples it returns)."""
+        return self.field.device
+
+    def to(self, device) -> PathField:
+        """The field on ``device`` (a torch device or its name): itself if it is there, else
+        a copy sharing the path (the grid is projected once, on the CPU)."""
+        if is_on(self.field, device):
+            return self
+        moved = copy.copy(self)
+        moved.field = self.field.to(device)
+        return moved
 
     def sample(self, xy: torch.Tensor) -> torch.Tensor:
         """(..., 2) world points -> (..., 4): distance, progress, cos and sin of the tangent."""
