@@ -59,7 +59,9 @@ class CourseEnv(ADOOffroadEnv):
         self._fixed_course = prepared
         super().__init__(render_mode=render_mode, **kwargs)
 
-    def _course(self) -> Course:
+    def _course(self, named: int | None = None) -> Course:
+        # ``named`` (the ``course_seed`` reset option) is refused by the env's reset on a
+        # course without seeds, so it is always None here
         return self._fixed_course
 
 
