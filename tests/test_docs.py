@@ -203,7 +203,7 @@ PYTHON_NOT_RUN = {
     "README.md": "run by tests/test_readme.py",
     "selectors.md": "builds my_pkg.selectors:MySelector, a module of the reader's",
     "plugins.md": "builds my_pkg.models:MyModel, a module of the reader's",
-    "joint.md": "plans with the paper planner (the joint ids: tests/envs/test_env.py)",
+    "joint.md": "plans with the paper planner (the joint ids: tests/envs/test_env_checkers.py)",
     "planner.md": "plans on a CUDA GPU (tests/envs/test_device.py, where torch sees one)",
 }
 

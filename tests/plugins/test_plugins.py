@@ -16,7 +16,7 @@ from ado_gym.dynamics.library import DEFAULT_MODELS, load_library
 from ado_gym.errors import ConfigError
 from ado_gym.eval.compare import compare
 from ado_gym.policies.base import make_selector
-from tests.envs.test_env import _no_warnings
+from tests.envs.checked_envs import no_warnings
 
 #: The fast env the joint fast variant is built on (switches with ``JOINT_BASES``).
 FAST = ado_gym.JOINT_BASES["ADOOffroadJointFast-v0"]
@@ -112,7 +112,8 @@ def test_the_env_follows_the_number_of_models(n):
 BUDGETS = [[64, 10], [128, 15]]
 
 
-# n = 3 and the joint ids with their default budgets: every registered id (tests/envs/test_env.py)
+# n = 3 and the joint ids with their default budgets: every registered id
+# (tests/envs/test_env_checkers.py)
 @pytest.mark.parametrize("n, budgets", [(2, None), (4, None), (2, BUDGETS), (4, BUDGETS)])
 def test_both_env_checkers_pass_for_n_models(n, budgets):
     from gymnasium.utils.env_checker import check_env
@@ -122,7 +123,7 @@ def test_both_env_checkers_pass_for_n_models(n, budgets):
     if budgets is not None:
         assert env.action_space == gym.spaces.MultiDiscrete([n, len(budgets)])
     try:
-        with _no_warnings():
+        with no_warnings():
             check_env(env.unwrapped, skip_render_check=True)
             sb3_check_env(env.unwrapped, warn=True)
     finally:
