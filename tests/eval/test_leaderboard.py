@@ -76,6 +76,24 @@ def test_wilson_interval_matches_hand_values():
     assert wilson(0, 0) == (0.0, 1.0)
 
 
+def test_wilson_bounds_hold_their_point_exactly_at_all_or_no_successes(tmp_path):
+    # in floats centre + half rounds to 0.9999999999999999 at 14 of 14 (and the figure's
+    # error bar would then be negative, which matplotlib refuses)
+    from ado_gym.eval.plots import success_inference
+
+    for n in range(1, 60):
+        assert wilson(n, n)[1] == 1.0 and wilson(0, n)[0] == 0.0
+    points = []
+    for label, k in (("all", 14), ("none", 0)):
+        low, high = wilson(k, 14)
+        points.append(
+            {"label": label, "success": k / 14, "success_low": low, "success_high": high,
+             "inference_ms": 7.5, "inference_ms_ci": 0.0}
+        )  # fmt: skip
+    success_inference(points, str(tmp_path / "board.png"))
+    assert (tmp_path / "board.png").stat().st_size > 0
+
+
 def _meta(success: bool, inference: float) -> dict:
     return {"metrics": {"success": success, "inference_ms": inference}}
 
