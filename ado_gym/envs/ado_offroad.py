@@ -3,17 +3,16 @@
 from __future__ import annotations
 
 import copy
-import math
 import os
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ado_gym.config import CameraConfig, ResidualConfig, SimConfig
+from ado_gym.config import CameraConfig, ResidualConfig
 from ado_gym.dynamics.library import load_library
 from ado_gym.envs.actions import check_action
-from ado_gym.envs.config import EnvConfig, check_course_seed, reset_options, speed_limit
+from ado_gym.envs.config import EnvConfig, max_episode_steps, reset_options, speed_limit
 from ado_gym.envs.observation import (
     UNSCORED,
     observation_space,
@@ -36,12 +35,6 @@ TERMINAL_OUTCOMES = ("success", "rollover", "off_map")
 TRUNCATING_OUTCOMES = ("stuck", "timeout")
 #: Outcomes charged the ``failure`` reward term.
 FAILURES = ("rollover", "off_map", "stuck")
-
-
-def max_episode_steps(config: EnvConfig, sim: SimConfig | None = None) -> int:
-    """Env steps in ``config.max_seconds``: ceil(max_seconds / (decision_every x period))."""
-    period = (sim or SimConfig()).control_period
-    return max(1, math.ceil(round(config.max_seconds / (config.decision_every * period), 9)))
 
 
 class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
@@ -153,9 +146,8 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
 
     ``seed``; ``options={"competence_prior": PATH or NAME}`` starts this episode's competence
     map from a saved one (``CompetenceMap.save``, or ``save_competence=PATH``), as the
-    paper's Table II does. ``options={"course_seed": SEED}`` drives that course of
-    ``course_split`` in this episode (``hazards`` courses; as the ``course_seed`` kwarg,
-    which it overrides for one reset), so a wrapper can cycle through a list of courses.
+    paper's Table II does. ``options={"course_seed": SEED}`` drives that ``hazards`` course
+    of ``course_split`` in this episode (overriding the kwarg for one reset).
 
     ## Snapshots, copies and misuse
 
@@ -305,8 +297,7 @@ class ADOOffroadEnv(Snapshots, EnvReports, gym.Env):
         self._check_open()
         options = reset_options(options, ("competence_prior", "course_seed"))
         if options.get("course_seed") is not None:
-            cfg = self.config
-            check_course_seed(cfg.course, cfg.course_split, options["course_seed"])
+            self.config.check_reset_course(options["course_seed"])
         prior = self._prior
         spec = options.get("competence_prior")
         if spec is not None:

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from ado_gym.config import (
     MAX_WINDOW,
+    SimConfig,
     check_bool,
     check_choice,
     check_non_negative,
@@ -271,7 +273,18 @@ class EnvConfig:
                 f"got {self.reward!r}"
             )
 
+    def check_reset_course(self, seed) -> None:
+        """A ``course_seed`` reset option names a course of this config's ``course_split``
+        (``check_course_seed``)."""
+        check_course_seed(self.course, self.course_split, seed)
+
     @classmethod
     def from_kwargs(cls, **kwargs) -> EnvConfig:
         """From ``gym.make`` keyword arguments; unknown keys name themselves."""
         return from_dict(cls, kwargs)
+
+
+def max_episode_steps(config: EnvConfig, sim: SimConfig | None = None) -> int:
+    """Env steps in ``config.max_seconds``: ceil(max_seconds / (decision_every x period))."""
+    period = (sim or SimConfig()).control_period
+    return max(1, math.ceil(round(config.max_seconds / (config.decision_every * period), 9)))
