@@ -20,8 +20,10 @@ from ado_gym.eval.leaderboard.curves import check_curves, curve_episodes
 from ado_gym.eval.leaderboard.jobs import phase_jobs
 from ado_gym.eval.leaderboard.report import report
 from ado_gym.eval.leaderboard.run import (
+    FIXED_ARM,
     OFFLINE,
     REFERENCE,
+    arm_candidates,
     best,
     board_rows,
     planned_episodes,
@@ -143,9 +145,9 @@ def test_the_standard_boards_existing_rows_make_the_same_jobs():
     offline = {a: f"{out}/train/{a}/model.zip" for a in OFFLINE}
     supervised = f"supervised:path={out}/train/supervised.npz,threshold=0.4"
     joint = f"{out}/train/ppo-joint/model.zip"
-    rows = board_rows(p, prior, supervised, carried, offline, joint)
-    assert [r.label for r in rows][-1] == "ppo-joint"
-    old = [r for r in rows if r.label != "ppo-joint"]
+    rows = board_rows(p, prior, supervised, carried, offline, joint, "fixed-m3:budget=4")
+    assert [r.label for r in rows][-2:] == ["ppo-joint", FIXED_ARM]
+    old = [r for r in rows if r.label not in ("ppo-joint", FIXED_ARM)]
     assert len(old) == 17
     jobs = phase_jobs(p, os.path.join(out, "test"), "test", p.test, old)
     assert len(jobs) == 680 and _job_digest(jobs) == TEST_JOBS_36A340B
@@ -163,19 +165,37 @@ def test_the_standard_boards_existing_rows_make_the_same_jobs():
     train = phase_jobs(p, os.path.join(out, "train"), "train", p.train, recorded_rows())
     train += phase_jobs(p, os.path.join(out, "tune"), "validation", p.validation, tune)
     assert _job_digest(train) == TRAIN_TUNE_JOBS_36A340B
-    # the new row: the joint action, the board's prior, its own log folder
-    new = phase_jobs(p, os.path.join(out, "test"), "test", p.test, rows[-1:])
-    kwargs = json.loads(new[0].env_kwargs_json)
-    assert kwargs["budgets"] == "default" and kwargs["competence_prior"] == prior
-    assert new[0].selector == f"ppo:{joint}"
+    # the new rows: the joint action, the board's prior, their own log folders
+    new = phase_jobs(p, os.path.join(out, "test"), "test", p.test, rows[-2:])
+    for job in new[:2]:
+        kwargs = json.loads(job.env_kwargs_json)
+        assert kwargs["budgets"] == "default" and kwargs["competence_prior"] == prior
+    assert new[0].selector == f"ppo:{joint}" and new[1].selector == "fixed-m3:budget=4"
     assert new[0].path == "/fake/board/test/logs/ppo-joint/seed_20000.npz"
+    assert new[1].path == "/fake/board/test/logs/fixed-arm/seed_20000.npz"
+
+
+def test_the_fixed_arms_candidates_are_the_models_budgets_on_the_joint_env():
+    p = PROTOCOLS["standard"]
+    rows = arm_candidates(p, "fixed-m3", "/p/prior.npz")
+    assert [r.label for r in rows] == [
+        f"fixed-m3-k{k}h{h}" for h in (15, 30) for k in (250, 500, 1000, 2000)
+    ]
+    assert rows[4].spec == "fixed-m3:budget=4"  # K = 250, H = 30
+    assert all(r.env_kwargs["budgets"] == "default" for r in rows)
+    assert all(r.env_kwargs["competence_prior"] == "/p/prior.npz" for r in rows)
+    smoke = arm_candidates(PROTOCOLS["smoke"], "fixed-m1", "")
+    assert [r.spec for r in smoke] == ["fixed-m1:budget=0", "fixed-m1:budget=4"]
+    for bad in ((), (8,), (-1,), (True,), (1.0,)):
+        with pytest.raises(ConfigError, match="arm_budgets must be indices 0...7"):
+            dataclasses.replace(p, arm_budgets=bad)
 
 
 def test_the_docs_state_the_standard_boards_episode_counts():
     p = PROTOCOLS["standard"]
     n = planned_episodes(p)
-    assert n == {"rows": 18, "recorded": 24, "carried": 32, "tuning": 24, "test": 720,
-                 "total": 800}  # fmt: skip
+    assert n == {"rows": 19, "recorded": 24, "carried": 32, "tuning": 88, "test": 760,
+                 "total": 904}  # fmt: skip
     c = curve_episodes(p, prefixes_on_disk=False)
     units = ("recorded episodes", "online episodes", "replay steps", "online env steps")
     assert tuple(c[u] for u in units) == (56, 96, 48, 24)
@@ -241,9 +261,10 @@ def test_tiny_board_end_to_end(tmp_path):
         replay_curve_steps=(100,),
         joint_timesteps=64,
         joint_curve_steps=(64,),
+        arm_budgets=(0,),
     )
     out = str(tmp_path / "board")
-    picks = ["fixed-m1", "supervised", "ucb1-carried", "ppo", "ppo-joint"]
+    picks = ["fixed-m1", "supervised", "ucb1-carried", "ppo", "ppo-joint", FIXED_ARM]
     doc = leaderboard(tiny, selectors=picks, out=out, workers=1, progress=False, curves=True)
     for name in ("leaderboard.md", "leaderboard.csv", "leaderboard.json", "leaderboard.png"):
         assert os.path.getsize(os.path.join(out, name)) > 0
@@ -252,7 +273,7 @@ def test_tiny_board_end_to_end(tmp_path):
     assert rows[REFERENCE]["budget"]["episodes"] == 3  # M1, M2, M3 on the one training course
     assert rows["ucb1-carried"]["budget"]["episodes"] == 1
     assert rows["fixed-m1"]["budget"]["episodes"] == 0
-    assert [e["rank"] for e in doc["rows"]] == [1, 2, 3, 4, 5, 6]
+    assert [e["rank"] for e in doc["rows"]] == [1, 2, 3, 4, 5, 6, 7]
     assert rows["ppo"]["budget"]["replay_steps"] >= 300
     # ppo-joint: trained online for its 64 steps (one rollout of that length) on the
     # training course only, tested with the joint action
@@ -267,6 +288,22 @@ def test_tiny_board_end_to_end(tmp_path):
     test_log = os.path.join(out, "test", "logs", "ppo-joint", f"seed_{TEST_SEEDS[0]:03d}.npz")
     _, meta = read_logs([test_log])[0]
     assert meta["env_kwargs"]["budgets"] == "default"
+    # the fixed arm: the recorded model that did best on training (none gets through in
+    # 3 s, so the cheapest, M1) at the one candidate budget, tuned on validation
+    arm = rows[FIXED_ARM]
+    assert arm["spec"] == "fixed-m1:budget=0" and arm["env_kwargs"]["budgets"] == "default"
+    assert arm["budget"]["tuning"]["episodes"] == 1 and arm["budget"]["episodes"] == 3
+    with open(os.path.join(out, "tune", "choices.json")) as fh:
+        choices = json.load(fh)
+    assert set(choices) == {"supervised", FIXED_ARM}
+    assert choices[FIXED_ARM]["model"] == "fixed-m1"
+    assert choices[FIXED_ARM]["validation_successes"] == {"fixed-m1-k250h15": 0}
+    arm_log = os.path.join(out, "test", "logs", FIXED_ARM, f"seed_{TEST_SEEDS[0]:03d}.npz")
+    arrays, _ = read_logs([arm_log])[0]
+    assert len(arrays["action"]) > 0 and not arrays["action"].any()  # M1 in every decision
+    assert arrays["budgets"][0].tolist() == [250, 15] and not arrays["budget"].any()
+    with open(os.path.join(out, "leaderboard.md")) as fh:
+        assert "; tuned on 1 validation ep |" in fh.read()
     with open(os.path.join(out, "leaderboard.json")) as fh:
         assert json.load(fh)["rows"] == json.loads(json.dumps(doc["rows"], default=float))
     # the curves: each learner with its unit and its budgets, one validation course each

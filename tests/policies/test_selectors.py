@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from ado_gym.errors import ConfigError
 from ado_gym.orchestration.competence import CompetenceMap
 from ado_gym.orchestration.score import proactive_scores, reactive_scores, select
 from ado_gym.policies.base import make_selector, selector_names
@@ -41,6 +42,20 @@ def test_ado_selectors_reproduce_the_orchestrator_argmin():
 def test_fixed_selectors():
     for i, name in enumerate(("fixed-m1", "fixed-m2", "fixed-m3")):
         assert make_selector(name).select({}, {}) == i
+
+
+def test_a_fixed_arm_plays_its_model_and_budget_on_the_joint_env():
+    joint = {"active_model": np.zeros(3, np.float32), "active_budget": np.zeros(8, np.float32)}
+    action = make_selector("fixed-m3:budget=4").select(joint, {})
+    assert action.tolist() == [2, 4] and action.dtype == np.int64
+    assert make_selector("fixed-m3").select(joint, {}) == 2  # bare: the reference budget
+    with pytest.raises(ConfigError, match="needs a joint-action env .* this env has 0"):
+        make_selector("fixed-m3:budget=4").select({"active_model": np.zeros(3)}, {})
+    with pytest.raises(ConfigError, match="at least 9 budgets"):
+        make_selector("fixed-m3:budget=8").select(joint, {})
+    for bad in ("-1", "1.5", "x"):
+        with pytest.raises(ConfigError, match="budget is an index"):
+            make_selector(f"fixed-m3:budget={bad}")
 
 
 def test_bad_names_and_parameters_list_the_valid_ones():

@@ -10,6 +10,9 @@ Every selector meets the same three phases (``eval.leaderboard.run``):
   turn (``joint_timesteps`` env steps).
 - **tune** on validation-split courses: a selector with a grid of hyperparameters runs
   each candidate there; the board keeps the best (most successes, then least inference).
+  The supervised selector's threshold is tuned so, and the fixed arm's MPPI budget (the
+  best constant (model, budget) choice of the joint action, its model the one with most
+  successes in the recorded training episodes).
 - **test** on ``TEST_COURSES``, one episode per course per row, with the episode seed
   equal to the course seed.
 
@@ -25,6 +28,7 @@ import dataclasses
 
 from ado_gym.config import check_number
 from ado_gym.errors import ConfigError
+from ado_gym.planning.config import DEFAULT_BUDGETS
 from ado_gym.terrain.hazard_courses import TEST_SEEDS, TRAIN_SEEDS, VALIDATION_SEEDS
 
 #: The frozen test list: the first 40 course seeds of the test split. Results are
@@ -68,6 +72,8 @@ class Protocol:
             the training courses, with the joint (model, MPPI budget) action (>= 64).
         joint_curve_steps: online env steps at which the ``ppo-joint`` training keeps a
             checkpoint, the points of its learning curve (at most ``joint_timesteps``).
+        arm_budgets: indices into the joint action's budgets (``DEFAULT_BUDGETS``) that
+            the fixed arm's tuning tries on validation; None: every budget.
     """
 
     name: str
@@ -85,6 +91,7 @@ class Protocol:
     replay_curve_steps: tuple = (5_000, 20_000, 50_000)
     joint_timesteps: int = JOINT_TIMESTEPS
     joint_curve_steps: tuple = (2_048, 4_096, JOINT_TIMESTEPS)
+    arm_budgets: tuple | None = None
 
     def __post_init__(self) -> None:
         for split, seeds, valid in (
@@ -110,6 +117,18 @@ class Protocol:
                 raise ConfigError(
                     f"protocol {self.name!r}: {key} must be positive integers, got {sizes!r}"
                 )
+        if self.arm_budgets is not None and (
+            not self.arm_budgets
+            or any(
+                isinstance(b, bool) or not isinstance(b, int) or not 0 <= b < len(DEFAULT_BUDGETS)
+                for b in self.arm_budgets
+            )
+        ):
+            raise ConfigError(
+                f"protocol {self.name!r}: arm_budgets must be indices 0..."
+                f"{len(DEFAULT_BUDGETS) - 1} of the joint action's budgets, got "
+                f"{self.arm_budgets!r}"
+            )
         # at least one PPO minibatch (64 steps)
         check_number(
             f"protocol {self.name!r}: joint_timesteps",
@@ -151,6 +170,7 @@ PROTOCOLS = {
         replay_curve_steps=(500, 1_000),
         joint_timesteps=256,
         joint_curve_steps=(128, 256),
+        arm_budgets=(0, 4),
     ),
 }
 

@@ -10,7 +10,6 @@ takes no lock (it may read a board that is still running) and writes the table u
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 
 from ado_gym.errors import ConfigError
@@ -47,11 +46,15 @@ def report(
             row's episode yet.
     """
     from ado_gym.eval.leaderboard.run import (
+        FIXED_ARM,
         OFFLINE,
         REFERENCE,
+        arm_candidates,
         board_rows,
+        read_choices,
         recorded_rows,
         select_rows,
+        supervised_candidates,
         training_budgets,
     )
     from ado_gym.eval.leaderboard.table import write_board
@@ -71,16 +74,29 @@ def report(
         joint = _need(joint, out)
     else:
         joint = None
-    with open(_need(os.path.join(out, "tune", "choices.json"), out)) as fh:
-        supervised = json.load(fh)["supervised"]["chosen"]
-    tuning = _metas(
-        os.path.join(root, name)
-        for root, _, names in os.walk(os.path.join(out, "tune", "logs"))
-        for name in sorted(names)
-        if name.endswith(".npz")
-    )
+    _need(os.path.join(out, "tune", "choices.json"), out)
+    choices = read_choices(out)
+    supervised = choices["supervised"]["chosen"]
+    tune = os.path.join(out, "tune")
+    weights = _need(os.path.join(train, "supervised.npz"), out)
+    candidates = {"supervised": supervised_candidates(p, weights, prior)}
+    # likewise the fixed arm: reported once its tuning has chosen a budget
+    arm = None
+    if FIXED_ARM in (selectors or ()) or FIXED_ARM in choices:
+        if FIXED_ARM not in choices:
+            raise ConfigError(
+                f"--report: {out} has not tuned the {FIXED_ARM} row yet (no "
+                f"{FIXED_ARM!r} in tune/choices.json); run `ado-gym leaderboard` on it first"
+            )
+        arm = choices[FIXED_ARM]["chosen"]
+        candidates[FIXED_ARM] = arm_candidates(p, choices[FIXED_ARM]["model"], prior)
+    tunings = {
+        label: cost(_metas(j.path for j in phase_jobs(p, tune, "validation", p.validation, rs)))
+        for label, rs in candidates.items()
+    }
     env = {"competence_prior": prior, "eta": p.eta}
-    rows = select_rows(board_rows(p, prior, supervised, carried, offline, joint), selectors, env)
+    rows = board_rows(p, prior, supervised, carried, offline, joint, arm)
+    rows = select_rows(rows, selectors, env)
     jobs = phase_jobs(p, os.path.join(out, "test"), "test", p.test, rows)
     done = tuple(c for c in p.test if all(os.path.isfile(j.path) for j in jobs if j.seed == c))
     if not done:
@@ -94,7 +110,7 @@ def report(
     for job in jobs:
         if job.seed in done:
             metas[label_of[job.path]] += _metas([job.path])
-    budgets = training_budgets(rows, out, _metas(j.path for j in recorded), cost(tuning))
+    budgets = training_budgets(rows, out, _metas(j.path for j in recorded), tunings)
     return write_board(
         part, rows, metas, budgets, os.path.join(out, "partial"), REFERENCE, planned=len(p.test)
     )

@@ -13,7 +13,8 @@ a learned file that is there is kept):
 - ``train/ppo-joint/``: PPO on the joint (model, MPPI budget) action, trained online on
   the training courses (``eval.leaderboard.sb3_runs``), when that row runs;
 - ``tune/logs/...`` and ``tune/choices.json``: the candidates on the validation courses
-  and the chosen hyperparameters;
+  and the chosen hyperparameters (the supervised selector's threshold, the fixed arm's
+  budget);
 - ``learned/learned.npz`` and ``.json``: the supervised selector with its tuned threshold
   and card, the files the package ships as ``learned`` (``eval.leaderboard.ship``);
 - ``test/logs/<row>/seed_<course>.npz``: one episode per row and test course;
@@ -40,6 +41,7 @@ from ado_gym.eval.leaderboard.protocol import (
 from ado_gym.eval.leaderboard.sb3_runs import JOINT, JOINT_ENV, run_budget, train_joint
 from ado_gym.eval.leaderboard.ship import export_learned
 from ado_gym.io import atomic_write_text, holds_out_lock
+from ado_gym.planning.config import check_budgets
 from ado_gym.policies.base import make_selector
 
 #: The offline rows' labels (``train_offline``'s algorithms), for checks before training.
@@ -47,6 +49,9 @@ OFFLINE = {"ppo": "", "dqn": ""}
 #: The reference row: proactive ADO with the prior fitted on the protocol's training
 #: episodes (probabilities of improvement are against it).
 REFERENCE = "ado-proactive"
+#: The best fixed (model, MPPI budget) arm of the joint action, the constant choice that
+#: ``ppo-joint`` has to beat to have learned more than one arm (``tune_fixed_arm``).
+FIXED_ARM = "fixed-arm"
 
 
 # --- train -------------------------------------------------------------------------------
@@ -57,12 +62,13 @@ def recorded_rows() -> list[Row]:
     return [Row(s, s, {"competence_prior": None}) for s in RECORDED]
 
 
-def record_training(p: Protocol, out: str, **run) -> list[dict]:
-    """Fixed M1, M2 and M3 on every training course, without a prior; returns the metas."""
+def record_training(p: Protocol, out: str, **run) -> dict[str, list[dict]]:
+    """Fixed M1, M2 and M3 on every training course, without a prior; returns
+    {selector: metas}."""
     rows = recorded_rows()
     folder = os.path.join(out, "train")
     jobs = phase_jobs(p, folder, "train", p.train, rows)
-    return [m for ms in run_phase(jobs, row_labels(jobs, rows), **run).values() for m in ms]
+    return run_phase(jobs, row_labels(jobs, rows), **run)
 
 
 def fit_board_prior(out: str) -> str:
@@ -138,34 +144,84 @@ def best(candidates: dict[str, list[dict]]) -> str:
     return min(candidates, key=key)
 
 
+def successes(by_label: dict[str, list[dict]]) -> dict[str, int]:
+    """{label: successes} of each candidate's episodes."""
+    return {label: sum(bool(m["metrics"]["success"]) for m in ms) for label, ms in by_label.items()}
+
+
+def read_choices(out: str) -> dict:
+    """``tune/choices.json`` of the board at ``out`` ({} before any tuning)."""
+    path = os.path.join(out, "tune", "choices.json")
+    if not os.path.isfile(path):
+        return {}
+    with open(path) as fh:
+        return json.load(fh)
+
+
+def write_choice(out: str, key: str, choice: dict) -> None:
+    """Set ``key`` of ``tune/choices.json``, keeping the other tuned rows' choices."""
+    choices = {**read_choices(out), key: choice}
+    atomic_write_text(os.path.join(out, "tune", "choices.json"), json.dumps(choices, indent=1))
+
+
+def supervised_candidates(p: Protocol, path: str, prior: str) -> list[Row]:
+    """The supervised selector at each of ``p.thresholds``, the board's prior in view."""
+    env = {"competence_prior": prior, "eta": p.eta}
+    return [
+        Row(f"supervised-t{t:g}", f"supervised:path={path},threshold={t:g}", env)
+        for t in p.thresholds
+    ]
+
+
 def tune_supervised(
     p: Protocol, out: str, path: str, prior: str, **run
 ) -> tuple[str, float, dict, dict]:
     """The supervised selector's threshold chosen on the validation courses; returns the
     chosen spec, its threshold, the candidates' tuning cost and the choice as written to
     ``tune/choices.json``."""
-    env = {"competence_prior": prior, "eta": p.eta}
-    rows = [
-        Row(f"supervised-t{t:g}", f"supervised:path={path},threshold={t:g}", env)
-        for t in p.thresholds
-    ]
+    rows = supervised_candidates(p, path, prior)
     jobs = phase_jobs(p, os.path.join(out, "tune"), "validation", p.validation, rows)
     by_label = run_phase(jobs, row_labels(jobs, rows), **run)
     chosen = best(by_label)
     threshold = p.thresholds[[r.label for r in rows].index(chosen)]
     spec = rows[p.thresholds.index(threshold)].spec
-    choices = {
-        "supervised": {
-            "chosen": spec,
-            "threshold": threshold,
-            "validation_successes": {
-                label: sum(bool(m["metrics"]["success"]) for m in ms)
-                for label, ms in by_label.items()
-            },
-        }
+    choice = {"chosen": spec, "threshold": threshold, "validation_successes": successes(by_label)}
+    write_choice(out, "supervised", choice)
+    return spec, threshold, cost([m for ms in by_label.values() for m in ms]), choice
+
+
+def arm_candidates(p: Protocol, model: str, prior: str) -> list[Row]:
+    """Fixed selector ``model`` (``fixed-mN``) at each of ``p.arm_budgets`` of the joint
+    action, labelled by its budget (``fixed-m3-k250h30``)."""
+    budgets = check_budgets(JOINT_ENV["budgets"])
+    env = {"competence_prior": prior, "eta": p.eta, **JOINT_ENV}
+    indices = range(len(budgets)) if p.arm_budgets is None else p.arm_budgets
+    return [
+        Row(f"{model}-k{budgets[b][0]}h{budgets[b][1]}", f"{model}:budget={b}", env)
+        for b in indices
+    ]
+
+
+def tune_fixed_arm(
+    p: Protocol, out: str, recorded: dict[str, list[dict]], prior: str, **run
+) -> tuple[str, dict, dict]:
+    """The best fixed (model, MPPI budget) arm: the model with most successes in the
+    recorded training episodes (then least inference, ``best``), its budget chosen on
+    the validation courses among ``p.arm_budgets`` by the same rule. Returns the chosen
+    spec, the candidates' tuning cost and the choice as written to ``tune/choices.json``."""
+    model = best(recorded)
+    rows = arm_candidates(p, model, prior)
+    jobs = phase_jobs(p, os.path.join(out, "tune"), "validation", p.validation, rows)
+    by_label = run_phase(jobs, row_labels(jobs, rows), **run)
+    spec = next(r.spec for r in rows if r.label == best(by_label))
+    choice = {
+        "chosen": spec,
+        "model": model,
+        "training_successes": successes(recorded),
+        "validation_successes": successes(by_label),
     }
-    atomic_write_text(os.path.join(out, "tune", "choices.json"), json.dumps(choices, indent=1))
-    return spec, threshold, cost([m for ms in by_label.values() for m in ms]), choices["supervised"]
+    write_choice(out, FIXED_ARM, choice)
+    return spec, cost([m for ms in by_label.values() for m in ms]), choice
 
 
 # --- the board ---------------------------------------------------------------------------
@@ -178,6 +234,7 @@ def board_rows(
     carried: dict,
     offline: dict | None = None,
     joint: str | None = None,
+    arm: str | None = None,
 ) -> list[Row]:
     """Every row of the board. All rows but zero-shot ADO see the board's prior in their
     observation (the competence ADO computes), so they differ in the selector only.
@@ -185,6 +242,7 @@ def board_rows(
     Args:
         carried: {bandit: state path}. offline: {algo: model path} of the replay rows.
         joint: the ``ppo-joint`` policy (``eval.leaderboard.sb3_runs``); None: no row.
+        arm: the fixed arm's spec (``tune_fixed_arm``); None: no row.
     """
     zero = {"competence_prior": None}
     rows = [Row(s, s) for s in ("fixed-m1", "fixed-m2", "fixed-m3", "random", "oracle")]
@@ -205,6 +263,8 @@ def board_rows(
     ]
     if joint is not None:
         rows.append(Row(JOINT, f"ppo:{joint}", dict(JOINT_ENV), training="online"))
+    if arm is not None:
+        rows.append(Row(FIXED_ARM, arm, dict(JOINT_ENV), training="recorded"))
     env = {"competence_prior": prior, "eta": p.eta}
     return [Row(r.label, r.spec, {**env, **r.env_kwargs}, r.training) for r in rows]
 
@@ -212,11 +272,12 @@ def board_rows(
 def planned_episodes(p: Protocol) -> dict[str, int]:
     """The episodes a full board of ``p`` drives, by phase (the ``ppo-joint`` row's
     online training is counted in env steps, ``p.joint_timesteps``, not here)."""
-    rows = board_rows(p, "", "", dict.fromkeys(p.carried, ""), OFFLINE, "")
+    rows = board_rows(p, "", "", dict.fromkeys(p.carried, ""), OFFLINE, "", "")
+    arms = len(arm_candidates(p, "fixed-m1", ""))
     counts = {
         "recorded": len(RECORDED) * len(p.train),
         "carried": len(p.carried) * len(p.train),
-        "tuning": len(p.thresholds) * len(p.validation),
+        "tuning": (len(p.thresholds) + arms) * len(p.validation),
         "test": len(rows) * len(p.test),
     }
     return {"rows": len(rows), **counts, "total": sum(counts.values())}
@@ -269,7 +330,7 @@ def leaderboard(
     if selectors is not None and not list(selectors):
         raise ConfigError("--selectors needs at least one selector (or leave it out)")
     # a bad spec fails here, before the training phase's episodes
-    labels = {r.label for r in board_rows(p, "", "", dict.fromkeys(p.carried, ""), OFFLINE, "")}
+    labels = {r.label for r in board_rows(p, "", "", dict.fromkeys(p.carried, ""), OFFLINE, "", "")}
     for s in selectors or ():
         if s not in labels:
             make_selector(s)
@@ -288,15 +349,21 @@ def leaderboard(
     # on a board that ran before drives that row alone)
     joint = train_joint(p, out, prior) if not selectors or JOINT in selectors else None
     supervised, threshold, tuning, choice = tune_supervised(p, out, supervised_path, prior, **run)
+    tunings = {"supervised": tuning}
+    arm = None
+    if not selectors or FIXED_ARM in selectors:
+        arm, tunings[FIXED_ARM], _ = tune_fixed_arm(p, out, recorded, prior, **run)
     export_learned(p, out, supervised_path, threshold, choice)
     if curves:
         from ado_gym.eval.leaderboard.curves import learning_curves
 
         learning_curves(p, out, threshold, prior, **run)
-    rows = select_rows(board_rows(p, prior, supervised, carried, offline, joint), selectors, env)
+    rows = board_rows(p, prior, supervised, carried, offline, joint, arm)
+    rows = select_rows(rows, selectors, env)
     jobs = phase_jobs(p, os.path.join(out, "test"), "test", p.test, rows)
     metas = run_phase(jobs, row_labels(jobs, rows), **run)
-    budgets = training_budgets(rows, out, recorded, tuning)
+    recorded_metas = [m for ms in recorded.values() for m in ms]
+    budgets = training_budgets(rows, out, recorded_metas, tunings)
     return write_board(p, rows, metas, budgets, out, REFERENCE)
 
 
@@ -306,8 +373,15 @@ def replay_steps(out: str, algo: str) -> int:
         return int(json.load(fh)["timesteps"])
 
 
-def training_budgets(rows, out: str, recorded: list[dict], tuning: dict) -> dict[str, dict]:
-    """Per row: what its training cost (episodes, env steps, CPU seconds), by source."""
+def training_budgets(
+    rows, out: str, recorded: list[dict], tunings: dict[str, dict]
+) -> dict[str, dict]:
+    """Per row: what its training cost (episodes, env steps, CPU seconds), by source.
+
+    Args:
+        recorded: the recorded training episodes' metas. tunings: {row label: cost of its
+            candidates' validation episodes} for the tuned rows.
+    """
     shared = cost(recorded)
     budgets = {}
     for r in rows:
@@ -315,8 +389,8 @@ def training_budgets(rows, out: str, recorded: list[dict], tuning: dict) -> dict
             b = dict(shared)
             if r.training == "replay":
                 b["replay_steps"] = replay_steps(out, r.label)
-            if r.label == "supervised":
-                b["tuning"] = tuning
+            if r.label in tunings:
+                b["tuning"] = tunings[r.label]
         elif r.label == JOINT:
             run = run_budget(os.path.join(out, "train", JOINT))
             b = {k: run[k] for k in ("episodes", "env_steps", "cpu_s")}

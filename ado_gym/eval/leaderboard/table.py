@@ -111,6 +111,8 @@ def _budget(b: dict) -> str:
     text = f"{b['episodes']} ep, {b['env_steps']} steps, {b['cpu_s'] / 3600:.2f} CPU-h"
     if b.get("replay_steps"):
         text += f", {b['replay_steps']} replay steps"
+    if b.get("tuning", {}).get("episodes"):
+        text += f"; tuned on {b['tuning']['episodes']} validation ep"
     return text
 
 
