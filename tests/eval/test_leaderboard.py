@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import hashlib
 import json
@@ -186,9 +187,66 @@ def test_the_fixed_arms_candidates_are_the_models_budgets_on_the_joint_env():
     assert all(r.env_kwargs["competence_prior"] == "/p/prior.npz" for r in rows)
     smoke = arm_candidates(PROTOCOLS["smoke"], "fixed-m1", "")
     assert [r.spec for r in smoke] == ["fixed-m1:budget=0", "fixed-m1:budget=4"]
-    for bad in ((), (8,), (-1,), (True,), (1.0,)):
-        with pytest.raises(ConfigError, match="arm_budgets must be indices 0...7"):
+    for bad in ((), (8,), (-1,), (True,), (1.0,), (4, 4)):
+        with pytest.raises(ConfigError, match="arm_budgets must be distinct indices 0...7"):
             dataclasses.replace(p, arm_budgets=bad)
+
+
+def test_a_users_row_on_a_fresh_board_trains_only_what_the_reference_needs(tmp_path, monkeypatch):
+    """``--selectors my-row`` runs the recorded episodes (the reference row's prior) and
+    no other row's training or tuning; the full board trains every row."""
+    import ado_gym.eval.leaderboard.run as run
+
+    calls = []
+    fake = {s: [_meta(s == "fixed-m3", 20.0)] for s in ("fixed-m1", "fixed-m2", "fixed-m3")}
+    monkeypatch.setattr(run, "record_training", lambda p, out, **kw: fake)
+    monkeypatch.setattr(run, "fit_board_prior", lambda out: "/p/prior.npz")
+    monkeypatch.setattr(run, "fit_board_supervised", lambda out: "/p/s.npz")
+
+    def carried(p, out, prior, *args):
+        calls.append(("carried", p.carried))
+        return {b: f"/p/{b}.npz" for b in p.carried}
+
+    def offline(p, out, algos):
+        calls.append(("offline", tuple(algos)))
+        return {a: f"/p/{a}.zip" for a in algos}
+
+    monkeypatch.setattr(run, "train_carried", carried)
+    monkeypatch.setattr(run, "train_offline", offline)
+    monkeypatch.setattr(run, "train_joint", lambda *a: calls.append(("joint",)) or "/p/j.zip")
+    monkeypatch.setattr(
+        run,
+        "tune_supervised",
+        lambda *a, **kw: calls.append(("supervised",)) or ("supervised:path=/p/s.npz", 0.4, {}, {}),
+    )
+    monkeypatch.setattr(
+        run,
+        "tune_fixed_arm",
+        lambda *a, **kw: calls.append(("arm",)) or ("fixed-m3:budget=4", {}, {}),
+    )
+    monkeypatch.setattr(run, "export_learned", lambda *a: None)
+    monkeypatch.setattr(run, "run_phase", lambda jobs, label_of, **kw: {})
+    monkeypatch.setattr(run, "training_budgets", lambda *a: {})
+    ran = {}
+    table = "ado_gym.eval.leaderboard.table.write_board"
+    monkeypatch.setattr(table, lambda p, rows, *a: ran.setdefault("rows", [r.label for r in rows]))
+    leaderboard("standard", selectors=["egreedy:epsilon=0.2"], out=str(tmp_path), progress=False)
+    assert calls == [("carried", ()), ("offline", ())]
+    assert ran["rows"] == [REFERENCE, "egreedy:epsilon=0.2"]
+    calls.clear(), ran.clear()
+    leaderboard(
+        "standard", selectors=["ucb1-carried", FIXED_ARM], out=str(tmp_path), progress=False
+    )
+    assert calls == [("carried", ("ucb1",)), ("offline", ()), ("arm",)]
+    assert ran["rows"] == [REFERENCE, "ucb1-carried", FIXED_ARM]
+    calls.clear(), ran.clear()
+    leaderboard("standard", out=str(tmp_path), progress=False)
+    p = PROTOCOLS["standard"]
+    assert calls == [("carried", p.carried), ("offline", ("ppo", "dqn")), ("joint",),
+                     ("supervised",), ("arm",)]  # fmt: skip
+    assert len(ran["rows"]) == planned_episodes(p)["rows"]
+    with pytest.raises(ConfigError, match="cannot play a budget; .* --selectors fixed-arm"):
+        leaderboard("standard", selectors=["fixed-m3:budget=4"], out=str(tmp_path))
 
 
 def test_the_docs_state_the_standard_boards_episode_counts():
@@ -303,7 +361,10 @@ def test_tiny_board_end_to_end(tmp_path):
     assert len(arrays["action"]) > 0 and not arrays["action"].any()  # M1 in every decision
     assert arrays["budgets"][0].tolist() == [250, 15] and not arrays["budget"].any()
     with open(os.path.join(out, "leaderboard.md")) as fh:
-        assert "; tuned on 1 validation ep |" in fh.read()
+        assert "; tuned: 1 validation ep, 0.00 CPU-h |" in fh.read()
+    with open(os.path.join(out, "leaderboard.csv")) as fh:
+        arm_csv = next(r for r in csv.DictReader(fh) if r["label"] == FIXED_ARM)
+    assert arm_csv["tune_episodes"] == "1" and float(arm_csv["tune_cpu_s"]) > 0
     with open(os.path.join(out, "leaderboard.json")) as fh:
         assert json.load(fh)["rows"] == json.loads(json.dumps(doc["rows"], default=float))
     # the curves: each learner with its unit and its budgets, one validation course each
@@ -346,6 +407,18 @@ def test_tiny_board_end_to_end(tmp_path):
     with pytest.raises(ConfigError, match="ppo-joint"):
         report(tiny, picks, out)
     shutil.move(str(tmp_path / "joint"), os.path.join(out, "train", "ppo-joint"))
+    # a row that has not driven any test course yet (one just added to a running board)
+    # is left out of the partial table, which names it; a row not asked for needs no files
+    arm_logs = os.path.join(out, "test", "logs", FIXED_ARM)
+    shutil.move(arm_logs, str(tmp_path / "arm"))
+    shutil.move(os.path.join(out, "train", "ppo"), str(tmp_path / "ppo"))
+    behind = report(tiny, [s for s in picks if s != "ppo"], out)
+    assert FIXED_ARM not in {e["label"] for e in behind["rows"]}
+    assert behind["rows_not_run_yet"] == [FIXED_ARM]
+    with open(os.path.join(out, "partial", "leaderboard.md")) as fh:
+        assert fh.read().startswith("PARTIAL (1 of 1 test courses; not run yet: fixed-arm)")
+    shutil.move(str(tmp_path / "arm"), arm_logs)
+    shutil.move(str(tmp_path / "ppo"), os.path.join(out, "train", "ppo"))
     # a board with final carried states only: the curve re-trains the prefix to the same
     # state, bit for bit (a protocol of two training courses makes state 1 a prefix)
     two = dataclasses.replace(tiny, train=TRAIN_SEEDS[:2])
@@ -359,7 +432,8 @@ def test_tiny_board_end_to_end(tmp_path):
     stamp = os.stat(again_1).st_mtime_ns
     carried_prefix(two, out, prior, (1,), workers=1, backend="local", address=None)
     assert os.stat(again_1).st_mtime_ns == stamp  # resumed: nothing re-trained
-    os.remove(os.path.join(out, "test", "logs", "ppo", f"seed_{TEST_SEEDS[0]:03d}.npz"))
+    # the reference row is never left out: without its episode no course is finished
+    os.remove(os.path.join(out, "test", "logs", REFERENCE, f"seed_{TEST_SEEDS[0]:03d}.npz"))
     with pytest.raises(ConfigError, match="no test course .* has every row's episode"):
         report(tiny, picks, out)
     with pytest.raises(ConfigError, match="has not finished its training phase"):

@@ -10,8 +10,8 @@ Every selector meets the same three phases (``eval.leaderboard.run``):
   turn (``joint_timesteps`` env steps).
 - **tune** on validation-split courses: a selector with a grid of hyperparameters runs
   each candidate there; the board keeps the best (most successes, then least inference).
-  The supervised selector's threshold is tuned so, and the fixed arm's MPPI budget (the
-  best constant (model, budget) choice of the joint action, its model the one with most
+  The supervised selector's threshold is tuned so, and the fixed arm's MPPI budget (one
+  (model, budget) arm of the joint action in every decision, its model the one with most
   successes in the recorded training episodes).
 - **test** on ``TEST_COURSES``, one episode per course per row, with the episode seed
   equal to the course seed.
@@ -119,13 +119,14 @@ class Protocol:
                 )
         if self.arm_budgets is not None and (
             not self.arm_budgets
+            or len(set(self.arm_budgets)) != len(self.arm_budgets)
             or any(
                 isinstance(b, bool) or not isinstance(b, int) or not 0 <= b < len(DEFAULT_BUDGETS)
                 for b in self.arm_budgets
             )
         ):
             raise ConfigError(
-                f"protocol {self.name!r}: arm_budgets must be indices 0..."
+                f"protocol {self.name!r}: arm_budgets must be distinct indices 0..."
                 f"{len(DEFAULT_BUDGETS) - 1} of the joint action's budgets, got "
                 f"{self.arm_budgets!r}"
             )
@@ -190,7 +191,8 @@ class Row:
         env_kwargs: settings on top of the protocol's for this row (ADO zero-shot runs
             with ``competence_prior=None``; every other row sees the board's prior).
         training: what the row learned from: ``none``, ``recorded`` (the shared recorded
-            training episodes), ``replay`` (the log-replay env of those episodes) or
+            training episodes; ``supervised`` and ``fixed-arm`` are also tuned on the
+            validation courses), ``replay`` (the log-replay env of those episodes) or
             ``online`` (its own training episodes: a carried bandit's, or ``ppo-joint``'s
             env steps).
     """

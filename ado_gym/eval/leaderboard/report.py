@@ -35,15 +35,16 @@ def _metas(paths) -> list[dict]:
 def report(
     protocol: str | Protocol = "standard", selectors=None, out: str = "runs/leaderboard"
 ) -> dict:
-    """Write ``OUT/partial/leaderboard.*`` from the test courses every row has driven;
-    returns the table's JSON doc.
+    """Write ``OUT/partial/leaderboard.*`` from the test courses every row has driven (a
+    row without any test episode yet is left out and named in the title); returns the
+    table's JSON doc.
 
     Args:
         selectors: the rows the board runs (``leaderboard``'s argument of the same name).
 
     Raises:
-        ConfigError: the training phase has not finished, or no test course has every
-            row's episode yet.
+        ConfigError: the training or tuning phase of a row has not finished, or no test
+            course has every row's episode yet.
     """
     from ado_gym.eval.leaderboard.run import (
         FIXED_ARM,
@@ -60,29 +61,43 @@ def report(
     from ado_gym.eval.leaderboard.table import write_board
 
     p = protocol if isinstance(protocol, Protocol) else get_protocol(protocol)
+
+    def wanted(label: str) -> bool:
+        return not selectors or label in selectors
+
     train = os.path.join(out, "train")
     recorded = phase_jobs(p, train, "train", p.train, recorded_rows())
     for job in recorded:
         _need(job.path, out)
     prior = _need(os.path.join(train, "prior.npz"), out)
-    carried = {b: _need(os.path.join(train, "carried", f"{b}.npz"), out) for b in p.carried}
-    offline = {a: _need(os.path.join(train, a, "model.zip"), out) for a in OFFLINE}
+    carried = {
+        b: _need(os.path.join(train, "carried", f"{b}.npz"), out)
+        for b in p.carried
+        if wanted(f"{b}-carried")
+    }
+    offline = {a: _need(os.path.join(train, a, "model.zip"), out) for a in OFFLINE if wanted(a)}
     # a board whose training predates the ppo-joint row is reported without it, unless
     # the row is asked for
     joint = os.path.join(train, JOINT, "model.zip")
-    if JOINT in (selectors or ()) or os.path.isfile(joint):
+    if JOINT in (selectors or ()) or (wanted(JOINT) and os.path.isfile(joint)):
         joint = _need(joint, out)
     else:
         joint = None
-    _need(os.path.join(out, "tune", "choices.json"), out)
     choices = read_choices(out)
-    supervised = choices["supervised"]["chosen"]
     tune = os.path.join(out, "tune")
-    weights = _need(os.path.join(train, "supervised.npz"), out)
-    candidates = {"supervised": supervised_candidates(p, weights, prior)}
+    supervised, candidates = "", {}
+    if wanted("supervised"):
+        if "supervised" not in choices:
+            raise ConfigError(
+                f"--report: {out} has not finished its tuning phase (tune/choices.json has "
+                "no supervised threshold); run `ado-gym leaderboard` without --report on it"
+            )
+        supervised = choices["supervised"]["chosen"]
+        weights = _need(os.path.join(train, "supervised.npz"), out)
+        candidates["supervised"] = supervised_candidates(p, weights, prior)
     # likewise the fixed arm: reported once its tuning has chosen a budget
     arm = None
-    if FIXED_ARM in (selectors or ()) or FIXED_ARM in choices:
+    if FIXED_ARM in (selectors or ()) or (wanted(FIXED_ARM) and FIXED_ARM in choices):
         if FIXED_ARM not in choices:
             raise ConfigError(
                 f"--report: {out} has not tuned the {FIXED_ARM} row yet (no "
@@ -97,7 +112,17 @@ def report(
     env = {"competence_prior": prior, "eta": p.eta}
     rows = board_rows(p, prior, supervised, carried, offline, joint, arm)
     rows = select_rows(rows, selectors, env)
-    jobs = phase_jobs(p, os.path.join(out, "test"), "test", p.test, rows)
+    test = os.path.join(out, "test")
+    # a row added to a running board has no test episode until the run reaches it: the
+    # table leaves it out (its title names it) rather than waiting for it on every course
+    absent = [
+        r.label
+        for r in rows
+        if r.label != REFERENCE
+        and not any(os.path.isfile(j.path) for j in phase_jobs(p, test, "test", p.test, [r]))
+    ]
+    rows = [r for r in rows if r.label not in absent]
+    jobs = phase_jobs(p, test, "test", p.test, rows)
     done = tuple(c for c in p.test if all(os.path.isfile(j.path) for j in jobs if j.seed == c))
     if not done:
         raise ConfigError(
@@ -111,6 +136,5 @@ def report(
         if job.seed in done:
             metas[label_of[job.path]] += _metas([job.path])
     budgets = training_budgets(rows, out, _metas(j.path for j in recorded), tunings)
-    return write_board(
-        part, rows, metas, budgets, os.path.join(out, "partial"), REFERENCE, planned=len(p.test)
-    )
+    folder = os.path.join(out, "partial")
+    return write_board(part, rows, metas, budgets, folder, REFERENCE, len(p.test), absent)

@@ -23,6 +23,7 @@ a learned file that is there is kept):
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 
@@ -49,8 +50,8 @@ OFFLINE = {"ppo": "", "dqn": ""}
 #: The reference row: proactive ADO with the prior fitted on the protocol's training
 #: episodes (probabilities of improvement are against it).
 REFERENCE = "ado-proactive"
-#: The best fixed (model, MPPI budget) arm of the joint action, the constant choice that
-#: ``ppo-joint`` has to beat to have learned more than one arm (``tune_fixed_arm``).
+#: One (model, MPPI budget) arm of the joint action in every decision, tuned: the constant
+#: choice ``ppo-joint`` has to beat to have learned more than one arm (``tune_fixed_arm``).
 FIXED_ARM = "fixed-arm"
 
 
@@ -98,19 +99,19 @@ def fit_board_supervised(out: str) -> str:
     return os.path.abspath(path)
 
 
-def train_offline(p: Protocol, out: str) -> dict[str, str]:
-    """PPO and DQN (stable-baselines3) trained on the log-replay env of the recorded
-    training episodes (a Minari dataset made from them, ``eval.dataset``); returns
-    {algo: model path}. A model on disk is kept."""
+def train_offline(p: Protocol, out: str, algos=tuple(OFFLINE)) -> dict[str, str]:
+    """``algos`` (PPO and DQN, stable-baselines3) trained on the log-replay env of the
+    recorded training episodes (a Minari dataset made from them, ``eval.dataset``);
+    returns {algo: model path}. A model on disk is kept."""
     from ado_gym.eval.dataset import write_dataset
     from ado_gym.training.train_selector import TrainConfig, train_selector
 
     root = os.path.join(out, "train", "dataset")
     dataset = os.path.join(root, DATASET_ID)
-    if not os.path.exists(dataset):
+    if algos and not os.path.exists(dataset):
         write_dataset([os.path.join(out, "train", "logs")], root, DATASET_ID)
     paths = {}
-    for algo in OFFLINE:
+    for algo in algos:
         folder = os.path.join(out, "train", algo)
         paths[algo] = os.path.abspath(os.path.join(folder, "model.zip"))
         if not os.path.exists(paths[algo]):
@@ -193,7 +194,7 @@ def tune_supervised(
 def arm_candidates(p: Protocol, model: str, prior: str) -> list[Row]:
     """Fixed selector ``model`` (``fixed-mN``) at each of ``p.arm_budgets`` of the joint
     action, labelled by its budget (``fixed-m3-k250h30``)."""
-    budgets = check_budgets(JOINT_ENV["budgets"])
+    budgets = check_budgets(JOINT_ENV["budgets"])  # DEFAULT_BUDGETS, what arm_budgets index
     env = {"competence_prior": prior, "eta": p.eta, **JOINT_ENV}
     indices = range(len(budgets)) if p.arm_budgets is None else p.arm_budgets
     return [
@@ -205,7 +206,7 @@ def arm_candidates(p: Protocol, model: str, prior: str) -> list[Row]:
 def tune_fixed_arm(
     p: Protocol, out: str, recorded: dict[str, list[dict]], prior: str, **run
 ) -> tuple[str, dict, dict]:
-    """The best fixed (model, MPPI budget) arm: the model with most successes in the
+    """The fixed (model, MPPI budget) arm: the model with most successes in the
     recorded training episodes (then least inference, ``best``), its budget chosen on
     the validation courses among ``p.arm_budgets`` by the same rule. Returns the chosen
     spec, the candidates' tuning cost and the choice as written to ``tune/choices.json``."""
@@ -332,8 +333,18 @@ def leaderboard(
     # a bad spec fails here, before the training phase's episodes
     labels = {r.label for r in board_rows(p, "", "", dict.fromkeys(p.carried, ""), OFFLINE, "", "")}
     for s in selectors or ():
-        if s not in labels:
-            make_selector(s)
+        if s not in labels and getattr(make_selector(s), "budget", None) is not None:
+            raise ConfigError(
+                f"--selectors {s}: a row of your own runs with the model-only action, so "
+                f"it cannot play a budget; the board's tuned arm is --selectors {FIXED_ARM}"
+            )
+
+    def needed(label: str) -> bool:
+        """Whether a row's training runs: every row's for a full board or the curves,
+        else the named rows' only (the recorded episodes and the prior always: the
+        reference row drives with that prior)."""
+        return curves or not selectors or label in selectors
+
     if curves:
         from ado_gym.eval.leaderboard.curves import check_curves
 
@@ -342,18 +353,22 @@ def leaderboard(
     recorded = record_training(p, out, **run)
     prior = fit_board_prior(out)
     env = {"competence_prior": prior, "eta": p.eta}
-    supervised_path = fit_board_supervised(out)
-    carried = train_carried(p, out, prior, workers, backend, address)
-    offline = train_offline(p, out)
-    # the one row that trains for an hour online: only when it is to run (a user's row
-    # on a board that ran before drives that row alone)
-    joint = train_joint(p, out, prior) if not selectors or JOINT in selectors else None
-    supervised, threshold, tuning, choice = tune_supervised(p, out, supervised_path, prior, **run)
-    tunings = {"supervised": tuning}
+    bandits = tuple(b for b in p.carried if needed(f"{b}-carried"))
+    carried = train_carried(
+        dataclasses.replace(p, carried=bandits), out, prior, workers, backend, address
+    )
+    offline = train_offline(p, out, [a for a in OFFLINE if needed(a)])
+    joint = train_joint(p, out, prior) if needed(JOINT) else None
+    supervised, threshold, tunings = "", None, {}
+    if needed("supervised"):
+        supervised_path = fit_board_supervised(out)
+        supervised, threshold, tunings["supervised"], choice = tune_supervised(
+            p, out, supervised_path, prior, **run
+        )
+        export_learned(p, out, supervised_path, threshold, choice)
     arm = None
-    if not selectors or FIXED_ARM in selectors:
+    if needed(FIXED_ARM):
         arm, tunings[FIXED_ARM], _ = tune_fixed_arm(p, out, recorded, prior, **run)
-    export_learned(p, out, supervised_path, threshold, choice)
     if curves:
         from ado_gym.eval.leaderboard.curves import learning_curves
 

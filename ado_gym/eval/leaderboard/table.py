@@ -111,8 +111,9 @@ def _budget(b: dict) -> str:
     text = f"{b['episodes']} ep, {b['env_steps']} steps, {b['cpu_s'] / 3600:.2f} CPU-h"
     if b.get("replay_steps"):
         text += f", {b['replay_steps']} replay steps"
-    if b.get("tuning", {}).get("episodes"):
-        text += f"; tuned on {b['tuning']['episodes']} validation ep"
+    tuning = b.get("tuning", {})
+    if tuning.get("episodes"):
+        text += f"; tuned: {tuning['episodes']} validation ep, {tuning['cpu_s'] / 3600:.2f} CPU-h"
     return text
 
 
@@ -154,23 +155,29 @@ CSV_KEYS = (
 def to_csv(doc: dict) -> str:
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow([*CSV_KEYS, "train_episodes", "train_env_steps", "train_cpu_s", "return_poi"])
+    w.writerow(
+        [*CSV_KEYS, "train_episodes", "train_env_steps", "train_cpu_s"]
+        + ["tune_episodes", "tune_cpu_s", "return_poi"]
+    )
     for e in doc["rows"]:
         b, poi = e["budget"], e["return_poi"] or {}
+        tune = b.get("tuning", {})
         w.writerow(
             [e[k] for k in CSV_KEYS]
-            + [b.get("episodes", 0), b.get("env_steps", 0), b.get("cpu_s", 0.0), poi.get("p")]
+            + [b.get("episodes", 0), b.get("env_steps", 0), b.get("cpu_s", 0.0)]
+            + [tune.get("episodes", 0), tune.get("cpu_s", 0.0), poi.get("p")]
         )
     return buf.getvalue()
 
 
 def write_board(
-    protocol, rows, metas: dict, budgets: dict, out: str, reference: str, planned=None
+    protocol, rows, metas: dict, budgets: dict, out: str, reference: str, planned=None, absent=()
 ) -> dict:
     """``board_doc`` written to OUT as markdown, CSV, JSON and the figure; returns it.
 
     ``planned``: the protocol's number of test courses when ``protocol.test`` holds only
     those finished so far (``eval.leaderboard.report``); the title says it is partial.
+    ``absent``: rows of the board with no test episode yet, named in a partial title.
     """
     doc = board_doc(protocol, rows, metas, budgets, reference)
     os.makedirs(out, exist_ok=True)
@@ -183,7 +190,9 @@ def write_board(
     )
     if planned is not None:
         doc["planned_test_courses"] = int(planned)
-        title = f"PARTIAL ({n} of {planned} test courses). {title}"
+        doc["rows_not_run_yet"] = list(absent)
+        behind = f"; not run yet: {', '.join(absent)}" if absent else ""
+        title = f"PARTIAL ({n} of {planned} test courses{behind}). {title}"
     atomic_write_text(os.path.join(out, "leaderboard.md"), f"{title}\n\n{format_board(doc)}\n")
     atomic_write_text(os.path.join(out, "leaderboard.csv"), to_csv(doc))
     atomic_write_text(
