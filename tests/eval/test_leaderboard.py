@@ -24,12 +24,14 @@ from ado_gym.eval.leaderboard.run import (
     FIXED_ARM,
     OFFLINE,
     REFERENCE,
+    SHIPPED,
     arm_candidates,
     best,
     board_rows,
     planned_episodes,
     recorded_rows,
     select_rows,
+    training_budgets,
 )
 from ado_gym.eval.leaderboard.table import wilson
 from ado_gym.terrain.hazard_courses import TEST_SEEDS, TRAIN_SEEDS, VALIDATION_SEEDS
@@ -112,7 +114,7 @@ def test_best_prefers_successes_then_cheaper_inference():
     assert best(candidates) == "b"
 
 
-def test_board_rows_share_the_prior_except_zero_shot():
+def test_board_rows_share_the_prior_except_zero_shot_and_shipped_ado():
     p = PROTOCOLS["standard"]
     carried = {b: f"/p/{b}.npz" for b in p.carried}
     rows = board_rows(p, "/p/prior.npz", "supervised:path=/p/s.npz", carried)
@@ -120,7 +122,13 @@ def test_board_rows_share_the_prior_except_zero_shot():
     assert len(labels) == len(set(labels)) >= 14
     for r in rows:
         want = None if r.label.endswith("zero-shot") else "/p/prior.npz"
+        if r.label == SHIPPED:
+            want = "hazards-train"  # the package's default ADO, as gym.make gives it
         assert r.env_kwargs["competence_prior"] == want, r.label
+        assert r.env_kwargs["eta"] == p.eta == 0.002
+    shipped = next(r for r in rows if r.label == SHIPPED)
+    assert shipped.spec == "ado-proactive" and shipped.training == "shipped"
+    assert training_budgets([shipped], "/p", [], {})[SHIPPED]["episodes"] == 24
     ref = next(r for r in rows if r.label == REFERENCE)
     assert ref.spec == "ado-proactive" and ref.training == "recorded"
     assert next(r for r in rows if r.label == "ucb1-carried").training == "online"
@@ -147,8 +155,8 @@ def test_the_standard_boards_existing_rows_make_the_same_jobs():
     supervised = f"supervised:path={out}/train/supervised.npz,threshold=0.4"
     joint = f"{out}/train/ppo-joint/model.zip"
     rows = board_rows(p, prior, supervised, carried, offline, joint, "fixed-m3:budget=4")
-    assert [r.label for r in rows][-2:] == ["ppo-joint", FIXED_ARM]
-    old = [r for r in rows if r.label not in ("ppo-joint", FIXED_ARM)]
+    assert [r.label for r in rows][-3:] == ["ppo-joint", FIXED_ARM, SHIPPED]
+    old = [r for r in rows if r.label not in ("ppo-joint", FIXED_ARM, SHIPPED)]
     assert len(old) == 17
     jobs = phase_jobs(p, os.path.join(out, "test"), "test", p.test, old)
     assert len(jobs) == 680 and _job_digest(jobs) == TEST_JOBS_36A340B
@@ -167,7 +175,7 @@ def test_the_standard_boards_existing_rows_make_the_same_jobs():
     train += phase_jobs(p, os.path.join(out, "tune"), "validation", p.validation, tune)
     assert _job_digest(train) == TRAIN_TUNE_JOBS_36A340B
     # the new rows: the joint action, the board's prior, their own log folders
-    new = phase_jobs(p, os.path.join(out, "test"), "test", p.test, rows[-2:])
+    new = phase_jobs(p, os.path.join(out, "test"), "test", p.test, rows[-3:-1])
     for job in new[:2]:
         kwargs = json.loads(job.env_kwargs_json)
         assert kwargs["budgets"] == "default" and kwargs["competence_prior"] == prior
@@ -252,8 +260,8 @@ def test_a_users_row_on_a_fresh_board_trains_only_what_the_reference_needs(tmp_p
 def test_the_docs_state_the_standard_boards_episode_counts():
     p = PROTOCOLS["standard"]
     n = planned_episodes(p)
-    assert n == {"rows": 19, "recorded": 24, "carried": 32, "tuning": 88, "test": 760,
-                 "total": 904}  # fmt: skip
+    assert n == {"rows": 20, "recorded": 24, "carried": 32, "tuning": 88, "test": 800,
+                 "total": 944}  # fmt: skip
     c = curve_episodes(p, prefixes_on_disk=False)
     units = ("recorded episodes", "online episodes", "replay steps", "online env steps")
     assert tuple(c[u] for u in units) == (56, 96, 48, 24)

@@ -194,7 +194,8 @@ class Row:
             training episodes; ``supervised`` and ``fixed-arm`` are also tuned on the
             validation courses), ``replay`` (the log-replay env of those episodes) or
             ``online`` (its own training episodes: a carried bandit's, or ``ppo-joint``'s
-            env steps).
+            env steps) or ``shipped`` (the package's shipped prior, fitted outside the
+            board).
     """
 
     label: str

@@ -27,6 +27,7 @@ import dataclasses
 import json
 import os
 
+from ado_gym import SHIPPED_ADO
 from ado_gym.backends import check_backend
 from ado_gym.errors import ConfigError
 from ado_gym.eval.batch import read_logs
@@ -42,6 +43,7 @@ from ado_gym.eval.leaderboard.protocol import (
 from ado_gym.eval.leaderboard.sb3_runs import JOINT, JOINT_ENV, run_budget, train_joint
 from ado_gym.eval.leaderboard.ship import export_learned
 from ado_gym.io import atomic_write_text, holds_out_lock
+from ado_gym.orchestration.competence import prior_path
 from ado_gym.planning.config import check_budgets
 from ado_gym.policies.base import make_selector
 
@@ -50,6 +52,10 @@ OFFLINE = {"ppo": "", "dqn": ""}
 #: The reference row: proactive ADO with the prior fitted on the protocol's training
 #: episodes (probabilities of improvement are against it).
 REFERENCE = "ado-proactive"
+#: Proactive ADO as the package ships it: the shipped prior (``SHIPPED_ADO``, fitted by the
+#: same command to 24 fixed-model episodes on the same training courses, recorded by an
+#: earlier version of the code) instead of the one fitted to this board's recording.
+SHIPPED = "ado-proactive-shipped"
 #: One (model, MPPI budget) arm of the joint action in every decision, tuned: the constant
 #: choice ``ppo-joint`` has to beat to have learned more than one arm (``tune_fixed_arm``).
 FIXED_ARM = "fixed-arm"
@@ -266,6 +272,7 @@ def board_rows(
         rows.append(Row(JOINT, f"ppo:{joint}", dict(JOINT_ENV), training="online"))
     if arm is not None:
         rows.append(Row(FIXED_ARM, arm, dict(JOINT_ENV), training="recorded"))
+    rows.append(Row(SHIPPED, "ado-proactive", dict(SHIPPED_ADO), training="shipped"))
     env = {"competence_prior": prior, "eta": p.eta}
     return [Row(r.label, r.spec, {**env, **r.env_kwargs}, r.training) for r in rows]
 
@@ -382,6 +389,14 @@ def leaderboard(
     return write_board(p, rows, metas, budgets, out, REFERENCE)
 
 
+def shipped_prior_episodes() -> int:
+    """The recorded episodes the shipped prior was fitted to (``priors/metadata.json``)."""
+    prior = prior_path(SHIPPED_ADO["competence_prior"])
+    with open(os.path.join(os.path.dirname(prior), "metadata.json")) as fh:
+        meta = json.load(fh)[os.path.basename(prior)]
+    return int(sum(meta["episodes"].values()))
+
+
 def replay_steps(out: str, algo: str) -> int:
     """Log-replay env steps an offline selector trained for (its ``config.json``)."""
     with open(os.path.join(out, "train", algo, "config.json")) as fh:
@@ -409,6 +424,13 @@ def training_budgets(
         elif r.label == JOINT:
             run = run_budget(os.path.join(out, "train", JOINT))
             b = {k: run[k] for k in ("episodes", "env_steps", "cpu_s")}
+        elif r.training == "shipped":  # fitted outside the board: its episodes, no times
+            b = {
+                "episodes": shipped_prior_episodes(),
+                "env_steps": 0,
+                "cpu_s": 0.0,
+                "shipped": True,
+            }
         elif r.training == "online":
             bandit = r.label.removesuffix("-carried")
             path = os.path.join(out, "train", "carried", f"{bandit}.json")

@@ -108,6 +108,8 @@ def _interval(d: dict | None, digits: int) -> str:
 def _budget(b: dict) -> str:
     if not b.get("episodes"):
         return "none"
+    if b.get("shipped"):
+        return f"{b['episodes']} ep (the shipped prior's)"
     text = f"{b['episodes']} ep, {b['env_steps']} steps, {b['cpu_s'] / 3600:.2f} CPU-h"
     if b.get("replay_steps"):
         text += f", {b['replay_steps']} replay steps"
