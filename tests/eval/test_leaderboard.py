@@ -33,7 +33,7 @@ from ado_gym.eval.leaderboard.run import (
     select_rows,
     training_budgets,
 )
-from ado_gym.eval.leaderboard.table import wilson
+from ado_gym.eval.leaderboard.table import format_same, same_episodes, wilson
 from ado_gym.terrain.hazard_courses import TEST_SEEDS, TRAIN_SEEDS, VALIDATION_SEEDS
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -101,6 +101,20 @@ def test_wilson_bounds_hold_their_point_exactly_at_all_or_no_successes(tmp_path)
 
 def _meta(success: bool, inference: float) -> dict:
     return {"metrics": {"success": success, "inference_ms": inference}}
+
+
+def test_rows_that_drove_the_same_episodes_are_named():
+    a = [
+        {"metrics": {"success": True, "return": 1.5, "outcome": "success"}},
+        {"metrics": {"success": False, "return": -2.0, "outcome": "stuck"}},
+    ]
+    same = [{"metrics": dict(m["metrics"])} for m in a]
+    other = [a[0], {"metrics": {**a[1]["metrics"], "return": -2.0000001}}]
+    assert same_episodes({"x": a, "y": other, "z": same}) == [["x", "z"]]
+    assert same_episodes({"x": a, "y": other}) == []
+    line = format_same({"same_episodes": [["x", "z"]]})
+    assert line == "Rows with the same episodes on every course (every metric equal): `x` = `z`."
+    assert format_same({"same_episodes": []}) == ""
 
 
 def test_best_prefers_successes_then_cheaper_inference():

@@ -49,6 +49,17 @@ def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
     return low, high
 
 
+def same_episodes(metas: dict[str, list[dict]]) -> list[list[str]]:
+    """Groups of rows (two or more, in ``metas`` order) whose episodes have every metric
+    equal on every course: rows that drove the same episodes (e.g. a learner that plays
+    one arm and the fixed selector of that arm), which a table of means cannot show."""
+    groups: dict[str, list[str]] = {}
+    for label, ms in metas.items():
+        key = json.dumps([m["metrics"] for m in ms], sort_keys=True, default=float)
+        groups.setdefault(key, []).append(label)
+    return [g for g in groups.values() if len(g) > 1]
+
+
 def board_doc(protocol, rows, metas: dict, budgets: dict, reference: str) -> dict:
     """The table as JSON-able data: protocol, reference and ranked rows."""
     ran = {r.label: metas[r.label] for r in rows if metas.get(r.label)}
@@ -95,6 +106,7 @@ def board_doc(protocol, rows, metas: dict, budgets: dict, reference: str) -> dic
         },
         "reference": stats["reference"],
         "rows": entries,
+        "same_episodes": same_episodes(ran),
     }
 
 
@@ -124,6 +136,15 @@ HEADER = (
     + " | ".join(by_key()[k].title for k in BOARD_METRICS)
     + " | IQM return | P(return > ref) |"
 )
+
+
+def format_same(doc: dict) -> str:
+    """The line under the table naming rows with the same episodes ('' if none)."""
+    groups = doc.get("same_episodes") or []
+    if not groups:
+        return ""
+    names = "; ".join(" = ".join(f"`{label}`" for label in g) for g in groups)
+    return f"Rows with the same episodes on every course (every metric equal): {names}."
 
 
 def format_board(doc: dict) -> str:
@@ -195,7 +216,9 @@ def write_board(
         doc["rows_not_run_yet"] = list(absent)
         behind = f"; not run yet: {', '.join(absent)}" if absent else ""
         title = f"PARTIAL ({n} of {planned} test courses{behind}). {title}"
-    atomic_write_text(os.path.join(out, "leaderboard.md"), f"{title}\n\n{format_board(doc)}\n")
+    same = format_same(doc)
+    body = format_board(doc) + (f"\n\n{same}" if same else "")
+    atomic_write_text(os.path.join(out, "leaderboard.md"), f"{title}\n\n{body}\n")
     atomic_write_text(os.path.join(out, "leaderboard.csv"), to_csv(doc))
     atomic_write_text(
         os.path.join(out, "leaderboard.json"), json.dumps(doc, indent=1, default=float) + "\n"
