@@ -34,8 +34,9 @@ from ado_gym.terrain.hazard_courses import TEST_SEEDS, TRAIN_SEEDS, VALIDATION_S
 #: The frozen test list: the first 40 course seeds of the test split. Results are
 #: reported on these and nothing is chosen by looking at them.
 TEST_COURSES = tuple(TEST_SEEDS[:40])
-#: Training and validation courses of the standard protocol (the first of each split;
-#: the training courses are those of the shipped prior ``hazards-train``).
+#: Training and validation courses of the standard protocol: the first of each split.
+#: (The shipped prior ``hazards-train`` was fitted on other training courses, the ones
+#: episode seeds 0-7 draw from the split: 8506, 4731, 8375, 8115, 7264, 6707, 4450, 9449.)
 TRAIN_COURSES = tuple(TRAIN_SEEDS[:8])
 VALIDATION_COURSES = tuple(VALIDATION_SEEDS[:8])
 #: The fixed models whose episodes on the training courses are the recorded training data.

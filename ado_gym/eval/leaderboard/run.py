@@ -53,8 +53,8 @@ OFFLINE = {"ppo": "", "dqn": ""}
 #: episodes (probabilities of improvement are against it).
 REFERENCE = "ado-proactive"
 #: Proactive ADO as the package ships it: the shipped prior (``SHIPPED_ADO``, fitted by the
-#: same command to 24 fixed-model episodes on the same training courses, recorded by an
-#: earlier version of the code) instead of the one fitted to this board's recording.
+#: same recipe to 24 fixed-model episodes on 8 other training courses) instead of the one
+#: fitted to this board's recorded episodes.
 SHIPPED = "ado-proactive-shipped"
 #: One (model, MPPI budget) arm of the joint action in every decision, tuned: the constant
 #: choice ``ppo-joint`` has to beat to have learned more than one arm (``tune_fixed_arm``).
