@@ -112,17 +112,14 @@ def report(
     env = {"competence_prior": prior, "eta": p.eta}
     rows = board_rows(p, prior, supervised, carried, offline, joint, arm)
     rows = select_rows(rows, selectors, env)
-    test = os.path.join(out, "test")
+    jobs = phase_jobs(p, os.path.join(out, "test"), "test", p.test, rows)
+    label_of = row_labels(jobs, rows)
     # a row added to a running board has no test episode until the run reaches it: the
     # table leaves it out (its title names it) rather than waiting for it on every course
-    absent = [
-        r.label
-        for r in rows
-        if r.label != REFERENCE
-        and not any(os.path.isfile(j.path) for j in phase_jobs(p, test, "test", p.test, [r]))
-    ]
+    driven = {label_of[j.path] for j in jobs if os.path.isfile(j.path)}
+    absent = [r.label for r in rows if r.label != REFERENCE and r.label not in driven]
     rows = [r for r in rows if r.label not in absent]
-    jobs = phase_jobs(p, test, "test", p.test, rows)
+    jobs = [j for j in jobs if label_of[j.path] not in absent]
     done = tuple(c for c in p.test if all(os.path.isfile(j.path) for j in jobs if j.seed == c))
     if not done:
         raise ConfigError(
@@ -130,7 +127,6 @@ def report(
             "wait for the test phase, or read the logs under OUT/test/logs"
         )
     part = dataclasses.replace(p, test=done)
-    label_of = row_labels(jobs, rows)
     metas: dict[str, list[dict]] = {r.label: [] for r in rows}
     for job in jobs:
         if job.seed in done:

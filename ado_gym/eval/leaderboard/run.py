@@ -171,6 +171,15 @@ def write_choice(out: str, key: str, choice: dict) -> None:
     atomic_write_text(os.path.join(out, "tune", "choices.json"), json.dumps(choices, indent=1))
 
 
+def run_candidates(p: Protocol, out: str, rows: list[Row], **run) -> tuple[int, dict, dict]:
+    """Every candidate row on the validation courses; returns the index of the ``best``
+    row, {label: metas} and the candidates' cost (``jobs.cost``)."""
+    jobs = phase_jobs(p, os.path.join(out, "tune"), "validation", p.validation, rows)
+    by_label = run_phase(jobs, row_labels(jobs, rows), **run)
+    chosen = [r.label for r in rows].index(best(by_label))
+    return chosen, by_label, cost([m for ms in by_label.values() for m in ms])
+
+
 def supervised_candidates(p: Protocol, path: str, prior: str) -> list[Row]:
     """The supervised selector at each of ``p.thresholds``, the board's prior in view."""
     env = {"competence_prior": prior, "eta": p.eta}
@@ -187,14 +196,11 @@ def tune_supervised(
     chosen spec, its threshold, the candidates' tuning cost and the choice as written to
     ``tune/choices.json``."""
     rows = supervised_candidates(p, path, prior)
-    jobs = phase_jobs(p, os.path.join(out, "tune"), "validation", p.validation, rows)
-    by_label = run_phase(jobs, row_labels(jobs, rows), **run)
-    chosen = best(by_label)
-    threshold = p.thresholds[[r.label for r in rows].index(chosen)]
-    spec = rows[p.thresholds.index(threshold)].spec
+    i, by_label, tuning = run_candidates(p, out, rows, **run)
+    spec, threshold = rows[i].spec, p.thresholds[i]
     choice = {"chosen": spec, "threshold": threshold, "validation_successes": successes(by_label)}
     write_choice(out, "supervised", choice)
-    return spec, threshold, cost([m for ms in by_label.values() for m in ms]), choice
+    return spec, threshold, tuning, choice
 
 
 def arm_candidates(p: Protocol, model: str, prior: str) -> list[Row]:
@@ -218,9 +224,8 @@ def tune_fixed_arm(
     spec, the candidates' tuning cost and the choice as written to ``tune/choices.json``."""
     model = best(recorded)
     rows = arm_candidates(p, model, prior)
-    jobs = phase_jobs(p, os.path.join(out, "tune"), "validation", p.validation, rows)
-    by_label = run_phase(jobs, row_labels(jobs, rows), **run)
-    spec = next(r.spec for r in rows if r.label == best(by_label))
+    i, by_label, tuning = run_candidates(p, out, rows, **run)
+    spec = rows[i].spec
     choice = {
         "chosen": spec,
         "model": model,
@@ -228,7 +233,7 @@ def tune_fixed_arm(
         "validation_successes": successes(by_label),
     }
     write_choice(out, FIXED_ARM, choice)
-    return spec, cost([m for ms in by_label.values() for m in ms]), choice
+    return spec, tuning, choice
 
 
 # --- the board ---------------------------------------------------------------------------
