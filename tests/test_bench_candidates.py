@@ -1,0 +1,61 @@
+"""The rollout candidates of ``benchmarks/bench_candidates.py`` compute the library's rollouts:
+its functional rewrites (the units it compiles and traces) match the package's eager ones."""
+
+import os
+import sys
+
+import pytest
+import torch
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), os.pardir, "benchmarks"))
+
+from ado_gym import numerics  # noqa: E402
+from ado_gym.dynamics.library import load_library  # noqa: E402
+from ado_gym.dynamics.terrain_map import TerrainMap  # noqa: E402
+from ado_gym.terrain.courses import make_course  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def world():
+    terrain = TerrainMap.from_course(make_course("testbed"))
+    g = torch.Generator().manual_seed(3)
+    x0 = torch.zeros(48, 12)
+    x0[:, 0], x0[:, 1] = torch.rand(48, generator=g) * 4 - 5, torch.rand(48, generator=g) * 4 - 5
+    x0[:, 5], x0[:, 6] = torch.rand(48, generator=g) * 6 - 3, torch.rand(48, generator=g)
+    x0[:, 11] = torch.rand(48, generator=g) - 0.5
+    u = torch.rand(48, 7, 2, generator=g) * 2 - 1
+    return {m.name: m for m in load_library()}, terrain, x0, u
+
+
+@pytest.mark.parametrize("name", ["M1", "M2", "M3"])
+def test_functional_rewrites_match_the_eager_rollout(world, name, monkeypatch):
+    from bench_candidates import Bicycle, Step, step_rollout
+
+    library, terrain, x0, u = world
+    model = library[name]
+    monkeypatch.setattr(numerics, "FAST_ROLLOUTS", False)
+    with torch.no_grad():
+        reference = model.rollout(x0, u, terrain)
+        if name == "M1":
+            mine = Bicycle(model, terrain, u.shape[1])(x0, u)
+        else:
+            step = Step(model, terrain)
+            mine = step_rollout(step, step, model, x0, u)
+    assert mine.shape == reference.shape == (48, 8, 12)
+    assert torch.allclose(mine, reference, atol=2e-5), (mine - reference).abs().max()
+    assert (mine[:, 1:] != mine[:, :1]).any()  # the states move: the check is not vacuous
+
+
+def test_a_candidate_row_has_its_ratios_and_difference(world, monkeypatch):
+    import time
+
+    import bench_candidates
+
+    library, terrain, x0, u = world
+    monkeypatch.setattr(bench_candidates, "K", 48)
+    rows = bench_candidates.measure(
+        library["M2"], terrain, x0, u, ["eager", "script"], 1, 1, time.process_time
+    )
+    assert [r["candidate"] for r in rows] == ["eager", "script"]
+    assert rows[0]["diff"] == 0.0 and rows[1]["diff"] < 2e-5
+    assert all(r["ms"] > 0 and r["vs gemms"] > 0 for r in rows)
