@@ -63,7 +63,9 @@ class ReplayData:
         start_progress_m, start_time_s, start_terrain_class: (E,) at each reset.
         outcome: (E,) the online env's ``info["outcome"]``. failure, goal: (E,) whether
             the last step earns those reward terms. terminated, truncated: (E,) how the
-            episode ended. selectors, seeds: (E,) who recorded it.
+            episode ended. selectors, seeds: (E,) who recorded it. logs: (E,) each
+            episode's log, as the dataset names it (``<selector>/<file>.npz`` under the
+            folder it was made from; "" where a dataset does not say).
         latency_ms (n,), throttle (n,): each model's latency and speed limit;
         c_init (n,): C at the reset.
     """
@@ -106,6 +108,7 @@ class ReplayData:
     terminated: np.ndarray
     truncated: np.ndarray
     selectors: tuple
+    logs: tuple
     seeds: np.ndarray
     latency_ms: np.ndarray
     throttle: np.ndarray
@@ -161,7 +164,7 @@ def _prepare(path: str, meta: dict) -> ReplayData:
     episodes, episode_meta = read_episodes(path, meta)
 
     parts: dict[str, list] = {key: [] for key in _STEP_PARTS + _OBS_PARTS}
-    outcomes, ends, starts, selectors, seeds, lengths = [], [], [], [], [], []
+    outcomes, ends, starts, selectors, seeds, logs, lengths = [], [], [], [], [], [], []
     for e, (ep, em) in enumerate(zip(episodes, episode_meta, strict=True)):
         where = f"dataset {path} episode {e}"
         T = len(episode_field(ep, "actions", "", (None,), where, fix, "iu"))
@@ -224,6 +227,7 @@ def _prepare(path: str, meta: dict) -> ReplayData:
         )
         selectors.append(str(em.get("selector", "")))
         seeds.append(int(em.get("seed", -1)))
+        logs.append(str(em.get("log", "")))
         lengths.append(T)
 
     cat = {key: np.concatenate(v) for key, v in parts.items()}
@@ -257,6 +261,7 @@ def _prepare(path: str, meta: dict) -> ReplayData:
         truncated=np.array([e[3] for e in ends]),
         selectors=tuple(selectors),
         seeds=np.asarray(seeds),
+        logs=tuple(logs),
         latency_ms=latency_ms,
         throttle=np.array([speed_limit(gain, m / 1000.0, period) for m in latency_ms]),
         c_init=np.asarray(fold_cost(np.zeros(n), latency_ms / 1000.0 / period, eta)),

@@ -28,6 +28,7 @@ Two sources of episodes:
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import time
 
@@ -105,8 +106,9 @@ class BranchSettings:
         return max(1, math.ceil(round(self.branch_seconds / step_s, 9)))
 
 
-def make_env(env_id: str = BRANCH_ENV_ID, env_kwargs: dict | None = None):
-    """The unwrapped env branches run on (``BRANCH_ENV_KWARGS`` under ``env_kwargs``).
+def make_env(env_id: str = BRANCH_ENV_ID, env_kwargs: dict | None = None, defaults: bool = True):
+    """The unwrapped env branches run on (``BRANCH_ENV_KWARGS`` under ``env_kwargs`` where
+    ``defaults``; a dataset's episodes re-drive on exactly the env that recorded them).
 
     Raises:
         ConfigError: a joint-action env (branches are per model), the test split (it is
@@ -115,8 +117,8 @@ def make_env(env_id: str = BRANCH_ENV_ID, env_kwargs: dict | None = None):
     """
     if env_id not in ado_gym.ENV_SPECS:
         raise ConfigError(f"unknown env id {env_id!r}; valid: {', '.join(ado_gym.ENV_IDS)}")
-    defaults = BRANCH_ENV_KWARGS if env_id == BRANCH_ENV_ID else {}
-    kwargs = {**defaults, **(env_kwargs or {})}
+    under = BRANCH_ENV_KWARGS if defaults and env_id == BRANCH_ENV_ID else {}
+    kwargs = {**under, **(env_kwargs or {})}
     # checked on the config first: refused before the library and the world are built
     cfg = EnvConfig.from_kwargs(**{**ado_gym.ENV_SPECS[env_id], **kwargs})
     problem = None
@@ -314,6 +316,7 @@ def branches_for_dataset(
     episodes=None,
     settings: BranchSettings | None = None,
     env_kwargs: dict | None = None,
+    episode_env_kwargs=None,
 ) -> BranchData:
     """Branches along the episodes of a replay dataset (id or folder; None: the shipped
     one), re-driven on the env that recorded them from their seeds and logged actions.
@@ -322,7 +325,11 @@ def branches_for_dataset(
     recorded the dataset. ``episodes``: the dataset episodes to use (None: all).
     ``env_kwargs``: over the recorded ones, for what the log does not name but the id's
     defaults have changed since (e.g. ``{"planner": "lite"}`` for a recording made when
-    the fast preset was K = 256, H = 20).
+    the fast preset was K = 256, H = 20). ``episode_env_kwargs``: a function of the
+    dataset episode's index giving kwargs over those for that episode alone, for what a
+    dataset leaves out because it differs per episode (``eval.dataset.PER_EPISODE_KWARGS``,
+    e.g. the course seed of each of a leaderboard's training episodes); the branch file
+    records the shared kwargs, and each episode's own in its ``episode_env_kwargs``.
 
     Raises:
         ArtifactError: the dataset cannot be read. ConfigError: bad settings or episodes.
@@ -340,13 +347,22 @@ def branches_for_dataset(
             raise ConfigError(f"episode {e} out of range: the dataset has {data.episodes}")
     env_id = data.block["env_id"]
     kwargs = {**data.block["env_kwargs"], **(env_kwargs or {})}
-    env = make_env(env_id, kwargs)
+    own = {e: dict(episode_env_kwargs(e)) if episode_env_kwargs else {} for e in chosen}
+    envs = {}  # one env per distinct per-episode setting, built when first needed
+
+    def env_of(e: int):
+        key = json.dumps(own[e], sort_keys=True)
+        if key not in envs:
+            envs[key] = make_env(env_id, {**kwargs, **own[e]}, defaults=False)
+        return envs[key]
+
+    env = env_of(chosen[0]) if chosen else make_env(env_id, kwargs, defaults=False)
     try:
         results = []
         for e in chosen:
             lo, hi = int(data.step_start[e]), int(data.step_start[e + 1])
             ep = branch_episode(
-                env, int(data.seeds[e]), settings, actions=data.logged_action[lo:hi]
+                env_of(e), int(data.seeds[e]), settings, actions=data.logged_action[lo:hi]
             )
             done = len(ep["episode"]["progress_m"])
             drift = np.abs(
@@ -357,11 +373,16 @@ def branches_for_dataset(
                 dataset_episode=int(e),
                 progress_drift_m=float(drift.max()) if done else 0.0,
             )
+            if own[e]:
+                ep["episode"]["episode_env_kwargs"] = own[e]
             results.append(ep)
         source = {"dataset": data.dataset_id, "episodes": data.episodes, "steps": data.steps}
         meta, arrays = _assemble(env, env_id, kwargs, settings, results, source)
     finally:
         env.close()
+        for other in envs.values():
+            if other is not env:
+                other.close()
     write_branches(out, meta, arrays)
     return load_branches(out)
 

@@ -13,6 +13,7 @@ import shutil
 import numpy as np
 import pytest
 
+from ado_gym.envs.branch_data import load_branches
 from ado_gym.errors import AdoGymError, ConfigError
 from ado_gym.eval.batch import read_logs
 from ado_gym.eval.leaderboard import PROTOCOLS, TEST_COURSES, Protocol, Row, leaderboard
@@ -278,7 +279,8 @@ def test_the_docs_state_the_standard_boards_episode_counts():
                  "total": 944}  # fmt: skip
     c = curve_episodes(p, prefixes_on_disk=False)
     units = ("recorded episodes", "online episodes", "replay steps", "online env steps")
-    assert tuple(c[u] for u in units) == (56, 96, 48, 24)
+    assert tuple(c[u] for u in units) == (56, 96, 96, 24)
+    assert c["branch re-drives"] == 24 and c["total"] == 272 + 12
     assert c["prefix re-training"] == 12 and curve_episodes(p)["prefix re-training"] == 0
     page = " ".join((ROOT / "docs" / "leaderboard.md").read_text().split())
     assert (
@@ -291,7 +293,8 @@ def test_the_docs_state_the_standard_boards_episode_counts():
     assert (
         f"the curves drive {total} validation episodes ({c['recorded episodes']} for the "
         f"recorded episodes' fits, {c['online episodes']} for the carried bandits, "
-        f"{c['replay steps']} for the replay checkpoints, {c['online env steps']} for "
+        f"{c['replay steps']} for the replay checkpoints of both routes, "
+        f"{c['online env steps']} for "
         "`ppo-joint`'s" in page
     )
     assert f"plus {c['prefix re-training']} re-trained prefix episodes" in page
@@ -342,6 +345,8 @@ def test_tiny_board_end_to_end(tmp_path):
         joint_timesteps=64,
         joint_curve_steps=(64,),
         arm_budgets=(0,),
+        branch_every=5,
+        branch_seconds=0.4,
     )
     out = str(tmp_path / "board")
     picks = ["fixed-m1", "supervised", "ucb1-carried", "ppo", "ppo-joint", FIXED_ARM]
@@ -398,6 +403,8 @@ def test_tiny_board_end_to_end(tmp_path):
         "ucb1-carried": ("online episodes", [1]),
         "ppo": ("replay steps", [100]),
         "dqn": ("replay steps", [100]),
+        "ppo-branches": ("replay steps", [100]),
+        "dqn-branches": ("replay steps", [100]),
         "ppo-joint": ("online env steps", [64]),
     }
     assert {k: (c["unit"], [x["budget"] for x in c["points"]]) for k, c in curves.items()} == want
@@ -405,6 +412,20 @@ def test_tiny_board_end_to_end(tmp_path):
     with open(os.path.join(out, "curves", "curves.md")) as fh:
         assert "| ppo | 100 | replay steps |" in fh.read()
     assert os.path.getsize(os.path.join(out, "curves", "curves.png")) > 0
+    # the branch route: every recorded episode driven again on its own course (the
+    # dataset leaves the course seed out), close to its recording, with branches every
+    # 5 decisions; its runs trained on the replay env that charges them
+    branches = load_branches(os.path.join(out, "curves", "branches"))
+    episodes = branches.meta["episodes"]
+    assert sorted(e["dataset_episode"] for e in episodes) == [0, 1, 2]
+    assert all(e["episode_env_kwargs"] == {"course_seed": TRAIN_SEEDS[0]} for e in episodes)
+    assert all(e["progress_drift_m"] < 0.05 for e in episodes)
+    assert branches.meta["every"] == 5 and branches.arrays["obs"].shape[0] >= 3
+    with open(os.path.join(out, "curves", "ppo-branches", "config.json")) as fh:
+        branch_cfg = json.load(fh)
+    assert branch_cfg["env_kwargs"]["branches"] == os.path.join(
+        os.path.abspath(out), "curves", "branches"
+    )
     # the carried training kept the state after each episode, beside the final one
     after_1 = os.path.join(out, "train", "carried", "ucb1", "after_1.npz")
     assert _arrays(after_1) == _arrays(os.path.join(out, "train", "carried", "ucb1.npz"))

@@ -13,7 +13,10 @@ Each learner's budget has its own unit (``UNITS``):
   the training's files, or a re-training of the prefix).
 - ``replay steps``: PPO and DQN trained on the log replay of the recorded episodes by a
   run of their own (seed 0, the board's hyperparameters) that keeps a checkpoint at each
-  n of ``Protocol.replay_curve_steps``.
+  n of ``Protocol.replay_curve_steps``; and the branch route, ``ppo-branches`` and
+  ``dqn-branches``: the same runs on the replay env that also charges each choice's
+  counterfactual consequence (``board_branches``: every model driven from decision points
+  of the recorded episodes; ``ADOOffroadReplay-v0(branches=...)``).
 - ``online env steps``: ``ppo-joint`` at the checkpoints its training keeps, each n of
   ``Protocol.joint_curve_steps``, driving with the joint action.
 
@@ -22,7 +25,8 @@ Every point drives the validation courses; the carried bandits, the replay learn
 looks at the test courses.
 
 Written to ``OUT/curves/``: ``logs/``, the fitted files, the carried prefixes
-(``carried/``), the replay runs (``<algo>/``; ``ppo-joint``'s checkpoints are in its
+(``carried/``), the branches (``branches/``), the replay runs (``<algo>/`` and
+``<algo>-branches/``; ``ppo-joint``'s checkpoints are in its
 row's run, ``OUT/train/ppo-joint/``), and ``curves.json``, ``curves.md`` and
 ``curves.png`` (``curves_table``).
 """
@@ -88,11 +92,16 @@ def curve_episodes(p: Protocol, prefixes_on_disk: bool = True) -> dict[str, int]
     counts = {
         RECORDED_UNIT: fits * len(p.validation),
         ONLINE_UNIT: carried * len(p.validation),
-        REPLAY_UNIT: len(REPLAY_ALGOS) * len(set(p.replay_curve_steps)) * len(p.validation),
+        # each replay algorithm twice: on the log replay and on the branch route
+        REPLAY_UNIT: 2 * len(REPLAY_ALGOS) * len(set(p.replay_curve_steps)) * len(p.validation),
         JOINT_UNIT: len(set(p.joint_curve_steps)) * len(p.validation),
         "prefix re-training": 0 if prefixes_on_disk else len(p.carried) * max(shorter, default=0),
+        # the recorded episodes driven again to take their branches (not counted in total:
+        # each is a re-drive plus a few seconds per model at every point)
+        "branch re-drives": recorded,
     }
-    return {**counts, "total": sum(counts.values())}
+    total = sum(v for k, v in counts.items() if k != "branch re-drives")
+    return {**counts, "total": total}
 
 
 def recorded_order(out: str) -> list[str]:
@@ -152,16 +161,50 @@ def carried_points(p: Protocol, out: str, env: dict, **run) -> list[tuple]:
     ]
 
 
-def replay_config(p: Protocol, out: str, algo: str):
+def board_branches(p: Protocol, out: str) -> str:
+    """The counterfactual branches of the board's recorded training episodes, made if not
+    on disk (``OUT/curves/branches/``); returns the folder.
+
+    Each recorded episode is driven again from its seed with its logged actions, on its
+    own training course (the dataset leaves the course seed out: it is read from the
+    episode's log), and at every ``p.branch_every``-th decision each model drives
+    ``p.branch_seconds`` from the restored state (``eval.branches.branches_for_dataset``,
+    in this process, one episode after another).
+    """
+    from ado_gym.envs.branch_data import JSON_NAME
+
+    folder = os.path.abspath(os.path.join(out, "curves", "branches"))
+    if not os.path.exists(os.path.join(folder, JSON_NAME)):
+        from ado_gym.envs.replay_data import load_replay_data
+        from ado_gym.eval.batch import read_logs
+        from ado_gym.eval.branches import branches_for_dataset
+        from ado_gym.eval.dataset import PER_EPISODE_KWARGS
+
+        dataset = os.path.abspath(os.path.join(out, "train", "dataset", DATASET_ID))
+        logs = os.path.join(out, "train", "logs")
+        data = load_replay_data(dataset)
+        own = {}
+        for e, name in enumerate(data.logs):
+            kwargs = read_logs([os.path.join(logs, name)])[0][1].get("env_kwargs", {})
+            own[e] = {k: kwargs[k] for k in PER_EPISODE_KWARGS if k in kwargs}
+        branches_for_dataset(
+            folder, dataset, settings=p.branch_settings(), episode_env_kwargs=own.__getitem__
+        )
+    return folder
+
+
+def replay_config(p: Protocol, out: str, algo: str, branches: str | None = None):
     """The ``TrainConfig`` of ``algo``'s curve run: the board's replay training (seed 0,
-    one env) to the largest of ``p.replay_curve_steps``, a checkpoint every gcd of them."""
+    one env) to the largest of ``p.replay_curve_steps``, a checkpoint every gcd of them;
+    with ``branches`` (a branch folder of the board's dataset), on the replay env that
+    charges their consequences."""
     from ado_gym.training.train_selector import TrainConfig
 
     dataset = os.path.abspath(os.path.join(out, "train", "dataset", DATASET_ID))
     return TrainConfig(
         algo=algo,
         env_id="ADOOffroadReplay-v0",
-        env_kwargs={"dataset": dataset},
+        env_kwargs={"dataset": dataset, **({"branches": branches} if branches else {})},
         timesteps=max(p.replay_curve_steps),
         n_envs=1,
         seed=0,
@@ -171,20 +214,22 @@ def replay_config(p: Protocol, out: str, algo: str):
     )
 
 
-def replay_points(p: Protocol, out: str, env: dict) -> list[tuple]:
+def replay_points(p: Protocol, out: str, env: dict, branches: str | None = None) -> list[tuple]:
     """(learner, unit, n, row) of PPO and DQN at each checkpoint of their curve runs,
-    training a run that is not on disk yet."""
+    training a run that is not on disk yet; with ``branches``, the branch route's runs
+    (learners ``<algo>-branches``)."""
     steps = sorted(set(p.replay_curve_steps))
     points = []
     for algo in REPLAY_ALGOS:
-        run = os.path.join(out, "curves", algo)
-        train_run(replay_config(p, out, algo), run, export_checkpoints(algo, steps))
+        learner = f"{algo}-branches" if branches else algo
+        run = os.path.join(out, "curves", learner)
+        train_run(replay_config(p, out, algo, branches), run, export_checkpoints(algo, steps))
         points += [
             (
-                algo,
+                learner,
                 REPLAY_UNIT,
                 n,
-                Row(f"{algo}-{n}", f"{algo}:{checkpoint_path(run, algo, n)}", env),
+                Row(f"{learner}-{n}", f"{algo}:{checkpoint_path(run, algo, n)}", env),
             )
             for n in steps
         ]
@@ -226,6 +271,7 @@ def learning_curves(p: Protocol, out: str, threshold: float, prior: str, **run) 
     points = recorded_points(p, out, threshold, env)
     points += carried_points(p, out, env, **run)
     points += replay_points(p, out, env)
+    points += replay_points(p, out, env, board_branches(p, out))
     points += joint_points(p, out, env)
     rows = [row for *_, row in points]
     jobs = phase_jobs(p, os.path.join(out, "curves"), "validation", p.validation, rows)

@@ -75,6 +75,10 @@ class Protocol:
             checkpoint, the points of its learning curve (at most ``joint_timesteps``).
         arm_budgets: indices into the joint action's budgets (``DEFAULT_BUDGETS``) that
             the fixed arm's tuning tries on validation; None: every budget.
+        branch_every, branch_seconds: the counterfactual branches of the learning curves'
+            branch route (``curves.board_branches``): a decision point every
+            ``branch_every`` decisions of each recorded training episode, where every
+            model drives ``branch_seconds`` of simulated time.
     """
 
     name: str
@@ -93,6 +97,8 @@ class Protocol:
     joint_timesteps: int = JOINT_TIMESTEPS
     joint_curve_steps: tuple = (2_048, 4_096, JOINT_TIMESTEPS)
     arm_budgets: tuple | None = None
+    branch_every: int = 20
+    branch_seconds: float = 2.0
 
     def __post_init__(self) -> None:
         for split, seeds, valid in (
@@ -131,6 +137,10 @@ class Protocol:
                 f"{len(DEFAULT_BUDGETS) - 1} of the joint action's budgets, got "
                 f"{self.arm_budgets!r}"
             )
+        try:
+            self.branch_settings()
+        except ConfigError as err:
+            raise ConfigError(f"protocol {self.name!r}: {err}") from None
         # at least one PPO minibatch (64 steps)
         check_number(
             f"protocol {self.name!r}: joint_timesteps",
@@ -139,6 +149,12 @@ class Protocol:
             10**9,
             integer=True,
         )
+
+    def branch_settings(self):
+        """The ``eval.branches.BranchSettings`` of the branch route (checked there)."""
+        from ado_gym.eval.branches import BranchSettings
+
+        return BranchSettings(branch_seconds=self.branch_seconds, every=self.branch_every)
 
     def course_kwargs(self, split: str, seed: int) -> dict:
         """The env kwargs that drive course ``seed`` of ``split`` at every reset."""
