@@ -48,7 +48,7 @@ from ado_gym.envs.branch_data import (
 )
 from ado_gym.envs.config import EnvConfig
 from ado_gym.envs.observation import UNSCORED
-from ado_gym.errors import ConfigError
+from ado_gym.errors import ArtifactError, ConfigError
 from ado_gym.io import check_install_target
 from ado_gym.orchestration.latency import latency_mode
 from ado_gym.terrain.courses import course_spec
@@ -252,7 +252,6 @@ def _assemble(env, env_id: str, env_kwargs: dict, settings, episodes: list, sour
         size = gym.spaces.flatdim(space)
         layout[key] = [start, start + size]
         start += size
-    walls, cpus = arrays["wall_s"], arrays["cpu_s"]
     meta = {
         "env_id": env_id,
         "env_kwargs": env_kwargs,
@@ -265,14 +264,72 @@ def _assemble(env, env_id: str, env_kwargs: dict, settings, episodes: list, sour
         "obs_layout": layout,
         "source": source,
         "episodes": [ep["episode"] for ep in episodes],
-        "timing": {
-            "branches": int(walls.size),
-            "wall_s_per_branch_mean": float(walls.mean()) if walls.size else 0.0,
-            "wall_s_per_branch_max": float(walls.max()) if walls.size else 0.0,
-            "cpu_s_per_branch_mean": float(cpus.mean()) if cpus.size else 0.0,
-        },
+        "timing": _timing(arrays),
     }
     return meta, arrays
+
+
+def _timing(arrays: dict) -> dict:
+    """``branches.json``'s ``timing``: the branches' count and wall and CPU seconds."""
+    walls, cpus = arrays["wall_s"], arrays["cpu_s"]
+    return {
+        "branches": int(walls.size),
+        "wall_s_per_branch_mean": float(walls.mean()) if walls.size else 0.0,
+        "wall_s_per_branch_max": float(walls.max()) if walls.size else 0.0,
+        "cpu_s_per_branch_mean": float(cpus.mean()) if cpus.size else 0.0,
+    }
+
+
+#: What every part of a merged branch dataset must share (``merge_branches``).
+SHARED_META = (
+    "env_id",
+    "env_kwargs",
+    "model_names",
+    "outcomes",
+    "branch_seconds",
+    "branch_decisions",
+    "every",
+    "restore",
+    "obs_layout",
+    "source",
+)
+
+
+def merge_branches(out, parts) -> BranchData:
+    """One branch dataset in the folder ``out`` from the branch datasets in the folders
+    ``parts``, in that order: their episodes one after the other (each point's
+    ``episode`` index moved along), for a dataset's episodes branched in several runs
+    (``branches_for_dataset`` with ``episodes=``).
+
+    Raises:
+        ArtifactError: a part cannot be read, or the parts differ in a setting
+            (``SHARED_META``: env, models, branch length, spacing, source).
+        ConfigError: no parts, or ``out`` cannot take the files.
+    """
+    parts = list(parts)
+    if not parts:
+        raise ConfigError("merge_branches needs at least one branch folder")
+    check_install_target(out, (NPZ_NAME, JSON_NAME))
+    datas = [load_branches(folder) for folder in parts]
+    first = datas[0].meta
+    for folder, data in zip(parts[1:], datas[1:], strict=True):
+        differ = [k for k in SHARED_META if data.meta.get(k) != first.get(k)]
+        if differ:
+            raise ArtifactError(
+                f"branch folder {folder} differs from {parts[0]} in {', '.join(differ)}: "
+                "merge branches made with the same settings from the same dataset"
+            )
+    arrays, offset = {}, 0
+    for data in datas:
+        for key, value in data.arrays.items():
+            arrays.setdefault(key, []).append(value + offset if key == "episode" else value)
+        offset += len(data.meta["episodes"])
+    arrays = {key: np.concatenate(values) for key, values in arrays.items()}
+    meta = {k: first[k] for k in SHARED_META if k in first}
+    meta["episodes"] = [e for data in datas for e in data.meta["episodes"]]
+    meta["timing"] = _timing(arrays)
+    write_branches(out, meta, arrays)
+    return load_branches(out)
 
 
 def make_branches(

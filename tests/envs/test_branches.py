@@ -184,3 +184,27 @@ def test_branches_of_a_dataset_are_keyed_by_its_episodes_and_steps(tmp_path):
     env = gym.make("ADOOffroadReplay-v0", branches=str(tmp_path / "ds")).unwrapped
     env.reset(options={"episode": 1})
     assert env.step(int(replay.logged_action[lo]))[4]["branch_outcome"] in OUTCOMES
+
+
+def test_merged_parts_keep_each_episodes_points_and_refuse_other_settings(tmp_path):
+    from ado_gym.eval.branches import merge_branches
+
+    replay = load_replay_data()
+    a = _synthetic(tmp_path / "a", replay, [["none", "stranded", "rolled"]] * 2)
+    b = _synthetic(tmp_path / "b", replay, [["through", "none", "none"]] * 2)
+    with open(os.path.join(b, JSON_NAME)) as fh:  # part b: dataset episode 1
+        meta = json.load(fh)
+    meta["episodes"] = [{"seed": 1, "dataset_episode": 1}]
+    write_branches(tmp_path / "b1", meta, dict(load_branches(b).arrays))
+    merged = merge_branches(tmp_path / "m", [a, str(tmp_path / "b1")])
+    assert merged.arrays["episode"].tolist() == [0, 0, 1, 1]
+    assert [e["dataset_episode"] for e in merged.meta["episodes"]] == [0, 1]
+    assert merged.lookup() == {(0, 0): 0, (0, 2): 1, (1, 0): 2, (1, 2): 3}
+    assert merged.outcome_names()[2].tolist() == ["through", "none", "none"]
+    assert merged.meta["timing"]["branches"] == 4 * replay.n
+    meta["every"] = 7
+    write_branches(tmp_path / "c", meta, dict(load_branches(b).arrays))
+    with pytest.raises(ArtifactError, match="differs .* in every"):
+        merge_branches(tmp_path / "m2", [a, str(tmp_path / "c")])
+    with pytest.raises(ConfigError, match="at least one"):
+        merge_branches(tmp_path / "m3", [])

@@ -421,6 +421,8 @@ def test_tiny_board_end_to_end(tmp_path):
     assert all(e["episode_env_kwargs"] == {"course_seed": TRAIN_SEEDS[0]} for e in episodes)
     assert all(e["progress_drift_m"] < 0.05 for e in episodes)
     assert branches.meta["every"] == 5 and branches.arrays["obs"].shape[0] >= 3
+    parts = sorted(os.listdir(os.path.join(out, "curves", "branch_parts")))
+    assert parts == ["episode_000", "episode_001", "episode_002"]  # one task each
     with open(os.path.join(out, "curves", "ppo-branches", "config.json")) as fh:
         branch_cfg = json.load(fh)
     assert branch_cfg["env_kwargs"]["branches"] == os.path.join(

@@ -25,8 +25,8 @@ Every point drives the validation courses; the carried bandits, the replay learn
 looks at the test courses.
 
 Written to ``OUT/curves/``: ``logs/``, the fitted files, the carried prefixes
-(``carried/``), the branches (``branches/``), the replay runs (``<algo>/`` and
-``<algo>-branches/``; ``ppo-joint``'s checkpoints are in its
+(``carried/``), the branches (``branches/``, merged from ``branch_parts/``), the replay
+runs (``<algo>/`` and ``<algo>-branches/``; ``ppo-joint``'s checkpoints are in its
 row's run, ``OUT/train/ppo-joint/``), and ``curves.json``, ``curves.md`` and
 ``curves.png`` (``curves_table``).
 """
@@ -161,36 +161,57 @@ def carried_points(p: Protocol, out: str, env: dict, **run) -> list[tuple]:
     ]
 
 
-def board_branches(p: Protocol, out: str) -> str:
+def board_branches(p: Protocol, out: str, workers: int = 1, backend="local", address=None) -> str:
     """The counterfactual branches of the board's recorded training episodes, made if not
     on disk (``OUT/curves/branches/``); returns the folder.
 
     Each recorded episode is driven again from its seed with its logged actions, on its
     own training course (the dataset leaves the course seed out: it is read from the
     episode's log), and at every ``p.branch_every``-th decision each model drives
-    ``p.branch_seconds`` from the restored state (``eval.branches.branches_for_dataset``,
-    in this process, one episode after another).
+    ``p.branch_seconds`` from the restored state (``eval.branches.branches_for_dataset``).
+    Each episode is one task (``backends.run_tasks`` on ``workers``) writing its own part
+    (``branch_parts/episode_<e>/``), so an interrupted run resumes at the episodes
+    without one; the parts are then merged in episode order (``merge_branches``).
     """
+    from ado_gym.backends import run_tasks
     from ado_gym.envs.branch_data import JSON_NAME
+    from ado_gym.envs.replay_data import load_replay_data
+    from ado_gym.eval.batch import read_logs
+    from ado_gym.eval.branches import merge_branches
+    from ado_gym.eval.dataset import PER_EPISODE_KWARGS
 
     folder = os.path.abspath(os.path.join(out, "curves", "branches"))
-    if not os.path.exists(os.path.join(folder, JSON_NAME)):
-        from ado_gym.envs.replay_data import load_replay_data
-        from ado_gym.eval.batch import read_logs
-        from ado_gym.eval.branches import branches_for_dataset
-        from ado_gym.eval.dataset import PER_EPISODE_KWARGS
-
-        dataset = os.path.abspath(os.path.join(out, "train", "dataset", DATASET_ID))
-        logs = os.path.join(out, "train", "logs")
-        data = load_replay_data(dataset)
-        own = {}
-        for e, name in enumerate(data.logs):
+    if os.path.exists(os.path.join(folder, JSON_NAME)):
+        return folder
+    dataset = os.path.abspath(os.path.join(out, "train", "dataset", DATASET_ID))
+    logs = os.path.join(out, "train", "logs")
+    data = load_replay_data(dataset)
+    root = os.path.join(out, "curves", "branch_parts")  # beside: a folder of files is one unit
+    parts = [os.path.join(root, f"episode_{e:03d}") for e in range(data.episodes)]
+    tasks = []
+    for e, name in enumerate(data.logs):
+        if not os.path.exists(os.path.join(parts[e], JSON_NAME)):
             kwargs = read_logs([os.path.join(logs, name)])[0][1].get("env_kwargs", {})
-            own[e] = {k: kwargs[k] for k in PER_EPISODE_KWARGS if k in kwargs}
-        branches_for_dataset(
-            folder, dataset, settings=p.branch_settings(), episode_env_kwargs=own.__getitem__
-        )
+            own = {k: kwargs[k] for k in PER_EPISODE_KWARGS if k in kwargs}
+            tasks.append((parts[e], dataset, e, own, p.branch_seconds, p.branch_every))
+    if tasks:
+        run_tasks(_branch_part, tasks, workers, backend=backend, address=address, what="branches")
+    merge_branches(folder, parts)
     return folder
+
+
+def _branch_part(task: tuple) -> None:
+    """One dataset episode's branches (a ``board_branches`` task) into its part folder."""
+    from ado_gym.eval.branches import BranchSettings, branches_for_dataset
+
+    folder, dataset, episode, own, seconds, every = task
+    branches_for_dataset(
+        folder,
+        dataset,
+        episodes=[episode],
+        settings=BranchSettings(branch_seconds=seconds, every=every),
+        episode_env_kwargs=lambda e: own,
+    )
 
 
 def replay_config(p: Protocol, out: str, algo: str, branches: str | None = None):
@@ -271,7 +292,7 @@ def learning_curves(p: Protocol, out: str, threshold: float, prior: str, **run) 
     points = recorded_points(p, out, threshold, env)
     points += carried_points(p, out, env, **run)
     points += replay_points(p, out, env)
-    points += replay_points(p, out, env, board_branches(p, out))
+    points += replay_points(p, out, env, board_branches(p, out, **_tasks(run)))
     points += joint_points(p, out, env)
     rows = [row for *_, row in points]
     jobs = phase_jobs(p, os.path.join(out, "curves"), "validation", p.validation, rows)
