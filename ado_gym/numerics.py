@@ -58,11 +58,11 @@ MALLOC_ENV = "ADO_GYM_MALLOC"
 
 
 #: The fused rollouts of M2 and M3 (``dynamics/fused.py``), read only by ``fused.available``:
-#: off by default, because the published results were computed with the eager rollouts and
-#: the fused values differ from them in the last bits (an episode's trajectory then differs
-#: slightly). ``ADO_GYM_FAST_ROLLOUTS=1`` in the environment sets it True at import; code
-#: may also assign it at run time.
-FAST_ROLLOUTS = os.environ.get("ADO_GYM_FAST_ROLLOUTS", "0") == "1"
+#: on by default. ``ADO_GYM_FAST_ROLLOUTS=0`` in the environment sets it False at import
+#: (the eager rollouts, whose values differ from the fused ones in the last bits, so an
+#: episode's trajectory differs slightly: the results in ``results/`` that say so were
+#: computed with them); code may also assign it at run time.
+FAST_ROLLOUTS = os.environ.get("ADO_GYM_FAST_ROLLOUTS", "1") != "0"
 
 #: Weights below this are dropped by ``drop_negligible``.
 NEGLIGIBLE_WEIGHT = 1e-20

@@ -1,7 +1,9 @@
 """The candidates for fast rollouts, measured in one process: which way of fusing the step wins.
 
-Run: ``python benchmarks/bench_candidates.py [--repeats 8] [--burst 2] [--clock cpu]
-[--models M1 M2 M3] [--candidates eager fused compile script]``. Per model of the shipped
+Run: ``OMP_NUM_THREADS=1 python benchmarks/bench_candidates.py [--repeats 8] [--burst 2]
+[--runs 1 --interval 0] [--clock cpu] [--models M1 M2 M3] [--candidates eager fused compile
+trace]`` (the thread count is torch's: one here for CPU times that are each call's own
+work). ``--runs`` repeats the tables, ``--interval`` seconds apart. Per model of the shipped
 library at the paper size (K = 2000, H = 30), the warm median ms of each candidate, its
 ratio to the eager rollout and, for M2 and M3, to the head's GEMM chain
 (``bench_fused.gemm_chain``), the largest state difference from the eager rollout, and the
@@ -16,7 +18,7 @@ set-up seconds (compiling, tracing, or numba loading its cache):
   unit is one step (``Step``: the equations of ``sequential.sequential_rollout``), called
   30 times from Python, one graph for every step; for M1, whose rollout has no step loop,
   the whole rollout (``Bicycle``).
-- ``script``: the same unit traced with ``torch.jit.trace`` (TorchScript's executor).
+- ``trace``: the same unit traced with ``torch.jit.trace`` (TorchScript's executor).
 
 Candidates alternate in bursts (``timing.py``), so the machine's drift hits them alike.
 Inductor needs a C++ compiler at run time and compiles for tens of seconds per model in a
@@ -42,7 +44,7 @@ from ado_gym.dynamics.sequential import _phases, linear_layers
 from ado_gym.dynamics.terrain_map import TerrainMap, wrap_angle
 from ado_gym.terrain.courses import make_course
 
-CANDIDATES = ("eager", "fused", "compile", "script")
+CANDIDATES = ("eager", "fused", "compile", "trace")
 
 
 def _sample(field: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
@@ -195,9 +197,15 @@ def step_rollout(unit, step: Step, model, x0: torch.Tensor, controls: torch.Tens
 
 
 def _fused(model, terrain, fast: bool):
+    """A rollout of ``model`` on the fused (``fast``) or the eager path, whatever the switch
+    says outside the call."""
+
     def call(x0, u):
-        numerics.FAST_ROLLOUTS = fast
-        return model.rollout(x0, u, terrain)
+        saved, numerics.FAST_ROLLOUTS = numerics.FAST_ROLLOUTS, fast
+        try:
+            return model.rollout(x0, u, terrain)
+        finally:
+            numerics.FAST_ROLLOUTS = saved
 
     return call
 
@@ -254,7 +262,6 @@ def measure(model, terrain, x0, u, names, repeats: int, burst: int, clock) -> li
         _, warm = timing.first_and_warm(
             timing.interleaved_bursts_ms(calls, repeats, burst=burst, clock=clock)
         )
-    numerics.FAST_ROLLOUTS = False
     rows = []
     for name in fns:
         row = {"model": model.name, "candidate": name, "ms": statistics.median(warm[name])}
@@ -280,14 +287,12 @@ def kernel_parts(model, terrain, x0, u, repeats: int, clock) -> dict[str, float]
         captured.append([a.copy() if isinstance(a, np.ndarray) else a for a in args])
         return advance(*args)
 
-    numerics.FAST_ROLLOUTS = True
     fused._advance = keep
     try:
         with torch.no_grad():
-            model.rollout(x0, u, terrain)
+            _fused(model, terrain, True)(x0, u)
     finally:
         fused._advance = advance
-        numerics.FAST_ROLLOUTS = False
     args = captured[len(captured) // 2]
     k = args[-1] - args[-2]
     variants = {"whole step": args}
@@ -320,6 +325,14 @@ def main() -> None:
         f"torch {torch.__version__}, {torch.get_num_threads()} threads, K x H = {K} x {H}, "
         f"{args.clock} clock\n"
     )
+    for _ in timing.spaced_runs(
+        lambda: tables(library, terrain, x0, u, args, clock), args.runs, args.interval
+    ):
+        pass  # each run prints its own tables
+
+
+def tables(library, terrain, x0, u, args, clock) -> None:
+    """One run: the candidates' table, then the fused kernel's parts."""
     print("| model | candidate | ms | / eager | / GEMMs | max diff from eager | set-up s |")
     print("|---|---|---:|---:|---:|---:|---:|")
     for name in args.models:
@@ -332,15 +345,16 @@ def main() -> None:
                 f"| {r['diff']:.1e} | {r['setup_s']:.1f} |",
                 flush=True,
             )
-    if "fused" not in args.candidates or not fused.HAVE_NUMBA:
-        return
-    print("\n| model | fused step kernel | ns per sample |")
-    print("|---|---|---:|")
-    for name in args.models:
-        if name == "M1":
-            continue
-        for part, ns in kernel_parts(library[name], terrain, x0, u, args.repeats, clock).items():
-            print(f"| {name} | {part} | {ns:.0f} |")
+    if "fused" in args.candidates and fused.HAVE_NUMBA:
+        print("\n| model | fused step kernel | ns per sample |")
+        print("|---|---|---:|")
+        for name in args.models:
+            if name == "M1":
+                continue
+            parts = kernel_parts(library[name], terrain, x0, u, args.repeats, clock)
+            for part, ns in parts.items():
+                print(f"| {name} | {part} | {ns:.0f} |")
+    print(flush=True)
 
 
 if __name__ == "__main__":

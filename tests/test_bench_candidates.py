@@ -54,8 +54,8 @@ def test_a_candidate_row_has_its_ratios_and_difference(world, monkeypatch):
     library, terrain, x0, u = world
     monkeypatch.setattr(bench_candidates, "K", 48)
     rows = bench_candidates.measure(
-        library["M2"], terrain, x0, u, ["eager", "script"], 1, 1, time.process_time
+        library["M2"], terrain, x0, u, ["eager", "trace"], 1, 1, time.process_time
     )
-    assert [r["candidate"] for r in rows] == ["eager", "script"]
+    assert [r["candidate"] for r in rows] == ["eager", "trace"]
     assert rows[0]["diff"] == 0.0 and rows[1]["diff"] < 2e-5
     assert all(r["ms"] > 0 and r["vs gemms"] > 0 for r in rows)

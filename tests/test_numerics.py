@@ -110,3 +110,15 @@ def test_the_steer_lag_filter_has_no_subnormal_making_weights_and_keeps_its_mean
         y = a * y + (1 - a) * target[:, k]
     got = first_order_lag(target.float(), start.float(), cfg.steer_lag, cfg.dt)
     assert torch.allclose(got.double(), torch.stack(expected, 1), atol=1e-6)
+
+
+@pytest.mark.parametrize(("value", "fast"), [(None, True), ("1", True), ("0", False)])
+def test_the_fused_rollouts_are_the_default_and_zero_turns_them_off(value, fast):
+    env = {k: v for k, v in os.environ.items() if k != "ADO_GYM_FAST_ROLLOUTS"}
+    if value is not None:
+        env["ADO_GYM_FAST_ROLLOUTS"] = value
+    code = "import ado_gym.numerics as n; print(n.FAST_ROLLOUTS)"
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == str(fast)

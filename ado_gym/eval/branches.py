@@ -260,6 +260,7 @@ def _assemble(env, env_id: str, env_kwargs: dict, settings, episodes: list, sour
         "branch_seconds": settings.branch_seconds,
         "branch_decisions": settings.decisions(env),
         "every": settings.every,
+        "max_decisions": settings.max_decisions,
         "restore": "fast (restoreState + set_state); docs/env.md, Snapshots and restore",
         "obs_layout": layout,
         "source": source,
@@ -280,7 +281,8 @@ def _timing(arrays: dict) -> dict:
     }
 
 
-#: What every part of a merged branch dataset must share (``merge_branches``).
+#: What every part of a merged branch dataset must share (``merge_branches``): every key of
+#: ``branches.json`` but the per-part ``episodes`` and ``timing`` and the file's ``format``.
 SHARED_META = (
     "env_id",
     "env_kwargs",
@@ -289,6 +291,7 @@ SHARED_META = (
     "branch_seconds",
     "branch_decisions",
     "every",
+    "max_decisions",
     "restore",
     "obs_layout",
     "source",
@@ -312,20 +315,32 @@ def merge_branches(out, parts) -> BranchData:
     check_install_target(out, (NPZ_NAME, JSON_NAME))
     datas = [load_branches(folder) for folder in parts]
     first = datas[0].meta
+    keys = set(SHARED_META) | set(first) - {"episodes", "timing", "format"}
     for folder, data in zip(parts[1:], datas[1:], strict=True):
-        differ = [k for k in SHARED_META if data.meta.get(k) != first.get(k)]
+        differ = sorted(
+            k
+            for k in keys | set(data.meta) - {"episodes", "timing", "format"}
+            if data.meta.get(k) != first.get(k)
+        )
         if differ:
             raise ArtifactError(
                 f"branch folder {folder} differs from {parts[0]} in {', '.join(differ)}: "
                 "merge branches made with the same settings from the same dataset"
             )
+    seen = [e.get("dataset_episode") for d in datas for e in d.meta["episodes"]]
+    seen = [e for e in seen if e is not None]
+    if len(set(seen)) != len(seen):
+        raise ArtifactError(
+            f"the branch folders {parts} hold a dataset episode more than once: merge each "
+            "episode's branches once"
+        )
     arrays, offset = {}, 0
     for data in datas:
         for key, value in data.arrays.items():
             arrays.setdefault(key, []).append(value + offset if key == "episode" else value)
         offset += len(data.meta["episodes"])
     arrays = {key: np.concatenate(values) for key, values in arrays.items()}
-    meta = {k: first[k] for k in SHARED_META if k in first}
+    meta = {k: first[k] for k in sorted(keys) if k in first}
     meta["episodes"] = [e for data in datas for e in data.meta["episodes"]]
     meta["timing"] = _timing(arrays)
     write_branches(out, meta, arrays)
@@ -391,10 +406,25 @@ def branches_for_dataset(
     Raises:
         ArtifactError: the dataset cannot be read. ConfigError: bad settings or episodes.
     """
+    check_install_target(out, (NPZ_NAME, JSON_NAME))  # refused before any work
+    meta, arrays = dataset_branches(dataset, episodes, settings, env_kwargs, episode_env_kwargs)
+    write_branches(out, meta, arrays)
+    return load_branches(out)
+
+
+def dataset_branches(
+    dataset=None, episodes=None, settings=None, env_kwargs=None, episode_env_kwargs=None
+) -> tuple[dict, dict]:
+    """``branches_for_dataset``'s (meta, arrays) for ``write_branches``, without writing
+    them (for a worker whose caller writes the file).
+
+    Raises:
+        ArtifactError: the dataset cannot be read. ConfigError: bad settings or episodes,
+            or an env whose decisions or models differ from the recording's.
+    """
     from ado_gym.envs.replay_data import load_replay_data
 
     settings = settings or BranchSettings()
-    check_install_target(out, (NPZ_NAME, JSON_NAME))  # refused before any work
     data = load_replay_data(dataset)
     chosen = list(range(data.episodes)) if episodes is None else list(episodes)
     for e in chosen:
@@ -402,6 +432,8 @@ def branches_for_dataset(
             raise ConfigError(f"episodes must be dataset episode indices, got {e!r}")
         if not 0 <= e < data.episodes:
             raise ConfigError(f"episode {e} out of range: the dataset has {data.episodes}")
+    if len(set(chosen)) != len(chosen):
+        raise ConfigError(f"episodes lists a dataset episode twice: {chosen}")
     env_id = data.block["env_id"]
     kwargs = {**data.block["env_kwargs"], **(env_kwargs or {})}
     own = {e: dict(episode_env_kwargs(e)) if episode_env_kwargs else {} for e in chosen}
@@ -410,10 +442,10 @@ def branches_for_dataset(
     def env_of(e: int):
         key = json.dumps(own[e], sort_keys=True)
         if key not in envs:
-            envs[key] = make_env(env_id, {**kwargs, **own[e]}, defaults=False)
+            envs[key] = _recording_env(data, env_id, {**kwargs, **own[e]})
         return envs[key]
 
-    env = env_of(chosen[0]) if chosen else make_env(env_id, kwargs, defaults=False)
+    env = env_of(chosen[0]) if chosen else _recording_env(data, env_id, kwargs)
     try:
         results = []
         for e in chosen:
@@ -440,8 +472,24 @@ def branches_for_dataset(
         for other in envs.values():
             if other is not env:
                 other.close()
-    write_branches(out, meta, arrays)
-    return load_branches(out)
+    return meta, arrays
+
+
+def _recording_env(data, env_id: str, kwargs: dict):
+    """The env that re-drives ``data``'s episodes: ``make_env`` without the live
+    defaults, refused if it decides at another period or plans with other models than
+    the recording (its logged actions would then mean something else)."""
+    env = make_env(env_id, kwargs, defaults=False)
+    recorded = (int(data.block["decision_every"]), list(data.block["model_names"]))
+    mine = (int(env.config.decision_every), list(env.model_names))
+    if mine != recorded:
+        env.close()
+        raise ConfigError(
+            f"the re-drive env decides every {mine[0]} cycles with {mine[1]}, the dataset "
+            f"was recorded every {recorded[0]} with {recorded[1]}: pass env_kwargs that "
+            "match its recording"
+        )
+    return env
 
 
 def _check_seeds(seeds) -> list[int]:

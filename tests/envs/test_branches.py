@@ -208,3 +208,14 @@ def test_merged_parts_keep_each_episodes_points_and_refuse_other_settings(tmp_pa
         merge_branches(tmp_path / "m2", [a, str(tmp_path / "c")])
     with pytest.raises(ConfigError, match="at least one"):
         merge_branches(tmp_path / "m3", [])
+    with pytest.raises(ArtifactError, match="more than once"):
+        merge_branches(tmp_path / "m4", [a, a])
+
+
+def test_a_re_drive_env_that_decides_otherwise_than_the_recording_is_refused(tmp_path):
+    with pytest.raises(ConfigError, match="decides every 3 cycles"):
+        branches_for_dataset(
+            tmp_path / "x", episodes=[0], env_kwargs={"planner": "lite", "decision_every": 3}
+        )
+    with pytest.raises(ConfigError, match="twice"):
+        branches_for_dataset(tmp_path / "y", episodes=[1, 1], env_kwargs={"planner": "lite"})

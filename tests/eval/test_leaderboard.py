@@ -316,6 +316,17 @@ def test_a_carried_curve_longer_than_the_training_courses_is_refused(tmp_path):
         check_curves(late)
 
 
+def test_branches_on_disk_of_other_settings_are_refused():
+    from ado_gym.eval.leaderboard.curves import _check_branch_settings
+
+    p = PROTOCOLS["smoke"]
+    _check_branch_settings(p, {"every": p.branch_every, "branch_seconds": p.branch_seconds}, "b")
+    with pytest.raises(ConfigError, match="delete OUT/curves/branches"):
+        _check_branch_settings(p, {"every": 5, "branch_seconds": p.branch_seconds}, "b")
+    with pytest.raises(ConfigError, match="branch_seconds"):
+        dataclasses.replace(p, branch_seconds=0.0)
+
+
 def test_select_rows_keeps_the_reference_and_adds_user_specs():
     rows = [Row(REFERENCE, "ado-proactive"), Row("fixed-m1", "fixed-m1")]
     chosen = select_rows(rows, ["fixed-m1", "egreedy:epsilon=0.2"], {"eta": 0.002})

@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 import os
 
-from ado_gym.errors import ConfigError
+from ado_gym.errors import ArtifactError, ConfigError
 from ado_gym.eval.batch import read_logs
 from ado_gym.eval.leaderboard.curves_table import write_curves
 from ado_gym.eval.leaderboard.jobs import phase_jobs, row_labels, run_phase
@@ -82,8 +82,11 @@ def check_curves(p: Protocol) -> None:
 
 def curve_episodes(p: Protocol, prefixes_on_disk: bool = True) -> dict[str, int]:
     """The episodes ``--curves`` drives for a board of ``p``: the curve rows' validation
-    episodes by unit, and the carried prefixes re-trained when the board's training did
-    not keep them (``prefixes_on_disk`` False; the full prefix is the final state)."""
+    episodes by unit, the carried prefixes re-trained when the board's training did not
+    keep them (``prefixes_on_disk`` False; the full prefix is the final state), and the
+    recorded episodes driven again for the branch route (``branch re-drives``). ``total``
+    counts the whole episodes, the validation ones and the prefixes, not the re-drives,
+    whose cost is mostly their branches."""
     recorded = len(RECORDED) * len(p.train)
     sizes = {min(n, recorded) for n in p.curve_sizes}
     fits = len(sizes) + sum(n >= len(RECORDED) for n in sizes)  # ADO's, supervised
@@ -161,6 +164,12 @@ def carried_points(p: Protocol, out: str, env: dict, **run) -> list[tuple]:
     ]
 
 
+#: Largest gap (m) between a re-driven recorded episode's progress and its recording that
+#: the branch route accepts: fast restores drift by centimetres (docs/env.md); metres mean
+#: the re-drive env is not the one that recorded the episode.
+MAX_BRANCH_DRIFT_M = 0.25
+
+
 def board_branches(p: Protocol, out: str, workers: int = 1, backend="local", address=None) -> str:
     """The counterfactual branches of the board's recorded training episodes, made if not
     on disk (``OUT/curves/branches/``); returns the folder.
@@ -168,45 +177,109 @@ def board_branches(p: Protocol, out: str, workers: int = 1, backend="local", add
     Each recorded episode is driven again from its seed with its logged actions, on its
     own training course (the dataset leaves the course seed out: it is read from the
     episode's log), and at every ``p.branch_every``-th decision each model drives
-    ``p.branch_seconds`` from the restored state (``eval.branches.branches_for_dataset``).
-    Each episode is one task (``backends.run_tasks`` on ``workers``) writing its own part
-    (``branch_parts/episode_<e>/``), so an interrupted run resumes at the episodes
-    without one; the parts are then merged in episode order (``merge_branches``).
+    ``p.branch_seconds`` from the restored state (``eval.branches.dataset_branches``).
+    Each episode is one task (``backends.run_tasks`` on ``workers``); this process writes
+    its part (``branch_parts/episode_<e>/``) as it arrives, so an interrupted run resumes
+    at the episodes without one, and then merges the parts in episode order
+    (``merge_branches``).
+
+    Raises:
+        ConfigError: branches on disk made with other settings than ``p``'s.
+        ArtifactError: a recorded episode's log is missing or does not match its dataset
+            episode, or its re-drive drifted more than ``MAX_BRANCH_DRIFT_M``.
     """
     from ado_gym.backends import run_tasks
-    from ado_gym.envs.branch_data import JSON_NAME
+    from ado_gym.envs.branch_data import JSON_NAME, load_branches, write_branches
     from ado_gym.envs.replay_data import load_replay_data
-    from ado_gym.eval.batch import read_logs
     from ado_gym.eval.branches import merge_branches
-    from ado_gym.eval.dataset import PER_EPISODE_KWARGS
 
     folder = os.path.abspath(os.path.join(out, "curves", "branches"))
+    root = os.path.abspath(os.path.join(out, "curves", "branch_parts"))  # a set of files is
+    # one unit (io.install_folder), so the parts live beside the merged folder, not in it
     if os.path.exists(os.path.join(folder, JSON_NAME)):
+        _check_branch_settings(p, load_branches(folder).meta, folder)
         return folder
     dataset = os.path.abspath(os.path.join(out, "train", "dataset", DATASET_ID))
-    logs = os.path.join(out, "train", "logs")
     data = load_replay_data(dataset)
-    root = os.path.join(out, "curves", "branch_parts")  # beside: a folder of files is one unit
     parts = [os.path.join(root, f"episode_{e:03d}") for e in range(data.episodes)]
     tasks = []
-    for e, name in enumerate(data.logs):
-        if not os.path.exists(os.path.join(parts[e], JSON_NAME)):
-            kwargs = read_logs([os.path.join(logs, name)])[0][1].get("env_kwargs", {})
-            own = {k: kwargs[k] for k in PER_EPISODE_KWARGS if k in kwargs}
-            tasks.append((parts[e], dataset, e, own, p.branch_seconds, p.branch_every))
+    for e in range(data.episodes):
+        if os.path.exists(os.path.join(parts[e], JSON_NAME)):
+            _check_branch_settings(p, load_branches(parts[e]).meta, parts[e])
+            continue
+        own = _episode_kwargs(data, e, os.path.join(out, "train", "logs"), dataset)
+        tasks.append((parts[e], dataset, e, own, p.branch_seconds, p.branch_every))
+
+    def keep(i: int, result: tuple) -> None:
+        meta, arrays = result
+        drift = meta["episodes"][0]["progress_drift_m"]
+        if drift > MAX_BRANCH_DRIFT_M:
+            raise ArtifactError(
+                f"recorded episode {tasks[i][2]} re-drove {drift:.2f} m away from its "
+                f"recording (at most {MAX_BRANCH_DRIFT_M} m): the env is not the one that "
+                "recorded it (ADO_GYM_FAST_ROLLOUTS and the package must be the board's)"
+            )
+        write_branches(tasks[i][0], meta, arrays)
+
     if tasks:
-        run_tasks(_branch_part, tasks, workers, backend=backend, address=address, what="branches")
+        run_tasks(
+            _branch_part,
+            tasks,
+            workers,
+            backend=backend,
+            address=address,
+            on_result=keep,
+            what="branches",
+        )
     merge_branches(folder, parts)
     return folder
 
 
-def _branch_part(task: tuple) -> None:
-    """One dataset episode's branches (a ``board_branches`` task) into its part folder."""
-    from ado_gym.eval.branches import BranchSettings, branches_for_dataset
+def _episode_kwargs(data, e: int, logs: str, dataset: str) -> dict:
+    """Dataset episode ``e``'s own env kwargs (its course seed), from its log under
+    ``logs`` (``ReplayData.logs``), checked against the episode's seed."""
+    from ado_gym.eval.dataset import PER_EPISODE_KWARGS
+    from ado_gym.eval.logs import read_log
 
-    folder, dataset, episode, own, seconds, every = task
-    branches_for_dataset(
-        folder,
+    name = data.logs[e]
+    if not name:
+        raise ArtifactError(
+            f"dataset {dataset} episode {e} does not name its log; delete "
+            f"{os.path.dirname(os.path.dirname(dataset))} to have the board write it again"
+        )
+    path = os.path.join(logs, name)
+    _, meta = read_log(path)  # a LogError names the file
+    if int(meta.get("seed", -1)) != int(data.seeds[e]):
+        raise ArtifactError(
+            f"log {path} has seed {meta.get('seed')}, dataset {dataset} episode {e} seed "
+            f"{int(data.seeds[e])}: the dataset was made from other logs; delete it to have "
+            "the board write it again"
+        )
+    kwargs = meta.get("env_kwargs", {})
+    return {k: kwargs[k] for k in PER_EPISODE_KWARGS if k in kwargs}
+
+
+def _check_branch_settings(p: Protocol, meta: dict, where: str) -> None:
+    """Branches on disk were made with ``p``'s spacing and length.
+
+    Raises:
+        ConfigError: they were not (``p.branch_every`` or ``p.branch_seconds`` changed).
+    """
+    made = (meta.get("every"), meta.get("branch_seconds"))
+    if made != (p.branch_every, p.branch_seconds):
+        raise ConfigError(
+            f"{where} holds branches every {made[0]} decisions of {made[1]} s, the protocol "
+            f"asks for every {p.branch_every} of {p.branch_seconds} s: delete "
+            "OUT/curves/branches and OUT/curves/branch_parts to make them again"
+        )
+
+
+def _branch_part(task: tuple) -> tuple[dict, dict]:
+    """One dataset episode's branches (a ``board_branches`` task): (meta, arrays)."""
+    from ado_gym.eval.branches import BranchSettings, dataset_branches
+
+    _, dataset, episode, own, seconds, every = task
+    return dataset_branches(
         dataset,
         episodes=[episode],
         settings=BranchSettings(branch_seconds=seconds, every=every),
