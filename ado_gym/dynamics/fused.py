@@ -285,23 +285,24 @@ def fused_head(
     last = len(layers) - 1
     for i, (weight, bias) in enumerate(layers):
         w = torch.cat([weight.detach(), bias.detach()], dim=1)
+        dev = {"device": w.device}  # explicit: nothing here depends on the default device
         if i == 0:
-            w[:, :3] *= torch.tensor(in_scale)
+            w[:, :3] *= torch.tensor(in_scale, **dev)
             if n_points:
                 p, c = torch.meshgrid(
-                    torch.arange(n_points), torch.arange(n_channels), indexing="ij"
+                    torch.arange(n_points, **dev), torch.arange(n_channels, **dev), indexing="ij"
                 )
                 terrain_cols = (8 + c * n_points + p).reshape(-1)  # new column j <- old one
                 order = torch.cat(
                     [
-                        torch.arange(8),
+                        torch.arange(8, **dev),
                         terrain_cols,
-                        torch.arange(8 + terrain_cols.numel(), w.shape[1]),
+                        torch.arange(8 + terrain_cols.numel(), w.shape[1], **dev),
                     ]
                 )
                 w = w[:, order]
         if i < last:
-            ones = torch.zeros(1, w.shape[1])
+            ones = torch.zeros(1, w.shape[1], **dev)
             ones[0, -1] = 1.0
             w = torch.cat([w, ones])
         out.append((w.T if i == 0 else w).contiguous())
@@ -337,7 +338,8 @@ def sequential_rollout(
         (K, H + 1, 12), a permuted view of a step-major (H + 1, 12, K) buffer.
     """
     k, horizon = controls.shape[:2]
-    states = torch.empty(horizon + 1, 12, k)
+    dev = {"device": x0.device}  # the CPU (``available``), named: not the default device
+    states = torch.empty(horizon + 1, 12, k, **dev)
     states[0] = x0.T
     if field is None:
         field_np = np.zeros((1, 1, 1), np.float32)
@@ -347,15 +349,15 @@ def sequential_rollout(
         fgrid = _grid(field_origin, field_resolution, tuple(field.shape[1:]))
         points_np = points.detach().double().numpy()
     n_in = weights[0].shape[0]
-    feat = torch.empty(k, n_in)  # sample-major: each sample's features contiguous
+    feat = torch.empty(k, n_in, **dev)  # sample-major: each sample's features contiguous
     feat[:, -1] = 1.0
     # The kernels write each sample's features contiguously (their terrain reads become
     # vector ops), so the first product takes (K, F + 1) inputs; the later ones run on
     # (n, K) rows, the faster layout for MKL at these shapes (a narrow last layer on
     # sample-major inputs took about twice as long), and their output rows are what
     # _advance reads.
-    hidden = [torch.empty(k, weights[0].shape[1])]
-    hidden += [torch.empty(w.shape[0], k) for w in weights[1:]]
+    hidden = [torch.empty(k, weights[0].shape[1], **dev)]
+    hidden += [torch.empty(w.shape[0], k, **dev) for w in weights[1:]]
     states_np, feat_np = states.numpy(), feat.numpy()
     bicycle_np = bicycle_rows.detach().contiguous().numpy()
     control_np = control_rows.detach().contiguous().numpy()

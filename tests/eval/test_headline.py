@@ -8,7 +8,8 @@ strands: recorded as it is (on the proving ground it gets through, docs/results.
 The env is ``ADOOffroadFast-v0``'s (privileged perception, a decision every 10 cycles,
 jetson latency, 5 cm start jitter) with the lite planner (K = 256, H = 20: a CI-sized
 episode; on this short course M3 still foresees the bowl with it) and
-``ado_gym.SHIPPED_ADO`` (the ``hazards-train`` prior at eta 0.002), seed 0. ``EXPECTED``
+``ado_gym.SHIPPED_ADO`` (the ``hazards-train`` prior at eta 0.002), seed 0, with the
+default (fused) rollouts. ``EXPECTED``
 pins each selector's outcome, success, decisions per model (M1, M2, M3) and simulated
 traversal time; a change of dynamics, planner, selector or reward that changes one of
 them fails here, and the
@@ -52,13 +53,13 @@ EXPECTED = {
         "outcome": "success",
         "success": True,
         "decisions": (0, 0, 30),
-        "traversal_s": 5.96,
+        "traversal_s": 5.98,
     },
     "ado-proactive": {
         "outcome": "stuck",
         "success": False,
-        "decisions": (18, 0, 18),
-        "traversal_s": 7.14,
+        "decisions": (16, 0, 18),
+        "traversal_s": 6.68,
     },
 }
 #: The bunker's centre off the route, as a share of its radius.

@@ -8,6 +8,7 @@ import shutil
 import numpy as np
 import pytest
 
+from ado_gym import numerics
 from ado_gym.errors import ArtifactError
 from ado_gym.eval.leaderboard.protocol import PROTOCOLS
 from ado_gym.eval.leaderboard.ship import export_learned
@@ -42,7 +43,11 @@ def test_the_card_names_its_command_data_threshold_and_hash(board):
     with open(out / "supervised.npz", "rb") as fh:
         assert data == fh.read()  # the exported weights are the board's bytes
     assert card["sha256"] == hashlib.sha256(data).hexdigest()
-    assert card["command"] == f"ado-gym leaderboard --protocol smoke --out {out}"
+    fast = int(numerics.FAST_ROLLOUTS)  # the rollout path the board ran with, named
+    assert (
+        card["command"]
+        == f"ADO_GYM_FAST_ROLLOUTS={fast} ado-gym leaderboard --protocol smoke --out {out}"
+    )
     assert card["threshold"] == 0.3
     assert card["training_data"]["train_courses"] == list(PROTOCOLS["smoke"].train)
     assert card["training_data"]["episode_seeds"] == list(PROTOCOLS["smoke"].train)

@@ -42,8 +42,8 @@ def export_learned(p: Protocol, out: str, weights: str, threshold: float, tuning
     with open(weights, "rb") as fh:
         data = fh.read()
     folder = os.path.join(out, "learned")
-    # the fused rollouts change floating-point bits, so the command says if they were on
-    fused = "ADO_GYM_FAST_ROLLOUTS=1 " if numerics.FAST_ROLLOUTS else ""
+    # the rollout path changes floating-point bits, so the command names it either way
+    fused = f"ADO_GYM_FAST_ROLLOUTS={int(numerics.FAST_ROLLOUTS)} "
     os.makedirs(folder, exist_ok=True)
     card = {
         "selector": "learned",
