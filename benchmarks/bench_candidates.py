@@ -35,14 +35,13 @@ import numpy as np
 import timing
 import torch
 import torch.nn.functional as F
-from bench_fused import H, K, gemm_chain
+from bench_fused import H, K, gemm_chain, rollout_setting
 
 from ado_gym import numerics
 from ado_gym.dynamics import base, fused
 from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.sequential import _phases, linear_layers
 from ado_gym.dynamics.terrain_map import TerrainMap, wrap_angle
-from ado_gym.terrain.courses import make_course
 
 CANDIDATES = ("eager", "fused", "compile", "trace")
 
@@ -316,15 +315,7 @@ def main() -> None:
     unknown = sorted(set(args.models) - set(library))
     if unknown:
         parser.error(f"--models: {unknown} are not in the library {sorted(library)}")
-    terrain = TerrainMap.from_course(make_course("testbed"))
-    x0 = torch.zeros(K, 12)
-    x0[:, 0], x0[:, 1], x0[:, 6] = -3.0, -3.0, 1.0
-    u = torch.rand(K, H, 2, generator=torch.Generator().manual_seed(0)) * 2 - 1
-    clock = time.process_time if args.clock == "cpu" else time.perf_counter
-    print(
-        f"torch {torch.__version__}, {torch.get_num_threads()} threads, K x H = {K} x {H}, "
-        f"{args.clock} clock\n"
-    )
+    terrain, x0, u, clock = rollout_setting(args.clock)
     for _ in timing.spaced_runs(
         lambda: tables(library, terrain, x0, u, args, clock), args.runs, args.interval
     ):

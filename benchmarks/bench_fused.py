@@ -78,6 +78,21 @@ def gemm_chain(model, k: int, h: int):
     return run
 
 
+def rollout_setting(clock_name: str):
+    """(terrain, x0 (K, 12), controls (K, H, 2), clock) the rollout tables time, the testbed
+    and a seeded control draw; prints the run's header (torch, threads, size, clock)."""
+    terrain = TerrainMap.from_course(make_course("testbed"))
+    x0 = torch.zeros(K, 12)
+    x0[:, 0], x0[:, 1], x0[:, 6] = -3.0, -3.0, 1.0
+    u = torch.rand(K, H, 2, generator=torch.Generator().manual_seed(0)) * 2 - 1
+    clock = time.process_time if clock_name == "cpu" else time.perf_counter
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads, K x H = {K} x {H}, "
+        f"{clock_name} clock\n"
+    )
+    return terrain, x0, u, clock
+
+
 def first_calls(library, terrain, x0, u) -> dict[str, float]:
     """ms of each model's first fused rollout in this process (run before anything else)."""
     out = {}
@@ -195,16 +210,8 @@ def main() -> None:
     args = timing.parse_run_options(parser)
     if not fused.HAVE_NUMBA:
         parser.error("numba is not installed: there are no fused rollouts to measure")
-    terrain = TerrainMap.from_course(make_course("testbed"))
     library = load_library()
-    x0 = torch.zeros(K, 12)
-    x0[:, 0], x0[:, 1], x0[:, 6] = -3.0, -3.0, 1.0
-    u = torch.rand(K, H, 2, generator=torch.Generator().manual_seed(0)) * 2 - 1
-    clock = time.process_time if args.clock == "cpu" else time.perf_counter
-    print(
-        f"torch {torch.__version__}, {torch.get_num_threads()} threads, K x H = {K} x {H}, "
-        f"{args.clock} clock\n"
-    )
+    terrain, x0, u, clock = rollout_setting(args.clock)
     if not args.episode_only:
         firsts = first_calls(library, terrain, x0, u)
         tables(library, terrain, x0, u, firsts, args, clock)

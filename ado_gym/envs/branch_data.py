@@ -45,8 +45,8 @@ import os
 import numpy as np
 
 from ado_gym.artifacts import check_array, read_json, read_npz
-from ado_gym.errors import ArtifactError
-from ado_gym.io import install_folder
+from ado_gym.errors import ArtifactError, ConfigError
+from ado_gym.io import check_install_target, install_folder
 
 #: Version of the two files' layout.
 BRANCH_FORMAT = 1
@@ -182,6 +182,68 @@ def _check(data: BranchData, where: str) -> None:
     for key, bound in checks:
         if a[key].size and not (a[key].min() >= 0 and a[key].max() < bound):
             raise ArtifactError(f"{_WHAT} {where}: {key} out of [0, {bound}); {_REBUILD}")
+
+
+def branch_timing(arrays: dict) -> dict:
+    """``branches.json``'s ``timing``: the branches' count and wall and CPU seconds."""
+    walls, cpus = arrays["wall_s"], arrays["cpu_s"]
+    return {
+        "branches": int(walls.size),
+        "wall_s_per_branch_mean": float(walls.mean()) if walls.size else 0.0,
+        "wall_s_per_branch_max": float(walls.max()) if walls.size else 0.0,
+        "cpu_s_per_branch_mean": float(cpus.mean()) if cpus.size else 0.0,
+    }
+
+
+#: The keys of ``branches.json`` that belong to one part of a merged branch dataset (its
+#: episodes, their timing, the file's format); ``merge_branches`` requires the parts to
+#: agree on every other key (env, models, branch length and spacing, source dataset).
+PER_PART_META = ("episodes", "timing", "format")
+
+
+def merge_branches(out, parts) -> BranchData:
+    """One branch dataset in the folder ``out`` from the branch datasets in the folders
+    ``parts``, in that order: their episodes one after the other (each point's
+    ``episode`` index moved along), for a dataset's episodes branched in several runs
+    (``eval.branches.branches_for_dataset`` with ``episodes=``).
+
+    Raises:
+        ArtifactError: a part cannot be read, or the parts differ in a setting (any key
+            but ``PER_PART_META``).
+        ConfigError: no parts, or ``out`` cannot take the files.
+    """
+    parts = list(parts)
+    if not parts:
+        raise ConfigError("merge_branches needs at least one branch folder")
+    check_install_target(out, (NPZ_NAME, JSON_NAME))
+    datas = [load_branches(folder) for folder in parts]
+    first = datas[0].meta
+    for folder, data in zip(parts[1:], datas[1:], strict=True):
+        keys = (set(first) | set(data.meta)) - set(PER_PART_META)
+        differ = sorted(k for k in keys if data.meta.get(k) != first.get(k))
+        if differ:
+            raise ArtifactError(
+                f"branch folder {folder} differs from {parts[0]} in {', '.join(differ)}: "
+                "merge branches made with the same settings from the same dataset"
+            )
+    seen = [e.get("dataset_episode") for d in datas for e in d.meta["episodes"]]
+    seen = [e for e in seen if e is not None]
+    if len(set(seen)) != len(seen):
+        raise ArtifactError(
+            f"the branch folders {parts} hold a dataset episode more than once: merge each "
+            "episode's branches once"
+        )
+    arrays, offset = {}, 0
+    for data in datas:
+        for key, value in data.arrays.items():
+            arrays.setdefault(key, []).append(value + offset if key == "episode" else value)
+        offset += len(data.meta["episodes"])
+    arrays = {key: np.concatenate(values) for key, values in arrays.items()}
+    meta = {k: v for k, v in first.items() if k not in PER_PART_META}
+    meta["episodes"] = [e for data in datas for e in data.meta["episodes"]]
+    meta["timing"] = branch_timing(arrays)
+    write_branches(out, meta, arrays)
+    return load_branches(out)
 
 
 #: How a failed branch ends a replayed episode: (the online env's outcome, terminated).

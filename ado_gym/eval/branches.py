@@ -43,12 +43,13 @@ from ado_gym.envs.branch_data import (
     OUTCOMES,
     STRANDED_PROGRESS_M,
     BranchData,
+    branch_timing,
     load_branches,
     write_branches,
 )
 from ado_gym.envs.config import EnvConfig
 from ado_gym.envs.observation import UNSCORED
-from ado_gym.errors import ArtifactError, ConfigError
+from ado_gym.errors import ConfigError
 from ado_gym.io import check_install_target
 from ado_gym.orchestration.latency import latency_mode
 from ado_gym.terrain.courses import course_spec
@@ -265,86 +266,9 @@ def _assemble(env, env_id: str, env_kwargs: dict, settings, episodes: list, sour
         "obs_layout": layout,
         "source": source,
         "episodes": [ep["episode"] for ep in episodes],
-        "timing": _timing(arrays),
+        "timing": branch_timing(arrays),
     }
     return meta, arrays
-
-
-def _timing(arrays: dict) -> dict:
-    """``branches.json``'s ``timing``: the branches' count and wall and CPU seconds."""
-    walls, cpus = arrays["wall_s"], arrays["cpu_s"]
-    return {
-        "branches": int(walls.size),
-        "wall_s_per_branch_mean": float(walls.mean()) if walls.size else 0.0,
-        "wall_s_per_branch_max": float(walls.max()) if walls.size else 0.0,
-        "cpu_s_per_branch_mean": float(cpus.mean()) if cpus.size else 0.0,
-    }
-
-
-#: What every part of a merged branch dataset must share (``merge_branches``): every key of
-#: ``branches.json`` but the per-part ``episodes`` and ``timing`` and the file's ``format``.
-SHARED_META = (
-    "env_id",
-    "env_kwargs",
-    "model_names",
-    "outcomes",
-    "branch_seconds",
-    "branch_decisions",
-    "every",
-    "max_decisions",
-    "restore",
-    "obs_layout",
-    "source",
-)
-
-
-def merge_branches(out, parts) -> BranchData:
-    """One branch dataset in the folder ``out`` from the branch datasets in the folders
-    ``parts``, in that order: their episodes one after the other (each point's
-    ``episode`` index moved along), for a dataset's episodes branched in several runs
-    (``branches_for_dataset`` with ``episodes=``).
-
-    Raises:
-        ArtifactError: a part cannot be read, or the parts differ in a setting
-            (``SHARED_META``: env, models, branch length, spacing, source).
-        ConfigError: no parts, or ``out`` cannot take the files.
-    """
-    parts = list(parts)
-    if not parts:
-        raise ConfigError("merge_branches needs at least one branch folder")
-    check_install_target(out, (NPZ_NAME, JSON_NAME))
-    datas = [load_branches(folder) for folder in parts]
-    first = datas[0].meta
-    keys = set(SHARED_META) | set(first) - {"episodes", "timing", "format"}
-    for folder, data in zip(parts[1:], datas[1:], strict=True):
-        differ = sorted(
-            k
-            for k in keys | set(data.meta) - {"episodes", "timing", "format"}
-            if data.meta.get(k) != first.get(k)
-        )
-        if differ:
-            raise ArtifactError(
-                f"branch folder {folder} differs from {parts[0]} in {', '.join(differ)}: "
-                "merge branches made with the same settings from the same dataset"
-            )
-    seen = [e.get("dataset_episode") for d in datas for e in d.meta["episodes"]]
-    seen = [e for e in seen if e is not None]
-    if len(set(seen)) != len(seen):
-        raise ArtifactError(
-            f"the branch folders {parts} hold a dataset episode more than once: merge each "
-            "episode's branches once"
-        )
-    arrays, offset = {}, 0
-    for data in datas:
-        for key, value in data.arrays.items():
-            arrays.setdefault(key, []).append(value + offset if key == "episode" else value)
-        offset += len(data.meta["episodes"])
-    arrays = {key: np.concatenate(values) for key, values in arrays.items()}
-    meta = {k: first[k] for k in sorted(keys) if k in first}
-    meta["episodes"] = [e for data in datas for e in data.meta["episodes"]]
-    meta["timing"] = _timing(arrays)
-    write_branches(out, meta, arrays)
-    return load_branches(out)
 
 
 def make_branches(
@@ -439,13 +363,14 @@ def dataset_branches(
     own = {e: dict(episode_env_kwargs(e)) if episode_env_kwargs else {} for e in chosen}
     envs = {}  # one env per distinct per-episode setting, built when first needed
 
-    def env_of(e: int):
-        key = json.dumps(own[e], sort_keys=True)
+    def env_of(e: int | None):
+        mine = own.get(e, {})
+        key = json.dumps(mine, sort_keys=True)
         if key not in envs:
-            envs[key] = _recording_env(data, env_id, {**kwargs, **own[e]})
+            envs[key] = _recording_env(data, env_id, {**kwargs, **mine})
         return envs[key]
 
-    env = env_of(chosen[0]) if chosen else _recording_env(data, env_id, kwargs)
+    env = env_of(chosen[0] if chosen else None)  # the one _assemble describes
     try:
         results = []
         for e in chosen:
@@ -468,10 +393,8 @@ def dataset_branches(
         source = {"dataset": data.dataset_id, "episodes": data.episodes, "steps": data.steps}
         meta, arrays = _assemble(env, env_id, kwargs, settings, results, source)
     finally:
-        env.close()
-        for other in envs.values():
-            if other is not env:
-                other.close()
+        for made in envs.values():
+            made.close()
     return meta, arrays
 
 

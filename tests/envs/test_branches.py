@@ -187,7 +187,7 @@ def test_branches_of_a_dataset_are_keyed_by_its_episodes_and_steps(tmp_path):
 
 
 def test_merged_parts_keep_each_episodes_points_and_refuse_other_settings(tmp_path):
-    from ado_gym.eval.branches import merge_branches
+    from ado_gym.envs.branch_data import merge_branches
 
     replay = load_replay_data()
     a = _synthetic(tmp_path / "a", replay, [["none", "stranded", "rolled"]] * 2)

@@ -189,9 +189,8 @@ def board_branches(p: Protocol, out: str, workers: int = 1, backend="local", add
             episode, or its re-drive drifted more than ``MAX_BRANCH_DRIFT_M``.
     """
     from ado_gym.backends import run_tasks
-    from ado_gym.envs.branch_data import JSON_NAME, load_branches, write_branches
+    from ado_gym.envs.branch_data import JSON_NAME, load_branches, merge_branches, write_branches
     from ado_gym.envs.replay_data import load_replay_data
-    from ado_gym.eval.branches import merge_branches
 
     folder = os.path.abspath(os.path.join(out, "curves", "branches"))
     root = os.path.abspath(os.path.join(out, "curves", "branch_parts"))  # a set of files is
