@@ -44,6 +44,7 @@ import ctypes.util
 import functools
 import os
 import platform
+import sys
 
 import torch
 
@@ -57,12 +58,28 @@ TRIM_THRESHOLD = 32 << 20
 MALLOC_ENV = "ADO_GYM_MALLOC"
 
 
+def _fast_rollouts_setting(value: str | None) -> bool:
+    """``ADO_GYM_FAST_ROLLOUTS`` read: ``0`` (or false, no, off) is off; unset, ``1`` (or
+    true, yes, on) is on; anything else warns in one line and stays on."""
+    word = (value or "1").strip().lower()
+    if word in ("0", "false", "no", "off"):
+        return False
+    if word not in ("1", "true", "yes", "on"):
+        # one line on stderr at import (a warning would print its source line too)
+        print(
+            f"ado-gym: ADO_GYM_FAST_ROLLOUTS={value!r} is neither 0 nor 1: the fused rollouts "
+            "stay on (set it to 0 for the eager ones)",
+            file=sys.stderr,
+        )
+    return True
+
+
 #: The fused rollouts of M2 and M3 (``dynamics/fused.py``), read only by ``fused.available``:
 #: on by default. ``ADO_GYM_FAST_ROLLOUTS=0`` in the environment sets it False at import
 #: (the eager rollouts, whose values differ from the fused ones in the last bits, so an
 #: episode's trajectory differs slightly: the results in ``results/`` that say so were
 #: computed with them); code may also assign it at run time.
-FAST_ROLLOUTS = os.environ.get("ADO_GYM_FAST_ROLLOUTS", "1") != "0"
+FAST_ROLLOUTS = _fast_rollouts_setting(os.environ.get("ADO_GYM_FAST_ROLLOUTS"))
 
 #: Weights below this are dropped by ``drop_negligible``.
 NEGLIGIBLE_WEIGHT = 1e-20

@@ -112,7 +112,9 @@ def test_the_steer_lag_filter_has_no_subnormal_making_weights_and_keeps_its_mean
     assert torch.allclose(got.double(), torch.stack(expected, 1), atol=1e-6)
 
 
-@pytest.mark.parametrize(("value", "fast"), [(None, True), ("1", True), ("0", False)])
+@pytest.mark.parametrize(
+    ("value", "fast"), [(None, True), ("1", True), ("0", False), ("off", False), ("maybe", True)]
+)
 def test_the_fused_rollouts_are_the_default_and_zero_turns_them_off(value, fast):
     env = {k: v for k, v in os.environ.items() if k != "ADO_GYM_FAST_ROLLOUTS"}
     if value is not None:
@@ -122,3 +124,5 @@ def test_the_fused_rollouts_are_the_default_and_zero_turns_them_off(value, fast)
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
     )
     assert out.stdout.strip() == str(fast)
+    # a value that is neither says so in one warning line and stays on
+    assert ("neither 0 nor 1" in out.stderr) == (value == "maybe")

@@ -139,8 +139,11 @@ class Protocol:
             )
         try:
             self.branch_settings()
-        except ConfigError as err:
-            raise ConfigError(f"protocol {self.name!r}: {err}") from None
+        except ConfigError as err:  # BranchSettings names its own fields
+            raise ConfigError(
+                f"protocol {self.name!r}: branch_every={self.branch_every!r}, "
+                f"branch_seconds={self.branch_seconds!r}: {err}"
+            ) from None
         # at least one PPO minibatch (64 steps)
         check_number(
             f"protocol {self.name!r}: joint_timesteps",
