@@ -242,6 +242,17 @@ def test_options_take_their_defaults_from_the_functions_they_call():
     assert EnvConfig.perception == "camera"
 
 
+def test_leaderboard_curves_take_all_or_last():
+    from ado_gym.cli import build_parser
+
+    def curves(*argv):
+        return build_parser("leaderboard").parse_args(["leaderboard", *argv]).curves
+
+    assert (curves(), curves("--curves"), curves("--curves", "last")) == (None, "all", "last")
+    with pytest.raises(SystemExit):
+        curves("--curves", "first")
+
+
 def test_drive_drives_the_course_of_its_options_else_the_testbed():
     from ado_gym.cli import build_parser
     from ado_gym.cli.evaluate import _course_to_drive

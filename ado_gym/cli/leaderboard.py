@@ -37,9 +37,13 @@ def leaderboard_options(p):
     )
     p.add_argument(
         "--curves",
-        action="store_true",
+        nargs="?",
+        const="all",
+        default=None,
+        choices=("all", "last"),
         help="also the learning curves of every learned selector: validation success "
-        "against recorded episodes, online episodes or replay steps (OUT/curves/)",
+        "against recorded episodes, online episodes or replay steps (OUT/curves/); "
+        "'--curves last' drives each learner's largest budget only",
     )
     p.add_argument(
         "--report",

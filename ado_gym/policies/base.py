@@ -178,6 +178,15 @@ def _split_spec(spec: str) -> tuple[str, SelectorEntry, str]:
     )
 
 
+def spec_kwargs(spec: str) -> tuple[str, SelectorEntry, dict]:
+    """(name, entry, keyword arguments) of a spec string, as ``make_selector`` builds it
+    (a bare value sets the entry's positional parameter)."""
+    name, entry, params = _split_spec(spec)
+    if entry.positional and params and "=" not in params:
+        return name, entry, {entry.positional: params}
+    return name, entry, parse_params(f"selector {name!r}", params, parameters(entry), entry.aliases)
+
+
 def make_selector(spec: str) -> Selector:
     """Build a selector from ``name``, ``name:key=value,key=value`` or
     ``package.module:Class[:key=value,...]``.
@@ -190,13 +199,8 @@ def make_selector(spec: str) -> Selector:
         raise ConfigError(
             f"a selector spec is a string like 'ado-proactive:gamma=0.2', got {spec!r}"
         )
-    name, entry, params = _split_spec(spec)
-    accepted = parameters(entry)
+    name, entry, kwargs = spec_kwargs(spec)
     factory = load_entry_point(entry.entry_point, _METHODS)
-    if entry.positional and params and "=" not in params:
-        kwargs = {entry.positional: params}
-    else:
-        kwargs = parse_params(f"selector {name!r}", params, accepted, entry.aliases)
     selector = factory(**entry.bound, **kwargs)
     missing = [m for m in _PROTOCOL if not hasattr(selector, m)]
     if missing:

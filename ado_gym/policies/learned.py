@@ -1,13 +1,16 @@
 """``learned``: the learned selector that ships with the package.
 
-It is the leaderboard's supervised selector (``policies.supervised``): one logistic
-regression per model of P(model strands within 5 s | terrain ahead, terrain now, speed),
-fitted to the fixed-model episodes the standard protocol records on its training
-courses, playing the cheapest model predicted safe at the threshold tuned on the
-validation courses. Its weights (``trained/learned.npz``, no pickle) and card
-(``trained/learned.json``: the command and seeds that made it, the threshold, a SHA-256
-of the weights) are written by ``ado-gym leaderboard`` under ``OUT/learned/``
-(``eval.leaderboard.ship``).
+It is one of the leaderboard's learned rows, named by its card (``trained/learned.json``):
+the selector's registered name (``kind``: ``supervised``, ``ppo``, ``dqn`` or
+``carried``), its file (``weights``, beside the card: an ``.npz`` or a slim policy zip,
+nothing pickled), the parameters it is built with (``params``, JSON values; the file
+goes in as ``path_param``), the env kwargs it must be driven with (``env_kwargs``, e.g.
+the joint action's ``budgets``), the command and seeds that made it, its validation
+results and a SHA-256 of the file. ``ado-gym leaderboard`` writes card and file under
+``OUT/learned/`` (``eval.leaderboard.ship``): the supervised selector, or with
+``--curves`` the learned row that did best on the validation courses.
+
+A card without ``kind`` (the first format) is a supervised selector with ``learned.npz``.
 """
 
 from __future__ import annotations
@@ -16,13 +19,17 @@ import hashlib
 import os
 
 from ado_gym.artifacts import json_type, read_json
-from ado_gym.errors import ArtifactError
-from ado_gym.policies.supervised import SupervisedSelector
+from ado_gym.entry_points import load_entry_point
+from ado_gym.errors import ArtifactError, ConfigError
+from ado_gym.policies.base import SELECTORS
 
-#: The shipped weights and their card.
+#: The shipped card; the file it names lives beside it.
 TRAINED = os.path.join(os.path.dirname(os.path.abspath(__file__)), "trained")
-WEIGHTS = os.path.join(TRAINED, "learned.npz")
 CARD = os.path.join(TRAINED, "learned.json")
+#: The file of a card that names none (the first format: the supervised selector's).
+DEFAULT_WEIGHTS = "learned.npz"
+#: The selectors a card may name, and the parameter their file is passed as.
+PATH_PARAMS = {"supervised": "path", "ppo": "path", "dqn": "path", "carried": "state"}
 _WHAT = "learned-selector card"
 _REBUILD = (
     "reinstall ado-gym, or make it again with `ado-gym leaderboard` and copy "
@@ -30,35 +37,113 @@ _REBUILD = (
 )
 
 
+def _field(doc: dict, key: str, kind, default=None):
+    """``doc[key]`` checked to be of ``kind`` (``default`` if absent and given)."""
+    if key not in doc and default is not None:
+        return default
+    return json_type(doc.get(key), key, kind, CARD, _WHAT, _REBUILD)
+
+
 def card() -> dict:
-    """The shipped card, checked against the weights' SHA-256.
+    """The shipped card, checked against its file's SHA-256, with ``kind``, ``params``,
+    ``env_kwargs`` and ``weights`` (the file's absolute path) filled in for a card of the
+    first format.
 
     Raises:
-        ArtifactError: the card or the weights are missing, malformed or do not match.
+        ArtifactError: the card or its file is missing, malformed or does not match.
     """
     doc = json_type(read_json(CARD, _WHAT, _REBUILD), "card", dict, CARD, _WHAT, _REBUILD)
-    threshold = json_type(doc.get("threshold"), "threshold", (int, float), CARD, _WHAT, _REBUILD)
-    digest = json_type(doc.get("sha256"), "sha256", str, CARD, _WHAT, _REBUILD)
-    if not os.path.isfile(WEIGHTS):
-        raise ArtifactError(f"the learned selector's weights {WEIGHTS} are missing; {_REBUILD}")
-    with open(WEIGHTS, "rb") as fh:
+    kind = _field(doc, "kind", str, "supervised")
+    if kind not in PATH_PARAMS:
+        raise ArtifactError(
+            f"{CARD} names selector kind {kind[:40]!r}; a learned card names one of "
+            f"{', '.join(PATH_PARAMS)}; {_REBUILD}"
+        )
+    name = _field(doc, "weights", str, DEFAULT_WEIGHTS)
+    if os.path.basename(name) != name or name in ("", ".", ".."):
+        raise ArtifactError(f"{CARD} names weights {name[:60]!r}, not a file beside it; {_REBUILD}")
+    params = dict(_field(doc, "params", dict, {}))
+    if "trust" in params or PATH_PARAMS[kind] in params:
+        # trust=1 would let SB3 unpickle the file; the file is always the card's own
+        raise ArtifactError(f"{CARD}: params may not set trust or the file; {_REBUILD}")
+    if kind == "supervised" and "params" not in doc:  # the first format
+        params["threshold"] = _field(doc, "threshold", (int, float))
+    digest = _field(doc, "sha256", str)
+    weights = os.path.join(os.path.dirname(CARD), name)
+    if not os.path.isfile(weights):
+        raise ArtifactError(f"the learned selector's file {weights} is missing; {_REBUILD}")
+    with open(weights, "rb") as fh:
         if hashlib.sha256(fh.read()).hexdigest() != digest:
             raise ArtifactError(
-                f"the learned selector's weights {WEIGHTS} do not match the SHA-256 of "
+                f"the learned selector's file {weights} does not match the SHA-256 of "
                 f"its card {CARD}; {_REBUILD}"
             )
-    return dict(doc, threshold=float(threshold))
+    env_kwargs = _field(doc, "env_kwargs", dict, {})
+    return dict(doc, kind=kind, params=params, env_kwargs=env_kwargs, weights=weights)
 
 
-class LearnedSelector(SupervisedSelector):
-    """The shipped supervised selector (``SupervisedSelector`` on ``trained/learned.npz``).
+class LearnedSelector:
+    """The shipped learned selector: the card's selector on the card's file, under the
+    name ``learned``; every other attribute is the inner selector's.
 
     Args:
-        threshold: P(strands) below which a model counts as safe, in [0, 1]; default: the
-            threshold tuned on the validation courses (the card's).
+        threshold: the supervised selector's P(strands) below which a model counts as
+            safe, in [0, 1]; default: the card's (tuned on the validation courses).
+            Only a supervised ``learned`` has one.
         name: label in tables and logs.
+
+    Raises:
+        ConfigError: ``threshold`` for a ``learned`` that is not a supervised selector.
+        ArtifactError: the card or its file (``card``).
     """
 
     def __init__(self, threshold: float | None = None, name: str = "learned") -> None:
-        chosen = card()["threshold"] if threshold is None else threshold
-        super().__init__(WEIGHTS, chosen, name)
+        doc = card()
+        params = dict(doc["params"])
+        if threshold is not None:
+            if doc["kind"] != "supervised":
+                raise ConfigError(
+                    f"learned is the board's {doc.get('learner', doc['kind'])} (a "
+                    f"{doc['kind']} selector), which has no threshold; use plain 'learned'"
+                )
+            params["threshold"] = threshold
+        entry = SELECTORS[doc["kind"]]
+        factory = load_entry_point(entry.entry_point)
+        try:
+            inner = factory(**entry.bound, **params, **{PATH_PARAMS[doc["kind"]]: doc["weights"]})
+        except TypeError as exc:  # a parameter the selector does not take
+            raise ArtifactError(
+                f"{CARD}: params do not fit {doc['kind']} ({exc}); {_REBUILD}"
+            ) from exc
+        self.inner = inner
+        self.card = doc
+        self.name = name
+
+    def __getattr__(self, key: str):
+        # only reached for attributes this object lacks: threshold, predict, path, ...
+        if key == "inner":
+            raise AttributeError(key)
+        return getattr(self.inner, key)
+
+    def reset(self, seed: int | None = None) -> None:
+        self.inner.reset(seed)
+
+    def select(self, obs: dict, info: dict):
+        return self.inner.select(obs, info)
+
+    def update(self, obs, action, reward, next_obs, info) -> None:
+        self.inner.update(obs, action, reward, next_obs, info)
+
+    def check_space(self, observation_space) -> None:
+        """The inner selector's check (if it has one), its message naming the env
+        kwargs the card says ``learned`` is driven with."""
+        check = getattr(self.inner, "check_space", None)
+        if check is None:
+            return
+        try:
+            check(observation_space)
+        except ConfigError as exc:
+            needs = self.card["env_kwargs"]
+            if not needs:
+                raise
+            raise ConfigError(f"learned is driven with env kwargs {needs}: {exc}") from exc

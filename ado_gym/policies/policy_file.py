@@ -156,6 +156,25 @@ def export(algo: str, model, dest: str | os.PathLike) -> None:
     atomic_write_bytes(dest, buf.getvalue())
 
 
+def slim_copy(src: str | os.PathLike, algo: str, dest: str | os.PathLike) -> None:
+    """Write the slim file (description + weights, the same bytes every time) of a
+    described policy file ``src``, atomically: an SB3 zip of ``ado-gym train-selector``
+    or a checkpoint keeps SB3's pickled entries, which the slim file leaves out. ``src``
+    is checked with ``load_policy`` first, which unpickles nothing.
+
+    Raises:
+        ArtifactError: ``src`` is not a described ``algo`` policy file (``load_policy``).
+    """
+    load_policy(src, algo)
+    with zipfile.ZipFile(src) as zf:
+        desc, raw = zf.read(DESCRIPTION), zf.read(WEIGHTS)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr(_entry(DESCRIPTION), desc)
+        zf.writestr(_entry(WEIGHTS), raw)
+    atomic_write_bytes(dest, buf.getvalue())
+
+
 def _entry(name: str) -> zipfile.ZipInfo:
     info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))  # same bytes every time
     info.compress_type = zipfile.ZIP_DEFLATED

@@ -19,6 +19,12 @@ from ado_gym.eval.batch import read_logs
 from ado_gym.eval.leaderboard import PROTOCOLS, TEST_COURSES, Protocol, Row, leaderboard
 from ado_gym.eval.leaderboard.carried import carried_prefix
 from ado_gym.eval.leaderboard.curves import check_curves, curve_episodes
+from ado_gym.eval.leaderboard.curves_table import (
+    best_learned,
+    curves_doc,
+    format_curves,
+    last_points,
+)
 from ado_gym.eval.leaderboard.jobs import phase_jobs
 from ado_gym.eval.leaderboard.report import report
 from ado_gym.eval.leaderboard.run import (
@@ -27,14 +33,13 @@ from ado_gym.eval.leaderboard.run import (
     REFERENCE,
     SHIPPED,
     arm_candidates,
-    best,
     board_rows,
     planned_episodes,
     recorded_rows,
     select_rows,
     training_budgets,
 )
-from ado_gym.eval.leaderboard.table import format_same, same_episodes, wilson
+from ado_gym.eval.leaderboard.table import best, format_same, same_episodes, wilson
 from ado_gym.terrain.hazard_courses import TEST_SEEDS, TRAIN_SEEDS, VALIDATION_SEEDS
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -101,7 +106,7 @@ def test_wilson_bounds_hold_their_point_exactly_at_all_or_no_successes(tmp_path)
 
 
 def _meta(success: bool, inference: float) -> dict:
-    return {"metrics": {"success": success, "inference_ms": inference}}
+    return {"metrics": {"success": success, "inference_ms": inference, "error_mean": 0.1}}
 
 
 def test_rows_that_drove_the_same_episodes_are_named():
@@ -282,6 +287,8 @@ def test_the_docs_state_the_standard_boards_episode_counts():
     assert tuple(c[u] for u in units) == (56, 96, 96, 24)
     assert c["branch re-drives"] == 24 and c["total"] == 272 + 12
     assert c["prefix re-training"] == 12 and curve_episodes(p)["prefix re-training"] == 0
+    last = curve_episodes(p, points="last")  # each learner's largest budget only
+    assert tuple(last[u] for u in units) == (16, 32, 32, 8) and last["total"] == 88
     page = " ".join((ROOT / "docs" / "leaderboard.md").read_text().split())
     assert (
         f"drives {n['total']} episodes ({n['recorded']} recorded, {n['carried']} "
@@ -298,6 +305,7 @@ def test_the_docs_state_the_standard_boards_episode_counts():
         "`ppo-joint`'s" in page
     )
     assert f"plus {c['prefix re-training']} re-trained prefix episodes" in page
+    assert f"`--curves last` drives {last['total']} of them" in page
 
 
 def test_a_carried_curve_longer_than_the_training_courses_is_refused(tmp_path):
@@ -314,6 +322,52 @@ def test_a_carried_curve_longer_than_the_training_courses_is_refused(tmp_path):
     late = dataclasses.replace(PROTOCOLS["smoke"], joint_curve_steps=(128, 512))
     with pytest.raises(ConfigError, match="checkpoint at 512 steps, but it trains for 256"):
         check_curves(late)
+
+
+def test_last_curve_points_and_the_best_learned_selector_on_validation(tmp_path):
+    p = PROTOCOLS["smoke"]
+    points = [
+        ("ado-proactive", "recorded episodes", n, Row(f"ado-proactive-{n}", "ado-proactive"))
+        for n in (1, 3)
+    ]
+    points += [("ppo", "replay steps", n, Row(f"ppo-{n}", "ppo")) for n in (100, 500)]
+    points += [("supervised", "recorded episodes", 3, Row("supervised-3", "supervised"))]
+    points += [("ppo-joint", "online env steps", 64, Row("ppo-joint-64", "ppo"))]
+    assert [r.label for *_, r in last_points(points)] == [
+        "ado-proactive-3",
+        "ppo-500",
+        "supervised-3",
+        "ppo-joint-64",
+    ]
+    metas = {
+        "ado-proactive-1": [_meta(True, 9.0)] * 2,  # the reference: never the best
+        "ado-proactive-3": [_meta(True, 9.0)] * 2,
+        "ppo-100": [_meta(True, 1.0)] * 2,  # an early checkpoint: not a candidate
+        "ppo-500": [_meta(True, 7.0), _meta(False, 5.0)],
+        "supervised-3": [_meta(True, 8.0), _meta(False, 8.0)],
+        "ppo-joint-64": [_meta(False, 2.0)] * 2,
+    }
+    doc = curves_doc(p, points, metas)
+    # ppo and supervised tie at 1 of 2; ppo's 6.0 ms per cycle beats supervised's 8.0
+    assert doc["best"] == {
+        "learner": "ppo",
+        "unit": "replay steps",
+        "budget": 500,
+        "successes": 1,
+        "courses": 2,
+        "inference_ms": 6.0,
+        "spec": "ppo",
+        "env_kwargs": {},
+    }
+    assert doc["curves"]["ppo"]["points"][1]["error"] == pytest.approx(0.1)
+    assert "Best learned selector on validation" in format_curves(doc)
+    assert "| ppo | 500 | replay steps | 1/2 | [0.09, 0.91] | 6.0 | 0.100 |" in format_curves(doc)
+    assert best_learned(doc, points[:2], metas) is None  # ADO's prior only
+    with pytest.raises(ConfigError, match="--curves takes all or last, got 'some'"):
+        check_curves(p, "some")
+    with pytest.raises(ConfigError, match="--curves takes all or last"):
+        leaderboard(p, out=str(tmp_path / "b"), curves="some", progress=False)
+    assert not (tmp_path / "b" / "train").exists()  # refused before any episode
 
 
 def test_branches_on_disk_of_other_settings_are_refused():
@@ -447,9 +501,15 @@ def test_tiny_board_end_to_end(tmp_path):
     again = leaderboard(tiny, selectors=picks, out=out, workers=1, progress=False, curves=True)
     assert {p: os.stat(p).st_mtime_ns for p in stamps} == stamps
     assert again["rows"] == doc["rows"]
-    # the shipped-selector export: the supervised weights and a card with the tuned threshold
+    # the shipped-selector export: with the curves, the learned row best on validation
+    with open(os.path.join(out, "curves", "curves.json")) as fh:
+        best = json.load(fh)["best"]
     with open(os.path.join(out, "learned", "learned.json")) as fh:
-        assert json.load(fh)["threshold"] == 0.3
+        card = json.load(fh)
+    assert card["learner"] == best["learner"] and card["command"].endswith("--curves all")
+    assert card["kind"] == best["spec"].split(":")[0]
+    if card["kind"] == "supervised":
+        assert card["params"] == {"threshold": 0.3}
     # --report reads the same logs (its one course is finished) and runs nothing
     part = report(tiny, picks, out)
     assert part["planned_test_courses"] == 1 and part["rows"] == doc["rows"]

@@ -30,7 +30,6 @@ def board(tmp_path_factory):
 
 
 def use(monkeypatch, folder):
-    monkeypatch.setattr(learned, "WEIGHTS", os.path.join(folder, "learned.npz"))
     monkeypatch.setattr(learned, "CARD", os.path.join(folder, "learned.json"))
 
 
@@ -48,7 +47,9 @@ def test_the_card_names_its_command_data_threshold_and_hash(board):
         card["command"]
         == f"ADO_GYM_FAST_ROLLOUTS={fast} ado-gym leaderboard --protocol smoke --out {out}"
     )
-    assert card["threshold"] == 0.3
+    assert card["threshold"] == 0.3 and card["params"] == {"threshold": 0.3}
+    assert card["kind"] == "supervised" and card["weights"] == "learned.npz"
+    assert card["env_kwargs"] == {}
     assert card["training_data"]["train_courses"] == list(PROTOCOLS["smoke"].train)
     assert card["training_data"]["episode_seeds"] == list(PROTOCOLS["smoke"].train)
     assert card["fit"]["horizon_s"] == 3.0 and card["fit"]["seed"] == 0
@@ -78,7 +79,7 @@ def test_weights_that_do_not_match_the_card_are_refused(board, monkeypatch, tmp_
     with open(copy / "learned.npz", "ab") as fh:
         fh.write(b"\0")
     use(monkeypatch, str(copy))
-    with pytest.raises(ArtifactError, match="do not match the SHA-256"):
+    with pytest.raises(ArtifactError, match="does not match the SHA-256"):
         make_selector("learned")
     os.remove(copy / "learned.npz")
     with pytest.raises(ArtifactError, match="missing"):
@@ -93,4 +94,73 @@ def test_the_package_ships_a_learned_selector_that_matches_its_card():
     assert card["protocol"] == "standard" and card["env_id"] == "ADOOffroadProcedural-v0"
     assert card["training_data"]["train_courses"] == list(PROTOCOLS["standard"].train)
     sel = make_selector("learned")
-    assert sel.threshold == card["threshold"] and sel.models == card["models"]
+    assert sel.threshold == card["params"]["threshold"] and sel.models == card["models"]
+
+
+def test_the_best_learned_row_on_validation_ships_as_its_slim_file(tmp_path, monkeypatch):
+    """``export_best`` of a PPO row of the joint action: the slim policy file, the card's
+    kind, env kwargs (the board's prior left out) and validation table; ``learned``
+    plays it, refuses a threshold, and names the env kwargs on the wrong env."""
+    import zipfile
+
+    from stable_baselines3 import PPO
+
+    from ado_gym.errors import ConfigError
+    from ado_gym.eval.leaderboard.ship import export_best
+    from ado_gym.policies import policy_file
+    from ado_gym.policies.sb3 import SB3Selector
+    from ado_gym.training.train_selector import save_model
+    from tests.reliability.test_safe_io import _TinyEnv
+
+    model = PPO("MultiInputPolicy", _TinyEnv(), seed=0, device="cpu", n_steps=64)
+    path = str(tmp_path / "model.zip")
+    save_model(model, path, "ppo")
+    point = {"budget": 64, "successes": 2, "courses": 2, "inference_ms": 5.0}
+    curves = {
+        "curves": {
+            "ppo-joint": {"unit": "online env steps", "points": [point]},
+            "supervised": {"unit": "recorded episodes", "points": [dict(point, successes=1)]},
+        },
+        "best": {
+            "learner": "ppo-joint",
+            "unit": "online env steps",
+            **point,
+            "spec": f"ppo:{path}",
+            "env_kwargs": {"budgets": "default", "competence_prior": "/b/prior.npz", "eta": 0.002},
+        },
+    }
+    out = tmp_path / "board"
+    (out / "learned").mkdir(parents=True)
+    (out / "learned" / "learned.npz").write_bytes(b"an earlier supervised export")
+    folder = export_best(PROTOCOLS["smoke"], str(out), curves, "last")
+    assert sorted(os.listdir(folder)) == ["learned.json", "learned.zip"]  # the stale one gone
+    with zipfile.ZipFile(os.path.join(folder, "learned.zip")) as zf:
+        assert sorted(zf.namelist()) == sorted([policy_file.DESCRIPTION, policy_file.WEIGHTS])
+    with open(os.path.join(folder, "learned.json")) as fh:
+        card = json.load(fh)
+    assert (card["kind"], card["weights"], card["params"]) == ("ppo", "learned.zip", {})
+    assert card["env_kwargs"] == {"budgets": "default"}
+    assert card["validated_with"]["competence_prior"] == "/b/prior.npz"
+    assert card["command"].endswith(f"--protocol smoke --out {out} --curves last")
+    assert card["chosen_on"]["largest_budget"]["supervised"]["successes"] == 1
+    use(monkeypatch, folder)
+    sel = make_selector("learned")
+    ref = SB3Selector("ppo", path)
+    space = ref.observation_space
+    space.seed(0)
+    for _ in range(20):
+        obs = space.sample()
+        assert sel.select(obs, {}) == ref.select(obs, {})
+    assert sel.name == "learned" and sel.path == os.path.join(folder, "learned.zip")
+    with pytest.raises(ConfigError, match="has no threshold"):
+        make_selector("learned:threshold=0.2")
+    other = _TinyEnv().observation_space
+    other.spaces.pop("competence")
+    with pytest.raises(ConfigError, match="learned is driven with env kwargs"):
+        sel.check_space(other)
+    # a card that sets trust, or names a file elsewhere, is refused
+    for bad in ({"params": {"trust": 1}}, {"weights": "../learned.zip"}):
+        with open(os.path.join(folder, "learned.json"), "w") as fh:
+            json.dump({**card, **bad}, fh)
+        with pytest.raises(ArtifactError, match="may not set trust|not a file beside it"):
+            make_selector("learned")

@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from ado_gym import io as aio
-from ado_gym.errors import AdoGymError
+from ado_gym.errors import AdoGymError, ArtifactError
 from ado_gym.workers import Interrupted, run_pool
 
 
@@ -171,6 +171,19 @@ def test_policy_files_load_without_unpickling_and_act_as_sb3(tmp_path, algo):
     slim = SB3Selector(algo, str(tmp_path / "a.zip"))
     obs = space.sample()
     assert slim.select(obs, {}) == safe.select(obs, {})
+    # the slim copy of a described file (no live model, nothing unpickled): the same
+    # policy without SB3's pickled entries, the same bytes every time
+    policy_file.slim_copy(path, algo, str(tmp_path / "c.zip"))
+    policy_file.slim_copy(path, algo, str(tmp_path / "d.zip"))
+    assert (tmp_path / "c.zip").read_bytes() == (tmp_path / "d.zip").read_bytes()
+    with zipfile.ZipFile(tmp_path / "c.zip") as zf:
+        assert sorted(zf.namelist()) == sorted([policy_file.DESCRIPTION, policy_file.WEIGHTS])
+    copy = SB3Selector(algo, str(tmp_path / "c.zip"))
+    for k, v in copy.policy.state_dict().items():
+        assert torch.equal(v, safe.policy.state_dict()[k])
+    with pytest.raises(ArtifactError, match="not 'dqn'|not 'ppo'"):
+        policy_file.slim_copy(path, "dqn" if algo == "ppo" else "ppo", str(tmp_path / "e.zip"))
+    assert not (tmp_path / "e.zip").exists()
 
 
 def test_the_shipped_selector_is_the_slim_pickle_free_file():

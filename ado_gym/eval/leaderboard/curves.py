@@ -33,12 +33,13 @@ row's run, ``OUT/train/ppo-joint/``), and ``curves.json``, ``curves.md`` and
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 
 from ado_gym.errors import ArtifactError, ConfigError
 from ado_gym.eval.batch import read_logs
-from ado_gym.eval.leaderboard.curves_table import write_curves
+from ado_gym.eval.leaderboard.curves_table import last_points, write_curves
 from ado_gym.eval.leaderboard.jobs import phase_jobs, row_labels, run_phase
 from ado_gym.eval.leaderboard.protocol import DATASET_ID, RECORDED, Protocol, Row
 from ado_gym.eval.leaderboard.sb3_runs import (
@@ -56,16 +57,21 @@ JOINT_UNIT = "online env steps"
 UNITS = (RECORDED_UNIT, ONLINE_UNIT, REPLAY_UNIT, JOINT_UNIT)
 #: The replay learners with a curve (``run.OFFLINE``'s algorithms).
 REPLAY_ALGOS = ("ppo", "dqn")
+#: What ``--curves`` drives: every point, or each learner's last (largest budget) only.
+CURVE_POINTS = ("all", "last")
 
 
-def check_curves(p: Protocol) -> None:
-    """The curve sizes fit the protocol (before any episode runs).
+def check_curves(p: Protocol, points: str = "all") -> None:
+    """The curve sizes fit the protocol and ``points`` is one of ``CURVE_POINTS`` (before
+    any episode runs).
 
     Raises:
         ConfigError: a carried bandit's curve asks for more online episodes than the
-            protocol has training courses (one episode per course), or ``ppo-joint``'s
-            for a checkpoint after its training's end.
+            protocol has training courses (one episode per course), ``ppo-joint``'s for a
+            checkpoint after its training's end, or ``points`` is unknown.
     """
+    if points not in CURVE_POINTS:
+        raise ConfigError(f"--curves takes {' or '.join(CURVE_POINTS)}, got {points!r}")
     if p.carried and max(p.carried_curve_sizes) > len(p.train):
         raise ConfigError(
             f"--curves: protocol {p.name!r} asks for carried-bandit states after "
@@ -80,13 +86,23 @@ def check_curves(p: Protocol) -> None:
         )
 
 
-def curve_episodes(p: Protocol, prefixes_on_disk: bool = True) -> dict[str, int]:
+def curve_episodes(p: Protocol, prefixes_on_disk: bool = True, points: str = "all") -> dict:
     """The episodes ``--curves`` drives for a board of ``p``: the curve rows' validation
     episodes by unit, the carried prefixes re-trained when the board's training did not
     keep them (``prefixes_on_disk`` False; the full prefix is the final state), and the
     recorded episodes driven again for the branch route (``branch re-drives``). ``total``
     counts the whole episodes, the validation ones and the prefixes, not the re-drives,
-    whose cost is mostly their branches."""
+    whose cost is mostly their branches. ``points`` ``last``: each learner's largest
+    budget only."""
+    check_curves(p, points)
+    if points == "last":
+        p = dataclasses.replace(
+            p,
+            curve_sizes=(max(p.curve_sizes),),
+            carried_curve_sizes=(max(p.carried_curve_sizes),),
+            replay_curve_steps=(max(p.replay_curve_steps),),
+            joint_curve_steps=(max(p.joint_curve_steps),),
+        )
     recorded = len(RECORDED) * len(p.train)
     sizes = {min(n, recorded) for n in p.curve_sizes}
     fits = len(sizes) + sum(n >= len(RECORDED) for n in sizes)  # ADO's, supervised
@@ -352,20 +368,30 @@ def _tasks(run: dict) -> dict:
     return {k: run[k] for k in ("workers", "backend", "address")}
 
 
-def learning_curves(p: Protocol, out: str, threshold: float, prior: str, **run) -> dict:
-    """Run every curve point on the validation courses; returns and writes the curves.
+def learning_curves(
+    p: Protocol, out: str, threshold: float, prior: str, points: str = "all", **run
+) -> dict:
+    """Run the curve points on the validation courses; returns and writes the curves.
 
     Args:
         threshold: the supervised selector's tuned threshold. prior: the board's prior.
+        points: ``all``, or ``last``: each learner's largest budget only, the learners
+            the board trains (about a third of the episodes on the standard protocol; a
+            later ``all`` run keeps their episodes).
         run: ``workers``, ``backend``, ``address``, ``progress`` (``jobs.run_phase``).
     """
-    check_curves(p)
+    check_curves(p, points)
+    last = points == "last"
+    if last:  # the carried bandits' final states only: nothing re-trained
+        p = dataclasses.replace(p, carried_curve_sizes=(max(p.carried_curve_sizes),))
     env = {"competence_prior": prior, "eta": p.eta}
     points = recorded_points(p, out, threshold, env)
     points += carried_points(p, out, env, **run)
     points += replay_points(p, out, env)
     points += replay_points(p, out, env, board_branches(p, out, **_tasks(run)))
     points += joint_points(p, out, env)
+    if last:
+        points = last_points(points)
     rows = [row for *_, row in points]
     jobs = phase_jobs(p, os.path.join(out, "curves"), "validation", p.validation, rows)
     metas = run_phase(jobs, row_labels(jobs, rows), **run)

@@ -1,9 +1,11 @@
 """The learning curves' files: ``curves.json``, ``curves.md`` and ``curves.png``.
 
 One curve per learner: its budget unit (``curves.UNITS``: recorded episodes, online
-episodes, replay steps) and, per point, the budget n
-in that unit, the validation successes out of the validation courses and their 95 %
-Wilson interval. The plot has one panel per unit (the units do not share an axis).
+episodes, replay steps, online env steps) and, per point, the budget n in that unit, the
+validation successes out of the validation courses, their 95 % Wilson interval, and the
+mean inference per cycle (ms) and error of the point's episodes. ``best_learned`` names
+the learned selector that did best on validation at its largest budget. The plot has one
+panel per unit (the units do not share an axis).
 """
 
 from __future__ import annotations
@@ -11,14 +13,20 @@ from __future__ import annotations
 import json
 import os
 
-from ado_gym.eval.leaderboard.table import wilson
+import numpy as np
+
+from ado_gym.eval.leaderboard.table import best, wilson
 from ado_gym.io import atomic_write_text
+
+#: The curve of ADO's prior: the reference the learned selectors are measured against, so
+#: not a candidate of ``best_learned``.
+REFERENCE_LEARNER = "ado-proactive"
 
 
 def curves_doc(p, points, metas: dict) -> dict:
     """{protocol, validation, curves: {learner: {unit, points: [{budget, successes,
-    courses, low, high}]}}} from the curve points (learner, unit, n, row) and each row's
-    validation metas."""
+    courses, low, high, inference_ms, error}]}}, best} from the curve points (learner,
+    unit, n, row) and each row's validation metas; ``best`` is ``best_learned``'s."""
     curves: dict[str, dict] = {}
     for learner, unit, n, row in points:
         ms = metas[row.label]
@@ -26,9 +34,57 @@ def curves_doc(p, points, metas: dict) -> dict:
         low, high = wilson(k, len(ms))
         curve = curves.setdefault(learner, {"unit": unit, "points": []})
         curve["points"].append(
-            {"budget": int(n), "successes": k, "courses": len(ms), "low": low, "high": high}
+            {
+                "budget": int(n),
+                "successes": k,
+                "courses": len(ms),
+                "low": low,
+                "high": high,
+                "inference_ms": _mean(ms, "inference_ms"),
+                "error": _mean(ms, "error_mean"),
+            }
         )
-    return {"protocol": p.name, "validation": [int(c) for c in p.validation], "curves": curves}
+    doc = {"protocol": p.name, "validation": [int(c) for c in p.validation], "curves": curves}
+    return {**doc, "best": best_learned(doc, points, metas)}
+
+
+def _mean(metas: list, key: str) -> float:
+    """Mean of an episode metric over ``metas`` (NaN without episodes)."""
+    values = [float(m["metrics"][key]) for m in metas]
+    return float(np.mean(values)) if values else float("nan")
+
+
+def last_points(points: list[tuple]) -> list[tuple]:
+    """The points (learner, unit, n, row) at each learner's largest budget n."""
+    largest: dict[str, int] = {}
+    for learner, _, n, _ in points:
+        largest[learner] = max(n, largest.get(learner, n))
+    return [pt for pt in points if pt[2] == largest[pt[0]]]
+
+
+def best_learned(doc: dict, points, metas: dict) -> dict | None:
+    """The learned selector that did best on the validation courses: each learner's point
+    at its largest budget (the learner the board trains), ranked as the board ranks
+    (``table.best``: most successes, then least inference per cycle); ADO's prior
+    (``REFERENCE_LEARNER``) is the reference, not a candidate. {learner, unit, budget,
+    successes, courses, inference_ms} from ``doc``'s curves and {spec, env_kwargs} of
+    the point's row, or None without a candidate.
+    """
+    rows = {pt[0]: pt[3] for pt in last_points(points) if pt[0] != REFERENCE_LEARNER}
+    if not rows:
+        return None
+    learner = best({k: metas[row.label] for k, row in rows.items()})
+    curve = doc["curves"][learner]
+    last = max(curve["points"], key=lambda c: c["budget"])
+    keys = ("budget", "successes", "courses", "inference_ms")
+    row = rows[learner]
+    return {
+        "learner": learner,
+        "unit": curve["unit"],
+        **{k: last[k] for k in keys},
+        "spec": row.spec,
+        "env_kwargs": dict(row.env_kwargs),
+    }
 
 
 def format_curves(doc: dict) -> str:
@@ -36,15 +92,24 @@ def format_curves(doc: dict) -> str:
         f"Validation success against training budget ({len(doc['validation'])} validation "
         "courses; 95 % Wilson intervals)",
         "",
-        "| learner | budget | unit | successes | interval |",
-        "|---|---:|---|---:|---|",
+        "| learner | budget | unit | successes | interval | inference ms/cycle | error |",
+        "|---|---:|---|---:|---|---:|---:|",
     ]
     for learner, curve in _by_unit(doc):
         for c in curve["points"]:
             lines.append(
                 f"| {learner} | {c['budget']} | {curve['unit']} | "
-                f"{c['successes']}/{c['courses']} | [{c['low']:.2f}, {c['high']:.2f}] |"
+                f"{c['successes']}/{c['courses']} | [{c['low']:.2f}, {c['high']:.2f}] | "
+                f"{c['inference_ms']:.1f} | {c['error']:.3f} |"
             )
+    best = doc.get("best")
+    if best:
+        lines += [
+            "",
+            f"Best learned selector on validation (largest budget of each; most successes, "
+            f"then least inference): {best['learner']} ({best['budget']} {best['unit']}, "
+            f"{best['successes']}/{best['courses']}, {best['inference_ms']:.1f} ms/cycle)",
+        ]
     return "\n".join(lines)
 
 

@@ -15,8 +15,9 @@ a learned file that is there is kept):
 - ``tune/logs/...`` and ``tune/choices.json``: the candidates on the validation courses
   and the chosen hyperparameters (the supervised selector's threshold, the fixed arm's
   budget);
-- ``learned/learned.npz`` and ``.json``: the supervised selector with its tuned threshold
-  and card, the files the package ships as ``learned`` (``eval.leaderboard.ship``);
+- ``learned/learned.*`` and ``learned.json``: the file and card the package ships as
+  ``learned`` (``eval.leaderboard.ship``): the supervised selector with its tuned
+  threshold, or with ``--curves`` the learned row that did best on validation;
 - ``test/logs/<row>/seed_<course>.npz``: one episode per row and test course;
 - ``leaderboard.md/csv/json`` and ``leaderboard.png`` (``eval.leaderboard.table``).
 """
@@ -42,6 +43,7 @@ from ado_gym.eval.leaderboard.protocol import (
 )
 from ado_gym.eval.leaderboard.sb3_runs import JOINT, JOINT_ENV, run_budget, train_joint
 from ado_gym.eval.leaderboard.ship import export_learned
+from ado_gym.eval.leaderboard.table import best
 from ado_gym.io import atomic_write_text, holds_out_lock
 from ado_gym.orchestration.competence import prior_path
 from ado_gym.planning.config import check_budgets
@@ -137,18 +139,6 @@ def train_offline(p: Protocol, out: str, algos=tuple(OFFLINE)) -> dict[str, str]
 
 
 # --- tune --------------------------------------------------------------------------------
-
-
-def best(candidates: dict[str, list[dict]]) -> str:
-    """The candidate with most successes, then least inference per cycle (then first)."""
-
-    def key(label):
-        ms = candidates[label]
-        success = sum(bool(m["metrics"]["success"]) for m in ms)
-        inference = sum(m["metrics"]["inference_ms"] for m in ms) / max(len(ms), 1)
-        return (-success, inference)
-
-    return min(candidates, key=key)
 
 
 def successes(by_label: dict[str, list[dict]]) -> dict[str, int]:
@@ -324,7 +314,7 @@ def leaderboard(
     backend: str = "local",
     address: str | None = None,
     progress: bool = True,
-    curves: bool = False,
+    curves: bool | str = False,
 ) -> dict:
     """Run (or resume) the protocol's phases and write the table; returns its JSON doc.
 
@@ -334,7 +324,8 @@ def leaderboard(
             plug-ins included; None runs every board row.
         backend, address: where the episodes run (``backends.run_tasks``).
         curves: also the learning curves on the validation courses
-            (``eval.leaderboard.curves``, written to ``OUT/curves/``).
+            (``eval.leaderboard.curves``, written to ``OUT/curves/``): True or ``all``
+            for every point, ``last`` for each learner's largest budget only.
     """
     from ado_gym.eval.leaderboard.table import write_board
 
@@ -355,12 +346,13 @@ def leaderboard(
         """Whether a row's training runs: every row's for a full board or the curves,
         else the named rows' only (the recorded episodes and the prior always: the
         reference row drives with that prior)."""
-        return curves or not selectors or label in selectors
+        return bool(curves) or not selectors or label in selectors
 
+    curves = "all" if curves is True else curves or ""
     if curves:
         from ado_gym.eval.leaderboard.curves import check_curves
 
-        check_curves(p)
+        check_curves(p, curves)
     run = {"workers": workers, "backend": backend, "address": address, "progress": progress}
     recorded = record_training(p, out, **run)
     prior = fit_board_prior(out)
@@ -383,8 +375,11 @@ def leaderboard(
         arm, tunings[FIXED_ARM], _ = tune_fixed_arm(p, out, recorded, prior, **run)
     if curves:
         from ado_gym.eval.leaderboard.curves import learning_curves
+        from ado_gym.eval.leaderboard.ship import export_best
 
-        learning_curves(p, out, threshold, prior, **run)
+        learned = learning_curves(p, out, threshold, prior, curves, **run)
+        if learned["best"]:
+            export_best(p, out, learned, curves)
     rows = board_rows(p, prior, supervised, carried, offline, joint, arm)
     rows = select_rows(rows, selectors, env)
     jobs = phase_jobs(p, os.path.join(out, "test"), "test", p.test, rows)

@@ -60,6 +60,18 @@ def same_episodes(metas: dict[str, list[dict]]) -> list[list[str]]:
     return [g for g in groups.values() if len(g) > 1]
 
 
+def best(candidates: dict[str, list[dict]]) -> str:
+    """The candidate with most successes, then least inference per cycle (then first)."""
+
+    def key(label):
+        ms = candidates[label]
+        success = sum(bool(m["metrics"]["success"]) for m in ms)
+        inference = sum(m["metrics"]["inference_ms"] for m in ms) / max(len(ms), 1)
+        return (-success, inference)
+
+    return min(candidates, key=key)
+
+
 def board_doc(protocol, rows, metas: dict, budgets: dict, reference: str) -> dict:
     """The table as JSON-able data: protocol, reference and ranked rows."""
     ran = {r.label: metas[r.label] for r in rows if metas.get(r.label)}
