@@ -124,7 +124,7 @@ SELECTORS: dict[str, SelectorEntry] = {
     "supervised": SelectorEntry(
         "ado_gym.policies.supervised:SupervisedSelector", positional="path"
     ),
-    # the shipped learned selector: the leaderboard's supervised selector (policies.learned)
+    # the shipped learned selector: the leaderboard row its card names (policies.learned)
     "learned": SelectorEntry("ado_gym.policies.learned:LearnedSelector"),
     "ppo": _sb3("ppo"),
     "dqn": _sb3("dqn"),
@@ -155,7 +155,7 @@ _PROTOCOL = ("name", "reset", "select", "update")
 _METHODS = ("reset", "select", "update")
 #: Spec keys that a file may not set: they widen what loading does (``trust=1`` lets SB3
 #: unpickle a policy file, which runs code from it).
-_USER_ONLY_KEYS = ("trust",)
+USER_ONLY_KEYS = ("trust",)
 
 #: ``fixed-mN`` for any N >= 1: always model N - 1 (a plug-in fourth model is ``fixed-m4``).
 _FIXED = re.compile(r"fixed-m([1-9][0-9]*)")
@@ -245,7 +245,7 @@ def file_spec(spec, source: str, named=()) -> str:
     entry = SELECTORS.get(name)
     if entry is None or not (entry.positional and params and "=" not in params):
         keys = {item.partition("=")[0] for item in params.split(",") if item}
-        bad = sorted(keys & set(_USER_ONLY_KEYS))
+        bad = sorted(keys & set(USER_ONLY_KEYS))
         if bad:
             raise ConfigError(
                 f"{source}: selector {spec[:80]!r} sets {', '.join(bad)}, which is taken "

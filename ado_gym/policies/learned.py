@@ -1,16 +1,17 @@
 """``learned``: the learned selector that ships with the package.
 
 It is one of the leaderboard's learned rows, named by its card (``trained/learned.json``):
-the selector's registered name (``kind``: ``supervised``, ``ppo``, ``dqn`` or
-``carried``), its file (``weights``, beside the card: an ``.npz`` or a slim policy zip,
-nothing pickled), the parameters it is built with (``params``, JSON values; the file
-goes in as ``path_param``), the env kwargs it must be driven with (``env_kwargs``, e.g.
-the joint action's ``budgets``), the command and seeds that made it, its validation
-results and a SHA-256 of the file. ``ado-gym leaderboard`` writes card and file under
-``OUT/learned/`` (``eval.leaderboard.ship``): the supervised selector, or with
-``--curves`` the learned row that did best on the validation courses.
+the selector's registered name (``kind``: one of ``PATH_PARAMS``), its file (``weights``,
+beside the card: an ``.npz`` or a slim policy zip, nothing pickled), the parameters it
+is built with (``params``, JSON values; the file goes in as its ``PATH_PARAMS``
+parameter), the env kwargs it must be driven with (``env_kwargs``, e.g. the joint
+action's ``budgets``), the command and seeds that made it, its validation results and a
+SHA-256 of the file. ``ado-gym leaderboard`` writes card and file under ``OUT/learned/``
+(``eval.leaderboard.ship``): the supervised selector, or with ``--curves`` the learned
+row that did best on the validation courses.
 
-A card without ``kind`` (the first format) is a supervised selector with ``learned.npz``.
+A card without ``params`` (the first format) is a supervised selector with
+``learned.npz`` and its ``threshold``.
 """
 
 from __future__ import annotations
@@ -21,15 +22,19 @@ import os
 from ado_gym.artifacts import json_type, read_json
 from ado_gym.entry_points import load_entry_point
 from ado_gym.errors import ArtifactError, ConfigError
-from ado_gym.policies.base import SELECTORS
+from ado_gym.policies.base import SELECTORS, USER_ONLY_KEYS
+from ado_gym.policies.policy_file import has_description
 
 #: The shipped card; the file it names lives beside it.
 TRAINED = os.path.join(os.path.dirname(os.path.abspath(__file__)), "trained")
 CARD = os.path.join(TRAINED, "learned.json")
-#: The file of a card that names none (the first format: the supervised selector's).
-DEFAULT_WEIGHTS = "learned.npz"
 #: The selectors a card may name, and the parameter their file is passed as.
 PATH_PARAMS = {"supervised": "path", "ppo": "path", "dqn": "path", "carried": "state"}
+#: Each kind's file name (SB3 policies are zips); a card of the first format names none.
+WEIGHTS = {"supervised": "learned.npz", "carried": "learned.npz", "ppo": "learned.zip"}
+WEIGHTS["dqn"] = WEIGHTS["ppo"]
+#: The SB3 kinds: their file must carry a policy description (read without unpickling).
+SB3_KINDS = ("ppo", "dqn")
 _WHAT = "learned-selector card"
 _REBUILD = (
     "reinstall ado-gym, or make it again with `ado-gym leaderboard` and copy "
@@ -59,14 +64,17 @@ def card() -> dict:
             f"{CARD} names selector kind {kind[:40]!r}; a learned card names one of "
             f"{', '.join(PATH_PARAMS)}; {_REBUILD}"
         )
-    name = _field(doc, "weights", str, DEFAULT_WEIGHTS)
+    first = "params" not in doc  # the first format: a supervised card
+    name = _field(doc, "weights", str, WEIGHTS[kind])
     if os.path.basename(name) != name or name in ("", ".", ".."):
         raise ArtifactError(f"{CARD} names weights {name[:60]!r}, not a file beside it; {_REBUILD}")
     params = dict(_field(doc, "params", dict, {}))
-    if "trust" in params or PATH_PARAMS[kind] in params:
+    if set(params) & {*USER_ONLY_KEYS, PATH_PARAMS[kind]}:
         # trust=1 would let SB3 unpickle the file; the file is always the card's own
         raise ArtifactError(f"{CARD}: params may not set trust or the file; {_REBUILD}")
-    if kind == "supervised" and "params" not in doc:  # the first format
+    if first:
+        if kind != "supervised":
+            raise ArtifactError(f"{CARD} names kind {kind!r} without params; {_REBUILD}")
         params["threshold"] = _field(doc, "threshold", (int, float))
     digest = _field(doc, "sha256", str)
     weights = os.path.join(os.path.dirname(CARD), name)
@@ -78,7 +86,12 @@ def card() -> dict:
                 f"the learned selector's file {weights} does not match the SHA-256 of "
                 f"its card {CARD}; {_REBUILD}"
             )
-    env_kwargs = _field(doc, "env_kwargs", dict, {})
+    if kind in SB3_KINDS and not has_description(weights):
+        # without a description only SB3's unpickling loader could read it (a user's
+        # ADO_GYM_TRUST_PICKLE=1 would allow that), and this file is not the user's
+        raise ArtifactError(f"{weights} is not a described {kind} policy file; {_REBUILD}")
+    # the first format's env_kwargs were the protocol's, not what the selector needs
+    env_kwargs = {} if first else _field(doc, "env_kwargs", dict, {})
     return dict(doc, kind=kind, params=params, env_kwargs=env_kwargs, weights=weights)
 
 

@@ -11,7 +11,7 @@ import pytest
 from ado_gym import numerics
 from ado_gym.errors import ArtifactError
 from ado_gym.eval.leaderboard.protocol import PROTOCOLS
-from ado_gym.eval.leaderboard.ship import export_learned
+from ado_gym.eval.leaderboard.ship import chosen_on_curves, export_best, export_learned
 from ado_gym.policies import learned
 from ado_gym.policies.base import make_selector
 from ado_gym.policies.supervised import fit_supervised, save_supervised
@@ -90,11 +90,15 @@ def test_weights_that_do_not_match_the_card_are_refused(board, monkeypatch, tmp_
 
 
 def test_the_package_ships_a_learned_selector_that_matches_its_card():
-    card = learned.card()  # checks the SHA-256 of the shipped weights
+    card = learned.card()  # checks the SHA-256 of the shipped file
     assert card["protocol"] == "standard" and card["env_id"] == "ADOOffroadProcedural-v0"
     assert card["training_data"]["train_courses"] == list(PROTOCOLS["standard"].train)
     sel = make_selector("learned")
-    assert sel.threshold == card["params"]["threshold"] and sel.models == card["models"]
+    assert sel.name == "learned" and sel.path == card["weights"]
+    if card["kind"] == "supervised":
+        assert sel.threshold == card["params"]["threshold"] and sel.models == card["models"]
+    else:  # chosen on the curves: the card says on what
+        assert card["learner"] in card["chosen_on"]["largest_budget"]
 
 
 def test_the_best_learned_row_on_validation_ships_as_its_slim_file(tmp_path, monkeypatch):
@@ -164,3 +168,85 @@ def test_the_best_learned_row_on_validation_ships_as_its_slim_file(tmp_path, mon
             json.dump({**card, **bad}, fh)
         with pytest.raises(ArtifactError, match="may not set trust|not a file beside it"):
             make_selector("learned")
+
+
+def _curves_best(learner: str, spec: str) -> dict:
+    """A curves doc whose best row is ``learner`` playing ``spec``."""
+    point = {"budget": 8, "successes": 1, "courses": 1, "inference_ms": 4.0}
+    return {
+        "curves": {learner: {"unit": "online episodes", "points": [point]}},
+        "best": {
+            "learner": learner,
+            "unit": "online episodes",
+            **point,
+            "spec": spec,
+            "env_kwargs": {"competence_prior": "/b/prior.npz", "eta": 0.002},
+        },
+    }
+
+
+def test_a_carried_or_supervised_best_ships_its_npz_and_parameters(board, tmp_path, monkeypatch):
+    from tests.policies.test_carried import episode
+
+    out, folder = board
+    trained = make_selector("carried:inner=ucb1")
+    for s in range(2):
+        episode(trained, s)
+    state = tmp_path / "ucb1.npz"
+    trained.save_state(state)
+    board_dir = tmp_path / "b"
+    spec = f"carried:inner=ucb1,state={state}"
+    got = export_best(PROTOCOLS["smoke"], str(board_dir), _curves_best("ucb1-carried", spec), "all")
+    with open(os.path.join(got, "learned.json")) as fh:
+        card = json.load(fh)
+    assert (card["kind"], card["weights"], card["params"]) == (
+        "carried",
+        "learned.npz",
+        {"inner": "ucb1"},
+    )
+    assert (board_dir / "learned" / "learned.npz").read_bytes() == state.read_bytes()
+    use(monkeypatch, got)
+    sel = make_selector("learned")
+    ref = make_selector(spec)
+    for key, value in ref.state().items():
+        np.testing.assert_array_equal(value, sel.state()[key], err_msg=key)
+    assert chosen_on_curves(str(board_dir)) and not chosen_on_curves(str(out))
+    # the supervised row at its threshold
+    sup = f"supervised:path={folder}/learned.npz,threshold=0.25"
+    got = export_best(
+        PROTOCOLS["smoke"], str(tmp_path / "c"), _curves_best("supervised", sup), "last"
+    )
+    use(monkeypatch, got)
+    assert make_selector("learned").threshold == 0.25
+    assert make_selector("learned:threshold=0.5").threshold == 0.5
+    # a card whose params the selector does not take is refused in one line
+    with open(os.path.join(got, "learned.json")) as fh:
+        card = json.load(fh)
+    with open(os.path.join(got, "learned.json"), "w") as fh:
+        json.dump({**card, "params": {"gamma": 1}}, fh)
+    with pytest.raises(ArtifactError, match="params do not fit supervised"):
+        make_selector("learned")
+
+
+def test_an_sb3_file_without_a_description_is_refused_even_when_pickles_are_trusted(
+    board, tmp_path, monkeypatch
+):
+    from stable_baselines3 import PPO
+
+    from tests.reliability.test_safe_io import _TinyEnv
+
+    path = tmp_path / "learned.zip"
+    PPO("MultiInputPolicy", _TinyEnv(), seed=0, device="cpu", n_steps=64).save(path)
+    card = {
+        "selector": "learned",
+        "kind": "ppo",
+        "weights": "learned.zip",
+        "params": {},
+        "env_kwargs": {},
+        "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+    }
+    (tmp_path / "learned.json").write_text(json.dumps(card))
+    use(monkeypatch, str(tmp_path))
+    monkeypatch.setenv("ADO_GYM_TRUST_PICKLE", "1")
+    with pytest.raises(ArtifactError, match="not a described ppo policy file"):
+        make_selector("learned")

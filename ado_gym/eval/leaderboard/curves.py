@@ -382,7 +382,7 @@ def learning_curves(
     """
     check_curves(p, points)
     last = points == "last"
-    if last:  # the carried bandits' final states only: nothing re-trained
+    if last:  # the carried bandits' largest prefix only (the final state when it is all)
         p = dataclasses.replace(p, carried_curve_sizes=(max(p.carried_curve_sizes),))
     env = {"competence_prior": prior, "eta": p.eta}
     points = recorded_points(p, out, threshold, env)

@@ -15,12 +15,14 @@ import os
 
 import numpy as np
 
+from ado_gym.envs.episode_metrics import by_key
 from ado_gym.eval.leaderboard.table import best, wilson
 from ado_gym.io import atomic_write_text
 
-#: The curve of ADO's prior: the reference the learned selectors are measured against, so
-#: not a candidate of ``best_learned``.
-REFERENCE_LEARNER = "ado-proactive"
+#: Curves that are not candidates of ``best_learned``: ADO's prior, the reference the
+#: learned selectors are measured against, and the branch route's PPO and DQN, which have
+#: no row on the board (so no test result).
+NOT_CANDIDATES = ("ado-proactive", "ppo-branches", "dqn-branches")
 
 
 def curves_doc(p, points, metas: dict) -> dict:
@@ -41,7 +43,7 @@ def curves_doc(p, points, metas: dict) -> dict:
                 "low": low,
                 "high": high,
                 "inference_ms": _mean(ms, "inference_ms"),
-                "error": _mean(ms, "error_mean"),
+                "error": _mean(ms, "error"),
             }
         )
     doc = {"protocol": p.name, "validation": [int(c) for c in p.validation], "curves": curves}
@@ -49,8 +51,10 @@ def curves_doc(p, points, metas: dict) -> dict:
 
 
 def _mean(metas: list, key: str) -> float:
-    """Mean of an episode metric over ``metas`` (NaN without episodes)."""
-    values = [float(m["metrics"][key]) for m in metas]
+    """Mean of a ``METRICS`` entry over ``metas``, the episodes where it counts (an
+    unscored error is left out); NaN where it counts in none."""
+    values = [by_key()[key].value(m["metrics"]) for m in metas]
+    values = [v for v in values if not np.isnan(v)]
     return float(np.mean(values)) if values else float("nan")
 
 
@@ -63,14 +67,15 @@ def last_points(points: list[tuple]) -> list[tuple]:
 
 
 def best_learned(doc: dict, points, metas: dict) -> dict | None:
-    """The learned selector that did best on the validation courses: each learner's point
-    at its largest budget (the learner the board trains), ranked as the board ranks
-    (``table.best``: most successes, then least inference per cycle); ADO's prior
-    (``REFERENCE_LEARNER``) is the reference, not a candidate. {learner, unit, budget,
-    successes, courses, inference_ms} from ``doc``'s curves and {spec, env_kwargs} of
-    the point's row, or None without a candidate.
+    """The learned row that did best on the validation courses: each learner's point at
+    its largest budget (the board row's budget where the protocol's largest curve size
+    equals it, as the standard protocol's do), ranked as the board ranks (``table.best``:
+    most successes, then least inference per cycle, a wall-clock measure); the curves
+    of ``NOT_CANDIDATES`` are not candidates. {learner, unit, budget, successes,
+    courses, inference_ms} from ``doc``'s curves and {spec, env_kwargs} of the point's
+    row, or None without a candidate.
     """
-    rows = {pt[0]: pt[3] for pt in last_points(points) if pt[0] != REFERENCE_LEARNER}
+    rows = {pt[0]: pt[3] for pt in last_points(points) if pt[0] not in NOT_CANDIDATES}
     if not rows:
         return None
     learner = best({k: metas[row.label] for k, row in rows.items()})

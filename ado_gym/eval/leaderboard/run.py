@@ -42,7 +42,7 @@ from ado_gym.eval.leaderboard.protocol import (
     get_protocol,
 )
 from ado_gym.eval.leaderboard.sb3_runs import JOINT, JOINT_ENV, run_budget, train_joint
-from ado_gym.eval.leaderboard.ship import export_learned
+from ado_gym.eval.leaderboard.ship import chosen_on_curves, export_learned
 from ado_gym.eval.leaderboard.table import best
 from ado_gym.io import atomic_write_text, holds_out_lock
 from ado_gym.orchestration.competence import prior_path
@@ -369,7 +369,8 @@ def leaderboard(
         supervised, threshold, tunings["supervised"], choice = tune_supervised(
             p, out, supervised_path, prior, **run
         )
-        export_learned(p, out, supervised_path, threshold, choice)
+        if not chosen_on_curves(out):  # the curves' choice, once made, is kept
+            export_learned(p, out, supervised_path, threshold, choice)
     arm = None
     if needed(FIXED_ARM):
         arm, tunings[FIXED_ARM], _ = tune_fixed_arm(p, out, recorded, prior, **run)

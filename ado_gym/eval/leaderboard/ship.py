@@ -8,16 +8,18 @@ courses:
   the recorded training episodes, its threshold tuned on the validation courses;
 - a board with ``--curves`` (``all`` or ``last``) writes the learned row that did best on
   the validation courses at its training budget (``export_best``, the curves' ``best``:
-  most successes, then least inference per cycle), replacing the supervised one.
+  most successes, then least inference per cycle), replacing the supervised one; a later
+  run keeps it (``chosen_on_curves``) until the curves choose again.
 
 The file is the row's own, checked by building the selector on it before it is copied:
 the ``save_supervised`` or carried-state ``.npz`` as it is, an SB3 policy as its slim
 copy (description and weights, ``policy_file.slim_copy``); nothing pickled. The card
 (``learned.json``) names the selector kind, its parameters, the env kwargs it is driven
 with, the command that made it, its training data and validation results, and the
-file's SHA-256; installing it is a copy:
+file's SHA-256; installing it replaces the package's pair (the file's name depends on
+its kind):
 
-    cp OUT/learned/learned.* ado_gym/policies/trained/
+    rm -f ado_gym/policies/trained/learned.* && cp OUT/learned/learned.* ado_gym/policies/trained/
 """
 
 from __future__ import annotations
@@ -33,17 +35,29 @@ from ado_gym import numerics
 from ado_gym.errors import ConfigError
 from ado_gym.eval.leaderboard.protocol import RECORDED, Protocol
 from ado_gym.io import atomic_write_bytes, atomic_write_text
-from ado_gym.policies.learned import PATH_PARAMS
+from ado_gym.policies.learned import PATH_PARAMS, SB3_KINDS, WEIGHTS
 from ado_gym.policies.supervised import load_supervised
 
 #: The card's name under ``OUT/learned/``, the name ``policies.learned`` reads.
 CARD = "learned.json"
-#: The file's name by selector kind: SB3 policies are zips, the others ``.npz``.
-WEIGHTS = {"supervised": "learned.npz", "carried": "learned.npz", "ppo": "learned.zip"}
-WEIGHTS["dqn"] = WEIGHTS["ppo"]
 #: Env kwargs of a board row that are the board's own observation settings (its prior and
 #: ADO's eta), not something the selector needs of a user's env.
 BOARD_KWARGS = ("competence_prior", "eta")
+
+
+def chosen_on_curves(out: str) -> bool:
+    """Whether ``OUT/learned/`` holds the curves' choice (``export_best``): a board keeps
+    it when it runs again without ``--curves`` (delete ``OUT/learned`` to have the
+    supervised selector written again)."""
+    path = os.path.join(out, "learned", CARD)
+    if not os.path.isfile(path):
+        return False
+    with open(path) as fh:
+        try:
+            card = json.load(fh)
+        except ValueError:
+            return False  # a broken card is written again
+    return isinstance(card, dict) and "chosen_on" in card
 
 
 def export_learned(p: Protocol, out: str, weights: str, threshold: float, tuning: dict) -> str:
@@ -105,7 +119,8 @@ def export_best(p: Protocol, out: str, curves: dict, points: str) -> str:
         "validated_with": best["env_kwargs"],
         "chosen_on": {
             "validation_courses": [int(c) for c in p.validation],
-            "rule": "most validation successes at the largest budget, then least inference",
+            "rule": "most validation successes at the largest budget, then least "
+            "inference per cycle (wall-clock ms on the machine that ran the curves)",
             "largest_budget": {
                 k: {x: v[x] for x in ("budget", "successes", "courses", "inference_ms")}
                 for k, v in finals.items()
@@ -138,7 +153,7 @@ def _write(
     os.makedirs(folder, exist_ok=True)
     name = WEIGHTS[kind]
     dest = os.path.join(folder, name)
-    if kind in ("ppo", "dqn"):
+    if kind in SB3_KINDS:
         policy_file.slim_copy(source, kind, dest)
     else:
         with open(source, "rb") as fh:
@@ -154,7 +169,8 @@ def _write(
         "params": params,
         "env_kwargs": env_kwargs,
         "command": f"{fused}ado-gym leaderboard --protocol {p.name} --out {out}{flags}",
-        "install": f"cp {folder}/{name} {folder}/{CARD} ado_gym/policies/trained/",
+        "install": "rm -f ado_gym/policies/trained/learned.* && "
+        f"cp {folder}/{name} {folder}/{CARD} ado_gym/policies/trained/",
         "protocol": p.name,
         "env_id": p.env_id,
         "protocol_env_kwargs": p.env_kwargs,
