@@ -317,8 +317,12 @@ def branches_for_dataset(
     """Branches along the episodes of a replay dataset (id or folder; None: the shipped
     one), re-driven on the env that recorded them from their seeds and logged actions.
     Each episode's ``progress_drift_m`` is the largest gap between the re-driven and the
-    logged progress (m): a few centimetres or more means the env is not the one that
-    recorded the dataset. ``episodes``: the dataset episodes to use (None: all).
+    logged progress (m), and ``progress_drift_first_m`` that gap over the decisions
+    before the second branch point (after one fast restore only): there, centimetres
+    mean the env is not the one that recorded the dataset; later the restores' millimetres
+    can grow where contact is chaotic (the whole episode's gap reached 1.5 m on a board's
+    recorded episodes whose first stretches stayed within 6.5 mm). ``episodes``: the
+    dataset episodes to use (None: all).
     ``env_kwargs``: over the recorded ones, for what the log does not name but the id's
     defaults have changed since (e.g. ``{"planner": "lite"}`` for a recording made when
     the fast preset was K = 256, H = 20). ``episode_env_kwargs``: a function of the
@@ -386,6 +390,8 @@ def dataset_branches(
                 selector=data.selectors[e],
                 dataset_episode=int(e),
                 progress_drift_m=float(drift.max()) if done else 0.0,
+                # before the second restore: the stretch that tells the env apart
+                progress_drift_first_m=float(drift[: settings.every].max()) if done else 0.0,
             )
             if own[e]:
                 ep["episode"]["episode_env_kwargs"] = own[e]

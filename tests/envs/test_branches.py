@@ -181,6 +181,7 @@ def test_branches_of_a_dataset_are_keyed_by_its_episodes_and_steps(tmp_path):
     assert data.meta["env_kwargs"] == {**replay.block["env_kwargs"], "planner": "lite"}
     # the re-driven line (continued from fast restores) stays close to the recording
     assert 0 <= ep["progress_drift_m"] < 0.05
+    assert 0 <= ep["progress_drift_first_m"] <= ep["progress_drift_m"]
     env = gym.make("ADOOffroadReplay-v0", branches=str(tmp_path / "ds")).unwrapped
     env.reset(options={"episode": 1})
     assert env.step(int(replay.logged_action[lo]))[4]["branch_outcome"] in OUTCOMES

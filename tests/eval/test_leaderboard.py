@@ -370,6 +370,19 @@ def test_last_curve_points_and_the_best_learned_selector_on_validation(tmp_path)
     assert not (tmp_path / "b" / "train").exists()  # refused before any episode
 
 
+def test_a_re_drive_whose_first_stretch_drifted_is_refused_and_later_drift_is_not():
+    from ado_gym.errors import ArtifactError
+    from ado_gym.eval.leaderboard.curves import MAX_BRANCH_DRIFT_M, check_branch_drift
+
+    # later in an episode the restores' millimetres may grow (recorded, not refused)
+    check_branch_drift(
+        {"dataset_episode": 8, "progress_drift_first_m": 0.001, "progress_drift_m": 1.5}, 20
+    )
+    far = {"dataset_episode": 3, "progress_drift_first_m": MAX_BRANCH_DRIFT_M + 0.01}
+    with pytest.raises(ArtifactError, match="episode 3 re-drove 3.0 cm .* first 20 decisions"):
+        check_branch_drift(far, 20)
+
+
 def test_branches_on_disk_of_other_settings_are_refused():
     from ado_gym.eval.leaderboard.curves import _check_branch_settings
 
@@ -484,7 +497,7 @@ def test_tiny_board_end_to_end(tmp_path):
     episodes = branches.meta["episodes"]
     assert sorted(e["dataset_episode"] for e in episodes) == [0, 1, 2]
     assert all(e["episode_env_kwargs"] == {"course_seed": TRAIN_SEEDS[0]} for e in episodes)
-    assert all(e["progress_drift_m"] < 0.05 for e in episodes)
+    assert all(e["progress_drift_first_m"] <= e["progress_drift_m"] < 0.05 for e in episodes)
     assert branches.meta["every"] == 5 and branches.arrays["obs"].shape[0] >= 3
     parts = sorted(os.listdir(os.path.join(out, "curves", "branch_parts")))
     assert parts == ["episode_000", "episode_001", "episode_002"]  # one task each

@@ -180,10 +180,13 @@ def carried_points(p: Protocol, out: str, env: dict, **run) -> list[tuple]:
     ]
 
 
-#: Largest gap (m) between a re-driven recorded episode's progress and its recording that
-#: the branch route accepts: fast restores drift by centimetres (docs/env.md); metres mean
-#: the re-drive env is not the one that recorded the episode.
-MAX_BRANCH_DRIFT_M = 0.25
+#: Largest gap (m) between a re-driven recorded episode's progress and its recording over
+#: its first stretch (before the second branch point, after one fast restore) that the
+#: branch route accepts. There the standard board's recorded episodes stayed within
+#: 6.5 mm, and an env that is not the recording's is centimetres off within a second
+#: (docs/offline.md); later in an episode the restores' millimetres can grow to metres
+#: where contact is chaotic, so the whole episode's gap is recorded, not checked.
+MAX_BRANCH_DRIFT_M = 0.02
 
 
 def board_branches(p: Protocol, out: str, workers: int = 1, backend="local", address=None) -> str:
@@ -202,7 +205,8 @@ def board_branches(p: Protocol, out: str, workers: int = 1, backend="local", add
     Raises:
         ConfigError: branches on disk made with other settings than ``p``'s.
         ArtifactError: a recorded episode's log is missing or does not match its dataset
-            episode, or its re-drive drifted more than ``MAX_BRANCH_DRIFT_M``.
+            episode, or its re-drive's first stretch drifted more than
+            ``MAX_BRANCH_DRIFT_M`` (``check_branch_drift``).
     """
     from ado_gym.backends import run_tasks
     from ado_gym.envs.branch_data import JSON_NAME, load_branches, merge_branches, write_branches
@@ -227,13 +231,7 @@ def board_branches(p: Protocol, out: str, workers: int = 1, backend="local", add
 
     def keep(i: int, result: tuple) -> None:
         meta, arrays = result
-        drift = meta["episodes"][0]["progress_drift_m"]
-        if drift > MAX_BRANCH_DRIFT_M:
-            raise ArtifactError(
-                f"recorded episode {tasks[i][2]} re-drove {drift:.2f} m away from its "
-                f"recording (at most {MAX_BRANCH_DRIFT_M} m): the env is not the one that "
-                "recorded it (ADO_GYM_FAST_ROLLOUTS and the package must be the board's)"
-            )
+        check_branch_drift(meta["episodes"][0], p.branch_every)
         write_branches(tasks[i][0], meta, arrays)
 
     if tasks:
@@ -248,6 +246,23 @@ def board_branches(p: Protocol, out: str, workers: int = 1, backend="local", add
         )
     merge_branches(folder, parts)
     return folder
+
+
+def check_branch_drift(episode: dict, every: int) -> None:
+    """A re-driven episode's first stretch is within ``MAX_BRANCH_DRIFT_M`` of its
+    recording (``episode``: a branch file's episode entry).
+
+    Raises:
+        ArtifactError: it is not: the re-drive env is not the one that recorded it.
+    """
+    drift = episode["progress_drift_first_m"]
+    if drift > MAX_BRANCH_DRIFT_M:
+        raise ArtifactError(
+            f"recorded episode {episode['dataset_episode']} re-drove {drift * 100:.1f} cm "
+            f"away from its recording within its first {every} decisions (at most "
+            f"{MAX_BRANCH_DRIFT_M * 100:.0f} cm): the env is not the one that recorded it "
+            "(ADO_GYM_FAST_ROLLOUTS and the package must be the board's)"
+        )
 
 
 def _episode_kwargs(data, e: int, logs: str, dataset: str) -> dict:
