@@ -320,7 +320,7 @@ def branches_for_dataset(
     logged progress (m), and ``progress_drift_first_m`` that gap over the decisions
     before the second branch point (after one fast restore only): there, centimetres
     mean the env is not the one that recorded the dataset; later the restores' millimetres
-    can grow where contact is chaotic (the whole episode's gap reached 1.5 m on a board's
+    can grow where contact is chaotic (the whole episode's gap reached 2.4 m on a board's
     recorded episodes whose first stretches stayed within 6.5 mm). ``episodes``: the
     dataset episodes to use (None: all).
     ``env_kwargs``: over the recorded ones, for what the log does not name but the id's
