@@ -95,6 +95,15 @@ def card() -> dict:
     return dict(doc, kind=kind, params=params, env_kwargs=env_kwargs, weights=weights)
 
 
+def build(kind: str, params: dict, path: str):
+    """The registered ``kind`` selector with ``params`` on its file ``path`` (passed as its
+    ``PATH_PARAMS`` parameter): what a card describes, and what the board checks a file
+    with before it ships it."""
+    entry = SELECTORS[kind]
+    factory = load_entry_point(entry.entry_point)
+    return factory(**entry.bound, **params, **{PATH_PARAMS[kind]: path})
+
+
 class LearnedSelector:
     """The shipped learned selector: the card's selector on the card's file, under the
     name ``learned``; every other attribute is the inner selector's.
@@ -120,10 +129,8 @@ class LearnedSelector:
                     f"{doc['kind']} selector), which has no threshold; use plain 'learned'"
                 )
             params["threshold"] = threshold
-        entry = SELECTORS[doc["kind"]]
-        factory = load_entry_point(entry.entry_point)
         try:
-            inner = factory(**entry.bound, **params, **{PATH_PARAMS[doc["kind"]]: doc["weights"]})
+            inner = build(doc["kind"], params, doc["weights"])
         except TypeError as exc:  # a parameter the selector does not take
             raise ArtifactError(
                 f"{CARD}: params do not fit {doc['kind']} ({exc}); {_REBUILD}"

@@ -35,7 +35,7 @@ from ado_gym import numerics
 from ado_gym.errors import ConfigError
 from ado_gym.eval.leaderboard.protocol import RECORDED, Protocol
 from ado_gym.io import atomic_write_bytes, atomic_write_text
-from ado_gym.policies.learned import PATH_PARAMS, SB3_KINDS, WEIGHTS
+from ado_gym.policies.learned import PATH_PARAMS, SB3_KINDS, WEIGHTS, build
 from ado_gym.policies.supervised import load_supervised
 
 #: The card's name under ``OUT/learned/``, the name ``policies.learned`` reads.
@@ -143,12 +143,9 @@ def _write(
     """Check ``source`` by building the ``kind`` selector on it, then write its shipped
     copy and the card under ``OUT/learned/`` (each atomically; the card last, so a card
     always names a finished file); returns the folder."""
-    from ado_gym.entry_points import load_entry_point
     from ado_gym.policies import policy_file
-    from ado_gym.policies.base import SELECTORS
 
-    entry = SELECTORS[kind]
-    load_entry_point(entry.entry_point)(**entry.bound, **params, **{PATH_PARAMS[kind]: source})
+    build(kind, params, source)
     folder = os.path.join(out, "learned")
     os.makedirs(folder, exist_ok=True)
     name = WEIGHTS[kind]
