@@ -21,6 +21,7 @@ import numpy as np
 
 from ado_gym.envs.branch_data import load_branches
 from ado_gym.envs.replay_data import load_replay_data
+from ado_gym.errors import AdoGymError
 from ado_gym.eval.leaderboard.protocol import DATASET_ID
 
 THRESHOLDS_M = (0.001, 0.01, 0.05, 0.25)
@@ -55,7 +56,13 @@ def drift_rows(out: str) -> list[dict]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", help="the board's folder (ado-gym leaderboard --out)")
-    rows = drift_rows(parser.parse_args().out)
+    out = parser.parse_args().out
+    try:
+        rows = drift_rows(out)
+    except AdoGymError as exc:  # not a board folder, or its files are damaged
+        raise SystemExit(f"branch_drift.py: {exc}") from None
+    if not rows:
+        raise SystemExit(f"branch_drift.py: {out} has no branch parts (run --curves first)")
     print(
         "| episode | selector | decisions | first stretch mm | whole episode m "
         "| past 1 mm / 1 cm / 5 cm / 25 cm |"
@@ -67,13 +74,12 @@ def main() -> None:
             f"| {r['episode']} | {r['selector']} | {r['decisions']} | "
             f"{r['first_m'] * 1000:.1f} | {r['whole_m']:.3f} | {past} |"
         )
-    if rows:
-        first = max(r["first_m"] for r in rows)
-        whole = [r["whole_m"] for r in rows]
-        print(
-            f"\n{len(rows)} parts: first stretch at most {first * 1000:.1f} mm; whole episode "
-            f"{min(whole):.3f}-{max(whole):.3f} m"
-        )
+    first = max(r["first_m"] for r in rows)
+    whole = [r["whole_m"] for r in rows]
+    print(
+        f"\n{len(rows)} parts: first stretch at most {first * 1000:.1f} mm; whole episode "
+        f"{min(whole):.3f}-{max(whole):.3f} m"
+    )
 
 
 if __name__ == "__main__":
