@@ -119,6 +119,8 @@ def test_the_best_learned_row_on_validation_ships_as_its_slim_file(tmp_path, mon
     model = PPO("MultiInputPolicy", _TinyEnv(), seed=0, device="cpu", n_steps=64)
     path = str(tmp_path / "model.zip")
     save_model(model, path, "ppo")
+    run = {"command": None, "algo": "ppo", "seed": 3, "timesteps": 64, "n_envs": 1}
+    (tmp_path / "config.json").write_text(json.dumps(run))  # as train_run writes it
     point = {"budget": 64, "successes": 2, "courses": 2, "inference_ms": 5.0}
     curves = {
         "curves": {
@@ -147,6 +149,7 @@ def test_the_best_learned_row_on_validation_ships_as_its_slim_file(tmp_path, mon
     assert card["validated_with"]["competence_prior"] == "/b/prior.npz"
     assert card["command"].endswith(f"--protocol smoke --out {out} --curves last")
     assert card["chosen_on"]["largest_budget"]["supervised"]["successes"] == 1
+    assert card["training"] == {"algo": "ppo", "seed": 3, "timesteps": 64, "n_envs": 1}
     use(monkeypatch, folder)
     sel = make_selector("learned")
     ref = SB3Selector("ppo", path)
@@ -168,6 +171,10 @@ def test_the_best_learned_row_on_validation_ships_as_its_slim_file(tmp_path, mon
             json.dump({**card, **bad}, fh)
         with pytest.raises(ArtifactError, match="may not set trust|not a file beside it"):
             make_selector("learned")
+    # a run without its settings is not shipped: the card could not say how to train it
+    os.remove(tmp_path / "config.json")
+    with pytest.raises(ConfigError, match="no readable config.json"):
+        export_best(PROTOCOLS["smoke"], str(out), curves, "last")
 
 
 def _curves_best(learner: str, spec: str) -> dict:

@@ -127,7 +127,33 @@ def export_best(p: Protocol, out: str, curves: dict, points: str) -> str:
             },
         },
     }
+    if kind in SB3_KINDS:
+        extra["training"] = training_run(source)
     return _write(p, out, kind, source, kwargs, env_kwargs, extra, f" --curves {points}")
+
+
+#: What the card repeats of an SB3 run's ``config.json``: enough to train it again.
+TRAINING_KEYS = ("algo", "seed", "timesteps", "n_envs", "courses", "hyperparams")
+
+
+def training_run(source: str) -> dict:
+    """The training settings of the SB3 run whose checkpoint ``source`` is (``TRAINING_KEYS``
+    of the ``config.json`` beside it, as ``sb3_runs.train_run`` writes it), its seed
+    among them.
+
+    Raises:
+        ConfigError: the run folder has no readable ``config.json``.
+    """
+    path = os.path.join(os.path.dirname(source), "config.json")
+    try:
+        with open(path) as fh:
+            config = json.load(fh)
+    except (OSError, ValueError) as exc:
+        raise ConfigError(
+            f"{path}: the run of {source} has no readable config.json ({exc}); "
+            "delete the run folder and rerun the board to train it again"
+        ) from exc
+    return {k: config[k] for k in TRAINING_KEYS if k in config}
 
 
 def _write(
