@@ -220,3 +220,27 @@ def test_a_re_drive_env_that_decides_otherwise_than_the_recording_is_refused(tmp
         )
     with pytest.raises(ConfigError, match="twice"):
         branches_for_dataset(tmp_path / "y", episodes=[1, 1], env_kwargs={"planner": "lite"})
+
+
+def test_branch_separation_counts_patterns_and_ends_a_constant_choice_where_it_fails(tmp_path):
+    """``benchmarks/branch_separation.py``: the outcome patterns of the points, and a
+    constant choice's replay ending at its first failed branch."""
+    import sys
+
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), os.pardir, os.pardir, "benchmarks"))
+    from branch_separation import constant_returns, outcome_patterns
+
+    replay = load_replay_data()
+    rows = [["none", "stranded", "rolled"], ["through", "stranded", "none"]]
+    folder = _synthetic(tmp_path / "b", replay, rows)
+    assert outcome_patterns(load_branches(folder)) == [
+        (("none", "stranded", "rolled"), 1),
+        (("through", "stranded", "none"), 1),
+    ]
+    length = int(replay.step_start[1] - replay.step_start[0])
+    safe = constant_returns(None, folder, 0, episodes=1)
+    assert (safe["ended"], safe["steps"], safe["n"]) == (0, length, 1)
+    assert safe["return"] == constant_returns(None, None, 0, episodes=1)["return"]
+    for model in (1, 2):  # stranded or rolled at the first point, the step at 0
+        failed = constant_returns(None, folder, model, episodes=1)
+        assert (failed["ended"], failed["steps"]) == (1, 1)
