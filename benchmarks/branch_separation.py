@@ -64,6 +64,39 @@ def constant_returns(
     }
 
 
+def report(folder: str, dataset: str | None, episodes: int | None = None) -> str:
+    """The markdown report of the branch dataset ``folder`` on the replay ``dataset``
+    (None: the shipped one; ``episodes``: the first n recorded episodes, None: all)."""
+    branches = load_branches(folder)
+    names, a, meta = branches.model_names, branches.arrays, branches.meta
+    rows = [
+        (
+            m,
+            constant_returns(dataset, None, m, episodes),
+            constant_returns(dataset, folder, m, episodes),
+        )
+        for m in range(len(names))
+    ]
+    every = f", every {meta['every']} decisions" if "every" in meta else ""
+    seconds = f" of {meta['branch_seconds']} s" if "branch_seconds" in meta else ""
+    lines = [f"{branches.points} branch points{seconds}{every}", ""]
+    lines += [f"| {' | '.join(names)} | points |", "|" + "---|" * (len(names) + 1)]
+    lines += [f"| {' | '.join(p)} | {count} |" for p, count in outcome_patterns(branches)]
+    lines += [
+        "",
+        "| model | branch progress m | branch error | constant return, replay "
+        "| with branches | ended by a branch |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for m, plain, consequence in rows:
+        progress, error = a["branch_progress_m"][:, m].mean(), a["error"][:, m].mean()
+        lines.append(
+            f"| {names[m]} | {progress:.2f} | {error:.3f} | {plain['return']:.2f} | "
+            f"{consequence['return']:.2f} | {consequence['ended']} of {consequence['n']} |"
+        )
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", help="the board's folder (ado-gym leaderboard --out)")
@@ -71,35 +104,9 @@ def main() -> None:
     folder = os.path.join(out, "curves", "branches")
     dataset = os.path.join(out, "train", "dataset", DATASET_ID)
     try:
-        branches = load_branches(folder)
-        names = branches.model_names
-        rows = [
-            (m, constant_returns(dataset, None, m), constant_returns(dataset, folder, m))
-            for m in range(len(names))
-        ]
+        print(report(folder, dataset))
     except AdoGymError as exc:  # not a board with branches, or its files are damaged
         raise SystemExit(f"branch_separation.py: {exc}") from None
-    a = branches.arrays
-    meta = branches.meta
-    print(
-        f"{branches.points} branch points of {meta['branch_seconds']} s, "
-        f"every {meta['every']} decisions"
-    )
-    print(f"\n| {' | '.join(names)} | points |")
-    print("|" + "---|" * (len(names) + 1))
-    for pattern, count in outcome_patterns(branches):
-        print(f"| {' | '.join(pattern)} | {count} |")
-    print(
-        "\n| model | branch progress m | branch error | constant return, replay "
-        "| with branches | ended by a branch |"
-    )
-    print("|---|---:|---:|---:|---:|---:|")
-    for m, plain, consequence in rows:
-        progress, error = a["branch_progress_m"][:, m].mean(), a["error"][:, m].mean()
-        print(
-            f"| {names[m]} | {progress:.2f} | {error:.3f} | {plain['return']:.2f} | "
-            f"{consequence['return']:.2f} | {consequence['ended']} of {consequence['n']} |"
-        )
 
 
 if __name__ == "__main__":

@@ -222,13 +222,15 @@ def test_a_re_drive_env_that_decides_otherwise_than_the_recording_is_refused(tmp
         branches_for_dataset(tmp_path / "y", episodes=[1, 1], env_kwargs={"planner": "lite"})
 
 
-def test_branch_separation_counts_patterns_and_ends_a_constant_choice_where_it_fails(tmp_path):
+def test_branch_separation_counts_patterns_and_ends_a_constant_choice_where_it_fails(
+    tmp_path, monkeypatch
+):
     """``benchmarks/branch_separation.py``: the outcome patterns of the points, and a
     constant choice's replay ending at its first failed branch."""
-    import sys
-
-    sys.path.insert(0, os.path.join(os.path.dirname(__file__), os.pardir, os.pardir, "benchmarks"))
-    from branch_separation import constant_returns, outcome_patterns
+    monkeypatch.syspath_prepend(
+        os.path.join(os.path.dirname(__file__), os.pardir, os.pardir, "benchmarks")
+    )
+    from branch_separation import constant_returns, outcome_patterns, report
 
     replay = load_replay_data()
     rows = [["none", "stranded", "rolled"], ["through", "stranded", "none"]]
@@ -244,3 +246,6 @@ def test_branch_separation_counts_patterns_and_ends_a_constant_choice_where_it_f
     for model in (1, 2):  # stranded or rolled at the first point, the step at 0
         failed = constant_returns(None, folder, model, episodes=1)
         assert (failed["ended"], failed["steps"]) == (1, 1)
+    text = report(folder, None, episodes=1)
+    assert text.startswith("2 branch points")
+    assert "| none | stranded | rolled | 1 |" in text and "| 1 of 1 |" in text

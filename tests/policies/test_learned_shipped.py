@@ -119,7 +119,7 @@ def test_the_best_learned_row_on_validation_ships_as_its_slim_file(tmp_path, mon
     model = PPO("MultiInputPolicy", _TinyEnv(), seed=0, device="cpu", n_steps=64)
     path = str(tmp_path / "model.zip")
     save_model(model, path, "ppo")
-    run = {"command": None, "algo": "ppo", "seed": 3, "timesteps": 64, "n_envs": 1}
+    run = {"command": None, "algo": "ppo", "env_id": "X-v0", "seed": 3, "timesteps": 64}
     (tmp_path / "config.json").write_text(json.dumps(run))  # as train_run writes it
     point = {"budget": 64, "successes": 2, "courses": 2, "inference_ms": 5.0}
     curves = {
@@ -149,7 +149,8 @@ def test_the_best_learned_row_on_validation_ships_as_its_slim_file(tmp_path, mon
     assert card["validated_with"]["competence_prior"] == "/b/prior.npz"
     assert card["command"].endswith(f"--protocol smoke --out {out} --curves last")
     assert card["chosen_on"]["largest_budget"]["supervised"]["successes"] == 1
-    assert card["training"] == {"algo": "ppo", "seed": 3, "timesteps": 64, "n_envs": 1}
+    assert card["training"] == {"algo": "ppo", "env_id": "X-v0", "seed": 3, "timesteps": 64}
+    assert card["training_data"]["role"] == "competence prior"
     use(monkeypatch, folder)
     sel = make_selector("learned")
     ref = SB3Selector("ppo", path)
@@ -173,7 +174,7 @@ def test_the_best_learned_row_on_validation_ships_as_its_slim_file(tmp_path, mon
             make_selector("learned")
     # a run without its settings is not shipped: the card could not say how to train it
     os.remove(tmp_path / "config.json")
-    with pytest.raises(ConfigError, match="no readable config.json"):
+    with pytest.raises(ConfigError, match="config.json is missing or unreadable"):
         export_best(PROTOCOLS["smoke"], str(out), curves, "last")
 
 
@@ -212,6 +213,7 @@ def test_a_carried_or_supervised_best_ships_its_npz_and_parameters(board, tmp_pa
         {"inner": "ucb1"},
     )
     assert (board_dir / "learned" / "learned.npz").read_bytes() == state.read_bytes()
+    assert card["training_data"]["role"] == "competence prior"
     use(monkeypatch, got)
     sel = make_selector("learned")
     ref = make_selector(spec)
@@ -229,6 +231,7 @@ def test_a_carried_or_supervised_best_ships_its_npz_and_parameters(board, tmp_pa
     # a card whose params the selector does not take is refused in one line
     with open(os.path.join(got, "learned.json")) as fh:
         card = json.load(fh)
+    assert card["training_data"]["role"] == "fit" and "training" not in card
     with open(os.path.join(got, "learned.json"), "w") as fh:
         json.dump({**card, "params": {"gamma": 1}}, fh)
     with pytest.raises(ArtifactError, match="params do not fit supervised"):

@@ -133,7 +133,16 @@ def export_best(p: Protocol, out: str, curves: dict, points: str) -> str:
 
 
 #: What the card repeats of an SB3 run's ``config.json``: enough to train it again.
-TRAINING_KEYS = ("algo", "seed", "timesteps", "n_envs", "courses", "hyperparams")
+TRAINING_KEYS = (
+    "algo",
+    "env_id",
+    "env_kwargs",
+    "seed",
+    "timesteps",
+    "n_envs",
+    "courses",
+    "hyperparams",
+)
 
 
 def training_run(source: str) -> dict:
@@ -150,8 +159,8 @@ def training_run(source: str) -> dict:
             config = json.load(fh)
     except (OSError, ValueError) as exc:
         raise ConfigError(
-            f"{path}: the run of {source} has no readable config.json ({exc}); "
-            "delete the run folder and rerun the board to train it again"
+            f"{path} is missing or unreadable: delete {os.path.dirname(source)} and rerun "
+            "the board to train it again"
         ) from exc
     return {k: config[k] for k in TRAINING_KEYS if k in config}
 
@@ -198,6 +207,9 @@ def _write(
         "env_id": p.env_id,
         "protocol_env_kwargs": p.env_kwargs,
         "training_data": {
+            # the supervised selector is fitted to them; every other learned row observes
+            # the competence prior fitted to them (its own training: "training" or its state)
+            "role": "fit" if kind == "supervised" else "competence prior",
             "selectors": list(RECORDED),
             "train_courses": [int(c) for c in p.train],
             "episode_seeds": [int(c) for c in p.train],  # the episode seed is the course seed
