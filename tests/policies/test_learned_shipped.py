@@ -176,6 +176,9 @@ def test_the_best_learned_row_on_validation_ships_as_its_slim_file(tmp_path, mon
     os.remove(tmp_path / "config.json")
     with pytest.raises(ConfigError, match="config.json is missing or unreadable"):
         export_best(PROTOCOLS["smoke"], str(out), curves, "last")
+    (tmp_path / "config.json").write_text("[1, 2]")
+    with pytest.raises(ConfigError, match="config.json is not a JSON object"):
+        export_best(PROTOCOLS["smoke"], str(out), curves, "last")
 
 
 def _curves_best(learner: str, spec: str) -> dict:

@@ -32,7 +32,8 @@ import os
 import numpy as np
 
 from ado_gym import numerics
-from ado_gym.errors import ConfigError
+from ado_gym.artifacts import read_json
+from ado_gym.errors import ArtifactError, ConfigError
 from ado_gym.eval.leaderboard.protocol import RECORDED, Protocol
 from ado_gym.io import atomic_write_bytes, atomic_write_text
 from ado_gym.policies.learned import PATH_PARAMS, SB3_KINDS, WEIGHTS, build
@@ -153,15 +154,15 @@ def training_run(source: str) -> dict:
     Raises:
         ConfigError: the run folder has no readable ``config.json``.
     """
-    path = os.path.join(os.path.dirname(source), "config.json")
+    folder = os.path.dirname(source)
+    path = os.path.join(folder, "config.json")
+    rerun = f"delete {folder} and rerun the board to train it again"
     try:
-        with open(path) as fh:
-            config = json.load(fh)
-    except (OSError, ValueError) as exc:
-        raise ConfigError(
-            f"{path} is missing or unreadable: delete {os.path.dirname(source)} and rerun "
-            "the board to train it again"
-        ) from exc
+        config = read_json(path, "the SB3 run's config", rerun)
+    except ArtifactError as exc:
+        raise ConfigError(f"{path} is missing or unreadable: {rerun}") from exc
+    if not isinstance(config, dict):
+        raise ConfigError(f"{path} is not a JSON object: {rerun}")
     return {k: config[k] for k in TRAINING_KEYS if k in config}
 
 
