@@ -19,6 +19,11 @@ set-up seconds (compiling, tracing, or numba loading its cache):
   30 times from Python, one graph for every step; for M1, whose rollout has no step loop,
   the whole rollout (``Bicycle``).
 - ``trace``: the same unit traced with ``torch.jit.trace`` (TorchScript's executor).
+- ``fused-1t`` and ``halves``, for a process with two or more torch threads (on one they
+  are ``fused``): the fused rollout with torch on one thread for the call, its kernels
+  unsplit; and the samples cut in two halves, each half the whole fused rollout on one
+  torch thread, one of them on a helper thread (``fused`` instead splits each step's
+  kernel call and leaves the matrix products to torch's threads).
 
 Candidates alternate in bursts (``timing.py``), so the machine's drift hits them alike.
 Inductor needs a C++ compiler at run time and compiles for tens of seconds per model in a
@@ -30,6 +35,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import timing
@@ -43,7 +49,7 @@ from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.sequential import _phases, linear_layers
 from ado_gym.dynamics.terrain_map import TerrainMap, wrap_angle
 
-CANDIDATES = ("eager", "fused", "compile", "trace")
+CANDIDATES = ("eager", "fused", "compile", "trace", "fused-1t", "halves")
 
 
 def _sample(field: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
@@ -209,12 +215,56 @@ def _fused(model, terrain, fast: bool):
     return call
 
 
+def _one_thread(rollout):
+    """``rollout`` with torch on one thread for the call (so ``fused`` splits no kernel)."""
+
+    def call(x0, u):
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            return rollout(x0, u)
+        finally:
+            torch.set_num_threads(threads)
+
+    return call
+
+
+_helper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bench-halves")
+
+
+def _halves(rollout):
+    """``rollout`` on the two halves of the samples at once, each on one torch thread (the
+    second on a helper thread; numba and torch release the GIL), their states joined."""
+
+    def half(x0, u):
+        torch.set_num_threads(1)  # this thread's OpenMP setting (and MKL's)
+        return rollout(x0, u)
+
+    def call(x0, u):
+        threads = torch.get_num_threads()
+        if threads < 2:
+            return rollout(x0, u)
+        h = x0.shape[0] // 2
+        try:
+            other = _helper.submit(half, x0[h:], u[h:])
+            mine = half(x0[:h], u[:h])
+            return torch.cat([mine, other.result()])
+        finally:
+            torch.set_num_threads(threads)
+
+    return call
+
+
 def candidate(name: str, model, terrain: TerrainMap, x0, u):
     """(rollout function of (x0, u), set-up seconds) of candidate ``name`` for ``model``."""
     start = time.perf_counter()
     if name in ("eager", "fused"):
         fn = _fused(model, terrain, name == "fused")
         fn(x0, u)  # the fused path's first call loads numba's cached kernels
+        return fn, time.perf_counter() - start
+    if name in ("fused-1t", "halves"):
+        fn = (_one_thread if name == "fused-1t" else _halves)(_fused(model, terrain, True))
+        fn(x0, u)
         return fn, time.perf_counter() - start
     if model.name == "M1":
         bicycle = Bicycle(model, terrain, u.shape[1])

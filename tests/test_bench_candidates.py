@@ -59,3 +59,23 @@ def test_a_candidate_row_has_its_ratios_and_difference(world, monkeypatch):
     assert [r["candidate"] for r in rows] == ["eager", "trace"]
     assert rows[0]["diff"] == 0.0 and rows[1]["diff"] < 2e-5
     assert all(r["ms"] > 0 and r["vs gemms"] > 0 for r in rows)
+
+
+@pytest.mark.parametrize("name", ["fused-1t", "halves"])
+def test_the_thread_candidates_compute_the_fused_rollout_and_restore_the_threads(world, name):
+    import bench_candidates
+
+    library, terrain, x0, u = world
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)  # the candidates differ from `fused` only with two threads
+    try:
+        with torch.no_grad():
+            fn, _ = bench_candidates.candidate(name, library["M3"], terrain, x0, u)
+            mine = fn(x0, u)
+            assert torch.get_num_threads() == 2
+            reference = bench_candidates._fused(library["M3"], terrain, True)(x0, u)
+    finally:
+        torch.set_num_threads(threads)
+    assert mine.shape == reference.shape == (48, 8, 12)
+    assert torch.allclose(mine, reference, atol=1e-5), (mine - reference).abs().max()
+    assert (mine[:, 1:] != mine[:, :1]).any()
