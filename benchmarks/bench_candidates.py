@@ -232,25 +232,31 @@ def _one_thread(rollout):
 _helper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bench-halves")
 
 
-def _halves(rollout):
-    """``rollout`` on the two halves of the samples at once, each on one torch thread (the
-    second on a helper thread; numba and torch release the GIL), their states joined."""
+def _halves(model, terrain: TerrainMap):
+    """The fused rollout of ``model`` on the two halves of the samples at once, each on one
+    torch thread (the second on a helper thread; numba and torch release the GIL), their
+    states joined. The switch is set once around both halves, not by each."""
 
     def half(x0, u):
         torch.set_num_threads(1)  # this thread's OpenMP setting (and MKL's)
-        return rollout(x0, u)
+        return model.rollout(x0, u, terrain)
 
     def call(x0, u):
         threads = torch.get_num_threads()
-        if threads < 2:
-            return rollout(x0, u)
-        h = x0.shape[0] // 2
+        saved, numerics.FAST_ROLLOUTS = numerics.FAST_ROLLOUTS, True
         try:
+            if threads < 2:
+                return model.rollout(x0, u, terrain)
+            h = x0.shape[0] // 2
             other = _helper.submit(half, x0[h:], u[h:])
-            mine = half(x0[:h], u[:h])
-            return torch.cat([mine, other.result()])
+            try:
+                mine = half(x0[:h], u[:h])
+            finally:
+                theirs = other.result()  # the helper is done before anything is restored
+            return torch.cat([mine, theirs])
         finally:
             torch.set_num_threads(threads)
+            numerics.FAST_ROLLOUTS = saved
 
     return call
 
@@ -263,7 +269,10 @@ def candidate(name: str, model, terrain: TerrainMap, x0, u):
         fn(x0, u)  # the fused path's first call loads numba's cached kernels
         return fn, time.perf_counter() - start
     if name in ("fused-1t", "halves"):
-        fn = (_one_thread if name == "fused-1t" else _halves)(_fused(model, terrain, True))
+        if name == "fused-1t":
+            fn = _one_thread(_fused(model, terrain, True))
+        else:
+            fn = _halves(model, terrain)
         fn(x0, u)
         return fn, time.perf_counter() - start
     if model.name == "M1":

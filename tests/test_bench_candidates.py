@@ -61,21 +61,62 @@ def test_a_candidate_row_has_its_ratios_and_difference(world, monkeypatch):
     assert all(r["ms"] > 0 and r["vs gemms"] > 0 for r in rows)
 
 
-@pytest.mark.parametrize("name", ["fused-1t", "halves"])
-def test_the_thread_candidates_compute_the_fused_rollout_and_restore_the_threads(world, name):
+def test_the_thread_candidates_run_one_torch_thread_per_half_and_restore_the_settings(
+    world, monkeypatch
+):
+    import threading
+
     import bench_candidates
 
     library, terrain, x0, u = world
+    seen = []
+
+    class Spy:
+        def rollout(self, a, b, terrain):
+            seen.append((threading.get_ident(), torch.get_num_threads(), numerics.FAST_ROLLOUTS))
+            return torch.zeros(a.shape[0], b.shape[1] + 1, 12)
+
+    monkeypatch.setattr(numerics, "FAST_ROLLOUTS", False)
     threads = torch.get_num_threads()
-    torch.set_num_threads(2)  # the candidates differ from `fused` only with two threads
+    torch.set_num_threads(2)
     try:
-        with torch.no_grad():
-            fn, _ = bench_candidates.candidate(name, library["M3"], terrain, x0, u)
-            mine = fn(x0, u)
-            assert torch.get_num_threads() == 2
-            reference = bench_candidates._fused(library["M3"], terrain, True)(x0, u)
+        out = bench_candidates._halves(Spy(), terrain)(x0, u)
+        assert out.shape == (48, 8, 12)
+        # two halves on two threads, each with one torch thread and the fused path on
+        assert len({s[0] for s in seen}) == 2 and {s[1:] for s in seen} == {(1, True)}
+        assert torch.get_num_threads() == 2 and numerics.FAST_ROLLOUTS is False
+        seen.clear()
+        bench_candidates._one_thread(lambda a, b: Spy().rollout(a, b, terrain))(x0, u)
+        assert [s[1] for s in seen] == [1] and torch.get_num_threads() == 2
     finally:
         torch.set_num_threads(threads)
-    assert mine.shape == reference.shape == (48, 8, 12)
-    assert torch.allclose(mine, reference, atol=1e-5), (mine - reference).abs().max()
-    assert (mine[:, 1:] != mine[:, :1]).any()
+
+
+@pytest.mark.parametrize("name", ["M2", "M3"])
+def test_the_thread_candidates_compute_the_fused_rollout(world, name):
+    import bench_candidates
+
+    library, terrain, _, _ = world
+    g = torch.Generator().manual_seed(5)
+    k = 1024  # above fused.SPLIT_SAMPLES: `fused` on two threads splits its kernel calls
+    x0 = torch.zeros(k, 12)
+    x0[:, 0], x0[:, 1] = torch.rand(k, generator=g) * 4 - 5, torch.rand(k, generator=g) * 4 - 5
+    x0[:, 5], x0[:, 6] = torch.rand(k, generator=g) * 6 - 3, torch.rand(k, generator=g)
+    u = torch.rand(k, 7, 2, generator=g) * 2 - 1
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        with torch.no_grad():
+            reference = bench_candidates._fused(library[name], terrain, True)(x0, u)
+            eager = bench_candidates._fused(library[name], terrain, False)(x0, u)
+            one, _ = bench_candidates.candidate("fused-1t", library[name], terrain, x0, u)
+            halves, _ = bench_candidates.candidate("halves", library[name], terrain, x0, u)
+            one, halves = one(x0, u), halves(x0, u)
+    finally:
+        torch.set_num_threads(threads)
+    assert not torch.equal(reference, eager)  # the fused path ran: its last bits differ
+    for mine in (one, halves):
+        assert mine.shape == reference.shape == (k, 8, 12)
+        assert torch.allclose(mine, reference, rtol=0, atol=1e-5)
+    if name == "M2":  # one torch thread computes M2's fused rollout bit for bit
+        assert torch.equal(one, reference)

@@ -174,10 +174,17 @@ def test_the_best_learned_row_on_validation_ships_as_its_slim_file(tmp_path, mon
             make_selector("learned")
     # a run without its settings is not shipped: the card could not say how to train it
     os.remove(tmp_path / "config.json")
-    with pytest.raises(ConfigError, match="config.json is missing or unreadable"):
+    with pytest.raises(ConfigError, match="config.json is missing; delete .* and rerun"):
+        export_best(PROTOCOLS["smoke"], str(out), curves, "last")
+    (tmp_path / "config.json").write_text("[" * 40 + "]" * 40)  # deeper than JSON is read
+    with pytest.raises(ConfigError, match="config.json is corrupt or not a valid file"):
         export_best(PROTOCOLS["smoke"], str(out), curves, "last")
     (tmp_path / "config.json").write_text("[1, 2]")
     with pytest.raises(ConfigError, match="config.json is not a JSON object"):
+        export_best(PROTOCOLS["smoke"], str(out), curves, "last")
+    os.remove(tmp_path / "config.json")
+    os.mkdir(tmp_path / "config.json")
+    with pytest.raises(ConfigError, match="config.json is a folder, not a file"):
         export_best(PROTOCOLS["smoke"], str(out), curves, "last")
 
 

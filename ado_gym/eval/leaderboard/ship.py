@@ -152,15 +152,16 @@ def training_run(source: str) -> dict:
     among them.
 
     Raises:
-        ConfigError: the run folder has no readable ``config.json``.
+        ConfigError: the run folder's ``config.json`` is missing, unreadable (a folder, too
+            large or deeply nested, not JSON) or not a JSON object.
     """
     folder = os.path.dirname(source)
     path = os.path.join(folder, "config.json")
     rerun = f"delete {folder} and rerun the board to train it again"
     try:
         config = read_json(path, "the SB3 run's config", rerun)
-    except ArtifactError as exc:
-        raise ConfigError(f"{path} is missing or unreadable: {rerun}") from exc
+    except ArtifactError as exc:  # missing, a folder, too large or deep, not JSON
+        raise ConfigError(str(exc)) from exc
     if not isinstance(config, dict):
         raise ConfigError(f"{path} is not a JSON object: {rerun}")
     return {k: config[k] for k in TRAINING_KEYS if k in config}
