@@ -33,6 +33,7 @@ fresh process; the set-up column shows what a user would wait.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -201,16 +202,34 @@ def step_rollout(unit, step: Step, model, x0: torch.Tensor, controls: torch.Tens
     return out.permute(2, 0, 1)
 
 
+@contextlib.contextmanager
+def _switch(fast: bool):
+    """The fused rollouts on (``fast``) or off for the block, the switch restored after."""
+    saved, numerics.FAST_ROLLOUTS = numerics.FAST_ROLLOUTS, fast
+    try:
+        yield
+    finally:
+        numerics.FAST_ROLLOUTS = saved
+
+
+@contextlib.contextmanager
+def _torch_threads(n: int):
+    """torch on ``n`` threads for the block, the count before restored after."""
+    saved = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield saved
+    finally:
+        torch.set_num_threads(saved)
+
+
 def _fused(model, terrain, fast: bool):
     """A rollout of ``model`` on the fused (``fast``) or the eager path, whatever the switch
     says outside the call."""
 
     def call(x0, u):
-        saved, numerics.FAST_ROLLOUTS = numerics.FAST_ROLLOUTS, fast
-        try:
+        with _switch(fast):
             return model.rollout(x0, u, terrain)
-        finally:
-            numerics.FAST_ROLLOUTS = saved
 
     return call
 
@@ -219,12 +238,8 @@ def _one_thread(rollout):
     """``rollout`` with torch on one thread for the call (so ``fused`` splits no kernel)."""
 
     def call(x0, u):
-        threads = torch.get_num_threads()
-        torch.set_num_threads(1)
-        try:
+        with _torch_threads(1):
             return rollout(x0, u)
-        finally:
-            torch.set_num_threads(threads)
 
     return call
 
@@ -242,9 +257,7 @@ def _halves(model, terrain: TerrainMap):
         return model.rollout(x0, u, terrain)
 
     def call(x0, u):
-        threads = torch.get_num_threads()
-        saved, numerics.FAST_ROLLOUTS = numerics.FAST_ROLLOUTS, True
-        try:
+        with _switch(True), _torch_threads(torch.get_num_threads()) as threads:
             if threads < 2:
                 return model.rollout(x0, u, terrain)
             h = x0.shape[0] // 2
@@ -254,9 +267,6 @@ def _halves(model, terrain: TerrainMap):
             finally:
                 theirs = other.result()  # the helper is done before anything is restored
             return torch.cat([mine, theirs])
-        finally:
-            torch.set_num_threads(threads)
-            numerics.FAST_ROLLOUTS = saved
 
     return call
 
@@ -269,10 +279,8 @@ def candidate(name: str, model, terrain: TerrainMap, x0, u):
         fn(x0, u)  # the fused path's first call loads numba's cached kernels
         return fn, time.perf_counter() - start
     if name in ("fused-1t", "halves"):
-        if name == "fused-1t":
-            fn = _one_thread(_fused(model, terrain, True))
-        else:
-            fn = _halves(model, terrain)
+        one = name == "fused-1t"
+        fn = _one_thread(_fused(model, terrain, True)) if one else _halves(model, terrain)
         fn(x0, u)
         return fn, time.perf_counter() - start
     if model.name == "M1":

@@ -15,15 +15,21 @@ from ado_gym.dynamics.terrain_map import TerrainMap  # noqa: E402
 from ado_gym.terrain.courses import make_course  # noqa: E402
 
 
+def _starts(k: int, seed: int):
+    """(k, 12) start states on the testbed and (k, 7, 2) controls, drawn from ``seed``."""
+    g = torch.Generator().manual_seed(seed)
+    x0 = torch.zeros(k, 12)
+    x0[:, 0], x0[:, 1] = torch.rand(k, generator=g) * 4 - 5, torch.rand(k, generator=g) * 4 - 5
+    x0[:, 5], x0[:, 6] = torch.rand(k, generator=g) * 6 - 3, torch.rand(k, generator=g)
+    x0[:, 11] = torch.rand(k, generator=g) - 0.5
+    u = torch.rand(k, 7, 2, generator=g) * 2 - 1
+    return x0, u
+
+
 @pytest.fixture(scope="module")
 def world():
     terrain = TerrainMap.from_course(make_course("testbed"))
-    g = torch.Generator().manual_seed(3)
-    x0 = torch.zeros(48, 12)
-    x0[:, 0], x0[:, 1] = torch.rand(48, generator=g) * 4 - 5, torch.rand(48, generator=g) * 4 - 5
-    x0[:, 5], x0[:, 6] = torch.rand(48, generator=g) * 6 - 3, torch.rand(48, generator=g)
-    x0[:, 11] = torch.rand(48, generator=g) - 0.5
-    u = torch.rand(48, 7, 2, generator=g) * 2 - 1
+    x0, u = _starts(48, 3)
     return {m.name: m for m in load_library()}, terrain, x0, u
 
 
@@ -77,9 +83,7 @@ def test_the_thread_candidates_run_one_torch_thread_per_half_and_restore_the_set
             return torch.zeros(a.shape[0], b.shape[1] + 1, 12)
 
     monkeypatch.setattr(numerics, "FAST_ROLLOUTS", False)
-    threads = torch.get_num_threads()
-    torch.set_num_threads(2)
-    try:
+    with bench_candidates._torch_threads(2):
         out = bench_candidates._halves(Spy(), terrain)(x0, u)
         assert out.shape == (48, 8, 12)
         # two halves on two threads, each with one torch thread and the fused path on
@@ -88,8 +92,6 @@ def test_the_thread_candidates_run_one_torch_thread_per_half_and_restore_the_set
         seen.clear()
         bench_candidates._one_thread(lambda a, b: Spy().rollout(a, b, terrain))(x0, u)
         assert [s[1] for s in seen] == [1] and torch.get_num_threads() == 2
-    finally:
-        torch.set_num_threads(threads)
 
 
 @pytest.mark.parametrize("name", ["M2", "M3"])
@@ -97,23 +99,14 @@ def test_the_thread_candidates_compute_the_fused_rollout(world, name):
     import bench_candidates
 
     library, terrain, _, _ = world
-    g = torch.Generator().manual_seed(5)
     k = 1024  # above fused.SPLIT_SAMPLES: `fused` on two threads splits its kernel calls
-    x0 = torch.zeros(k, 12)
-    x0[:, 0], x0[:, 1] = torch.rand(k, generator=g) * 4 - 5, torch.rand(k, generator=g) * 4 - 5
-    x0[:, 5], x0[:, 6] = torch.rand(k, generator=g) * 6 - 3, torch.rand(k, generator=g)
-    u = torch.rand(k, 7, 2, generator=g) * 2 - 1
-    threads = torch.get_num_threads()
-    torch.set_num_threads(2)
-    try:
-        with torch.no_grad():
-            reference = bench_candidates._fused(library[name], terrain, True)(x0, u)
-            eager = bench_candidates._fused(library[name], terrain, False)(x0, u)
-            one, _ = bench_candidates.candidate("fused-1t", library[name], terrain, x0, u)
-            halves, _ = bench_candidates.candidate("halves", library[name], terrain, x0, u)
-            one, halves = one(x0, u), halves(x0, u)
-    finally:
-        torch.set_num_threads(threads)
+    x0, u = _starts(k, 5)
+    with bench_candidates._torch_threads(2), torch.no_grad():
+        reference = bench_candidates._fused(library[name], terrain, True)(x0, u)
+        eager = bench_candidates._fused(library[name], terrain, False)(x0, u)
+        one, _ = bench_candidates.candidate("fused-1t", library[name], terrain, x0, u)
+        halves, _ = bench_candidates.candidate("halves", library[name], terrain, x0, u)
+        one, halves = one(x0, u), halves(x0, u)
     assert not torch.equal(reference, eager)  # the fused path ran: its last bits differ
     for mine in (one, halves):
         assert mine.shape == reference.shape == (k, 8, 12)
