@@ -2,10 +2,10 @@
 
 Run: ``OMP_NUM_THREADS=1 python benchmarks/bench_candidates.py [--repeats 8] [--burst 2]
 [--runs 1 --interval 0] [--clock cpu] [--models M1 M2 M3] [--candidates eager fused compile
-trace]`` (the thread count is torch's: one here for CPU times that are each call's own
-work). ``--runs`` repeats the tables, ``--interval`` seconds apart. Per model of the shipped
-library at the paper size (K = 2000, H = 30), the warm median ms of each candidate, its
-ratio to the eager rollout and, for M2 and M3, to the head's GEMM chain
+trace fused-1t halves]`` (the thread count is torch's: one here for CPU times that are each
+call's own work). ``--runs`` repeats the tables, ``--interval`` seconds apart. Per model of
+the shipped library at the paper size (K = 2000, H = 30), the warm median ms of each
+candidate, its ratio to the eager rollout and, for M2 and M3, to the head's GEMM chain
 (``bench_fused.gemm_chain``), the largest state difference from the eager rollout, and the
 set-up seconds (compiling, tracing, or numba loading its cache):
 
@@ -19,11 +19,11 @@ set-up seconds (compiling, tracing, or numba loading its cache):
   30 times from Python, one graph for every step; for M1, whose rollout has no step loop,
   the whole rollout (``Bicycle``).
 - ``trace``: the same unit traced with ``torch.jit.trace`` (TorchScript's executor).
-- ``fused-1t`` and ``halves``, for a process with two or more torch threads (on one they
-  are ``fused``): the fused rollout with torch on one thread for the call, its kernels
-  unsplit; and the samples cut in two halves, each half the whole fused rollout on one
-  torch thread, one of them on a helper thread (``fused`` instead splits each step's
-  kernel call and leaves the matrix products to torch's threads).
+- ``fused-1t`` and ``halves`` (only with ``--candidates``), for a process with two or more
+  torch threads (on one they are ``fused``): the fused rollout with torch on one thread for
+  the call, its kernels unsplit; and the samples cut in two halves, each half the whole
+  fused rollout on one torch thread, one of them on a helper thread (``fused`` instead
+  splits each step's kernel call and leaves the matrix products to torch's threads).
 
 Candidates alternate in bursts (``timing.py``), so the machine's drift hits them alike.
 Inductor needs a C++ compiler at run time and compiles for tens of seconds per model in a
@@ -50,7 +50,9 @@ from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.sequential import _phases, linear_layers
 from ado_gym.dynamics.terrain_map import TerrainMap, wrap_angle
 
-CANDIDATES = ("eager", "fused", "compile", "trace", "fused-1t", "halves")
+CANDIDATES = ("eager", "fused", "compile", "trace")
+#: Chosen with ``--candidates``: on one torch thread they are ``fused`` again.
+THREAD_CANDIDATES = ("fused-1t", "halves")
 
 
 def _sample(field: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
@@ -376,7 +378,9 @@ def main() -> None:
     timing.add_run_options(parser, repeats=8, calls="calls per candidate")
     parser.add_argument("--clock", choices=("wall", "cpu"), default="wall")
     parser.add_argument("--models", nargs="+", default=["M1", "M2", "M3"])
-    parser.add_argument("--candidates", nargs="+", choices=CANDIDATES, default=list(CANDIDATES))
+    parser.add_argument(
+        "--candidates", nargs="+", choices=CANDIDATES + THREAD_CANDIDATES, default=list(CANDIDATES)
+    )
     args = timing.parse_run_options(parser)
     library = {m.name: m for m in load_library()}
     unknown = sorted(set(args.models) - set(library))
