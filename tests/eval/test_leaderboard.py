@@ -410,7 +410,7 @@ def test_tiny_board_end_to_end(tmp_path):
     tiny = Protocol(
         "tiny",
         "ADOOffroadProcedural-v0",
-        {"planner": "lite", "perception": "privileged", "max_seconds": 3.0},
+        {"planner": "lite", "perception": "privileged", "max_seconds": 2.0},
         TRAIN_SEEDS[:1],
         VALIDATION_SEEDS[:1],
         TEST_SEEDS[:1],
