@@ -404,7 +404,7 @@ def test_select_rows_keeps_the_reference_and_adds_user_specs():
 
 
 def test_tiny_board_end_to_end(tmp_path):
-    """Every phase on one course each, fast planner, 3 s episodes: the files, the
+    """Every phase on one course each, fast planner, 2 s episodes: the files, the
     budgets, the learning curves of every learner kind, the ppo-joint row, a resume that
     runs nothing again and the carried prefix re-trained bit for bit."""
     tiny = Protocol(
@@ -452,7 +452,7 @@ def test_tiny_board_end_to_end(tmp_path):
     _, meta = read_logs([test_log])[0]
     assert meta["env_kwargs"]["budgets"] == "default"
     # the fixed arm: the recorded model that did best on training (none gets through in
-    # 3 s, so the cheapest, M1) at the one candidate budget, tuned on validation
+    # 2 s, so the cheapest, M1) at the one candidate budget, tuned on validation
     arm = rows[FIXED_ARM]
     assert arm["spec"] == "fixed-m1:budget=0" and arm["env_kwargs"]["budgets"] == "default"
     assert arm["budget"]["tuning"]["episodes"] == 1 and arm["budget"]["episodes"] == 3
