@@ -43,6 +43,10 @@ try:  # optional: without numba the eager rollouts run (numerics.fast_rollouts)
     import numba
 
     njit = numba.njit(cache=True, nogil=True, error_model="numpy")
+    # The helpers are inlined into the kernels in numba's own IR: called, each took its
+    # arrays as structs, and ``_features`` made array views whose reference counts cost
+    # more than its arithmetic (the M3 step kernel took about 1.3x as long).
+    inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - exercised only where numba is missing
     HAVE_NUMBA = False
@@ -50,8 +54,10 @@ except ImportError:  # pragma: no cover - exercised only where numba is missing
     def njit(fn):
         return fn
 
+    inline = njit
 
-@njit
+
+@inline
 def _bilinear(field, iy_max, ix_max, px, py, c):
     """Channel ``c`` of ``field`` (ny, nx, C) at cell coordinates (px, py), border-clamped."""
     px = min(max(px, 0.0), ix_max)
@@ -67,7 +73,7 @@ def _bilinear(field, iy_max, ix_max, px, py, c):
     return top * (1.0 - fy) + bottom * fy
 
 
-@njit
+@inline
 def _wheel_height(heights, grid, x, y, cy, sy, f, left):
     """Height (m) under the body point (forward f, left; m) of pose (x, y, cos yaw, sin yaw)."""
     px = (x + cy * f - sy * left - grid[0]) * grid[2]
@@ -75,7 +81,7 @@ def _wheel_height(heights, grid, x, y, cy, sy, f, left):
     return _bilinear(heights, grid[3], grid[4], px, py, 0)
 
 
-@njit
+@inline
 def _plane(heights, grid, wheels, ride, x, y, cy, sy):
     """z (m), roll, pitch (rad) of the chassis at pose (x, y, cos yaw, sin yaw) (``PlaneFit``).
 
@@ -95,7 +101,7 @@ def _plane(heights, grid, wheels, ride, x, y, cy, sy):
     return z, roll, -math.atan(b)
 
 
-@njit
+@inline
 def _features(states, step, k, control, feat, field, fgrid, points, cy, sy):
     """Write sample k's head input for step ``step`` into row k of ``feat`` (K, F + 1); cy,
     sy: the cosine and sine of the step's start yaw (already at hand where this is called).
@@ -187,7 +193,7 @@ def _advance(
             _features(states, nxt, k, control, feat, field, fgrid, points, cy, sy)
 
 
-@njit
+@inline
 def _wrapped(a):
     """a wrapped to [-pi, pi) (``terrain_map.wrap_angle``), by floor rather than ``%``:
     Python's float modulo compiles to ``fmod`` plus sign fix-ups, which cost more."""
