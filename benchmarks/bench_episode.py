@@ -38,7 +38,7 @@ import torch
 PARTS = (
     ("MPPI plan (rest)", "ado_gym.planning.mppi", "MPPI", "plan"),
     ("MPPI sampling", "ado_gym.planning.mppi", "MPPI", "sample_controls"),
-    ("MPPI update", "ado_gym.planning.mppi", "MPPI", "update"),
+    ("MPPI update", "ado_gym.planning.mppi", "MPPI", "_update"),  # what plan calls
     ("MPPI cost", "ado_gym.planning.costs", "PathCost", "__call__"),
     (
         "ADO replays",
@@ -187,6 +187,11 @@ def main() -> None:
     untimed = cpu_s - sum(timers.own.values())
     share = 100 * untimed / cpu_s
     print(f"| reset, and the loop outside env.step | {untimed:.2f} | {share:.1f} % | - | - |")
+    # A part never called means the code moved away from ``PARTS`` (a renamed method):
+    # say so rather than print a table that silently leaves it out.
+    idle = sorted({label for label, *_ in PARTS} - set(timers.calls))
+    if idle:
+        print(f"\nnot called in this episode: {', '.join(idle)}")
 
     gemms = gemm_ms(library, planner.samples, planner.horizon)
     print(f"\nPlanner rollouts against their GEMM chains ({planner.samples} x {planner.horizon})\n")
