@@ -17,6 +17,7 @@ A card without ``params`` (the first format) is a supervised selector with
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 
 from ado_gym.artifacts import json_type, read_json
@@ -166,4 +167,9 @@ class LearnedSelector:
             needs = self.card["env_kwargs"]
             if not needs:
                 raise
-            raise ConfigError(f"learned is driven with env kwargs {needs}: {exc}") from exc
+            python = ", ".join(f"{k}={v!r}" for k, v in needs.items())
+            raise ConfigError(
+                f"learned is driven with env kwargs {needs}: pass --env-kwargs "
+                f"'{json.dumps(needs)}' to the command, gym.make(..., {python}) in Python; "
+                f"{exc}"
+            ) from exc

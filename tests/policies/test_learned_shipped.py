@@ -164,8 +164,10 @@ def test_the_best_learned_row_on_validation_ships_as_its_slim_file(tmp_path, mon
         make_selector("learned:threshold=0.2")
     other = _TinyEnv().observation_space
     other.spaces.pop("competence")
-    with pytest.raises(ConfigError, match="learned is driven with env kwargs"):
+    with pytest.raises(ConfigError, match="learned is driven with env kwargs") as err:
         sel.check_space(other)
+    needs = json.dumps(card["env_kwargs"])
+    assert f"pass --env-kwargs '{needs}'" in str(err.value) and "\n" not in str(err.value)
     # a card that sets trust, or names a file elsewhere, is refused
     for bad in ({"params": {"trust": 1}}, {"weights": "../learned.zip"}):
         with open(os.path.join(folder, "learned.json"), "w") as fh:
