@@ -44,8 +44,8 @@ try:  # optional: without numba the eager rollouts run (numerics.fast_rollouts)
 
     njit = numba.njit(cache=True, nogil=True, error_model="numpy")
     # The helpers are inlined into the kernels in numba's own IR: called, each took its
-    # arrays as structs, and ``_features`` made array views whose reference counts cost
-    # more than its arithmetic (the M3 step kernel took about 1.3x as long).
+    # arrays as structs and ``_features`` made an array view per read, and the step
+    # kernel took 1.4x (M3) and 1.6x (M2) as long (docs/models.md). The same bits.
     inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - exercised only where numba is missing
