@@ -42,9 +42,8 @@ import numpy as np
 import timing
 import torch
 import torch.nn.functional as F
-from bench_fused import H, K, gemm_chain, rollout_setting
+from bench_fused import H, K, fast_rollouts, gemm_chain, rollout_setting
 
-from ado_gym import numerics
 from ado_gym.dynamics import base, fused
 from ado_gym.dynamics.library import load_library
 from ado_gym.dynamics.sequential import _phases, linear_layers
@@ -205,16 +204,6 @@ def step_rollout(unit, step: Step, model, x0: torch.Tensor, controls: torch.Tens
 
 
 @contextlib.contextmanager
-def _switch(fast: bool):
-    """The fused rollouts on (``fast``) or off for the block, the switch restored after."""
-    saved, numerics.FAST_ROLLOUTS = numerics.FAST_ROLLOUTS, fast
-    try:
-        yield
-    finally:
-        numerics.FAST_ROLLOUTS = saved
-
-
-@contextlib.contextmanager
 def _torch_threads(n: int):
     """torch on ``n`` threads for the block, the count before restored after."""
     saved = torch.get_num_threads()
@@ -230,7 +219,7 @@ def _fused(model, terrain, fast: bool):
     says outside the call."""
 
     def call(x0, u):
-        with _switch(fast):
+        with fast_rollouts(fast):
             return model.rollout(x0, u, terrain)
 
     return call
@@ -259,7 +248,7 @@ def _halves(model, terrain: TerrainMap):
         return model.rollout(x0, u, terrain)
 
     def call(x0, u):
-        with _switch(True), _torch_threads(torch.get_num_threads()) as threads:
+        with fast_rollouts(True), _torch_threads(torch.get_num_threads()) as threads:
             if threads < 2:
                 return model.rollout(x0, u, terrain)
             h = x0.shape[0] // 2

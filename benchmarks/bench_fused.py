@@ -28,6 +28,7 @@ one torch thread it is the work of the call, without the waits for a core).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
 import time
 
@@ -46,12 +47,22 @@ from ado_gym.terrain.courses import make_course
 K, H = 2000, 30
 
 
+@contextlib.contextmanager
+def fast_rollouts(on: bool):
+    """The fused rollouts on (``on``) or off for the block, the switch restored after."""
+    saved, numerics.FAST_ROLLOUTS = numerics.FAST_ROLLOUTS, on
+    try:
+        yield
+    finally:
+        numerics.FAST_ROLLOUTS = saved
+
+
 def _switched(fast: bool, fn):
     """``fn`` run with the fused rollouts on (``fast``) or off."""
 
     def call():
-        numerics.FAST_ROLLOUTS = fast
-        return fn()
+        with fast_rollouts(fast):
+            return fn()
 
     return call
 
