@@ -107,8 +107,7 @@ def rollout_setting(clock_name: str):
 def first_calls(library, terrain, x0, u) -> dict[str, float]:
     """ms of each model's first fused rollout in this process (run before anything else)."""
     out = {}
-    numerics.FAST_ROLLOUTS = True
-    with torch.inference_mode():
+    with fast_rollouts(True), torch.inference_mode():
         for model in library:
             start = time.perf_counter()
             model.rollout(x0, u, terrain)
@@ -178,20 +177,20 @@ def episode(env_id: str, action: int, seed: int, fast: bool, clock) -> dict:
 
     import ado_gym  # noqa: F401 - registers the ids
 
-    numerics.FAST_ROLLOUTS = fast
-    env = gym.make(env_id)
-    try:
-        start = clock()
-        env.reset(seed=seed)
-        decisions, info = 0, {}
-        while True:
-            _, _, term, trunc, info = env.step(action)
-            decisions += 1
-            if term or trunc:
-                break
-        seconds = clock() - start
-    finally:
-        env.close()
+    with fast_rollouts(fast):
+        env = gym.make(env_id)
+        try:
+            start = clock()
+            env.reset(seed=seed)
+            decisions, info = 0, {}
+            while True:
+                _, _, term, trunc, info = env.step(action)
+                decisions += 1
+                if term or trunc:
+                    break
+            seconds = clock() - start
+        finally:
+            env.close()
     metrics = info.get("episode_metrics", {})
     return {
         "seconds": seconds,
