@@ -86,18 +86,40 @@ def interruptible(what: str = "run", resumable: bool = True):
 
 
 @contextlib.contextmanager
-def _sigint_blocked():
-    """Block SIGINT while workers are spawned: they inherit the mask, so a Ctrl-C that
-    reaches the whole process group cannot hit a worker before it ignores SIGINT. A
-    SIGINT that arrives meanwhile is delivered to this process when the block ends."""
-    if not hasattr(signal, "pthread_sigmask"):
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+def _spawning():
+    """Hold SIGINT and SIGTERM while workers are spawned, so neither lands mid-spawn.
+
+    A spawned worker reads its start-up data from a pipe the parent writes at spawn; a
+    signal that raised in the parent between the two closed the pipe under the worker,
+    which then printed an ``EOFError`` traceback. So:
+
+    - SIGINT is blocked in the mask, which the workers inherit: a Ctrl-C that reaches
+      the whole process group cannot hit a worker before it ignores SIGINT. A SIGINT
+      that arrives meanwhile is delivered to this process when the block ends.
+    - SIGTERM is recorded by a handler and raised when the block ends (in the main
+      thread only, where ``interruptible`` installed its handler). Not blocked in the
+      mask: the workers must keep SIGTERM at its default, which ends them silently when
+      the parent stops them.
+    """
+    old_mask = None
+    if hasattr(signal, "pthread_sigmask"):
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    held: list[int] = []
+    in_main = threading.current_thread() is threading.main_thread()
+    if in_main:
+        previous = signal.signal(signal.SIGTERM, lambda signum, frame: held.append(signum))
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        if in_main:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
+        if old_mask is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+    if held:
+        if callable(previous):
+            previous(signal.SIGTERM, None)
+        else:  # SIG_DFL: no handler of ours around the pool, so end as SIGTERM would
+            signal.raise_signal(signal.SIGTERM)
 
 
 def _die_with_parent(parent_pid: int) -> None:
@@ -207,7 +229,7 @@ def run_pool(
             initargs=(os.getpid(), initializer, initargs),
         )
         try:
-            with _sigint_blocked():  # workers start (at submit) with SIGINT blocked
+            with _spawning():  # workers start at submit; no signal lands mid-spawn
                 futures = {pool.submit(fn, task): i for i, task in enumerate(tasks)}
             for fut in as_completed(futures):
                 done(futures[fut], fut.result())

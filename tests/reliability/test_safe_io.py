@@ -44,6 +44,42 @@ def test_interrupted_carries_the_shell_exit_code():
     assert isinstance(exc, AdoGymError) and exc.exit_code == 143 and "collect" in str(exc)
 
 
+# SIGTERM to this process right after a worker is exec'd and before the parent has written
+# the worker's start-up data down its pipe: the moment a real SIGTERM can land mid-spawn.
+_SIGTERM_MID_SPAWN = """
+import multiprocessing.util as util, os, signal, sys
+from ado_gym.workers import run_pool
+spawn = util.spawnv_passfds
+def spawn_then_sigterm(path, args, passfds):
+    pid = spawn(path, args, passfds)
+    if "spawn_main" in repr(args):  # a pool worker, not the resource tracker
+        os.kill(os.getpid(), signal.SIGTERM)
+    return pid
+util.spawnv_passfds = spawn_then_sigterm
+try:
+    run_pool(abs, range(4), 2, what="test run")
+except Exception as e:
+    print("error:", e, file=sys.stderr)
+    sys.exit(getattr(e, "exit_code", 2))
+"""
+
+
+def test_a_sigterm_that_lands_mid_spawn_ends_the_run_in_one_line():
+    r = subprocess.run(
+        [sys.executable, "-c", _SIGTERM_MID_SPAWN],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 128 + signal.SIGTERM, r.stderr
+    assert lines == [
+        "error: test run interrupted by SIGTERM; finished work is kept: "
+        "rerun the same command to resume"
+    ], r.stderr
+
+
 def test_install_folder_replaces_the_set_as_one_unit(tmp_path):
     dest = tmp_path / "weights"
     aio.install_folder(dest, {"a.npz": b"1", "b.npz": b"2"})
