@@ -246,13 +246,15 @@ def causeway(cfg: TerrainConfig = TerrainConfig(), seed: int | None = None) -> C
     65 deg) dropping to a loose sand floor; then grass to the north-east pad. The
     path itself is level (footprint slope under 5 deg) and has no obstacles.
 
-    Why: on the other courses MPPI replanning absorbs every model's errors and
-    all three models succeed. Here a lateral error of about 0.1 m puts the outer
-    wheels over the edge and the crawler rolls down the wall, so the course
-    rewards what the cheap model lacks: M1 is the fastest model under the
-    latency-scaled speed limit and, being kinematic, does not predict the
-    understeer on stone dust, so it reaches the first weave fastest and can run
-    wide; the slower, terrain-aware M3 stays on top.
+    Why: a lateral error of about 0.1 m puts the outer wheels over the edge and the
+    crawler rolls down the wall, so the course punishes a model that mispredicts on
+    it. The library's M3 is trained on ``hazards`` courses only, which have no such
+    walls: here it is the worst model, not the best (``ado-gym drive-table --courses
+    causeway --selectors M1 M2 M3 ado-proactive ado-reactive --episodes 3``: M1 and M2
+    through 3 of 3 at prediction error 0.050 and 0.026, M3 rolls off 3 of 3 at 0.243;
+    proactive ADO plays M1 from its prior and gets through, reactive ADO keeps M3 and
+    rolls off). A course off the models' training distribution, where the selector
+    has to find that the costly model is the wrong one.
     """
     rng = np.random.default_rng(4)
     xx, yy, origin = grid(cfg)

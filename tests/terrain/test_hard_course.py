@@ -82,9 +82,13 @@ def test_the_causeway_is_the_only_way_across(course):
 
 
 @pytest.mark.slow
-def test_m3_drives_the_causeway():
-    """The course is drivable in closed loop: M3 (paper planner, seed 0) reaches the goal."""
+def test_the_causeway_is_drivable_and_off_m3s_training_courses():
+    """In closed loop (paper planner, seed 0) M2 reaches the goal, and M3, trained on
+    ``hazards`` courses only, mispredicts here far more than M2 (the course docstring's
+    and docs/world.md's account)."""
     from ado_gym.eval.drive import drive_episode
 
-    record, _ = drive_episode("causeway", "M3", seed=0)
-    assert record.metrics["outcome"] == "success"
+    m2, _ = drive_episode("causeway", "M2", seed=0)
+    m3, _ = drive_episode("causeway", "M3", seed=0)
+    assert m2.metrics["outcome"] == "success"
+    assert m3.metrics["error_mean"] > 3 * m2.metrics["error_mean"]
