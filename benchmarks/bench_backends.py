@@ -27,6 +27,9 @@ import statistics
 import tempfile
 import time
 
+from timing import cli_main
+
+from ado_gym.cli.options import out_file, positive_float, positive_int
 from ado_gym.eval.compare import compare
 from ado_gym.io import atomic_write_text
 
@@ -53,12 +56,14 @@ def timed_compare(args, out: str, **backend) -> tuple[float, str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, default=2)
-    parser.add_argument("--episodes", type=int, default=3, help="seeds per selector")
+    parser.add_argument("--rounds", type=positive_int, default=2)
+    parser.add_argument("--episodes", type=positive_int, default=3, help="seeds per selector")
     parser.add_argument("--selectors", nargs="+", default=["fixed-m1", "ado-proactive"])
-    parser.add_argument("--seconds", type=float, default=5.0, help="simulated s per episode")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--out", default="results/bench_backends.md")
+    parser.add_argument(
+        "--seconds", type=positive_float, default=5.0, help="simulated s per episode"
+    )
+    parser.add_argument("--workers", type=positive_int, default=2)
+    parser.add_argument("--out", type=out_file(".md"), default="results/bench_backends.md")
     args = parser.parse_args()
     import ray
     from ray.cluster_utils import Cluster
@@ -110,4 +115,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    cli_main(main)

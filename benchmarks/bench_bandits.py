@@ -28,7 +28,9 @@ import statistics
 import time
 
 import numpy as np
+from timing import cli_main
 
+from ado_gym.cli.options import positive_int
 from ado_gym.eval.batch import read_logs
 from ado_gym.eval.sweep.files import log_paths
 from ado_gym.policies import bandits
@@ -167,10 +169,15 @@ def lines_of(cls) -> int:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("logs", nargs="+", help="log files or folders of ado-gym compare")
-    parser.add_argument("--seeds", type=int, default=5, help="selector seeds per log")
+    parser.add_argument("--seeds", type=positive_int, default=5, help="selector seeds per log")
     args = parser.parse_args()
     tables = [problem(a) for a, _ in read_logs(log_paths(args.logs))]
     tables = [t for t in tables if len(t[0])]
+    if not tables:
+        parser.error(
+            "no decision of these logs has every model scored: pass logs or folders "
+            "of ado-gym compare"
+        )
     steps = sum(len(r) for r, _ in tables)
     print(f"{len(tables)} logs, {steps} decisions with every model scored, {args.seeds} seeds\n")
     print(
@@ -209,4 +216,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    cli_main(main)

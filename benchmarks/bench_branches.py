@@ -19,7 +19,9 @@ import time
 
 import numpy as np
 import torch
+from timing import cli_main
 
+from ado_gym.cli.options import episode_seed, number, positive_int
 from ado_gym.config import SimConfig
 from ado_gym.envs.branch_data import OUTCOMES
 from ado_gym.eval.branches import BranchSettings, branch_episode, make_env
@@ -38,10 +40,14 @@ def _drive(env, model: int, decisions: int) -> np.ndarray:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seed", type=int, default=0, help="reset seed (draws the course)")
-    parser.add_argument("--points", type=int, default=3, help="decision points")
-    parser.add_argument("--every", type=int, default=10, help="decisions between points")
-    parser.add_argument("--seconds", type=float, default=2.0, help="branch length, s")
+    parser.add_argument(
+        "--seed", type=episode_seed, default=0, help="reset seed (draws the course)"
+    )
+    parser.add_argument("--points", type=positive_int, default=3, help="decision points")
+    parser.add_argument("--every", type=positive_int, default=10, help="decisions between points")
+    parser.add_argument(
+        "--seconds", type=number(float, 0, 60, low_open=True), default=2.0, help="branch length, s"
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     settings = BranchSettings(args.seconds, args.every, args.points * args.every)
@@ -96,4 +102,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    cli_main(main)

@@ -29,8 +29,11 @@ import statistics
 import time
 
 import gymnasium as gym
+from timing import cli_main
 
-import ado_gym  # noqa: F401 - registers the ids
+import ado_gym
+from ado_gym.cli.options import positive_int
+from ado_gym.terrain.courses import COURSE_NAMES
 
 
 class _Timed:
@@ -82,10 +85,18 @@ def measure(env, action: int, steps: int) -> tuple[float, float, float, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=30)
-    parser.add_argument("--variants", nargs="+", default=["ADOOffroadFast-v0", "ADOOffroad-v0"])
+    parser.add_argument("--steps", type=positive_int, default=30)
     parser.add_argument(
-        "--baseline-course", default="testbed", help="baseline course ('' for none)"
+        "--variants",
+        nargs="+",
+        choices=ado_gym.ENV_IDS,
+        default=["ADOOffroadFast-v0", "ADOOffroad-v0"],
+    )
+    parser.add_argument(
+        "--baseline-course",
+        choices=("", *COURSE_NAMES),
+        default="testbed",
+        help="baseline course ('' for none)",
     )
     args = parser.parse_args()
     print(
@@ -120,4 +131,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    cli_main(main)

@@ -24,8 +24,9 @@ import subprocess
 import sys
 
 import torch
-from timing import interleaved_ms
+from timing import cli_main, interleaved_ms
 
+from ado_gym.cli.options import positive_int
 from ado_gym.numerics import MALLOC_ENV
 
 
@@ -82,8 +83,8 @@ def child(default_malloc: bool, repeats: int) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, default=4)
-    parser.add_argument("--repeats", type=int, default=30)
+    parser.add_argument("--rounds", type=positive_int, default=4)
+    parser.add_argument("--repeats", type=positive_int, default=30)
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -111,4 +112,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    cli_main(main)

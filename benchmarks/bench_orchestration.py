@@ -32,13 +32,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=200)
     args = parser.parse_args()
-    course = make_course("testbed")
-    world = World(course)
     library = load_library()
-    loop = ClosedLoop(world, library, MPPIConfig.fast())
-    loop.reset(0)
     replay = CounterfactualReplay(library)
     batch = 10  # cycles per decision of the fast variant
+    # the replays are timed once the history spans a window, the batched ones per `batch`
+    need = int(np.ceil((replay.span_s + 0.05) / 0.02)) + batch
+    if args.cycles < need:
+        parser.error(f"--cycles must be at least {need} (a replay window plus {batch} cycles)")
+    course = make_course("testbed")
+    world = World(course)
+    loop = ClosedLoop(world, library, MPPIConfig.fast())
+    loop.reset(0)
     history = History(int(np.ceil(replay.span_s / 0.02)) + 8 + batch, 5)
     perception = Perception()
     perception.reset(course.extent)

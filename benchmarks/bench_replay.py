@@ -18,8 +18,10 @@ import time
 import gymnasium as gym
 import numpy as np
 import torch
+from timing import cli_main
 
 import ado_gym
+from ado_gym.cli.options import existing_file, positive_int
 
 
 def steps_per_second(env, steps: int, rng: np.random.Generator, n: int) -> float:
@@ -35,11 +37,18 @@ def steps_per_second(env, steps: int, rng: np.random.Generator, n: int) -> float
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--env", default=ado_gym.REPLAY_ENV_IDS[0], help="replay env id")
-    parser.add_argument("--dataset", default=None, help="dataset (default: the env's)")
-    parser.add_argument("--rounds", type=int, default=10)
-    parser.add_argument("--replay-steps", type=int, default=5000)
-    parser.add_argument("--online-steps", type=int, default=3)
+    parser.add_argument(
+        "--env",
+        choices=ado_gym.REPLAY_ENV_IDS,
+        default=ado_gym.REPLAY_ENV_IDS[0],
+        help="replay env id",
+    )
+    parser.add_argument(
+        "--dataset", type=existing_file, default=None, help="dataset (default: the env's)"
+    )
+    parser.add_argument("--rounds", type=positive_int, default=10)
+    parser.add_argument("--replay-steps", type=positive_int, default=5000)
+    parser.add_argument("--online-steps", type=positive_int, default=3)
     args = parser.parse_args()
     torch.set_num_threads(1)
     kwargs = {} if args.dataset is None else {"dataset": args.dataset}
@@ -66,4 +75,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    cli_main(main)

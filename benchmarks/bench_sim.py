@@ -10,7 +10,9 @@ import argparse
 import time
 
 import numpy as np
+from timing import cli_main
 
+from ado_gym.cli.options import positive_float
 from ado_gym.sim.world import World
 from ado_gym.terrain.courses import make_course
 
@@ -38,7 +40,9 @@ def _rate(fn, seconds: float, reset=None, calls_per_episode: int = 10**9) -> flo
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=3.0, help="wall time per measurement")
+    parser.add_argument(
+        "--seconds", type=positive_float, default=3.0, help="wall time per measurement"
+    )
     args = parser.parse_args()
 
     world = World(make_course("testbed"))
@@ -84,4 +88,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    cli_main(main)

@@ -11,8 +11,10 @@ import resource
 
 import gymnasium as gym
 import numpy as np
+from timing import cli_main
 
-import ado_gym  # noqa: F401 - registers the ids
+import ado_gym
+from ado_gym.cli.options import positive_int
 
 
 def rss_mb() -> float:
@@ -24,8 +26,8 @@ def rss_mb() -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=2000)
-    parser.add_argument("--env", default="ADOOffroadFast-v0")
+    parser.add_argument("--steps", type=positive_int, default=2000)
+    parser.add_argument("--env", choices=ado_gym.ENV_IDS, default="ADOOffroadFast-v0")
     args = parser.parse_args()
     env = gym.make(args.env)
     rng = np.random.default_rng(0)
@@ -48,4 +50,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    cli_main(main)

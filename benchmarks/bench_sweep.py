@@ -15,7 +15,10 @@ import argparse
 import time
 
 import numpy as np
+from timing import cli_main
 
+from ado_gym.cli.options import existing_file, number
+from ado_gym.eval.logs import read_log
 from ado_gym.eval.sweep import TABLE3_GRID, as_configs, sweep, sweep_loop
 
 LATENCY_MS = np.array([5.948, 17.77, 34.812])  # orchestration/profile.json medians
@@ -86,18 +89,19 @@ def synthetic_log(seed: int = 0, steps: int = 600, period_s: float = 0.1) -> dic
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--log", help="a recorded episode log (.npz) instead of synthetic")
+    parser.add_argument(
+        "--log", type=existing_file, help="a recorded episode log (.npz) instead of synthetic"
+    )
     parser.add_argument(
         "--loop-configs",
-        type=int,
+        type=number(int, 1, len(as_configs(TABLE3_GRID))),
         default=300,
         help="configurations the plain loop runs (random subsample)",
     )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     if args.log:
-        with np.load(args.log, allow_pickle=False) as data:
-            log = {key: data[key] for key in data.files}
+        log, _ = read_log(args.log)  # checked: a damaged or foreign file is one line
         source = args.log
     else:
         log = synthetic_log(args.seed)
@@ -167,4 +171,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    cli_main(main)

@@ -13,13 +13,17 @@ from __future__ import annotations
 import argparse
 import tempfile
 
+from timing import cli_main
+
+import ado_gym
+from ado_gym.cli.options import positive_int
 from ado_gym.training.train_selector import TrainConfig, train_selector
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--timesteps", type=int, default=1024)
-    parser.add_argument("--env", default="ADOOffroadFast-v0")
+    parser.add_argument("--timesteps", type=positive_int, default=1024)
+    parser.add_argument("--env", choices=ado_gym.ENV_IDS, default="ADOOffroadFast-v0")
     args = parser.parse_args()
     rows = []
     for n_envs in (1, 2):
@@ -45,4 +49,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    cli_main(main)

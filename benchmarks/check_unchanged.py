@@ -29,6 +29,8 @@ import sys
 
 import numpy as np
 
+from ado_gym.cli.options import existing_file, out_dir
+
 RUNS = (
     ("fast", "ADOOffroadFast-v0", ("fixed-m1", "ado-reactive", "ado-proactive", "hedge"), 2),
     ("paper", "ADOOffroad-v0", ("fixed-m1", "ado-proactive"), 1),
@@ -101,8 +103,10 @@ def fingerprint(out: str) -> list[str]:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", required=True, help="a new folder for the runs")
-    parser.add_argument("--against", default=None, help="a fingerprint.txt to compare with")
+    parser.add_argument("--out", type=out_dir, required=True, help="a new folder for the runs")
+    parser.add_argument(
+        "--against", type=existing_file, default=None, help="a fingerprint.txt to compare with"
+    )
     args = parser.parse_args()
     if os.path.exists(args.out) and os.listdir(args.out):
         parser.error(f"--out {args.out} is not empty; give a new folder (runs resume otherwise)")

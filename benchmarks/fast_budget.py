@@ -24,8 +24,10 @@ import time
 
 import gymnasium as gym
 import torch
+from timing import cli_main
 
 import ado_gym  # noqa: F401 - registers the ids
+from ado_gym.cli.options import budget_pair, episode_seed, out_file
 from ado_gym.eval.runner import run_episode
 from ado_gym.io import atomic_write_text
 from ado_gym.planning import config as planning_config
@@ -33,8 +35,13 @@ from ado_gym.policies.base import make_selector
 
 
 def budget(text: str) -> tuple[int, int]:
-    k, _, h = text.partition("x")
-    return int(k), int(h)
+    """An argparse type: ``KxH`` (samples x horizon) -> (K, H)."""
+    if text == "default":
+        raise argparse.ArgumentTypeError("give budgets as KxH (e.g. 500x30), not 'default'")
+    return budget_pair(text)
+
+
+budget.__name__ = "KxH"
 
 
 def run(k: int, h: int, spec: str, seeds) -> dict:
@@ -66,17 +73,20 @@ def run(k: int, h: int, spec: str, seeds) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--budgets", nargs="+", default=["256x30", "500x20", "500x30"])
+    parser.add_argument(
+        "--budgets", nargs="+", type=budget, default=[(256, 30), (500, 20), (500, 30)]
+    )
     parser.add_argument("--selectors", nargs="+", default=["fixed-m3", "fixed-m1"])
-    parser.add_argument("--seeds", nargs="+", type=int, default=[100, 101, 102, 103, 104])
-    parser.add_argument("--out", default=None, help="JSON file of the rows")
+    parser.add_argument("--seeds", nargs="+", type=episode_seed, default=[100, 101, 102, 103, 104])
+    parser.add_argument("--out", type=out_file(".json"), default=None, help="JSON file of the rows")
     args = parser.parse_args(argv)
+    for spec in args.selectors:
+        make_selector(spec)  # an unknown selector is one line before any episode
     torch.set_num_threads(1)
     rows = []
     print("| budget | selector | successes | outcomes | wall s / episode |")
     print("|---|---|---:|---|---:|")
-    for text in args.budgets:
-        k, h = budget(text)
+    for k, h in args.budgets:
         for spec in args.selectors:
             row = run(k, h, spec, args.seeds)
             rows.append(row)
@@ -92,4 +102,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_main(lambda: sys.exit(main()))

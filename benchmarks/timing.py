@@ -107,3 +107,19 @@ def spread(values: list[float], digits: int = 2) -> str:
     return " / ".join(
         f"{v:.{digits}f}" for v in (min(values), statistics.median(values), max(values))
     )
+
+
+def cli_main(main: Callable[[], object]) -> None:
+    """Run a benchmark's ``main`` so that a library error (an ``AdoGymError``: a bad file,
+    setting or value the package refused) ends in one line, ``SCRIPT: error: ...``, with
+    exit status 2 (128 + the signal for an interrupted run), as a bad option does."""
+    import os
+    import sys
+
+    from ado_gym.errors import AdoGymError
+
+    try:
+        main()
+    except AdoGymError as exc:
+        sys.stderr.write(f"{os.path.basename(sys.argv[0])}: error: {exc}\n")
+        sys.exit(getattr(exc, "exit_code", 2))
