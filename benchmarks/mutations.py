@@ -54,8 +54,8 @@ MUTATIONS = {
     ),
     "loop-first-model": Mutation(
         "ado_gym/planning/closed_loop.py",
-        "            self.library[model_index],\n            self.terrain,",
-        "            self.library[0],\n            self.terrain,",
+        "            self.planner_library[model_index],\n            self.planner_terrain,",
+        "            self.planner_library[0],\n            self.planner_terrain,",
         (ACTION,),
     ),
     "ignore-budget": Mutation(
