@@ -41,8 +41,14 @@ def _sha(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()[:16]
 
 
+#: Metadata a log takes from the clock (``eval.batch``: the episode's wall time), which two
+#: runs of the same code never share: left out of the fingerprint.
+CLOCK_KEYS = ("wall_s",)
+
+
 def _log_lines(tag: str, folder: str) -> list[str]:
-    """One line per array of every log under ``folder``, plus one for its metadata."""
+    """One line per array of every log under ``folder``, plus one for its metadata (without
+    ``CLOCK_KEYS``)."""
     lines = []
     for root, _, files in sorted(os.walk(folder)):
         for name in sorted(files):
@@ -54,7 +60,10 @@ def _log_lines(tag: str, folder: str) -> list[str]:
                 for key in sorted(npz.files):
                     value = npz[key]
                     if key == "meta":
-                        meta = json.dumps(json.loads(str(value)), sort_keys=True)
+                        meta = json.loads(str(value))
+                        for clock in CLOCK_KEYS:
+                            meta.pop(clock, None)
+                        meta = json.dumps(meta, sort_keys=True)
                         lines.append(f"{tag} log {rel} meta {_sha(meta.encode())}")
                     else:
                         digest = _sha(np.ascontiguousarray(value).tobytes())
