@@ -41,7 +41,11 @@ def main() -> None:
             meta = train_selector(cfg, out)
         rows.append((n_envs, meta["timesteps"], meta["train_seconds"], meta["steps_per_second"]))
     base = rows[0][3]
-    print(f"PPO on {args.env}, {args.timesteps} env steps per run (same process)\n")
+    # SB3 collects whole rollouts (256 env steps here), so a run takes at least one
+    print(
+        f"PPO on {args.env}, {rows[0][1]} env steps per run (same process; "
+        f"--timesteps {args.timesteps}, in whole rollouts of 256)\n"
+    )
     print("| envs | env steps | seconds | env steps/s | speed-up vs 1 env |")
     print("|---:|---:|---:|---:|---:|")
     for n, steps, secs, sps in rows:
