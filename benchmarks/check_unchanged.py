@@ -30,6 +30,7 @@ import sys
 import numpy as np
 
 from ado_gym.cli.options import existing_file, out_dir
+from ado_gym.io import atomic_write_text
 
 RUNS = (
     ("fast", "ADOOffroadFast-v0", ("fixed-m1", "ado-reactive", "ado-proactive", "hedge"), 2),
@@ -71,19 +72,27 @@ def _log_lines(tag: str, folder: str) -> list[str]:
     return lines
 
 
+def _run(argv: list[str], what: str) -> str:
+    """The stdout of ``argv``; if it fails, one line naming it (``what``) and its last error
+    line, and exit 2 (nothing of the fingerprint is written)."""
+    done = subprocess.run(argv, capture_output=True, text=True)
+    if done.returncode != 0:
+        last = (done.stderr.strip().splitlines() or ["no output"])[-1]
+        sys.stderr.write(
+            f"check_unchanged.py: error: {what} failed (exit {done.returncode}): {last}\n"
+        )
+        sys.exit(2)
+    return done.stdout
+
+
 def fingerprint(out: str) -> list[str]:
     """Run everything into ``out`` (a new folder) and return the fingerprint lines."""
     here = os.path.dirname(os.path.abspath(__file__))
-    hashed = subprocess.run(
-        [sys.executable, os.path.join(here, "hash_outputs.py")],
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout
+    hashed = _run([sys.executable, os.path.join(here, "hash_outputs.py")], "hash_outputs.py")
     lines = [f"hash_outputs {line}" for line in hashed.splitlines()]
     for tag, env_id, selectors, episodes in RUNS:
         folder = os.path.join(out, tag)
-        table = subprocess.run(
+        table = _run(
             [
                 sys.executable,
                 "-m",
@@ -98,10 +107,8 @@ def fingerprint(out: str) -> list[str]:
                 "--out",
                 folder,
             ],
-            check=True,
-            capture_output=True,
-            text=True,
-        ).stdout
+            f"ado-gym compare --env {env_id}",
+        )
         lines += [f"{tag} table {row}" for row in table.splitlines() if row.startswith("|")]
         with open(os.path.join(folder, "compare.json")) as fh:
             rows = json.load(fh)["rows"]
@@ -122,8 +129,7 @@ def main() -> int:
     os.makedirs(args.out, exist_ok=True)
     lines = fingerprint(args.out)
     path = os.path.join(args.out, "fingerprint.txt")
-    with open(path, "w") as fh:
-        fh.write("\n".join(lines) + "\n")
+    atomic_write_text(path, "\n".join(lines) + "\n")
     print(f"wrote {path} ({len(lines)} lines)")
     if args.against is None:
         return 0
