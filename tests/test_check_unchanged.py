@@ -28,7 +28,10 @@ def test_two_runs_differing_only_in_wall_time_have_one_fingerprint(tmp_path):
 
 
 def test_a_failing_run_is_one_error_line(capsys):
-    code = "import sys; print('Traceback ...', file=sys.stderr); print('boom', file=sys.stderr); sys.exit(3)"
+    code = (
+        "import sys; print('Traceback ...', file=sys.stderr); "
+        "print('boom', file=sys.stderr); sys.exit(3)"
+    )
     with pytest.raises(SystemExit) as exit_:
         check_unchanged._run([sys.executable, "-c", code], "ado-gym compare --env X")
     assert exit_.value.code == 2
