@@ -118,7 +118,7 @@ def _spawning():
     if held:
         if callable(previous):
             previous(signal.SIGTERM, None)
-        else:  # SIG_DFL: no handler of ours around the pool, so end as SIGTERM would
+        else:  # SIG_DFL or SIG_IGN (no handler of ours): as if the signal arrived now
             signal.raise_signal(signal.SIGTERM)
 
 
