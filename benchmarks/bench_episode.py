@@ -104,13 +104,10 @@ def install(timers: Timers, library) -> None:
 
 def run_episode(env, action: int, seed: int) -> tuple[int, str]:
     """One episode of the fixed ``action``: (decisions, outcome)."""
-    env.reset(seed=seed)
-    decisions, info = 0, {}
-    while True:
-        _, _, term, trunc, info = env.step(action)
-        decisions += 1
-        if term or trunc:
-            return decisions, info.get("outcome") or ("truncated" if trunc else "")
+    from bench_fused import drive
+
+    decisions, _, outcome = drive(env, action, seed)
+    return decisions, outcome
 
 
 def gemm_ms(library, k: int, h: int, repeats: int = 15) -> dict[str, float]:

@@ -170,6 +170,18 @@ def mppi_calls(library, repeats: int, burst: int, reference: bool, clock) -> dic
     return out
 
 
+def drive(env, action: int, seed: int) -> tuple[int, dict, str]:
+    """Reset ``env`` to ``seed`` and step the fixed ``action`` to the episode's end:
+    (decisions, the last info, outcome: the info's, or ``truncated``)."""
+    env.reset(seed=seed)
+    decisions, info = 0, {}
+    while True:
+        _, _, term, trunc, info = env.step(action)
+        decisions += 1
+        if term or trunc:
+            return decisions, info, info.get("outcome") or ("truncated" if trunc else "")
+
+
 def episode(env_id: str, action: int, seed: int, fast: bool, clock) -> dict:
     """One episode of the fixed ``action`` from ``seed``: seconds on ``clock`` (from the
     reset), decisions, outcome."""
@@ -181,13 +193,7 @@ def episode(env_id: str, action: int, seed: int, fast: bool, clock) -> dict:
         env = gym.make(env_id)
         try:
             start = clock()
-            env.reset(seed=seed)
-            decisions, info = 0, {}
-            while True:
-                _, _, term, trunc, info = env.step(action)
-                decisions += 1
-                if term or trunc:
-                    break
+            decisions, info, outcome = drive(env, action, seed)
             seconds = clock() - start
         finally:
             env.close()
@@ -195,7 +201,7 @@ def episode(env_id: str, action: int, seed: int, fast: bool, clock) -> dict:
     return {
         "seconds": seconds,
         "decisions": decisions,
-        "outcome": info.get("outcome") or ("truncated" if trunc else ""),
+        "outcome": outcome,
         "progress_m": info.get("progress_m", float("nan")),
         "traversal_s": metrics.get("traversal_s", float("nan")),
     }

@@ -17,7 +17,9 @@ other functions).
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import sys
 import time
 from collections.abc import Callable, Iterator
 
@@ -113,9 +115,6 @@ def cli_main(main: Callable[[], object]) -> None:
     """Run a benchmark's ``main`` so that a library error (an ``AdoGymError``: a bad file,
     setting or value the package refused) ends in one line, ``SCRIPT: error: ...``, with
     exit status 2 (128 + the signal for an interrupted run), as a bad option does."""
-    import os
-    import sys
-
     from ado_gym.errors import AdoGymError
 
     try:
