@@ -17,6 +17,7 @@ least 4 of 5 seeds and M1 on none (docs/env.md, "The fast ids' planner").
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -36,9 +37,12 @@ from ado_gym.policies.base import make_selector
 
 def budget(text: str) -> tuple[int, int]:
     """An argparse type: ``KxH`` (samples x horizon) -> (K, H)."""
-    if text == "default":
-        raise argparse.ArgumentTypeError("give budgets as KxH (e.g. 500x30), not 'default'")
-    return budget_pair(text)
+    if text != "default":
+        with contextlib.suppress(argparse.ArgumentTypeError):
+            return budget_pair(text)
+    raise argparse.ArgumentTypeError(
+        f"a budget is KxH (samples x horizon, e.g. 500x30), got {text!r}"
+    )
 
 
 budget.__name__ = "KxH"
